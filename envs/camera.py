@@ -1,0 +1,109 @@
+"""The camera model: the one place where image columns and bearings meet.
+
+Conventions (used by the renderer, the ground truth and the vision front-end alike):
+
+* Bearings are measured in the robot frame, in radians, **positive to the left**
+  (counter-clockwise, as the world's heading), zero straight ahead, wrapped to (-pi, pi].
+* Image columns are continuous pixel coordinates ``u`` in ``[0, width_px]``; pixel ``i``
+  covers ``[i, i + 1)`` so its centre is ``i + 0.5``. Column 0 is the left edge of the
+  image, so a landmark to the left (positive bearing) has a *small* column.
+* The camera is a pinhole at the robot's centre, looking along the robot's heading, with
+  focal length ``f = (width_px / 2) / tan(hfov / 2)`` pixels and principal point
+  ``cx = width_px / 2``::
+
+      u = cx - f * tan(bearing)          bearing = atan((cx - u) / f)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ArrayLike = np.ndarray | float
+
+
+def wrap_angle(angle: ArrayLike) -> np.ndarray:
+    """Wrap angles (radians) to the half-open interval (-pi, pi]; any shape."""
+    wrapped = np.mod(np.asarray(angle, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+    # np.mod maps +pi to -pi; the convention keeps +pi.
+    return np.where(wrapped == -np.pi, np.pi, wrapped)
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A forward-looking pinhole camera that renders a thin horizontal strip.
+
+    Attributes:
+        width_px: strip width in pixels.
+        height_px: strip height in pixels.
+        hfov_rad: horizontal field of view in radians, in (0, pi).
+        mount_height_m: height of the optical centre above the floor, metres.
+        max_range_m: range beyond which nothing is rendered or reported visible, metres.
+    """
+
+    width_px: int = 320
+    height_px: int = 32
+    hfov_rad: float = float(np.deg2rad(60.0))
+    mount_height_m: float = 0.4
+    max_range_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        if int(self.width_px) != self.width_px or self.width_px < 8:
+            raise ValueError(f"camera width_px must be an integer >= 8, got {self.width_px!r}")
+        if int(self.height_px) != self.height_px or self.height_px < 1:
+            raise ValueError(f"camera height_px must be an integer >= 1, got {self.height_px!r}")
+        if not (0.0 < self.hfov_rad < np.pi):
+            raise ValueError(f"camera hfov_rad must lie in (0, pi), got {self.hfov_rad!r}")
+        if not (self.mount_height_m > 0.0):
+            raise ValueError(f"camera mount_height_m must be > 0, got {self.mount_height_m!r}")
+        if not (self.max_range_m > 0.0):
+            raise ValueError(f"camera max_range_m must be > 0, got {self.max_range_m!r}")
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels."""
+        return 0.5 * self.width_px / float(np.tan(0.5 * self.hfov_rad))
+
+    @property
+    def cx_px(self) -> float:
+        """Principal point column in pixels (the image centre)."""
+        return 0.5 * self.width_px
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view in radians implied by the strip's aspect ratio."""
+        return 2.0 * float(np.arctan(np.tan(0.5 * self.hfov_rad) * self.height_px / self.width_px))
+
+    def bearing_to_column(self, bearing_rad: ArrayLike) -> np.ndarray:
+        """Continuous column (pixels) of robot-frame bearings (radians); any shape.
+
+        Bearings outside the field of view map outside ``[0, width_px]``; bearings at or
+        beyond +-pi/2 have no image and give NaN.
+        """
+        b = np.asarray(bearing_rad, dtype=np.float64)
+        behind = np.abs(b) >= 0.5 * np.pi
+        with np.errstate(invalid="ignore"):
+            u = self.cx_px - self.focal_px * np.tan(np.where(behind, 0.0, b))
+        return np.where(behind, np.nan, u)
+
+    def column_to_bearing(self, column_px: ArrayLike) -> np.ndarray:
+        """Robot-frame bearing (radians, positive left) of continuous columns; any shape."""
+        u = np.asarray(column_px, dtype=np.float64)
+        return np.arctan((self.cx_px - u) / self.focal_px)
+
+    def bearing_sigma(self, column_px: ArrayLike, column_sigma_px: ArrayLike) -> np.ndarray:
+        """Standard deviation (radians) of the bearing given a column's std (pixels).
+
+        First-order propagation through ``column_to_bearing``:
+        ``|d bearing / d u| = f / (f^2 + (cx - u)^2)``.
+        """
+        u = np.asarray(column_px, dtype=np.float64)
+        f = self.focal_px
+        return np.asarray(column_sigma_px, dtype=np.float64) * f / (f * f + (self.cx_px - u) ** 2)
+
+    def in_view(self, bearing_rad: ArrayLike, margin_px: float = 0.0) -> np.ndarray:
+        """Boolean mask: bearing projects inside the image, ``margin_px`` from each border."""
+        u = self.bearing_to_column(bearing_rad)
+        with np.errstate(invalid="ignore"):
+            return (u >= margin_px) & (u <= self.width_px - margin_px)

@@ -1,0 +1,1 @@
+"""bearing-slam filters: the vision front-end, the standard and the Kwok-Rad modified particle filter."""

@@ -1,0 +1,103 @@
+"""The contract every SLAM estimator in ``filter`` meets, so the runner can drive any.
+
+A filter works in its own frame, anchored at the robot's start pose (paper eq. 1: the
+robot starts at ``[0, 0, 0]``). Only the runner and the scorer know the world frame.
+
+One step of an episode is ``predict(odometry, dt_s)`` then ``update(detections)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Protocol
+
+import numpy as np
+
+from filter.measurements import Detections
+
+#: ``UpdateResult.associations`` codes for detections not paired with a known landmark.
+NEW_LANDMARK = -1  #: the detection started a new landmark (or a near/far pair)
+AMBIGUOUS = -2  #: inside the hysteresis band (gamma1 <= eta <= gamma2): used for nothing
+APPEARANCE_REJECTED = -3  #: passed the bearing gate but failed the image-quality gate
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """What one ``update`` did with a frame's detections.
+
+    Attributes:
+        associations: ``(K,)`` int64; for detection ``k`` the id of the landmark it was
+            associated with (>= 0), or one of ``NEW_LANDMARK``, ``AMBIGUOUS``,
+            ``APPEARANCE_REJECTED``.
+        quality: ``(K,)`` float64 in [0, 1]; the image quality ``Q`` used for detection
+            ``k`` (1 where appearance was not used).
+        created_ids: ``(C,)`` int64, ids of the landmarks created in this update.
+        deleted_ids: ``(D,)`` int64, ids of the landmarks removed in this update.
+    """
+
+    associations: np.ndarray
+    quality: np.ndarray
+    created_ids: np.ndarray
+    deleted_ids: np.ndarray
+
+
+@dataclass(frozen=True)
+class MapEstimate:
+    """The filter's point estimate, in the filter frame (metres, radians).
+
+    Attributes:
+        pose_mean: ``(3,)`` ``[x, y, phi]``, heading averaged on the circle, wrapped.
+        pose_cov: ``(3, 3)`` covariance of the pose (heading part from wrapped residuals).
+        landmark_ids: ``(L,)`` int64, ids of the active landmarks (stable over a run).
+        landmark_means: ``(L, 2)`` landmark position means.
+        landmark_covs: ``(L, 2, 2)`` landmark position covariances.
+    """
+
+    pose_mean: np.ndarray
+    pose_cov: np.ndarray
+    landmark_ids: np.ndarray
+    landmark_means: np.ndarray
+    landmark_covs: np.ndarray
+
+
+@dataclass(frozen=True)
+class ParticleSnapshot:
+    """The particle cloud for plots and videos, in the filter frame.
+
+    Attributes:
+        pose: ``(N, 3)`` particle poses.
+        landmarks: ``(N, L, 2)`` particle landmark positions of the active landmarks
+            (for an EKF-per-particle filter, the per-particle means).
+        landmark_ids: ``(L,)`` int64.
+        weights: ``(N,)`` normalised weights (sum 1).
+    """
+
+    pose: np.ndarray
+    landmarks: np.ndarray
+    landmark_ids: np.ndarray
+    weights: np.ndarray
+
+
+class SlamFilter(Protocol):
+    """What the runner needs of an estimator (particle filter, FastSLAM 2.0, ...)."""
+
+    def predict(self, odometry: np.ndarray, dt_s: float) -> None:
+        """Propagate by measured odometry ``(v [m/s], omega [rad/s])``, shape ``(2,)``."""
+
+    def update(self, detections: Detections) -> UpdateResult:
+        """Associate, weight, resample and manage the map with one frame's detections."""
+
+    def estimate(self) -> MapEstimate:
+        """The current point estimate."""
+
+    def snapshot(self) -> ParticleSnapshot:
+        """The current particle cloud."""
+
+    def diagnostics(self) -> Mapping[str, np.ndarray]:
+        """Per-step diagnostics recorded so far, each a ``(T,)`` array (one per update).
+
+        Keys: ``ess_ratio``, ``unique_ancestor_ratio``, ``landmark_diversity`` (mean over
+        active landmarks of distinct particle values / N; NaN with no landmark),
+        ``position_spread_m``, ``heading_spread_rad``, ``n_landmarks``, ``resampled``
+        (0/1), ``weight_underflow`` (0/1: every weight underflowed and the step recovered).
+        """

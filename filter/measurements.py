@@ -1,0 +1,75 @@
+"""What the filters consume from one camera frame: a batch of bearing detections.
+
+Both measurement sources produce this: the vision front-end (edges found in the camera
+strip) and the oracle (the environment's true bearings plus noise, for development and
+ablations). The filters know nothing else about the world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Bearing detections of one frame, as fixed-dtype arrays of length ``K``.
+
+    Attributes:
+        bearing_rad: ``(K,)`` float64, robot frame, positive left, wrapped to (-pi, pi].
+        sigma_rad: ``(K,)`` float64 > 0, standard deviation of each bearing, radians.
+        column_px: ``(K,)`` float64, sub-pixel image column of each edge (see
+            ``envs.camera``), NaN where the source has no image (never for the front-end).
+        contrast: ``(K,)`` float64 >= 0, edge strength in gray levels (0..255 scale).
+        polarity: ``(K,)`` int8, +1 when intensity rises left to right, -1 when it falls.
+        templates: ``(K, H, T)`` float32, the strip's patch of ``T`` columns around each
+            edge (all ``H`` rows), gray levels 0..255; used for appearance matching.
+        frame_quality: scalar in [0, 1], image quality of the whole frame against the
+            previous frame (1 for the first frame); low when motion blur is strong.
+    """
+
+    bearing_rad: np.ndarray
+    sigma_rad: np.ndarray
+    column_px: np.ndarray
+    contrast: np.ndarray
+    polarity: np.ndarray
+    templates: np.ndarray
+    frame_quality: float = 1.0
+
+    def __post_init__(self) -> None:
+        k = np.shape(self.bearing_rad)
+        if len(k) != 1:
+            raise ValueError(f"Detections.bearing_rad must be 1-D, got shape {k}")
+        for name in ("sigma_rad", "column_px", "contrast", "polarity"):
+            if np.shape(getattr(self, name)) != k:
+                raise ValueError(
+                    f"Detections.{name} must have shape {k}, got {np.shape(getattr(self, name))}"
+                )
+        if np.ndim(self.templates) != 3 or np.shape(self.templates)[0] != k[0]:
+            raise ValueError(
+                f"Detections.templates must have shape ({k[0]}, H, T), got {np.shape(self.templates)}"
+            )
+        if not np.all(np.isfinite(self.bearing_rad)):
+            raise ValueError("Detections.bearing_rad contains NaN or inf")
+        if not np.all(np.isfinite(self.sigma_rad)) or np.any(np.asarray(self.sigma_rad) <= 0):
+            raise ValueError("Detections.sigma_rad must be finite and > 0")
+        if not (0.0 <= float(self.frame_quality) <= 1.0):
+            raise ValueError(f"Detections.frame_quality must lie in [0, 1], got {self.frame_quality!r}")
+
+    def __len__(self) -> int:
+        return int(np.shape(self.bearing_rad)[0])
+
+    @classmethod
+    def empty(cls, height_px: int, template_width_px: int, frame_quality: float = 1.0) -> "Detections":
+        """A frame with no detections (templates shaped ``(0, height_px, template_width_px)``)."""
+        z = np.zeros(0, dtype=np.float64)
+        return cls(
+            bearing_rad=z,
+            sigma_rad=z.copy(),
+            column_px=z.copy(),
+            contrast=z.copy(),
+            polarity=np.zeros(0, dtype=np.int8),
+            templates=np.zeros((0, height_px, template_width_px), dtype=np.float32),
+            frame_quality=frame_quality,
+        )

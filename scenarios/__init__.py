@@ -1,0 +1,1 @@
+"""bearing-slam scenarios: scenario files, routes, the batch runner, scoring and reports."""
