@@ -1,0 +1,135 @@
+"""Wang-Bovik universal image quality index: values, limits, batching and bad input."""
+
+import cv2
+import numpy as np
+import pytest
+
+from filter.vision.quality import frame_quality, uiqi, uiqi_pairs, windowed_uiqi
+
+
+def _textured(rng: np.random.Generator, h: int = 32, w: int = 96) -> np.ndarray:
+    """Gray panels with fine grain, like a wall seen by the camera."""
+    panels = np.repeat(rng.uniform(40, 210, size=-(-w // 8)), 8)[None, :w].repeat(h, axis=0)
+    return np.clip(panels + rng.normal(0, 6, size=(h, w)), 0, 255)
+
+
+def _direct_q(a: np.ndarray, b: np.ndarray) -> float:
+    """The formula of Wang & Bovik (2002) eq. 1, with (N-1) normalisation."""
+    x, y = a.ravel().astype(float), b.ravel().astype(float)
+    mx, my = x.mean(), y.mean()
+    vx, vy = x.var(ddof=1), y.var(ddof=1)
+    cxy = ((x - mx) * (y - my)).sum() / (x.size - 1)
+    return 4 * cxy * mx * my / ((vx + vy) * (mx**2 + my**2))
+
+
+def test_identical_patches_give_one():
+    a = _textured(np.random.default_rng(0))
+    assert uiqi(a, a) == pytest.approx(1.0, abs=1e-12)
+    assert windowed_uiqi(a, a) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_matches_the_papers_formula():
+    rng = np.random.default_rng(1)
+    a = _textured(rng)
+    b = 0.8 * a + 20 + rng.normal(0, 5, size=a.shape)
+    q = _direct_q(a, b)
+    assert 0.3 < q < 0.99
+    assert uiqi(a, b) == pytest.approx(q, rel=1e-12)
+
+
+def test_windowed_index_is_the_mean_of_local_indices():
+    rng = np.random.default_rng(2)
+    a = _textured(rng, h=12, w=20)
+    b = np.clip(a + rng.normal(0, 10, size=a.shape), 0, 255)
+    local = [_direct_q(a[i : i + 8, j : j + 8], b[i : i + 8, j : j + 8]) for i in range(5) for j in range(13)]
+    assert windowed_uiqi(a, b) == pytest.approx(np.clip(np.mean(local), 0, 1), rel=1e-9)
+
+
+def test_contrast_inverted_gives_zero_after_clipping():
+    a = _textured(np.random.default_rng(3))
+    assert _direct_q(a, 255 - a) < -0.5
+    assert uiqi(a, 255 - a) == 0.0
+    assert windowed_uiqi(a, 255 - a) == 0.0
+
+
+def test_blur_lowers_the_index_monotonically():
+    a = _textured(np.random.default_rng(4)).astype(np.float32)
+    scores = [uiqi(a, cv2.blur(a, (k, 1))) for k in (1, 3, 7, 15)]
+    assert scores[0] == pytest.approx(1.0)
+    assert all(s1 > s2 for s1, s2 in zip(scores, scores[1:]))
+    assert scores[-1] < 0.9
+
+
+def test_constant_patches_are_safe():
+    c = np.full((4, 5), 100.0)
+    with np.errstate(all="raise"):
+        assert uiqi(c, c) == 1.0
+        assert uiqi(np.zeros((4, 5)), np.zeros((4, 5))) == 1.0
+        # Both constant, different levels: the luminance term alone, 2ab/(a^2+b^2).
+        assert uiqi(c, np.full((4, 5), 50.0)) == pytest.approx(2 * 100 * 50 / (100**2 + 50**2))
+        # One constant, the other structured: no shared structure.
+        assert uiqi(c, _textured(np.random.default_rng(5), 4, 8)[:, :5]) == 0.0
+        assert windowed_uiqi(np.full((16, 16), 7, np.uint8), np.full((16, 16), 7, np.uint8)) == 1.0
+
+
+def test_constant_float64_patch_with_roundoff_is_still_constant():
+    c = np.full((8, 8), 0.1) * 3  # 0.30000000000000004 everywhere; moments carry round-off
+    assert uiqi(c, c) == 1.0
+    assert windowed_uiqi(np.full((16, 40), 123.456), np.full((16, 40), 123.456)) == 1.0
+
+
+def test_pairs_match_the_scalar_index_and_dtype():
+    rng = np.random.default_rng(6)
+    a = rng.uniform(0, 255, size=(5, 6, 7)).astype(np.float32)
+    b = (a + rng.normal(0, 30, size=a.shape)).astype(np.float32)
+    b[2] = 255 - a[2]
+    b[3] = 9.0
+    q = uiqi_pairs(a, b)
+    assert q.dtype == np.float64 and q.shape == (5,)
+    assert np.all((q >= 0) & (q <= 1))
+    np.testing.assert_allclose(q, [uiqi(x, y) for x, y in zip(a, b)], rtol=1e-12)
+    assert q[2] == 0.0 and q[3] == 0.0
+    assert uiqi_pairs(np.zeros((0, 6, 7)), np.zeros((0, 6, 7))).shape == (0,)
+
+
+def test_frame_quality_of_a_repeated_frame_is_one():
+    strip = _textured(np.random.default_rng(7)).astype(np.uint8)
+    assert frame_quality(strip, strip) == pytest.approx(1.0)
+
+
+def test_frame_quality_falls_as_turning_blur_grows():
+    """Emulate turning: shift by s px and blur over s px along the rows, plus sensor noise."""
+    rng = np.random.default_rng(8)
+    world = _textured(rng, h=32, w=400).astype(np.float32)
+    scores = []
+    for shift in (0, 1, 2, 4, 8):
+        k = max(shift, 1)
+        prev = cv2.blur(world[:, 20:340], (k, 1))
+        cur = cv2.blur(world[:, 20 + shift : 340 + shift], (k, 1))
+        noisy = [np.clip(x + rng.normal(0, 2, x.shape), 0, 255).astype(np.uint8) for x in (prev, cur)]
+        scores.append(frame_quality(*noisy))
+    assert all(s1 > s2 for s1, s2 in zip(scores, scores[1:])), scores
+
+
+@pytest.mark.parametrize(
+    "a, b, match",
+    [
+        (np.zeros((2, 3, 4)), np.zeros((2, 3, 5)), "shapes differ"),
+        (np.zeros((3, 4)), np.zeros((3, 4)), r"\(K, H, T\)"),
+        (np.full((1, 2, 2), np.nan), np.zeros((1, 2, 2)), "NaN"),
+        (np.zeros((1, 2, 2), dtype=object), np.zeros((1, 2, 2)), "numeric"),
+        (np.zeros((1, 0, 2)), np.zeros((1, 0, 2)), "at least one pixel"),
+    ],
+)
+def test_pairs_bad_input(a, b, match):
+    with pytest.raises(ValueError, match=match):
+        uiqi_pairs(a, b)
+
+
+def test_scalar_and_frame_bad_input():
+    with pytest.raises(ValueError, match="shapes differ"):
+        uiqi(np.zeros(3), np.zeros(4))
+    with pytest.raises(ValueError, match="NaN"):
+        frame_quality(np.zeros((4, 8)), np.full((4, 8), np.inf))
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
+        frame_quality(np.zeros((4, 8)), np.zeros((4, 9)))
