@@ -1,0 +1,230 @@
+"""Measurement sources: turn one env frame into the ``Detections`` a filter consumes.
+
+Two sources, one interface (``reset()`` then ``measure(strip, info)`` once per frame):
+
+* ``FrontEndSource`` runs the vision front-end on the camera strip, exactly what a
+  filter on a real robot would see. Each detection is *labelled* afterwards with the
+  true id of the nearest truly visible landmark column within ``gate_px`` (``-1`` when
+  none is that close: a spurious edge). The labels go to scoring only (association
+  accuracy), never to the filter.
+* ``OracleSource`` skips vision: the environment's true bearings of the visible
+  landmarks plus Gaussian noise of ``bearing_sigma_rad``, wrapped, with templates cut
+  from the strip at the true columns so appearance matching still has real pixels. The
+  labels are the true ids themselves.
+
+Both return a ``LabelledDetections``: the filter's ``Detections`` plus ``true_ids``
+``(K,)`` int64 aligned with them. Bearings are robot-frame radians, positive left
+(``envs.camera``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Protocol
+
+import numpy as np
+
+from envs.camera import CameraModel, wrap_angle
+from filter.measurements import Detections
+
+#: ``true_ids`` label of a detection that matches no truly visible landmark.
+SPURIOUS = -1
+
+
+@dataclass(frozen=True)
+class LabelledDetections:
+    """One frame's detections and, for scoring only, the true landmark id of each.
+
+    Attributes:
+        detections: what the filter sees.
+        true_ids: ``(K,)`` int64, the env landmark id behind detection ``k``, or
+            ``SPURIOUS`` (-1) when no truly visible landmark is near it.
+    """
+
+    detections: Detections
+    true_ids: np.ndarray
+
+    def __post_init__(self) -> None:
+        if np.shape(self.true_ids) != (len(self.detections),):
+            raise ValueError(
+                f"true_ids must have shape ({len(self.detections)},), got {np.shape(self.true_ids)}"
+            )
+
+
+class MeasurementSource(Protocol):
+    """What the runner needs of a measurement source."""
+
+    def reset(self) -> None:
+        """Forget the previous frame (call at the start of every episode)."""
+
+    def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
+        """Detections of one frame (``strip`` ``(H, W)`` uint8, the env's ``info``)."""
+
+
+def _check_strip(strip: np.ndarray, camera: CameraModel) -> np.ndarray:
+    strip = np.asarray(strip)
+    if strip.dtype != np.uint8 or strip.shape != (camera.height_px, camera.width_px):
+        raise ValueError(
+            f"strip must be uint8 of shape {(camera.height_px, camera.width_px)}, "
+            f"got {strip.dtype} {strip.shape}"
+        )
+    return strip
+
+
+def _visible(info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(ids, bearings, columns, contrast)`` of the truly visible landmarks in ``info``."""
+    try:
+        ids = np.asarray(info["visible_ids"], dtype=np.int64).reshape(-1)
+        bearings = np.asarray(info["visible_bearings_rad"], dtype=np.float64).reshape(-1)
+        columns = np.asarray(info["visible_columns_px"], dtype=np.float64).reshape(-1)
+        contrast = np.asarray(info["visible_contrast"], dtype=np.float64).reshape(-1)
+    except KeyError as exc:
+        raise ValueError(f"env info lacks the ground-truth key {exc.args[0]!r}") from None
+    if not (ids.shape == bearings.shape == columns.shape == contrast.shape):
+        raise ValueError(
+            "env info visible_* arrays differ in length: "
+            f"{ids.shape}, {bearings.shape}, {columns.shape}, {contrast.shape}"
+        )
+    return ids, bearings, columns, contrast
+
+
+def cut_templates(strip: np.ndarray, columns_px: np.ndarray, width_px: int) -> np.ndarray:
+    """Patches ``(K, H, width_px)`` float32 of ``strip`` centred on continuous columns.
+
+    The patch around column ``u`` spans pixels ``round(u) - width_px // 2`` onwards;
+    pixels beyond the strip's border repeat the border column (edge padding).
+    """
+    if width_px < 1:
+        raise ValueError(f"template width_px must be >= 1, got {width_px}")
+    h, w = strip.shape
+    columns_px = np.asarray(columns_px, dtype=np.float64).reshape(-1)
+    start = np.rint(columns_px).astype(np.int64) - width_px // 2
+    idx = np.clip(start[:, None] + np.arange(width_px)[None, :], 0, w - 1)  # (K, T)
+    # strip[:, idx] is (H, K, T); the filter wants (K, H, T).
+    return np.ascontiguousarray(np.transpose(strip[:, idx], (1, 0, 2)).astype(np.float32))
+
+
+def _polarity(templates: np.ndarray) -> np.ndarray:
+    """+1 where the patch brightens left to right, -1 where it darkens (int8)."""
+    t = templates.shape[2]
+    if t < 2:
+        return np.ones(templates.shape[0], dtype=np.int8)
+    left = templates[:, :, : t // 2].mean(axis=(1, 2))
+    right = templates[:, :, t - t // 2 :].mean(axis=(1, 2))
+    return np.where(right >= left, 1, -1).astype(np.int8)
+
+
+class OracleSource:
+    """True bearings of the visible landmarks plus Gaussian noise.
+
+    Args:
+        camera: the env's camera model.
+        bearing_sigma_rad: standard deviation of the added bearing noise (radians, > 0);
+            also reported as each detection's ``sigma_rad``.
+        rng: the only source of randomness.
+        template_width_px: width ``T`` of the template patches cut at the true columns.
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        bearing_sigma_rad: float,
+        rng: np.random.Generator,
+        template_width_px: int = 9,
+    ) -> None:
+        if not (np.isfinite(bearing_sigma_rad) and bearing_sigma_rad > 0.0):
+            raise ValueError(f"bearing_sigma_rad must be finite and > 0, got {bearing_sigma_rad!r}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if int(template_width_px) != template_width_px or template_width_px < 1:
+            raise ValueError(f"template_width_px must be an integer >= 1, got {template_width_px!r}")
+        self.camera = camera
+        self.bearing_sigma_rad = float(bearing_sigma_rad)
+        self.template_width_px = int(template_width_px)
+        self._rng = rng
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._previous = None
+
+    def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
+        strip = _check_strip(strip, self.camera)
+        ids, bearings, columns, contrast = _visible(info)
+        k = ids.shape[0]
+        noisy = wrap_angle(bearings + self._rng.normal(0.0, self.bearing_sigma_rad, size=k))
+        templates = cut_templates(strip, columns, self.template_width_px)
+        detections = Detections(
+            bearing_rad=noisy,
+            sigma_rad=np.full(k, self.bearing_sigma_rad),
+            # The column the noisy bearing projects to, so bearing and column agree.
+            column_px=self.camera.bearing_to_column(noisy),
+            contrast=np.maximum(contrast, 0.0),
+            polarity=_polarity(templates),
+            templates=templates,
+            frame_quality=self._frame_quality(strip),
+        )
+        return LabelledDetections(detections=detections, true_ids=ids.copy())
+
+    def _frame_quality(self, strip: np.ndarray) -> float:
+        """The front-end's frame quality of this strip against the previous one (1 at first)."""
+        from filter.vision.quality import frame_quality  # one definition, shared with vision
+
+        previous, self._previous = self._previous, strip
+        return 1.0 if previous is None else float(frame_quality(previous, strip))
+
+
+class FrontEndSource:
+    """The vision front-end, with ground-truth labels attached for scoring.
+
+    Args:
+        camera: the env's camera model.
+        frontend_config: a ``filter.vision.FrontEndConfig`` (``None``: its defaults).
+        gate_px: a detection is labelled with the id of the nearest truly visible
+            landmark whose true column lies within this many pixels; else ``SPURIOUS``.
+    """
+
+    def __init__(self, camera: CameraModel, frontend_config: Any = None, gate_px: float = 3.0) -> None:
+        if not (np.isfinite(gate_px) and gate_px > 0.0):
+            raise ValueError(f"gate_px must be finite and > 0, got {gate_px!r}")
+        self.camera = camera
+        self.frontend_config = frontend_config
+        self.gate_px = float(gate_px)
+        self._frontend = self._make_frontend()
+
+    def _make_frontend(self) -> Any:
+        from filter.vision import FrontEnd, FrontEndConfig
+
+        config = FrontEndConfig() if self.frontend_config is None else self.frontend_config
+        return FrontEnd(self.camera, config)
+
+    def reset(self) -> None:
+        # A fresh front-end forgets the previous frame used for frame quality.
+        self._frontend = self._make_frontend()
+
+    def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
+        strip = _check_strip(strip, self.camera)
+        detections = self._frontend.process(strip)
+        ids, _, columns, _ = _visible(info)
+        return LabelledDetections(
+            detections=detections,
+            true_ids=label_by_nearest_column(detections.column_px, ids, columns, self.gate_px),
+        )
+
+
+def label_by_nearest_column(
+    detected_px: np.ndarray, true_ids: np.ndarray, true_px: np.ndarray, gate_px: float
+) -> np.ndarray:
+    """For each detected column, the id of the nearest true column within ``gate_px``.
+
+    Returns ``(K,)`` int64, ``SPURIOUS`` where no true column is within the gate.
+    """
+    detected_px = np.asarray(detected_px, dtype=np.float64).reshape(-1)
+    true_px = np.asarray(true_px, dtype=np.float64).reshape(-1)
+    labels = np.full(detected_px.shape[0], SPURIOUS, dtype=np.int64)
+    if detected_px.size == 0 or true_px.size == 0:
+        return labels
+    dist = np.abs(detected_px[:, None] - true_px[None, :])  # (K, V)
+    nearest = np.argmin(dist, axis=1)
+    close = dist[np.arange(detected_px.shape[0]), nearest] <= gate_px
+    labels[close] = np.asarray(true_ids, dtype=np.int64)[nearest[close]]
+    return labels

@@ -1,0 +1,95 @@
+"""Measurement sources: oracle noise, templates at true columns, front-end labelling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel
+from scenarios.sources import SPURIOUS, OracleSource, cut_templates, label_by_nearest_column
+
+CAMERA = CameraModel(width_px=64, height_px=4)
+
+
+def _strip_with_step(column: int, low: int = 40, high: int = 200) -> np.ndarray:
+    strip = np.full((CAMERA.height_px, CAMERA.width_px), low, dtype=np.uint8)
+    strip[:, column:] = high
+    return strip
+
+
+def _info(ids, columns, contrast=None):
+    columns = np.asarray(columns, dtype=np.float64)
+    return {
+        "visible_ids": np.asarray(ids, dtype=np.int64),
+        "visible_bearings_rad": CAMERA.column_to_bearing(columns),
+        "visible_columns_px": columns,
+        "visible_contrast": np.full(len(ids), 160.0) if contrast is None else np.asarray(contrast),
+    }
+
+
+def test_oracle_noise_matches_sigma_and_keeps_true_ids() -> None:
+    sigma = 0.01
+    source = OracleSource(CAMERA, sigma, np.random.default_rng(3), template_width_px=5)
+    strip = _strip_with_step(20)
+    info = _info([7, 11], [20.0, 40.0])
+    errors = []
+    for _ in range(2000):
+        out = source.measure(strip, info)
+        assert out.true_ids.tolist() == [7, 11]
+        errors.append(out.detections.bearing_rad - info["visible_bearings_rad"])
+    errors = np.concatenate(errors)
+    # 4000 draws: the sample std is within 5 % of sigma and the mean within 4 standard errors.
+    assert abs(errors.std() / sigma - 1.0) < 0.05
+    assert abs(errors.mean()) < 4 * sigma / np.sqrt(errors.size)
+    assert np.all(out.detections.sigma_rad == sigma)
+
+
+def test_oracle_templates_are_cut_at_true_columns_with_polarity() -> None:
+    source = OracleSource(CAMERA, 1e-6, np.random.default_rng(0), template_width_px=4)
+    strip = _strip_with_step(20)
+    falling = 255 - strip
+    out = source.measure(strip, _info([1], [20.0]))
+    t = out.detections.templates
+    assert t.shape == (1, CAMERA.height_px, 4) and t.dtype == np.float32
+    assert t[0, 0].tolist() == [40.0, 40.0, 200.0, 200.0]
+    assert out.detections.polarity.tolist() == [1]
+    assert source.measure(falling, _info([1], [20.0])).detections.polarity.tolist() == [-1]
+    # First frame has quality 1; a changed frame has less.
+    source.reset()
+    assert source.measure(strip, _info([1], [20.0])).detections.frame_quality == 1.0
+    assert source.measure(_strip_with_step(40), _info([1], [40.0])).detections.frame_quality < 1.0
+
+
+def test_templates_at_the_border_repeat_the_edge_column() -> None:
+    strip = np.tile(np.arange(CAMERA.width_px, dtype=np.uint8), (CAMERA.height_px, 1))
+    t = cut_templates(strip, np.array([0.2, 63.6]), 4)
+    assert t[0, 0].tolist() == [0.0, 0.0, 0.0, 1.0]
+    assert t[1, 0].tolist() == [62.0, 63.0, 63.0, 63.0]
+
+
+def test_oracle_with_nothing_visible_gives_an_empty_frame() -> None:
+    source = OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=5)
+    out = source.measure(_strip_with_step(20), _info([], []))
+    assert len(out.detections) == 0 and out.true_ids.shape == (0,)
+    assert out.detections.templates.shape == (0, CAMERA.height_px, 5)
+
+
+def test_label_by_nearest_column_gates_spurious_edges() -> None:
+    labels = label_by_nearest_column(
+        np.array([10.4, 30.0, 49.0, 12.0]), np.array([5, 6]), np.array([10.0, 50.0]), gate_px=2.0
+    )
+    assert labels.tolist() == [5, SPURIOUS, 6, 5]
+
+
+def test_bad_arguments_are_named() -> None:
+    with pytest.raises(ValueError, match="bearing_sigma_rad"):
+        OracleSource(CAMERA, 0.0, np.random.default_rng(0))
+    with pytest.raises(TypeError, match="Generator"):
+        OracleSource(CAMERA, 0.01, 1)  # type: ignore[arg-type]
+    source = OracleSource(CAMERA, 0.01, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="strip must be uint8"):
+        source.measure(np.zeros((4, 64), dtype=np.float32), _info([], []))
+    with pytest.raises(ValueError, match="visible_contrast"):
+        info = _info([1], [20.0])
+        del info["visible_contrast"]
+        source.measure(_strip_with_step(20), info)
