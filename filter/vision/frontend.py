@@ -1,0 +1,155 @@
+"""The vision front-end: one camera strip in, one frame of bearing ``Detections`` out.
+
+``FrontEnd.process`` finds vertical edges (``filter.vision.edges``), turns their columns
+into bearings and bearing sigmas through the shared ``envs.camera.CameraModel`` (never a
+projection of its own), cuts a template patch around each edge, and scores the frame
+against the previous one with the windowed Wang–Bovik index
+(``filter.vision.quality.frame_quality``). A landmark's template is compared with a new
+detection's by the filter, with ``filter.vision.quality.uiqi_pairs``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.camera import CameraModel
+from filter.measurements import Detections
+from filter.vision.edges import ROW_COMBINE_MODES, detect_edges
+from filter.vision.quality import frame_quality
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Parameters of the front-end; override with ``dataclasses.replace``.
+
+    Attributes:
+        min_contrast_gray: least step height of an edge, gray levels (0..255).
+        smoothing_sigma_px: Gaussian sigma of the gradient smoothing, pixels (>= 0; 0 =
+            none). About 1 px makes the sub-pixel fit accurate to a few hundredths of a
+            pixel on sharp steps while keeping edges 2-3 px apart separable.
+        nms_radius_px: an edge must be the strongest gradient within this many pixels
+            on each side (>= 1); closer edges merge into the stronger.
+        contrast_reach_px: the step height is measured between the pixels this far
+            beyond the edge on each side (>= 1); steps blurred over up to twice this
+            width are measured at full height.
+        row_combine: how the strip's rows make one profile, ``"mean"`` (best against
+            uncorrelated grain) or ``"median"`` (robust to a few odd rows).
+        column_sigma_px: standard deviation of a detected column, pixels (> 0); turned
+            into each bearing's sigma by ``CameraModel.bearing_sigma``.
+        template_width_px: columns ``T`` of each template patch (>= 1). The patch around
+            column ``u`` spans pixels ``round(u) - T // 2`` to ``round(u) - T // 2 + T -
+            1`` (all rows); beyond the strip's border the border column is repeated,
+            so edges near the border keep full-size templates (the same rule as
+            ``scenarios.sources.cut_templates``).
+    """
+
+    min_contrast_gray: float = 12.0
+    smoothing_sigma_px: float = 1.0
+    nms_radius_px: int = 3
+    contrast_reach_px: int = 2
+    row_combine: str = "mean"
+    column_sigma_px: float = 0.5
+    template_width_px: int = 9
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f"FrontEndConfig.{name} must be finite and > 0, got {value!r}")
+
+        def integer_at_least_one(name: str) -> None:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"FrontEndConfig.{name} must be an integer >= 1, got {value!r}")
+
+        positive("min_contrast_gray")
+        positive("column_sigma_px")
+        if not (np.isfinite(self.smoothing_sigma_px) and self.smoothing_sigma_px >= 0.0):
+            raise ValueError(
+                f"FrontEndConfig.smoothing_sigma_px must be finite and >= 0, got {self.smoothing_sigma_px!r}"
+            )
+        integer_at_least_one("nms_radius_px")
+        integer_at_least_one("contrast_reach_px")
+        integer_at_least_one("template_width_px")
+        if self.row_combine not in ROW_COMBINE_MODES:
+            raise ValueError(
+                f"FrontEndConfig.row_combine must be one of {ROW_COMBINE_MODES}, got {self.row_combine!r}"
+            )
+
+
+def validate_strip(strip: object, camera: CameraModel) -> np.ndarray:
+    """The strip as a ``(H, W)`` uint8 array, or a ``ValueError`` naming what is wrong."""
+    arr = np.asarray(strip)
+    expected = (camera.height_px, camera.width_px)
+    if arr.ndim != 2:
+        raise ValueError(f"strip must be 2-D {expected} (H, W), got ndim {arr.ndim} with shape {arr.shape}")
+    if arr.dtype.kind in "fc" and not np.all(np.isfinite(arr)):
+        raise ValueError(f"strip contains NaN or inf (dtype {arr.dtype}); expected uint8 gray levels")
+    if arr.dtype != np.uint8:
+        raise ValueError(f"strip must have dtype uint8, got {arr.dtype}")
+    if arr.shape != expected:
+        raise ValueError(f"strip must have shape {expected} (H, W) for this camera, got {arr.shape}")
+    return arr
+
+
+def cut_patches(strip: np.ndarray, column_px: np.ndarray, width_px: int) -> np.ndarray:
+    """``(K, H, width_px)`` float32 patches around columns (border column repeated)."""
+    start = np.rint(column_px).astype(np.int64) - width_px // 2
+    cols = np.clip(start[:, None] + np.arange(width_px)[None, :], 0, strip.shape[1] - 1)  # (K, T)
+    return np.ascontiguousarray(np.moveaxis(strip[:, cols], 1, 0), dtype=np.float32)
+
+
+class FrontEnd:
+    """Camera strip -> bearing detections, templates and frame quality.
+
+    Args:
+        camera: the camera model the strips were rendered with.
+        config: detection parameters.
+
+    The front-end keeps the previous strip for the frame quality; call ``reset()`` at the
+    start of every episode (the first frame after it has ``frame_quality == 1``).
+    """
+
+    def __init__(self, camera: CameraModel, config: FrontEndConfig = FrontEndConfig()) -> None:
+        if not isinstance(camera, CameraModel):
+            raise TypeError(f"camera must be an envs.camera.CameraModel, got {type(camera).__name__}")
+        if not isinstance(config, FrontEndConfig):
+            raise TypeError(f"config must be a FrontEndConfig, got {type(config).__name__}")
+        self.camera = camera
+        self.config = config
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (a new episode starts)."""
+        self._previous = None
+
+    def process(self, strip: np.ndarray) -> Detections:
+        """Detections of one ``(H, W)`` uint8 strip, sorted by column (left to right).
+
+        Raises:
+            ValueError: the strip is not 2-D, not uint8, holds NaN/inf, or does not match
+                the camera's ``(height_px, width_px)``.
+        """
+        strip = validate_strip(strip, self.camera)
+        cfg = self.config
+        edges = detect_edges(
+            strip,
+            row_combine=cfg.row_combine,
+            smoothing_sigma_px=cfg.smoothing_sigma_px,
+            nms_radius_px=cfg.nms_radius_px,
+            contrast_reach_px=cfg.contrast_reach_px,
+            min_contrast_gray=cfg.min_contrast_gray,
+        )
+        previous, self._previous = self._previous, strip.copy()
+        quality = 1.0 if previous is None else frame_quality(previous, strip)
+        return Detections(
+            bearing_rad=self.camera.column_to_bearing(edges.column_px),
+            sigma_rad=self.camera.bearing_sigma(edges.column_px, cfg.column_sigma_px),
+            column_px=edges.column_px,
+            contrast=edges.contrast,
+            polarity=edges.polarity,
+            templates=cut_patches(strip, edges.column_px, cfg.template_width_px),
+            frame_quality=quality,
+        )

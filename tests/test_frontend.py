@@ -1,0 +1,185 @@
+"""Vision front-end on synthetic strips with known edges: columns, contrast, templates, input checks."""
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel
+from filter.vision import FrontEnd, FrontEndConfig
+from filter.vision.edges import detect_edges
+
+CAMERA = CameraModel()  # 320 x 32
+SUPERSAMPLE = 200
+
+
+def render(
+    edges_px, levels, *, grain_gray=0.0, ramp_px=0.0, rng=None, camera=CAMERA
+) -> np.ndarray:
+    """Area-sampled strip: ``levels[j]`` between ``edges_px[j-1]`` and ``edges_px[j]``.
+
+    Each step is a linear ramp ``ramp_px`` wide centred on its edge (0: a sharp step);
+    ``grain_gray`` is the std of per-pixel Gaussian grain. Rounded to uint8.
+    """
+    x = (np.arange(camera.width_px * SUPERSAMPLE) + 0.5) / SUPERSAMPLE
+    value = np.full_like(x, float(levels[0]))
+    for e, lo, hi in zip(edges_px, levels[:-1], levels[1:]):
+        t = (x >= e).astype(float) if ramp_px == 0 else np.clip((x - e) / ramp_px + 0.5, 0.0, 1.0)
+        value += (hi - lo) * t
+    row = value.reshape(camera.width_px, SUPERSAMPLE).mean(axis=1)
+    strip = np.repeat(row[None, :], camera.height_px, axis=0)
+    if grain_gray:
+        strip = strip + rng.normal(0.0, grain_gray, size=strip.shape)
+    return np.clip(np.rint(strip), 0, 255).astype(np.uint8)
+
+
+def test_sharp_integer_steps_are_found_exactly():
+    edges = [40.0, 100.0, 101.0 + 60, 250.0]
+    d = FrontEnd(CAMERA).process(render(edges, [60, 140, 90, 200, 30]))
+    np.testing.assert_allclose(d.column_px, edges, atol=1e-9)
+    np.testing.assert_array_equal(d.polarity, [1, -1, 1, -1])
+    np.testing.assert_allclose(d.contrast, [80, 50, 110, 170], atol=1e-9)
+
+
+@pytest.mark.parametrize("ramp_px", [0.0, 1.0, 2.0])
+def test_subpixel_edges_within_a_tenth_of_a_pixel_under_grain(ramp_px):
+    rng = np.random.default_rng(11)
+    errors = []
+    for frac in np.linspace(0.0, 0.95, 20):
+        edges = [30.3 + frac, 90.0 + frac, 170.7 + frac, 260.5 - frac]
+        strip = render(edges, [70, 150, 80, 170, 100], grain_gray=6.0, ramp_px=ramp_px, rng=rng)
+        d = FrontEnd(CAMERA).process(strip)
+        assert len(d) == len(edges)
+        errors.append(d.column_px - np.sort(edges))
+    errors = np.abs(np.concatenate(errors))
+    assert errors.max() < 0.1, errors.max()
+
+
+def test_edges_one_pixel_from_the_border_are_kept_with_full_templates():
+    strip = render([1.0, 319.0], [50, 150, 50])
+    d = FrontEnd(CAMERA).process(strip)
+    np.testing.assert_allclose(d.column_px, [1.0, 319.0], atol=1e-9)
+    assert d.templates.shape == (2, CAMERA.height_px, 9)
+    # Template of column 1 spans pixels -3..5: the border pixel 0 (gray 50) is repeated.
+    np.testing.assert_array_equal(d.templates[0, 0], [50, 50, 50, 50, 150, 150, 150, 150, 150])
+    np.testing.assert_array_equal(d.templates[1, 0], [150, 150, 150, 150, 50, 50, 50, 50, 50])
+
+
+def test_templates_are_the_strip_patch_around_each_edge():
+    rng = np.random.default_rng(12)
+    strip = render([120.4], [40, 200], grain_gray=5.0, rng=rng)
+    cfg = FrontEndConfig(template_width_px=8)
+    d = FrontEnd(CAMERA, cfg).process(strip)
+    assert d.templates.dtype == np.float32 and d.templates.shape == (1, 32, 8)
+    np.testing.assert_array_equal(d.templates[0], strip[:, 116:124].astype(np.float32))
+
+
+def test_grain_alone_and_weak_steps_give_no_detections():
+    rng = np.random.default_rng(13)
+    fe = FrontEnd(CAMERA)
+    assert len(fe.process(render([], [128], grain_gray=8.0, rng=rng))) == 0
+    weak = FrontEnd(CAMERA, FrontEndConfig(min_contrast_gray=12.0)).process(
+        render([100.0, 200.0], [100, 108, 140], grain_gray=3.0, rng=rng)
+    )
+    np.testing.assert_allclose(weak.column_px, [200.0], atol=0.1)
+
+
+def test_median_rows_reject_a_few_odd_rows():
+    strip = render([150.2], [60, 160])
+    strip[:3, 60:70] = 255  # a glint on three rows
+    mean_cfg = FrontEndConfig()
+    median_cfg = dataclasses.replace(mean_cfg, row_combine="median")
+    assert len(FrontEnd(CAMERA, mean_cfg).process(strip)) == 3  # glint edges reach 12 gray
+    d = FrontEnd(CAMERA, median_cfg).process(strip)
+    assert len(d) == 1 and abs(d.column_px[0] - 150.0) <= 0.5  # integer medians: +-0.5 px
+
+
+def test_bearing_and_sigma_come_from_the_camera_model():
+    cfg = FrontEndConfig(column_sigma_px=0.4)
+    d = FrontEnd(CAMERA, cfg).process(render([20.0, 300.0], [50, 150, 50]))
+    np.testing.assert_allclose(d.bearing_rad, CAMERA.column_to_bearing(d.column_px))
+    np.testing.assert_allclose(d.sigma_rad, CAMERA.bearing_sigma(d.column_px, 0.4))
+    # Left of the image centre -> positive bearing (counter-clockwise), right -> negative.
+    assert d.bearing_rad[0] > 0 > d.bearing_rad[1]
+    assert np.all(d.sigma_rad > 0)
+
+
+def test_output_dtypes_and_an_empty_frame():
+    fe = FrontEnd(CAMERA)
+    d = fe.process(render([100.5], [30, 230]))
+    for name in ("bearing_rad", "sigma_rad", "column_px", "contrast"):
+        assert getattr(d, name).dtype == np.float64, name
+    assert d.polarity.dtype == np.int8 and d.templates.dtype == np.float32
+    empty = fe.process(np.full((32, 320), 77, np.uint8))
+    assert len(empty) == 0 and empty.templates.shape == (0, 32, 9)
+    assert empty.bearing_rad.dtype == np.float64 and empty.polarity.dtype == np.int8
+
+
+def test_frame_quality_is_one_first_and_after_reset_then_falls_with_blur():
+    rng = np.random.default_rng(14)
+    world = np.repeat(rng.uniform(40, 200, size=50), 10)[None, :].repeat(32, axis=0)
+    world = world + rng.normal(0, 5, world.shape)
+    frames = []
+    for shift in (0, 1, 3, 6, 12):  # turning faster: larger shift and longer blur
+        k = max(shift, 1)
+        frames.append(cv2.blur(world[:, 40 + shift : 360 + shift], (k, 1)))
+    fe = FrontEnd(CAMERA)
+    quality = []
+    for frame in frames:
+        fe.reset()
+        first = fe.process(np.clip(world[:, 40:360], 0, 255).astype(np.uint8))
+        assert first.frame_quality == 1.0
+        quality.append(fe.process(np.clip(frame, 0, 255).astype(np.uint8)).frame_quality)
+    assert quality[0] > 0.99
+    assert all(q1 > q2 for q1, q2 in zip(quality, quality[1:])), quality
+
+
+def test_detect_edges_directly_matches_the_front_end():
+    strip = render([64.25, 200.75], [30, 120, 60])
+    e = detect_edges(
+        strip, row_combine="mean", smoothing_sigma_px=1.0, nms_radius_px=3,
+        contrast_reach_px=2, min_contrast_gray=12.0,
+    )
+    np.testing.assert_allclose(e.column_px, FrontEnd(CAMERA).process(strip).column_px)
+
+
+@pytest.mark.parametrize(
+    "strip, match",
+    [
+        (np.zeros((32, 320), np.float32), "dtype uint8"),
+        (np.zeros((32, 320), np.int64), "dtype uint8"),
+        (np.full((32, 320), np.nan), "NaN"),
+        (np.zeros(320, np.uint8), "2-D"),
+        (np.zeros((1, 32, 320), np.uint8), "2-D"),
+        (np.zeros((32, 319), np.uint8), r"shape \(32, 320\)"),
+        (np.zeros((320, 32), np.uint8), r"shape \(32, 320\)"),
+    ],
+)
+def test_bad_strips_raise_naming_the_problem(strip, match):
+    with pytest.raises(ValueError, match=match):
+        FrontEnd(CAMERA).process(strip)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("min_contrast_gray", 0.0),
+        ("column_sigma_px", -1.0),
+        ("smoothing_sigma_px", float("nan")),
+        ("nms_radius_px", 0),
+        ("contrast_reach_px", 2.5),
+        ("template_width_px", True),
+        ("row_combine", "max"),
+    ],
+)
+def test_bad_config_raises_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        FrontEndConfig(**{field: value})
+
+
+def test_bad_constructor_arguments():
+    with pytest.raises(TypeError, match="CameraModel"):
+        FrontEnd("camera")
+    with pytest.raises(TypeError, match="FrontEndConfig"):
+        FrontEnd(CAMERA, {"min_contrast_gray": 5})
