@@ -1,0 +1,400 @@
+"""Scenario files: TOML validated into frozen, typed objects before any world is built.
+
+A scenario is one TOML file (read with the standard library's ``tomllib``; ``tomli`` on
+Python 3.10). Layout, with units in every name (world frame: metres, x right, y up,
+headings counter-clockwise from +x)::
+
+    name = "Office"                      # required
+    description = "..."                  # optional
+    dt_s = 0.1                           # required, control period, seconds
+    max_episode_steps = 1500             # required, truncation
+    wall_height_m = 2.5                  # optional
+    walls = [[x0, y0, x1, y1], ...]      # required, line segments, metres
+
+    [robot]                              # required
+    start_xy_m = [1.0, 1.0]
+    start_heading_deg = 0.0
+    radius_m = 0.15
+
+    [camera]                             # optional, defaults of envs.camera.CameraModel
+    width_px = 320, height_px = 32, hfov_deg = 60.0, mount_height_m = 0.4, max_range_m = 10.0
+
+    [texture]                            # optional
+    seed = 0                             # fixes the world's panels (the map) per scenario
+    panel_width_m = [0.4, 1.4]           # range of panel widths
+    gray_levels = [30, 225]              # range of panel gray levels
+    min_contrast = 25.0                  # minimum gray step between neighbouring panels
+    grain_amplitude = 3.0                # fine grain, gray levels, <= min_contrast / 4
+    texels_per_m = 50.0
+    floor_gray = 80, ceiling_gray = 200, background_gray = 0
+
+    [noise]                              # optional; odometry std = prop * |value| + const
+    speed_prop = 0.05, speed_mps = 0.005, turn_prop = 0.05, turn_radps = 0.005
+    pixel_std = 2.0                      # additive sensor noise, gray levels
+    exposure_s = 0.01                    # motion blur exposure time
+
+    [actions]                            # optional; action box is +-max
+    max_speed_mps = 1.0, max_turn_rate_radps = 1.5
+
+    [route]                              # required
+    waypoints = [[x, y], ...]            # metres, visited in order, at least one
+    speed_mps = 0.5, arrival_radius_m = 0.25, lookahead_m = 0.6
+
+Every problem raises :class:`ScenarioError` whose message names the file and the field,
+e.g. ``Office.toml: walls[3]: zero-length wall``.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
+
+from envs.camera import CameraModel
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "BUILTIN_DIR",
+    "BUILTIN_NAMES",
+    "WALL_RADIUS_M",
+    "ScenarioError",
+    "Scenario",
+    "RobotSpec",
+    "CameraSpec",
+    "TextureSpec",
+    "NoiseSpec",
+    "ActionLimits",
+    "RouteSpec",
+    "load_scenario",
+    "parse_scenario",
+    "builtin_scenario",
+]
+
+BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
+BUILTIN_NAMES = ("Corridor", "Office", "Loop", "Hall", "SymmetricRoom")
+
+#: Collision half-thickness of every wall segment, metres (the rendered wall is a plane).
+WALL_RADIUS_M = 0.01
+#: Extra free space demanded around the start pose and the route, metres.
+CLEARANCE_M = 0.02
+#: Largest texture the renderer builds per wall (a safe OpenGL texture size), texels.
+MAX_TEXTURE_TEXELS = 8192
+
+F = Annotated[float, Strict()]
+I = Annotated[int, Strict()]
+S = Annotated[str, Strict()]
+
+
+class ScenarioError(ValueError):
+    """A scenario file or object is malformed; the message names the file and field."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class RobotSpec(_Frozen):
+    """Robot start pose (world frame) and collision radius."""
+
+    start_xy_m: tuple[F, F]
+    start_heading_deg: F = 0.0
+    radius_m: F = Field(0.15, gt=0.0, le=2.0)
+
+    @property
+    def start_pose(self) -> np.ndarray:
+        """``(3,)`` float64 ``[x_m, y_m, heading_rad]``."""
+        return np.array([*self.start_xy_m, np.deg2rad(self.start_heading_deg)], dtype=np.float64)
+
+
+class CameraSpec(_Frozen):
+    """The camera section; :attr:`model` is the shared :class:`envs.camera.CameraModel`."""
+
+    width_px: I = 320
+    height_px: I = 32
+    hfov_deg: F = 60.0
+    mount_height_m: F = 0.4
+    max_range_m: F = 10.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "CameraSpec":
+        if not 0.0 < self.hfov_deg < 180.0:
+            raise ValueError(f"hfov_deg: must lie in (0, 180), got {self.hfov_deg}")
+        for name in ("width_px", "height_px", "mount_height_m", "max_range_m"):
+            try:
+                CameraModel(**{name: getattr(self, name)})
+            except ValueError as err:
+                raise ValueError(f"{name}: {err}") from None
+        return self
+
+    @property
+    def model(self) -> CameraModel:
+        return CameraModel(
+            width_px=self.width_px,
+            height_px=self.height_px,
+            hfov_rad=float(np.deg2rad(self.hfov_deg)),
+            mount_height_m=self.mount_height_m,
+            max_range_m=self.max_range_m,
+        )
+
+
+class TextureSpec(_Frozen):
+    """Procedural wall panels: widths in metres, gray levels on the 0..255 scale."""
+
+    seed: I = Field(0, ge=0)
+    panel_width_m: tuple[F, F] = (0.4, 1.4)
+    gray_levels: tuple[F, F] = (30.0, 225.0)
+    min_contrast: F = Field(25.0, gt=0.0)
+    grain_amplitude: F = Field(3.0, ge=0.0)
+    texels_per_m: F = Field(50.0, gt=0.0, le=400.0)
+    floor_gray: F = Field(80.0, ge=0.0, le=255.0)
+    ceiling_gray: F = Field(200.0, ge=0.0, le=255.0)
+    background_gray: F = Field(0.0, ge=0.0, le=255.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> "TextureSpec":
+        lo_w, hi_w = self.panel_width_m
+        if not 0.0 < lo_w <= hi_w:
+            raise ValueError(f"panel_width_m: need 0 < min <= max, got {list(self.panel_width_m)}")
+        lo, hi = self.gray_levels
+        if not 0.0 <= lo < hi <= 255.0:
+            raise ValueError(f"gray_levels: need 0 <= low < high <= 255, got {list(self.gray_levels)}")
+        if hi - lo < 3.0 * self.min_contrast:
+            raise ValueError(
+                f"min_contrast: {self.min_contrast} too large for gray_levels {list(self.gray_levels)} "
+                "(the range must span at least 3 * min_contrast)"
+            )
+        if self.grain_amplitude > 0.25 * self.min_contrast:
+            raise ValueError(
+                f"grain_amplitude: {self.grain_amplitude} must be <= min_contrast / 4 = "
+                f"{0.25 * self.min_contrast} so panel edges dominate the grain"
+            )
+        if lo_w * self.texels_per_m < 2.0:
+            raise ValueError("texels_per_m: the narrowest panel must span at least 2 texels")
+        return self
+
+
+class NoiseSpec(_Frozen):
+    """Odometry noise std ``prop * |value| + const``; sensor noise and blur exposure."""
+
+    speed_prop: F = Field(0.05, ge=0.0)
+    speed_mps: F = Field(0.005, ge=0.0)
+    turn_prop: F = Field(0.05, ge=0.0)
+    turn_radps: F = Field(0.005, ge=0.0)
+    pixel_std: F = Field(2.0, ge=0.0)
+    exposure_s: F = Field(0.01, ge=0.0)
+
+
+class ActionLimits(_Frozen):
+    """The action box is ``[-max_speed_mps, max_speed_mps] x [-max_turn, max_turn]``."""
+
+    max_speed_mps: F = Field(1.0, gt=0.0, le=5.0)
+    max_turn_rate_radps: F = Field(1.5, gt=0.0, le=10.0)
+
+
+class RouteSpec(_Frozen):
+    """Waypoints (world metres) visited in order by :class:`scenarios.route.RouteController`."""
+
+    waypoints: tuple[tuple[F, F], ...]
+    speed_mps: F = Field(0.5, gt=0.0)
+    arrival_radius_m: F = Field(0.25, gt=0.0)
+    lookahead_m: F = Field(0.6, gt=0.0)
+
+
+class Scenario(_Frozen):
+    """A validated scenario. See the module docstring for the file layout and units."""
+
+    name: S = Field(min_length=1)
+    description: S = ""
+    dt_s: F = Field(gt=0.0, le=1.0)
+    max_episode_steps: I = Field(gt=0)
+    wall_height_m: F = Field(2.5, gt=0.0)
+    walls: tuple[tuple[F, F, F, F], ...]
+    robot: RobotSpec
+    camera: CameraSpec = CameraSpec()
+    texture: TextureSpec = TextureSpec()
+    noise: NoiseSpec = NoiseSpec()
+    actions: ActionLimits = ActionLimits()
+    route: RouteSpec
+
+    @model_validator(mode="after")
+    def _check_geometry(self) -> "Scenario":
+        problem = _geometry_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
+        return self
+
+    @property
+    def walls_array(self) -> np.ndarray:
+        """``(W, 4)`` float64 wall segments ``[x0, y0, x1, y1]``, world metres."""
+        return np.asarray(self.walls, dtype=np.float64).reshape(-1, 4)
+
+    @property
+    def camera_model(self) -> CameraModel:
+        """The scenario's :class:`envs.camera.CameraModel`."""
+        return self.camera.model
+
+    @property
+    def waypoints_array(self) -> np.ndarray:
+        """``(P, 2)`` float64 route waypoints, world metres."""
+        return np.asarray(self.route.waypoints, dtype=np.float64).reshape(-1, 2)
+
+
+def _point_segment_distance(p: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distances ``(W,)`` from point ``p (2,)`` to segments ``seg (W, 4)``."""
+    a, b = seg[:, :2], seg[:, 2:]
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / denom, 0.0, 1.0)
+    return np.linalg.norm(a + t[:, None] * ab - p, axis=1)
+
+
+def _points_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances ``(W,)`` from points ``(W, 2)`` to the one segment ``a -> b``."""
+    ab = b - a
+    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(a + t[:, None] * ab - points, axis=1)
+
+
+def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distances ``(W,)`` between segment ``p -> q`` and segments ``seg (W, 4)`` (0 if crossing)."""
+    a, b = seg[:, :2], seg[:, 2:]
+    d = np.minimum.reduce(
+        [
+            _point_segment_distance(p, seg),
+            _point_segment_distance(q, seg),
+            _points_segment_distance(a, p, q),
+            _points_segment_distance(b, p, q),
+        ]
+    )
+
+    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    crossing = (cross(q - p, a - p) * cross(q - p, b - p) < 0.0) & (
+        cross(b - a, p - a) * cross(b - a, q - a) < 0.0
+    )
+    return np.where(crossing, 0.0, d)
+
+
+def _geometry_problem(s: Scenario) -> str | None:
+    """The first geometric inconsistency as ``"field: message"``, or None."""
+    walls = s.walls_array
+    if walls.shape[0] == 0:
+        return "walls: no walls given"
+    lengths = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
+    for i, length in enumerate(lengths):
+        if length < 1e-6:
+            return f"walls[{i}]: zero-length wall"
+        if length * s.texture.texels_per_m > MAX_TEXTURE_TEXELS:
+            return (
+                f"walls[{i}]: wall of {length:.1f} m needs more than {MAX_TEXTURE_TEXELS} texels at "
+                f"texture.texels_per_m = {s.texture.texels_per_m}; split it"
+            )
+    need = s.robot.radius_m + WALL_RADIUS_M + CLEARANCE_M
+    start = np.asarray(s.robot.start_xy_m, dtype=np.float64)
+    lo, hi = walls.reshape(-1, 2).min(axis=0), walls.reshape(-1, 2).max(axis=0)
+    if np.any(start <= lo) or np.any(start >= hi):
+        return f"robot.start_xy_m: start {start.tolist()} lies outside the walls' extent"
+    dist = _point_segment_distance(start, walls)
+    i = int(np.argmin(dist))
+    if dist[i] < need:
+        return (
+            f"robot.start_xy_m: start pose {start.tolist()} is {dist[i]:.3f} m from walls[{i}]; "
+            f"it must be at least radius + {need - s.robot.radius_m:.3f} = {need:.3f} m away"
+        )
+    waypoints = s.waypoints_array
+    if waypoints.shape[0] == 0:
+        return "route.waypoints: empty route, give at least one waypoint"
+    for k, w in enumerate(waypoints):
+        dist = _point_segment_distance(w, walls)
+        i = int(np.argmin(dist))
+        if dist[i] < need:
+            return (
+                f"route.waypoints[{k}]: waypoint {w.tolist()} lies inside or {dist[i]:.3f} m from "
+                f"walls[{i}]; it must be at least {need:.3f} m away"
+            )
+    previous = start
+    for k, w in enumerate(waypoints):
+        dist = _segment_segment_distance(previous, w, walls)
+        i = int(np.argmin(dist))
+        if dist[i] < s.robot.radius_m + WALL_RADIUS_M:
+            return (
+                f"route.waypoints[{k}]: the leg to this waypoint passes {dist[i]:.3f} m from walls[{i}]; "
+                f"the robot needs {s.robot.radius_m + WALL_RADIUS_M:.3f} m"
+            )
+        previous = w
+    return None
+
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+_SUB_LOC = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
+
+
+def _format_errors(source: str, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors(include_url=False):
+        msg = str(e["msg"])
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        loc = _format_loc(tuple(e["loc"]))
+        sub = _SUB_LOC.match(msg)
+        if sub is not None:  # a model validator naming the field inside its model
+            loc = f"{loc}.{sub.group(1)}" if loc else sub.group(1)
+            msg = sub.group(2)
+        if e["type"] == "missing":
+            msg = "missing required field"
+        elif e["type"] == "extra_forbidden":
+            msg = "unknown field"
+        elif "input" in e and e["type"].endswith("_type"):
+            msg = f"{msg}, got {type(e['input']).__name__} {e['input']!r}"
+        lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate a parsed TOML mapping; raise :class:`ScenarioError` naming ``source`` and field."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario must be a table, got {type(data).__name__}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_format_errors(source, err)) from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate one scenario TOML file; raise :class:`ScenarioError` on any problem."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError(f"{source}: cannot read scenario file: {err.strerror or err}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{source}: invalid TOML: {err}") from None
+    return parse_scenario(data, source)
+
+
+def builtin_scenario(name: str) -> Scenario:
+    """One of :data:`BUILTIN_NAMES` (``"Office"``, ...), loaded from ``scenarios/builtin``."""
+    if name not in BUILTIN_NAMES:
+        raise ScenarioError(f"unknown built-in scenario {name!r}; choose one of {list(BUILTIN_NAMES)}")
+    return load_scenario(BUILTIN_DIR / f"{name}.toml")
