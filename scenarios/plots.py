@@ -1,0 +1,331 @@
+"""PNG plots of scored episodes: the map over the true world, time series, comparisons.
+
+Every function takes plain arrays in the **world frame** (metres, radians), draws one
+figure with matplotlib's Agg canvas (no pyplot, so no global figure state and no
+display), writes one PNG of a fixed pixel size and returns its path. Nothing here is
+random: the same arrays give the same file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+#: Dots per inch of every PNG; figure sizes below are in inches, so pixels = inches * DPI.
+DPI = 100
+MAP_SIZE_IN = (8.0, 7.0)
+SERIES_SIZE_IN = (9.0, 8.0)
+COMPARISON_SIZE_IN = (9.0, 5.0)
+
+_ELLIPSE_POINTS = 48
+# Tab10 cycled in a fixed order so a filter keeps its colour across all figures of a report.
+_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
+            "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+
+
+def colour_for(index: int) -> str:
+    """The colour of the ``index``-th filter in a report (cycled)."""
+    return _COLOURS[index % len(_COLOURS)]
+
+
+def _new_figure(size_in: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size_in, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # No bbox_inches="tight": it would change the pixel size with the content.
+    # No Software metadata: the file then depends only on the drawing.
+    fig.savefig(path, dpi=DPI, format="png", metadata={"Software": None})
+    return path
+
+
+def _as_array(name: str, value: object, trailing: tuple[int, ...]) -> np.ndarray:
+    """``value`` as float64 with shape ``(*, *trailing)``; a clear error otherwise."""
+    arr = np.asarray(value, dtype=np.float64)
+    lead = arr.ndim - len(trailing)
+    if lead < 0 or arr.shape[lead:] != trailing:
+        want = ", ".join(["*"] * max(lead, 1) + [str(t) for t in trailing])
+        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
+    return arr
+
+
+def covariance_ellipses(means: np.ndarray, covs: np.ndarray, n_sigma: float = 2.0) -> np.ndarray:
+    """Outline points of the ``n_sigma`` ellipse of each 2-D Gaussian.
+
+    Args:
+        means: ``(M, 2)`` centres, metres.
+        covs: ``(M, 2, 2)`` symmetric covariances, square metres.
+        n_sigma: the ellipse is ``{x : (x - m)^T C^-1 (x - m) = n_sigma^2}``.
+
+    Returns:
+        ``(M, P, 2)`` closed outlines (first point repeated last).
+    """
+    means = _as_array("landmark means", means, (2,)).reshape(-1, 2)
+    covs = _as_array("landmark covariances", covs, (2, 2)).reshape(-1, 2, 2)
+    if len(means) != len(covs):
+        raise ValueError(f"{len(means)} landmark means but {len(covs)} covariances")
+    sym = 0.5 * (covs + np.swapaxes(covs, 1, 2))
+    eigval, eigvec = np.linalg.eigh(sym)
+    # Clip tiny negative eigenvalues from round-off; an ellipse cannot have imaginary axes.
+    radii = n_sigma * np.sqrt(np.clip(eigval, 0.0, None))  # (M, 2)
+    t = np.linspace(0.0, 2.0 * np.pi, _ELLIPSE_POINTS)
+    unit = np.stack([np.cos(t), np.sin(t)], axis=-1)  # (P, 2)
+    # Point p of ellipse m: V_m @ diag(r_m) @ unit_p.
+    outline = np.einsum("mij,mj,pj->mpi", eigvec, radii, unit)
+    return outline + means[:, None, :]
+
+
+def plot_trajectory_map(
+    path: Path,
+    *,
+    walls: np.ndarray,
+    true_landmarks: np.ndarray,
+    true_poses: np.ndarray,
+    est_poses: np.ndarray,
+    landmark_means: np.ndarray,
+    landmark_covs: np.ndarray,
+    particle_poses: np.ndarray | None = None,
+    particle_landmarks: np.ndarray | None = None,
+    title: str,
+) -> Path:
+    """Top-down map: true world, true vs estimated path, estimated map, particle clouds.
+
+    Args:
+        path: PNG to write (``MAP_SIZE_IN * DPI`` pixels).
+        walls: ``(W, 4)`` wall segments ``[x0, y0, x1, y1]``, metres.
+        true_landmarks: ``(L, 2)`` true landmark positions, metres.
+        true_poses: ``(T, 3)`` true ``[x, y, phi]`` per step.
+        est_poses: ``(T, 3)`` estimated pose means per step.
+        landmark_means: ``(M, 2)`` estimated landmark means (final map).
+        landmark_covs: ``(M, 2, 2)`` their covariances; drawn as 2-sigma ellipses.
+        particle_poses: ``(N, 3)`` final particle poses, or None.
+        particle_landmarks: ``(N, M', 2)`` final particle landmark positions, or None.
+        title: figure title.
+    """
+    walls = _as_array("walls", walls, (4,)).reshape(-1, 4)
+    true_landmarks = _as_array("true landmarks", true_landmarks, (2,)).reshape(-1, 2)
+    true_poses = _as_array("true poses", true_poses, (3,)).reshape(-1, 3)
+    est_poses = _as_array("estimated poses", est_poses, (3,)).reshape(-1, 3)
+    ellipses = covariance_ellipses(landmark_means, landmark_covs)
+    landmark_means = np.asarray(landmark_means, dtype=np.float64).reshape(-1, 2)
+
+    fig = _new_figure(MAP_SIZE_IN)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.add_collection(LineCollection(walls.reshape(-1, 2, 2), colors="0.2", linewidths=2.0,
+                                     label="walls"))
+    if particle_landmarks is not None:
+        pl = _as_array("particle landmarks", particle_landmarks, (2,)).reshape(-1, 2)
+        ax.scatter(pl[:, 0], pl[:, 1], s=2.0, c="tab:purple", alpha=0.25, linewidths=0,
+                   rasterized=True, label="landmark particles")
+    if particle_poses is not None:
+        pp = _as_array("particle poses", particle_poses, (3,)).reshape(-1, 3)
+        ax.scatter(pp[:, 0], pp[:, 1], s=2.0, c="tab:orange", alpha=0.3, linewidths=0,
+                   rasterized=True, label="pose particles")
+    ax.plot(true_poses[:, 0], true_poses[:, 1], "-", color="tab:green", lw=1.5, label="true path")
+    ax.plot(est_poses[:, 0], est_poses[:, 1], "--", color="tab:blue", lw=1.5,
+            label="estimated path")
+    if len(true_poses):
+        ax.plot(true_poses[0, 0], true_poses[0, 1], "o", color="tab:green", ms=5, label="start")
+    ax.scatter(true_landmarks[:, 0], true_landmarks[:, 1], marker="x", s=40, c="k",
+               linewidths=1.5, label="true landmarks", zorder=4)
+    ax.scatter(landmark_means[:, 0], landmark_means[:, 1], marker="+", s=50, c="tab:red",
+               linewidths=1.5, label="estimated landmarks", zorder=5)
+    if len(ellipses):
+        ax.add_collection(LineCollection(ellipses, colors="tab:red", linewidths=0.8, alpha=0.8,
+                                         label="2-sigma ellipses"))
+    _set_map_limits(ax, walls, true_landmarks, true_poses, est_poses, landmark_means)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, markerscale=1.5)
+    fig.subplots_adjust(left=0.09, right=0.74, bottom=0.08, top=0.93)
+    return _save(fig, path)
+
+
+def _set_map_limits(ax, walls, true_landmarks, true_poses, est_poses, landmark_means) -> None:
+    """Frame the true world; estimates flung far outside widen it by at most the world's size."""
+    world = np.concatenate([walls.reshape(-1, 2), true_landmarks, true_poses[:, :2]])
+    world = world[np.all(np.isfinite(world), axis=1)]
+    if len(world) == 0:
+        return
+    lo, hi = world.min(axis=0), world.max(axis=0)
+    size = np.maximum(hi - lo, 1.0)
+    est = np.concatenate([est_poses[:, :2], landmark_means])
+    est = est[np.all(np.isfinite(est), axis=1)]
+    if len(est):
+        lo = np.maximum(np.minimum(lo, est.min(axis=0)), lo - size)
+        hi = np.minimum(np.maximum(hi, est.max(axis=0)), hi + size)
+    pad = 0.05 * np.maximum(hi - lo, 1.0)
+    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+    ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+
+
+@dataclass(frozen=True)
+class EpisodeSeries:
+    """Per-step curves of one episode, for the time-series figure.
+
+    Attributes:
+        seed: the episode's seed (for nothing but bookkeeping).
+        position_error_m: ``(T,)`` distance between estimated and true position, metres.
+        heading_error_rad: ``(T,)`` absolute wrapped heading error, radians.
+        ess_ratio: ``(T,)`` effective sample size / N.
+        landmark_diversity: ``(T,)`` distinct landmark particle values / N (NaN before
+            the first landmark).
+    """
+
+    seed: int
+    position_error_m: np.ndarray
+    heading_error_rad: np.ndarray
+    ess_ratio: np.ndarray
+    landmark_diversity: np.ndarray
+
+
+_SERIES_PANELS = (
+    ("position_error_m", "position error [m]"),
+    ("heading_error_rad", "heading error [rad]"),
+    ("ess_ratio", "ESS / N [-]"),
+    ("landmark_diversity", "landmark diversity [-]"),
+)
+
+
+def plot_time_series(
+    path: Path,
+    series_by_filter: Mapping[str, Sequence[EpisodeSeries]],
+    *,
+    title: str,
+    dt_s: float | None = None,
+) -> Path:
+    """Errors, ESS/N and landmark diversity over time, one colour per filter.
+
+    Each seed is a thin line; the thick line is the mean over seeds at each step (over
+    the seeds still running, so episodes of different lengths are fine).
+
+    Args:
+        path: PNG to write (``SERIES_SIZE_IN * DPI`` pixels).
+        series_by_filter: filter name -> its episodes' curves (insertion order = colour order).
+        title: figure title.
+        dt_s: step length in seconds; the time axis is in seconds when given, else steps.
+    """
+    fig = _new_figure(SERIES_SIZE_IN)
+    axes = fig.subplots(len(_SERIES_PANELS), 1, sharex=True)
+    for index, (name, episodes) in enumerate(series_by_filter.items()):
+        colour = colour_for(index)
+        for (field, _), ax in zip(_SERIES_PANELS, axes):
+            curves = [np.asarray(getattr(ep, field), dtype=np.float64).ravel() for ep in episodes]
+            for curve in curves:
+                ax.plot(_time_axis(len(curve), dt_s), curve, color=colour, lw=0.6, alpha=0.35)
+            if curves:
+                mean = _ragged_nanmean(curves)
+                ax.plot(_time_axis(len(mean), dt_s), mean, color=colour, lw=1.8,
+                        label=f"{name} (mean of {len(curves)} seed{'s' if len(curves) != 1 else ''})")
+    for (field, label), ax in zip(_SERIES_PANELS, axes):
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if field in ("ess_ratio", "landmark_diversity"):
+            ax.set_ylim(-0.02, 1.02)
+    axes[-1].set_xlabel("time [s]" if dt_s else "step [-]")
+    if series_by_filter:
+        axes[0].legend(loc="upper left", fontsize=8)
+    axes[0].set_title(title)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.07, top=0.95, hspace=0.12)
+    return _save(fig, path)
+
+
+def _time_axis(n: int, dt_s: float | None) -> np.ndarray:
+    steps = np.arange(n, dtype=np.float64)
+    return steps * dt_s if dt_s else steps
+
+
+def _ragged_nanmean(curves: Sequence[np.ndarray]) -> np.ndarray:
+    """Per-step mean over curves of different lengths, ignoring NaN (NaN where none)."""
+    length = max(len(c) for c in curves)
+    stack = np.full((len(curves), length), np.nan)
+    for row, curve in enumerate(curves):
+        stack[row, : len(curve)] = curve
+    finite = np.isfinite(stack)
+    count = finite.sum(axis=0)
+    total = np.where(finite, stack, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+@dataclass(frozen=True)
+class BarValue:
+    """One bar of the comparison chart: a mean and its 95 % CI half-width (None if undefined)."""
+
+    mean: float | None
+    ci_half_width: float | None
+    n: int
+
+
+def plot_comparison(
+    path: Path,
+    values: Mapping[tuple[str, str], BarValue],
+    *,
+    scenarios: Sequence[str],
+    filters: Sequence[str],
+    ylabel: str,
+    title: str,
+    scenario_labels: Sequence[str] | None = None,
+) -> Path:
+    """Grouped bars: one group per scenario, one bar per filter, 95 % CI error bars.
+
+    A bar with ``n = 1`` has no error bar (its CI is undefined) and is hatched; a missing
+    or undefined mean leaves a gap labelled ``n/a``.
+
+    Args:
+        path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels).
+        values: ``(scenario, filter) -> BarValue``.
+        scenarios: group order.
+        filters: bar order within a group (= colour order).
+        ylabel: y-axis label, with units.
+        title: figure title.
+        scenario_labels: tick labels of the groups (default: the scenario keys).
+    """
+    labels = list(scenarios if scenario_labels is None else scenario_labels)
+    if len(labels) != len(scenarios):
+        raise ValueError(f"{len(labels)} scenario labels for {len(scenarios)} scenarios")
+    fig = _new_figure(COMPARISON_SIZE_IN)
+    ax = fig.add_subplot(1, 1, 1)
+    width = 0.8 / max(len(filters), 1)
+    x = np.arange(len(scenarios), dtype=np.float64)
+    any_single = False
+    for index, name in enumerate(filters):
+        offsets = x - 0.4 + width * (index + 0.5)
+        for pos, scenario in zip(offsets, scenarios):
+            bar = values.get((scenario, name))
+            if bar is None or bar.mean is None or not np.isfinite(bar.mean):
+                ax.text(pos, 0.0, "n/a", ha="center", va="bottom", fontsize=7, rotation=90)
+                continue
+            single = bar.ci_half_width is None
+            any_single |= single
+            ax.bar(pos, bar.mean, width=width * 0.95, color=colour_for(index),
+                   hatch="//" if single else None, edgecolor="k", linewidth=0.5,
+                   yerr=None if single else bar.ci_half_width, capsize=3,
+                   error_kw={"elinewidth": 1.0})
+    handles = [Patch(facecolor=colour_for(i), edgecolor="k", label=name) for i, name in enumerate(filters)]
+    if any_single:
+        handles.append(Patch(facecolor="white", hatch="//", edgecolor="k", label="CI undefined (n < 2)"))
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels)
+    ax.set_xlabel("scenario")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title + "  (mean, 95 % CI over seeds)")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    fig.subplots_adjust(left=0.1, right=0.78, bottom=0.12, top=0.9)
+    return _save(fig, path)

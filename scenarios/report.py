@@ -1,0 +1,571 @@
+"""Aggregate a results folder into ``report.md`` and PNG plots.
+
+A results folder (written by ``bearing-slam run``) holds ``episodes.jsonl`` (one flat
+score record per episode, field names in issue 5) and per-episode ``.npz`` logs. The
+report gives, per scenario x filter, the mean and the 95 % confidence interval over
+seeds of the key scores (Student t with ``n - 1`` degrees of freedom; with ``n = 1`` the
+interval is undefined and the table says so), lists the failed episodes, and links the
+plots (see ``scenarios.plots``).
+
+Only ``ok`` episodes enter the statistics; a score that is ``null``/NaN in a record (for
+example ``landmark_rmse_m`` of an episode that matched no landmark) is left out of that
+score's mean, and the cell shows its own ``n`` when it differs from the group's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+from scipy import stats
+
+from envs.camera import wrap_angle
+from scenarios import plots
+from scenarios.episode_log import EpisodeLog
+from scenarios.schema import BUILTIN_NAMES, Scenario, ScenarioError, builtin_scenario, load_scenario
+from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS
+
+EPISODES_FILE = "episodes.jsonl"
+REPORT_FILE = "report.md"
+PLOTS_DIR = "plots"
+LOGS_DIR = "logs"
+CONFIDENCE = 0.95
+
+#: Score fields every ok record carries (the runner's ``scenarios.scoring`` defines them).
+SCORE_FIELDS = ACCURACY_FIELDS + IMPOVERISHMENT_FIELDS + COST_FIELDS
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A score shown in the report: its record field, column header (with units), decimals."""
+
+    field: str
+    header: str
+    decimals: int
+
+
+ACCURACY = (
+    Metric("position_rmse_m", "position RMSE [m]", 3),
+    Metric("final_position_error_m", "final position error [m]", 3),
+    Metric("heading_rmse_rad", "heading RMSE [rad]", 3),
+    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
+    Metric("nees_mean", "pose NEES mean [-]", 2),
+    Metric("nees_in_bounds", "NEES in 95 % bounds [share]", 2),
+)
+MAPPING = (
+    Metric("map_precision", "map precision [share]", 2),
+    Metric("map_recall", "map recall [share]", 2),
+    Metric("spurious_landmarks", "spurious landmarks [count]", 1),
+    Metric("duplicate_landmarks", "duplicate landmarks [count]", 1),
+    Metric("association_accuracy", "association accuracy [share]", 2),
+)
+IMPOVERISHMENT = (
+    Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
+    Metric("ess_ratio_min", "ESS/N min [-]", 3),
+    Metric("unique_ancestor_ratio_mean", "unique ancestors / N mean [-]", 3),
+    Metric("landmark_diversity_mean", "landmark diversity mean [-]", 3),
+    Metric("landmark_diversity_final", "landmark diversity final [-]", 3),
+    Metric("spread_to_error", "spread / error [-]", 2),
+)
+COST = (
+    Metric("filter_ms_per_step", "filter [ms/step]", 2),
+    Metric("frontend_ms_per_step", "front-end [ms/step]", 2),
+    Metric("env_ms_per_step", "env [ms/step]", 2),
+)
+#: Scores drawn as comparison bar charts (one PNG each).
+COMPARED = (
+    Metric("position_rmse_m", "position RMSE [m]", 3),
+    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
+    Metric("association_accuracy", "association accuracy [share]", 2),
+    Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
+    Metric("landmark_diversity_final", "landmark diversity final [-]", 3),
+)
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def load_episodes(results_dir: Path) -> list[dict]:
+    """Read and validate ``results_dir/episodes.jsonl``.
+
+    Each line must be a JSON object with the identity fields (``scenario`` and ``filter``
+    non-empty strings, ``seed`` an integer, ``status`` ``"ok"`` or ``"failed"``); an ``ok``
+    record must also carry every score field, each a number or null. Blank lines are
+    skipped. Two records of the same scenario, filter and seed are an error.
+
+    Raises:
+        FileNotFoundError: the folder or the file does not exist.
+        ValueError: a malformed line, naming the file, line and field.
+    """
+    results_dir = Path(results_dir)
+    if not results_dir.is_dir():
+        raise FileNotFoundError(f"results folder {results_dir} does not exist")
+    path = results_dir / EPISODES_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: is {results_dir} a results folder?")
+    rows: list[dict] = []
+    seen: dict[tuple[str, str, int], int] = {}
+    with path.open(encoding="utf-8") as fh:
+        for number, line in enumerate(fh, start=1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
+            _validate_row(row, path, number)
+            key = (row["scenario"], row["filter"], row["seed"])
+            if key in seen:
+                raise ValueError(
+                    f"{path}:{number}: episode scenario={key[0]!r} filter={key[1]!r} "
+                    f"seed={key[2]} already recorded on line {seen[key]}"
+                )
+            seen[key] = number
+            rows.append(row)
+    if not rows:
+        raise ValueError(f"{path} holds no episode records")
+    return rows
+
+
+def _validate_row(row: object, path: Path, number: int) -> None:
+    where = f"{path}:{number}"
+    if not isinstance(row, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(row).__name__}")
+    for field in ("scenario", "filter", "seed", "status"):
+        if field not in row:
+            raise ValueError(f"{where}: missing field {field!r}")
+    for field in ("scenario", "filter"):
+        if not isinstance(row[field], str) or not row[field]:
+            raise ValueError(f"{where}: field {field!r} must be a non-empty string, got {row[field]!r}")
+    if isinstance(row["seed"], bool) or not isinstance(row["seed"], int):
+        raise ValueError(f"{where}: field 'seed' must be an integer, got {row['seed']!r}")
+    if row["status"] not in ("ok", "failed"):
+        raise ValueError(f"{where}: field 'status' must be 'ok' or 'failed', got {row['status']!r}")
+    if row["status"] != "ok":
+        return
+    for field in ("steps", "particles", *SCORE_FIELDS):
+        if field not in row:
+            raise ValueError(f"{where}: ok episode lacks score field {field!r}")
+        value = row[field]
+        if value is None or (field == "collapse_step" and value == ""):
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{where}: field {field!r} must be a number or null, got {value!r}")
+
+
+# ----------------------------------------------------------------------- episode logs
+
+
+@dataclass(frozen=True)
+class WorldEpisode:
+    """One episode log's arrays moved into the scenario's **world frame**, for the plots.
+
+    The runner logs estimates in the filter frame (anchored at the true start pose); the
+    rigid transform filter -> world is the one that maps the logged true start pose in
+    the filter frame (``true_pose[0]``) onto the world one (``true_pose_world[0]``).
+
+    Attributes:
+        true_pose, est_pose: ``(T, 3)`` ``[x, y, phi]`` per row (metres, radians).
+        map_means: ``(L, 2)`` final landmark means; ``map_covs`` ``(L, 2, 2)``.
+        true_landmarks: ``(G, 2)`` true landmark positions.
+        particle_pose: ``(N, 3)`` final particle poses; ``particle_landmarks`` ``(N, L', 2)``.
+        position_error_m, heading_error_rad: ``(T,)`` errors (frame-independent).
+        ess_ratio, landmark_diversity: ``(T,)`` the filter's diagnostics.
+    """
+
+    true_pose: np.ndarray
+    est_pose: np.ndarray
+    map_means: np.ndarray
+    map_covs: np.ndarray
+    true_landmarks: np.ndarray
+    particle_pose: np.ndarray
+    particle_landmarks: np.ndarray
+    position_error_m: np.ndarray
+    heading_error_rad: np.ndarray
+    ess_ratio: np.ndarray
+    landmark_diversity: np.ndarray
+
+
+_LOG_KEYS = ("true_pose_world", "true_pose", "est_pose", "map_means", "map_covs",
+             "true_landmarks_world", "snap_pose", "snap_landmarks",
+             "diag_ess_ratio", "diag_landmark_diversity")
+
+
+def world_episode(log: EpisodeLog, name: str = "<log>") -> WorldEpisode:
+    """The plotted arrays of ``log`` in the world frame; ``name`` labels errors.
+
+    Raises:
+        ValueError: a key the plots need is missing, naming ``name`` and the key.
+    """
+    missing = [k for k in _LOG_KEYS if k not in log]
+    if missing:
+        raise ValueError(f"episode log {name} lacks {', '.join(repr(k) for k in missing)}")
+    true_f = np.asarray(log["true_pose"], dtype=np.float64).reshape(-1, 3)
+    true_w = np.asarray(log["true_pose_world"], dtype=np.float64).reshape(-1, 3)
+    est_f = np.asarray(log["est_pose"], dtype=np.float64).reshape(-1, 3)
+    if len(true_f) == 0 or len(true_f) != len(true_w) or len(est_f) != len(true_f):
+        raise ValueError(
+            f"episode log {name}: true_pose, true_pose_world and est_pose must have the same "
+            f"T >= 1 rows, got {len(true_f)}, {len(true_w)}, {len(est_f)}"
+        )
+    rotation = float(wrap_angle(true_w[0, 2] - true_f[0, 2]))
+    c, s = np.cos(rotation), np.sin(rotation)
+    r = np.array([[c, -s], [s, c]])
+    offset = true_w[0, :2] - r @ true_f[0, :2]
+
+    def points(xy: np.ndarray) -> np.ndarray:
+        return np.asarray(xy, dtype=np.float64)[..., :2] @ r.T + offset
+
+    def poses(p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+        return np.concatenate([points(p), wrap_angle(p[:, 2:] + rotation)], axis=1)
+
+    covs = np.asarray(log["map_covs"], dtype=np.float64).reshape(-1, 2, 2)
+    est_w = poses(est_f)
+    return WorldEpisode(
+        true_pose=true_w,
+        est_pose=est_w,
+        map_means=points(np.asarray(log["map_means"]).reshape(-1, 2)),
+        map_covs=r @ covs @ r.T,
+        true_landmarks=np.asarray(log["true_landmarks_world"], dtype=np.float64).reshape(-1, 2),
+        particle_pose=poses(log["snap_pose"]),
+        particle_landmarks=points(np.asarray(log["snap_landmarks"]).reshape(-1, 2)),
+        position_error_m=np.linalg.norm(est_f[:, :2] - true_f[:, :2], axis=1),
+        heading_error_rad=np.abs(wrap_angle(est_f[:, 2] - true_f[:, 2])),
+        ess_ratio=np.asarray(log["diag_ess_ratio"], dtype=np.float64).reshape(-1),
+        landmark_diversity=np.asarray(log["diag_landmark_diversity"], dtype=np.float64).reshape(-1),
+    )
+
+
+def find_episode_log(results_dir: Path, row: Mapping) -> Path | None:
+    """``DIR/logs/<row["log"]>`` if the record names a log and the file exists, else None."""
+    if not row.get("log"):
+        return None
+    path = Path(results_dir) / LOGS_DIR / str(row["log"])
+    return path if path.is_file() else None
+
+
+def resolve_scenario(name: str) -> Scenario:
+    """The scenario of a record: a built-in name, else a scenario file path."""
+    return builtin_scenario(name) if name in BUILTIN_NAMES else load_scenario(name)
+
+
+# ------------------------------------------------------------------------ statistics
+
+
+@dataclass(frozen=True)
+class Interval:
+    """Mean and two-sided confidence interval of a sample.
+
+    Attributes:
+        n: number of finite values used.
+        mean: their mean (None when ``n == 0``).
+        ci_half_width: half-width of the ``CONFIDENCE`` Student-t interval, None when
+            ``n < 2`` (a single seed says nothing about the spread).
+    """
+
+    n: int
+    mean: float | None
+    ci_half_width: float | None
+
+
+def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> Interval:
+    """Mean and Student-t confidence interval over seeds; null/NaN values are dropped.
+
+    ``half = t_{(1 + confidence) / 2, n - 1} * s / sqrt(n)`` with ``s`` the sample
+    standard deviation (``ddof = 1``).
+    """
+    if not (0.0 < confidence < 1.0):
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    arr = np.array([np.nan if v is None or v == "" else float(v) for v in values], dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    n = int(arr.size)
+    if n == 0:
+        return Interval(0, None, None)
+    mean = float(arr.mean())
+    if n == 1:
+        return Interval(1, mean, None)
+    sem = float(arr.std(ddof=1)) / math.sqrt(n)
+    half = float(stats.t.ppf(0.5 * (1.0 + confidence), df=n - 1)) * sem
+    return Interval(n, mean, half)
+
+
+@dataclass(frozen=True)
+class GroupSummary:
+    """The episodes of one scenario x filter.
+
+    Attributes:
+        scenario, filter: the group.
+        seeds_ok: seeds of the ``ok`` episodes, ascending.
+        n_failed: number of failed episodes.
+        particles: distinct particle counts of the ok episodes.
+        scores: score field -> its ``Interval`` over the ok episodes.
+        n_collapsed: ok episodes whose landmark diversity collapsed (``collapse_step`` set).
+    """
+
+    scenario: str
+    filter: str
+    seeds_ok: tuple[int, ...]
+    n_failed: int
+    particles: tuple[int, ...]
+    scores: Mapping[str, Interval]
+    n_collapsed: int
+
+
+def summarise(rows: Sequence[Mapping]) -> list[GroupSummary]:
+    """One ``GroupSummary`` per scenario x filter, sorted by scenario, then filter."""
+    groups: dict[tuple[str, str], list[Mapping]] = {}
+    for row in rows:
+        groups.setdefault((row["scenario"], row["filter"]), []).append(row)
+    out = []
+    for (scenario, name), members in sorted(groups.items()):
+        ok = sorted((r for r in members if r["status"] == "ok"), key=lambda r: r["seed"])
+        fields = ("steps", *SCORE_FIELDS)
+        out.append(GroupSummary(
+            scenario=scenario,
+            filter=name,
+            seeds_ok=tuple(r["seed"] for r in ok),
+            n_failed=len(members) - len(ok),
+            particles=tuple(sorted({int(r["particles"]) for r in ok if r["particles"] is not None})),
+            scores={f: mean_ci(r[f] for r in ok) for f in fields},
+            n_collapsed=sum(1 for r in ok if r["collapse_step"] not in (None, "")),
+        ))
+    return out
+
+
+# -------------------------------------------------------------------------- markdown
+
+
+def format_interval(interval: Interval, decimals: int, group_n: int) -> str:
+    """``mean ± half`` for a table cell; says when the CI is undefined or ``n`` differs."""
+    if interval.n == 0 or interval.mean is None:
+        return "n/a"
+    text = f"{interval.mean:.{decimals}f}"
+    if interval.ci_half_width is None:
+        return f"{text} (n={interval.n}, CI undefined)"
+    text += f" ± {interval.ci_half_width:.{decimals}f}"
+    if interval.n != group_n:
+        text += f" (n={interval.n})"
+    return text
+
+
+def _cell(text: object) -> str:
+    """Make ``text`` safe inside one Markdown table cell (one line, no bare pipes)."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def _table(headers: Sequence[str], body: Iterable[Sequence[object]]) -> list[str]:
+    lines = ["| " + " | ".join(_cell(h) for h in headers) + " |",
+             "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in body]
+    return lines
+
+
+def _score_table(summaries: Sequence[GroupSummary], metrics: Sequence[Metric]) -> list[str]:
+    headers = ["scenario", "filter", "n", *(m.header for m in metrics)]
+    body = [
+        [s.scenario, s.filter, len(s.seeds_ok),
+         *(format_interval(s.scores[m.field], m.decimals, len(s.seeds_ok)) for m in metrics)]
+        for s in summaries
+    ]
+    return _table(headers, body)
+
+
+def _episodes_table(summaries: Sequence[GroupSummary]) -> list[str]:
+    headers = ["scenario", "filter", "ok episodes", "failed episodes", "particles [count]",
+               "steps [count]", "collapsed [episodes]", "collapse step [step]"]
+    body = []
+    for s in summaries:
+        n = len(s.seeds_ok)
+        body.append([
+            s.scenario, s.filter, n, s.n_failed,
+            ", ".join(str(p) for p in s.particles) or "n/a",
+            format_interval(s.scores["steps"], 0, n),
+            f"{s.n_collapsed}/{n}",
+            format_interval(s.scores["collapse_step"], 0, s.n_collapsed),
+        ])
+    return _table(headers, body)
+
+
+def _failed_table(rows: Sequence[Mapping]) -> list[str]:
+    failed = sorted((r for r in rows if r["status"] != "ok"),
+                    key=lambda r: (r["scenario"], r["filter"], r["seed"]))
+    if not failed:
+        return ["None."]
+    return _table(["scenario", "filter", "seed", "error"],
+                  [[r["scenario"], r["filter"], r["seed"], r.get("error") or "(no message)"]
+                   for r in failed])
+
+
+# ----------------------------------------------------------------------------- plots
+
+
+def display_name(scenario: str) -> str:
+    """A scenario as shown in titles: the built-in name, or a scenario file's stem."""
+    return scenario if scenario in BUILTIN_NAMES else Path(scenario).stem or scenario
+
+
+def file_stems(names: Iterable[str], shorten: bool = False) -> dict[str, str]:
+    """A distinct file-name-safe stem per name (``_2``, ``_3``, ... on clashes, in sorted
+    order); ``shorten`` first reduces scenario file paths to ``display_name``."""
+    stems: dict[str, str] = {}
+    used: set[str] = set()
+    for name in sorted(set(names)):
+        short = display_name(name) if shorten else name
+        base = re.sub(r"[^A-Za-z0-9_.-]+", "_", short).strip("_.") or "unnamed"
+        stem, k = base, 1
+        while stem in used:
+            k += 1
+            stem = f"{base}_{k}"
+        used.add(stem)
+        stems[name] = stem
+    return stems
+
+
+def _comparison_plots(summaries: Sequence[GroupSummary], out_dir: Path) -> list[Path]:
+    scenarios = sorted({s.scenario for s in summaries})
+    filters = sorted({s.filter for s in summaries})
+    paths = []
+    for metric in COMPARED:
+        values = {
+            (s.scenario, s.filter): plots.BarValue(
+                s.scores[metric.field].mean, s.scores[metric.field].ci_half_width,
+                s.scores[metric.field].n)
+            for s in summaries
+        }
+        paths.append(plots.plot_comparison(
+            out_dir / f"compare_{metric.field}.png", values, scenarios=scenarios,
+            filters=filters, ylabel=metric.header, title=metric.header.split(" [")[0],
+            scenario_labels=[display_name(name) for name in scenarios]))
+    return paths
+
+
+def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
+                   ) -> tuple[list[Path], list[str]]:
+    """Per-scenario time series over all seeds; a map of each group's lowest-seed episode.
+
+    Returns the PNG paths and notes on what could not be drawn (no log, unknown walls).
+    """
+    ok = sorted((r for r in rows if r["status"] == "ok"),
+                key=lambda r: (r["scenario"], r["filter"], r["seed"]))
+    paths: list[Path] = []
+    notes: list[str] = []
+    by_scenario: dict[str, dict[str, list[plots.EpisodeSeries]]] = {}
+    scenarios: dict[str, Scenario | None] = {}
+    mapped: set[tuple[str, str]] = set()
+    scenario_stem = file_stems((r["scenario"] for r in ok), shorten=True)
+    filter_stem = file_stems(r["filter"] for r in ok)
+    for row in ok:
+        log_path = find_episode_log(results_dir, row)
+        if log_path is None:
+            notes.append(f"no episode log for {row['scenario']} / {row['filter']} / seed "
+                         f"{row['seed']} (log field {row.get('log')!r}): left out of the plots")
+            continue
+        episode = world_episode(EpisodeLog.load(log_path), str(log_path))
+        by_scenario.setdefault(row["scenario"], {}).setdefault(row["filter"], []).append(
+            plots.EpisodeSeries(row["seed"], episode.position_error_m, episode.heading_error_rad,
+                                episode.ess_ratio, episode.landmark_diversity))
+        if row["scenario"] not in scenarios:
+            try:
+                scenarios[row["scenario"]] = resolve_scenario(row["scenario"])
+            except ScenarioError as exc:
+                scenarios[row["scenario"]] = None
+                notes.append(f"walls of scenario {row['scenario']!r} not drawn: {exc}")
+        group = (row["scenario"], row["filter"])
+        if group in mapped:
+            continue
+        mapped.add(group)
+        scenario = scenarios[row["scenario"]]
+        paths.append(plots.plot_trajectory_map(
+            out_dir / f"map_{scenario_stem[row['scenario']]}_{filter_stem[row['filter']]}.png",
+            walls=np.zeros((0, 4)) if scenario is None else scenario.walls_array,
+            true_landmarks=episode.true_landmarks,
+            true_poses=episode.true_pose, est_poses=episode.est_pose,
+            landmark_means=episode.map_means, landmark_covs=episode.map_covs,
+            particle_poses=episode.particle_pose, particle_landmarks=episode.particle_landmarks,
+            title=f"{display_name(row['scenario'])} / {row['filter']} / seed {row['seed']}: final map",
+        ))
+    for name, by_filter in by_scenario.items():
+        scenario = scenarios[name]
+        paths.append(plots.plot_time_series(
+            out_dir / f"series_{scenario_stem[name]}.png", by_filter,
+            title=f"{display_name(name)}: errors and impoverishment over time",
+            dt_s=None if scenario is None else scenario.dt_s))
+    return paths, notes
+
+
+# ----------------------------------------------------------------------------- entry
+
+
+def write_report(results_dir: Path) -> Path:
+    """Write ``results_dir/report.md`` and its PNGs under ``results_dir/plots``.
+
+    Deterministic: the same results folder gives the same files (groups sorted by
+    name, no timestamps).
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        FileNotFoundError: missing folder or ``episodes.jsonl``.
+        ValueError: a malformed record or episode log, naming the file.
+    """
+    results_dir = Path(results_dir)
+    rows = load_episodes(results_dir)
+    summaries = summarise(rows)
+    plot_dir = results_dir / PLOTS_DIR
+    compare_paths = _comparison_plots(summaries, plot_dir)
+    episode_paths, notes = _episode_plots(results_dir, rows, plot_dir)
+
+    n_ok = sum(1 for r in rows if r["status"] == "ok")
+    level = f"{CONFIDENCE * 100:g} %"
+    lines = [
+        f"# bearing-slam report: {results_dir.name}",
+        "",
+        f"{len(rows)} episodes ({n_ok} ok, {len(rows) - n_ok} failed) from `{EPISODES_FILE}`.",
+        f"Cells are `mean ± half-width` of the {level} Student-t confidence interval over the",
+        "seeds of the ok episodes (`n` of them); with one seed the interval is undefined and",
+        "the cell says so. `n/a`: no episode gave a value.",
+        "",
+        "## Episodes",
+        "",
+        *_episodes_table(summaries),
+        "",
+        "## Accuracy",
+        "",
+        *_score_table(summaries, ACCURACY),
+        "",
+        "## Map and data association",
+        "",
+        *_score_table(summaries, MAPPING),
+        "",
+        "## Sample impoverishment",
+        "",
+        *_score_table(summaries, IMPOVERISHMENT),
+        "",
+        "## Cost",
+        "",
+        *_score_table(summaries, COST),
+        "",
+        "## Failed episodes",
+        "",
+        *_failed_table(rows),
+        "",
+        "## Plots",
+        "",
+    ]
+    for path in [*compare_paths, *episode_paths]:
+        rel = path.relative_to(results_dir).as_posix()
+        lines.append(f"![{path.stem}]({rel})")
+        lines.append("")
+    lines += [f"- Note: {note}." for note in notes]
+    report = results_dir / REPORT_FILE
+    tmp = report.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines), encoding="utf-8")
+    tmp.replace(report)
+    return report
