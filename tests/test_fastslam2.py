@@ -1,0 +1,185 @@
+"""FastSLAM 2.0 on a scripted bearing-only world, its interface and its input checks."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel, wrap_angle
+from filter.fastslam2 import FastSlam2, FastSlam2Config
+from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.measurements import Detections
+
+DT_S = 0.1
+SIGMA_RAD = 0.005
+DIAG_KEYS = {
+    "ess_ratio",
+    "unique_ancestor_ratio",
+    "landmark_diversity",
+    "position_spread_m",
+    "heading_spread_rad",
+    "n_landmarks",
+    "resampled",
+    "weight_underflow",
+}
+
+
+def scripted_world(seed: int, steps: int = 400):
+    """16 landmarks on a 4 m circle; the robot drives a 2.5 m circle inside it (one loop
+    and a quarter) at 0.5 m/s, 0.2 rad/s; odometry noise 5 % + const, bearings 0.005 rad."""
+    rng = np.random.default_rng(seed)
+    cam = CameraModel()
+    ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    landmarks = np.stack([4.0 * np.cos(ang), 4.0 * np.sin(ang) + 2.5], axis=1)
+    pose = np.zeros(3)
+    truth, odometry, frames = [pose.copy()], [], []
+    v, om = 0.5, 0.2
+    for _ in range(steps):
+        h = pose[2] + om * DT_S
+        pose = np.array([pose[0] + v * DT_S * np.cos(h), pose[1] + v * DT_S * np.sin(h), float(wrap_angle(h))])
+        truth.append(pose.copy())
+        odometry.append([v + rng.normal() * (0.05 * v + 0.01), om + rng.normal() * (0.05 * om + 0.02)])
+        d = landmarks - pose[:2]
+        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
+        ids = np.flatnonzero(cam.in_view(bearing) & (np.hypot(d[:, 0], d[:, 1]) < cam.max_range_m))
+        frames.append((ids, wrap_angle(bearing[ids] + rng.normal(size=ids.size) * SIGMA_RAD)))
+    return cam, landmarks, np.array(truth), np.array(odometry), frames
+
+
+def detections(bearing: np.ndarray) -> Detections:
+    k = bearing.size
+    return Detections(
+        bearing_rad=bearing,
+        sigma_rad=np.full(k, SIGMA_RAD),
+        column_px=np.full(k, np.nan),
+        contrast=np.zeros(k),
+        polarity=np.zeros(k, dtype=np.int8),
+        templates=np.zeros((k, 2, 3), dtype=np.float32),
+    )
+
+
+def dead_reckoning_rmse(truth: np.ndarray, odometry: np.ndarray) -> float:
+    pose, err = np.zeros(3), []
+    for t, (v, om) in enumerate(odometry):
+        h = pose[2] + om * DT_S
+        pose = np.array([pose[0] + v * DT_S * np.cos(h), pose[1] + v * DT_S * np.sin(h), h])
+        err.append(np.hypot(*(pose[:2] - truth[t + 1, :2])))
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def run(seed: int, config: FastSlam2Config):
+    cam, landmarks, truth, odometry, frames = scripted_world(seed)
+    slam = FastSlam2(config, cam, np.random.default_rng(100 + seed))
+    err, votes = [], {}
+    for t, (ids, bearing) in enumerate(frames):
+        slam.predict(odometry[t], DT_S)
+        result = slam.update(detections(bearing))
+        for true_id, est_id in zip(ids, result.associations):
+            if est_id >= 0:
+                votes.setdefault(int(est_id), []).append(int(true_id))
+        est = slam.estimate()
+        assert np.all(np.isfinite(est.pose_mean))
+        err.append(np.hypot(*(est.pose_mean[:2] - truth[t + 1, :2])))
+    return slam, landmarks, truth, odometry, np.array(err), votes
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_converges_on_scripted_world(seed: int) -> None:
+    # Measured (N=100) over worlds 0-3 x filter seeds 0-3: position RMSE / dead-reckoning
+    # RMSE 0.32 on average, 0.53 at worst; here (filter seeds 100, 101) 0.062 / 0.093 m
+    # against dead reckoning 0.223 / 0.186 m; all 16 landmarks mapped.
+    slam, landmarks, truth, odometry, err, votes = run(seed, FastSlam2Config(n_particles=100))
+    rmse = float(np.sqrt(np.mean(err**2)))
+    assert rmse < 0.15
+    assert rmse < 0.7 * dead_reckoning_rmse(truth, odometry)
+    est = slam.estimate()
+    matched = {}
+    for lid, mean in zip(est.landmark_ids, est.landmark_means):
+        if int(lid) in votes:
+            true_id = int(np.bincount(votes[int(lid)]).argmax())
+            matched.setdefault(true_id, []).append(np.hypot(*(mean - landmarks[true_id])))
+    assert len(matched) == len(landmarks)  # every true landmark is in the map
+    best = np.array([min(errs) for errs in matched.values()])
+    assert float(np.sqrt(np.mean(best**2))) < 0.5
+    assert np.all(np.linalg.eigvalsh(est.landmark_covs) > 0)
+
+
+def test_interface_outputs_and_determinism() -> None:
+    cfg = FastSlam2Config(n_particles=50)
+    outs = []
+    for _ in range(2):
+        cam, _, _, odometry, frames = scripted_world(3, steps=60)
+        slam = FastSlam2(cfg, cam, np.random.default_rng(7))
+        codes = []
+        for t, (_, bearing) in enumerate(frames):
+            slam.predict(odometry[t], DT_S)
+            res = slam.update(detections(bearing))
+            assert res.associations.shape == bearing.shape and res.quality.shape == bearing.shape
+            codes.append(res.associations)
+        outs.append((slam.estimate(), slam.snapshot(), slam.diagnostics(), np.concatenate(codes)))
+    (e1, s1, d1, c1), (e2, s2, d2, c2) = outs
+    np.testing.assert_array_equal(e1.pose_mean, e2.pose_mean)
+    np.testing.assert_array_equal(c1, c2)
+    assert set(d1) == DIAG_KEYS and all(v.shape == (60,) for v in d1.values())
+    assert np.all(np.isfinite(d1["ess_ratio"])) and np.all(d1["weight_underflow"] == 0)
+    assert NEW_LANDMARK in c1 and np.any(c1 >= 0)
+    assert s1.pose.shape == (50, 3)
+    assert s1.landmarks.shape == (50, e1.landmark_ids.size, 2)
+    assert s1.weights.sum() == pytest.approx(1.0)
+    assert e1.landmark_means.shape == (e1.landmark_ids.size, 2)
+    assert e1.landmark_covs.shape == (e1.landmark_ids.size, 2, 2)
+
+
+def test_association_gates() -> None:
+    cam = CameraModel()
+    slam = FastSlam2(FastSlam2Config(n_particles=30, map_management="none"), cam, np.random.default_rng(0))
+    slam.update(detections(np.array([0.3])))  # a new landmark along 0.3 rad
+    for _ in range(3):  # some motion so the landmark's depth is known a little
+        slam.predict(np.array([0.3, 0.0]), DT_S)
+        slam.update(detections(np.array([0.3])))
+    lid = int(slam.estimate().landmark_ids[0])
+    slam.predict(np.array([0.0, 0.0]), DT_S)
+    probe = copy.deepcopy(slam)
+    res = probe.update(detections(np.array([0.301, -0.5])))
+    assert res.associations[0] == lid  # at the landmark's bearing: associated
+    assert res.associations[1] == NEW_LANDMARK  # far from every landmark: new
+    # Moving a bearing away from the landmark: associated, then the hysteresis band
+    # (3.8 <= eta <= 10.8: ambiguous, used for nothing), then a new landmark.
+    codes = [
+        int(copy.deepcopy(slam).update(detections(np.array([0.301 + off]))).associations[0])
+        for off in np.linspace(0.0, 0.2, 201)
+    ]
+    first_amb, first_new = codes.index(AMBIGUOUS), codes.index(NEW_LANDMARK)
+    assert set(codes[:first_amb]) == {lid}
+    assert first_amb < first_new and set(codes[first_amb:first_new]) == {AMBIGUOUS}
+    assert set(codes[first_new:]) == {NEW_LANDMARK}
+
+
+def test_bad_input_is_rejected() -> None:
+    cam = CameraModel()
+    slam = FastSlam2(FastSlam2Config(n_particles=10), cam, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="odometry"):
+        slam.predict(np.array([1.0, np.nan]), DT_S)
+    with pytest.raises(ValueError, match="odometry"):
+        slam.predict(np.zeros(3), DT_S)
+    with pytest.raises(ValueError, match="dt_s"):
+        slam.predict(np.zeros(2), 0.0)
+    with pytest.raises(TypeError, match="Detections"):
+        slam.update(np.zeros(3))
+    with pytest.raises(TypeError, match="rng"):
+        FastSlam2(FastSlam2Config(), cam, 0)
+    with pytest.raises(ValueError, match="n_particles"):
+        FastSlam2Config(n_particles=0)
+    with pytest.raises(ValueError, match="map_management"):
+        FastSlam2Config(map_management="gamblers")
+
+
+def test_with_overrides_parses_strings_and_rejects_unknown_fields() -> None:
+    cfg = FastSlam2Config().with_overrides({"n_particles": "500", "resample_threshold": "1", "map_management": "none"})
+    assert cfg.n_particles == 500 and cfg.resample_threshold == 1.0 and cfg.map_management == "none"
+    with pytest.raises(ValueError, match="unknown FastSlam2Config field 'crossover'"):
+        FastSlam2Config().with_overrides({"crossover": "false"})
+    with pytest.raises(ValueError, match="n_particles"):
+        FastSlam2Config().with_overrides({"n_particles": "many"})
