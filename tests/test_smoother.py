@@ -1,0 +1,131 @@
+"""The GTSAM batch smoother on scripted bearing-only worlds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel, wrap_angle
+from filter.smoother import (
+    BearingObservations,
+    SmootherConfig,
+    dead_reckon,
+    smooth,
+    triangulate,
+)
+
+pytest.importorskip("gtsam", reason="the batch smoother needs the optional extra bearing-slam[gtsam]")
+
+DT_S = 0.1
+SIGMA_RAD = 0.005
+
+
+def scripted_episode(seed: int, *, noisy: bool, steps: int = 300):
+    """16 landmarks on a 4 m circle, the robot on a 2.5 m circle inside (0.5 m/s,
+    0.2 rad/s). Odometry noise 5 % + const, bearings 0.005 rad, when ``noisy``."""
+    rng = np.random.default_rng(seed)
+    cam = CameraModel()
+    ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    landmarks = np.stack([4.0 * np.cos(ang), 4.0 * np.sin(ang) + 2.5], axis=1)
+    pose = np.zeros(3)
+    truth, odometry = [pose.copy()], []
+    index, ids, bearings = [], [], []
+    v, om = 0.5, 0.2
+    for t in range(1, steps + 1):
+        h = pose[2] + om * DT_S
+        pose = np.array([pose[0] + v * DT_S * np.cos(h), pose[1] + v * DT_S * np.sin(h), float(wrap_angle(h))])
+        truth.append(pose.copy())
+        noise = rng.normal(size=2) * [0.05 * v + 0.01, 0.05 * om + 0.02] if noisy else np.zeros(2)
+        odometry.append([v + noise[0], om + noise[1]])
+        d = landmarks - pose[:2]
+        b = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
+        seen = np.flatnonzero(cam.in_view(b) & (np.hypot(d[:, 0], d[:, 1]) < cam.max_range_m))
+        index += [t] * seen.size
+        ids += seen.tolist()
+        bearings += (wrap_angle(b[seen] + (rng.normal(size=seen.size) * SIGMA_RAD if noisy else 0.0))).tolist()
+    obs = BearingObservations(
+        pose_index=np.array(index),
+        landmark_id=np.array(ids),
+        bearing_rad=np.array(bearings),
+        sigma_rad=np.full(len(bearings), SIGMA_RAD),
+    )
+    return landmarks, np.array(truth), np.array(odometry), obs
+
+
+def position_rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum((a[:, :2] - b[:, :2]) ** 2, axis=1))))
+
+
+def test_noise_free_episode_is_recovered_exactly() -> None:
+    landmarks, truth, odometry, obs = scripted_episode(0, noisy=False)
+    res = smooth(odometry, DT_S, obs)
+    assert res.converged, res.message
+    assert np.max(np.abs(res.trajectory[:, :2] - truth[:, :2])) < 1e-6
+    assert np.max(np.abs(wrap_angle(res.trajectory[:, 2] - truth[:, 2]))) < 1e-6
+    np.testing.assert_allclose(res.landmark_positions, landmarks[res.landmark_ids], atol=1e-6)
+    assert res.excluded_ids.size == 0 and res.final_error < 1e-9
+
+
+@pytest.mark.parametrize("optimizer", ["lm", "dogleg"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_noisy_episode_beats_dead_reckoning(seed: int, optimizer: str) -> None:
+    # Measured: smoother position RMSE 0.02-0.04 m against dead reckoning 0.18-0.21 m.
+    landmarks, truth, odometry, obs = scripted_episode(seed, noisy=True)
+    res = smooth(odometry, DT_S, obs, SmootherConfig(optimizer=optimizer))
+    assert res.converged, res.message
+    dr = position_rmse(dead_reckon(odometry, DT_S), truth)
+    sm = position_rmse(res.trajectory, truth)
+    assert sm < 0.5 * dr
+    lm_err = np.hypot(*(res.landmark_positions - landmarks[res.landmark_ids]).T)
+    assert np.sqrt(np.mean(lm_err**2)) < 0.3
+    assert res.pose_covs is not None and res.pose_covs.shape == (truth.shape[0], 3, 3)
+    assert res.landmark_covs is not None and res.landmark_covs.shape == (res.landmark_ids.size, 2, 2)
+    assert np.all(np.linalg.eigvalsh(res.pose_covs[1:]) > 0)
+    # The smoother's pose NEES is near its 3 dof: its covariances are honest.
+    e = np.concatenate([res.trajectory[:, :2] - truth[:, :2], wrap_angle(res.trajectory[:, 2:] - truth[:, 2:])], axis=1)
+    nees = np.einsum("ti,tij,tj->t", e[1:], np.linalg.inv(res.pose_covs[1:]), e[1:])
+    assert 0.5 < nees.mean() < 10.0
+
+
+def test_landmarks_without_parallax_or_enough_bearings_are_left_out() -> None:
+    landmarks, truth, odometry, obs = scripted_episode(1, noisy=True, steps=120)
+    # Landmark 99: seen once. Landmark 98: three bearings from one pose (no parallax).
+    extra = BearingObservations(
+        pose_index=np.concatenate([obs.pose_index, [5, 7, 7, 7]]),
+        landmark_id=np.concatenate([obs.landmark_id, [99, 98, 98, 98]]),
+        bearing_rad=np.concatenate([obs.bearing_rad, [0.1, 0.2, 0.2, 0.2]]),
+        sigma_rad=np.concatenate([obs.sigma_rad, np.full(4, SIGMA_RAD)]),
+    )
+    res = smooth(odometry, DT_S, extra)
+    assert res.converged, res.message
+    assert {98, 99} <= set(res.excluded_ids.tolist())
+    assert not ({98, 99} & set(res.landmark_ids.tolist()))
+
+
+def test_iteration_cap_is_not_convergence() -> None:
+    _, _, odometry, obs = scripted_episode(2, noisy=True, steps=120)
+    res = smooth(odometry, DT_S, obs, SmootherConfig(max_iterations=1, marginals=False))
+    assert not res.converged and "iteration cap" in res.message
+
+
+def test_triangulate_meets_rays() -> None:
+    poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.5], [2.0, 0.0, 1.0]])
+    target = np.array([1.5, 3.0])
+    bearing = np.arctan2(target[1] - poses[:, 1], target[0] - poses[:, 0]) - poses[:, 2]
+    point, parallax, ahead = triangulate(poses, bearing)
+    np.testing.assert_allclose(point, target, atol=1e-12)
+    assert ahead and parallax > 0.3
+
+
+def test_bad_input_is_rejected() -> None:
+    _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
+    with pytest.raises(ValueError, match="odometry"):
+        smooth(odometry[:, :1], DT_S, obs)
+    with pytest.raises(ValueError, match="pose_index"):
+        smooth(odometry[:5], DT_S, obs)
+    with pytest.raises(ValueError, match="sigma_rad"):
+        BearingObservations(np.array([1]), np.array([0]), np.array([0.1]), np.array([0.0]))
+    with pytest.raises(ValueError, match="landmark_id"):
+        BearingObservations(np.array([1]), np.array([-1]), np.array([0.1]), np.array([0.01]))
+    with pytest.raises(ValueError, match="optimizer"):
+        SmootherConfig(optimizer="gauss-newton")
