@@ -27,7 +27,7 @@ from scipy import stats
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
-from scenarios.schema import BUILTIN_NAMES, Scenario, ScenarioError, builtin_scenario, load_scenario
+from scenarios.schema import BUILTIN_NAMES
 from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS
 
 EPISODES_FILE = "episodes.jsonl"
@@ -36,6 +36,9 @@ PLOTS_DIR = "plots"
 LOGS_DIR = "logs"
 CONFIDENCE = 0.95
 
+#: Record fields besides scenario, filter and seed that tell two episodes' settings apart
+#: (the batch's resume key).
+VARIANT_FIELDS = ("particles", "source", "overrides", "max_steps", "root_seed")
 #: Score fields every ok record carries (the runner's ``scenarios.scoring`` defines them).
 SCORE_FIELDS = ACCURACY_FIELDS + IMPOVERISHMENT_FIELDS + COST_FIELDS
 
@@ -91,12 +94,14 @@ COMPARED = (
 
 
 def load_episodes(results_dir: Path) -> list[dict]:
-    """Read and validate ``results_dir/episodes.jsonl``.
+    """Read and validate ``results_dir/episodes.jsonl``; one record per episode.
 
     Each line must be a JSON object with the identity fields (``scenario`` and ``filter``
     non-empty strings, ``seed`` an integer, ``status`` ``"ok"`` or ``"failed"``); an ``ok``
     record must also carry every score field, each a number or null. Blank lines are
-    skipped. Two records of the same scenario, filter and seed are an error.
+    skipped. A record of an episode already recorded (same scenario, filter, seed and
+    ``VARIANT_FIELDS``: a rerun, e.g. of a failed episode) supersedes the earlier one, as
+    in the batch's ``episodes.csv``; the survivors keep their file order.
 
     Raises:
         FileNotFoundError: the folder or the file does not exist.
@@ -108,8 +113,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
     path = results_dir / EPISODES_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: is {results_dir} a results folder?")
-    rows: list[dict] = []
-    seen: dict[tuple[str, str, int], int] = {}
+    latest: dict[str, dict] = {}
     with path.open(encoding="utf-8") as fh:
         for number, line in enumerate(fh, start=1):
             if not line.strip():
@@ -119,17 +123,24 @@ def load_episodes(results_dir: Path) -> list[dict]:
             except json.JSONDecodeError as exc:
                 raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
             _validate_row(row, path, number)
-            key = (row["scenario"], row["filter"], row["seed"])
-            if key in seen:
-                raise ValueError(
-                    f"{path}:{number}: episode scenario={key[0]!r} filter={key[1]!r} "
-                    f"seed={key[2]} already recorded on line {seen[key]}"
-                )
-            seen[key] = number
-            rows.append(row)
-    if not rows:
+            key = json.dumps([row["scenario"], row["filter"], row["seed"],
+                              *(row.get(f) for f in VARIANT_FIELDS)])
+            latest.pop(key, None)  # re-inserted last: the file order of the survivors
+            latest[key] = row
+    if not latest:
         raise ValueError(f"{path} holds no episode records")
-    return rows
+    return list(latest.values())
+
+
+def label_variants(rows: Sequence[Mapping]) -> list[dict]:
+    """Copies of ``rows`` whose ``filter`` also names the ``VARIANT_FIELDS`` that differ
+    across the folder (e.g. ``modified [particles=100]`` next to ``modified
+    [particles=500]``), so different settings never share a group."""
+    varying = [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in rows}) > 1]
+    if not varying:
+        return [dict(r) for r in rows]
+    return [dict(r, filter=f"{r['filter']} [" + ", ".join(f"{f}={r.get(f)}" for f in varying) + "]")
+            for r in rows]
 
 
 def _validate_row(row: object, path: Path, number: int) -> None:
@@ -162,20 +173,17 @@ def _validate_row(row: object, path: Path, number: int) -> None:
 
 
 @dataclass(frozen=True)
-class WorldEpisode:
-    """One episode log's arrays moved into the scenario's **world frame**, for the plots.
-
-    The runner logs estimates in the filter frame (anchored at the true start pose); the
-    rigid transform filter -> world is the one that maps the logged true start pose in
-    the filter frame (``true_pose[0]``) onto the world one (``true_pose_world[0]``).
+class PlottedEpisode:
+    """The arrays of one episode log that the plots draw (world frame, metres, radians).
 
     Attributes:
-        true_pose, est_pose: ``(T, 3)`` ``[x, y, phi]`` per row (metres, radians).
-        map_means: ``(L, 2)`` final landmark means; ``map_covs`` ``(L, 2, 2)``.
-        true_landmarks: ``(G, 2)`` true landmark positions.
-        particle_pose: ``(N, 3)`` final particle poses; ``particle_landmarks`` ``(N, L', 2)``.
-        position_error_m, heading_error_rad: ``(T,)`` errors (frame-independent).
+        true_pose, est_pose: ``(T, 3)`` ``[x, y, phi]`` per row.
+        map_means: ``(M, 2)`` final landmark means; ``map_covs`` ``(M, 2, 2)``.
+        true_landmarks: ``(L, 2)``; ``walls`` ``(W, 4)``.
+        particle_pose: ``(N, 3)`` final particle poses; ``particle_landmarks`` ``(N, M, 2)``.
+        position_error_m, heading_error_rad: ``(T,)``.
         ess_ratio, landmark_diversity: ``(T,)`` the filter's diagnostics.
+        dt_s: step length, seconds.
     """
 
     true_pose: np.ndarray
@@ -183,76 +191,71 @@ class WorldEpisode:
     map_means: np.ndarray
     map_covs: np.ndarray
     true_landmarks: np.ndarray
+    walls: np.ndarray
     particle_pose: np.ndarray
     particle_landmarks: np.ndarray
     position_error_m: np.ndarray
     heading_error_rad: np.ndarray
     ess_ratio: np.ndarray
     landmark_diversity: np.ndarray
+    dt_s: float
 
 
-_LOG_KEYS = ("true_pose_world", "true_pose", "est_pose", "map_means", "map_covs",
-             "true_landmarks_world", "snap_pose", "snap_landmarks",
-             "diag_ess_ratio", "diag_landmark_diversity")
+_LOG_KEYS = ("true_pose", "est_pose", "map_means", "map_covs", "true_landmark_positions",
+             "walls", "particle_pose", "particle_landmarks", "diag_ess_ratio",
+             "diag_landmark_diversity", "dt_s")
 
 
-def world_episode(log: EpisodeLog, name: str = "<log>") -> WorldEpisode:
-    """The plotted arrays of ``log`` in the world frame; ``name`` labels errors.
+def plotted_episode(log: EpisodeLog, name: str = "<log>") -> PlottedEpisode:
+    """The arrays of ``log`` the plots need; ``name`` labels errors.
 
     Raises:
-        ValueError: a key the plots need is missing, naming ``name`` and the key.
+        ValueError: a missing key or inconsistent row counts, naming ``name``.
     """
     missing = [k for k in _LOG_KEYS if k not in log]
     if missing:
         raise ValueError(f"episode log {name} lacks {', '.join(repr(k) for k in missing)}")
-    true_f = np.asarray(log["true_pose"], dtype=np.float64).reshape(-1, 3)
-    true_w = np.asarray(log["true_pose_world"], dtype=np.float64).reshape(-1, 3)
-    est_f = np.asarray(log["est_pose"], dtype=np.float64).reshape(-1, 3)
-    if len(true_f) == 0 or len(true_f) != len(true_w) or len(est_f) != len(true_f):
+
+    def arr(key: str, trailing: tuple[int, ...]) -> np.ndarray:
+        value = np.asarray(log[key], dtype=np.float64)
+        if value.ndim != 1 + len(trailing) or value.shape[1:] != trailing:
+            want = "(*" + "".join(f", {t}" for t in trailing) + ")"
+            raise ValueError(f"episode log {name}: {key!r} has shape {value.shape}, expected {want}")
+        return value
+
+    true, est = arr("true_pose", (3,)), arr("est_pose", (3,))
+    ess, diversity = arr("diag_ess_ratio", ()), arr("diag_landmark_diversity", ())
+    if not (len(true) == len(est) == len(ess) == len(diversity) >= 1):
         raise ValueError(
-            f"episode log {name}: true_pose, true_pose_world and est_pose must have the same "
-            f"T >= 1 rows, got {len(true_f)}, {len(true_w)}, {len(est_f)}"
+            f"episode log {name}: true_pose, est_pose, diag_ess_ratio and diag_landmark_diversity "
+            f"need the same T >= 1 rows, got {len(true)}, {len(est)}, {len(ess)}, {len(diversity)}"
         )
-    rotation = float(wrap_angle(true_w[0, 2] - true_f[0, 2]))
-    c, s = np.cos(rotation), np.sin(rotation)
-    r = np.array([[c, -s], [s, c]])
-    offset = true_w[0, :2] - r @ true_f[0, :2]
-
-    def points(xy: np.ndarray) -> np.ndarray:
-        return np.asarray(xy, dtype=np.float64)[..., :2] @ r.T + offset
-
-    def poses(p: np.ndarray) -> np.ndarray:
-        p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
-        return np.concatenate([points(p), wrap_angle(p[:, 2:] + rotation)], axis=1)
-
-    covs = np.asarray(log["map_covs"], dtype=np.float64).reshape(-1, 2, 2)
-    est_w = poses(est_f)
-    return WorldEpisode(
-        true_pose=true_w,
-        est_pose=est_w,
-        map_means=points(np.asarray(log["map_means"]).reshape(-1, 2)),
-        map_covs=r @ covs @ r.T,
-        true_landmarks=np.asarray(log["true_landmarks_world"], dtype=np.float64).reshape(-1, 2),
-        particle_pose=poses(log["snap_pose"]),
-        particle_landmarks=points(np.asarray(log["snap_landmarks"]).reshape(-1, 2)),
-        position_error_m=np.linalg.norm(est_f[:, :2] - true_f[:, :2], axis=1),
-        heading_error_rad=np.abs(wrap_angle(est_f[:, 2] - true_f[:, 2])),
-        ess_ratio=np.asarray(log["diag_ess_ratio"], dtype=np.float64).reshape(-1),
-        landmark_diversity=np.asarray(log["diag_landmark_diversity"], dtype=np.float64).reshape(-1),
+    return PlottedEpisode(
+        true_pose=true,
+        est_pose=est,
+        map_means=arr("map_means", (2,)),
+        map_covs=arr("map_covs", (2, 2)),
+        true_landmarks=arr("true_landmark_positions", (2,)),
+        walls=arr("walls", (4,)),
+        particle_pose=arr("particle_pose", (3,)),
+        particle_landmarks=np.asarray(log["particle_landmarks"], dtype=np.float64),
+        position_error_m=np.linalg.norm(est[:, :2] - true[:, :2], axis=1),
+        heading_error_rad=np.abs(wrap_angle(est[:, 2] - true[:, 2])),
+        ess_ratio=ess,
+        landmark_diversity=diversity,
+        dt_s=float(log["dt_s"]),
     )
 
 
 def find_episode_log(results_dir: Path, row: Mapping) -> Path | None:
-    """``DIR/logs/<row["log"]>`` if the record names a log and the file exists, else None."""
+    """The log a record names (its ``log`` field: a path relative to the results folder,
+    or a bare file name inside ``DIR/logs``), or None when it names none or it is absent."""
     if not row.get("log"):
         return None
-    path = Path(results_dir) / LOGS_DIR / str(row["log"])
-    return path if path.is_file() else None
-
-
-def resolve_scenario(name: str) -> Scenario:
-    """The scenario of a record: a built-in name, else a scenario file path."""
-    return builtin_scenario(name) if name in BUILTIN_NAMES else load_scenario(name)
+    for path in (Path(results_dir) / str(row["log"]), Path(results_dir) / LOGS_DIR / str(row["log"])):
+        if path.is_file():
+            return path
+    return None
 
 
 # ------------------------------------------------------------------------ statistics
@@ -449,14 +452,14 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
                    ) -> tuple[list[Path], list[str]]:
     """Per-scenario time series over all seeds; a map of each group's lowest-seed episode.
 
-    Returns the PNG paths and notes on what could not be drawn (no log, unknown walls).
+    Returns the PNG paths and notes on ok episodes left out (no log).
     """
     ok = sorted((r for r in rows if r["status"] == "ok"),
                 key=lambda r: (r["scenario"], r["filter"], r["seed"]))
     paths: list[Path] = []
     notes: list[str] = []
     by_scenario: dict[str, dict[str, list[plots.EpisodeSeries]]] = {}
-    scenarios: dict[str, Scenario | None] = {}
+    dt_by_scenario: dict[str, float] = {}
     mapped: set[tuple[str, str]] = set()
     scenario_stem = file_stems((r["scenario"] for r in ok), shorten=True)
     filter_stem = file_stems(r["filter"] for r in ok)
@@ -466,36 +469,28 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
             notes.append(f"no episode log for {row['scenario']} / {row['filter']} / seed "
                          f"{row['seed']} (log field {row.get('log')!r}): left out of the plots")
             continue
-        episode = world_episode(EpisodeLog.load(log_path), str(log_path))
+        episode = plotted_episode(EpisodeLog.load(log_path), str(log_path))
         by_scenario.setdefault(row["scenario"], {}).setdefault(row["filter"], []).append(
             plots.EpisodeSeries(row["seed"], episode.position_error_m, episode.heading_error_rad,
                                 episode.ess_ratio, episode.landmark_diversity))
-        if row["scenario"] not in scenarios:
-            try:
-                scenarios[row["scenario"]] = resolve_scenario(row["scenario"])
-            except ScenarioError as exc:
-                scenarios[row["scenario"]] = None
-                notes.append(f"walls of scenario {row['scenario']!r} not drawn: {exc}")
+        dt_by_scenario.setdefault(row["scenario"], episode.dt_s)
         group = (row["scenario"], row["filter"])
         if group in mapped:
             continue
         mapped.add(group)
-        scenario = scenarios[row["scenario"]]
         paths.append(plots.plot_trajectory_map(
             out_dir / f"map_{scenario_stem[row['scenario']]}_{filter_stem[row['filter']]}.png",
-            walls=np.zeros((0, 4)) if scenario is None else scenario.walls_array,
-            true_landmarks=episode.true_landmarks,
+            walls=episode.walls, true_landmarks=episode.true_landmarks,
             true_poses=episode.true_pose, est_poses=episode.est_pose,
             landmark_means=episode.map_means, landmark_covs=episode.map_covs,
             particle_poses=episode.particle_pose, particle_landmarks=episode.particle_landmarks,
             title=f"{display_name(row['scenario'])} / {row['filter']} / seed {row['seed']}: final map",
         ))
     for name, by_filter in by_scenario.items():
-        scenario = scenarios[name]
         paths.append(plots.plot_time_series(
             out_dir / f"series_{scenario_stem[name]}.png", by_filter,
             title=f"{display_name(name)}: errors and impoverishment over time",
-            dt_s=None if scenario is None else scenario.dt_s))
+            dt_s=dt_by_scenario[name]))
     return paths, notes
 
 
@@ -516,7 +511,7 @@ def write_report(results_dir: Path) -> Path:
         ValueError: a malformed record or episode log, naming the file.
     """
     results_dir = Path(results_dir)
-    rows = load_episodes(results_dir)
+    rows = label_variants(load_episodes(results_dir))
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
     compare_paths = _comparison_plots(summaries, plot_dir)

@@ -14,24 +14,13 @@ from scenarios.episode_log import EpisodeLog
 from scenarios.report import (
     SCORE_FIELDS,
     find_episode_log,
+    label_variants,
     load_episodes,
     mean_ci,
     summarise,
-    world_episode,
+    plotted_episode,
     write_report,
 )
-
-SCENARIO_TOML = """
-name = "Box"
-dt_s = 0.1
-max_episode_steps = 100
-walls = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]]
-[robot]
-start_xy_m = [1.0, 1.0]
-start_heading_deg = 90.0
-[route]
-waypoints = [[1.0, 3.0], [5.0, 3.0]]
-"""
 
 # Hand-computed: values (1, 2, 4): mean 7/3, s = sqrt(7/3), t_{0.975, 2} = 4.302652729749464.
 POS_RMSE = {0: 1.0, 1: 2.0, 2: 4.0}
@@ -39,39 +28,35 @@ T_975_DF2 = 4.302652729749464
 HALF_3 = T_975_DF2 * math.sqrt(7.0 / 3.0) / math.sqrt(3.0)
 
 
-def _rot(phi: float) -> np.ndarray:
-    return np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
-
-
-def _log(seed: int, start_world: np.ndarray, scenario: str, filt: str) -> EpisodeLog:
-    """A log in the runner's layout: truth in both frames, estimates in the filter frame."""
+def _log(seed: int, scenario: str, filt: str) -> EpisodeLog:
+    """A small log in the runner's layout (``scenarios.episode_log``), world frame."""
     rng = np.random.default_rng(seed)
     t_rows = 31
-    true_f = np.zeros((t_rows, 3))
-    true_f[:, 0] = np.linspace(0.0, 2.0, t_rows)  # straight ahead in the filter frame
-    est_f = true_f + np.array([0.0, 0.1, 0.02])
-    r = _rot(start_world[2])
-    true_w = np.column_stack([true_f[:, :2] @ r.T + start_world[:2], true_f[:, 2] + start_world[2]])
-    lm_world = np.array([[0.0, 4.0], [6.0, 4.0], [2.0, 4.0]])
-    lm_f = (lm_world - start_world[:2]) @ r  # world -> filter: R^T (p - t)
+    true = np.zeros((t_rows, 3))
+    true[:, 0] = 1.0
+    true[:, 1] = np.linspace(1.0, 3.0, t_rows)
+    true[:, 2] = np.pi / 2
+    est = true + np.array([0.1, 0.0, 0.02])
+    landmarks = np.array([[0.0, 4.0], [6.0, 4.0], [2.0, 4.0]])
     n = 16
     arrays = {
-        "true_pose_world": true_w,
-        "true_pose": true_f,
-        "est_pose": est_f,
+        "true_pose": true,
+        "est_pose": est,
         "est_pose_cov": np.tile(np.eye(3) * 0.01, (t_rows, 1, 1)),
         "diag_ess_ratio": np.linspace(1.0, 0.5, t_rows),
         "diag_landmark_diversity": np.concatenate([[np.nan], np.linspace(1.0, 0.2, t_rows - 1)]),
+        "start_pose": true[0],
+        "dt_s": np.asarray(0.1),
+        "walls": np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0],
+                           [0.0, 4.0, 0.0, 0.0]]),
         "true_landmark_ids": np.arange(3),
-        "true_landmarks": lm_f,
-        "true_landmarks_world": lm_world,
+        "true_landmark_positions": landmarks,
         "map_ids": np.array([0, 1]),
-        "map_means": lm_f[:2] + 0.05,
-        "map_covs": np.stack([np.diag([0.04, 0.01])] * 2),
-        "snap_pose": est_f[-1] + rng.normal(0.0, 0.05, (n, 3)),
-        "snap_landmarks": lm_f[None, :2] + rng.normal(0.0, 0.05, (n, 2, 2)),
-        "snap_landmark_ids": np.array([0, 1]),
-        "snap_weights": np.full(n, 1.0 / n),
+        "map_means": landmarks[:2] + 0.05,
+        "map_covs": np.stack([np.diag([0.01, 0.04])] * 2),
+        "particle_pose": est[-1] + rng.normal(0.0, 0.05, (n, 3)),
+        "particle_landmarks": landmarks[None, :2] + rng.normal(0.0, 0.05, (n, 2, 2)),
+        "particle_weights": np.full(n, 1.0 / n),
     }
     return EpisodeLog(arrays=arrays, meta={"scenario": scenario, "filter": filt, "seed": seed})
 
@@ -86,21 +71,19 @@ def _record(scenario: str, filt: str, seed: int, value: float, log: str | None) 
 
 @pytest.fixture
 def results(tmp_path: Path) -> Path:
-    scenario = tmp_path / "Box.toml"
-    scenario.write_text(SCENARIO_TOML)
+    scenario = str(tmp_path / "Box.toml")  # a scenario file: plots are named by its stem
     out = tmp_path / "results"
     (out / "logs").mkdir(parents=True)
-    start = np.array([1.0, 1.0, np.pi / 2])
     rows = []
     for seed, value in POS_RMSE.items():
-        name = f"box-standard-{seed}.npz"
-        (out / "logs" / name).write_bytes(_log(seed, start, str(scenario), "standard").to_bytes())
-        rows.append(_record(str(scenario), "standard", seed, value, name))
-    lone = _record(str(scenario), "modified", 0, 0.25, "box-modified-0.npz")
+        name = f"logs/box-standard-{seed}.npz"
+        (out / name).write_bytes(_log(seed, scenario, "standard").to_bytes())
+        rows.append(_record(scenario, "standard", seed, value, name))
+    lone = _record(scenario, "modified", 0, 0.25, "logs/box-modified-0.npz")
     lone["collapse_step"] = 12
-    (out / "logs" / "box-modified-0.npz").write_bytes(_log(0, start, str(scenario), "modified").to_bytes())
+    (out / "logs" / "box-modified-0.npz").write_bytes(_log(0, scenario, "modified").to_bytes())
     rows.append(lone)
-    rows.append({"scenario": str(scenario), "filter": "modified", "seed": 1, "status": "failed",
+    rows.append({"scenario": scenario, "filter": "modified", "seed": 1, "status": "failed",
                  "error": "RuntimeError: weights | all NaN", "steps": None, "particles": 16})
     with (out / "episodes.jsonl").open("w") as fh:
         for row in rows:
@@ -128,7 +111,7 @@ def test_mean_ci_single_value_and_nulls() -> None:
 
 
 def test_summary_groups_ok_and_failed(results: Path) -> None:
-    groups = {(g.scenario.rsplit("/", 1)[-1], g.filter): g for g in summarise(load_episodes(results))}
+    groups = {(Path(g.scenario).name, g.filter): g for g in summarise(load_episodes(results))}
     std = groups[("Box.toml", "standard")]
     assert std.seeds_ok == (0, 1, 2) and std.n_failed == 0
     assert std.scores["position_rmse_m"].ci_half_width == pytest.approx(HALF_3)
@@ -176,30 +159,35 @@ def _png_size(path: Path) -> tuple[int, int]:
     return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
 
 
-def test_world_episode_undoes_the_start_pose(results: Path) -> None:
+def test_plotted_episode_reads_and_checks_the_log(results: Path) -> None:
     row = load_episodes(results)[0]
     path = find_episode_log(results, row)
-    assert path is not None
-    ep = world_episode(EpisodeLog.load(path), str(path))
-    # The filter frame's +x is the world's +y from (1, 1): estimates offset by +0.1 in
-    # filter y land at world x - 0.1.
-    np.testing.assert_allclose(ep.est_pose[0], [0.9, 1.0, np.pi / 2 + 0.02], atol=1e-12)
-    np.testing.assert_allclose(ep.map_means, [[0.0 - 0.05, 4.0 + 0.05], [6.0 - 0.05, 4.0 + 0.05]],
-                               atol=1e-12)
-    # A covariance elongated along filter x is elongated along world y.
-    np.testing.assert_allclose(ep.map_covs[0], np.diag([0.01, 0.04]), atol=1e-12)
+    assert path is not None and path.name == "box-standard-0.npz"
+    ep = plotted_episode(EpisodeLog.load(path), str(path))
     np.testing.assert_allclose(ep.position_error_m, 0.1, atol=1e-12)
+    np.testing.assert_allclose(ep.heading_error_rad, 0.02, atol=1e-12)
+    assert ep.dt_s == 0.1 and ep.walls.shape == (4, 4)
+    log = EpisodeLog.load(path)
+    del log.arrays["walls"]
+    with pytest.raises(ValueError, match=r"episode log X lacks 'walls'"):
+        plotted_episode(log, "X")
+    log = EpisodeLog.load(path)
+    log.arrays["diag_ess_ratio"] = log.arrays["diag_ess_ratio"][:-1]
+    with pytest.raises(ValueError, match=r"episode log X: .*same T >= 1 rows, got 31, 31, 30, 31"):
+        plotted_episode(log, "X")
+    log = EpisodeLog.load(path)
+    log.arrays["map_covs"] = np.zeros((2, 2))
+    with pytest.raises(ValueError, match=r"'map_covs' has shape \(2, 2\), expected \(\*, 2, 2\)"):
+        plotted_episode(log, "X")
 
 
-def test_missing_log_and_unknown_scenario_are_noted(results: Path) -> None:
+def test_missing_log_is_noted(results: Path) -> None:
     rows = [json.loads(line) for line in (results / "episodes.jsonl").read_text().splitlines()]
     rows[0]["log"] = "gone.npz"
-    for row in rows:
-        row["scenario"] = "NoSuchScenario"
     (results / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     text = write_report(results).read_text()
-    assert "no episode log for NoSuchScenario / standard / seed 0 (log field 'gone.npz')" in text
-    assert "walls of scenario 'NoSuchScenario' not drawn" in text
+    assert f"no episode log for {rows[0]['scenario']} / standard / seed 0 (log field 'gone.npz')" in text
+    assert len(list((results / "plots").glob("map_*.png"))) == 2  # seed 1 drew the map
 
 
 def test_missing_folder_or_file(tmp_path: Path) -> None:
@@ -234,13 +222,24 @@ def test_bad_score_value_and_duplicates(tmp_path: Path) -> None:
     (tmp_path / "episodes.jsonl").write_text(json.dumps(bad) + "\n")
     with pytest.raises(ValueError, match=r"episodes.jsonl:1: field 'landmark_rmse_m' must be a number"):
         load_episodes(tmp_path)
-    row = _record("A", "f", 0, 1.0, None)
-    (tmp_path / "episodes.jsonl").write_text((json.dumps(row) + "\n") * 2)
-    with pytest.raises(ValueError, match=r"episodes.jsonl:2: .*already recorded on line 1"):
-        load_episodes(tmp_path)
     (tmp_path / "episodes.jsonl").write_text("\n\n")
     with pytest.raises(ValueError, match="holds no episode records"):
         load_episodes(tmp_path)
+
+
+def test_rerun_supersedes_and_settings_split_groups(tmp_path: Path) -> None:
+    failed = {"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "error": "x",
+              "steps": 0, "particles": 8}
+    rerun = _record("A", "f", 0, 1.0, None) | {"particles": 8}
+    other = _record("A", "f", 1, 3.0, None) | {"particles": 8}
+    bigger = _record("A", "f", 0, 2.0, None) | {"particles": 64}
+    (tmp_path / "episodes.jsonl").write_text(
+        "".join(json.dumps(r) + "\n" for r in (failed, other, rerun, bigger)))
+    rows = load_episodes(tmp_path)
+    assert [(r["seed"], r["status"], r["particles"]) for r in rows] == [(1, "ok", 8), (0, "ok", 8), (0, "ok", 64)]
+    groups = summarise(label_variants(rows))
+    assert [(g.filter, g.seeds_ok, g.n_failed) for g in groups] == [
+        ("f [particles=64]", (0,), 0), ("f [particles=8]", (0, 1), 0)]
 
 
 def test_broken_log_names_the_file(results: Path) -> None:
