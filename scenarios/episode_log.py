@@ -1,0 +1,133 @@
+"""The per-episode log: everything needed to rescore, plot or audit one episode.
+
+An ``EpisodeLog`` is a flat mapping of named numpy arrays plus a JSON-serialisable
+``meta`` dict, saved as one compressed ``.npz`` (``meta`` stored as a JSON string under
+the key ``meta_json``). Every pose, landmark and covariance is in the scenario's **world
+frame**: the filter estimates in its own frame (origin and heading at the robot's true
+start pose ``start_pose``), and the runner maps its estimates out of that frame with the
+known start pose. Errors, distances and NEES are invariant under that rigid transform,
+so scores are the same in either frame. Metres and radians.
+
+Time-indexed arrays have ``T = steps + 1`` rows: row 0 is the reset frame (the filter
+updates on the first strip before any motion), row ``t`` follows env step ``t``.
+
+Arrays (``M`` estimated landmarks, ``L`` true landmarks, ``D`` detections over the run,
+``C``/``X`` landmarks created/deleted over the run, ``N`` particles):
+
+===========================  =============  ==============================================
+key                          shape          meaning
+===========================  =============  ==============================================
+``true_pose``                (T, 3)         true ``[x, y, phi]``
+``est_pose``                 (T, 3)         the filter's pose mean
+``est_pose_cov``             (T, 3, 3)      the filter's pose covariance
+``diag_<name>``              (T,)           each filter diagnostic (``ess_ratio``, ...)
+``t_env_ms``                 (T,)           wall time of ``env.step`` (0 at row 0)
+``t_frontend_ms``            (T,)           wall time of the measurement source
+``t_filter_ms``              (T,)           wall time of ``predict`` + ``update``
+``n_detections``             (T,)           detections per frame
+``start_pose``               (3,)           true start pose: the filter frame's origin
+``dt_s``                     ()             env step length, seconds
+``walls``                    (W, 4)         wall segments ``[x0, y0, x1, y1]``
+``true_landmark_ids``        (L,)           env landmark ids
+``true_landmark_positions``  (L, 2)         true landmark positions
+``seen_true_ids``            (S,)           true ids visible in at least one frame
+``map_ids``                  (M,)           final estimated landmark ids
+``map_means``                (M, 2)         final landmark means
+``map_covs``                 (M, 2, 2)      final landmark covariances
+``particle_pose``            (N, 3)         final particle poses
+``particle_landmarks``       (N, M, 2)      final particle landmarks, ``map_ids`` order
+``particle_weights``         (N,)           final normalised weights
+``det_step``                 (D,)           row of each detection
+``det_true_id``              (D,)           true id behind it (-1: spurious)
+``det_association``          (D,)           filter's association (id >= 0 or a code)
+``det_quality``              (D,)           quality ``Q`` the filter used
+``created_step``, ``_id``    (C,)           landmarks created, by row
+``deleted_step``, ``_id``    (X,)           landmarks deleted, by row
+===========================  =============  ==============================================
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder + ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass(frozen=True)
+class EpisodeLog:
+    """Named arrays of one episode (see the module docstring) and its metadata."""
+
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self.arrays[key]
+        except KeyError:
+            raise KeyError(f"episode log has no array {key!r}") from None
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.arrays
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        """The filter diagnostics, keyed without the ``diag_`` prefix."""
+        return {k[5:]: v for k, v in self.arrays.items() if k.startswith("diag_")}
+
+    def to_bytes(self) -> bytes:
+        """The compressed ``.npz`` image of this log."""
+        buf = io.BytesIO()
+        np.savez_compressed(buf, meta_json=np.array(json.dumps(self.meta, sort_keys=True)), **self.arrays)
+        return buf.getvalue()
+
+    def save(self, path: str | Path) -> Path:
+        """Write atomically to ``path`` (a temporary file, then ``os.replace``)."""
+        path = Path(path)
+        atomic_write_bytes(path, self.to_bytes())
+        return path
+
+    @classmethod
+    def from_bytes(cls, data: bytes, name: str = "<bytes>") -> "EpisodeLog":
+        return cls._from_npz(io.BytesIO(data), name)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "EpisodeLog":
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"episode log {path} does not exist")
+        with open(path, "rb") as fh:
+            return cls._from_npz(io.BytesIO(fh.read()), str(path))
+
+    @classmethod
+    def _from_npz(cls, fh: Any, name: str) -> "EpisodeLog":
+        try:
+            with np.load(fh, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except Exception as exc:  # a truncated or foreign file: say which
+            raise ValueError(f"episode log {name} is not a readable .npz: {exc}") from None
+        if "meta_json" not in arrays:
+            raise ValueError(f"episode log {name} lacks meta_json")
+        meta = json.loads(str(arrays.pop("meta_json")))
+        return cls(arrays=arrays, meta=meta)

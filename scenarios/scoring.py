@@ -1,0 +1,275 @@
+"""Scores of one episode: one flat record, recomputable from the saved ``EpisodeLog``.
+
+``score_from_log(log)`` is the only scorer: the runner calls it on the log it has just
+built, and anyone can call it again on the saved ``.npz``. The log holds truth and
+estimates in the world frame, the estimates mapped out of the filter frame (the robot's
+true start pose) by the runner; every score is invariant under that rigid transform.
+Time-series scores use the rows after the reset frame (env steps
+``1..steps``), so an episode of ``steps`` steps contributes ``steps`` samples.
+
+Record fields (the names are the interface; units in brackets; ``None`` is written as an
+empty CSV cell / JSON ``null`` where a score is undefined, e.g. no landmark matched):
+
+Identity
+    ``scenario``: scenario name (built-in) or scenario file path.
+    ``filter``: filter name (``standard``, ``modified``, an ablation variant such as
+    ``modified-no-crossover``, ``fastslam2``).
+    ``seed``: the episode's root ``SeedSequence`` entropy [int]; env, filter, controller
+    and measurement seeds are spawned from it (``env_seed``, ``filter_seed``,
+    ``controller_seed``, ``source_seed``: the first 32-bit word of each child).
+    ``seed_index``: index of the seed within its batch; ``root_seed``: the batch's root
+    entropy (``None`` for a lone episode).
+    ``status``: ``ok`` or ``failed``; ``error``: ``""`` or ``ExceptionType: message``.
+    ``steps``: env steps run [count]; ``particles``: N [count].
+    ``source``: ``frontend`` or ``oracle``; ``overrides``: the ``--set`` overrides as
+    ``field=value`` joined by ``;`` (sorted); ``max_steps``: step cap (``None``: none);
+    ``log``: the episode log's file name in the batch's ``logs/`` folder.
+
+Accuracy
+    ``position_rmse_m``: root mean square of the estimated-minus-true position error over
+    the steps [m].
+    ``final_position_error_m``: position error at the last step [m].
+    ``heading_rmse_rad``: RMS of the wrapped heading error [rad].
+    ``landmark_rmse_m``: final map against the true landmarks ever seen: optimal
+    one-to-one matching (``scipy.optimize.linear_sum_assignment`` on Euclidean distance)
+    with pairs farther than ``gate_m`` (``LANDMARK_GATE_M`` = 1.0 m) forbidden; RMS
+    distance of the matched pairs [m].
+    ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
+    ``map_recall``: matched true landmarks / true landmarks seen [0-1].
+    ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
+    [count]. ``duplicate_landmarks``: unmatched estimated landmarks within the gate of
+    some true landmark (a second copy) [count]. Estimated = matched + spurious +
+    duplicate.
+    ``association_accuracy``: share of the filter's decisions on detections that were
+    right [0-1]. A decision is an association with a landmark (code >= 0) or a
+    new-landmark decision; ambiguous and appearance-rejected detections are not
+    decisions. Each filter landmark takes the true id of the detection that created it
+    (both members of a near/far pair alike); where creation cannot be traced, the most
+    frequent true id among its associated detections. An association is right when the
+    landmark's true id equals the detection's; a new-landmark decision is right when no
+    live landmark had that true id (or the detection was spurious); associating a
+    spurious detection is wrong.
+    ``nees_mean``: mean over steps of the pose NEES ``e^T P^-1 e`` (``e`` the
+    true-minus-estimated ``[x, y, phi]``, heading wrapped; ``P`` the filter's pose
+    covariance, regularised by ``COV_FLOOR`` on its diagonal) [dimensionless; 3 for a
+    consistent filter].
+    ``nees_in_bounds``: share of steps whose NEES lies inside the two-sided 95 % chi^2
+    bounds for 3 degrees of freedom, [0.216, 9.35] [0-1].
+
+Impoverishment (from the filter's per-step collectors)
+    ``ess_ratio_mean``/``ess_ratio_min``: effective sample size / N [0-1].
+    ``unique_ancestor_ratio_mean``: distinct resampled ancestors / N [0-1].
+    ``landmark_diversity_mean``: per-landmark distinct particle values / N, averaged over
+    active landmarks, then over the steps that have landmarks [0-1].
+    ``landmark_diversity_final``: the same at the last step that has landmarks [0-1].
+    ``collapse_step``: first step whose landmark diversity falls below
+    ``COLLAPSE_DIVERSITY`` = 0.01 [step; ``None`` if never].
+    ``spread_to_error``: RMS particle position spread ``sqrt(P_xx + P_yy)`` over RMS
+    position error [ratio; ~1 when the cloud covers the error, << 1 when it has collapsed
+    around a wrong pose].
+
+Cost (mean wall time per step over all rows; these alone differ between identical runs)
+    ``filter_ms_per_step``: ``predict`` + ``update`` [ms].
+    ``frontend_ms_per_step``: measurement source (front-end or oracle) [ms].
+    ``env_ms_per_step``: ``env.step`` incl. physics and rendering [ms].
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.stats import chi2
+
+from envs.camera import wrap_angle
+from filter.interface import NEW_LANDMARK
+from scenarios.episode_log import EpisodeLog
+
+#: Largest distance [m] at which an estimated landmark may match a true one.
+LANDMARK_GATE_M = 1.0
+#: Landmark diversity below which the landmark particles count as collapsed.
+COLLAPSE_DIVERSITY = 0.01
+#: Added to the pose covariance's diagonal before inverting it (m^2, rad^2).
+COV_FLOOR = 1e-9
+#: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
+NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
+
+IDENTITY_FIELDS = (
+    "scenario", "filter", "seed", "status", "error", "steps", "particles",
+    "seed_index", "root_seed", "source", "overrides", "max_steps",
+    "env_seed", "filter_seed", "controller_seed", "source_seed", "log",
+)  # fmt: skip
+ACCURACY_FIELDS = (
+    "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
+    "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
+    "association_accuracy", "nees_mean", "nees_in_bounds",
+)  # fmt: skip
+IMPOVERISHMENT_FIELDS = (
+    "ess_ratio_mean", "ess_ratio_min", "unique_ancestor_ratio_mean",
+    "landmark_diversity_mean", "landmark_diversity_final", "collapse_step", "spread_to_error",
+)  # fmt: skip
+COST_FIELDS = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
+#: Every record field, in CSV column order.
+FIELDS = IDENTITY_FIELDS + ACCURACY_FIELDS + IMPOVERISHMENT_FIELDS + COST_FIELDS
+
+
+def _num(x: float) -> float | None:
+    """A finite float, or ``None`` for NaN/inf (undefined scores)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _mean(x: np.ndarray) -> float | None:
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    return _num(x.mean()) if x.size else None
+
+
+def match_landmarks(
+    est: np.ndarray, true: np.ndarray, gate_m: float = LANDMARK_GATE_M
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Optimal one-to-one matching of estimated ``(L, 2)`` to true ``(G, 2)`` landmarks.
+
+    Returns ``(est_idx, true_idx, dist)`` of the matched pairs, each within ``gate_m``.
+    """
+    est = np.asarray(est, dtype=np.float64).reshape(-1, 2)
+    true = np.asarray(true, dtype=np.float64).reshape(-1, 2)
+    empty = np.zeros(0, dtype=np.int64)
+    if est.shape[0] == 0 or true.shape[0] == 0:
+        return empty, empty, np.zeros(0)
+    dist = np.linalg.norm(est[:, None, :] - true[None, :, :], axis=2)
+    # Forbidden pairs cost more than any allowed assignment could, so the solver only
+    # takes them when nothing else is left; they are dropped afterwards.
+    big = 1e6 * (1.0 + gate_m) * (est.shape[0] + true.shape[0])
+    rows, cols = linear_sum_assignment(np.where(dist <= gate_m, dist, big))
+    keep = dist[rows, cols] <= gate_m
+    return rows[keep].astype(np.int64), cols[keep].astype(np.int64), dist[rows[keep], cols[keep]]
+
+
+def map_scores(log: EpisodeLog, gate_m: float = LANDMARK_GATE_M) -> dict[str, Any]:
+    """``landmark_rmse_m``, precision/recall, spurious and duplicate counts."""
+    est = log["map_means"].reshape(-1, 2)
+    seen = np.isin(log["true_landmark_ids"], log["seen_true_ids"])
+    true = log["true_landmark_positions"].reshape(-1, 2)[seen]
+    ei, _, d = match_landmarks(est, true, gate_m)
+    n_est, n_true, n_match = est.shape[0], true.shape[0], ei.shape[0]
+    if n_est and n_true:
+        near_any = (np.linalg.norm(est[:, None, :] - true[None, :, :], axis=2) <= gate_m).any(axis=1)
+    else:
+        near_any = np.zeros(n_est, dtype=bool)
+    unmatched = np.ones(n_est, dtype=bool)
+    unmatched[ei] = False
+    return {
+        "landmark_rmse_m": _num(np.sqrt(np.mean(d**2))) if n_match else None,
+        "map_precision": n_match / n_est if n_est else None,
+        "map_recall": n_match / n_true if n_true else None,
+        "spurious_landmarks": int(np.sum(unmatched & ~near_any)),
+        "duplicate_landmarks": int(np.sum(unmatched & near_any)),
+    }
+
+
+def landmark_identities(log: EpisodeLog) -> dict[int, int]:
+    """True id of each filter landmark id (see ``association_accuracy``)."""
+    det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
+    created_step, created_id = log["created_step"], log["created_id"]
+    identity: dict[int, int] = {}
+    for step in np.unique(created_step):
+        ids = created_id[created_step == step]
+        new_labels = det_true[(det_step == step) & (det_assoc == NEW_LANDMARK)]
+        # Each new-landmark decision creates one landmark (single guess) or a near/far
+        # pair, in detection order; any other count cannot be traced to detections.
+        if new_labels.size and ids.size % new_labels.size == 0 and ids.size // new_labels.size in (1, 2):
+            per = ids.size // new_labels.size
+            for k, lid in enumerate(ids):
+                identity[int(lid)] = int(new_labels[k // per])
+    votes: dict[int, Counter] = {}
+    for lid, label in zip(det_assoc[det_assoc >= 0], det_true[det_assoc >= 0]):
+        votes.setdefault(int(lid), Counter())[int(label)] += 1
+    for lid, counter in votes.items():
+        identity.setdefault(lid, counter.most_common(1)[0][0])
+    return identity
+
+
+def association_accuracy(log: EpisodeLog) -> float | None:
+    """Share of right association / new-landmark decisions (``None``: no decision)."""
+    identity = landmark_identities(log)
+    det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
+    created_step, created_id = log["created_step"], log["created_id"]
+    deleted_step, deleted_id = log["deleted_step"], log["deleted_id"]
+    live: Counter = Counter()  # true id -> number of live filter landmarks carrying it
+    right = total = 0
+    for step in np.unique(np.concatenate([det_step, created_step, deleted_step])):
+        here = det_step == step
+        for label, assoc in zip(det_true[here], det_assoc[here]):
+            if assoc >= 0:
+                total += 1
+                right += int(label >= 0 and identity.get(int(assoc), -1) == label)
+            elif assoc == NEW_LANDMARK:
+                total += 1
+                right += int(label < 0 or live[int(label)] == 0)
+        for lid in created_id[created_step == step]:
+            live[identity.get(int(lid), -1)] += 1
+        for lid in deleted_id[deleted_step == step]:
+            live[identity.get(int(lid), -1)] -= 1
+    return right / total if total else None
+
+
+def nees(log: EpisodeLog) -> np.ndarray:
+    """Pose NEES per row ``(T,)``."""
+    err = log["true_pose"] - log["est_pose"]
+    err[:, 2] = wrap_angle(err[:, 2])
+    cov = log["est_pose_cov"] + COV_FLOOR * np.eye(3)
+    return np.einsum("ti,ti->t", err, np.linalg.solve(cov, err[:, :, None])[:, :, 0])
+
+
+def score_from_log(log: EpisodeLog) -> dict[str, Any]:
+    """The flat score record of one episode (fields in ``FIELDS`` order)."""
+    meta = log.meta
+    rows = slice(1, None)  # skip the reset frame: no motion, no error yet
+    true, est = log["true_pose"][rows], log["est_pose"][rows]
+    if true.shape[0] == 0:
+        raise ValueError("episode log has no step after the reset frame; nothing to score")
+    pos_err = np.linalg.norm(est[:, :2] - true[:, :2], axis=1)
+    head_err = wrap_angle(est[:, 2] - true[:, 2])
+    e = nees(log)[rows]
+    cov = log["est_pose_cov"][rows]
+    spread = np.sqrt(np.maximum(cov[:, 0, 0] + cov[:, 1, 1], 0.0))
+    diversity = log["diag_landmark_diversity"][rows]
+    collapsed = np.flatnonzero(np.isfinite(diversity) & (diversity < COLLAPSE_DIVERSITY))
+    finite_div = diversity[np.isfinite(diversity)]
+    rmse = float(np.sqrt(np.mean(pos_err**2)))
+
+    record: dict[str, Any] = {name: meta.get(name) for name in IDENTITY_FIELDS}
+    record.update(status="ok", error="", steps=int(true.shape[0]))
+    record.update(
+        position_rmse_m=_num(rmse),
+        final_position_error_m=_num(pos_err[-1]),
+        heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
+        **map_scores(log),
+        association_accuracy=association_accuracy(log),
+        nees_mean=_mean(e),
+        nees_in_bounds=float(np.mean((e >= NEES_BOUNDS[0]) & (e <= NEES_BOUNDS[1]))),
+        ess_ratio_mean=_mean(log["diag_ess_ratio"][rows]),
+        ess_ratio_min=_num(np.nanmin(log["diag_ess_ratio"][rows])),
+        unique_ancestor_ratio_mean=_mean(log["diag_unique_ancestor_ratio"][rows]),
+        landmark_diversity_mean=_mean(diversity),
+        landmark_diversity_final=_num(finite_div[-1]) if finite_div.size else None,
+        # Rows after the reset frame are numbered from step 1.
+        collapse_step=int(collapsed[0]) + 1 if collapsed.size else None,
+        spread_to_error=_num(np.sqrt(np.mean(spread**2)) / rmse) if rmse > 0 else None,
+        filter_ms_per_step=_mean(log["t_filter_ms"]),
+        frontend_ms_per_step=_mean(log["t_frontend_ms"]),
+        env_ms_per_step=_mean(log["t_env_ms"][rows]),
+    )
+    return {name: record.get(name) for name in FIELDS}
+
+
+def failed_record(meta: dict[str, Any], error: BaseException | str) -> dict[str, Any]:
+    """The record of an episode that raised: identity and the error, no scores."""
+    record = {name: meta.get(name) for name in FIELDS}
+    text = error if isinstance(error, str) else f"{type(error).__name__}: {error}"
+    record.update(status="failed", error=text)
+    return record

@@ -1,0 +1,152 @@
+"""Scoring on scripted logs whose right answers are known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from scenarios.episode_log import EpisodeLog
+from scenarios.scoring import (
+    FIELDS,
+    NEES_BOUNDS,
+    association_accuracy,
+    failed_record,
+    match_landmarks,
+    nees,
+    score_from_log,
+)
+
+
+def _log(t: int = 5, **over: np.ndarray) -> EpisodeLog:
+    """A log of ``t`` rows: the truth drives along x, the estimate is 0.1 m to the left."""
+    true = np.zeros((t, 3))
+    true[:, 0] = np.arange(t)
+    est = true.copy()
+    est[1:, 1] = 0.1
+    arrays = {
+        "true_pose": true,
+        "est_pose": est,
+        "est_pose_cov": np.tile(np.diag([0.01, 0.01, 1e-4]), (t, 1, 1)),
+        "diag_ess_ratio": np.linspace(1.0, 0.5, t),
+        "diag_unique_ancestor_ratio": np.full(t, 0.4),
+        "diag_landmark_diversity": np.array([np.nan, 0.5, 0.2, 0.005, 0.001][:t]),
+        "t_env_ms": np.full(t, 2.0),
+        "t_frontend_ms": np.full(t, 1.0),
+        "t_filter_ms": np.full(t, 3.0),
+        "true_landmark_ids": np.array([10, 11, 12]),
+        "true_landmark_positions": np.array([[0.0, 5.0], [3.0, 5.0], [50.0, 50.0]]),
+        "seen_true_ids": np.array([10, 11]),
+        "map_ids": np.array([0, 1, 2, 3]),
+        # 0 matches 10 (0.3 m), 1 matches 11 (0.4 m), 2 is a second copy of 11, 3 is spurious.
+        "map_means": np.array([[0.3, 5.0], [3.0, 5.4], [3.5, 5.0], [20.0, 20.0]]),
+        "map_covs": np.tile(np.eye(2) * 0.01, (4, 1, 1)),
+        "det_step": np.zeros(0, dtype=np.int64),
+        "det_true_id": np.zeros(0, dtype=np.int64),
+        "det_association": np.zeros(0, dtype=np.int64),
+        "det_quality": np.zeros(0),
+        "created_step": np.zeros(0, dtype=np.int64),
+        "created_id": np.zeros(0, dtype=np.int64),
+        "deleted_step": np.zeros(0, dtype=np.int64),
+        "deleted_id": np.zeros(0, dtype=np.int64),
+    }
+    arrays.update(over)
+    return EpisodeLog(arrays=arrays, meta={"scenario": "S", "filter": "f", "seed": 0, "particles": 10})
+
+
+def test_accuracy_and_impoverishment_scores_of_a_scripted_log() -> None:
+    r = score_from_log(_log())
+    assert list(r) == list(FIELDS)
+    assert r["status"] == "ok" and r["steps"] == 4
+    assert r["position_rmse_m"] == pytest.approx(0.1)
+    assert r["final_position_error_m"] == pytest.approx(0.1)
+    assert r["heading_rmse_rad"] == pytest.approx(0.0)
+    assert r["landmark_rmse_m"] == pytest.approx(np.sqrt((0.3**2 + 0.4**2) / 2))
+    assert r["map_precision"] == pytest.approx(0.5)
+    assert r["map_recall"] == pytest.approx(1.0)  # landmark 12 was never seen
+    assert (r["spurious_landmarks"], r["duplicate_landmarks"]) == (1, 1)
+    # NEES: e = [0, -0.1, 0], P_yy = 0.01 -> 1.0 (inside the bounds) at every step.
+    assert r["nees_mean"] == pytest.approx(1.0, rel=1e-6)
+    assert r["nees_in_bounds"] == 1.0
+    assert r["ess_ratio_min"] == pytest.approx(0.5)
+    assert r["landmark_diversity_mean"] == pytest.approx((0.5 + 0.2 + 0.005 + 0.001) / 4)
+    assert r["landmark_diversity_final"] == pytest.approx(0.001)
+    assert r["collapse_step"] == 3
+    assert r["spread_to_error"] == pytest.approx(np.sqrt(0.02) / 0.1)
+    assert (r["filter_ms_per_step"], r["frontend_ms_per_step"], r["env_ms_per_step"]) == (3.0, 1.0, 2.0)
+    assert r["association_accuracy"] is None  # no decision was made
+
+
+def test_nees_bounds_and_heading_wrap() -> None:
+    log = _log()
+    log.arrays["est_pose"][1:, 1] = 0.0
+    log.arrays["true_pose"][:, 2] = np.pi - 0.01
+    log.arrays["est_pose"][:, 2] = -np.pi + 0.01  # 0.02 rad apart across the cut
+    e = nees(log)
+    assert e[1:] == pytest.approx(np.full(4, 0.02**2 / 1e-4), rel=1e-4)
+    assert NEES_BOUNDS[0] == pytest.approx(0.2158, abs=1e-4) and NEES_BOUNDS[1] == pytest.approx(9.348, abs=1e-3)
+    assert score_from_log(log)["nees_in_bounds"] == 1.0  # 4.0 lies inside
+
+
+def test_landmark_matching_is_optimal_and_gated() -> None:
+    # Greedy would pair est 0 with true 0 (0.1 m) and leave est 1 unmatched.
+    est = np.array([[0.0, 0.0], [-0.5, 0.0]])
+    true = np.array([[0.1, 0.0], [-1.2, 0.0]])
+    ei, ti, d = match_landmarks(est, true, gate_m=0.8)
+    assert sorted(zip(ei.tolist(), ti.tolist())) == [(0, 0), (1, 1)]
+    assert d.tolist() == pytest.approx([0.1, 0.7])
+    ei, _, _ = match_landmarks(est, true, gate_m=0.3)
+    assert ei.tolist() == [0]
+
+
+def test_association_accuracy_of_scripted_decisions() -> None:
+    # Row 1: true 10 creates pair (0, 1); true 11 creates single 2 -> 5 landmark ids in
+    # detection order is ambiguous, so use pairs throughout: 11 creates (2, 3).
+    # Row 2: 10 -> 1 (right), 11 -> 0 (wrong), spurious -> NEW (right), 10 ambiguous (no decision).
+    # Row 3: 11 -> NEW although 2, 3 are live (wrong); pair member 1 deleted.
+    # Row 4: 10 -> 0 (right: its pair partner was deleted but 0 lives).
+    log = _log(
+        det_step=np.array([1, 1, 2, 2, 2, 2, 3, 4]),
+        det_true_id=np.array([10, 11, 10, 11, -1, 10, 11, 10]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 1, 0, NEW_LANDMARK, AMBIGUOUS, NEW_LANDMARK, 0]),
+        created_step=np.array([1, 1, 1, 1, 2, 2, 3, 3]),
+        created_id=np.array([0, 1, 2, 3, 4, 5, 6, 7]),
+        deleted_step=np.array([3]),
+        deleted_id=np.array([1]),
+    )
+    # Decisions: rows 1 (2 right), 2 (3 decisions: 2 right), 3 (1 wrong), 4 (1 right).
+    assert association_accuracy(log) == pytest.approx(5 / 7)
+
+
+def test_untraceable_creations_take_their_majority_label() -> None:
+    # Three ids from two new-landmark decisions cannot be split by order.
+    log = _log(
+        det_step=np.array([1, 1, 2, 3, 3]),
+        det_true_id=np.array([10, 11, 10, 10, 11]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 5, 5, 5]),
+        created_step=np.array([1, 1, 1]),
+        created_id=np.array([5, 6, 7]),
+    )
+    # Landmark 5's majority is 10: two right, one wrong; both creations counted right.
+    assert association_accuracy(log) == pytest.approx(4 / 5)
+
+
+def test_a_log_survives_a_round_trip_and_scores_the_same(tmp_path) -> None:
+    log = _log()
+    path = log.save(tmp_path / "logs" / "e.npz")
+    again = EpisodeLog.load(path)
+    assert again.meta == log.meta
+    assert score_from_log(again) == score_from_log(log)
+
+
+def test_bad_logs_and_failed_records() -> None:
+    with pytest.raises(ValueError, match="no step after the reset frame"):
+        score_from_log(_log(t=1))
+    with pytest.raises(KeyError, match="diag_ess_ratio"):
+        log = _log()
+        del log.arrays["diag_ess_ratio"]
+        score_from_log(log)
+    with pytest.raises(ValueError, match="does not exist"):
+        EpisodeLog.load("/nonexistent/x.npz")
+    r = failed_record({"scenario": "S", "filter": "f", "seed": 1}, RuntimeError("boom"))
+    assert r["status"] == "failed" and r["error"] == "RuntimeError: boom" and r["position_rmse_m"] is None
