@@ -14,16 +14,17 @@ Identity
     ``scenario``: scenario name (built-in) or scenario file path.
     ``filter``: filter name (``standard``, ``modified``, an ablation variant such as
     ``modified-no-crossover``, ``fastslam2``).
-    ``seed``: the episode's root ``SeedSequence`` entropy [int]; env, filter, controller
-    and measurement seeds are spawned from it (``env_seed``, ``filter_seed``,
-    ``controller_seed``, ``source_seed``: the first 32-bit word of each child).
-    ``seed_index``: index of the seed within its batch; ``root_seed``: the batch's root
-    entropy (``None`` for a lone episode).
+    ``seed``: the seed index within the batch (0, 1, ...), equal to ``seed_index``.
+    ``root_seed``: the batch's root ``SeedSequence`` entropy. Episode ``seed`` runs on
+    ``SeedSequence(root_seed, spawn_key=(seed,))`` (child ``seed`` of the root), which
+    spawns the env, filter, controller and measurement-source streams; ``env_seed``,
+    ``filter_seed``, ``controller_seed``, ``source_seed`` record the first 32-bit word of
+    each (``env_seed`` is what ``env.reset`` gets).
     ``status``: ``ok`` or ``failed``; ``error``: ``""`` or ``ExceptionType: message``.
     ``steps``: env steps run [count]; ``particles``: N [count].
     ``source``: ``frontend`` or ``oracle``; ``overrides``: the ``--set`` overrides as
     ``field=value`` joined by ``;`` (sorted); ``max_steps``: step cap (``None``: none);
-    ``log``: the episode log's file name in the batch's ``logs/`` folder.
+    ``log``: the episode log's path relative to the results folder (``logs/...npz``).
 
 Accuracy
     ``position_rmse_m``: root mean square of the estimated-minus-true position error over

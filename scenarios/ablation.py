@@ -1,0 +1,317 @@
+"""``bearing-slam ablate``: the paper's claims (paper-notes §7) as measured ablations.
+
+One batch runs the standard preset, the modified preset, and the modified preset with
+each modification switched off in turn (``scenarios.runner.FILTER_VARIANTS``:
+``modified-no-crossover``, ``-no-batch``, ``-no-wq``, ``-no-diversified``,
+``-no-appearance``, ``-no-pair``, ``-no-map-management``) on the same episodes (same
+scenarios, same seed indices, so the same env noise and routes). A second, smaller batch
+(``DIR/low_n``) runs ``modified`` and ``modified-no-pair`` at ``--low-particles`` for
+claim 7.
+
+Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
+
+* per filter, pooled over scenarios and seeds, the mean and 95 % Student-t confidence
+  interval of the key scores (``scenarios.report.mean_ci``);
+* claim by claim, the *paired* difference (variant minus reference, paired by scenario
+  and seed) of the score that tests it, with its 95 % CI, and a verdict:
+  ``reproduced`` when the CI excludes 0 in the claimed direction, ``contradicted`` when
+  it excludes 0 the other way, ``inconclusive`` otherwise.
+
+The default settings were chosen to finish in about 25 minutes on 2 cores; the command
+that made a result is stored in both files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import stats
+
+ABLATION_FILTERS = (
+    "standard",
+    "modified",
+    "modified-no-crossover",
+    "modified-no-batch",
+    "modified-no-wq",
+    "modified-no-diversified",
+    "modified-no-appearance",
+    "modified-no-pair",
+    "modified-no-map-management",
+)
+LOW_N_FILTERS = ("modified", "modified-no-pair")
+DEFAULT_SCENARIOS = ("Office", "Corridor", "Loop")
+DEFAULTS = {"seeds": 3, "particles": 200, "low_particles": 50, "max_steps": 600, "measurements": "frontend"}
+
+#: Scores shown per filter: (field, header, decimals).
+TABLE_FIELDS = (
+    ("position_rmse_m", "pos RMSE [m]", 3),
+    ("final_position_error_m", "final pos err [m]", 3),
+    ("landmark_rmse_m", "lm RMSE [m]", 3),
+    ("map_recall", "map recall", 2),
+    ("map_precision", "map precision", 2),
+    ("association_accuracy", "assoc acc", 3),
+    ("nees_in_bounds", "NEES in 95 %", 2),
+    ("ess_ratio_mean", "ESS/N", 3),
+    ("unique_ancestor_ratio_mean", "uniq anc/N", 3),
+    ("landmark_diversity_mean", "lm div mean", 3),
+    ("landmark_diversity_final", "lm div final", 3),
+    ("collapsed", "collapsed share", 2),
+    ("spread_to_error", "spread/error", 2),
+    ("filter_ms_per_step", "filter ms/step", 1),
+)
+
+
+@dataclass(frozen=True)
+class Test:
+    """One measured test of a claim: ``variant`` minus ``reference`` on ``field``.
+
+    ``better`` is ``+1`` when the claim says the reference should have the *larger*
+    value (so ``reference - variant`` should be positive), ``-1`` when smaller.
+    """
+
+    claim: int
+    text: str
+    reference: str
+    variant: str
+    field: str
+    better: int
+    low_n: bool = False
+
+
+CLAIMS = {
+    1: "the standard PF impoverishes (landmark particles collapse) and fails over long runs; "
+       "the modified PF keeps working over extended time",
+    2: "BLX-alpha fills unsupported parts of the PDF while keeping its dominant shape",
+    3: "batch update impoverishes less than sequential update",
+    4: "w^Q makes the filter conservative when images are poor",
+    5: "diversified association associates better than plain nearest neighbour while landmarks are uncertain",
+    6: "near/far pair initialisation converges faster than a single guess, and the wrong member of each pair is removed",
+    7: "pairs let fewer particles keep enough density",
+}
+TESTS = (
+    Test(1, "landmark diversity at the end is higher with the modified PF", "modified", "standard", "landmark_diversity_final", +1),
+    Test(1, "final position error is lower with the modified PF", "modified", "standard", "final_position_error_m", -1),
+    Test(1, "position RMSE is lower with the modified PF", "modified", "standard", "position_rmse_m", -1),
+    Test(2, "crossover raises landmark diversity (fills the PDF)", "modified", "modified-no-crossover", "landmark_diversity_mean", +1),
+    Test(2, "crossover does not worsen landmark RMSE (keeps the dominant shape)", "modified", "modified-no-crossover", "landmark_rmse_m", -1),
+    Test(3, "batch update keeps more unique ancestors", "modified", "modified-no-batch", "unique_ancestor_ratio_mean", +1),
+    Test(3, "batch update keeps more landmark diversity", "modified", "modified-no-batch", "landmark_diversity_mean", +1),
+    Test(4, "w^Q keeps more effective particles (flatter likelihood)", "modified", "modified-no-wq", "ess_ratio_mean", +1),
+    Test(4, "w^Q widens the cloud relative to the error (conservative)", "modified", "modified-no-wq", "spread_to_error", +1),
+    Test(5, "diversified association has higher association accuracy", "modified", "modified-no-diversified", "association_accuracy", +1),
+    Test(6, "pair initialisation gives lower landmark RMSE", "modified", "modified-no-pair", "landmark_rmse_m", -1),
+    Test(6, "pair initialisation gives higher map recall", "modified", "modified-no-pair", "map_recall", +1),
+    Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1),
+    Test(7, "at low N, pairs keep more landmark diversity", "modified", "modified-no-pair", "landmark_diversity_mean", +1, low_n=True),
+    Test(7, "at low N, pairs give lower position RMSE", "modified", "modified-no-pair", "position_rmse_m", -1, low_n=True),
+)
+
+
+def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
+    from scenarios.cli import _csv_list, _positive_int, add_batch_arguments
+
+    p.add_argument("--scenarios", type=_csv_list, default=list(DEFAULT_SCENARIOS),
+                   help=f"comma-separated scenarios (default {','.join(DEFAULT_SCENARIOS)})")
+    p.add_argument("--low-particles", type=_positive_int, default=DEFAULTS["low_particles"],
+                   help=f"N of the claim-7 batch (default {DEFAULTS['low_particles']})")
+    add_batch_arguments(p, defaults=DEFAULTS)
+
+
+# ------------------------------------------------------------------------ statistics
+
+
+def _value(record: dict[str, Any], field: str) -> float | None:
+    if field == "collapsed":
+        return 0.0 if record.get("collapse_step") in (None, "") else 1.0
+    v = record.get(field)
+    return None if v in (None, "") else float(v)
+
+
+def mean_ci(values: Sequence[float | None]) -> dict[str, Any]:
+    """``{"n", "mean", "ci95"}`` (half-width; ``None`` when undefined)."""
+    from scenarios.report import mean_ci as report_mean_ci
+
+    iv = report_mean_ci(values)
+    return {"n": iv.n, "mean": iv.mean, "ci95": iv.ci_half_width}
+
+
+def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list[dict[str, Any]]:
+    """Per filter, pooled over scenarios and seeds: ``mean_ci`` of each table field."""
+    out = []
+    for name in filters:
+        ok = [r for r in records if r["filter"] == name and r.get("status") == "ok"]
+        n_all = sum(1 for r in records if r["filter"] == name)
+        out.append({"filter": name, "episodes": n_all, "ok": len(ok),
+                    **{f: mean_ci([_value(r, f) for r in ok]) for f, _, _ in TABLE_FIELDS}})
+    return out
+
+
+def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
+    """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim."""
+    def by_pair(name: str) -> dict[tuple[str, int], float]:
+        return {
+            (r["scenario"], int(r["seed"])): v
+            for r in records
+            if r["filter"] == name and r.get("status") == "ok" and (v := _value(r, test.field)) is not None
+        }
+
+    ref, var = by_pair(test.reference), by_pair(test.variant)
+    keys = sorted(set(ref) & set(var))
+    diffs = np.array([test.better * (ref[k] - var[k]) for k in keys], dtype=np.float64)
+    n = int(diffs.size)
+    result: dict[str, Any] = {
+        "reference_mean": float(np.mean([ref[k] for k in keys])) if n else None,
+        "variant_mean": float(np.mean([var[k] for k in keys])) if n else None,
+        "n_pairs": n, "advantage_mean": float(diffs.mean()) if n else None, "advantage_ci95": None,
+        "share_backing": float(np.mean(diffs > 0)) if n else None,
+    }  # fmt: skip
+    if n >= 2:
+        sd = float(diffs.std(ddof=1))
+        half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
+        result["advantage_ci95"] = half
+        lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
+        result["verdict"] = "reproduced" if lo > 0 else "contradicted" if hi < 0 else "inconclusive"
+    else:
+        result["verdict"] = "not measured" if n == 0 else "inconclusive"
+    return result
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def run_ablation(args: argparse.Namespace) -> int:
+    """The ``ablate`` subcommand (arguments from ``add_ablation_arguments``)."""
+    from scenarios.batch import BatchSpec, run_batch
+
+    command = "bearing-slam ablate " + " ".join(shlex.quote(a) for a in _argv_of(args))
+    common = dict(scenarios=tuple(args.scenarios), seeds=args.seeds, source=args.measurements,
+                  root_seed=args.root_seed, max_steps=args.max_steps)
+    run_kw = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
+                  progress=not args.no_progress, retry_failed=args.retry_failed)
+    print(f"ablation: {command}", file=sys.stderr)
+    t0 = time.perf_counter()
+    main = run_batch(BatchSpec(filters=ABLATION_FILTERS, particles=args.particles, **common), args.out, **run_kw)
+    low = run_batch(BatchSpec(filters=LOW_N_FILTERS, particles=args.low_particles, **common),
+                    Path(args.out) / "low_n", **run_kw)
+    wall_s = time.perf_counter() - t0
+    result = analyse(main, low, command=command, settings={
+        "scenarios": list(args.scenarios), "seeds": args.seeds, "particles": args.particles,
+        "low_particles": args.low_particles, "max_steps": args.max_steps, "measurements": args.measurements,
+        "root_seed": args.root_seed,
+    }, wall_s=wall_s)
+    out = Path(args.out)
+    from scenarios.episode_log import atomic_write_bytes
+
+    atomic_write_bytes(out / "ablation.json", (json.dumps(result, indent=2) + "\n").encode())
+    md = to_markdown(result)
+    atomic_write_bytes(out / "ablation.md", md.encode())
+    print(md)
+    return 0
+
+
+def _argv_of(args: argparse.Namespace) -> list[str]:
+    argv = ["--out", str(args.out), "--scenarios", ",".join(args.scenarios), "--seeds", str(args.seeds),
+            "--particles", str(args.particles), "--low-particles", str(args.low_particles),
+            "--measurements", args.measurements, "--root-seed", str(args.root_seed)]
+    if args.max_steps is not None:
+        argv += ["--max-steps", str(args.max_steps)]
+    if args.jobs is not None:
+        argv += ["--jobs", str(args.jobs)]
+    return argv
+
+
+def analyse(main: Sequence[dict[str, Any]], low: Sequence[dict[str, Any]], *, command: str,
+            settings: dict[str, Any], wall_s: float | None = None) -> dict[str, Any]:
+    """The ``ablation.json`` content from the two batches' records."""
+    claims = []
+    for number, text in CLAIMS.items():
+        tests = []
+        for t in (t for t in TESTS if t.claim == number):
+            tests.append({"test": t.text, "field": t.field, "reference": t.reference, "variant": t.variant,
+                          "particles": settings["low_particles"] if t.low_n else settings["particles"],
+                          **paired(low if t.low_n else main, t)})
+        verdicts = {t["verdict"] for t in tests}
+        overall = ("reproduced" if verdicts == {"reproduced"} else
+                   "contradicted" if "contradicted" in verdicts and "reproduced" not in verdicts else
+                   "not reproduced" if "reproduced" not in verdicts else "partly reproduced")
+        claims.append({"claim": number, "text": text, "verdict": overall, "tests": tests})
+    return {
+        "command": command,
+        "settings": settings,
+        "wall_time_s": wall_s,
+        "failed_episodes": sum(1 for r in [*main, *low] if r.get("status") != "ok"),
+        "filters": summarise(main, ABLATION_FILTERS),
+        "low_n_filters": summarise(low, LOW_N_FILTERS),
+        "claims": claims,
+    }
+
+
+def _fmt(stat: dict[str, Any], dec: int) -> str:
+    if stat["mean"] is None:
+        return "n/a"
+    if stat["ci95"] is None:
+        return f"{stat['mean']:.{dec}f}"
+    return f"{stat['mean']:.{dec}f} ± {stat['ci95']:.{dec}f}"
+
+
+def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    head = ["filter", "ok/episodes", *(h for _, h, _ in TABLE_FIELDS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["filter"], f"{r['ok']}/{r['episodes']}", *(_fmt(r[f], d) for f, _, d in TABLE_FIELDS)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def to_markdown(result: dict[str, Any]) -> str:
+    s = result["settings"]
+    wall = f", wall time {result['wall_time_s'] / 60:.1f} min" if result.get("wall_time_s") else ""
+    lines = [
+        "# Ablation: the modifications of Kwok & Rad (2006), one at a time",
+        "",
+        f"Command: `{result['command']}`",
+        "",
+        f"Scenarios {', '.join(s['scenarios'])}; {s['seeds']} seeds each; N = {s['particles']} "
+        f"(claim 7: N = {s['low_particles']}); step cap {s['max_steps']}; measurements: "
+        f"{s['measurements']}; root seed {s['root_seed']}{wall}; failed episodes: {result['failed_episodes']}.",
+        "Cells: mean ± 95 % Student-t CI half-width, pooled over scenarios × seeds.",
+        "",
+        f"## Scores per filter (N = {s['particles']})",
+        "",
+        *_table(result["filters"]),
+        "",
+        f"## Claim 7 batch (N = {s['low_particles']})",
+        "",
+        *_table(result["low_n_filters"]),
+        "",
+        "## Claim by claim (paper-notes §7)",
+        "",
+        "Each test is the paired difference over (scenario, seed), signed so that a positive",
+        "advantage backs the claim: `reproduced` when its 95 % CI lies above 0,",
+        "`contradicted` when it lies below 0, `inconclusive` otherwise.",
+        "",
+    ]
+    for c in result["claims"]:
+        lines += [f"### Claim {c['claim']}: {c['verdict']}", "", f"*{c['text']}*", "",
+                  "| test | field | reference | variant | N | reference mean | variant mean | advantage (95 % CI) | pairs backing | verdict |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for t in c["tests"]:
+            if t["n_pairs"] == 0:
+                nums = ["n/a", "n/a", "n/a", "n/a"]
+            else:
+                adv = f"{t['advantage_mean']:+.4f}" + (f" ± {t['advantage_ci95']:.4f}" if t["advantage_ci95"] is not None else "")
+                nums = [f"{t['reference_mean']:.4f}", f"{t['variant_mean']:.4f}", adv,
+                        f"{t['share_backing'] * t['n_pairs']:.0f}/{t['n_pairs']}"]
+            lines.append(f"| {t['test']} | `{t['field']}` | {t['reference']} | {t['variant']} | {t['particles']} | "
+                         + " | ".join(nums) + f" | {t['verdict']} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,399 @@
+"""Batches of episodes: scenarios x filters x seeds, resumable, on a process pool or Dask.
+
+A batch's seeds come from one root ``SeedSequence`` (``root_seed``): episode ``i`` uses
+child ``i`` (``EpisodeSpec.seed_index``), the same child for every scenario and filter,
+so filters are compared on identical episodes (same env noise, same route).
+
+Results folder ``DIR``:
+
+* ``DIR/episodes.jsonl``: one JSON record per finished episode (``scenarios.scoring``
+  fields), appended by the main process only, each line flushed and ``fsync``-ed before
+  the next episode is counted as done. A line torn by ``kill -9`` (no final newline or
+  not valid JSON) is cut off on restart; any other malformed line is an error naming it.
+* ``DIR/episodes.csv``: the same rows (sorted by scenario, filter, seed), rewritten
+  after each episode through a temporary file and ``os.replace``, so it is always whole.
+* ``DIR/logs/<scenario>__<filter>__seed<i>__<key hash>.npz``: each episode's
+  ``EpisodeLog``, written (atomically) *before* its record, so a recorded episode always
+  has its log.
+
+Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
+particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
+``failed`` (``retry_failed=True`` reruns failed ones; the new record supersedes the old
+in the CSV). An episode that raises is recorded with ``status = "failed"`` and its error,
+and the batch goes on.
+
+Executors: ``"local"`` runs ``jobs`` worker processes (``spawn`` start method: each
+worker builds its own GL context; ``jobs = 1`` runs in this process); ``"dask"`` submits
+the episodes to a ``dask.distributed`` scheduler (the optional ``dask`` extra), e.g.
+``Client("tcp://host:8786")``. Workers return the log as ``.npz`` bytes, so a Dask
+cluster needs no shared file system.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import multiprocessing
+import os
+import re
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+from scenarios.episode_log import EpisodeLog, atomic_write_bytes
+from scenarios.runner import EpisodeSpec, _canonical_overrides
+from scenarios.scoring import FIELDS, failed_record
+
+EPISODES_JSONL = "episodes.jsonl"
+EPISODES_CSV = "episodes.csv"
+LOGS_DIR = "logs"
+
+
+@dataclass(frozen=True)
+class BatchSpec:
+    """A batch: every scenario x filter x seed index, at one particle count and source.
+
+    Attributes:
+        scenarios: built-in names or ``.toml`` paths.
+        filters: filter names (``scenarios.runner.FILTER_VARIANTS``).
+        seeds: number of seeds (episode ``i`` uses child ``i`` of the root).
+        particles: ``N``.
+        source: ``"frontend"`` or ``"oracle"``.
+        overrides: filter-config overrides for every episode.
+        root_seed: entropy of the root ``SeedSequence``.
+        max_steps: per-episode step cap (``None``: none).
+    """
+
+    scenarios: tuple[str, ...]
+    filters: tuple[str, ...]
+    seeds: int
+    particles: int
+    source: str = "frontend"
+    overrides: tuple[tuple[str, str], ...] = field(default=())
+    root_seed: int = 0
+    max_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        object.__setattr__(self, "filters", tuple(self.filters))
+        object.__setattr__(self, "overrides", _canonical_overrides(self.overrides))
+        if not self.scenarios or not self.filters:
+            raise ValueError("a batch needs at least one scenario and one filter")
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
+            raise ValueError(f"seeds must be an integer >= 1, got {self.seeds!r}")
+
+    def episodes(self) -> list[EpisodeSpec]:
+        """Every episode, seed index outermost (so early rows cover all groups)."""
+        return [
+            EpisodeSpec(
+                scenario=scenario,
+                filter=name,
+                particles=self.particles,
+                source=self.source,
+                overrides=self.overrides,
+                seed=self.root_seed,
+                seed_index=i,
+                max_steps=self.max_steps,
+            )
+            for i in range(self.seeds)
+            for scenario in self.scenarios
+            for name in self.filters
+        ]
+
+
+# ---------------------------------------------------------------------------- keys
+
+
+def _key(scenario: Any, filt: Any, seed_index: Any, particles: Any, source: Any,
+         overrides: Any, max_steps: Any, root_seed: Any) -> str:
+    return json.dumps([scenario, filt, seed_index, particles, source, overrides, max_steps, root_seed])
+
+
+def spec_key(spec: EpisodeSpec) -> str:
+    """Resume key of an episode."""
+    return _key(spec.scenario, spec.filter, spec.seed_index, spec.particles, spec.source,
+                spec.overrides_text, spec.max_steps, spec.seed)
+
+
+def record_key(record: dict[str, Any]) -> str:
+    """Resume key of a recorded episode (equal to ``spec_key`` of its spec)."""
+    return _key(record.get("scenario"), record.get("filter"), record.get("seed_index"),
+                record.get("particles"), record.get("source"), record.get("overrides"),
+                record.get("max_steps"), record.get("root_seed"))
+
+
+def _safe(text: str) -> str:
+    stem = Path(text).stem if text.endswith(".toml") else text
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", stem) or "x"
+
+
+def log_name(spec: EpisodeSpec) -> str:
+    """The episode log's path relative to the results folder."""
+    digest = hashlib.sha1(spec_key(spec).encode()).hexdigest()[:8]
+    return f"{LOGS_DIR}/{_safe(spec.scenario)}__{_safe(spec.filter)}__seed{spec.seed_index}__{digest}.npz"
+
+
+def spec_meta(spec: EpisodeSpec) -> dict[str, Any]:
+    """Identity fields of a spec (for the record of an episode that failed early)."""
+    return {
+        "scenario": spec.scenario, "filter": spec.filter, "seed": spec.seed_index,
+        "seed_index": spec.seed_index, "root_seed": spec.seed, "particles": spec.particles,
+        "source": spec.source, "overrides": spec.overrides_text, "max_steps": spec.max_steps,
+        "steps": 0, "log": None,
+    }  # fmt: skip
+
+
+# ------------------------------------------------------------------------- storage
+
+
+class ResultStore:
+    """``episodes.jsonl`` (append, fsync), ``episodes.csv`` (atomic) and ``logs/``."""
+
+    def __init__(self, out_dir: str | Path) -> None:
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.jsonl = self.out_dir / EPISODES_JSONL
+        self.csv = self.out_dir / EPISODES_CSV
+        self.records: list[dict[str, Any]] = self._load()
+
+    def _load(self) -> list[dict[str, Any]]:
+        if not self.jsonl.exists():
+            return []
+        data = self.jsonl.read_bytes()
+        lines = data.split(b"\n")
+        # Everything after the last newline was never completed (a torn write).
+        complete, tail = lines[:-1], lines[-1]
+        records: list[dict[str, Any]] = []
+        good_bytes = 0
+        for number, line in enumerate(complete, start=1):
+            if line.strip():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    if number == len(complete) and not tail:
+                        break  # a torn last line that happens to end in a newline byte
+                    raise ValueError(f"{self.jsonl}:{number}: not valid JSON ({exc.msg})") from None
+                if not isinstance(row, dict):
+                    raise ValueError(f"{self.jsonl}:{number}: expected a JSON object")
+                records.append(row)
+            good_bytes += len(line) + 1
+        if good_bytes != len(data):
+            with open(self.jsonl, "r+b") as fh:
+                fh.truncate(good_bytes)
+                fh.flush()
+                os.fsync(fh.fileno())
+        return records
+
+    def keys(self, status: str | None = None) -> set[str]:
+        return {record_key(r) for r in self.records if status is None or r.get("status") == status}
+
+    def write_log(self, name: str, data: bytes) -> None:
+        atomic_write_bytes(self.out_dir / name, data)
+
+    def append(self, record: dict[str, Any]) -> None:
+        line = json.dumps(record, sort_keys=False, allow_nan=False) + "\n"
+        with open(self.jsonl, "a", encoding="utf-8") as fh:
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self.records.append(record)
+        self.write_csv()
+
+    def latest(self) -> list[dict[str, Any]]:
+        """One record per key (the last written), sorted by scenario, filter, seed."""
+        by_key = {record_key(r): r for r in self.records}
+        return sorted(by_key.values(), key=lambda r: (str(r.get("scenario")), str(r.get("filter")),
+                                                      int(r.get("seed") or 0), json.dumps(r.get("particles"))))
+
+    def write_csv(self) -> None:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=list(FIELDS), extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        for row in self.latest():
+            writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in FIELDS})
+        atomic_write_bytes(self.csv, buf.getvalue().encode("utf-8"))
+
+
+# ------------------------------------------------------------------------- running
+
+
+def run_job(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
+    """Run one episode in a worker; never raises for an episode's own failure.
+
+    Returns the record (``log`` set to its relative path) and the log's ``.npz`` bytes,
+    or a ``failed`` record and ``None``.
+    """
+    from scenarios.runner import run_episode
+
+    name = log_name(spec)
+    try:
+        record, log = run_episode(spec)
+    except Exception as exc:  # the episode's failure is data, not a batch crash
+        frames = traceback.extract_tb(exc.__traceback__)
+        where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+        return failed_record(spec_meta(spec), f"{type(exc).__name__}: {exc}{where}"), None
+    meta = dict(log.meta, log=name)
+    record = dict(record, log=name)
+    return record, EpisodeLog(arrays=log.arrays, meta=meta).to_bytes()
+
+
+Job = Callable[[EpisodeSpec], tuple[dict[str, Any], "bytes | None"]]
+
+
+def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterator[tuple[dict, bytes | None]]:
+    if jobs == 1:
+        for spec in specs:
+            yield job(spec)
+        return
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = [pool.submit(job, spec) for spec in specs]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _dask_results(specs: Sequence[EpisodeSpec], client: Any, job: Job) -> Iterator[tuple[dict, bytes | None]]:
+    from dask.distributed import as_completed as dask_as_completed
+
+    futures = client.map(job, list(specs), pure=False)
+    try:
+        for fut in dask_as_completed(futures):
+            yield fut.result()
+    finally:
+        client.cancel(futures)
+
+
+def dask_client(scheduler: str | None, jobs: int | None = None) -> Any:
+    """A ``dask.distributed.Client`` for ``scheduler`` (an address), or a local cluster."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise RuntimeError(
+            "--executor dask needs the optional dask extra: pip install 'bearing-slam[dask]'"
+        ) from None
+    if scheduler:
+        return Client(scheduler)
+    return Client(LocalCluster(n_workers=jobs or os.cpu_count() or 1, threads_per_worker=1))
+
+
+def run_batch(
+    batch: BatchSpec | Iterable[EpisodeSpec],
+    out_dir: str | Path,
+    *,
+    jobs: int | None = None,
+    executor: str = "local",
+    client: Any = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    retry_failed: bool = False,
+    job: Job = run_job,
+) -> list[dict[str, Any]]:
+    """Run the batch's missing episodes into ``out_dir``; return the batch's records.
+
+    Args:
+        batch: a ``BatchSpec`` or an explicit list of episodes.
+        out_dir: results folder (created; resumed if it holds records).
+        jobs: local worker processes (default: all cores); ``1`` runs in this process.
+        executor: ``"local"`` or ``"dask"``.
+        client: an existing ``dask.distributed.Client`` (``executor="dask"``); else one is
+            made for ``scheduler`` (address) or, without one, a local cluster.
+        progress: show a tqdm progress bar with ETA (on stderr).
+        retry_failed: rerun episodes recorded as failed.
+        job: the per-episode function (picklable; ``run_job`` in production).
+
+    Returns:
+        The latest record of every episode of this batch, sorted.
+    """
+    specs = batch.episodes() if isinstance(batch, BatchSpec) else list(batch)
+    if executor not in ("local", "dask"):
+        raise ValueError(f"unknown executor {executor!r}; choose 'local' or 'dask'")
+    jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    store = ResultStore(out_dir)
+    skip = store.keys() if not retry_failed else store.keys("ok")
+    seen: set[str] = set()
+    todo = []
+    for spec in specs:
+        key = spec_key(spec)
+        if key not in skip and key not in seen:
+            todo.append(spec)
+        seen.add(key)
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="episode", disable=not progress,
+               desc="episodes", dynamic_ncols=True)
+    own_client = None
+    try:
+        if not todo:
+            results: Iterator = iter(())
+        elif executor == "dask":
+            if client is None:
+                client = own_client = dask_client(scheduler, jobs)
+            results = _dask_results(todo, client, job)
+        else:
+            results = _local_results(todo, min(jobs, len(todo)), job)
+        for record, data in results:
+            if data is not None and record.get("log"):
+                store.write_log(record["log"], data)
+            store.append(record)
+            bar.update(1)
+            if record.get("status") != "ok":
+                bar.write(f"episode failed: {record['scenario']} / {record['filter']} / seed "
+                          f"{record['seed']}: {record['error']}")
+    finally:
+        bar.close()
+        if own_client is not None:
+            own_client.close()
+    wanted = {spec_key(s) for s in specs}
+    return [r for r in store.latest() if record_key(r) in wanted]
+
+
+# -------------------------------------------------------------------------- tables
+
+#: Columns of the score table printed after a run: (field, header, decimals).
+TABLE_COLUMNS = (
+    ("position_rmse_m", "pos RMSE m", 3),
+    ("landmark_rmse_m", "lm RMSE m", 3),
+    ("map_precision", "map P", 2),
+    ("map_recall", "map R", 2),
+    ("association_accuracy", "assoc acc", 2),
+    ("nees_in_bounds", "NEES in", 2),
+    ("ess_ratio_mean", "ESS/N", 2),
+    ("landmark_diversity_final", "lm div final", 3),
+    ("filter_ms_per_step", "filter ms", 1),
+)
+
+
+def score_table(records: Sequence[dict[str, Any]]) -> str:
+    """A plain-text table: per scenario x filter, ``mean ± 95 % CI half-width`` over seeds."""
+    from scenarios.report import mean_ci
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((str(r["scenario"]), str(r["filter"])), []).append(r)
+    header = ["scenario", "filter", "ok/n", *(h for _, h, _ in TABLE_COLUMNS)]
+    body = []
+    for (scenario, name), rows in sorted(groups.items()):
+        ok = [r for r in rows if r.get("status") == "ok"]
+        cells = [scenario, name, f"{len(ok)}/{len(rows)}"]
+        for fld, _, dec in TABLE_COLUMNS:
+            iv = mean_ci(r.get(fld) for r in ok)
+            if iv.mean is None:
+                cells.append("n/a")
+            elif iv.ci_half_width is None:
+                cells.append(f"{iv.mean:.{dec}f}")
+            else:
+                cells.append(f"{iv.mean:.{dec}f}±{iv.ci_half_width:.{dec}f}")
+        body.append(cells)
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *body)]
+    lines = ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in [header, *body]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)

@@ -1,0 +1,256 @@
+"""The ``bearing-slam`` command line (also ``python -m scenarios``).
+
+Subcommands::
+
+    bearing-slam run --scenarios Office,Corridor --filters standard,modified --seeds 5 \\
+        --particles 500 --out DIR [--measurements frontend|oracle] [--set FIELD=VALUE ...] \\
+        [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--root-seed S] \\
+        [--max-steps T] [--retry-failed] [--no-progress]
+    bearing-slam report DIR
+    bearing-slam video ...          (see scenarios.video)
+    bearing-slam ablate --out DIR   (see scenarios.ablation)
+    bearing-slam compare --out DIR  (see scenarios.compare)
+
+Every argument is checked before any episode starts; a bad one (unknown scenario,
+filter, ``--set`` field or value, ...) prints one line ``bearing-slam: error: ...`` on
+stderr and exits with status 2. Ctrl-C stops a batch with status 130; the same command
+resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    """A bad command-line argument: reported as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors raised as ``UsageError`` (one line, no usage dump)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _csv_list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return items
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _assignment(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    return name.strip(), value.strip()
+
+
+def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] | None = None) -> None:
+    """The options ``run`` and ``ablate`` share (execution, seeds, step cap)."""
+    d = {"seeds": 3, "particles": 500, **(defaults or {})}
+    p.add_argument("--seeds", type=_positive_int, default=d["seeds"], help=f"seeds per scenario x filter (default {d['seeds']})")
+    p.add_argument("--particles", type=_positive_int, default=d["particles"], help=f"particles N (default {d['particles']})")
+    p.add_argument("--out", type=Path, required=True, help="results folder (resumed if it exists)")
+    p.add_argument("--measurements", choices=("frontend", "oracle"), default=d.get("measurements", "frontend"),
+                   help="measurement source (default %(default)s)")
+    p.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: all cores)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local", help="where episodes run")
+    p.add_argument("--scheduler", default=None, help="dask scheduler address (tcp://host:8786); default a local cluster")
+    p.add_argument("--root-seed", type=_non_negative_int, default=0, help="root SeedSequence entropy (default 0)")
+    p.add_argument("--max-steps", type=_positive_int, default=d.get("max_steps"), help="cap on env steps per episode")
+    p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="bearing-slam", description="Particle-filter bearing-only SLAM: batches, reports, ablations.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run a batch of scored episodes")
+    run.add_argument("--scenarios", type=_csv_list, required=True, help="comma-separated built-in names or .toml files")
+    run.add_argument("--filters", type=_csv_list, default=["standard", "modified"], help="comma-separated filter names")
+    run.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE",
+                     help="filter-config override for every episode (repeatable)")
+    add_batch_arguments(run)
+
+    rep = sub.add_parser("report", help="write DIR/report.md and plots from a results folder")
+    rep.add_argument("dir", type=Path)
+
+    vid = sub.add_parser("video", help="export one episode as an MP4")
+    vid.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.video")
+
+    abl = sub.add_parser("ablate", help="the paper's claims, one modification off at a time")
+    from scenarios.ablation import add_ablation_arguments
+
+    add_ablation_arguments(abl)
+
+    cmp_ = sub.add_parser("compare", help="standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother")
+    cmp_.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.compare")
+    return parser
+
+
+# ------------------------------------------------------------------------ validation
+
+
+def validate_scenarios(names: Sequence[str]) -> None:
+    from scenarios.runner import load_scenario_for
+
+    for name in names:
+        try:
+            load_scenario_for(name)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+
+
+def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:
+    """Unknown filter names, ``--set`` fields and values fail here, before any episode."""
+    import dataclasses
+
+    from scenarios.runner import FILTER_VARIANTS
+
+    for name in filters:
+        if name not in FILTER_VARIANTS:
+            raise UsageError(f"unknown filter {name!r}; choose one of {', '.join(sorted(FILTER_VARIANTS))}")
+    names = [n for n, _ in overrides]
+    if len(set(names)) != len(names):
+        raise UsageError(f"--set gives a field twice: {', '.join(sorted(names))}")
+    if "n_particles" in names:
+        raise UsageError("set the particle count with --particles, not --set n_particles=...")
+    for name in filters:
+        base, variant = FILTER_VARIANTS[name]
+        try:
+            if base == "fastslam2":
+                from filter.fastslam2 import FastSlam2Config
+
+                dataclasses.replace(FastSlam2Config(), n_particles=particles).with_overrides(dict(overrides))
+            else:
+                from filter.config import FilterConfig
+
+                preset = FilterConfig.standard if base == "standard" else FilterConfig.modified
+                preset(n_particles=particles).with_overrides({**variant, **dict(overrides)})
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"filter {name!r}: {exc}") from None
+
+
+def _check_executor(args: argparse.Namespace) -> None:
+    if args.scheduler and args.executor != "dask":
+        raise UsageError("--scheduler needs --executor dask")
+    if args.executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise UsageError("--executor dask needs the optional dask extra: pip install 'bearing-slam[dask]'") from None
+
+
+# -------------------------------------------------------------------------- commands
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from scenarios.batch import BatchSpec, run_batch, score_table
+
+    validate_scenarios(args.scenarios)
+    validate_filters(args.filters, args.particles, args.overrides)
+    _check_executor(args)
+    batch = BatchSpec(
+        scenarios=tuple(args.scenarios),
+        filters=tuple(args.filters),
+        seeds=args.seeds,
+        particles=args.particles,
+        source=args.measurements,
+        overrides=tuple(args.overrides),
+        root_seed=args.root_seed,
+        max_steps=args.max_steps,
+    )
+    records = run_batch(batch, args.out, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
+                        progress=not args.no_progress, retry_failed=args.retry_failed)
+    print(score_table(records))
+    failed = sum(1 for r in records if r.get("status") != "ok")
+    print(f"\n{len(records)} episodes in {args.out} ({failed} failed); "
+          f"rows in {args.out / 'episodes.csv'}; report: bearing-slam report {args.out}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from scenarios.report import write_report
+
+    if not args.dir.is_dir():
+        raise UsageError(f"results folder {args.dir} does not exist")
+    print(write_report(args.dir))
+    return 0
+
+
+def cmd_video(args: argparse.Namespace) -> int:
+    from scenarios.video import main_video
+
+    return int(main_video(list(args.args)) or 0)
+
+
+def cmd_ablate(args: argparse.Namespace) -> int:
+    from scenarios.ablation import run_ablation
+
+    validate_scenarios(args.scenarios)
+    _check_executor(args)
+    return run_ablation(args)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from scenarios.compare import main_compare
+
+    return int(main_compare(list(args.args)) or 0)
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": cmd_ablate, "compare": cmd_compare}
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UsageError as exc:
+        print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ValueError, TypeError, FileNotFoundError, RuntimeError) as exc:
+        # Bad input found after parsing (a malformed results folder, a missing extra):
+        # the messages name the file or field, so one line is enough.
+        print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("bearing-slam: interrupted; run the same command again to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED

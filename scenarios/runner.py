@@ -1,0 +1,415 @@
+"""One scored episode: env + measurement source + filter + route controller.
+
+``run_episode(EpisodeSpec) -> (record, log)`` builds the scenario's env, resets it with a
+seed spawned from the episode's root ``SeedSequence``, drives the route with
+``scenarios.route.RouteController`` on the *true* pose (the controller is the robot's
+driver, not part of the estimator), feeds each frame's detections and the measured
+odometry to the filter, and returns the flat score record (``scenarios.scoring``) and the
+``EpisodeLog`` it was computed from.
+
+Seeds: ``SeedSequence(spec.seed, spawn_key=(spec.seed_index,))`` is the episode's
+sequence (equal to ``SeedSequence(spec.seed).spawn(n)[spec.seed_index]``, so the episodes
+of a batch are independent streams of one root); it spawns, in this order, the env,
+filter, controller and measurement-source children. Each child's first 32-bit word is
+recorded (``env_seed`` is the integer passed to ``env.reset``). The route controller is
+deterministic and draws nothing from its stream; the stream is still spawned and
+recorded so that adding randomness to it later cannot shift the others.
+
+Frames: the filter works in the frame of the robot's true start pose (paper eq. 1);
+its estimates are mapped out to the world frame with that pose before logging.
+
+Filter time per step is ``predict`` + ``update``; front-end time is the measurement
+source; env time is ``env.step`` (physics and rendering). ``estimate()`` calls made only
+for logging are not charged to the filter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from envs.camera import CameraModel, wrap_angle
+from filter.interface import SlamFilter, UpdateResult
+from scenarios.episode_log import EpisodeLog
+from scenarios.scoring import score_from_log
+from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
+
+SOURCES = ("frontend", "oracle")
+
+#: Filters by name: ``(base preset, overrides applied on top)``. The ablation variants
+#: switch off one modification of the paper each (paper-notes §3-6).
+FILTER_VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
+    "standard": ("standard", {}),
+    "modified": ("modified", {}),
+    "modified-no-crossover": ("modified", {"crossover": "false"}),  # §4.1
+    "modified-no-batch": ("modified", {"batch_update": "false"}),  # §4.2
+    "modified-no-wq": ("modified", {"quality_exponent": "false"}),  # §4.3
+    "modified-no-diversified": ("modified", {"association": "nearest"}),  # §5.2
+    "modified-no-appearance": ("modified", {"appearance_gate": "false"}),  # §5 intro
+    "modified-no-pair": ("modified", {"initialisation": "single"}),  # §6
+    "modified-no-map-management": ("modified", {"map_management": "none"}),  # §7
+    "fastslam2": ("fastslam2", {}),
+}
+
+
+def _canonical_overrides(overrides: Any) -> tuple[tuple[str, str], ...]:
+    if isinstance(overrides, Mapping):
+        items = overrides.items()
+    else:
+        items = tuple(overrides)
+    out = []
+    for item in items:
+        if not (isinstance(item, tuple) and len(item) == 2):
+            raise TypeError(f"overrides must be a mapping or (field, value) pairs, got {item!r}")
+        name, value = item
+        if not isinstance(name, str) or not name:
+            raise TypeError(f"override field names must be non-empty strings, got {name!r}")
+        out.append((name, str(value).strip()))
+    names = [n for n, _ in out]
+    if len(set(names)) != len(names):
+        raise ValueError(f"an override field is given twice: {sorted(names)}")
+    return tuple(sorted(out))
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What to run. Frozen and hashable: the batch's resume key is built from it.
+
+    Attributes:
+        scenario: a built-in scenario name (``Office``, ...) or a path to a ``.toml`` file.
+        filter: a name in ``FILTER_VARIANTS`` (``standard``, ``modified``, an ablation
+            variant, ``fastslam2``).
+        particles: number of particles ``N``.
+        source: ``"frontend"`` (vision on the strips) or ``"oracle"`` (true bearings +
+            noise).
+        overrides: filter-config fields set on top of the preset, as ``(field, value)``
+            string pairs (a mapping is accepted and sorted).
+        seed: root ``SeedSequence`` entropy (a non-negative integer).
+        seed_index: which child of the root this episode uses (see the module docstring).
+        max_steps: stop after this many env steps (``None``: the route or the scenario's
+            ``max_episode_steps`` ends the episode).
+        oracle_sigma_rad: the oracle's bearing noise std; ``None``: the front-end's
+            column sigma (``FrontEndConfig.column_sigma_px``) at the image centre.
+    """
+
+    scenario: str
+    filter: str = "modified"
+    particles: int = 500
+    source: str = "frontend"
+    overrides: tuple[tuple[str, str], ...] = field(default=())
+    seed: int = 0
+    seed_index: int = 0
+    max_steps: int | None = None
+    oracle_sigma_rad: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "overrides", _canonical_overrides(self.overrides))
+        if not isinstance(self.scenario, str) or not self.scenario:
+            raise ValueError(f"scenario must be a non-empty string, got {self.scenario!r}")
+        if self.filter not in FILTER_VARIANTS:
+            raise ValueError(f"unknown filter {self.filter!r}; choose one of {sorted(FILTER_VARIANTS)}")
+        if self.source not in SOURCES:
+            raise ValueError(f"unknown measurement source {self.source!r}; choose one of {list(SOURCES)}")
+        for name in ("particles", "seed", "seed_index"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TypeError(f"{name} must be an integer, got {value!r}")
+        if self.particles < 1:
+            raise ValueError(f"particles must be >= 1, got {self.particles}")
+        if self.seed < 0 or self.seed_index < 0:
+            raise ValueError(f"seed and seed_index must be >= 0, got {self.seed}, {self.seed_index}")
+        if self.max_steps is not None and (isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1):
+            raise ValueError(f"max_steps must be an integer >= 1 or None, got {self.max_steps!r}")
+        if self.oracle_sigma_rad is not None and not (np.isfinite(self.oracle_sigma_rad) and self.oracle_sigma_rad > 0):
+            raise ValueError(f"oracle_sigma_rad must be finite and > 0, got {self.oracle_sigma_rad!r}")
+        if any(name == "n_particles" for name, _ in self.overrides):
+            raise ValueError("set the particle count with particles (--particles), not an n_particles override")
+
+    @property
+    def overrides_text(self) -> str:
+        """``field=value`` pairs joined by ``;`` (sorted), as recorded."""
+        return ";".join(f"{k}={v}" for k, v in self.overrides)
+
+    def seed_sequence(self) -> np.random.SeedSequence:
+        return np.random.SeedSequence(int(self.seed), spawn_key=(int(self.seed_index),))
+
+
+# ----------------------------------------------------------------------- building
+
+
+def load_scenario_for(name_or_path: str) -> Any:
+    """The ``Scenario`` of a built-in name or a ``.toml`` path (``ValueError`` if neither)."""
+    from scenarios.schema import BUILTIN_NAMES, builtin_scenario, load_scenario
+
+    if name_or_path in BUILTIN_NAMES:
+        return builtin_scenario(name_or_path)
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ValueError(f"scenario file {path} does not exist")
+        return load_scenario(path)
+    raise ValueError(f"unknown scenario {name_or_path!r}; choose one of {list(BUILTIN_NAMES)} or a .toml file")
+
+
+def _make_env(scenario: Any) -> Any:
+    import gymnasium as gym
+
+    import envs  # noqa: F401  (registers the BearingSlam ids)
+
+    return gym.make("BearingSlam/Custom-v0", scenario=scenario, disable_env_checker=True)
+
+
+def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
+    """The named filter with ``spec``'s particles and overrides, its odometry noise set
+    from the scenario's ``[noise]`` section (the filter knows the robot's odometry noise,
+    as a real robot's filter would be tuned to it). ``--set`` overrides win over both."""
+    base, variant_overrides = FILTER_VARIANTS[spec.filter]
+    noise = scenario.noise
+    odometry = {
+        "speed_noise_frac": noise.speed_prop,
+        "speed_noise_mps": noise.speed_mps,
+        "turn_noise_frac": noise.turn_prop,
+        "turn_noise_radps": noise.turn_radps,
+    }
+    if base == "fastslam2":
+        from filter.fastslam2 import FastSlam2, FastSlam2Config
+
+        config = dataclasses.replace(FastSlam2Config(), n_particles=spec.particles, **odometry)
+        config = config.with_overrides(dict(spec.overrides))
+        return FastSlam2(config, camera, rng)
+    from filter.config import FilterConfig
+    from filter.particle_filter import ParticleFilter
+
+    preset = FilterConfig.standard if base == "standard" else FilterConfig.modified
+    config = dataclasses.replace(preset(n_particles=spec.particles), **odometry)
+    config = config.with_overrides({**variant_overrides, **dict(spec.overrides)})
+    return ParticleFilter(config, camera, rng)
+
+
+def _make_source(spec: EpisodeSpec, camera: CameraModel, rng: np.random.Generator) -> MeasurementSource:
+    from filter.vision import FrontEndConfig
+
+    frontend_config = FrontEndConfig()
+    if spec.source == "frontend":
+        return FrontEndSource(camera, frontend_config)
+    sigma = spec.oracle_sigma_rad
+    if sigma is None:
+        sigma = float(camera.bearing_sigma(camera.cx_px, frontend_config.column_sigma_px))
+    return OracleSource(camera, sigma, rng, frontend_config.template_width_px)
+
+
+# -------------------------------------------------------------------------- frames
+
+
+def _rotation(phi: float) -> np.ndarray:
+    c, s = np.cos(phi), np.sin(phi)
+    return np.array([[c, -s], [s, c]])
+
+
+def to_world_points(xy: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Filter-frame points ``(..., 2)`` to world, for the start pose ``[x, y, phi]``."""
+    return np.asarray(xy, dtype=np.float64) @ _rotation(start[2]).T + start[:2]
+
+
+def to_world_poses(pose: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Filter-frame poses ``(..., 3)`` to world."""
+    pose = np.asarray(pose, dtype=np.float64)
+    out = np.empty_like(pose)
+    out[..., :2] = to_world_points(pose[..., :2], start)
+    out[..., 2] = wrap_angle(pose[..., 2] + start[2])
+    return out
+
+
+def to_world_covs(cov: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Filter-frame covariances ``(..., d, d)`` (d = 2 or 3) to world: ``J C J^T``."""
+    cov = np.asarray(cov, dtype=np.float64)
+    d = cov.shape[-1]
+    jac = np.eye(d)
+    jac[:2, :2] = _rotation(start[2])
+    return jac @ cov @ jac.T
+
+
+# ------------------------------------------------------------------------- episode
+
+StepObserver = Callable[[int, Mapping[str, Any], Mapping[str, Any], SlamFilter, LabelledDetections], None]
+
+
+def _seed_word(ss: np.random.SeedSequence) -> int:
+    return int(ss.generate_state(1, dtype=np.uint32)[0])
+
+
+def run_episode(spec: EpisodeSpec, observer: StepObserver | None = None) -> tuple[dict[str, Any], EpisodeLog]:
+    """Run and score one episode.
+
+    Args:
+        spec: what to run.
+        observer: called after every filter update as ``observer(step, obs, info,
+            filter, labelled_detections)`` (step 0 is the reset frame); for videos.
+
+    Returns:
+        ``(record, log)``: the flat score record (``scenarios.scoring.FIELDS``) and the
+        episode log it was computed from (``record == score_from_log(log)``).
+    """
+    from scenarios.route import RouteController
+
+    scenario = load_scenario_for(spec.scenario)
+    env_ss, filter_ss, controller_ss, source_ss = spec.seed_sequence().spawn(4)
+    env_seed = _seed_word(env_ss)
+    meta: dict[str, Any] = {
+        "scenario": spec.scenario,
+        "filter": spec.filter,
+        "seed": int(spec.seed_index),
+        "seed_index": int(spec.seed_index),
+        "root_seed": int(spec.seed),
+        "particles": int(spec.particles),
+        "source": spec.source,
+        "overrides": spec.overrides_text,
+        "max_steps": spec.max_steps,
+        "env_seed": env_seed,
+        "filter_seed": _seed_word(filter_ss),
+        "controller_seed": _seed_word(controller_ss),
+        "source_seed": _seed_word(source_ss),
+    }
+    env = _make_env(scenario)
+    try:
+        base = env.unwrapped
+        camera: CameraModel = base.camera
+        filt = make_filter(spec, scenario, camera, np.random.default_rng(filter_ss))
+        source = _make_source(spec, camera, np.random.default_rng(source_ss))
+        controller = RouteController(scenario)
+        arrays = _drive(spec, env, filt, source, controller, env_seed, observer)
+        arrays.update(
+            dt_s=np.asarray(float(base.dt_s)),
+            walls=np.asarray(base.walls, dtype=np.float64).reshape(-1, 4),
+            true_landmark_ids=np.asarray(base.landmark_ids, dtype=np.int64),
+            true_landmark_positions=np.asarray(base.landmark_positions, dtype=np.float64).reshape(-1, 2),
+        )
+    finally:
+        env.close()
+    log = EpisodeLog(arrays=arrays, meta=meta)
+    return score_from_log(log), log
+
+
+def _drive(
+    spec: EpisodeSpec,
+    env: Any,
+    filt: SlamFilter,
+    source: MeasurementSource,
+    controller: Any,
+    env_seed: int,
+    observer: StepObserver | None,
+) -> dict[str, np.ndarray]:
+    """The episode loop; returns the time-indexed and final arrays of the log."""
+    dt_s = float(env.unwrapped.dt_s)
+    obs, info = env.reset(seed=env_seed)
+    source.reset()
+    start = np.asarray(info["pose"], dtype=np.float64).copy()
+    seen: set[int] = set()
+    true_pose, est_pose, est_cov = [], [], []
+    t_env, t_front, t_filter, n_det = [], [], [], []
+    det_step, det_true, det_assoc, det_q = [], [], [], []
+    created_step, created_id, deleted_step, deleted_id = [], [], [], []
+
+    def observe(step: int, env_ms: float) -> None:
+        t0 = time.perf_counter()
+        labelled = source.measure(obs["strip"], info)
+        t1 = time.perf_counter()
+        if step > 0:
+            filt.predict(np.asarray(obs["odometry"], dtype=np.float64), dt_s)
+        result: UpdateResult = filt.update(labelled.detections)
+        t2 = time.perf_counter()
+        k = len(labelled.detections)
+        if np.shape(result.associations) != (k,):
+            raise ValueError(f"filter returned {np.shape(result.associations)} associations for {k} detections")
+        est = filt.estimate()
+        true_pose.append(np.asarray(info["pose"], dtype=np.float64))
+        est_pose.append(np.asarray(est.pose_mean, dtype=np.float64))
+        est_cov.append(np.asarray(est.pose_cov, dtype=np.float64))
+        t_env.append(env_ms)
+        t_front.append(1e3 * (t1 - t0))
+        t_filter.append(1e3 * (t2 - t1))
+        n_det.append(k)
+        seen.update(int(i) for i in np.asarray(info["visible_ids"]).reshape(-1))
+        det_step.append(np.full(k, step, dtype=np.int64))
+        det_true.append(labelled.true_ids)
+        det_assoc.append(np.asarray(result.associations, dtype=np.int64))
+        det_q.append(np.asarray(result.quality, dtype=np.float64))
+        created = np.asarray(result.created_ids, dtype=np.int64).reshape(-1)
+        deleted = np.asarray(result.deleted_ids, dtype=np.int64).reshape(-1)
+        created_step.append(np.full(created.size, step, dtype=np.int64))
+        created_id.append(created)
+        deleted_step.append(np.full(deleted.size, step, dtype=np.int64))
+        deleted_id.append(deleted)
+        if observer is not None:
+            observer(step, obs, info, filt, labelled)
+
+    observe(0, 0.0)
+    step = 0
+    cap = spec.max_steps
+    while not controller.done and (cap is None or step < cap):
+        action = controller.action(np.asarray(info["pose"], dtype=np.float64))
+        t0 = time.perf_counter()
+        obs, _, terminated, truncated, info = env.step(action)
+        env_ms = 1e3 * (time.perf_counter() - t0)
+        step += 1
+        observe(step, env_ms)
+        if terminated or truncated:
+            break
+    if step == 0:
+        raise ValueError(f"scenario {spec.scenario!r}: the route ended before the first step")
+
+    est = filt.estimate()
+    snap = filt.snapshot()
+    map_ids = np.asarray(est.landmark_ids, dtype=np.int64)
+    # The snapshot's landmarks in map_ids order, so the plots can pair them with the map.
+    snap_ids = np.asarray(snap.landmark_ids, dtype=np.int64)
+    order = {int(i): k for k, i in enumerate(snap_ids)}
+    missing = [int(i) for i in map_ids if int(i) not in order]
+    if missing:
+        raise ValueError(f"filter snapshot lacks landmarks {missing} of its estimate")
+    particle_landmarks = np.asarray(snap.landmarks, dtype=np.float64).reshape(len(snap.pose), -1, 2)
+    particle_landmarks = particle_landmarks[:, [order[int(i)] for i in map_ids], :]
+
+    def cat(parts: list[np.ndarray], dtype: Any) -> np.ndarray:
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
+
+    arrays: dict[str, np.ndarray] = {
+        "true_pose": np.stack(true_pose),
+        "est_pose": to_world_poses(np.stack(est_pose), start),
+        "est_pose_cov": to_world_covs(np.stack(est_cov), start),
+        "t_env_ms": np.asarray(t_env),
+        "t_frontend_ms": np.asarray(t_front),
+        "t_filter_ms": np.asarray(t_filter),
+        "n_detections": np.asarray(n_det, dtype=np.int64),
+        "start_pose": start,
+        "seen_true_ids": np.asarray(sorted(seen), dtype=np.int64),
+        "map_ids": map_ids,
+        "map_means": to_world_points(np.asarray(est.landmark_means, dtype=np.float64).reshape(-1, 2), start),
+        "map_covs": to_world_covs(np.asarray(est.landmark_covs, dtype=np.float64).reshape(-1, 2, 2), start),
+        "particle_pose": to_world_poses(np.asarray(snap.pose), start).astype(np.float32),
+        "particle_landmarks": to_world_points(particle_landmarks, start).astype(np.float32),
+        "particle_weights": np.asarray(snap.weights, dtype=np.float64),
+        "det_step": cat(det_step, np.int64),
+        "det_true_id": cat(det_true, np.int64),
+        "det_association": cat(det_assoc, np.int64),
+        "det_quality": cat(det_q, np.float64),
+        "created_step": cat(created_step, np.int64),
+        "created_id": cat(created_id, np.int64),
+        "deleted_step": cat(deleted_step, np.int64),
+        "deleted_id": cat(deleted_id, np.int64),
+    }
+    rows = len(true_pose)
+    for name, values in filt.diagnostics().items():
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (rows,):
+            raise ValueError(f"filter diagnostic {name!r} has shape {values.shape}, expected ({rows},)")
+        arrays[f"diag_{name}"] = values
+    for name in ("ess_ratio", "unique_ancestor_ratio", "landmark_diversity"):
+        if f"diag_{name}" not in arrays:
+            raise ValueError(f"filter diagnostics lack {name!r}")
+    return arrays

@@ -1,0 +1,58 @@
+"""The command line: bad arguments give one clear line and a non-zero exit, no traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from scenarios.cli import EXIT_USAGE, main
+
+BAD = [
+    (["run", "--scenarios", "Nowhere", "--out", "{out}"], "unknown scenario 'Nowhere'"),
+    (["run", "--scenarios", "Office", "--filters", "standard,bogus", "--out", "{out}"], "unknown filter 'bogus'"),
+    (["run", "--scenarios", "Office", "--set", "nonsense=1", "--out", "{out}"], "unknown FilterConfig field 'nonsense'"),
+    (["run", "--scenarios", "Office", "--set", "crossover=maybe", "--out", "{out}"], "crossover"),
+    (["run", "--scenarios", "Office", "--set", "crossover_prob=2", "--out", "{out}"], "crossover_prob"),
+    (["run", "--scenarios", "Office", "--set", "n_particles=5", "--out", "{out}"], "--particles"),
+    (["run", "--scenarios", "Office", "--seeds", "0", "--out", "{out}"], "--seeds"),
+    (["run", "--scenarios", "Office", "--particles", "5", "--out", "{out}"], "n_particles"),
+    (["run", "--scenarios", "Office"], "--out"),
+    (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
+    (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
+    (["report", "{missing_dir}"], "does not exist"),
+    (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
+    (["frobnicate"], "invalid choice"),
+]
+
+
+@pytest.mark.parametrize("argv, needle", BAD, ids=[" ".join(a[:3]) + f" [{n}]" for a, n in BAD])
+def test_bad_arguments_give_one_line_and_exit_2(argv, needle, tmp_path, capsys) -> None:
+    fill = {"out": str(tmp_path / "out"), "missing_toml": str(tmp_path / "none.toml"),
+            "missing_dir": str(tmp_path / "none")}
+    code = main([a.format(**fill) for a in argv])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE
+    assert err.startswith("bearing-slam: error:") and err.count("\n") == 1, err
+    assert needle in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_malformed_scenario_file_names_the_file(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\ndt_s = 'fast'\n")
+    assert main(["run", "--scenarios", str(bad), "--out", str(tmp_path / "o")]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.toml" in err
+
+
+def test_python_dash_m_scenarios_is_the_same_command(tmp_path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "scenarios", "run", "--scenarios", "Nowhere", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == EXIT_USAGE
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert "unknown scenario 'Nowhere'" in proc.stderr
