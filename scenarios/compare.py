@@ -1,0 +1,441 @@
+"""``bearing-slam compare``: the particle filters beside FastSLAM 2.0 and the GTSAM smoother.
+
+Usage::
+
+    bearing-slam compare --out DIR [--scenarios Office,...] [--seeds 10] [--particles 200]
+        [--measurements frontend|oracle] [--jobs N] [--root-seed S] [--max-steps T]
+        [--cost-particles 100,500,1000] [--cost-scenario Office] [--cost-steps 300]
+        [--executor local|dask] [--scheduler ADDRESS] [--retry-failed] [--no-progress]
+
+What it does:
+
+1. **Accuracy.** One batch (``scenarios.batch.run_batch``, resumable, into ``DIR``) of
+   the standard PF, the modified PF and FastSLAM 2.0 on every scenario x seed. Seed
+   index ``i`` is the same child of the root ``SeedSequence`` for every filter, so all
+   three see *identical episodes* (route, env noise and measurements do not depend on
+   the filter). Each episode's log also keeps the measured odometry and every
+   detection's bearing and sigma (``odometry``, ``det_bearing_rad``, ``det_sigma_rad``).
+2. **Smoother.** For each scenario x seed, the GTSAM batch smoother
+   (``filter.smoother``) runs on that episode's odometry and the detections' *true*
+   labels (detections labelled spurious are left out), with the scenario's odometry
+   noise. It is scored with the runner's scorer functions (``scenarios.scoring``). A
+   smoother that did not converge gives no numbers (its row says so); records go to
+   ``DIR/smoother.jsonl``.
+3. **Cost.** Filter time per step (``predict`` + ``update``) of the three filters at
+   each ``--cost-particles`` N, on the first ``--cost-steps`` steps of seed 0 of
+   ``--cost-scenario``, run one episode at a time (``DIR/cost``) so timings do not
+   compete for cores; as ratios to the standard PF at the same N. The smoother's cost is
+   its solve time per step over the accuracy episodes, as a ratio to the standard PF at
+   ``--particles``.
+
+Accuracy figures are means over seeds; each ratio to the smoother is the ratio of the
+means over the seeds where both the method's episode is ``ok`` and the smoother
+converged. Outputs: ``DIR/compare.md`` and ``DIR/compare.json``::
+
+    {"settings": {...},
+     "accuracy": [{"scenario", "method", "episodes", "ok", "position_rmse_m",
+                   "position_rmse_m_ratio_to_smoother", "landmark_rmse_m", ...}],
+     "cost": [{"method", "N", "ms_per_step", "ratio_to_standard"}],
+     "smoother": [one record per scenario x seed]}
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import traceback
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from envs.camera import wrap_angle
+from scenarios.episode_log import EpisodeLog, atomic_write_bytes
+
+METHODS = ("standard", "modified", "fastslam2")
+SMOOTHER = "smoother"
+#: Accuracy fields of the tables: (field, header, decimals).
+ACCURACY_COLUMNS = (
+    ("position_rmse_m", "pos RMSE m", 3),
+    ("landmark_rmse_m", "lm RMSE m", 3),
+    ("map_precision", "map P", 2),
+    ("map_recall", "map R", 2),
+    ("nees_mean", "NEES", 2),
+)
+#: Fields averaged per scenario x method in ``compare.json`` (ratios only for the table's).
+SUMMARY_FIELDS = tuple(f for f, _, _ in ACCURACY_COLUMNS) + ("nees_in_bounds", "association_accuracy")
+SMOOTHER_JSONL = "smoother.jsonl"
+COST_DIR = "cost"
+
+
+# ------------------------------------------------------------------ the batch job
+
+
+class _Capture:
+    """Observer for ``run_episode``: the measured odometry and each detection's bearing."""
+
+    def __init__(self) -> None:
+        self.odometry: list[np.ndarray] = []
+        self.bearing: list[np.ndarray] = []
+        self.sigma: list[np.ndarray] = []
+
+    def __call__(self, step: int, obs: Mapping[str, Any], info: Any, filt: Any, labelled: Any) -> None:
+        if step > 0:
+            self.odometry.append(np.asarray(obs["odometry"], dtype=np.float64).reshape(2))
+        self.bearing.append(np.asarray(labelled.detections.bearing_rad, dtype=np.float64))
+        self.sigma.append(np.asarray(labelled.detections.sigma_rad, dtype=np.float64))
+
+    def arrays(self, n_detections: int) -> dict[str, np.ndarray]:
+        bearing = np.concatenate(self.bearing) if self.bearing else np.zeros(0)
+        if bearing.shape[0] != n_detections:
+            raise ValueError(f"captured {bearing.shape[0]} detections, the log has {n_detections}")
+        return {
+            "odometry": np.stack(self.odometry) if self.odometry else np.zeros((0, 2)),
+            "det_bearing_rad": bearing,
+            "det_sigma_rad": np.concatenate(self.sigma) if self.sigma else np.zeros(0),
+        }
+
+
+def compare_job(spec: Any) -> tuple[dict[str, Any], bytes | None]:
+    """``scenarios.batch.run_job`` plus the odometry and bearings the smoother needs."""
+    from scenarios.batch import log_name, spec_meta
+    from scenarios.runner import run_episode
+    from scenarios.scoring import failed_record
+
+    name = log_name(spec)
+    capture = _Capture()
+    try:
+        record, log = run_episode(spec, observer=capture)
+        arrays = dict(log.arrays, **capture.arrays(int(log["det_step"].shape[0])))
+    except Exception as exc:  # the episode's failure is data, not a batch crash
+        frames = traceback.extract_tb(exc.__traceback__)
+        where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+        return failed_record(spec_meta(spec), f"{type(exc).__name__}: {exc}{where}"), None
+    return dict(record, log=name), EpisodeLog(arrays=arrays, meta=dict(log.meta, log=name)).to_bytes()
+
+
+# ------------------------------------------------------------------ the smoother
+
+
+def smoother_config_for(scenario: Any) -> Any:
+    """``SmootherConfig`` with the scenario's odometry noise (as the filters get it)."""
+    from filter.smoother import SmootherConfig
+
+    noise = scenario.noise
+    return SmootherConfig(
+        speed_noise_frac=noise.speed_prop,
+        speed_noise_mps=noise.speed_mps,
+        turn_noise_frac=noise.turn_prop,
+        turn_noise_radps=noise.turn_radps,
+    )
+
+
+def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
+    """Run the smoother on an episode log and score it like the filters.
+
+    Returns ``(record, SmootherResult)``. The record has the scenario, ``method =
+    "smoother"``, seed, ``converged``, ``message``, ``excluded_landmarks``,
+    ``iterations``, ``final_error``, ``solve_ms_per_step`` and, only when converged, the
+    accuracy fields of ``scenarios.scoring`` that apply (no association: it is given the
+    true one).
+    """
+    from filter.smoother import BearingObservations, smooth
+    from scenarios.runner import to_world_covs, to_world_points, to_world_poses
+    from scenarios.scoring import map_scores, nees, NEES_BOUNDS
+
+    for key in ("odometry", "det_bearing_rad", "det_sigma_rad"):
+        if key not in log:
+            raise ValueError(f"episode log lacks {key!r}: it was not written by bearing-slam compare")
+    label = log["det_true_id"]
+    keep = label >= 0
+    obs = BearingObservations(
+        pose_index=log["det_step"][keep],
+        landmark_id=label[keep],
+        bearing_rad=log["det_bearing_rad"][keep],
+        sigma_rad=log["det_sigma_rad"][keep],
+    )
+    result = smooth(log["odometry"], float(log["dt_s"]), obs, config)
+    steps = int(log["odometry"].shape[0])
+    record: dict[str, Any] = {
+        "scenario": log.meta.get("scenario"),
+        "method": SMOOTHER,
+        "seed": log.meta.get("seed"),
+        "root_seed": log.meta.get("root_seed"),
+        "steps": steps,
+        "converged": bool(result.converged),
+        "message": result.message,
+        "bearings_used": int(result.n_bearings),
+        "landmarks_solved": int(result.landmark_ids.size),
+        "excluded_landmarks": int(result.excluded_ids.size),
+        "iterations": int(result.iterations),
+        "final_error": _finite(result.final_error),
+        "solve_ms_per_step": 1e3 * result.solve_time_s / max(steps, 1),
+    }
+    fields = dict.fromkeys(SUMMARY_FIELDS + ("final_position_error_m", "heading_rmse_rad"))
+    if result.converged:
+        start = log["start_pose"]
+        est = to_world_poses(result.trajectory, start)
+        covs = (
+            to_world_covs(result.pose_covs, start)
+            if result.pose_covs is not None
+            else np.full((est.shape[0], 3, 3), np.nan)
+        )
+        scored = EpisodeLog(
+            arrays={
+                "true_pose": log["true_pose"],
+                "est_pose": est,
+                "est_pose_cov": covs,
+                "map_means": to_world_points(result.landmark_positions, start),
+                "true_landmark_ids": log["true_landmark_ids"],
+                "true_landmark_positions": log["true_landmark_positions"],
+                "seen_true_ids": log["seen_true_ids"],
+            }
+        )
+        err = np.linalg.norm(est[1:, :2] - log["true_pose"][1:, :2], axis=1)
+        head = wrap_angle(est[1:, 2] - log["true_pose"][1:, 2])
+        fields.update(
+            position_rmse_m=_finite(np.sqrt(np.mean(err**2))),
+            final_position_error_m=_finite(err[-1]),
+            heading_rmse_rad=_finite(np.sqrt(np.mean(head**2))),
+            **{k: v for k, v in map_scores(scored).items() if k in ("landmark_rmse_m", "map_precision", "map_recall")},
+        )
+        if result.pose_covs is not None:
+            e = nees(scored)[1:]
+            fields.update(
+                nees_mean=_finite(np.mean(e)),
+                nees_in_bounds=float(np.mean((e >= NEES_BOUNDS[0]) & (e <= NEES_BOUNDS[1]))),
+            )
+    record.update(fields)
+    return record, result
+
+
+def _finite(x: Any) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[dict[str, Any]]:
+    """Smoother records for every (scenario, seed) with an ok filter log; resumable."""
+    from scenarios.runner import load_scenario_for
+
+    path = out_dir / SMOOTHER_JSONL
+    done: dict[tuple[str, int], dict[str, Any]] = {}
+    if path.exists():
+        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+            if line.strip():
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    raise ValueError(f"{path}:{number}: not valid JSON") from None
+                done[(str(row["scenario"]), int(row["seed"]))] = row
+    logs: dict[tuple[str, int], str] = {}
+    for r in records:  # any filter's log holds the same episode; take the first ok one
+        if r.get("status") == "ok" and r.get("log"):
+            logs.setdefault((str(r["scenario"]), int(r["seed"])), str(r["log"]))
+    out = []
+    configs: dict[str, Any] = {}
+    for key in sorted(logs):
+        if key not in done:
+            scenario = key[0]
+            if scenario not in configs:
+                configs[scenario] = smoother_config_for(load_scenario_for(scenario))
+            record, _ = smooth_log(EpisodeLog.load(out_dir / logs[key]), configs[scenario])
+            with open(path, "a", encoding="utf-8") as fh:
+                fh.write(json.dumps(record, allow_nan=False) + "\n")
+            done[key] = record
+        out.append(done[key])
+    return out
+
+
+# ------------------------------------------------------------------ aggregation
+
+
+def _mean(values: Sequence[Any]) -> float | None:
+    arr = np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else None
+
+
+def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per scenario x method means and ratios to the smoother (see the module docstring)."""
+    floor = {(str(s["scenario"]), int(s["seed"])): s for s in smoother if s.get("converged")}
+    rows = []
+    scenarios = sorted({str(r["scenario"]) for r in records} | {str(s["scenario"]) for s in smoother})
+    for scenario in scenarios:
+        groups: dict[str, list[dict[str, Any]]] = {m: [] for m in METHODS}
+        for r in records:
+            if str(r["scenario"]) == scenario and r.get("filter") in groups:
+                groups[str(r["filter"])].append(r)
+        sm = [s for s in smoother if str(s["scenario"]) == scenario]
+        for method, eps in [*groups.items(), (SMOOTHER, sm)]:
+            if not eps:
+                continue
+            ok = [e for e in eps if (e.get("converged") if method == SMOOTHER else e.get("status") == "ok")]
+            row: dict[str, Any] = {"scenario": scenario, "method": method, "episodes": len(eps), "ok": len(ok)}
+            for fld in SUMMARY_FIELDS:
+                row[fld] = _mean([e.get(fld) for e in ok])
+            for fld, _, _ in ACCURACY_COLUMNS:
+                paired = [(e.get(fld), floor[(scenario, int(e["seed"]))].get(fld)) for e in ok
+                          if (scenario, int(e["seed"])) in floor]
+                paired = [(a, b) for a, b in paired if a is not None and b is not None]
+                num, den = _mean([a for a, _ in paired]), _mean([b for _, b in paired])
+                row[f"{fld}_ratio_to_smoother"] = num / den if num is not None and den else None
+            rows.append(row)
+    return rows
+
+
+def cost_rows(cost_records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]],
+              accuracy_records: Sequence[dict[str, Any]], particles: int) -> list[dict[str, Any]]:
+    """Filter ms per step per method x N (ratio to standard at that N), then the smoother."""
+    ms: dict[tuple[str, int], float | None] = {}
+    for r in cost_records:
+        if r.get("status") == "ok":
+            ms[(str(r["filter"]), int(r["particles"]))] = r.get("filter_ms_per_step")
+    rows = []
+    for n in sorted({n for _, n in ms}):
+        ref = ms.get(("standard", n))
+        for method in METHODS:
+            value = ms.get((method, n))
+            rows.append({"method": method, "N": n, "ms_per_step": value,
+                         "ratio_to_standard": value / ref if value is not None and ref else None})
+    solve = _mean([s.get("solve_ms_per_step") for s in smoother])
+    std = _mean([r.get("filter_ms_per_step") for r in accuracy_records
+                 if r.get("filter") == "standard" and r.get("status") == "ok"])
+    if solve is not None:
+        rows.append({"method": SMOOTHER, "N": None, "ms_per_step": solve,
+                     "ratio_to_standard": solve / std if std else None,
+                     "note": f"batch solve time / steps; ratio to the standard PF at N = {particles} "
+                             "in the accuracy episodes"})
+    return rows
+
+
+# ------------------------------------------------------------------ tables
+
+
+def _fmt(value: Any, dec: int) -> str:
+    return "n/a" if value is None else f"{value:.{dec}f}"
+
+
+def _table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
+    """A Markdown table (readable as plain text too)."""
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *body)]
+    line = lambda cells: "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
+    return "\n".join([line(header), "|" + "|".join("-" * (w + 2) for w in widths) + "|", *map(line, body)])
+
+
+def accuracy_table(rows: Sequence[dict[str, Any]]) -> str:
+    header = ["scenario", "method", "ok/n", *(f"{h} (x smoother)" for _, h, _ in ACCURACY_COLUMNS)]
+    body = []
+    for r in rows:
+        cells = [r["scenario"], r["method"], f"{r['ok']}/{r['episodes']}"]
+        for fld, _, dec in ACCURACY_COLUMNS:
+            ratio = r.get(f"{fld}_ratio_to_smoother")
+            cells.append(f"{_fmt(r.get(fld), dec)} ({_fmt(ratio, 2)})")
+        body.append(cells)
+    return _table(header, body)
+
+
+def cost_table(rows: Sequence[dict[str, Any]]) -> str:
+    header = ["method", "N", "ms/step", "x standard"]
+    body = [[r["method"], "-" if r["N"] is None else str(r["N"]), _fmt(r["ms_per_step"], 2),
+             _fmt(r["ratio_to_standard"], 2)] for r in rows]
+    return _table(header, body)
+
+
+# ------------------------------------------------------------------ command line
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers >= 1, got {text!r}")
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from scenarios.cli import _Parser, _csv_list, _positive_int, add_batch_arguments
+    from scenarios.schema import BUILTIN_NAMES
+
+    p = _Parser(prog="bearing-slam compare",
+                description="Standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother on identical episodes.")
+    p.add_argument("--scenarios", type=_csv_list, default=list(BUILTIN_NAMES),
+                   help="comma-separated built-in names or .toml files (default: all built-in)")
+    add_batch_arguments(p, defaults={"seeds": 10, "particles": 200})
+    p.add_argument("--cost-particles", type=_int_list, default=[100, 500, 1000],
+                   help="particle counts of the cost table (default 100,500,1000)")
+    p.add_argument("--cost-scenario", default="Office", help="scenario of the cost episodes (default Office)")
+    p.add_argument("--cost-steps", type=_positive_int, default=300, help="steps of each cost episode (default 300)")
+    return p
+
+
+def main_compare(argv: Sequence[str]) -> int:
+    """Run the comparison (see the module docstring); returns the exit status."""
+    from scenarios.batch import BatchSpec, run_batch
+    from scenarios.cli import UsageError, _check_executor, validate_scenarios
+
+    args = build_parser().parse_args(list(argv))
+    validate_scenarios([*args.scenarios, args.cost_scenario])
+    _check_executor(args)
+    try:
+        import gtsam  # noqa: F401
+    except ImportError:
+        raise UsageError("compare needs the optional gtsam extra: pip install 'bearing-slam[gtsam]'") from None
+    out: Path = args.out
+    run = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
+               progress=not args.no_progress, retry_failed=args.retry_failed, job=compare_job)
+    batch = BatchSpec(scenarios=tuple(args.scenarios), filters=METHODS, seeds=args.seeds,
+                      particles=args.particles, source=args.measurements, root_seed=args.root_seed,
+                      max_steps=args.max_steps)
+    records = run_batch(batch, out, **run)
+    smoother = _smoother_records(records, out)
+    cost_specs = [
+        spec
+        for n in args.cost_particles
+        for spec in BatchSpec(scenarios=(args.cost_scenario,), filters=METHODS, seeds=1, particles=n,
+                              source=args.measurements, root_seed=args.root_seed,
+                              max_steps=args.cost_steps).episodes()
+    ]
+    cost_records = run_batch(cost_specs, out / COST_DIR, **dict(run, jobs=1, executor="local"))
+
+    acc = accuracy_rows(records, smoother)
+    cost = cost_rows(cost_records, smoother, records, args.particles)
+    settings = {
+        "scenarios": list(args.scenarios), "seeds": args.seeds, "particles": args.particles,
+        "measurements": args.measurements, "root_seed": args.root_seed, "max_steps": args.max_steps,
+        "cost_particles": list(args.cost_particles), "cost_scenario": args.cost_scenario,
+        "cost_steps": args.cost_steps,
+    }  # fmt: skip
+    command = " ".join(["bearing-slam compare", *map(str, argv)])
+    failed = [r for r in [*records, *cost_records] if r.get("status") != "ok"]
+    not_converged = [s for s in smoother if not s.get("converged")]
+    text = "\n".join([
+        "# Standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Settings: {json.dumps(settings)}",
+        "",
+        "## Accuracy (mean over seeds; in brackets the ratio to the smoother on the same seeds)",
+        "",
+        accuracy_table(acc),
+        "",
+        f"Failed episodes: {len(failed)}. Smoother not converged (no numbers): {len(not_converged)} of "
+        f"{len(smoother)}"
+        + "".join(f"\n- {s['scenario']} seed {s['seed']}: {s['message']}" for s in not_converged),
+        f"Smoother landmarks left out (too few bearings or parallax), mean per episode: "
+        f"{_fmt(_mean([s['excluded_landmarks'] for s in smoother]), 1)}.",
+        "",
+        f"## Cost (filter ms per step, {args.cost_scenario}, {args.cost_steps} steps; ratio to the standard PF)",
+        "",
+        cost_table(cost),
+        "",
+    ])  # fmt: skip
+    atomic_write_bytes(out / "compare.md", text.encode("utf-8"))
+    payload = {"settings": settings, "accuracy": acc, "cost": cost, "smoother": smoother}
+    atomic_write_bytes(out / "compare.json", json.dumps(payload, indent=2, allow_nan=False).encode("utf-8"))
+    print(text)
+    return 0

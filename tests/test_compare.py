@@ -1,0 +1,150 @@
+"""``bearing-slam compare``: the smoother on an episode log, the aggregation, and a tiny run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel, wrap_angle
+from scenarios.compare import (
+    METHODS,
+    accuracy_rows,
+    accuracy_table,
+    cost_rows,
+    cost_table,
+    main_compare,
+    smooth_log,
+)
+from scenarios.episode_log import EpisodeLog
+
+pytest.importorskip("gtsam", reason="the comparison's smoother needs the optional extra bearing-slam[gtsam]")
+
+DT_S = 0.1
+SIGMA_RAD = 0.005
+
+
+def synthetic_log(seed: int, start: np.ndarray, steps: int = 250) -> EpisodeLog:
+    """A runner-style episode log (world frame, robot starting at ``start``) of a robot
+    driving a 2.5 m circle inside a ring of 16 landmarks, one spurious detection a frame."""
+    rng = np.random.default_rng(seed)
+    cam = CameraModel()
+    c, s = np.cos(start[2]), np.sin(start[2])
+    rot = np.array([[c, -s], [s, c]])
+    ang = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    local_lm = np.stack([4.0 * np.cos(ang), 4.0 * np.sin(ang) + 2.5], axis=1)
+    world_lm = local_lm @ rot.T + start[:2]
+    pose = np.zeros(3)
+    local_poses, odometry = [pose.copy()], []
+    det_step, det_true, det_bearing = [], [], []
+    v, om = 0.5, 0.2
+    for t in range(1, steps + 1):
+        h = pose[2] + om * DT_S
+        pose = np.array([pose[0] + v * DT_S * np.cos(h), pose[1] + v * DT_S * np.sin(h), h])
+        local_poses.append(pose.copy())
+        odometry.append([v + rng.normal() * (0.05 * v + 0.005), om + rng.normal() * (0.05 * om + 0.005)])
+        d = local_lm - pose[:2]
+        b = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
+        seen = np.flatnonzero(cam.in_view(b))
+        det_step += [t] * (seen.size + 1)
+        det_true += [*seen.tolist(), -1]
+        det_bearing += [*wrap_angle(b[seen] + rng.normal(size=seen.size) * SIGMA_RAD).tolist(), rng.uniform(-0.5, 0.5)]
+    local_poses = np.array(local_poses)
+    true_pose = np.concatenate(
+        [local_poses[:, :2] @ rot.T + start[:2], wrap_angle(local_poses[:, 2:] + start[2])], axis=1
+    )
+    arrays = {
+        "true_pose": true_pose,
+        "start_pose": start,
+        "dt_s": np.asarray(DT_S),
+        "odometry": np.array(odometry),
+        "det_step": np.array(det_step),
+        "det_true_id": np.array(det_true),
+        "det_bearing_rad": np.array(det_bearing),
+        "det_sigma_rad": np.full(len(det_bearing), SIGMA_RAD),
+        "true_landmark_ids": np.arange(16),
+        "true_landmark_positions": world_lm,
+        "seen_true_ids": np.unique([t for t in det_true if t >= 0]),
+    }
+    return EpisodeLog(arrays=arrays, meta={"scenario": "Ring", "seed": seed, "root_seed": 0})
+
+
+def test_smoother_on_a_log_is_scored_in_the_world_frame() -> None:
+    from filter.smoother import SmootherConfig, dead_reckon
+
+    start = np.array([3.0, -2.0, 1.2])
+    log = synthetic_log(4, start)
+    record, result = smooth_log(log, SmootherConfig(speed_noise_mps=0.005, turn_noise_radps=0.005))
+    assert record["converged"] and record["method"] == "smoother"
+    dr = dead_reckon(log["odometry"], DT_S)
+    dr_err = np.linalg.norm(dr[1:, :2] - (log["true_pose"][1:, :2] - start[:2]) @ np.array(
+        [[np.cos(start[2]), -np.sin(start[2])], [np.sin(start[2]), np.cos(start[2])]]), axis=1)
+    # Measured: 0.016 m against dead reckoning 0.087 m; landmark RMSE 0.19 m, all mapped.
+    assert record["position_rmse_m"] < 0.5 * float(np.sqrt(np.mean(dr_err**2)))
+    assert record["map_recall"] == 1.0 and record["map_precision"] == 1.0
+    assert record["landmark_rmse_m"] < 0.4
+    assert 0.2 < record["nees_mean"] < 10.0
+    assert record["bearings_used"] == int(np.count_nonzero(log["det_true_id"] >= 0))  # spurious left out
+
+
+def test_a_log_without_bearings_is_refused() -> None:
+    from filter.smoother import SmootherConfig
+
+    log = synthetic_log(0, np.zeros(3), steps=20)
+    arrays = {k: v for k, v in log.arrays.items() if k != "det_bearing_rad"}
+    with pytest.raises(ValueError, match="det_bearing_rad"):
+        smooth_log(EpisodeLog(arrays=arrays, meta=log.meta), SmootherConfig())
+
+
+def test_ratios_pair_seeds_and_skip_unconverged_smoothers() -> None:
+    def rec(method: str, seed: int, rmse: float, status: str = "ok") -> dict:
+        return {"scenario": "A", "filter": method, "seed": seed, "status": status, "position_rmse_m": rmse,
+                "landmark_rmse_m": 2 * rmse, "map_precision": 1.0, "map_recall": 0.5, "nees_mean": 3.0,
+                "nees_in_bounds": 0.9, "association_accuracy": 0.8, "filter_ms_per_step": rmse}
+
+    records = [rec(m, s, r) for m, base in zip(METHODS, (1.0, 2.0, 3.0)) for s, r in ((0, base), (1, base + 1))]
+    smoother = [
+        {"scenario": "A", "seed": 0, "converged": True, "position_rmse_m": 0.5, "landmark_rmse_m": 1.0,
+         "map_precision": 1.0, "map_recall": 0.5, "nees_mean": 1.5, "solve_ms_per_step": 0.2},
+        {"scenario": "A", "seed": 1, "converged": False, "position_rmse_m": None, "solve_ms_per_step": 0.3},
+    ]  # fmt: skip
+    rows = {r["method"]: r for r in accuracy_rows(records, smoother)}
+    assert rows["standard"]["position_rmse_m"] == pytest.approx(1.5)  # both seeds
+    assert rows["standard"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(2.0)  # seed 0 only
+    assert rows["fastslam2"]["nees_mean_ratio_to_smoother"] == pytest.approx(2.0)
+    assert rows["smoother"]["ok"] == 1 and rows["smoother"]["episodes"] == 2
+    assert rows["smoother"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(1.0)
+    cost = cost_rows([dict(r, particles=100) for r in records if r["seed"] == 0], smoother, records, 100)
+    by = {(c["method"], c["N"]): c for c in cost}
+    assert by[("modified", 100)]["ratio_to_standard"] == pytest.approx(2.0)
+    assert by[("smoother", None)]["ratio_to_standard"] == pytest.approx(0.25 / 1.5)
+    assert "smoother" in accuracy_table(list(rows.values())) and "x standard" in cost_table(cost)
+
+
+def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
+    pytest.importorskip("envs.env", reason="needs the environment")
+    out = tmp_path / "cmp"
+    argv = ["--out", str(out), "--scenarios", "Corridor", "--seeds", "2", "--particles", "20",
+            "--measurements", "oracle", "--max-steps", "40", "--jobs", "1", "--no-progress",
+            "--cost-particles", "10,20", "--cost-steps", "5", "--cost-scenario", "Corridor"]  # fmt: skip
+    assert main_compare(argv) == 0
+    printed = capsys.readouterr().out
+    assert "## Accuracy" in printed and "## Cost" in printed
+    assert (out / "compare.md").read_text().startswith("# Standard PF")
+    data = json.loads((out / "compare.json").read_text())
+    methods = {r["method"] for r in data["accuracy"]}
+    assert methods == {*METHODS, "smoother"}
+    for row in data["accuracy"]:
+        assert {"scenario", "method", "position_rmse_m", "landmark_rmse_m", "map_precision", "map_recall",
+                "nees_mean", "position_rmse_m_ratio_to_smoother"} <= set(row)
+        assert row["ok"] == 2
+    assert {(c["method"], c["N"]) for c in data["cost"]} >= {(m, n) for m in METHODS for n in (10, 20)}
+    for c in data["cost"]:
+        assert c["ms_per_step"] > 0
+        if c["method"] == "standard":
+            assert c["ratio_to_standard"] == pytest.approx(1.0)
+    assert len(data["smoother"]) == 2 and all("converged" in s for s in data["smoother"])
+    # A rerun resumes: no episode is redone and the tables come out the same.
+    assert main_compare(argv) == 0
+    assert json.loads((out / "compare.json").read_text())["accuracy"] == data["accuracy"]
