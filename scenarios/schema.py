@@ -75,6 +75,7 @@ __all__ = [
     "RouteSpec",
     "load_scenario",
     "parse_scenario",
+    "point_segment_distance",
     "builtin_scenario",
 ]
 
@@ -247,7 +248,7 @@ class Scenario(_Frozen):
         return np.asarray(self.route.waypoints, dtype=np.float64).reshape(-1, 2)
 
 
-def _point_segment_distance(p: np.ndarray, seg: np.ndarray) -> np.ndarray:
+def point_segment_distance(p: np.ndarray, seg: np.ndarray) -> np.ndarray:
     """Distances ``(W,)`` from point ``p (2,)`` to segments ``seg (W, 4)``."""
     a, b = seg[:, :2], seg[:, 2:]
     ab = b - a
@@ -268,8 +269,8 @@ def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> 
     a, b = seg[:, :2], seg[:, 2:]
     d = np.minimum.reduce(
         [
-            _point_segment_distance(p, seg),
-            _point_segment_distance(q, seg),
+            point_segment_distance(p, seg),
+            point_segment_distance(q, seg),
             _points_segment_distance(a, p, q),
             _points_segment_distance(b, p, q),
         ]
@@ -303,18 +304,22 @@ def _geometry_problem(s: Scenario) -> str | None:
     lo, hi = walls.reshape(-1, 2).min(axis=0), walls.reshape(-1, 2).max(axis=0)
     if np.any(start <= lo) or np.any(start >= hi):
         return f"robot.start_xy_m: start {start.tolist()} lies outside the walls' extent"
-    dist = _point_segment_distance(start, walls)
+    dist = point_segment_distance(start, walls)
     i = int(np.argmin(dist))
     if dist[i] < need:
         return (
             f"robot.start_xy_m: start pose {start.tolist()} is {dist[i]:.3f} m from walls[{i}]; "
             f"it must be at least radius + {need - s.robot.radius_m:.3f} = {need:.3f} m away"
         )
+    if s.route.speed_mps > s.actions.max_speed_mps:
+        return (
+            f"route.speed_mps: {s.route.speed_mps} exceeds actions.max_speed_mps = {s.actions.max_speed_mps}"
+        )
     waypoints = s.waypoints_array
     if waypoints.shape[0] == 0:
         return "route.waypoints: empty route, give at least one waypoint"
     for k, w in enumerate(waypoints):
-        dist = _point_segment_distance(w, walls)
+        dist = point_segment_distance(w, walls)
         i = int(np.argmin(dist))
         if dist[i] < need:
             return (

@@ -1,0 +1,370 @@
+"""The Gymnasium environment: a unicycle robot seeing a textured indoor world through a strip."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
+from envs.camera import CameraModel, wrap_angle
+from envs.textures import WorldTextures, build_textures
+from envs.visibility import Visible, VisibilityOracle
+from envs.world import World
+from scenarios.route import RouteProgress
+from scenarios.schema import (
+    BUILTIN_NAMES,
+    WALL_RADIUS_M,
+    Scenario,
+    builtin_scenario,
+    load_scenario,
+    point_segment_distance,
+)
+
+_TOPDOWN_WIDTH_PX = 480
+_TOPDOWN_MARGIN_PX = 12
+
+
+def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
+    """A :class:`Scenario` from itself, a built-in name (``"Office"``) or a TOML path."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str) and scenario in BUILTIN_NAMES:
+        return builtin_scenario(scenario)
+    if isinstance(scenario, (str, Path)):
+        return load_scenario(scenario)
+    raise TypeError(
+        f"scenario must be a Scenario, a built-in name {list(BUILTIN_NAMES)} or a TOML path, "
+        f"got {type(scenario).__name__}"
+    )
+
+
+class BearingSlamEnv(gym.Env):
+    """
+    ## Description
+
+    A unicycle robot drives through a 2-D indoor world (pymunk) whose walls carry
+    procedural gray panels, and sees it through a forward-looking camera that renders a
+    thin grayscale strip (pyrender, headless). Every vertical panel boundary and every wall
+    corner is a landmark with a known world position. The environment simulates the sensing
+    of bearing-only SLAM after Kwok & Rad (2006): the observation is only what a robot
+    would have, a camera strip and noisy odometry; the ground truth is in `info`.
+
+    The true motion follows the paper's eq. 2 (the translation uses the *new* heading):
+    `phi' = phi + omega dt`, `x' = x + v dt cos(phi')`, `y' = y + v dt sin(phi')`, with
+    walls stopping the robot. The reported odometry is the motion the robot *achieved* over
+    the step, inverted through eq. 2, plus noise; integrating noise-free odometry
+    (`info["true_odometry"]`) with eq. 2 reproduces the true pose except on collision steps.
+
+    ## Action Space
+
+    `Box([-v_max, -omega_max], [v_max, omega_max], (2,), float32)`: commanded speed
+    `v` (m/s, along the heading) and turn rate `omega` (rad/s, counter-clockwise). Limits
+    come from the scenario's `[actions]`. Actions outside the box are **clipped** to it;
+    NaN or inf entries, or a shape other than `(2,)`, raise `ValueError`.
+
+    ## Observation Space
+
+    A `Dict`:
+
+    | Key        | Space                                   | Meaning                                                  |
+    |------------|-----------------------------------------|----------------------------------------------------------|
+    | `strip`    | `Box(0, 255, (H, W), uint8)`            | grayscale camera strip, row 0 on top, column 0 left      |
+    | `odometry` | `Box(-inf, inf, (2,), float32)`         | measured `(v m/s, omega rad/s)` over the last step       |
+
+    `H x W` is the scenario camera's `height_px x width_px` (default 32 x 320). The strip
+    carries motion blur along rows (a centred box of `|omega| * exposure_s * focal_px`
+    pixels) and additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless
+    disabled by the arguments below. Odometry noise std is `prop * |value| + const` for each
+    of speed and turn rate (`[noise]`). At reset the odometry is `(0, 0)`.
+
+    ## Info
+
+    | Key                    | Shape / type  | Meaning                                                          |
+    |------------------------|---------------|------------------------------------------------------------------|
+    | `pose`                 | `(3,)` f64    | true world pose `[x_m, y_m, phi_rad]`, phi wrapped to (-pi, pi] |
+    | `visible_ids`          | `(K,)` int64  | landmarks in the field of view, in range, not occluded (by id)   |
+    | `visible_bearings_rad` | `(K,)` f64    | their true robot-frame bearings (positive left)                  |
+    | `visible_columns_px`   | `(K,)` f64    | their continuous image columns (`envs.camera` convention)        |
+    | `visible_ranges_m`     | `(K,)` f64    | their distances from the camera                                  |
+    | `visible_contrast`     | `(K,)` f64    | expected gray step across each edge (0: seen, but no edge)       |
+    | `visible_polarity`     | `(K,)` int8   | +1 brighter to the right of the edge, -1 darker, 0 none          |
+    | `collision`            | `bool`        | the robot touched a wall during the step                         |
+    | `true_odometry`        | `(2,)` f64    | achieved `(v, omega)` inverted through eq. 2, noise-free         |
+    | `blur_px`              | `float`       | motion-blur length applied to this strip, pixels                 |
+    | `route_index`          | `int`         | next waypoint of the scenario's route (`P` when done)            |
+    | `step`                 | `int`         | steps since reset                                                |
+
+    ## Rewards
+
+    The environment is a sensing simulator, not a task: the reward is `0.0` per step, and
+    `-1.0` on a step with a collision.
+
+    ## Starting State
+
+    The scenario's start pose (`[robot]`), or `options={"start_pose": [x, y, phi]}` in
+    `reset`. The textures (the map) are fixed by the scenario's `texture.seed`; the seed
+    given to `reset` drives all noise, so it fully determines the episode.
+
+    ## Episode End
+
+    * Termination: the robot's true position has reached every waypoint of the scenario's
+      route in order (the same rule as `scenarios.route.RouteController.done`); or, with
+      `terminate_on_collision=True`, a collision.
+    * Truncation: `scenario.max_episode_steps` steps (also the registered `max_episode_steps`).
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import envs  # registers BearingSlam/<Name>-v0 for Corridor, Office, Loop, Hall, SymmetricRoom
+    env = gym.make("BearingSlam/Office-v0", render_mode="rgb_array")
+    env = gym.make("BearingSlam/Custom-v0", scenario="path/to/world.toml")
+    ```
+
+    `BearingSlamEnv(scenario, render_mode=None, *, motion_blur=True, sensor_noise=True,
+    terminate_on_collision=False)`: `scenario` is a `Scenario`, a built-in name or a TOML
+    path; `render_mode="rgb_array"` makes `render()` return a top-down view (walls in their
+    panel grays, landmarks, visible ones in red, robot, field of view, route) above the
+    current strip. `motion_blur=False` / `sensor_noise=False` give effect-free strips;
+    `strip_without_effects()` renders the current pose without either.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: Scenario | str | Path,
+        render_mode: str | None = None,
+        *,
+        motion_blur: bool = True,
+        sensor_noise: bool = True,
+        terminate_on_collision: bool = False,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.scenario: Scenario = resolve_scenario(scenario)
+        self.render_mode = render_mode
+        self.motion_blur = bool(motion_blur)
+        self.sensor_noise = bool(sensor_noise)
+        self.terminate_on_collision = bool(terminate_on_collision)
+
+        s = self.scenario
+        self.camera: CameraModel = s.camera_model
+        self.dt_s: float = float(s.dt_s)
+        self.walls: np.ndarray = s.walls_array
+        self.textures: WorldTextures = build_textures(s)
+        self.landmark_ids: np.ndarray = self.textures.landmark_ids
+        self.landmark_positions: np.ndarray = self.textures.landmark_positions
+        self.landmark_kinds: np.ndarray = self.textures.landmark_kinds
+        self._oracle = VisibilityOracle(self.camera, self.textures, self.walls, s.texture.background_gray)
+
+        high = np.array([s.actions.max_speed_mps, s.actions.max_turn_rate_radps], dtype=np.float32)
+        self.action_space = spaces.Box(-high, high, dtype=np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "strip": spaces.Box(0, 255, (self.camera.height_px, self.camera.width_px), dtype=np.uint8),
+                "odometry": spaces.Box(-np.inf, np.inf, (2,), dtype=np.float32),
+            }
+        )
+        self._renderer: Any = None  # created on first use, in the process that renders
+        self._world: World | None = None
+        self._progress: RouteProgress | None = None
+        self._step = 0
+        self._strip = np.zeros((self.camera.height_px, self.camera.width_px), dtype=np.uint8)
+        self._visible: Visible | None = None
+        self._topdown_base: np.ndarray | None = None
+
+    # --- rendering -------------------------------------------------------------------
+
+    def _clean_strip(self, pose: np.ndarray) -> np.ndarray:
+        if self._renderer is None:
+            from envs.renderer import StripRenderer  # lazy: pyrender/OpenGL load only when rendering
+
+            t = self.scenario.texture
+            self._renderer = StripRenderer(
+                self.camera, self.walls, self.textures, self.scenario.wall_height_m,
+                t.floor_gray, t.ceiling_gray, t.background_gray,
+            )
+        return self._renderer.render(pose)
+
+    def _observed_strip(self, pose: np.ndarray, turn_rate_radps: float) -> tuple[np.ndarray, float]:
+        strip = self._clean_strip(pose).astype(np.float32)
+        blur = blur_length_px(turn_rate_radps, self.scenario.noise.exposure_s, self.camera.focal_px)
+        if self.motion_blur:
+            strip = motion_blur(strip, blur)
+        if self.sensor_noise:
+            strip = add_sensor_noise(strip, self.scenario.noise.pixel_std, self.np_random)
+        return to_uint8(strip), (blur if self.motion_blur else 0.0)
+
+    def strip_without_effects(self) -> np.ndarray:
+        """``(H, W)`` uint8 strip of the current true pose with neither blur nor noise."""
+        if self._world is None:
+            raise RuntimeError("call reset() before strip_without_effects()")
+        return self._clean_strip(self._world.pose)
+
+    # --- gymnasium API ---------------------------------------------------------------
+
+    def _info(self, pose: np.ndarray, collision: bool, true_odometry: np.ndarray, blur_px: float) -> dict[str, Any]:
+        assert self._world is not None and self._progress is not None
+        vis = self._oracle.visible(self._world.space, pose)
+        self._visible = vis
+        return {
+            "pose": pose.copy(),
+            "visible_ids": vis.ids,
+            "visible_bearings_rad": vis.bearings_rad,
+            "visible_columns_px": vis.columns_px,
+            "visible_ranges_m": vis.ranges_m,
+            "visible_contrast": vis.contrast,
+            "visible_polarity": vis.polarity,
+            "collision": bool(collision),
+            "true_odometry": true_odometry.copy(),
+            "blur_px": float(blur_px),
+            "route_index": int(self._progress.index),
+            "step": int(self._step),
+        }
+
+    def _start_pose(self, options: dict[str, Any] | None) -> np.ndarray:
+        if not options or options.get("start_pose") is None:
+            return self.scenario.robot.start_pose
+        pose = np.asarray(options["start_pose"], dtype=np.float64)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {options['start_pose']!r}")
+        gap = point_segment_distance(pose[:2], self.walls)
+        need = self.scenario.robot.radius_m + WALL_RADIUS_M
+        if gap.min() < need:
+            raise ValueError(
+                f"options['start_pose'] {pose[:2].tolist()} is {gap.min():.3f} m from walls[{int(gap.argmin())}]; "
+                f"the robot needs {need:.3f} m"
+            )
+        return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        start = self._start_pose(options)
+        self._world = World(self.scenario, start)
+        self._progress = RouteProgress(self.scenario.waypoints_array, self.scenario.route.arrival_radius_m)
+        self._step = 0
+        pose = self._world.pose
+        self._progress.update(pose[:2])
+        self._strip, blur = self._observed_strip(pose, 0.0)
+        obs = {"strip": self._strip.copy(), "odometry": np.zeros(2, dtype=np.float32)}
+        return obs, self._info(pose, False, np.zeros(2), blur)
+
+    def _validated_action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action)
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise ValueError(f"action must be numeric [v_mps, omega_radps], got dtype {a.dtype}")
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) [v_mps, omega_radps], got shape {a.shape}")
+        a = a.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        return np.clip(a, self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64))
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        if self._world is None or self._progress is None:
+            raise RuntimeError("call reset() before step()")
+        v_cmd, omega_cmd = self._validated_action(action)
+        before = self._world.pose
+        collision = self._world.step(float(v_cmd), float(omega_cmd))
+        after = self._world.pose
+        self._step += 1
+
+        # Eq. 2 inverted: the turn is the heading change, the speed the displacement along
+        # the new heading (the lateral part, nonzero only when sliding on a wall, is lost).
+        omega = float(wrap_angle(after[2] - before[2])) / self.dt_s
+        v = ((after[0] - before[0]) * math.cos(after[2]) + (after[1] - before[1]) * math.sin(after[2])) / self.dt_s
+        true_odometry = np.array([v, omega])
+        n = self.scenario.noise
+        std = np.array([n.speed_prop * abs(v) + n.speed_mps, n.turn_prop * abs(omega) + n.turn_radps])
+        measured = (true_odometry + std * self.np_random.standard_normal(2)).astype(np.float32)
+
+        self._strip, blur = self._observed_strip(after, omega)
+        self._progress.update(after[:2])
+        terminated = self._progress.done or (self.terminate_on_collision and collision)
+        truncated = (not terminated) and self._step >= self.scenario.max_episode_steps
+        obs = {"strip": self._strip.copy(), "odometry": measured}
+        reward = -1.0 if collision else 0.0
+        return obs, reward, bool(terminated), bool(truncated), self._info(after, collision, true_odometry, blur)
+
+    # --- top-down view ---------------------------------------------------------------
+
+    def _to_px(self, xy: np.ndarray) -> np.ndarray:
+        lo, scale, height = self._topdown_frame
+        p = (np.asarray(xy, dtype=np.float64) - lo) * scale
+        return np.stack([p[..., 0] + _TOPDOWN_MARGIN_PX, height - _TOPDOWN_MARGIN_PX - p[..., 1]], axis=-1)
+
+    def _build_topdown_base(self) -> np.ndarray:
+        pts = self.walls.reshape(-1, 2)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        scale = (_TOPDOWN_WIDTH_PX - 2 * _TOPDOWN_MARGIN_PX) / max(hi[0] - lo[0], 1e-6)
+        height = int(math.ceil((hi[1] - lo[1]) * scale)) + 2 * _TOPDOWN_MARGIN_PX
+        self._topdown_frame = (lo, scale, height)
+        img = np.full((height, _TOPDOWN_WIDTH_PX, 3), 255, dtype=np.uint8)
+        route = np.vstack([self.scenario.robot.start_xy_m, self.scenario.waypoints_array])
+        cv2.polylines(img, [np.rint(self._to_px(route)).astype(np.int32)], False, (170, 225, 170), 1, cv2.LINE_AA)
+        for seg, wt in zip(self.walls, self.textures.walls):
+            a, b = self._to_px(seg[:2]), self._to_px(seg[2:])
+            cv2.line(img, tuple(np.rint(a).astype(int)), tuple(np.rint(b).astype(int)), (0, 0, 0), 5, cv2.LINE_AA)
+            cuts = wt.boundaries_texel / wt.image.shape[1]
+            for k, g in enumerate(wt.grays):
+                p0, p1 = a + cuts[k] * (b - a), a + cuts[k + 1] * (b - a)
+                cv2.line(img, tuple(np.rint(p0).astype(int)), tuple(np.rint(p1).astype(int)), (int(g),) * 3, 3)
+        for p in np.rint(self._to_px(self.landmark_positions)).astype(int):
+            cv2.circle(img, tuple(p), 2, (60, 60, 200), -1)
+        return img
+
+    def render(self) -> np.ndarray | None:
+        """Top-down view above the current strip, ``(h, 480, 3)`` uint8 RGB (``rgb_array`` mode)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        if self._topdown_base is None:
+            self._topdown_base = self._build_topdown_base()
+        img = self._topdown_base.copy()
+        if self._world is not None:
+            pose = self._world.pose
+            lo, scale, _ = self._topdown_frame
+            centre = self._to_px(pose[:2])
+            half = 0.5 * self.camera.hfov_rad
+            reach = self.camera.max_range_m
+            wedge = [centre] + [self._to_px(pose[:2] + reach * np.array([math.cos(pose[2] + d), math.sin(pose[2] + d)])) for d in (half, -half)]
+            cv2.polylines(img, [np.rint(np.array(wedge)).astype(np.int32)], True, (240, 160, 40), 1, cv2.LINE_AA)
+            if self._visible is not None:
+                for p in np.rint(self._to_px(self.landmark_positions[self._visible.ids])).astype(int):
+                    cv2.circle(img, tuple(p), 4, (230, 30, 30), -1)
+            c = tuple(np.rint(centre).astype(int))
+            cv2.circle(img, c, max(2, int(round(self.scenario.robot.radius_m * scale))), (40, 90, 230), -1, cv2.LINE_AA)
+            nose = self._to_px(pose[:2] + 2.0 * self.scenario.robot.radius_m * np.array([math.cos(pose[2]), math.sin(pose[2])]))
+            cv2.line(img, c, tuple(np.rint(nose).astype(int)), (0, 0, 0), 2, cv2.LINE_AA)
+        strip_h = int(round(self.camera.height_px * _TOPDOWN_WIDTH_PX / self.camera.width_px))
+        strip = cv2.resize(self._strip, (_TOPDOWN_WIDTH_PX, strip_h), interpolation=cv2.INTER_NEAREST)
+        gap = np.full((4, _TOPDOWN_WIDTH_PX, 3), 255, dtype=np.uint8)
+        return np.concatenate([img, gap, np.repeat(strip[:, :, None], 3, axis=2)], axis=0)
+
+    def close(self) -> None:
+        """Free the GL context (safe to call more than once)."""
+        if self._renderer is not None:
+            renderer, self._renderer = self._renderer, None
+            renderer.close()
+        super().close()
+
+    # --- pickling (gym.make_vec async, copies): each process makes its own GL context ---
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
