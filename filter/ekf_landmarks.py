@@ -40,9 +40,17 @@ def bearing_and_jacobians(
     return bearing, h_pose, h_lm
 
 
+def _mat_vec(cov: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``cov h^T`` as ``(..., d)``; spelled out over the d <= 3 components because batched
+    matmul and einsum are several times slower on such tiny matrices."""
+    d = h.shape[-1]
+    return np.stack([sum(cov[..., i, j] * h[..., j] for j in range(d)) for i in range(d)], axis=-1)
+
+
 def quad_form(h: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """``h cov h^T`` for row vectors ``h (..., d)`` and covariances ``cov (..., d, d)``."""
-    return np.einsum("...i,...ij,...j->...", h, cov, h)
+    d = h.shape[-1]
+    return sum(h[..., i] * sum(cov[..., i, j] * h[..., j] for j in range(d)) for i in range(d))
 
 
 def gaussian_log_pdf(innovation: np.ndarray, variance: np.ndarray) -> np.ndarray:
@@ -57,7 +65,7 @@ def ekf_bearing_update(
     h: np.ndarray,
     noise_var: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One scalar EKF update, Joseph form so the covariance stays symmetric PSD.
+    """One scalar EKF update, ``P' = P - (P h^T)(P h^T)^T / s``, symmetrised.
 
     Args:
         mean: ``(..., d)`` prior means.
@@ -65,20 +73,15 @@ def ekf_bearing_update(
         innovation: ``(...)`` wrapped measured-minus-predicted bearing, radians.
         h: ``(..., d)`` measurement Jacobian row.
         noise_var: ``(...)`` measurement noise variance (everything in the innovation
-            variance except ``h cov h^T``), rad^2.
+            variance except ``h cov h^T``), rad^2, > 0.
 
     Returns:
         Posterior ``(mean, cov)`` with the input shapes.
     """
-    ph = np.einsum("...ij,...j->...i", cov, h)
-    s = np.einsum("...i,...i->...", h, ph) + noise_var
-    gain = ph / s[..., None]
-    new_mean = mean + gain * innovation[..., None]
-    d = mean.shape[-1]
-    ikh = np.eye(d) - gain[..., :, None] * h[..., None, :]
-    new_cov = ikh @ cov @ np.swapaxes(ikh, -1, -2) + noise_var[..., None, None] * (
-        gain[..., :, None] * gain[..., None, :]
-    )
+    ph = _mat_vec(cov, h)
+    s = np.sum(h * ph, axis=-1) + noise_var
+    new_mean = mean + ph * (innovation / s)[..., None]
+    new_cov = cov - ph[..., :, None] * (ph / s[..., None])[..., None, :]
     new_cov = 0.5 * (new_cov + np.swapaxes(new_cov, -1, -2))
     return new_mean, new_cov
 

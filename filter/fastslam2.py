@@ -28,7 +28,7 @@ One step:
       variance ``R + H_m Sigma_m H_m^T + H_x P H_x^T``); the pose is then *sampled* from
       that measurement-informed Gaussian. The importance weight is the product of the
       sequential predictive densities ``N(nu_k; 0, S_k)`` (log space).
-   c. each associated landmark's EKF is updated from the sampled pose (Joseph form).
+   c. each associated landmark's EKF is updated from the sampled pose.
    d. undelayed initialisation of new landmarks (see below).
    e. map management by hit count (optional).
    f. resampling (systematic by default) when ESS / N falls below a threshold.
@@ -327,7 +327,7 @@ class FastSlam2:
         g = np.zeros((self._n, 3, 2))
         g[:, 0, 0], g[:, 1, 0] = dt * c, dt * s
         g[:, 0, 1], g[:, 1, 1], g[:, 2, 1] = -v * dt * dt * s, v * dt * dt * c, dt
-        cov = np.einsum("nij,j,nkj->nik", g, np.array([sv * sv, so * so]), g)
+        cov = (g * np.array([sv * sv, so * so])) @ np.swapaxes(g, 1, 2)
         jitter = np.array([cfg.pose_jitter_m**2, cfg.pose_jitter_m**2, cfg.pose_jitter_rad**2])
         cov[:, [0, 1, 2], [0, 1, 2]] += jitter
         if self._prior_cov is not None:
@@ -436,9 +436,12 @@ class FastSlam2:
             log_lik += gaussian_log_pdf(nu, z_var + quad_form(h_pose, cov))
             mean, cov = ekf_bearing_update(mean, cov, nu, h_pose, z_var)
             mean[:, 2] = wrap_angle(mean[:, 2])
-        evals, evecs = np.linalg.eigh(cov)
-        root = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]
-        self.pose = mean + np.einsum("nij,nj->ni", root, self._rng.standard_normal((self._n, 3)))
+        try:
+            root = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:  # round-off made a covariance indefinite
+            evals, evecs = np.linalg.eigh(cov)
+            root = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]
+        self.pose = mean + (root @ self._rng.standard_normal((self._n, 3, 1)))[:, :, 0]
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
         self.log_weights = self.log_weights + log_lik
 
@@ -490,10 +493,11 @@ class FastSlam2:
         if self.config.map_management == "none":
             return np.zeros(0, dtype=np.int64)
         slots = np.flatnonzero(self.active)
-        est = self.estimate()
-        mean_lm = np.einsum("n,nlk->lk", self._weights(), self.lm_mean[:, slots])
-        d = mean_lm - est.pose_mean[:2]
-        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - est.pose_mean[2])
+        w = self._weights()
+        xy = w @ self.pose[:, :2]
+        heading = np.arctan2(w @ np.sin(self.pose[:, 2]), w @ np.cos(self.pose[:, 2]))
+        d = np.tensordot(w, self.lm_mean[:, slots], axes=1) - xy
+        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - heading)
         visible = self.camera.in_view(bearing, self.config.visibility_margin_px) & (
             np.hypot(d[:, 0], d[:, 1]) < self.camera.max_range_m
         )
