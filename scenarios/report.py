@@ -344,14 +344,20 @@ def summarise(rows: Sequence[Mapping]) -> list[GroupSummary]:
 # -------------------------------------------------------------------------- markdown
 
 
+def format_number(value: float, decimals: int) -> str:
+    """``decimals`` fixed decimals; 3 significant digits with an exponent from 1e5 up
+    (a diverged NEES would otherwise fill the cell)."""
+    return f"{value:.3g}" if abs(value) >= 1e5 else f"{value:.{decimals}f}"
+
+
 def format_interval(interval: Interval, decimals: int, group_n: int) -> str:
     """``mean ± half`` for a table cell; says when the CI is undefined or ``n`` differs."""
     if interval.n == 0 or interval.mean is None:
         return "n/a"
-    text = f"{interval.mean:.{decimals}f}"
+    text = format_number(interval.mean, decimals)
     if interval.ci_half_width is None:
         return f"{text} (n={interval.n}, CI undefined)"
-    text += f" ± {interval.ci_half_width:.{decimals}f}"
+    text += f" ± {format_number(interval.ci_half_width, decimals)}"
     if interval.n != group_n:
         text += f" (n={interval.n})"
     return text

@@ -1,0 +1,634 @@
+"""An episode as an MP4: camera strip, top-down world and particle clouds, step by step.
+
+The video is made by *re-running* the episode (``scenarios.runner.run_episode`` with a
+per-step observer): the episode is deterministic in its ``EpisodeSpec``, so the replay is
+the recorded episode, and ``video_from_results`` checks that by comparing the replay's
+score record with the one in ``episodes.jsonl`` (all fields but the wall-time costs).
+Per-step particle clouds are never stored; each frame is drawn as the step happens.
+
+Frames are drawn with OpenCV (BGR, ``FRAME_SIZE_PX``): a header line (episode, step,
+time, ESS/N, landmark diversity), the camera strip scaled to the frame's width with the
+detected edge columns (yellow, above) and the true visible landmark columns (green,
+below), and the top-down world: walls, true landmarks (black x), true path (green) and
+robot with its field of view, estimated path (blue), pose particles (orange), landmark
+particles (purple), landmark means (red +) with 2-sigma ellipses. Everything drawn is in
+the world frame (metres): the filter's snapshot is mapped out of the filter frame with
+the true start pose, as the runner does for its log.
+
+Command line (``bearing-slam video ...``)::
+
+    bearing-slam video DIR --scenario Office --filter modified --seed 0 [--out FILE.mp4]
+    bearing-slam video --scenario Office --filter modified [--particles 500]
+        [--measurements frontend|oracle] [--set FIELD=VALUE ...] [--root-seed S]
+        [--seed 0] [--max-steps T] --out FILE.mp4
+    common: [--fps F] [--stride K] [--width-px W]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import cv2
+import numpy as np
+
+from scenarios.plots import covariance_ellipses
+
+#: Default frame width; the height follows from the panels below.
+FRAME_WIDTH_PX = 960
+HEADER_PX = 28
+STRIP_PX = 96
+MAP_PX = 600
+LEGEND_PX = 22
+#: Length of the drawn field-of-view rays, metres (the camera's range would clutter the map).
+FOV_RAY_M = 1.5
+FOURCC = "mp4v"
+VIDEOS_DIR = "videos"
+
+# BGR colours.
+_WHITE = (255, 255, 255)
+_BLACK = (0, 0, 0)
+_WALL = (60, 60, 60)
+_TRUE = (44, 160, 44)
+_EST = (180, 119, 31)
+_POSE_PARTICLE = (14, 127, 255)
+_LANDMARK_PARTICLE = (189, 103, 148)
+_MAP = (40, 39, 214)
+_DETECTION = (0, 215, 255)
+_FOV = (150, 210, 150)
+
+
+def frame_size(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
+    """``(width, height)`` in pixels of every frame for a given width (even, >= 320)."""
+    if int(width_px) != width_px or width_px < 320 or width_px % 2:
+        raise ValueError(f"video width_px must be an even integer >= 320, got {width_px!r}")
+    height = HEADER_PX + STRIP_PX * width_px // FRAME_WIDTH_PX + MAP_PX * width_px // FRAME_WIDTH_PX + LEGEND_PX
+    return int(width_px), int(height + height % 2)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """A written and re-read video file.
+
+    Attributes:
+        path: the MP4 file.
+        frames: number of frames, as counted by reading the file back with OpenCV.
+        width_px, height_px: frame size.
+        fps: frames per second.
+    """
+
+    path: Path
+    frames: int
+    width_px: int
+    height_px: int
+    fps: float
+
+
+class VideoSink:
+    """An MP4 file being written frame by frame (``cv2.VideoWriter``, ``mp4v`` fourcc).
+
+    ``close()`` releases the writer, reads the file back with ``cv2.VideoCapture`` and
+    raises ``RuntimeError`` unless it opens with the written frame count and size.
+
+    Args:
+        path: the ``.mp4`` to write (parent folders are created).
+        fps: frames per second (> 0).
+        size_px: ``(width, height)`` of every frame.
+    """
+
+    def __init__(self, path: Path, fps: float, size_px: tuple[int, int]) -> None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"video fps must be finite and > 0, got {fps!r}")
+        self.path = Path(path)
+        if self.path.suffix.lower() != ".mp4":
+            raise ValueError(f"video file must end in .mp4, got {self.path}")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fps = float(fps)
+        self.size_px = (int(size_px[0]), int(size_px[1]))
+        self.frames = 0
+        self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*FOURCC), self.fps, self.size_px)
+        if not self._writer.isOpened():
+            raise RuntimeError(f"OpenCV cannot open {self.path} for writing with fourcc {FOURCC!r}")
+
+    def write(self, frame: np.ndarray) -> None:
+        """Append one ``(height, width, 3)`` uint8 BGR frame."""
+        want = (self.size_px[1], self.size_px[0], 3)
+        if frame.dtype != np.uint8 or frame.shape != want:
+            raise ValueError(f"video frame must be uint8 of shape {want}, got {frame.dtype} {frame.shape}")
+        self._writer.write(frame)
+        self.frames += 1
+
+    def close(self) -> VideoInfo:
+        """Finish the file and verify it; returns what was read back."""
+        self._writer.release()
+        return verify_video(self.path, self.frames, self.size_px)
+
+    def __enter__(self) -> "VideoSink":
+        return self
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        self._writer.release()
+        if exc_type is not None:
+            self.path.unlink(missing_ok=True)  # no half-written video left behind
+
+
+def verify_video(path: Path, frames: int, size_px: tuple[int, int]) -> VideoInfo:
+    """Open ``path`` with ``cv2.VideoCapture``, count its frames by decoding them all, and
+    raise ``RuntimeError`` naming the file unless the count and size are as expected."""
+    capture = cv2.VideoCapture(str(path))
+    try:
+        if not capture.isOpened():
+            raise RuntimeError(f"OpenCV cannot open the written video {path}")
+        size = (int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        fps = float(capture.get(cv2.CAP_PROP_FPS))
+        count = 0
+        while capture.grab():
+            count += 1
+    finally:
+        capture.release()
+    if count != frames or size != tuple(size_px):
+        raise RuntimeError(
+            f"video {path} reads back as {count} frames of {size[0]}x{size[1]}, "
+            f"expected {frames} of {size_px[0]}x{size_px[1]}"
+        )
+    return VideoInfo(Path(path), count, size[0], size[1], fps)
+
+
+def write_video(frames: Iterable[np.ndarray], path: Path, fps: float) -> VideoInfo:
+    """Write BGR uint8 frames (all one size) to an MP4 and verify it (see ``VideoSink``)."""
+    frames = iter(frames)
+    first = next(frames, None)
+    if first is None:
+        raise ValueError(f"no frames to write to {path}")
+    first = np.asarray(first)
+    if first.ndim != 3:
+        raise ValueError(f"video frame must be (height, width, 3), got shape {first.shape}")
+    with VideoSink(path, fps, (first.shape[1], first.shape[0])) as sink:
+        sink.write(first)
+        for frame in frames:
+            sink.write(np.asarray(frame))
+        return sink.close()
+
+
+# --------------------------------------------------------------------------- drawing
+
+
+@dataclass(frozen=True)
+class WorldView:
+    """The static world and its mapping onto the map panel.
+
+    Attributes:
+        walls: ``(W, 4)`` wall segments, world metres.
+        true_landmarks: ``(L, 2)`` true landmark positions, world metres.
+        origin_px: pixel position of the world point ``lo_m``.
+        lo_m: ``(2,)`` lower-left world corner of the view, metres.
+        px_per_m: scale, pixels per metre.
+        panel_px: ``(width, height)`` of the map panel.
+    """
+
+    walls: np.ndarray
+    true_landmarks: np.ndarray
+    lo_m: np.ndarray
+    px_per_m: float
+    panel_px: tuple[int, int]
+    margin_px: int = 12
+
+    @classmethod
+    def fit(cls, walls: np.ndarray, true_landmarks: np.ndarray, panel_px: tuple[int, int]) -> "WorldView":
+        """The view that fits the walls and landmarks into the panel, 5 % padded."""
+        walls = np.asarray(walls, dtype=np.float64).reshape(-1, 4)
+        true_landmarks = np.asarray(true_landmarks, dtype=np.float64).reshape(-1, 2)
+        pts = np.concatenate([walls.reshape(-1, 2), true_landmarks])
+        if len(pts) == 0 or not np.all(np.isfinite(pts)):
+            raise ValueError("the video's world needs finite walls or landmarks to frame")
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.05 * np.maximum(hi - lo, 1.0)
+        lo, hi = lo - pad, hi + pad
+        margin = 12
+        scale = min((panel_px[0] - 2 * margin) / (hi[0] - lo[0]), (panel_px[1] - 2 * margin) / (hi[1] - lo[1]))
+        # Centre the world in the panel.
+        extra = (np.array(panel_px, dtype=np.float64) - 2 * margin) / scale - (hi - lo)
+        return cls(walls, true_landmarks, lo - 0.5 * extra, float(scale), (int(panel_px[0]), int(panel_px[1])), margin)
+
+    def to_px(self, xy: np.ndarray) -> np.ndarray:
+        """World points ``(..., 2)`` metres -> float pixel coordinates (y down)."""
+        xy = np.asarray(xy, dtype=np.float64)
+        u = self.margin_px + (xy[..., 0] - self.lo_m[0]) * self.px_per_m
+        v = self.panel_px[1] - self.margin_px - (xy[..., 1] - self.lo_m[1]) * self.px_per_m
+        return np.stack([u, v], axis=-1)
+
+
+@dataclass(frozen=True)
+class FrameState:
+    """What one frame shows, in the world frame (metres, radians).
+
+    Attributes:
+        step: env step (0: the reset frame); time_s: ``step * dt_s``.
+        strip: ``(H, W)`` uint8 camera strip.
+        detection_columns_px: ``(K,)`` columns of the detected edges.
+        true_columns_px: ``(V,)`` columns of the truly visible landmarks.
+        true_path: ``(t, 2)`` true positions so far; est_path: ``(t, 2)`` estimated.
+        true_pose: ``(3,)``; est_pose: ``(3,)``.
+        particle_pose: ``(N, 3)``; particle_landmarks: ``(N, M, 2)``.
+        map_means: ``(M, 2)``; map_covs: ``(M, 2, 2)``.
+        ess_ratio, landmark_diversity: the filter's last diagnostics (NaN if none).
+    """
+
+    step: int
+    time_s: float
+    strip: np.ndarray
+    detection_columns_px: np.ndarray
+    true_columns_px: np.ndarray
+    true_path: np.ndarray
+    est_path: np.ndarray
+    true_pose: np.ndarray
+    est_pose: np.ndarray
+    particle_pose: np.ndarray
+    particle_landmarks: np.ndarray
+    map_means: np.ndarray
+    map_covs: np.ndarray
+    ess_ratio: float
+    landmark_diversity: float
+
+
+def _dots(img: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], radius: int) -> None:
+    """Square dots of side ``2 radius + 1`` at float pixel positions ``(P, 2)``; vectorised."""
+    px = np.rint(px.reshape(-1, 2)).astype(np.int64)
+    h, w = img.shape[:2]
+    offsets = np.arange(-radius, radius + 1)
+    du, dv = np.meshgrid(offsets, offsets)
+    u = (px[:, 0:1] + du.reshape(1, -1)).ravel()
+    v = (px[:, 1:2] + dv.reshape(1, -1)).ravel()
+    keep = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    img[v[keep], u[keep]] = colour
+
+
+def _polyline(img: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], thickness: int) -> None:
+    if len(px) >= 2:
+        cv2.polylines(img, [np.rint(px).astype(np.int32).reshape(-1, 1, 2)], False, colour, thickness,
+                      lineType=cv2.LINE_AA)
+
+
+def _draw_map(view: WorldView, state: FrameState, hfov_rad: float) -> np.ndarray:
+    w, h = view.panel_px
+    img = np.full((h, w, 3), 255, dtype=np.uint8)
+    for x0, y0, x1, y1 in np.rint(view.to_px(view.walls.reshape(-1, 2, 2))).reshape(-1, 4).astype(int):
+        cv2.line(img, (x0, y0), (x1, y1), _WALL, 3, lineType=cv2.LINE_AA)
+    # Field of view: the two edge rays from the true pose.
+    x, y, phi = state.true_pose
+    for side in (-0.5, 0.5):
+        end = np.array([x, y]) + FOV_RAY_M * np.array([np.cos(phi + side * hfov_rad), np.sin(phi + side * hfov_rad)])
+        _polyline(img, view.to_px(np.array([[x, y], end])), _FOV, 1)
+    _dots(img, view.to_px(state.particle_landmarks[..., :2]), _LANDMARK_PARTICLE, 1)
+    _dots(img, view.to_px(state.particle_pose[:, :2]), _POSE_PARTICLE, 1)
+    # The true path thicker, under the estimate, so both show where they agree.
+    _polyline(img, view.to_px(state.true_path), _TRUE, 4)
+    _polyline(img, view.to_px(state.est_path), _EST, 1)
+    for u, v in np.rint(view.to_px(view.true_landmarks)).astype(int):
+        cv2.drawMarker(img, (u, v), _BLACK, cv2.MARKER_TILTED_CROSS, 10, 2)
+    if len(state.map_means):
+        outlines = view.to_px(covariance_ellipses(state.map_means, state.map_covs))
+        cv2.polylines(img, list(np.rint(outlines).astype(np.int32).reshape(len(outlines), -1, 1, 2)), True,
+                      _MAP, 1, lineType=cv2.LINE_AA)
+        for u, v in np.rint(view.to_px(state.map_means)).astype(int):
+            cv2.drawMarker(img, (u, v), _MAP, cv2.MARKER_CROSS, 10, 2)
+    for pose, colour in ((state.true_pose, _TRUE), (state.est_pose, _EST)):
+        centre = view.to_px(pose[:2])
+        nose = view.to_px(pose[:2] + 0.3 * np.array([np.cos(pose[2]), np.sin(pose[2])]))
+        c = tuple(int(t) for t in np.rint(centre))
+        cv2.circle(img, c, 6, colour, 2, lineType=cv2.LINE_AA)
+        cv2.line(img, c, tuple(int(t) for t in np.rint(nose)), colour, 2, lineType=cv2.LINE_AA)
+    return img
+
+
+_LEGEND = (("true path, robot", _TRUE), ("estimate", _EST), ("pose particles", _POSE_PARTICLE),
+           ("landmark particles", _LANDMARK_PARTICLE), ("map mean, 2-sigma", _MAP), ("true landmarks", _BLACK),
+           ("edges (strip)", _DETECTION))
+
+
+def _draw_legend(width_px: int, px_per_m: float) -> np.ndarray:
+    """The colour key in one row, and a 1 m scale bar at its right end."""
+    img = np.full((LEGEND_PX, width_px, 3), 255, dtype=np.uint8)
+    x, cy = 8, LEGEND_PX // 2
+    for label, colour in _LEGEND:
+        cv2.rectangle(img, (x, cy - 5), (x + 10, cy + 5), colour, -1)
+        cv2.putText(img, label, (x + 14, cy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _BLACK, 1, cv2.LINE_AA)
+        x += 22 + cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.38, 1)[0][0]
+    bar = int(round(px_per_m))
+    if x + 40 + bar < width_px:
+        cv2.line(img, (width_px - 10 - bar, cy), (width_px - 10, cy), _BLACK, 2)
+        cv2.putText(img, "1 m", (width_px - 40 - bar, cy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _BLACK, 1, cv2.LINE_AA)
+    return img
+
+
+def _draw_strip(state: FrameState, width_px: int, height_px: int) -> np.ndarray:
+    strip = np.asarray(state.strip)
+    if strip.dtype != np.uint8 or strip.ndim != 2:
+        raise ValueError(f"camera strip must be a 2-D uint8 image, got {strip.dtype} {strip.shape}")
+    img = cv2.cvtColor(cv2.resize(strip, (width_px, height_px), interpolation=cv2.INTER_NEAREST),
+                       cv2.COLOR_GRAY2BGR)
+    scale = width_px / strip.shape[1]
+    for columns, colour, (v0, v1) in ((state.detection_columns_px, _DETECTION, (0, height_px // 3)),
+                                      (state.true_columns_px, _TRUE, (2 * height_px // 3, height_px))):
+        for u in np.rint(np.asarray(columns, dtype=np.float64) * scale).astype(int):
+            cv2.line(img, (int(u), v0), (int(u), v1), colour, 2)
+    return img
+
+
+def render_frame(view: WorldView, state: FrameState, caption: str, *, width_px: int = FRAME_WIDTH_PX,
+                 hfov_rad: float) -> np.ndarray:
+    """One video frame: header, camera strip, top-down map, legend; ``(height, width, 3)`` BGR uint8.
+
+    ``view`` must have been fitted to the map panel of this width (``map_panel_px``).
+    """
+    width, height = frame_size(width_px)
+    strip_h = STRIP_PX * width // FRAME_WIDTH_PX
+    frame = np.full((height, width, 3), 255, dtype=np.uint8)
+    def fmt(x: float) -> str:
+        return "n/a" if not np.isfinite(x) else f"{x:.2f}"
+    text = (f"{caption}   step {state.step}   t = {state.time_s:.1f} s   ESS/N {fmt(state.ess_ratio)}   "
+            f"diversity {fmt(state.landmark_diversity)}   landmarks {len(state.map_means)}")
+    cv2.putText(frame, text, (8, HEADER_PX - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1, cv2.LINE_AA)
+    frame[HEADER_PX:HEADER_PX + strip_h] = _draw_strip(state, width, strip_h)
+    panel = _draw_map(view, state, hfov_rad)
+    if (panel.shape[1], panel.shape[0]) != map_panel_px(width):
+        raise ValueError(f"world view panel {panel.shape[1]}x{panel.shape[0]} is not the map panel "
+                         f"{map_panel_px(width)} of a {width}-wide frame")
+    top = HEADER_PX + strip_h
+    frame[top:top + panel.shape[0]] = panel
+    frame[top + panel.shape[0]:] = _draw_legend(width, view.px_per_m)
+    return frame
+
+
+def map_panel_px(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
+    """``(width, height)`` of the top-down panel in a frame of this width."""
+    width, height = frame_size(width_px)
+    return width, height - HEADER_PX - STRIP_PX * width // FRAME_WIDTH_PX - LEGEND_PX
+
+
+# --------------------------------------------------------------------------- replay
+
+
+class EpisodeRecorder:
+    """The ``run_episode`` observer that draws and writes one frame per kept step.
+
+    Args:
+        sink: the open video.
+        view: the world fitted to the map panel.
+        camera: the env's ``CameraModel`` (field of view of the drawn rays).
+        dt_s: env step length, seconds.
+        caption: header text naming the episode.
+        stride: keep every ``stride``-th step (step 0 always).
+        width_px: frame width.
+    """
+
+    def __init__(self, sink: VideoSink, view: WorldView, camera: Any, dt_s: float, caption: str,
+                 stride: int = 1, width_px: int = FRAME_WIDTH_PX) -> None:
+        if int(stride) != stride or stride < 1:
+            raise ValueError(f"video stride must be an integer >= 1, got {stride!r}")
+        self.sink, self.view, self.camera = sink, view, camera
+        self.dt_s, self.caption, self.stride, self.width_px = float(dt_s), caption, int(stride), int(width_px)
+        self._start: np.ndarray | None = None
+        self._true: list[np.ndarray] = []
+        self._est: list[np.ndarray] = []
+
+    def __call__(self, step: int, obs: Mapping[str, Any], info: Mapping[str, Any], filt: Any, labelled: Any) -> None:
+        from scenarios.runner import to_world_covs, to_world_points, to_world_poses
+
+        true_pose = np.asarray(info["pose"], dtype=np.float64)
+        if self._start is None:
+            self._start = true_pose.copy()  # the filter frame's origin (see scenarios.runner)
+        est = filt.estimate()
+        est_pose = to_world_poses(np.asarray(est.pose_mean, dtype=np.float64), self._start)
+        self._true.append(true_pose[:2])
+        self._est.append(est_pose[:2])
+        if step % self.stride:
+            return
+        snap = filt.snapshot()
+        diag = filt.diagnostics()
+        state = FrameState(
+            step=int(step),
+            time_s=step * self.dt_s,
+            strip=np.asarray(obs["strip"]),
+            detection_columns_px=np.asarray(labelled.detections.column_px, dtype=np.float64),
+            true_columns_px=np.asarray(info["visible_columns_px"], dtype=np.float64).reshape(-1),
+            true_path=np.asarray(self._true),
+            est_path=np.asarray(self._est),
+            true_pose=true_pose,
+            est_pose=est_pose,
+            particle_pose=to_world_poses(np.asarray(snap.pose, dtype=np.float64), self._start),
+            particle_landmarks=to_world_points(np.asarray(snap.landmarks, dtype=np.float64).reshape(-1, 2),
+                                               self._start),
+            map_means=to_world_points(np.asarray(est.landmark_means, dtype=np.float64).reshape(-1, 2), self._start),
+            map_covs=to_world_covs(np.asarray(est.landmark_covs, dtype=np.float64).reshape(-1, 2, 2), self._start),
+            ess_ratio=_last(diag.get("ess_ratio")),
+            landmark_diversity=_last(diag.get("landmark_diversity")),
+        )
+        self.sink.write(render_frame(self.view, state, self.caption, width_px=self.width_px,
+                                     hfov_rad=self.camera.hfov_rad))
+
+
+def _last(values: Any) -> float:
+    arr = np.asarray([] if values is None else values, dtype=np.float64).reshape(-1)
+    return float(arr[-1]) if arr.size else float("nan")
+
+
+def expected_frames(steps: int, stride: int) -> int:
+    """Frames of an episode of ``steps`` env steps (rows ``0..steps``) kept every ``stride``."""
+    return steps // stride + 1
+
+
+def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stride: int = 1,
+                        width_px: int = FRAME_WIDTH_PX) -> tuple[VideoInfo, dict[str, Any]]:
+    """Re-run one episode and write its MP4.
+
+    Args:
+        spec: a ``scenarios.runner.EpisodeSpec``.
+        path: the ``.mp4`` to write.
+        fps: frames per second; default real time, ``1 / (dt_s * stride)``.
+        stride: draw every ``stride``-th step (and step 0).
+        width_px: frame width (the height follows, see ``frame_size``).
+
+    Returns:
+        ``(info, record)``: the verified video (``info.frames == steps // stride + 1``)
+        and the replay's score record.
+    """
+    from envs import BearingSlamEnv
+    from scenarios.runner import load_scenario_for, run_episode
+
+    scenario = load_scenario_for(spec.scenario)
+    env = BearingSlamEnv(scenario)
+    try:
+        base = env.unwrapped
+        walls = np.asarray(base.walls, dtype=np.float64)
+        landmarks = np.asarray(base.landmark_positions, dtype=np.float64)
+        camera, dt_s = base.camera, float(base.dt_s)
+    finally:
+        env.close()
+    view = WorldView.fit(walls, landmarks, map_panel_px(width_px))
+    rate = 1.0 / (dt_s * stride) if fps is None else float(fps)
+    caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
+              f"{spec.filter} / seed {spec.seed_index}"
+    with VideoSink(path, rate, frame_size(width_px)) as sink:
+        record, _ = run_episode(spec, observer=EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px))
+        info = sink.close()
+    want = expected_frames(int(record["steps"]), stride)
+    if info.frames != want:
+        raise RuntimeError(f"video {path} has {info.frames} frames, expected {want} for {record['steps']} steps")
+    return info, record
+
+
+# ------------------------------------------------------------------- results folder
+
+#: Record fields that may differ between a run and its replay (wall times, log path).
+_UNREPEATABLE = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step", "log")
+
+
+def spec_from_record(record: Mapping[str, Any]) -> Any:
+    """The ``EpisodeSpec`` that reproduces a recorded episode."""
+    from scenarios.runner import EpisodeSpec
+
+    overrides = [tuple(item.split("=", 1)) for item in str(record.get("overrides") or "").split(";") if item]
+    return EpisodeSpec(
+        scenario=record["scenario"], filter=record["filter"], particles=int(record["particles"]),
+        source=record.get("source") or "frontend", overrides=tuple(overrides),
+        seed=int(record.get("root_seed") or 0), seed_index=int(record.get("seed_index", record["seed"])),
+        max_steps=record.get("max_steps"),
+    )
+
+
+def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
+                particles: int | None = None) -> dict[str, Any]:
+    """The ok record of one episode in a results folder (``particles`` picks among several).
+
+    Raises:
+        ValueError: no such ok episode, or several match (naming what tells them apart).
+    """
+    from scenarios.report import EPISODES_FILE, load_episodes
+
+    rows = [r for r in load_episodes(results_dir)
+            if r["scenario"] == scenario and r["filter"] == filter_name and r["seed"] == seed
+            and (particles is None or r.get("particles") == particles)]
+    where = Path(results_dir) / EPISODES_FILE
+    ok = [r for r in rows if r["status"] == "ok"]
+    if not ok:
+        what = "only a failed episode" if rows else "no episode"
+        raise ValueError(f"{where} has {what} for scenario={scenario!r} filter={filter_name!r} seed={seed}")
+    if len(ok) > 1:
+        raise ValueError(f"{where} has {len(ok)} ok episodes for scenario={scenario!r} filter={filter_name!r} "
+                         f"seed={seed} (particles {sorted(r.get('particles') for r in ok)}): pass --particles")
+    return ok[0]
+
+
+def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed: int, *,
+                       out: Path | None = None, particles: int | None = None, fps: float | None = None,
+                       stride: int = 1, width_px: int = FRAME_WIDTH_PX) -> VideoInfo:
+    """Replay a recorded episode of a results folder into an MP4 and check the replay.
+
+    The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``.
+
+    Raises:
+        ValueError: the episode is not in the folder.
+        RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
+            the video is then deleted.
+    """
+    from scenarios.report import display_name, file_stems
+
+    record = find_record(results_dir, scenario, filter_name, seed, particles)
+    if out is None:
+        stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
+        out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
+    info, replay = write_episode_video(spec_from_record(record), out, fps=fps, stride=stride, width_px=width_px)
+    differ = [k for k in record if k not in _UNREPEATABLE and k in replay and not _same(record[k], replay[k])]
+    if differ:
+        # Not a video of the recorded episode: remove it rather than mislabel it.
+        info.path.unlink(missing_ok=True)
+        raise RuntimeError(
+            f"replay of {display_name(scenario)} / {filter_name} / seed {seed} differs from the recorded "
+            f"episode in {', '.join(differ)}: the code or the scenario changed since the run "
+            "(without DIR, bearing-slam video films the episode as the code runs it now)"
+        )
+    return info
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as recorded in JSON (floats to round-trip precision)."""
+    return json.dumps(a) == json.dumps(b)
+
+
+# ---------------------------------------------------------------------- command line
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        # The CLI prints a ValueError as one line with exit status 2.
+        raise ValueError(f"bearing-slam video: {message}")
+
+
+def _assignment(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    return name.strip(), value.strip()
+
+
+def add_video_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``video`` options, for a parser or a subcommand parser (then call ``run_video``)."""
+    p.add_argument("dir", type=Path, nargs="?", help="results folder holding the episode (else --out is required)")
+    p.add_argument("--scenario", required=True, help="built-in name or .toml file")
+    p.add_argument("--filter", default="modified", help="filter name (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed index of the episode (default 0)")
+    p.add_argument("--particles", type=int, default=None, help="N (default 500 without DIR; picks among several in DIR)")
+    p.add_argument("--measurements", choices=("frontend", "oracle"), default="frontend")
+    p.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE")
+    p.add_argument("--root-seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--out", type=Path, default=None, help="the .mp4 (default DIR/videos/...)")
+    p.add_argument("--fps", type=float, default=None, help="frames per second (default real time)")
+    p.add_argument("--stride", type=int, default=1, help="draw every K-th step (default 1)")
+    p.add_argument("--width-px", type=int, default=FRAME_WIDTH_PX, help="frame width (default %(default)s)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="bearing-slam video", description="Export one episode as an MP4 (strip, world, particles).")
+    add_video_arguments(p)
+    return p
+
+
+def main_video(argv: Sequence[str]) -> int:
+    """``bearing-slam video ARGS``: parse ``argv`` and ``run_video``."""
+    return run_video(build_parser().parse_args(list(argv)))
+
+
+def run_video(args: argparse.Namespace) -> int:
+    """Write the video the parsed arguments ask for; print its path and frame count; return 0.
+
+    Raises:
+        ValueError: contradictory arguments or an episode not in the results folder.
+    """
+    if args.dir is not None:
+        if args.overrides or args.max_steps is not None or args.measurements != "frontend" or args.root_seed:
+            raise ValueError("bearing-slam video: with DIR the episode's settings come from its record; "
+                             "drop --set/--max-steps/--measurements/--root-seed")
+        info = video_from_results(args.dir, args.scenario, args.filter, args.seed, out=args.out,
+                                  particles=args.particles, fps=args.fps, stride=args.stride,
+                                  width_px=args.width_px)
+    else:
+        if args.out is None:
+            raise ValueError("bearing-slam video: give a results folder DIR or --out FILE.mp4")
+        from scenarios.runner import EpisodeSpec
+
+        spec = EpisodeSpec(scenario=args.scenario, filter=args.filter,
+                           particles=500 if args.particles is None else args.particles,
+                           source=args.measurements, overrides=tuple(args.overrides), seed=args.root_seed,
+                           seed_index=args.seed, max_steps=args.max_steps)
+        info, _ = write_episode_video(spec, args.out, fps=args.fps, stride=args.stride, width_px=args.width_px)
+    print(f"{info.path} ({info.frames} frames, {info.width_px}x{info.height_px}, {info.fps:g} fps)")
+    return 0

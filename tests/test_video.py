@@ -1,0 +1,128 @@
+"""MP4 export: the writer's frame count is checked by reading the file back; one short
+real episode is replayed into a video and its scores match the original run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from scenarios import video
+from scenarios.runner import EpisodeSpec, load_scenario_for, run_episode
+
+
+def _read_back(path: Path) -> list[np.ndarray]:
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    capture.release()
+    return frames
+
+
+def test_write_video_frame_count_size_and_content(tmp_path: Path) -> None:
+    levels = [20, 120, 220, 60, 180]
+    frames = [np.full((120, 160, 3), level, dtype=np.uint8) for level in levels]
+    info = video.write_video(frames, tmp_path / "grey.mp4", fps=5.0)
+    assert (info.frames, info.width_px, info.height_px, info.fps) == (5, 160, 120, 5.0)
+    back = _read_back(info.path)
+    assert len(back) == 5
+    # Lossy codec: each frame's mean grey within a few levels of what was written.
+    np.testing.assert_allclose([f.mean() for f in back], levels, atol=4.0)
+
+
+def test_writer_rejects_bad_input(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no frames"):
+        video.write_video([], tmp_path / "empty.mp4", fps=5.0)
+    with pytest.raises(ValueError, match=r"must end in \.mp4"):
+        video.VideoSink(tmp_path / "x.avi", 5.0, (64, 48))
+    with pytest.raises(ValueError, match="fps"):
+        video.VideoSink(tmp_path / "x.mp4", 0.0, (64, 48))
+    good = np.zeros((48, 64, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"shape \(48, 64, 3\)"):
+        video.write_video([good, np.zeros((48, 60, 3), np.uint8)], tmp_path / "mixed.mp4", fps=5.0)
+    assert not (tmp_path / "mixed.mp4").exists()  # no half-written file left
+
+
+def test_verify_video_catches_a_wrong_count(tmp_path: Path) -> None:
+    info = video.write_video([np.zeros((48, 64, 3), np.uint8)] * 3, tmp_path / "three.mp4", fps=5.0)
+    with pytest.raises(RuntimeError, match=r"three.mp4 reads back as 3 frames of 64x48, expected 4"):
+        video.verify_video(info.path, 4, (64, 48))
+    with pytest.raises(RuntimeError, match="cannot open"):
+        video.verify_video(tmp_path / "missing.mp4", 1, (64, 48))
+
+
+def _state(rng: np.random.Generator, step: int) -> video.FrameState:
+    landmarks = np.array([[1.0, 3.0], [5.0, 3.0]])
+    pose = np.array([1.0 + 0.1 * step, 1.0, 0.3])
+    return video.FrameState(
+        step=step, time_s=0.1 * step,
+        strip=rng.integers(0, 256, (32, 320), dtype=np.uint8),
+        detection_columns_px=np.array([40.5]), true_columns_px=np.array([41.0]),
+        true_path=np.array([[1.0, 1.0], pose[:2]]), est_path=np.array([[1.0, 1.0], pose[:2] + 0.1]),
+        true_pose=pose, est_pose=pose + 0.1,
+        particle_pose=pose + rng.normal(0.0, 0.1, (50, 3)),
+        particle_landmarks=landmarks[None] + rng.normal(0.0, 0.1, (50, 2, 2)),
+        map_means=landmarks + 0.05, map_covs=np.stack([np.eye(2) * 0.02] * 2),
+        ess_ratio=0.5, landmark_diversity=float("nan"),
+    )
+
+
+def test_render_frame_size_determinism_and_particles_drawn() -> None:
+    walls = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
+    view = video.WorldView.fit(walls, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640))
+    a = video.render_frame(view, _state(np.random.default_rng(3), 4), "Box / f / seed 0", width_px=640,
+                           hfov_rad=1.0)
+    b = video.render_frame(view, _state(np.random.default_rng(3), 4), "Box / f / seed 0", width_px=640,
+                           hfov_rad=1.0)
+    assert a.shape == (video.frame_size(640)[1], 640, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    # Orange pose-particle dots appear in the map panel.
+    assert np.all(a == np.array(video._POSE_PARTICLE, np.uint8), axis=-1).sum() > 50
+    with pytest.raises(ValueError, match="even integer >= 320"):
+        video.frame_size(321)
+
+
+def test_world_view_maps_corners_inside_the_panel() -> None:
+    view = video.WorldView.fit(np.array([[0.0, 0.0, 10.0, 5.0]]), np.zeros((0, 2)), (400, 300))
+    px = view.to_px(np.array([[0.0, 0.0], [10.0, 5.0]]))
+    assert np.all((px >= 0) & (px <= [[400, 300]]))
+    assert px[0, 1] > px[1, 1]  # world y up is image y down
+    with pytest.raises(ValueError, match="finite walls or landmarks"):
+        video.WorldView.fit(np.zeros((0, 4)), np.zeros((0, 2)), (400, 300))
+
+
+def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
+    spec = EpisodeSpec(scenario="Corridor", filter="modified", particles=40, source="oracle", max_steps=12)
+    record, _ = run_episode(spec)
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "episodes.jsonl").write_text(json.dumps(record) + "\n")
+    info = video.video_from_results(out, "Corridor", "modified", 0, stride=3, width_px=640)
+    assert info.path == out / "videos" / "Corridor__modified__seed0.mp4"
+    assert info.frames == video.expected_frames(record["steps"], 3) == 12 // 3 + 1
+    assert (info.width_px, info.height_px) == video.frame_size(640)
+    assert len(_read_back(info.path)) == info.frames
+    dt_s = load_scenario_for("Corridor").dt_s
+    assert info.fps == pytest.approx(1.0 / (dt_s * 3), rel=1e-3)  # real time by default
+
+    # A record that the code cannot reproduce is reported, naming the differing field.
+    (out / "episodes.jsonl").write_text(json.dumps(dict(record, position_rmse_m=123.0)) + "\n")
+    with pytest.raises(RuntimeError, match="differs from the recorded episode in position_rmse_m"):
+        video.video_from_results(out, "Corridor", "modified", 0, out=tmp_path / "x.mp4", stride=6, width_px=640)
+    assert not (tmp_path / "x.mp4").exists()
+    with pytest.raises(ValueError, match="no episode for scenario='Office'"):
+        video.video_from_results(out, "Office", "modified", 0)
+
+
+def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="give a results folder DIR or --out"):
+        video.main_video(["--scenario", "Corridor"])
+    with pytest.raises(ValueError, match="bearing-slam video: .*--stride"):
+        video.main_video(["--scenario", "Corridor", "--stride", "x"])
