@@ -1,0 +1,127 @@
+"""Batches end to end on short real episodes: scores, logs, resume, failures, determinism."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from scenarios.batch import EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch
+from scenarios.episode_log import EpisodeLog
+from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
+
+# Short episodes and few particles keep each episode to a few seconds.
+STEPS = 25
+PARTICLES = 20
+TWO = BatchSpec(scenarios=("Office",), filters=("standard", "modified"), seeds=1, particles=PARTICLES,
+                max_steps=STEPS, root_seed=7)
+
+
+def _rows(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / EPISODES_JSONL).read_text().splitlines() if line.strip()]
+
+
+@pytest.fixture(scope="module")
+def two_episode_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("two")
+    run_batch(TWO, out, jobs=2, progress=False)  # the process-pool path
+    return out
+
+
+def test_two_episode_batch_scores_match_a_recomputation_from_the_logs(two_episode_dir: Path) -> None:
+    rows = _rows(two_episode_dir)
+    assert sorted(r["filter"] for r in rows) == ["modified", "standard"]
+    for row in rows:
+        assert row["status"] == "ok", row["error"]
+        assert list(row) == list(FIELDS)
+        assert row["steps"] == STEPS and row["particles"] == PARTICLES and row["source"] == "frontend"
+        log = EpisodeLog.load(two_episode_dir / row["log"])
+        assert log["true_pose"].shape == (STEPS + 1, 3)
+        assert score_from_log(log) == row
+    csv_lines = (two_episode_dir / EPISODES_CSV).read_text().splitlines()
+    assert csv_lines[0].split(",") == list(FIELDS) and len(csv_lines) == 3
+
+
+def test_the_same_root_seed_gives_identical_scores_apart_from_cost(two_episode_dir: Path, tmp_path: Path) -> None:
+    run_batch(TWO, tmp_path, jobs=1, progress=False)  # in-process path: same numbers
+
+    def strip(rows: list[dict]) -> list[dict]:
+        return sorted(({k: v for k, v in r.items() if k not in COST_FIELDS} for r in rows), key=record_key)
+
+    assert strip(_rows(tmp_path)) == strip(_rows(two_episode_dir))
+    other = BatchSpec(**{**TWO.__dict__, "root_seed": 8})
+    run_batch(other, tmp_path / "other", jobs=1, progress=False)
+    assert strip(_rows(tmp_path / "other")) != strip(_rows(two_episode_dir))
+
+
+def test_a_failing_episode_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("name = 'Broken'\n")
+    batch = BatchSpec(scenarios=(str(broken), "Office"), filters=("modified",), seeds=1,
+                      particles=PARTICLES, max_steps=10)
+    records = run_batch(batch, tmp_path / "out", jobs=1, progress=False)
+    by_scenario = {r["scenario"]: r for r in records}
+    assert by_scenario["Office"]["status"] == "ok"
+    failed = by_scenario[str(broken)]
+    assert failed["status"] == "failed" and "broken.toml" in failed["error"]
+    assert failed["position_rmse_m"] is None
+    # A rerun skips both: the failure is recorded, not retried by default.
+    n = len(_rows(tmp_path / "out"))
+    run_batch(batch, tmp_path / "out", jobs=1, progress=False)
+    assert len(_rows(tmp_path / "out")) == n
+
+
+def test_resume_after_kill_9_neither_repeats_nor_loses_an_episode(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "scenarios", "run", "--scenarios", "Office", "--filters", "modified",
+           "--seeds", "3", "--particles", str(PARTICLES), "--max-steps", "15", "--measurements", "oracle",
+           "--jobs", "1", "--no-progress", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 180
+    try:
+        while time.monotonic() < deadline:
+            if (out / EPISODES_JSONL).exists() and _rows(out):
+                break
+            assert proc.poll() is None, "the batch ended before it could be interrupted"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    first = _rows(out)
+    assert 1 <= len(first) < 3
+    # A torn write, as kill -9 during an append would leave it.
+    with open(out / EPISODES_JSONL, "a") as fh:
+        fh.write('{"scenario": "Office", "filt')
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = _rows(out)
+    assert len(rows) == 3 and rows[: len(first)] == first
+    assert len({record_key(r) for r in rows}) == 3
+    assert sorted(r["seed"] for r in rows) == [0, 1, 2]
+    assert all((out / r["log"]).is_file() for r in rows)
+    assert "modified" in done.stdout  # the score table
+
+
+def test_a_dask_local_cluster_runs_the_same_episode(tmp_path: Path, two_episode_dir: Path) -> None:
+    from dask.distributed import Client, LocalCluster
+
+    one = BatchSpec(**{**TWO.__dict__, "filters": ("modified",)})
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            records = run_batch(one, tmp_path, executor="dask", client=client, progress=False)
+    assert len(records) == 1 and records[0]["status"] == "ok"
+    local = next(r for r in _rows(two_episode_dir) if r["filter"] == "modified")
+    assert {k: v for k, v in records[0].items() if k not in COST_FIELDS} == {
+        k: v for k, v in local.items() if k not in COST_FIELDS}
+
+
+def test_a_malformed_results_line_is_named(tmp_path: Path) -> None:
+    (tmp_path / EPISODES_JSONL).write_text('{"a": 1}\nnot json\n{"b": 2}\n')
+    with pytest.raises(ValueError, match=r"episodes.jsonl:2"):
+        ResultStore(tmp_path)

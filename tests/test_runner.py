@@ -1,0 +1,63 @@
+"""The episode runner: specs, seeds, frames, and one real short episode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from scenarios.runner import EpisodeSpec, run_episode, to_world_covs, to_world_points, to_world_poses
+from scenarios.scoring import score_from_log
+
+
+def test_spec_canonicalises_overrides_and_rejects_bad_values() -> None:
+    spec = EpisodeSpec("Office", overrides={"crossover": "false", "batch_update": " true "})
+    assert spec.overrides == (("batch_update", "true"), ("crossover", "false"))
+    assert spec.overrides_text == "batch_update=true;crossover=false"
+    assert hash(spec) == hash(EpisodeSpec("Office", overrides=[("crossover", "false"), ("batch_update", "true")]))
+    with pytest.raises(ValueError, match="unknown filter 'nope'"):
+        EpisodeSpec("Office", filter="nope")
+    with pytest.raises(ValueError, match="measurement source"):
+        EpisodeSpec("Office", source="camera")
+    with pytest.raises(ValueError, match="--particles"):
+        EpisodeSpec("Office", overrides={"n_particles": "5"})
+    with pytest.raises(ValueError, match="max_steps"):
+        EpisodeSpec("Office", max_steps=0)
+    with pytest.raises(TypeError, match="seed"):
+        EpisodeSpec("Office", seed=1.5)  # type: ignore[arg-type]
+
+
+def test_episode_seed_is_the_batch_roots_child() -> None:
+    child = np.random.SeedSequence(42).spawn(4)[3]
+    mine = EpisodeSpec("Office", seed=42, seed_index=3).seed_sequence()
+    assert np.array_equal(mine.generate_state(4), child.generate_state(4))
+
+
+def test_filter_frame_to_world_is_the_start_pose_rigid_transform() -> None:
+    start = np.array([2.0, -1.0, np.pi / 2])
+    # The filter's origin is the start pose; one metre ahead in the filter frame is +y.
+    assert to_world_poses(np.zeros(3), start) == pytest.approx(start)
+    assert to_world_points(np.array([[1.0, 0.0]]), start) == pytest.approx(np.array([[2.0, 0.0]]))
+    assert to_world_poses(np.array([0.0, 0.0, np.pi]), start)[2] == pytest.approx(-np.pi / 2)
+    cov = np.diag([4.0, 1.0])
+    assert to_world_covs(cov, start) == pytest.approx(np.diag([1.0, 4.0]))
+    cov3 = np.diag([4.0, 1.0, 0.1])
+    assert to_world_covs(cov3, start) == pytest.approx(np.diag([1.0, 4.0, 0.1]))
+
+
+def test_a_short_real_episode_is_scored_from_its_log() -> None:
+    spec = EpisodeSpec("Corridor", "modified", particles=20, source="oracle", seed=5, max_steps=20)
+    record, log = run_episode(spec)
+    assert record == score_from_log(log)
+    assert record["status"] == "ok" and record["steps"] == 20
+    assert record["seed"] == 0 and record["root_seed"] == 5 and record["source"] == "oracle"
+    t = 21
+    assert log["true_pose"].shape == (t, 3) and log["est_pose_cov"].shape == (t, 3, 3)
+    assert all(v.shape == (t,) for v in log.diagnostics().values())
+    # Row 0: before any motion the estimate sits at the true start, in the world frame.
+    assert log["est_pose"][0] == pytest.approx(log["start_pose"], abs=1e-6)
+    assert log["true_pose"][0] == pytest.approx(log["start_pose"])
+    assert log["particle_landmarks"].shape[1] == log["map_ids"].shape[0]
+    assert set(log["det_true_id"].tolist()) <= set(log["true_landmark_ids"].tolist())  # oracle: no spurious
+    again, _ = run_episode(spec)
+    costs = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
+    assert {k: v for k, v in again.items() if k not in costs} == {k: v for k, v in record.items() if k not in costs}
