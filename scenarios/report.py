@@ -401,6 +401,16 @@ def _episodes_table(summaries: Sequence[GroupSummary]) -> list[str]:
     return _table(headers, body)
 
 
+def _settings_line(rows: Sequence[Mapping]) -> str:
+    """The settings shared by every episode (those that differ are in the filter labels)."""
+    shared = []
+    for field in VARIANT_FIELDS:
+        values = {json.dumps(r.get(field)) for r in rows}
+        if len(values) == 1 and rows[0].get(field) not in (None, ""):
+            shared.append(f"{field} = {rows[0][field]}")
+    return ("Settings of every episode: " + ", ".join(shared) + ".") if shared else ""
+
+
 def _failed_table(rows: Sequence[Mapping]) -> list[str]:
     failed = sorted((r for r in rows if r["status"] != "ok"),
                     key=lambda r: (r["scenario"], r["filter"], r["seed"]))
@@ -529,6 +539,8 @@ def write_report(results_dir: Path) -> Path:
         f"# bearing-slam report: {results_dir.name}",
         "",
         f"{len(rows)} episodes ({n_ok} ok, {len(rows) - n_ok} failed) from `{EPISODES_FILE}`.",
+        _settings_line(rows),
+        "",
         f"Cells are `mean ± half-width` of the {level} Student-t confidence interval over the",
         "seeds of the ok episodes (`n` of them); with one seed the interval is undefined and",
         "the cell says so. `n/a`: no episode gave a value.",
@@ -560,10 +572,18 @@ def write_report(results_dir: Path) -> Path:
         "## Plots",
         "",
     ]
-    for path in [*compare_paths, *episode_paths]:
-        rel = path.relative_to(results_dir).as_posix()
-        lines.append(f"![{path.stem}]({rel})")
-        lines.append("")
+    sections = (
+        ("Comparison across filters (mean and 95 % CI over seeds)", compare_paths),
+        ("Final maps (lowest-seed episode of each scenario x filter)",
+         [p for p in episode_paths if p.name.startswith("map_")]),
+        ("Errors and impoverishment over time (all seeds)",
+         [p for p in episode_paths if p.name.startswith("series_")]),
+    )
+    for heading, paths in sections:
+        if paths:
+            lines += [f"### {heading}", ""]
+        for path in paths:
+            lines += [f"![{path.stem}]({path.relative_to(results_dir).as_posix()})", ""]
     lines += [f"- Note: {note}." for note in notes]
     report = results_dir / REPORT_FILE
     tmp = report.with_suffix(".md.tmp")

@@ -246,3 +246,18 @@ def test_broken_log_names_the_file(results: Path) -> None:
     (results / "logs" / "box-standard-1.npz").write_bytes(b"not an npz")
     with pytest.raises(ValueError, match="box-standard-1.npz"):
         write_report(results)
+
+
+def test_report_of_a_real_batch(tmp_path: Path) -> None:
+    """The runner's real output (one scenario, two filters, one short episode each)."""
+    from scenarios.batch import BatchSpec, run_batch
+
+    out = tmp_path / "batch"
+    records = run_batch(BatchSpec(scenarios=("Corridor",), filters=("standard", "modified"), seeds=1,
+                                  particles=30, source="oracle", max_steps=10), out, jobs=1, progress=False)
+    assert [r["status"] for r in records] == ["ok", "ok"]
+    text = write_report(out).read_text()
+    assert "| Corridor | modified | 1 |" in text and "| Corridor | standard | 1 |" in text
+    assert "(n=1, CI undefined)" in text and "Note:" not in text  # every log found and plotted
+    names = {p.name for p in (out / "plots").glob("*.png")}
+    assert {"map_Corridor_standard.png", "map_Corridor_modified.png", "series_Corridor.png"} <= names
