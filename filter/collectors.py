@@ -1,0 +1,159 @@
+"""Per-update diagnostics as collectors (after the ``particles`` library's design).
+
+The filter builds one ``StepRecord`` per ``update``; each collector reads the figure it
+is named after and appends it. ``summary`` turns them into ``(T,)`` arrays, the
+``SlamFilter.diagnostics`` mapping the scorer reads impoverishment from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What one update left behind, for the collectors.
+
+    Attributes:
+        ess_ratio: smallest ESS/N of the update's weightings (before resampling); the
+            current ESS/N when no measurement was used.
+        unique_ancestor_ratio: distinct ancestors / N over the update's resamplings
+            (1 when it did not resample).
+        landmark_diversity: ``(L,)`` distinct particle values / N of each active landmark.
+        pose: ``(N, 3)`` particle poses after the update.
+        weights: ``(N,)`` normalised weights after the update.
+        resampled: the update resampled at least once.
+        weight_underflow: every weight underflowed in a weighting and was reset to uniform.
+    """
+
+    ess_ratio: float
+    unique_ancestor_ratio: float
+    landmark_diversity: np.ndarray
+    pose: np.ndarray
+    weights: np.ndarray
+    resampled: bool
+    weight_underflow: bool
+
+
+@dataclass
+class Collector:
+    """Base collector: ``fetch`` one float from a ``StepRecord`` per update."""
+
+    name: str = ""
+    values: list[float] = field(default_factory=list)
+
+    def collect(self, record: StepRecord) -> None:
+        """Append this step's figure."""
+        self.values.append(float(self.fetch(record)))
+
+    def fetch(self, record: StepRecord) -> float:
+        """The figure of one step."""
+        raise NotImplementedError
+
+
+@dataclass
+class ESSRatio(Collector):
+    """Effective sample size / N."""
+
+    name: str = "ess_ratio"
+
+    def fetch(self, record: StepRecord) -> float:
+        return record.ess_ratio
+
+
+@dataclass
+class UniqueAncestorRatio(Collector):
+    """Distinct resampling ancestors / N."""
+
+    name: str = "unique_ancestor_ratio"
+
+    def fetch(self, record: StepRecord) -> float:
+        return record.unique_ancestor_ratio
+
+
+@dataclass
+class LandmarkDiversity(Collector):
+    """Mean over active landmarks of distinct particle values / N (NaN with no landmark)."""
+
+    name: str = "landmark_diversity"
+
+    def fetch(self, record: StepRecord) -> float:
+        d = record.landmark_diversity
+        return float(d.mean()) if d.size else float("nan")
+
+
+@dataclass
+class PositionSpread(Collector):
+    """``sqrt(var x + var y)`` of the weighted particle positions, metres."""
+
+    name: str = "position_spread_m"
+
+    def fetch(self, record: StepRecord) -> float:
+        w = record.weights
+        xy = record.pose[:, :2]
+        mean = w @ xy
+        return float(np.sqrt(w @ np.sum((xy - mean) ** 2, axis=1)))
+
+
+@dataclass
+class HeadingSpread(Collector):
+    """Circular standard deviation ``sqrt(-2 ln R)`` of the weighted headings, radians."""
+
+    name: str = "heading_spread_rad"
+
+    def fetch(self, record: StepRecord) -> float:
+        w = record.weights
+        phi = record.pose[:, 2]
+        resultant = np.hypot(w @ np.cos(phi), w @ np.sin(phi))
+        return float(np.sqrt(-2.0 * np.log(np.clip(resultant, 1e-300, 1.0))))
+
+
+@dataclass
+class LandmarkCount(Collector):
+    """Number of active landmarks."""
+
+    name: str = "n_landmarks"
+
+    def fetch(self, record: StepRecord) -> float:
+        return float(record.landmark_diversity.size)
+
+
+@dataclass
+class Resampled(Collector):
+    """1 when the update resampled, else 0."""
+
+    name: str = "resampled"
+
+    def fetch(self, record: StepRecord) -> float:
+        return float(record.resampled)
+
+
+@dataclass
+class WeightUnderflow(Collector):
+    """1 when every weight underflowed and was reset, else 0."""
+
+    name: str = "weight_underflow"
+
+    def fetch(self, record: StepRecord) -> float:
+        return float(record.weight_underflow)
+
+
+def default_collectors() -> list[Collector]:
+    """One of each collector, in the order of ``SlamFilter.diagnostics``' keys."""
+    return [
+        ESSRatio(),
+        UniqueAncestorRatio(),
+        LandmarkDiversity(),
+        PositionSpread(),
+        HeadingSpread(),
+        LandmarkCount(),
+        Resampled(),
+        WeightUnderflow(),
+    ]
+
+
+def summary(collectors: list[Collector]) -> dict[str, np.ndarray]:
+    """``{name: (T,) float64 array}`` of every collector."""
+    return {c.name: np.asarray(c.values, dtype=np.float64) for c in collectors}

@@ -1,0 +1,305 @@
+"""``FilterConfig``: every switch and parameter of the particle filter, one frozen dataclass.
+
+Each modification of Kwok & Rad (2006) is a field, so any ablation is a config. Section
+numbers (§) refer to the paper; "project choice" marks rules the paper's surviving text
+does not give (see ``shared/docs/paper-notes.md``), implemented as documented here.
+
+Two presets:
+
+* ``FilterConfig.standard()`` — the paper's baseline PF (§3.1): nearest neighbour on the
+  mean with hysteresis, sequential update (resample after every measurement), no
+  crossover, no ``w^Q``, no appearance gate, a single pseudo-range guess per new
+  landmark, no map management.
+* ``FilterConfig.modified()`` — all of §4–7: BLX-α crossover (α = 0.5, p_c = 0.1) after
+  resampling, batch update, ``w^Q``, diversified nearest neighbour over a sub-sample
+  with hysteresis, appearance gate on the Wang–Bovik index, near/far pair
+  initialisation, Gambler's-Ruin map management with pair resolution.
+
+Both take keyword overrides; ``with_overrides`` parses strings (``"false"``, ``"0.3"``,
+``"systematic"``) so a command line can set any field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from filter.resampling import RESAMPLERS
+
+#: Allowed values of the string-valued fields.
+CHOICES: dict[str, tuple[str, ...]] = {
+    "resampling": tuple(sorted(RESAMPLERS)),
+    "association": ("nearest", "diversified"),
+    "initialisation": ("single", "pair"),
+    "map_management": ("none", "hit_count", "gamblers_ruin"),
+}
+
+_TRUE = {"true", "1", "yes", "on"}
+_FALSE = {"false", "0", "no", "off"}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Configuration of ``filter.particle_filter.ParticleFilter`` (frozen; see module doc).
+
+    Particles and resampling (§3.1):
+        n_particles: number of joint-state particles ``N`` (>= 10).
+        resampling: scheme name in ``filter.resampling.RESAMPLERS`` (``systematic``,
+            ``multinomial``, ``stratified``, ``residual``).
+        resample_always: resample after every weighting that used a measurement (the
+            paper's PF); if False, only when ``ESS / N < ess_threshold_ratio``. A step with
+            no usable measurement never resamples (its weights are unchanged).
+        ess_threshold_ratio: ESS/N threshold in (0, 1] for ``resample_always=False``.
+
+    Process model (eq. 2; noise on the controls, per particle):
+        speed_noise_frac, speed_noise_mps: std of the speed used by each particle is
+            ``speed_noise_frac * |v| + speed_noise_mps`` (m/s). Defaults 0.10 and 0.02.
+        turn_noise_frac, turn_noise_radps: std of the turn rate is
+            ``turn_noise_frac * |omega| + turn_noise_radps`` (rad/s). Defaults 0.10, 0.02.
+        The runner should set these from the scenario's odometry noise (a little larger
+        keeps the filter consistent).
+
+    Measurement (eqs. 3, 6):
+        sigma_inflation: factor (> 0) on each detection's ``sigma_rad`` in the
+            likelihood and in the association test (1 = as reported).
+
+    §4.1 BLX-α crossover (landmark particles only, once per iteration after resampling):
+        crossover: on/off.
+        crossover_alpha: α >= 0 (paper 0.5); children lie on the parents' segment
+            extended by ``α d`` at both ends.
+        crossover_prob: p_c in [0, 1) (paper 0.1), the expected fraction of particles
+            moved per landmark.
+
+    §4.2 batch update:
+        batch_update: True sums the log-likelihoods of all of a frame's associated
+            measurements and resamples once; False resamples after each (sequential).
+
+    §4.3 measurement quality:
+        quality_exponent: ``w <- w^Q`` (``log w <- Q log w``) with ``Q`` the pairing's
+            image quality (Wang–Bovik UIQI of stored vs detected template).
+
+    §5 data association (hysteresis nearest neighbour, ``eta = nu^2 / sigma^2``, sigma^2 =
+    measurement variance + variance of the predicted bearing over the sub-sample):
+        association: ``nearest`` (§5.1, predicted bearing of the mean pose and mean
+            landmark) or ``diversified`` (§5.2, best ``eta`` over a particle sub-sample).
+        gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
+        gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
+            starts a new one; in between the detection is ambiguous and unused.
+        subsample_fraction, subsample_min: the sub-sample has
+            ``max(subsample_min, round(subsample_fraction * N))`` particles (capped at N),
+            drawn without replacement once per update and shared by all landmarks
+            (project choice: 10 %, at least 10). It also gives the visibility fraction
+            and the predicted-bearing spread in both association modes.
+        visible_fraction: a landmark is predicted visible when at least this fraction of
+            the sub-sample sees it in the field of view and within the camera's range
+            (project choice, 0.5). Only predicted-visible landmarks can be associated,
+            are weighted, and win or lose capital.
+        appearance_gate: reject a bearing-accepted pairing whose ``Q`` is below
+            ``appearance_threshold`` (§5 intro; project choice: Wang–Bovik UIQI).
+        appearance_threshold: in [0, 1].
+        template_width_px: template width ``T`` expected from the front-end (its
+            ``FrontEndConfig.template_width_px``, default 9); used when ``Q`` is needed.
+
+    §6 landmark initialisation (range along the measured bearing, uniform in
+    ``[centre - spread, centre + spread]``, as fractions of ``camera.max_range_m``; project
+    choice), the bearing itself drawn with the detection's sigma:
+        initialisation: ``single`` (one pseudo range) or ``pair`` (near and far copies,
+            linked as pair partners).
+        single_range_frac, single_spread_frac: defaults 0.4 ± 0.2.
+        near_range_frac, near_spread_frac: defaults 0.2 ± 0.15.
+        far_range_frac, far_spread_frac: defaults 0.6 ± 0.3.
+        min_range_frac: no landmark particle nearer than this fraction (0.03).
+
+    §7 map management (project choice, paper-notes §6): a landmark predicted visible
+    wins one unit of capital when associated and loses one otherwise, capped at the goal:
+        map_management: ``none``; ``hit_count`` (delete at capital 0); or
+            ``gamblers_ruin`` (delete at capital 0 or when the ruin probability exceeds
+            ``ruin_threshold``; at the goal the landmark is confirmed and its pair partner
+            deleted).
+        initial_capital: capital of a new landmark (>= 1).
+        goal_capital: ``K`` (> initial_capital).
+        detection_probability: base win probability ``p``, scaled by the landmark's last
+            pairing ``Q`` in the ruin probability.
+        ruin_threshold: in (0, 1].
+
+    Storage:
+        initial_capacity: landmark slots allocated at start (doubled when full).
+    """
+
+    n_particles: int = 1000
+    resampling: str = "systematic"
+    resample_always: bool = True
+    ess_threshold_ratio: float = 0.5
+
+    speed_noise_frac: float = 0.10
+    speed_noise_mps: float = 0.02
+    turn_noise_frac: float = 0.10
+    turn_noise_radps: float = 0.02
+
+    sigma_inflation: float = 1.0
+
+    crossover: bool = True
+    crossover_alpha: float = 0.5
+    crossover_prob: float = 0.1
+
+    batch_update: bool = True
+    quality_exponent: bool = True
+
+    association: str = "diversified"
+    gate_accept: float = 3.8
+    gate_new: float = 10.8
+    subsample_fraction: float = 0.1
+    subsample_min: int = 10
+    visible_fraction: float = 0.5
+    appearance_gate: bool = True
+    appearance_threshold: float = 0.3
+    template_width_px: int = 9
+
+    initialisation: str = "pair"
+    single_range_frac: float = 0.4
+    single_spread_frac: float = 0.2
+    near_range_frac: float = 0.2
+    near_spread_frac: float = 0.15
+    far_range_frac: float = 0.6
+    far_spread_frac: float = 0.3
+    min_range_frac: float = 0.03
+
+    map_management: str = "gamblers_ruin"
+    initial_capital: int = 3
+    goal_capital: int = 10
+    detection_probability: float = 0.9
+    ruin_threshold: float = 0.9
+
+    initial_capacity: int = 16
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            kind = hints[f.name]
+            ok = (
+                isinstance(value, bool)
+                if kind is bool
+                else isinstance(value, int) and not isinstance(value, bool)
+                if kind is int
+                else isinstance(value, (int, float)) and not isinstance(value, bool)
+                if kind is float
+                else isinstance(value, str)
+            )
+            if not ok:
+                raise ValueError(
+                    f"FilterConfig.{f.name} must be {kind.__name__}, got {value!r}"
+                )
+            if kind is float and not math.isfinite(value):
+                raise ValueError(f"FilterConfig.{f.name} must be finite, got {value!r}")
+        for name, allowed in CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"FilterConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+        self._check("n_particles", self.n_particles >= 10, ">= 10")
+        self._check("ess_threshold_ratio", 0.0 < self.ess_threshold_ratio <= 1.0, "in (0, 1]")
+        for name in ("speed_noise_frac", "speed_noise_mps", "turn_noise_frac", "turn_noise_radps"):
+            self._check(name, getattr(self, name) >= 0.0, ">= 0")
+        self._check("sigma_inflation", self.sigma_inflation > 0.0, "> 0")
+        self._check("crossover_alpha", self.crossover_alpha >= 0.0, ">= 0")
+        self._check("crossover_prob", 0.0 <= self.crossover_prob < 1.0, "in [0, 1)")
+        self._check("gate_accept", self.gate_accept > 0.0, "> 0")
+        self._check("gate_new", self.gate_new >= self.gate_accept, ">= gate_accept")
+        self._check("subsample_fraction", 0.0 < self.subsample_fraction <= 1.0, "in (0, 1]")
+        self._check("subsample_min", self.subsample_min >= 1, ">= 1")
+        self._check("visible_fraction", 0.0 < self.visible_fraction <= 1.0, "in (0, 1]")
+        self._check("appearance_threshold", 0.0 <= self.appearance_threshold <= 1.0, "in [0, 1]")
+        self._check("template_width_px", self.template_width_px >= 1, ">= 1")
+        for name in ("single_range_frac", "near_range_frac", "far_range_frac", "min_range_frac"):
+            self._check(name, getattr(self, name) > 0.0, "> 0")
+        for name in ("single_spread_frac", "near_spread_frac", "far_spread_frac"):
+            self._check(name, getattr(self, name) >= 0.0, ">= 0")
+        self._check("initial_capital", self.initial_capital >= 1, ">= 1")
+        self._check("goal_capital", self.goal_capital > self.initial_capital, "> initial_capital")
+        self._check("detection_probability", 0.0 < self.detection_probability <= 1.0, "in (0, 1]")
+        self._check("ruin_threshold", 0.0 < self.ruin_threshold <= 1.0, "in (0, 1]")
+        self._check("initial_capacity", self.initial_capacity >= 1, ">= 1")
+
+    def _check(self, name: str, ok: bool, rule: str) -> None:
+        if not ok:
+            raise ValueError(f"FilterConfig.{name} must be {rule}, got {getattr(self, name)!r}")
+
+    @property
+    def subsample_size(self) -> int:
+        """Particles in the association sub-sample (§5.2), at most ``n_particles``."""
+        wanted = max(self.subsample_min, int(round(self.subsample_fraction * self.n_particles)))
+        return min(wanted, self.n_particles)
+
+    @classmethod
+    def standard(cls, **overrides: Any) -> "FilterConfig":
+        """The paper's baseline PF (§3.1); keyword arguments override fields."""
+        base = dict(
+            crossover=False,
+            batch_update=False,
+            quality_exponent=False,
+            association="nearest",
+            appearance_gate=False,
+            initialisation="single",
+            map_management="none",
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    @classmethod
+    def modified(cls, **overrides: Any) -> "FilterConfig":
+        """The Kwok-Rad modified PF, all of §4-7; keyword arguments override fields."""
+        base = dict(
+            crossover=True,
+            crossover_alpha=0.5,
+            crossover_prob=0.1,
+            batch_update=True,
+            quality_exponent=True,
+            association="diversified",
+            appearance_gate=True,
+            initialisation="pair",
+            map_management="gamblers_ruin",
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "FilterConfig":
+        """A copy with fields replaced; string values are parsed to the field's type.
+
+        Raises:
+            ValueError: an unknown field name, an unparsable string, or a value the
+                field's validation rejects (the message names the field).
+        """
+        hints = typing.get_type_hints(type(self))
+        known = {f.name for f in dataclasses.fields(self)}
+        parsed: dict[str, Any] = {}
+        for name, raw in overrides.items():
+            if name not in known:
+                raise ValueError(
+                    f"unknown FilterConfig field {name!r}; known fields: {', '.join(sorted(known))}"
+                )
+            parsed[name] = _parse(name, hints[name], raw) if isinstance(raw, str) else raw
+        return dataclasses.replace(self, **parsed)
+
+
+def _parse(name: str, kind: type, text: str) -> Any:
+    """Parse ``text`` as a value of ``kind`` for field ``name``."""
+    s = text.strip()
+    if kind is str:
+        return s
+    if kind is bool:
+        low = s.lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+        raise ValueError(f"FilterConfig.{name}: cannot read {text!r} as a boolean (true/false)")
+    try:
+        if kind is int:
+            return int(s)
+        return float(s)
+    except ValueError:
+        raise ValueError(f"FilterConfig.{name}: cannot read {text!r} as {kind.__name__}") from None

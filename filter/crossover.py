@@ -1,0 +1,75 @@
+"""BLX-α crossover on landmark particles (Kwok & Rad §4.1), vectorised over all landmarks.
+
+For a pair of particles ``i, j`` of one landmark, with ``d = x_j - x_i`` (Cartesian):
+``x̂_i = x_i - α d``, ``x̂_j = x_j + α d``, then with one ``r ~ U[0, 1]`` per pair
+``x̃_i = r x̂_i + (1 - r) x̂_j`` and ``x̃_j = r x̂_j + (1 - r) x̂_i``. Both children lie on
+the parents' segment extended by ``α |d|`` at each end, and ``x̃_i + x̃_j = x_i + x_j``, so
+the landmark's particle mean is unchanged in expectation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def blx_children(
+    x_i: np.ndarray, x_j: np.ndarray, alpha: float, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Children of parent arrays ``x_i, x_j`` (``(..., 2)``) with mixing ``r`` (``(..., 1)``)."""
+    d = x_j - x_i
+    hat_i = x_i - alpha * d
+    hat_j = x_j + alpha * d
+    return r * hat_i + (1.0 - r) * hat_j, r * hat_j + (1.0 - r) * hat_i
+
+
+def pairs_per_landmark(n_particles: int, crossover_prob: float) -> int:
+    """Pairs drawn per landmark so that the expected moved fraction is ``crossover_prob``.
+
+    Parents are drawn with replacement (independently per landmark, which is what makes
+    the operator cheap), so ``2P`` draws touch ``1 - exp(-2P/N)`` of the particles in
+    expectation; ``P = -N ln(1 - p_c) / 2`` makes that ``p_c``.
+    """
+    if crossover_prob <= 0.0:
+        return 0
+    return max(1, int(round(-0.5 * n_particles * math.log1p(-crossover_prob))))
+
+
+def crossover_landmarks(
+    landmarks: np.ndarray,
+    slots: np.ndarray,
+    alpha: float,
+    crossover_prob: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Apply BLX-α in place to landmark slots ``slots`` of ``landmarks`` (``(N, C, 2)``).
+
+    For every slot, ``P`` pairs ``(i, j)``, ``i != j``, are drawn uniformly; all slots are
+    processed at once by flat indexing into ``landmarks.reshape(N * C, 2)``. When a
+    particle is drawn in two pairs of one slot, one of its children is kept.
+
+    Returns:
+        ``(moved, changed)``: ``(A, 2P)`` int64 particle indices of the children in each
+        slot (rows align with ``slots``) and ``(A, 2P)`` bool, True where the parents
+        differed (identical parents give children equal to themselves), for the caller's
+        distinct-value bookkeeping.
+    """
+    if not landmarks.flags.c_contiguous:
+        raise ValueError("crossover_landmarks needs a C-contiguous landmarks array (it writes through a flat view)")
+    n, capacity, _ = landmarks.shape
+    a = slots.size
+    p = pairs_per_landmark(n, crossover_prob)
+    if a == 0 or p == 0 or n < 2:
+        return np.zeros((a, 0), dtype=np.int64), np.zeros((a, 0), dtype=bool)
+    i = rng.integers(0, n, size=(a, p))
+    j = (i + rng.integers(1, n, size=(a, p))) % n
+    flat = landmarks.reshape(n * capacity, 2)
+    fi = i * capacity + slots[:, None]
+    fj = j * capacity + slots[:, None]
+    x_i, x_j = flat[fi], flat[fj]
+    child_i, child_j = blx_children(x_i, x_j, alpha, rng.random((a, p, 1)))
+    flat[fi] = child_i
+    flat[fj] = child_j
+    changed = np.any(x_i != x_j, axis=2)
+    return np.concatenate([i, j], axis=1), np.concatenate([changed, changed], axis=1)

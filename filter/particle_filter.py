@@ -1,0 +1,372 @@
+"""The joint-state particle filter for bearing-only SLAM: standard and Kwok-Rad modified.
+
+One class; ``FilterConfig`` switches every modification (see ``filter.config``). A step is
+``predict(odometry, dt_s)`` (eq. 2) then ``update(detections)``:
+
+1. sub-sample the particles; predict every active landmark's bearing and range from it:
+   the fraction of the sub-sample that sees a landmark (in the field of view, within
+   ``camera.max_range_m``) decides whether it is predicted visible;
+2. associate (``filter.association``): ``eta`` against the landmarks, appearance ``Q``
+   of each bearing-accepted pairing (Wang-Bovik UIQI of the stored template against the
+   detection's), greedy one-to-one assignment with hysteresis;
+3. weight by eq. 6 in the wrapped innovation, ``log w += Q^e * loglik`` (``e`` = 1 with
+   ``quality_exponent``), and resample: once after all measurements (batch) or after
+   each (sequential);
+4. after resampling, BLX-α crossover of all landmark particles (§4.1);
+5. initialise a landmark (single or near/far pair) for every ``NEW_LANDMARK`` detection;
+6. map management on the predicted-visible landmarks (hit count / Gambler's Ruin);
+7. collectors record the step.
+
+Everything is in the filter frame (the robot's start pose is ``[0, 0, 0]``), metres and
+radians, bearings positive left (``envs.camera``).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from envs.camera import CameraModel, wrap_angle
+from filter import association as assoc
+from filter.collectors import StepRecord, default_collectors, summary
+from filter.config import FilterConfig
+from filter.crossover import crossover_landmarks
+from filter.initialisation import RangeGuess, landmark_particles
+from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult
+from filter.map_management import deletions, update_capital
+from filter.measurements import Detections
+from filter.motion import OdometryNoise, check_odometry, propagate
+from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from filter.state import LandmarkBook, ParticleState
+from filter.vision.quality import uiqi_pairs
+
+
+class ParticleFilter:
+    """Joint-state PF (pose and every landmark per particle) meeting ``SlamFilter``.
+
+    Args:
+        config: the filter's switches and parameters.
+        camera: the camera model (field of view, range, strip height for templates).
+        rng: the only source of randomness.
+
+    Besides the ``SlamFilter`` methods: ``landmark_diversity()`` (per-landmark distinct
+    particle values / N, aligned with ``estimate().landmark_ids``), ``landmark_book()``
+    (pair partners, capital, quality, creation step), ``config``, ``camera``.
+    """
+
+    def __init__(self, config: FilterConfig, camera: CameraModel, rng: np.random.Generator) -> None:
+        if not isinstance(config, FilterConfig):
+            raise TypeError(f"config must be a FilterConfig, got {type(config).__name__}")
+        if not isinstance(camera, CameraModel):
+            raise TypeError(f"camera must be a CameraModel, got {type(camera).__name__}")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        self.config = config
+        self.camera = camera
+        self._rng = rng
+        self._uses_quality = config.appearance_gate or config.quality_exponent
+        template_shape = (camera.height_px, config.template_width_px) if self._uses_quality else None
+        self._state = ParticleState(config.n_particles, config.initial_capacity, template_shape)
+        self._resampler = get_resampler(config.resampling)
+        self._noise = OdometryNoise(
+            config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps
+        )
+        r = camera.max_range_m
+        self._guesses = (
+            (RangeGuess(config.near_range_frac * r, config.near_spread_frac * r),
+             RangeGuess(config.far_range_frac * r, config.far_spread_frac * r))
+            if config.initialisation == "pair"
+            else (RangeGuess(config.single_range_frac * r, config.single_spread_frac * r),)
+        )
+        self._collectors = default_collectors()
+        self._step = 0
+        self._next_id = 0
+
+    # ------------------------------------------------------------------ predict
+    def predict(self, odometry: np.ndarray, dt_s: float) -> None:
+        """Propagate every particle by eq. 2 with measured ``(v m/s, omega rad/s)``.
+
+        Raises:
+            ValueError: odometry not a finite ``(2,)`` array, or ``dt_s`` not finite > 0.
+        """
+        v, w, dt = check_odometry(odometry, dt_s)
+        propagate(self._state.pose, v, w, dt, self._noise, self._rng)
+
+    # ------------------------------------------------------------------- update
+    def update(self, detections: Detections) -> UpdateResult:
+        """Associate, weight, resample, cross over, initialise and manage the map.
+
+        Raises:
+            TypeError: ``detections`` is not a ``Detections``.
+            ValueError: the templates' ``(H, T)`` differ from ``(camera.height_px,
+                config.template_width_px)`` while appearance is in use.
+        """
+        if not isinstance(detections, Detections):
+            raise TypeError(f"update expects Detections, got {type(detections).__name__}")
+        cfg, st = self.config, self._state
+        k_count = len(detections)
+        if self._uses_quality and k_count and detections.templates.shape[1:] != st.template_shape:
+            raise ValueError(
+                f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
+                f"{st.template_shape} (camera.height_px, FilterConfig.template_width_px)"
+            )
+        bearing = np.asarray(detections.bearing_rad, dtype=np.float64)
+        variance = (np.asarray(detections.sigma_rad, dtype=np.float64) * cfg.sigma_inflation) ** 2
+        slots = st.active_slots()
+
+        frame, cand, visible, quality = self._associate(detections, bearing, variance, slots)
+        pairs = np.flatnonzero(frame.landmark >= 0)
+        pair_slots = cand[frame.landmark[pairs]]
+        associations = frame.code.copy()
+        associations[pairs] = st.ids[pair_slots]
+        pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
+        ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], variance[pairs], pair_slots, pair_q)
+
+        if ancestors is not None and cfg.crossover:
+            active_slots = np.flatnonzero(st.active)
+            moved, changed = crossover_landmarks(
+                st.landmarks, active_slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
+            )
+            rows = np.broadcast_to(active_slots[:, None], moved.shape)
+            st.lineage[rows[changed], moved[changed]] = moved[changed] + st.n
+
+        created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
+        deleted = self._manage_map(cand[visible], pair_slots, pair_q)
+
+        st.canonicalise()
+        self._record(ess, ancestors, underflow)
+        self._step += 1
+
+        result_q = np.ones(k_count)
+        if self._uses_quality and cand.size:
+            result_q[pairs] = pair_q
+            rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
+            result_q[rejected] = np.nanmax(quality[rejected], axis=1)
+        return UpdateResult(
+            associations=associations,
+            quality=result_q,
+            created_ids=created,
+            deleted_ids=deleted,
+        )
+
+    def _associate(
+        self, detections: Detections, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray
+    ) -> tuple[assoc.FrameAssociation, np.ndarray, np.ndarray, np.ndarray]:
+        """Associate the frame against the landmarks any sub-sample particle sees.
+
+        Returns:
+            ``(frame, cand, visible, quality)``: the association over candidate columns,
+            ``cand`` ``(W,)`` their slots, ``visible`` ``(W,)`` predicted-visible mask,
+            ``quality`` ``(K, W)`` pairing ``Q`` (NaN where not computed).
+        """
+        cfg, st = self.config, self._state
+        k_count = bearing.size
+        keep = np.zeros(0, dtype=bool)
+        if slots.size:
+            sub = np.sort(self._rng.choice(st.n, size=cfg.subsample_size, replace=False))
+            sub_bearing, sub_range = assoc.predicted_bearings(
+                st.pose[sub][:, None, :], st.landmarks[sub[:, None], slots[None, :]]
+            )
+            seen = self.camera.in_view(sub_bearing) & (sub_range <= self.camera.max_range_m)
+            fraction = seen.mean(axis=0)
+            keep = fraction > 0.0
+        if not np.any(keep):
+            empty = np.zeros(0, dtype=np.int64)
+            frame = assoc.assign(
+                np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
+                cfg.gate_accept, cfg.gate_new,
+            )
+            return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
+        cand = slots[keep]
+        visible = fraction[keep] >= cfg.visible_fraction
+        sub_bearing = sub_bearing[:, keep]
+        mean_bearing = None
+        if cfg.association == "nearest":
+            w, _ = normalise_log_weights(st.log_weights)
+            pose_mean = self._pose_mean(w)
+            lm_mean = np.einsum("n,nwd->wd", w, st.landmarks[:, cand])
+            mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], lm_mean)
+        eta = assoc.eta_matrix(bearing, variance, sub_bearing, mean_bearing)
+
+        quality = np.full(eta.shape, np.nan)
+        if self._uses_quality:
+            ks, ws = np.nonzero((eta < cfg.gate_accept) & visible[None, :])
+            quality[ks, ws] = uiqi_pairs(st.templates[cand[ws]], detections.templates[ks])
+        appearance_ok = (
+            ~(quality < cfg.appearance_threshold) if cfg.appearance_gate else np.ones(eta.shape, dtype=bool)
+        )
+        col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
+        col_of_slot[cand] = np.arange(cand.size)
+        partner_col = np.full(cand.size, -1, dtype=np.int64)
+        paired = st.partner[cand] >= 0
+        partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand][paired])]
+        frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        return frame, cand, visible, quality
+
+    def _log_likelihood(self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``(N, P)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``."""
+        st = self._state
+        pred, _ = assoc.predicted_bearings(st.pose[:, None, :], st.landmarks[:, slots])
+        nu = wrap_angle(bearing[None, :] - pred)
+        # A variance that underflowed to 0 gives -inf/NaN: caught as a total underflow.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ll = -0.5 * nu * nu / variance[None, :]
+        return ll * q[None, :] if self.config.quality_exponent else ll
+
+    def _weight_and_resample(
+        self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray
+    ) -> tuple[float, np.ndarray | None, bool]:
+        """Weight by the associated measurements and resample (batch or sequential).
+
+        Returns:
+            ``(min ESS/N, composed ancestors or None if never resampled, underflow)``.
+        """
+        cfg, st = self.config, self._state
+        n = st.n
+        if slots.size == 0:
+            w, _ = normalise_log_weights(st.log_weights)
+            return effective_sample_size(w) / n, None, False
+        ll = self._log_likelihood(bearing, variance, slots, q)
+        groups = [np.arange(slots.size)] if cfg.batch_update else [np.array([i]) for i in range(slots.size)]
+        ess_min, ancestors, underflow = 1.0, None, False
+        for g in groups:
+            if ancestors is not None:
+                ll[:, g] = self._log_likelihood(bearing[g], variance[g], slots[g], q[g])
+            w, lost = normalise_log_weights(st.log_weights + ll[:, g].sum(axis=1))
+            if lost:
+                underflow = True
+                st.log_weights = np.zeros(n)
+                continue
+            ess = effective_sample_size(w) / n
+            ess_min = min(ess_min, ess)
+            if cfg.resample_always or ess < cfg.ess_threshold_ratio:
+                idx = self._resampler(w, self._rng)
+                st.resample(idx)
+                ancestors = idx if ancestors is None else ancestors[idx]
+            else:
+                st.log_weights = np.log(np.maximum(w, 1e-300))
+        return ess_min, ancestors, underflow
+
+    def _initialise(self, detections: Detections, new: np.ndarray) -> np.ndarray:
+        """Create a landmark (or near/far pair) for each detection index in ``new``."""
+        st, cfg = self._state, self.config
+        if new.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        n_kind = len(self._guesses)
+        slots = st.allocate(new.size * n_kind).reshape(new.size, n_kind)
+        ids = self._next_id + np.arange(new.size * n_kind, dtype=np.int64).reshape(new.size, n_kind)
+        self._next_id += new.size * n_kind
+        r_max = self.camera.max_range_m
+        bearing = np.asarray(detections.bearing_rad, dtype=np.float64)[new]
+        sigma = np.asarray(detections.sigma_rad, dtype=np.float64)[new] * cfg.sigma_inflation
+        for kind, guess in enumerate(self._guesses):
+            s = slots[:, kind]
+            st.landmarks[:, s] = landmark_particles(
+                st.pose, bearing, sigma, guess, cfg.min_range_frac * r_max, r_max, self._rng
+            )
+            st.lineage[s] = np.arange(st.n)
+            st.active[s] = True
+            st.ids[s] = ids[:, kind]
+            st.partner[s] = ids[:, 1 - kind] if n_kind == 2 else -1
+            st.capital[s] = cfg.initial_capital
+            st.confirmed[s] = False
+            st.quality[s] = 1.0
+            st.created_step[s] = self._step
+            if st.templates is not None:
+                st.templates[s] = detections.templates[new]
+        return ids.ravel()
+
+    def _manage_map(self, visible_slots: np.ndarray, hit_slots: np.ndarray, hit_q: np.ndarray) -> np.ndarray:
+        """Update capital of the predicted-visible landmarks; delete and confirm (§7).
+
+        ``hit_slots`` were associated this update with image quality ``hit_q``.
+        """
+        cfg, st = self.config, self._state
+        if cfg.map_management == "none" or visible_slots.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        st.quality[hit_slots] = hit_q
+        hit = np.isin(visible_slots, hit_slots)
+        st.capital[visible_slots] = update_capital(st.capital[visible_slots], True, hit, cfg.goal_capital)
+        p = cfg.detection_probability * st.quality[visible_slots]
+        doomed = visible_slots[deletions(cfg.map_management, st.capital[visible_slots], cfg.goal_capital,
+                                         p, cfg.ruin_threshold)]
+        if cfg.map_management == "gamblers_ruin":
+            reached = visible_slots[(st.capital[visible_slots] >= cfg.goal_capital) & ~st.confirmed[visible_slots]]
+            st.confirmed[reached] = True
+            # Few landmarks confirm per step; each decision removes a partner the next may name.
+            for s in reached:
+                if st.partner[s] >= 0 and s not in doomed:
+                    doomed = np.append(doomed, st.slots_of(st.partner[s : s + 1]))
+        doomed = np.unique(doomed)
+        gone = st.ids[doomed].copy()
+        st.active[doomed] = False
+        st.ids[doomed] = -1
+        st.partner[np.isin(st.partner, gone)] = -1
+        st.partner[doomed] = -1
+        return gone
+
+    def _record(self, ess: float, ancestors: np.ndarray | None, underflow: bool) -> None:
+        st = self._state
+        w, _ = normalise_log_weights(st.log_weights)
+        unique = 1.0 if ancestors is None else np.unique(ancestors).size / st.n
+        record = StepRecord(
+            ess_ratio=ess,
+            unique_ancestor_ratio=unique,
+            landmark_diversity=self.landmark_diversity(),
+            pose=st.pose,
+            weights=w,
+            resampled=ancestors is not None,
+            weight_underflow=underflow,
+        )
+        for c in self._collectors:
+            c.collect(record)
+
+    # ---------------------------------------------------------------- estimates
+    def _pose_mean(self, w: np.ndarray) -> np.ndarray:
+        pose = self._state.pose
+        return np.array([w @ pose[:, 0], w @ pose[:, 1], float(assoc.circular_mean(pose[:, 2], weights=w))])
+
+    def estimate(self) -> MapEstimate:
+        """Weighted means and covariances in the filter frame; landmarks in id order."""
+        st = self._state
+        w, _ = normalise_log_weights(st.log_weights)
+        mean = self._pose_mean(w)
+        resid = st.pose - mean
+        resid[:, 2] = wrap_angle(resid[:, 2])
+        slots = st.active_slots()
+        lm = st.landmarks[:, slots]
+        lm_mean = np.einsum("n,nld->ld", w, lm)
+        d = lm - lm_mean
+        return MapEstimate(
+            pose_mean=mean,
+            pose_cov=np.einsum("n,ni,nj->ij", w, resid, resid),
+            landmark_ids=st.ids[slots].copy(),
+            landmark_means=lm_mean,
+            landmark_covs=np.einsum("n,nli,nlj->lij", w, d, d),
+        )
+
+    def snapshot(self) -> ParticleSnapshot:
+        """Copies of the particle cloud (active landmarks in id order) and its weights."""
+        st = self._state
+        w, _ = normalise_log_weights(st.log_weights)
+        slots = st.active_slots()
+        return ParticleSnapshot(
+            pose=st.pose.copy(), landmarks=st.landmarks[:, slots], landmark_ids=st.ids[slots].copy(), weights=w
+        )
+
+    def diagnostics(self) -> Mapping[str, np.ndarray]:
+        """Per-update diagnostics, each ``(T,)`` (see ``SlamFilter.diagnostics``)."""
+        return summary(self._collectors)
+
+    def landmark_diversity(self) -> np.ndarray:
+        """``(L,)`` distinct particle values / N of each active landmark, in id order.
+
+        Counted at the end of the last update (a landmark created then counts N).
+        """
+        st = self._state
+        return st.distinct[st.active_slots()] / st.n
+
+    def landmark_book(self) -> LandmarkBook:
+        """Pair partners, capital, confirmation, last ``Q``, creation step of active landmarks."""
+        return self._state.book()

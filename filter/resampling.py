@@ -1,0 +1,108 @@
+"""Log-weight normalisation and resampling schemes (pure functions, a registry by name).
+
+Every resampler has the signature ``resampler(weights, rng) -> indices``: ``weights`` is a
+``(N,)`` float64 array of normalised weights (non-negative, summing to 1), ``rng`` a
+``numpy.random.Generator``; the result is ``(N,)`` int64 ancestor indices in ascending
+order (order is irrelevant to the filter; ascending keeps copies of one ancestor
+adjacent). All draw by ``np.searchsorted`` on a cumulative sum whose last element is
+forced to exactly 1, so a uniform draw just below 1 can never index past the end nor
+select a zero-weight particle.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+Resampler = Callable[[np.ndarray, np.random.Generator], np.ndarray]
+
+_BELOW_ONE = float(np.nextafter(1.0, 0.0))
+
+
+def normalise_log_weights(log_weights: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Normalised weights from log weights by log-sum-exp.
+
+    NaN and +inf entries count as -inf (an invalid particle has zero weight).
+
+    Returns:
+        ``(weights (N,), underflow)``; when no entry is finite every weight underflowed:
+        the weights are reset to uniform and ``underflow`` is True.
+    """
+    lw = np.asarray(log_weights, dtype=np.float64)
+    lw = np.where(np.isfinite(lw), lw, -np.inf)
+    top = lw.max() if lw.size else -np.inf
+    if not np.isfinite(top):
+        return np.full(lw.shape, 1.0 / max(lw.size, 1)), True
+    w = np.exp(lw - top)
+    return w / w.sum(), False
+
+
+def effective_sample_size(weights: np.ndarray) -> float:
+    """ESS ``1 / sum(w^2)`` of normalised weights."""
+    return float(1.0 / np.dot(weights, weights))
+
+
+def _cumulative(weights: np.ndarray) -> np.ndarray:
+    c = np.cumsum(weights)
+    c /= c[-1]
+    c[-1] = 1.0
+    return c
+
+
+def _draw(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Indices for sorted uniforms ``u`` in [0, 1)."""
+    # (i + U) / N can round up to exactly 1.0; past the last cumulative value it would
+    # pick the last particle even when its weight is 0.
+    u = np.minimum(u, _BELOW_ONE)
+    idx = np.searchsorted(_cumulative(weights), u, side="right")
+    return np.minimum(idx, weights.size - 1).astype(np.int64)
+
+
+def multinomial(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """N independent draws from the categorical distribution ``weights``."""
+    n = weights.size
+    return _draw(weights, np.sort(rng.random(n)))
+
+
+def stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One independent uniform draw in each stratum ``[i/N, (i+1)/N)``."""
+    n = weights.size
+    return _draw(weights, (np.arange(n) + rng.random(n)) / n)
+
+
+def systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniform offset shared by all strata: ``u_i = (i + U) / N``."""
+    n = weights.size
+    return _draw(weights, (np.arange(n) + rng.random()) / n)
+
+
+def residual(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``floor(N w_i)`` deterministic copies, the rest multinomial on ``N w_i - floor(N w_i)``."""
+    n = weights.size
+    scaled = n * weights
+    counts = np.floor(scaled).astype(np.int64)
+    rest = n - int(counts.sum())
+    if rest > 0:
+        frac = scaled - counts
+        drawn = _draw(frac / frac.sum(), np.sort(rng.random(rest)))
+        counts += np.bincount(drawn, minlength=n)
+    # Round-off in N w_i can push the floors one copy over N; drop the surplus.
+    return np.repeat(np.arange(n, dtype=np.int64), counts)[:n]
+
+
+#: Resampling schemes by name (``FilterConfig.resampling``).
+RESAMPLERS: dict[str, Resampler] = {
+    "multinomial": multinomial,
+    "residual": residual,
+    "stratified": stratified,
+    "systematic": systematic,
+}
+
+
+def get_resampler(name: str) -> Resampler:
+    """The resampler registered as ``name``; ``ValueError`` naming the known ones otherwise."""
+    try:
+        return RESAMPLERS[name]
+    except KeyError:
+        raise ValueError(f"unknown resampling scheme {name!r}; known: {sorted(RESAMPLERS)}") from None

@@ -1,0 +1,86 @@
+"""A small self-made bearing-only world for the filter tests (no env needed).
+
+Landmarks on a ring, the robot on a circle inside it (the paper's eq. 2 for the truth),
+true bearings plus Gaussian noise, ``Detections`` built directly with per-landmark
+textured templates (so appearance matching has something to match).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from envs.camera import CameraModel, wrap_angle
+from filter.measurements import Detections
+
+CAMERA = CameraModel(width_px=320, height_px=16, max_range_m=10.0)
+TEMPLATE_W = 9
+
+
+@dataclass(frozen=True)
+class Frame:
+    odometry: np.ndarray  # (2,) measured (v, omega)
+    dt_s: float
+    detections: Detections
+    pose: np.ndarray  # (3,) true pose
+    visible: np.ndarray  # (K,) true landmark indices of the detections
+
+
+def ring_landmarks(n: int = 10, radius_m: float = 5.0, seed: int = 7) -> np.ndarray:
+    """``(n, 2)`` landmarks near a ring of ``radius_m`` centred on the robot's circle."""
+    rng = np.random.default_rng(seed)
+    a = np.linspace(0.0, 2 * np.pi, n, endpoint=False) + rng.uniform(-0.2, 0.2, n)
+    r = radius_m + rng.uniform(-1.5, 1.5, n)
+    return np.stack([r * np.cos(a), 2.0 + r * np.sin(a)], axis=1)
+
+
+def textures(n: int, seed: int = 11) -> np.ndarray:
+    """``(n, H, T)`` float32 distinct random templates, gray levels."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(20.0, 235.0, size=(n, CAMERA.height_px, TEMPLATE_W)).astype(np.float32)
+
+
+def detections_at(bearings: np.ndarray, sigma: float, templates: np.ndarray) -> Detections:
+    """``Detections`` of the given bearings with constant sigma and the given templates."""
+    b = wrap_angle(np.asarray(bearings, dtype=np.float64))
+    k = b.size
+    return Detections(
+        bearing_rad=b,
+        sigma_rad=np.full(k, sigma),
+        column_px=CAMERA.bearing_to_column(b),
+        contrast=np.full(k, 50.0),
+        polarity=np.ones(k, dtype=np.int8),
+        templates=np.asarray(templates, dtype=np.float32).reshape(k, CAMERA.height_px, TEMPLATE_W),
+    )
+
+
+def true_bearings(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = landmarks - pose[:2]
+    return wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2]), np.hypot(d[:, 0], d[:, 1])
+
+
+def circle_run(
+    landmarks: np.ndarray,
+    steps: int,
+    seed: int = 3,
+    v_mps: float = 0.5,
+    omega_radps: float = 0.25,
+    dt_s: float = 0.1,
+    sigma_rad: float = 0.005,
+    odo_sigma: float = 0.02,
+) -> Iterator[Frame]:
+    """Frames of a robot driving a circle (radius ``v / omega``) from the origin."""
+    rng = np.random.default_rng(seed)
+    tex = textures(len(landmarks))
+    pose = np.zeros(3)
+    for _ in range(steps):
+        phi = pose[2] + omega_radps * dt_s
+        pose = np.array([pose[0] + v_mps * dt_s * np.cos(phi), pose[1] + v_mps * dt_s * np.sin(phi), wrap_angle(phi)])
+        odo = np.array([v_mps, omega_radps]) + odo_sigma * rng.standard_normal(2)
+        b, r = true_bearings(pose, landmarks)
+        vis = np.flatnonzero(CAMERA.in_view(b) & (r <= CAMERA.max_range_m))
+        noisy = b[vis] + sigma_rad * rng.standard_normal(vis.size)
+        tmpl = tex[vis] + rng.normal(0.0, 4.0, size=tex[vis].shape)
+        yield Frame(odo, dt_s, detections_at(noisy, sigma_rad, tmpl), pose, vis)

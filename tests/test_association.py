@@ -1,0 +1,125 @@
+"""Data association (§5): hysteresis gates, diversified test, appearance gate, pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.camera import wrap_angle
+from filter.association import assign, circular_mean, eta_matrix, predicted_bearings
+from filter.config import FilterConfig
+from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
+from filter.particle_filter import ParticleFilter
+from filter_sim import CAMERA, detections_at, textures, true_bearings
+
+G1, G2 = 3.8, 10.8
+
+
+def test_assign_hysteresis_bands():
+    eta = np.array([[1.0, 50.0], [5.0, 40.0], [30.0, 20.0], [2.0, 0.5]])
+    frame = assign(eta, np.ones(2, bool), np.ones(eta.shape, bool), np.array([-1, -1]), G1, G2)
+    # 0 -> landmark 0; 3 -> landmark 1 (its best); 1 in the band; 2 beyond gamma2 everywhere.
+    np.testing.assert_array_equal(frame.landmark, [0, -1, -1, 1])
+    np.testing.assert_array_equal(frame.code, [0, AMBIGUOUS, NEW_LANDMARK, 0])
+
+
+def test_assign_is_one_to_one_and_takes_a_pair_together():
+    eta = np.array([[0.5, 0.7, 60.0], [1.0, 0.2, 60.0]])
+    # Landmarks 0 and 1 are a near/far pair: detection 1 fits member 1 best and takes both,
+    # so detection 0 (inside gamma1 of both) is left ambiguous, not a new landmark.
+    frame = assign(eta, np.ones(3, bool), np.ones(eta.shape, bool), np.array([1, 0, -1]), G1, G2)
+    np.testing.assert_array_equal(frame.landmark, [-1, 1])
+    np.testing.assert_array_equal(frame.code, [AMBIGUOUS, 0])
+
+
+def test_assign_appearance_rejection_and_invisible_landmarks():
+    eta = np.array([[0.5, 90.0], [80.0, 1.0]])
+    ok = np.array([[False, True], [True, True]])
+    frame = assign(eta, np.array([True, False]), ok, np.array([-1, -1]), G1, G2)
+    np.testing.assert_array_equal(frame.code, [APPEARANCE_REJECTED, AMBIGUOUS])
+
+
+def test_diversified_eta_uses_the_best_particle_and_the_spread():
+    sample = np.array([[0.0], [0.2], [0.4]])  # predicted bearings of one landmark, 3 particles
+    spread = np.var([0.0, 0.2, 0.4])
+    eta_div = eta_matrix(np.array([0.4]), np.array([1e-4]), sample, None)
+    eta_nn = eta_matrix(np.array([0.4]), np.array([1e-4]), sample, np.array([0.2]))
+    assert eta_div[0, 0] == 0.0
+    np.testing.assert_allclose(eta_nn[0, 0], 0.04 / (1e-4 + spread))
+    # Wrapped innovation: a measurement at +pi - 0.01 is 0.02 away from one at -pi + 0.01.
+    wrap = eta_matrix(np.array([np.pi - 0.01]), np.array([1e-4]), np.array([[-np.pi + 0.01]] * 2), None)
+    np.testing.assert_allclose(wrap[0, 0], 0.02**2 / 1e-4)
+
+
+def _filter_with_one_landmark(config: FilterConfig):
+    """A filter that has seen one landmark from several poses, so its estimate is sharp."""
+    landmark = np.array([[3.0, 0.3]])
+    tmpl = textures(2)
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
+    pose = np.zeros(3)
+    rng = np.random.default_rng(5)
+    ids = None
+    for step in range(25):
+        if step:
+            v, w, dt = 0.4, 0.2, 0.1
+            phi = pose[2] + w * dt
+            pose = np.array([pose[0] + v * dt * np.cos(phi), pose[1] + v * dt * np.sin(phi), phi])
+            pf.predict(np.array([v, w]), dt)
+        b, _ = true_bearings(pose, landmark)
+        assert CAMERA.in_view(b)[0]
+        res = pf.update(detections_at(b + 0.003 * rng.standard_normal(1), 0.003, tmpl[:1]))
+        ids = res.created_ids if step == 0 else ids
+    return pf, pose, landmark, tmpl, ids
+
+
+def test_filter_associates_a_known_landmark_and_pairs_a_far_detection():
+    cfg = FilterConfig.modified(n_particles=300)
+    pf, pose, landmark, tmpl, first_ids = _filter_with_one_landmark(cfg)
+    est = pf.estimate()
+    assert est.landmark_ids.size == 1 and est.landmark_ids[0] in first_ids  # pair resolved
+    known = int(est.landmark_ids[0])
+    b, _ = true_bearings(pose, landmark)
+    far = b[0] + 0.35  # well away from the landmark, still in the field of view
+    res = pf.update(detections_at(np.array([b[0], far]), 0.003, np.concatenate([tmpl[:1], tmpl[1:]])))
+    assert res.associations[0] == known
+    assert res.associations[1] == NEW_LANDMARK
+    assert res.created_ids.size == 2  # a near/far pair
+    book = pf.landmark_book()
+    a, c = res.created_ids
+    assert book.partner_ids[list(book.ids).index(a)] == c
+    assert res.quality[0] > 0.9 and res.quality[1] == 1.0
+
+
+def test_appearance_gate_rejects_a_different_looking_edge_at_the_known_bearing():
+    cfg = FilterConfig.modified(n_particles=300)
+    pf, pose, landmark, tmpl, _ = _filter_with_one_landmark(cfg)
+    b, _ = true_bearings(pose, landmark)
+    res = pf.update(detections_at(b, 0.003, tmpl[1:]))
+    assert res.associations[0] == APPEARANCE_REJECTED
+    assert res.quality[0] < cfg.appearance_threshold
+    assert res.created_ids.size == 0
+
+
+def test_detection_in_the_hysteresis_band_is_ignored():
+    # The sub-sample is every particle, so eta can be computed here exactly as the filter does.
+    cfg = FilterConfig.standard(n_particles=300, subsample_fraction=1.0)
+    pf, pose, landmark, tmpl, _ = _filter_with_one_landmark(cfg)
+    before = pf.estimate()
+    snap = pf.snapshot()
+    pred, _ = predicted_bearings(snap.pose[:, None, :], snap.landmarks)
+    spread = np.mean(wrap_angle(pred[:, 0] - circular_mean(pred[:, 0])) ** 2)
+    mean_bearing, _ = predicted_bearings(before.pose_mean, before.landmark_means[0])
+    sigma = 0.003
+
+    def at_eta(eta: float) -> np.ndarray:
+        return np.array([mean_bearing + np.sqrt(eta * (sigma**2 + spread))])
+
+    res = pf.update(detections_at(at_eta(0.5 * (G1 + G2)), sigma, tmpl[:1]))
+    assert res.associations[0] == AMBIGUOUS and res.created_ids.size == 0
+    after = pf.estimate()
+    np.testing.assert_array_equal(after.landmark_means, before.landmark_means)  # used for nothing
+    np.testing.assert_array_equal(after.pose_mean, before.pose_mean)
+    # Just inside gamma1: associated. Just beyond gamma2: a new landmark.
+    assert pf.update(detections_at(at_eta(0.9 * G1), sigma, tmpl[:1])).associations[0] == before.landmark_ids[0]
+    # Beyond gamma2 (same deterministic filter, rebuilt): a new landmark.
+    fresh, *_ = _filter_with_one_landmark(cfg)
+    assert fresh.update(detections_at(at_eta(1.2 * G2), sigma, tmpl[:1])).associations[0] == NEW_LANDMARK

@@ -1,0 +1,224 @@
+"""ParticleFilter: config, interface, input errors, numerics, determinism, a simulated run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from filter.config import FilterConfig
+from filter.interface import NEW_LANDMARK, SlamFilter
+from filter.measurements import Detections
+from filter.particle_filter import ParticleFilter
+from filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
+
+DIAG_KEYS = {
+    "ess_ratio", "unique_ancestor_ratio", "landmark_diversity", "position_spread_m",
+    "heading_spread_rad", "n_landmarks", "resampled", "weight_underflow",
+}
+
+
+def _pf(config: FilterConfig | None = None, seed: int = 0) -> ParticleFilter:
+    return ParticleFilter(config or FilterConfig.modified(n_particles=200), CAMERA, np.random.default_rng(seed))
+
+
+# ------------------------------------------------------------------ config
+def test_presets_switch_every_modification():
+    std, mod = FilterConfig.standard(), FilterConfig.modified()
+    assert (std.crossover, std.batch_update, std.quality_exponent, std.appearance_gate) == (False,) * 4
+    assert (std.association, std.initialisation, std.map_management) == ("nearest", "single", "none")
+    assert (mod.crossover, mod.batch_update, mod.quality_exponent, mod.appearance_gate) == (True,) * 4
+    assert (mod.association, mod.initialisation, mod.map_management) == ("diversified", "pair", "gamblers_ruin")
+    assert (mod.crossover_alpha, mod.crossover_prob, mod.gate_accept, mod.gate_new) == (0.5, 0.1, 3.8, 10.8)
+    assert FilterConfig.modified(n_particles=50).subsample_size == 10
+    assert FilterConfig.modified(n_particles=5000).subsample_size == 500
+    assert FilterConfig.standard(n_particles=123).n_particles == 123
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        mod.n_particles = 3  # type: ignore[misc]
+
+
+def test_with_overrides_parses_strings_to_field_types():
+    cfg = FilterConfig.modified().with_overrides(
+        {"crossover": "false", "n_particles": "500", "crossover_prob": "0.3", "resampling": "residual",
+         "batch_update": "0", "ess_threshold_ratio": 0.25}
+    )
+    assert cfg.crossover is False and cfg.batch_update is False
+    assert cfg.n_particles == 500 and cfg.crossover_prob == 0.3 and cfg.resampling == "residual"
+    assert cfg.ess_threshold_ratio == 0.25
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"crossovr": "true"}, "unknown FilterConfig field 'crossovr'"),
+        ({"crossover": "maybe"}, "crossover"),
+        ({"n_particles": "many"}, "n_particles"),
+        ({"n_particles": "2.5"}, "n_particles"),
+        ({"n_particles": "3"}, "n_particles must be >= 10"),
+        ({"resampling": "bogus"}, "resampling must be one of"),
+        ({"crossover_prob": "1.0"}, "crossover_prob"),
+        ({"gate_new": "1.0"}, "gate_new must be >= gate_accept"),
+        ({"goal_capital": "2"}, "goal_capital"),
+        ({"sigma_inflation": "nan"}, "sigma_inflation"),
+        ({"n_particles": True}, "n_particles must be int"),
+    ],
+)
+def test_bad_overrides_name_the_field(overrides, match):
+    with pytest.raises(ValueError, match=match):
+        FilterConfig.modified().with_overrides(overrides)
+
+
+# --------------------------------------------------------------- interface
+def test_meets_the_slam_filter_protocol_and_starts_at_the_origin():
+    pf = _pf()
+    for name in ("predict", "update", "estimate", "snapshot", "diagnostics"):
+        assert callable(getattr(pf, name)) and name in SlamFilter.__dict__
+    est = pf.estimate()
+    np.testing.assert_array_equal(est.pose_mean, [0.0, 0.0, 0.0])
+    assert est.landmark_ids.shape == (0,) and est.landmark_means.shape == (0, 2)
+    assert est.landmark_covs.shape == (0, 2, 2)
+    assert pf.diagnostics().keys() == DIAG_KEYS
+    snap = pf.snapshot()
+    assert snap.pose.shape == (200, 3) and snap.landmarks.shape == (200, 0, 2)
+    assert snap.weights.sum() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "odometry, dt, match",
+    [
+        (np.zeros(3), 0.1, "odometry must be a"),
+        (np.array([np.nan, 0.0]), 0.1, "NaN"),
+        ("fast", 0.1, "odometry must be a"),
+        (np.zeros(2), 0.0, "dt_s"),
+        (np.zeros(2), -0.1, "dt_s"),
+        (np.zeros(2), float("nan"), "dt_s"),
+        (np.zeros(2), "soon", "dt_s"),
+    ],
+)
+def test_bad_predict_inputs_raise_value_error(odometry, dt, match):
+    with pytest.raises(ValueError, match=match):
+        _pf().predict(odometry, dt)
+
+
+def test_bad_update_inputs():
+    pf = _pf()
+    with pytest.raises(TypeError, match="Detections"):
+        pf.update({"bearing_rad": [0.1]})  # type: ignore[arg-type]
+    wide = detections_at(np.array([0.1]), 0.01, textures(1)).templates
+    bad = Detections(np.array([0.1]), np.array([0.01]), np.array([150.0]), np.array([10.0]),
+                     np.ones(1, np.int8), np.zeros((1, CAMERA.height_px, 5), np.float32))
+    with pytest.raises(ValueError, match="template_width_px"):
+        pf.update(bad)
+    assert wide.shape[2] == 9
+    # Without appearance the template size does not matter.
+    assert _pf(FilterConfig.standard(n_particles=50)).update(bad).associations[0] == NEW_LANDMARK
+
+
+def test_heading_is_averaged_on_the_circle():
+    pf = _pf(FilterConfig.standard(n_particles=400, turn_noise_radps=0.05, turn_noise_frac=0.0))
+    pf.predict(np.array([0.0, np.pi]), 1.0)  # headings scatter around +-pi
+    snap = pf.snapshot()
+    assert np.any(snap.pose[:, 2] > 3.0) and np.any(snap.pose[:, 2] < -3.0)
+    est = pf.estimate()
+    assert abs(abs(est.pose_mean[2]) - np.pi) < 0.01
+    assert est.pose_cov[2, 2] == pytest.approx(0.05**2, rel=0.3)
+
+
+def test_same_seed_same_run_and_different_seed_differs():
+    landmarks = ring_landmarks()
+
+    def run(seed: int) -> np.ndarray:
+        pf = _pf(seed=seed)
+        for f in circle_run(landmarks, 30):
+            pf.predict(f.odometry, f.dt_s)
+            pf.update(f.detections)
+        est = pf.estimate()
+        return np.concatenate([est.pose_mean, est.landmark_means.ravel()])
+
+    np.testing.assert_array_equal(run(1), run(1))
+    assert not np.array_equal(run(1), run(2))
+
+
+def test_total_weight_underflow_is_flagged_and_recovered():
+    pf = _pf(FilterConfig.standard(n_particles=100))
+    tmpl = textures(1)
+    pf.update(detections_at(np.array([0.1]), 0.01, tmpl))
+    pf.predict(np.array([0.3, 0.0]), 0.1)
+    # sigma^2 underflows to 0: every log-likelihood is -inf or NaN.
+    res = pf.update(detections_at(np.array([0.1]), 1e-200, tmpl))
+    diag = pf.diagnostics()
+    assert res.associations[0] >= 0
+    assert diag["weight_underflow"].tolist() == [0.0, 1.0]
+    snap = pf.snapshot()
+    np.testing.assert_allclose(snap.weights, 1.0 / 100)
+    est = pf.estimate()
+    assert np.all(np.isfinite(est.pose_mean)) and np.all(np.isfinite(est.landmark_means))
+    assert all(np.all(np.isfinite(v[~np.isnan(v)])) for v in diag.values())
+
+
+def test_capacity_doubles_and_ids_stay_stable():
+    pf = _pf(FilterConfig.modified(n_particles=50, initial_capacity=1, map_management="none"))
+    tmpl = textures(6)
+    first = pf.update(detections_at(np.array([0.4]), 0.01, tmpl[:1]))
+    est0 = pf.estimate()
+    second = pf.update(detections_at(np.linspace(-0.45, 0.0, 5), 0.01, tmpl[1:]))
+    assert first.created_ids.tolist() == [0, 1]
+    assert second.created_ids.tolist() == list(range(2, 12))
+    est = pf.estimate()
+    assert est.landmark_ids.tolist() == list(range(12))
+    assert pf.landmark_diversity().shape == (12,)
+    # The first pair survived the growth (its particles were resampled, not lost).
+    assert np.all(np.abs(est.landmark_means[:2] - est0.landmark_means) < 3.0)
+
+
+def test_ess_threshold_skips_resampling_when_weights_are_even():
+    cfg = FilterConfig.standard(n_particles=100, resample_always=False, ess_threshold_ratio=0.01)
+    pf = _pf(cfg)
+    tmpl = textures(1)
+    pf.update(detections_at(np.array([0.1]), 0.01, tmpl))
+    pf.update(detections_at(np.array([0.1]), 0.5, tmpl))  # a flat likelihood: ESS ~ N
+    diag = pf.diagnostics()
+    assert diag["resampled"].tolist() == [0.0, 0.0]
+    assert diag["ess_ratio"][1] > 0.9 and diag["unique_ancestor_ratio"][1] == 1.0
+
+
+# -------------------------------------------------------------- a simulated run
+@pytest.fixture(scope="module")
+def circle_runs():
+    """Standard and modified presets, N = 300, 300 steps (1.9 laps of a 2 m circle), 2 seeds."""
+    landmarks = ring_landmarks()
+    out = {}
+    for name, make in (("standard", FilterConfig.standard), ("modified", FilterConfig.modified)):
+        for seed in (0, 1):
+            pf = ParticleFilter(make(n_particles=300), CAMERA, np.random.default_rng(seed))
+            for f in circle_run(landmarks, 300, seed=seed):
+                pf.predict(f.odometry, f.dt_s)
+                pf.update(f.detections)
+            out[name, seed] = (pf, f.pose, landmarks)
+    return out
+
+
+def test_standard_landmark_diversity_collapses_and_modified_does_not(circle_runs):
+    for seed in (0, 1):
+        std = circle_runs["standard", seed][0].diagnostics()["landmark_diversity"][-50:]
+        mod = circle_runs["modified", seed][0].diagnostics()["landmark_diversity"][-50:]
+        # Measured (seeds 0-3): standard 0.003-0.004, modified 0.16-0.34.
+        assert np.nanmean(std) < 0.02
+        assert np.nanmean(mod) > 0.1
+
+
+def test_modified_run_tracks_the_pose_and_maps_the_landmarks(circle_runs):
+    for seed in (0, 1):
+        pf, pose, landmarks = circle_runs["modified", seed]
+        est = pf.estimate()
+        # Measured final position error, seeds 0-3: 0.03-0.30 m.
+        assert np.hypot(*(est.pose_mean[:2] - pose[:2])) < 0.6
+        dist = np.linalg.norm(est.landmark_means[:, None] - landmarks[None], axis=2)
+        # Every true landmark has an estimate; measured RMSE (best estimate per true
+        # landmark) 0.9-1.4 m over seeds 0-3 for this joint-state PF with N = 300.
+        assert np.sqrt(np.mean(dist.min(axis=0) ** 2)) < 2.5
+        diag = pf.diagnostics()
+        assert all(v.shape == (300,) for v in diag.values())
+        assert diag["resampled"].sum() > 250 and diag["weight_underflow"].sum() == 0
+        np.testing.assert_allclose(pf.landmark_diversity().mean(), diag["landmark_diversity"][-1])

@@ -1,0 +1,94 @@
+"""Map management (§7): Gambler's-Ruin probability, capital, pair resolution in a run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.camera import wrap_angle
+from filter.config import FilterConfig
+from filter.interface import NEW_LANDMARK
+from filter.map_management import deletions, ruin_probability, update_capital
+from filter.particle_filter import ParticleFilter
+from filter_sim import CAMERA, detections_at, textures, true_bearings
+
+
+def _ruin_by_linear_system(goal: int, p: float) -> np.ndarray:
+    """P(c) = p P(c+1) + q P(c-1), P(0) = 1, P(K) = 0, solved directly (independent of the closed form)."""
+    a = np.zeros((goal + 1, goal + 1))
+    b = np.zeros(goal + 1)
+    a[0, 0] = a[goal, goal] = 1.0
+    b[0] = 1.0
+    for c in range(1, goal):
+        a[c, c] = 1.0
+        a[c, c + 1] = -p
+        a[c, c - 1] = -(1.0 - p)
+    return np.linalg.solve(a, b)
+
+
+@pytest.mark.parametrize("p", [0.05, 0.3, 0.5, 0.5 + 1e-12, 0.7, 0.9, 0.999])
+def test_ruin_probability_matches_the_markov_chain(p):
+    goal = 10
+    c = np.arange(goal + 1)
+    np.testing.assert_allclose(ruin_probability(c, goal, np.full(c.shape, p)), _ruin_by_linear_system(goal, p), atol=1e-9)
+
+
+def test_ruin_probability_closed_forms_and_extremes():
+    goal = 8
+    c = np.arange(goal + 1)
+    np.testing.assert_allclose(ruin_probability(c, goal, np.full(9, 0.5)), 1 - c / goal)
+    q_over_p = 0.4 / 0.6
+    expected = (q_over_p**c - q_over_p**goal) / (1 - q_over_p**goal)
+    np.testing.assert_allclose(ruin_probability(c, goal, np.full(9, 0.6)), expected)
+    np.testing.assert_allclose(ruin_probability(c[1:], goal, np.ones(8)), 0.0)
+    # A long goal with a poor win probability neither overflows nor leaves [0, 1].
+    r = ruin_probability(np.array([1, 500]), 1000, np.array([1e-3, 1e-3]))
+    assert np.all(np.isfinite(r)) and np.all((r >= 0) & (r <= 1)) and r[0] == pytest.approx(1.0)
+
+
+def test_capital_moves_only_when_visible_and_is_capped():
+    cap = update_capital(np.array([3, 3, 3, 10]), np.array([True, True, False, True]), np.array([True, False, True, True]), 10)
+    np.testing.assert_array_equal(cap, [4, 2, 3, 10])
+
+
+def test_deletion_modes():
+    cap = np.array([0, 1, 5])
+    p = np.array([0.9, 0.45, 0.45])
+    np.testing.assert_array_equal(deletions("none", cap, 10, p, 0.9), [False, False, False])
+    np.testing.assert_array_equal(deletions("hit_count", cap, 10, p, 0.9), [True, False, False])
+    # With p = 0.45, K = 10: ruin from capital 1 is ~0.965 (> 0.9), from capital 5 ~0.73.
+    np.testing.assert_array_equal(deletions("gamblers_ruin", cap, 10, p, 0.9), [True, True, False])
+
+
+def test_far_member_of_a_pair_is_deleted_when_the_landmark_is_near():
+    """Scripted run: the landmark is 2.5 m away, seen first straight ahead; the robot then
+    drives sideways past it, so parallax shows the far pseudo-range copy is wrong."""
+    landmark = np.array([[2.5, 0.0]])
+    tmpl = textures(1)
+    cfg = FilterConfig.modified(n_particles=400, template_width_px=9)
+    pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    sigma = 0.004
+    pose = np.zeros(3)
+    first = pf.update(detections_at(true_bearings(pose, landmark)[0], sigma, tmpl))
+    assert first.associations[0] == NEW_LANDMARK and first.created_ids.size == 2
+    near_id, far_id = first.created_ids
+    book = pf.landmark_book()
+    assert book.partner_ids[list(book.ids).index(near_id)] == far_id
+    deleted: list[int] = []
+    # A wide arc to the right: the landmark slides across the view, giving parallax.
+    for _ in range(40):
+        v, dt, w = 0.5, 0.1, -0.15
+        phi = pose[2] + w * dt
+        pose = np.array([pose[0] + v * dt * np.cos(phi), pose[1] + v * dt * np.sin(phi), wrap_angle(phi)])
+        pf.predict(np.array([v, w]), dt)
+        b, _ = true_bearings(pose, landmark)
+        if not CAMERA.in_view(b)[0]:
+            break
+        res = pf.update(detections_at(b + sigma * rng.standard_normal(1), sigma, tmpl + rng.normal(0, 3, tmpl.shape)))
+        deleted.extend(res.deleted_ids.tolist())
+    assert far_id in deleted
+    assert near_id not in deleted
+    est = pf.estimate()
+    i = list(est.landmark_ids).index(near_id)
+    assert np.linalg.norm(est.landmark_means[i] - landmark[0]) < 0.5

@@ -1,0 +1,91 @@
+"""Resamplers: unbiased offspring counts, edge cases of the cumulative sum, log weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
+
+SCHEMES = sorted(RESAMPLERS)
+
+
+class _FixedDraws:
+    """A stand-in Generator whose uniforms are all one value (here: just below 1)."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def random(self, size=None):
+        return self.value if size is None else np.full(size, self.value)
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_mean_offspring_counts_match_n_times_w(name):
+    n, repeats = 8, 4000
+    w = np.random.default_rng(0).dirichlet(np.ones(n))
+    counts = np.zeros(n)
+    for seed in range(repeats):
+        idx = get_resampler(name)(w, np.random.default_rng(seed))
+        assert idx.shape == (n,) and np.all(np.diff(idx) >= 0)
+        counts += np.bincount(idx, minlength=n)
+    mean = counts / repeats
+    # Multinomial counts have the largest variance of the four: n w (1 - w) per draw set.
+    # 5 standard errors of that mean bounds every scheme (false alarm ~1e-6 per particle).
+    tol = 5.0 * np.sqrt(n * w * (1 - w) / repeats) + 1e-9
+    assert np.all(np.abs(mean - n * w) <= tol), (name, mean, n * w)
+
+
+@pytest.mark.parametrize("name", ["systematic", "stratified", "residual"])
+def test_low_variance_schemes_keep_at_least_floor_of_n_w(name):
+    n = 50
+    w = np.random.default_rng(1).dirichlet(np.ones(n))
+    for seed in range(50):
+        counts = np.bincount(get_resampler(name)(w, np.random.default_rng(seed)), minlength=n)
+        if name == "systematic":
+            assert np.all(np.abs(counts - n * w) < 1.0 + 1e-9)
+        elif name == "residual":
+            assert np.all(counts >= np.floor(n * w))
+        else:
+            assert counts.sum() == n
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_single_dominant_weight_takes_everything(name):
+    n = 100
+    w = np.zeros(n)
+    w[37] = 1.0
+    idx = get_resampler(name)(w, np.random.default_rng(2))
+    assert np.all(idx == 37)
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_draw_just_below_one_with_round_off_cumsum(name):
+    # sum(0.1 * 10) is 0.9999999999999999 in floating point; the last particle has weight 0.
+    w = np.array([0.1] * 10 + [0.0])
+    assert np.cumsum(w)[-1] < 1.0
+    idx = get_resampler(name)(w, _FixedDraws(float(np.nextafter(1.0, 0.0))))
+    assert idx.shape == (11,)
+    assert np.all((idx >= 0) & (idx <= 9)), idx  # never past the end, never the zero weight
+
+
+def test_all_minus_inf_log_weights_reset_to_uniform():
+    w, underflow = normalise_log_weights(np.full(5, -np.inf))
+    assert underflow and np.allclose(w, 0.2)
+    w, underflow = normalise_log_weights(np.array([np.nan, -np.inf, np.nan]))
+    assert underflow and np.allclose(w, 1 / 3)
+    for name in SCHEMES:
+        idx = get_resampler(name)(w, np.random.default_rng(0))
+        assert idx.shape == (3,) and np.all((idx >= 0) & (idx < 3))
+
+
+def test_log_sum_exp_handles_huge_magnitudes_and_nan_entries():
+    w, underflow = normalise_log_weights(np.array([-1e6, -1e6 + np.log(3.0), np.nan]))
+    assert not underflow
+    np.testing.assert_allclose(w, [0.25, 0.75, 0.0])
+    assert effective_sample_size(np.full(4, 0.25)) == pytest.approx(4.0)
+
+
+def test_unknown_scheme_names_the_known_ones():
+    with pytest.raises(ValueError, match="systematic"):
+        get_resampler("bogus")
