@@ -530,7 +530,8 @@ def write_report(results_dir: Path) -> Path:
     rows = label_variants(load_episodes(results_dir))
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
-    compare_paths = _comparison_plots(summaries, plot_dir)
+    # Bars need at least one ok episode; an all-failed folder gets its tables only.
+    compare_paths = _comparison_plots(summaries, plot_dir) if any(s.seeds_ok for s in summaries) else []
     episode_paths, notes = _episode_plots(results_dir, rows, plot_dir)
 
     n_ok = sum(1 for r in rows if r["status"] == "ok")
@@ -538,7 +539,8 @@ def write_report(results_dir: Path) -> Path:
     lines = [
         f"# bearing-slam report: {results_dir.name}",
         "",
-        f"{len(rows)} episodes ({n_ok} ok, {len(rows) - n_ok} failed) from `{EPISODES_FILE}`.",
+        f"{len(rows)} episode{'s' if len(rows) != 1 else ''} ({n_ok} ok, {len(rows) - n_ok} failed) "
+        f"from `{EPISODES_FILE}`.",
         _settings_line(rows),
         "",
         f"Cells are `mean ± half-width` of the {level} Student-t confidence interval over the",

@@ -261,3 +261,14 @@ def test_report_of_a_real_batch(tmp_path: Path) -> None:
     assert "(n=1, CI undefined)" in text and "Note:" not in text  # every log found and plotted
     names = {p.name for p in (out / "plots").glob("*.png")}
     assert {"map_Corridor_standard.png", "map_Corridor_modified.png", "series_Corridor.png"} <= names
+
+
+def test_all_failed_folder_gets_tables_and_no_plots(tmp_path: Path) -> None:
+    row = {"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "error": "ValueError: x",
+           "steps": 0, "particles": 8}
+    (tmp_path / "episodes.jsonl").write_text(json.dumps(row) + "\n")
+    text = write_report(tmp_path).read_text()
+    assert "1 episode (0 ok, 1 failed)" in text
+    assert "| A | f | 0 | ValueError: x |" in text
+    assert "| A | f | 0 | n/a |" in text  # accuracy row: n = 0, no mean
+    assert not list(tmp_path.glob("plots/*.png"))
