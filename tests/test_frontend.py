@@ -137,9 +137,11 @@ def test_frame_quality_is_one_first_and_after_reset_then_falls_with_blur():
 
 def test_detect_edges_directly_matches_the_front_end():
     strip = render([64.25, 200.75], [30, 120, 60])
+    c = FrontEndConfig()
     e = detect_edges(
-        strip, row_combine="mean", smoothing_sigma_px=1.0, nms_radius_px=3,
-        contrast_reach_px=2, min_contrast_gray=12.0,
+        strip, row_combine=c.row_combine, smoothing_sigma_px=c.smoothing_sigma_px,
+        nms_radius_px=c.nms_radius_px, contrast_reach_px=c.contrast_reach_px,
+        min_contrast_gray=c.min_contrast_gray,
     )
     np.testing.assert_allclose(e.column_px, FrontEnd(CAMERA).process(strip).column_px)
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from filter.vision.quality import frame_quality, uiqi, uiqi_pairs, windowed_uiqi
+from filter.vision.quality import frame_quality, uiqi, uiqi_pairs
 
 
 def _textured(rng: np.random.Generator, h: int = 32, w: int = 96) -> np.ndarray:
@@ -25,7 +25,6 @@ def _direct_q(a: np.ndarray, b: np.ndarray) -> float:
 def test_identical_patches_give_one():
     a = _textured(np.random.default_rng(0))
     assert uiqi(a, a) == pytest.approx(1.0, abs=1e-12)
-    assert windowed_uiqi(a, a) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_matches_the_papers_formula():
@@ -37,19 +36,11 @@ def test_matches_the_papers_formula():
     assert uiqi(a, b) == pytest.approx(q, rel=1e-12)
 
 
-def test_windowed_index_is_the_mean_of_local_indices():
-    rng = np.random.default_rng(2)
-    a = _textured(rng, h=12, w=20)
-    b = np.clip(a + rng.normal(0, 10, size=a.shape), 0, 255)
-    local = [_direct_q(a[i : i + 8, j : j + 8], b[i : i + 8, j : j + 8]) for i in range(5) for j in range(13)]
-    assert windowed_uiqi(a, b) == pytest.approx(np.clip(np.mean(local), 0, 1), rel=1e-9)
-
-
 def test_contrast_inverted_gives_zero_after_clipping():
     a = _textured(np.random.default_rng(3))
     assert _direct_q(a, 255 - a) < -0.5
     assert uiqi(a, 255 - a) == 0.0
-    assert windowed_uiqi(a, 255 - a) == 0.0
+    assert frame_quality(a, 255 - a) == 0.0
 
 
 def test_blur_lowers_the_index_monotonically():
@@ -69,13 +60,13 @@ def test_constant_patches_are_safe():
         assert uiqi(c, np.full((4, 5), 50.0)) == pytest.approx(2 * 100 * 50 / (100**2 + 50**2))
         # One constant, the other structured: no shared structure.
         assert uiqi(c, _textured(np.random.default_rng(5), 4, 8)[:, :5]) == 0.0
-        assert windowed_uiqi(np.full((16, 16), 7, np.uint8), np.full((16, 16), 7, np.uint8)) == 1.0
+        assert frame_quality(np.full((16, 16), 7, np.uint8), np.full((16, 16), 7, np.uint8)) == 1.0
 
 
 def test_constant_float64_patch_with_roundoff_is_still_constant():
     c = np.full((8, 8), 0.1) * 3  # 0.30000000000000004 everywhere; moments carry round-off
     assert uiqi(c, c) == 1.0
-    assert windowed_uiqi(np.full((16, 40), 123.456), np.full((16, 40), 123.456)) == 1.0
+    assert uiqi(np.full((16, 40), 123.456), np.full((16, 40), 123.456)) == 1.0
 
 
 def test_pairs_match_the_scalar_index_and_dtype():

@@ -3,7 +3,7 @@
 ``FrontEnd.process`` finds vertical edges (``filter.vision.edges``), turns their columns
 into bearings and bearing sigmas through the shared ``envs.camera.CameraModel`` (never a
 projection of its own), cuts a template patch around each edge, and scores the frame
-against the previous one with the windowed Wang–Bovik index
+against the previous one with the Wang–Bovik index
 (``filter.vision.quality.frame_quality``). A landmark's template is compared with a new
 detection's by the filter, with ``filter.vision.quality.uiqi_pairs``.
 """
@@ -27,13 +27,17 @@ class FrontEndConfig:
     Attributes:
         min_contrast_gray: least step height of an edge, gray levels (0..255).
         smoothing_sigma_px: Gaussian sigma of the gradient smoothing, pixels (>= 0; 0 =
-            none). About 1 px makes the sub-pixel fit accurate to a few hundredths of a
-            pixel on sharp steps while keeping edges 2-3 px apart separable.
+            none). 0.7 px keeps the sub-pixel fit within 0.08 px on sharp and one-pixel
+            ramp steps under grain, while edges 2-3 px apart still give separate peaks
+            (on the built-in scenarios, landmarks 3-5 px apart are found; 1.0 px merged
+            more of them and doubled the bearing RMS).
         nms_radius_px: an edge must be the strongest gradient within this many pixels
-            on each side (>= 1); closer edges merge into the stronger.
+            on each side (>= 1); closer edges merge into the stronger. 1 resolves
+            crowded far walls seen at a slant.
         contrast_reach_px: the step height is measured between the pixels this far
             beyond the edge on each side (>= 1); steps blurred over up to twice this
-            width are measured at full height.
+            width are measured at full height. 1 keeps a narrow panel's two opposite
+            steps from cancelling each other.
         row_combine: how the strip's rows make one profile, ``"mean"`` (best against
             uncorrelated grain) or ``"median"`` (robust to a few odd rows).
         column_sigma_px: standard deviation of a detected column, pixels (> 0); turned
@@ -46,9 +50,9 @@ class FrontEndConfig:
     """
 
     min_contrast_gray: float = 12.0
-    smoothing_sigma_px: float = 1.0
-    nms_radius_px: int = 3
-    contrast_reach_px: int = 2
+    smoothing_sigma_px: float = 0.7
+    nms_radius_px: int = 1
+    contrast_reach_px: int = 1
     row_combine: str = "mean"
     column_sigma_px: float = 0.5
     template_width_px: int = 9

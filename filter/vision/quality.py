@@ -25,24 +25,22 @@ the moments of a constant patch cannot turn ``S`` into noise.
 Variances and covariance use the same normalisation; the index depends only on their
 ratios, so ``1/N`` and ``1/(N-1)`` give the same ``Q``.
 
-``uiqi`` and ``uiqi_pairs`` use the *global* index over the whole patch (templates are a
-few columns wide). ``frame_quality`` uses the paper's own *windowed* index: the mean of
-the local index over sliding ``B x B`` windows (``B = 8`` as in Wang–Bovik), which is
-sensitive to local structure (edges, grain) that a global index over a whole strip
-averages away.
+Every function here uses the *global* index over the whole patch or strip, not
+Wang–Bovik's mean over sliding 8 x 8 windows. Inside a flat wall panel a small window
+holds only grain and sensor noise, whose structure term is chance: on the environment's
+strips (grain std ~2, pixel noise std 2) the windowed index of two frames of a robot at
+rest was only 0.45, and it fell to its noise floor after a 3 px image shift. The global
+index is carried by the panel structure: 0.999 at rest, falling smoothly with the image
+motion between frames (measured by ``benchmarks/frontend_accuracy.py``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Side of the sliding window of ``frame_quality`` in pixels (Wang–Bovik use 8).
-FRAME_WINDOW_PX = 8
-
-# A variance sum below _VAR_REL_EPS * (mu_a^2 + mu_b^2 + 1) counts as zero. The windowed
-# moments come from integral images (E[x^2] - E[x]^2), whose round-off is ~1e-16 of the
-# squared gray level; one pixel differing by one gray level in an 8 x 8 window already
-# has variance ~1.5e-2, so the tolerance (~1e-5 gray levels^2 at mid-gray) separates them.
+# A variance sum below _VAR_REL_EPS * (mu_a^2 + mu_b^2 + 1) counts as zero: the moments
+# of a constant float patch carry round-off ~1e-16 of its squared level, while one pixel
+# of a 32 x 320 strip differing by one gray level already gives a variance of ~1e-4.
 _VAR_REL_EPS = 1e-10
 # Below this (gray levels squared) a squared-mean sum counts as zero: both patches black.
 _MEAN_EPS = 1e-12
@@ -128,59 +126,22 @@ def uiqi(a: np.ndarray, b: np.ndarray) -> float:
     return float(uiqi_pairs(fa.reshape(1, 1, -1), fb.reshape(1, 1, -1))[0])
 
 
-def _window_sums(x: np.ndarray, win_h: int, win_w: int) -> np.ndarray:
-    """Sums of ``x`` (H, W) over every fully inside ``win_h x win_w`` window (integral image)."""
-    s = np.zeros((x.shape[0] + 1, x.shape[1] + 1), dtype=np.float64)
-    np.cumsum(np.cumsum(x, axis=0), axis=1, out=s[1:, 1:])
-    return s[win_h:, win_w:] - s[:-win_h, win_w:] - s[win_h:, :-win_w] + s[:-win_h, :-win_w]
-
-
-def windowed_uiqi(a: np.ndarray, b: np.ndarray, window_px: int = FRAME_WINDOW_PX) -> float:
-    """Wang–Bovik's windowed UIQI of two (H, W) images, clipped to [0, 1].
-
-    The local index is computed in every ``window_px x window_px`` window lying fully
-    inside the image (stride 1; the window shrinks to the image's height or width when
-    the image is smaller) and averaged; the mean is then clipped to [0, 1].
-
-    Raises:
-        ValueError: not 2-D, shapes differ, empty, NaN/inf, or ``window_px < 2``.
-    """
-    fa = _as_float_array("windowed_uiqi: a", a)
-    fb = _as_float_array("windowed_uiqi: b", b)
-    if fa.ndim != 2 or fa.shape != fb.shape:
-        raise ValueError(f"windowed_uiqi expects two equal (H, W) images, got {fa.shape} and {fb.shape}")
-    if fa.size == 0:
-        raise ValueError("windowed_uiqi: images must have at least one pixel")
-    if int(window_px) != window_px or window_px < 2:
-        raise ValueError(f"windowed_uiqi: window_px must be an integer >= 2, got {window_px!r}")
-    _check_finite("windowed_uiqi: a", fa)
-    _check_finite("windowed_uiqi: b", fb)
-    win_h = min(int(window_px), fa.shape[0])
-    win_w = min(int(window_px), fa.shape[1])
-    n = float(win_h * win_w)
-    # Integer-valued strips (uint8) give exact integral images in float64.
-    mu_a = _window_sums(fa, win_h, win_w) / n
-    mu_b = _window_sums(fb, win_h, win_w) / n
-    var_a = np.maximum(_window_sums(fa * fa, win_h, win_w) / n - mu_a * mu_a, 0.0)
-    var_b = np.maximum(_window_sums(fb * fb, win_h, win_w) / n - mu_b * mu_b, 0.0)
-    cov = _window_sums(fa * fb, win_h, win_w) / n - mu_a * mu_b
-    q = _index_from_moments(mu_a, mu_b, var_a, var_b, cov)
-    return float(np.clip(q.mean(), 0.0, 1.0))
-
-
 def frame_quality(prev_strip: np.ndarray, strip: np.ndarray) -> float:
     """Image quality in [0, 1] of a camera strip against the previous frame.
 
-    The similarity of consecutive frames (Kwok & Rad §5): Wang–Bovik's windowed UIQI
-    (``FRAME_WINDOW_PX`` windows) between the two strips. Turning shifts the image and
-    smears it by motion blur, both of which lower the local similarity, so the figure
-    falls as the turn rate (and with it the blur) grows.
+    The similarity of consecutive frames (Kwok & Rad §5): the global UIQI of the two
+    strips. Turning shifts the image between frames (``|omega| dt focal_px`` pixels) and
+    smears it by motion blur (``|omega| exposure focal_px``); both lower the similarity,
+    so the figure falls as the turn rate, and with it the blur, grows.
 
     Args:
         prev_strip: ``(H, W)`` previous frame, gray levels (any real dtype).
         strip: ``(H, W)`` current frame.
 
     Raises:
-        ValueError: shapes differ or are not 2-D, or values are NaN/inf.
+        ValueError: not two equal ``(H, W)`` images, or values are NaN/inf.
     """
-    return windowed_uiqi(prev_strip, strip, FRAME_WINDOW_PX)
+    a, b = np.asarray(prev_strip), np.asarray(strip)
+    if a.ndim != 2 or a.shape != b.shape:
+        raise ValueError(f"frame_quality expects two equal (H, W) strips, got {a.shape} and {b.shape}")
+    return uiqi(a, b)

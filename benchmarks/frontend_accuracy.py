@@ -1,0 +1,284 @@
+"""Vision front-end against the environment's ground truth, on every built-in scenario.
+
+Three measurements, all in one run:
+
+1. **Detection accuracy** (blur and sensor noise off). Each scenario's route is driven
+   with ``scenarios.route.RouteController``; in every frame the detections are matched
+   one-to-one to the truly visible landmarks of ``info`` by nearest column, greedily by
+   distance, within ``--gate-px``.
+
+   * *recall*: matched / eligible landmarks. Eligible: ``visible_contrast`` at least the
+     front-end's ``min_contrast_gray``, true column at least ``BORDER_MARGIN_PX`` inside
+     the image (a step needs pixels on both sides), and no other visible landmark within
+     ``--min-separation-px`` (two edges closer than that merge into one gradient peak at
+     this resolution; they are counted in ``recall_all``, which drops this condition).
+   * *precision*: detections matched to any visible landmark (any contrast) / detections.
+     Unmatched detections are split by cause: ``range_clip`` when one side of the edge
+     looks at a wall and the other at nothing within ``camera.max_range_m`` (the
+     renderer's far plane cuts the wall there, an edge with no landmark behind it),
+     ``other`` otherwise. ``precision_without_range_clip`` leaves the first kind out.
+   * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS.
+
+2. **Frame quality against turn rate** (blur and noise on). From each scenario's start,
+   the robot turns on the spot at fixed commanded rates; the mean ``frame_quality`` over
+   the frames after the first is tabulated per rate and checked for monotonic decrease.
+
+3. **Cost**: front-end time per frame over the env's render time per frame in the same
+   run (``strip_without_effects()``, a pure render of the same pose), and over the whole
+   ``env.step``.
+
+Run: ``.venv/bin/python benchmarks/frontend_accuracy.py [--json PATH]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import envs  # noqa: F401  (registers BearingSlam/<Name>-v0)
+from envs.camera import wrap_angle
+from envs.visibility import cast_rays
+from filter.vision import FrontEnd, FrontEndConfig
+from scenarios.route import RouteController
+from scenarios.schema import BUILTIN_NAMES
+
+#: A true column closer than this to either image border is not expected to be found.
+BORDER_MARGIN_PX = 1.5
+#: Columns either side of an unmatched detection probed for what the camera sees, px.
+PROBE_PX = 2.0
+TURN_RATES_RADPS = (0.0, 0.05, 0.1, 0.2, 0.4, 0.8, 1.5)
+
+
+def match_columns(detected: np.ndarray, true: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy one-to-one matching by distance within the gate: ``(det_idx, true_idx)``."""
+    if detected.size == 0 or true.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    dist = np.abs(detected[:, None] - true[None, :])
+    di, ti = np.nonzero(dist <= gate_px)
+    order = np.argsort(dist[di, ti], kind="stable")
+    used_d, used_t, out_d, out_t = set(), set(), [], []
+    for k in order:
+        if di[k] not in used_d and ti[k] not in used_t:
+            used_d.add(di[k])
+            used_t.add(ti[k])
+            out_d.append(di[k])
+            out_t.append(ti[k])
+    return np.asarray(out_d, np.int64), np.asarray(out_t, np.int64)
+
+
+def nearest_other_px(columns: np.ndarray) -> np.ndarray:
+    """For each column, the distance to the nearest other column (inf when alone)."""
+    if columns.size < 2:
+        return np.full(columns.shape, np.inf)
+    d = np.abs(columns[:, None] - columns[None, :])
+    np.fill_diagonal(d, np.inf)
+    return d.min(axis=1)
+
+
+def is_range_clip(env: gym.Env, pose: np.ndarray, column_px: float) -> bool:
+    """True when exactly one side of the column sees a wall within the camera's range."""
+    u = env.unwrapped
+    cam = u.camera
+    sides = cam.column_to_bearing(np.array([column_px - PROBE_PX, column_px + PROBE_PX]))
+    wall, _ = cast_rays(pose[:2], pose[2] + sides, cam.max_range_m / np.cos(sides), u.walls)
+    return bool((wall[0] >= 0) != (wall[1] >= 0))
+
+
+def config_with_overrides(pairs: list[str], parser: argparse.ArgumentParser) -> FrontEndConfig:
+    """``FrontEndConfig()`` with ``FIELD=VALUE`` overrides, each value cast to the field's default type."""
+    defaults = FrontEndConfig()
+    changes = {}
+    for pair in pairs:
+        field, sep, value = pair.partition("=")
+        if not sep or not hasattr(defaults, field):
+            parser.error(f"--set {pair!r}: expected FIELD=VALUE with FIELD a FrontEndConfig field")
+        try:
+            changes[field] = type(getattr(defaults, field))(value)
+        except ValueError:
+            parser.error(f"--set {pair!r}: cannot read {value!r} as {type(getattr(defaults, field)).__name__}")
+    return dataclasses.replace(defaults, **changes)
+
+
+def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> dict:
+    env = gym.make(f"BearingSlam/{name}-v0", motion_blur=False, sensor_noise=False)
+    u = env.unwrapped
+    fe = FrontEnd(u.camera, config)
+    controller = RouteController(u.scenario)
+    obs, info = env.reset(seed=args.seed)
+    r = dict(eligible=0, matched=0, eligible_all=0, matched_all=0, detections=0, true_det=0,
+             range_clip=0, other_fp=0, frames=0, fe_s=0.0, render_s=0.0, step_s=0.0)
+    col_err, bearing_err = [], []
+    while True:
+        t0 = time.perf_counter()
+        d = fe.process(obs["strip"])
+        r["fe_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        u.strip_without_effects()
+        r["render_s"] += time.perf_counter() - t0
+        r["frames"] += 1
+
+        cols = np.asarray(info["visible_columns_px"], np.float64)
+        bearings = np.asarray(info["visible_bearings_rad"], np.float64)
+        contrast = np.asarray(info["visible_contrast"], np.float64)
+        width = u.camera.width_px
+        base = (contrast >= config.min_contrast_gray) & (cols >= BORDER_MARGIN_PX) & (cols <= width - BORDER_MARGIN_PX)
+        eligible = base & (nearest_other_px(cols) >= args.min_separation_px)
+        det_i, true_i = match_columns(d.column_px, cols, args.gate_px)
+        matched = np.zeros(cols.shape, bool)
+        matched[true_i] = True
+        r["eligible"] += int(eligible.sum())
+        r["matched"] += int((matched & eligible).sum())
+        r["eligible_all"] += int(base.sum())
+        r["matched_all"] += int((matched & base).sum())
+        r["detections"] += len(d)
+        r["true_det"] += det_i.size
+        good = eligible[true_i]
+        col_err.append(d.column_px[det_i[good]] - cols[true_i[good]])
+        bearing_err.append(wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]))
+        unmatched = np.setdiff1d(np.arange(len(d)), det_i)
+        for j in unmatched:
+            if is_range_clip(env, info["pose"], float(d.column_px[j])):
+                r["range_clip"] += 1
+            else:
+                r["other_fp"] += 1
+
+        if controller.done or (args.max_steps and r["frames"] > args.max_steps):
+            break
+        action = controller.action(info["pose"])
+        t0 = time.perf_counter()
+        obs, _, terminated, truncated, info = env.step(action)
+        r["step_s"] += time.perf_counter() - t0
+        if terminated or truncated:
+            break
+    env.close()
+    r["col_err"] = np.concatenate(col_err)
+    r["bearing_err"] = np.concatenate(bearing_err)
+    return r
+
+
+def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> list[list[float]]:
+    """Per turn rate, the frame qualities of ``--turn-steps`` frames turning on the spot."""
+    env = gym.make(f"BearingSlam/{name}-v0")
+    fe = FrontEnd(env.unwrapped.camera, config)
+    out = []
+    for omega in TURN_RATES_RADPS:
+        obs, _ = env.reset(seed=args.seed)
+        fe.reset()
+        fe.process(obs["strip"])
+        qs = []
+        for _ in range(args.turn_steps):
+            obs, *_ = env.step(np.array([0.0, omega], np.float32))
+            qs.append(fe.process(obs["strip"]).frame_quality)
+        out.append(qs)
+    env.close()
+    return out
+
+
+def rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated built-in names")
+    p.add_argument("--gate-px", type=float, default=2.0, help="matching gate, pixels")
+    p.add_argument("--min-separation-px", type=float, default=3.0,
+                   help="eligible landmarks have no other visible landmark closer than this, px")
+    p.add_argument("--max-steps", type=int, default=0, help="cap on route steps per scenario (0: whole route)")
+    p.add_argument("--turn-steps", type=int, default=30, help="frames per commanded turn rate")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a FrontEndConfig field (repeatable), e.g. --set nms_radius_px=2")
+    p.add_argument("--json", type=Path, help="write the summary figures here")
+    args = p.parse_args(argv)
+    names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(BUILTIN_NAMES))
+    if unknown:
+        p.error(f"unknown scenarios {unknown}; choose from {list(BUILTIN_NAMES)}")
+    config = config_with_overrides(args.set, p)
+    print(f"front-end config: {config}")
+
+    runs = {}
+    print("\n1. detection accuracy (motion_blur=False, sensor_noise=False), gate "
+          f"{args.gate_px} px, separation >= {args.min_separation_px} px")
+    print(f"{'scenario':14s} {'frames':>6s} {'recall':>7s} {'rec_all':>7s} {'prec':>7s} {'prec_nc':>7s} "
+          f"{'clipFP':>6s} {'othFP':>6s} {'rms_px':>7s} {'rms_deg':>8s}")
+    for name in names:
+        r = accuracy_run(name, config, args)
+        runs[name] = r
+        fp_other = r["other_fp"]
+        print(f"{name:14s} {r['frames']:6d} {r['matched'] / max(r['eligible'], 1):7.4f} "
+              f"{r['matched_all'] / max(r['eligible_all'], 1):7.4f} {r['true_det'] / max(r['detections'], 1):7.4f} "
+              f"{r['true_det'] / max(r['true_det'] + fp_other, 1):7.4f} {r['range_clip']:6d} {fp_other:6d} "
+              f"{rms(r['col_err']):7.3f} {np.rad2deg(rms(r['bearing_err'])):8.4f}")
+    tot = {k: sum(r[k] for r in runs.values()) for k in
+           ("eligible", "matched", "eligible_all", "matched_all", "detections", "true_det", "range_clip",
+            "other_fp", "frames", "fe_s", "render_s", "step_s")}
+    col_err = np.concatenate([r["col_err"] for r in runs.values()])
+    bearing_err = np.concatenate([r["bearing_err"] for r in runs.values()])
+    summary = {
+        "recall": tot["matched"] / max(tot["eligible"], 1),
+        "precision": tot["true_det"] / max(tot["detections"], 1),
+        "bearing_rms_px": rms(col_err),
+        "bearing_rms_deg": float(np.rad2deg(rms(bearing_err))),
+        "recall_all": tot["matched_all"] / max(tot["eligible_all"], 1),
+        "precision_without_range_clip": tot["true_det"] / max(tot["true_det"] + tot["other_fp"], 1),
+        "false_positives_range_clip": tot["range_clip"],
+        "false_positives_other": tot["other_fp"],
+        "eligible_landmarks": tot["eligible"],
+        "eligible_landmarks_all": tot["eligible_all"],
+        "frames": tot["frames"],
+        "bearing_bias_px": float(col_err.mean()) if col_err.size else float("nan"),
+        "bearing_max_abs_px": float(np.abs(col_err).max()) if col_err.size else float("nan"),
+    }
+    print(f"{'all':14s} {tot['frames']:6d} {summary['recall']:7.4f} {summary['recall_all']:7.4f} "
+          f"{summary['precision']:7.4f} {summary['precision_without_range_clip']:7.4f} {tot['range_clip']:6d} "
+          f"{tot['other_fp']:6d} {summary['bearing_rms_px']:7.3f} {summary['bearing_rms_deg']:8.4f}")
+
+    print(f"\n2. frame quality Q vs commanded turn rate (blur and noise on), {args.turn_steps} frames "
+          "per rate, turning on the spot from each start pose")
+    per_rate = [[] for _ in TURN_RATES_RADPS]
+    for name in names:
+        for k, qs in enumerate(quality_run(name, config, args)):
+            per_rate[k].extend(qs)
+    table = [[float(w), float(np.mean(q))] for w, q in zip(TURN_RATES_RADPS, per_rate)]
+    cam = gym.make(f"BearingSlam/{names[0]}-v0").unwrapped
+    for (w, q), qs in zip(table, per_rate):
+        blur = w * cam.scenario.noise.exposure_s * cam.camera.focal_px
+        shift = w * cam.dt_s * cam.camera.focal_px
+        print(f"  |omega| {w:5.2f} rad/s  blur {blur:5.2f} px  shift/frame {shift:5.1f} px  "
+              f"Q mean {q:.4f}  (sd {np.std(qs):.4f}, n {len(qs)})")
+    qs = [q for _, q in table]
+    monotonic = all(a > b for a, b in zip(qs, qs[1:]))
+    print(f"  falls monotonically: {'yes' if monotonic else 'NO'}")
+    summary["quality_by_turn_rate"] = table
+    summary["quality_monotonic"] = monotonic
+
+    fe_ms = 1e3 * tot["fe_s"] / tot["frames"]
+    render_ms = 1e3 * tot["render_s"] / tot["frames"]
+    step_ms = 1e3 * tot["step_s"] / max(tot["frames"] - len(names), 1)
+    summary["frontend_to_render_time"] = fe_ms / render_ms
+    summary["frontend_to_step_time"] = fe_ms / step_ms
+    print(f"\n3. cost per frame: front-end {fe_ms:.3f} ms, render {render_ms:.3f} ms, env.step {step_ms:.3f} ms; "
+          f"front-end / render = {summary['frontend_to_render_time']:.3f}, "
+          f"front-end / step = {summary['frontend_to_step_time']:.3f}")
+
+    ok = (summary["recall"] >= 0.95 and summary["precision"] >= 0.95 and summary["bearing_rms_px"] <= 0.5
+          and monotonic)
+    print(f"\ntargets (recall >= 0.95, precision >= 0.95, RMS <= 0.5 px, Q monotonic): {'met' if ok else 'NOT met'}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
