@@ -13,10 +13,10 @@ from gymnasium import spaces
 
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
 from envs.camera import CameraModel, wrap_angle
+from envs.route_progress import RouteProgress
 from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
 from envs.world import World
-from scenarios.route import RouteProgress
 from scenarios.schema import (
     BUILTIN_NAMES,
     WALL_RADIUS_M,
@@ -88,7 +88,7 @@ class BearingSlamEnv(gym.Env):
     | Key                    | Shape / type  | Meaning                                                          |
     |------------------------|---------------|------------------------------------------------------------------|
     | `pose`                 | `(3,)` f64    | true world pose `[x_m, y_m, phi_rad]`, phi wrapped to (-pi, pi] |
-    | `visible_ids`          | `(K,)` int64  | landmarks in the field of view, in range, not occluded (by id)   |
+    | `visible_ids`          | `(K,)` int64  | landmarks in view, depth <= max range, not occluded (by id)      |
     | `visible_bearings_rad` | `(K,)` f64    | their true robot-frame bearings (positive left)                  |
     | `visible_columns_px`   | `(K,)` f64    | their continuous image columns (`envs.camera` convention)        |
     | `visible_ranges_m`     | `(K,)` f64    | their distances from the camera                                  |

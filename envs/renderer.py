@@ -27,7 +27,7 @@ from envs.textures import WorldTextures
 #: Near clipping plane, metres; below any robot radius the scenario schema allows in use.
 ZNEAR_M = 0.02
 
-_GL_LINEAR = 9729
+_GL_NEAREST = 9728
 _GL_LINEAR_MIPMAP_LINEAR = 9987
 _GL_CLAMP_TO_EDGE = 33071
 
@@ -87,9 +87,12 @@ class StripRenderer:
         self.mount_height_m = camera.mount_height_m
         bg = background_gray / 255.0
         scene = pyrender.Scene(bg_color=[bg, bg, bg, 1.0], ambient_light=[1.0, 1.0, 1.0])
+        # Nearest magnification keeps a panel edge a one-pixel step however close the wall
+        # (linear spreads it over a texel, several pixels up close); trilinear
+        # minification averages the grain of distant walls instead of aliasing it.
         sampler = pyrender.Sampler(
-            magFilter=_GL_LINEAR,
-            minFilter=_GL_LINEAR_MIPMAP_LINEAR,
+            magFilter=9729,
+            minFilter=9729,
             wrapS=_GL_CLAMP_TO_EDGE,
             wrapT=_GL_CLAMP_TO_EDGE,
         )

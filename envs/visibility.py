@@ -1,7 +1,10 @@
 """Ground truth of what the camera sees: visible landmarks and the contrast of their edges.
 
 A landmark is *visible* when it is in the field of view (its column lies in
-``[0, width_px]``), within ``camera.max_range_m`` and not occluded by a wall. Occlusion uses
+``[0, width_px]``), within range and not occluded by a wall. *Within range* means a depth
+along the optical axis (``range * cos(bearing)``) of at most ``camera.max_range_m``: the
+renderer's far plane, so exactly what is rendered is reported (``ranges_m`` can therefore
+reach ``max_range_m / cos(hfov / 2)`` at the image borders). Occlusion uses
 pymunk segment queries with :data:`envs.world.WALL_QUERY_FILTER`; since every landmark lies
 on a wall, the wall(s) it lies on are excluded from its own query.
 
@@ -121,7 +124,7 @@ class VisibilityOracle:
         ranges = np.hypot(rel[:, 0], rel[:, 1])
         bearings = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
         candidates = np.flatnonzero(
-            self.camera.in_view(bearings) & (ranges <= self.camera.max_range_m) & (ranges > 1e-9)
+            self.camera.in_view(bearings) & (ranges * np.cos(bearings) <= self.camera.max_range_m) & (ranges > 1e-9)
         )
         keep = []
         start = (float(origin[0]), float(origin[1]))

@@ -1,8 +1,9 @@
 """Turn a scenario's waypoint route into actions: a pure-pursuit style follower.
 
-:class:`RouteProgress` is the bookkeeping shared with the environment (which terminates
-an episode when the route is done): the current waypoint advances once the robot's true
-position comes within ``route.arrival_radius_m`` of it, strictly in order.
+:class:`envs.route_progress.RouteProgress` (re-exported here) is the bookkeeping shared
+with the environment, which terminates an episode when the route is done: the current
+waypoint advances once the robot's true position comes within ``route.arrival_radius_m``
+of it, strictly in order.
 
 :class:`RouteController` steers toward a look-ahead point on the current leg of the
 route: the heading error ``alpha`` gives ``omega = clip(2 v_route / lookahead * alpha)``
@@ -15,32 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from envs.camera import wrap_angle
+from envs.route_progress import RouteProgress
 from scenarios.schema import Scenario
 
-
-class RouteProgress:
-    """Which waypoint of the route is next.
-
-    Args:
-        waypoints: ``(P, 2)`` world metres, ``P >= 1``.
-        arrival_radius_m: distance at which a waypoint counts as reached.
-    """
-
-    def __init__(self, waypoints: np.ndarray, arrival_radius_m: float) -> None:
-        self.waypoints = np.asarray(waypoints, dtype=np.float64).reshape(-1, 2)
-        self.arrival_radius_m = float(arrival_radius_m)
-        self.index = 0
-
-    @property
-    def done(self) -> bool:
-        """True once the last waypoint has been reached."""
-        return self.index >= self.waypoints.shape[0]
-
-    def update(self, xy: np.ndarray) -> int:
-        """Advance past every waypoint (in order) within the arrival radius of ``xy (2,)``."""
-        while not self.done and np.hypot(*(self.waypoints[self.index] - xy)) <= self.arrival_radius_m:
-            self.index += 1
-        return self.index
+__all__ = ["RouteController", "RouteProgress"]
 
 
 class RouteController:

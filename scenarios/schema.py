@@ -49,12 +49,13 @@ from __future__ import annotations
 import re
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
-from envs.camera import CameraModel
+if TYPE_CHECKING:
+    from envs.camera import CameraModel
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -126,6 +127,8 @@ class CameraSpec(_Frozen):
 
     @model_validator(mode="after")
     def _check(self) -> "CameraSpec":
+        from envs.camera import CameraModel  # lazy: importing envs imports this module
+
         if not 0.0 < self.hfov_deg < 180.0:
             raise ValueError(f"hfov_deg: must lie in (0, 180), got {self.hfov_deg}")
         for name in ("width_px", "height_px", "mount_height_m", "max_range_m"):
@@ -137,6 +140,8 @@ class CameraSpec(_Frozen):
 
     @property
     def model(self) -> CameraModel:
+        from envs.camera import CameraModel
+
         return CameraModel(
             width_px=self.width_px,
             height_px=self.height_px,
@@ -219,10 +224,10 @@ class Scenario(_Frozen):
     wall_height_m: F = Field(2.5, gt=0.0)
     walls: tuple[tuple[F, F, F, F], ...]
     robot: RobotSpec
-    camera: CameraSpec = CameraSpec()
-    texture: TextureSpec = TextureSpec()
-    noise: NoiseSpec = NoiseSpec()
-    actions: ActionLimits = ActionLimits()
+    camera: CameraSpec = Field(default_factory=CameraSpec)
+    texture: TextureSpec = Field(default_factory=TextureSpec)
+    noise: NoiseSpec = Field(default_factory=NoiseSpec)
+    actions: ActionLimits = Field(default_factory=ActionLimits)
     route: RouteSpec
 
     @model_validator(mode="after")

@@ -1,0 +1,156 @@
+"""Scenario files: the built-ins load; every malformed file fails naming the file and field."""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios.schema import (
+    BUILTIN_DIR,
+    BUILTIN_NAMES,
+    Scenario,
+    ScenarioError,
+    builtin_scenario,
+    load_scenario,
+    parse_scenario,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+OFFICE = BUILTIN_DIR / "Office.toml"
+
+
+def _office() -> dict:
+    return tomllib.loads(OFFICE.read_text())
+
+
+def _write(tmp_path: Path, data: dict, name: str = "Office.toml") -> Path:
+    """Serialise the small subset of TOML our scenario files use."""
+
+    def value(v: object) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"[{k}]")
+            lines.extend(f"{kk} = {value(vv)}" for kk, vv in v.items())
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("name", BUILTIN_NAMES)
+def test_builtin_scenarios_load(name: str) -> None:
+    s = builtin_scenario(name)
+    assert isinstance(s, Scenario) and s.name == name
+    assert s.walls_array.shape[1] == 4 and s.waypoints_array.shape[0] >= 1
+    assert s.camera_model.width_px == s.camera.width_px
+    assert np.isclose(s.camera_model.hfov_rad, np.deg2rad(s.camera.hfov_deg))
+    assert s.dt_s == pytest.approx(0.1)
+
+
+def test_builtin_scenarios_are_distinct() -> None:
+    walls = {n: builtin_scenario(n).walls for n in BUILTIN_NAMES}
+    assert len(set(walls.values())) == len(BUILTIN_NAMES)
+
+
+def test_scenario_objects_are_frozen() -> None:
+    s = builtin_scenario("Office")
+    with pytest.raises(Exception):
+        s.dt_s = 0.2  # type: ignore[misc]
+
+
+def test_written_copy_round_trips(tmp_path: Path) -> None:
+    assert load_scenario(_write(tmp_path, _office())) == builtin_scenario("Office")
+
+
+def _mutations() -> list[tuple[str, object, str]]:
+    def set_(path: tuple, v: object):
+        def f(d: dict) -> None:
+            t = d
+            for p in path[:-1]:
+                t = t[p]
+            t[path[-1]] = v
+
+        return f
+
+    def drop(path: tuple):
+        def f(d: dict) -> None:
+            t = d
+            for p in path[:-1]:
+                t = t[p]
+            del t[path[-1]]
+
+        return f
+
+    return [
+        ("zero-length wall", set_(("walls", 3), [1.0, 1.0, 1.0, 1.0]), "Office.toml: walls[3]: zero-length wall"),
+        ("missing section", drop(("robot",)), "Office.toml: robot: missing required field"),
+        ("missing field", drop(("dt_s",)), "Office.toml: dt_s: missing required field"),
+        ("mistyped field", set_(("robot", "radius_m"), "big"), "Office.toml: robot.radius_m: Input should be a valid number"),
+        ("mistyped int", set_(("max_episode_steps",), 10.5), "Office.toml: max_episode_steps:"),
+        ("short wall", set_(("walls", 0), [0.0, 0.0, 12.0]), "Office.toml: walls[0][3]: missing required field"),
+        ("unknown field", set_(("texture", "bogus"), 1), "Office.toml: texture.bogus: unknown field"),
+        ("start inside wall", set_(("robot", "start_xy_m"), [6.0, 1.0]), "Office.toml: robot.start_xy_m: start pose [6.0, 1.0] is 0.000 m from walls[10]"),
+        ("start too close", set_(("robot", "start_xy_m"), [0.1, 4.0]), "Office.toml: robot.start_xy_m: start pose [0.1, 4.0] is 0.100 m from walls[3]"),
+        ("start outside", set_(("robot", "start_xy_m"), [20.0, 4.0]), "Office.toml: robot.start_xy_m: start [20.0, 4.0] lies outside"),
+        ("empty route", set_(("route", "waypoints"), []), "Office.toml: route.waypoints: empty route"),
+        ("waypoint in wall", set_(("route", "waypoints"), [[3.0, 4.0], [5.0, 3.0]]), "Office.toml: route.waypoints[1]: waypoint [5.0, 3.0] lies inside"),
+        ("leg through wall", set_(("route", "waypoints"), [[3.0, 4.0], [5.0, 1.0]]), "Office.toml: route.waypoints[1]: the leg to this waypoint passes 0.000 m from walls[5]"),
+        ("bad fov", set_(("camera", "hfov_deg"), 200.0), "Office.toml: camera.hfov_deg: must lie in (0, 180)"),
+        ("bad width", set_(("camera", "width_px"), 4), "Office.toml: camera.width_px:"),
+        ("grain too strong", set_(("texture", "grain_amplitude"), 20.0), "Office.toml: texture.grain_amplitude:"),
+        ("gray range too small", set_(("texture", "gray_levels"), [100.0, 120.0]), "Office.toml: texture.min_contrast: 25.0 too large for gray_levels"),
+        ("route too fast", set_(("route", "speed_mps"), 3.0), "Office.toml: route.speed_mps: 3.0 exceeds actions.max_speed_mps"),
+    ]
+
+
+@pytest.mark.parametrize("case", _mutations(), ids=lambda c: c[0])
+def test_malformed_scenario_names_file_and_field(case: tuple, tmp_path: Path) -> None:
+    _, mutate, expected = case
+    data = copy.deepcopy(_office())
+    mutate(data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(_write(tmp_path, data))
+    assert expected in str(err.value)
+    assert str(tmp_path / "Office.toml") in str(err.value)
+
+
+def test_bad_toml_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "Broken.toml"
+    path.write_text('name = "x"\nwalls = [[0, 0, 1, 1]\n')
+    with pytest.raises(ScenarioError, match=r"Broken\.toml: invalid TOML"):
+        load_scenario(path)
+
+
+def test_missing_file_names_the_file(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"Nowhere\.toml: cannot read scenario file"):
+        load_scenario(tmp_path / "Nowhere.toml")
+
+
+def test_parse_scenario_rejects_non_table() -> None:
+    with pytest.raises(ScenarioError, match="mine.toml: a scenario must be a table"):
+        parse_scenario([1, 2], "mine.toml")  # type: ignore[arg-type]
+
+
+def test_unknown_builtin_name() -> None:
+    with pytest.raises(ScenarioError, match="unknown built-in scenario 'Mars'"):
+        builtin_scenario("Mars")
+
+
+def test_scenario_error_is_a_value_error() -> None:
+    assert issubclass(ScenarioError, ValueError)
