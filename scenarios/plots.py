@@ -20,7 +20,12 @@ from matplotlib.patches import Patch
 
 #: Dots per inch of every PNG; figure sizes below are in inches, so pixels = inches * DPI.
 DPI = 100
-MAP_SIZE_IN = (8.0, 7.0)
+#: Map figures are this wide; their height follows the world's aspect within the bounds.
+MAP_WIDTH_IN = 10.0
+MAP_HEIGHT_BOUNDS_IN = (3.5, 9.0)
+# Map axes geometry, inches: left margin, axes width (the legend takes the rest on the
+# right), bottom margin (ticks, x label) and top margin (title).
+_MAP_LEFT_IN, _MAP_AXES_W_IN, _MAP_BOTTOM_IN, _MAP_TOP_IN = 0.8, 6.6, 0.6, 0.45
 SERIES_SIZE_IN = (9.0, 8.0)
 COMPARISON_SIZE_IN = (9.0, 5.0)
 
@@ -102,7 +107,8 @@ def plot_trajectory_map(
     """Top-down map: true world, true vs estimated path, estimated map, particle clouds.
 
     Args:
-        path: PNG to write (``MAP_SIZE_IN * DPI`` pixels).
+        path: PNG to write (``map_size_in(...) * DPI`` pixels: ``MAP_WIDTH_IN`` wide, as
+            tall as the world's aspect asks within ``MAP_HEIGHT_BOUNDS_IN``).
         walls: ``(W, 4)`` wall segments ``[x0, y0, x1, y1]``, metres.
         true_landmarks: ``(L, 2)`` true landmark positions, metres.
         true_poses: ``(T, 3)`` true ``[x, y, phi]`` per step.
@@ -120,8 +126,11 @@ def plot_trajectory_map(
     ellipses = covariance_ellipses(landmark_means, landmark_covs)
     landmark_means = np.asarray(landmark_means, dtype=np.float64).reshape(-1, 2)
 
-    fig = _new_figure(MAP_SIZE_IN)
-    ax = fig.add_subplot(1, 1, 1)
+    lo, hi = _map_limits(walls, true_landmarks, true_poses, est_poses, landmark_means)
+    size = map_size_in(hi - lo)
+    fig = _new_figure(size)
+    ax = fig.add_axes((_MAP_LEFT_IN / size[0], _MAP_BOTTOM_IN / size[1], _MAP_AXES_W_IN / size[0],
+                       (size[1] - _MAP_BOTTOM_IN - _MAP_TOP_IN) / size[1]))
     ax.add_collection(LineCollection(walls.reshape(-1, 2, 2), colors="0.2", linewidths=2.0,
                                      label="walls"))
     if particle_landmarks is not None:
@@ -144,23 +153,32 @@ def plot_trajectory_map(
     if len(ellipses):
         ax.add_collection(LineCollection(ellipses, colors="tab:red", linewidths=0.8, alpha=0.8,
                                          label="2-sigma ellipses"))
-    _set_map_limits(ax, walls, true_landmarks, true_poses, est_poses, landmark_means)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, markerscale=1.5)
-    fig.subplots_adjust(left=0.09, right=0.74, bottom=0.08, top=0.93)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, markerscale=1.5)
     return _save(fig, path)
 
 
-def _set_map_limits(ax, walls, true_landmarks, true_poses, est_poses, landmark_means) -> None:
+def map_size_in(extent_m: np.ndarray) -> tuple[float, float]:
+    """Figure size (inches) of a map whose axes span ``extent_m`` = ``(dx, dy)`` metres."""
+    dx, dy = (float(v) for v in np.maximum(np.asarray(extent_m, dtype=np.float64), 1e-9))
+    height = _MAP_AXES_W_IN * dy / dx + _MAP_BOTTOM_IN + _MAP_TOP_IN
+    lo, hi = MAP_HEIGHT_BOUNDS_IN
+    # Whole pixels, so the PNG's size is exactly size * DPI.
+    return MAP_WIDTH_IN, round(min(max(height, lo), hi) * DPI) / DPI
+
+
+def _map_limits(walls, true_landmarks, true_poses, est_poses, landmark_means) -> tuple[np.ndarray, np.ndarray]:
     """Frame the true world; estimates flung far outside widen it by at most the world's size."""
     world = np.concatenate([walls.reshape(-1, 2), true_landmarks, true_poses[:, :2]])
     world = world[np.all(np.isfinite(world), axis=1)]
     if len(world) == 0:
-        return
+        return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
     lo, hi = world.min(axis=0), world.max(axis=0)
     size = np.maximum(hi - lo, 1.0)
     est = np.concatenate([est_poses[:, :2], landmark_means])
@@ -169,8 +187,7 @@ def _set_map_limits(ax, walls, true_landmarks, true_poses, est_poses, landmark_m
         lo = np.maximum(np.minimum(lo, est.min(axis=0)), lo - size)
         hi = np.minimum(np.maximum(hi, est.max(axis=0)), hi + size)
     pad = 0.05 * np.maximum(hi - lo, 1.0)
-    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
-    ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+    return lo - pad, hi + pad
 
 
 @dataclass(frozen=True)

@@ -47,20 +47,30 @@ def test_map_png_size_and_content(tmp_path: Path) -> None:
         tmp_path / "map.png",
         walls=np.array([[0.0, 0.0, 5.0, 0.0], [5.0, 0.0, 5.0, 3.0]]),
         true_landmarks=np.array([[5.0, 0.0], [5.0, 3.0]]),
-        true_poses=path, est_poses=path + 0.1,
-        landmark_means=np.array([[5.1, 0.1]]), landmark_covs=np.eye(2)[None] * 0.01,
+        true_poses=path, est_poses=path + [0.1, 0.1, 0.0],  # inside the walls' frame
+        landmark_means=np.array([[4.9, 0.1]]), landmark_covs=np.eye(2)[None] * 0.01,
         particle_poses=path[-1] + rng.normal(0.0, 0.1, (50, 3)),
         particle_landmarks=rng.normal(5.0, 0.1, (50, 1, 2)),
         title="map",
     )
     image = _pixels(out)
-    assert image.shape[:2] == (round(plots.MAP_SIZE_IN[1] * plots.DPI), round(plots.MAP_SIZE_IN[0] * plots.DPI))
+    # World 5 x 3 m (+5 % padding, at least 0.05 m a side): height from the aspect.
+    w_in, h_in = plots.map_size_in(np.array([5.0 + 2 * 0.25, 3.0 + 2 * 0.15]))
+    assert image.shape[:2] == (round(h_in * plots.DPI), round(w_in * plots.DPI))
+    assert image.shape[1] == 1000 and 400 < image.shape[0] < 900
     assert image[..., :3].std() > 0.05  # something was drawn
     with pytest.raises(ValueError, match=r"true poses must have shape"):
         plots.plot_trajectory_map(tmp_path / "bad.png", walls=np.zeros((0, 4)), true_landmarks=np.zeros((0, 2)),
                                   true_poses=np.zeros((5, 2)), est_poses=np.zeros((5, 3)),
                                   landmark_means=np.zeros((0, 2)), landmark_covs=np.zeros((0, 2, 2)),
                                   title="bad")
+
+
+def test_map_size_follows_the_world_aspect() -> None:
+    square = plots.map_size_in(np.array([4.0, 4.0]))
+    assert square == (plots.MAP_WIDTH_IN, pytest.approx(6.6 + 1.05))
+    assert plots.map_size_in(np.array([20.0, 1.0]))[1] == plots.MAP_HEIGHT_BOUNDS_IN[0]
+    assert plots.map_size_in(np.array([1.0, 20.0]))[1] == plots.MAP_HEIGHT_BOUNDS_IN[1]
 
 
 def test_series_handles_ragged_nan_curves(tmp_path: Path) -> None:

@@ -142,8 +142,11 @@ def test_report_tables_plots_and_determinism(results: Path) -> None:
         assert f"]({(png.relative_to(results)).as_posix()})" in text
         w, h = _png_size(png)
         kind = png.name.split("_", 1)[0]
-        size_in = {"compare": plots.COMPARISON_SIZE_IN, "map": plots.MAP_SIZE_IN,
-                   "series": plots.SERIES_SIZE_IN}[kind]
+        if kind == "map":  # height from the world's aspect (tested in test_plots)
+            assert w == round(plots.MAP_WIDTH_IN * plots.DPI)
+            assert plots.MAP_HEIGHT_BOUNDS_IN[0] * plots.DPI <= h <= plots.MAP_HEIGHT_BOUNDS_IN[1] * plots.DPI
+            continue
+        size_in = {"compare": plots.COMPARISON_SIZE_IN, "series": plots.SERIES_SIZE_IN}[kind]
         assert (w, h) == (round(size_in[0] * plots.DPI), round(size_in[1] * plots.DPI))
     first = {p.name: p.read_bytes() for p in pngs}
     write_report(results)
