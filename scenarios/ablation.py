@@ -15,7 +15,8 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
 * claim by claim, the *paired* difference (variant minus reference, paired by scenario
   and seed) of the score that tests it, with its 95 % CI, and a verdict:
   ``reproduced`` when the CI excludes 0 in the claimed direction, ``contradicted`` when
-  it excludes 0 the other way, ``inconclusive`` otherwise.
+  it excludes 0 the other way, ``inconclusive`` otherwise (a "not worse" test counts as
+  reproduced unless contradicted).
 
 The default settings were chosen to finish in about 25 minutes on 2 cores; the command
 that made a result is stored in both files.
@@ -49,7 +50,7 @@ ABLATION_FILTERS = (
 )
 LOW_N_FILTERS = ("modified", "modified-no-pair")
 DEFAULT_SCENARIOS = ("Office", "Corridor", "Loop")
-DEFAULTS = {"seeds": 3, "particles": 200, "low_particles": 50, "max_steps": 600, "measurements": "frontend"}
+DEFAULTS = {"seeds": 4, "particles": 200, "low_particles": 50, "max_steps": None, "measurements": "frontend"}
 
 #: Scores shown per filter: (field, header, decimals).
 TABLE_FIELDS = (
@@ -76,6 +77,8 @@ class Test:
 
     ``better`` is ``+1`` when the claim says the reference should have the *larger*
     value (so ``reference - variant`` should be positive), ``-1`` when smaller.
+    ``non_inferior``: the claim is only that the reference is *not worse* (reproduced
+    unless the CI lies wholly on the wrong side of 0).
     """
 
     claim: int
@@ -85,6 +88,7 @@ class Test:
     field: str
     better: int
     low_n: bool = False
+    non_inferior: bool = False
 
 
 CLAIMS = {
@@ -102,7 +106,8 @@ TESTS = (
     Test(1, "final position error is lower with the modified PF", "modified", "standard", "final_position_error_m", -1),
     Test(1, "position RMSE is lower with the modified PF", "modified", "standard", "position_rmse_m", -1),
     Test(2, "crossover raises landmark diversity (fills the PDF)", "modified", "modified-no-crossover", "landmark_diversity_mean", +1),
-    Test(2, "crossover does not worsen landmark RMSE (keeps the dominant shape)", "modified", "modified-no-crossover", "landmark_rmse_m", -1),
+    Test(2, "crossover does not worsen landmark RMSE (keeps the dominant shape)", "modified", "modified-no-crossover", "landmark_rmse_m", -1,
+         non_inferior=True),
     Test(3, "batch update keeps more unique ancestors", "modified", "modified-no-batch", "unique_ancestor_ratio_mean", +1),
     Test(3, "batch update keeps more landmark diversity", "modified", "modified-no-batch", "landmark_diversity_mean", +1),
     Test(4, "w^Q keeps more effective particles (flatter likelihood)", "modified", "modified-no-wq", "ess_ratio_mean", +1),
@@ -110,7 +115,8 @@ TESTS = (
     Test(5, "diversified association has higher association accuracy", "modified", "modified-no-diversified", "association_accuracy", +1),
     Test(6, "pair initialisation gives lower landmark RMSE", "modified", "modified-no-pair", "landmark_rmse_m", -1),
     Test(6, "pair initialisation gives higher map recall", "modified", "modified-no-pair", "map_recall", +1),
-    Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1),
+    Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1,
+         non_inferior=True),
     Test(7, "at low N, pairs keep more landmark diversity", "modified", "modified-no-pair", "landmark_diversity_mean", +1, low_n=True),
     Test(7, "at low N, pairs give lower position RMSE", "modified", "modified-no-pair", "position_rmse_m", -1, low_n=True),
 )
@@ -179,7 +185,12 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
         half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
         result["advantage_ci95"] = half
         lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
-        result["verdict"] = "reproduced" if lo > 0 else "contradicted" if hi < 0 else "inconclusive"
+        if hi < 0:
+            result["verdict"] = "contradicted"
+        elif lo > 0 or test.non_inferior:
+            result["verdict"] = "reproduced"
+        else:
+            result["verdict"] = "inconclusive"
     else:
         result["verdict"] = "not measured" if n == 0 else "inconclusive"
     return result
@@ -239,10 +250,7 @@ def analyse(main: Sequence[dict[str, Any]], low: Sequence[dict[str, Any]], *, co
             tests.append({"test": t.text, "field": t.field, "reference": t.reference, "variant": t.variant,
                           "particles": settings["low_particles"] if t.low_n else settings["particles"],
                           **paired(low if t.low_n else main, t)})
-        verdicts = {t["verdict"] for t in tests}
-        overall = ("reproduced" if verdicts == {"reproduced"} else
-                   "contradicted" if "contradicted" in verdicts and "reproduced" not in verdicts else
-                   "not reproduced" if "reproduced" not in verdicts else "partly reproduced")
+        overall = _claim_verdict({t["verdict"] for t in tests})
         claims.append({"claim": number, "text": text, "verdict": overall, "tests": tests})
     return {
         "command": command,
@@ -253,6 +261,17 @@ def analyse(main: Sequence[dict[str, Any]], low: Sequence[dict[str, Any]], *, co
         "low_n_filters": summarise(low, LOW_N_FILTERS),
         "claims": claims,
     }
+
+
+def _claim_verdict(verdicts: set[str]) -> str:
+    """One claim's verdict from its tests' verdicts."""
+    if verdicts == {"reproduced"}:
+        return "reproduced"
+    if "reproduced" in verdicts:
+        return "mixed (a test contradicts it)" if "contradicted" in verdicts else "partly reproduced"
+    if "contradicted" in verdicts:
+        return "does not reproduce (contradicted)"
+    return "does not reproduce (no significant difference)"
 
 
 def _fmt(stat: dict[str, Any], dec: int) -> str:
@@ -297,7 +316,8 @@ def to_markdown(result: dict[str, Any]) -> str:
         "",
         "Each test is the paired difference over (scenario, seed), signed so that a positive",
         "advantage backs the claim: `reproduced` when its 95 % CI lies above 0,",
-        "`contradicted` when it lies below 0, `inconclusive` otherwise.",
+        "`contradicted` when it lies below 0, `inconclusive` otherwise. A *not worse* test",
+        "(non-inferiority) counts as reproduced unless contradicted.",
         "",
     ]
     for c in result["claims"]:

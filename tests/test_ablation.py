@@ -1,0 +1,68 @@
+"""Ablation statistics: paired verdicts and the written summary, on scripted records."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenarios.ablation import ABLATION_FILTERS, LOW_N_FILTERS, TESTS, analyse, paired, to_markdown
+
+
+def _records(filters, shift: dict[str, dict[str, float]], seeds: int = 4, particles: int = 200,
+             noise: float = 1e-3) -> list[dict]:
+    """Records where each filter's score is a per-episode base value plus ``shift``."""
+    rng = np.random.default_rng(0)
+    fields = {t.field for t in TESTS} | {"final_position_error_m", "nees_in_bounds", "filter_ms_per_step"}
+    rows = []
+    for scenario in ("A", "B", "C"):
+        for seed in range(seeds):
+            base = {f: float(rng.uniform(0.2, 0.8)) for f in fields}
+            for name in filters:
+                row = {"scenario": scenario, "filter": name, "seed": seed, "status": "ok", "particles": particles,
+                       "collapse_step": None}
+                row.update({f: base[f] + shift.get(name, {}).get(f, 0.0) + noise * float(rng.normal())
+                            for f in fields})
+                rows.append(row)
+    return rows
+
+
+def test_paired_verdicts_follow_the_sign_of_the_advantage() -> None:
+    test = next(t for t in TESTS if t.field == "association_accuracy")
+    better = _records(["modified", "modified-no-diversified"], {"modified-no-diversified": {"association_accuracy": -0.1}})
+    worse = _records(["modified", "modified-no-diversified"], {"modified-no-diversified": {"association_accuracy": +0.1}})
+    same = _records(["modified", "modified-no-diversified"], {}, noise=0.0)
+    r = paired(better, test)
+    assert r["verdict"] == "reproduced" and r["n_pairs"] == 12
+    assert abs(r["advantage_mean"] - 0.1) < 0.01 and r["share_backing"] == 1.0
+    assert paired(worse, test)["verdict"] == "contradicted"
+    assert paired(same, test)["verdict"] == "inconclusive"
+    # A lower-is-better field: a variant with larger RMSE backs the claim.
+    rmse = next(t for t in TESTS if t.field == "landmark_rmse_m" and t.variant == "modified-no-pair")
+    assert paired(_records(["modified", "modified-no-pair"], {"modified-no-pair": {"landmark_rmse_m": 0.2}}),
+                  rmse)["verdict"] == "reproduced"
+
+
+def test_a_not_worse_test_is_reproduced_unless_contradicted() -> None:
+    test = next(t for t in TESTS if t.non_inferior and t.variant == "modified-no-crossover")
+    same = _records(["modified", "modified-no-crossover"], {})
+    assert paired(same, test)["verdict"] == "reproduced"
+    worse = _records(["modified", "modified-no-crossover"], {"modified": {"landmark_rmse_m": 0.3}})
+    assert paired(worse, test)["verdict"] == "contradicted"
+
+
+def test_analysis_covers_every_claim_and_writes_markdown() -> None:
+    main = _records(ABLATION_FILTERS, {"standard": {"landmark_diversity_final": -0.3}})
+    main[0]["status"] = "failed"
+    low = _records(LOW_N_FILTERS, {}, particles=50)
+    result = analyse(main, low, command="bearing-slam ablate --out X", settings={
+        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50, "max_steps": None,
+        "measurements": "frontend", "root_seed": 0})
+    assert [c["claim"] for c in result["claims"]] == [1, 2, 3, 4, 5, 6, 7]
+    assert result["failed_episodes"] == 1
+    claim1 = result["claims"][0]
+    assert claim1["tests"][0]["verdict"] == "reproduced"
+    assert claim1["verdict"] == "partly reproduced"
+    assert result["claims"][6]["tests"][0]["particles"] == 50
+    row = next(r for r in result["filters"] if r["filter"] == "standard")
+    assert row["episodes"] == 12 and row["ok"] == 11
+    md = to_markdown(result)
+    assert "bearing-slam ablate --out X" in md and "### Claim 7" in md
