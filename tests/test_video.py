@@ -126,3 +126,14 @@ def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
         video.main_video(["--scenario", "Corridor"])
     with pytest.raises(ValueError, match="bearing-slam video: .*--stride"):
         video.main_video(["--scenario", "Corridor", "--stride", "x"])
+
+
+def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from scenarios.cli import main
+
+    out = tmp_path / "film.mp4"
+    status = main(["video", "--", "--scenario", "Corridor", "--filter", "standard", "--particles", "30",
+                   "--measurements", "oracle", "--max-steps", "6", "--width-px", "640", "--out", str(out)])
+    assert status == 0
+    assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{video.frame_size(640)[1]}, 10 fps)"
+    assert len(_read_back(out)) == 7
