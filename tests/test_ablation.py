@@ -8,7 +8,7 @@ from scenarios.ablation import ABLATION_FILTERS, LOW_N_FILTERS, TESTS, analyse, 
 
 
 def _records(filters, shift: dict[str, dict[str, float]], seeds: int = 4, particles: int = 200,
-             noise: float = 1e-3) -> list[dict]:
+             noise: float = 0.0) -> list[dict]:
     """Records where each filter's score is a per-episode base value plus ``shift``."""
     rng = np.random.default_rng(0)
     fields = {t.field for t in TESTS} | {"final_position_error_m", "nees_in_bounds", "filter_ms_per_step"}
