@@ -19,6 +19,9 @@ Three measurements, all in one run:
      ``other`` otherwise. ``precision_without_range_clip`` leaves the first kind out.
    * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS.
 
+   The same figures with blur and noise on are printed after, for information
+   (``*_with_effects`` in the JSON).
+
 2. **Frame quality against turn rate** (blur and noise on). From each scenario's start,
    the robot turns on the spot at fixed commanded rates; the mean ``frame_quality`` over
    the frames after the first is tabulated per rate and checked for monotonic decrease.
@@ -106,8 +109,9 @@ def config_with_overrides(pairs: list[str], parser: argparse.ArgumentParser) -> 
     return dataclasses.replace(defaults, **changes)
 
 
-def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> dict:
-    env = gym.make(f"BearingSlam/{name}-v0", motion_blur=False, sensor_noise=False)
+def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, effects: bool = False) -> dict:
+    """Drive the route once; detection counts, errors and timings. ``effects``: blur and noise on."""
+    env = gym.make(f"BearingSlam/{name}-v0", motion_blur=effects, sensor_noise=effects)
     u = env.unwrapped
     fe = FrontEnd(u.camera, config)
     controller = RouteController(u.scenario)
@@ -185,33 +189,13 @@ def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated built-in names")
-    p.add_argument("--gate-px", type=float, default=2.0, help="matching gate, pixels")
-    p.add_argument("--min-separation-px", type=float, default=3.0,
-                   help="eligible landmarks have no other visible landmark closer than this, px")
-    p.add_argument("--max-steps", type=int, default=0, help="cap on route steps per scenario (0: whole route)")
-    p.add_argument("--turn-steps", type=int, default=30, help="frames per commanded turn rate")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a FrontEndConfig field (repeatable), e.g. --set nms_radius_px=2")
-    p.add_argument("--json", type=Path, help="write the summary figures here")
-    args = p.parse_args(argv)
-    names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
-    unknown = sorted(set(names) - set(BUILTIN_NAMES))
-    if unknown:
-        p.error(f"unknown scenarios {unknown}; choose from {list(BUILTIN_NAMES)}")
-    config = config_with_overrides(args.set, p)
-    print(f"front-end config: {config}")
-
+def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Namespace, effects: bool) -> dict:
+    """Run every scenario's route, print one row each and a total; return the summary figures."""
     runs = {}
-    print("\n1. detection accuracy (motion_blur=False, sensor_noise=False), gate "
-          f"{args.gate_px} px, separation >= {args.min_separation_px} px")
     print(f"{'scenario':14s} {'frames':>6s} {'recall':>7s} {'rec_all':>7s} {'prec':>7s} {'prec_nc':>7s} "
           f"{'clipFP':>6s} {'othFP':>6s} {'rms_px':>7s} {'rms_deg':>8s}")
     for name in names:
-        r = accuracy_run(name, config, args)
+        r = accuracy_run(name, config, args, effects)
         runs[name] = r
         fp_other = r["other_fp"]
         print(f"{name:14s} {r['frames']:6d} {r['matched'] / max(r['eligible'], 1):7.4f} "
@@ -242,6 +226,40 @@ def main(argv: list[str] | None = None) -> int:
           f"{summary['precision']:7.4f} {summary['precision_without_range_clip']:7.4f} {tot['range_clip']:6d} "
           f"{tot['other_fp']:6d} {summary['bearing_rms_px']:7.3f} {summary['bearing_rms_deg']:8.4f}")
 
+    summary["frontend_ms"] = 1e3 * tot["fe_s"] / tot["frames"]
+    summary["render_ms"] = 1e3 * tot["render_s"] / tot["frames"]
+    summary["step_ms"] = 1e3 * tot["step_s"] / max(tot["frames"] - len(names), 1)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated built-in names")
+    p.add_argument("--gate-px", type=float, default=2.0, help="matching gate, pixels")
+    p.add_argument("--min-separation-px", type=float, default=3.0,
+                   help="eligible landmarks have no other visible landmark closer than this, px")
+    p.add_argument("--max-steps", type=int, default=0, help="cap on route steps per scenario (0: whole route)")
+    p.add_argument("--turn-steps", type=int, default=30, help="frames per commanded turn rate")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a FrontEndConfig field (repeatable), e.g. --set nms_radius_px=2")
+    p.add_argument("--json", type=Path, help="write the summary figures here")
+    args = p.parse_args(argv)
+    names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
+    unknown = sorted(set(names) - set(BUILTIN_NAMES))
+    if unknown:
+        p.error(f"unknown scenarios {unknown}; choose from {list(BUILTIN_NAMES)}")
+    config = config_with_overrides(args.set, p)
+    print(f"front-end config: {config}")
+
+    print("\n1. detection accuracy (motion_blur=False, sensor_noise=False), gate "
+          f"{args.gate_px} px, separation >= {args.min_separation_px} px")
+    summary = accuracy_table(names, config, args, effects=False)
+    print("\n1b. the same with motion blur and sensor noise on (for information)")
+    with_effects = accuracy_table(names, config, args, effects=True)
+    for key in ("recall", "precision", "bearing_rms_px", "bearing_rms_deg", "recall_all"):
+        summary[f"{key}_with_effects"] = with_effects[key]
+
     print(f"\n2. frame quality Q vs commanded turn rate (blur and noise on), {args.turn_steps} frames "
           "per rate, turning on the spot from each start pose")
     per_rate = [[] for _ in TURN_RATES_RADPS]
@@ -261,9 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     summary["quality_by_turn_rate"] = table
     summary["quality_monotonic"] = monotonic
 
-    fe_ms = 1e3 * tot["fe_s"] / tot["frames"]
-    render_ms = 1e3 * tot["render_s"] / tot["frames"]
-    step_ms = 1e3 * tot["step_s"] / max(tot["frames"] - len(names), 1)
+    fe_ms, render_ms, step_ms = (summary.pop(k) for k in ("frontend_ms", "render_ms", "step_ms"))
     summary["frontend_to_render_time"] = fe_ms / render_ms
     summary["frontend_to_step_time"] = fe_ms / step_ms
     print(f"\n3. cost per frame: front-end {fe_ms:.3f} ms, render {render_ms:.3f} ms, env.step {step_ms:.3f} ms; "
