@@ -229,6 +229,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": cmd_ablate, "compare": cmd_compare}
+#: Subcommands whose own parsers (``scenarios.video``, ``scenarios.compare``) read the rest.
+PASSTHROUGH = {"video": cmd_video, "compare": cmd_compare}
 
 
 def _one_line(exc: BaseException) -> str:
@@ -241,6 +243,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv and argv[0] in PASSTHROUGH:
+            # These parse their own options (argparse's REMAINDER cannot start with one).
+            return PASSTHROUGH[argv[0]](argparse.Namespace(args=argv[1:]))
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
     except UsageError as exc:

@@ -24,6 +24,8 @@ BAD = [
     (["report", "{missing_dir}"], "does not exist"),
     (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
     (["frobnicate"], "invalid choice"),
+    (["compare", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
+    (["video", "--bogus"], "bearing-slam video"),
 ]
 
 
