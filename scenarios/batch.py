@@ -27,6 +27,12 @@ worker builds its own GL context; ``jobs = 1`` runs in this process); ``"dask"``
 the episodes to a ``dask.distributed`` scheduler (the optional ``dask`` extra), e.g.
 ``Client("tcp://host:8786")``. Workers return the log as ``.npz`` bytes, so a Dask
 cluster needs no shared file system.
+
+Scaling out with Dask: install the project with the ``dask`` extra on every machine,
+start ``dask scheduler`` on one, ``dask worker tcp://HOST:8786 --nthreads 1 --nworkers
+K`` on each (one thread per worker process: each episode owns an OpenGL context), then
+``bearing-slam run ... --executor dask --scheduler tcp://HOST:8786``. Without
+``--scheduler``, ``--executor dask`` starts a local cluster of ``--jobs`` workers.
 """
 
 from __future__ import annotations
