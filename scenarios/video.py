@@ -259,21 +259,22 @@ class FrameState:
 
 
 def _dots(img: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], radius: int) -> None:
-    """Square dots of side ``2 radius + 1`` at float pixel positions ``(P, 2)``; vectorised."""
+    """Square dots of side ``2 radius + 1`` at float pixel positions ``(P, 2)``; vectorised
+    (a mask of the centres, dilated), so tens of thousands of particles stay cheap."""
     px = np.rint(px.reshape(-1, 2)).astype(np.int64)
     h, w = img.shape[:2]
-    offsets = np.arange(-radius, radius + 1)
-    du, dv = np.meshgrid(offsets, offsets)
-    u = (px[:, 0:1] + du.reshape(1, -1)).ravel()
-    v = (px[:, 1:2] + dv.reshape(1, -1)).ravel()
-    keep = (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    img[v[keep], u[keep]] = colour
+    keep = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
+    mask = np.zeros((h, w), dtype=np.uint8)
+    mask[px[keep, 1], px[keep, 0]] = 1
+    if radius > 0:
+        mask = cv2.dilate(mask, np.ones((2 * radius + 1, 2 * radius + 1), np.uint8))
+    img[mask.astype(bool)] = colour
 
 
 def _polyline(img: np.ndarray, px: np.ndarray, colour: tuple[int, int, int], thickness: int) -> None:
+    # No anti-aliasing: on a path of thousands of points it costs more than the whole frame.
     if len(px) >= 2:
-        cv2.polylines(img, [np.rint(px).astype(np.int32).reshape(-1, 1, 2)], False, colour, thickness,
-                      lineType=cv2.LINE_AA)
+        cv2.polylines(img, [np.rint(px).astype(np.int32).reshape(-1, 1, 2)], False, colour, thickness)
 
 
 def _draw_map(view: WorldView, state: FrameState, hfov_rad: float) -> np.ndarray:
