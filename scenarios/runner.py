@@ -93,8 +93,10 @@ class EpisodeSpec:
         seed_index: which child of the root this episode uses (see the module docstring).
         max_steps: stop after this many env steps (``None``: the route or the scenario's
             ``max_episode_steps`` ends the episode).
-        oracle_sigma_rad: the oracle's bearing noise std; ``None``: the front-end's
-            column sigma (``FrontEndConfig.column_sigma_px``) at the image centre.
+
+    The oracle's bearing noise std is the front-end's column sigma
+    (``FrontEndConfig.column_sigma_px``, 0.5 px) at the image centre, so both sources
+    claim the same accuracy.
     """
 
     scenario: str
@@ -105,7 +107,6 @@ class EpisodeSpec:
     seed: int = 0
     seed_index: int = 0
     max_steps: int | None = None
-    oracle_sigma_rad: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "overrides", _canonical_overrides(self.overrides))
@@ -125,8 +126,6 @@ class EpisodeSpec:
             raise ValueError(f"seed and seed_index must be >= 0, got {self.seed}, {self.seed_index}")
         if self.max_steps is not None and (isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1):
             raise ValueError(f"max_steps must be an integer >= 1 or None, got {self.max_steps!r}")
-        if self.oracle_sigma_rad is not None and not (np.isfinite(self.oracle_sigma_rad) and self.oracle_sigma_rad > 0):
-            raise ValueError(f"oracle_sigma_rad must be finite and > 0, got {self.oracle_sigma_rad!r}")
         if any(name == "n_particles" for name, _ in self.overrides):
             raise ValueError("set the particle count with particles (--particles), not an n_particles override")
 
@@ -197,9 +196,7 @@ def _make_source(spec: EpisodeSpec, camera: CameraModel, rng: np.random.Generato
     frontend_config = FrontEndConfig()
     if spec.source == "frontend":
         return FrontEndSource(camera, frontend_config)
-    sigma = spec.oracle_sigma_rad
-    if sigma is None:
-        sigma = float(camera.bearing_sigma(camera.cx_px, frontend_config.column_sigma_px))
+    sigma = float(camera.bearing_sigma(camera.cx_px, frontend_config.column_sigma_px))
     return OracleSource(camera, sigma, rng, frontend_config.template_width_px)
 
 
