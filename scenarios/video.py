@@ -290,8 +290,8 @@ def _draw_map(view: WorldView, state: FrameState, hfov_rad: float) -> np.ndarray
     _dots(img, view.to_px(state.particle_landmarks[..., :2]), _LANDMARK_PARTICLE, 1)
     _dots(img, view.to_px(state.particle_pose[:, :2]), _POSE_PARTICLE, 1)
     # The true path thicker, under the estimate, so both show where they agree.
-    _polyline(img, view.to_px(state.true_path), _TRUE, 4)
-    _polyline(img, view.to_px(state.est_path), _EST, 1)
+    _polyline(img, view.to_px(state.true_path), _TRUE, 5)
+    _polyline(img, view.to_px(state.est_path), _EST, 2)
     for u, v in np.rint(view.to_px(view.true_landmarks)).astype(int):
         cv2.drawMarker(img, (u, v), _BLACK, cv2.MARKER_TILTED_CROSS, 10, 2)
     if len(state.map_means):
