@@ -99,7 +99,9 @@ def load_episodes(results_dir: Path) -> list[dict]:
     Each line must be a JSON object with the identity fields (``scenario`` and ``filter``
     non-empty strings, ``seed`` an integer, ``status`` ``"ok"`` or ``"failed"``); an ``ok``
     record must also carry every score field, each a number or null. Blank lines are
-    skipped. A record of an episode already recorded (same scenario, filter, seed and
+    skipped, and so is text after the last newline: the batch writes whole lines, so that
+    is a line torn by an interrupted run (``torn_tail`` tells; the batch cuts it off when
+    it resumes). A record of an episode already recorded (same scenario, filter, seed and
     ``VARIANT_FIELDS``: a rerun, e.g. of a failed episode) supersedes the earlier one, as
     in the batch's ``episodes.csv``; the survivors keep their file order.
 
@@ -114,22 +116,31 @@ def load_episodes(results_dir: Path) -> list[dict]:
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: is {results_dir} a results folder?")
     latest: dict[str, dict] = {}
-    with path.open(encoding="utf-8") as fh:
-        for number, line in enumerate(fh, start=1):
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
-            _validate_row(row, path, number)
-            key = json.dumps([row["scenario"], row["filter"], row["seed"],
-                              *(row.get(f) for f in VARIANT_FIELDS)])
-            latest.pop(key, None)  # re-inserted last: the file order of the survivors
-            latest[key] = row
+    try:
+        complete = path.read_text(encoding="utf-8").rpartition("\n")[0]
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    for number, line in enumerate(complete.split("\n"), start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
+        _validate_row(row, path, number)
+        key = json.dumps([row["scenario"], row["filter"], row["seed"],
+                          *(row.get(f) for f in VARIANT_FIELDS)])
+        latest.pop(key, None)  # re-inserted last: the file order of the survivors
+        latest[key] = row
     if not latest:
         raise ValueError(f"{path} holds no episode records")
     return list(latest.values())
+
+
+def torn_tail(results_dir: Path) -> bool:
+    """Whether ``episodes.jsonl`` ends in an unfinished line (ignored by ``load_episodes``)."""
+    data = (Path(results_dir) / EPISODES_FILE).read_bytes()
+    return bool(data.rpartition(b"\n")[2].strip())
 
 
 def label_variants(rows: Sequence[Mapping]) -> list[dict]:
@@ -586,6 +597,9 @@ def write_report(results_dir: Path) -> Path:
             lines += [f"### {heading}", ""]
         for path in paths:
             lines += [f"![{path.stem}]({path.relative_to(results_dir).as_posix()})", ""]
+    if torn_tail(results_dir):
+        notes.insert(0, f"the unfinished last line of {EPISODES_FILE} (a run interrupted while "
+                        "writing it) was ignored; resuming the run redoes that episode")
     lines += [f"- Note: {note}." for note in notes]
     report = results_dir / REPORT_FILE
     tmp = report.with_suffix(".md.tmp")

@@ -228,6 +228,9 @@ def test_bad_score_value_and_duplicates(tmp_path: Path) -> None:
     (tmp_path / "episodes.jsonl").write_text("\n\n")
     with pytest.raises(ValueError, match="holds no episode records"):
         load_episodes(tmp_path)
+    (tmp_path / "episodes.jsonl").write_bytes(b"\xff\xfe{}\n")
+    with pytest.raises(ValueError, match=r"episodes.jsonl is not UTF-8 text"):
+        load_episodes(tmp_path)
 
 
 def test_rerun_supersedes_and_settings_split_groups(tmp_path: Path) -> None:
@@ -275,3 +278,10 @@ def test_all_failed_folder_gets_tables_and_no_plots(tmp_path: Path) -> None:
     assert "| A | f | 0 | ValueError: x |" in text
     assert "| A | f | 0 | n/a |" in text  # accuracy row: n = 0, no mean
     assert not list(tmp_path.glob("plots/*.png"))
+
+
+def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
+    with (results / "episodes.jsonl").open("a") as fh:
+        fh.write('{"scenario": "Box", "filter": "standard", "se')  # kill -9 mid-write
+    assert len(load_episodes(results)) == 5
+    assert "unfinished last line of episodes.jsonl" in write_report(results).read_text()
