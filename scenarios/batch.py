@@ -323,6 +323,8 @@ def run_batch(
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     store = ResultStore(out_dir)
+    if store.records:
+        store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
     skip = store.keys() if not retry_failed else store.keys("ok")
     seen: set[str] = set()
     todo = []

@@ -105,6 +105,7 @@ def test_resume_after_kill_9_neither_repeats_nor_loses_an_episode(tmp_path: Path
     assert len({record_key(r) for r in rows}) == 3
     assert sorted(r["seed"] for r in rows) == [0, 1, 2]
     assert all((out / r["log"]).is_file() for r in rows)
+    assert len((out / EPISODES_CSV).read_text().splitlines()) == 1 + 3
     assert "modified" in done.stdout  # the score table
 
 
