@@ -19,6 +19,10 @@ Three measurements, all in one run:
      ``other`` otherwise. ``precision_without_range_clip`` leaves the first kind out.
    * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS.
 
+   * *template Q*: ``uiqi_pairs`` of each matched detection's template against the same
+     landmark's template at its previous match and at its first match, and against
+     another landmark's (what the filter's appearance gate must tell apart).
+
    The same figures with blur and noise on are printed after, for information
    (``*_with_effects`` in the JSON).
 
@@ -48,7 +52,7 @@ import numpy as np
 import envs  # noqa: F401  (registers BearingSlam/<Name>-v0)
 from envs.camera import wrap_angle
 from envs.visibility import cast_rays
-from filter.vision import FrontEnd, FrontEndConfig
+from filter.vision import FrontEnd, FrontEndConfig, uiqi_pairs
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_NAMES
 
@@ -119,6 +123,12 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     r = dict(eligible=0, matched=0, eligible_all=0, matched_all=0, detections=0, true_det=0,
              range_clip=0, other_fp=0, frames=0, fe_s=0.0, render_s=0.0, step_s=0.0)
     col_err, bearing_err = [], []
+    # Template quality Q of a matched detection against the same landmark's template from
+    # its previous match and from its first match, and against another landmark's.
+    ids = np.asarray(info["visible_ids"], np.int64)
+    last_tpl: dict[int, np.ndarray] = {}
+    first_tpl: dict[int, np.ndarray] = {}
+    q_prev, q_first, q_other = [], [], []
     while True:
         t0 = time.perf_counter()
         d = fe.process(obs["strip"])
@@ -146,6 +156,8 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
         good = eligible[true_i]
         col_err.append(d.column_px[det_i[good]] - cols[true_i[good]])
         bearing_err.append(wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]))
+        ids = np.asarray(info["visible_ids"], np.int64)
+        template_q(d.templates[det_i[good]], ids[true_i[good]], last_tpl, first_tpl, q_prev, q_first, q_other)
         unmatched = np.setdiff1d(np.arange(len(d)), det_i)
         for j in unmatched:
             if is_range_clip(env, info["pose"], float(d.column_px[j])):
@@ -164,7 +176,27 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     env.close()
     r["col_err"] = np.concatenate(col_err)
     r["bearing_err"] = np.concatenate(bearing_err)
+    r["q_prev"], r["q_first"], r["q_other"] = (np.asarray(q, np.float64) for q in (q_prev, q_first, q_other))
     return r
+
+
+def template_q(templates: np.ndarray, ids: np.ndarray, last: dict, first: dict,
+               q_prev: list, q_first: list, q_other: list) -> None:
+    """Append this frame's template qualities (see ``accuracy_run``), then store the templates."""
+    known = [k for k, i in enumerate(ids) if int(i) in last]
+    if known:
+        kk = np.asarray(known)
+        q_prev.extend(uiqi_pairs(np.stack([last[int(ids[k])] for k in known]), templates[kk]))
+        q_first.extend(uiqi_pairs(np.stack([first[int(ids[k])] for k in known]), templates[kk]))
+        others = sorted(last)
+        # Deterministic impostor: the stored landmark id after this one (cyclically).
+        imp = [others[(others.index(int(ids[k])) + 1) % len(others)] for k in known]
+        keep = [j for j, (k, o) in enumerate(zip(known, imp)) if o != int(ids[k])]
+        if keep:
+            q_other.extend(uiqi_pairs(np.stack([last[imp[j]] for j in keep]), templates[kk[keep]]))
+    for k, i in enumerate(ids):
+        last[int(i)] = templates[k]
+        first.setdefault(int(i), templates[k])
 
 
 def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> list[list[float]]:
@@ -183,6 +215,14 @@ def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> 
         out.append(qs)
     env.close()
     return out
+
+
+def quantiles(x: np.ndarray) -> dict:
+    """Mean and 5/50/95 % quantiles of ``x`` (NaN when empty)."""
+    if x.size == 0:
+        return {"mean": float("nan"), "p05": float("nan"), "p50": float("nan"), "p95": float("nan")}
+    p05, p50, p95 = np.percentile(x, [5, 50, 95])
+    return {"mean": float(x.mean()), "p05": float(p05), "p50": float(p50), "p95": float(p95)}
 
 
 def rms(x: np.ndarray) -> float:
@@ -219,6 +259,9 @@ def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Name
         "eligible_landmarks": tot["eligible"],
         "eligible_landmarks_all": tot["eligible_all"],
         "frames": tot["frames"],
+        "template_q_prev_match": quantiles(np.concatenate([r["q_prev"] for r in runs.values()])),
+        "template_q_first_match": quantiles(np.concatenate([r["q_first"] for r in runs.values()])),
+        "template_q_other_landmark": quantiles(np.concatenate([r["q_other"] for r in runs.values()])),
         "bearing_bias_px": float(col_err.mean()) if col_err.size else float("nan"),
         "bearing_max_abs_px": float(np.abs(col_err).max()) if col_err.size else float("nan"),
     }
@@ -226,6 +269,12 @@ def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Name
           f"{summary['precision']:7.4f} {summary['precision_without_range_clip']:7.4f} {tot['range_clip']:6d} "
           f"{tot['other_fp']:6d} {summary['bearing_rms_px']:7.3f} {summary['bearing_rms_deg']:8.4f}")
 
+    for key, label in (("template_q_prev_match", "same landmark, previous match"),
+                       ("template_q_first_match", "same landmark, first match"),
+                       ("template_q_other_landmark", "another landmark")):
+        qd = summary[key]
+        print(f"  template Q vs {label:30s}: mean {qd['mean']:.3f}  p05 {qd['p05']:.3f}  "
+              f"p50 {qd['p50']:.3f}  p95 {qd['p95']:.3f}")
     summary["frontend_ms"] = 1e3 * tot["fe_s"] / tot["frames"]
     summary["render_ms"] = 1e3 * tot["render_s"] / tot["frames"]
     summary["step_ms"] = 1e3 * tot["step_s"] / max(tot["frames"] - len(names), 1)
@@ -257,7 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     summary = accuracy_table(names, config, args, effects=False)
     print("\n1b. the same with motion blur and sensor noise on (for information)")
     with_effects = accuracy_table(names, config, args, effects=True)
-    for key in ("recall", "precision", "bearing_rms_px", "bearing_rms_deg", "recall_all"):
+    for key in ("recall", "precision", "bearing_rms_px", "bearing_rms_deg", "recall_all",
+                "template_q_prev_match", "template_q_first_match", "template_q_other_landmark"):
         summary[f"{key}_with_effects"] = with_effects[key]
 
     print(f"\n2. frame quality Q vs commanded turn rate (blur and noise on), {args.turn_steps} frames "

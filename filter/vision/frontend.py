@@ -41,7 +41,9 @@ class FrontEndConfig:
         row_combine: how the strip's rows make one profile, ``"mean"`` (best against
             uncorrelated grain) or ``"median"`` (robust to a few odd rows).
         column_sigma_px: standard deviation of a detected column, pixels (> 0); turned
-            into each bearing's sigma by ``CameraModel.bearing_sigma``.
+            into each bearing's sigma by ``CameraModel.bearing_sigma``. The measured
+            column error on the built-in routes is ~0.14 px RMS (tails to ~1 px where
+            landmarks crowd), so 0.5 px is deliberately conservative.
         template_width_px: columns ``T`` of each template patch (>= 1). The patch around
             column ``u`` spans pixels ``round(u) - T // 2`` to ``round(u) - T // 2 + T -
             1`` (all rows); beyond the strip's border the border column is repeated,
