@@ -137,6 +137,8 @@ class StripRenderer:
         """``(height_px, width_px)`` uint8 strip seen from robot ``pose`` ``[x, y, phi]``; row 0 on top."""
         if self._gl is None:
             self._gl = self._pyrender.OffscreenRenderer(self.camera.width_px, self.camera.height_px)
+            if hasattr(self._gl._platform, "_egl_display"):
+                _live_egl.append(id(self._gl))
         self._scene.set_pose(self._camera_node, camera_pose_matrix(np.asarray(pose, float), self.mount_height_m))
         color, _ = self._gl.render(self._scene, flags=self._flags)
         # Gray textures live in the red channel (single-channel GL textures).
@@ -146,4 +148,31 @@ class StripRenderer:
         """Free the GL context; safe to call more than once."""
         if self._gl is not None:
             gl, self._gl = self._gl, None
-            gl.delete()
+            _delete_offscreen(gl)
+
+
+# pyrender's EGL platform calls eglTerminate on delete, which invalidates the display that
+# every other context of this process shares (EGL_BAD_DISPLAY in any other env still open).
+# Count this module's live EGL renderers and terminate the display only with the last one.
+_live_egl: list[int] = []
+
+
+def _delete_offscreen(gl: Any) -> None:
+    platform = getattr(gl, "_platform", None)
+    if platform is None or not hasattr(platform, "_egl_display"):
+        gl.delete()
+        return
+    from OpenGL.EGL import eglDestroyContext, eglTerminate
+
+    platform.make_current()
+    gl._renderer.delete()
+    if platform._egl_context is not None:
+        eglDestroyContext(platform._egl_display, platform._egl_context)
+        platform._egl_context = None
+    if id(gl) in _live_egl:
+        _live_egl.remove(id(gl))
+    if not _live_egl:
+        eglTerminate(platform._egl_display)
+    platform._egl_display = None
+    gl._renderer = None
+    gl._platform = None

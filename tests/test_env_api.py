@@ -1,0 +1,287 @@
+"""BearingSlamEnv's Gymnasium contract: registration, check_env, determinism, bad input, pickling."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import envs
+from envs import BearingSlamEnv, registered_ids
+from scenarios.route import RouteController
+from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+
+@pytest.mark.parametrize("env_id", registered_ids())
+def test_check_env_with_render(env_id: str) -> None:
+    env = gym.make(env_id, render_mode="rgb_array")
+    try:
+        check_env(env.unwrapped, skip_render_check=False)
+        env.reset(seed=0)
+        frame = env.render()
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[1:] == (480, 3)
+    finally:
+        env.close()
+
+
+def test_registration_is_idempotent_and_complete() -> None:
+    before = set(gym.registry)
+    envs.register_envs()
+    assert set(gym.registry) == before
+    names = ("Corridor", "Office", "Loop", "Hall", "SymmetricRoom")
+    assert registered_ids() == tuple(f"BearingSlam/{n}-v0" for n in names)
+    assert gym.spec("BearingSlam/Office-v0").max_episode_steps == builtin_scenario("Office").max_episode_steps
+    assert "BearingSlam/Custom-v0" in gym.registry
+
+
+def test_module_prefixed_make_in_a_fresh_interpreter() -> None:
+    code = (
+        "import gymnasium as gym\n"
+        "env = gym.make('envs:BearingSlam/Office-v0')\n"
+        "obs, info = env.reset(seed=1)\n"
+        "print(obs['strip'].shape, info['pose'].shape)\n"
+        "env.close()\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "(32, 320) (3,)"
+
+
+def test_custom_scenario_from_path_and_object() -> None:
+    path = BUILTIN_DIR / "Loop.toml"
+    by_path = gym.make("BearingSlam/Custom-v0", scenario=str(path))
+    by_obj = gym.make("BearingSlam/Custom-v0", scenario=builtin_scenario("Loop"))
+    try:
+        assert by_path.unwrapped.scenario == by_obj.unwrapped.scenario
+        a, _ = by_path.reset(seed=3)
+        b, _ = by_obj.reset(seed=3)
+        assert np.array_equal(a["strip"], b["strip"])
+    finally:
+        by_path.close()
+        by_obj.close()
+
+
+def test_custom_scenario_errors_are_clear(tmp_path: Path) -> None:
+    bad = tmp_path / "Mine.toml"
+    bad.write_text("name = 'x'\n")
+    with pytest.raises(ScenarioError, match=r"Mine\.toml: dt_s: missing required field"):
+        BearingSlamEnv(bad)
+    with pytest.raises(TypeError, match="scenario must be a Scenario"):
+        BearingSlamEnv(42)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        BearingSlamEnv("Office", render_mode="human")
+
+
+def test_public_attributes() -> None:
+    env = BearingSlamEnv("Office")
+    s = env.scenario
+    assert env.camera == s.camera_model and env.dt_s == s.dt_s
+    assert env.walls.shape == (len(s.walls), 4)
+    assert env.landmark_ids.dtype == np.int64 and np.array_equal(env.landmark_ids, np.arange(env.landmark_ids.size))
+    assert env.landmark_positions.shape == (env.landmark_ids.size, 2)
+    assert env.action_space.shape == (2,) and env.action_space.dtype == np.float32
+    assert env.observation_space["strip"].shape == (32, 320)
+    env.close()
+
+
+def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> list:
+    obs, info = env.reset(seed=seed)
+    out = [(obs, info)]
+    for a in actions:
+        obs, _, _, _, info = env.step(a)
+        out.append((obs, info))
+    return out
+
+
+def _same(a: list, b: list) -> bool:
+    for (oa, ia), (ob, ib) in zip(a, b):
+        if not (np.array_equal(oa["strip"], ob["strip"]) and np.array_equal(oa["odometry"], ob["odometry"])):
+            return False
+        for k in ia:
+            if not np.array_equal(np.asarray(ia[k]), np.asarray(ib[k])):
+                return False
+    return True
+
+
+def test_same_seed_same_episode_different_seed_differs() -> None:
+    rng = np.random.default_rng(0)
+    actions = rng.uniform([-0.3, -1.0], [1.0, 1.0], size=(200, 2)).astype(np.float32)
+    e1, e2 = gym.make("BearingSlam/Office-v0"), gym.make("BearingSlam/Office-v0")
+    try:
+        r1, r2 = _rollout(e1, 7, actions), _rollout(e2, 7, actions)
+        assert _same(r1, r2)
+        r3 = _rollout(e2, 8, actions)
+        assert not np.array_equal(r1[-1][0]["strip"], r3[-1][0]["strip"])
+        assert not np.array_equal(r1[50][0]["odometry"], r3[50][0]["odometry"])
+        # Re-seeding the same env reproduces the first episode: nothing leaks across resets.
+        assert _same(r1, _rollout(e2, 7, actions))
+    finally:
+        e1.close()
+        e2.close()
+
+
+def test_observations_are_fresh_arrays() -> None:
+    env = gym.make("BearingSlam/Office-v0")
+    obs0, _ = env.reset(seed=0)
+    keep = obs0["strip"].copy()
+    env.step(np.array([0.5, 1.0], dtype=np.float32))
+    assert np.array_equal(obs0["strip"], keep)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.array([np.nan, 0.0]), r"action contains NaN or inf"),
+        (np.array([0.1, np.inf]), r"action contains NaN or inf"),
+        (np.zeros(3), r"action must have shape \(2,\) \[v_mps, omega_radps\], got shape \(3,\)"),
+        (np.zeros((2, 1)), r"action must have shape \(2,\) \[v_mps, omega_radps\], got shape \(2, 1\)"),
+        (0.5, r"got shape \(\)"),
+        (np.array(["a", "b"]), r"action must be numeric"),
+    ],
+    ids=["nan", "inf", "len3", "2x1", "scalar", "strings"],
+)
+def test_bad_actions_raise_value_error(action: object, message: str) -> None:
+    env = BearingSlamEnv("Office")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    env.close()
+
+
+def test_out_of_box_actions_are_clipped() -> None:
+    env = BearingSlamEnv("Hall")  # open floor: the first steps touch nothing
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([50.0, -40.0]))
+    high = env.action_space.high
+    assert not info["collision"]
+    assert np.allclose(info["true_odometry"], [high[0], -high[1]], atol=1e-6)
+    env.close()
+
+
+def test_step_before_reset_and_bad_start_pose() -> None:
+    env = BearingSlamEnv("Office")
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros(2))
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] must be a finite \(3,\)"):
+        env.reset(options={"start_pose": [1.0, 2.0]})
+    with pytest.raises(ValueError, match=r"is 0.050 m from walls\[3\]; the robot needs 0.160 m"):
+        env.reset(options={"start_pose": [0.05, 4.0, 0.0]})
+    _, info = env.reset(seed=0, options={"start_pose": [9.0, 4.0, 4.0]})
+    assert np.allclose(info["pose"], [9.0, 4.0, 4.0 - 2 * np.pi])
+    env.close()
+
+
+def test_info_keys_and_shapes() -> None:
+    env = gym.make("BearingSlam/Office-v0")
+    _, info = env.reset(seed=0)
+    _, reward, terminated, truncated, info = env.step(np.array([0.5, 0.2], dtype=np.float32))
+    k = info["visible_ids"].size
+    assert k > 0
+    for key, dtype in [
+        ("visible_bearings_rad", np.float64),
+        ("visible_columns_px", np.float64),
+        ("visible_ranges_m", np.float64),
+        ("visible_contrast", np.float64),
+        ("visible_polarity", np.int8),
+    ]:
+        assert info[key].shape == (k,) and info[key].dtype == dtype, key
+    assert info["visible_ids"].dtype == np.int64 and np.all(np.diff(info["visible_ids"]) > 0)
+    assert info["pose"].shape == (3,) and info["true_odometry"].shape == (2,)
+    assert info["step"] == 1 and isinstance(info["collision"], bool) and reward == 0.0
+    assert not terminated and not truncated
+    cam = env.unwrapped.camera
+    assert np.allclose(cam.bearing_to_column(info["visible_bearings_rad"]), info["visible_columns_px"])
+    assert np.all(info["visible_ranges_m"] * np.cos(info["visible_bearings_rad"]) <= cam.max_range_m)
+    env.close()
+
+
+def test_visibility_respects_occlusion() -> None:
+    """From the Office corridor, no landmark of the closed-off rooms' far walls is visible."""
+    env = BearingSlamEnv("Office")
+    _, info = env.reset(seed=0, options={"start_pose": [6.0, 4.0, -np.pi / 2]})  # facing the y = 3 wall
+    pos = env.landmark_positions[info["visible_ids"]]
+    assert pos.size > 0 and np.all(pos[:, 1] >= 3.0 - 1e-9)
+    env.close()
+
+
+def test_episode_terminates_when_route_done() -> None:
+    env = gym.make("BearingSlam/Corridor-v0")
+    _, info = env.reset(seed=0)
+    ctrl = RouteController(env.unwrapped.scenario)
+    for _ in range(env.unwrapped.scenario.max_episode_steps):
+        _, _, terminated, truncated, info = env.step(ctrl.action(info["pose"]))
+        if terminated or truncated:
+            break
+    assert terminated and not truncated
+    ctrl.action(info["pose"])
+    assert ctrl.done and info["route_index"] == env.unwrapped.scenario.waypoints_array.shape[0]
+    env.close()
+
+
+def test_terminate_on_collision_and_truncation() -> None:
+    env = BearingSlamEnv("Corridor", terminate_on_collision=True)
+    env.reset(seed=0, options={"start_pose": [1.0, 1.0, np.pi / 2]})
+    for _ in range(30):
+        _, reward, terminated, _, info = env.step(np.array([1.0, 0.0]))
+        if terminated:
+            break
+    assert terminated and info["collision"] and reward == -1.0
+    env.close()
+    env = gym.make("BearingSlam/Corridor-v0", max_episode_steps=5)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(2, dtype=np.float32))[3] for _ in range(5)]
+    assert flags == [False] * 4 + [True]
+    env.close()
+
+
+def test_pickle_round_trip_continues_identically() -> None:
+    env = BearingSlamEnv("Office")
+    env.reset(seed=5)
+    for _ in range(3):
+        env.step(np.array([0.4, 0.3]))
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone._renderer is None  # a GL context never travels; the clone makes its own
+    for _ in range(3):
+        a = env.step(np.array([0.4, -0.2]))
+        b = clone.step(np.array([0.4, -0.2]))
+        assert np.array_equal(a[0]["strip"], b[0]["strip"])
+        assert np.array_equal(a[0]["odometry"], b[0]["odometry"])
+        assert np.array_equal(a[4]["pose"], b[4]["pose"])
+    env.close()
+    clone.close()
+
+
+def test_close_is_safe_twice_and_env_reusable() -> None:
+    env = BearingSlamEnv("Office", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.close()
+    env.close()
+    obs, _ = env.reset(seed=0)  # a new GL context is created on demand
+    assert obs["strip"].shape == (32, 320)
+    env.close()
+
+
+def test_render_without_mode_warns_and_returns_none() -> None:
+    env = BearingSlamEnv("Office")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode=None"):
+        assert env.render() is None
+    env.close()
+
+
+def test_closing_one_env_leaves_the_others_rendering() -> None:
+    a, b = BearingSlamEnv("Office"), BearingSlamEnv("Loop")
+    a.reset(seed=0)
+    b.reset(seed=0)
+    a.close()
+    obs, *_ = b.step(np.array([0.3, 0.1]))
+    assert obs["strip"].std() > 5.0
+    b.close()

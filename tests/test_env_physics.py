@@ -1,0 +1,117 @@
+"""The world's physics: walls hold at full speed, and free motion follows the paper's eq. 2."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from envs import BearingSlamEnv
+from envs.camera import wrap_angle
+from envs.world import World
+from scenarios.route import RouteController
+from scenarios.schema import BUILTIN_NAMES, builtin_scenario, point_segment_distance
+
+
+def _crosses(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> bool:
+    """Does the move p -> q cross any wall segment (zero thickness)?"""
+    a, b = walls[:, :2], walls[:, 2:]
+
+    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    s1 = cross(q - p, a - p) * cross(q - p, b - p)
+    s2 = cross(b - a, p - a) * cross(b - a, q - a)
+    return bool(np.any((s1 < 0) & (s2 < 0)))
+
+
+@pytest.mark.parametrize("name", ["Office", "SymmetricRoom"])
+def test_full_speed_into_walls_never_leaves_the_world(name: str) -> None:
+    """5 000 steps at full speed, re-aimed at random headings, ramming walls at every angle."""
+    s = builtin_scenario(name)
+    walls = s.walls_array
+    lo, hi = walls.reshape(-1, 2).min(axis=0), walls.reshape(-1, 2).max(axis=0)
+    rng = np.random.default_rng(1)
+    world = World(s)
+    v_max, w_max = s.actions.max_speed_mps, s.actions.max_turn_rate_radps
+    prev = world.pose
+    collisions = 0
+    for k in range(5000):
+        if k % 50 == 0:  # a new heading: spin in place for a moment, then charge
+            turn = rng.uniform(-w_max, w_max)
+        omega = turn if k % 50 < 8 else rng.uniform(-0.1, 0.1)
+        speed = v_max if k % 400 < 390 else -v_max
+        collisions += world.step(speed, omega)
+        pose = world.pose
+        assert not _crosses(prev[:2], pose[:2], walls), f"step {k}: crossed a wall"
+        assert np.all(pose[:2] > lo) and np.all(pose[:2] < hi), f"step {k}: left the world"
+        # A contact may sink in by a few mm (solver slop), never by a large part of the radius.
+        assert point_segment_distance(pose[:2], walls).min() > 0.8 * s.robot.radius_m, f"step {k}"
+        prev = pose
+    assert collisions > 1000  # the test really drove into walls
+
+
+def test_free_motion_follows_eq2_exactly() -> None:
+    s = builtin_scenario("Hall")
+    world = World(s)
+    rng = np.random.default_rng(2)
+    pose = world.pose
+    for _ in range(60):
+        v, w = rng.uniform(-1.0, 1.0), rng.uniform(-1.5, 1.5)
+        assert not world.step(v, w)
+        phi = pose[2] + w * s.dt_s
+        expected = np.array([pose[0] + v * s.dt_s * math.cos(phi), pose[1] + v * s.dt_s * math.sin(phi), phi])
+        got = world.pose
+        assert np.allclose(got[:2], expected[:2], atol=1e-9)
+        assert abs(float(wrap_angle(got[2] - expected[2]))) < 1e-9
+        pose = got
+
+
+@pytest.mark.parametrize("name", BUILTIN_NAMES)
+def test_route_completes_without_collision(name: str) -> None:
+    """Each built-in route, driven by the controller on physics alone, ends in time and never touches a wall."""
+    s = builtin_scenario(name)
+    world = World(s)
+    ctrl = RouteController(s)
+    high = np.array([s.actions.max_speed_mps, s.actions.max_turn_rate_radps], dtype=np.float32)
+    for step in range(s.max_episode_steps):
+        a = ctrl.action(world.pose)
+        assert a.dtype == np.float32 and a.shape == (2,) and np.all(np.abs(a) <= high)
+        if ctrl.done:
+            break
+        assert not world.step(float(a[0]), float(a[1])), f"{name}: collision at step {step}"
+    assert ctrl.done, f"{name}: route not finished in {s.max_episode_steps} steps"
+    assert 400 <= step <= 1500, f"{name}: {step} steps"
+
+
+def test_true_odometry_integrates_to_the_true_pose() -> None:
+    """Eq. 2 applied to info['true_odometry'] reproduces info['pose'] on collision-free steps."""
+    env = BearingSlamEnv("Loop", motion_blur=False, sensor_noise=False)
+    _, info = env.reset(seed=0)
+    ctrl = RouteController(env.scenario)
+    est = info["pose"].copy()
+    for _ in range(150):
+        _, _, _, _, info = env.step(ctrl.action(info["pose"]))
+        assert not info["collision"]
+        v, w = info["true_odometry"]
+        est[2] = float(wrap_angle(est[2] + w * env.dt_s))
+        est[:2] += v * env.dt_s * np.array([math.cos(est[2]), math.sin(est[2])])
+    assert np.allclose(est[:2], info["pose"][:2], atol=1e-9)
+    assert abs(float(wrap_angle(est[2] - info["pose"][2]))) < 1e-9
+    env.close()
+
+
+def test_measured_odometry_noise_matches_the_scenario() -> None:
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    env.reset(seed=4)
+    n = env.scenario.noise
+    errors = []
+    for _ in range(300):
+        obs, _, _, _, info = env.step(np.array([0.5, 0.4]))
+        errors.append(obs["odometry"] - info["true_odometry"])
+    errors = np.array(errors)
+    expected = np.array([n.speed_prop * 0.5 + n.speed_mps, n.turn_prop * 0.4 + n.turn_radps])
+    assert np.allclose(errors.mean(axis=0), 0.0, atol=4 * expected / np.sqrt(300))
+    assert np.allclose(errors.std(axis=0), expected, rtol=0.2)
+    env.close()

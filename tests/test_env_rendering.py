@@ -1,0 +1,143 @@
+"""The camera strip agrees with the camera model; blur and noise do what they say."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs import BearingSlamEnv
+from envs.blur import blur_length_px, box_kernel, motion_blur
+from envs.camera import wrap_angle
+from scenarios.route import RouteController
+from scenarios.schema import BUILTIN_NAMES
+
+SEARCH_PX = 3  # look for the intensity step this far either side of the predicted column
+ISOLATION_PX = 4  # only landmarks with no other landmark's projection this close
+
+
+def _step_column(row: np.ndarray, column: float) -> int:
+    """Boundary (between pixels u-1 and u) of the largest intensity step near ``column``."""
+    d = np.abs(np.diff(row))
+    lo = max(int(np.floor(column)) - SEARCH_PX, 0)
+    hi = min(int(np.floor(column)) + SEARCH_PX, d.size)
+    return lo + int(np.argmax(d[lo:hi])) + 1
+
+
+@pytest.mark.parametrize("name", BUILTIN_NAMES)
+def test_landmark_edges_render_where_the_camera_model_says(name: str) -> None:
+    """Over the whole route, >= 95 % of visible, unoccluded, isolated landmarks with an edge
+    show their intensity step within 1 px of the camera model's column (blur-free strip)."""
+    env = BearingSlamEnv(name, motion_blur=False, sensor_noise=False)
+    obs, info = env.reset(seed=0)
+    ctrl = RouteController(env.scenario)
+    cam = env.camera
+    h = cam.height_px
+    ok = total = 0
+    done = False
+    while not done:
+        cols, contrast = info["visible_columns_px"], info["visible_contrast"]
+        pose = info["pose"]
+        rel = env.landmark_positions - pose[:2]
+        every = cam.bearing_to_column(wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[2]))
+        every = every[np.isfinite(every)]
+        for c, k in zip(cols, contrast):
+            gaps = np.sort(np.abs(every - c))
+            if k < 0.5 * env.scenario.texture.min_contrast or gaps[1] <= ISOLATION_PX:
+                continue
+            if not SEARCH_PX <= c <= cam.width_px - SEARCH_PX:
+                continue
+            row = obs["strip"][h // 2 - 1 : h // 2 + 1].astype(np.float64).mean(axis=0)
+            total += 1
+            ok += abs(_step_column(row, c) - c) <= 1.0
+        obs, _, terminated, truncated, info = env.step(ctrl.action(pose))
+        done = terminated or truncated
+    env.close()
+    assert terminated
+    assert total > 500, f"{name}: only {total} landmark sightings checked"
+    assert ok / total >= 0.95, f"{name}: {ok}/{total} edges within 1 px"
+
+
+def test_panel_grays_render_exactly() -> None:
+    """Facing a wall up close, the strip's middle rows are the panel gray +- the grain."""
+    env = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False)
+    _, info = env.reset(seed=0, options={"start_pose": [1.5, 1.5, -np.pi / 2]})  # 1.5 m from y = 0
+    strip = env.strip_without_effects().astype(np.float64)
+    wall = env.textures.walls[0]  # (0, 0) -> (12, 0)
+    cam = env.camera
+    b = cam.column_to_bearing(np.arange(cam.width_px) + 0.5)
+    # Facing -y from (1.5, 1.5), the ray at bearing b (positive left = +x) meets y = 0 here:
+    expected = wall.gray_at(1.5 + 1.5 * np.tan(b))
+    boundary = np.flatnonzero(np.diff(expected)) + 1  # pixel columns where the panel changes
+    near_edge = np.zeros(cam.width_px, dtype=bool)
+    for c in boundary:
+        near_edge[max(c - 2, 0) : c + 2] = True
+    mid = strip[cam.height_px // 2]
+    err = np.abs(mid - expected)[~near_edge]
+    assert (~near_edge).sum() > 250 and err.max() <= env.scenario.texture.grain_amplitude
+    env.close()
+
+
+def test_box_kernel_is_centred_and_normalised() -> None:
+    for length in (0.0, 0.7, 1.0, 1.5, 2.0, 3.3, 8.0):
+        k = box_kernel(length)
+        offsets = np.arange(k.size) - k.size // 2
+        assert k.dtype == np.float32 and k.size % 2 == 1
+        assert np.isclose(k.sum(), 1.0) and np.allclose(k, k[::-1])
+        # The support is the box's length: taps reach at most length / 2 + 1/2 from the centre.
+        assert np.abs(offsets[k > 0]).max() <= 0.5 * max(length, 1.0) + 0.5
+    assert np.allclose(box_kernel(3.0), [1 / 3] * 3) and np.allclose(box_kernel(2.0), [0.25, 0.5, 0.25])
+
+
+def test_motion_blur_spreads_but_does_not_shift_an_edge() -> None:
+    strip = np.zeros((4, 64), dtype=np.float32)
+    strip[:, 32:] = 100.0
+    blurred = motion_blur(strip, 5.0)
+    grad = np.diff(blurred[0])
+    centre = (grad * (np.arange(grad.size) + 1)).sum() / grad.sum()
+    assert np.isclose(centre, 32.0, atol=1e-4)
+    assert (grad > 1e-6).sum() == 5  # a 5 px ramp
+    assert np.array_equal(motion_blur(strip, 0.5), strip)
+
+
+def test_blur_grows_with_turn_rate() -> None:
+    env = BearingSlamEnv("Office", sensor_noise=False)
+    env.reset(seed=0, options={"start_pose": [9.0, 1.5, 0.0]})
+    clean = env.strip_without_effects().astype(np.float64)
+    assert env.step(np.array([0.0, 0.0]))[4]["blur_px"] == 0.0
+    blur_slow = env.step(np.array([0.0, 0.3]))[4]["blur_px"]
+    obs, _, _, _, info = env.step(np.array([0.0, 1.5]))
+    assert info["blur_px"] > blur_slow > 0.0
+    assert np.isclose(info["blur_px"], blur_length_px(info["true_odometry"][1], env.scenario.noise.exposure_s, env.camera.focal_px))
+    sharp = env.strip_without_effects().astype(np.float64)
+    blurred = obs["strip"].astype(np.float64)
+    assert np.abs(np.diff(blurred, axis=1)).sum() < 0.9 * np.abs(np.diff(sharp, axis=1)).sum()
+    assert np.isclose(blurred.mean(), sharp.mean(), atol=1.0)
+    assert clean.shape == sharp.shape
+    env.close()
+
+
+def test_sensor_noise_has_the_configured_std_and_options_switch_effects_off() -> None:
+    noisy = BearingSlamEnv("Office", motion_blur=False)
+    clean = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False)
+    o1, _ = noisy.reset(seed=3)
+    o2, _ = clean.reset(seed=3)
+    assert np.array_equal(o2["strip"], noisy.strip_without_effects())
+    diff = o1["strip"].astype(np.float64) - o2["strip"]
+    interior = (o2["strip"] > 10) & (o2["strip"] < 245)  # away from clipping at 0 / 255
+    assert abs(diff[interior].std() - noisy.scenario.noise.pixel_std) < 0.2
+    assert abs(diff[interior].mean()) < 0.2
+    noisy.close()
+    clean.close()
+
+
+def test_top_down_render_shows_the_robot_moving() -> None:
+    env = BearingSlamEnv("Office", render_mode="rgb_array")
+    env.reset(seed=0)
+    f0 = env.render()
+    for _ in range(20):
+        env.step(np.array([1.0, 0.0]))
+    f1 = env.render()
+    assert f0.shape == f1.shape and f0.dtype == np.uint8
+    h = f0.shape[0] - 4 - 48  # top-down part above the gap and the 48 px strip
+    assert not np.array_equal(f0[:h], f1[:h])
+    env.close()
