@@ -187,10 +187,10 @@ class WorldView:
     Attributes:
         walls: ``(W, 4)`` wall segments, world metres.
         true_landmarks: ``(L, 2)`` true landmark positions, world metres.
-        origin_px: pixel position of the world point ``lo_m``.
-        lo_m: ``(2,)`` lower-left world corner of the view, metres.
-        px_per_m: scale, pixels per metre.
+        lo_m: ``(2,)`` world point drawn at the panel's lower-left inner corner, metres.
+        px_per_m: scale, pixels per metre (equal on both axes).
         panel_px: ``(width, height)`` of the map panel.
+        margin_px: blank border inside the panel, pixels.
     """
 
     walls: np.ndarray
@@ -211,7 +211,7 @@ class WorldView:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         pad = 0.05 * np.maximum(hi - lo, 1.0)
         lo, hi = lo - pad, hi + pad
-        margin = 12
+        margin = cls.margin_px
         scale = min((panel_px[0] - 2 * margin) / (hi[0] - lo[0]), (panel_px[1] - 2 * margin) / (hi[1] - lo[1]))
         # Centre the world in the panel.
         extra = (np.array(panel_px, dtype=np.float64) - 2 * margin) / scale - (hi - lo)
@@ -236,7 +236,7 @@ class FrameState:
         true_columns_px: ``(V,)`` columns of the truly visible landmarks.
         true_path: ``(t, 2)`` true positions so far; est_path: ``(t, 2)`` estimated.
         true_pose: ``(3,)``; est_pose: ``(3,)``.
-        particle_pose: ``(N, 3)``; particle_landmarks: ``(N, M, 2)``.
+        particle_pose: ``(N, 3)``; particle_landmarks: ``(..., 2)`` (any leading shape).
         map_means: ``(M, 2)``; map_covs: ``(M, 2, 2)``.
         ess_ratio, landmark_diversity: the filter's last diagnostics (NaN if none).
     """
