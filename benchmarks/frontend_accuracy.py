@@ -113,6 +113,31 @@ def config_with_overrides(pairs: list[str], parser: argparse.ArgumentParser) -> 
     return dataclasses.replace(defaults, **changes)
 
 
+def match_frame(d, info: dict, width_px: int, config: FrontEndConfig, args: argparse.Namespace) -> dict:
+    """Match one frame's detections ``d`` to ``info``'s truth; counts, matched indices, errors."""
+    cols = np.asarray(info["visible_columns_px"], np.float64)
+    bearings = np.asarray(info["visible_bearings_rad"], np.float64)
+    contrast = np.asarray(info["visible_contrast"], np.float64)
+    base = (contrast >= config.min_contrast_gray) & (cols >= BORDER_MARGIN_PX) & (cols <= width_px - BORDER_MARGIN_PX)
+    eligible = base & (nearest_other_px(cols) >= args.min_separation_px)
+    det_i, true_i = match_columns(d.column_px, cols, args.gate_px)
+    matched = np.zeros(cols.shape, bool)
+    matched[true_i] = True
+    good = eligible[true_i]
+    return {
+        "eligible": int(eligible.sum()),
+        "matched": int((matched & eligible).sum()),
+        "eligible_all": int(base.sum()),
+        "matched_all": int((matched & base).sum()),
+        "true_det": int(det_i.size),
+        "det_i": det_i,
+        "true_i": true_i,
+        "good": good,
+        "col_err": d.column_px[det_i[good]] - cols[true_i[good]],
+        "bearing_err": wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]),
+    }
+
+
 def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, effects: bool = False) -> dict:
     """Drive the route once; detection counts, errors and timings. ``effects``: blur and noise on."""
     env = gym.make(f"BearingSlam/{name}-v0", motion_blur=effects, sensor_noise=effects)
@@ -125,7 +150,6 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     col_err, bearing_err = [], []
     # Template quality Q of a matched detection against the same landmark's template from
     # its previous match and from its first match, and against another landmark's.
-    ids = np.asarray(info["visible_ids"], np.int64)
     last_tpl: dict[int, np.ndarray] = {}
     first_tpl: dict[int, np.ndarray] = {}
     q_prev, q_first, q_other = [], [], []
@@ -138,24 +162,13 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
         r["render_s"] += time.perf_counter() - t0
         r["frames"] += 1
 
-        cols = np.asarray(info["visible_columns_px"], np.float64)
-        bearings = np.asarray(info["visible_bearings_rad"], np.float64)
-        contrast = np.asarray(info["visible_contrast"], np.float64)
-        width = u.camera.width_px
-        base = (contrast >= config.min_contrast_gray) & (cols >= BORDER_MARGIN_PX) & (cols <= width - BORDER_MARGIN_PX)
-        eligible = base & (nearest_other_px(cols) >= args.min_separation_px)
-        det_i, true_i = match_columns(d.column_px, cols, args.gate_px)
-        matched = np.zeros(cols.shape, bool)
-        matched[true_i] = True
-        r["eligible"] += int(eligible.sum())
-        r["matched"] += int((matched & eligible).sum())
-        r["eligible_all"] += int(base.sum())
-        r["matched_all"] += int((matched & base).sum())
+        m = match_frame(d, info, u.camera.width_px, config, args)
+        for key in ("eligible", "matched", "eligible_all", "matched_all", "true_det"):
+            r[key] += m[key]
         r["detections"] += len(d)
-        r["true_det"] += det_i.size
-        good = eligible[true_i]
-        col_err.append(d.column_px[det_i[good]] - cols[true_i[good]])
-        bearing_err.append(wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]))
+        det_i, true_i, good = m["det_i"], m["true_i"], m["good"]
+        col_err.append(m["col_err"])
+        bearing_err.append(m["bearing_err"])
         ids = np.asarray(info["visible_ids"], np.int64)
         template_q(d.templates[det_i[good]], ids[true_i[good]], last_tpl, first_tpl, q_prev, q_first, q_other)
         unmatched = np.setdiff1d(np.arange(len(d)), det_i)
@@ -199,20 +212,26 @@ def template_q(templates: np.ndarray, ids: np.ndarray, last: dict, first: dict,
         first.setdefault(int(i), templates[k])
 
 
-def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> list[list[float]]:
-    """Per turn rate, the frame qualities of ``--turn-steps`` frames turning on the spot."""
+def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> list[dict]:
+    """Per turn rate, ``--turn-steps`` frames turning on the spot: frame Q, matches, errors."""
     env = gym.make(f"BearingSlam/{name}-v0")
     fe = FrontEnd(env.unwrapped.camera, config)
+    width = env.unwrapped.camera.width_px
     out = []
     for omega in TURN_RATES_RADPS:
         obs, _ = env.reset(seed=args.seed)
         fe.reset()
         fe.process(obs["strip"])
-        qs = []
+        rate = {"q": [], "eligible": 0, "matched": 0, "col_err": []}
         for _ in range(args.turn_steps):
-            obs, *_ = env.step(np.array([0.0, omega], np.float32))
-            qs.append(fe.process(obs["strip"]).frame_quality)
-        out.append(qs)
+            obs, _, _, _, info = env.step(np.array([0.0, omega], np.float32))
+            d = fe.process(obs["strip"])
+            m = match_frame(d, info, width, config, args)
+            rate["q"].append(d.frame_quality)
+            rate["eligible"] += m["eligible"]
+            rate["matched"] += m["matched"]
+            rate["col_err"].append(m["col_err"])
+        out.append(rate)
     env.close()
     return out
 
@@ -311,18 +330,21 @@ def main(argv: list[str] | None = None) -> int:
         summary[f"{key}_with_effects"] = with_effects[key]
 
     print(f"\n2. frame quality Q vs commanded turn rate (blur and noise on), {args.turn_steps} frames "
-          "per rate, turning on the spot from each start pose")
-    per_rate = [[] for _ in TURN_RATES_RADPS]
+          "per rate, turning on the spot from each start pose; recall and column RMS as in 1")
+    per_rate = [{"q": [], "eligible": 0, "matched": 0, "col_err": []} for _ in TURN_RATES_RADPS]
     for name in names:
-        for k, qs in enumerate(quality_run(name, config, args)):
-            per_rate[k].extend(qs)
-    table = [[float(w), float(np.mean(q))] for w, q in zip(TURN_RATES_RADPS, per_rate)]
-    cam = gym.make(f"BearingSlam/{names[0]}-v0").unwrapped
-    for (w, q), qs in zip(table, per_rate):
-        blur = w * cam.scenario.noise.exposure_s * cam.camera.focal_px
-        shift = w * cam.dt_s * cam.camera.focal_px
+        for acc, rate in zip(per_rate, quality_run(name, config, args)):
+            for key in acc:
+                acc[key] += rate[key]
+    table = [[float(w), float(np.mean(acc["q"]))] for w, acc in zip(TURN_RATES_RADPS, per_rate)]
+    u = gym.make(f"BearingSlam/{names[0]}-v0").unwrapped
+    for (w, q), acc in zip(table, per_rate):
+        blur = w * u.scenario.noise.exposure_s * u.camera.focal_px
+        shift = w * u.dt_s * u.camera.focal_px
+        err = np.concatenate(acc["col_err"])
         print(f"  |omega| {w:5.2f} rad/s  blur {blur:5.2f} px  shift/frame {shift:5.1f} px  "
-              f"Q mean {q:.4f}  (sd {np.std(qs):.4f}, n {len(qs)})")
+              f"Q mean {q:.4f} (sd {np.std(acc['q']):.4f}, n {len(acc['q'])})  "
+              f"recall {acc['matched'] / max(acc['eligible'], 1):.4f}  rms {rms(err):.3f} px")
     qs = [q for _, q in table]
     monotonic = all(a > b for a, b in zip(qs, qs[1:]))
     print(f"  falls monotonically: {'yes' if monotonic else 'NO'}")
