@@ -18,7 +18,6 @@ Three measurements, all in one run:
      renderer's far plane cuts the wall there, an edge with no landmark behind it),
      ``other`` otherwise. ``precision_without_range_clip`` leaves the first kind out.
    * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS.
-
    * *template Q*: ``uiqi_pairs`` of each matched detection's template against the same
      landmark's template at its previous match and at its first match, and against
      another landmark's (what the filter's appearance gate must tell apart).
@@ -28,7 +27,8 @@ Three measurements, all in one run:
 
 2. **Frame quality against turn rate** (blur and noise on). From each scenario's start,
    the robot turns on the spot at fixed commanded rates; the mean ``frame_quality`` over
-   the frames after the first is tabulated per rate and checked for monotonic decrease.
+   the frames after the first is tabulated per rate and checked for monotonic decrease,
+   next to the recall and column RMS of those frames (defined as in 1).
 
 3. **Cost**: front-end time per frame over the env's render time per frame in the same
    run (``strip_without_effects()``, a pure render of the same pose), and over the whole
