@@ -604,13 +604,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main_video(argv: Sequence[str]) -> int:
-    """``bearing-slam video ARGS``: parse ``argv`` and ``run_video``.
-
-    A leading ``--`` is dropped: a parent parser that passes the rest of the command line
-    on (``argparse.REMAINDER``) needs it when the first argument is an option.
-    """
-    argv = list(argv)
-    return run_video(build_parser().parse_args(argv[1:] if argv[:1] == ["--"] else argv))
+    """``bearing-slam video ARGS``: parse ``argv`` and ``run_video``."""
+    return run_video(build_parser().parse_args(list(argv)))
 
 
 def run_video(args: argparse.Namespace) -> int:

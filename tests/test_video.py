@@ -132,7 +132,7 @@ def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: p
     from scenarios.cli import main
 
     out = tmp_path / "film.mp4"
-    status = main(["video", "--", "--scenario", "Corridor", "--filter", "standard", "--particles", "30",
+    status = main(["video", "--scenario", "Corridor", "--filter", "standard", "--particles", "30",
                    "--measurements", "oracle", "--max-steps", "6", "--width-px", "640", "--out", str(out)])
     assert status == 0
     assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{video.frame_size(640)[1]}, 10 fps)"
