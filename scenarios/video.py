@@ -570,7 +570,7 @@ def _same(a: Any, b: Any) -> bool:
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         # The CLI prints a ValueError as one line with exit status 2.
-        raise ValueError(f"bearing-slam video: {message}")
+        raise ValueError(f"video: {message}")
 
 
 def _assignment(text: str) -> tuple[str, str]:
@@ -616,14 +616,14 @@ def run_video(args: argparse.Namespace) -> int:
     """
     if args.dir is not None:
         if args.overrides or args.max_steps is not None or args.measurements != "frontend" or args.root_seed:
-            raise ValueError("bearing-slam video: with DIR the episode's settings come from its record; "
+            raise ValueError("video: with DIR the episode's settings come from its record; "
                              "drop --set/--max-steps/--measurements/--root-seed")
         info = video_from_results(args.dir, args.scenario, args.filter, args.seed, out=args.out,
                                   particles=args.particles, fps=args.fps, stride=args.stride,
                                   width_px=args.width_px)
     else:
         if args.out is None:
-            raise ValueError("bearing-slam video: give a results folder DIR or --out FILE.mp4")
+            raise ValueError("video: give a results folder DIR or --out FILE.mp4")
         from scenarios.runner import EpisodeSpec
 
         spec = EpisodeSpec(scenario=args.scenario, filter=args.filter,

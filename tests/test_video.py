@@ -124,7 +124,7 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
 def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="give a results folder DIR or --out"):
         video.main_video(["--scenario", "Corridor"])
-    with pytest.raises(ValueError, match="bearing-slam video: .*--stride"):
+    with pytest.raises(ValueError, match="^video: .*--stride"):
         video.main_video(["--scenario", "Corridor", "--stride", "x"])
 
 
