@@ -68,8 +68,14 @@ def eta_matrix(
     if mean_bearings is not None:
         nu = wrap_angle(bearing_rad[:, None] - mean_bearings[None, :])
         return nu * nu / sigma2
-    nu = wrap_angle(bearing_rad[:, None, None] - sample_bearings.T[None, :, :])
-    return np.min(nu * nu, axis=2) / sigma2
+    # The smallest wrapped |nu| over the sub-sample is the largest cos(nu), and
+    # cos(z - b) = cos z cos b + sin z sin b is one small matrix product for all (k, s, w);
+    # arccos then recovers |nu| (to ~1e-8 rad, far below any bearing sigma).
+    z = np.stack([np.cos(bearing_rad), np.sin(bearing_rad)], axis=1)
+    b = np.stack([np.cos(sample_bearings), np.sin(sample_bearings)], axis=0)
+    best_cos = np.max(np.tensordot(z, b, axes=(1, 0)), axis=1)
+    nu = np.arccos(np.clip(best_cos, -1.0, 1.0))
+    return nu * nu / sigma2
 
 
 @dataclass(frozen=True)
@@ -78,12 +84,20 @@ class FrameAssociation:
 
     Attributes:
         landmark: ``(K,)`` int64 candidate column associated with detection ``k``, -1 if none.
+        undecided_partner: ``(K,)`` int64 column of the associated landmark's pair partner
+            when the detection did not decide between the two members (both count as
+            seen by map management; only ``landmark`` is weighted), else -1.
         code: ``(K,)`` int64: 0 when associated, else ``NEW_LANDMARK``, ``AMBIGUOUS`` or
             ``APPEARANCE_REJECTED``.
     """
 
     landmark: np.ndarray
     code: np.ndarray
+    undecided_partner: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.undecided_partner is None:
+            object.__setattr__(self, "undecided_partner", np.full(self.landmark.shape, -1, dtype=np.int64))
 
 
 def assign(

@@ -97,6 +97,12 @@ class FilterConfig:
             the sub-sample sees it in the field of view and within the camera's range
             (project choice, 0.5). Only predicted-visible landmarks can be associated,
             are weighted, and win or lose capital.
+        pair_decision_margin: between the two members of a near/far pair that both pass
+            the gates, the one with the larger marginal likelihood of the bearing over the
+            particles is associated; the other loses capital only if the log evidence
+            ratio exceeds this margin (>= 0; project choice 3.0, "strong" evidence), else
+            it counts as seen. A pair member reaching the goal is confirmed only when its
+            partner's capital is lower.
         appearance_gate: reject a bearing-accepted pairing whose ``Q`` is below
             ``appearance_threshold`` (§5 intro; project choice: Wang–Bovik UIQI).
         appearance_threshold: in [0, 1].
@@ -154,6 +160,7 @@ class FilterConfig:
     subsample_fraction: float = 0.1
     subsample_min: int = 10
     visible_fraction: float = 0.5
+    pair_decision_margin: float = 3.0
     appearance_gate: bool = True
     appearance_threshold: float = 0.3
     template_width_px: int = 9
@@ -212,6 +219,7 @@ class FilterConfig:
         self._check("subsample_fraction", 0.0 < self.subsample_fraction <= 1.0, "in (0, 1]")
         self._check("subsample_min", self.subsample_min >= 1, ">= 1")
         self._check("visible_fraction", 0.0 < self.visible_fraction <= 1.0, "in (0, 1]")
+        self._check("pair_decision_margin", self.pair_decision_margin >= 0.0, ">= 0")
         self._check("appearance_threshold", 0.0 <= self.appearance_threshold <= 1.0, "in [0, 1]")
         self._check("template_width_px", self.template_width_px >= 1, ">= 1")
         for name in ("single_range_frac", "near_range_frac", "far_range_frac", "min_range_frac"):

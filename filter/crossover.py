@@ -17,11 +17,17 @@ import numpy as np
 def blx_children(
     x_i: np.ndarray, x_j: np.ndarray, alpha: float, r: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Children of parent arrays ``x_i, x_j`` (``(..., 2)``) with mixing ``r`` (``(..., 1)``)."""
+    """Children of parents ``x_i, x_j`` with mixing ``r`` in [0, 1], ``r`` broadcast against them.
+
+    Parents are ``(..., 2)`` Cartesian arrays with ``r`` ``(..., 1)``, or complex
+    ``x + iy`` arrays with ``r`` of the same shape.
+    """
     d = x_j - x_i
-    hat_i = x_i - alpha * d
-    hat_j = x_j + alpha * d
-    return r * hat_i + (1.0 - r) * hat_j, r * hat_j + (1.0 - r) * hat_i
+    # x~_i = r (x_i - a d) + (1 - r)(x_j + a d) = x_i + t d with t = (1 - r)(1 + 2a) - a;
+    # x~_j = x_i + x_j - x~_i keeps the pair's sum.
+    t = (1.0 - r) * (1.0 + 2.0 * alpha) - alpha
+    child_i = x_i + t * d
+    return child_i, x_i + x_j - child_i
 
 
 def pairs_per_landmark(n_particles: int, crossover_prob: float) -> int:
@@ -42,12 +48,13 @@ def crossover_landmarks(
     alpha: float,
     crossover_prob: float,
     rng: np.random.Generator,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """Apply BLX-α in place to landmark slots ``slots`` of ``landmarks`` (``(N, C, 2)``).
 
     For every slot, ``P`` pairs ``(i, j)``, ``i != j``, are drawn uniformly; all slots are
-    processed at once by flat indexing into ``landmarks.reshape(N * C, 2)``. When a
-    particle is drawn in two pairs of one slot, one of its children is kept.
+    processed at once by flat indexing into ``landmarks`` seen as ``N * C`` complex
+    numbers ``x + iy`` (one gather per parent instead of two). When a particle is drawn in
+    two pairs of one slot, one of its children is kept.
 
     Returns:
         ``(moved, changed)``: ``(A, 2P)`` int64 particle indices of the children in each
@@ -55,8 +62,8 @@ def crossover_landmarks(
         differed (identical parents give children equal to themselves), for the caller's
         distinct-value bookkeeping.
     """
-    if not landmarks.flags.c_contiguous:
-        raise ValueError("crossover_landmarks needs a C-contiguous landmarks array (it writes through a flat view)")
+    if landmarks.dtype != np.float64 or not landmarks.flags.c_contiguous:
+        raise ValueError("crossover_landmarks needs a C-contiguous float64 landmarks array (it writes through a view)")
     n, capacity, _ = landmarks.shape
     a = slots.size
     p = pairs_per_landmark(n, crossover_prob)
@@ -64,12 +71,12 @@ def crossover_landmarks(
         return np.zeros((a, 0), dtype=np.int64), np.zeros((a, 0), dtype=bool)
     i = rng.integers(0, n, size=(a, p))
     j = (i + rng.integers(1, n, size=(a, p))) % n
-    flat = landmarks.reshape(n * capacity, 2)
+    flat = landmarks.view(np.complex128).reshape(n * capacity)
     fi = i * capacity + slots[:, None]
     fj = j * capacity + slots[:, None]
-    x_i, x_j = flat[fi], flat[fj]
-    child_i, child_j = blx_children(x_i, x_j, alpha, rng.random((a, p, 1)))
+    z_i, z_j = flat[fi], flat[fj]
+    child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((a, p)))
     flat[fi] = child_i
     flat[fj] = child_j
-    changed = np.any(x_i != x_j, axis=2)
+    changed = z_i != z_j
     return np.concatenate([i, j], axis=1), np.concatenate([changed, changed], axis=1)

@@ -132,7 +132,10 @@ class ParticleFilter:
             st.lineage[rows[changed], moved[changed]] = moved[changed] + st.n
 
         created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
-        deleted = self._manage_map(cand[visible], pair_slots, pair_q)
+        tied = frame.undecided_partner[pairs]
+        hit_slots = np.concatenate([pair_slots, cand[tied[tied >= 0]]])
+        hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
+        deleted = self._manage_map(cand[visible], hit_slots, hit_q)
 
         st.canonicalise()
         self._record(ess, ancestors, underflow)
@@ -202,7 +205,52 @@ class ParticleFilter:
         paired = st.partner[cand] >= 0
         partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand][paired])]
         frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        frame = self._pick_pair_members(frame, cand, partner_col, eta, visible, appearance_ok, bearing, variance)
         return frame, cand, visible, quality
+
+    def _pick_pair_members(
+        self,
+        frame: assoc.FrameAssociation,
+        cand: np.ndarray,
+        partner_col: np.ndarray,
+        eta: np.ndarray,
+        visible: np.ndarray,
+        appearance_ok: np.ndarray,
+        bearing: np.ndarray,
+        variance: np.ndarray,
+    ) -> assoc.FrameAssociation:
+        """Decide between two pair members that both pass the gates (§6-7).
+
+        The member with the larger marginal likelihood of the bearing,
+        ``log sum_n w_n p(z | particle n)``, is associated (and weighted). A round of the
+        pair's Gambler's-Ruin game is only played when that evidence is strong — the log
+        ratio exceeds ``pair_decision_margin`` (3: a Bayes factor of ~20) — because before
+        parallax both members explain the bearing about equally; the partner then counts
+        as seen (``undecided_partner``) instead of losing capital by chance.
+        """
+        ks = np.flatnonzero(frame.landmark >= 0)
+        if ks.size == 0:
+            return frame
+        ws = frame.landmark[ks]
+        ps = partner_col[ws]
+        both = ps >= 0
+        both[both] = (eta[ks[both], ps[both]] < self.config.gate_accept) & visible[ps[both]] & appearance_ok[ks[both], ps[both]]
+        if not np.any(both):
+            return frame
+        ks, ws, ps = ks[both], ws[both], ps[both]
+        st = self._state
+        slots = np.concatenate([cand[ws], cand[ps]])
+        ll = self._log_likelihood(np.tile(bearing[ks], 2), np.tile(variance[ks], 2), slots, np.ones(slots.size))
+        lw = st.log_weights[:, None] + ll
+        top = lw.max(axis=0)
+        evidence = top + np.log(np.exp(lw - top).sum(axis=0))
+        gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
+        landmark = frame.landmark.copy()
+        landmark[ks] = np.where(gain > 0.0, ps, ws)
+        undecided = np.full(frame.landmark.shape, -1, dtype=np.int64)
+        tie = np.abs(gain) <= self.config.pair_decision_margin
+        undecided[ks[tie]] = np.where(gain[tie] > 0.0, ws[tie], ps[tie])
+        return assoc.FrameAssociation(landmark=landmark, code=frame.code, undecided_partner=undecided)
 
     def _log_likelihood(self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``(N, P)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``."""
@@ -286,18 +334,26 @@ class ParticleFilter:
         if cfg.map_management == "none" or visible_slots.size == 0:
             return np.zeros(0, dtype=np.int64)
         st.quality[hit_slots] = hit_q
-        hit = np.isin(visible_slots, hit_slots)
+        hit_mask = np.zeros(st.capacity, dtype=bool)
+        hit_mask[hit_slots] = True
+        hit = hit_mask[visible_slots]
         st.capital[visible_slots] = update_capital(st.capital[visible_slots], True, hit, cfg.goal_capital)
         p = cfg.detection_probability * st.quality[visible_slots]
         doomed = visible_slots[deletions(cfg.map_management, st.capital[visible_slots], cfg.goal_capital,
                                          p, cfg.ruin_threshold)]
         if cfg.map_management == "gamblers_ruin":
-            reached = visible_slots[(st.capital[visible_slots] >= cfg.goal_capital) & ~st.confirmed[visible_slots]]
+            cap = st.capital[visible_slots]
+            partner_cap = np.full(cap.shape, -1, dtype=np.int64)
+            paired = st.partner[visible_slots] >= 0
+            partner_cap[paired] = st.capital[st.slots_of(st.partner[visible_slots][paired])]
+            # A pair member confirms only when ahead of its partner: undecided rounds raise
+            # both to the goal together, and a tie must not be broken by slot order.
+            reached = visible_slots[(cap >= cfg.goal_capital) & (partner_cap < cap) & ~st.confirmed[visible_slots]]
             st.confirmed[reached] = True
-            # Few landmarks confirm per step; each decision removes a partner the next may name.
-            for s in reached:
-                if st.partner[s] >= 0 and s not in doomed:
-                    doomed = np.append(doomed, st.slots_of(st.partner[s : s + 1]))
+            partners = st.partner[reached]
+            doomed = np.concatenate([doomed, st.slots_of(partners[partners >= 0])])
+        if doomed.size == 0:
+            return np.zeros(0, dtype=np.int64)
         doomed = np.unique(doomed)
         gone = st.ids[doomed].copy()
         st.active[doomed] = False

@@ -124,16 +124,24 @@ class ParticleState:
         """Replace every particle by a copy of ``ancestors[n]`` (fancy indexing copies)."""
         self.pose = self.pose[ancestors]
         self.landmarks = self.landmarks[ancestors]
-        self.lineage = self.lineage[:, ancestors]
+        # np.take keeps (C, N) C-contiguous; lineage[:, ancestors] would not be, and every
+        # later pass over it would then stride across memory.
+        self.lineage = np.take(self.lineage, ancestors, axis=1)
         self.log_weights = np.zeros(self.n)
 
     def canonicalise(self) -> None:
-        """Relabel ``lineage`` into ``[0, N)`` and count the distinct values of every slot."""
-        key = self.lineage + self._offsets
+        """Relabel ``lineage`` into ``[0, N)`` and count the distinct values of each active slot."""
+        active = np.flatnonzero(self.active)
+        if active.size == 0:
+            return
+        # Slots fill from the lowest free index, so the active ones are (nearly) a prefix.
+        hi = int(active[-1]) + 1
+        key = self.lineage[:hi] + self._offsets[:hi]
+        rows = self._rows[:hi]
         # Any member may end up as a group's representative; all members then read it.
-        self._rep[key.ravel()] = self._rows.ravel()
-        self.lineage = self._rep[key]
-        self.distinct = np.count_nonzero(self.lineage == self._rows, axis=1)
+        self._rep[key.ravel()] = rows.ravel()
+        self.lineage[:hi] = self._rep[key]
+        self.distinct[:hi] = np.count_nonzero(self.lineage[:hi] == rows, axis=1)
 
     def book(self) -> LandmarkBook:
         """Bookkeeping of the active landmarks in ascending id order (copies)."""

@@ -61,9 +61,11 @@ def test_deletion_modes():
 
 
 def test_far_member_of_a_pair_is_deleted_when_the_landmark_is_near():
-    """Scripted run: the landmark is 2.5 m away, seen first straight ahead; the robot then
-    drives sideways past it, so parallax shows the far pseudo-range copy is wrong."""
-    landmark = np.array([[2.5, 0.0]])
+    """Scripted run: the landmark is 2.6 m away, 0.3 rad to the left; the robot drives
+    straight past it, so parallax shows the far pseudo-range copy (3-9 m) is wrong.
+    Measured over seeds 0-5: the far member is deleted after 6-10 steps, the near one
+    ends within 0.1 m of the landmark."""
+    landmark = np.array([[2.5, 0.8]])
     tmpl = textures(1)
     cfg = FilterConfig.modified(n_particles=400, template_width_px=9)
     pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(0))
@@ -76,9 +78,8 @@ def test_far_member_of_a_pair_is_deleted_when_the_landmark_is_near():
     book = pf.landmark_book()
     assert book.partner_ids[list(book.ids).index(near_id)] == far_id
     deleted: list[int] = []
-    # A wide arc to the right: the landmark slides across the view, giving parallax.
     for _ in range(40):
-        v, dt, w = 0.5, 0.1, -0.15
+        v, dt, w = 0.5, 0.1, 0.0
         phi = pose[2] + w * dt
         pose = np.array([pose[0] + v * dt * np.cos(phi), pose[1] + v * dt * np.sin(phi), wrap_angle(phi)])
         pf.predict(np.array([v, w]), dt)
@@ -91,4 +92,5 @@ def test_far_member_of_a_pair_is_deleted_when_the_landmark_is_near():
     assert near_id not in deleted
     est = pf.estimate()
     i = list(est.landmark_ids).index(near_id)
-    assert np.linalg.norm(est.landmark_means[i] - landmark[0]) < 0.5
+    assert est.landmark_ids.tolist() == [near_id]
+    assert np.linalg.norm(est.landmark_means[i] - landmark[0]) < 0.3
