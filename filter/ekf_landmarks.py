@@ -1,11 +1,12 @@
 """Bearing-only EKF algebra shared by FastSLAM 2.0 (and usable by any Gaussian estimator).
 
 All functions are vectorised over arbitrary leading batch dimensions ``...`` (for
-FastSLAM: particles, or particles x landmarks). Frames: poses ``[x, y, phi]`` and
-landmark positions ``[x, y]`` are in the same (filter) frame, metres and radians; the
-bearing is robot-frame, positive left (counter-clockwise), as ``envs.camera``.
+FastSLAM: particles, or particles x landmarks). Frames: poses ``[x, y, phi]``, anchors
+and landmark points are in the same (filter) frame, metres and radians; the bearing is
+robot-frame, positive left (counter-clockwise), as ``envs.camera``.
 
-Measurement model (paper eq. 3): ``theta = atan2(yf - y, xf - x) - phi``.
+Measurement model (paper eq. 3): ``theta = atan2(yf - y, xf - x) - phi``, here with the
+landmark in inverse-depth form (``inverse_depth_bearing``).
 """
 
 from __future__ import annotations
@@ -17,27 +18,6 @@ from envs.camera import wrap_angle
 #: Squared distances below this (m^2) are clamped so a landmark on top of the robot
 #: gives a large but finite Jacobian rather than a division by zero.
 _MIN_RANGE_SQ_M2 = 1e-6
-
-
-def bearing_and_jacobians(
-    pose: np.ndarray, landmark: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Predicted bearing and its Jacobians w.r.t. the pose and the landmark.
-
-    Args:
-        pose: ``(..., 3)`` robot poses ``[x, y, phi]``.
-        landmark: ``(..., 2)`` landmark positions, broadcastable against ``pose[..., :2]``.
-
-    Returns:
-        ``bearing (...)`` wrapped radians, ``H_pose (..., 3)``, ``H_landmark (..., 2)``.
-    """
-    dx = landmark[..., 0] - pose[..., 0]
-    dy = landmark[..., 1] - pose[..., 1]
-    q = np.maximum(dx * dx + dy * dy, _MIN_RANGE_SQ_M2)
-    bearing = wrap_angle(np.arctan2(dy, dx) - pose[..., 2])
-    h_lm = np.stack([-dy / q, dx / q], axis=-1)
-    h_pose = np.stack([dy / q, -dx / q, -np.ones_like(q)], axis=-1)
-    return bearing, h_pose, h_lm
 
 
 def _mat_vec(cov: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -86,29 +66,51 @@ def ekf_bearing_update(
     return new_mean, new_cov
 
 
-def ray_gaussian(
-    origin: np.ndarray,
-    direction_rad: np.ndarray,
-    range_m: np.ndarray,
-    along_sigma_m: np.ndarray,
-    across_sigma_m: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """A Gaussian at ``range_m`` along a ray, elongated along it.
+def inverse_depth_bearing(
+    pose: np.ndarray, anchor: np.ndarray, landmark: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Predicted bearing of an inverse-depth landmark and its Jacobians.
+
+    The landmark is ``[theta, rho]``: the world-frame direction of the ray from its
+    ``anchor`` (the position it was first seen from) and the inverse of its distance
+    along that ray, so the point is ``anchor + (cos theta, sin theta) / rho``. With
+    ``u = rho (anchor - p) + (cos theta, sin theta)`` (the direction from the robot,
+    scaled by ``rho``) the bearing is ``atan2(u_y, u_x) - phi``: smooth through
+    ``rho = 0`` (a point at infinity) and nearly linear in ``rho`` (Civera, Davison,
+    Montiel 2008), which a Cartesian EKF is not while the depth is unknown.
 
     Args:
-        origin: ``(..., 2)`` ray origins.
-        direction_rad: ``(...)`` world-frame ray directions.
-        range_m: ``(...)`` distances along the ray.
-        along_sigma_m, across_sigma_m: ``(...)`` standard deviations along and across.
+        pose: ``(..., 3)`` robot poses.
+        anchor: ``(..., 2)`` ray origins.
+        landmark: ``(..., 2)`` ``[theta, rho]`` (rad, 1/m).
 
     Returns:
-        ``mean (..., 2)`` and ``cov (..., 2, 2)``.
+        ``bearing (...)`` wrapped, ``H_pose (..., 3)``, ``H_landmark (..., 2)``.
     """
-    c, s = np.cos(direction_rad), np.sin(direction_rad)
-    mean = origin + range_m[..., None] * np.stack([c, s], axis=-1)
-    a2, b2 = along_sigma_m**2, across_sigma_m**2
-    cov = np.empty(np.shape(direction_rad) + (2, 2))
-    cov[..., 0, 0] = a2 * c * c + b2 * s * s
-    cov[..., 1, 1] = a2 * s * s + b2 * c * c
-    cov[..., 0, 1] = cov[..., 1, 0] = (a2 - b2) * c * s
-    return mean, cov
+    theta, rho = landmark[..., 0], landmark[..., 1]
+    c, s = np.cos(theta), np.sin(theta)
+    ax = anchor[..., 0] - pose[..., 0]
+    ay = anchor[..., 1] - pose[..., 1]
+    ux, uy = rho * ax + c, rho * ay + s
+    q = np.maximum(ux * ux + uy * uy, _MIN_RANGE_SQ_M2)
+    gx, gy = -uy / q, ux / q  # d bearing / d u
+    bearing = wrap_angle(np.arctan2(uy, ux) - pose[..., 2])
+    h_lm = np.stack([gx * -s + gy * c, gx * ax + gy * ay], axis=-1)
+    h_pose = np.stack([-rho * gx, -rho * gy, -np.ones_like(q)], axis=-1)
+    return bearing, h_pose, h_lm
+
+
+def inverse_depth_to_point(
+    anchor: np.ndarray, landmark: np.ndarray, cov: np.ndarray, min_rho: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cartesian point ``(..., 2)`` and first-order covariance ``(..., 2, 2)`` of
+    inverse-depth landmarks; ``rho`` is clamped to ``min_rho`` (> 0) so a landmark whose
+    depth is still unknown (``rho <= 0``) lands far away rather than behind its anchor."""
+    theta = landmark[..., 0]
+    rho = np.maximum(landmark[..., 1], min_rho)
+    c, s = np.cos(theta), np.sin(theta)
+    point = anchor + np.stack([c, s], axis=-1) / rho[..., None]
+    jac = np.empty(np.shape(theta) + (2, 2))
+    jac[..., 0, 0], jac[..., 0, 1] = -s / rho, -c / rho**2
+    jac[..., 1, 0], jac[..., 1, 1] = c / rho, -s / rho**2
+    return point, jac @ cov @ np.swapaxes(jac, -1, -2)

@@ -1,56 +1,69 @@
 """FastSLAM 2.0 for bearing-only landmarks (Montemerlo, Thrun, Koller, Wegbreit 2003).
 
 A Rao-Blackwellised reference estimator beside the joint-state particle filters: each
-particle carries a robot pose and, per landmark, a 2-D EKF (mean and covariance). It
-meets ``filter.interface.SlamFilter`` and records the same diagnostics.
+particle carries a robot pose and, per landmark, a 2-D EKF. It meets
+``filter.interface.SlamFilter`` and records the same diagnostics (``filter.collectors``).
 
 Frames and units: the filter frame is the robot's start pose (paper eq. 1, the robot
 starts at ``[0, 0, 0]``); metres, radians; bearings robot-frame, positive left.
 
 State (arrays, no per-particle objects; ``N`` particles, ``M`` landmark slots that grow
 by doubling):
-    ``pose (N, 3)``, ``lm_mean (N, M, 2)``, ``lm_cov (N, M, 2, 2)``, ``active (M,)``,
-    ``ids (M,)``, ``score (M,)`` (hit count), ``confirmed (M,)``, ``log_weights (N,)``.
+    ``pose (N, 3)``; per landmark and particle an inverse-depth EKF: ``anchor (N, M, 2)``
+    (where that particle was when it first saw the landmark), ``lm_mean (N, M, 2)`` =
+    ``[theta, rho]`` (world direction of the ray, inverse distance along it [1/m]) and
+    ``lm_cov (N, M, 2, 2)``; ``active (M,)``, ``ids (M,)``, ``score (M,)`` (hit count),
+    ``confirmed (M,)``, templates ``(M, H, T)``; ``log_weights (N,)``.
+
+Undelayed bearing-only initialisation -- *inverse depth* (Civera, Davison, Montiel 2008,
+in 2-D and per particle): a new landmark starts, in each particle, on that particle's
+measured ray with ``theta = phi + bearing`` (std the bearing's sigma) and one Gaussian in
+inverse depth, ``rho ~ N(rho_0, sigma_rho^2)`` with ``rho_0 +- 2 sigma_rho`` spanning
+``[1 / init_range_max_m, 1 / init_range_min_m]``. A bearing is nearly linear in ``rho``,
+so the EKF stays consistent from the first frame while the depth is unknown (a Cartesian
+Gaussian along the ray does not: on this project's Office route it gave a biased,
+overconfident map that dragged the pose). The anchor is exact within a particle: FastSLAM
+conditions each landmark on its particle's path. Landmarks are used for localisation
+from their first re-observation; ``localise_depth_ratio`` can hold back those whose
+relative depth std ``sigma_rho / rho`` is still larger.
 
 One step:
 1. ``predict``: paper eq. 2 (translation along the *new* heading) with speed and
-   turn-rate noise, std ``frac * |value| + const``; each particle also keeps its
-   linearised Gaussian prior ``N(x_hat, P)`` (control noise through the Jacobian plus
-   a small pose jitter that keeps ``P`` full rank).
+   turn-rate noise, std ``frac * |value| + const`` (``filter.motion.propagate``); each
+   particle also keeps its linearised Gaussian prior ``N(x_hat, P)`` (control noise
+   through the Jacobian plus a small pose jitter that keeps ``P`` full rank).
 2. ``update``:
    a. association, shared by all particles: nearest neighbour with hysteresis gates
-      (``gate_accept`` = 3.8, ``gate_new`` = 10.8) on ``eta = nu^2 / sigma^2`` with
-      ``sigma^2`` the innovation variance of the particle mixture (bearing noise + mean
-      per-particle EKF variance + spread of the predicted bearing over particles);
-      one-to-one per frame, smallest ``eta`` first.
+      (``gate_accept`` = 3.8, ``gate_new`` = 10.8) and the appearance gate on
+      ``eta = nu^2 / sigma^2`` with ``sigma^2`` the innovation variance of the particle
+      mixture (bearing noise + mean per-particle EKF variance + spread of the predicted
+      bearing over particles), among the landmarks predicted in view; one-to-one per
+      frame, the most likely pairs (smallest ``eta + log sigma^2``) first.
    b. FastSLAM 2.0 proposal: the associated bearings are folded one after another into
       each particle's pose Gaussian (an EKF update of ``N(x_hat, P)`` with innovation
       variance ``R + H_m Sigma_m H_m^T + H_x P H_x^T``); the pose is then *sampled* from
       that measurement-informed Gaussian. The importance weight is the product of the
       sequential predictive densities ``N(nu_k; 0, S_k)`` (log space).
    c. each associated landmark's EKF is updated from the sampled pose.
-   d. undelayed initialisation of new landmarks (see below).
+   d. undelayed initialisation of the new landmarks.
    e. map management by hit count (optional).
-   f. resampling (systematic by default) when ESS / N falls below a threshold.
+   f. resampling (``filter.resampling``; systematic by default) when ESS / N falls below
+      ``resample_threshold``.
 
-Undelayed bearing-only initialisation -- *a Gaussian sum spread over the particles*:
-every particle draws its own range hypothesis ``r ~ log-uniform[init_range_min_m,
-init_range_max_m]`` and starts its landmark EKF at ``r`` along its own measured ray,
-with along-ray std ``init_along_sigma_ratio * r`` and across-ray std ``r * sigma``.
-The particle set thus holds a many-component Gaussian sum along the ray (log-uniform
-spacing is uniform in inverse depth, the parametrisation in which a bearing is
-linear); the weights of later bearings select the consistent components, while each
-component's EKF stays close to linear because its along-ray spread is proportional
-to its range.
+Appearance: like the particle filters' gate, a bearing-accepted pairing is rejected when
+the UIQI of the landmark's stored template (from the detection that created it) against
+the detection's is below ``appearance_threshold``; ``UpdateResult.quality`` reports the
+accepted pairing's ``Q`` (1 where none). ``Q`` does not temper the weights (no ``w^Q``).
 
 Map management ("hit_count"): a landmark starts with ``hit_initial`` points, gains one
 when associated, loses one when predicted in view (inside the field of view and the
 camera's range, from the mean estimate) but not associated; it is deleted at 0 points
-unless it has reached ``hit_confirm`` points once (then it is confirmed and kept, so
+unless it has once reached ``hit_confirm`` points (then it is confirmed and kept, so
 occlusion -- which the filter cannot predict -- never deletes a mapped landmark).
 
-Appearance (templates, image quality ``Q``) is not used by this reference estimator:
-``UpdateResult.quality`` is all ones.
+Estimates: a landmark's Cartesian point per particle is ``anchor + (cos theta, sin
+theta) / rho`` with covariance by first-order propagation (``rho`` clamped to
+``1 / (100 * camera.max_range_m)``); the map estimate moment-matches the particles' points.
 """
 
 from __future__ import annotations
@@ -62,24 +75,29 @@ from typing import Any, Mapping
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
+from filter.collectors import StepRecord, default_collectors, summary
 from filter.ekf_landmarks import (
-    bearing_and_jacobians,
     ekf_bearing_update,
     gaussian_log_pdf,
+    inverse_depth_bearing,
+    inverse_depth_to_point,
     quad_form,
-    ray_gaussian,
 )
 from filter.interface import (
     AMBIGUOUS,
+    APPEARANCE_REJECTED,
     NEW_LANDMARK,
     MapEstimate,
     ParticleSnapshot,
     UpdateResult,
 )
 from filter.measurements import Detections
+from filter.motion import OdometryNoise, check_odometry, propagate
+from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
+from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
-_RESAMPLING = ("systematic", "multinomial", "stratified", "residual")
+_RESAMPLING = tuple(sorted(RESAMPLERS))
 
 
 def _parse_bool(text: str) -> bool:
@@ -107,10 +125,20 @@ class FastSlam2Config:
         gate_accept: ``gamma1``, ``eta`` below it associates (95 %, 1 dof: 3.8).
         gate_new: ``gamma2``, ``eta`` above it for every landmark starts a new one
             (99.9 %: 10.8). In between: ambiguous, used for nothing.
-        init_range_min_m, init_range_max_m: support of the per-particle log-uniform
-            range hypotheses of a new landmark; ``init_range_max_m`` is clipped to the
-            camera's ``max_range_m``.
-        init_along_sigma_ratio: along-ray std of a hypothesis as a fraction of its range.
+        appearance_gate: reject a bearing-accepted pairing whose image quality ``Q``
+            (Wang-Bovik UIQI of the landmark's template, stored at creation, against the
+            detection's) is below ``appearance_threshold`` -- the particle filters' rule.
+        appearance_threshold: in [0, 1].
+        template_width_px: template width ``T`` of the detections (the front-end's
+            ``FrontEndConfig.template_width_px``); used when the gate is on.
+        init_range_min_m, init_range_max_m: a new landmark's inverse depth starts as
+            ``N(rho_0, sigma_rho^2)`` with ``rho_0 -+ 2 sigma_rho`` at ``1 / init_range_max_m``
+            and ``1 / init_range_min_m``.
+        localise_depth_ratio: a landmark moves the pose (proposal and weight) only in
+            particles where its ``sigma_rho / rho`` is below this (``inf``: always).
+        particle_gate: in one particle, a bearing whose ``nu^2 / S`` exceeds this (16: 4
+            sigma) is an outlier of that particle's map: it updates neither the pose nor
+            the landmark there, and weighs the particle by the density at the gate.
         map_management: ``"none"`` or ``"hit_count"`` (see the module docstring).
         hit_initial, hit_confirm: hit-count points at creation and for confirmation.
         visibility_margin_px: a landmark counts as predicted in view only this far
@@ -130,9 +158,13 @@ class FastSlam2Config:
     bearing_sigma_scale: float = 1.0
     gate_accept: float = 3.8
     gate_new: float = 10.8
+    appearance_gate: bool = True
+    appearance_threshold: float = 0.3
+    template_width_px: int = 9
     init_range_min_m: float = 0.5
     init_range_max_m: float = 10.0
-    init_along_sigma_ratio: float = 0.3
+    localise_depth_ratio: float = float("inf")
+    particle_gate: float = 16.0
     map_management: str = "hit_count"
     hit_initial: int = 2
     hit_confirm: int = 6
@@ -155,7 +187,11 @@ class FastSlam2Config:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"FastSlam2Config.{name} must be finite and >= 0, got {value!r}")
-        for name in ("bearing_sigma_scale", "init_range_min_m", "init_along_sigma_ratio"):
+        if not (self.particle_gate > 0.0):
+            raise ValueError(f"FastSlam2Config.particle_gate must be > 0, got {self.particle_gate!r}")
+        if not (self.localise_depth_ratio > 0.0):
+            raise ValueError(f"FastSlam2Config.localise_depth_ratio must be > 0, got {self.localise_depth_ratio!r}")
+        for name in ("bearing_sigma_scale", "init_range_min_m"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"FastSlam2Config.{name} must be finite and > 0, got {value!r}")
@@ -168,6 +204,12 @@ class FastSlam2Config:
             raise ValueError(
                 f"FastSlam2Config needs 0 < gate_accept <= gate_new, got {self.gate_accept!r}, {self.gate_new!r}"
             )
+        if not (0.0 <= self.appearance_threshold <= 1.0):
+            raise ValueError(
+                f"FastSlam2Config.appearance_threshold must lie in [0, 1], got {self.appearance_threshold!r}"
+            )
+        if int(self.template_width_px) != self.template_width_px or self.template_width_px < 1:
+            raise ValueError(f"FastSlam2Config.template_width_px must be an integer >= 1, got {self.template_width_px!r}")
         if self.map_management not in _MAP_MANAGEMENT:
             raise ValueError(
                 f"FastSlam2Config.map_management must be one of {_MAP_MANAGEMENT}, got {self.map_management!r}"
@@ -210,33 +252,6 @@ class FastSlam2Config:
         return dataclasses.replace(self, **changes)
 
 
-def _resample_indices(log_weights: np.ndarray, scheme: str, rng: np.random.Generator) -> np.ndarray:
-    """Ancestor indices ``(N,)`` for normalised log weights (finite maximum)."""
-    n = log_weights.shape[0]
-    w = np.exp(log_weights - log_weights.max())
-    w /= w.sum()
-    cdf = np.cumsum(w)
-    cdf[-1] = 1.0
-    if scheme == "multinomial":
-        u = rng.random(n)
-    elif scheme == "stratified":
-        u = (np.arange(n) + rng.random(n)) / n
-    elif scheme == "systematic":
-        u = (np.arange(n) + rng.random()) / n
-    else:  # residual
-        counts = np.floor(n * w).astype(np.int64)
-        fixed = np.repeat(np.arange(n), counts)
-        rest = n - fixed.size
-        if rest == 0:
-            return fixed
-        resid = n * w - counts
-        rcdf = np.cumsum(resid / resid.sum())
-        rcdf[-1] = 1.0
-        extra = np.minimum(np.searchsorted(rcdf, rng.random(rest), side="right"), n - 1)
-        return np.concatenate([fixed, extra])
-    return np.minimum(np.searchsorted(cdf, u, side="right"), n - 1)
-
-
 def _distinct_ratio(values: np.ndarray) -> np.ndarray:
     """Per landmark, distinct particle values / N, for ``values (N, L, 2)`` -> ``(L,)``."""
     n = values.shape[0]
@@ -247,12 +262,12 @@ def _distinct_ratio(values: np.ndarray) -> np.ndarray:
 
 
 class FastSlam2:
-    """FastSLAM 2.0 with bearing-only landmarks; see the module docstring.
+    """FastSLAM 2.0 with bearing-only inverse-depth landmarks; see the module docstring.
 
     Args:
         config: the settings.
-        camera: the camera model (field of view and range for map management and the
-            initial range hypotheses).
+        camera: the camera model (field of view and range for association and map
+            management, strip height for templates).
         rng: the only source of randomness.
     """
 
@@ -266,39 +281,32 @@ class FastSlam2:
         self.config = config
         self.camera = camera
         self._rng = rng
+        self._resampler = get_resampler(config.resampling)
+        self._noise = OdometryNoise(
+            config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps
+        )
         n, m = int(config.n_particles), int(config.initial_capacity)
         self._n = n
         self.pose = np.zeros((n, 3))
+        self.anchor = np.zeros((n, m, 2))
         self.lm_mean = np.zeros((n, m, 2))
         self.lm_cov = np.zeros((n, m, 2, 2))
         self.active = np.zeros(m, dtype=bool)
         self.ids = np.full(m, -1, dtype=np.int64)
         self.score = np.zeros(m, dtype=np.int64)
         self.confirmed = np.zeros(m, dtype=bool)
+        template_shape = (camera.height_px, config.template_width_px) if config.appearance_gate else (0, 0)
+        self._templates = np.zeros((m,) + template_shape, dtype=np.float32)
         self.log_weights = np.full(n, -np.log(n))
         self._next_id = 0
+        near, far = 1.0 / config.init_range_min_m, 1.0 / config.init_range_max_m
+        self._rho0, self._sigma_rho = 0.5 * (near + far), 0.25 * (near - far)
+        self._min_rho = 1.0 / (100.0 * camera.max_range_m)
         # The linearised motion prior N(x_hat, P) of the pending step (None: no predict
         # since the last update, so the pose is not uncertain beyond the particles).
         self._prior_mean: np.ndarray | None = None
         self._prior_cov: np.ndarray | None = None
-        self._range_max_m = float(min(config.init_range_max_m, camera.max_range_m))
-        if self._range_max_m <= config.init_range_min_m:
-            raise ValueError(
-                f"init_range_min_m={config.init_range_min_m} is not below the camera's max_range_m={camera.max_range_m}"
-            )
-        self._diag: dict[str, list[float]] = {
-            key: []
-            for key in (
-                "ess_ratio",
-                "unique_ancestor_ratio",
-                "landmark_diversity",
-                "position_spread_m",
-                "heading_spread_rad",
-                "n_landmarks",
-                "resampled",
-                "weight_underflow",
-            )
-        }
+        self._collectors = default_collectors()
 
     # ------------------------------------------------------------------ predict
     def predict(self, odometry: np.ndarray, dt_s: float) -> None:
@@ -308,14 +316,8 @@ class FastSlam2:
             odometry: ``(2,)`` measured ``(v [m/s], omega [rad/s])``.
             dt_s: time step, seconds, > 0.
         """
-        u = np.asarray(odometry, dtype=np.float64)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"odometry must be a finite (2,) array (v, omega), got {odometry!r}")
-        dt = float(dt_s)
-        if not (np.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        v, om, dt = check_odometry(odometry, dt_s)
         cfg = self.config
-        v, om = float(u[0]), float(u[1])
         sv = cfg.speed_noise_frac * abs(v) + cfg.speed_noise_mps
         so = cfg.turn_noise_frac * abs(om) + cfg.turn_noise_radps
         # Linearised Gaussian prior about the noise-free motion of each particle; after
@@ -336,18 +338,7 @@ class FastSlam2:
             cov += f @ self._prior_cov @ np.swapaxes(f, 1, 2)
         self._prior_mean, self._prior_cov = mean, cov
         # A draw from the nonlinear model: the pose if no bearing refines the proposal.
-        dv = self._rng.standard_normal(self._n) * sv
-        do = self._rng.standard_normal(self._n) * so
-        new_heading = self.pose[:, 2] + (om + do) * dt
-        step = (v + dv) * dt
-        self.pose = np.stack(
-            [
-                self.pose[:, 0] + step * np.cos(new_heading),
-                self.pose[:, 1] + step * np.sin(new_heading),
-                new_heading,
-            ],
-            axis=1,
-        )
+        propagate(self.pose, v, om, dt, self._noise, self._rng)
         self.pose += self._rng.standard_normal((self._n, 3)) * np.sqrt(jitter)
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
 
@@ -357,65 +348,97 @@ class FastSlam2:
         if not isinstance(detections, Detections):
             raise TypeError(f"detections must be a Detections, got {type(detections).__name__}")
         k = len(detections)
+        if self.config.appearance_gate and k and detections.templates.shape[1:] != self._templates.shape[1:]:
+            raise ValueError(
+                f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
+                f"{self._templates.shape[1:]} (camera.height_px, FastSlam2Config.template_width_px)"
+            )
         z = np.asarray(detections.bearing_rad, dtype=np.float64)
         r_var = (np.asarray(detections.sigma_rad, dtype=np.float64) * self.config.bearing_sigma_scale) ** 2
         prior_mean = self.pose.copy() if self._prior_mean is None else self._prior_mean
         prior_cov = np.zeros((self._n, 3, 3)) if self._prior_cov is None else self._prior_cov
 
-        assoc, new_mask = self._associate(z, r_var, prior_mean, prior_cov)
-        slots_by_det = np.full(k, -1, dtype=np.int64)
+        assoc, codes, quality = self._associate(z, r_var, detections.templates, prior_mean, prior_cov)
         pairs = np.flatnonzero(assoc >= 0)
+        ess = self._ess_ratio()
         if pairs.size:
-            slots_by_det[pairs] = assoc[pairs]
             self._proposal_and_weights(z[pairs], r_var[pairs], assoc[pairs], prior_mean, prior_cov)
             self._update_landmarks(z[pairs], r_var[pairs], assoc[pairs])
+            ess = self._ess_ratio()
         self._prior_mean = self._prior_cov = None
 
-        created = self._initialise(z[new_mask], r_var[new_mask])
-        slots_by_det[np.flatnonzero(new_mask)] = created
-        associations = np.where(assoc >= 0, self.ids[np.maximum(assoc, 0)], AMBIGUOUS).astype(np.int64)
-        associations[new_mask] = NEW_LANDMARK
+        new_mask = codes == NEW_LANDMARK
+        created = self._initialise(z[new_mask], r_var[new_mask], detections.templates[new_mask])
+        associations = np.where(assoc >= 0, self.ids[np.maximum(assoc, 0)], codes).astype(np.int64)
         created_ids = self.ids[created].copy()
 
-        deleted_ids = self._manage_map(assoc[assoc >= 0], created)
-        self._resample_and_record()
+        deleted_ids = self._manage_map(assoc[pairs], created)
+        self._resample_and_record(ess)
         return UpdateResult(
             associations=associations,
-            quality=np.ones(k),
+            quality=quality,
             created_ids=created_ids,
             deleted_ids=deleted_ids,
         )
 
+    def _predicted(self, pose: np.ndarray, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Bearings and Jacobians of landmark ``slots`` from ``pose``: ``(N, L)``,
+        ``(N, L, 3)``, ``(N, L, 2)`` for poses ``(N, 3)`` (or ``(N, L, 3)``)."""
+        if pose.ndim == 2:
+            pose = pose[:, None, :]
+        return inverse_depth_bearing(pose, self.anchor[:, slots], self.lm_mean[:, slots])
+
     def _associate(
-        self, z: np.ndarray, r_var: np.ndarray, prior_mean: np.ndarray, prior_cov: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Slot per detection (-1 if none) and the new-landmark mask, shared by particles."""
+        self,
+        z: np.ndarray,
+        r_var: np.ndarray,
+        templates: np.ndarray,
+        prior_mean: np.ndarray,
+        prior_cov: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Shared by all particles: per detection the slot (-1: none), the code (0 when
+        associated, else ``NEW_LANDMARK`` / ``AMBIGUOUS`` / ``APPEARANCE_REJECTED``) and
+        the quality ``Q`` of the accepted pairing (1 where none)."""
         k = z.shape[0]
+        cfg = self.config
         slots = np.flatnonzero(self.active)
         assoc = np.full(k, -1, dtype=np.int64)
+        quality = np.ones(k)
         if slots.size == 0 or k == 0:
-            return assoc, np.ones(k, dtype=bool)
+            return assoc, np.full(k, NEW_LANDMARK, dtype=np.int64), quality
         w = self._weights()
-        mu = self.lm_mean[:, slots]  # (N, L, 2)
-        pred, h_pose, h_lm = bearing_and_jacobians(prior_mean[:, None, :], mu)
+        pred, h_pose, h_lm = self._predicted(prior_mean, slots)
         s_part = quad_form(h_lm, self.lm_cov[:, slots]) + quad_form(h_pose, prior_cov[:, None])
         centre = np.arctan2(w @ np.sin(pred), w @ np.cos(pred))  # (L,)
         spread = w @ (wrap_angle(pred - centre) ** 2)
         sigma2 = r_var[:, None] + (w @ s_part + spread)[None, :]  # (K, L)
         eta = wrap_angle(z[:, None] - centre[None, :]) ** 2 / sigma2
-        order = np.argsort(eta, axis=None)
-        det_used = np.zeros(k, dtype=bool)
+        # Only landmarks predicted in front of the camera may take a detection; a
+        # landmark far outside the view must not absorb one that happens to gate.
+        in_view = np.abs(centre) < 0.5 * self.camera.hfov_rad + 3.0 * np.sqrt(sigma2.max(axis=0))
+        bearing_ok = (eta < cfg.gate_accept) & in_view[None, :]
+        q = np.ones(eta.shape)
+        if cfg.appearance_gate:
+            ks, js = np.nonzero(bearing_ok)
+            q[ks, js] = uiqi_pairs(self._templates[slots[js]], templates[ks])
+        valid = bearing_ok & (q >= cfg.appearance_threshold)
+        # Pairs are taken most likely first (eta + log sigma^2, the Gaussian's negative
+        # log density): by eta alone, a young landmark with a wide predicted spread would
+        # steal the detections of well-known neighbours.
+        ks, js = np.nonzero(valid)
+        order = np.argsort((eta + np.log(sigma2))[ks, js], kind="stable")
         lm_used = np.zeros(slots.size, dtype=bool)
-        for flat in order:
-            d, j = divmod(int(flat), slots.size)
-            if eta[d, j] >= self.config.gate_accept:
-                break
-            if det_used[d] or lm_used[j]:
+        for d, j in zip(ks[order], js[order]):  # the few candidate pairs of one frame
+            if assoc[d] >= 0 or lm_used[j]:
                 continue
-            det_used[d] = lm_used[j] = True
+            lm_used[j] = True
             assoc[d] = slots[j]
-        new_mask = (assoc < 0) & (eta.min(axis=1) > self.config.gate_new)
-        return assoc, new_mask
+            quality[d] = q[d, j]
+        free = assoc < 0
+        new = free & np.all(eta > cfg.gate_new, axis=1)
+        rejected = free & ~new & np.any(bearing_ok & ~valid, axis=1)
+        codes = np.where(~free, 0, np.where(new, NEW_LANDMARK, np.where(rejected, APPEARANCE_REJECTED, AMBIGUOUS)))
+        return assoc, codes.astype(np.int64), quality
 
     def _proposal_and_weights(
         self,
@@ -429,12 +452,19 @@ class FastSlam2:
         mean, cov = prior_mean.copy(), prior_cov.copy()
         log_lik = np.zeros(self._n)
         for a in range(z.shape[0]):  # a step's few bearings, folded in sequentially
-            mu, sig = self.lm_mean[:, slots[a]], self.lm_cov[:, slots[a]]
-            pred, h_pose, h_lm = bearing_and_jacobians(mean, mu)
+            anchor, lm, sig = self.anchor[:, slots[a]], self.lm_mean[:, slots[a]], self.lm_cov[:, slots[a]]
+            pred, h_pose, h_lm = inverse_depth_bearing(mean, anchor, lm)
             nu = wrap_angle(z[a] - pred)
             z_var = r_var[a] + quad_form(h_lm, sig)
-            log_lik += gaussian_log_pdf(nu, z_var + quad_form(h_pose, cov))
-            mean, cov = ekf_bearing_update(mean, cov, nu, h_pose, z_var)
+            s_var = z_var + quad_form(h_pose, cov)
+            use = np.sqrt(sig[:, 1, 1]) < self.config.localise_depth_ratio * np.abs(lm[:, 1])
+            inlier = nu * nu < self.config.particle_gate * s_var
+            # An outlier in this particle (its landmark hypothesis is far off) costs the
+            # density at the gate and moves nothing: a linearised update at such an
+            # innovation flings the pose and the landmark.
+            log_lik += np.where(use, gaussian_log_pdf(np.where(inlier, nu, np.sqrt(self.config.particle_gate * s_var)), s_var), 0.0)
+            ok = use & inlier
+            mean, cov = ekf_bearing_update(mean, cov, np.where(ok, nu, 0.0), h_pose, np.where(ok, z_var, np.inf))
             mean[:, 2] = wrap_angle(mean[:, 2])
         try:
             root = np.linalg.cholesky(cov)
@@ -447,25 +477,31 @@ class FastSlam2:
 
     def _update_landmarks(self, z: np.ndarray, r_var: np.ndarray, slots: np.ndarray) -> None:
         """EKF update of each associated landmark (distinct slots) from the sampled poses."""
-        mu, sig = self.lm_mean[:, slots], self.lm_cov[:, slots]  # (N, A, 2), (N, A, 2, 2)
-        pred, _, h_lm = bearing_and_jacobians(self.pose[:, None, :], mu)
+        pred, _, h_lm = self._predicted(self.pose, slots)  # (N, A), (N, A, 2)
         nu = wrap_angle(z[None, :] - pred)
-        mu, sig = ekf_bearing_update(mu, sig, nu, h_lm, np.broadcast_to(r_var, nu.shape))
+        sig = self.lm_cov[:, slots]
+        r = np.broadcast_to(r_var, nu.shape)
+        inlier = nu * nu < self.config.particle_gate * (r + quad_form(h_lm, sig))
+        mu, sig = ekf_bearing_update(
+            self.lm_mean[:, slots], sig, np.where(inlier, nu, 0.0), h_lm, np.where(inlier, r, np.inf)
+        )
+        mu[..., 0] = wrap_angle(mu[..., 0])
         self.lm_mean[:, slots], self.lm_cov[:, slots] = mu, sig
 
-    def _initialise(self, z: np.ndarray, r_var: np.ndarray) -> np.ndarray:
-        """Undelayed per-particle range hypotheses along each new bearing; returns slots."""
+    def _initialise(self, z: np.ndarray, r_var: np.ndarray, templates: np.ndarray) -> np.ndarray:
+        """Undelayed inverse-depth landmarks along each new bearing; returns their slots."""
         c = z.shape[0]
         if c == 0:
             return np.zeros(0, dtype=np.int64)
         slots = self._free_slots(c)
-        lo, hi = np.log(self.config.init_range_min_m), np.log(self._range_max_m)
-        rng_m = np.exp(self._rng.uniform(lo, hi, size=(self._n, c)))
-        direction = self.pose[:, 2:3] + z[None, :]
-        along = self.config.init_along_sigma_ratio * rng_m
-        across = rng_m * np.sqrt(r_var)[None, :]
-        mu, sig = ray_gaussian(self.pose[:, None, :2], direction, rng_m, along, across)
-        self.lm_mean[:, slots], self.lm_cov[:, slots] = mu, sig
+        self.anchor[:, slots] = self.pose[:, None, :2]
+        self.lm_mean[:, slots, 0] = wrap_angle(self.pose[:, 2:3] + z[None, :])
+        self.lm_mean[:, slots, 1] = self._rho0
+        self.lm_cov[:, slots] = 0.0
+        self.lm_cov[:, slots, 0, 0] = r_var[None, :]
+        self.lm_cov[:, slots, 1, 1] = self._sigma_rho**2
+        if self.config.appearance_gate:
+            self._templates[slots] = templates
         self.active[slots] = True
         self.ids[slots] = np.arange(self._next_id, self._next_id + c)
         self._next_id += c
@@ -477,14 +513,17 @@ class FastSlam2:
         free = np.flatnonzero(~self.active)
         if free.size < count:
             old = self.active.size
-            new = max(2 * old, old + count - free.size)
-            grow = new - old
+            grow = max(2 * old, old + count - free.size) - old
+            self.anchor = np.concatenate([self.anchor, np.zeros((self._n, grow, 2))], axis=1)
             self.lm_mean = np.concatenate([self.lm_mean, np.zeros((self._n, grow, 2))], axis=1)
             self.lm_cov = np.concatenate([self.lm_cov, np.zeros((self._n, grow, 2, 2))], axis=1)
             self.active = np.concatenate([self.active, np.zeros(grow, dtype=bool)])
             self.ids = np.concatenate([self.ids, np.full(grow, -1, dtype=np.int64)])
             self.score = np.concatenate([self.score, np.zeros(grow, dtype=np.int64)])
             self.confirmed = np.concatenate([self.confirmed, np.zeros(grow, dtype=bool)])
+            self._templates = np.concatenate(
+                [self._templates, np.zeros((grow,) + self._templates.shape[1:], dtype=np.float32)]
+            )
             free = np.flatnonzero(~self.active)
         return free[:count]
 
@@ -494,17 +533,18 @@ class FastSlam2:
             return np.zeros(0, dtype=np.int64)
         slots = np.flatnonzero(self.active)
         w = self._weights()
-        xy = w @ self.pose[:, :2]
-        heading = np.arctan2(w @ np.sin(self.pose[:, 2]), w @ np.cos(self.pose[:, 2]))
-        d = np.tensordot(w, self.lm_mean[:, slots], axes=1) - xy
-        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - heading)
+        pose = self._pose_mean(w)
+        points, _ = inverse_depth_to_point(
+            self.anchor[:, slots], self.lm_mean[:, slots], self.lm_cov[:, slots], self._min_rho
+        )
+        d = np.tensordot(w, points, axes=1) - pose[:2]
+        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
         visible = self.camera.in_view(bearing, self.config.visibility_margin_px) & (
             np.hypot(d[:, 0], d[:, 1]) < self.camera.max_range_m
         )
         hit = np.isin(slots, hit_slots)
         fresh = np.isin(slots, created)
-        delta = np.where(hit, 1, np.where(visible & ~fresh, -1, 0))
-        self.score[slots] += delta
+        self.score[slots] += np.where(hit, 1, np.where(visible & ~fresh, -1, 0))
         self.confirmed[slots] |= self.score[slots] >= self.config.hit_confirm
         dead = slots[(self.score[slots] <= 0) & ~self.confirmed[slots]]
         deleted = self.ids[dead].copy()
@@ -512,80 +552,81 @@ class FastSlam2:
         self.ids[dead] = -1
         return deleted
 
-    def _resample_and_record(self) -> None:
-        lw = self.log_weights
-        underflow = not np.any(np.isfinite(lw))
-        if underflow:
-            lw = np.zeros(self._n)
-        lw = np.where(np.isnan(lw), -np.inf, lw)
-        top = lw.max()
-        lw = lw - (top + np.log(np.exp(lw - top).sum()))
-        w = np.exp(lw)
-        ess_ratio = 1.0 / (self._n * float(np.sum(w * w)))
-        resampled = ess_ratio < self.config.resample_threshold or self.config.resample_threshold >= 1.0
-        unique_ratio = 1.0
-        if resampled:
-            idx = _resample_indices(lw, self.config.resampling, self._rng)
-            unique_ratio = np.unique(idx).size / self._n
-            self.pose = self.pose[idx]
-            self.lm_mean = self.lm_mean[idx]
-            self.lm_cov = self.lm_cov[idx]
-            lw = np.full(self._n, -np.log(self._n))
-        self.log_weights = lw
-        slots = np.flatnonzero(self.active)
-        w = np.exp(lw)
-        pos_mean = w @ self.pose[:, :2]
-        pos_spread = float(np.sqrt(w @ np.sum((self.pose[:, :2] - pos_mean) ** 2, axis=1)))
-        hd = np.arctan2(w @ np.sin(self.pose[:, 2]), w @ np.cos(self.pose[:, 2]))
-        hd_spread = float(np.sqrt(w @ wrap_angle(self.pose[:, 2] - hd) ** 2))
-        diversity = _distinct_ratio(self.lm_mean[:, slots])
-        self._diag["ess_ratio"].append(ess_ratio)
-        self._diag["unique_ancestor_ratio"].append(unique_ratio)
-        self._diag["landmark_diversity"].append(float(diversity.mean()) if diversity.size else np.nan)
-        self._diag["position_spread_m"].append(pos_spread)
-        self._diag["heading_spread_rad"].append(hd_spread)
-        self._diag["n_landmarks"].append(float(slots.size))
-        self._diag["resampled"].append(float(resampled))
-        self._diag["weight_underflow"].append(float(underflow))
+    def _ess_ratio(self) -> float:
+        w, _ = normalise_log_weights(self.log_weights)
+        return effective_sample_size(w) / self._n
+
+    def _resample_and_record(self, ess_ratio: float) -> None:
+        w, underflow = normalise_log_weights(self.log_weights)
+        ancestors = None
+        if ess_ratio < self.config.resample_threshold or self.config.resample_threshold >= 1.0:
+            ancestors = self._resampler(w, self._rng)
+            self.pose = self.pose[ancestors]
+            self.anchor = self.anchor[ancestors]
+            self.lm_mean = self.lm_mean[ancestors]
+            self.lm_cov = self.lm_cov[ancestors]
+            w = np.full(self._n, 1.0 / self._n)
+        self.log_weights = np.log(w)
+        record = StepRecord(
+            ess_ratio=ess_ratio,
+            unique_ancestor_ratio=1.0 if ancestors is None else np.unique(ancestors).size / self._n,
+            landmark_diversity=self.landmark_diversity(),
+            pose=self.pose,
+            weights=w,
+            resampled=ancestors is not None,
+            weight_underflow=underflow,
+        )
+        for collector in self._collectors:
+            collector.collect(record)
 
     # ------------------------------------------------------------------ outputs
     def _weights(self) -> np.ndarray:
-        lw = self.log_weights
-        w = np.exp(lw - lw.max())
-        return w / w.sum()
+        return normalise_log_weights(self.log_weights)[0]
+
+    def _pose_mean(self, w: np.ndarray) -> np.ndarray:
+        hd = np.arctan2(w @ np.sin(self.pose[:, 2]), w @ np.cos(self.pose[:, 2]))
+        return np.array([w @ self.pose[:, 0], w @ self.pose[:, 1], float(wrap_angle(hd))])
+
+    def landmark_diversity(self) -> np.ndarray:
+        """``(L,)`` distinct particle EKF means / N of each active landmark."""
+        return _distinct_ratio(self.lm_mean[:, np.flatnonzero(self.active)])
+
+    def _points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Active slots, per-particle Cartesian points ``(N, L, 2)`` and covs ``(N, L, 2, 2)``."""
+        slots = np.flatnonzero(self.active)
+        points, covs = inverse_depth_to_point(
+            self.anchor[:, slots], self.lm_mean[:, slots], self.lm_cov[:, slots], self._min_rho
+        )
+        return slots, points, covs
 
     def estimate(self) -> MapEstimate:
         """Weighted pose mean (heading on the circle) and moment-matched landmark Gaussians."""
         w = self._weights()
-        xy = w @ self.pose[:, :2]
-        hd = float(np.arctan2(w @ np.sin(self.pose[:, 2]), w @ np.cos(self.pose[:, 2])))
-        res = np.concatenate([self.pose[:, :2] - xy, wrap_angle(self.pose[:, 2:3] - hd)], axis=1)
-        pose_cov = np.einsum("n,ni,nj->ij", w, res, res)
-        slots = np.flatnonzero(self.active)
-        mu = self.lm_mean[:, slots]
-        lm_mean = np.einsum("n,nlk->lk", w, mu)
-        dev = mu - lm_mean
-        lm_cov = np.einsum("n,nlij->lij", w, self.lm_cov[:, slots]) + np.einsum(
-            "n,nli,nlj->lij", w, dev, dev
-        )
+        mean = self._pose_mean(w)
+        res = self.pose - mean
+        res[:, 2] = wrap_angle(res[:, 2])
+        slots, points, covs = self._points()
+        lm_mean = np.tensordot(w, points, axes=1)
+        dev = points - lm_mean
+        lm_cov = np.tensordot(w, covs, axes=1) + np.einsum("n,nli,nlj->lij", w, dev, dev)
         return MapEstimate(
-            pose_mean=np.array([xy[0], xy[1], float(wrap_angle(hd))]),
-            pose_cov=pose_cov,
+            pose_mean=mean,
+            pose_cov=np.einsum("n,ni,nj->ij", w, res, res),
             landmark_ids=self.ids[slots].copy(),
             landmark_means=lm_mean,
             landmark_covs=lm_cov,
         )
 
     def snapshot(self) -> ParticleSnapshot:
-        """Particle poses and per-particle landmark EKF means of the active landmarks."""
-        slots = np.flatnonzero(self.active)
+        """Particle poses and each particle's landmark EKF means as Cartesian points."""
+        slots, points, _ = self._points()
         return ParticleSnapshot(
             pose=self.pose.copy(),
-            landmarks=self.lm_mean[:, slots].copy(),
+            landmarks=points,
             landmark_ids=self.ids[slots].copy(),
             weights=self._weights(),
         )
 
     def diagnostics(self) -> Mapping[str, np.ndarray]:
         """Per-update diagnostics (see ``SlamFilter.diagnostics``), each ``(T,)``."""
-        return {key: np.asarray(values, dtype=np.float64) for key, values in self._diag.items()}
+        return summary(self._collectors)

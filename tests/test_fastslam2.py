@@ -9,7 +9,7 @@ import pytest
 
 from envs.camera import CameraModel, wrap_angle
 from filter.fastslam2 import FastSlam2, FastSlam2Config
-from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.measurements import Detections
 
 DT_S = 0.1
@@ -88,9 +88,9 @@ def run(seed: int, config: FastSlam2Config):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_converges_on_scripted_world(seed: int) -> None:
     # Measured (N=100) over worlds 0-3 x filter seeds 0-3: position RMSE / dead-reckoning
-    # RMSE 0.32 on average, 0.53 at worst; here (filter seeds 100, 101) 0.062 / 0.093 m
+    # RMSE 0.36 on average, 0.66 at worst; here (filter seeds 100, 101) 0.028 / 0.044 m
     # against dead reckoning 0.223 / 0.186 m; all 16 landmarks mapped.
-    slam, landmarks, truth, odometry, err, votes = run(seed, FastSlam2Config(n_particles=100))
+    slam, landmarks, truth, odometry, err, votes = run(seed, FastSlam2Config(n_particles=100, appearance_gate=False))
     rmse = float(np.sqrt(np.mean(err**2)))
     assert rmse < 0.15
     assert rmse < 0.7 * dead_reckoning_rmse(truth, odometry)
@@ -107,7 +107,7 @@ def test_converges_on_scripted_world(seed: int) -> None:
 
 
 def test_interface_outputs_and_determinism() -> None:
-    cfg = FastSlam2Config(n_particles=50)
+    cfg = FastSlam2Config(n_particles=50, appearance_gate=False)
     outs = []
     for _ in range(2):
         cam, _, _, odometry, frames = scripted_world(3, steps=60)
@@ -134,7 +134,9 @@ def test_interface_outputs_and_determinism() -> None:
 
 def test_association_gates() -> None:
     cam = CameraModel()
-    slam = FastSlam2(FastSlam2Config(n_particles=30, map_management="none"), cam, np.random.default_rng(0))
+    slam = FastSlam2(
+        FastSlam2Config(n_particles=30, map_management="none", appearance_gate=False), cam, np.random.default_rng(0)
+    )
     slam.update(detections(np.array([0.3])))  # a new landmark along 0.3 rad
     for _ in range(3):  # some motion so the landmark's depth is known a little
         slam.predict(np.array([0.3, 0.0]), DT_S)
@@ -157,9 +159,29 @@ def test_association_gates() -> None:
     assert set(codes[first_new:]) == {NEW_LANDMARK}
 
 
+def test_appearance_gate_rejects_a_different_patch() -> None:
+    cam = CameraModel()
+    rng = np.random.default_rng(5)
+    patch = rng.uniform(0, 255, size=(1, cam.height_px, 9)).astype(np.float32)
+    other = rng.uniform(0, 255, size=(1, cam.height_px, 9)).astype(np.float32)
+
+    def frame(bearing: float, templates: np.ndarray) -> Detections:
+        d = detections(np.array([bearing]))
+        return Detections(d.bearing_rad, d.sigma_rad, d.column_px, d.contrast, d.polarity, templates)
+
+    slam = FastSlam2(FastSlam2Config(n_particles=20), cam, rng)
+    lid = int(slam.update(frame(0.2, patch)).created_ids[0])
+    slam.predict(np.array([0.2, 0.0]), DT_S)
+    same = copy.deepcopy(slam).update(frame(0.2, patch))
+    assert same.associations[0] == lid and same.quality[0] == pytest.approx(1.0)
+    assert copy.deepcopy(slam).update(frame(0.2, other)).associations[0] == APPEARANCE_REJECTED
+    with pytest.raises(ValueError, match="templates"):
+        slam.update(detections(np.array([0.2])))  # (H, T) = (2, 3): not the camera's strip
+
+
 def test_bad_input_is_rejected() -> None:
     cam = CameraModel()
-    slam = FastSlam2(FastSlam2Config(n_particles=10), cam, np.random.default_rng(0))
+    slam = FastSlam2(FastSlam2Config(n_particles=10, appearance_gate=False), cam, np.random.default_rng(0))
     with pytest.raises(ValueError, match="odometry"):
         slam.predict(np.array([1.0, np.nan]), DT_S)
     with pytest.raises(ValueError, match="odometry"):
@@ -183,3 +205,21 @@ def test_with_overrides_parses_strings_and_rejects_unknown_fields() -> None:
         FastSlam2Config().with_overrides({"crossover": "false"})
     with pytest.raises(ValueError, match="n_particles"):
         FastSlam2Config().with_overrides({"n_particles": "many"})
+
+
+def test_inverse_depth_jacobians_match_finite_differences() -> None:
+    from filter.ekf_landmarks import inverse_depth_bearing, inverse_depth_to_point
+
+    rng = np.random.default_rng(2)
+    pose, anchor, lm = rng.normal(size=3), rng.normal(size=2), np.array([0.7, 0.4])
+    bearing, h_pose, h_lm = inverse_depth_bearing(pose, anchor, lm)
+    point, _ = inverse_depth_to_point(anchor, lm, np.eye(2), 1e-3)
+    np.testing.assert_allclose(point, anchor + np.array([np.cos(0.7), np.sin(0.7)]) / 0.4)
+    assert bearing == pytest.approx(float(wrap_angle(np.arctan2(*(point - pose[:2])[::-1]) - pose[2])))
+    eps = 1e-7
+    for i in range(3):
+        step = np.eye(3)[i] * eps
+        assert (inverse_depth_bearing(pose + step, anchor, lm)[0] - bearing) / eps == pytest.approx(h_pose[i], abs=1e-6)
+    for i in range(2):
+        step = np.eye(2)[i] * eps
+        assert (inverse_depth_bearing(pose, anchor, lm + step)[0] - bearing) / eps == pytest.approx(h_lm[i], abs=1e-6)
