@@ -123,7 +123,6 @@ def test_ratios_pair_seeds_and_skip_unconverged_smoothers() -> None:
 
 
 def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
-    pytest.importorskip("envs.env", reason="needs the environment")
     out = tmp_path / "cmp"
     argv = ["--out", str(out), "--scenarios", "Corridor", "--seeds", "2", "--particles", "20",
             "--measurements", "oracle", "--max-steps", "40", "--jobs", "1", "--no-progress",
