@@ -15,7 +15,8 @@ For each ``(N, M)`` — particles, active landmarks — both run on the same sha
   systematic resampling that copies ``pose (N, 3)`` and ``landmarks (N, M, 2)``.
 
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
-"reference_ms_per_step", "ratio"}, ...]}``. Figures are medians over ``--steps`` steps.
+"reference_ms_per_step", "ratio"}, ...]}``. Figures are medians over ``--steps`` steps,
+the two kinds of step interleaved so that both see the same machine load.
 
     .venv/bin/python benchmarks/filter_speed.py --json /tmp/filter_speed.json
 """
@@ -54,39 +55,49 @@ def _detections(bearings: np.ndarray, templates: np.ndarray, rng: np.random.Gene
     )
 
 
-def time_modified(n: int, m: int, steps: int, seed: int = 0) -> float:
-    """Median ms of one ``predict`` + ``update`` of the modified filter with M landmarks."""
-    rng = np.random.default_rng(seed)
-    cfg = FilterConfig.modified(
-        n_particles=n, template_width_px=TEMPLATE_W, initial_capital=10**6, goal_capital=2 * 10**6
-    )
-    pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(seed + 1))
-    rays = np.linspace(-0.45, 0.45, m // 2)
-    textures = rng.uniform(20.0, 235.0, size=(m // 2, CAMERA.height_px, TEMPLATE_W))
-    created = pf.update(_detections(rays, textures, rng)).created_ids
-    if created.size != m:
-        raise RuntimeError(f"set-up made {created.size} landmarks, wanted {m}")
-    times = []
-    for step in range(steps):
-        pick = (np.arange(K_DETECTIONS) * (m // 2) // K_DETECTIONS + step) % (m // 2)
-        det = _detections(rays[pick] + SIGMA_RAD * rng.standard_normal(K_DETECTIONS), textures[pick], rng)
+class ModifiedStep:
+    """The modified filter with M landmarks; ``__call__`` times one ``predict`` + ``update``."""
+
+    def __init__(self, n: int, m: int, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        cfg = FilterConfig.modified(
+            n_particles=n, template_width_px=TEMPLATE_W, initial_capital=10**6, goal_capital=2 * 10**6
+        )
+        self.m = m
+        self.pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(seed + 1))
+        self.rays = np.linspace(-0.45, 0.45, m // 2)
+        self.textures = self.rng.uniform(20.0, 235.0, size=(m // 2, CAMERA.height_px, TEMPLATE_W))
+        created = self.pf.update(_detections(self.rays, self.textures, self.rng)).created_ids
+        if created.size != m:
+            raise RuntimeError(f"set-up made {created.size} landmarks, wanted {m}")
+        self.step = 0
+
+    def __call__(self) -> float:
+        half = self.m // 2
+        pick = (np.arange(K_DETECTIONS) * half // K_DETECTIONS + self.step) % half
+        self.step += 1
+        det = _detections(self.rays[pick] + SIGMA_RAD * self.rng.standard_normal(K_DETECTIONS), self.textures[pick], self.rng)
         t0 = time.perf_counter()
-        pf.predict(np.array([0.0, 0.0]), DT_S)
-        pf.update(det)
-        times.append(time.perf_counter() - t0)
-    if pf.estimate().landmark_ids.size != m:
-        raise RuntimeError("landmark count changed while timing")
-    return 1e3 * float(np.median(times))
+        self.pf.predict(np.array([0.0, 0.0]), DT_S)
+        self.pf.update(det)
+        elapsed = time.perf_counter() - t0
+        if self.pf.estimate().landmark_ids.size != self.m:
+            raise RuntimeError("landmark count changed while timing")
+        return elapsed
 
 
-def time_reference(n: int, m: int, steps: int, seed: int = 0) -> float:
-    """Median ms of the minimal joint-state PF step on ``pose (N, 3)``, ``landmarks (N, M, 2)``."""
-    rng = np.random.default_rng(seed)
-    pose = np.zeros((n, 3))
-    landmarks = rng.uniform(-5.0, 5.0, size=(n, m, 2))
-    cols = np.arange(K_DETECTIONS) * m // K_DETECTIONS
-    times = []
-    for _ in range(steps):
+class ReferenceStep:
+    """The minimal joint-state PF step on ``pose (N, 3)``, ``landmarks (N, M, 2)``."""
+
+    def __init__(self, n: int, m: int, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.n = n
+        self.pose = np.zeros((n, 3))
+        self.landmarks = self.rng.uniform(-5.0, 5.0, size=(n, m, 2))
+        self.cols = np.arange(K_DETECTIONS) * m // K_DETECTIONS
+
+    def __call__(self) -> float:
+        n, rng, pose = self.n, self.rng, self.pose
         z = rng.uniform(-0.5, 0.5, K_DETECTIONS)
         t0 = time.perf_counter()
         v = 0.3 + 0.03 * rng.standard_normal(n)
@@ -95,7 +106,7 @@ def time_reference(n: int, m: int, steps: int, seed: int = 0) -> float:
         pose[:, 0] += v * DT_S * np.cos(phi)
         pose[:, 1] += v * DT_S * np.sin(phi)
         pose[:, 2] = phi
-        lm = landmarks[:, cols]
+        lm = self.landmarks[:, self.cols]
         pred = np.arctan2(lm[..., 1] - pose[:, 1:2], lm[..., 0] - pose[:, 0:1]) - pose[:, 2:3]
         nu = wrap_angle(z[None, :] - pred)
         lw = -0.5 * np.sum(nu * nu, axis=1) / SIGMA_RAD**2
@@ -104,10 +115,22 @@ def time_reference(n: int, m: int, steps: int, seed: int = 0) -> float:
         c = np.cumsum(wts)
         c[-1] = 1.0
         idx = np.minimum(np.searchsorted(c, (np.arange(n) + rng.random()) / n, side="right"), n - 1)
-        pose = pose[idx]
-        landmarks = landmarks[idx]
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        self.pose = pose[idx]
+        self.landmarks = self.landmarks[idx]
+        return time.perf_counter() - t0
+
+
+def time_pair(n: int, m: int, steps: int) -> tuple[float, float]:
+    """Median ms per step of (modified, reference), their steps interleaved so that both
+    see the same machine load."""
+    mod, ref = ModifiedStep(n, m), ReferenceStep(n, m)
+    mod()
+    ref()
+    t_mod, t_ref = [], []
+    for _ in range(steps):
+        t_ref.append(ref())
+        t_mod.append(mod())
+    return 1e3 * float(np.median(t_mod)), 1e3 * float(np.median(t_ref))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -120,8 +143,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     print(f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>7}")
     for n, m in SIZES:
-        ref = time_reference(n, m, args.steps)
-        mod = time_modified(n, m, args.steps)
+        mod, ref = time_pair(n, m, args.steps)
         rows.append({"N": n, "M": m, "ms_per_step": mod, "reference_ms_per_step": ref, "ratio": mod / ref})
         print(f"{n:>6} {m:>5} {mod:>12.3f} {ref:>13.3f} {mod / ref:>7.2f}")
     if args.json:
