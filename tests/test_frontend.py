@@ -185,3 +185,15 @@ def test_bad_constructor_arguments():
         FrontEnd("camera")
     with pytest.raises(TypeError, match="FrontEndConfig"):
         FrontEnd(CAMERA, {"min_contrast_gray": 5})
+
+
+def test_input_is_not_mutated_and_the_previous_frame_is_a_copy():
+    strip = render([100.3, 200.6], [60, 160, 90])
+    before = strip.copy()
+    fe = FrontEnd(CAMERA)
+    first = fe.process(strip)
+    np.testing.assert_array_equal(strip, before)
+    strip[:] = 0  # the caller reuses its buffer
+    again = fe.process(before)
+    assert again.frame_quality == pytest.approx(1.0)  # compared with the copy, not the zeroed buffer
+    np.testing.assert_array_equal(again.column_px, first.column_px)
