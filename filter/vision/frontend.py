@@ -29,8 +29,8 @@ class FrontEndConfig:
         smoothing_sigma_px: Gaussian sigma of the gradient smoothing, pixels (>= 0; 0 =
             none). 0.7 px keeps the sub-pixel fit within 0.08 px on sharp and one-pixel
             ramp steps under grain, while edges 2-3 px apart still give separate peaks
-            (on the built-in scenarios, landmarks 3-5 px apart are found; 1.0 px merged
-            more of them and doubled the bearing RMS).
+            (first 400 route steps of every built-in scenario: recall of all contrasted
+            landmarks 0.975 at 0.7 px against 0.967 at 1.0 px, same bearing RMS).
         nms_radius_px: an edge must be the strongest gradient within this many pixels
             on each side (>= 1); closer edges merge into the stronger. 1 resolves
             crowded far walls seen at a slant.
@@ -42,8 +42,8 @@ class FrontEndConfig:
             uncorrelated grain) or ``"median"`` (robust to a few odd rows).
         column_sigma_px: standard deviation of a detected column, pixels (> 0); turned
             into each bearing's sigma by ``CameraModel.bearing_sigma``. The measured
-            column error on the built-in routes is ~0.14 px RMS (tails to ~1 px where
-            landmarks crowd), so 0.5 px is deliberately conservative.
+            column error on the built-in routes is 0.18 px RMS (largest 1.9 px, where
+            landmarks crowd on far walls), so 0.5 px is deliberately conservative.
         template_width_px: columns ``T`` of each template patch (>= 1). The patch around
             column ``u`` spans pixels ``round(u) - T // 2`` to ``round(u) - T // 2 + T -
             1`` (all rows); beyond the strip's border the border column is repeated,
