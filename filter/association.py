@@ -37,6 +37,21 @@ def predicted_bearings(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndar
     return wrap_angle(np.arctan2(dy, dx) - pose[..., 2]), np.hypot(dx, dy)
 
 
+def bearing_innovation(bearing_rad: np.ndarray, pose: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """Wrapped innovation ``z - h(x)`` (eq. 3) of ``P`` bearings for every particle.
+
+    Args:
+        bearing_rad: ``(P,)`` measured bearings.
+        pose: ``(N, 3)`` particle poses.
+        landmarks: ``(N, P, 2)`` the paired landmark of each bearing, per particle.
+
+    Returns:
+        ``(N, P)`` in (-pi, pi]; one wrap and no range, as the weighting needs nothing else.
+    """
+    pred = np.arctan2(landmarks[..., 1] - pose[:, 1:2], landmarks[..., 0] - pose[:, 0:1])
+    return wrap_angle(bearing_rad[None, :] - pred + pose[:, 2:3])
+
+
 def circular_mean(angles: np.ndarray, axis: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
     """Mean direction of angles along ``axis`` (optionally weighted), wrapped."""
     s = np.average(np.sin(angles), axis=axis, weights=weights)

@@ -169,7 +169,7 @@ class ParticleFilter:
         if slots.size:
             sub = np.sort(self._rng.choice(st.n, size=cfg.subsample_size, replace=False))
             sub_bearing, sub_range = assoc.predicted_bearings(
-                st.pose[sub][:, None, :], st.landmarks[sub[:, None], slots[None, :]]
+                st.pose[sub][:, None, :], np.take(st.landmarks[sub], slots, axis=1)
             )
             seen = self.camera.in_view(sub_bearing) & (sub_range <= self.camera.max_range_m)
             fraction = seen.mean(axis=0)
@@ -188,7 +188,7 @@ class ParticleFilter:
         if cfg.association == "nearest":
             w, _ = normalise_log_weights(st.log_weights)
             pose_mean = self._pose_mean(w)
-            lm_mean = np.einsum("n,nwd->wd", w, st.landmarks[:, cand])
+            lm_mean = np.tensordot(w, np.take(st.landmarks, cand, axis=1), axes=(0, 0))
             mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], lm_mean)
         eta = assoc.eta_matrix(bearing, variance, sub_bearing, mean_bearing)
 
@@ -255,8 +255,8 @@ class ParticleFilter:
     def _log_likelihood(self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
         """``(N, P)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``."""
         st = self._state
-        pred, _ = assoc.predicted_bearings(st.pose[:, None, :], st.landmarks[:, slots])
-        nu = wrap_angle(bearing[None, :] - pred)
+        # np.take keeps the gathered (N, P, 2) C-contiguous (landmarks[:, slots] does not).
+        nu = assoc.bearing_innovation(bearing, st.pose, np.take(st.landmarks, slots, axis=1))
         # A variance that underflowed to 0 gives -inf/NaN: caught as a total underflow.
         with np.errstate(divide="ignore", invalid="ignore"):
             ll = -0.5 * nu * nu / variance[None, :]
@@ -391,15 +391,21 @@ class ParticleFilter:
         resid = st.pose - mean
         resid[:, 2] = wrap_angle(resid[:, 2])
         slots = st.active_slots()
-        lm = st.landmarks[:, slots]
-        lm_mean = np.einsum("n,nld->ld", w, lm)
+        lm = np.take(st.landmarks, slots, axis=1)
+        # Weighted sums as matrix-vector products (BLAS), not einsum: this runs every step.
+        lm_mean = np.tensordot(w, lm, axes=(0, 0))
         d = lm - lm_mean
+        dx, dy = d[..., 0], d[..., 1]
+        covs = np.empty((slots.size, 2, 2))
+        covs[:, 0, 0] = w @ (dx * dx)
+        covs[:, 1, 1] = w @ (dy * dy)
+        covs[:, 0, 1] = covs[:, 1, 0] = w @ (dx * dy)
         return MapEstimate(
             pose_mean=mean,
-            pose_cov=np.einsum("n,ni,nj->ij", w, resid, resid),
+            pose_cov=(resid * w[:, None]).T @ resid,
             landmark_ids=st.ids[slots].copy(),
             landmark_means=lm_mean,
-            landmark_covs=np.einsum("n,nli,nlj->lij", w, d, d),
+            landmark_covs=covs,
         )
 
     def snapshot(self) -> ParticleSnapshot:
@@ -408,7 +414,7 @@ class ParticleFilter:
         w, _ = normalise_log_weights(st.log_weights)
         slots = st.active_slots()
         return ParticleSnapshot(
-            pose=st.pose.copy(), landmarks=st.landmarks[:, slots], landmark_ids=st.ids[slots].copy(), weights=w
+            pose=st.pose.copy(), landmarks=np.take(st.landmarks, slots, axis=1), landmark_ids=st.ids[slots].copy(), weights=w
         )
 
     def diagnostics(self) -> Mapping[str, np.ndarray]:
