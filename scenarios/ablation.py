@@ -65,7 +65,6 @@ TABLE_FIELDS = (
     ("unique_ancestor_ratio_mean", "uniq anc/N", 3),
     ("landmark_diversity_mean", "lm div mean", 3),
     ("landmark_diversity_final", "lm div final", 3),
-    ("collapsed", "collapsed share", 2),
     ("spread_to_error", "spread/error", 2),
     ("filter_ms_per_step", "filter ms/step", 1),
 )
@@ -136,8 +135,6 @@ def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _value(record: dict[str, Any], field: str) -> float | None:
-    if field == "collapsed":
-        return 0.0 if record.get("collapse_step") in (None, "") else 1.0
     v = record.get(field)
     return None if v in (None, "") else float(v)
 

@@ -124,7 +124,8 @@ class EpisodeSpec:
             raise ValueError(f"particles must be >= 1, got {self.particles}")
         if self.seed < 0 or self.seed_index < 0:
             raise ValueError(f"seed and seed_index must be >= 0, got {self.seed}, {self.seed_index}")
-        if self.max_steps is not None and (isinstance(self.max_steps, bool) or int(self.max_steps) != self.max_steps or self.max_steps < 1):
+        cap = self.max_steps
+        if cap is not None and (isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 1):
             raise ValueError(f"max_steps must be an integer >= 1 or None, got {self.max_steps!r}")
         if any(name == "n_particles" for name, _ in self.overrides):
             raise ValueError("set the particle count with particles (--particles), not an n_particles override")

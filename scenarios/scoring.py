@@ -64,7 +64,10 @@ Impoverishment (from the filter's per-step collectors)
     active landmarks, then over the steps that have landmarks [0-1].
     ``landmark_diversity_final``: the same at the last step that has landmarks [0-1].
     ``collapse_step``: first step whose landmark diversity falls below
-    ``COLLAPSE_DIVERSITY`` = 0.01 [step; ``None`` if never].
+    ``COLLAPSE_DIVERSITY`` = 0.01, or reaches its floor ``1/N`` (every particle of every
+    active landmark identical; the only way to collapse when ``N <= 100``) [step;
+    ``None`` if never]. Diversity fluctuates from step to step, so this marks the first
+    dip, not a lasting state; ``landmark_diversity_mean`` tells the lasting level.
     ``spread_to_error``: RMS particle position spread ``sqrt(P_xx + P_yy)`` over RMS
     position error [ratio; ~1 when the cloud covers the error, << 1 when it has collapsed
     around a wrong pose].
@@ -239,7 +242,10 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
     cov = log["est_pose_cov"][rows]
     spread = np.sqrt(np.maximum(cov[:, 0, 0] + cov[:, 1, 1], 0.0))
     diversity = log["diag_landmark_diversity"][rows]
-    collapsed = np.flatnonzero(np.isfinite(diversity) & (diversity < COLLAPSE_DIVERSITY))
+    floor = 1.0 / float(meta["particles"]) if meta.get("particles") else 0.0
+    collapsed = np.flatnonzero(
+        np.isfinite(diversity) & ((diversity < COLLAPSE_DIVERSITY) | (diversity <= floor * (1.0 + 1e-9)))
+    )
     finite_div = diversity[np.isfinite(diversity)]
     rmse = float(np.sqrt(np.mean(pos_err**2)))
 

@@ -77,6 +77,15 @@ def test_accuracy_and_impoverishment_scores_of_a_scripted_log() -> None:
     assert r["association_accuracy"] is None  # no decision was made
 
 
+def test_collapse_at_small_n_is_the_diversity_floor() -> None:
+    # N = 50: diversity cannot fall below 1/50 = 0.02; reaching it is a collapse.
+    log = _log(diag_landmark_diversity=np.array([np.nan, 0.5, 0.04, 0.02, 0.3]))
+    log.meta["particles"] = 50
+    assert score_from_log(log)["collapse_step"] == 3
+    log.meta["particles"] = 1000  # floor 0.001: 0.02 is no collapse
+    assert score_from_log(log)["collapse_step"] is None
+
+
 def test_nees_bounds_and_heading_wrap() -> None:
     log = _log()
     log.arrays["est_pose"][1:, 1] = 0.0
