@@ -14,9 +14,13 @@ For each ``(N, M)`` — particles, active landmarks — both run on the same sha
   with control noise), the bearing log-likelihood of 5 measurements, log-sum-exp,
   systematic resampling that copies ``pose (N, 3)`` and ``landmarks (N, M, 2)``.
 
+A third column times the modified step with ``track_diversity=False`` (the exact
+distinct-value bookkeeping behind the ``landmark_diversity`` diagnostic switched off).
+
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
-"reference_ms_per_step", "ratio"}, ...]}``. Figures are medians over ``--steps`` steps,
-the two kinds of step interleaved so that both see the same machine load.
+"reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity"},
+...]}``. Figures are medians over ``--steps`` steps, the three kinds of step interleaved
+so that all see the same machine load.
 
     .venv/bin/python benchmarks/filter_speed.py --json /tmp/filter_speed.json
 """
@@ -58,10 +62,14 @@ def _detections(bearings: np.ndarray, templates: np.ndarray, rng: np.random.Gene
 class ModifiedStep:
     """The modified filter with M landmarks; ``__call__`` times one ``predict`` + ``update``."""
 
-    def __init__(self, n: int, m: int, seed: int = 0) -> None:
+    def __init__(self, n: int, m: int, seed: int = 0, track_diversity: bool = True) -> None:
         self.rng = np.random.default_rng(seed)
         cfg = FilterConfig.modified(
-            n_particles=n, template_width_px=TEMPLATE_W, initial_capital=10**6, goal_capital=2 * 10**6
+            n_particles=n,
+            template_width_px=TEMPLATE_W,
+            initial_capital=10**6,
+            goal_capital=2 * 10**6,
+            track_diversity=track_diversity,
         )
         self.m = m
         self.pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(seed + 1))
@@ -120,17 +128,18 @@ class ReferenceStep:
         return time.perf_counter() - t0
 
 
-def time_pair(n: int, m: int, steps: int) -> tuple[float, float]:
-    """Median ms per step of (modified, reference), their steps interleaved so that both
-    see the same machine load."""
-    mod, ref = ModifiedStep(n, m), ReferenceStep(n, m)
-    mod()
-    ref()
-    t_mod, t_ref = [], []
+def time_sizes(n: int, m: int, steps: int) -> tuple[float, float, float]:
+    """Median ms per step of (modified, modified without diversity tracking, reference),
+    the three kinds of step interleaved so that all see the same machine load."""
+    kinds = (ModifiedStep(n, m), ModifiedStep(n, m, track_diversity=False), ReferenceStep(n, m))
+    times: list[list[float]] = [[], [], []]
+    for kind in kinds:
+        kind()
     for _ in range(steps):
-        t_ref.append(ref())
-        t_mod.append(mod())
-    return 1e3 * float(np.median(t_mod)), 1e3 * float(np.median(t_ref))
+        for t, kind in zip(times, kinds):
+            t.append(kind())
+    mod, bare, ref = (1e3 * float(np.median(t)) for t in times)
+    return mod, bare, ref
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -141,11 +150,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.steps < 1:
         parser.error("--steps must be >= 1")
     rows = []
-    print(f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>7}")
+    print(f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>7} {'no-diversity ms':>16} {'ratio':>7}")
     for n, m in SIZES:
-        mod, ref = time_pair(n, m, args.steps)
-        rows.append({"N": n, "M": m, "ms_per_step": mod, "reference_ms_per_step": ref, "ratio": mod / ref})
-        print(f"{n:>6} {m:>5} {mod:>12.3f} {ref:>13.3f} {mod / ref:>7.2f}")
+        mod, bare, ref = time_sizes(n, m, args.steps)
+        rows.append({
+            "N": n, "M": m, "ms_per_step": mod, "reference_ms_per_step": ref, "ratio": mod / ref,
+            "ms_per_step_no_diversity": bare, "ratio_no_diversity": bare / ref,
+        })
+        print(f"{n:>6} {m:>5} {mod:>12.3f} {ref:>13.3f} {mod / ref:>7.2f} {bare:>16.3f} {bare / ref:>7.2f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"rows": rows}, fh, indent=2)

@@ -131,8 +131,12 @@ class FilterConfig:
             pairing ``Q`` in the ruin probability.
         ruin_threshold: in (0, 1].
 
-    Storage:
+    Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
+        track_diversity: track exactly which particles share a landmark value, for the
+            ``landmark_diversity`` diagnostic (O(N C) index work per update, about as much
+            as the rest of a step at N C = 2e5); False skips it and reports NaN. Changes
+            nothing else.
     """
 
     n_particles: int = 1000
@@ -181,6 +185,7 @@ class FilterConfig:
     ruin_threshold: float = 0.9
 
     initial_capacity: int = 16
+    track_diversity: bool = True
 
     def __post_init__(self) -> None:
         hints = typing.get_type_hints(type(self))

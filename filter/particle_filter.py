@@ -67,7 +67,7 @@ class ParticleFilter:
         self._rng = rng
         self._uses_quality = config.appearance_gate or config.quality_exponent
         template_shape = (camera.height_px, config.template_width_px) if self._uses_quality else None
-        self._state = ParticleState(config.n_particles, config.initial_capacity, template_shape)
+        self._state = ParticleState(config.n_particles, config.initial_capacity, template_shape, config.track_diversity)
         self._resampler = get_resampler(config.resampling)
         self._noise = OdometryNoise(
             config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps
@@ -128,8 +128,9 @@ class ParticleFilter:
             moved, changed = crossover_landmarks(
                 st.landmarks, active_slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
             )
-            rows = np.broadcast_to(active_slots[:, None], moved.shape)
-            st.lineage[rows[changed], moved[changed]] = moved[changed] + st.n
+            if cfg.track_diversity:
+                rows = np.broadcast_to(active_slots[:, None], moved.shape)
+                st.lineage[rows[changed], moved[changed]] = moved[changed] + st.n
 
         created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
         tied = frame.undecided_partner[pairs]
@@ -424,10 +425,14 @@ class ParticleFilter:
     def landmark_diversity(self) -> np.ndarray:
         """``(L,)`` distinct particle values / N of each active landmark, in id order.
 
-        Counted at the end of the last update (a landmark created then counts N).
+        Counted at the end of the last update (a landmark created then counts N); all NaN
+        with ``track_diversity=False``.
         """
         st = self._state
-        return st.distinct[st.active_slots()] / st.n
+        slots = st.active_slots()
+        if not self.config.track_diversity:
+            return np.full(slots.size, np.nan)
+        return st.distinct[slots] / st.n
 
     def landmark_book(self) -> LandmarkBook:
         """Pair partners, capital, confirmation, last ``Q``, creation step of active landmarks."""

@@ -9,7 +9,8 @@ same value of landmark slot ``c`` exactly when their labels are equal. Resamplin
 labels with the particles, the crossover gives each moved particle a fresh label
 (``N + n``), initialisation gives all ``N`` distinct labels, and ``canonicalise`` maps the
 labels back into ``[0, N)`` (each group labelled by the index of one of its members) and
-counts the groups, in O(N C) without sorting.
+counts the groups, in O(N C) without sorting. With ``track_diversity=False`` none of this
+runs (and ``distinct`` is meaningless).
 """
 
 from __future__ import annotations
@@ -55,9 +56,12 @@ class ParticleState:
             filter does not use appearance.
     """
 
-    def __init__(self, n_particles: int, capacity: int, template_shape: tuple[int, int] | None) -> None:
+    def __init__(
+        self, n_particles: int, capacity: int, template_shape: tuple[int, int] | None, track_diversity: bool = True
+    ) -> None:
         n = n_particles
         self.n = n
+        self.track_diversity = track_diversity
         self.pose = np.zeros((n, 3))
         self.log_weights = np.zeros(n)
         self.template_shape = template_shape
@@ -126,13 +130,14 @@ class ParticleState:
         self.landmarks = self.landmarks[ancestors]
         # np.take keeps (C, N) C-contiguous; lineage[:, ancestors] would not be, and every
         # later pass over it would then stride across memory.
-        self.lineage = np.take(self.lineage, ancestors, axis=1)
+        if self.track_diversity:
+            self.lineage = np.take(self.lineage, ancestors, axis=1)
         self.log_weights = np.zeros(self.n)
 
     def canonicalise(self) -> None:
         """Relabel ``lineage`` into ``[0, N)`` and count the distinct values of each active slot."""
         active = np.flatnonzero(self.active)
-        if active.size == 0:
+        if active.size == 0 or not self.track_diversity:
             return
         # Slots fill from the lowest free index, so the active ones are (nearly) a prefix.
         hi = int(active[-1]) + 1

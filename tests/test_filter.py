@@ -222,3 +222,20 @@ def test_modified_run_tracks_the_pose_and_maps_the_landmarks(circle_runs):
         assert all(v.shape == (300,) for v in diag.values())
         assert diag["resampled"].sum() > 250 and diag["weight_underflow"].sum() == 0
         np.testing.assert_allclose(pf.landmark_diversity().mean(), diag["landmark_diversity"][-1])
+
+
+def test_diversity_tracking_off_changes_nothing_but_the_diagnostic():
+    landmarks = ring_landmarks()
+
+    def run(track: bool):
+        pf = _pf(FilterConfig.modified(n_particles=200, track_diversity=track), seed=4)
+        for f in circle_run(landmarks, 40):
+            pf.predict(f.odometry, f.dt_s)
+            pf.update(f.detections)
+        return pf
+
+    on, off = run(True), run(False)
+    np.testing.assert_array_equal(on.snapshot().landmarks, off.snapshot().landmarks)
+    np.testing.assert_array_equal(on.estimate().pose_mean, off.estimate().pose_mean)
+    assert np.all(np.isnan(off.landmark_diversity())) and np.all(np.isnan(off.diagnostics()["landmark_diversity"]))
+    assert np.all(on.landmark_diversity() > 0)
