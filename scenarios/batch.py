@@ -359,7 +359,10 @@ def run_batch(
     finally:
         bar.close()
         if own_client is not None:
+            cluster = own_client.cluster  # a LocalCluster we started, or None for an address
             own_client.close()
+            if cluster is not None:
+                cluster.close()
     wanted = {spec_key(s) for s in specs}
     return [r for r in store.latest() if record_key(r) in wanted]
 
