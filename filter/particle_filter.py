@@ -206,28 +206,33 @@ class ParticleFilter:
         paired = st.partner[cand] >= 0
         partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand][paired])]
         frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
-        frame = self._pick_pair_members(frame, cand, partner_col, eta, visible, appearance_ok, bearing, variance)
+        frame = self._pick_pair_members(
+            frame, partner_col, eta, visible, appearance_ok, bearing, variance, sub_bearing, st.log_weights[sub]
+        )
         return frame, cand, visible, quality
 
     def _pick_pair_members(
         self,
         frame: assoc.FrameAssociation,
-        cand: np.ndarray,
         partner_col: np.ndarray,
         eta: np.ndarray,
         visible: np.ndarray,
         appearance_ok: np.ndarray,
         bearing: np.ndarray,
         variance: np.ndarray,
+        sub_bearing: np.ndarray,
+        sub_log_weights: np.ndarray,
     ) -> assoc.FrameAssociation:
         """Decide between two pair members that both pass the gates (§6-7).
 
         The member with the larger marginal likelihood of the bearing,
-        ``log sum_n w_n p(z | particle n)``, is associated (and weighted). A round of the
-        pair's Gambler's-Ruin game is only played when that evidence is strong — the log
-        ratio exceeds ``pair_decision_margin`` (3: a Bayes factor of ~20) — because before
-        parallax both members explain the bearing about equally; the partner then counts
-        as seen (``undecided_partner``) instead of losing capital by chance.
+        ``log sum_n w_n p(z | particle n)`` (estimated on the association sub-sample, whose
+        predicted bearings ``sub_bearing`` ``(S, W)`` are at hand), is associated and
+        weighted. A round of the pair's Gambler's-Ruin game is only played when that
+        evidence is strong — the log ratio exceeds ``pair_decision_margin`` (3: a Bayes
+        factor of ~20) — because before parallax both members explain the bearing about
+        equally; the partner then counts as seen (``undecided_partner``) instead of losing
+        capital by chance.
         """
         ks = np.flatnonzero(frame.landmark >= 0)
         if ks.size == 0:
@@ -239,10 +244,10 @@ class ParticleFilter:
         if not np.any(both):
             return frame
         ks, ws, ps = ks[both], ws[both], ps[both]
-        st = self._state
-        slots = np.concatenate([cand[ws], cand[ps]])
-        ll = self._log_likelihood(np.tile(bearing[ks], 2), np.tile(variance[ks], 2), slots, np.ones(slots.size))
-        lw = st.log_weights[:, None] + ll
+        cols = np.concatenate([ws, ps])
+        nu = wrap_angle(np.tile(bearing[ks], 2)[None, :] - sub_bearing[:, cols])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lw = sub_log_weights[:, None] - 0.5 * nu * nu / np.tile(variance[ks], 2)[None, :]
         top = lw.max(axis=0)
         evidence = top + np.log(np.exp(lw - top).sum(axis=0))
         gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
