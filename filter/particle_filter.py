@@ -8,7 +8,8 @@ One class; ``FilterConfig`` switches every modification (see ``filter.config``).
    ``camera.max_range_m``) decides whether it is predicted visible;
 2. associate (``filter.association``): ``eta`` against the landmarks, appearance ``Q``
    of each bearing-accepted pairing (Wang-Bovik UIQI of the stored template against the
-   detection's), greedy one-to-one assignment with hysteresis;
+   detection's), greedy one-to-one assignment with hysteresis; between the two members
+   of a near/far pair, the one with the larger marginal likelihood is associated;
 3. weight by eq. 6 in the wrapped innovation, ``log w += Q^e * loglik`` (``e`` = 1 with
    ``quality_exponent``), and resample: once after all measurements (batch) or after
    each (sequential);
