@@ -66,7 +66,8 @@ class FilterConfig:
         sigma_inflation: factor (> 0) on each detection's ``sigma_rad`` in the
             likelihood and in the association test (1 = as reported).
 
-    §4.1 BLX-α crossover (landmark particles only, once per iteration after resampling):
+    §4.1 BLX-α crossover (landmark particles only, once per update, after resampling; an
+    update that did not resample does not cross over):
         crossover: on/off.
         crossover_alpha: α >= 0 (paper 0.5); children lie on the parents' segment
             extended by ``α d`` at both ends.
