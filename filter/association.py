@@ -77,18 +77,20 @@ def eta_matrix(
     Returns:
         ``(K, W)`` float64.
     """
-    centre = circular_mean(sample_bearings, axis=0)
+    cos_b, sin_b = np.cos(sample_bearings), np.sin(sample_bearings)
+    centre = np.arctan2(sin_b.mean(axis=0), cos_b.mean(axis=0))
     spread = np.mean(wrap_angle(sample_bearings - centre) ** 2, axis=0)
     sigma2 = variance_rad2[:, None] + spread[None, :]
     if mean_bearings is not None:
         nu = wrap_angle(bearing_rad[:, None] - mean_bearings[None, :])
         return nu * nu / sigma2
     # The smallest wrapped |nu| over the sub-sample is the largest cos(nu), and
-    # cos(z - b) = cos z cos b + sin z sin b is one small matrix product for all (k, s, w);
+    # cos(z - b) = cos z cos b + sin z sin b is one (K, 2) x (2, W S) matrix product;
     # arccos then recovers |nu| (to ~1e-8 rad, far below any bearing sigma).
+    s_count, w_count = sample_bearings.shape
     z = np.stack([np.cos(bearing_rad), np.sin(bearing_rad)], axis=1)
-    b = np.stack([np.cos(sample_bearings), np.sin(sample_bearings)], axis=0)
-    best_cos = np.max(np.tensordot(z, b, axes=(1, 0)), axis=1)
+    b = np.stack([cos_b.T.ravel(), sin_b.T.ravel()])  # (2, W * S), each landmark's S contiguous
+    best_cos = np.max((z @ b).reshape(-1, w_count, s_count), axis=2)
     nu = np.arccos(np.clip(best_cos, -1.0, 1.0))
     return nu * nu / sigma2
 
