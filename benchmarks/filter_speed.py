@@ -18,9 +18,11 @@ A third column times the modified step with ``track_diversity=False`` (the exact
 distinct-value bookkeeping behind the ``landmark_diversity`` diagnostic switched off).
 
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
-"reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity"},
-...]}``. Figures are medians over ``--steps`` steps, the three kinds of step interleaved
-so that all see the same machine load.
+"reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity",
+"ms_per_step_min", "reference_ms_per_step_min", "ratio_min", "ratio_no_diversity_min"},
+...]}``. ``ms_per_step`` figures are medians over ``--steps`` steps, ``*_min`` the
+fastest step (the least disturbed on a loaded machine); the three kinds of step are
+interleaved so that all see the same load.
 
     .venv/bin/python benchmarks/filter_speed.py --json /tmp/filter_speed.json
 """
@@ -128,9 +130,11 @@ class ReferenceStep:
         return time.perf_counter() - t0
 
 
-def time_sizes(n: int, m: int, steps: int) -> tuple[float, float, float]:
-    """Median ms per step of (modified, modified without diversity tracking, reference),
-    the three kinds of step interleaved so that all see the same machine load."""
+def time_sizes(n: int, m: int, steps: int) -> dict[str, float]:
+    """Per-step ms of the modified step, the modified step without diversity tracking and
+    the reference step, interleaved so that all three see the same machine load: the
+    median of each (``mod``, ``bare``, ``ref``) and the minimum (``*_min``, the least
+    disturbed step, for a loaded machine)."""
     kinds = (ModifiedStep(n, m), ModifiedStep(n, m, track_diversity=False), ReferenceStep(n, m))
     times: list[list[float]] = [[], [], []]
     for kind in kinds:
@@ -138,8 +142,11 @@ def time_sizes(n: int, m: int, steps: int) -> tuple[float, float, float]:
     for _ in range(steps):
         for t, kind in zip(times, kinds):
             t.append(kind())
-    mod, bare, ref = (1e3 * float(np.median(t)) for t in times)
-    return mod, bare, ref
+    out = {}
+    for name, t in zip(("mod", "bare", "ref"), times):
+        out[name] = 1e3 * float(np.median(t))
+        out[name + "_min"] = 1e3 * float(np.min(t))
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -150,14 +157,23 @@ def main(argv: list[str] | None = None) -> None:
     if args.steps < 1:
         parser.error("--steps must be >= 1")
     rows = []
-    print(f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>7} {'no-diversity ms':>16} {'ratio':>7}")
+    print(
+        f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>6} "
+        f"{'no-div ms':>10} {'ratio':>6} {'ratio(min)':>10} {'no-div ratio(min)':>17}"
+    )
     for n, m in SIZES:
-        mod, bare, ref = time_sizes(n, m, args.steps)
+        t = time_sizes(n, m, args.steps)
         rows.append({
-            "N": n, "M": m, "ms_per_step": mod, "reference_ms_per_step": ref, "ratio": mod / ref,
-            "ms_per_step_no_diversity": bare, "ratio_no_diversity": bare / ref,
+            "N": n, "M": m, "ms_per_step": t["mod"], "reference_ms_per_step": t["ref"], "ratio": t["mod"] / t["ref"],
+            "ms_per_step_no_diversity": t["bare"], "ratio_no_diversity": t["bare"] / t["ref"],
+            "ms_per_step_min": t["mod_min"], "reference_ms_per_step_min": t["ref_min"],
+            "ratio_min": t["mod_min"] / t["ref_min"], "ratio_no_diversity_min": t["bare_min"] / t["ref_min"],
         })
-        print(f"{n:>6} {m:>5} {mod:>12.3f} {ref:>13.3f} {mod / ref:>7.2f} {bare:>16.3f} {bare / ref:>7.2f}")
+        print(
+            f"{n:>6} {m:>5} {t['mod']:>12.3f} {t['ref']:>13.3f} {t['mod'] / t['ref']:>6.2f} "
+            f"{t['bare']:>10.3f} {t['bare'] / t['ref']:>6.2f} {t['mod_min'] / t['ref_min']:>10.2f} "
+            f"{t['bare_min'] / t['ref_min']:>17.2f}"
+        )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"rows": rows}, fh, indent=2)
