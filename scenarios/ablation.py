@@ -50,7 +50,7 @@ ABLATION_FILTERS = (
 )
 LOW_N_FILTERS = ("modified", "modified-no-pair")
 DEFAULT_SCENARIOS = ("Office", "Corridor", "Loop")
-DEFAULTS = {"seeds": 4, "particles": 200, "low_particles": 50, "max_steps": None, "measurements": "frontend"}
+DEFAULTS = {"seeds": 6, "particles": 200, "low_particles": 50, "max_steps": None, "measurements": "frontend"}
 
 #: Scores shown per filter: (field, header, decimals).
 TABLE_FIELDS = (
