@@ -100,6 +100,12 @@ def inverse_depth_bearing(
     return bearing, h_pose, h_lm
 
 
+def inverse_depth_point(anchor: np.ndarray, landmark: np.ndarray, min_rho: float) -> np.ndarray:
+    """Cartesian point ``(..., 2)`` of inverse-depth landmarks (``rho`` clamped to ``min_rho``)."""
+    rho = np.maximum(landmark[..., 1], min_rho)
+    return anchor + np.stack([np.cos(landmark[..., 0]), np.sin(landmark[..., 0])], axis=-1) / rho[..., None]
+
+
 def inverse_depth_to_point(
     anchor: np.ndarray, landmark: np.ndarray, cov: np.ndarray, min_rho: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +115,7 @@ def inverse_depth_to_point(
     theta = landmark[..., 0]
     rho = np.maximum(landmark[..., 1], min_rho)
     c, s = np.cos(theta), np.sin(theta)
-    point = anchor + np.stack([c, s], axis=-1) / rho[..., None]
+    point = inverse_depth_point(anchor, landmark, min_rho)
     jac = np.empty(np.shape(theta) + (2, 2))
     jac[..., 0, 0], jac[..., 0, 1] = -s / rho, -c / rho**2
     jac[..., 1, 0], jac[..., 1, 1] = c / rho, -s / rho**2

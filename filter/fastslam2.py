@@ -80,6 +80,7 @@ from filter.ekf_landmarks import (
     ekf_bearing_update,
     gaussian_log_pdf,
     inverse_depth_bearing,
+    inverse_depth_point,
     inverse_depth_to_point,
     quad_form,
 )
@@ -534,9 +535,7 @@ class FastSlam2:
         slots = np.flatnonzero(self.active)
         w = self._weights()
         pose = self._pose_mean(w)
-        points, _ = inverse_depth_to_point(
-            self.anchor[:, slots], self.lm_mean[:, slots], self.lm_cov[:, slots], self._min_rho
-        )
+        points = inverse_depth_point(self.anchor[:, slots], self.lm_mean[:, slots], self._min_rho)
         d = np.tensordot(w, points, axes=1) - pose[:2]
         bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
         visible = self.camera.in_view(bearing, self.config.visibility_margin_px) & (

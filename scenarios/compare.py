@@ -240,7 +240,11 @@ def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[
             scenario = key[0]
             if scenario not in configs:
                 configs[scenario] = smoother_config_for(load_scenario_for(scenario))
-            record, _ = smooth_log(EpisodeLog.load(out_dir / logs[key]), configs[scenario])
+            try:
+                record, _ = smooth_log(EpisodeLog.load(out_dir / logs[key]), configs[scenario])
+            except (ValueError, RuntimeError) as exc:  # a bad log or a GTSAM failure: no floor
+                record = {"scenario": scenario, "method": SMOOTHER, "seed": key[1], "converged": False,
+                          "message": f"{type(exc).__name__}: {exc}", "excluded_landmarks": None}
             with open(path, "a", encoding="utf-8") as fh:
                 fh.write(json.dumps(record, allow_nan=False) + "\n")
             done[key] = record
