@@ -30,7 +30,9 @@ What it does:
 
 Accuracy figures are means over seeds; each ratio to the smoother is the ratio of the
 means over the seeds where both the method's episode is ``ok`` and the smoother
-converged. Outputs: ``DIR/compare.md`` and ``DIR/compare.json``::
+converged. A ``dead-reckoning`` row per scenario (the odometry alone, composed by eq. 2)
+gives the position RMSE any estimator should beat. Outputs: ``DIR/compare.md`` and
+``DIR/compare.json``::
 
     {"settings": {...},
      "accuracy": [{"scenario", "method", "episodes", "ok", "position_rmse_m",
@@ -55,6 +57,8 @@ from scenarios.episode_log import EpisodeLog, atomic_write_bytes
 
 METHODS = ("standard", "modified", "fastslam2")
 SMOOTHER = "smoother"
+#: Context row: the odometry alone, composed by eq. 2 (no estimator).
+DEAD_RECKONING = "dead-reckoning"
 #: Accuracy fields of the tables: (field, header, decimals).
 ACCURACY_COLUMNS = (
     ("position_rmse_m", "pos RMSE m", 3),
@@ -157,6 +161,9 @@ def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
     )
     result = smooth(log["odometry"], float(log["dt_s"]), obs, config)
     steps = int(log["odometry"].shape[0])
+    start = log["start_pose"]
+    dr = to_world_poses(result.dead_reckoning, start)
+    dr_err = np.linalg.norm(dr[1:, :2] - log["true_pose"][1:, :2], axis=1)
     record: dict[str, Any] = {
         "scenario": log.meta.get("scenario"),
         "method": SMOOTHER,
@@ -171,10 +178,10 @@ def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
         "iterations": int(result.iterations),
         "final_error": _finite(result.final_error),
         "solve_ms_per_step": 1e3 * result.solve_time_s / max(steps, 1),
+        "dead_reckoning_position_rmse_m": _finite(np.sqrt(np.mean(dr_err**2))),
     }
     fields = dict.fromkeys(SUMMARY_FIELDS + ("final_position_error_m", "heading_rmse_rad"))
     if result.converged:
-        start = log["start_pose"]
         est = to_world_poses(result.trajectory, start)
         covs = (
             to_world_covs(result.pose_covs, start)
@@ -286,7 +293,26 @@ def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str
                 num, den = _mean([a for a, _ in paired]), _mean([b for _, b in paired])
                 row[f"{fld}_ratio_to_smoother"] = num / den if num is not None and den else None
             rows.append(row)
+        if sm:
+            rows.append(_dead_reckoning_row(scenario, sm, floor))
     return rows
+
+
+def _dead_reckoning_row(scenario: str, smoother: Sequence[dict[str, Any]],
+                        floor: Mapping[tuple[str, int], dict[str, Any]]) -> dict[str, Any]:
+    """Odometry alone (eq. 2 composed), for context: position RMSE only."""
+    values = [s.get("dead_reckoning_position_rmse_m") for s in smoother]
+    row: dict[str, Any] = {"scenario": scenario, "method": DEAD_RECKONING, "episodes": len(smoother),
+                           "ok": sum(v is not None for v in values)}
+    row.update(dict.fromkeys(SUMMARY_FIELDS))
+    row.update({f"{f}_ratio_to_smoother": None for f, _, _ in ACCURACY_COLUMNS})
+    row["position_rmse_m"] = _mean(values)
+    paired = [(s.get("dead_reckoning_position_rmse_m"), floor[(scenario, int(s["seed"]))]["position_rmse_m"])
+              for s in smoother if (scenario, int(s["seed"])) in floor]
+    paired = [(a, b) for a, b in paired if a is not None and b is not None]
+    num, den = _mean([a for a, _ in paired]), _mean([b for _, b in paired])
+    row["position_rmse_m_ratio_to_smoother"] = num / den if num is not None and den else None
+    return row
 
 
 def cost_rows(cost_records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]],

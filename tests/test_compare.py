@@ -86,6 +86,7 @@ def test_smoother_on_a_log_is_scored_in_the_world_frame() -> None:
     assert record["landmark_rmse_m"] < 0.4
     assert 0.2 < record["nees_mean"] < 10.0
     assert record["bearings_used"] == int(np.count_nonzero(log["det_true_id"] >= 0))  # spurious left out
+    assert record["dead_reckoning_position_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(dr_err**2))))
 
 
 def test_a_log_without_bearings_is_refused() -> None:
@@ -115,6 +116,7 @@ def test_ratios_pair_seeds_and_skip_unconverged_smoothers() -> None:
     assert rows["fastslam2"]["nees_mean_ratio_to_smoother"] == pytest.approx(2.0)
     assert rows["smoother"]["ok"] == 1 and rows["smoother"]["episodes"] == 2
     assert rows["smoother"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(1.0)
+    assert "dead-reckoning" in rows and rows["dead-reckoning"]["position_rmse_m"] is None
     cost = cost_rows([dict(r, particles=100) for r in records if r["seed"] == 0], smoother, records, 100)
     by = {(c["method"], c["N"]): c for c in cost}
     assert by[("modified", 100)]["ratio_to_standard"] == pytest.approx(2.0)
@@ -133,11 +135,13 @@ def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     assert (out / "compare.md").read_text().startswith("# Standard PF")
     data = json.loads((out / "compare.json").read_text())
     methods = {r["method"] for r in data["accuracy"]}
-    assert methods == {*METHODS, "smoother"}
+    assert methods == {*METHODS, "smoother", "dead-reckoning"}
     for row in data["accuracy"]:
         assert {"scenario", "method", "position_rmse_m", "landmark_rmse_m", "map_precision", "map_recall",
                 "nees_mean", "position_rmse_m_ratio_to_smoother"} <= set(row)
         assert row["ok"] == 2
+    dr = next(r for r in data["accuracy"] if r["method"] == "dead-reckoning")
+    assert dr["position_rmse_m"] > 0 and dr["landmark_rmse_m"] is None
     assert {(c["method"], c["N"]) for c in data["cost"]} >= {(m, n) for m in METHODS for n in (10, 20)}
     for c in data["cost"]:
         assert c["ms_per_step"] > 0
