@@ -246,9 +246,11 @@ class ParticleFilter:
             return frame
         ks, ws, ps = ks[both], ws[both], ps[both]
         cols = np.concatenate([ws, ps])
-        nu = wrap_angle(np.tile(bearing[ks], 2)[None, :] - sub_bearing[:, cols])
+        z = bearing[ks]
+        var = variance[ks]
+        nu = wrap_angle(np.concatenate([z, z])[None, :] - sub_bearing[:, cols])
         with np.errstate(divide="ignore", invalid="ignore"):
-            lw = sub_log_weights[:, None] - 0.5 * nu * nu / np.tile(variance[ks], 2)[None, :]
+            lw = sub_log_weights[:, None] - 0.5 * nu * nu / np.concatenate([var, var])[None, :]
         top = lw.max(axis=0)
         evidence = top + np.log(np.exp(lw - top).sum(axis=0))
         gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
@@ -372,7 +374,7 @@ class ParticleFilter:
     def _record(self, ess: float, ancestors: np.ndarray | None, underflow: bool) -> None:
         st = self._state
         w, _ = normalise_log_weights(st.log_weights)
-        unique = 1.0 if ancestors is None else np.unique(ancestors).size / st.n
+        unique = 1.0 if ancestors is None else np.count_nonzero(np.bincount(ancestors, minlength=st.n)) / st.n
         record = StepRecord(
             ess_ratio=ess,
             unique_ancestor_ratio=unique,
