@@ -146,6 +146,8 @@ class FastSlam2Config:
             inside the image borders (its miss is not charged near the border).
         resampling: ``"systematic"``, ``"multinomial"``, ``"stratified"``, ``"residual"``.
         resample_threshold: resample when ESS / N is below this (1.0 = every update).
+            Measured: 0.2 instead of 0.5 raised the position RMSE on 4 of the 5 built-in
+            scenarios (front-end, N = 200, 10 seeds each), e.g. Corridor 0.28 -> 0.37 m.
         initial_capacity: landmark slots allocated at start (doubled when full).
     """
 
