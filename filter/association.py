@@ -21,6 +21,23 @@ from envs.camera import wrap_angle
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 
 
+_TWO_PI = 2.0 * np.pi
+
+
+def wrap_near(angle: np.ndarray) -> np.ndarray:
+    """``envs.camera.wrap_angle`` for angles in (-3 pi, 3 pi], e.g. sums or differences of a
+    few wrapped angles: one conditional shift by 2 pi (several times cheaper than the
+    general ``np.mod``; equal to it up to rounding). Falls back to ``wrap_angle`` when
+    any value lies outside that range (or is not finite).
+    """
+    a = np.asarray(angle, dtype=np.float64)
+    if a.size and not np.abs(a).max() <= 3.0 * np.pi:
+        return wrap_angle(a)
+    out = a - _TWO_PI * (a > np.pi)
+    out += _TWO_PI * (out <= -np.pi)
+    return out
+
+
 def predicted_bearings(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Robot-frame bearing (eq. 3, wrapped) and range of landmarks from poses.
 
@@ -34,7 +51,7 @@ def predicted_bearings(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndar
     """
     dx = landmarks[..., 0] - pose[..., 0]
     dy = landmarks[..., 1] - pose[..., 1]
-    return wrap_angle(np.arctan2(dy, dx) - pose[..., 2]), np.hypot(dx, dy)
+    return wrap_near(np.arctan2(dy, dx) - pose[..., 2]), np.hypot(dx, dy)
 
 
 def bearing_innovation(bearing_rad: np.ndarray, pose: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
@@ -49,7 +66,7 @@ def bearing_innovation(bearing_rad: np.ndarray, pose: np.ndarray, landmarks: np.
         ``(N, P)`` in (-pi, pi]; one wrap and no range, as the weighting needs nothing else.
     """
     pred = np.arctan2(landmarks[..., 1] - pose[:, 1:2], landmarks[..., 0] - pose[:, 0:1])
-    return wrap_angle(bearing_rad[None, :] - pred + pose[:, 2:3])
+    return wrap_near(bearing_rad[None, :] - pred + pose[:, 2:3])
 
 
 def circular_mean(angles: np.ndarray, axis: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
@@ -79,10 +96,10 @@ def eta_matrix(
     """
     cos_b, sin_b = np.cos(sample_bearings), np.sin(sample_bearings)
     centre = np.arctan2(sin_b.mean(axis=0), cos_b.mean(axis=0))
-    spread = np.mean(wrap_angle(sample_bearings - centre) ** 2, axis=0)
+    spread = np.mean(wrap_near(sample_bearings - centre) ** 2, axis=0)
     sigma2 = variance_rad2[:, None] + spread[None, :]
     if mean_bearings is not None:
-        nu = wrap_angle(bearing_rad[:, None] - mean_bearings[None, :])
+        nu = wrap_near(bearing_rad[:, None] - mean_bearings[None, :])
         return nu * nu / sigma2
     # The smallest wrapped |nu| over the sub-sample is the largest cos(nu), and
     # cos(z - b) = cos z cos b + sin z sin b is one (K, 2) x (2, W S) matrix product;

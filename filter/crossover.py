@@ -58,9 +58,9 @@ def crossover_landmarks(
 
     Returns:
         ``(moved, changed)``: ``(A, 2P)`` int64 particle indices of the children in each
-        slot (rows align with ``slots``) and ``(A, 2P)`` bool, True where the parents
-        differed (identical parents give children equal to themselves), for the caller's
-        distinct-value bookkeeping.
+        slot (rows align with ``slots``) and ``(A, 2P)`` bool, True where that particle's
+        final value differs from its value before the crossover (identical parents give
+        children equal to themselves), for the caller's distinct-value bookkeeping.
     """
     if landmarks.dtype != np.float64 or not landmarks.flags.c_contiguous:
         raise ValueError("crossover_landmarks needs a C-contiguous float64 landmarks array (it writes through a view)")
@@ -78,5 +78,6 @@ def crossover_landmarks(
     child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((a, p)))
     flat[fi] = child_i
     flat[fj] = child_j
-    changed = z_i != z_j
-    return np.concatenate([i, j], axis=1), np.concatenate([changed, changed], axis=1)
+    # Judged on the value each particle ends with: a particle drawn in two pairs keeps the
+    # last write, which may come from a pair of identical parents (its value unchanged).
+    return np.concatenate([i, j], axis=1), np.concatenate([flat[fi] != z_i, flat[fj] != z_j], axis=1)

@@ -130,8 +130,9 @@ class ParticleFilter:
                 st.landmarks, active_slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
             )
             if cfg.track_diversity:
-                rows = np.broadcast_to(active_slots[:, None], moved.shape)
-                st.lineage[rows[changed], moved[changed]] = moved[changed] + st.n
+                # A moved particle gets the fresh label N + n (canonical labels are < N).
+                flat = (active_slots[:, None] * st.n + moved)[changed]
+                st.lineage.reshape(-1)[flat] = moved[changed] + st.n
 
         created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
         tied = frame.undecided_partner[pairs]

@@ -9,8 +9,12 @@ same value of landmark slot ``c`` exactly when their labels are equal. Resamplin
 labels with the particles, the crossover gives each moved particle a fresh label
 (``N + n``), initialisation gives all ``N`` distinct labels, and ``canonicalise`` maps the
 labels back into ``[0, N)`` (each group labelled by the index of one of its members) and
-counts the groups, in O(N C) without sorting. With ``track_diversity=False`` none of this
-runs (and ``distinct`` is meaningless).
+counts the groups, in O(N C) without sorting. Labels are int32 (half the memory traffic of
+intp; ``2 N C`` must stay below 2^31, checked at allocation), and only the active prefix
+of the slots (rows ``[0, hi)``, ``hi`` = highest active slot + 1; slots fill from the lowest
+free index) is gathered and relabelled: an inactive row is rewritten when its slot is
+initialised. With ``track_diversity=False`` none of this runs (and ``distinct`` is
+meaningless).
 """
 
 from __future__ import annotations
@@ -70,7 +74,9 @@ class ParticleState:
     def _allocate(self, capacity: int) -> None:
         n = self.n
         self.landmarks = np.zeros((n, capacity, 2))
-        self.lineage = np.broadcast_to(np.arange(n, dtype=np.intp), (capacity, n)).copy()
+        if 2 * n * capacity >= 2**31:
+            raise ValueError(f"{n} particles x {capacity} landmark slots exceed the int32 lineage labels")
+        self.lineage = np.broadcast_to(np.arange(n, dtype=np.int32), (capacity, n)).copy()
         self.distinct = np.zeros(capacity, dtype=np.int64)
         self.active = np.zeros(capacity, dtype=bool)
         self.ids = np.full(capacity, -1, dtype=np.int64)
@@ -83,8 +89,8 @@ class ParticleState:
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )
         self._rows = self.lineage.copy()  # (C, N): row index n in every slot
-        self._offsets = (np.arange(capacity, dtype=np.intp) * (2 * n))[:, None]
-        self._rep = np.empty(capacity * 2 * n, dtype=np.intp)
+        self._offsets = (np.arange(capacity, dtype=np.int32) * np.int32(2 * n))[:, None]
+        self._rep = np.empty(capacity * 2 * n, dtype=np.int32)
 
     @property
     def capacity(self) -> int:
@@ -124,23 +130,27 @@ class ParticleState:
         if self.templates is not None:
             self.templates[:old] = saved["templates"]
 
+    def active_end(self) -> int:
+        """``hi``: one past the highest active slot (0 when none is active)."""
+        active = np.flatnonzero(self.active)
+        return int(active[-1]) + 1 if active.size else 0
+
     def resample(self, ancestors: np.ndarray) -> None:
         """Replace every particle by a copy of ``ancestors[n]`` (fancy indexing copies)."""
         self.pose = self.pose[ancestors]
         self.landmarks = self.landmarks[ancestors]
-        # np.take keeps (C, N) C-contiguous; lineage[:, ancestors] would not be, and every
+        hi = self.active_end()
+        # np.take keeps the rows C-contiguous; lineage[:, ancestors] would not be, and every
         # later pass over it would then stride across memory.
-        if self.track_diversity:
-            self.lineage = np.take(self.lineage, ancestors, axis=1)
+        if self.track_diversity and hi:
+            self.lineage[:hi] = np.take(self.lineage[:hi], ancestors, axis=1)
         self.log_weights = np.zeros(self.n)
 
     def canonicalise(self) -> None:
         """Relabel ``lineage`` into ``[0, N)`` and count the distinct values of each active slot."""
-        active = np.flatnonzero(self.active)
-        if active.size == 0 or not self.track_diversity:
+        hi = self.active_end()
+        if hi == 0 or not self.track_diversity:
             return
-        # Slots fill from the lowest free index, so the active ones are (nearly) a prefix.
-        hi = int(active[-1]) + 1
         key = self.lineage[:hi] + self._offsets[:hi]
         rows = self._rows[:hi]
         # Any member may end up as a group's representative; all members then read it.

@@ -123,3 +123,14 @@ def test_detection_in_the_hysteresis_band_is_ignored():
     # Beyond gamma2 (same deterministic filter, rebuilt): a new landmark.
     fresh, *_ = _filter_with_one_landmark(cfg)
     assert fresh.update(detections_at(at_eta(1.2 * G2), sigma, tmpl[:1])).associations[0] == NEW_LANDMARK
+
+
+def test_wrap_near_equals_wrap_angle_and_falls_back_outside_three_pi():
+    from filter.association import wrap_near
+
+    a = np.random.default_rng(0).uniform(-3 * np.pi, 3 * np.pi, 10_000)
+    a[:4] = [np.pi, -np.pi, 3 * np.pi, -2 * np.pi]
+    np.testing.assert_allclose(wrap_near(a), wrap_angle(a), rtol=0, atol=1e-15)
+    assert wrap_near(np.array([-np.pi]))[0] == np.pi
+    far = np.array([10 * np.pi + 0.1, -7.5])
+    np.testing.assert_array_equal(wrap_near(far), wrap_angle(far))

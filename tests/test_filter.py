@@ -239,3 +239,16 @@ def test_diversity_tracking_off_changes_nothing_but_the_diagnostic():
     np.testing.assert_array_equal(on.estimate().pose_mean, off.estimate().pose_mean)
     assert np.all(np.isnan(off.landmark_diversity())) and np.all(np.isnan(off.diagnostics()["landmark_diversity"]))
     assert np.all(on.landmark_diversity() > 0)
+
+
+def test_landmark_diversity_is_the_exact_count_of_distinct_particle_values():
+    # The lineage bookkeeping (int32 labels, active prefix only) against np.unique on the
+    # particle values themselves, after resampling, crossover, creation and deletion.
+    landmarks = ring_landmarks()
+    pf = _pf(FilterConfig.modified(n_particles=200), seed=5)
+    for f in circle_run(landmarks, 60, seed=5):
+        pf.predict(f.odometry, f.dt_s)
+        pf.update(f.detections)
+        snap = pf.snapshot()
+        exact = [np.unique(snap.landmarks[:, i], axis=0).shape[0] / 200 for i in range(snap.landmark_ids.size)]
+        np.testing.assert_allclose(pf.landmark_diversity(), exact)
