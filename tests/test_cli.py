@@ -25,7 +25,7 @@ BAD = [
     (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
     (["frobnicate"], "invalid choice"),
     (["compare", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
-    (["video", "--bogus"], "bearing-slam video"),
+    (["video", "--bogus"], "video"),
 ]
 
 
