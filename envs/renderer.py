@@ -9,7 +9,8 @@ centre), the far plane at ``max_range_m``.
 Headless use: when ``PYOPENGL_PLATFORM`` is unset and there is no ``DISPLAY``, EGL is chosen
 (``PYOPENGL_PLATFORM=egl``) before OpenGL is first imported. To override, set
 ``PYOPENGL_PLATFORM`` yourself (``egl``, ``osmesa``, or unset with a display for pyglet)
-before importing this module. pyrender and OpenGL are imported only when a renderer is
+before the first env renders. ``LP_NUM_THREADS`` defaults to ``0`` (single-threaded Mesa
+llvmpipe) so that processes forked after rendering can render too. pyrender and OpenGL are imported only when a renderer is
 created; if they cannot load, :class:`gymnasium.error.DependencyNotInstalled` is raised.
 """
 
@@ -31,10 +32,20 @@ _GL_NEAREST = 9728
 _GL_LINEAR_MIPMAP_LINEAR = 9987
 _GL_CLAMP_TO_EDGE = 33071
 
+#: Replicated texels around each atlas block; shelf width and largest atlas side, texels.
+ATLAS_PAD = 8
+ATLAS_SHELF_WIDTH = 4096
+ATLAS_MAX_TEXELS = 16384
+
 
 def _import_pyrender() -> Any:
     if "PYOPENGL_PLATFORM" not in os.environ and not os.environ.get("DISPLAY"):
         os.environ["PYOPENGL_PLATFORM"] = "egl"
+    # Mesa's llvmpipe rasterizer threads do not survive fork(): a child forked after this
+    # process first rendered (multiprocessing "fork", gymnasium's AsyncVectorEnv default on
+    # Linux) deadlocks in its first GL call. Single-threaded llvmpipe is fork-safe and no
+    # slower on a strip this small. Ignored by hardware drivers; set it yourself to override.
+    os.environ.setdefault("LP_NUM_THREADS", "0")
     try:
         import pyrender
     except Exception as err:  # ImportError, or OpenGL failing to find its platform library
@@ -58,6 +69,44 @@ def camera_pose_matrix(pose: np.ndarray, mount_height_m: float) -> np.ndarray:
     m[:3, 2] = (-c, -s, 0.0)  # the camera looks along -z = the robot's heading
     m[:3, 3] = (pose[0], pose[1], mount_height_m)
     return m
+
+
+def texture_atlas(
+    textures: WorldTextures, floor_gray: float, ceiling_gray: float
+) -> tuple[np.ndarray, list[tuple[float, float, float, float]], tuple[float, float], tuple[float, float]]:
+    """Pack every wall texture, and a floor and a ceiling block, into one uint8 atlas.
+
+    Blocks are placed on shelves, each padded by :data:`ATLAS_PAD` replicated texels so
+    the first mip levels do not bleed between walls. Atlas row 0 is texture ``v = 0``.
+
+    Returns:
+        ``atlas (H, W)`` uint8 with ``W`` a multiple of 4 (OpenGL's row alignment), one
+        ``(u0, v0, u1, v1)`` rectangle per wall, and the ``(u, v)`` centres of the floor
+        and ceiling blocks.
+    """
+    blocks = [wt.image for wt in textures.walls]
+    blocks += [np.full((4, 4), int(round(g)), dtype=np.uint8) for g in (floor_gray, ceiling_gray)]
+    pad = ATLAS_PAD
+    width = max(ATLAS_SHELF_WIDTH, max(b.shape[1] for b in blocks) + 2 * pad)
+    width += (-width) % 4
+    places, x, y, shelf_h = [], 0, 0, 0
+    for b in blocks:
+        bw, bh = b.shape[1] + 2 * pad, b.shape[0] + 2 * pad
+        if x + bw > width:
+            x, y, shelf_h = 0, y + shelf_h, 0
+        places.append((x, y))
+        x, shelf_h = x + bw, max(shelf_h, bh)
+    height = y + shelf_h
+    if max(width, height) > ATLAS_MAX_TEXELS:
+        raise ValueError(f"wall textures need a {width} x {height} atlas, over {ATLAS_MAX_TEXELS} texels")
+    atlas = np.zeros((height, width), dtype=np.uint8)
+    rects = []
+    for b, (x, y) in zip(blocks, places):
+        atlas[y : y + b.shape[0] + 2 * pad, x : x + b.shape[1] + 2 * pad] = np.pad(b, pad, mode="edge")
+        x0, y0 = x + pad, y + pad
+        rects.append((x0 / width, y0 / height, (x0 + b.shape[1]) / width, (y0 + b.shape[0]) / height))
+    centre = [(0.5 * (r[0] + r[2]), 0.5 * (r[1] + r[3])) for r in rects[-2:]]
+    return atlas, rects[:-2], centre[0], centre[1]
 
 
 class StripRenderer:
@@ -87,37 +136,40 @@ class StripRenderer:
         self.mount_height_m = camera.mount_height_m
         bg = background_gray / 255.0
         scene = pyrender.Scene(bg_color=[bg, bg, bg, 1.0], ambient_light=[1.0, 1.0, 1.0])
+        atlas, wall_uv, floor_uv, ceiling_uv = texture_atlas(textures, floor_gray, ceiling_gray)
         # Nearest magnification keeps a panel edge a one-pixel step however close the wall
         # (linear spreads it over a texel, several pixels up close); trilinear
         # minification averages the grain of distant walls instead of aliasing it.
         sampler = pyrender.Sampler(
-            magFilter=9729,
-            minFilter=9729,
+            magFilter=_GL_NEAREST,
+            minFilter=_GL_LINEAR_MIPMAP_LINEAR,
             wrapS=_GL_CLAMP_TO_EDGE,
             wrapT=_GL_CLAMP_TO_EDGE,
         )
-        quad_uv = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], dtype=np.float32)
-        quad_idx = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
-        primitives = []
-        for (x0, y0, x1, y1), wt in zip(np.asarray(walls, dtype=np.float64), textures.walls):
-            corners = np.array(
-                [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall_height_m], [x0, y0, wall_height_m]],
-                dtype=np.float32,
-            )
-            # OpenGL's first texture row is v = 0, the floor, as the texture's row 0.
-            texture = pyrender.Texture(source=np.ascontiguousarray(wt.image), source_channels="R", sampler=sampler)
-            material = pyrender.MetallicRoughnessMaterial(baseColorTexture=texture, doubleSided=True)
-            primitives.append(
-                pyrender.Primitive(positions=corners, texcoord_0=quad_uv, indices=quad_idx, material=material)
-            )
+        # One primitive (one draw call) for everything: pyrender's per-primitive Python
+        # overhead, not the GPU, dominates a frame this small.
+        positions, uvs = [], []
+        for (x0, y0, x1, y1), (u0, v0, u1, v1) in zip(np.asarray(walls, dtype=np.float64), wall_uv):
+            positions += [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall_height_m], [x0, y0, wall_height_m]]
+            uvs += [[u0, v0], [u1, v0], [u1, v1], [u0, v1]]  # v0: the floor end of the wall
         lo = np.asarray(walls).reshape(-1, 2).min(axis=0) - camera.max_range_m
         hi = np.asarray(walls).reshape(-1, 2).max(axis=0) + camera.max_range_m
-        for z, gray in ((0.0, floor_gray), (wall_height_m, ceiling_gray)):
-            plane = np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]], dtype=np.float32)
-            g = gray / 255.0
-            material = pyrender.MetallicRoughnessMaterial(baseColorFactor=[g, g, g, 1.0], doubleSided=True)
-            primitives.append(pyrender.Primitive(positions=plane, indices=quad_idx, material=material))
-        scene.add(pyrender.Mesh(primitives=primitives))
+        for z, uv in ((0.0, floor_uv), (wall_height_m, ceiling_uv)):
+            positions += [[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]]
+            uvs += [list(uv)] * 4  # a constant texel block: exactly the floor/ceiling gray
+        quads = len(positions) // 4
+        indices = (np.arange(quads, dtype=np.uint32)[:, None, None] * 4 + np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)).reshape(-1, 3)
+        # pyrender flips a texture source upside down on upload; pre-flip so atlas row 0
+        # stays at v = 0.
+        texture = pyrender.Texture(source=np.ascontiguousarray(atlas[::-1]), source_channels="R", sampler=sampler)
+        material = pyrender.MetallicRoughnessMaterial(baseColorTexture=texture, doubleSided=True)
+        primitive = pyrender.Primitive(
+            positions=np.asarray(positions, dtype=np.float32),
+            texcoord_0=np.asarray(uvs, dtype=np.float32),
+            indices=indices,
+            material=material,
+        )
+        scene.add(pyrender.Mesh(primitives=[primitive]))
         cam = pyrender.IntrinsicsCamera(
             fx=camera.focal_px,
             fy=camera.focal_px,

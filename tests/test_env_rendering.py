@@ -77,6 +77,16 @@ def test_panel_grays_render_exactly() -> None:
     env.close()
 
 
+def test_floor_renders_its_gray_below_distant_walls() -> None:
+    """Beyond ~7 m the strip's lowest rows look past the wall's foot onto the floor."""
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    env.reset(seed=0, options={"start_pose": [10.0, 3.0, 0.0]})  # 10 m from the east wall
+    strip = env.strip_without_effects()
+    assert np.all(strip[-1, 100:220] == env.scenario.texture.floor_gray)  # the side walls are nearer
+    assert np.any(strip[env.camera.height_px // 2] != env.scenario.texture.floor_gray)
+    env.close()
+
+
 def test_box_kernel_is_centred_and_normalised() -> None:
     for length in (0.0, 0.7, 1.0, 1.5, 2.0, 3.3, 8.0):
         k = box_kernel(length)
