@@ -134,6 +134,13 @@ class BearingSlamEnv(gym.Env):
     current strip. `motion_blur=False` / `sensor_noise=False` give effect-free strips;
     `strip_without_effects()` renders the current pose without either.
 
+    ## Attributes
+
+    `scenario` (the validated `Scenario`), `camera` (`envs.camera.CameraModel`), `dt_s`,
+    `walls` `(W, 4)` `[x0, y0, x1, y1]` metres, `landmark_ids` `(L,)` int64,
+    `landmark_positions` `(L, 2)` world metres, `landmark_kinds` `(L,)` int8
+    (`envs.textures.CORNER` / `PANEL_EDGE`), `textures` (the walls' panels).
+
     ## Version History
 
     * v0: initial version.
@@ -334,7 +341,7 @@ class BearingSlamEnv(gym.Env):
         img = self._topdown_base.copy()
         if self._world is not None:
             pose = self._world.pose
-            lo, scale, _ = self._topdown_frame
+            scale = self._topdown_frame[1]
             centre = self._to_px(pose[:2])
             half = 0.5 * self.camera.hfov_rad
             reach = self.camera.max_range_m
