@@ -94,9 +94,15 @@ def eta_matrix(
     Returns:
         ``(K, W)`` float64.
     """
-    cos_b, sin_b = np.cos(sample_bearings), np.sin(sample_bearings)
-    centre = np.arctan2(sin_b.mean(axis=0), cos_b.mean(axis=0))
-    spread = np.mean(wrap_near(sample_bearings - centre) ** 2, axis=0)
+    # Landmark-major (W, S): every reduction over the sub-sample runs along contiguous
+    # memory, and the (2, W S) operand of the product below needs no further copy.
+    s_count, w_count = sample_bearings.shape
+    bt = np.ascontiguousarray(sample_bearings.T)
+    b = np.empty((2, w_count, s_count))
+    np.cos(bt, out=b[0])
+    np.sin(bt, out=b[1])
+    centre = np.arctan2(b[1].mean(axis=1), b[0].mean(axis=1))
+    spread = np.mean(wrap_near(bt - centre[:, None]) ** 2, axis=1)
     sigma2 = variance_rad2[:, None] + spread[None, :]
     if mean_bearings is not None:
         nu = wrap_near(bearing_rad[:, None] - mean_bearings[None, :])
@@ -104,10 +110,8 @@ def eta_matrix(
     # The smallest wrapped |nu| over the sub-sample is the largest cos(nu), and
     # cos(z - b) = cos z cos b + sin z sin b is one (K, 2) x (2, W S) matrix product;
     # arccos then recovers |nu| (to ~1e-8 rad, far below any bearing sigma).
-    s_count, w_count = sample_bearings.shape
     z = np.stack([np.cos(bearing_rad), np.sin(bearing_rad)], axis=1)
-    b = np.stack([cos_b.T.ravel(), sin_b.T.ravel()])  # (2, W * S), each landmark's S contiguous
-    best_cos = np.max((z @ b).reshape(-1, w_count, s_count), axis=2)
+    best_cos = np.max((z @ b.reshape(2, -1)).reshape(-1, w_count, s_count), axis=2)
     nu = np.arccos(np.clip(best_cos, -1.0, 1.0))
     return nu * nu / sigma2
 
