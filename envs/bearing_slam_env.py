@@ -79,8 +79,9 @@ class BearingSlamEnv(gym.Env):
 
     `H x W` is the scenario camera's `height_px x width_px` (default 32 x 320). The strip
     carries motion blur along rows (a centred box of `|omega| * exposure_s * focal_px`
-    pixels) and additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless
-    disabled by the arguments below. Odometry noise std is `prop * |value| + const` for each
+    pixels), a per-frame lighting gain `N(1, noise.gain_std^2)` (off by default) and
+    additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless disabled by the
+    arguments below (`sensor_noise=False` removes gain and noise). Odometry noise std is `prop * |value| + const` for each
     of speed and turn rate (`[noise]`). At reset the odometry is `(0, 0)`.
 
     ## Info
@@ -210,6 +211,8 @@ class BearingSlamEnv(gym.Env):
         if self.motion_blur:
             strip = motion_blur(strip, blur)
         if self.sensor_noise:
+            if self.scenario.noise.gain_std > 0.0:  # no draw otherwise: same streams as before
+                strip = strip * np.float32(1.0 + self.scenario.noise.gain_std * self.np_random.standard_normal())
             strip = add_sensor_noise(strip, self.scenario.noise.pixel_std, self.np_random)
         return to_uint8(strip), (blur if self.motion_blur else 0.0)
 

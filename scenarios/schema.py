@@ -32,6 +32,7 @@ headings counter-clockwise from +x)::
     speed_prop = 0.05, speed_mps = 0.005, turn_prop = 0.05, turn_radps = 0.005
     pixel_std = 2.0                      # additive sensor noise, gray levels
     exposure_s = 0.01                    # motion blur exposure time
+    gain_std = 0.0                       # per-frame lighting/exposure gain ~ N(1, gain_std^2)
 
     [actions]                            # optional; action box is +-max
     max_speed_mps = 1.0, max_turn_rate_radps = 1.5
@@ -188,7 +189,8 @@ class TextureSpec(_Frozen):
 
 
 class NoiseSpec(_Frozen):
-    """Odometry noise std ``prop * |value| + const``; sensor noise and blur exposure."""
+    """Odometry noise std ``prop * |value| + const``; sensor noise, blur exposure, and a
+    per-frame multiplicative lighting gain (``gain_std = 0`` keeps the lighting constant)."""
 
     speed_prop: F = Field(0.05, ge=0.0)
     speed_mps: F = Field(0.005, ge=0.0)
@@ -196,6 +198,7 @@ class NoiseSpec(_Frozen):
     turn_radps: F = Field(0.005, ge=0.0)
     pixel_std: F = Field(2.0, ge=0.0)
     exposure_s: F = Field(0.01, ge=0.0)
+    gain_std: F = Field(0.0, ge=0.0, le=0.5)
 
 
 class ActionLimits(_Frozen):

@@ -151,3 +151,17 @@ def test_top_down_render_shows_the_robot_moving() -> None:
     h = f0.shape[0] - 4 - 48  # top-down part above the gap and the 48 px strip
     assert not np.array_equal(f0[:h], f1[:h])
     env.close()
+
+
+def test_lighting_gain_scales_the_whole_frame() -> None:
+    base = BearingSlamEnv("Office", motion_blur=False).scenario
+    noisy = base.model_copy(update={"noise": base.noise.model_copy(update={"gain_std": 0.2, "pixel_std": 0.0})})
+    env = BearingSlamEnv(noisy, motion_blur=False)
+    ratios = []
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        clean = env.strip_without_effects().astype(np.float64)
+        ok = (clean > 20) & (clean < 200)  # no clipping at either end for gains in ~[0.4, 1.3]
+        ratios.append(np.median(obs["strip"][ok] / clean[ok]))
+    assert np.std(ratios) > 0.05 and all(0.3 < r < 1.8 for r in ratios)
+    env.close()
