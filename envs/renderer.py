@@ -188,9 +188,7 @@ class StripRenderer:
     def render(self, pose: np.ndarray) -> np.ndarray:
         """``(height_px, width_px)`` uint8 strip seen from robot ``pose`` ``[x, y, phi]``; row 0 on top."""
         if self._gl is None:
-            self._gl = self._pyrender.OffscreenRenderer(self.camera.width_px, self.camera.height_px)
-            if hasattr(self._gl._platform, "_egl_display"):
-                _live_egl.append(id(self._gl))
+            self._gl = _safe_offscreen_class(self._pyrender)(self.camera.width_px, self.camera.height_px)
         self._scene.set_pose(self._camera_node, camera_pose_matrix(np.asarray(pose, float), self.mount_height_m))
         color, _ = self._gl.render(self._scene, flags=self._flags)
         # Gray textures live in the red channel (single-channel GL textures).
@@ -200,19 +198,41 @@ class StripRenderer:
         """Free the GL context; safe to call more than once."""
         if self._gl is not None:
             gl, self._gl = self._gl, None
-            _delete_offscreen(gl)
+            gl.delete()
 
 
 # pyrender's EGL platform calls eglTerminate on delete, which invalidates the display that
 # every other context of this process shares (EGL_BAD_DISPLAY in any other env still open).
-# Count this module's live EGL renderers and terminate the display only with the last one.
-_live_egl: list[int] = []
+# Our renderers count the live EGL contexts and terminate the display only with the last;
+# ``delete`` is also what pyrender's ``__del__`` calls, so an env dropped without
+# ``close()`` cannot break the others either.
+_live_egl: set[int] = set()
+_safe_class: Any = None
 
 
-def _delete_offscreen(gl: Any) -> None:
+def _safe_offscreen_class(pyrender: Any) -> Any:
+    global _safe_class
+    if _safe_class is None:
+
+        class SafeOffscreenRenderer(pyrender.OffscreenRenderer):
+            def _create(self) -> None:
+                super()._create()
+                if hasattr(self._platform, "_egl_display"):
+                    _live_egl.add(id(self))
+
+            def delete(self) -> None:
+                _delete_offscreen(self, pyrender.OffscreenRenderer.delete)
+
+        _safe_class = SafeOffscreenRenderer
+    return _safe_class
+
+
+def _delete_offscreen(gl: Any, base_delete: Any) -> None:
     platform = getattr(gl, "_platform", None)
-    if platform is None or not hasattr(platform, "_egl_display"):
-        gl.delete()
+    if platform is None:  # already deleted
+        return
+    if not hasattr(platform, "_egl_display"):
+        base_delete(gl)
         return
     from OpenGL.EGL import eglDestroyContext, eglTerminate
 
@@ -221,8 +241,7 @@ def _delete_offscreen(gl: Any) -> None:
     if platform._egl_context is not None:
         eglDestroyContext(platform._egl_display, platform._egl_context)
         platform._egl_context = None
-    if id(gl) in _live_egl:
-        _live_egl.remove(id(gl))
+    _live_egl.discard(id(gl))
     if not _live_egl:
         eglTerminate(platform._egl_display)
     platform._egl_display = None

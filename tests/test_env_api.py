@@ -285,3 +285,17 @@ def test_closing_one_env_leaves_the_others_rendering() -> None:
     obs, *_ = b.step(np.array([0.3, 0.1]))
     assert obs["strip"].std() > 5.0
     b.close()
+
+
+def test_an_env_dropped_without_close_leaves_the_others_rendering() -> None:
+    import gc
+
+    keep = BearingSlamEnv("Loop")
+    keep.reset(seed=0)
+    dropped = BearingSlamEnv("Office")
+    dropped.reset(seed=0)
+    del dropped
+    gc.collect()
+    obs, *_ = keep.step(np.array([0.3, 0.1]))
+    assert obs["strip"].std() > 5.0
+    keep.close()
