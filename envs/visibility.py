@@ -24,6 +24,9 @@ from envs.camera import CameraModel, wrap_angle
 from envs.textures import WorldTextures
 from envs.world import WALL_QUERY_FILTER
 
+#: Depth tolerance at the far plane, metres: a wall exactly at ``max_range_m`` (to float
+#: precision) is clipped or not by the rasteriser's rounding; count it as out of range.
+FAR_PLANE_EPS_M = 1e-3
 #: Offset of the two contrast rays from the landmark's column, pixels.
 CONTRAST_PROBE_PX = 1.5
 _ON_WALL_TOL_M = 1e-6
@@ -109,7 +112,7 @@ class VisibilityOracle:
 
     def _gray_along(self, origin: np.ndarray, angles: np.ndarray, bearings: np.ndarray) -> np.ndarray:
         # The renderer clips at depth max_range (along the optical axis), hence 1 / cos.
-        reach = self.camera.max_range_m / np.cos(bearings)
+        reach = (self.camera.max_range_m - FAR_PLANE_EPS_M) / np.cos(bearings)
         wall, s = cast_rays(origin, angles, reach, self.walls)
         gray = np.full(angles.shape, self.background_gray)
         for j in np.unique(wall[wall >= 0]):
@@ -124,7 +127,7 @@ class VisibilityOracle:
         ranges = np.hypot(rel[:, 0], rel[:, 1])
         bearings = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
         candidates = np.flatnonzero(
-            self.camera.in_view(bearings) & (ranges * np.cos(bearings) <= self.camera.max_range_m) & (ranges > 1e-9)
+            self.camera.in_view(bearings) & (ranges * np.cos(bearings) <= self.camera.max_range_m - FAR_PLANE_EPS_M) & (ranges > 1e-9)
         )
         keep = []
         start = (float(origin[0]), float(origin[1]))
