@@ -33,7 +33,7 @@ _GL_LINEAR_MIPMAP_LINEAR = 9987
 _GL_CLAMP_TO_EDGE = 33071
 
 #: Replicated texels around each atlas block; shelf width and largest atlas side, texels.
-ATLAS_PAD = 8
+ATLAS_PAD = 32
 ATLAS_SHELF_WIDTH = 4096
 ATLAS_MAX_TEXELS = 16384
 
