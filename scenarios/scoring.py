@@ -34,7 +34,8 @@ Accuracy
     ``landmark_rmse_m``: final map against the true landmarks ever seen: optimal
     one-to-one matching (``scipy.optimize.linear_sum_assignment`` on Euclidean distance)
     with pairs farther than ``gate_m`` (``LANDMARK_GATE_M`` = 1.0 m) forbidden; RMS
-    distance of the matched pairs [m].
+    distance of the matched pairs [m]. A map holding many copies of each landmark scores
+    a low RMSE (the best copy is matched): read it together with ``map_precision``.
     ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
     ``map_recall``: matched true landmarks / true landmarks seen [0-1].
     ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
@@ -57,7 +58,8 @@ Accuracy
     ``nees_in_bounds``: share of steps whose NEES lies inside the two-sided 95 % chi^2
     bounds for 3 degrees of freedom, [0.216, 9.35] [0-1].
 
-Impoverishment (from the filter's per-step collectors)
+Impoverishment (from the filter's per-step collectors; ``spread_to_error`` from its
+pose covariance)
     ``ess_ratio_mean``/``ess_ratio_min``: effective sample size / N [0-1].
     ``unique_ancestor_ratio_mean``: distinct resampled ancestors / N [0-1].
     ``landmark_diversity_mean``: per-landmark distinct particle values / N, averaged over
@@ -72,7 +74,8 @@ Impoverishment (from the filter's per-step collectors)
     position error [ratio; ~1 when the cloud covers the error, << 1 when it has collapsed
     around a wrong pose].
 
-Cost (mean wall time per step over all rows; these alone differ between identical runs)
+Cost (mean wall time per row, the env's over the steps since row 0 has no
+``env.step``; these alone differ between identical runs)
     ``filter_ms_per_step``: ``predict`` + ``update`` [ms].
     ``frontend_ms_per_step``: measurement source (front-end or oracle) [ms].
     ``env_ms_per_step``: ``env.step`` incl. physics and rendering [ms].
