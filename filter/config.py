@@ -135,9 +135,10 @@ class FilterConfig:
     Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
         track_diversity: track exactly which particles share a landmark value, for the
-            ``landmark_diversity`` diagnostic (O(N C) index work per update, about as much
-            as the rest of a step at N C = 2e5); False skips it and reports NaN. Changes
-            nothing else.
+            ``landmark_diversity`` diagnostic (O(N C) int32 index work per update over the
+            active slots, ~1.5 ms of a ~5 ms step at N = 1000, C = 200 on a loaded 2-core
+            machine, ``benchmarks/filter_speed.py``); False skips it and reports NaN.
+            Changes nothing else.
     """
 
     n_particles: int = 1000
