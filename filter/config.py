@@ -288,20 +288,33 @@ class FilterConfig:
             ValueError: an unknown field name, an unparsable string, or a value the
                 field's validation rejects (the message names the field).
         """
-        hints = typing.get_type_hints(type(self))
-        known = {f.name for f in dataclasses.fields(self)}
-        parsed: dict[str, Any] = {}
-        for name, raw in overrides.items():
-            if name not in known:
-                raise ValueError(
-                    f"unknown FilterConfig field {name!r}; known fields: {', '.join(sorted(known))}"
-                )
-            parsed[name] = _parse(name, hints[name], raw) if isinstance(raw, str) else raw
-        return dataclasses.replace(self, **parsed)
+        return replace_with_overrides(self, overrides)
 
 
-def _parse(name: str, kind: type, text: str) -> Any:
-    """Parse ``text`` as a value of ``kind`` for field ``name``."""
+def replace_with_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
+    """A copy of the frozen dataclass ``config`` with ``overrides`` applied.
+
+    String values (command-line ``--set FIELD=VALUE`` input) are parsed to the field's
+    annotated type (``bool``, ``int``, ``float`` or ``str``); other values are used as
+    they are. The copy goes through the dataclass's own validation.
+
+    Raises:
+        ValueError: an unknown field name or an unparsable string (the message names the
+            config class and the field).
+    """
+    cls = type(config)
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(config)}
+    parsed: dict[str, Any] = {}
+    for name, raw in overrides.items():
+        if name not in known:
+            raise ValueError(f"unknown {cls.__name__} field {name!r}; known fields: {', '.join(sorted(known))}")
+        parsed[name] = _parse(f"{cls.__name__}.{name}", hints[name], raw) if isinstance(raw, str) else raw
+    return dataclasses.replace(config, **parsed)
+
+
+def _parse(field: str, kind: type, text: str) -> Any:
+    """Parse ``text`` as a value of ``kind`` for ``field`` (``"Class.name"``, for errors)."""
     s = text.strip()
     if kind is str:
         return s
@@ -311,10 +324,10 @@ def _parse(name: str, kind: type, text: str) -> Any:
             return True
         if low in _FALSE:
             return False
-        raise ValueError(f"FilterConfig.{name}: cannot read {text!r} as a boolean (true/false)")
+        raise ValueError(f"{field}: cannot read {text!r} as a boolean (true/false)")
     try:
         if kind is int:
             return int(s)
         return float(s)
     except ValueError:
-        raise ValueError(f"FilterConfig.{name}: cannot read {text!r} as {kind.__name__}") from None
+        raise ValueError(f"{field}: cannot read {text!r} as {kind.__name__}") from None

@@ -68,7 +68,6 @@ theta) / rho`` with covariance by first-order propagation (``rho`` clamped to
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -76,6 +75,7 @@ import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.collectors import StepRecord, default_collectors, summary
+from filter.config import replace_with_overrides
 from filter.ekf_landmarks import (
     ekf_bearing_update,
     gaussian_log_pdf,
@@ -99,15 +99,6 @@ from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
 _RESAMPLING = tuple(sorted(RESAMPLERS))
-
-
-def _parse_bool(text: str) -> bool:
-    low = text.strip().lower()
-    if low in ("true", "1", "yes", "on"):
-        return True
-    if low in ("false", "0", "no", "off"):
-        return False
-    raise ValueError(f"expected a boolean (true/false), got {text!r}")
 
 
 @dataclass(frozen=True)
@@ -233,26 +224,7 @@ class FastSlam2Config:
     def with_overrides(self, overrides: Mapping[str, Any]) -> "FastSlam2Config":
         """A copy with fields replaced; string values (``"n_particles=500"`` style CLI
         input) are parsed to the field's type. Unknown fields raise ``ValueError``."""
-        fields = {f.name: f for f in dataclasses.fields(self)}
-        changes: dict[str, Any] = {}
-        for name, value in overrides.items():
-            if name not in fields:
-                raise ValueError(
-                    f"unknown FastSlam2Config field {name!r}; known fields: {', '.join(sorted(fields))}"
-                )
-            current = getattr(self, name)
-            if isinstance(value, str) and not isinstance(current, str):
-                try:
-                    if isinstance(current, bool):
-                        value = _parse_bool(value)
-                    elif isinstance(current, int):
-                        value = int(value)
-                    else:
-                        value = float(value)
-                except ValueError as exc:
-                    raise ValueError(f"FastSlam2Config.{name}: cannot parse {value!r}: {exc}") from None
-            changes[name] = value
-        return dataclasses.replace(self, **changes)
+        return replace_with_overrides(self, overrides)
 
 
 def _distinct_ratio(values: np.ndarray) -> np.ndarray:
