@@ -9,7 +9,7 @@ from filter.association import assign, circular_mean, eta_matrix, predicted_bear
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from filter_sim import CAMERA, detections_at, textures, true_bearings
+from tests.filter_sim import CAMERA, detections_at, textures, true_bearings
 
 G1, G2 = 3.8, 10.8
 

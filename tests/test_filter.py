@@ -11,7 +11,7 @@ from filter.config import FilterConfig
 from filter.interface import NEW_LANDMARK, SlamFilter
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
+from tests.filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
 
 DIAG_KEYS = {
     "ess_ratio", "unique_ancestor_ratio", "landmark_diversity", "position_spread_m",

@@ -10,7 +10,7 @@ from filter.config import FilterConfig
 from filter.interface import NEW_LANDMARK
 from filter.map_management import deletions, ruin_probability, update_capital
 from filter.particle_filter import ParticleFilter
-from filter_sim import CAMERA, detections_at, textures, true_bearings
+from tests.filter_sim import CAMERA, detections_at, textures, true_bearings
 
 
 def _ruin_by_linear_system(goal: int, p: float) -> np.ndarray:
