@@ -126,8 +126,9 @@ class FastSlam2Config:
         init_range_min_m, init_range_max_m: a new landmark's inverse depth starts as
             ``N(rho_0, sigma_rho^2)`` with ``rho_0 -+ 2 sigma_rho`` at ``1 / init_range_max_m``
             and ``1 / init_range_min_m``.
-        localise_depth_ratio: a landmark moves the pose (proposal and weight) only in
-            particles where its ``sigma_rho / rho`` is below this (``inf``: always).
+        localise_depth_ratio: a landmark moves the pose (the proposal) only in
+            particles where its ``sigma_rho / rho`` is below this (``inf``: always);
+            where held back, its bearing still weighs the particle, at the sampled pose.
         particle_gate: in one particle, a bearing whose ``nu^2 / S`` exceeds this (16: 4
             sigma) is an outlier of that particle's map: it updates neither the pose nor
             the landmark there, and weighs the particle by the density at the gate.
@@ -426,6 +427,7 @@ class FastSlam2:
         """FastSLAM 2.0 pose proposal from the associated bearings; sample; weight."""
         mean, cov = prior_mean.copy(), prior_cov.copy()
         log_lik = np.zeros(self._n)
+        held_back = np.zeros((self._n, z.shape[0]), dtype=bool)
         for a in range(z.shape[0]):  # a step's few bearings, folded in sequentially
             anchor, lm, sig = self.anchor[:, slots[a]], self.lm_mean[:, slots[a]], self.lm_cov[:, slots[a]]
             pred, h_pose, h_lm = inverse_depth_bearing(mean, anchor, lm)
@@ -437,7 +439,8 @@ class FastSlam2:
             # An outlier in this particle (its landmark hypothesis is far off) costs the
             # density at the gate and moves nothing: a linearised update at such an
             # innovation flings the pose and the landmark.
-            log_lik += np.where(use, gaussian_log_pdf(np.where(inlier, nu, np.sqrt(self.config.particle_gate * s_var)), s_var), 0.0)
+            log_lik += np.where(use, self._gated_log_pdf(nu, s_var), 0.0)
+            held_back[:, a] = ~use
             ok = use & inlier
             mean, cov = ekf_bearing_update(mean, cov, np.where(ok, nu, 0.0), h_pose, np.where(ok, z_var, np.inf))
             mean[:, 2] = wrap_angle(mean[:, 2])
@@ -448,7 +451,22 @@ class FastSlam2:
             root = evecs * np.sqrt(np.maximum(evals, 0.0))[:, None, :]
         self.pose = mean + (root @ self._rng.standard_normal((self._n, 3, 1)))[:, :, 0]
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
+        if held_back.any():
+            # A bearing held back from the proposal still weighs the particle, at the
+            # sampled pose (the FastSLAM 1.0 weight): dropping it would compare particles
+            # on different measurement sets, and a bearing's density (sigma ~ 2 mrad) is
+            # ~e^5, so the particles that do use a landmark would win by that alone.
+            pred, _, h_lm = self._predicted(self.pose, slots)
+            nu = wrap_angle(z[None, :] - pred)
+            z_var = r_var[None, :] + quad_form(h_lm, self.lm_cov[:, slots])
+            log_lik += np.sum(np.where(held_back, self._gated_log_pdf(nu, z_var), 0.0), axis=1)
         self.log_weights = self.log_weights + log_lik
+
+    def _gated_log_pdf(self, nu: np.ndarray, s_var: np.ndarray) -> np.ndarray:
+        """Log density of innovations ``nu`` (rad) with variance ``s_var`` (rad^2); beyond
+        ``particle_gate`` the density at the gate (an outlier of that particle's map)."""
+        gate = np.sqrt(self.config.particle_gate * s_var)
+        return gaussian_log_pdf(np.where(nu * nu < gate * gate, nu, gate), s_var)
 
     def _update_landmarks(self, z: np.ndarray, r_var: np.ndarray, slots: np.ndarray) -> None:
         """EKF update of each associated landmark (distinct slots) from the sampled poses."""

@@ -223,3 +223,25 @@ def test_inverse_depth_jacobians_match_finite_differences() -> None:
     for i in range(2):
         step = np.eye(2)[i] * eps
         assert (inverse_depth_bearing(pose, anchor, lm + step)[0] - bearing) / eps == pytest.approx(h_lm[i], abs=1e-6)
+
+
+def test_bearings_held_back_from_the_proposal_still_weigh_the_particles() -> None:
+    # localise_depth_ratio tiny: no landmark moves the pose, yet every associated bearing
+    # must weigh every particle alike -- a particle whose map disagrees loses weight.
+    cam = CameraModel()
+    config = FastSlam2Config(
+        n_particles=20, map_management="none", appearance_gate=False, localise_depth_ratio=1e-9, resample_threshold=0.0
+    )
+    slam = FastSlam2(config, cam, np.random.default_rng(3))
+    slam.update(detections(np.array([0.3])))
+    for _ in range(3):
+        slam.predict(np.array([0.3, 0.0]), DT_S)
+        slam.update(detections(np.array([0.3])))
+    slot = int(np.flatnonzero(slam.active)[0])
+    slam.lm_mean[0, slot, 0] += 0.05  # particle 0's landmark 10 sigma off the bearing
+    before = np.log(slam.snapshot().weights)
+    slam.predict(np.array([0.3, 0.0]), DT_S)
+    res = slam.update(detections(np.array([0.3])))
+    assert res.associations[0] == slam.ids[slot]
+    gain = np.log(slam.snapshot().weights) - before
+    assert gain[0] < np.median(gain[1:]) - 5.0
