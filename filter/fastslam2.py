@@ -91,6 +91,7 @@ from filter.interface import (
     MapEstimate,
     ParticleSnapshot,
     UpdateResult,
+    check_filter_arguments,
 )
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
@@ -248,19 +249,12 @@ class FastSlam2:
     """
 
     def __init__(self, config: FastSlam2Config, camera: CameraModel, rng: np.random.Generator) -> None:
-        if not isinstance(config, FastSlam2Config):
-            raise TypeError(f"config must be a FastSlam2Config, got {type(config).__name__}")
-        if not isinstance(camera, CameraModel):
-            raise TypeError(f"camera must be a CameraModel, got {type(camera).__name__}")
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        check_filter_arguments(config, FastSlam2Config, camera, rng)
         self.config = config
         self.camera = camera
         self._rng = rng
         self._resampler = get_resampler(config.resampling)
-        self._noise = OdometryNoise(
-            config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps
-        )
+        self._noise = OdometryNoise.of(config)
         n, m = int(config.n_particles), int(config.initial_capacity)
         self._n = n
         self.pose = np.zeros((n, 3))

@@ -13,6 +13,7 @@ from typing import Mapping, Protocol
 
 import numpy as np
 
+from envs.camera import CameraModel
 from filter.measurements import Detections
 
 #: ``UpdateResult.associations`` codes for detections not paired with a known landmark.
@@ -101,3 +102,13 @@ class SlamFilter(Protocol):
         ``position_spread_m``, ``heading_spread_rad``, ``n_landmarks``, ``resampled``
         (0/1), ``weight_underflow`` (0/1: every weight underflowed and the step recovered).
         """
+
+
+def check_filter_arguments(config: object, config_type: type, camera: object, rng: object) -> None:
+    """The constructor checks every estimator shares: ``TypeError`` naming a wrong argument."""
+    if not isinstance(config, config_type):
+        raise TypeError(f"config must be a {config_type.__name__}, got {type(config).__name__}")
+    if not isinstance(camera, CameraModel):
+        raise TypeError(f"camera must be a CameraModel, got {type(camera).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")

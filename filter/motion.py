@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +25,12 @@ class OdometryNoise:
     speed_mps: float
     turn_frac: float
     turn_radps: float
+
+    @classmethod
+    def of(cls, config: Any) -> "OdometryNoise":
+        """The noise of a filter config with fields ``speed_noise_frac``, ``speed_noise_mps``,
+        ``turn_noise_frac`` and ``turn_noise_radps`` (``FilterConfig``, ``FastSlam2Config``)."""
+        return cls(config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps)
 
 
 def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]:

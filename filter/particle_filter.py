@@ -34,7 +34,7 @@ from filter.collectors import StepRecord, default_collectors, summary
 from filter.config import FilterConfig
 from filter.crossover import crossover_landmarks
 from filter.initialisation import RangeGuess, landmark_particles
-from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult
+from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_filter_arguments
 from filter.map_management import deletions, update_capital
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
@@ -57,12 +57,7 @@ class ParticleFilter:
     """
 
     def __init__(self, config: FilterConfig, camera: CameraModel, rng: np.random.Generator) -> None:
-        if not isinstance(config, FilterConfig):
-            raise TypeError(f"config must be a FilterConfig, got {type(config).__name__}")
-        if not isinstance(camera, CameraModel):
-            raise TypeError(f"camera must be a CameraModel, got {type(camera).__name__}")
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        check_filter_arguments(config, FilterConfig, camera, rng)
         self.config = config
         self.camera = camera
         self._rng = rng
@@ -70,9 +65,7 @@ class ParticleFilter:
         template_shape = (camera.height_px, config.template_width_px) if self._uses_quality else None
         self._state = ParticleState(config.n_particles, config.initial_capacity, template_shape, config.track_diversity)
         self._resampler = get_resampler(config.resampling)
-        self._noise = OdometryNoise(
-            config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps
-        )
+        self._noise = OdometryNoise.of(config)
         r = camera.max_range_m
         self._guesses = (
             (RangeGuess(config.near_range_frac * r, config.near_spread_frac * r),
