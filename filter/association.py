@@ -76,6 +76,45 @@ def circular_mean(angles: np.ndarray, axis: int = 0, weights: np.ndarray | None 
     return np.arctan2(s, c)
 
 
+def stratified_subsample(n: int, size: int, rng: np.random.Generator) -> np.ndarray:
+    """``(size,)`` ascending distinct particle indices, one drawn uniformly from each of
+    ``size`` equal strata of ``[0, n)`` (``size <= n``).
+
+    Every particle is included with probability ~``size / n``, as in a simple random
+    sample without replacement; after resampling, copies of one ancestor sit next to each
+    other, so the strata also spread the sub-sample over the ancestors. One draw of
+    ``size`` uniforms, no shuffle of ``n``.
+    """
+    edges = (np.arange(size + 1) * n) // size
+    width = np.diff(edges)
+    # u * width can round up to width for u just below 1.
+    return edges[:-1] + np.minimum((rng.random(size) * width).astype(np.int64), width - 1)
+
+
+def robot_frame(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Landmarks in each particle's robot frame, without any angle function on the big arrays.
+
+    Args:
+        pose: ``(S, 3)`` poses.
+        landmarks: ``(S, W, 2)`` positions, same frame.
+
+    Returns:
+        ``(forward, left, range2)``, each ``(S, W)``: metres ahead along the heading,
+        metres to the left, squared range (m^2). The bearing is ``atan2(left, forward)``.
+    """
+    c = np.cos(pose[:, 2:3])
+    s = np.sin(pose[:, 2:3])
+    dx = landmarks[..., 0] - pose[:, 0:1]
+    dy = landmarks[..., 1] - pose[:, 1:2]
+    forward = c * dx
+    forward += s * dy
+    left = c * dy
+    left -= s * dx
+    range2 = dx * dx
+    range2 += dy * dy
+    return forward, left, range2
+
+
 def eta_matrix(
     bearing_rad: np.ndarray,
     variance_rad2: np.ndarray,
@@ -94,24 +133,50 @@ def eta_matrix(
     Returns:
         ``(K, W)`` float64.
     """
-    # Landmark-major (W, S): every reduction over the sub-sample runs along contiguous
-    # memory, and the (2, W S) operand of the product below needs no further copy.
-    s_count, w_count = sample_bearings.shape
-    bt = np.ascontiguousarray(sample_bearings.T)
-    b = np.empty((2, w_count, s_count))
-    np.cos(bt, out=b[0])
-    np.sin(bt, out=b[1])
-    centre = np.arctan2(b[1].mean(axis=1), b[0].mean(axis=1))
-    spread = np.mean(wrap_near(bt - centre[:, None]) ** 2, axis=1)
+    return eta_from_sight(bearing_rad, variance_rad2, np.cos(sample_bearings), np.sin(sample_bearings), mean_bearings)
+
+
+def eta_from_sight(
+    bearing_rad: np.ndarray,
+    variance_rad2: np.ndarray,
+    forward: np.ndarray,
+    left: np.ndarray,
+    mean_bearings: np.ndarray | None,
+    range2: np.ndarray | None = None,
+) -> np.ndarray:
+    """``eta_matrix`` from the sub-sample's robot-frame sight lines instead of bearings.
+
+    Args:
+        forward, left: ``(S, W)`` robot-frame coordinates of each landmark seen from each
+            sub-sample particle (``robot_frame``); the bearing is ``atan2(left, forward)``.
+        range2: ``(S, W)`` ``forward^2 + left^2`` when at hand (recomputed otherwise).
+        Others as in ``eta_matrix``.
+
+    The spread of the predicted bearing about its circular mean ``c`` is the mean square
+    of ``atan2`` of the sight line turned by ``-c``, which is the wrapped ``b - c``; the
+    best ``cos(z - b)`` over the sub-sample is ``(cos z, sin z) . (forward, left) / range``,
+    one ``(K, 2) x (2, S W)`` matrix product, and ``arccos`` recovers ``|nu|`` (to ~1e-8
+    rad, far below any bearing sigma). No ``cos``, ``sin`` or ``hypot`` runs on an
+    ``(S, W)`` array: numpy's float64 versions of those are not vectorised and cost
+    several times an ``arctan2``.
+    """
+    s_count, w_count = forward.shape
+    if range2 is None:
+        range2 = forward * forward + left * left
+    inv_range = 1.0 / np.sqrt(np.maximum(range2, 1e-300))
+    unit = np.empty((2, s_count, w_count))
+    np.multiply(forward, inv_range, out=unit[0])
+    np.multiply(left, inv_range, out=unit[1])
+    mean_dir = unit.mean(axis=1)
+    centre = np.arctan2(mean_dir[1], mean_dir[0])
+    cc, sc = np.cos(centre), np.sin(centre)
+    spread = np.mean(np.arctan2(left * cc - forward * sc, forward * cc + left * sc) ** 2, axis=0)
     sigma2 = variance_rad2[:, None] + spread[None, :]
     if mean_bearings is not None:
         nu = wrap_near(bearing_rad[:, None] - mean_bearings[None, :])
         return nu * nu / sigma2
-    # The smallest wrapped |nu| over the sub-sample is the largest cos(nu), and
-    # cos(z - b) = cos z cos b + sin z sin b is one (K, 2) x (2, W S) matrix product;
-    # arccos then recovers |nu| (to ~1e-8 rad, far below any bearing sigma).
     z = np.stack([np.cos(bearing_rad), np.sin(bearing_rad)], axis=1)
-    best_cos = np.max((z @ b.reshape(2, -1)).reshape(-1, w_count, s_count), axis=2)
+    best_cos = np.max((z @ unit.reshape(2, -1)).reshape(-1, s_count, w_count), axis=1)
     nu = np.arccos(np.clip(best_cos, -1.0, 1.0))
     return nu * nu / sigma2
 

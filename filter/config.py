@@ -67,12 +67,14 @@ class FilterConfig:
             likelihood and in the association test (1 = as reported).
 
     §4.1 BLX-α crossover (landmark particles only, once per update, after resampling; an
-    update that did not resample does not cross over):
+    update that did not resample does not cross over). Pairs of particles are drawn and
+    all their landmarks are crossed, each landmark with its own ``r``, so the same
+    ~``p_c`` of the particles moves in every landmark (``filter.crossover``):
         crossover: on/off.
         crossover_alpha: α >= 0 (paper 0.5); children lie on the parents' segment
             extended by ``α d`` at both ends.
         crossover_prob: p_c in [0, 1) (paper 0.1), the expected fraction of particles
-            moved per landmark.
+            moved.
 
     §4.2 batch update:
         batch_update: True sums the log-likelihoods of all of a frame's associated
@@ -91,8 +93,9 @@ class FilterConfig:
             starts a new one; in between the detection is ambiguous and unused.
         subsample_fraction, subsample_min: the sub-sample has
             ``max(subsample_min, round(subsample_fraction * N))`` particles (capped at N),
-            drawn without replacement once per update and shared by all landmarks
-            (project choice: 10 %, at least 10). It also gives the visibility fraction
+            drawn without replacement once per update (one particle from each of that
+            many equal strata of the particle index, ``association.stratified_subsample``)
+            and shared by all landmarks (project choice: 10 %, at least 10). It also gives the visibility fraction
             and the predicted-bearing spread in both association modes.
         visible_fraction: a landmark is predicted visible when at least this fraction of
             the sub-sample sees it in the field of view and within the camera's range
@@ -135,10 +138,10 @@ class FilterConfig:
     Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
         track_diversity: track exactly which particles share a landmark value, for the
-            ``landmark_diversity`` diagnostic (O(N C) int32 index work per update over the
-            active slots, ~1.5 ms of a ~5 ms step at N = 1000, C = 200 on a loaded 2-core
-            machine, ``benchmarks/filter_speed.py``); False skips it and reports NaN.
-            Changes nothing else.
+            ``landmark_diversity`` diagnostic (O(N C) index work per update over the
+            active slots, ~0.9 ms of a ~3.2 ms step at N = 1000, C = 200 on a loaded
+            2-core machine, ``benchmarks/filter_speed.py``); False skips it and reports
+            NaN. Changes nothing else.
     """
 
     n_particles: int = 1000

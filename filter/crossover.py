@@ -30,12 +30,12 @@ def blx_children(
     return child_i, x_i + x_j - child_i
 
 
-def pairs_per_landmark(n_particles: int, crossover_prob: float) -> int:
-    """Pairs drawn per landmark so that the expected moved fraction is ``crossover_prob``.
+def crossover_pairs(n_particles: int, crossover_prob: float) -> int:
+    """Pairs drawn per step so that the expected moved fraction is ``crossover_prob``.
 
-    Parents are drawn with replacement (independently per landmark, which is what makes
-    the operator cheap), so ``2P`` draws touch ``1 - exp(-2P/N)`` of the particles in
-    expectation; ``P = -N ln(1 - p_c) / 2`` makes that ``p_c``.
+    Pairs are drawn independently (a particle may be drawn twice), so ``2P`` draws touch
+    ``1 - exp(-2P/N)`` of the particles in expectation; ``P = -N ln(1 - p_c) / 2`` makes
+    that ``p_c``.
     """
     if crossover_prob <= 0.0:
         return 0
@@ -51,33 +51,37 @@ def crossover_landmarks(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply BLX-α in place to landmark slots ``slots`` of ``landmarks`` (``(N, C, 2)``).
 
-    For every slot, ``P`` pairs ``(i, j)``, ``i != j``, are drawn uniformly; all slots are
-    processed at once by flat indexing into ``landmarks`` seen as ``N * C`` complex
-    numbers ``x + iy`` (one gather per parent instead of two). When a particle is drawn in
-    two pairs of one slot, one of its children is kept.
+    ``P`` pairs of particles ``(i, j)``, ``i != j``, are drawn uniformly, and every
+    landmark of ``i`` in ``slots`` is crossed with the same landmark of ``j``, each
+    landmark with its own ``r``: a fraction ~``p_c`` of the particles moves (§4.1), in
+    every landmark. A particle's landmarks lie together in memory, so the pairs cost a
+    few cache lines each; ``landmarks`` is addressed as ``N * C`` complex numbers
+    ``x + iy`` (one gather per parent instead of two). When a particle is drawn in two
+    pairs, one of its children is kept.
 
     Returns:
-        ``(moved, changed)``: ``(A, 2P)`` int64 particle indices of the children in each
-        slot (rows align with ``slots``) and ``(A, 2P)`` bool, True where that particle's
-        final value differs from its value before the crossover (identical parents give
+        ``(moved, changed)``: ``(2P,)`` int64 indices of the particles drawn (``i`` then
+        ``j``) and ``(2P, A)`` bool, True where that particle's final value of landmark
+        ``slots[a]`` differs from its value before the crossover (identical parents give
         children equal to themselves), for the caller's distinct-value bookkeeping.
     """
     if landmarks.dtype != np.float64 or not landmarks.flags.c_contiguous:
         raise ValueError("crossover_landmarks needs a C-contiguous float64 landmarks array (it writes through a view)")
     n, capacity, _ = landmarks.shape
     a = slots.size
-    p = pairs_per_landmark(n, crossover_prob)
+    p = crossover_pairs(n, crossover_prob)
     if a == 0 or p == 0 or n < 2:
-        return np.zeros((a, 0), dtype=np.int64), np.zeros((a, 0), dtype=bool)
-    i = rng.integers(0, n, size=(a, p))
-    j = (i + rng.integers(1, n, size=(a, p))) % n
+        return np.zeros(0, dtype=np.int64), np.zeros((0, a), dtype=bool)
+    i = rng.integers(0, n, size=p)
+    j = rng.integers(0, n - 1, size=p)
+    j += j >= i  # uniform over the other N - 1 particles
     flat = landmarks.view(np.complex128).reshape(n * capacity)
-    fi = i * capacity + slots[:, None]
-    fj = j * capacity + slots[:, None]
+    fi = (i * capacity)[:, None] + slots
+    fj = (j * capacity)[:, None] + slots
     z_i, z_j = flat[fi], flat[fj]
-    child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((a, p)))
+    child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((p, a)))
     flat[fi] = child_i
     flat[fj] = child_j
     # Judged on the value each particle ends with: a particle drawn in two pairs keeps the
     # last write, which may come from a pair of identical parents (its value unchanged).
-    return np.concatenate([i, j], axis=1), np.concatenate([flat[fi] != z_i, flat[fj] != z_j], axis=1)
+    return np.concatenate([i, j]), np.concatenate([flat[fi] != z_i, flat[fj] != z_j])

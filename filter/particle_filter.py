@@ -118,14 +118,10 @@ class ParticleFilter:
         ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], variance[pairs], pair_slots, pair_q)
 
         if ancestors is not None and cfg.crossover:
-            active_slots = np.flatnonzero(st.active)
             moved, changed = crossover_landmarks(
-                st.landmarks, active_slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
+                st.landmarks, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
             )
-            if cfg.track_diversity:
-                # A moved particle gets the fresh label N + n (canonical labels are < N).
-                flat = (active_slots[:, None] * st.n + moved)[changed]
-                st.lineage.reshape(-1)[flat] = moved[changed] + st.n
+            st.mark_moved(slots, moved, changed)
 
         created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
         tied = frame.undecided_partner[pairs]
@@ -133,7 +129,7 @@ class ParticleFilter:
         hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
         deleted = self._manage_map(cand[visible], hit_slots, hit_q)
 
-        st.canonicalise()
+        st.count_distinct()
         self._record(ess, ancestors, underflow)
         self._step += 1
 
@@ -161,32 +157,31 @@ class ParticleFilter:
         """
         cfg, st = self.config, self._state
         k_count = bearing.size
-        keep = np.zeros(0, dtype=bool)
         if slots.size:
-            sub = np.sort(self._rng.choice(st.n, size=cfg.subsample_size, replace=False))
-            sub_bearing, sub_range = assoc.predicted_bearings(
-                st.pose[sub][:, None, :], np.take(st.landmarks[sub], slots, axis=1)
-            )
-            seen = self.camera.in_view(sub_bearing) & (sub_range <= self.camera.max_range_m)
-            fraction = seen.mean(axis=0)
+            sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
+            # Rows first, then columns: two plain gathers are ~8x faster than one 2-D fancy index.
+            forward, left, range2 = assoc.robot_frame(st.pose[sub], np.take(st.landmarks[sub], slots, axis=1))
+            fraction = self.camera.sees(forward, left, range2).mean(axis=0)
             keep = fraction > 0.0
-        if not np.any(keep):
+        if slots.size == 0 or not np.any(keep):
             empty = np.zeros(0, dtype=np.int64)
             frame = assoc.assign(
                 np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
                 cfg.gate_accept, cfg.gate_new,
             )
             return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
-        cand = slots[keep]
-        visible = fraction[keep] >= cfg.visible_fraction
-        sub_bearing = sub_bearing[:, keep]
+        cand = slots
+        if not np.all(keep):
+            cand, fraction = slots[keep], fraction[keep]
+            forward, left, range2 = forward[:, keep], left[:, keep], range2[:, keep]
+        visible = fraction >= cfg.visible_fraction
         mean_bearing = None
         if cfg.association == "nearest":
             w, _ = normalise_log_weights(st.log_weights)
             pose_mean = self._pose_mean(w)
             lm_mean = np.tensordot(w, np.take(st.landmarks, cand, axis=1), axes=(0, 0))
             mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], lm_mean)
-        eta = assoc.eta_matrix(bearing, variance, sub_bearing, mean_bearing)
+        eta = assoc.eta_from_sight(bearing, variance, forward, left, mean_bearing, range2)
 
         quality = np.full(eta.shape, np.nan)
         if self._uses_quality:
@@ -195,14 +190,15 @@ class ParticleFilter:
         appearance_ok = (
             ~(quality < cfg.appearance_threshold) if cfg.appearance_gate else np.ones(eta.shape, dtype=bool)
         )
-        col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
-        col_of_slot[cand] = np.arange(cand.size)
         partner_col = np.full(cand.size, -1, dtype=np.int64)
-        paired = st.partner[cand] >= 0
-        partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand][paired])]
+        paired = np.flatnonzero(st.partner[cand] >= 0)
+        if paired.size:
+            col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
+            col_of_slot[cand] = np.arange(cand.size)
+            partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
         frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
         frame = self._pick_pair_members(
-            frame, partner_col, eta, visible, appearance_ok, bearing, variance, sub_bearing, st.log_weights[sub]
+            frame, partner_col, eta, visible, appearance_ok, bearing, variance, forward, left, st.log_weights[sub]
         )
         return frame, cand, visible, quality
 
@@ -215,14 +211,15 @@ class ParticleFilter:
         appearance_ok: np.ndarray,
         bearing: np.ndarray,
         variance: np.ndarray,
-        sub_bearing: np.ndarray,
+        forward: np.ndarray,
+        left: np.ndarray,
         sub_log_weights: np.ndarray,
     ) -> assoc.FrameAssociation:
         """Decide between two pair members that both pass the gates (§6-7).
 
         The member with the larger marginal likelihood of the bearing,
         ``log sum_n w_n p(z | particle n)`` (estimated on the association sub-sample, whose
-        predicted bearings ``sub_bearing`` ``(S, W)`` are at hand), is associated and
+        robot-frame sight lines ``forward``, ``left`` ``(S, W)`` are at hand), is associated and
         weighted. A round of the pair's Gambler's-Ruin game is only played when that
         evidence is strong — the log ratio exceeds ``pair_decision_margin`` (3: a Bayes
         factor of ~20) — because before parallax both members explain the bearing about
@@ -242,7 +239,7 @@ class ParticleFilter:
         cols = np.concatenate([ws, ps])
         z = bearing[ks]
         var = variance[ks]
-        nu = wrap_angle(np.concatenate([z, z])[None, :] - sub_bearing[:, cols])
+        nu = wrap_angle(np.concatenate([z, z])[None, :] - np.arctan2(left[:, cols], forward[:, cols]))
         with np.errstate(divide="ignore", invalid="ignore"):
             lw = sub_log_weights[:, None] - 0.5 * nu * nu / np.concatenate([var, var])[None, :]
         top = lw.max(axis=0)
@@ -316,9 +313,7 @@ class ParticleFilter:
             st.landmarks[:, s] = landmark_particles(
                 st.pose, bearing, sigma, guess, cfg.min_range_frac * r_max, r_max, self._rng
             )
-            st.lineage[s] = np.arange(st.n)
-            st.active[s] = True
-            st.ids[s] = ids[:, kind]
+            st.activate(s, ids[:, kind])
             st.partner[s] = ids[:, 1 - kind] if n_kind == 2 else -1
             st.capital[s] = cfg.initial_capital
             st.confirmed[s] = False
@@ -359,8 +354,7 @@ class ParticleFilter:
             return np.zeros(0, dtype=np.int64)
         doomed = np.unique(doomed)
         gone = st.ids[doomed].copy()
-        st.active[doomed] = False
-        st.ids[doomed] = -1
+        st.deactivate(doomed)
         st.partner[np.isin(st.partner, gone)] = -1
         st.partner[doomed] = -1
         return gone

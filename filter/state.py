@@ -4,17 +4,19 @@ Each particle is a whole state vector (paper eq. 4): a pose and every landmark. 
 slots have a fixed capacity ``C`` that doubles when full; ``active`` marks the slots in
 use. Everything is in the filter frame (the robot's start pose), metres and radians.
 
-Distinct-value tracking: ``lineage[c, n]`` is a label such that two particles hold the
-same value of landmark slot ``c`` exactly when their labels are equal. Resampling gathers
-labels with the particles, the crossover gives each moved particle a fresh label
-(``N + n``), initialisation gives all ``N`` distinct labels, and ``canonicalise`` maps the
-labels back into ``[0, N)`` (each group labelled by the index of one of its members) and
-counts the groups, in O(N C) without sorting. Labels are int32 (half the memory traffic of
-intp; ``2 N C`` must stay below 2^31, checked at allocation), and only the active prefix
-of the slots (rows ``[0, hi)``, ``hi`` = highest active slot + 1; slots fill from the lowest
-free index) is gathered and relabelled: an inactive row is rewritten when its slot is
-initialised. With ``track_diversity=False`` none of this runs (and ``distinct`` is
-meaningless).
+Distinct-value tracking: each landmark slot ``c`` keeps, per particle, a label such that
+two particles hold the same value of that landmark exactly when their labels are equal.
+Labels live in ``[0, (B + 1) N)`` (``B = RELABEL_EVERY``) and are stored offset by the
+slot's table row, ``keys[c, n] = W c + label`` (``W >= (B + 1) N``), so that every
+slot's labels index one flat table without a per-step addition. Resampling gathers keys
+with the particles; initialisation gives all ``N`` distinct labels ``0 .. N-1``; the
+crossover gives each particle it moves a fresh label ``b N + n`` in the current *band*
+``b`` (1 to ``B``), which no particle of the slot can hold. ``count_distinct`` marks the
+labels in use in a boolean table and counts them per slot (one scatter over the active
+prefix of the slots, rows ``[0, hi)``, and a popcount of the table); every ``B`` bands it
+also relabels the keys back into ``[0, N)`` (each group labelled by one member's index)
+so that the bands can be reused. No sort anywhere. With ``track_diversity=False`` none
+of this runs (and ``distinct`` is meaningless).
 """
 
 from __future__ import annotations
@@ -45,6 +47,12 @@ class LandmarkBook:
     created_step: np.ndarray
 
 
+#: Crossover label bands between two relabellings (see the module doc).
+RELABEL_EVERY = 4
+
+_BOOK_FIELDS = ("distinct", "active", "ids", "partner", "capital", "confirmed", "quality", "created_step")
+
+
 class ParticleState:
     """Particle arrays (``N`` particles, ``C`` landmark slots) and landmark bookkeeping.
 
@@ -52,10 +60,14 @@ class ParticleState:
         pose: ``(N, 3)`` ``[x, y, phi]``.
         landmarks: ``(N, C, 2)`` landmark positions; only active slots are meaningful.
         log_weights: ``(N,)`` unnormalised log weights.
-        lineage: ``(C, N)`` distinct-value labels (see module doc).
-        distinct: ``(C,)`` distinct particle values per slot after ``canonicalise``.
+        keys: ``(R, N)`` intp distinct-value labels offset by ``W c`` (see module doc) of
+            slots ``[0, R)``, ``hi <= R <= C``: rows past the active prefix are dropped
+            when relabelling and restored when a slot beyond them is activated.
+        distinct: ``(C,)`` distinct particle values per slot after ``count_distinct``.
         active, ids, partner, capital, confirmed, quality, created_step: ``(C,)`` slot
-            bookkeeping (``partner`` holds the partner's *id*, -1 for none).
+            bookkeeping (``partner`` holds the partner's *id*, -1 for none). Change
+            ``active`` and ``ids`` only through ``activate`` / ``deactivate``, which keep
+            the cached slot order.
         templates: ``(C, H, T)`` float32 stored appearance templates, or None when the
             filter does not use appearance.
     """
@@ -74,9 +86,17 @@ class ParticleState:
     def _allocate(self, capacity: int) -> None:
         n = self.n
         self.landmarks = np.zeros((n, capacity, 2))
-        if 2 * n * capacity >= 2**31:
-            raise ValueError(f"{n} particles x {capacity} landmark slots exceed the int32 lineage labels")
-        self.lineage = np.broadcast_to(np.arange(n, dtype=np.int32), (capacity, n)).copy()
+        # Table row width: room for B + 1 label bands, a multiple of 8 for the popcount.
+        width = -(-(RELABEL_EVERY + 1) * n // 8) * 8
+        self._width = width
+        # (C, N): the key every particle would have if it held its own value.
+        self._own_keys = np.arange(capacity, dtype=np.intp)[:, None] * width + np.arange(n, dtype=np.intp)
+        self.keys = self._own_keys.copy()
+        self._band = 1
+        self._band_used = False
+        if self.track_diversity:
+            self._in_use = np.zeros(capacity * width, dtype=bool)
+            self._rep = np.empty(capacity * width, dtype=np.intp)
         self.distinct = np.zeros(capacity, dtype=np.int64)
         self.active = np.zeros(capacity, dtype=bool)
         self.ids = np.full(capacity, -1, dtype=np.int64)
@@ -88,24 +108,30 @@ class ParticleState:
         self.templates = (
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )
-        self._rows = self.lineage.copy()  # (C, N): row index n in every slot
-        self._offsets = (np.arange(capacity, dtype=np.int32) * np.int32(2 * n))[:, None]
-        self._rep = np.empty(capacity * 2 * n, dtype=np.int32)
+        self._refresh_slots()
 
     @property
     def capacity(self) -> int:
         """Number of landmark slots ``C``."""
         return int(self.active.size)
 
-    def active_slots(self) -> np.ndarray:
-        """``(A,)`` indices of the active slots in ascending landmark-id order."""
+    def _refresh_slots(self) -> None:
         slots = np.flatnonzero(self.active)
-        return slots[np.argsort(self.ids[slots], kind="stable")]
+        self._hi = int(slots[-1]) + 1 if slots.size else 0
+        self._slots = slots[np.argsort(self.ids[slots], kind="stable")]
+        self._slots.flags.writeable = False
+
+    def active_slots(self) -> np.ndarray:
+        """``(A,)`` indices of the active slots in ascending landmark-id order (read-only)."""
+        return self._slots
+
+    def active_end(self) -> int:
+        """``hi``: one past the highest active slot (0 when none is active)."""
+        return self._hi
 
     def slots_of(self, landmark_ids: np.ndarray) -> np.ndarray:
         """Slot indices holding the (active) ``landmark_ids``."""
-        slots = self.active_slots()
-        return slots[np.searchsorted(self.ids[slots], landmark_ids)]
+        return self._slots[np.searchsorted(self.ids[self._slots], landmark_ids)]
 
     def allocate(self, count: int) -> np.ndarray:
         """``(count,)`` free slot indices, doubling the capacity as often as needed."""
@@ -115,52 +141,94 @@ class ParticleState:
             free = np.flatnonzero(~self.active)
         return free[:count]
 
+    def activate(self, slots: np.ndarray, ids: np.ndarray) -> None:
+        """Mark ``slots`` active with landmark ``ids``; every particle's value counts as distinct."""
+        self.active[slots] = True
+        self.ids[slots] = ids
+        rows = self.keys.shape[0]
+        if slots.size and slots.max() >= rows:
+            self.keys = np.concatenate([self.keys, self._own_keys[rows:]])
+        self.keys[slots] = self._own_keys[slots]
+        self.distinct[slots] = self.n
+        self._refresh_slots()
+
+    def deactivate(self, slots: np.ndarray) -> None:
+        """Free ``slots`` (their ids become -1)."""
+        self.active[slots] = False
+        self.ids[slots] = -1
+        self._refresh_slots()
+
     def _grow(self) -> None:
         old = self.capacity
-        saved = {
-            name: getattr(self, name)
-            for name in ("landmarks", "lineage", "distinct", "active", "ids", "partner",
-                         "capital", "confirmed", "quality", "created_step", "templates")
-        }
+        saved = {name: getattr(self, name) for name in ("landmarks", "keys", "templates", *_BOOK_FIELDS)}
+        band, band_used = self._band, self._band_used
         self._allocate(2 * old)
+        self._band, self._band_used = band, band_used
         self.landmarks[:, :old] = saved["landmarks"]
-        self.lineage[:old] = saved["lineage"]
-        for name in ("distinct", "active", "ids", "partner", "capital", "confirmed", "quality", "created_step"):
+        rows = saved["keys"].shape[0]
+        self.keys[:rows] = saved["keys"]
+        for name in _BOOK_FIELDS:
             getattr(self, name)[:old] = saved[name]
         if self.templates is not None:
             self.templates[:old] = saved["templates"]
-
-    def active_end(self) -> int:
-        """``hi``: one past the highest active slot (0 when none is active)."""
-        active = np.flatnonzero(self.active)
-        return int(active[-1]) + 1 if active.size else 0
+        self._refresh_slots()
 
     def resample(self, ancestors: np.ndarray) -> None:
         """Replace every particle by a copy of ``ancestors[n]`` (fancy indexing copies)."""
         self.pose = self.pose[ancestors]
         self.landmarks = self.landmarks[ancestors]
-        hi = self.active_end()
-        # np.take keeps the rows C-contiguous; lineage[:, ancestors] would not be, and every
+        hi = self._hi
+        # np.take keeps the rows C-contiguous; keys[:, ancestors] would not be, and every
         # later pass over it would then stride across memory.
         if self.track_diversity and hi:
-            self.lineage[:hi] = np.take(self.lineage[:hi], ancestors, axis=1)
+            self.keys = np.take(self.keys[:hi], ancestors, axis=1)
         self.log_weights = np.zeros(self.n)
 
-    def canonicalise(self) -> None:
-        """Relabel ``lineage`` into ``[0, N)`` and count the distinct values of each active slot."""
-        hi = self.active_end()
+    def mark_moved(self, slots: np.ndarray, particles: np.ndarray, changed: np.ndarray) -> None:
+        """Give fresh labels to the particles whose value of a landmark the crossover changed.
+
+        Args:
+            slots: ``(A,)`` slot indices.
+            particles: ``(P,)`` particle indices.
+            changed: ``(P, A)`` bool, particle ``particles[p]``'s value of landmark
+                ``slots[a]`` was changed.
+        """
+        if not self.track_diversity or changed.size == 0:
+            return
+        n = self.n
+        flat = particles[:, None] + slots * n
+        # Fresh label b N + n, key W c + b N + n: nothing in the slot holds band b yet.
+        fresh = (particles + self._band * n)[:, None] + slots * self._width
+        self.keys.reshape(-1)[flat[changed]] = fresh[changed]
+        self._band_used = True
+
+    def count_distinct(self) -> None:
+        """Count the distinct values of each active slot into ``distinct`` (relabelling
+        the keys into ``[0, N)`` once every ``RELABEL_EVERY`` crossover bands)."""
+        hi = self._hi
         if hi == 0 or not self.track_diversity:
             return
-        key = self.lineage[:hi] + self._offsets[:hi]
-        rows = self._rows[:hi]
+        keys = self.keys[:hi]
+        in_use = self._in_use[: hi * self._width]
+        in_use[:] = False
+        in_use[keys] = True
+        # One byte per label: the set bits of the table's 64-bit words count the labels.
+        self.distinct[:hi] = np.bitwise_count(in_use.view(np.uint64)).reshape(hi, -1).sum(axis=1)
+        if not self._band_used:
+            return
+        self._band_used = False
+        if self._band < RELABEL_EVERY:
+            self._band += 1
+            return
+        self._band = 1
+        own = self._own_keys[:hi]
         # Any member may end up as a group's representative; all members then read it.
-        self._rep[key.ravel()] = rows.ravel()
-        self.lineage[:hi] = self._rep[key]
-        self.distinct[:hi] = np.count_nonzero(self.lineage[:hi] == rows, axis=1)
+        self._rep[keys] = own
+        self.keys = np.take(self._rep, keys)
 
     def book(self) -> LandmarkBook:
         """Bookkeeping of the active landmarks in ascending id order (copies)."""
-        s = self.active_slots()
+        s = self._slots
         return LandmarkBook(
             ids=self.ids[s].copy(),
             partner_ids=self.partner[s].copy(),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from filter.crossover import blx_children, crossover_landmarks, pairs_per_landmark
+from filter.crossover import blx_children, crossover_landmarks, crossover_pairs
 
 
 def test_children_lie_on_the_parent_segment_extended_by_alpha_d():
@@ -38,17 +38,20 @@ def test_alpha_zero_keeps_children_between_parents():
 
 
 def test_about_p_c_of_the_particles_move_in_every_landmark():
+    # The same particles move in every landmark: whole landmark parts are crossed.
     n, c = 4000, 6
     rng = np.random.default_rng(2)
     landmarks = rng.normal(size=(n, c, 2))
     before = landmarks.copy()
     slots = np.array([0, 2, 3, 5])
     moved, changed = crossover_landmarks(landmarks, slots, 0.5, 0.1, rng)
-    assert moved.shape == (4, 2 * pairs_per_landmark(n, 0.1)) and changed.all()
+    assert moved.shape == (2 * crossover_pairs(n, 0.1),) and changed.shape == (moved.size, 4) and changed.all()
     frac = np.any(landmarks != before, axis=2).mean(axis=0)
     # Binomial-ish fraction of 4000 particles: sd ~0.005; 0.02 is 4 sd.
     np.testing.assert_allclose(frac[slots], 0.1, atol=0.02)
     np.testing.assert_array_equal(frac[[1, 4]], 0.0)  # inactive slots untouched
+    moved_rows = np.any(landmarks != before, axis=(1, 2))
+    np.testing.assert_array_equal(np.any(landmarks[:, slots] != before[:, slots], axis=2), moved_rows[:, None] & np.ones(4, bool))
 
 
 def test_landmark_particle_means_are_unbiased_over_many_draws():
