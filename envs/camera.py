@@ -102,12 +102,11 @@ class CameraModel:
         f = self.focal_px
         return np.asarray(column_sigma_px, dtype=np.float64) * f / (f * f + (self.cx_px - u) ** 2)
 
-    def sees(self, forward_m: np.ndarray, left_m: np.ndarray, range2_m2: np.ndarray) -> np.ndarray:
-        """Boolean mask: a point at robot-frame ``(forward_m, left_m)`` with squared range
-        ``range2_m2`` lies in the field of view (``in_view`` of its bearing, no margin) and
-        within ``max_range_m``; no angle function, for large arrays."""
-        # |bearing| <= hfov / 2 with the point ahead  <=>  |left| * f <= cx * forward.
-        return (np.abs(left_m) * self.focal_px <= self.cx_px * forward_m) & (range2_m2 <= self.max_range_m**2)
+    def sees(self, bearing_rad: np.ndarray, range2_m2: np.ndarray) -> np.ndarray:
+        """Boolean mask: a point at robot-frame bearing ``bearing_rad`` (wrapped) and squared
+        range ``range2_m2`` is in the field of view (``in_view`` without margin: ``|bearing|
+        <= hfov / 2``) and within ``max_range_m``; two comparisons, for large arrays."""
+        return (np.abs(bearing_rad) <= 0.5 * self.hfov_rad) & (range2_m2 <= self.max_range_m**2)
 
     def in_view(self, bearing_rad: ArrayLike, margin_px: float = 0.0) -> np.ndarray:
         """Boolean mask: bearing projects inside the image, ``margin_px`` from each border."""

@@ -33,7 +33,13 @@ def wrap_near(angle: np.ndarray) -> np.ndarray:
     a = np.asarray(angle, dtype=np.float64)
     if a.size and not np.abs(a).max() <= 3.0 * np.pi:
         return wrap_angle(a)
-    out = a - _TWO_PI * (a > np.pi)
+    return wrap_within_3pi(a)
+
+
+def wrap_within_3pi(angle: np.ndarray) -> np.ndarray:
+    """``wrap_near`` for angles known to lie in (-3 pi, 3 pi] (sums and differences of up
+    to three wrapped angles), without its range check; NaN stays NaN."""
+    out = angle - _TWO_PI * (angle > np.pi)
     out += _TWO_PI * (out <= -np.pi)
     return out
 
@@ -60,13 +66,15 @@ def bearing_innovation(bearing_rad: np.ndarray, pose: np.ndarray, landmarks: np.
     Args:
         bearing_rad: ``(P,)`` measured bearings.
         pose: ``(N, 3)`` particle poses.
-        landmarks: ``(N, P, 2)`` the paired landmark of each bearing, per particle.
+        landmarks: ``(P, N)`` complex ``x + iy``, the paired landmark of each bearing, per
+            particle (slot-major, as ``ParticleState.lm``).
 
     Returns:
-        ``(N, P)`` in (-pi, pi]; one wrap and no range, as the weighting needs nothing else.
+        ``(P, N)`` in (-pi, pi]; one wrap and no range, as the weighting needs nothing else.
     """
-    pred = np.arctan2(landmarks[..., 1] - pose[:, 1:2], landmarks[..., 0] - pose[:, 0:1])
-    return wrap_near(bearing_rad[None, :] - pred + pose[:, 2:3])
+    offset = landmarks - (pose[:, 0] + 1j * pose[:, 1])[None, :]
+    pred = np.arctan2(offset.imag, offset.real)
+    return wrap_within_3pi(bearing_rad[:, None] - pred + pose[None, :, 2])
 
 
 def circular_mean(angles: np.ndarray, axis: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
@@ -91,28 +99,52 @@ def stratified_subsample(n: int, size: int, rng: np.random.Generator) -> np.ndar
     return edges[:-1] + np.minimum((rng.random(size) * width).astype(np.int64), width - 1)
 
 
-def robot_frame(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Landmarks in each particle's robot frame, without any angle function on the big arrays.
+@dataclass(frozen=True)
+class SightLines:
+    """Landmarks as seen from each particle of the association sub-sample (robot frame).
+
+    Landmark-major: row ``w`` holds landmark ``w`` seen from the ``S`` particles, so every
+    reduction over the sub-sample runs along contiguous memory.
+
+    Attributes:
+        bearing: ``(W, S)`` bearings in (-pi, pi], positive left.
+        range2: ``(W, S)`` squared ranges, m^2.
+        mean_direction: ``(2, W)`` mean over the sub-sample of the sight lines' unit
+            vectors ``[cos, sin]`` (its angle is the circular mean bearing).
+    """
+
+    bearing: np.ndarray
+    range2: np.ndarray
+    mean_direction: np.ndarray
+
+    def landmarks(self, keep: np.ndarray) -> "SightLines":
+        """The sight lines of the landmarks ``keep`` (a ``(W,)`` mask or indices)."""
+        return SightLines(self.bearing[keep], self.range2[keep], self.mean_direction[:, keep])
+
+
+def sight_lines(pose: np.ndarray, landmarks: np.ndarray) -> SightLines:
+    """Sight lines of ``W`` landmarks from ``S`` poses.
 
     Args:
         pose: ``(S, 3)`` poses.
-        landmarks: ``(S, W, 2)`` positions, same frame.
+        landmarks: ``(W, S)`` complex ``x + iy``: landmark ``w`` of sub-sample particle ``s``.
 
-    Returns:
-        ``(forward, left, range2)``, each ``(S, W)``: metres ahead along the heading,
-        metres to the left, squared range (m^2). The bearing is ``atan2(left, forward)``.
+    The offsets are turned into the robot frame as complex numbers, one multiplication by
+    ``exp(-i phi)``; the one angle function on the ``(W, S)`` arrays is a contiguous
+    ``arctan2`` (numpy's float64 ``cos``, ``sin`` and ``hypot`` are not vectorised and
+    cost several times an ``arctan2``).
     """
-    c = np.cos(pose[:, 2:3])
-    s = np.sin(pose[:, 2:3])
-    dx = landmarks[..., 0] - pose[:, 0:1]
-    dy = landmarks[..., 1] - pose[:, 1:2]
-    forward = c * dx
-    forward += s * dy
-    left = c * dy
-    left -= s * dx
-    range2 = dx * dx
-    range2 += dy * dy
-    return forward, left, range2
+    offset = landmarks - (pose[:, 0] + 1j * pose[:, 1])[None, :]
+    offset *= np.exp(-1j * pose[:, 2])[None, :]
+    forward = offset.real.copy()
+    left = offset.imag.copy()
+    range2 = forward * forward
+    range2 += left * left
+    inv_range = 1.0 / np.sqrt(np.maximum(range2, 1e-300))
+    s_count = range2.shape[1]
+    mean_direction = np.stack([np.einsum("ws,ws->w", forward, inv_range), np.einsum("ws,ws->w", left, inv_range)])
+    mean_direction /= s_count
+    return SightLines(np.arctan2(left, forward), range2, mean_direction)
 
 
 def eta_matrix(
@@ -133,52 +165,59 @@ def eta_matrix(
     Returns:
         ``(K, W)`` float64.
     """
-    return eta_from_sight(bearing_rad, variance_rad2, np.cos(sample_bearings), np.sin(sample_bearings), mean_bearings)
+    b = np.ascontiguousarray(wrap_near(np.asarray(sample_bearings, dtype=np.float64)).T)
+    sight = SightLines(b, np.ones(b.shape), np.stack([np.cos(b).mean(axis=1), np.sin(b).mean(axis=1)]))
+    return eta_from_sight(bearing_rad, variance_rad2, sight, mean_bearings)
 
 
 def eta_from_sight(
     bearing_rad: np.ndarray,
     variance_rad2: np.ndarray,
-    forward: np.ndarray,
-    left: np.ndarray,
+    sight: SightLines,
     mean_bearings: np.ndarray | None,
-    range2: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``eta_matrix`` from the sub-sample's robot-frame sight lines instead of bearings.
+    """``eta_matrix`` from the sub-sample's ``SightLines``.
+
+    ``sigma^2`` adds the spread of the predicted bearing about its circular mean (the
+    mean square of the wrapped deviation) to each detection's variance. For
+    ``diversified``, ``|nu|`` is the angular distance from each bearing to the nearest
+    sub-sample bearing (``nearest_on_circle``).
+    """
+    centre = np.arctan2(sight.mean_direction[1], sight.mean_direction[0])
+    deviation = wrap_within_3pi(sight.bearing - centre[:, None])
+    deviation *= deviation
+    sigma2 = variance_rad2[:, None] + deviation.mean(axis=1)[None, :]
+    if mean_bearings is not None:
+        nu = wrap_within_3pi(bearing_rad[:, None] - mean_bearings[None, :])
+    else:
+        nu = nearest_on_circle(bearing_rad, sight.bearing).T
+    return nu * nu / sigma2
+
+
+def nearest_on_circle(query_rad: np.ndarray, points_rad: np.ndarray) -> np.ndarray:
+    """Angular distance from each query to the nearest of each row's points.
 
     Args:
-        forward, left: ``(S, W)`` robot-frame coordinates of each landmark seen from each
-            sub-sample particle (``robot_frame``); the bearing is ``atan2(left, forward)``.
-        range2: ``(S, W)`` ``forward^2 + left^2`` when at hand (recomputed otherwise).
-        Others as in ``eta_matrix``.
+        query_rad: ``(K,)`` angles in (-pi, pi].
+        points_rad: ``(W, S)`` angles in (-pi, pi], ``S >= 1``.
 
-    The spread of the predicted bearing about its circular mean ``c`` is the mean square
-    of ``atan2`` of the sight line turned by ``-c``, which is the wrapped ``b - c``; the
-    best ``cos(z - b)`` over the sub-sample is ``(cos z, sin z) . (forward, left) / range``,
-    one ``(K, 2) x (2, S W)`` matrix product, and ``arccos`` recovers ``|nu|`` (to ~1e-8
-    rad, far below any bearing sigma). No ``cos``, ``sin`` or ``hypot`` runs on an
-    ``(S, W)`` array: numpy's float64 versions of those are not vectorised and cost
-    several times an ``arctan2``.
+    Returns:
+        ``(W, K)`` distances in [0, pi]: ``min_s |wrap(query_k - points_ws)|``, exact.
+
+    Each row is sorted once and the rows are laid end to end, ``8`` rad apart (more than
+    the span of a row), so one ``searchsorted`` finds every query's place in every row;
+    on a circle the nearest point is the predecessor or the successor there, the first
+    and last points of a row being neighbours across +-pi.
     """
-    s_count, w_count = forward.shape
-    if range2 is None:
-        range2 = forward * forward + left * left
-    inv_range = 1.0 / np.sqrt(np.maximum(range2, 1e-300))
-    unit = np.empty((2, s_count, w_count))
-    np.multiply(forward, inv_range, out=unit[0])
-    np.multiply(left, inv_range, out=unit[1])
-    mean_dir = unit.mean(axis=1)
-    centre = np.arctan2(mean_dir[1], mean_dir[0])
-    cc, sc = np.cos(centre), np.sin(centre)
-    spread = np.mean(np.arctan2(left * cc - forward * sc, forward * cc + left * sc) ** 2, axis=0)
-    sigma2 = variance_rad2[:, None] + spread[None, :]
-    if mean_bearings is not None:
-        nu = wrap_near(bearing_rad[:, None] - mean_bearings[None, :])
-        return nu * nu / sigma2
-    z = np.stack([np.cos(bearing_rad), np.sin(bearing_rad)], axis=1)
-    best_cos = np.max((z @ unit.reshape(2, -1)).reshape(-1, s_count, w_count), axis=1)
-    nu = np.arccos(np.clip(best_cos, -1.0, 1.0))
-    return nu * nu / sigma2
+    w_count, s_count = points_rad.shape
+    ordered = np.sort(points_rad, axis=1)
+    lift = 8.0 * np.arange(w_count)
+    place = np.searchsorted((ordered + lift[:, None]).ravel(), (query_rad[None, :] + lift[:, None]).ravel())
+    place = place.reshape(w_count, -1) - (s_count * np.arange(w_count))[:, None]  # 0 .. S within the row
+    rows = np.arange(w_count)[:, None]
+    after = np.abs(wrap_within_3pi(query_rad[None, :] - ordered[rows, place % s_count]))
+    before = np.abs(wrap_within_3pi(query_rad[None, :] - ordered[rows, place - 1]))
+    return np.minimum(after, before)
 
 
 @dataclass(frozen=True)
@@ -227,22 +266,27 @@ def assign(
     (§7): the one that fits wins a unit, its partner, visible but not associated, loses one.
     """
     k_count, w_count = eta.shape
-    landmark = np.full(k_count, -1, dtype=np.int64)
     bearing_ok = (eta < gate_accept) & associable[None, :]
     valid = bearing_ok & appearance_ok
     ks, ws = np.nonzero(valid)
     order = np.argsort(eta[ks, ws], kind="stable")
-    taken = np.zeros(w_count, dtype=bool)
-    # A loop over the few candidate pairs of one frame; each decision depends on the last.
-    for k, w in zip(ks[order], ws[order]):
-        if landmark[k] >= 0 or taken[w]:
+    # A loop over the few candidate pairs of one frame; each decision depends on the last
+    # (plain Python lists: numpy scalar indexing costs more than the loop itself).
+    chosen = [-1] * k_count
+    taken: set[int] = set()
+    partners = partner_col.tolist()
+    for k, w in zip(ks[order].tolist(), ws[order].tolist()):
+        if chosen[k] >= 0 or w in taken:
             continue
-        landmark[k] = w
-        taken[w] = True
-        if partner_col[w] >= 0:
-            taken[partner_col[w]] = True
+        chosen[k] = w
+        taken.add(w)
+        taken.add(partners[w])
+    landmark = np.array(chosen, dtype=np.int64)
     free = landmark < 0
-    new = free & np.all(eta > gate_new, axis=1)
-    rejected = free & ~new & np.any(bearing_ok & ~appearance_ok, axis=1)
-    code = np.where(landmark >= 0, 0, np.where(new, NEW_LANDMARK, np.where(rejected, APPEARANCE_REJECTED, AMBIGUOUS)))
-    return FrameAssociation(landmark=landmark, code=code.astype(np.int64))
+    new = free & (eta > gate_new).all(axis=1)
+    rejected = free & ~new & (bearing_ok & ~appearance_ok).any(axis=1)
+    code = np.full(k_count, AMBIGUOUS, dtype=np.int64)
+    code[rejected] = APPEARANCE_REJECTED
+    code[new] = NEW_LANDMARK
+    code[~free] = 0
+    return FrameAssociation(landmark=landmark, code=code)

@@ -67,14 +67,13 @@ class FilterConfig:
             likelihood and in the association test (1 = as reported).
 
     §4.1 BLX-α crossover (landmark particles only, once per update, after resampling; an
-    update that did not resample does not cross over). Pairs of particles are drawn and
-    all their landmarks are crossed, each landmark with its own ``r``, so the same
-    ~``p_c`` of the particles moves in every landmark (``filter.crossover``):
+    update that did not resample does not cross over). Each landmark draws its own
+    random pairs (``filter.crossover``):
         crossover: on/off.
         crossover_alpha: α >= 0 (paper 0.5); children lie on the parents' segment
             extended by ``α d`` at both ends.
         crossover_prob: p_c in [0, 1) (paper 0.1), the expected fraction of particles
-            moved.
+            moved per landmark.
 
     §4.2 batch update:
         batch_update: True sums the log-likelihoods of all of a frame's associated

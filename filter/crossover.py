@@ -23,19 +23,18 @@ def blx_children(
     ``x + iy`` arrays with ``r`` of the same shape.
     """
     d = x_j - x_i
-    # x~_i = r (x_i - a d) + (1 - r)(x_j + a d) = x_i + t d with t = (1 - r)(1 + 2a) - a;
-    # x~_j = x_i + x_j - x~_i keeps the pair's sum.
-    t = (1.0 - r) * (1.0 + 2.0 * alpha) - alpha
-    child_i = x_i + t * d
-    return child_i, x_i + x_j - child_i
+    # x~_i = r (x_i - a d) + (1 - r)(x_j + a d) = x_i + t d with t = (1 + a) - (1 + 2a) r,
+    # and x~_j = x_i + x_j - x~_i = x_j - t d keeps the pair's sum.
+    step = ((1.0 + alpha) - (1.0 + 2.0 * alpha) * r) * d
+    return x_i + step, x_j - step
 
 
 def crossover_pairs(n_particles: int, crossover_prob: float) -> int:
-    """Pairs drawn per step so that the expected moved fraction is ``crossover_prob``.
+    """Pairs drawn per landmark so that the expected moved fraction is ``crossover_prob``.
 
-    Pairs are drawn independently (a particle may be drawn twice), so ``2P`` draws touch
-    ``1 - exp(-2P/N)`` of the particles in expectation; ``P = -N ln(1 - p_c) / 2`` makes
-    that ``p_c``.
+    Parents are drawn with replacement (independently per landmark), so ``2P`` draws
+    touch ``1 - exp(-2P/N)`` of the particles in expectation; ``P = -N ln(1 - p_c) / 2``
+    makes that ``p_c``.
     """
     if crossover_prob <= 0.0:
         return 0
@@ -49,39 +48,47 @@ def crossover_landmarks(
     crossover_prob: float,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Apply BLX-α in place to landmark slots ``slots`` of ``landmarks`` (``(N, C, 2)``).
+    """Apply BLX-α in place to landmark slots ``slots`` of ``landmarks``.
 
-    ``P`` pairs of particles ``(i, j)``, ``i != j``, are drawn uniformly, and every
-    landmark of ``i`` in ``slots`` is crossed with the same landmark of ``j``, each
-    landmark with its own ``r``: a fraction ~``p_c`` of the particles moves (§4.1), in
-    every landmark. A particle's landmarks lie together in memory, so the pairs cost a
-    few cache lines each; ``landmarks`` is addressed as ``N * C`` complex numbers
-    ``x + iy`` (one gather per parent instead of two). When a particle is drawn in two
-    pairs, one of its children is kept.
+    Args:
+        landmarks: ``(R, N)`` complex128 slot-major landmark particles ``x + iy``
+            (``ParticleState.lm``); modified.
+        slots: ``(A,)`` slot indices (rows), all ``< R``.
+
+    For every slot, ``P`` pairs ``(i, j)``, ``i != j``, are drawn uniformly and
+    independently of the other slots; all slots are processed at once by flat indexing,
+    each slot's pairs within its own row of ``landmarks``. When a particle is drawn in two
+    pairs of one slot, one of its children is kept. (Crossing whole particles instead,
+    the same pairs for every landmark, mapped the Office world worse: over seeds 0-5 of
+    ``tests/test_filter_office.py`` the mean final position error was 0.27 m against
+    0.17 m, the landmark RMSE per true landmark 2.02 m against 1.65 m.)
 
     Returns:
-        ``(moved, changed)``: ``(2P,)`` int64 indices of the particles drawn (``i`` then
-        ``j``) and ``(2P, A)`` bool, True where that particle's final value of landmark
-        ``slots[a]`` differs from its value before the crossover (identical parents give
-        children equal to themselves), for the caller's distinct-value bookkeeping.
+        ``(index, changed)``, each ``(A, 2P)``: flat indices ``N c + n`` into
+        ``landmarks`` of the landmark particles drawn (per slot: the ``i`` of every pair,
+        then the ``j``), and True where that particle's final value differs from its value
+        before the crossover (identical parents give children equal to themselves), for
+        the caller's distinct-value bookkeeping.
     """
-    if landmarks.dtype != np.float64 or not landmarks.flags.c_contiguous:
-        raise ValueError("crossover_landmarks needs a C-contiguous float64 landmarks array (it writes through a view)")
-    n, capacity, _ = landmarks.shape
+    if landmarks.dtype != np.complex128 or landmarks.ndim != 2 or not landmarks.flags.c_contiguous:
+        raise ValueError("crossover_landmarks needs a C-contiguous (R, N) complex128 landmarks array")
+    rows, n = landmarks.shape
     a = slots.size
     p = crossover_pairs(n, crossover_prob)
-    if a == 0 or p == 0 or n < 2:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, a), dtype=bool)
-    i = rng.integers(0, n, size=p)
-    j = rng.integers(0, n - 1, size=p)
+    if a == 0 or p == 0:
+        return np.zeros((a, 0), dtype=np.int64), np.zeros((a, 0), dtype=bool)
+    i = rng.integers(0, n, size=(a, p))
+    j = rng.integers(0, n - 1, size=(a, p))
     j += j >= i  # uniform over the other N - 1 particles
-    flat = landmarks.view(np.complex128).reshape(n * capacity)
-    fi = (i * capacity)[:, None] + slots
-    fj = (j * capacity)[:, None] + slots
+    flat = landmarks.reshape(-1)
+    base = (slots * n)[:, None]
+    fi = base + i
+    fj = base + j
     z_i, z_j = flat[fi], flat[fj]
-    child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((p, a)))
+    child_i, child_j = blx_children(z_i, z_j, alpha, rng.random((a, p)))
     flat[fi] = child_i
     flat[fj] = child_j
     # Judged on the value each particle ends with: a particle drawn in two pairs keeps the
     # last write, which may come from a pair of identical parents (its value unchanged).
-    return np.concatenate([i, j]), np.concatenate([flat[fi] != z_i, flat[fj] != z_j])
+    changed = np.concatenate([flat[fi] != z_i, flat[fj] != z_j], axis=1)
+    return np.concatenate([fi, fj], axis=1), changed

@@ -50,6 +50,8 @@ class Detections:
             raise ValueError(
                 f"Detections.templates must have shape ({k[0]}, H, T), got {np.shape(self.templates)}"
             )
+        if np.asarray(self.templates).dtype.kind not in "biuf" or not np.all(np.isfinite(self.templates)):
+            raise ValueError("Detections.templates must be real numbers, without NaN or inf")
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("Detections.bearing_rad contains NaN or inf")
         if not np.all(np.isfinite(self.sigma_rad)) or np.any(np.asarray(self.sigma_rad) <= 0):

@@ -40,7 +40,7 @@ from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from filter.state import LandmarkBook, ParticleState
-from filter.vision.quality import uiqi_pairs
+from filter.vision.quality import uiqi_rows
 
 
 class ParticleFilter:
@@ -105,23 +105,26 @@ class ParticleFilter:
                 f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
                 f"{st.template_shape} (camera.height_px, FilterConfig.template_width_px)"
             )
-        bearing = np.asarray(detections.bearing_rad, dtype=np.float64)
+        # Wrapped once here: every later innovation is a difference of wrapped angles.
+        bearing = wrap_angle(np.asarray(detections.bearing_rad, dtype=np.float64))
         variance = (np.asarray(detections.sigma_rad, dtype=np.float64) * cfg.sigma_inflation) ** 2
+        # A variance that underflowed to 0 gives inf here and -inf/NaN log-likelihoods,
+        # caught as a total underflow by the weighting.
+        with np.errstate(divide="ignore"):
+            half_precision = 0.5 / variance
         slots = st.active_slots()
 
-        frame, cand, visible, quality = self._associate(detections, bearing, variance, slots)
+        frame, cand, visible, quality = self._associate(detections, bearing, variance, half_precision, slots)
         pairs = np.flatnonzero(frame.landmark >= 0)
         pair_slots = cand[frame.landmark[pairs]]
         associations = frame.code.copy()
         associations[pairs] = st.ids[pair_slots]
         pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
-        ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], variance[pairs], pair_slots, pair_q)
+        ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
 
         if ancestors is not None and cfg.crossover:
-            moved, changed = crossover_landmarks(
-                st.landmarks, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng
-            )
-            st.mark_moved(slots, moved, changed)
+            index, changed = crossover_landmarks(st.lm, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng)
+            st.mark_moved(slots, index, changed)
 
         created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
         tied = frame.undecided_partner[pairs]
@@ -146,7 +149,12 @@ class ParticleFilter:
         )
 
     def _associate(
-        self, detections: Detections, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray
+        self,
+        detections: Detections,
+        bearing: np.ndarray,
+        variance: np.ndarray,
+        half_precision: np.ndarray,
+        slots: np.ndarray,
     ) -> tuple[assoc.FrameAssociation, np.ndarray, np.ndarray, np.ndarray]:
         """Associate the frame against the landmarks any sub-sample particle sees.
 
@@ -159,9 +167,9 @@ class ParticleFilter:
         k_count = bearing.size
         if slots.size:
             sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
-            # Rows first, then columns: two plain gathers are ~8x faster than one 2-D fancy index.
-            forward, left, range2 = assoc.robot_frame(st.pose[sub], np.take(st.landmarks[sub], slots, axis=1))
-            fraction = self.camera.sees(forward, left, range2).mean(axis=0)
+            # (A, S): each landmark's sub-sample values lie within one row of lm.
+            sight = assoc.sight_lines(st.pose[sub], st.lm.reshape(-1)[(slots * st.n)[:, None] + sub])
+            fraction = self.camera.sees(sight.bearing, sight.range2).mean(axis=1)
             keep = fraction > 0.0
         if slots.size == 0 or not np.any(keep):
             empty = np.zeros(0, dtype=np.int64)
@@ -173,20 +181,24 @@ class ParticleFilter:
         cand = slots
         if not np.all(keep):
             cand, fraction = slots[keep], fraction[keep]
-            forward, left, range2 = forward[:, keep], left[:, keep], range2[:, keep]
+            sight = sight.landmarks(keep)
         visible = fraction >= cfg.visible_fraction
         mean_bearing = None
         if cfg.association == "nearest":
             w, _ = normalise_log_weights(st.log_weights)
             pose_mean = self._pose_mean(w)
-            lm_mean = np.tensordot(w, np.take(st.landmarks, cand, axis=1), axes=(0, 0))
-            mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], lm_mean)
-        eta = assoc.eta_from_sight(bearing, variance, forward, left, mean_bearing, range2)
+            lm_mean = st.lm[cand] @ w
+            mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
+        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing)
 
         quality = np.full(eta.shape, np.nan)
         if self._uses_quality:
             ks, ws = np.nonzero((eta < cfg.gate_accept) & visible[None, :])
-            quality[ks, ws] = uiqi_pairs(st.templates[cand[ws]], detections.templates[ks])
+            # Both sides were checked when they entered (Detections validates its templates).
+            pixels = st.template_shape[0] * st.template_shape[1]
+            quality[ks, ws] = uiqi_rows(
+                st.templates[cand[ws]].reshape(ks.size, pixels), detections.templates[ks].reshape(ks.size, pixels)
+            )
         appearance_ok = (
             ~(quality < cfg.appearance_threshold) if cfg.appearance_gate else np.ones(eta.shape, dtype=bool)
         )
@@ -198,7 +210,7 @@ class ParticleFilter:
             partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
         frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
         frame = self._pick_pair_members(
-            frame, partner_col, eta, visible, appearance_ok, bearing, variance, forward, left, st.log_weights[sub]
+            frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
         return frame, cand, visible, quality
 
@@ -210,16 +222,15 @@ class ParticleFilter:
         visible: np.ndarray,
         appearance_ok: np.ndarray,
         bearing: np.ndarray,
-        variance: np.ndarray,
-        forward: np.ndarray,
-        left: np.ndarray,
+        half_precision: np.ndarray,
+        sub_bearing: np.ndarray,
         sub_log_weights: np.ndarray,
     ) -> assoc.FrameAssociation:
         """Decide between two pair members that both pass the gates (§6-7).
 
         The member with the larger marginal likelihood of the bearing,
         ``log sum_n w_n p(z | particle n)`` (estimated on the association sub-sample, whose
-        robot-frame sight lines ``forward``, ``left`` ``(S, W)`` are at hand), is associated and
+        predicted bearings ``sub_bearing`` ``(W, S)`` are at hand), is associated and
         weighted. A round of the pair's Gambler's-Ruin game is only played when that
         evidence is strong — the log ratio exceeds ``pair_decision_margin`` (3: a Bayes
         factor of ~20) — because before parallax both members explain the bearing about
@@ -237,11 +248,9 @@ class ParticleFilter:
             return frame
         ks, ws, ps = ks[both], ws[both], ps[both]
         cols = np.concatenate([ws, ps])
-        z = bearing[ks]
-        var = variance[ks]
-        nu = wrap_angle(np.concatenate([z, z])[None, :] - np.arctan2(left[:, cols], forward[:, cols]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lw = sub_log_weights[:, None] - 0.5 * nu * nu / np.concatenate([var, var])[None, :]
+        z = np.tile(bearing[ks], 2)
+        nu = assoc.wrap_within_3pi(z[None, :] - sub_bearing[cols].T)
+        lw = sub_log_weights[:, None] - nu * nu * np.tile(half_precision[ks], 2)[None, :]
         top = lw.max(axis=0)
         evidence = top + np.log(np.exp(lw - top).sum(axis=0))
         gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
@@ -252,18 +261,18 @@ class ParticleFilter:
         undecided[ks[tie]] = np.where(gain[tie] > 0.0, ws[tie], ps[tie])
         return assoc.FrameAssociation(landmark=landmark, code=frame.code, undecided_partner=undecided)
 
-    def _log_likelihood(self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """``(N, P)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``."""
-        st = self._state
-        # np.take keeps the gathered (N, P, 2) C-contiguous (landmarks[:, slots] does not).
-        nu = assoc.bearing_innovation(bearing, st.pose, np.take(st.landmarks, slots, axis=1))
-        # A variance that underflowed to 0 gives -inf/NaN: caught as a total underflow.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ll = -0.5 * nu * nu / variance[None, :]
-        return ll * q[None, :] if self.config.quality_exponent else ll
+    def _log_likelihood(self, bearing: np.ndarray, half_precision: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``(P, N)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``.
+
+        ``half_precision`` is ``1 / (2 sigma^2)`` of each pairing's bearing.
+        """
+        nu = assoc.bearing_innovation(bearing, self._state.pose, self._state.lm[slots])
+        scale = -half_precision * q if self.config.quality_exponent else -half_precision
+        with np.errstate(invalid="ignore"):  # 0 * inf from an underflowed variance
+            return nu * nu * scale[:, None]
 
     def _weight_and_resample(
-        self, bearing: np.ndarray, variance: np.ndarray, slots: np.ndarray, q: np.ndarray
+        self, bearing: np.ndarray, half_precision: np.ndarray, slots: np.ndarray, q: np.ndarray
     ) -> tuple[float, np.ndarray | None, bool]:
         """Weight by the associated measurements and resample (batch or sequential).
 
@@ -275,13 +284,13 @@ class ParticleFilter:
         if slots.size == 0:
             w, _ = normalise_log_weights(st.log_weights)
             return effective_sample_size(w) / n, None, False
-        ll = self._log_likelihood(bearing, variance, slots, q)
+        ll = self._log_likelihood(bearing, half_precision, slots, q)
         groups = [np.arange(slots.size)] if cfg.batch_update else [np.array([i]) for i in range(slots.size)]
         ess_min, ancestors, underflow = 1.0, None, False
         for g in groups:
             if ancestors is not None:
-                ll[:, g] = self._log_likelihood(bearing[g], variance[g], slots[g], q[g])
-            w, lost = normalise_log_weights(st.log_weights + ll[:, g].sum(axis=1))
+                ll[g] = self._log_likelihood(bearing[g], half_precision[g], slots[g], q[g])
+            w, lost = normalise_log_weights(st.log_weights + ll[g].sum(axis=0))
             if lost:
                 underflow = True
                 st.log_weights = np.zeros(n)
@@ -310,10 +319,9 @@ class ParticleFilter:
         sigma = np.asarray(detections.sigma_rad, dtype=np.float64)[new] * cfg.sigma_inflation
         for kind, guess in enumerate(self._guesses):
             s = slots[:, kind]
-            st.landmarks[:, s] = landmark_particles(
-                st.pose, bearing, sigma, guess, cfg.min_range_frac * r_max, r_max, self._rng
-            )
             st.activate(s, ids[:, kind])
+            xy = landmark_particles(st.pose, bearing, sigma, guess, cfg.min_range_frac * r_max, r_max, self._rng)
+            st.lm[s] = (xy[..., 0] + 1j * xy[..., 1]).T
             st.partner[s] = ids[:, 1 - kind] if n_kind == 2 else -1
             st.capital[s] = cfg.initial_capital
             st.confirmed[s] = False
@@ -361,7 +369,8 @@ class ParticleFilter:
 
     def _record(self, ess: float, ancestors: np.ndarray | None, underflow: bool) -> None:
         st = self._state
-        w, _ = normalise_log_weights(st.log_weights)
+        # Right after resampling the weights are uniform: no log-sum-exp needed.
+        w = np.full(st.n, 1.0 / st.n) if not st.log_weights.any() else normalise_log_weights(st.log_weights)[0]
         unique = 1.0 if ancestors is None else np.count_nonzero(np.bincount(ancestors, minlength=st.n)) / st.n
         record = StepRecord(
             ess_ratio=ess,
@@ -388,20 +397,19 @@ class ParticleFilter:
         resid = st.pose - mean
         resid[:, 2] = wrap_angle(resid[:, 2])
         slots = st.active_slots()
-        lm = np.take(st.landmarks, slots, axis=1)
-        # Weighted sums as matrix-vector products (BLAS), not einsum: this runs every step.
-        lm_mean = np.tensordot(w, lm, axes=(0, 0))
-        d = lm - lm_mean
-        dx, dy = d[..., 0], d[..., 1]
+        lm = st.lm[slots]
+        lm_mean = lm @ w
+        d = lm - lm_mean[:, None]
+        dx, dy = d.real, d.imag
         covs = np.empty((slots.size, 2, 2))
-        covs[:, 0, 0] = w @ (dx * dx)
-        covs[:, 1, 1] = w @ (dy * dy)
-        covs[:, 0, 1] = covs[:, 1, 0] = w @ (dx * dy)
+        covs[:, 0, 0] = (dx * dx) @ w
+        covs[:, 1, 1] = (dy * dy) @ w
+        covs[:, 0, 1] = covs[:, 1, 0] = (dx * dy) @ w
         return MapEstimate(
             pose_mean=mean,
             pose_cov=(resid * w[:, None]).T @ resid,
             landmark_ids=st.ids[slots].copy(),
-            landmark_means=lm_mean,
+            landmark_means=np.stack([lm_mean.real, lm_mean.imag], axis=1),
             landmark_covs=covs,
         )
 
@@ -411,7 +419,10 @@ class ParticleFilter:
         w, _ = normalise_log_weights(st.log_weights)
         slots = st.active_slots()
         return ParticleSnapshot(
-            pose=st.pose.copy(), landmarks=np.take(st.landmarks, slots, axis=1), landmark_ids=st.ids[slots].copy(), weights=w
+            pose=st.pose.copy(),
+            landmarks=np.ascontiguousarray(st.landmarks[:, slots]),
+            landmark_ids=st.ids[slots].copy(),
+            weights=w,
         )
 
     def diagnostics(self) -> Mapping[str, np.ndarray]:

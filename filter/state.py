@@ -4,6 +4,18 @@ Each particle is a whole state vector (paper eq. 4): a pose and every landmark. 
 slots have a fixed capacity ``C`` that doubles when full; ``active`` marks the slots in
 use. Everything is in the filter frame (the robot's start pose), metres and radians.
 
+The landmark particles are stored slot-major, as complex numbers ``x + iy``: ``lm[c, n]``
+is particle ``n``'s landmark ``c``, and ``landmarks`` views the same memory as ``(N, R, 2)``.
+Every per-landmark pass (the likelihood of the associated landmarks, the association
+sub-sample, the crossover, the estimates) then reads contiguous rows; with the
+particle-major ``(N, C, 2)`` layout each of them strided across the whole array, one
+cache miss per particle (measured: the likelihood of 8 landmarks at N = 1000 took 0.5 ms
+in a filter step against 0.1 ms with the array in cache). Resampling gathers the rows of
+the active prefix (rows ``[0, hi)``, ``hi`` = highest active slot + 1; slots fill from
+the lowest free index), so ``lm`` and ``keys`` hold ``R`` rows, ``hi <= R <= C``: rows
+past the prefix are dropped by resampling and restored when a slot beyond them is
+activated.
+
 Distinct-value tracking: each landmark slot ``c`` keeps, per particle, a label such that
 two particles hold the same value of that landmark exactly when their labels are equal.
 Labels live in ``[0, (B + 1) N)`` (``B = RELABEL_EVERY``) and are stored offset by the
@@ -58,11 +70,11 @@ class ParticleState:
 
     Attributes:
         pose: ``(N, 3)`` ``[x, y, phi]``.
-        landmarks: ``(N, C, 2)`` landmark positions; only active slots are meaningful.
+        lm: ``(R, N)`` complex128 landmark positions ``x + iy`` (see module doc); only
+            active slots are meaningful.
         log_weights: ``(N,)`` unnormalised log weights.
-        keys: ``(R, N)`` intp distinct-value labels offset by ``W c`` (see module doc) of
-            slots ``[0, R)``, ``hi <= R <= C``: rows past the active prefix are dropped
-            when relabelling and restored when a slot beyond them is activated.
+        keys: ``(R', N)`` intp distinct-value labels offset by ``W c`` (see module doc),
+            ``hi <= R' <= C`` rows like ``lm``.
         distinct: ``(C,)`` distinct particle values per slot after ``count_distinct``.
         active, ids, partner, capital, confirmed, quality, created_step: ``(C,)`` slot
             bookkeeping (``partner`` holds the partner's *id*, -1 for none). Change
@@ -85,7 +97,7 @@ class ParticleState:
 
     def _allocate(self, capacity: int) -> None:
         n = self.n
-        self.landmarks = np.zeros((n, capacity, 2))
+        self.lm = np.zeros((capacity, n), dtype=np.complex128)
         # Table row width: room for B + 1 label bands, a multiple of 8 for the popcount.
         width = -(-(RELABEL_EVERY + 1) * n // 8) * 8
         self._width = width
@@ -109,6 +121,11 @@ class ParticleState:
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )
         self._refresh_slots()
+
+    @property
+    def landmarks(self) -> np.ndarray:
+        """``(N, R, 2)`` float64 view of ``lm`` (``[..., 0]`` x, ``[..., 1]`` y), no copy."""
+        return self.lm.view(np.float64).reshape(self.lm.shape[0], self.n, 2).transpose(1, 0, 2)
 
     @property
     def capacity(self) -> int:
@@ -145,9 +162,10 @@ class ParticleState:
         """Mark ``slots`` active with landmark ``ids``; every particle's value counts as distinct."""
         self.active[slots] = True
         self.ids[slots] = ids
-        rows = self.keys.shape[0]
-        if slots.size and slots.max() >= rows:
-            self.keys = np.concatenate([self.keys, self._own_keys[rows:]])
+        if slots.size and slots.max() >= self.lm.shape[0]:
+            self.lm = np.concatenate([self.lm, np.zeros((self.capacity - self.lm.shape[0], self.n), np.complex128)])
+        if slots.size and slots.max() >= self.keys.shape[0]:
+            self.keys = np.concatenate([self.keys, self._own_keys[self.keys.shape[0] :]])
         self.keys[slots] = self._own_keys[slots]
         self.distinct[slots] = self.n
         self._refresh_slots()
@@ -160,13 +178,12 @@ class ParticleState:
 
     def _grow(self) -> None:
         old = self.capacity
-        saved = {name: getattr(self, name) for name in ("landmarks", "keys", "templates", *_BOOK_FIELDS)}
+        saved = {name: getattr(self, name) for name in ("lm", "keys", "templates", *_BOOK_FIELDS)}
         band, band_used = self._band, self._band_used
         self._allocate(2 * old)
         self._band, self._band_used = band, band_used
-        self.landmarks[:, :old] = saved["landmarks"]
-        rows = saved["keys"].shape[0]
-        self.keys[:rows] = saved["keys"]
+        self.lm[: saved["lm"].shape[0]] = saved["lm"]
+        self.keys[: saved["keys"].shape[0]] = saved["keys"]
         for name in _BOOK_FIELDS:
             getattr(self, name)[:old] = saved[name]
         if self.templates is not None:
@@ -176,30 +193,29 @@ class ParticleState:
     def resample(self, ancestors: np.ndarray) -> None:
         """Replace every particle by a copy of ``ancestors[n]`` (fancy indexing copies)."""
         self.pose = self.pose[ancestors]
-        self.landmarks = self.landmarks[ancestors]
         hi = self._hi
-        # np.take keeps the rows C-contiguous; keys[:, ancestors] would not be, and every
-        # later pass over it would then stride across memory.
+        # np.take along the rows is as fast as a row gather of the particle-major layout
+        # and keeps the result C-contiguous (lm[:hi, ancestors] would be slower).
+        self.lm = np.take(self.lm[:hi], ancestors, axis=1)
         if self.track_diversity and hi:
             self.keys = np.take(self.keys[:hi], ancestors, axis=1)
         self.log_weights = np.zeros(self.n)
 
-    def mark_moved(self, slots: np.ndarray, particles: np.ndarray, changed: np.ndarray) -> None:
-        """Give fresh labels to the particles whose value of a landmark the crossover changed.
+    def mark_moved(self, slots: np.ndarray, index: np.ndarray, changed: np.ndarray) -> None:
+        """Give fresh labels to the landmark particles the crossover changed.
 
         Args:
-            slots: ``(A,)`` slot indices.
-            particles: ``(P,)`` particle indices.
-            changed: ``(P, A)`` bool, particle ``particles[p]``'s value of landmark
-                ``slots[a]`` was changed.
+            slots: ``(A,)`` the crossed slots.
+            index: ``(A, P)`` flat indices ``N c + n`` (slot ``c = slots[a]``, particle
+                ``n``) into ``lm``.
+            changed: ``(A, P)`` bool: that landmark particle's value was changed.
         """
-        if not self.track_diversity or changed.size == 0:
+        if not self.track_diversity or not changed.any():
             return
-        n = self.n
-        flat = particles[:, None] + slots * n
-        # Fresh label b N + n, key W c + b N + n: nothing in the slot holds band b yet.
-        fresh = (particles + self._band * n)[:, None] + slots * self._width
-        self.keys.reshape(-1)[flat[changed]] = fresh[changed]
+        # Fresh label b N + n, key W c + b N + n = (N c + n) + (W - N) c + b N: nothing in
+        # the slot holds band b yet.
+        fresh = index + ((self._width - self.n) * slots + self._band * self.n)[:, None]
+        self.keys.reshape(-1)[index[changed]] = fresh[changed]
         self._band_used = True
 
     def count_distinct(self) -> None:

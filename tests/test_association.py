@@ -134,3 +134,17 @@ def test_wrap_near_equals_wrap_angle_and_falls_back_outside_three_pi():
     assert wrap_near(np.array([-np.pi]))[0] == np.pi
     far = np.array([10 * np.pi + 0.1, -7.5])
     np.testing.assert_array_equal(wrap_near(far), wrap_angle(far))
+
+
+def test_nearest_on_circle_matches_brute_force_across_pi():
+    from filter.association import nearest_on_circle
+
+    rng = np.random.default_rng(3)
+    points = wrap_angle(rng.normal(np.pi, 0.4, (30, 17)))  # rows straddle +-pi
+    points[:5] = rng.uniform(-np.pi, np.pi, (5, 17))
+    points[5, :] = 0.25  # one repeated point
+    query = np.concatenate([wrap_angle(rng.uniform(-np.pi, np.pi, 9)), [np.pi, -np.pi + 1e-12, 0.25]])
+    brute = np.abs(wrap_angle(query[None, :, None] - points[:, None, :])).min(axis=2)
+    np.testing.assert_allclose(nearest_on_circle(query, points), brute, rtol=0, atol=1e-12)
+    single = nearest_on_circle(np.array([3.0]), np.array([[-3.0]]))
+    np.testing.assert_allclose(single, [[2 * np.pi - 6.0]], atol=1e-12)

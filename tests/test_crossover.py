@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from filter.crossover import blx_children, crossover_landmarks, crossover_pairs
 
@@ -37,21 +38,27 @@ def test_alpha_zero_keeps_children_between_parents():
     assert t.min() >= -1e-12 and t.max() <= 1 + 1e-12
 
 
+def _slot_major(landmarks: np.ndarray) -> np.ndarray:
+    """(N, C, 2) float -> (C, N) complex, the filter's storage."""
+    return np.ascontiguousarray((landmarks[..., 0] + 1j * landmarks[..., 1]).T)
+
+
 def test_about_p_c_of_the_particles_move_in_every_landmark():
-    # The same particles move in every landmark: whole landmark parts are crossed.
     n, c = 4000, 6
     rng = np.random.default_rng(2)
-    landmarks = rng.normal(size=(n, c, 2))
-    before = landmarks.copy()
+    z = _slot_major(rng.normal(size=(n, c, 2)))
+    before = z.copy()
     slots = np.array([0, 2, 3, 5])
-    moved, changed = crossover_landmarks(landmarks, slots, 0.5, 0.1, rng)
-    assert moved.shape == (2 * crossover_pairs(n, 0.1),) and changed.shape == (moved.size, 4) and changed.all()
-    frac = np.any(landmarks != before, axis=2).mean(axis=0)
+    index, changed = crossover_landmarks(z, slots, 0.5, 0.1, rng)
+    assert index.shape == changed.shape == (4, 2 * crossover_pairs(n, 0.1)) and changed.all()
+    np.testing.assert_array_equal(index // n, np.broadcast_to(slots[:, None], index.shape))
+    moved = z != before  # (C, N)
+    np.testing.assert_array_equal(np.flatnonzero(moved.reshape(-1)), np.unique(index))
     # Binomial-ish fraction of 4000 particles: sd ~0.005; 0.02 is 4 sd.
-    np.testing.assert_allclose(frac[slots], 0.1, atol=0.02)
-    np.testing.assert_array_equal(frac[[1, 4]], 0.0)  # inactive slots untouched
-    moved_rows = np.any(landmarks != before, axis=(1, 2))
-    np.testing.assert_array_equal(np.any(landmarks[:, slots] != before[:, slots], axis=2), moved_rows[:, None] & np.ones(4, bool))
+    np.testing.assert_allclose(moved[slots].mean(axis=1), 0.1, atol=0.02)
+    np.testing.assert_array_equal(moved[[1, 4]], False)  # inactive slots untouched
+    # Pairs are drawn per landmark: the moved particles differ between landmarks.
+    assert not np.array_equal(moved[0], moved[2])
 
 
 def test_landmark_particle_means_are_unbiased_over_many_draws():
@@ -59,18 +66,42 @@ def test_landmark_particle_means_are_unbiased_over_many_draws():
     shifts = []
     for seed in range(300):
         rng = np.random.default_rng(seed)
-        landmarks = rng.normal(size=(n, 3, 2)) * np.array([1.0, 3.0])
-        mean0 = landmarks.mean(axis=0)
-        crossover_landmarks(landmarks, np.arange(3), 0.5, 0.1, rng)
-        shifts.append(landmarks.mean(axis=0) - mean0)
+        z = _slot_major(rng.normal(size=(n, 3, 2)) * np.array([1.0, 3.0]))
+        mean0 = z.mean(axis=1)
+        crossover_landmarks(z, np.arange(3), 0.5, 0.1, rng)
+        shifts.append(z.mean(axis=1) - mean0)
     shifts = np.array(shifts)
-    se = shifts.std(axis=0) / np.sqrt(len(shifts))
-    # The mean shift over 300 draws is within 4 standard errors of 0 (and tiny in absolute).
-    assert np.all(np.abs(shifts.mean(axis=0)) <= 4 * se + 1e-12)
-    assert np.abs(shifts.mean(axis=0)).max() < 0.01
+    for part in (shifts.real, shifts.imag):
+        se = part.std(axis=0) / np.sqrt(len(part))
+        # The mean shift over 300 draws is within 4 standard errors of 0 (and tiny in absolute).
+        assert np.all(np.abs(part.mean(axis=0)) <= 4 * se + 1e-12)
+        assert np.abs(part.mean(axis=0)).max() < 0.01
+
+
+def test_children_of_a_pair_fill_the_extended_segment():
+    n = 2000
+    rng = np.random.default_rng(3)
+    z = _slot_major(rng.normal(size=(n, 1, 2)))
+    before = z.copy()
+    index, _ = crossover_landmarks(z, np.array([0]), 0.5, 0.1, rng)
+    p = index.shape[1] // 2
+    i, j = index[0, :p], index[0, p:]
+    once = np.bincount(index[0], minlength=n)  # pairs whose members were drawn only once
+    keep = (once[i] == 1) & (once[j] == 1)
+    x_i, x_j = before.reshape(-1)[i[keep]], before.reshape(-1)[j[keep]]
+    c_i = z.reshape(-1)[i[keep]]
+    assert keep.sum() > 0.8 * p
+    t = (c_i - x_i) / (x_j - x_i)
+    np.testing.assert_allclose(t.imag, 0.0, atol=1e-9)  # on the parents' line
+    assert t.real.min() >= -0.5 - 1e-9 and t.real.max() <= 1.5 + 1e-9
 
 
 def test_identical_parents_are_reported_unchanged():
-    landmarks = np.ones((50, 2, 2))
-    _, changed = crossover_landmarks(landmarks, np.array([0, 1]), 0.5, 0.1, np.random.default_rng(0))
-    assert not changed.any() and np.all(landmarks == 1.0)
+    z = np.ones((2, 50), dtype=np.complex128)
+    _, changed = crossover_landmarks(z, np.array([0, 1]), 0.5, 0.1, np.random.default_rng(0))
+    assert not changed.any() and np.all(z == 1.0)
+
+
+def test_crossover_rejects_the_wrong_storage():
+    with pytest.raises(ValueError, match="complex128"):
+        crossover_landmarks(np.ones((50, 2, 2)), np.array([0]), 0.5, 0.1, np.random.default_rng(0))

@@ -113,6 +113,11 @@ def test_bad_update_inputs():
     assert wide.shape[2] == 9
     # Without appearance the template size does not matter.
     assert _pf(FilterConfig.standard(n_particles=50)).update(bad).associations[0] == NEW_LANDMARK
+    # Templates are checked where they enter: the filter's appearance test trusts them.
+    nan_patch = wide.copy()
+    nan_patch[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="templates"):
+        Detections(np.array([0.1]), np.array([0.01]), np.array([150.0]), np.array([10.0]), np.ones(1, np.int8), nan_patch)
 
 
 def test_heading_is_averaged_on_the_circle():

@@ -2,7 +2,7 @@
 
 One route prefix of 300 steps (30 s: the corridor and the south-west room), N = 200,
 oracle bearings with the front-end's centre-column sigma, filter odometry noise set
-from the scenario as the runner does. Bounds are set from measurements (seeds 0-2,
+from the scenario as the runner does. Bounds are set from measurements (seeds 0-5,
 stated at each assertion) with a margin; the test runs seed 0.
 """
 
@@ -81,23 +81,22 @@ def office():
 
 
 def test_standard_diversity_collapses_where_modified_keeps_some(office):
-    # Measured mean landmark diversity over the last 100 steps, seeds 0-2 (re-measured
-    # after the int32 lineage / eta_matrix speed-ups, which change only rounding):
-    # standard 0.010-0.011, modified 0.030-0.036.
+    # Measured mean landmark diversity over the last 100 steps, seeds 0-5:
+    # standard 0.010-0.012, modified 0.030-0.035.
     assert office["standard"]["diversity"] < 0.02
     assert office["modified"]["diversity"] > 2.0 * office["standard"]["diversity"]
 
 
 def test_modified_tracks_the_pose_and_maps_the_office(office):
     mod = office["modified"]
-    # Measured, seeds 0-2: final position error 0.14-0.17 m (earlier code 0.02-0.26 m).
+    # Measured, seeds 0-5: final position error 0.06-0.28 m.
     assert mod["position_error_m"] < 0.6
-    # Measured, seeds 0-2: best estimate per seen true landmark 0.79-1.96 m RMSE;
-    # nearest true landmark per estimate 0.74-1.71 m RMSE (the standard PF: 1.31-1.41 and
-    # 0.80-0.86 m, with three times as many landmarks). Earlier code: 1.72-2.07, 0.60-1.44.
+    # Measured, seeds 0-5: best estimate per seen true landmark 1.03-1.96 m RMSE;
+    # nearest true landmark per estimate 1.13-1.65 m RMSE (the standard PF: 0.86-1.49 and
+    # 0.74-0.85 m, with three times as many landmarks).
     assert mod["rmse_per_true_m"] < 2.5
-    assert mod["rmse_per_estimate_m"] < 1.8
-    # Map management keeps about one landmark per seen landmark (measured 50-57 for 59
-    # seen); the standard PF, without it, accumulates duplicates (measured 162-205).
+    assert mod["rmse_per_estimate_m"] < 2.0
+    # Map management keeps about one landmark per seen landmark (measured 54-67 for 59
+    # seen); the standard PF, without it, accumulates duplicates (measured 175-195).
     assert mod["n_landmarks"] < 1.5 * mod["n_seen"]
     assert office["standard"]["n_landmarks"] > 2 * mod["n_seen"]

@@ -54,8 +54,8 @@ def _index_from_moments(
     mean_sq_sum = mu_a * mu_a + mu_b * mu_b
     flat = var_sum <= _VAR_REL_EPS * (mean_sq_sum + 1.0)
     dark = mean_sq_sum <= _MEAN_EPS
-    structure = np.where(flat, 1.0, 2.0 * cov / np.where(flat, 1.0, var_sum))
-    luminance = np.where(dark, 1.0, 2.0 * mu_a * mu_b / np.where(dark, 1.0, mean_sq_sum))
+    structure = np.divide(2.0 * cov, var_sum, out=np.ones(var_sum.shape), where=~flat)
+    luminance = np.divide(2.0 * mu_a * mu_b, mean_sq_sum, out=np.ones(var_sum.shape), where=~dark)
     return structure * luminance
 
 
@@ -96,18 +96,27 @@ def uiqi_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         raise ValueError(f"uiqi_pairs: patches must have at least one pixel, got shape {fa.shape}")
     _check_finite("uiqi_pairs: a", fa)
     _check_finite("uiqi_pairs: b", fb)
-    if k == 0:
-        return np.zeros(0, dtype=np.float64)
-    xa = fa.reshape(k, h * t)
-    xb = fb.reshape(k, h * t)
-    mu_a = xa.mean(axis=1)
-    mu_b = xb.mean(axis=1)
-    da = xa - mu_a[:, None]
-    db = xb - mu_b[:, None]
-    var_a = np.einsum("kn,kn->k", da, da) / (h * t)
-    var_b = np.einsum("kn,kn->k", db, db) / (h * t)
-    cov = np.einsum("kn,kn->k", da, db) / (h * t)
-    q = _index_from_moments(mu_a, mu_b, var_a, var_b, cov)
+    return uiqi_rows(fa.reshape(k, h * t), fb.reshape(k, h * t))
+
+
+def uiqi_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``uiqi_pairs`` of already validated patches flattened to rows, without the checks.
+
+    Args:
+        a, b: ``(K, P)`` finite real arrays (``P >= 1`` pixels per patch, any real dtype).
+
+    Returns:
+        ``(K,)`` float64 in [0, 1].
+    """
+    k, n = a.shape
+    x = np.empty((2, k, n))
+    x[0] = a
+    x[1] = b
+    mu = x.sum(axis=2) / n
+    x -= mu[..., None]
+    var = np.einsum("ikn,ikn->ik", x, x) / n
+    cov = np.einsum("kn,kn->k", x[0], x[1]) / n
+    q = _index_from_moments(mu[0], mu[1], var[0], var[1], cov)
     return np.clip(q, 0.0, 1.0)
 
 
