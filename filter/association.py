@@ -184,14 +184,20 @@ def eta_from_sight(
     sub-sample bearing (``nearest_on_circle``).
     """
     centre = np.arctan2(sight.mean_direction[1], sight.mean_direction[0])
-    deviation = wrap_within_3pi(sight.bearing - centre[:, None])
+    deviation = circle_distance(sight.bearing, centre[:, None])
     deviation *= deviation
-    sigma2 = variance_rad2[:, None] + deviation.mean(axis=1)[None, :]
+    sigma2 = variance_rad2[:, None] + deviation.sum(axis=1) / deviation.shape[1]
     if mean_bearings is not None:
         nu = wrap_within_3pi(bearing_rad[:, None] - mean_bearings[None, :])
     else:
         nu = nearest_on_circle(bearing_rad, sight.bearing).T
     return nu * nu / sigma2
+
+
+def circle_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|wrap(a - b)|`` in [0, pi] for angles ``a``, ``b`` in (-pi, pi] (broadcast)."""
+    d = np.abs(a - b)
+    return np.minimum(d, _TWO_PI - d, out=d)
 
 
 def nearest_on_circle(query_rad: np.ndarray, points_rad: np.ndarray) -> np.ndarray:
@@ -211,13 +217,12 @@ def nearest_on_circle(query_rad: np.ndarray, points_rad: np.ndarray) -> np.ndarr
     """
     w_count, s_count = points_rad.shape
     ordered = np.sort(points_rad, axis=1)
-    lift = 8.0 * np.arange(w_count)
-    place = np.searchsorted((ordered + lift[:, None]).ravel(), (query_rad[None, :] + lift[:, None]).ravel())
-    place = place.reshape(w_count, -1) - (s_count * np.arange(w_count))[:, None]  # 0 .. S within the row
-    rows = np.arange(w_count)[:, None]
-    after = np.abs(wrap_within_3pi(query_rad[None, :] - ordered[rows, place % s_count]))
-    before = np.abs(wrap_within_3pi(query_rad[None, :] - ordered[rows, place - 1]))
-    return np.minimum(after, before)
+    row = np.arange(w_count)[:, None]
+    lift = 8.0 * row
+    start = s_count * row
+    place = np.searchsorted((ordered + lift).ravel(), (query_rad + lift).ravel()).reshape(w_count, -1) - start
+    neighbours = ordered.ravel()[np.stack([place % s_count, (place - 1) % s_count]) + start]
+    return circle_distance(query_rad, neighbours).min(axis=0)
 
 
 @dataclass(frozen=True)

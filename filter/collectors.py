@@ -7,6 +7,7 @@ is named after and appends it. ``summary`` turns them into ``(T,)`` arrays, the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,7 +82,7 @@ class LandmarkDiversity(Collector):
 
     def fetch(self, record: StepRecord) -> float:
         d = record.landmark_diversity
-        return float(d.mean()) if d.size else float("nan")
+        return float(d.sum()) / d.size if d.size else float("nan")
 
 
 @dataclass
@@ -93,8 +94,8 @@ class PositionSpread(Collector):
     def fetch(self, record: StepRecord) -> float:
         w = record.weights
         xy = record.pose[:, :2]
-        mean = w @ xy
-        return float(np.sqrt(w @ np.sum((xy - mean) ** 2, axis=1)))
+        d = xy - w @ xy
+        return math.sqrt(max(float(w @ np.einsum("ij,ij->i", d, d)), 0.0))
 
 
 @dataclass
@@ -104,10 +105,8 @@ class HeadingSpread(Collector):
     name: str = "heading_spread_rad"
 
     def fetch(self, record: StepRecord) -> float:
-        w = record.weights
-        phi = record.pose[:, 2]
-        resultant = np.hypot(w @ np.cos(phi), w @ np.sin(phi))
-        return float(np.sqrt(-2.0 * np.log(np.clip(resultant, 1e-300, 1.0))))
+        resultant = abs(complex(record.weights @ np.exp(1j * record.pose[:, 2])))
+        return math.sqrt(-2.0 * math.log(min(max(resultant, 1e-300), 1.0)))
 
 
 @dataclass

@@ -29,21 +29,21 @@ def ruin_probability(capital: np.ndarray, goal: int, p: np.ndarray) -> np.ndarra
     Returns:
         Ruin probabilities in [0, 1] (float64), computed without overflow for any ``p``.
     """
-    c = np.asarray(capital, dtype=np.float64)
-    p = np.asarray(p, dtype=np.float64)
-    c, p = np.broadcast_arrays(c, p)
+    c, p = np.broadcast_arrays(np.asarray(capital, dtype=np.float64), np.asarray(p, dtype=np.float64))
     q = 1.0 - p
+    # With u = min(q/p, p/q) < 1 both branches are bounded: p > q gives
+    # (u^c - u^K) / (1 - u^K); p < q, dividing through by (q/p)^K, (1 - u^(K-c)) / (1 - u^K).
+    with np.errstate(divide="ignore"):
+        u = np.minimum(q / p, p / q)
+    u_goal = u**goal
+    ahead = p > q
+    ruin = np.where(ahead, u**c - u_goal, 1.0 - u ** (goal - c))
+    with np.errstate(invalid="ignore", divide="ignore"):  # the fair case, replaced below
+        ruin /= 1.0 - u_goal
     fair = np.abs(p - 0.5) < _FAIR_EPS
-    out = np.where(fair, 1.0 - c / goal, 0.0)
-    # q/p < 1: the closed form as written is bounded.
-    lo = ~fair & (p > 0.5)
-    r = q[lo] / p[lo]
-    out[lo] = (r ** c[lo] - r**goal) / (1.0 - r**goal)
-    # q/p > 1: divide through by (q/p)^K, i.e. use s = p/q < 1.
-    hi = ~fair & (p < 0.5)
-    s = p[hi] / q[hi]
-    out[hi] = (s ** (goal - c[hi]) - 1.0) / (s**goal - 1.0)
-    return np.clip(out, 0.0, 1.0)
+    if fair.any():
+        ruin = np.where(fair, 1.0 - c / goal, ruin)
+    return np.clip(ruin, 0.0, 1.0)
 
 
 def update_capital(capital: np.ndarray, visible: np.ndarray, hit: np.ndarray, goal: int) -> np.ndarray:

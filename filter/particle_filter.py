@@ -169,7 +169,7 @@ class ParticleFilter:
             sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
             # (A, S): each landmark's sub-sample values lie within one row of lm.
             sight = assoc.sight_lines(st.pose[sub], st.lm.reshape(-1)[(slots * st.n)[:, None] + sub])
-            fraction = self.camera.sees(sight.bearing, sight.range2).mean(axis=1)
+            fraction = np.count_nonzero(self.camera.sees(sight.bearing, sight.range2), axis=1) / sub.size
             keep = fraction > 0.0
         if slots.size == 0 or not np.any(keep):
             empty = np.zeros(0, dtype=np.int64)
@@ -248,9 +248,9 @@ class ParticleFilter:
             return frame
         ks, ws, ps = ks[both], ws[both], ps[both]
         cols = np.concatenate([ws, ps])
-        z = np.tile(bearing[ks], 2)
-        nu = assoc.wrap_within_3pi(z[None, :] - sub_bearing[cols].T)
-        lw = sub_log_weights[:, None] - nu * nu * np.tile(half_precision[ks], 2)[None, :]
+        twice = np.concatenate([ks, ks])
+        nu = assoc.circle_distance(bearing[twice], sub_bearing[cols].T)
+        lw = sub_log_weights[:, None] - nu * nu * half_precision[twice]
         top = lw.max(axis=0)
         evidence = top + np.log(np.exp(lw - top).sum(axis=0))
         gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
