@@ -74,7 +74,7 @@ class ParticleState:
             active slots are meaningful.
         log_weights: ``(N,)`` unnormalised log weights.
         keys: ``(R', N)`` intp distinct-value labels offset by ``W c`` (see module doc),
-            ``hi <= R' <= C`` rows like ``lm``.
+            ``hi <= R' <= C`` rows like ``lm`` (no rows with ``track_diversity=False``).
         distinct: ``(C,)`` distinct particle values per slot after ``count_distinct``.
         active, ids, partner, capital, confirmed, quality, created_step: ``(C,)`` slot
             bookkeeping (``partner`` holds the partner's *id*, -1 for none). Change
@@ -102,13 +102,13 @@ class ParticleState:
         width = -(-(RELABEL_EVERY + 1) * n // 8) * 8
         self._width = width
         # (C, N): the key every particle would have if it held its own value.
-        self._own_keys = np.arange(capacity, dtype=np.intp)[:, None] * width + np.arange(n, dtype=np.intp)
+        rows = capacity if self.track_diversity else 0
+        self._own_keys = np.arange(rows, dtype=np.intp)[:, None] * width + np.arange(n, dtype=np.intp)
         self.keys = self._own_keys.copy()
         self._band = 1
         self._band_used = False
-        if self.track_diversity:
-            self._in_use = np.zeros(capacity * width, dtype=bool)
-            self._rep = np.empty(capacity * width, dtype=np.intp)
+        self._in_use = np.zeros(rows * width, dtype=bool)
+        self._rep = np.empty(rows * width, dtype=np.intp)
         self.distinct = np.zeros(capacity, dtype=np.int64)
         self.active = np.zeros(capacity, dtype=bool)
         self.ids = np.full(capacity, -1, dtype=np.int64)
@@ -164,9 +164,10 @@ class ParticleState:
         self.ids[slots] = ids
         if slots.size and slots.max() >= self.lm.shape[0]:
             self.lm = np.concatenate([self.lm, np.zeros((self.capacity - self.lm.shape[0], self.n), np.complex128)])
-        if slots.size and slots.max() >= self.keys.shape[0]:
-            self.keys = np.concatenate([self.keys, self._own_keys[self.keys.shape[0] :]])
-        self.keys[slots] = self._own_keys[slots]
+        if self.track_diversity:
+            if slots.size and slots.max() >= self.keys.shape[0]:
+                self.keys = np.concatenate([self.keys, self._own_keys[self.keys.shape[0] :]])
+            self.keys[slots] = self._own_keys[slots]
         self.distinct[slots] = self.n
         self._refresh_slots()
 
