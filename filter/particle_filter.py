@@ -183,6 +183,9 @@ class ParticleFilter:
             cand, fraction = slots[keep], fraction[keep]
             sight = sight.landmarks(keep)
         visible = fraction >= cfg.visible_fraction
+        if k_count == 0:  # nothing to associate; map management still needs `visible`
+            none = np.zeros(0, dtype=np.int64)
+            return assoc.FrameAssociation(landmark=none, code=none), cand, visible, np.zeros((0, cand.size))
         mean_bearing = None
         if cfg.association == "nearest":
             w, _ = normalise_log_weights(st.log_weights)

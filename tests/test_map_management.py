@@ -9,6 +9,7 @@ from envs.camera import wrap_angle
 from filter.config import FilterConfig
 from filter.interface import NEW_LANDMARK
 from filter.map_management import deletions, ruin_probability, update_capital
+from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from tests.filter_sim import CAMERA, detections_at, textures, true_bearings
 
@@ -94,3 +95,16 @@ def test_far_member_of_a_pair_is_deleted_when_the_landmark_is_near():
     i = list(est.landmark_ids).index(near_id)
     assert est.landmark_ids.tolist() == [near_id]
     assert np.linalg.norm(est.landmark_means[i] - landmark[0]) < 0.3
+
+
+def test_a_frame_without_detections_charges_the_visible_landmarks():
+    pf = ParticleFilter(FilterConfig.modified(n_particles=100), CAMERA, np.random.default_rng(0))
+    pf.update(detections_at(np.array([0.1, -0.2]), 0.003, textures(2)))
+    before = pf.landmark_book()
+    result = pf.update(Detections.empty(CAMERA.height_px, pf.config.template_width_px))
+    after = pf.landmark_book()
+    assert result.associations.size == 0 and result.created_ids.size == 0
+    # All four (two near/far pairs) are in view from every particle: each loses one unit.
+    np.testing.assert_array_equal(after.ids, before.ids)
+    np.testing.assert_array_equal(after.capital, before.capital - 1)
+    assert np.all(np.isfinite(pf.estimate().landmark_means))
