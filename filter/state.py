@@ -101,10 +101,8 @@ class ParticleState:
         # Table row width: room for B + 1 label bands, a multiple of 8 for the popcount.
         width = -(-(RELABEL_EVERY + 1) * n // 8) * 8
         self._width = width
-        # (C, N): the key every particle would have if it held its own value.
         rows = capacity if self.track_diversity else 0
-        self._own_keys = np.arange(rows, dtype=np.intp)[:, None] * width + np.arange(n, dtype=np.intp)
-        self.keys = self._own_keys.copy()
+        self.keys = self._own_keys(np.arange(rows))
         self._band = 1
         self._band_used = False
         self._in_use = np.zeros(rows * width, dtype=bool)
@@ -121,6 +119,10 @@ class ParticleState:
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )
         self._refresh_slots()
+
+    def _own_keys(self, slots: np.ndarray) -> np.ndarray:
+        """``(len(slots), N)`` the keys of particles that each hold their own value."""
+        return (slots * self._width)[:, None] + np.arange(self.n, dtype=np.intp)
 
     @property
     def landmarks(self) -> np.ndarray:
@@ -166,8 +168,8 @@ class ParticleState:
             self.lm = np.concatenate([self.lm, np.zeros((self.capacity - self.lm.shape[0], self.n), np.complex128)])
         if self.track_diversity:
             if slots.size and slots.max() >= self.keys.shape[0]:
-                self.keys = np.concatenate([self.keys, self._own_keys[self.keys.shape[0] :]])
-            self.keys[slots] = self._own_keys[slots]
+                self.keys = np.concatenate([self.keys, self._own_keys(np.arange(self.keys.shape[0], self.capacity))])
+            self.keys[slots] = self._own_keys(slots)
         self.distinct[slots] = self.n
         self._refresh_slots()
 
@@ -238,7 +240,7 @@ class ParticleState:
             self._band += 1
             return
         self._band = 1
-        own = self._own_keys[:hi]
+        own = self._own_keys(np.arange(hi))
         # Any member may end up as a group's representative; all members then read it.
         self._rep[keys] = own
         self.keys = np.take(self._rep, keys)
