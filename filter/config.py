@@ -242,8 +242,7 @@ class FilterConfig:
         self._check("initial_capacity", self.initial_capacity >= 1, ">= 1")
 
     def _check(self, name: str, ok: bool, rule: str) -> None:
-        if not ok:
-            raise ValueError(f"FilterConfig.{name} must be {rule}, got {getattr(self, name)!r}")
+        require(self, name, ok, rule)
 
     @property
     def subsample_size(self) -> int:
@@ -291,6 +290,13 @@ class FilterConfig:
                 field's validation rejects (the message names the field).
         """
         return replace_with_overrides(self, overrides)
+
+
+def require(config: Any, name: str, ok: bool, rule: str) -> None:
+    """The check every config class runs on its fields: unless ``ok``, raise
+    ``ValueError("Class.name must be <rule>, got <value>")``."""
+    if not ok:
+        raise ValueError(f"{type(config).__name__}.{name} must be {rule}, got {getattr(config, name)!r}")
 
 
 def replace_with_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:

@@ -75,7 +75,7 @@ import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.collectors import StepRecord, default_collectors, summary
-from filter.config import replace_with_overrides
+from filter.config import replace_with_overrides, require
 from filter.ekf_landmarks import (
     ekf_bearing_update,
     gaussian_log_pdf,
@@ -170,8 +170,13 @@ class FastSlam2Config:
     initial_capacity: int = 16
 
     def __post_init__(self) -> None:
-        if int(self.n_particles) != self.n_particles or self.n_particles < 1:
-            raise ValueError(f"FastSlam2Config.n_particles must be an integer >= 1, got {self.n_particles!r}")
+        def check(name: str, ok: bool, rule: str) -> None:
+            require(self, name, ok, rule)
+
+        def whole(value: Any) -> bool:
+            return int(value) == value
+
+        check("n_particles", whole(self.n_particles) and self.n_particles >= 1, "an integer >= 1")
         for name in (
             "speed_noise_frac",
             "speed_noise_mps",
@@ -181,47 +186,23 @@ class FastSlam2Config:
             "pose_jitter_rad",
         ):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"FastSlam2Config.{name} must be finite and >= 0, got {value!r}")
-        if not (self.particle_gate > 0.0):
-            raise ValueError(f"FastSlam2Config.particle_gate must be > 0, got {self.particle_gate!r}")
-        if not (self.localise_depth_ratio > 0.0):
-            raise ValueError(f"FastSlam2Config.localise_depth_ratio must be > 0, got {self.localise_depth_ratio!r}")
+            check(name, bool(np.isfinite(value) and value >= 0.0), "finite and >= 0")
+        check("particle_gate", self.particle_gate > 0.0, "> 0")
+        check("localise_depth_ratio", self.localise_depth_ratio > 0.0, "> 0")
         for name in ("bearing_sigma_scale", "init_range_min_m"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f"FastSlam2Config.{name} must be finite and > 0, got {value!r}")
-        if not (self.init_range_max_m > self.init_range_min_m):
-            raise ValueError(
-                "FastSlam2Config.init_range_max_m must exceed init_range_min_m, got "
-                f"{self.init_range_max_m!r} <= {self.init_range_min_m!r}"
-            )
-        if not (0.0 < self.gate_accept <= self.gate_new):
-            raise ValueError(
-                f"FastSlam2Config needs 0 < gate_accept <= gate_new, got {self.gate_accept!r}, {self.gate_new!r}"
-            )
-        if not (0.0 <= self.appearance_threshold <= 1.0):
-            raise ValueError(
-                f"FastSlam2Config.appearance_threshold must lie in [0, 1], got {self.appearance_threshold!r}"
-            )
-        if int(self.template_width_px) != self.template_width_px or self.template_width_px < 1:
-            raise ValueError(f"FastSlam2Config.template_width_px must be an integer >= 1, got {self.template_width_px!r}")
-        if self.map_management not in _MAP_MANAGEMENT:
-            raise ValueError(
-                f"FastSlam2Config.map_management must be one of {_MAP_MANAGEMENT}, got {self.map_management!r}"
-            )
-        if not (1 <= self.hit_initial < self.hit_confirm):
-            raise ValueError(
-                f"FastSlam2Config needs 1 <= hit_initial < hit_confirm, got {self.hit_initial!r}, {self.hit_confirm!r}"
-            )
-        if self.visibility_margin_px < 0:
-            raise ValueError(f"FastSlam2Config.visibility_margin_px must be >= 0, got {self.visibility_margin_px!r}")
-        if self.resampling not in _RESAMPLING:
-            raise ValueError(f"FastSlam2Config.resampling must be one of {_RESAMPLING}, got {self.resampling!r}")
-        if not (0.0 <= self.resample_threshold <= 1.0):
-            raise ValueError(f"FastSlam2Config.resample_threshold must lie in [0, 1], got {self.resample_threshold!r}")
-        if int(self.initial_capacity) != self.initial_capacity or self.initial_capacity < 1:
-            raise ValueError(f"FastSlam2Config.initial_capacity must be an integer >= 1, got {self.initial_capacity!r}")
+            check(name, bool(np.isfinite(value) and value > 0.0), "finite and > 0")
+        check("init_range_max_m", self.init_range_max_m > self.init_range_min_m,
+              f"> init_range_min_m = {self.init_range_min_m!r}")
+        check("gate_accept", 0.0 < self.gate_accept <= self.gate_new, f"in (0, gate_new = {self.gate_new!r}]")
+        check("appearance_threshold", 0.0 <= self.appearance_threshold <= 1.0, "in [0, 1]")
+        check("template_width_px", whole(self.template_width_px) and self.template_width_px >= 1, "an integer >= 1")
+        check("map_management", self.map_management in _MAP_MANAGEMENT, f"one of {_MAP_MANAGEMENT}")
+        check("hit_initial", 1 <= self.hit_initial < self.hit_confirm, f"in [1, hit_confirm = {self.hit_confirm!r})")
+        check("visibility_margin_px", not self.visibility_margin_px < 0, ">= 0")
+        check("resampling", self.resampling in _RESAMPLING, f"one of {_RESAMPLING}")
+        check("resample_threshold", 0.0 <= self.resample_threshold <= 1.0, "in [0, 1]")
+        check("initial_capacity", whole(self.initial_capacity) and self.initial_capacity >= 1, "an integer >= 1")
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "FastSlam2Config":
         """A copy with fields replaced; string values (``"n_particles=500"`` style CLI

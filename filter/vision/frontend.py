@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from envs.camera import CameraModel
+from filter.config import require
 from filter.measurements import Detections
 from filter.vision.edges import ROW_COMBINE_MODES, detect_edges
 from filter.vision.quality import frame_quality
@@ -62,27 +63,21 @@ class FrontEndConfig:
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ValueError(f"FrontEndConfig.{name} must be finite and > 0, got {value!r}")
+            require(self, name, bool(np.isfinite(value) and value > 0.0), "finite and > 0")
 
         def integer_at_least_one(name: str) -> None:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"FrontEndConfig.{name} must be an integer >= 1, got {value!r}")
+            ok = not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
+            require(self, name, ok, "an integer >= 1")
 
         positive("min_contrast_gray")
         positive("column_sigma_px")
-        if not (np.isfinite(self.smoothing_sigma_px) and self.smoothing_sigma_px >= 0.0):
-            raise ValueError(
-                f"FrontEndConfig.smoothing_sigma_px must be finite and >= 0, got {self.smoothing_sigma_px!r}"
-            )
+        require(self, "smoothing_sigma_px",
+                bool(np.isfinite(self.smoothing_sigma_px) and self.smoothing_sigma_px >= 0.0), "finite and >= 0")
         integer_at_least_one("nms_radius_px")
         integer_at_least_one("contrast_reach_px")
         integer_at_least_one("template_width_px")
-        if self.row_combine not in ROW_COMBINE_MODES:
-            raise ValueError(
-                f"FrontEndConfig.row_combine must be one of {ROW_COMBINE_MODES}, got {self.row_combine!r}"
-            )
+        require(self, "row_combine", self.row_combine in ROW_COMBINE_MODES, f"one of {ROW_COMBINE_MODES}")
 
 
 def validate_strip(strip: object, camera: CameraModel) -> np.ndarray:
