@@ -17,6 +17,10 @@ For each ``(N, M)`` — particles, active landmarks — both run on the same sha
 A third column times the modified step with ``track_diversity=False`` (the exact
 distinct-value bookkeeping behind the ``landmark_diversity`` diagnostic switched off).
 
+``--phases`` adds a second table: where the modified step's time goes (mean ms per
+step of each phase, timed by wrapping the filter's phase methods on one instance, in a
+separate pass so the wrappers do not touch the first table).
+
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
 "reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity",
 "ms_per_step_min", "reference_ms_per_step_min", "ratio_min", "ratio_no_diversity_min"},
@@ -149,10 +153,65 @@ def time_sizes(n: int, m: int, steps: int) -> dict[str, float]:
     return out
 
 
+# (label, owner, attribute): the phases of one modified step, in the order they run.
+# Owner "filter" is the ParticleFilter, "state" its ParticleState, "module" the
+# particle_filter module (crossover_landmarks is a module-level function).
+PHASES = (
+    ("predict", "filter", "predict"),
+    ("association", "filter", "_associate"),
+    ("weight+resample", "filter", "_weight_and_resample"),
+    ("crossover", "module", "crossover_landmarks"),
+    ("crossover labels", "state", "mark_moved"),
+    ("initialise", "filter", "_initialise"),
+    ("map management", "filter", "_manage_map"),
+    ("distinct count", "state", "count_distinct"),
+    ("collectors", "filter", "_record"),
+)
+
+
+def time_phases(n: int, m: int, steps: int) -> dict[str, float]:
+    """Mean ms per modified step of each phase in ``PHASES``, plus ``total`` (predict +
+    update) and ``other`` (total minus the phases: argument checks, array set-up)."""
+    import filter.particle_filter as pf_module
+
+    step = ModifiedStep(n, m)
+    spent = dict.fromkeys([label for label, _, _ in PHASES], 0.0)
+    owners = {"filter": step.pf, "state": step.pf._state, "module": pf_module}
+    originals = {(owner, attr): getattr(owners[owner], attr) for _, owner, attr in PHASES}
+
+    def timed(label: str, fn):
+        def run(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[label] += time.perf_counter() - t0
+        return run
+
+    step()  # warm-up, untimed
+    try:
+        for label, owner, attr in PHASES:
+            setattr(owners[owner], attr, timed(label, originals[(owner, attr)]))
+        total = sum(step() for _ in range(steps))
+    finally:
+        # Instance attributes are removed (the class method shows again); the module
+        # function is put back.
+        for (owner, attr), fn in originals.items():
+            if owner == "module":
+                setattr(pf_module, attr, fn)
+            else:
+                delattr(owners[owner], attr)
+    out = {label: 1e3 * t / steps for label, t in spent.items()}
+    out["total"] = 1e3 * total / steps
+    out["other"] = out["total"] - sum(spent.values()) * 1e3 / steps
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=60, help="timed steps per size (default 60)")
     parser.add_argument("--json", metavar="PATH", help="also write the rows as JSON to PATH")
+    parser.add_argument("--phases", action="store_true", help="also print where the modified step's time goes")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error("--steps must be >= 1")
@@ -174,6 +233,13 @@ def main(argv: list[str] | None = None) -> None:
             f"{t['bare']:>10.3f} {t['bare'] / t['ref']:>6.2f} {t['mod_min'] / t['ref_min']:>10.2f} "
             f"{t['bare_min'] / t['ref_min']:>17.2f}"
         )
+    if args.phases:
+        labels = [label for label, _, _ in PHASES] + ["other", "total"]
+        print("\nmodified step by phase, mean ms per step:")
+        print(f"{'phase':>17} " + " ".join(f"{f'{n}, {m}':>11}" for n, m in SIZES))
+        table = [time_phases(n, m, args.steps) for n, m in SIZES]
+        for label in labels:
+            print(f"{label:>17} " + " ".join(f"{t[label]:>11.3f}" for t in table))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"rows": rows}, fh, indent=2)

@@ -167,8 +167,9 @@ class ParticleFilter:
         k_count = bearing.size
         if slots.size:
             sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
-            # (A, S): each landmark's sub-sample values lie within one row of lm.
-            sight = assoc.sight_lines(st.pose[sub], st.lm.reshape(-1)[(slots * st.n)[:, None] + sub])
+            # (A, S): the sub-sample's columns of every row up to the last active one, then
+            # the active rows (two gathers of contiguous runs beat one of scattered elements).
+            sight = assoc.sight_lines(st.pose[sub], np.take(st.lm[: st.active_end()], sub, axis=1)[slots])
             fraction = np.count_nonzero(self.camera.sees(sight.bearing, sight.range2), axis=1) / sub.size
             keep = fraction > 0.0
         if slots.size == 0 or not np.any(keep):
