@@ -1,0 +1,58 @@
+"""The benchmark scripts run and write what they promise (a few steps each; no timing
+is judged here — speed figures come from running the scripts in full)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str) -> str:
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_filter_speed_writes_every_size_and_the_phase_table(tmp_path: Path) -> None:
+    out = _run("filter_speed.py", "--steps", "2", "--phases", "--json", str(tmp_path / "f.json"))
+    rows = json.loads((tmp_path / "f.json").read_text())["rows"]
+    assert [(r["N"], r["M"]) for r in rows] == [(500, 20), (1000, 40), (5000, 40), (1000, 200)]
+    for r in rows:
+        assert r["ms_per_step"] > 0 and r["reference_ms_per_step"] > 0
+        assert math.isclose(r["ratio"], r["ms_per_step"] / r["reference_ms_per_step"])
+        assert math.isclose(r["ratio_no_diversity"], r["ms_per_step_no_diversity"] / r["reference_ms_per_step"])
+    phase_lines = out.split("by phase")[1].splitlines()
+    assert any(line.split()[0] == "association" for line in phase_lines if line.strip())
+    total = next(line for line in phase_lines if line.strip().startswith("total"))
+    assert all(float(v) > 0 for v in total.split()[1:])
+
+
+def test_filter_speed_rejects_zero_steps() -> None:
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "filter_speed.py"), "--steps", "0"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )
+    assert done.returncode == 2 and "--steps must be >= 1" in done.stderr
+
+
+def test_env_speed_writes_its_figures(tmp_path: Path) -> None:
+    _run("env_speed.py", "--steps", "5", "--json", str(tmp_path / "e.json"))
+    fig = json.loads((tmp_path / "e.json").read_text())
+    assert fig["steps_per_s"] > 0 and 0.0 < fig["render_share"] < 1.0
+    assert math.isclose(fig["ratio"], fig["reference_steps_per_s"] / fig["steps_per_s"])
+
+
+def test_frontend_accuracy_writes_its_figures(tmp_path: Path) -> None:
+    # 20 steps after the reset frame.
+    _run("frontend_accuracy.py", "--scenarios", "Office", "--max-steps", "20", "--json", str(tmp_path / "a.json"))
+    fig = json.loads((tmp_path / "a.json").read_text())
+    assert 0.0 <= fig["recall"] <= 1.0 and 0.0 <= fig["precision"] <= 1.0
+    assert fig["frames"] == 21 and fig["bearing_rms_px"] >= 0.0
