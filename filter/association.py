@@ -13,6 +13,7 @@ candidate landmark makes a new landmark; anything else is ambiguous and unused.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,10 +94,19 @@ def stratified_subsample(n: int, size: int, rng: np.random.Generator) -> np.ndar
     other, so the strata also spread the sub-sample over the ancestors. One draw of
     ``size`` uniforms, no shuffle of ``n``.
     """
-    edges = (np.arange(size + 1) * n) // size
-    width = np.diff(edges)
+    start, width = _strata(n, size)
     # u * width can round up to width for u just below 1.
-    return edges[:-1] + np.minimum((rng.random(size) * width).astype(np.int64), width - 1)
+    return start + np.minimum((rng.random(size) * width).astype(np.int64), width - 1)
+
+
+@functools.lru_cache(maxsize=16)
+def _strata(n: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(start, width)``, each ``(size,)`` read-only: the strata of ``stratified_subsample``
+    (a filter draws from the same strata every step)."""
+    edges = (np.arange(size + 1) * n) // size
+    start, width = edges[:-1], np.diff(edges)
+    start.flags.writeable = width.flags.writeable = False
+    return start, width
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,8 @@ class FilterConfig:
     measurement variance + variance of the predicted bearing over the sub-sample):
         association: ``nearest`` (§5.1, predicted bearing of the mean pose and mean
             landmark) or ``diversified`` (§5.2, best ``eta`` over a particle sub-sample).
+            Measured: with ``diversified`` the modified PF's position error grows with N
+            (README, "Particle count"); with ``nearest`` it does not significantly.
         gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
         gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
             starts a new one; in between the detection is ambiguous and unused.
