@@ -73,7 +73,9 @@ class FilterConfig:
         crossover_alpha: α >= 0 (paper 0.5); children lie on the parents' segment
             extended by ``α d`` at both ends.
         crossover_prob: p_c in [0, 1) (paper 0.1), the expected fraction of particles
-            moved per landmark.
+            moved per landmark. Being a fraction, the pairs drawn grow with N (3 at
+            N = 50, 21 at N = 400); holding their number removes most of the modified
+            PF's growth of position error with N (README, "Particle count").
 
     §4.2 batch update:
         batch_update: True sums the log-likelihoods of all of a frame's associated
@@ -87,8 +89,8 @@ class FilterConfig:
     measurement variance + variance of the predicted bearing over the sub-sample):
         association: ``nearest`` (§5.1, predicted bearing of the mean pose and mean
             landmark) or ``diversified`` (§5.2, best ``eta`` over a particle sub-sample).
-            Measured: with ``diversified`` the modified PF's position error grows with N
-            (README, "Particle count"); with ``nearest`` it does not significantly.
+            Measured: the modified PF's position error grows with N; with ``nearest``
+            that growth is not significant (README, "Particle count").
         gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
         gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
             starts a new one; in between the detection is ambiguous and unused.
