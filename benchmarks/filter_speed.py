@@ -36,12 +36,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from typing import Any, Callable
 
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.config import FilterConfig
 from filter.measurements import Detections
+import filter.particle_filter as pf_module
 from filter.particle_filter import ParticleFilter
 
 SIZES = ((500, 20), (1000, 40), (5000, 40), (1000, 200))
@@ -172,15 +174,13 @@ PHASES = (
 def time_phases(n: int, m: int, steps: int) -> dict[str, float]:
     """Mean ms per modified step of each phase in ``PHASES``, plus ``total`` (predict +
     update) and ``other`` (total minus the phases: argument checks, array set-up)."""
-    import filter.particle_filter as pf_module
-
     step = ModifiedStep(n, m)
     spent = dict.fromkeys([label for label, _, _ in PHASES], 0.0)
     owners = {"filter": step.pf, "state": step.pf._state, "module": pf_module}
     originals = {(owner, attr): getattr(owners[owner], attr) for _, owner, attr in PHASES}
 
-    def timed(label: str, fn):
-        def run(*args, **kwargs):
+    def timed(label: str, fn: Callable) -> Callable:
+        def run(*args: Any, **kwargs: Any) -> Any:
             t0 = time.perf_counter()
             try:
                 return fn(*args, **kwargs)

@@ -167,8 +167,8 @@ class ParticleFilter:
         k_count = bearing.size
         if slots.size:
             sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
-            # (A, S): the sub-sample's columns of every row up to the last active one, then
-            # the active rows (two gathers of contiguous runs beat one of scattered elements).
+            # (A, S): a column gather over the rows up to the last active one, then a row
+            # gather (faster than one gather of A x S scattered elements).
             sight = assoc.sight_lines(st.pose[sub], np.take(st.lm[: st.active_end()], sub, axis=1)[slots])
             fraction = np.count_nonzero(self.camera.sees(sight.bearing, sight.range2), axis=1) / sub.size
             keep = fraction > 0.0
