@@ -19,7 +19,8 @@ distinct-value bookkeeping behind the ``landmark_diversity`` diagnostic switched
 
 ``--phases`` adds a second table: where the modified step's time goes (mean ms per
 step of each phase, timed by wrapping the filter's phase methods on one instance, in a
-separate pass so the wrappers do not touch the first table).
+separate pass so the wrappers do not touch the first table); with ``--json`` it is also
+written as ``"phases": [{"N", "M", "ms_per_step": {phase: ms, ..., "other", "total"}}]``.
 
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
 "reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity",
@@ -233,6 +234,7 @@ def main(argv: list[str] | None = None) -> None:
             f"{t['bare']:>10.3f} {t['bare'] / t['ref']:>6.2f} {t['mod_min'] / t['ref_min']:>10.2f} "
             f"{t['bare_min'] / t['ref_min']:>17.2f}"
         )
+    out: dict[str, list] = {"rows": rows}
     if args.phases:
         labels = [label for label, _, _ in PHASES] + ["other", "total"]
         print("\nmodified step by phase, mean ms per step:")
@@ -240,9 +242,10 @@ def main(argv: list[str] | None = None) -> None:
         table = [time_phases(n, m, args.steps) for n, m in SIZES]
         for label in labels:
             print(f"{label:>17} " + " ".join(f"{t[label]:>11.3f}" for t in table))
+        out["phases"] = [{"N": n, "M": m, "ms_per_step": t} for (n, m), t in zip(SIZES, table)]
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"rows": rows}, fh, indent=2)
+            json.dump(out, fh, indent=2)
             fh.write("\n")
 
 

@@ -29,6 +29,12 @@ def test_filter_speed_writes_every_size_and_the_phase_table(tmp_path: Path) -> N
         assert r["ms_per_step"] > 0 and r["reference_ms_per_step"] > 0
         assert math.isclose(r["ratio"], r["ms_per_step"] / r["reference_ms_per_step"])
         assert math.isclose(r["ratio_no_diversity"], r["ms_per_step_no_diversity"] / r["reference_ms_per_step"])
+    phases = json.loads((tmp_path / "f.json").read_text())["phases"]
+    assert [(p["N"], p["M"]) for p in phases] == [(r["N"], r["M"]) for r in rows]
+    for p in phases:
+        ms = p["ms_per_step"]
+        parts = sum(v for k, v in ms.items() if k != "total")
+        assert ms["association"] > 0 and math.isclose(parts, ms["total"], rel_tol=1e-9)
     phase_lines = out.split("by phase")[1].splitlines()
     assert any(line.split()[0] == "association" for line in phase_lines if line.strip())
     total = next(line for line in phase_lines if line.strip().startswith("total"))
