@@ -75,7 +75,7 @@ def crossover_landmarks(
     rows, n = landmarks.shape
     a = slots.size
     p = crossover_pairs(n, crossover_prob)
-    if a == 0 or p == 0:
+    if a == 0 or p == 0 or n < 2:  # a lone particle has no partner
         return np.zeros((a, 0), dtype=np.int64), np.zeros((a, 0), dtype=bool)
     i = rng.integers(0, n, size=(a, p))
     j = rng.integers(0, n - 1, size=(a, p))

@@ -102,6 +102,12 @@ def test_identical_parents_are_reported_unchanged():
     assert not changed.any() and np.all(z == 1.0)
 
 
+def test_a_single_particle_is_left_alone():
+    z = np.full((2, 1), 1.0 + 2.0j)
+    index, changed = crossover_landmarks(z, np.array([0, 1]), 0.5, 0.1, np.random.default_rng(0))
+    assert index.shape == changed.shape == (2, 0) and np.all(z == 1.0 + 2.0j)
+
+
 def test_crossover_rejects_the_wrong_storage():
     with pytest.raises(ValueError, match="complex128"):
         crossover_landmarks(np.ones((50, 2, 2)), np.array([0]), 0.5, 0.1, np.random.default_rng(0))
