@@ -139,6 +139,14 @@ class WeightUnderflow(Collector):
         return float(record.weight_underflow)
 
 
+def unique_ancestor_ratio(ancestors: np.ndarray | None, n_particles: int) -> float:
+    """Distinct indices among an update's ``(N,)`` composed resampling ancestors, / N (1 when
+    the update did not resample): ``StepRecord.unique_ancestor_ratio``."""
+    if ancestors is None:
+        return 1.0
+    return np.count_nonzero(np.bincount(ancestors, minlength=n_particles)) / n_particles
+
+
 def default_collectors() -> list[Collector]:
     """One of each collector, in the order of ``SlamFilter.diagnostics``' keys."""
     return [

@@ -74,7 +74,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
-from filter.collectors import StepRecord, default_collectors, summary
+from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
 from filter.config import replace_with_overrides, require
 from filter.ekf_landmarks import (
     ekf_bearing_update,
@@ -535,7 +535,7 @@ class FastSlam2:
         self.log_weights = np.log(w)
         record = StepRecord(
             ess_ratio=ess_ratio,
-            unique_ancestor_ratio=1.0 if ancestors is None else np.unique(ancestors).size / self._n,
+            unique_ancestor_ratio=unique_ancestor_ratio(ancestors, self._n),
             landmark_diversity=self.landmark_diversity(),
             pose=self.pose,
             weights=w,

@@ -30,7 +30,7 @@ import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter import association as assoc
-from filter.collectors import StepRecord, default_collectors, summary
+from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
 from filter.config import FilterConfig
 from filter.crossover import crossover_landmarks
 from filter.initialisation import RangeGuess, landmark_particles
@@ -375,10 +375,9 @@ class ParticleFilter:
         st = self._state
         # Right after resampling the weights are uniform: no log-sum-exp needed.
         w = np.full(st.n, 1.0 / st.n) if not st.log_weights.any() else normalise_log_weights(st.log_weights)[0]
-        unique = 1.0 if ancestors is None else np.count_nonzero(np.bincount(ancestors, minlength=st.n)) / st.n
         record = StepRecord(
             ess_ratio=ess,
-            unique_ancestor_ratio=unique,
+            unique_ancestor_ratio=unique_ancestor_ratio(ancestors, st.n),
             landmark_diversity=self.landmark_diversity(),
             pose=st.pose,
             weights=w,
