@@ -98,8 +98,9 @@ class FilterConfig:
             ``max(subsample_min, round(subsample_fraction * N))`` particles (capped at N),
             drawn without replacement once per update (one particle from each of that
             many equal strata of the particle index, ``association.stratified_subsample``)
-            and shared by all landmarks (project choice: 10 %, at least 10). It also gives the visibility fraction
-            and the predicted-bearing spread in both association modes.
+            and shared by all landmarks (project choice: 10 %, at least 10). It also
+            gives the visibility fraction and the predicted-bearing spread in both
+            association modes.
         visible_fraction: a landmark is predicted visible when at least this fraction of
             the sub-sample sees it in the field of view and within the camera's range
             (project choice, 0.5). Only predicted-visible landmarks can be associated,

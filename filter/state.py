@@ -197,8 +197,10 @@ class ParticleState:
         """Replace every particle by a copy of ``ancestors[n]`` (fancy indexing copies)."""
         self.pose = self.pose[ancestors]
         hi = self._hi
-        # np.take along the rows is as fast as a row gather of the particle-major layout
-        # and keeps the result C-contiguous (lm[:hi, ancestors] would be slower).
+        # np.take along the rows keeps the result C-contiguous and is no slower than
+        # lm[:hi, ancestors]. Measured against a row gather of the particle-major layout:
+        # as fast at N = 5000, M = 40; ~1.5x at N = 1000, M = 200 (the price of the
+        # layout that makes every per-landmark pass contiguous).
         self.lm = np.take(self.lm[:hi], ancestors, axis=1)
         if self.track_diversity and hi:
             self.keys = np.take(self.keys[:hi], ancestors, axis=1)
