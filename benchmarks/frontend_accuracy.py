@@ -17,7 +17,13 @@ Three measurements, all in one run:
      looks at a wall and the other at nothing within ``camera.max_range_m`` (the
      renderer's far plane cuts the wall there, an edge with no landmark behind it),
      ``other`` otherwise. ``precision_without_range_clip`` leaves the first kind out.
-   * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS.
+   * *bearing error*: column (px) and wrapped bearing (deg) of matched eligible pairs, RMS;
+     its RMS over the column sigma the front-end reports (``column_sigma_px``); and its
+     autocorrelation in time: the Pearson correlation of a landmark's column error with
+     its own error ``lag`` frames later, over the pairs of frames that both matched it
+     (a filter treats each frame's bearing as an independent measurement). The last two
+     also for every matched detection (``*_all``: crowded and faint landmarks too, as the
+     filter gets them).
    * *template Q*: ``uiqi_pairs`` of each matched detection's template against the same
      landmark's template at its previous match and at its first match, and against
      another landmark's (what the filter's appearance gate must tell apart).
@@ -61,6 +67,8 @@ BORDER_MARGIN_PX = 1.5
 #: Columns either side of an unmatched detection probed for what the camera sees, px.
 PROBE_PX = 2.0
 TURN_RATES_RADPS = (0.0, 0.05, 0.1, 0.2, 0.4, 0.8, 1.5)
+#: Frame lags of the column-error autocorrelation.
+ERROR_LAGS = (1, 2, 5, 10, 20, 40)
 
 
 def match_columns(detected: np.ndarray, true: np.ndarray, gate_px: float) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +86,28 @@ def match_columns(detected: np.ndarray, true: np.ndarray, gate_px: float) -> tup
             out_d.append(di[k])
             out_t.append(ti[k])
     return np.asarray(out_d, np.int64), np.asarray(out_t, np.int64)
+
+
+def lagged_errors(frames: np.ndarray, ids: np.ndarray, errors: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of one landmark's errors ``lag`` frames apart.
+
+    Args:
+        frames, ids, errors: ``(P,)`` frame index, landmark id and error of each matched
+            detection (at most one per landmark and frame).
+        lag: frames apart, >= 1.
+
+    Returns:
+        ``(earlier, later)``, each ``(Q,)``: the errors of every landmark matched in both
+        frame ``f`` and frame ``f + lag``.
+    """
+    span = int(frames.max()) + lag + 1 if frames.size else 1
+    key = ids.astype(np.int64) * span + frames.astype(np.int64)
+    order = np.argsort(key)
+    key, errors = key[order], errors[order]
+    at = np.searchsorted(key, key + lag)
+    found = at < key.size
+    found[found] = key[at[found]] == key[found] + lag
+    return errors[found], errors[at[found]]
 
 
 def nearest_other_px(columns: np.ndarray) -> np.ndarray:
@@ -132,8 +162,10 @@ def match_frame(d, info: dict, width_px: int, config: FrontEndConfig, args: argp
         "true_det": int(det_i.size),
         "det_i": det_i,
         "true_i": true_i,
-        "good": good,
         "col_err": d.column_px[det_i[good]] - cols[true_i[good]],
+        "col_err_all": d.column_px[det_i] - cols[true_i],
+        "ids_all": np.asarray(info["visible_ids"], np.int64)[true_i],
+        "good": good,
         "bearing_err": wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]),
     }
 
@@ -148,6 +180,8 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     r = dict(eligible=0, matched=0, eligible_all=0, matched_all=0, detections=0, true_det=0,
              range_clip=0, other_fp=0, frames=0, fe_s=0.0, render_s=0.0, step_s=0.0)
     col_err, bearing_err = [], []
+    # Every matched detection (crowded and faint landmarks too), for the error's statistics.
+    err_all, ids_all, frames_all, good_all = [], [], [], []
     # Template quality Q of a matched detection against the same landmark's template from
     # its previous match and from its first match, and against another landmark's.
     last_tpl: dict[int, np.ndarray] = {}
@@ -169,6 +203,10 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
         det_i, true_i, good = m["det_i"], m["true_i"], m["good"]
         col_err.append(m["col_err"])
         bearing_err.append(m["bearing_err"])
+        err_all.append(m["col_err_all"])
+        ids_all.append(m["ids_all"])
+        frames_all.append(np.full(m["ids_all"].size, r["frames"]))
+        good_all.append(m["good"])
         ids = np.asarray(info["visible_ids"], np.int64)
         template_q(d.templates[det_i[good]], ids[true_i[good]], last_tpl, first_tpl, q_prev, q_first, q_other)
         unmatched = np.setdiff1d(np.arange(len(d)), det_i)
@@ -189,6 +227,8 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     env.close()
     r["col_err"] = np.concatenate(col_err)
     r["bearing_err"] = np.concatenate(bearing_err)
+    r["good_all"] = np.concatenate(good_all)
+    r["err_all"], r["ids_all"], r["frames_all"] = (np.concatenate(x) for x in (err_all, ids_all, frames_all))
     r["q_prev"], r["q_first"], r["q_other"] = (np.asarray(q, np.float64) for q in (q_prev, q_first, q_other))
     return r
 
@@ -248,6 +288,21 @@ def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
 
 
+def error_statistics(runs: dict, eligible_only: bool, sigma_px: float) -> tuple[float, dict[str, float]]:
+    """RMS of the matched detections' column error over ``sigma_px``, and its
+    autocorrelation at each of ``ERROR_LAGS`` (pairs found per scenario, since landmark ids
+    repeat across worlds, then pooled)."""
+    picked = [{k: r[k][r["good_all"]] if eligible_only else r[k] for k in ("err_all", "ids_all", "frames_all")}
+              for r in runs.values()]
+    ratio = rms(np.concatenate([p["err_all"] for p in picked])) / sigma_px
+    autocorr = {}
+    for lag in ERROR_LAGS:
+        pairs = [lagged_errors(p["frames_all"], p["ids_all"], p["err_all"], lag) for p in picked]
+        earlier, later = (np.concatenate(side) for side in zip(*pairs))
+        autocorr[str(lag)] = float(np.corrcoef(earlier, later)[0, 1]) if earlier.size >= 3 else float("nan")
+    return ratio, autocorr
+
+
 def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Namespace, effects: bool) -> dict:
     """Run every scenario's route, print one row each and a total; return the summary figures."""
     runs = {}
@@ -284,10 +339,19 @@ def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Name
         "bearing_bias_px": float(col_err.mean()) if col_err.size else float("nan"),
         "bearing_max_abs_px": float(np.abs(col_err).max()) if col_err.size else float("nan"),
     }
+    for suffix, eligible_only in (("", True), ("_all", False)):
+        summary[f"bearing_rms_over_sigma{suffix}"], summary[f"bearing_error_autocorrelation{suffix}"] = (
+            error_statistics(runs, eligible_only, config.column_sigma_px)
+        )
     print(f"{'all':14s} {tot['frames']:6d} {summary['recall']:7.4f} {summary['recall_all']:7.4f} "
           f"{summary['precision']:7.4f} {summary['precision_without_range_clip']:7.4f} {tot['range_clip']:6d} "
           f"{tot['other_fp']:6d} {summary['bearing_rms_px']:7.3f} {summary['bearing_rms_deg']:8.4f}")
 
+    for suffix, label in (("", "eligible"), ("_all", "every matched, crowded and faint too")):
+        autocorr = summary[f"bearing_error_autocorrelation{suffix}"]
+        print(f"  column error / reported sigma ({config.column_sigma_px} px), {label}: "
+              f"RMS {summary[f'bearing_rms_over_sigma{suffix}']:.3f}; autocorrelation at lags "
+              + ", ".join(f"{lag}: {c:.3f}" for lag, c in autocorr.items()) + " frames")
     for key, label in (("template_q_prev_match", "same landmark, previous match"),
                        ("template_q_first_match", "same landmark, first match"),
                        ("template_q_other_landmark", "another landmark")):
@@ -326,6 +390,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n1b. the same with motion blur and sensor noise on (for information)")
     with_effects = accuracy_table(names, config, args, effects=True)
     for key in ("recall", "precision", "bearing_rms_px", "bearing_rms_deg", "recall_all",
+                "bearing_rms_over_sigma", "bearing_error_autocorrelation",
+                "bearing_rms_over_sigma_all", "bearing_error_autocorrelation_all",
                 "template_q_prev_match", "template_q_first_match", "template_q_other_landmark"):
         summary[f"{key}_with_effects"] = with_effects[key]
 

@@ -3,11 +3,14 @@ is judged here — speed figures come from running the scripts in full)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -62,3 +65,23 @@ def test_frontend_accuracy_writes_its_figures(tmp_path: Path) -> None:
     fig = json.loads((tmp_path / "a.json").read_text())
     assert 0.0 <= fig["recall"] <= 1.0 and 0.0 <= fig["precision"] <= 1.0
     assert fig["frames"] == 21 and fig["bearing_rms_px"] >= 0.0
+    assert math.isclose(fig["bearing_rms_over_sigma"], fig["bearing_rms_px"] / 0.5)
+    autocorr = fig["bearing_error_autocorrelation"]
+    assert list(autocorr) == ["1", "2", "5", "10", "20", "40"]
+    # 21 frames: lags 1 to 10 have pairs; lag 40 has none.
+    assert all(-1.0 <= autocorr[lag] <= 1.0 for lag in ("1", "2", "5", "10"))
+    assert math.isnan(autocorr["40"])
+
+
+def test_lagged_errors_pairs_a_landmark_with_itself_lag_frames_later() -> None:
+    spec = importlib.util.spec_from_file_location("frontend_accuracy", ROOT / "benchmarks" / "frontend_accuracy.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    frames = np.array([2, 0, 1, 0, 2])
+    ids = np.array([7, 7, 7, 9, 9])
+    errors = np.array([3.0, 1.0, 2.0, 4.0, 5.0])
+    earlier, later = module.lagged_errors(frames, ids, errors, 1)
+    assert earlier.tolist() == [1.0, 2.0] and later.tolist() == [2.0, 3.0]
+    earlier, later = module.lagged_errors(frames, ids, errors, 2)
+    assert earlier.tolist() == [1.0, 4.0] and later.tolist() == [3.0, 5.0]
+    assert module.lagged_errors(frames, ids, errors, 3)[0].size == 0
