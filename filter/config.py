@@ -64,7 +64,9 @@ class FilterConfig:
 
     Measurement (eqs. 3, 6):
         sigma_inflation: factor (> 0) on each detection's ``sigma_rad`` in the
-            likelihood and in the association test (1 = as reported).
+            likelihood and in the association test (1 = as reported). Measured on the
+            front-end's measurements: 2 stops the modified PF's error from growing with
+            N and is 0.11 m better in position at N = 400 (README, "Particle count").
 
     §4.1 BLX-α crossover (landmark particles only, once per update, after resampling; an
     update that did not resample does not cross over). Each landmark draws its own
