@@ -68,7 +68,7 @@ class BatchSpec:
         filters: filter names (``scenarios.runner.FILTER_VARIANTS``).
         seeds: number of seeds (episode ``i`` uses child ``i`` of the root).
         particles: ``N``.
-        source: ``"frontend"`` or ``"oracle"``.
+        source: a measurement-source name (``scenarios.runner.parse_source``).
         overrides: filter-config overrides for every episode.
         root_seed: entropy of the root ``SeedSequence``.
         max_steps: per-episode step cap (``None``: none).

@@ -3,7 +3,7 @@
 Subcommands::
 
     bearing-slam run --scenarios Office,Corridor --filters standard,modified --seeds 5 \\
-        --particles 500 --out DIR [--measurements frontend|oracle] [--set FIELD=VALUE ...] \\
+        --particles 500 --out DIR [--measurements frontend|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] \\
         [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--root-seed S] \\
         [--max-steps T] [--retry-failed] [--no-progress]
     bearing-slam report DIR
@@ -47,6 +47,16 @@ def _csv_list(text: str) -> list[str]:
     return items
 
 
+def measurement_source(text: str) -> str:
+    """argparse type of ``--measurements``: the canonical source name (``parse_source``)."""
+    from scenarios.runner import parse_source, source_name
+
+    try:
+        return source_name(*parse_source(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -80,8 +90,9 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
     p.add_argument("--seeds", type=_positive_int, default=d["seeds"], help=f"seeds per scenario x filter (default {d['seeds']})")
     p.add_argument("--particles", type=_positive_int, default=d["particles"], help=f"particles N (default {d['particles']})")
     p.add_argument("--out", type=Path, required=True, help="results folder (resumed if it exists)")
-    p.add_argument("--measurements", choices=("frontend", "oracle"), default=d.get("measurements", "frontend"),
-                   help="measurement source (default %(default)s)")
+    p.add_argument("--measurements", type=measurement_source, default=d.get("measurements", "frontend"),
+                   help="measurement source: frontend, oracle, or oracle:correlation=RHO (the oracle's "
+                        "noise AR(1) over frames, RHO in [0, 1)) (default %(default)s)")
     p.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where episodes run")
     p.add_argument("--scheduler", default=None, help="dask scheduler address (tcp://host:8786); default a local cluster")

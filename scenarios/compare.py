@@ -3,7 +3,7 @@
 Usage::
 
     bearing-slam compare --out DIR [--scenarios Office,...] [--seeds 10] [--particles 200]
-        [--measurements frontend|oracle] [--jobs N] [--root-seed S] [--max-steps T]
+        [--measurements frontend|oracle[:correlation=RHO]] [--jobs N] [--root-seed S] [--max-steps T]
         [--cost-particles 100,500,1000] [--cost-scenario Office] [--cost-steps 300]
         [--executor local|dask] [--scheduler ADDRESS] [--retry-failed] [--no-progress]
 

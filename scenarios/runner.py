@@ -41,6 +41,40 @@ from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSou
 
 SOURCES = ("frontend", "oracle")
 
+
+def parse_source(text: str) -> tuple[str, float]:
+    """``(kind, correlation)`` of a measurement-source name.
+
+    ``frontend``; ``oracle`` (independent bearing noise); ``oracle:correlation=RHO``
+    (the oracle's noise an AR(1) process over the frames a landmark stays in view, RHO in
+    [0, 1); see ``OracleSource``).
+
+    Raises:
+        ValueError: an unknown source or a malformed or out-of-range parameter.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"measurement source must be a string, got {text!r}")
+    kind, sep, param = text.partition(":")
+    if kind not in SOURCES or (sep and kind != "oracle"):
+        raise ValueError(
+            f"unknown measurement source {text!r}; choose one of {list(SOURCES)} or oracle:correlation=RHO"
+        )
+    if not sep:
+        return kind, 0.0
+    name, eq, value = param.partition("=")
+    try:
+        rho = float(value) if name == "correlation" and eq else float("nan")
+    except ValueError:
+        rho = float("nan")
+    if not 0.0 <= rho < 1.0:
+        raise ValueError(f"measurement source {text!r}: expected oracle:correlation=RHO with RHO in [0, 1)")
+    return kind, rho
+
+
+def source_name(kind: str, correlation: float) -> str:
+    """The canonical name ``parse_source`` reads back (``oracle`` when uncorrelated)."""
+    return f"{kind}:correlation={correlation!r}" if correlation else kind
+
 #: Filters by name: ``(base preset, overrides applied on top)``. The ablation variants
 #: switch off one modification of the paper each (paper-notes §3-6).
 FILTER_VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
@@ -85,8 +119,9 @@ class EpisodeSpec:
         filter: a name in ``FILTER_VARIANTS`` (``standard``, ``modified``, an ablation
             variant, ``fastslam2``).
         particles: number of particles ``N``.
-        source: ``"frontend"`` (vision on the strips) or ``"oracle"`` (true bearings +
-            noise).
+        source: ``"frontend"`` (vision on the strips), ``"oracle"`` (true bearings +
+            noise) or ``"oracle:correlation=RHO"`` (that noise AR(1) over the frames,
+            ``parse_source``); stored in canonical form.
         overrides: filter-config fields set on top of the preset, as ``(field, value)``
             string pairs (a mapping is accepted and sorted).
         seed: root ``SeedSequence`` entropy (a non-negative integer).
@@ -114,8 +149,8 @@ class EpisodeSpec:
             raise ValueError(f"scenario must be a non-empty string, got {self.scenario!r}")
         if self.filter not in FILTER_VARIANTS:
             raise ValueError(f"unknown filter {self.filter!r}; choose one of {sorted(FILTER_VARIANTS)}")
-        if self.source not in SOURCES:
-            raise ValueError(f"unknown measurement source {self.source!r}; choose one of {list(SOURCES)}")
+        # Canonical, so that equal sources make equal resume keys.
+        object.__setattr__(self, "source", source_name(*parse_source(self.source)))
         for name in ("particles", "seed", "seed_index"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
@@ -195,10 +230,11 @@ def _make_source(spec: EpisodeSpec, camera: CameraModel, rng: np.random.Generato
     from filter.vision import FrontEndConfig
 
     frontend_config = FrontEndConfig()
-    if spec.source == "frontend":
+    kind, correlation = parse_source(spec.source)
+    if kind == "frontend":
         return FrontEndSource(camera, frontend_config)
     sigma = float(camera.bearing_sigma(camera.cx_px, frontend_config.column_sigma_px))
-    return OracleSource(camera, sigma, rng, frontend_config.template_width_px)
+    return OracleSource(camera, sigma, rng, frontend_config.template_width_px, correlation)
 
 
 # -------------------------------------------------------------------------- frames

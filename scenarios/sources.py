@@ -8,7 +8,8 @@ Two sources, one interface (``reset()`` then ``measure(strip, info)`` once per f
   none is that close: a spurious edge). The labels go to scoring only (association
   accuracy), never to the filter.
 * ``OracleSource`` skips vision: the environment's true bearings of the visible
-  landmarks plus Gaussian noise of ``bearing_sigma_rad``, wrapped, with templates cut
+  landmarks plus Gaussian noise of ``bearing_sigma_rad`` (independent in every frame, or
+  AR(1) over the frames a landmark stays in view), wrapped, with templates cut
   from the strip at the true columns so appearance matching still has real pixels. The
   labels are the true ids themselves.
 
@@ -123,6 +124,11 @@ class OracleSource:
             also reported as each detection's ``sigma_rad``.
         rng: the only source of randomness.
         template_width_px: width ``T`` of the template patches cut at the true columns.
+        correlation: ``rho`` in [0, 1): a landmark seen in consecutive frames keeps its
+            noise as a stationary AR(1) process, ``e_t = rho e_(t-1) + sqrt(1 - rho^2) s_t``
+            with white ``s_t ~ N(0, sigma^2)`` (the std stays ``sigma``; the correlation
+            ``lag`` frames later is ``rho^lag``). A landmark not seen in the frame before
+            starts afresh. 0 (default): independent noise in every frame.
     """
 
     def __init__(
@@ -131,9 +137,12 @@ class OracleSource:
         bearing_sigma_rad: float,
         rng: np.random.Generator,
         template_width_px: int = 9,
+        correlation: float = 0.0,
     ) -> None:
         if not (np.isfinite(bearing_sigma_rad) and bearing_sigma_rad > 0.0):
             raise ValueError(f"bearing_sigma_rad must be finite and > 0, got {bearing_sigma_rad!r}")
+        if not (np.isfinite(correlation) and 0.0 <= correlation < 1.0):
+            raise ValueError(f"correlation must be in [0, 1), got {correlation!r}")
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         if int(template_width_px) != template_width_px or template_width_px < 1:
@@ -141,17 +150,37 @@ class OracleSource:
         self.camera = camera
         self.bearing_sigma_rad = float(bearing_sigma_rad)
         self.template_width_px = int(template_width_px)
+        self.correlation = float(correlation)
         self._rng = rng
         self._previous: np.ndarray | None = None
+        # The last frame's landmark ids (ascending) and their noise, for the AR(1) noise.
+        self._noise_ids = np.zeros(0, dtype=np.int64)
+        self._noise = np.zeros(0)
 
     def reset(self) -> None:
         self._previous = None
+        self._noise_ids, self._noise = np.zeros(0, dtype=np.int64), np.zeros(0)
+
+    def _bearing_noise(self, ids: np.ndarray) -> np.ndarray:
+        """``(K,)`` noise of this frame's landmarks ``ids`` (radians)."""
+        fresh = self._rng.normal(0.0, self.bearing_sigma_rad, size=ids.shape[0])
+        if self.correlation == 0.0:
+            return fresh
+        noise = fresh.copy()
+        if self._noise_ids.size:
+            at = np.minimum(np.searchsorted(self._noise_ids, ids), self._noise_ids.size - 1)
+            seen = self._noise_ids[at] == ids
+            rho = self.correlation
+            noise[seen] = rho * self._noise[at[seen]] + np.sqrt(1.0 - rho * rho) * fresh[seen]
+        order = np.argsort(ids, kind="stable")
+        self._noise_ids, self._noise = ids[order], noise[order]
+        return noise
 
     def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
         strip = _check_strip(strip, self.camera)
         ids, bearings, columns, contrast = _visible(info)
         k = ids.shape[0]
-        noisy = wrap_angle(bearings + self._rng.normal(0.0, self.bearing_sigma_rad, size=k))
+        noisy = wrap_angle(bearings + self._bearing_noise(ids))
         templates = cut_templates(strip, columns, self.template_width_px)
         detections = Detections(
             bearing_rad=noisy,

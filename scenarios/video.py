@@ -19,7 +19,7 @@ Command line (``bearing-slam video ...``)::
 
     bearing-slam video DIR --scenario Office --filter modified --seed 0 [--out FILE.mp4]
     bearing-slam video --scenario Office --filter modified [--particles 500]
-        [--measurements frontend|oracle] [--set FIELD=VALUE ...] [--root-seed S]
+        [--measurements frontend|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] [--root-seed S]
         [--seed 0] [--max-steps T] --out FILE.mp4
     common: [--fps F] [--stride K] [--width-px W]
 """
@@ -582,12 +582,15 @@ def _assignment(text: str) -> tuple[str, str]:
 
 def add_video_arguments(p: argparse.ArgumentParser) -> None:
     """The ``video`` options, for a parser or a subcommand parser (then call ``run_video``)."""
+    from scenarios.cli import measurement_source
+
     p.add_argument("dir", type=Path, nargs="?", help="results folder holding the episode (else --out is required)")
     p.add_argument("--scenario", required=True, help="built-in name or .toml file")
     p.add_argument("--filter", default="modified", help="filter name (default %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed index of the episode (default 0)")
     p.add_argument("--particles", type=int, default=None, help="N (default 500 without DIR; picks among several in DIR)")
-    p.add_argument("--measurements", choices=("frontend", "oracle"), default="frontend")
+    p.add_argument("--measurements", type=measurement_source, default="frontend",
+                   help="frontend, oracle or oracle:correlation=RHO (default %(default)s)")
     p.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE")
     p.add_argument("--root-seed", type=int, default=0)
     p.add_argument("--max-steps", type=int, default=None)

@@ -19,6 +19,8 @@ BAD = [
     (["run", "--scenarios", "Office", "--seeds", "0", "--out", "{out}"], "--seeds"),
     (["run", "--scenarios", "Office", "--particles", "5", "--out", "{out}"], "n_particles"),
     (["run", "--scenarios", "Office"], "--out"),
+    (["run", "--scenarios", "Office", "--measurements", "oracle:correlation=1", "--out", "{out}"], "RHO in [0, 1)"),
+    (["run", "--scenarios", "Office", "--measurements", "camera", "--out", "{out}"], "unknown measurement source"),
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),

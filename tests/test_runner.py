@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenarios.runner import EpisodeSpec, run_episode, to_world_covs, to_world_points, to_world_poses
+from scenarios.runner import (
+    EpisodeSpec, parse_source, run_episode, to_world_covs, to_world_points, to_world_poses,
+)
 from scenarios.scoring import score_from_log
 
 
@@ -24,6 +26,18 @@ def test_spec_canonicalises_overrides_and_rejects_bad_values() -> None:
         EpisodeSpec("Office", max_steps=0)
     with pytest.raises(TypeError, match="seed"):
         EpisodeSpec("Office", seed=1.5)  # type: ignore[arg-type]
+
+
+def test_source_names_are_parsed_and_canonical() -> None:
+    assert parse_source("frontend") == ("frontend", 0.0)
+    assert parse_source("oracle:correlation=0.9") == ("oracle", 0.9)
+    assert EpisodeSpec("Office", source="oracle:correlation=0.90").source == "oracle:correlation=0.9"
+    # An uncorrelated oracle is the plain oracle (same resume key, same episodes).
+    assert EpisodeSpec("Office", source="oracle:correlation=0").source == "oracle"
+    for bad in ("oracle:correlation=1", "oracle:correlation=-0.1", "oracle:correlation=nan",
+                "oracle:rho=0.5", "oracle:correlation", "frontend:correlation=0.5", "oracle:"):
+        with pytest.raises(ValueError, match="measurement source"):
+            EpisodeSpec("Office", source=bad)
 
 
 def test_episode_seed_is_the_batch_roots_child() -> None:

@@ -44,6 +44,40 @@ def test_oracle_noise_matches_sigma_and_keeps_true_ids() -> None:
     assert np.all(out.detections.sigma_rad == sigma)
 
 
+def test_correlated_oracle_noise_is_ar1_with_the_stated_std() -> None:
+    sigma, rho = 0.01, 0.8
+    source = OracleSource(CAMERA, sigma, np.random.default_rng(4), template_width_px=5, correlation=rho)
+    strip = _strip_with_step(20)
+    both, only_7 = _info([11, 7], [40.0, 20.0]), _info([7], [20.0])
+    errors = []  # (frame, landmark 7's error, landmark 11's error or NaN)
+    for frame in range(3000):
+        # Landmark 11 leaves the view every 10th frame and starts afresh after.
+        info = only_7 if frame % 10 == 9 else both
+        out = source.measure(strip, info)
+        e = dict(zip(out.true_ids.tolist(), (out.detections.bearing_rad - info["visible_bearings_rad"]).tolist()))
+        errors.append((e[7], e.get(11, np.nan)))
+    e7, e11 = np.array(errors).T
+    # 3000 AR(1) draws with rho = 0.8 are worth ~330 independent ones: std within 15 %.
+    assert abs(e7.std() / sigma - 1.0) < 0.15
+    # The lag-1 and lag-2 correlations are rho and rho^2 (standard error ~0.02).
+    assert np.corrcoef(e7[:-1], e7[1:])[0, 1] == pytest.approx(rho, abs=0.06)
+    assert np.corrcoef(e7[:-2], e7[2:])[0, 1] == pytest.approx(rho**2, abs=0.08)
+    # Across a gap (frame 8 to frame 10) landmark 11's noise is fresh: uncorrelated.
+    before, after = e11[8::10][:-1], e11[10::10]
+    assert abs(np.corrcoef(before, after)[0, 1]) < 0.2
+    with pytest.raises(ValueError, match="correlation"):
+        OracleSource(CAMERA, sigma, np.random.default_rng(0), correlation=1.0)
+
+
+def test_uncorrelated_oracle_is_the_plain_oracle() -> None:
+    strip, info = _strip_with_step(20), _info([3, 5], [20.0, 40.0])
+    plain = OracleSource(CAMERA, 0.01, np.random.default_rng(9))
+    zero = OracleSource(CAMERA, 0.01, np.random.default_rng(9), correlation=0.0)
+    for _ in range(3):
+        assert np.array_equal(plain.measure(strip, info).detections.bearing_rad,
+                              zero.measure(strip, info).detections.bearing_rad)
+
+
 def test_oracle_templates_are_cut_at_true_columns_with_polarity() -> None:
     source = OracleSource(CAMERA, 1e-6, np.random.default_rng(0), template_width_px=4)
     strip = _strip_with_step(20)
