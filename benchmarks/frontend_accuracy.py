@@ -162,10 +162,10 @@ def match_frame(d, info: dict, width_px: int, config: FrontEndConfig, args: argp
         "true_det": int(det_i.size),
         "det_i": det_i,
         "true_i": true_i,
+        "good": good,
         "col_err": d.column_px[det_i[good]] - cols[true_i[good]],
         "col_err_all": d.column_px[det_i] - cols[true_i],
         "ids_all": np.asarray(info["visible_ids"], np.int64)[true_i],
-        "good": good,
         "bearing_err": wrap_angle(d.bearing_rad[det_i[good]] - bearings[true_i[good]]),
     }
 

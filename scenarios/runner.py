@@ -75,6 +75,7 @@ def source_name(kind: str, correlation: float) -> str:
     """The canonical name ``parse_source`` reads back (``oracle`` when uncorrelated)."""
     return f"{kind}:correlation={correlation!r}" if correlation else kind
 
+
 #: Filters by name: ``(base preset, overrides applied on top)``. The ablation variants
 #: switch off one modification of the paper each (paper-notes §3-6).
 FILTER_VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
