@@ -116,6 +116,12 @@ class FilterConfig:
         appearance_gate: reject a bearing-accepted pairing whose ``Q`` is below
             ``appearance_threshold`` (§5 intro; project choice: Wang–Bovik UIQI).
         appearance_threshold: in [0, 1].
+        template_refresh: False (default): a landmark keeps the template of the frame
+            that created it, so ``Q`` measures the change since then and falls with the
+            landmark's age. True: each associated detection's template replaces it, so
+            ``Q`` compares consecutive sightings (nearer the paper's "similarity between
+            consecutive frames"). Project choice; measured in the README ("Particle
+            count").
         template_width_px: template width ``T`` expected from the front-end (its
             ``FrontEndConfig.template_width_px``, default 9); used when ``Q`` is needed.
 
@@ -178,6 +184,7 @@ class FilterConfig:
     pair_decision_margin: float = 3.0
     appearance_gate: bool = True
     appearance_threshold: float = 0.3
+    template_refresh: bool = False
     template_width_px: int = 9
 
     initialisation: str = "pair"

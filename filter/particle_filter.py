@@ -121,6 +121,8 @@ class ParticleFilter:
         associations[pairs] = st.ids[pair_slots]
         pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
         ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
+        if cfg.template_refresh and st.templates is not None:
+            st.templates[pair_slots] = detections.templates[pairs]
 
         if ancestors is not None and cfg.crossover:
             index, changed = crossover_landmarks(st.lm, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from envs.camera import wrap_angle
 from filter.association import assign, circular_mean, eta_matrix, predicted_bearings
@@ -97,6 +98,23 @@ def test_appearance_gate_rejects_a_different_looking_edge_at_the_known_bearing()
     assert res.associations[0] == APPEARANCE_REJECTED
     assert res.quality[0] < cfg.appearance_threshold
     assert res.created_ids.size == 0
+
+
+@pytest.mark.parametrize("refresh", [False, True])
+def test_template_refresh_compares_consecutive_sightings(refresh):
+    cfg = FilterConfig.modified(n_particles=300, template_refresh=refresh)
+    pf, pose, landmark, tmpl, _ = _filter_with_one_landmark(cfg)
+    known = int(pf.estimate().landmark_ids[0])
+    b, _ = true_bearings(pose, landmark)
+    changed = tmpl[:1] + np.random.default_rng(5).normal(0.0, 25.0, tmpl[:1].shape).astype(np.float32)
+    first = pf.update(detections_at(b, 0.003, changed))
+    again = pf.update(detections_at(b, 0.003, changed))
+    assert first.associations[0] == again.associations[0] == known
+    assert cfg.appearance_threshold < first.quality[0] < 0.99
+    if refresh:  # the stored template is now the last sighting's
+        assert again.quality[0] == pytest.approx(1.0)
+    else:  # still the creation frame's
+        assert again.quality[0] == pytest.approx(first.quality[0])
 
 
 def test_detection_in_the_hysteresis_band_is_ignored():
