@@ -122,6 +122,7 @@ class ParticleFilter:
         pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
         ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
         if cfg.template_refresh and st.templates is not None:
+            # After weighting: this frame's Q compared with the sighting before.
             st.templates[pair_slots] = detections.templates[pairs]
 
         if ancestors is not None and cfg.crossover:
