@@ -179,8 +179,9 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
     obs, info = env.reset(seed=args.seed)
     r = dict(eligible=0, matched=0, eligible_all=0, matched_all=0, detections=0, true_det=0,
              range_clip=0, other_fp=0, frames=0, fe_s=0.0, render_s=0.0, step_s=0.0)
-    col_err, bearing_err = [], []
-    # Every matched detection (crowded and faint landmarks too), for the error's statistics.
+    bearing_err = []
+    # Every matched detection (crowded and faint landmarks too); ``good_all`` marks the
+    # eligible ones.
     err_all, ids_all, frames_all, good_all = [], [], [], []
     # Template quality Q of a matched detection against the same landmark's template from
     # its previous match and from its first match, and against another landmark's.
@@ -201,7 +202,6 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
             r[key] += m[key]
         r["detections"] += len(d)
         det_i, true_i, good = m["det_i"], m["true_i"], m["good"]
-        col_err.append(m["col_err"])
         bearing_err.append(m["bearing_err"])
         err_all.append(m["col_err_all"])
         ids_all.append(m["ids_all"])
@@ -225,10 +225,10 @@ def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, ef
         if terminated or truncated:
             break
     env.close()
-    r["col_err"] = np.concatenate(col_err)
     r["bearing_err"] = np.concatenate(bearing_err)
     r["good_all"] = np.concatenate(good_all)
     r["err_all"], r["ids_all"], r["frames_all"] = (np.concatenate(x) for x in (err_all, ids_all, frames_all))
+    r["col_err"] = r["err_all"][r["good_all"]]
     r["q_prev"], r["q_first"], r["q_other"] = (np.asarray(q, np.float64) for q in (q_prev, q_first, q_other))
     return r
 

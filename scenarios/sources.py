@@ -166,7 +166,7 @@ class OracleSource:
         fresh = self._rng.normal(0.0, self.bearing_sigma_rad, size=ids.shape[0])
         if self.correlation == 0.0:
             return fresh
-        noise = fresh.copy()
+        noise = fresh
         if self._noise_ids.size:
             at = np.minimum(np.searchsorted(self._noise_ids, ids), self._noise_ids.size - 1)
             seen = self._noise_ids[at] == ids
