@@ -22,6 +22,17 @@ step of each phase, timed by wrapping the filter's phase methods on one instance
 separate pass so the wrappers do not touch the first table); with ``--json`` it is also
 written as ``"phases": [{"N", "M", "ms_per_step": {phase: ms, ..., "other", "total"}}]``.
 
+``--scaling`` adds a third table: how the cost grows, N from 500 to 16 000 at M = 40
+and M from 20 to 640 at N = 1000 (each size twice the last), for the modified step, the
+same without diversity tracking (``no-div``) and the reference. For each step kind: the
+log-log slope of each doubling, ``log2(t(2x) / t(x))`` — 1 for a cost linear with nothing
+fixed, below 1 while fixed per-step costs still count, above 1 for a cost that grows
+faster than linearly — and the cost per added particle (or landmark) between the two
+largest sizes, in µs, whose ratio to the reference's is what the step's ratio tends to
+as that axis grows. With ``--json`` it is also written as ``"scaling": [{"axis",
+"fixed", "sizes", "kinds": {kind: {"ms_per_step", "doubling_slopes", "us_per_unit",
+"marginal_ratio"}}}]``, kinds ``modified``, ``no-div``, ``reference``.
+
 Prints a table; ``--json PATH`` also writes ``{"rows": [{"N", "M", "ms_per_step",
 "reference_ms_per_step", "ratio", "ms_per_step_no_diversity", "ratio_no_diversity",
 "ms_per_step_min", "reference_ms_per_step_min", "ratio_min", "ratio_no_diversity_min"},
@@ -48,6 +59,10 @@ import filter.particle_filter as pf_module
 from filter.particle_filter import ParticleFilter
 
 SIZES = ((500, 20), (1000, 40), (5000, 40), (1000, 200))
+# (axis, the other axis held at, sizes): the --scaling series.
+SCALING = (("N", 40, (500, 1000, 2000, 4000, 8000, 16000)), ("M", 1000, (20, 40, 80, 160, 320, 640)))
+# (printed label, key in time_sizes' result): the step kinds of the --scaling table.
+SCALING_KINDS = (("modified", "mod"), ("no-div", "bare"), ("reference", "ref"))
 K_DETECTIONS = 5
 DT_S = 0.1
 SIGMA_RAD = 0.003
@@ -208,11 +223,52 @@ def time_phases(n: int, m: int, steps: int) -> dict[str, float]:
     return out
 
 
+def time_scaling(steps: int) -> list[dict[str, Any]]:
+    """The ``--scaling`` series: medians of each step kind at each size of ``SCALING``,
+    their doubling slopes and marginal costs (see the module doc)."""
+    out = []
+    for axis, fixed, sizes in SCALING:
+        shapes = [(x, fixed) if axis == "N" else (fixed, x) for x in sizes]
+        timed = [time_sizes(n, m, steps) for n, m in shapes]
+        x = np.array(sizes, dtype=float)
+        kinds = {}
+        for label, key in SCALING_KINDS:
+            t = np.array([row[key] for row in timed])
+            kinds[label] = {
+                "ms_per_step": t.tolist(),
+                "doubling_slopes": (np.log(t[1:] / t[:-1]) / np.log(x[1:] / x[:-1])).tolist(),
+                "us_per_unit": 1e3 * float((t[-1] - t[-2]) / (x[-1] - x[-2])),
+            }
+        for kind in kinds.values():
+            kind["marginal_ratio"] = kind["us_per_unit"] / kinds["reference"]["us_per_unit"]
+        out.append({"axis": axis, "fixed": fixed, "sizes": list(sizes), "kinds": kinds})
+    return out
+
+
+def print_scaling(series: list[dict[str, Any]]) -> None:
+    """Print ``time_scaling``'s series: the medians, then the slopes and marginal costs."""
+    for s in series:
+        other = "M" if s["axis"] == "N" else "N"
+        unit = "particle" if s["axis"] == "N" else "landmark"
+        sizes = s["sizes"]
+        print(f"\ncost against {s['axis']} at {other} = {s['fixed']}, median ms per step:")
+        print(f"{s['axis']:>10} " + " ".join(f"{x:>8}" for x in sizes))
+        for label, kind in s["kinds"].items():
+            print(f"{label:>10} " + " ".join(f"{t:>8.3f}" for t in kind["ms_per_step"]))
+        print("log-log slope of each doubling:")
+        print(f"{'':>10} " + " ".join(f"{f'{a}-{b}':>10}" for a, b in zip(sizes, sizes[1:]))
+              + f" {f'us per {unit} at the top':>25} {'ratio':>6}")
+        for label, kind in s["kinds"].items():
+            print(f"{label:>10} " + " ".join(f"{v:>10.2f}" for v in kind["doubling_slopes"])
+                  + f" {kind['us_per_unit']:>25.3f} {kind['marginal_ratio']:>6.2f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=60, help="timed steps per size (default 60)")
     parser.add_argument("--json", metavar="PATH", help="also write the rows as JSON to PATH")
     parser.add_argument("--phases", action="store_true", help="also print where the modified step's time goes")
+    parser.add_argument("--scaling", action="store_true", help="also print how the cost grows with N and with M")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error("--steps must be >= 1")
@@ -243,6 +299,9 @@ def main(argv: list[str] | None = None) -> None:
         for label in labels:
             print(f"{label:>17} " + " ".join(f"{t[label]:>11.3f}" for t in table))
         out["phases"] = [{"N": n, "M": m, "ms_per_step": t} for (n, m), t in zip(SIZES, table)]
+    if args.scaling:
+        out["scaling"] = time_scaling(args.steps)
+        print_scaling(out["scaling"])
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)

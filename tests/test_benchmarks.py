@@ -44,6 +44,24 @@ def test_filter_speed_writes_every_size_and_the_phase_table(tmp_path: Path) -> N
     assert all(float(v) > 0 for v in total.split()[1:])
 
 
+def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path) -> None:
+    out = _run("filter_speed.py", "--steps", "2", "--scaling", "--json", str(tmp_path / "f.json"))
+    series = json.loads((tmp_path / "f.json").read_text())["scaling"]
+    assert [(s["axis"], s["fixed"]) for s in series] == [("N", 40), ("M", 1000)]
+    for s in series:
+        x = np.array(s["sizes"], dtype=float)
+        assert np.all(x[1:] == 2 * x[:-1])
+        assert list(s["kinds"]) == ["modified", "no-div", "reference"]
+        ref = s["kinds"]["reference"]
+        for kind in s["kinds"].values():
+            t = np.array(kind["ms_per_step"])
+            assert t.shape == x.shape and np.all(t > 0)
+            np.testing.assert_allclose(kind["doubling_slopes"], np.log2(t[1:] / t[:-1]))
+            assert math.isclose(kind["us_per_unit"], 1e3 * (t[-1] - t[-2]) / (x[-1] - x[-2]))
+            assert math.isclose(kind["marginal_ratio"], kind["us_per_unit"] / ref["us_per_unit"])
+    assert "cost against N at M = 40" in out and "us per landmark at the top" in out
+
+
 def test_filter_speed_rejects_zero_steps() -> None:
     done = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "filter_speed.py"), "--steps", "0"],
