@@ -60,6 +60,7 @@ TABLE_FIELDS = (
     ("map_recall", "map recall", 2),
     ("map_precision", "map precision", 2),
     ("association_accuracy", "assoc acc", 3),
+    ("revisit_recognition", "revisit rec", 2),
     ("nees_in_bounds", "NEES in 95 %", 2),
     ("ess_ratio_mean", "ESS/N", 3),
     ("unique_ancestor_ratio_mean", "uniq anc/N", 3),

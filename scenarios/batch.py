@@ -376,6 +376,7 @@ TABLE_COLUMNS = (
     ("map_precision", "map P", 2),
     ("map_recall", "map R", 2),
     ("association_accuracy", "assoc acc", 2),
+    ("revisit_recognition", "revisit rec", 2),
     ("nees_in_bounds", "NEES in", 2),
     ("ess_ratio_mean", "ESS/N", 2),
     ("landmark_diversity_final", "lm div final", 3),

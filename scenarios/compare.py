@@ -68,7 +68,9 @@ ACCURACY_COLUMNS = (
     ("nees_mean", "NEES", 2),
 )
 #: Fields averaged per scenario x method in ``compare.json`` (ratios only for the table's).
-SUMMARY_FIELDS = tuple(f for f, _, _ in ACCURACY_COLUMNS) + ("nees_in_bounds", "association_accuracy")
+SUMMARY_FIELDS = tuple(f for f, _, _ in ACCURACY_COLUMNS) + (
+    "nees_in_bounds", "association_accuracy", "revisit_recognition",
+)
 SMOOTHER_JSONL = "smoother.jsonl"
 COST_DIR = "cost"
 

@@ -28,7 +28,7 @@ from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import BUILTIN_NAMES
-from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS
+from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, score_from_log
 
 EPISODES_FILE = "episodes.jsonl"
 REPORT_FILE = "report.md"
@@ -66,6 +66,8 @@ MAPPING = (
     Metric("spurious_landmarks", "spurious landmarks [count]", 1),
     Metric("duplicate_landmarks", "duplicate landmarks [count]", 1),
     Metric("association_accuracy", "association accuracy [share]", 2),
+    Metric("revisit_recognition", "revisit recognition [share]", 2),
+    Metric("revisit_misassociation", "revisit misassociation [share]", 2),
 )
 IMPOVERISHMENT = (
     Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
@@ -85,6 +87,7 @@ COMPARED = (
     Metric("position_rmse_m", "position RMSE [m]", 3),
     Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
     Metric("association_accuracy", "association accuracy [share]", 2),
+    Metric("revisit_recognition", "revisit recognition [share]", 2),
     Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
     Metric("landmark_diversity_final", "landmark diversity final [-]", 3),
 )
@@ -103,7 +106,9 @@ def load_episodes(results_dir: Path) -> list[dict]:
     is a line torn by an interrupted run (``torn_tail`` tells; the batch cuts it off when
     it resumes). A record of an episode already recorded (same scenario, filter, seed and
     ``VARIANT_FIELDS``: a rerun, e.g. of a failed episode) supersedes the earlier one, as
-    in the batch's ``episodes.csv``; the survivors keep their file order.
+    in the batch's ``episodes.csv``; the survivors keep their file order. An ok record
+    written before a score field existed gets that field recomputed from its episode log
+    (``scoring.score_from_log``) when the log is in the folder.
 
     Raises:
         FileNotFoundError: the folder or the file does not exist.
@@ -127,6 +132,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
             row = json.loads(line)
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
+        row = _with_missing_scores(row, results_dir)
         _validate_row(row, path, number)
         key = json.dumps([row["scenario"], row["filter"], row["seed"],
                           *(row.get(f) for f in VARIANT_FIELDS)])
@@ -152,6 +158,20 @@ def label_variants(rows: Sequence[Mapping]) -> list[dict]:
         return [dict(r) for r in rows]
     return [dict(r, filter=f"{r['filter']} [" + ", ".join(f"{f}={r.get(f)}" for f in varying) + "]")
             for r in rows]
+
+
+def _with_missing_scores(row: object, results_dir: Path) -> object:
+    """``row`` with the score fields it lacks recomputed from its log, if it is an ok
+    record whose log is in ``results_dir`` (otherwise ``row`` unchanged, for
+    ``_validate_row`` to judge)."""
+    if not isinstance(row, dict) or row.get("status") != "ok" or not isinstance(row.get("log"), str):
+        return row
+    missing = [f for f in SCORE_FIELDS if f not in row]
+    log = results_dir / row["log"]
+    if not missing or not log.is_file():
+        return row
+    scores = score_from_log(EpisodeLog.load(log))
+    return {**row, **{f: scores[f] for f in missing}}
 
 
 def _validate_row(row: object, path: Path, number: int) -> None:

@@ -51,6 +51,15 @@ Accuracy
     landmark's true id equals the detection's; a new-landmark decision is right when no
     live landmark had that true id (or the detection was spurious); associating a
     spurious detection is wrong.
+    ``revisit_recognition``: share of revisits associated with a landmark of the right
+    true id [0-1; ``None``: no revisit]. A revisit is a detection of a true landmark
+    that was detected before but not in the last ``REVISIT_GAP_S`` = 3 s (out of view,
+    or missed by the front-end): the robot comes back to something it may have mapped,
+    and a filter that closes the loop recognises it. Identities as for
+    ``association_accuracy``.
+    ``revisit_misassociation``: share of revisits associated with a landmark of another
+    true id [0-1; ``None``: no revisit]. The rest of the revisits made a new landmark,
+    were ambiguous or failed the appearance gate.
     ``nees_mean``: mean over steps of the pose NEES ``e^T P^-1 e`` (``e`` the
     true-minus-estimated ``[x, y, phi]``, heading wrapped; ``P`` the filter's pose
     covariance, regularised by ``COV_FLOOR`` on its diagonal) [dimensionless; 3 for a
@@ -101,6 +110,8 @@ LANDMARK_GATE_M = 1.0
 COLLAPSE_DIVERSITY = 0.01
 #: Added to the pose covariance's diagonal before inverting it (m^2, rad^2).
 COV_FLOOR = 1e-9
+#: Time [s] a true landmark must go undetected before its next detection is a revisit.
+REVISIT_GAP_S = 3.0
 #: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
 NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
@@ -112,7 +123,7 @@ IDENTITY_FIELDS = (
 ACCURACY_FIELDS = (
     "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
     "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
-    "association_accuracy", "nees_mean", "nees_in_bounds",
+    "association_accuracy", "revisit_recognition", "revisit_misassociation", "nees_mean", "nees_in_bounds",
 )  # fmt: skip
 IMPOVERISHMENT_FIELDS = (
     "ess_ratio_mean", "ess_ratio_min", "unique_ancestor_ratio_mean",
@@ -224,6 +235,29 @@ def association_accuracy(log: EpisodeLog) -> float | None:
     return right / total if total else None
 
 
+def revisit_scores(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str, float | None]:
+    """``revisit_recognition`` and ``revisit_misassociation`` (see the module doc).
+
+    ``gap_s`` [s] becomes ``round(gap_s / dt_s)`` steps (at least 1).
+    """
+    det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
+    gap_steps = max(1, int(round(gap_s / float(log["dt_s"]))))
+    order = np.lexsort((det_step, det_true))
+    step, true, assoc = det_step[order], det_true[order], det_assoc[order]
+    # Each detection against the one before it of the same true landmark (order sorts by
+    # true id, then step): a revisit when that one is at least the gap earlier.
+    revisit = np.flatnonzero((true[1:] == true[:-1]) & (true[1:] >= 0) & (step[1:] - step[:-1] >= gap_steps)) + 1
+    if revisit.size == 0:
+        return {"revisit_recognition": None, "revisit_misassociation": None}
+    identity = landmark_identities(log)
+    associated = [(int(a), int(t)) for a, t in zip(assoc[revisit], true[revisit]) if a >= 0]
+    right = sum(identity.get(a, -1) == t for a, t in associated)
+    return {
+        "revisit_recognition": right / revisit.size,
+        "revisit_misassociation": (len(associated) - right) / revisit.size,
+    }
+
+
 def nees(log: EpisodeLog) -> np.ndarray:
     """Pose NEES per row ``(T,)``."""
     err = log["true_pose"] - log["est_pose"]
@@ -260,6 +294,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
         association_accuracy=association_accuracy(log),
+        **revisit_scores(log),
         nees_mean=_mean(e),
         nees_in_bounds=float(np.mean((e >= NEES_BOUNDS[0]) & (e <= NEES_BOUNDS[1]))),
         ess_ratio_mean=_mean(log["diag_ess_ratio"][rows]),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import pytest
 
 from scenarios.batch import EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch
 from scenarios.episode_log import EpisodeLog
+from scenarios.report import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
 
 # Short episodes and few particles keep each episode to a few seconds.
@@ -46,6 +48,24 @@ def test_two_episode_batch_scores_match_a_recomputation_from_the_logs(two_episod
         assert score_from_log(log) == row
     csv_lines = (two_episode_dir / EPISODES_CSV).read_text().splitlines()
     assert csv_lines[0].split(",") == list(FIELDS) and len(csv_lines) == 3
+
+
+def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_episode_dir: Path,
+                                                                         tmp_path: Path) -> None:
+    # Records written before a score existed lack it; the report recomputes it.
+    shutil.copytree(two_episode_dir, tmp_path / "old")
+    rows = _rows(two_episode_dir)
+    newer = ("association_accuracy", "revisit_recognition", "revisit_misassociation")
+    old = [{k: v for k, v in r.items() if k not in newer} for r in rows]
+    (tmp_path / "old" / EPISODES_JSONL).write_text("".join(json.dumps(r) + "\n" for r in old))
+    loaded = {r["filter"]: r for r in load_episodes(tmp_path / "old")}
+    for row in rows:
+        assert row["association_accuracy"] is not None
+        assert {k: loaded[row["filter"]][k] for k in newer} == {k: row[k] for k in newer}
+    # Without its log the record stays incomplete and is refused, naming the field.
+    (tmp_path / "old" / rows[0]["log"]).unlink()
+    with pytest.raises(ValueError, match="lacks score field 'association_accuracy'"):
+        load_episodes(tmp_path / "old")
 
 
 def test_the_same_root_seed_gives_identical_scores_apart_from_cost(two_episode_dir: Path, tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ from scenarios.scoring import (
     failed_record,
     match_landmarks,
     nees,
+    revisit_scores,
     score_from_log,
 )
 
@@ -49,6 +50,7 @@ def _log(t: int = 5, **over: np.ndarray) -> EpisodeLog:
         "created_id": np.zeros(0, dtype=np.int64),
         "deleted_step": np.zeros(0, dtype=np.int64),
         "deleted_id": np.zeros(0, dtype=np.int64),
+        "dt_s": np.asarray(0.1),
     }
     arrays.update(over)
     return EpisodeLog(arrays=arrays, meta={"scenario": "S", "filter": "f", "seed": 0, "particles": 10})
@@ -75,6 +77,7 @@ def test_accuracy_and_impoverishment_scores_of_a_scripted_log() -> None:
     assert r["spread_to_error"] == pytest.approx(np.sqrt(0.02) / 0.1)
     assert (r["filter_ms_per_step"], r["frontend_ms_per_step"], r["env_ms_per_step"]) == (3.0, 1.0, 2.0)
     assert r["association_accuracy"] is None  # no decision was made
+    assert r["revisit_recognition"] is None and r["revisit_misassociation"] is None  # no detection
 
 
 def test_collapse_at_small_n_is_the_diversity_floor() -> None:
@@ -125,6 +128,39 @@ def test_association_accuracy_of_scripted_decisions() -> None:
     )
     # Decisions: rows 1 (2 right), 2 (3 decisions: 2 right), 3 (1 wrong), 4 (1 right).
     assert association_accuracy(log) == pytest.approx(5 / 7)
+
+
+def _revisit_log() -> EpisodeLog:
+    # dt 0.1 s: a revisit is a detection 30 steps or more after the last of its landmark.
+    # True 10 creates pair (0, 1) and true 11 pair (2, 3) at step 1; 11 again makes a new
+    # pair (4, 5) at step 50. Spurious detections (-1) are never revisits.
+    return _log(
+        det_step=np.array([1, 1, 2, 3, 40, 50, 52, 60, 80, 81]),
+        det_true_id=np.array([10, 11, 10, -1, 10, 11, 11, -1, 10, 10]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 0, AMBIGUOUS, 1, NEW_LANDMARK, AMBIGUOUS,
+                                  AMBIGUOUS, 2, 0]),
+        created_step=np.array([1, 1, 1, 1, 50, 50]),
+        created_id=np.array([0, 1, 2, 3, 4, 5]),
+    )
+
+
+def test_revisits_are_scored_by_the_landmark_they_associate() -> None:
+    # Revisits: 10 at step 40 (38 steps later) -> 1, its own pair member: recognised;
+    # 11 at step 50 (49 later) -> a new pair: neither; 10 at step 80 (40 later) -> 2,
+    # landmark of 11: misassociated. 10 at step 81 follows step 80: not a revisit.
+    r = score_from_log(_revisit_log())
+    assert r["revisit_recognition"] == pytest.approx(1 / 3)
+    assert r["revisit_misassociation"] == pytest.approx(1 / 3)
+
+
+def test_the_revisit_gap_is_in_seconds() -> None:
+    log = _revisit_log()
+    # 3.9 s = 39 steps: the gaps of 38 steps no longer count, those of 40 and 49 do.
+    assert revisit_scores(log, gap_s=3.9) == {"revisit_recognition": 0.0, "revisit_misassociation": 0.5}
+    # 5 s = 50 steps: no gap is that long.
+    assert revisit_scores(log, gap_s=5.0) == {"revisit_recognition": None, "revisit_misassociation": None}
+    log.arrays["dt_s"] = np.asarray(1.0)  # 3 s = 3 steps: the same three revisits
+    assert revisit_scores(log)["revisit_recognition"] == pytest.approx(1 / 3)
 
 
 def test_untraceable_creations_take_their_majority_label() -> None:
