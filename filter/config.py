@@ -146,6 +146,10 @@ class FilterConfig:
         detection_probability: base win probability ``p``, scaled by the landmark's last
             pairing ``Q`` in the ruin probability.
         ruin_threshold: in (0, 1].
+        keep_confirmed: a confirmed landmark is never deleted (project choice, default
+            False: it loses capital and can be deleted like any other). With
+            ``gamblers_ruin`` the map then keeps what it has confirmed for when the
+            robot comes back (``revisit_recognition``).
 
     Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
@@ -201,6 +205,7 @@ class FilterConfig:
     goal_capital: int = 10
     detection_probability: float = 0.9
     ruin_threshold: float = 0.9
+    keep_confirmed: bool = False
 
     initial_capacity: int = 16
     track_diversity: bool = True

@@ -352,8 +352,10 @@ class ParticleFilter:
         hit = hit_mask[visible_slots]
         st.capital[visible_slots] = update_capital(st.capital[visible_slots], True, hit, cfg.goal_capital)
         p = cfg.detection_probability * st.quality[visible_slots]
-        doomed = visible_slots[deletions(cfg.map_management, st.capital[visible_slots], cfg.goal_capital,
-                                         p, cfg.ruin_threshold)]
+        doomed_mask = deletions(cfg.map_management, st.capital[visible_slots], cfg.goal_capital, p, cfg.ruin_threshold)
+        if cfg.keep_confirmed:
+            doomed_mask &= ~st.confirmed[visible_slots]
+        doomed = visible_slots[doomed_mask]
         if cfg.map_management == "gamblers_ruin":
             cap = st.capital[visible_slots]
             partner_cap = np.full(cap.shape, -1, dtype=np.int64)

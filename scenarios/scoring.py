@@ -59,7 +59,7 @@ Accuracy
     ``association_accuracy``.
     ``revisit_misassociation``: share of revisits associated with a landmark of another
     true id [0-1; ``None``: no revisit]. The rest of the revisits made a new landmark,
-    were ambiguous or failed the appearance gate.
+    were ambiguous or failed the appearance gate (``revisit_outcomes`` gives each share).
     ``nees_mean``: mean over steps of the pose NEES ``e^T P^-1 e`` (``e`` the
     true-minus-estimated ``[x, y, phi]``, heading wrapped; ``P`` the filter's pose
     covariance, regularised by ``COV_FLOOR`` on its diagonal) [dimensionless; 3 for a
@@ -101,7 +101,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
 from envs.camera import wrap_angle
-from filter.interface import NEW_LANDMARK
+from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 
 #: Largest distance [m] at which an estimated landmark may match a true one.
@@ -235,10 +235,16 @@ def association_accuracy(log: EpisodeLog) -> float | None:
     return right / total if total else None
 
 
-def revisit_scores(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str, float | None]:
-    """``revisit_recognition`` and ``revisit_misassociation`` (see the module doc).
+def revisit_outcomes(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str, float] | None:
+    """What the filter did at each revisit (see ``revisit_recognition`` in the module doc).
 
     ``gap_s`` [s] becomes ``round(gap_s / dt_s)`` steps (at least 1).
+
+    Returns:
+        Shares of the revisits, summing to 1: ``recognised`` (associated with a landmark
+        of the detection's true id), ``misassociated`` (with another's),
+        ``new_landmark``, ``ambiguous``, ``appearance_rejected``; ``None`` when the
+        episode has no revisit.
     """
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
     gap_steps = max(1, int(round(gap_s / float(log["dt_s"]))))
@@ -248,13 +254,18 @@ def revisit_scores(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str, f
     # true id, then step): a revisit when that one is at least the gap earlier.
     revisit = np.flatnonzero((true[1:] == true[:-1]) & (true[1:] >= 0) & (step[1:] - step[:-1] >= gap_steps)) + 1
     if revisit.size == 0:
-        return {"revisit_recognition": None, "revisit_misassociation": None}
+        return None
     identity = landmark_identities(log)
-    associated = [(int(a), int(t)) for a, t in zip(assoc[revisit], true[revisit]) if a >= 0]
+    codes = assoc[revisit]
+    associated = [(int(a), int(t)) for a, t in zip(codes, true[revisit]) if a >= 0]
     right = sum(identity.get(a, -1) == t for a, t in associated)
+    n = revisit.size
     return {
-        "revisit_recognition": right / revisit.size,
-        "revisit_misassociation": (len(associated) - right) / revisit.size,
+        "recognised": right / n,
+        "misassociated": (len(associated) - right) / n,
+        "new_landmark": float(np.count_nonzero(codes == NEW_LANDMARK)) / n,
+        "ambiguous": float(np.count_nonzero(codes == AMBIGUOUS)) / n,
+        "appearance_rejected": float(np.count_nonzero(codes == APPEARANCE_REJECTED)) / n,
     }
 
 
@@ -285,6 +296,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
     )
     finite_div = diversity[np.isfinite(diversity)]
     rmse = float(np.sqrt(np.mean(pos_err**2)))
+    revisits = revisit_outcomes(log)
 
     record: dict[str, Any] = {name: meta.get(name) for name in IDENTITY_FIELDS}
     record.update(status="ok", error="", steps=int(true.shape[0]))
@@ -294,7 +306,8 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
         association_accuracy=association_accuracy(log),
-        **revisit_scores(log),
+        revisit_recognition=None if revisits is None else revisits["recognised"],
+        revisit_misassociation=None if revisits is None else revisits["misassociated"],
         nees_mean=_mean(e),
         nees_in_bounds=float(np.mean((e >= NEES_BOUNDS[0]) & (e <= NEES_BOUNDS[1]))),
         ess_ratio_mean=_mean(log["diag_ess_ratio"][rows]),

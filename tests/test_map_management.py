@@ -108,3 +108,37 @@ def test_a_frame_without_detections_charges_the_visible_landmarks():
     np.testing.assert_array_equal(after.ids, before.ids)
     np.testing.assert_array_equal(after.capital, before.capital - 1)
     assert np.all(np.isfinite(pf.estimate().landmark_means))
+
+
+@pytest.mark.parametrize("keep_confirmed", [False, True])
+def test_a_confirmed_landmark_survives_misses_only_with_keep_confirmed(keep_confirmed: bool) -> None:
+    """Scripted run: 25 steps past a landmark 2.6 m away confirm its near member (the far
+    one is deleted); then the robot stands still and the landmark, still in view, goes
+    undetected. Measured over seeds 0-3: without the switch it is deleted on the 10th
+    empty frame (its capital, 10 at the goal, reaches 0); with it, it stays."""
+    landmark = np.array([[2.5, 0.8]])
+    tmpl = textures(1)
+    cfg = FilterConfig.modified(n_particles=200, template_width_px=9, keep_confirmed=keep_confirmed)
+    pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(0))
+    rng = np.random.default_rng(10)
+    sigma = 0.004
+    pose = np.zeros(3)
+    near_id, far_id = pf.update(detections_at(true_bearings(pose, landmark)[0], sigma, tmpl)).created_ids
+    for _ in range(25):
+        pose = pose + np.array([0.03, 0.0, 0.0])
+        pf.predict(np.array([0.3, 0.0]), 0.1)
+        b, _ = true_bearings(pose, landmark)
+        pf.update(detections_at(b + sigma * rng.standard_normal(1), sigma, tmpl + rng.normal(0, 3, tmpl.shape)))
+    book = pf.landmark_book()
+    assert book.ids.tolist() == [near_id] and book.confirmed.tolist() == [True]
+    assert CAMERA.in_view(true_bearings(pose, landmark)[0])[0]
+    deleted_on = None
+    for frame in range(1, 31):
+        pf.predict(np.array([0.0, 0.0]), 0.1)
+        if near_id in pf.update(Detections.empty(CAMERA.height_px, 9)).deleted_ids:
+            deleted_on = frame
+            break
+    if keep_confirmed:
+        assert deleted_on is None and pf.landmark_book().ids.tolist() == [near_id]
+    else:
+        assert deleted_on == 10

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import (
     FIELDS,
@@ -14,7 +14,7 @@ from scenarios.scoring import (
     failed_record,
     match_landmarks,
     nees,
-    revisit_scores,
+    revisit_outcomes,
     score_from_log,
 )
 
@@ -153,14 +153,24 @@ def test_revisits_are_scored_by_the_landmark_they_associate() -> None:
     assert r["revisit_misassociation"] == pytest.approx(1 / 3)
 
 
-def test_the_revisit_gap_is_in_seconds() -> None:
+def test_revisit_outcomes_split_every_revisit() -> None:
     log = _revisit_log()
+    third = 1 / 3
+    assert revisit_outcomes(log) == pytest.approx({"recognised": third, "misassociated": third, "new_landmark": third,
+                                                   "ambiguous": 0.0, "appearance_rejected": 0.0})
     # 3.9 s = 39 steps: the gaps of 38 steps no longer count, those of 40 and 49 do.
-    assert revisit_scores(log, gap_s=3.9) == {"revisit_recognition": 0.0, "revisit_misassociation": 0.5}
+    assert revisit_outcomes(log, gap_s=3.9) == pytest.approx({"recognised": 0.0, "misassociated": 0.5,
+                                                              "new_landmark": 0.5, "ambiguous": 0.0,
+                                                              "appearance_rejected": 0.0})
     # 5 s = 50 steps: no gap is that long.
-    assert revisit_scores(log, gap_s=5.0) == {"revisit_recognition": None, "revisit_misassociation": None}
+    assert revisit_outcomes(log, gap_s=5.0) is None
     log.arrays["dt_s"] = np.asarray(1.0)  # 3 s = 3 steps: the same three revisits
-    assert revisit_scores(log)["revisit_recognition"] == pytest.approx(1 / 3)
+    assert revisit_outcomes(log)["recognised"] == pytest.approx(third)
+    # An ambiguous and an appearance-rejected revisit.
+    log.arrays["det_association"] = log["det_association"].copy()
+    log.arrays["det_association"][[4, 8]] = [AMBIGUOUS, APPEARANCE_REJECTED]
+    assert revisit_outcomes(log) == pytest.approx({"recognised": 0.0, "misassociated": 0.0, "new_landmark": third,
+                                                   "ambiguous": third, "appearance_rejected": third})
 
 
 def test_untraceable_creations_take_their_majority_label() -> None:
