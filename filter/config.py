@@ -147,9 +147,9 @@ class FilterConfig:
             pairing ``Q`` in the ruin probability.
         ruin_threshold: in (0, 1].
         keep_confirmed: a confirmed landmark is never deleted (project choice, default
-            False: it loses capital and can be deleted like any other). With
-            ``gamblers_ruin`` the map then keeps what it has confirmed for when the
-            robot comes back (``revisit_recognition``).
+            False: it loses capital and can be deleted like any other), so the map keeps
+            what it has confirmed for when the robot comes back. Only
+            ``gamblers_ruin`` confirms landmarks.
 
     Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
