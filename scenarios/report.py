@@ -132,7 +132,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
             row = json.loads(line)
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
-        row = _with_missing_scores(row, results_dir)
+        row = _with_missing_scores(row, results_dir, f"{path}:{number}")
         _validate_row(row, path, number)
         key = json.dumps([row["scenario"], row["filter"], row["seed"],
                           *(row.get(f) for f in VARIANT_FIELDS)])
@@ -160,17 +160,25 @@ def label_variants(rows: Sequence[Mapping]) -> list[dict]:
             for r in rows]
 
 
-def _with_missing_scores(row: object, results_dir: Path) -> object:
+def _with_missing_scores(row: object, results_dir: Path, where: str) -> object:
     """``row`` with the score fields it lacks recomputed from its log, if it is an ok
     record whose log is in ``results_dir`` (otherwise ``row`` unchanged, for
-    ``_validate_row`` to judge)."""
+    ``_validate_row`` to judge).
+
+    Raises:
+        ValueError: the log is there but cannot be scored (``where`` names the line).
+    """
     if not isinstance(row, dict) or row.get("status") != "ok" or not isinstance(row.get("log"), str):
         return row
     missing = [f for f in SCORE_FIELDS if f not in row]
     log = results_dir / row["log"]
     if not missing or not log.is_file():
         return row
-    scores = score_from_log(EpisodeLog.load(log))
+    try:
+        scores = score_from_log(EpisodeLog.load(log))
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f"{where}: ok episode lacks score field {missing[0]!r}, and its log {log} "
+                         f"cannot be scored again ({type(exc).__name__}: {exc})") from None
     return {**row, **{f: scores[f] for f in missing}}
 
 

@@ -62,8 +62,16 @@ def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_ep
     for row in rows:
         assert row["association_accuracy"] is not None
         assert {k: loaded[row["filter"]][k] for k in newer} == {k: row[k] for k in newer}
+    # A log that cannot be scored again (here: an array missing) is refused, naming it.
+    log_path = tmp_path / "old" / rows[0]["log"]
+    log = EpisodeLog.load(log_path)
+    del log.arrays["det_association"]
+    log.save(log_path)
+    with pytest.raises(ValueError, match=r"episodes.jsonl:1: .*lacks score field 'association_accuracy', and its "
+                                         r"log .* cannot be scored again \(KeyError"):
+        load_episodes(tmp_path / "old")
     # Without its log the record stays incomplete and is refused, naming the field.
-    (tmp_path / "old" / rows[0]["log"]).unlink()
+    log_path.unlink()
     with pytest.raises(ValueError, match="lacks score field 'association_accuracy'"):
         load_episodes(tmp_path / "old")
 
