@@ -211,9 +211,12 @@ def landmark_identities(log: EpisodeLog) -> dict[int, int]:
     return identity
 
 
-def association_accuracy(log: EpisodeLog) -> float | None:
-    """Share of right association / new-landmark decisions (``None``: no decision)."""
-    identity = landmark_identities(log)
+def association_accuracy(log: EpisodeLog, identity: dict[int, int] | None = None) -> float | None:
+    """Share of right association / new-landmark decisions (``None``: no decision).
+
+    ``identity``: ``landmark_identities(log)``, if already at hand.
+    """
+    identity = landmark_identities(log) if identity is None else identity
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
     created_step, created_id = log["created_step"], log["created_id"]
     deleted_step, deleted_id = log["deleted_step"], log["deleted_id"]
@@ -235,10 +238,13 @@ def association_accuracy(log: EpisodeLog) -> float | None:
     return right / total if total else None
 
 
-def revisit_outcomes(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str, float] | None:
+def revisit_outcomes(
+    log: EpisodeLog, gap_s: float = REVISIT_GAP_S, identity: dict[int, int] | None = None
+) -> dict[str, float] | None:
     """What the filter did at each revisit (see ``revisit_recognition`` in the module doc).
 
-    ``gap_s`` [s] becomes ``round(gap_s / dt_s)`` steps (at least 1).
+    ``gap_s`` [s] becomes ``round(gap_s / dt_s)`` steps (at least 1); ``identity``:
+    ``landmark_identities(log)``, if already at hand.
 
     Returns:
         Shares of the revisits, summing to 1: ``recognised`` (associated with a landmark
@@ -255,7 +261,7 @@ def revisit_outcomes(log: EpisodeLog, gap_s: float = REVISIT_GAP_S) -> dict[str,
     revisit = np.flatnonzero((true[1:] == true[:-1]) & (true[1:] >= 0) & (step[1:] - step[:-1] >= gap_steps)) + 1
     if revisit.size == 0:
         return None
-    identity = landmark_identities(log)
+    identity = landmark_identities(log) if identity is None else identity
     codes = assoc[revisit]
     associated = [(int(a), int(t)) for a, t in zip(codes, true[revisit]) if a >= 0]
     right = sum(identity.get(a, -1) == t for a, t in associated)
@@ -296,7 +302,8 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
     )
     finite_div = diversity[np.isfinite(diversity)]
     rmse = float(np.sqrt(np.mean(pos_err**2)))
-    revisits = revisit_outcomes(log)
+    identity = landmark_identities(log)  # shared by the two scores that need it
+    revisits = revisit_outcomes(log, identity=identity)
 
     record: dict[str, Any] = {name: meta.get(name) for name in IDENTITY_FIELDS}
     record.update(status="ok", error="", steps=int(true.shape[0]))
@@ -305,7 +312,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         final_position_error_m=_num(pos_err[-1]),
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
-        association_accuracy=association_accuracy(log),
+        association_accuracy=association_accuracy(log, identity),
         revisit_recognition=None if revisits is None else revisits["recognised"],
         revisit_misassociation=None if revisits is None else revisits["misassociated"],
         nees_mean=_mean(e),
