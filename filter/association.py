@@ -185,6 +185,7 @@ def eta_from_sight(
     variance_rad2: np.ndarray,
     sight: SightLines,
     mean_bearings: np.ndarray | None,
+    cutoff: float | None = None,
 ) -> np.ndarray:
     """``eta_matrix`` from the sub-sample's ``SightLines``.
 
@@ -192,15 +193,29 @@ def eta_from_sight(
     mean square of the wrapped deviation) to each detection's variance. For
     ``diversified``, ``|nu|`` is the angular distance from each bearing to the nearest
     sub-sample bearing (``nearest_on_circle``).
+
+    With a ``cutoff`` (``diversified`` only), a pairing whose ``eta`` is proven to exceed
+    it is returned as ``+inf`` without its nearest bearing being searched: on the circle
+    ``|nu| >= d(z, centre) - max_s d(bearing_s, centre)``. Every other entry is exact, so
+    gates at or below ``cutoff`` decide as without it.
     """
     centre = np.arctan2(sight.mean_direction[1], sight.mean_direction[0])
     deviation = circle_distance(sight.bearing, centre[:, None])
+    reach = deviation.max(axis=1) if cutoff is not None and mean_bearings is None else None
     deviation *= deviation
     sigma2 = variance_rad2[:, None] + deviation.sum(axis=1) / deviation.shape[1]
     if mean_bearings is not None:
         nu = wrap_within_3pi(bearing_rad[:, None] - mean_bearings[None, :])
-    else:
+    elif reach is None:
         nu = nearest_on_circle(bearing_rad, sight.bearing).T
+    else:
+        bound = circle_distance(bearing_rad[:, None], centre[None, :]) - reach[None, :]
+        # The margin covers the rounding of the bound (absolute ~1e-15 rad).
+        with np.errstate(divide="ignore", invalid="ignore"):
+            far = (bound > 1e-12) & ((bound - 1e-12) ** 2 / sigma2 > cutoff)
+        near_k, near_w = np.nonzero(~far)
+        nu = np.full(far.shape, np.inf)
+        nu[near_k, near_w] = circle_distance(bearing_rad[near_k, None], sight.bearing[near_w]).min(axis=1)
     return nu * nu / sigma2
 
 

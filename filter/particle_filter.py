@@ -196,7 +196,8 @@ class ParticleFilter:
             pose_mean = self._pose_mean(w)
             lm_mean = st.lm[cand] @ w
             mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
-        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing)
+        # Gate γ2 is the largest eta that decides anything (assign).
+        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing, cutoff=cfg.gate_new)
 
         quality = np.full(eta.shape, np.nan)
         if self._uses_quality:

@@ -166,3 +166,25 @@ def test_nearest_on_circle_matches_brute_force_across_pi():
     np.testing.assert_allclose(nearest_on_circle(query, points), brute, rtol=0, atol=1e-12)
     single = nearest_on_circle(np.array([3.0]), np.array([[-3.0]]))
     np.testing.assert_allclose(single, [[2 * np.pi - 6.0]], atol=1e-12)
+
+
+def test_diversified_eta_with_a_cutoff_is_exact_up_to_it_and_inf_only_beyond():
+    from filter.association import SightLines, eta_from_sight
+
+    rng = np.random.default_rng(11)
+    w_count, s_count = 60, 25
+    centres = rng.uniform(-np.pi, np.pi, w_count)
+    centres[:6] = np.pi - 0.01  # rows straddling +-pi
+    bearing = wrap_angle(centres[:, None] + rng.normal(0.0, 0.05, (w_count, s_count)) * rng.uniform(0.1, 3.0, (w_count, 1)))
+    bearing[7] = 0.3  # a row without spread
+    sight = SightLines(bearing, np.ones(bearing.shape), np.stack([np.cos(bearing).mean(axis=1), np.sin(bearing).mean(axis=1)]))
+    # Detections at some landmarks, near others, and one across +-pi.
+    z = wrap_angle(np.concatenate([centres[:10] + rng.normal(0.0, 0.03, 10), rng.uniform(-np.pi, np.pi, 10), [-np.pi + 0.02]]))
+    variance = np.full(z.size, 3e-3**2)
+    exact = eta_from_sight(z, variance, sight, None)
+    screened = eta_from_sight(z, variance, sight, None, cutoff=G2)
+    near = exact <= G2
+    assert 10 <= near.sum() < near.size // 4  # both kinds of entry are exercised
+    np.testing.assert_array_equal(screened[near], exact[near])  # bit for bit
+    assert np.all((screened[~near] == exact[~near]) | (np.isinf(screened[~near]) & (exact[~near] > G2)))
+    assert np.isinf(screened).sum() > near.size // 2  # most far pairings were not searched
