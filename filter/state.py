@@ -102,7 +102,11 @@ class ParticleState:
         width = -(-(RELABEL_EVERY + 1) * n // 8) * 8
         self._width = width
         rows = capacity if self.track_diversity else 0
-        self.keys = self._own_keys(np.arange(rows))
+        # Read-only: every slot's keys when each particle holds its own value (the
+        # relabelling's targets, kept rather than rebuilt each time).
+        self._own = (np.arange(rows, dtype=np.intp) * width)[:, None] + np.arange(n, dtype=np.intp)
+        self._own.flags.writeable = False
+        self.keys = self._own.copy()
         self._band = 1
         self._band_used = False
         self._in_use = np.zeros(rows * width, dtype=bool)
@@ -119,10 +123,6 @@ class ParticleState:
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )
         self._refresh_slots()
-
-    def _own_keys(self, slots: np.ndarray) -> np.ndarray:
-        """``(len(slots), N)`` the keys of particles that each hold their own value."""
-        return (slots * self._width)[:, None] + np.arange(self.n, dtype=np.intp)
 
     @property
     def landmarks(self) -> np.ndarray:
@@ -168,8 +168,8 @@ class ParticleState:
             self.lm = np.concatenate([self.lm, np.zeros((self.capacity - self.lm.shape[0], self.n), np.complex128)])
         if self.track_diversity:
             if slots.size and slots.max() >= self.keys.shape[0]:
-                self.keys = np.concatenate([self.keys, self._own_keys(np.arange(self.keys.shape[0], self.capacity))])
-            self.keys[slots] = self._own_keys(slots)
+                self.keys = np.concatenate([self.keys, self._own[self.keys.shape[0] :]])
+            self.keys[slots] = self._own[slots]
         self.distinct[slots] = self.n
         self._refresh_slots()
 
@@ -242,9 +242,8 @@ class ParticleState:
             self._band += 1
             return
         self._band = 1
-        own = self._own_keys(np.arange(hi))
         # Any member may end up as a group's representative; all members then read it.
-        self._rep[keys] = own
+        self._rep[keys] = self._own[:hi]
         self.keys = np.take(self._rep, keys)
 
     def book(self) -> LandmarkBook:
