@@ -320,3 +320,41 @@ def assign(
     code[new] = NEW_LANDMARK
     code[~free] = 0
     return FrameAssociation(landmark=landmark, code=code)
+
+
+def assign_known(
+    true_ids: np.ndarray,
+    column_true_ids: np.ndarray,
+    associable: np.ndarray,
+    mapped: np.ndarray,
+    eta: np.ndarray,
+) -> FrameAssociation:
+    """Association by the detections' true landmark ids (a research baseline, not §5).
+
+    Args:
+        true_ids: ``(K,)`` int64 env landmark behind each detection, -1 for none.
+        column_true_ids: ``(W,)`` int64 env landmark each candidate column was created
+            from (a near/far pair shares one).
+        associable: ``(W,)`` bool, the landmark is predicted visible.
+        mapped: ``(K,)`` bool, some live landmark (candidate or not) has detection
+            ``k``'s true id.
+        eta: ``(K, W)``; between two columns of one id the smaller is taken (the pair
+            rule of the filter may still swap them).
+
+    A detection whose id has no live landmark is a ``NEW_LANDMARK``; one with no id, or
+    whose id's landmarks are none predicted visible, or already taken this frame, is
+    ``AMBIGUOUS`` (unused). Loops over the frame's few detections.
+    """
+    k_count = true_ids.size
+    landmark = np.full(k_count, -1, dtype=np.int64)
+    code = np.full(k_count, AMBIGUOUS, dtype=np.int64)
+    code[(true_ids >= 0) & ~mapped] = NEW_LANDMARK
+    taken = np.zeros(column_true_ids.size, dtype=bool)
+    for k in np.flatnonzero((true_ids >= 0) & mapped):
+        own = column_true_ids == true_ids[k]
+        cols = np.flatnonzero(own & associable & ~taken)
+        if cols.size:
+            landmark[k] = cols[np.argmin(eta[k, cols])]
+            code[k] = 0
+            taken |= own
+    return FrameAssociation(landmark=landmark, code=code)

@@ -32,7 +32,7 @@ from filter.resampling import RESAMPLERS
 #: Allowed values of the string-valued fields.
 CHOICES: dict[str, tuple[str, ...]] = {
     "resampling": tuple(sorted(RESAMPLERS)),
-    "association": ("nearest", "diversified"),
+    "association": ("nearest", "diversified", "known"),
     "initialisation": ("single", "pair"),
     "map_management": ("none", "hit_count", "gamblers_ruin"),
 }
@@ -92,7 +92,10 @@ class FilterConfig:
         association: ``nearest`` (§5.1, predicted bearing of the mean pose and mean
             landmark) or ``diversified`` (§5.2, best ``eta`` over a particle sub-sample).
             Measured: the modified PF's position error grows with N; with ``nearest``
-            that growth is not significant (README, "Particle count").
+            that growth is not significant (README, "Particle count"). ``known`` is a
+            research baseline, not the paper's: the measurement source's true landmark
+            ids decide (``ParticleFilter.update``'s ``true_ids``), so association errors
+            can be told from estimation errors.
         gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
         gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
             starts a new one; in between the detection is ambiguous and unused.

@@ -294,8 +294,11 @@ class FastSlam2:
         self.pose[:, 2] = wrap_angle(self.pose[:, 2])
 
     # ------------------------------------------------------------------ update
-    def update(self, detections: Detections) -> UpdateResult:
-        """Associate, sample the proposal, update the EKFs, add/delete landmarks, resample."""
+    def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
+        """Associate, sample the proposal, update the EKFs, add/delete landmarks, resample.
+
+        ``true_ids`` is ignored: this filter always associates by itself.
+        """
         if not isinstance(detections, Detections):
             raise TypeError(f"detections must be a Detections, got {type(detections).__name__}")
         k = len(detections)

@@ -85,8 +85,13 @@ class SlamFilter(Protocol):
     def predict(self, odometry: np.ndarray, dt_s: float) -> None:
         """Propagate by measured odometry ``(v [m/s], omega [rad/s])``, shape ``(2,)``."""
 
-    def update(self, detections: Detections) -> UpdateResult:
-        """Associate, weight, resample and manage the map with one frame's detections."""
+    def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
+        """Associate, weight, resample and manage the map with one frame's detections.
+
+        ``true_ids`` ``(K,)``: the env landmark behind each detection (-1 for none), as
+        the measurement source knows it; read only by filters configured to associate
+        by it (``FilterConfig.association = "known"``), ignored by the others.
+        """
 
     def estimate(self) -> MapEstimate:
         """The current point estimate."""

@@ -88,18 +88,25 @@ class ParticleFilter:
         propagate(self._state.pose, v, w, dt, self._noise, self._rng)
 
     # ------------------------------------------------------------------- update
-    def update(self, detections: Detections) -> UpdateResult:
+    def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
         """Associate, weight, resample, cross over, initialise and manage the map.
+
+        Args:
+            detections: the frame's detections.
+            true_ids: ``(K,)`` integer env landmark id behind each detection (-1 for
+                none); required with ``association="known"``, ignored otherwise.
 
         Raises:
             TypeError: ``detections`` is not a ``Detections``.
             ValueError: the templates' ``(H, T)`` differ from ``(camera.height_px,
-                config.template_width_px)`` while appearance is in use.
+                config.template_width_px)`` while appearance is in use; ``true_ids``
+                missing or not ``(K,)`` integers under known association.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"update expects Detections, got {type(detections).__name__}")
         cfg, st = self.config, self._state
         k_count = len(detections)
+        known = self._known_ids(true_ids, k_count) if cfg.association == "known" else None
         if self._uses_quality and k_count and detections.templates.shape[1:] != st.template_shape:
             raise ValueError(
                 f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
@@ -114,7 +121,7 @@ class ParticleFilter:
             half_precision = 0.5 / variance
         slots = st.active_slots()
 
-        frame, cand, visible, quality = self._associate(detections, bearing, variance, half_precision, slots)
+        frame, cand, visible, quality = self._associate(detections, bearing, variance, half_precision, slots, known)
         pairs = np.flatnonzero(frame.landmark >= 0)
         pair_slots = cand[frame.landmark[pairs]]
         associations = frame.code.copy()
@@ -129,7 +136,7 @@ class ParticleFilter:
             index, changed = crossover_landmarks(st.lm, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng)
             st.mark_moved(slots, index, changed)
 
-        created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK))
+        created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK), known)
         tied = frame.undecided_partner[pairs]
         hit_slots = np.concatenate([pair_slots, cand[tied[tied >= 0]]])
         hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
@@ -151,6 +158,16 @@ class ParticleFilter:
             deleted_ids=deleted,
         )
 
+    @staticmethod
+    def _known_ids(true_ids: np.ndarray | None, k_count: int) -> np.ndarray:
+        """``true_ids`` checked for known association, as ``(K,)`` int64."""
+        if true_ids is None:
+            raise ValueError('association="known" needs update(detections, true_ids=...)')
+        ids = np.asarray(true_ids)
+        if ids.shape != (k_count,) or (ids.size and ids.dtype.kind not in "iu"):
+            raise ValueError(f"true_ids must be ({k_count},) integers, got shape {ids.shape} dtype {ids.dtype}")
+        return ids.astype(np.int64)
+
     def _associate(
         self,
         detections: Detections,
@@ -158,8 +175,10 @@ class ParticleFilter:
         variance: np.ndarray,
         half_precision: np.ndarray,
         slots: np.ndarray,
+        known: np.ndarray | None,
     ) -> tuple[assoc.FrameAssociation, np.ndarray, np.ndarray, np.ndarray]:
-        """Associate the frame against the landmarks any sub-sample particle sees.
+        """Associate the frame against the landmarks any sub-sample particle sees
+        (by ``eta`` and the gates, or by the true ids ``known``).
 
         Returns:
             ``(frame, cand, visible, quality)``: the association over candidate columns,
@@ -168,6 +187,8 @@ class ParticleFilter:
         """
         cfg, st = self.config, self._state
         k_count = bearing.size
+        # Under known association: which detections' true ids have a live landmark.
+        mapped = None if known is None else np.isin(known, st.true_id[slots])
         if slots.size:
             sub = assoc.stratified_subsample(st.n, cfg.subsample_size, self._rng)
             # (A, S): a column gather over the rows up to the last active one, then a row
@@ -177,10 +198,13 @@ class ParticleFilter:
             keep = fraction > 0.0
         if slots.size == 0 or not np.any(keep):
             empty = np.zeros(0, dtype=np.int64)
-            frame = assoc.assign(
-                np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
-                cfg.gate_accept, cfg.gate_new,
-            )
+            if known is None:
+                frame = assoc.assign(
+                    np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
+                    cfg.gate_accept, cfg.gate_new,
+                )
+            else:
+                frame = assoc.assign_known(known, empty, np.zeros(0, bool), mapped, np.zeros((k_count, 0)))
             return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
         cand = slots
         if not np.all(keep):
@@ -196,19 +220,27 @@ class ParticleFilter:
             pose_mean = self._pose_mean(w)
             lm_mean = st.lm[cand] @ w
             mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
-        # Gate γ2 is the largest eta that decides anything (assign).
-        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing, cutoff=cfg.gate_new)
+        # Gate γ2 is the largest eta that decides anything (assign); known association
+        # compares the eta of any pairing.
+        cutoff = cfg.gate_new if known is None else None
+        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing, cutoff=cutoff)
 
         quality = np.full(eta.shape, np.nan)
+        if known is not None:
+            same_id = (st.true_id[cand][None, :] == known[:, None]) & (known[:, None] >= 0)
         if self._uses_quality:
-            ks, ws = np.nonzero((eta < cfg.gate_accept) & visible[None, :])
+            # Q of every pairing that may be associated (and weighted by w^Q).
+            pairable = same_id if known is not None else eta < cfg.gate_accept
+            ks, ws = np.nonzero(pairable & visible[None, :])
             # Both sides were checked when they entered (Detections validates its templates).
             pixels = st.template_shape[0] * st.template_shape[1]
             quality[ks, ws] = uiqi_rows(
                 st.templates[cand[ws]].reshape(ks.size, pixels), detections.templates[ks].reshape(ks.size, pixels)
             )
         appearance_ok = (
-            ~(quality < cfg.appearance_threshold) if cfg.appearance_gate else np.ones(eta.shape, dtype=bool)
+            ~(quality < cfg.appearance_threshold)
+            if cfg.appearance_gate and known is None
+            else np.ones(eta.shape, dtype=bool)
         )
         partner_col = np.full(cand.size, -1, dtype=np.int64)
         paired = np.flatnonzero(st.partner[cand] >= 0)
@@ -216,7 +248,10 @@ class ParticleFilter:
             col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
             col_of_slot[cand] = np.arange(cand.size)
             partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
-        frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        if known is None:
+            frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        else:
+            frame = assoc.assign_known(known, st.true_id[cand], visible, mapped, eta)
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
@@ -313,8 +348,9 @@ class ParticleFilter:
                 st.log_weights = np.log(np.maximum(w, 1e-300))
         return ess_min, ancestors, underflow
 
-    def _initialise(self, detections: Detections, new: np.ndarray) -> np.ndarray:
-        """Create a landmark (or near/far pair) for each detection index in ``new``."""
+    def _initialise(self, detections: Detections, new: np.ndarray, known: np.ndarray | None) -> np.ndarray:
+        """Create a landmark (or near/far pair) for each detection index in ``new``
+        (noting its true id ``known[new]`` under known association)."""
         st, cfg = self._state, self.config
         if new.size == 0:
             return np.zeros(0, dtype=np.int64)
@@ -335,6 +371,7 @@ class ParticleFilter:
             st.confirmed[s] = False
             st.quality[s] = 1.0
             st.created_step[s] = self._step
+            st.true_id[s] = -1 if known is None else known[new]
             if st.templates is not None:
                 st.templates[s] = detections.templates[new]
         return ids.ravel()

@@ -62,7 +62,7 @@ class LandmarkBook:
 #: Crossover label bands between two relabellings (see the module doc).
 RELABEL_EVERY = 4
 
-_BOOK_FIELDS = ("distinct", "active", "ids", "partner", "capital", "confirmed", "quality", "created_step")
+_BOOK_FIELDS = ("distinct", "active", "ids", "partner", "capital", "confirmed", "quality", "created_step", "true_id")
 
 
 class ParticleState:
@@ -80,6 +80,8 @@ class ParticleState:
             bookkeeping (``partner`` holds the partner's *id*, -1 for none). Change
             ``active`` and ``ids`` only through ``activate`` / ``deactivate``, which keep
             the cached slot order.
+        true_id: ``(C,)`` env landmark id the slot was created from under known
+            association (``FilterConfig.association = "known"``), else -1.
         templates: ``(C, H, T)`` float32 stored appearance templates, or None when the
             filter does not use appearance.
     """
@@ -119,6 +121,7 @@ class ParticleState:
         self.confirmed = np.zeros(capacity, dtype=bool)
         self.quality = np.ones(capacity)
         self.created_step = np.zeros(capacity, dtype=np.int64)
+        self.true_id = np.full(capacity, -1, dtype=np.int64)
         self.templates = (
             None if self.template_shape is None else np.zeros((capacity, *self.template_shape), np.float32)
         )

@@ -356,7 +356,7 @@ def _drive(
         t1 = time.perf_counter()
         if step > 0:
             filt.predict(np.asarray(obs["odometry"], dtype=np.float64), dt_s)
-        result: UpdateResult = filt.update(labelled.detections)
+        result: UpdateResult = filt.update(labelled.detections, true_ids=labelled.true_ids)
         t2 = time.perf_counter()
         k = len(labelled.detections)
         if np.shape(result.associations) != (k,):

@@ -188,3 +188,19 @@ def test_diversified_eta_with_a_cutoff_is_exact_up_to_it_and_inf_only_beyond():
     np.testing.assert_array_equal(screened[near], exact[near])  # bit for bit
     assert np.all((screened[~near] == exact[~near]) | (np.isinf(screened[~near]) & (exact[~near] > G2)))
     assert np.isinf(screened).sum() > near.size // 2  # most far pairings were not searched
+
+
+def test_assign_known_follows_the_true_ids():
+    from filter.association import assign_known
+
+    # Columns: a near/far pair of env landmark 5, landmark 7 (not predicted visible), 8.
+    column_ids = np.array([5, 5, 7, 8])
+    associable = np.array([True, True, False, True])
+    true_ids = np.array([5, 7, 9, -1, 5, 8])
+    mapped = np.array([True, True, False, False, True, True])
+    eta = np.array([[40.0, 2.0, 0.1, 0.1]] * 6)  # the far member (column 1) fits id 5 better
+    frame = assign_known(true_ids, column_ids, associable, mapped, eta)
+    np.testing.assert_array_equal(frame.landmark, [1, -1, -1, -1, -1, 3])
+    # 7 unseen by the filter and 5's second detection (its pair taken): unused; 9 has no
+    # landmark yet: new; -1 is spurious: unused. eta beyond every gate does not matter.
+    np.testing.assert_array_equal(frame.code, [0, AMBIGUOUS, NEW_LANDMARK, AMBIGUOUS, AMBIGUOUS, 0])

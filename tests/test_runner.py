@@ -75,3 +75,12 @@ def test_a_short_real_episode_is_scored_from_its_log() -> None:
     again, _ = run_episode(spec)
     costs = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
     assert {k: v for k, v in again.items() if k not in costs} == {k: v for k, v in record.items() if k not in costs}
+
+
+def test_known_association_gets_the_source_true_ids() -> None:
+    # Front-end measurements (spurious edges included): every association is right.
+    spec = EpisodeSpec("Office", "modified", particles=30, seed=1, max_steps=60, overrides={"association": "known"})
+    record, log = run_episode(spec)
+    assert record["status"] == "ok" and record["association_accuracy"] == 1.0
+    used = log["det_association"] >= 0
+    assert used.mean() > 0.5 and np.all(log["det_true_id"][used] >= 0)

@@ -1,0 +1,59 @@
+"""Known data association (``association="known"``): the true ids decide, a baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from filter.config import FilterConfig
+from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.particle_filter import ParticleFilter
+from tests.filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
+
+
+@pytest.mark.parametrize("preset", [FilterConfig.standard, FilterConfig.modified])
+def test_every_detection_goes_to_a_landmark_of_its_true_id(preset):
+    landmarks = ring_landmarks()
+    pf = ParticleFilter(preset(n_particles=200, association="known"), CAMERA, np.random.default_rng(2))
+    origin: dict[int, int] = {}  # filter landmark id -> true landmark it was created from
+    detections = associated = created = 0
+    seen: set[int] = set()
+    for f in circle_run(landmarks, 120, seed=2):
+        pf.predict(f.odometry, f.dt_s)
+        result = pf.update(f.detections, true_ids=f.visible)
+        new = np.flatnonzero(result.associations == NEW_LANDMARK)
+        for k, ids in zip(new, np.split(np.asarray(result.created_ids), new.size) if new.size else []):
+            origin.update(dict.fromkeys(ids.tolist(), int(f.visible[k])))
+        hit = result.associations >= 0
+        assert all(origin[a] == t for a, t in zip(result.associations[hit], f.visible[hit]))
+        detections += len(f.detections)
+        associated += hit.sum()
+        created += new.size
+        seen.update(f.visible.tolist())
+    # Every detection is used: one makes each true landmark's landmark (or near/far pair),
+    # every later one is associated with it.
+    assert created == len(seen) >= 5 and associated == detections - created
+
+
+def test_spurious_detections_are_not_used_and_do_not_make_landmarks():
+    pf = ParticleFilter(FilterConfig.modified(n_particles=100, association="known"), CAMERA, np.random.default_rng(0))
+    tmpl = textures(2)
+    first = pf.update(detections_at(np.array([0.1, -0.2]), 0.005, tmpl), true_ids=np.array([4, -1]))
+    assert first.associations[1] == AMBIGUOUS and first.created_ids.size == 2  # one near/far pair, for id 4
+    again = pf.update(detections_at(np.array([0.1, 0.3]), 0.005, tmpl), true_ids=np.array([4, -1]))
+    assert again.associations[0] in first.created_ids and again.associations[1] == AMBIGUOUS
+    assert again.created_ids.size == 0
+
+
+def test_known_association_needs_integer_true_ids_of_each_detection():
+    pf = ParticleFilter(FilterConfig.modified(n_particles=50, association="known"), CAMERA, np.random.default_rng(0))
+    det = detections_at(np.array([0.1, -0.2]), 0.005, textures(2))
+    with pytest.raises(ValueError, match="needs update"):
+        pf.update(det)
+    with pytest.raises(ValueError, match=r"\(2,\) integers"):
+        pf.update(det, true_ids=np.array([1]))
+    with pytest.raises(ValueError, match=r"\(2,\) integers"):
+        pf.update(det, true_ids=np.array([1.0, 2.0]))
+    # Other association modes ignore true_ids.
+    other = ParticleFilter(FilterConfig.modified(n_particles=50), CAMERA, np.random.default_rng(0))
+    assert other.update(det, true_ids=np.array([1.0])).created_ids.size == 4
