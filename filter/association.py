@@ -328,6 +328,7 @@ def assign_known(
     associable: np.ndarray,
     mapped: np.ndarray,
     eta: np.ndarray,
+    gate_accept: float = np.inf,
 ) -> FrameAssociation:
     """Association by the detections' true landmark ids (a research baseline, not §5).
 
@@ -340,10 +341,13 @@ def assign_known(
             ``k``'s true id.
         eta: ``(K, W)``; between two columns of one id the smaller is taken (the pair
             rule of the filter may still swap them).
+        gate_accept: a pairing is associated only when its ``eta`` is below this
+            (``inf``: always).
 
     A detection whose id has no live landmark is a ``NEW_LANDMARK``; one with no id, or
-    whose id's landmarks are none predicted visible, or already taken this frame, is
-    ``AMBIGUOUS`` (unused). Loops over the frame's few detections.
+    whose id's landmarks are none predicted visible (or none below ``gate_accept``), or
+    already taken this frame, is ``AMBIGUOUS`` (unused). Loops over the frame's few
+    detections, in their order.
     """
     k_count = true_ids.size
     landmark = np.full(k_count, -1, dtype=np.int64)
@@ -352,7 +356,7 @@ def assign_known(
     taken = np.zeros(column_true_ids.size, dtype=bool)
     for k in np.flatnonzero((true_ids >= 0) & mapped):
         own = column_true_ids == true_ids[k]
-        cols = np.flatnonzero(own & associable & ~taken)
+        cols = np.flatnonzero(own & associable & ~taken & (eta[k] < gate_accept))
         if cols.size:
             landmark[k] = cols[np.argmin(eta[k, cols])]
             code[k] = 0

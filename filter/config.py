@@ -33,6 +33,7 @@ from filter.resampling import RESAMPLERS
 CHOICES: dict[str, tuple[str, ...]] = {
     "resampling": tuple(sorted(RESAMPLERS)),
     "association": ("nearest", "diversified", "known"),
+    "known_gates": ("none", "accept", "hysteresis"),
     "initialisation": ("single", "pair"),
     "map_management": ("none", "hit_count", "gamblers_ruin"),
 }
@@ -96,6 +97,12 @@ class FilterConfig:
             research baseline, not the paper's: the measurement source's true landmark
             ids decide (``ParticleFilter.update``'s ``true_ids``), so association errors
             can be told from estimation errors.
+        known_gates: what the gates still do under ``known`` association. ``none``: a
+            detection goes to its true landmark's landmark whenever one is predicted
+            visible; ``accept``: only when its ``eta < gate_accept`` (else unused);
+            ``hysteresis``: the filter's own rule (``association.assign``, no appearance
+            gate) against the landmarks of its true id only, so a detection far from all
+            of them starts a new landmark for that id.
         gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
         gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
             starts a new one; in between the detection is ambiguous and unused.
@@ -183,6 +190,7 @@ class FilterConfig:
     quality_exponent: bool = True
 
     association: str = "diversified"
+    known_gates: str = "none"
     gate_accept: float = 3.8
     gate_new: float = 10.8
     subsample_fraction: float = 0.1

@@ -204,6 +204,8 @@ class ParticleFilter:
                     cfg.gate_accept, cfg.gate_new,
                 )
             else:
+                # Under hysteresis gates a detection with no candidate at all is new.
+                mapped &= cfg.known_gates != "hysteresis"
                 frame = assoc.assign_known(known, empty, np.zeros(0, bool), mapped, np.zeros((k_count, 0)))
             return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
         cand = slots
@@ -250,8 +252,12 @@ class ParticleFilter:
             partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
         if known is None:
             frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        elif cfg.known_gates == "hysteresis":
+            frame = assoc.assign(np.where(same_id, eta, np.inf), visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+            frame.code[known < 0] = assoc.AMBIGUOUS  # a spurious edge starts nothing
         else:
-            frame = assoc.assign_known(known, st.true_id[cand], visible, mapped, eta)
+            gate = cfg.gate_accept if cfg.known_gates == "accept" else np.inf
+            frame = assoc.assign_known(known, st.true_id[cand], visible, mapped, eta, gate)
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )

@@ -204,3 +204,14 @@ def test_assign_known_follows_the_true_ids():
     # 7 unseen by the filter and 5's second detection (its pair taken): unused; 9 has no
     # landmark yet: new; -1 is spurious: unused. eta beyond every gate does not matter.
     np.testing.assert_array_equal(frame.code, [0, AMBIGUOUS, NEW_LANDMARK, AMBIGUOUS, AMBIGUOUS, 0])
+
+
+def test_assign_known_with_an_accept_gate():
+    from filter.association import assign_known
+
+    eta = np.array([[5.0, 0.5], [9.0, 20.0]])
+    frame = assign_known(np.array([1, 2]), np.array([1, 2]), np.ones(2, bool), np.ones(2, bool), eta, gate_accept=3.8)
+    np.testing.assert_array_equal(frame.landmark, [-1, -1])
+    np.testing.assert_array_equal(frame.code, [AMBIGUOUS, AMBIGUOUS])  # mapped: never new
+    open_gate = assign_known(np.array([1, 2]), np.array([1, 2]), np.ones(2, bool), np.ones(2, bool), eta)
+    np.testing.assert_array_equal(open_gate.landmark, [0, 1])

@@ -57,3 +57,22 @@ def test_known_association_needs_integer_true_ids_of_each_detection():
     # Other association modes ignore true_ids.
     other = ParticleFilter(FilterConfig.modified(n_particles=50), CAMERA, np.random.default_rng(0))
     assert other.update(det, true_ids=np.array([1.0])).created_ids.size == 4
+
+
+@pytest.mark.parametrize(
+    ("gates", "outcome"), [("none", "associated"), ("accept", AMBIGUOUS), ("hysteresis", NEW_LANDMARK)]
+)
+def test_known_gates_decide_a_detection_far_from_its_landmark(gates, outcome):
+    cfg = FilterConfig.modified(n_particles=100, association="known", known_gates=gates)
+    pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(0))
+    tmpl = textures(2)
+    first = pf.update(detections_at(np.array([0.1]), 0.005, tmpl[:1]), true_ids=np.array([4]))
+    # Id 4 seen again 0.3 rad (60 sigma) from where its landmark was made, and a spurious edge.
+    again = pf.update(detections_at(np.array([0.4, -0.3]), 0.005, tmpl), true_ids=np.array([4, -1]))
+    if outcome == "associated":
+        assert again.associations[0] in first.created_ids
+    else:
+        assert again.associations[0] == outcome
+    assert again.associations[1] == AMBIGUOUS
+    assert again.created_ids.size == (2 if outcome == NEW_LANDMARK else 0)  # a near/far pair, for id 4
+
