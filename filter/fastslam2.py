@@ -92,13 +92,16 @@ from filter.interface import (
     ParticleSnapshot,
     UpdateResult,
     check_filter_arguments,
+    check_true_ids,
 )
+from filter.association import assign_known
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
 from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
+_ASSOCIATION = ("own", "known")
 _RESAMPLING = tuple(sorted(RESAMPLERS))
 
 
@@ -115,6 +118,10 @@ class FastSlam2Config:
         pose_jitter_m, pose_jitter_rad: additive per-step pose noise std; keeps the
             proposal covariance full rank (a unicycle cannot move sideways).
         bearing_sigma_scale: factor on each detection's ``sigma_rad`` (>= 1 inflates).
+        association: ``"own"`` (the gates below) or ``"known"``: a research baseline, as
+            the particle filters' ``association="known"`` (``association.assign_known``):
+            the source's true ids decide, ``update``'s ``true_ids``; ``particle_gate``
+            still holds outliers back in each particle.
         gate_accept: ``gamma1``, ``eta`` below it associates (95 %, 1 dof: 3.8).
         gate_new: ``gamma2``, ``eta`` above it for every landmark starts a new one
             (99.9 %: 10.8). In between: ambiguous, used for nothing.
@@ -152,6 +159,7 @@ class FastSlam2Config:
     pose_jitter_m: float = 1e-3
     pose_jitter_rad: float = 1e-3
     bearing_sigma_scale: float = 1.0
+    association: str = "own"
     gate_accept: float = 3.8
     gate_new: float = 10.8
     appearance_gate: bool = True
@@ -198,6 +206,7 @@ class FastSlam2Config:
         check("appearance_threshold", 0.0 <= self.appearance_threshold <= 1.0, "in [0, 1]")
         check("template_width_px", whole(self.template_width_px) and self.template_width_px >= 1, "an integer >= 1")
         check("map_management", self.map_management in _MAP_MANAGEMENT, f"one of {_MAP_MANAGEMENT}")
+        check("association", self.association in _ASSOCIATION, f"one of {_ASSOCIATION}")
         check("hit_initial", 1 <= self.hit_initial < self.hit_confirm, f"in [1, hit_confirm = {self.hit_confirm!r})")
         check("visibility_margin_px", not self.visibility_margin_px < 0, ">= 0")
         check("resampling", self.resampling in _RESAMPLING, f"one of {_RESAMPLING}")
@@ -246,6 +255,7 @@ class FastSlam2:
         self.ids = np.full(m, -1, dtype=np.int64)
         self.score = np.zeros(m, dtype=np.int64)
         self.confirmed = np.zeros(m, dtype=bool)
+        self.true_id = np.full(m, -1, dtype=np.int64)  # under known association, else -1
         template_shape = (camera.height_px, config.template_width_px) if config.appearance_gate else (0, 0)
         self._templates = np.zeros((m,) + template_shape, dtype=np.float32)
         self.log_weights = np.full(n, -np.log(n))
@@ -297,11 +307,13 @@ class FastSlam2:
     def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
         """Associate, sample the proposal, update the EKFs, add/delete landmarks, resample.
 
-        ``true_ids`` is ignored: this filter always associates by itself.
+        ``true_ids``: ``(K,)`` integer env landmark behind each detection (-1 for none);
+        required with ``association="known"``, ignored otherwise.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"detections must be a Detections, got {type(detections).__name__}")
         k = len(detections)
+        known = check_true_ids(true_ids, k) if self.config.association == "known" else None
         if self.config.appearance_gate and k and detections.templates.shape[1:] != self._templates.shape[1:]:
             raise ValueError(
                 f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
@@ -312,7 +324,7 @@ class FastSlam2:
         prior_mean = self.pose.copy() if self._prior_mean is None else self._prior_mean
         prior_cov = np.zeros((self._n, 3, 3)) if self._prior_cov is None else self._prior_cov
 
-        assoc, codes, quality = self._associate(z, r_var, detections.templates, prior_mean, prior_cov)
+        assoc, codes, quality = self._associate(z, r_var, detections.templates, prior_mean, prior_cov, known)
         pairs = np.flatnonzero(assoc >= 0)
         ess = self._ess_ratio()
         if pairs.size:
@@ -323,6 +335,8 @@ class FastSlam2:
 
         new_mask = codes == NEW_LANDMARK
         created = self._initialise(z[new_mask], r_var[new_mask], detections.templates[new_mask])
+        if known is not None:
+            self.true_id[created] = known[new_mask]
         associations = np.where(assoc >= 0, self.ids[np.maximum(assoc, 0)], codes).astype(np.int64)
         created_ids = self.ids[created].copy()
 
@@ -349,17 +363,22 @@ class FastSlam2:
         templates: np.ndarray,
         prior_mean: np.ndarray,
         prior_cov: np.ndarray,
+        known: np.ndarray | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Shared by all particles: per detection the slot (-1: none), the code (0 when
         associated, else ``NEW_LANDMARK`` / ``AMBIGUOUS`` / ``APPEARANCE_REJECTED``) and
-        the quality ``Q`` of the accepted pairing (1 where none)."""
+        the quality ``Q`` of the accepted pairing (1 where none); by the true ids
+        ``known`` under known association."""
         k = z.shape[0]
         cfg = self.config
         slots = np.flatnonzero(self.active)
         assoc = np.full(k, -1, dtype=np.int64)
         quality = np.ones(k)
         if slots.size == 0 or k == 0:
-            return assoc, np.full(k, NEW_LANDMARK, dtype=np.int64), quality
+            codes = np.full(k, NEW_LANDMARK, dtype=np.int64)
+            if known is not None:
+                codes[known < 0] = AMBIGUOUS
+            return assoc, codes, quality
         w = self._weights()
         pred, h_pose, h_lm = self._predicted(prior_mean, slots)
         s_part = quad_form(h_lm, self.lm_cov[:, slots]) + quad_form(h_pose, prior_cov[:, None])
@@ -370,6 +389,13 @@ class FastSlam2:
         # Only landmarks predicted in front of the camera may take a detection; a
         # landmark far outside the view must not absorb one that happens to gate.
         in_view = np.abs(centre) < 0.5 * self.camera.hfov_rad + 3.0 * np.sqrt(sigma2.max(axis=0))
+        if known is not None:
+            frame = assign_known(known, self.true_id[slots], in_view, np.isin(known, self.true_id[slots]), eta)
+            ks = np.flatnonzero(frame.landmark >= 0)
+            assoc[ks] = slots[frame.landmark[ks]]
+            if cfg.appearance_gate and ks.size:
+                quality[ks] = uiqi_pairs(self._templates[assoc[ks]], templates[ks])
+            return assoc, frame.code, quality
         bearing_ok = (eta < cfg.gate_accept) & in_view[None, :]
         q = np.ones(eta.shape)
         if cfg.appearance_gate:
@@ -492,6 +518,7 @@ class FastSlam2:
             self.ids = np.concatenate([self.ids, np.full(grow, -1, dtype=np.int64)])
             self.score = np.concatenate([self.score, np.zeros(grow, dtype=np.int64)])
             self.confirmed = np.concatenate([self.confirmed, np.zeros(grow, dtype=bool)])
+            self.true_id = np.concatenate([self.true_id, np.full(grow, -1, dtype=np.int64)])
             self._templates = np.concatenate(
                 [self._templates, np.zeros((grow,) + self._templates.shape[1:], dtype=np.float32)]
             )

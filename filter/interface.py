@@ -109,6 +109,20 @@ class SlamFilter(Protocol):
         """
 
 
+def check_true_ids(true_ids: np.ndarray | None, k_count: int) -> np.ndarray:
+    """``update``'s ``true_ids`` for known association, checked: ``(K,)`` int64.
+
+    Raises:
+        ValueError: missing, or not ``(K,)`` integers.
+    """
+    if true_ids is None:
+        raise ValueError('association="known" needs update(detections, true_ids=...)')
+    ids = np.asarray(true_ids)
+    if ids.shape != (k_count,) or (ids.size and ids.dtype.kind not in "iu"):
+        raise ValueError(f"true_ids must be ({k_count},) integers, got shape {ids.shape} dtype {ids.dtype}")
+    return ids.astype(np.int64)
+
+
 def check_filter_arguments(config: object, config_type: type, camera: object, rng: object) -> None:
     """The constructor checks every estimator shares: ``TypeError`` naming a wrong argument."""
     if not isinstance(config, config_type):

@@ -34,7 +34,7 @@ from filter.collectors import StepRecord, default_collectors, summary, unique_an
 from filter.config import FilterConfig
 from filter.crossover import crossover_landmarks
 from filter.initialisation import RangeGuess, landmark_particles
-from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_filter_arguments
+from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_filter_arguments, check_true_ids
 from filter.map_management import deletions, update_capital
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
@@ -106,7 +106,7 @@ class ParticleFilter:
             raise TypeError(f"update expects Detections, got {type(detections).__name__}")
         cfg, st = self.config, self._state
         k_count = len(detections)
-        known = self._known_ids(true_ids, k_count) if cfg.association == "known" else None
+        known = check_true_ids(true_ids, k_count) if cfg.association == "known" else None
         if self._uses_quality and k_count and detections.templates.shape[1:] != st.template_shape:
             raise ValueError(
                 f"detection templates have (H, T) = {detections.templates.shape[1:]}, expected "
@@ -157,16 +157,6 @@ class ParticleFilter:
             created_ids=created,
             deleted_ids=deleted,
         )
-
-    @staticmethod
-    def _known_ids(true_ids: np.ndarray | None, k_count: int) -> np.ndarray:
-        """``true_ids`` checked for known association, as ``(K,)`` int64."""
-        if true_ids is None:
-            raise ValueError('association="known" needs update(detections, true_ids=...)')
-        ids = np.asarray(true_ids)
-        if ids.shape != (k_count,) or (ids.size and ids.dtype.kind not in "iu"):
-            raise ValueError(f"true_ids must be ({k_count},) integers, got shape {ids.shape} dtype {ids.dtype}")
-        return ids.astype(np.int64)
 
     def _associate(
         self,

@@ -76,3 +76,27 @@ def test_known_gates_decide_a_detection_far_from_its_landmark(gates, outcome):
     assert again.associations[1] == AMBIGUOUS
     assert again.created_ids.size == (2 if outcome == NEW_LANDMARK else 0)  # a near/far pair, for id 4
 
+
+
+def test_fastslam2_known_association_follows_the_true_ids():
+    from filter.fastslam2 import FastSlam2, FastSlam2Config
+
+    cfg = FastSlam2Config(n_particles=50, association="known", template_width_px=9)
+    fs = FastSlam2(cfg, CAMERA, np.random.default_rng(1))
+    with pytest.raises(ValueError, match="needs update"):
+        fs.update(detections_at(np.array([0.1]), 0.005, textures(1)))
+    origin: dict[int, int] = {}
+    associated = real = 0
+    for f in circle_run(ring_landmarks(), 80, seed=4):
+        fs.predict(f.odometry, f.dt_s)
+        ids = f.visible.copy()
+        ids[:1] = -1  # the first detection of each frame counts as spurious
+        result = fs.update(f.detections, true_ids=ids)
+        new = np.flatnonzero(result.associations == NEW_LANDMARK)
+        origin.update(zip(np.asarray(result.created_ids).tolist(), ids[new].tolist()))
+        hit = result.associations >= 0
+        associated += hit.sum()
+        real += np.count_nonzero(ids >= 0) - new.size
+        assert all(origin[a] == t for a, t in zip(result.associations[hit], ids[hit]))
+        assert np.all(ids[new] >= 0) and np.all(result.associations[ids < 0] == AMBIGUOUS)
+    assert associated >= 0.8 * real > 30  # the rest: landmarks predicted out of view
