@@ -38,7 +38,8 @@ One step:
       ``eta = nu^2 / sigma^2`` with ``sigma^2`` the innovation variance of the particle
       mixture (bearing noise + mean per-particle EKF variance + spread of the predicted
       bearing over particles), among the landmarks predicted in view; one-to-one per
-      frame, the most likely pairs (smallest ``eta + log sigma^2``) first.
+      frame, the most likely pairs (smallest ``eta + log sigma^2``) first. With
+      ``association="known"`` the source's true ids decide instead (a baseline).
    b. FastSLAM 2.0 proposal: the associated bearings are folded one after another into
       each particle's pose Gaussian (an EKF update of ``N(x_hat, P)`` with innovation
       variance ``R + H_m Sigma_m H_m^T + H_x P H_x^T``); the pose is then *sampled* from
@@ -74,6 +75,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
+from filter.association import assign_known
 from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
 from filter.config import replace_with_overrides, require
 from filter.ekf_landmarks import (
@@ -94,7 +96,6 @@ from filter.interface import (
     check_filter_arguments,
     check_true_ids,
 )
-from filter.association import assign_known
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights

@@ -9,7 +9,9 @@ One class; ``FilterConfig`` switches every modification (see ``filter.config``).
 2. associate (``filter.association``): ``eta`` against the landmarks, appearance ``Q``
    of each bearing-accepted pairing (Wang-Bovik UIQI of the stored template against the
    detection's), greedy one-to-one assignment with hysteresis; between the two members
-   of a near/far pair, the one with the larger marginal likelihood is associated;
+   of a near/far pair, the one with the larger marginal likelihood is associated
+   (``association="known"``, a baseline: the source's true ids decide, ``known_gates``
+   what the gates still do);
 3. weight by eq. 6 in the wrapped innovation, ``log w += Q^e * loglik`` (``e`` = 1 with
    ``quality_exponent``), and resample: once after all measurements (batch) or after
    each (sequential);
