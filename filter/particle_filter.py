@@ -190,15 +190,10 @@ class ParticleFilter:
             keep = fraction > 0.0
         if slots.size == 0 or not np.any(keep):
             empty = np.zeros(0, dtype=np.int64)
-            if known is None:
-                frame = assoc.assign(
-                    np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
-                    cfg.gate_accept, cfg.gate_new,
-                )
-            else:
-                # Under hysteresis gates a detection with no candidate at all is new.
-                mapped &= cfg.known_gates != "hysteresis"
-                frame = assoc.assign_known(known, empty, np.zeros(0, bool), mapped, np.zeros((k_count, 0)))
+            frame = self._assign(
+                np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
+                known, empty, np.zeros((k_count, 0), bool), mapped,
+            )
             return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
         cand = slots
         if not np.all(keep):
@@ -220,8 +215,7 @@ class ParticleFilter:
         eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing, cutoff=cutoff)
 
         quality = np.full(eta.shape, np.nan)
-        if known is not None:
-            same_id = (st.true_id[cand][None, :] == known[:, None]) & (known[:, None] >= 0)
+        same_id = None if known is None else (st.true_id[cand][None, :] == known[:, None]) & (known[:, None] >= 0)
         if self._uses_quality:
             # Q of every pairing that may be associated (and weighted by w^Q).
             pairable = same_id if known is not None else eta < cfg.gate_accept
@@ -242,18 +236,42 @@ class ParticleFilter:
             col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
             col_of_slot[cand] = np.arange(cand.size)
             partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
-        if known is None:
-            frame = assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
-        elif cfg.known_gates == "hysteresis":
-            frame = assoc.assign(np.where(same_id, eta, np.inf), visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
-            frame.code[known < 0] = assoc.AMBIGUOUS  # a spurious edge starts nothing
-        else:
-            gate = cfg.gate_accept if cfg.known_gates == "accept" else np.inf
-            frame = assoc.assign_known(known, st.true_id[cand], visible, mapped, eta, gate)
+        frame = self._assign(eta, visible, appearance_ok, partner_col, known, st.true_id[cand], same_id, mapped)
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
         return frame, cand, visible, quality
+
+    def _assign(
+        self,
+        eta: np.ndarray,
+        visible: np.ndarray,
+        appearance_ok: np.ndarray,
+        partner_col: np.ndarray,
+        known: np.ndarray | None,
+        column_true_ids: np.ndarray,
+        same_id: np.ndarray | None,
+        mapped: np.ndarray | None,
+    ) -> assoc.FrameAssociation:
+        """The frame's association over the ``W`` candidate columns: by the gates
+        (``assign``), or under known association by the true ids ``known`` as
+        ``known_gates`` says.
+
+        ``column_true_ids`` ``(W,)``, ``same_id`` ``(K, W)`` (detection and column share a
+        true id) and ``mapped`` ``(K,)`` (some live landmark has the detection's true id)
+        are read only under known association.
+        """
+        cfg = self.config
+        if known is None:
+            return assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+        if cfg.known_gates == "hysteresis":
+            frame = assoc.assign(
+                np.where(same_id, eta, np.inf), visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new
+            )
+            # A spurious edge starts nothing.
+            return assoc.FrameAssociation(landmark=frame.landmark, code=np.where(known < 0, assoc.AMBIGUOUS, frame.code))
+        gate = cfg.gate_accept if cfg.known_gates == "accept" else np.inf
+        return assoc.assign_known(known, column_true_ids, visible, mapped, eta, gate)
 
     def _pick_pair_members(
         self,
