@@ -25,7 +25,9 @@ Gaussian along the ray does not: on this project's Office route it gave a biased
 overconfident map that dragged the pose). The anchor is exact within a particle: FastSLAM
 conditions each landmark on its particle's path. Landmarks are used for localisation
 from their first re-observation; ``localise_depth_ratio`` can hold back those whose
-relative depth std ``sigma_rho / rho`` is still larger.
+relative depth std ``sigma_rho / rho`` is still larger from the proposal (per particle),
+``delay_depth_ratio`` from the proposal and the weights (per landmark, until its depth is
+known: delayed use).
 
 One step:
 1. ``predict``: paper eq. 2 (translation along the *new* heading) with speed and
@@ -138,6 +140,15 @@ class FastSlam2Config:
         localise_depth_ratio: a landmark moves the pose (the proposal) only in
             particles where its ``sigma_rho / rho`` is below this (``inf``: always);
             where held back, its bearing still weighs the particle, at the sampled pose.
+        delay_depth_ratio: a landmark takes part in neither the proposal nor the weights
+            until its depth is known: the particle-weighted mean of ``sigma_rho / rho``
+            below this (``inf``: from its first re-observation, undelayed). Until then
+            its bearings only update its own EKFs, from poses that odometry and the
+            landmarks already known give, and in every particle alike, so all particles
+            are weighed on the same bearings. Undelayed, the inverse-depth prior (mean
+            range ~1 m with the default ranges) drags the pose: on the built-in worlds
+            with 4x their odometry noise, 0.3 lowered the position RMSE from 1.77 to
+            1.22 m (README, "Odometry noise").
         particle_gate: in one particle, a bearing whose ``nu^2 / S`` exceeds this (16: 4
             sigma) is an outlier of that particle's map: it updates neither the pose nor
             the landmark there, and weighs the particle by the density at the gate.
@@ -169,6 +180,7 @@ class FastSlam2Config:
     init_range_min_m: float = 0.5
     init_range_max_m: float = 10.0
     localise_depth_ratio: float = float("inf")
+    delay_depth_ratio: float = float("inf")
     particle_gate: float = 16.0
     map_management: str = "hit_count"
     hit_initial: int = 2
@@ -198,6 +210,7 @@ class FastSlam2Config:
             check(name, bool(np.isfinite(value) and value >= 0.0), "finite and >= 0")
         check("particle_gate", self.particle_gate > 0.0, "> 0")
         check("localise_depth_ratio", self.localise_depth_ratio > 0.0, "> 0")
+        check("delay_depth_ratio", self.delay_depth_ratio > 0.0, "> 0")
         for name in ("bearing_sigma_scale", "init_range_min_m"):
             value = getattr(self, name)
             check(name, bool(np.isfinite(value) and value > 0.0), "finite and > 0")
@@ -329,7 +342,10 @@ class FastSlam2:
         pairs = np.flatnonzero(assoc >= 0)
         ess = self._ess_ratio()
         if pairs.size:
-            self._proposal_and_weights(z[pairs], r_var[pairs], assoc[pairs], prior_mean, prior_cov)
+            mature = self._mature(assoc[pairs])
+            if mature.any():  # else the poses stay the motion model's draws of predict
+                p = pairs[mature]
+                self._proposal_and_weights(z[p], r_var[p], assoc[p], prior_mean, prior_cov)
             self._update_landmarks(z[pairs], r_var[pairs], assoc[pairs])
             ess = self._ess_ratio()
         self._prior_mean = self._prior_cov = None
@@ -420,6 +436,14 @@ class FastSlam2:
         rejected = free & ~new & np.any(bearing_ok & ~valid, axis=1)
         codes = np.where(~free, 0, np.where(new, NEW_LANDMARK, np.where(rejected, APPEARANCE_REJECTED, AMBIGUOUS)))
         return assoc, codes.astype(np.int64), quality
+
+    def _mature(self, slots: np.ndarray) -> np.ndarray:
+        """``(A,)`` bool: the landmark's particle-mean relative depth std ``sigma_rho / rho``
+        is below ``delay_depth_ratio`` (it may localise and weigh)."""
+        if not np.isfinite(self.config.delay_depth_ratio):
+            return np.ones(slots.size, dtype=bool)
+        rel = np.sqrt(self.lm_cov[:, slots, 1, 1]) / np.maximum(np.abs(self.lm_mean[:, slots, 1]), 1e-12)
+        return self._weights() @ rel < self.config.delay_depth_ratio
 
     def _proposal_and_weights(
         self,

@@ -41,6 +41,13 @@ headings counter-clockwise from +x)::
     waypoints = [[x, y], ...]            # metres, visited in order, at least one
     speed_mps = 0.5, arrival_radius_m = 0.25, lookahead_m = 0.6
 
+A variant of another scenario names it and gives only what differs::
+
+    extends = "Office"                   # a built-in name, or a .toml path relative to this file
+    name = "Office-odometry-x4"
+    [noise]                              # merged into Office's [noise] field by field
+    speed_prop = 0.2, speed_mps = 0.02, turn_prop = 0.2, turn_radps = 0.02
+
 Every problem raises :class:`ScenarioError` whose message names the file and the field,
 e.g. ``Office.toml: walls[3]: zero-length wall``.
 """
@@ -391,19 +398,58 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
         raise ScenarioError(_format_errors(source, err)) from None
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate one scenario TOML file; raise :class:`ScenarioError` on any problem."""
-    path = Path(path)
+def _read_toml(path: Path) -> dict[str, Any]:
     source = str(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{source}: cannot read scenario file: {err.strerror or err}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: invalid TOML: {err}") from None
-    return parse_scenario(data, source)
+
+
+def _merged(base: dict[str, Any], change: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``change`` laid over it: tables merge key by key, anything else
+    (numbers, strings, arrays such as ``walls``) replaces."""
+    out = dict(base)
+    for key, value in change.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML mapping of ``path`` with its ``extends`` chain applied (``extends`` removed)."""
+    data = _read_toml(path)
+    if "extends" not in data:
+        return data
+    base_ref = data.pop("extends")
+    if not isinstance(base_ref, str) or not base_ref:
+        raise ScenarioError(f"{path}: extends: expected a built-in scenario name or a .toml path, got {base_ref!r}")
+    if base_ref in BUILTIN_NAMES:
+        base_path = BUILTIN_DIR / f"{base_ref}.toml"
+    elif base_ref.endswith(".toml"):
+        base_path = (path.parent / base_ref).resolve()
+    else:
+        raise ScenarioError(
+            f"{path}: extends: unknown built-in scenario {base_ref!r}; choose one of {list(BUILTIN_NAMES)} or give a .toml path"
+        )
+    chain = (*chain, path.resolve())
+    if base_path.resolve() in chain:
+        raise ScenarioError(f"{path}: extends: {base_ref!r} extends this file again (a cycle)")
+    return _merged(_resolved(base_path, chain), data)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate one scenario TOML file; raise :class:`ScenarioError` on any problem.
+
+    A file with ``extends = "Office"`` (a built-in name, or a ``.toml`` path relative to
+    the file) is that scenario with the file's fields laid over it: tables merge field by
+    field, other values replace. Errors name the file that extends.
+    """
+    path = Path(path)
+    return parse_scenario(_resolved(path), str(path))
 
 
 def builtin_scenario(name: str) -> Scenario:

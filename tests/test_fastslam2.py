@@ -245,3 +245,78 @@ def test_bearings_held_back_from_the_proposal_still_weigh_the_particles() -> Non
     assert res.associations[0] == slam.ids[slot]
     gain = np.log(slam.snapshot().weights) - before
     assert gain[0] < np.median(gain[1:]) - 5.0
+
+
+def straight_corridor(seed: int, steps: int = 120):
+    """Two rows of landmarks 1.2 m either side of a straight 6 m drive along +x at 0.5
+    m/s, every 0.7 m from x = 1 to 16 m (most 3-10 m ahead); odometry noise 20 % +
+    const (4x the scripted world's), bearings 0.005 rad. Returns the camera, the
+    true poses ``(T + 1, 3)``, the odometry ``(T, 2)`` and per step the visible ids and
+    their bearings."""
+    rng = np.random.default_rng(seed)
+    cam = CameraModel()
+    xs = np.arange(1.0, 16.0, 0.7)
+    landmarks = np.concatenate([np.stack([xs, np.full(xs.size, 1.2)], 1), np.stack([xs + 0.35, np.full(xs.size, -1.2)], 1)])
+    v = 0.5
+    truth = np.zeros((steps + 1, 3))
+    truth[:, 0] = v * DT_S * np.arange(steps + 1)
+    odometry = np.stack([v + rng.normal(size=steps) * (0.2 * v + 0.01), rng.normal(size=steps) * 0.02], axis=1)
+    frames = []
+    for pose in truth[1:]:
+        d = landmarks - pose[:2]
+        bearing = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - pose[2])
+        ids = np.flatnonzero(cam.in_view(bearing) & (np.hypot(d[:, 0], d[:, 1]) < cam.max_range_m))
+        frames.append((ids, wrap_angle(bearing[ids] + rng.normal(size=ids.size) * SIGMA_RAD)))
+    return cam, truth, odometry, frames
+
+
+def distance_travelled(seed: int, **overrides) -> float:
+    """The estimated x at the end of ``straight_corridor`` (true: 6 m), known association."""
+    cam, truth, odometry, frames = straight_corridor(seed)
+    config = FastSlam2Config(
+        n_particles=100, appearance_gate=False, association="known", map_management="none",
+        speed_noise_frac=0.2, turn_noise_frac=0.2, **overrides,
+    )  # fmt: skip
+    slam = FastSlam2(config, cam, np.random.default_rng(50 + seed))
+    for (ids, bearing), odo in zip(frames, odometry):
+        slam.predict(odo, DT_S)
+        slam.update(detections(bearing), true_ids=ids.astype(np.int64))
+    return float(slam.estimate().pose_mean[0])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_delayed_use_stops_the_depth_prior_dragging_the_pose(seed: int) -> None:
+    # Undelayed, new landmarks start at ~1 m mean range (the inverse-depth prior) while
+    # they are 3-10 m away, and their bearings shrink the estimated forward motion:
+    # measured, x = 4.0 and 3.6 m of 6 m at the end. Delayed until sigma_rho / rho < 0.3
+    # they do not weigh or move the pose before their depth is known: 5.6 and 5.2 m.
+    undelayed = distance_travelled(seed)
+    delayed = distance_travelled(seed, delay_depth_ratio=0.3)
+    assert undelayed < 6.0 - 1.2
+    assert abs(delayed - 6.0) < 0.5 * abs(undelayed - 6.0)
+
+
+def test_landmarks_not_yet_mature_neither_move_nor_weigh_the_particles() -> None:
+    # delay_depth_ratio tiny: no landmark ever matures. The poses stay the motion model's
+    # draws and the weights stay equal, but each landmark's own EKF still learns.
+    cam = CameraModel()
+    config = FastSlam2Config(
+        n_particles=20, map_management="none", appearance_gate=False, delay_depth_ratio=1e-9, resample_threshold=0.0
+    )
+    landmarks = np.array([[4.0, 1.5], [5.0, -1.0]])
+
+    def bearings(x_m: float) -> np.ndarray:
+        return np.arctan2(landmarks[:, 1], landmarks[:, 0] - x_m)
+
+    slam = FastSlam2(config, cam, np.random.default_rng(4))
+    slam.update(detections(bearings(0.0)))
+    slots = np.flatnonzero(slam.active)
+    depth_var = slam.lm_cov[:, slots, 1, 1].copy()
+    for step in range(1, 6):
+        slam.predict(np.array([0.5, 0.0]), DT_S)
+        drawn = slam.pose.copy()
+        res = slam.update(detections(bearings(0.05 * step)))
+        assert np.all(res.associations >= 0)
+        np.testing.assert_array_equal(slam.pose, drawn)
+        assert np.ptp(slam.log_weights) == 0.0
+    assert np.all(slam.lm_cov[:, slots, 1, 1] < depth_var)

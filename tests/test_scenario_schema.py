@@ -154,3 +154,53 @@ def test_unknown_builtin_name() -> None:
 
 def test_scenario_error_is_a_value_error() -> None:
     assert issubclass(ScenarioError, ValueError)
+
+
+def test_a_variant_extends_a_builtin_field_by_field(tmp_path: Path) -> None:
+    path = tmp_path / "Noisy.toml"
+    path.write_text('extends = "Office"\nname = "Noisy"\n[noise]\nspeed_prop = 0.2\n[route]\nspeed_mps = 0.4\n')
+    variant, office = load_scenario(path), builtin_scenario("Office")
+    assert variant.name == "Noisy"
+    assert variant.noise.speed_prop == 0.2
+    assert variant.noise.turn_prop == office.noise.turn_prop  # the rest of [noise] is Office's
+    assert variant.route.speed_mps == 0.4 and variant.route.waypoints == office.route.waypoints
+    assert variant.walls == office.walls and variant.texture == office.texture
+
+
+def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "Base.toml").write_text('extends = "Loop"\nname = "Base"\n[noise]\nturn_prop = 0.3\n')
+    path = tmp_path / "sub" / "Top.toml"
+    path.write_text('extends = "../Base.toml"\nname = "Top"\n[noise]\nspeed_prop = 0.1\n')
+    top = load_scenario(path)
+    assert (top.noise.speed_prop, top.noise.turn_prop) == (0.1, 0.3)
+    assert top.walls == builtin_scenario("Loop").walls
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('extends = "Mars"\n', "extends: unknown built-in scenario 'Mars'"),
+        ("extends = 3\n", "extends: expected a built-in scenario name or a .toml path, got 3"),
+        ('extends = "Missing.toml"\n', "Missing.toml: cannot read scenario file"),
+        ('extends = "Variant.toml"\n', "extends: 'Variant.toml' extends this file again (a cycle)"),
+        ('extends = "Office"\n[noise]\nspeed_prop = -1.0\n', "Variant.toml: noise.speed_prop: Input should be greater than or equal to 0"),
+        ('extends = "Office"\n[noise]\nspeed_pro = 0.1\n', "Variant.toml: noise.speed_pro: unknown field"),
+    ],
+)
+def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expected: str) -> None:
+    path = tmp_path / "Variant.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert expected in str(err.value)
+
+
+@pytest.mark.parametrize("path", sorted((BUILTIN_DIR.parent / "variants").glob("*/*.toml")), ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_shipped_variants_load(path: Path) -> None:
+    scale = int(path.parent.name.rsplit("x", 1)[1])
+    base = builtin_scenario(path.stem)
+    variant = load_scenario(path)
+    assert variant.noise.speed_prop == pytest.approx(scale * base.noise.speed_prop)
+    assert variant.noise.turn_radps == pytest.approx(scale * base.noise.turn_radps)
+    assert variant.walls == base.walls and variant.route == base.route
