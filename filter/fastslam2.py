@@ -588,7 +588,8 @@ class FastSlam2:
             self.lm_mean = self.lm_mean[ancestors]
             self.lm_cov = self.lm_cov[ancestors]
             w = np.full(self._n, 1.0 / self._n)
-        self.log_weights = np.log(w)
+        with np.errstate(divide="ignore"):  # a weight that underflowed to 0 is log 0 = -inf
+            self.log_weights = np.log(w)
         record = StepRecord(
             ess_ratio=ess_ratio,
             unique_ancestor_ratio=unique_ancestor_ratio(ancestors, self._n),
