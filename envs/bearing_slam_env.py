@@ -18,7 +18,7 @@ from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
 from envs.world import World
 from scenarios.schema import (
-    BUILTIN_NAMES,
+    SCENARIO_NAMES,
     WALL_RADIUS_M,
     Scenario,
     builtin_scenario,
@@ -33,15 +33,16 @@ _ACTION_ROUNDING = 1e-6
 
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
-    """A :class:`Scenario` from itself, a built-in name (``"Office"``) or a TOML path."""
+    """A :class:`Scenario` from itself, a name (``"Office"``, ``"Office-images-x8"``:
+    :data:`scenarios.schema.SCENARIO_NAMES`) or a TOML path."""
     if isinstance(scenario, Scenario):
         return scenario
-    if isinstance(scenario, str) and scenario in BUILTIN_NAMES:
+    if isinstance(scenario, str) and scenario in SCENARIO_NAMES:
         return builtin_scenario(scenario)
     if isinstance(scenario, (str, Path)):
         return load_scenario(scenario)
     raise TypeError(
-        f"scenario must be a Scenario, a built-in name {list(BUILTIN_NAMES)} or a TOML path, "
+        f"scenario must be a Scenario, a scenario name (scenarios.schema.SCENARIO_NAMES) or a TOML path, "
         f"got {type(scenario).__name__}"
     )
 

@@ -6,7 +6,10 @@ each modification switched off in turn (``scenarios.runner.FILTER_VARIANTS``:
 ``-no-appearance``, ``-no-pair``, ``-no-map-management``) on the same episodes (same
 scenarios, same seed indices, so the same env noise and routes). A second, smaller batch
 (``DIR/low_n``) runs ``modified`` and ``modified-no-pair`` at ``--low-particles`` for
-claim 7.
+claim 7. A third (``DIR/poor_images``) runs ``modified`` and ``modified-no-wq`` on poor
+images, for claim 4's "when images are poor": by default each scenario's shipped
+``images-x8`` variant (8x the sensor noise and the motion blur, a flickering lighting
+gain; ``scenarios/variants/images-x8``), or ``--poor-images-scenarios``.
 
 Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
 
@@ -18,7 +21,7 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
   it excludes 0 the other way, ``inconclusive`` otherwise (a "not worse" test counts as
   reproduced unless contradicted).
 
-The default settings were chosen to finish in about 25 minutes on 2 cores; the command
+The default settings finish in about 15 minutes on 2 cores; the command
 that made a result is stored in both files.
 """
 
@@ -49,6 +52,9 @@ ABLATION_FILTERS = (
     "modified-no-map-management",
 )
 LOW_N_FILTERS = ("modified", "modified-no-pair")
+POOR_IMAGES_FILTERS = ("modified", "modified-no-wq")
+#: The shipped variant kind of the poor-images batch (``<scenario>-images-x8``).
+POOR_IMAGES_KIND = "images-x8"
 DEFAULT_SCENARIOS = ("Office", "Corridor", "Loop")
 DEFAULTS = {"seeds": 6, "particles": 200, "low_particles": 50, "max_steps": None, "measurements": "frontend"}
 
@@ -79,7 +85,8 @@ class Test:
     ``better`` is ``+1`` when the claim says the reference should have the *larger*
     value (so ``reference - variant`` should be positive), ``-1`` when smaller.
     ``non_inferior``: the claim is only that the reference is *not worse* (reproduced
-    unless the CI lies wholly on the wrong side of 0).
+    unless the CI lies wholly on the wrong side of 0). ``batch``: the records it is
+    measured on, ``"main"``, ``"low_n"`` (``--low-particles``) or ``"poor_images"``.
     """
 
     claim: int
@@ -88,7 +95,7 @@ class Test:
     variant: str
     field: str
     better: int
-    low_n: bool = False
+    batch: str = "main"
     non_inferior: bool = False
 
 
@@ -117,14 +124,20 @@ TESTS = (
     Test(4, "w^Q keeps more effective particles (flatter likelihood)", "modified", "modified-no-wq", "ess_ratio_mean", +1),
     Test(4, "w^Q widens the cloud relative to the error (conservative)", "modified", "modified-no-wq", "spread_to_error", +1),
     Test(4, "w^Q keeps a deeper ancestry (fewer particles discarded)", "modified", "modified-no-wq", "ancestry_depth_mean_s", +1),
+    Test(4, "on poor images, w^Q keeps more effective particles", "modified", "modified-no-wq", "ess_ratio_mean", +1,
+         batch="poor_images"),
+    Test(4, "on poor images, w^Q widens the cloud relative to the error", "modified", "modified-no-wq",
+         "spread_to_error", +1, batch="poor_images"),
+    Test(4, "on poor images, w^Q keeps a deeper ancestry", "modified", "modified-no-wq", "ancestry_depth_mean_s", +1,
+         batch="poor_images"),
     Test(5, "diversified association has higher association accuracy", "modified", "modified-no-diversified", "association_accuracy", +1),
     Test(6, "pair initialisation gives lower landmark RMSE", "modified", "modified-no-pair", "landmark_rmse_m", -1),
     Test(6, "pair initialisation gives higher map recall", "modified", "modified-no-pair", "map_recall", +1),
     Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1,
          non_inferior=True),
-    Test(7, "at low N, pairs keep more landmark diversity", "modified", "modified-no-pair", "landmark_diversity_mean", +1, low_n=True),
-    Test(7, "at low N, pairs give lower position RMSE", "modified", "modified-no-pair", "position_rmse_m", -1, low_n=True),
-    Test(7, "at low N, pairs keep a deeper ancestry", "modified", "modified-no-pair", "ancestry_depth_mean_s", +1, low_n=True),
+    Test(7, "at low N, pairs keep more landmark diversity", "modified", "modified-no-pair", "landmark_diversity_mean", +1, batch="low_n"),
+    Test(7, "at low N, pairs give lower position RMSE", "modified", "modified-no-pair", "position_rmse_m", -1, batch="low_n"),
+    Test(7, "at low N, pairs keep a deeper ancestry", "modified", "modified-no-pair", "ancestry_depth_mean_s", +1, batch="low_n"),
 )
 
 
@@ -135,6 +148,9 @@ def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"comma-separated scenarios (default {','.join(DEFAULT_SCENARIOS)})")
     p.add_argument("--low-particles", type=_positive_int, default=DEFAULTS["low_particles"],
                    help=f"N of the claim-7 batch (default {DEFAULTS['low_particles']})")
+    p.add_argument("--poor-images-scenarios", type=_csv_list, default=None,
+                   help=f"comma-separated scenarios of the claim-4 poor-images batch (default: each "
+                        f"scenario's {POOR_IMAGES_KIND} variant, e.g. Office-{POOR_IMAGES_KIND})")
     add_batch_arguments(p, defaults=DEFAULTS)
 
 
@@ -203,8 +219,24 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- run
 
 
+def poor_images_scenarios(scenarios: Sequence[str], given: Sequence[str] | None) -> list[str]:
+    """The poor-images batch's scenarios: ``given``, or the ``images-x8`` variant of each of
+    ``scenarios`` (``ValueError`` naming a scenario that has none)."""
+    from scenarios.schema import VARIANT_NAMES
+
+    if given is not None:
+        return list(given)
+    names = [f"{s}-{POOR_IMAGES_KIND}" for s in scenarios]
+    missing = [s for s, v in zip(scenarios, names) if v not in VARIANT_NAMES]
+    if missing:
+        raise ValueError(f"no shipped {POOR_IMAGES_KIND} variant of {', '.join(map(repr, missing))}; "
+                         "give the claim-4 batch's scenarios with --poor-images-scenarios")
+    return names
+
+
 def run_ablation(args: argparse.Namespace) -> int:
-    """The ``ablate`` subcommand (arguments from ``add_ablation_arguments``)."""
+    """The ``ablate`` subcommand (arguments from ``add_ablation_arguments``; ``args.poor_images_scenarios``
+    already resolved by :func:`poor_images_scenarios`)."""
     from scenarios.batch import BatchSpec, run_batch
 
     command = "bearing-slam ablate " + " ".join(shlex.quote(a) for a in _argv_of(args))
@@ -217,11 +249,14 @@ def run_ablation(args: argparse.Namespace) -> int:
     main = run_batch(BatchSpec(filters=ABLATION_FILTERS, particles=args.particles, **common), args.out, **run_kw)
     low = run_batch(BatchSpec(filters=LOW_N_FILTERS, particles=args.low_particles, **common),
                     Path(args.out) / "low_n", **run_kw)
+    poor = run_batch(BatchSpec(filters=POOR_IMAGES_FILTERS, particles=args.particles,
+                               **{**common, "scenarios": tuple(args.poor_images_scenarios)}),
+                     Path(args.out) / "poor_images", **run_kw)
     wall_s = time.perf_counter() - t0
-    result = analyse(main, low, command=command, settings={
+    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command=command, settings={
         "scenarios": list(args.scenarios), "seeds": args.seeds, "particles": args.particles,
-        "low_particles": args.low_particles, "max_steps": args.max_steps, "measurements": args.measurements,
-        "root_seed": args.root_seed,
+        "low_particles": args.low_particles, "poor_images_scenarios": list(args.poor_images_scenarios),
+        "max_steps": args.max_steps, "measurements": args.measurements, "root_seed": args.root_seed,
     }, wall_s=wall_s)
     out = Path(args.out)
     from scenarios.episode_log import atomic_write_bytes
@@ -236,6 +271,7 @@ def run_ablation(args: argparse.Namespace) -> int:
 def _argv_of(args: argparse.Namespace) -> list[str]:
     argv = ["--out", str(args.out), "--scenarios", ",".join(args.scenarios), "--seeds", str(args.seeds),
             "--particles", str(args.particles), "--low-particles", str(args.low_particles),
+            "--poor-images-scenarios", ",".join(args.poor_images_scenarios),
             "--measurements", args.measurements, "--root-seed", str(args.root_seed)]
     if args.max_steps is not None:
         argv += ["--max-steps", str(args.max_steps)]
@@ -244,25 +280,28 @@ def _argv_of(args: argparse.Namespace) -> list[str]:
     return argv
 
 
-def analyse(main: Sequence[dict[str, Any]], low: Sequence[dict[str, Any]], *, command: str,
+def analyse(batches: dict[str, Sequence[dict[str, Any]]], *, command: str,
             settings: dict[str, Any], wall_s: float | None = None) -> dict[str, Any]:
-    """The ``ablation.json`` content from the two batches' records."""
+    """The ``ablation.json`` content from the batches' records, keyed ``"main"``, ``"low_n"``
+    and ``"poor_images"`` (``Test.batch``)."""
     claims = []
     for number, text in CLAIMS.items():
         tests = []
         for t in (t for t in TESTS if t.claim == number):
             tests.append({"test": t.text, "field": t.field, "reference": t.reference, "variant": t.variant,
-                          "particles": settings["low_particles"] if t.low_n else settings["particles"],
-                          **paired(low if t.low_n else main, t)})
+                          "batch": t.batch,
+                          "particles": settings["low_particles"] if t.batch == "low_n" else settings["particles"],
+                          **paired(batches[t.batch], t)})
         overall = _claim_verdict({t["verdict"] for t in tests})
         claims.append({"claim": number, "text": text, "verdict": overall, "tests": tests})
     return {
         "command": command,
         "settings": settings,
         "wall_time_s": wall_s,
-        "failed_episodes": sum(1 for r in [*main, *low] if r.get("status") != "ok"),
-        "filters": summarise(main, ABLATION_FILTERS),
-        "low_n_filters": summarise(low, LOW_N_FILTERS),
+        "failed_episodes": sum(1 for records in batches.values() for r in records if r.get("status") != "ok"),
+        "filters": summarise(batches["main"], ABLATION_FILTERS),
+        "low_n_filters": summarise(batches["low_n"], LOW_N_FILTERS),
+        "poor_images_filters": summarise(batches["poor_images"], POOR_IMAGES_FILTERS),
         "claims": claims,
     }
 
@@ -315,6 +354,10 @@ def to_markdown(result: dict[str, Any]) -> str:
         f"## Claim 7 batch (N = {s['low_particles']})",
         "",
         *_table(result["low_n_filters"]),
+        "",
+        f"## Claim 4 batch: poor images ({', '.join(s['poor_images_scenarios'])}; N = {s['particles']})",
+        "",
+        *_table(result["poor_images_filters"]),
         "",
         "## Claim by claim (paper-notes §7)",
         "",

@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a batch of scored episodes")
-    run.add_argument("--scenarios", type=_csv_list, required=True, help="comma-separated built-in names or .toml files")
+    run.add_argument("--scenarios", type=_csv_list, required=True, help="comma-separated scenario names (built-in, or variants such as Office-images-x8) or .toml files")
     run.add_argument("--filters", type=_csv_list, default=["standard", "modified"], help="comma-separated filter names")
     run.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE",
                      help="filter-config override for every episode (repeatable)")
@@ -226,9 +226,14 @@ def cmd_video(args: argparse.Namespace) -> int:
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
-    from scenarios.ablation import run_ablation
+    from scenarios.ablation import poor_images_scenarios, run_ablation
 
     validate_scenarios(args.scenarios)
+    try:
+        args.poor_images_scenarios = poor_images_scenarios(args.scenarios, args.poor_images_scenarios)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    validate_scenarios(args.poor_images_scenarios)
     _check_executor(args)
     return run_ablation(args)
 

@@ -27,7 +27,7 @@ from scipy import stats
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
-from scenarios.schema import BUILTIN_NAMES
+from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, score_from_log
 
 EPISODES_FILE = "episodes.jsonl"
@@ -474,8 +474,8 @@ def _failed_table(rows: Sequence[Mapping]) -> list[str]:
 
 
 def display_name(scenario: str) -> str:
-    """A scenario as shown in titles: the built-in name, or a scenario file's stem."""
-    return scenario if scenario in BUILTIN_NAMES else Path(scenario).stem or scenario
+    """A scenario as shown in titles: its name (built-in or variant), or a scenario file's stem."""
+    return scenario if scenario in SCENARIO_NAMES else Path(scenario).stem or scenario
 
 
 def file_stems(names: Iterable[str], shorten: bool = False) -> dict[str, str]:

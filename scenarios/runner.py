@@ -180,17 +180,18 @@ class EpisodeSpec:
 
 
 def load_scenario_for(name_or_path: str) -> Any:
-    """The ``Scenario`` of a built-in name or a ``.toml`` path (``ValueError`` if neither)."""
-    from scenarios.schema import BUILTIN_NAMES, builtin_scenario, load_scenario
+    """The ``Scenario`` of a name (built-in or shipped variant, ``scenarios.schema.SCENARIO_NAMES``)
+    or a ``.toml`` path (``ValueError`` if neither)."""
+    from scenarios.schema import SCENARIO_NAMES, builtin_scenario, load_scenario, names_hint
 
-    if name_or_path in BUILTIN_NAMES:
+    if name_or_path in SCENARIO_NAMES:
         return builtin_scenario(name_or_path)
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ValueError(f"scenario file {path} does not exist")
         return load_scenario(path)
-    raise ValueError(f"unknown scenario {name_or_path!r}; choose one of {list(BUILTIN_NAMES)} or a .toml file")
+    raise ValueError(f"unknown scenario {name_or_path!r}; choose {names_hint()}, or a .toml file")
 
 
 def _make_env(scenario: Any) -> Any:

@@ -73,6 +73,9 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 __all__ = [
     "BUILTIN_DIR",
     "BUILTIN_NAMES",
+    "SCENARIO_NAMES",
+    "VARIANTS_DIR",
+    "VARIANT_NAMES",
     "WALL_RADIUS_M",
     "ScenarioError",
     "Scenario",
@@ -90,6 +93,13 @@ __all__ = [
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
 BUILTIN_NAMES = ("Corridor", "Office", "Loop", "Hall", "SymmetricRoom")
+VARIANTS_DIR = Path(__file__).resolve().parent / "variants"
+#: Shipped variants of the built-in scenarios, ``variants/<variant>/<Base>.toml``, each
+#: named ``<Base>-<variant>`` (``"Office-images-x8"``), so that runs name them portably.
+_VARIANT_PATHS = {f"{p.stem}-{p.parent.name}": p for p in sorted(VARIANTS_DIR.glob("*/*.toml"))}
+VARIANT_NAMES = tuple(_VARIANT_PATHS)
+#: Every scenario that can be given by name: the built-ins, then their variants.
+SCENARIO_NAMES = BUILTIN_NAMES + VARIANT_NAMES
 
 #: Collision half-thickness of every wall segment, metres (the rendered wall is a plane).
 WALL_RADIUS_M = 0.01
@@ -426,15 +436,12 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
         return data
     base_ref = data.pop("extends")
     if not isinstance(base_ref, str) or not base_ref:
-        raise ScenarioError(f"{path}: extends: expected a built-in scenario name or a .toml path, got {base_ref!r}")
-    if base_ref in BUILTIN_NAMES:
-        base_path = BUILTIN_DIR / f"{base_ref}.toml"
-    elif base_ref.endswith(".toml"):
+        raise ScenarioError(f"{path}: extends: expected a scenario name or a .toml path, got {base_ref!r}")
+    base_path = _named_path(base_ref)
+    if base_path is None and base_ref.endswith(".toml"):
         base_path = (path.parent / base_ref).resolve()
-    else:
-        raise ScenarioError(
-            f"{path}: extends: unknown built-in scenario {base_ref!r}; choose one of {list(BUILTIN_NAMES)} or give a .toml path"
-        )
+    elif base_path is None:
+        raise ScenarioError(f"{path}: extends: unknown built-in scenario {base_ref!r}; choose {names_hint()} or give a .toml path")
     chain = (*chain, path.resolve())
     if base_path.resolve() in chain:
         raise ScenarioError(f"{path}: extends: {base_ref!r} extends this file again (a cycle)")
@@ -444,8 +451,8 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate one scenario TOML file; raise :class:`ScenarioError` on any problem.
 
-    A file with ``extends = "Office"`` (a built-in name, or a ``.toml`` path relative to
-    the file) is that scenario with the file's fields laid over it: tables merge field by
+    A file with ``extends = "Office"`` (a name of :data:`SCENARIO_NAMES`, or a ``.toml``
+    path relative to the file) is that scenario with the file's fields laid over it: tables merge field by
     field, other values replace. Errors name the file that extends.
     """
     path = Path(path)
@@ -453,7 +460,23 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def builtin_scenario(name: str) -> Scenario:
-    """One of :data:`BUILTIN_NAMES` (``"Office"``, ...), loaded from ``scenarios/builtin``."""
-    if name not in BUILTIN_NAMES:
-        raise ScenarioError(f"unknown built-in scenario {name!r}; choose one of {list(BUILTIN_NAMES)}")
-    return load_scenario(BUILTIN_DIR / f"{name}.toml")
+    """A scenario of :data:`SCENARIO_NAMES` by name: a built-in (``"Office"``, from
+    ``scenarios/builtin``) or a shipped variant (``"Office-images-x8"``, from
+    ``scenarios/variants/images-x8/Office.toml``)."""
+    path = _named_path(name)
+    if path is None:
+        raise ScenarioError(f"unknown built-in scenario {name!r}; choose {names_hint()}")
+    return load_scenario(path)
+
+
+def _named_path(name: str) -> Path | None:
+    """The file of a name in :data:`SCENARIO_NAMES`, None for any other string."""
+    if name in BUILTIN_NAMES:
+        return BUILTIN_DIR / f"{name}.toml"
+    return _VARIANT_PATHS.get(name)
+
+
+def names_hint() -> str:
+    """The scenario names an error message offers: the built-ins and the variant kinds."""
+    kinds = sorted({p.parent.name for p in _VARIANT_PATHS.values()})
+    return f"one of {list(BUILTIN_NAMES)} or a variant <name>-<kind>, kind one of {kinds}"

@@ -3,8 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from scenarios.ablation import ABLATION_FILTERS, LOW_N_FILTERS, TESTS, analyse, paired, to_markdown
+from scenarios.ablation import (
+    ABLATION_FILTERS,
+    LOW_N_FILTERS,
+    POOR_IMAGES_FILTERS,
+    TESTS,
+    analyse,
+    paired,
+    poor_images_scenarios,
+    to_markdown,
+)
 
 
 def _records(filters, shift: dict[str, dict[str, float]], seeds: int = 4, particles: int = 200,
@@ -53,16 +63,32 @@ def test_analysis_covers_every_claim_and_writes_markdown() -> None:
     main = _records(ABLATION_FILTERS, {"standard": {"landmark_diversity_final": -0.3}})
     main[0]["status"] = "failed"
     low = _records(LOW_N_FILTERS, {}, particles=50)
-    result = analyse(main, low, command="bearing-slam ablate --out X", settings={
-        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50, "max_steps": None,
-        "measurements": "frontend", "root_seed": 0})
+    # w^Q matters only on the poor images: the main batch shows no difference.
+    poor = _records(POOR_IMAGES_FILTERS, {"modified-no-wq": {"ess_ratio_mean": -0.1}})
+    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="bearing-slam ablate --out X", settings={
+        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
+        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "frontend", "root_seed": 0})
     assert [c["claim"] for c in result["claims"]] == [1, 2, 3, 4, 5, 6, 7]
     assert result["failed_episodes"] == 1
     claim1 = result["claims"][0]
     assert claim1["tests"][0]["verdict"] == "reproduced"
     assert claim1["verdict"] == "partly reproduced"
     assert result["claims"][6]["tests"][0]["particles"] == 50
+    claim4 = {(t["batch"], t["field"]): t for t in result["claims"][3]["tests"]}
+    assert claim4["main", "ess_ratio_mean"]["advantage_mean"] == 0.0
+    assert claim4["poor_images", "ess_ratio_mean"]["verdict"] == "reproduced"
+    assert claim4["poor_images", "ess_ratio_mean"]["n_pairs"] == 12
+    assert result["claims"][3]["verdict"] == "partly reproduced"
     row = next(r for r in result["filters"] if r["filter"] == "standard")
     assert row["episodes"] == 12 and row["ok"] == 11
+    assert [r["filter"] for r in result["poor_images_filters"]] == list(POOR_IMAGES_FILTERS)
     md = to_markdown(result)
     assert "bearing-slam ablate --out X" in md and "### Claim 7" in md
+    assert "## Claim 4 batch: poor images (A-images-x8; N = 200)" in md
+
+
+def test_the_poor_images_batch_uses_each_scenarios_shipped_variant() -> None:
+    assert poor_images_scenarios(["Office", "Loop"], None) == ["Office-images-x8", "Loop-images-x8"]
+    assert poor_images_scenarios(["mine.toml"], ["mine-dark.toml"]) == ["mine-dark.toml"]
+    with pytest.raises(ValueError, match="no shipped images-x8 variant of 'mine.toml'.*--poor-images-scenarios"):
+        poor_images_scenarios(["Office", "mine.toml"], None)

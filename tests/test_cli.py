@@ -25,6 +25,8 @@ BAD = [
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),
     (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
+    (["ablate", "--out", "{out}", "--scenarios", "Office,Office-images-x4"], "no shipped images-x8 variant of 'Office-images-x4'"),
+    (["ablate", "--out", "{out}", "--poor-images-scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
     (["frobnicate"], "invalid choice"),
     (["compare", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
     (["video", "--bogus"], "video"),

@@ -12,12 +12,16 @@ import pytest
 from scenarios.schema import (
     BUILTIN_DIR,
     BUILTIN_NAMES,
+    SCENARIO_NAMES,
+    VARIANT_NAMES,
+    VARIANTS_DIR,
     Scenario,
     ScenarioError,
     builtin_scenario,
     load_scenario,
     parse_scenario,
 )
+from scenarios.runner import load_scenario_for
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -181,7 +185,7 @@ def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
     ("text", "expected"),
     [
         ('extends = "Mars"\n', "extends: unknown built-in scenario 'Mars'"),
-        ("extends = 3\n", "extends: expected a built-in scenario name or a .toml path, got 3"),
+        ("extends = 3\n", "extends: expected a scenario name or a .toml path, got 3"),
         ('extends = "Missing.toml"\n', "Missing.toml: cannot read scenario file"),
         ('extends = "Variant.toml"\n', "extends: 'Variant.toml' extends this file again (a cycle)"),
         ('extends = "Office"\n[noise]\nspeed_prop = -1.0\n', "Variant.toml: noise.speed_prop: Input should be greater than or equal to 0"),
@@ -196,11 +200,44 @@ def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expec
     assert expected in str(err.value)
 
 
-@pytest.mark.parametrize("path", sorted((BUILTIN_DIR.parent / "variants").glob("*/*.toml")), ids=lambda p: f"{p.parent.name}/{p.stem}")
-def test_shipped_variants_load(path: Path) -> None:
-    scale = int(path.parent.name.rsplit("x", 1)[1])
-    base = builtin_scenario(path.stem)
-    variant = load_scenario(path)
-    assert variant.noise.speed_prop == pytest.approx(scale * base.noise.speed_prop)
-    assert variant.noise.turn_radps == pytest.approx(scale * base.noise.turn_radps)
-    assert variant.walls == base.walls and variant.route == base.route
+@pytest.mark.parametrize("name", VARIANT_NAMES)
+def test_shipped_variants_load_by_name_and_change_only_their_noise(name: str) -> None:
+    base_name, kind = name.split("-", 1)
+    what, scale_text = kind.rsplit("-x", 1)
+    scale = int(scale_text)
+    base, variant = builtin_scenario(base_name), builtin_scenario(name)
+    assert variant.name == name and load_scenario_for(name) == variant
+    assert variant.model_dump(exclude={"name", "description", "noise"}) == base.model_dump(exclude={"name", "description", "noise"})
+    odometry = ("speed_prop", "speed_mps", "turn_prop", "turn_radps")
+    images = ("pixel_std", "exposure_s", "gain_std")
+    if what == "odometry":
+        scaled, kept = odometry, images
+    else:
+        assert what == "images"
+        scaled, kept = ("pixel_std", "exposure_s"), odometry
+        assert base.noise.gain_std == 0.0 and variant.noise.gain_std == pytest.approx(0.025 * scale)
+    for field in scaled:
+        assert getattr(variant.noise, field) == pytest.approx(scale * getattr(base.noise, field)), field
+    for field in kept:
+        assert getattr(variant.noise, field) == getattr(base.noise, field), field
+
+
+def test_every_variant_file_is_named_after_its_folder() -> None:
+    files = sorted(VARIANTS_DIR.glob("*/*.toml"))
+    assert len(files) == len(VARIANT_NAMES) >= 20
+    assert set(SCENARIO_NAMES) == set(BUILTIN_NAMES) | set(VARIANT_NAMES)
+    for path in files:
+        assert load_scenario(path).name == f"{path.stem}-{path.parent.name}"
+        assert path.stem in BUILTIN_NAMES
+
+
+def test_a_variant_name_can_be_extended(tmp_path: Path) -> None:
+    path = tmp_path / "Darker.toml"
+    path.write_text('extends = "Office-images-x4"\nname = "Darker"\n[noise]\ngain_std = 0.3\n')
+    darker, x4 = load_scenario(path), builtin_scenario("Office-images-x4")
+    assert darker.noise.gain_std == 0.3 and darker.noise.pixel_std == x4.noise.pixel_std
+
+
+def test_an_unknown_name_lists_the_variant_kinds() -> None:
+    with pytest.raises(ValueError, match=r"unknown scenario 'Office-images-x3'.*images-x4.*odometry-x2"):
+        load_scenario_for("Office-images-x3")
