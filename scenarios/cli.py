@@ -10,6 +10,7 @@ Subcommands::
     bearing-slam video ...          (see scenarios.video)
     bearing-slam ablate --out DIR   (see scenarios.ablation)
     bearing-slam compare --out DIR  (see scenarios.compare)
+    bearing-slam list               scenario names, filters, measurement sources
 
 Every argument is checked before any episode starts; a bad one (unknown scenario,
 filter, ``--set`` field or value, ...) prints one line ``bearing-slam: error: ...`` on
@@ -126,6 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmp_ = sub.add_parser("compare", help="standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother")
     cmp_.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.compare")
+
+    sub.add_parser("list", help="the scenario names, filters and measurement sources a batch can use")
     return parser
 
 
@@ -244,7 +247,51 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return int(main_compare(list(args.args)) or 0)
 
 
-COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": cmd_ablate, "compare": cmd_compare}
+def cmd_list(args: argparse.Namespace) -> int:
+    print(listing())
+    return 0
+
+
+_PRESETS = {
+    "standard": "the paper's standard PF (section 3.1)",
+    "modified": "Kwok & Rad's modified PF (sections 4-7)",
+    "fastslam2": "FastSLAM 2.0, a reference (per-particle landmark EKFs)",
+}
+
+
+def listing() -> str:
+    """What ``--scenarios``, ``--filters`` and ``--measurements`` accept, read from the
+    scenario files and ``FILTER_VARIANTS`` (so it cannot go stale)."""
+    from scenarios.runner import FILTER_VARIANTS, SOURCES
+    from scenarios.schema import BUILTIN_NAMES, VARIANT_NAMES, builtin_scenario
+
+    lines = ["scenarios (--scenarios NAME, or a .toml file):"]
+    for name in BUILTIN_NAMES:
+        s = builtin_scenario(name)
+        lines.append(f"  {name:<15} {s.description}")
+    kinds: dict[str, list[str]] = {}
+    for name in VARIANT_NAMES:
+        base, kind = name.split("-", 1)
+        kinds.setdefault(kind, []).append(base)
+    lines.append("variants (--scenarios <World>-<kind>, e.g. Office-images-x8):")
+    for kind, bases in kinds.items():
+        base, variant = builtin_scenario(bases[0]), builtin_scenario(f"{bases[0]}-{kind}")
+        old, new = base.noise.model_dump(), variant.noise.model_dump()
+        changes = ", ".join(f"{f} {old[f]:g} -> {new[f]:g}" for f in old if new[f] != old[f])
+        worlds = "every world" if bases == sorted(BUILTIN_NAMES) else ", ".join(bases)
+        lines.append(f"  {kind:<15} {worlds}; in {bases[0]}: {changes}")
+    lines.append("filters (--filters NAME):")
+    for name, (preset, overrides) in FILTER_VARIANTS.items():
+        with_ = ", ".join(f"{k}={v}" for k, v in overrides.items())
+        detail = f"{preset} with {with_}" if overrides else _PRESETS[preset]
+        lines.append(f"  {name:<27} {detail}")
+    lines.append("measurements (--measurements SOURCE):")
+    lines.append(f"  {', '.join(SOURCES)}, or oracle:correlation=RHO (RHO in [0, 1))")
+    return "\n".join(lines)
+
+
+COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": cmd_ablate, "compare": cmd_compare,
+            "list": cmd_list}
 #: Subcommands whose own parsers (``scenarios.video``, ``scenarios.compare``) read the rest.
 PASSTHROUGH = {"video": cmd_video, "compare": cmd_compare}
 

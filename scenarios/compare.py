@@ -395,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="bearing-slam compare",
                 description="Standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother on identical episodes.")
     p.add_argument("--scenarios", type=_csv_list, default=list(BUILTIN_NAMES),
-                   help="comma-separated built-in names or .toml files (default: all built-in)")
+                   help="comma-separated scenario names (built-in or variants) or .toml files (default: all built-in)")
     add_batch_arguments(p, defaults={"seeds": 10, "particles": 200})
     p.add_argument("--cost-particles", type=_int_list, default=[100, 500, 1000],
                    help="particle counts of the cost table (default 100,500,1000)")

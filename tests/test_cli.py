@@ -62,3 +62,15 @@ def test_python_dash_m_scenarios_is_the_same_command(tmp_path) -> None:
     assert proc.returncode == EXIT_USAGE
     assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
     assert "unknown scenario 'Nowhere'" in proc.stderr
+
+
+def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
+    from scenarios.runner import FILTER_VARIANTS
+    from scenarios.schema import BUILTIN_NAMES
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in (*BUILTIN_NAMES, *FILTER_VARIANTS, "images-x4", "images-x8", "odometry-x2", "odometry-x4"):
+        assert f"\n  {name} " in out, name
+    assert "pixel_std 2 -> 16, exposure_s 0.01 -> 0.08, gain_std 0 -> 0.2" in out
+    assert "quality_exponent=false" in out and "oracle:correlation=RHO" in out
