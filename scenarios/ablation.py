@@ -66,6 +66,7 @@ TABLE_FIELDS = (
     ("map_recall", "map recall", 2),
     ("map_precision", "map precision", 2),
     ("association_accuracy", "assoc acc", 3),
+    ("association_accuracy_young", "assoc acc young", 3),
     ("revisit_recognition", "revisit rec", 2),
     ("nees_in_bounds", "NEES in 95 %", 2),
     ("ess_ratio_mean", "ESS/N", 3),
@@ -131,6 +132,8 @@ TESTS = (
     Test(4, "on poor images, w^Q keeps a deeper ancestry", "modified", "modified-no-wq", "ancestry_depth_mean_s", +1,
          batch="poor_images"),
     Test(5, "diversified association has higher association accuracy", "modified", "modified-no-diversified", "association_accuracy", +1),
+    Test(5, "diversified association has higher association accuracy on landmarks mapped < 3 s before (uncertain)",
+         "modified", "modified-no-diversified", "association_accuracy_young", +1),
     Test(6, "pair initialisation gives lower landmark RMSE", "modified", "modified-no-pair", "landmark_rmse_m", -1),
     Test(6, "pair initialisation gives higher map recall", "modified", "modified-no-pair", "map_recall", +1),
     Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1,
@@ -238,6 +241,8 @@ def run_ablation(args: argparse.Namespace) -> int:
     """The ``ablate`` subcommand (arguments from ``add_ablation_arguments``; ``args.poor_images_scenarios``
     already resolved by :func:`poor_images_scenarios`)."""
     from scenarios.batch import BatchSpec, run_batch
+    from scenarios.episode_log import atomic_write_bytes
+    from scenarios.report import with_missing_scores
 
     command = "bearing-slam ablate " + " ".join(shlex.quote(a) for a in _argv_of(args))
     common = dict(scenarios=tuple(args.scenarios), seeds=args.seeds, source=args.measurements,
@@ -246,21 +251,22 @@ def run_ablation(args: argparse.Namespace) -> int:
                   progress=not args.no_progress, retry_failed=args.retry_failed)
     print(f"ablation: {command}", file=sys.stderr)
     t0 = time.perf_counter()
-    main = run_batch(BatchSpec(filters=ABLATION_FILTERS, particles=args.particles, **common), args.out, **run_kw)
-    low = run_batch(BatchSpec(filters=LOW_N_FILTERS, particles=args.low_particles, **common),
-                    Path(args.out) / "low_n", **run_kw)
+    out = Path(args.out)
+    main = run_batch(BatchSpec(filters=ABLATION_FILTERS, particles=args.particles, **common), out, **run_kw)
+    low = run_batch(BatchSpec(filters=LOW_N_FILTERS, particles=args.low_particles, **common), out / "low_n", **run_kw)
     poor = run_batch(BatchSpec(filters=POOR_IMAGES_FILTERS, particles=args.particles,
                                **{**common, "scenarios": tuple(args.poor_images_scenarios)}),
-                     Path(args.out) / "poor_images", **run_kw)
+                     out / "poor_images", **run_kw)
     wall_s = time.perf_counter() - t0
-    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command=command, settings={
+    batches = {"main": (main, out), "low_n": (low, out / "low_n"), "poor_images": (poor, out / "poor_images")}
+    # Episodes recorded before a score field existed get it from their logs.
+    records = {name: [with_missing_scores(r, folder, str(folder / "episodes.jsonl")) for r in rows]
+               for name, (rows, folder) in batches.items()}
+    result = analyse(records, command=command, settings={
         "scenarios": list(args.scenarios), "seeds": args.seeds, "particles": args.particles,
         "low_particles": args.low_particles, "poor_images_scenarios": list(args.poor_images_scenarios),
         "max_steps": args.max_steps, "measurements": args.measurements, "root_seed": args.root_seed,
     }, wall_s=wall_s)
-    out = Path(args.out)
-    from scenarios.episode_log import atomic_write_bytes
-
     atomic_write_bytes(out / "ablation.json", (json.dumps(result, indent=2) + "\n").encode())
     md = to_markdown(result)
     atomic_write_bytes(out / "ablation.md", md.encode())

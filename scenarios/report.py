@@ -66,6 +66,7 @@ MAPPING = (
     Metric("spurious_landmarks", "spurious landmarks [count]", 1),
     Metric("duplicate_landmarks", "duplicate landmarks [count]", 1),
     Metric("association_accuracy", "association accuracy [share]", 2),
+    Metric("association_accuracy_young", "association accuracy, landmarks < 3 s old [share]", 2),
     Metric("revisit_recognition", "revisit recognition [share]", 2),
     Metric("revisit_misassociation", "revisit misassociation [share]", 2),
 )
@@ -133,7 +134,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
             row = json.loads(line)
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
-        row = _with_missing_scores(row, results_dir, f"{path}:{number}")
+        row = with_missing_scores(row, results_dir, f"{path}:{number}")
         _validate_row(row, path, number)
         key = json.dumps([row["scenario"], row["filter"], row["seed"],
                           *(row.get(f) for f in VARIANT_FIELDS)])
@@ -161,7 +162,7 @@ def label_variants(rows: Sequence[Mapping]) -> list[dict]:
             for r in rows]
 
 
-def _with_missing_scores(row: object, results_dir: Path, where: str) -> object:
+def with_missing_scores(row: object, results_dir: Path, where: str) -> object:
     """``row`` with the score fields it lacks recomputed from its log, if it is an ok
     record whose log is in ``results_dir`` (otherwise ``row`` unchanged, for
     ``_validate_row`` to judge).

@@ -51,6 +51,10 @@ Accuracy
     landmark's true id equals the detection's; a new-landmark decision is right when no
     live landmark had that true id (or the detection was spurious); associating a
     spurious detection is wrong.
+    ``association_accuracy_young``: the same over the decisions on detections of a true
+    landmark the filter first mapped less than ``YOUNG_LANDMARK_S`` = 3 s before, while
+    its estimate is still uncertain (paper claim 5) [0-1; ``None``: no such decision].
+    Detections of a true landmark not yet mapped, and spurious ones, are not counted.
     ``revisit_recognition``: share of revisits associated with a landmark of the right
     true id [0-1; ``None``: no revisit]. A revisit is a detection of a true landmark
     that was detected before but not in the last ``REVISIT_GAP_S`` = 3 s (out of view,
@@ -116,6 +120,8 @@ COLLAPSE_DIVERSITY = 0.01
 COV_FLOOR = 1e-9
 #: Time [s] a true landmark must go undetected before its next detection is a revisit.
 REVISIT_GAP_S = 3.0
+#: Landmarks first mapped less than this long ago count as young: ``association_accuracy_young``.
+YOUNG_LANDMARK_S = 3.0
 #: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
 NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
@@ -127,7 +133,7 @@ IDENTITY_FIELDS = (
 ACCURACY_FIELDS = (
     "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
     "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
-    "association_accuracy", "revisit_recognition", "revisit_misassociation", "nees_mean", "nees_in_bounds",
+    "association_accuracy", "association_accuracy_young", "revisit_recognition", "revisit_misassociation", "nees_mean", "nees_in_bounds",
 )  # fmt: skip
 IMPOVERISHMENT_FIELDS = (
     "ess_ratio_mean", "ess_ratio_min", "unique_ancestor_ratio_mean",
@@ -221,26 +227,50 @@ def association_accuracy(log: EpisodeLog, identity: dict[int, int] | None = None
 
     ``identity``: ``landmark_identities(log)``, if already at hand.
     """
+    return _share(association_decisions(log, identity)[0])
+
+
+def _share(right: np.ndarray) -> float | None:
+    return float(right.mean()) if right.size else None
+
+
+def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every association / new-landmark decision of the episode, in order: ``(right, age_s)``.
+
+    Returns:
+        ``right`` ``(D,)`` bool, the decision was right (see ``association_accuracy``);
+        ``age_s`` ``(D,)`` float, seconds since the filter first mapped the detection's
+        true landmark (NaN for a spurious detection or one of a landmark not mapped yet).
+    """
     identity = landmark_identities(log) if identity is None else identity
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
     created_step, created_id = log["created_step"], log["created_id"]
     deleted_step, deleted_id = log["deleted_step"], log["deleted_id"]
+    first_mapped: dict[int, int] = {}  # true id -> step its first filter landmark was created
+    for step, lid in zip(created_step, created_id):
+        label = identity.get(int(lid), -1)
+        if label >= 0:
+            first_mapped[label] = min(int(step), first_mapped.get(label, int(step)))
+    dt_s = float(log["dt_s"])
     live: Counter = Counter()  # true id -> number of live filter landmarks carrying it
-    right = total = 0
+    right: list[bool] = []
+    age_s: list[float] = []
     for step in np.unique(np.concatenate([det_step, created_step, deleted_step])):
         here = det_step == step
         for label, assoc in zip(det_true[here], det_assoc[here]):
             if assoc >= 0:
-                total += 1
-                right += int(label >= 0 and identity.get(int(assoc), -1) == label)
+                right.append(bool(label >= 0 and identity.get(int(assoc), -1) == label))
             elif assoc == NEW_LANDMARK:
-                total += 1
-                right += int(label < 0 or live[int(label)] == 0)
+                right.append(bool(label < 0 or live[int(label)] == 0))
+            else:
+                continue
+            first = first_mapped.get(int(label), step) if label >= 0 else step
+            age_s.append((step - first) * dt_s if first < step else math.nan)
         for lid in created_id[created_step == step]:
             live[identity.get(int(lid), -1)] += 1
         for lid in deleted_id[deleted_step == step]:
             live[identity.get(int(lid), -1)] -= 1
-    return right / total if total else None
+    return np.array(right, dtype=bool), np.array(age_s, dtype=np.float64)
 
 
 def revisit_outcomes(
@@ -307,8 +337,10 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
     )
     finite_div = diversity[np.isfinite(diversity)]
     rmse = float(np.sqrt(np.mean(pos_err**2)))
-    identity = landmark_identities(log)  # shared by the two scores that need it
+    identity = landmark_identities(log)  # shared by the scores that need it
     revisits = revisit_outcomes(log, identity=identity)
+    decided_right, decided_age_s = association_decisions(log, identity)
+    dt_s = float(log["dt_s"])
 
     record: dict[str, Any] = {name: meta.get(name) for name in IDENTITY_FIELDS}
     record.update(status="ok", error="", steps=int(true.shape[0]))
@@ -317,7 +349,9 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         final_position_error_m=_num(pos_err[-1]),
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
-        association_accuracy=association_accuracy(log, identity),
+        association_accuracy=_share(decided_right),
+        # Ages are whole steps: half a step of slack keeps float rounding off the bound.
+        association_accuracy_young=_share(decided_right[decided_age_s + 0.5 * dt_s < YOUNG_LANDMARK_S]),
         revisit_recognition=None if revisits is None else revisits["recognised"],
         revisit_misassociation=None if revisits is None else revisits["misassociated"],
         nees_mean=_mean(e),
@@ -328,7 +362,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         landmark_diversity_mean=_mean(diversity),
         landmark_diversity_final=_num(finite_div[-1]) if finite_div.size else None,
         ancestry_depth_mean_s=(
-            _num(np.mean(log["ancestry_depth"][rows]) * float(log["dt_s"])) if "ancestry_depth" in log else None
+            _num(np.mean(log["ancestry_depth"][rows]) * dt_s) if "ancestry_depth" in log else None
         ),
         # Rows after the reset frame are numbered from step 1.
         collapse_step=int(collapsed[0]) + 1 if collapsed.size else None,

@@ -10,7 +10,9 @@ from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import (
     FIELDS,
     NEES_BOUNDS,
+    YOUNG_LANDMARK_S,
     association_accuracy,
+    association_decisions,
     failed_record,
     match_landmarks,
     nees,
@@ -128,6 +130,29 @@ def test_association_accuracy_of_scripted_decisions() -> None:
     )
     # Decisions: rows 1 (2 right), 2 (3 decisions: 2 right), 3 (1 wrong), 4 (1 right).
     assert association_accuracy(log) == pytest.approx(5 / 7)
+
+
+def test_young_association_accuracy_counts_landmarks_mapped_less_than_3_s_before() -> None:
+    # The decisions of the scripted log above, then 10 -> 0 (right) at step 40, 3.9 s
+    # after 10 was first mapped, and 11 -> 2 (right) at step 31, exactly 3.0 s after.
+    log = _log(
+        det_step=np.array([1, 1, 2, 2, 2, 2, 3, 4, 31, 40]),
+        det_true_id=np.array([10, 11, 10, 11, -1, 10, 11, 10, 11, 10]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 1, 0, NEW_LANDMARK, AMBIGUOUS, NEW_LANDMARK, 0, 2, 0]),
+        created_step=np.array([1, 1, 1, 1, 2, 2, 3, 3]),
+        created_id=np.array([0, 1, 2, 3, 4, 5, 6, 7]),
+        deleted_step=np.array([3]),
+        deleted_id=np.array([1]),
+    )
+    right, age_s = association_decisions(log)
+    np.testing.assert_array_equal(right, [True, True, True, False, True, False, True, True, True])
+    # First sightings (the landmark is created by this very step) and the spurious
+    # detection have no age; 11's re-creation at step 3 does not reset its age.
+    np.testing.assert_allclose(age_s, [np.nan, np.nan, 0.1, 0.1, np.nan, 0.2, 0.3, 3.0, 3.9])
+    assert YOUNG_LANDMARK_S == 3.0
+    r = score_from_log(log)
+    assert r["association_accuracy"] == pytest.approx(7 / 9)
+    assert r["association_accuracy_young"] == pytest.approx(2 / 4)  # ages 0.1, 0.1, 0.2, 0.3
 
 
 def _revisit_log() -> EpisodeLog:
