@@ -133,7 +133,8 @@ IDENTITY_FIELDS = (
 ACCURACY_FIELDS = (
     "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
     "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
-    "association_accuracy", "association_accuracy_young", "revisit_recognition", "revisit_misassociation", "nees_mean", "nees_in_bounds",
+    "association_accuracy", "association_accuracy_young", "revisit_recognition", "revisit_misassociation",
+    "nees_mean", "nees_in_bounds",
 )  # fmt: skip
 IMPOVERISHMENT_FIELDS = (
     "ess_ratio_mean", "ess_ratio_min", "unique_ancestor_ratio_mean",
@@ -264,8 +265,8 @@ def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = Non
                 right.append(bool(label < 0 or live[int(label)] == 0))
             else:
                 continue
-            first = first_mapped.get(int(label), step) if label >= 0 else step
-            age_s.append((step - first) * dt_s if first < step else math.nan)
+            first = first_mapped.get(int(label)) if label >= 0 else None
+            age_s.append((step - first) * dt_s if first is not None and first < step else math.nan)
         for lid in created_id[created_step == step]:
             live[identity.get(int(lid), -1)] += 1
         for lid in deleted_id[deleted_step == step]:
