@@ -12,7 +12,7 @@ Time-indexed arrays have ``T = steps + 1`` rows: row 0 is the reset frame (the f
 updates on the first strip before any motion), row ``t`` follows env step ``t``.
 
 Arrays (``M`` estimated landmarks, ``L`` true landmarks, ``D`` detections over the run,
-``C``/``X`` landmarks created/deleted over the run, ``N`` particles):
+``C``/``X`` landmarks created/deleted over the run, ``G`` landmark-age estimates, ``N`` particles):
 
 ===========================  =============  ==============================================
 key                          shape          meaning
@@ -45,6 +45,10 @@ key                          shape          meaning
 ``det_quality``              (D,)           quality ``Q`` the filter used
 ``created_step``, ``_id``    (C,)           landmarks created, by row
 ``deleted_step``, ``_id``    (X,)           landmarks deleted, by row
+``aged_id``                  (G,)           a landmark alive ``aged_steps`` after its
+                                            creation (``scoring.LANDMARK_AGES_S``)
+``aged_steps``               (G,)           that age, in steps
+``aged_xy``                  (G, 2)         its mean estimate at that age
 ===========================  =============  ==============================================
 """
 

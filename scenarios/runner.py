@@ -37,7 +37,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import SlamFilter, UpdateResult
 from scenarios.episode_log import EpisodeLog
-from scenarios.scoring import score_from_log
+from scenarios.scoring import LANDMARK_AGES_S, score_from_log
 from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
 
 SOURCES = ("frontend", "oracle")
@@ -353,6 +353,10 @@ def _drive(
     created_step, created_id, deleted_step, deleted_id = [], [], [], []
     ancestry = AncestryTracker(spec.particles)
     ancestry_depth = []
+    # Each landmark's estimate when it is LANDMARK_AGES_S old: how fast new landmarks converge.
+    age_steps = sorted({max(1, int(round(a / dt_s))) for a in LANDMARK_AGES_S})
+    born: dict[int, np.ndarray] = {}  # step -> ids created in that step's update
+    aged_id, aged_steps, aged_xy = [], [], []
 
     def observe(step: int, env_ms: float) -> None:
         t0 = time.perf_counter()
@@ -367,6 +371,17 @@ def _drive(
             raise ValueError(f"filter returned {np.shape(result.associations)} associations for {k} detections")
         ancestry_depth.append(ancestry.update(result.ancestors))
         est = filt.estimate()
+        for age in age_steps:
+            ids = born.get(step - age)
+            if ids is None:
+                continue
+            est_ids = np.asarray(est.landmark_ids, dtype=np.int64)
+            alive = np.isin(ids, est_ids)
+            row = {int(i): j for j, i in enumerate(est_ids)}
+            aged_id.append(ids[alive])
+            aged_steps.append(np.full(int(alive.sum()), age, dtype=np.int64))
+            means = np.asarray(est.landmark_means, dtype=np.float64).reshape(-1, 2)
+            aged_xy.append(means[[row[int(i)] for i in ids[alive]]])
         true_pose.append(np.asarray(info["pose"], dtype=np.float64))
         est_pose.append(np.asarray(est.pose_mean, dtype=np.float64))
         est_cov.append(np.asarray(est.pose_cov, dtype=np.float64))
@@ -381,6 +396,8 @@ def _drive(
         det_q.append(np.asarray(result.quality, dtype=np.float64))
         created = np.asarray(result.created_ids, dtype=np.int64).reshape(-1)
         deleted = np.asarray(result.deleted_ids, dtype=np.int64).reshape(-1)
+        if created.size:
+            born[step] = created
         created_step.append(np.full(created.size, step, dtype=np.int64))
         created_id.append(created)
         deleted_step.append(np.full(deleted.size, step, dtype=np.int64))
@@ -443,6 +460,9 @@ def _drive(
         "created_id": cat(created_id, np.int64),
         "deleted_step": cat(deleted_step, np.int64),
         "deleted_id": cat(deleted_id, np.int64),
+        "aged_id": cat(aged_id, np.int64),
+        "aged_steps": cat(aged_steps, np.int64),
+        "aged_xy": to_world_points(np.concatenate(aged_xy) if aged_xy else np.zeros((0, 2)), start),
     }
     rows = len(true_pose)
     for name, values in filt.diagnostics().items():

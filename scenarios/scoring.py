@@ -36,6 +36,13 @@ Accuracy
     with pairs farther than ``gate_m`` (``LANDMARK_GATE_M`` = 1.0 m) forbidden; RMS
     distance of the matched pairs [m]. A map holding many copies of each landmark scores
     a low RMSE (the best copy is matched): read it together with ``map_precision``.
+    ``landmark_error_1s_m``, ``landmark_error_3s_m``: how fast new landmarks converge
+    (paper claim 6): the median, over the landmarks the filter created that were still
+    alive 1 s (3 s) after their creation and whose true landmark is known (identities
+    as for ``association_accuracy``), of the distance from the landmark's
+    estimate at that age to its true landmark [m; ``None``: no such landmark, or a log
+    written before the ``aged_*`` arrays existed]. Both members of a near/far pair
+    count while they live.
     ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
     ``map_recall``: matched true landmarks / true landmarks seen [0-1].
     ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
@@ -122,6 +129,9 @@ COV_FLOOR = 1e-9
 REVISIT_GAP_S = 3.0
 #: Landmarks first mapped less than this long ago count as young: ``association_accuracy_young``.
 YOUNG_LANDMARK_S = 3.0
+#: Ages [s] at which the runner logs each new landmark's estimate (``aged_*`` arrays),
+#: scored as ``landmark_error_<age>s_m``.
+LANDMARK_AGES_S = (1.0, 3.0)
 #: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
 NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
@@ -132,6 +142,7 @@ IDENTITY_FIELDS = (
 )  # fmt: skip
 ACCURACY_FIELDS = (
     "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
+    *(f"landmark_error_{a:g}s_m" for a in LANDMARK_AGES_S),
     "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
     "association_accuracy", "association_accuracy_young", "revisit_recognition", "revisit_misassociation",
     "nees_mean", "nees_in_bounds",
@@ -201,11 +212,44 @@ def map_scores(log: EpisodeLog, gate_m: float = LANDMARK_GATE_M) -> dict[str, An
     }
 
 
-def landmark_identities(log: EpisodeLog) -> dict[int, int]:
-    """True id of each filter landmark id (see ``association_accuracy``)."""
+def landmark_errors_at_ages(
+    log: EpisodeLog, identity: dict[int, int] | None = None, best_of_pair: bool = False
+) -> dict[str, float | None]:
+    """``landmark_error_<age>s_m`` for each of ``LANDMARK_AGES_S`` (see the module doc).
+
+    ``best_of_pair``: count each new-landmark decision once, by the member of its near/far
+    pair nearer its true landmark (the most favourable reading for pairs; a single-guess
+    landmark is its own best). Only landmarks whose creation traces to a decision count.
+    """
+    names = [f"landmark_error_{a:g}s_m" for a in LANDMARK_AGES_S]
+    if "aged_id" not in log:
+        return dict.fromkeys(names)
+    identity = landmark_identities(log) if identity is None else identity
+    creation = {lid: c for lid, (_, c) in traced_creations(log).items()} if best_of_pair else None
+    truth = dict(zip(log["true_landmark_ids"].tolist(), log["true_landmark_positions"]))
+    dt_s = float(log["dt_s"])
+    out: dict[str, float | None] = {}
+    for name, age in zip(names, LANDMARK_AGES_S):
+        at_age = log["aged_steps"] == max(1, int(round(age / dt_s)))
+        errors: dict[int, float] = {}  # per landmark, or per creation with best_of_pair
+        for lid, xy in zip(log["aged_id"][at_age].tolist(), log["aged_xy"][at_age]):
+            label = identity.get(lid, -1)
+            if label not in truth or (creation is not None and lid not in creation):
+                continue
+            key = lid if creation is None else creation[lid]
+            errors[key] = min(errors.get(key, math.inf), float(np.linalg.norm(xy - truth[label])))
+        out[name] = float(np.median(list(errors.values()))) if errors else None
+    return out
+
+
+def traced_creations(log: EpisodeLog) -> dict[int, tuple[int, int]]:
+    """``{landmark id: (true id, creation)}`` for every landmark whose creation traces to
+    the new-landmark decision that made it; ``creation`` numbers those decisions, so the
+    two members of a near/far pair share it."""
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
     created_step, created_id = log["created_step"], log["created_id"]
-    identity: dict[int, int] = {}
+    traced: dict[int, tuple[int, int]] = {}
+    decision = 0
     for step in np.unique(created_step):
         ids = created_id[created_step == step]
         new_labels = det_true[(det_step == step) & (det_assoc == NEW_LANDMARK)]
@@ -214,7 +258,15 @@ def landmark_identities(log: EpisodeLog) -> dict[int, int]:
         if new_labels.size and ids.size % new_labels.size == 0 and ids.size // new_labels.size in (1, 2):
             per = ids.size // new_labels.size
             for k, lid in enumerate(ids):
-                identity[int(lid)] = int(new_labels[k // per])
+                traced[int(lid)] = (int(new_labels[k // per]), decision + k // per)
+            decision += new_labels.size
+    return traced
+
+
+def landmark_identities(log: EpisodeLog) -> dict[int, int]:
+    """True id of each filter landmark id (see ``association_accuracy``)."""
+    det_assoc, det_true = log["det_association"], log["det_true_id"]
+    identity = {lid: label for lid, (label, _) in traced_creations(log).items()}
     votes: dict[int, Counter] = {}
     for lid, label in zip(det_assoc[det_assoc >= 0], det_true[det_assoc >= 0]):
         votes.setdefault(int(lid), Counter())[int(label)] += 1
@@ -350,6 +402,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         final_position_error_m=_num(pos_err[-1]),
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
+        **landmark_errors_at_ages(log, identity),
         association_accuracy=_share(decided_right),
         # Ages are whole steps: half a step of slack keeps float rounding off the bound.
         association_accuracy_young=_share(decided_right[decided_age_s + 0.5 * dt_s < YOUNG_LANDMARK_S]),

@@ -76,6 +76,13 @@ def test_a_short_real_episode_is_scored_from_its_log() -> None:
     depth = log["ancestry_depth"]
     assert depth.shape == (t,) and np.all((depth >= 1) & (depth <= np.arange(1, t + 1)))
     assert record["ancestry_depth_mean_s"] == pytest.approx(depth[1:].mean() * float(log["dt_s"]))
+    # Every landmark created by step 10 and not deleted within 10 steps has its 1 s estimate.
+    born = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
+    died = dict(zip(log["deleted_id"].tolist(), log["deleted_step"].tolist()))
+    expected = sorted(i for i, b in born.items() if b + 10 <= 20 and died.get(i, 99) > b + 10)
+    assert expected and sorted(log["aged_id"].tolist()) == expected
+    assert np.all(log["aged_steps"] == 10) and log["aged_xy"].shape == (len(expected), 2)
+    assert record["landmark_error_1s_m"] is not None and record["landmark_error_3s_m"] is None
     older = EpisodeLog(arrays={k: v for k, v in log.arrays.items() if k != "ancestry_depth"}, meta=log.meta)
     assert score_from_log(older)["ancestry_depth_mean_s"] is None  # a log from before it was recorded
     again, _ = run_episode(spec)

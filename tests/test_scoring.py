@@ -14,6 +14,7 @@ from scenarios.scoring import (
     association_accuracy,
     association_decisions,
     failed_record,
+    landmark_errors_at_ages,
     match_landmarks,
     nees,
     revisit_outcomes,
@@ -230,3 +231,29 @@ def test_bad_logs_and_failed_records() -> None:
         EpisodeLog.load("/nonexistent/x.npz")
     r = failed_record({"scenario": "S", "filter": "f", "seed": 1}, RuntimeError("boom"))
     assert r["status"] == "failed" and r["error"] == "RuntimeError: boom" and r["position_rmse_m"] is None
+
+
+def test_landmark_errors_at_ages_take_the_median_and_optionally_the_better_pair_member() -> None:
+    # True 10 at (0, 5) creates pair (0, 1) at step 1, true 11 at (3, 5) pair (2, 3) at
+    # step 2. At 1 s: 0 is 0.3 m off, 1 (the far member) 3 m, 2 0.4 m (3 is gone); at 3 s
+    # only 0 lives, 0.1 m off.
+    log = _log(
+        det_step=np.array([1, 2]),
+        det_true_id=np.array([10, 11]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK]),
+        created_step=np.array([1, 1, 2, 2]),
+        created_id=np.array([0, 1, 2, 3]),
+        aged_id=np.array([0, 1, 2, 0]),
+        aged_steps=np.array([10, 10, 10, 30]),
+        aged_xy=np.array([[0.3, 5.0], [0.0, 8.0], [3.0, 5.4], [0.1, 5.0]]),
+    )
+    assert landmark_errors_at_ages(log) == pytest.approx({"landmark_error_1s_m": 0.4, "landmark_error_3s_m": 0.1})
+    best = landmark_errors_at_ages(log, best_of_pair=True)
+    assert best == pytest.approx({"landmark_error_1s_m": 0.35, "landmark_error_3s_m": 0.1})  # 0.3 and 0.4
+    r = score_from_log(log)
+    assert (r["landmark_error_1s_m"], r["landmark_error_3s_m"]) == pytest.approx((0.4, 0.1))
+    # A log from before the aged arrays were recorded scores None; so does an age no landmark reached.
+    assert score_from_log(_log())["landmark_error_1s_m"] is None
+    early = _log(**{k: log[k] for k in ("det_step", "det_true_id", "det_association", "created_step", "created_id")},
+                 aged_id=np.array([0]), aged_steps=np.array([10]), aged_xy=np.array([[0.0, 5.0]]))
+    assert landmark_errors_at_ages(early) == {"landmark_error_1s_m": 0.0, "landmark_error_3s_m": None}
