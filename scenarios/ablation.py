@@ -192,27 +192,18 @@ def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list
 
 def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
     """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim."""
-    def by_pair(name: str) -> dict[tuple[str, int], float]:
-        return {
-            (r["scenario"], int(r["seed"])): v
-            for r in records
-            if r["filter"] == name and r.get("status") == "ok" and (v := _value(r, test.field)) is not None
-        }
+    from scenarios.report import paired_difference
 
-    ref, var = by_pair(test.reference), by_pair(test.variant)
-    keys = sorted(set(ref) & set(var))
-    diffs = np.array([test.better * (ref[k] - var[k]) for k in keys], dtype=np.float64)
-    n = int(diffs.size)
+    d = paired_difference(records, test.reference, test.variant, test.field)
+    n = d.n_pairs
     result: dict[str, Any] = {
-        "reference_mean": float(np.mean([ref[k] for k in keys])) if n else None,
-        "variant_mean": float(np.mean([var[k] for k in keys])) if n else None,
-        "n_pairs": n, "advantage_mean": float(diffs.mean()) if n else None, "advantage_ci95": None,
-        "share_backing": float(np.mean(diffs > 0)) if n else None,
+        "reference_mean": d.reference_mean, "variant_mean": d.variant_mean, "n_pairs": n,
+        "advantage_mean": -test.better * d.difference.mean if n else None,
+        "advantage_ci95": d.difference.ci_half_width,
+        "share_backing": (d.n_smaller if test.better > 0 else d.n_larger) / n if n else None,
     }  # fmt: skip
     if n >= 2:
-        sd = float(diffs.std(ddof=1))
-        half = float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
-        result["advantage_ci95"] = half
+        half = result["advantage_ci95"]
         lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
         if hi < 0:
             result["verdict"] = "contradicted"
@@ -348,7 +339,8 @@ def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 def to_markdown(result: dict[str, Any]) -> str:
     s = result["settings"]
-    wall = f", wall time {result['wall_time_s'] / 60:.1f} min" if result.get("wall_time_s") else ""
+    # Episodes a resumed run found recorded cost it nothing: the time is this invocation's.
+    wall = f", this invocation's wall time {result['wall_time_s'] / 60:.1f} min" if result.get("wall_time_s") else ""
     lines = [
         "# Ablation: the modifications of Kwok & Rad (2006), one at a time",
         "",

@@ -116,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="write DIR/report.md and plots from a results folder")
     rep.add_argument("dir", type=Path)
+    rep.add_argument("--reference", default=None, metavar="FILTER",
+                     help="filter the paired-differences table compares the others against "
+                          "(default: the first filter name in alphabetical order)")
 
     vid = sub.add_parser("video", help="export one episode as an MP4")
     vid.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.video")
@@ -218,7 +221,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     if not args.dir.is_dir():
         raise UsageError(f"results folder {args.dir} does not exist")
-    print(write_report(args.dir))
+    print(write_report(args.dir, reference=args.reference))
     return 0
 
 

@@ -84,6 +84,17 @@ COST = (
     Metric("frontend_ms_per_step", "front-end [ms/step]", 2),
     Metric("env_ms_per_step", "env [ms/step]", 2),
 )
+#: Scores of the paired-differences table (each filter against the reference filter).
+PAIRED = (
+    Metric("position_rmse_m", "position RMSE [m]", 3),
+    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
+    Metric("map_precision", "map precision [share]", 2),
+    Metric("association_accuracy", "association accuracy [share]", 3),
+    Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
+    Metric("landmark_diversity_mean", "landmark diversity mean [-]", 4),
+    Metric("ancestry_depth_mean_s", "ancestry depth mean [s]", 2),
+    Metric("spread_to_error", "spread / error [-]", 3),
+)
 #: Scores drawn as comparison bar charts (one PNG each).
 COMPARED = (
     Metric("position_rmse_m", "position RMSE [m]", 3),
@@ -349,6 +360,51 @@ def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> I
 
 
 @dataclass(frozen=True)
+class PairedDifference:
+    """``variant - reference`` of one score over the episodes both ran: the same scenario
+    and seed, so the same world, route and env noise.
+
+    Attributes:
+        n_pairs: (scenario, seed) pairs where both have a finite value.
+        reference_mean, variant_mean: the two means over those pairs (None when none).
+        difference: mean and CI of ``variant - reference`` over the pairs.
+        n_larger, n_smaller: pairs where the variant's value is larger, smaller.
+    """
+
+    n_pairs: int
+    reference_mean: float | None
+    variant_mean: float | None
+    difference: Interval
+    n_larger: int
+    n_smaller: int
+
+
+def paired_difference(rows: Sequence[Mapping], reference: str, variant: str, field: str) -> PairedDifference:
+    """``PairedDifference`` of ``field`` between filters ``reference`` and ``variant`` over
+    the ``ok`` rows, paired by (scenario, seed)."""
+    def by_pair(name: str) -> dict[tuple[str, int], float]:
+        out = {}
+        for r in rows:
+            value = r.get(field)
+            if r["filter"] == name and r.get("status") == "ok" and value not in (None, ""):
+                if math.isfinite(float(value)):
+                    out[(r["scenario"], int(r["seed"]))] = float(value)
+        return out
+
+    ref, var = by_pair(reference), by_pair(variant)
+    keys = sorted(set(ref) & set(var))
+    diffs = np.array([var[k] - ref[k] for k in keys], dtype=np.float64)
+    return PairedDifference(
+        n_pairs=len(keys),
+        reference_mean=float(np.mean([ref[k] for k in keys])) if keys else None,
+        variant_mean=float(np.mean([var[k] for k in keys])) if keys else None,
+        difference=mean_ci(diffs.tolist()),
+        n_larger=int(np.sum(diffs > 0)),
+        n_smaller=int(np.sum(diffs < 0)),
+    )
+
+
+@dataclass(frozen=True)
 class GroupSummary:
     """The episodes of one scenario x filter.
 
@@ -433,6 +489,25 @@ def _score_table(summaries: Sequence[GroupSummary], metrics: Sequence[Metric]) -
         for s in summaries
     ]
     return _table(headers, body)
+
+
+def _paired_table(rows: Sequence[Mapping], reference: str) -> list[str]:
+    """Each other filter minus ``reference``, paired by (scenario, seed) over all scenarios."""
+    others = sorted({r["filter"] for r in rows} - {reference})
+    body = []
+    for name in others:
+        cells = []
+        for m in PAIRED:
+            d = paired_difference(rows, reference, name, m.field)
+            if d.n_pairs == 0 or d.difference.mean is None:
+                cells.append("n/a")
+                continue
+            text = f"{d.difference.mean:+.{m.decimals}f}"
+            if d.difference.ci_half_width is not None:
+                text += f" ± {d.difference.ci_half_width:.{m.decimals}f}"
+            cells.append(f"{text} ({d.n_larger}/{d.n_pairs})")
+        body.append([name, *cells])
+    return _table(["filter", *(m.header for m in PAIRED)], body)
 
 
 def _episodes_table(summaries: Sequence[GroupSummary]) -> list[str]:
@@ -563,8 +638,12 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
 # ----------------------------------------------------------------------------- entry
 
 
-def write_report(results_dir: Path) -> Path:
+def write_report(results_dir: Path, reference: str | None = None) -> Path:
     """Write ``results_dir/report.md`` and its PNGs under ``results_dir/plots``.
+
+    ``reference``: the filter the paired-differences table compares every other filter
+    against (default: the first filter name in alphabetical order); the table is left
+    out when the folder holds one filter.
 
     Deterministic: the same results folder gives the same files (groups sorted by
     name, no timestamps).
@@ -574,10 +653,15 @@ def write_report(results_dir: Path) -> Path:
 
     Raises:
         FileNotFoundError: missing folder or ``episodes.jsonl``.
-        ValueError: a malformed record or episode log, naming the file.
+        ValueError: a malformed record or episode log, naming the file, or a
+            ``reference`` the folder does not hold.
     """
     results_dir = Path(results_dir)
     rows = label_variants(load_episodes(results_dir))
+    names = sorted({r["filter"] for r in rows})
+    if reference is not None and reference not in names:
+        raise ValueError(f"--reference {reference!r} is not a filter of {results_dir}; it holds {names}")
+    reference = names[0] if reference is None and names else reference
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
     # Bars need at least one ok episode; an all-failed folder gets its tables only.
@@ -617,6 +701,14 @@ def write_report(results_dir: Path) -> Path:
         "",
         *_score_table(summaries, COST),
         "",
+        *([f"## Paired differences against {reference}",
+           "",
+           f"Each filter minus {reference} on the same episodes (scenario and seed: the same world,",
+           f"route and env noise), pooled over the scenarios: mean ± {level} Student-t half-width of",
+           "the differences, and in brackets the pairs where the filter's value is the larger.",
+           "",
+           *_paired_table(rows, reference),
+           ""] if len(names) > 1 else []),
         "## Failed episodes",
         "",
         *_failed_table(rows),

@@ -19,6 +19,7 @@ from scenarios.report import (
     mean_ci,
     summarise,
     plotted_episode,
+    paired_difference,
     write_report,
 )
 
@@ -285,3 +286,28 @@ def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
         fh.write('{"scenario": "Box", "filter": "standard", "se')  # kill -9 mid-write
     assert len(load_episodes(results)) == 5
     assert "unfinished last line of episodes.jsonl" in write_report(results).read_text()
+
+
+def test_paired_difference_pairs_by_scenario_and_seed() -> None:
+    rows = [_record(s, f, seed, value, None) for s, f, seed, value in (
+        ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
+        ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0), ("B", "ref", 2, 9.0),  # seed 2 has no partner
+    )]
+    rows.append({**_record("B", "var", 2, 0.0, None), "status": "failed"})
+    d = paired_difference(rows, "ref", "var", "position_rmse_m")
+    assert (d.n_pairs, d.n_larger, d.n_smaller) == (3, 2, 1)
+    assert d.reference_mean == pytest.approx(2.0) and d.variant_mean == pytest.approx(6.5 / 3)
+    assert d.difference.mean == pytest.approx(0.5 / 3)
+    assert d.difference.ci_half_width == pytest.approx(mean_ci([0.5, -1.0, 1.0]).ci_half_width)
+    assert paired_difference(rows, "ref", "nobody", "position_rmse_m").n_pairs == 0
+
+
+def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:
+    text = write_report(results).read_text()
+    # Default reference: the first name alphabetically; modified seed 0 (0.25) vs standard seed 0.
+    assert "## Paired differences against modified" in text
+    row = next(line for line in text.splitlines() if line.startswith("| standard | "))
+    assert f"{POS_RMSE[0] - 0.25:+.3f}" in row and "(1/1)" in row
+    assert "## Paired differences against standard" in write_report(results, reference="standard").read_text()
+    with pytest.raises(ValueError, match="'kalman' is not a filter of .*'modified', 'standard'"):
+        write_report(results, reference="kalman")
