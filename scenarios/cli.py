@@ -262,6 +262,23 @@ _PRESETS = {
 }
 
 
+def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A scenario dump as ``{"noise.pixel_std": 2.0, ...}``."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _change(field: str, old: Any, new: Any) -> str:
+    if isinstance(old, (list, tuple)):
+        return f"{field} {len(old)} -> {len(new)} points"
+    return f"{field} {old:g} -> {new:g}"
+
+
 def listing() -> str:
     """What ``--scenarios``, ``--filters`` and ``--measurements`` accept, read from the
     scenario files and ``FILTER_VARIANTS`` (so it cannot go stale)."""
@@ -278,9 +295,9 @@ def listing() -> str:
         kinds.setdefault(kind, []).append(base)
     lines.append("variants (--scenarios <World>-<kind>, e.g. Office-images-x8):")
     for kind, bases in kinds.items():
-        base, variant = builtin_scenario(bases[0]), builtin_scenario(f"{bases[0]}-{kind}")
-        old, new = base.noise.model_dump(), variant.noise.model_dump()
-        changes = ", ".join(f"{f} {old[f]:g} -> {new[f]:g}" for f in old if new[f] != old[f])
+        old = _flat(builtin_scenario(bases[0]).model_dump(exclude={"name", "description"}))
+        new = _flat(builtin_scenario(f"{bases[0]}-{kind}").model_dump(exclude={"name", "description"}))
+        changes = ", ".join(_change(f, old[f], new[f]) for f in old if new[f] != old[f])
         worlds = "every world" if bases == sorted(BUILTIN_NAMES) else ", ".join(bases)
         lines.append(f"  {kind:<15} {worlds}; in {bases[0]}: {changes}")
     lines.append("filters (--filters NAME):")

@@ -70,7 +70,8 @@ def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
 
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for name in (*BUILTIN_NAMES, *FILTER_VARIANTS, "images-x4", "images-x8", "odometry-x2", "odometry-x4"):
+    for name in (*BUILTIN_NAMES, *FILTER_VARIANTS, "images-x4", "images-x8", "long-x4", "odometry-x2", "odometry-x4"):
         assert f"\n  {name} " in out, name
-    assert "pixel_std 2 -> 16, exposure_s 0.01 -> 0.08, gain_std 0 -> 0.2" in out
+    assert "noise.pixel_std 2 -> 16, noise.exposure_s 0.01 -> 0.08, noise.gain_std 0 -> 0.2" in out
+    assert "long-x4         Corridor, Loop, Office; in Corridor: max_episode_steps 1400 -> 5600" in out
     assert "quality_exponent=false" in out and "oracle:correlation=RHO" in out

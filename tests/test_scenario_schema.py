@@ -201,12 +201,24 @@ def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expec
 
 
 @pytest.mark.parametrize("name", VARIANT_NAMES)
-def test_shipped_variants_load_by_name_and_change_only_their_noise(name: str) -> None:
+def test_shipped_variants_load_by_name_and_change_only_what_they_say(name: str) -> None:
     base_name, kind = name.split("-", 1)
     what, scale_text = kind.rsplit("-x", 1)
     scale = int(scale_text)
     base, variant = builtin_scenario(base_name), builtin_scenario(name)
     assert variant.name == name and load_scenario_for(name) == variant
+    if what == "long":  # the same world and noise over a route `scale` times as long
+        same = {"name", "description", "route", "max_episode_steps"}
+        assert variant.model_dump(exclude=same) == base.model_dump(exclude=same)
+        assert variant.max_episode_steps == scale * base.max_episode_steps
+
+        def route_length(s: Scenario) -> float:
+            points = np.vstack([s.robot.start_xy_m, s.waypoints_array])
+            return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+        assert route_length(variant) == pytest.approx(scale * route_length(base), rel=0.1)
+        assert variant.route.model_dump(exclude={"waypoints"}) == base.route.model_dump(exclude={"waypoints"})
+        return
     assert variant.model_dump(exclude={"name", "description", "noise"}) == base.model_dump(exclude={"name", "description", "noise"})
     odometry = ("speed_prop", "speed_mps", "turn_prop", "turn_radps")
     images = ("pixel_std", "exposure_s", "gain_std")
@@ -224,7 +236,7 @@ def test_shipped_variants_load_by_name_and_change_only_their_noise(name: str) ->
 
 def test_every_variant_file_is_named_after_its_folder() -> None:
     files = sorted(VARIANTS_DIR.glob("*/*.toml"))
-    assert len(files) == len(VARIANT_NAMES) >= 20
+    assert len(files) == len(VARIANT_NAMES) >= 23
     assert set(SCENARIO_NAMES) == set(BUILTIN_NAMES) | set(VARIANT_NAMES)
     for path in files:
         assert load_scenario(path).name == f"{path.stem}-{path.parent.name}"
