@@ -29,16 +29,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
-
-import numpy as np
-from scipy import stats
 
 ABLATION_FILTERS = (
     "standard",
