@@ -85,17 +85,11 @@ COST = (
     Metric("env_ms_per_step", "env [ms/step]", 2),
 )
 #: Scores of the paired-differences table (each filter against the reference filter).
-PAIRED = (
-    Metric("position_rmse_m", "position RMSE [m]", 3),
-    Metric("final_position_error_m", "final position error [m]", 3),
-    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
-    Metric("map_precision", "map precision [share]", 2),
-    Metric("association_accuracy", "association accuracy [share]", 3),
-    Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
-    Metric("landmark_diversity_mean", "landmark diversity mean [-]", 4),
-    Metric("landmark_diversity_final", "landmark diversity final [-]", 4),
-    Metric("ancestry_depth_mean_s", "ancestry depth mean [s]", 2),
-    Metric("spread_to_error", "spread / error [-]", 3),
+PAIRED = tuple(
+    next(m for m in (*ACCURACY, *MAPPING, *IMPOVERISHMENT) if m.field == name)
+    for name in ("position_rmse_m", "final_position_error_m", "landmark_rmse_m", "map_precision",
+                 "association_accuracy", "ess_ratio_mean", "landmark_diversity_mean", "landmark_diversity_final",
+                 "ancestry_depth_mean_s", "spread_to_error")
 )
 #: Scores drawn as comparison bar charts (one PNG each).
 COMPARED = (
