@@ -68,6 +68,17 @@ def test_custom_scenario_from_path_and_object() -> None:
         by_obj.close()
 
 
+def test_custom_scenario_by_variant_name() -> None:
+    env = gym.make("BearingSlam/Custom-v0", scenario="Office-images-x8")
+    try:
+        assert env.unwrapped.scenario == builtin_scenario("Office-images-x8")
+        assert env.unwrapped.scenario.noise.pixel_std == 16.0
+        obs, _ = env.reset(seed=0)
+        assert obs["strip"].shape == (32, 320)
+    finally:
+        env.close()
+
+
 def test_custom_scenario_errors_are_clear(tmp_path: Path) -> None:
     bad = tmp_path / "Mine.toml"
     bad.write_text("name = 'x'\n")
