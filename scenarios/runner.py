@@ -37,7 +37,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import SlamFilter, UpdateResult
 from scenarios.episode_log import EpisodeLog
-from scenarios.scoring import LANDMARK_AGES_S, score_from_log
+from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
 from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
 
 SOURCES = ("frontend", "oracle")
@@ -354,7 +354,7 @@ def _drive(
     ancestry = AncestryTracker(spec.particles)
     ancestry_depth = []
     # Each landmark's estimate when it is LANDMARK_AGES_S old: how fast new landmarks converge.
-    age_steps = sorted({max(1, int(round(a / dt_s))) for a in LANDMARK_AGES_S})
+    age_steps = sorted({age_in_steps(a, dt_s) for a in LANDMARK_AGES_S})
     born: dict[int, np.ndarray] = {}  # step -> ids created in that step's update
     aged_id, aged_steps, aged_xy = [], [], []
 
@@ -371,17 +371,15 @@ def _drive(
             raise ValueError(f"filter returned {np.shape(result.associations)} associations for {k} detections")
         ancestry_depth.append(ancestry.update(result.ancestors))
         est = filt.estimate()
-        for age in age_steps:
-            ids = born.get(step - age)
-            if ids is None:
-                continue
-            est_ids = np.asarray(est.landmark_ids, dtype=np.int64)
-            alive = np.isin(ids, est_ids)
-            row = {int(i): j for j, i in enumerate(est_ids)}
-            aged_id.append(ids[alive])
-            aged_steps.append(np.full(int(alive.sum()), age, dtype=np.int64))
+        due = [(age, born[step - age]) for age in age_steps if step - age in born]
+        if due:
+            row = {int(i): j for j, i in enumerate(np.asarray(est.landmark_ids).reshape(-1))}
             means = np.asarray(est.landmark_means, dtype=np.float64).reshape(-1, 2)
-            aged_xy.append(means[[row[int(i)] for i in ids[alive]]])
+            for age, ids in due:
+                alive = [int(i) for i in ids if int(i) in row]
+                aged_id.append(np.asarray(alive, dtype=np.int64))
+                aged_steps.append(np.full(len(alive), age, dtype=np.int64))
+                aged_xy.append(means[[row[i] for i in alive]].reshape(-1, 2))
         true_pose.append(np.asarray(info["pose"], dtype=np.float64))
         est_pose.append(np.asarray(est.pose_mean, dtype=np.float64))
         est_cov.append(np.asarray(est.pose_cov, dtype=np.float64))

@@ -132,6 +132,12 @@ YOUNG_LANDMARK_S = 3.0
 #: Ages [s] at which the runner logs each new landmark's estimate (``aged_*`` arrays),
 #: scored as ``landmark_error_<age>s_m``.
 LANDMARK_AGES_S = (1.0, 3.0)
+
+
+def age_in_steps(age_s: float, dt_s: float) -> int:
+    """An age of ``LANDMARK_AGES_S`` in whole env steps (at least 1): the runner logs and
+    the scorer reads the ``aged_*`` rows by it."""
+    return max(1, int(round(age_s / dt_s)))
 #: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
 NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
@@ -230,7 +236,7 @@ def landmark_errors_at_ages(
     dt_s = float(log["dt_s"])
     out: dict[str, float | None] = {}
     for name, age in zip(names, LANDMARK_AGES_S):
-        at_age = log["aged_steps"] == max(1, int(round(age / dt_s)))
+        at_age = log["aged_steps"] == age_in_steps(age, dt_s)
         errors: dict[int, float] = {}  # per landmark, or per creation with best_of_pair
         for lid, xy in zip(log["aged_id"][at_age].tolist(), log["aged_xy"][at_age]):
             label = identity.get(lid, -1)
