@@ -162,13 +162,9 @@ def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
 # ------------------------------------------------------------------------ statistics
 
 
-def _value(record: dict[str, Any], field: str) -> float | None:
-    v = record.get(field)
-    return None if v in (None, "") else float(v)
-
-
 def mean_ci(values: Sequence[float | None]) -> dict[str, Any]:
-    """``{"n", "mean", "ci95"}`` (half-width; ``None`` when undefined)."""
+    """``{"n", "mean", "ci95"}`` (half-width; ``None`` when undefined); null or empty
+    values are dropped."""
     from scenarios.report import mean_ci as report_mean_ci
 
     iv = report_mean_ci(values)
@@ -182,7 +178,7 @@ def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list
         ok = [r for r in records if r["filter"] == name and r.get("status") == "ok"]
         n_all = sum(1 for r in records if r["filter"] == name)
         out.append({"filter": name, "episodes": n_all, "ok": len(ok),
-                    **{f: mean_ci([_value(r, f) for r in ok]) for f, _, _ in TABLE_FIELDS}})
+                    **{f: mean_ci([r.get(f) for r in ok]) for f, _, _ in TABLE_FIELDS}})
     return out
 
 
