@@ -495,7 +495,7 @@ def _paired_table(rows: Sequence[Mapping], reference: str) -> list[str]:
         cells = []
         for m in PAIRED:
             d = paired_difference(rows, reference, name, m.field)
-            if d.n_pairs == 0 or d.difference.mean is None:
+            if d.difference.mean is None:  # no pair
                 cells.append("n/a")
                 continue
             text = f"{d.difference.mean:+.{m.decimals}f}"
