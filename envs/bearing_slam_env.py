@@ -23,6 +23,7 @@ from scenarios.schema import (
     Scenario,
     builtin_scenario,
     load_scenario,
+    outside_walls_extent,
     point_segment_distance,
 )
 
@@ -30,6 +31,9 @@ _TOPDOWN_WIDTH_PX = 480
 _TOPDOWN_MARGIN_PX = 12
 #: Relative slack past the action box still accepted (and clipped): float32 rounding.
 _ACTION_ROUNDING = 1e-6
+#: Floor of the per-frame lighting gain: a draw of N(1, gain_std^2) can be negative,
+#: which would black the frame out.
+MIN_LIGHTING_GAIN = 0.1
 
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
@@ -83,8 +87,8 @@ class BearingSlamEnv(gym.Env):
 
     `H x W` is the scenario camera's `height_px x width_px` (default 32 x 320). The strip
     carries motion blur along rows (a centred box of `|omega| * exposure_s * focal_px`
-    pixels), a per-frame lighting gain `N(1, noise.gain_std^2)` (off by default) and
-    additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless disabled by the
+    pixels), a per-frame lighting gain `N(1, noise.gain_std^2)` floored at 0.1 (off by
+    default) and additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless disabled by the
     arguments below (`sensor_noise=False` removes gain and noise). Odometry noise std is `prop * |value| + const` for each
     of speed and turn rate (`[noise]`). At reset the odometry is `(0, 0)`.
 
@@ -216,7 +220,8 @@ class BearingSlamEnv(gym.Env):
             strip = motion_blur(strip, blur)
         if self.sensor_noise:
             if self.scenario.noise.gain_std > 0.0:  # no draw otherwise: same streams as before
-                strip = strip * np.float32(1.0 + self.scenario.noise.gain_std * self.np_random.standard_normal())
+                gain = 1.0 + self.scenario.noise.gain_std * self.np_random.standard_normal()
+                strip = strip * np.float32(max(gain, MIN_LIGHTING_GAIN))
             strip = add_sensor_noise(strip, self.scenario.noise.pixel_std, self.np_random)
         return to_uint8(strip), (blur if self.motion_blur else 0.0)
 
@@ -248,11 +253,15 @@ class BearingSlamEnv(gym.Env):
         }
 
     def _start_pose(self, options: dict[str, Any] | None) -> np.ndarray:
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict (e.g. {{'start_pose': [x_m, y_m, phi_rad]}}), got {options!r}")
         if not options or options.get("start_pose") is None:
             return self.scenario.robot.start_pose
         pose = np.asarray(options["start_pose"], dtype=np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {options['start_pose']!r}")
+        if outside_walls_extent(pose[:2], self.walls):
+            raise ValueError(f"options['start_pose'] {pose[:2].tolist()} lies outside the walls' extent")
         gap = point_segment_distance(pose[:2], self.walls)
         need = self.scenario.robot.radius_m + WALL_RADIUS_M
         if gap.min() < need:

@@ -3,9 +3,11 @@
 The robot is a circle driven through a kinematic *control body* joined by a
 ``PivotJoint`` (``max_bias = 0``, bounded ``max_force``) and a ``GearJoint``, the
 pattern of pymunk's ``examples/tank.py``: the joints only match velocities with bounded
-force, so contacts with the (infinitely heavy) walls always win and the robot never
-tunnels, at any speed in the action box. Each control period is split into sub-steps of
-at most :data:`MAX_SUBSTEP_S`.
+force, so contacts with the (infinitely heavy) walls always win. Each control period is
+split into sub-steps of at most :data:`MAX_SUBSTEP_S`; within one, a robot pushed into a
+wall sinks into it by up to ~5 cm at the top speed (5 m/s), which is why the schema asks
+for a radius of at least ``MIN_ROBOT_RADIUS_M`` (0.1 m): then it never tunnels, at any
+speed in the action box.
 
 Within a control period the commanded motion follows the paper's eq. 2: the heading turns
 by ``omega * dt`` and the translation ``v * dt`` is along the *new* heading. In free space

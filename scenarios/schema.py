@@ -105,7 +105,12 @@ SCENARIO_NAMES = BUILTIN_NAMES + VARIANT_NAMES
 WALL_RADIUS_M = 0.01
 #: Extra free space demanded around the start pose and the route, metres.
 CLEARANCE_M = 0.02
-#: Largest texture the renderer builds per wall (a safe OpenGL texture size), texels.
+#: Smallest robot radius, metres. Pushed into a wall at the top speed (5 m/s) the robot
+#: sinks ~5 cm into it within a physics sub-step; a smaller robot can pass through thin
+#: walls, or bring the camera's near plane (2 cm) inside one.
+MIN_ROBOT_RADIUS_M = 0.1
+#: Largest texture the renderer builds per wall (a safe OpenGL texture size), texels;
+#: also the largest camera strip side, pixels.
 MAX_TEXTURE_TEXELS = 8192
 
 F = Annotated[float, Strict()]
@@ -118,7 +123,8 @@ class ScenarioError(ValueError):
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # NaN passes every bound (each comparison is False) and inf most; both are refused.
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class RobotSpec(_Frozen):
@@ -126,7 +132,7 @@ class RobotSpec(_Frozen):
 
     start_xy_m: tuple[F, F]
     start_heading_deg: F = 0.0
-    radius_m: F = Field(0.15, gt=0.0, le=2.0)
+    radius_m: F = Field(0.15, ge=MIN_ROBOT_RADIUS_M, le=2.0)
 
     @property
     def start_pose(self) -> np.ndarray:
@@ -149,6 +155,9 @@ class CameraSpec(_Frozen):
 
         if not 0.0 < self.hfov_deg < 180.0:
             raise ValueError(f"hfov_deg: must lie in (0, 180), got {self.hfov_deg}")
+        for name in ("width_px", "height_px"):  # the offscreen framebuffer's size
+            if getattr(self, name) > MAX_TEXTURE_TEXELS:
+                raise ValueError(f"{name}: at most {MAX_TEXTURE_TEXELS} px, got {getattr(self, name)}")
         for name in ("width_px", "height_px", "mount_height_m", "max_range_m"):
             try:
                 CameraModel(**{name: getattr(self, name)})
@@ -310,6 +319,12 @@ def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> 
     return np.where(crossing, 0.0, d)
 
 
+def outside_walls_extent(point: np.ndarray, walls: np.ndarray) -> bool:
+    """``point`` ``(2,)`` lies on or outside the bounding box of ``walls`` ``(W, 4)``, metres."""
+    ends = walls.reshape(-1, 2)
+    return bool(np.any(point <= ends.min(axis=0)) or np.any(point >= ends.max(axis=0)))
+
+
 def _geometry_problem(s: Scenario) -> str | None:
     """The first geometric inconsistency as ``"field: message"``, or None."""
     walls = s.walls_array
@@ -324,10 +339,16 @@ def _geometry_problem(s: Scenario) -> str | None:
                 f"walls[{i}]: wall of {length:.1f} m needs more than {MAX_TEXTURE_TEXELS} texels at "
                 f"texture.texels_per_m = {s.texture.texels_per_m}; split it"
             )
+    if s.actions.max_turn_rate_radps * s.dt_s >= np.pi:
+        # The env reads the turn off the wrapped heading change.
+        return (
+            f"actions.max_turn_rate_radps: {s.actions.max_turn_rate_radps} rad/s turns "
+            f"{s.actions.max_turn_rate_radps * s.dt_s:.3f} rad in one step of dt_s = {s.dt_s}; "
+            "it must be below pi"
+        )
     need = s.robot.radius_m + WALL_RADIUS_M + CLEARANCE_M
     start = np.asarray(s.robot.start_xy_m, dtype=np.float64)
-    lo, hi = walls.reshape(-1, 2).min(axis=0), walls.reshape(-1, 2).max(axis=0)
-    if np.any(start <= lo) or np.any(start >= hi):
+    if outside_walls_extent(start, walls):
         return f"robot.start_xy_m: start {start.tolist()} lies outside the walls' extent"
     dist = point_segment_distance(start, walls)
     i = int(np.argmin(dist))
@@ -440,6 +461,8 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     base_path = _named_path(base_ref)
     if base_path is None and base_ref.endswith(".toml"):
         base_path = (path.parent / base_ref).resolve()
+        if not base_path.is_file():
+            raise ScenarioError(f"{path}: extends: {base_ref!r}: no scenario file {base_path}")
     elif base_path is None:
         raise ScenarioError(f"{path}: extends: unknown built-in scenario {base_ref!r}; choose {names_hint()} or give a .toml path")
     chain = (*chain, path.resolve())

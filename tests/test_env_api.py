@@ -188,6 +188,10 @@ def test_step_before_reset_and_bad_start_pose() -> None:
         env.reset(options={"start_pose": [1.0, 2.0]})
     with pytest.raises(ValueError, match=r"is 0.050 m from walls\[3\]; the robot needs 0.160 m"):
         env.reset(options={"start_pose": [0.05, 4.0, 0.0]})
+    with pytest.raises(ValueError, match=r"options must be a dict"):
+        env.reset(options=[1, 2])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] \[50.0, 50.0\] lies outside the walls' extent"):
+        env.reset(options={"start_pose": [50.0, 50.0, 0.0]})
     _, info = env.reset(seed=0, options={"start_pose": [9.0, 4.0, 4.0]})
     assert np.allclose(info["pose"], [9.0, 4.0, 4.0 - 2 * np.pi])
     env.close()

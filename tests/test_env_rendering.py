@@ -165,3 +165,21 @@ def test_lighting_gain_scales_the_whole_frame() -> None:
         ratios.append(np.median(obs["strip"][ok] / clean[ok]))
     assert np.std(ratios) > 0.05 and all(0.3 < r < 1.8 for r in ratios)
     env.close()
+
+
+def test_lighting_gain_never_blacks_the_frame_out() -> None:
+    """gain_std = 0.5 draws a negative gain on ~2 % of frames; the gain is floored at 0.1."""
+    base = BearingSlamEnv("Office", motion_blur=False).scenario
+    noisy = base.model_copy(update={"noise": base.noise.model_copy(update={"gain_std": 0.5, "pixel_std": 0.0})})
+    env = BearingSlamEnv(noisy, motion_blur=False)
+    clean = None
+    ratios = []
+    for seed in range(150):
+        obs, _ = env.reset(seed=seed)
+        if clean is None:
+            clean = env.strip_without_effects().astype(np.float64)
+            bright = clean > 100  # the floor's 0.1 leaves them above 10, clear of rounding
+        ratios.append(np.median(obs["strip"][bright] / clean[bright]))
+    floored = np.isclose(ratios, 0.1, atol=0.01)
+    assert min(ratios) > 0.09 and 1 <= floored.sum() <= 10
+    env.close()

@@ -92,6 +92,13 @@ def _mutations() -> list[tuple[str, object, str]]:
 
         return f
 
+    def both(first, second):
+        def f(d: dict) -> None:
+            first(d)
+            second(d)
+
+        return f
+
     def drop(path: tuple):
         def f(d: dict) -> None:
             t = d
@@ -120,6 +127,12 @@ def _mutations() -> list[tuple[str, object, str]]:
         ("grain too strong", set_(("texture", "grain_amplitude"), 20.0), "Office.toml: texture.grain_amplitude:"),
         ("gray range too small", set_(("texture", "gray_levels"), [100.0, 120.0]), "Office.toml: texture.min_contrast: 25.0 too large for gray_levels"),
         ("route too fast", set_(("route", "speed_mps"), 3.0), "Office.toml: route.speed_mps: 3.0 exceeds actions.max_speed_mps"),
+        ("NaN start", set_(("robot", "start_xy_m"), [float("nan"), 4.0]), "Office.toml: robot.start_xy_m[0]: Input should be a finite number"),
+        ("infinite range", set_(("camera", "max_range_m"), float("inf")), "Office.toml: camera.max_range_m: Input should be a finite number"),
+        ("huge strip", set_(("camera", "width_px"), 100000), "Office.toml: camera.width_px: at most 8192 px, got 100000"),
+        ("robot too small", set_(("robot", "radius_m"), 0.05), "Office.toml: robot.radius_m: Input should be greater than or equal to 0.1"),
+        ("turn past pi in a step", both(set_(("dt_s",), 0.4), set_(("actions", "max_turn_rate_radps"), 8.0)),
+         "Office.toml: actions.max_turn_rate_radps: 8.0 rad/s turns 3.200 rad in one step of dt_s = 0.4; it must be below pi"),
     ]
 
 
@@ -186,7 +199,7 @@ def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
     [
         ('extends = "Mars"\n', "extends: unknown built-in scenario 'Mars'"),
         ("extends = 3\n", "extends: expected a scenario name or a .toml path, got 3"),
-        ('extends = "Missing.toml"\n', "Missing.toml: cannot read scenario file"),
+        ('extends = "Missing.toml"\n', "Variant.toml: extends: 'Missing.toml': no scenario file"),
         ('extends = "Variant.toml"\n', "extends: 'Variant.toml' extends this file again (a cycle)"),
         ('extends = "Office"\n[noise]\nspeed_prop = -1.0\n', "Variant.toml: noise.speed_prop: Input should be greater than or equal to 0"),
         ('extends = "Office"\n[noise]\nspeed_pro = 0.1\n', "Variant.toml: noise.speed_pro: unknown field"),
