@@ -156,6 +156,49 @@ def spec_meta(spec: EpisodeSpec) -> dict[str, Any]:
 # ------------------------------------------------------------------------- storage
 
 
+def load_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The JSON objects of a JSON-lines file written by ``append_jsonl`` ([] if absent).
+
+    A torn last line (a write cut short by a kill) is cut off the file; any other line
+    that is not a JSON object is a ``ValueError`` naming the file and line.
+    """
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    # Everything after the last newline was never completed (a torn write).
+    complete, tail = lines[:-1], lines[-1]
+    records: list[dict[str, Any]] = []
+    good_bytes = 0
+    for number, line in enumerate(complete, start=1):
+        if line.strip():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError as exc:
+                if number == len(complete) and not tail:
+                    break  # a torn last line that happens to end in a newline byte
+                raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
+            if not isinstance(row, dict):
+                raise ValueError(f"{path}:{number}: expected a JSON object")
+            records.append(row)
+        good_bytes += len(line) + 1
+    if good_bytes != len(data):
+        with open(path, "r+b") as fh:
+            fh.truncate(good_bytes)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return records
+
+
+def append_jsonl(path: Path, record: dict[str, Any]) -> None:
+    """Append ``record`` as one JSON line and fsync: once this returns it survives a kill."""
+    line = json.dumps(record, sort_keys=False, allow_nan=False) + "\n"
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(line)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
 class ResultStore:
     """``episodes.jsonl`` (append, fsync), ``episodes.csv`` (atomic) and ``logs/``."""
 
@@ -167,32 +210,7 @@ class ResultStore:
         self.records: list[dict[str, Any]] = self._load()
 
     def _load(self) -> list[dict[str, Any]]:
-        if not self.jsonl.exists():
-            return []
-        data = self.jsonl.read_bytes()
-        lines = data.split(b"\n")
-        # Everything after the last newline was never completed (a torn write).
-        complete, tail = lines[:-1], lines[-1]
-        records: list[dict[str, Any]] = []
-        good_bytes = 0
-        for number, line in enumerate(complete, start=1):
-            if line.strip():
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError as exc:
-                    if number == len(complete) and not tail:
-                        break  # a torn last line that happens to end in a newline byte
-                    raise ValueError(f"{self.jsonl}:{number}: not valid JSON ({exc.msg})") from None
-                if not isinstance(row, dict):
-                    raise ValueError(f"{self.jsonl}:{number}: expected a JSON object")
-                records.append(row)
-            good_bytes += len(line) + 1
-        if good_bytes != len(data):
-            with open(self.jsonl, "r+b") as fh:
-                fh.truncate(good_bytes)
-                fh.flush()
-                os.fsync(fh.fileno())
-        return records
+        return load_jsonl(self.jsonl)
 
     def keys(self, status: str | None = None) -> set[str]:
         return {record_key(r) for r in self.records if status is None or r.get("status") == status}
@@ -201,11 +219,7 @@ class ResultStore:
         atomic_write_bytes(self.out_dir / name, data)
 
     def append(self, record: dict[str, Any]) -> None:
-        line = json.dumps(record, sort_keys=False, allow_nan=False) + "\n"
-        with open(self.jsonl, "a", encoding="utf-8") as fh:
-            fh.write(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+        append_jsonl(self.jsonl, record)
         self.records.append(record)
         self.write_csv()
 

@@ -140,8 +140,8 @@ def smoother_config_for(scenario: Any) -> Any:
 def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
     """Run the smoother on an episode log and score it like the filters.
 
-    Returns ``(record, SmootherResult)``. The record has the scenario, ``method =
-    "smoother"``, seed, ``converged``, ``message``, ``excluded_landmarks``,
+    Returns ``(record, SmootherResult)``. The record has the episode's
+    ``EPISODE_FIELDS``, ``method = "smoother"``, ``steps``, ``converged``, ``message``, ``excluded_landmarks``,
     ``iterations``, ``final_error``, ``solve_ms_per_step`` and, only when converged, the
     accuracy fields of ``scenarios.scoring`` that apply (no association: it is given the
     true one).
@@ -171,6 +171,8 @@ def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
         "method": SMOOTHER,
         "seed": log.meta.get("seed"),
         "root_seed": log.meta.get("root_seed"),
+        "source": log.meta.get("source"),
+        "max_steps": log.meta.get("max_steps"),
         "steps": steps,
         "converged": bool(result.converged),
         "message": result.message,
@@ -224,27 +226,31 @@ def _finite(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+#: What makes an episode (the env's world, noise and route, the measurements): the
+#: record fields a smoother row shares with the filter records of its episode.
+EPISODE_FIELDS = ("scenario", "seed", "root_seed", "source", "max_steps")
+
+
+def _episode(row: dict[str, Any]) -> tuple[Any, ...]:
+    return tuple(row.get(name) for name in EPISODE_FIELDS)
+
+
 def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[dict[str, Any]]:
-    """Smoother records for every (scenario, seed) with an ok filter log; resumable."""
+    """Smoother records for every episode (``EPISODE_FIELDS``) with an ok filter log;
+    resumable (rows of ``smoother.jsonl`` from other episodes, or from before rows
+    carried every episode field, are not reused)."""
+    from scenarios.batch import append_jsonl, load_jsonl
     from scenarios.runner import load_scenario_for
 
     path = out_dir / SMOOTHER_JSONL
-    done: dict[tuple[str, int], dict[str, Any]] = {}
-    if path.exists():
-        for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-            if line.strip():
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    raise ValueError(f"{path}:{number}: not valid JSON") from None
-                done[(str(row["scenario"]), int(row["seed"]))] = row
-    logs: dict[tuple[str, int], str] = {}
+    done = {_episode(row): row for row in load_jsonl(path)}
+    logs: dict[tuple[Any, ...], str] = {}
     for r in records:  # any filter's log holds the same episode; take the first ok one
         if r.get("status") == "ok" and r.get("log"):
-            logs.setdefault((str(r["scenario"]), int(r["seed"])), str(r["log"]))
+            logs.setdefault(_episode(r), str(r["log"]))
     out = []
     configs: dict[str, Any] = {}
-    for key in sorted(logs):
+    for key in sorted(logs, key=repr):
         if key not in done:
             scenario = key[0]
             if scenario not in configs:
@@ -252,10 +258,9 @@ def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[
             try:
                 record, _ = smooth_log(EpisodeLog.load(out_dir / logs[key]), configs[scenario])
             except (ValueError, RuntimeError) as exc:  # a bad log or a GTSAM failure: no floor
-                record = {"scenario": scenario, "method": SMOOTHER, "seed": key[1], "converged": False,
+                record = {**dict(zip(EPISODE_FIELDS, key)), "method": SMOOTHER, "converged": False,
                           "message": f"{type(exc).__name__}: {exc}", "excluded_landmarks": None}
-            with open(path, "a", encoding="utf-8") as fh:
-                fh.write(json.dumps(record, allow_nan=False) + "\n")
+            append_jsonl(path, record)
             done[key] = record
         out.append(done[key])
     return out

@@ -377,14 +377,15 @@ class PairedDifference:
 
 def paired_difference(rows: Sequence[Mapping], reference: str, variant: str, field: str) -> PairedDifference:
     """``PairedDifference`` of ``field`` between filters ``reference`` and ``variant`` over
-    the ``ok`` rows, paired by (scenario, seed)."""
-    def by_pair(name: str) -> dict[tuple[str, int], float]:
+    the ``ok`` rows, paired by env episode: scenario, seed, root seed and step cap (the
+    measurement source may differ: the same episode seen through another source)."""
+    def by_pair(name: str) -> dict[tuple, float]:
         out = {}
         for r in rows:
             value = r.get(field)
             if r["filter"] == name and r.get("status") == "ok" and value not in (None, ""):
                 if math.isfinite(float(value)):
-                    out[(r["scenario"], int(r["seed"]))] = float(value)
+                    out[(r["scenario"], int(r["seed"]), r.get("root_seed"), r.get("max_steps"))] = float(value)
         return out
 
     ref, var = by_pair(reference), by_pair(variant)
@@ -699,8 +700,9 @@ def write_report(results_dir: Path, reference: str | None = None) -> Path:
         "",
         *([f"## Paired differences against {reference}",
            "",
-           f"Each filter minus {reference} on the same episodes (scenario and seed: the same world,",
-           f"route and env noise), pooled over the scenarios: mean ± {level} Student-t half-width of",
+           f"Each filter minus {reference} on the same episodes (scenario, seed, root seed and step",
+           f"cap: the same world, route and env noise), pooled over the scenarios: mean ± {level}",
+           "Student-t half-width of",
            "the differences, and in brackets the pairs where the filter's value is the larger.",
            "",
            *_paired_table(rows, reference),

@@ -242,9 +242,12 @@ def landmark_errors_at_ages(
             label = identity.get(lid, -1)
             if label not in truth or (creation is not None and lid not in creation):
                 continue
+            error = float(np.linalg.norm(xy - truth[label]))
+            if not math.isfinite(error):  # no estimate to measure
+                continue
             key = lid if creation is None else creation[lid]
-            errors[key] = min(errors.get(key, math.inf), float(np.linalg.norm(xy - truth[label])))
-        out[name] = float(np.median(list(errors.values()))) if errors else None
+            errors[key] = min(errors.get(key, math.inf), error)
+        out[name] = _num(np.median(list(errors.values()))) if errors else None
     return out
 
 
@@ -431,7 +434,11 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         frontend_ms_per_step=_mean(log["t_frontend_ms"]),
         env_ms_per_step=_mean(log["t_env_ms"][rows]),
     )
-    return {name: record.get(name) for name in FIELDS}
+    # A score that came out NaN or inf is undefined (null), never a number in a record.
+    return {
+        name: _num(value) if isinstance(value, float) else value
+        for name, value in ((name, record.get(name)) for name in FIELDS)
+    }
 
 
 def failed_record(meta: dict[str, Any], error: BaseException | str) -> dict[str, Any]:

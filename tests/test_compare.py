@@ -151,3 +151,16 @@ def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     # A rerun resumes: no episode is redone and the tables come out the same.
     assert main_compare(argv) == 0
     assert json.loads((out / "compare.json").read_text())["accuracy"] == data["accuracy"]
+    # A smoother row torn by a kill mid-write is cut off and redone.
+    rows_file = out / "smoother.jsonl"
+    rows_file.write_bytes(rows_file.read_bytes()[:-20])
+    assert main_compare(argv) == 0
+    assert json.loads((out / "compare.json").read_text())["accuracy"] == data["accuracy"]
+    # Other episodes in the same folder (another step cap) are smoothed anew, not matched
+    # to the rows of the first episodes by scenario and seed.
+    shorter = list(argv)
+    shorter[shorter.index("--max-steps") + 1] = "30"
+    assert main_compare(shorter) == 0
+    again = json.loads((out / "compare.json").read_text())["smoother"]
+    assert [r["max_steps"] for r in again] == [30, 30]
+    assert all(a["steps"] < b["steps"] for a, b in zip(again, data["smoother"]))

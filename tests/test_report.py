@@ -288,7 +288,7 @@ def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
     assert "unfinished last line of episodes.jsonl" in write_report(results).read_text()
 
 
-def test_paired_difference_pairs_by_scenario_and_seed() -> None:
+def test_paired_difference_pairs_by_episode() -> None:
     rows = [_record(s, f, seed, value, None) for s, f, seed, value in (
         ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
         ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0), ("B", "ref", 2, 9.0),  # seed 2 has no partner
@@ -300,6 +300,13 @@ def test_paired_difference_pairs_by_scenario_and_seed() -> None:
     assert d.difference.mean == pytest.approx(0.5 / 3)
     assert d.difference.ci_half_width == pytest.approx(mean_ci([0.5, -1.0, 1.0]).ci_half_width)
     assert paired_difference(rows, "ref", "nobody", "position_rmse_m").n_pairs == 0
+    # Another root seed or step cap is another episode: no pair; another source is not.
+    other = [{**r, "root_seed": 1} if r["filter"] == "var" else r for r in rows]
+    assert paired_difference(other, "ref", "var", "position_rmse_m").n_pairs == 0
+    other = [{**r, "max_steps": 40} if r["filter"] == "var" else r for r in rows]
+    assert paired_difference(other, "ref", "var", "position_rmse_m").n_pairs == 0
+    other = [{**r, "source": "oracle"} if r["filter"] == "var" else r for r in rows]
+    assert paired_difference(other, "ref", "var", "position_rmse_m").n_pairs == 3
 
 
 def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -257,3 +259,9 @@ def test_landmark_errors_at_ages_take_the_median_and_optionally_the_better_pair_
     early = _log(**{k: log[k] for k in ("det_step", "det_true_id", "det_association", "created_step", "created_id")},
                  aged_id=np.array([0]), aged_steps=np.array([10]), aged_xy=np.array([[0.0, 5.0]]))
     assert landmark_errors_at_ages(early) == {"landmark_error_1s_m": 0.0, "landmark_error_3s_m": None}
+    # A NaN estimate has no error: it is left out, and with nothing left the score is None
+    # (a record must stay valid JSON: the batch writes it with allow_nan=False).
+    lost = _log(**{k: log[k] for k in ("det_step", "det_true_id", "det_association", "created_step", "created_id",
+                                       "aged_id", "aged_steps")}, aged_xy=np.full((4, 2), np.nan))
+    assert landmark_errors_at_ages(lost) == {"landmark_error_1s_m": None, "landmark_error_3s_m": None}
+    json.dumps(score_from_log(lost), allow_nan=False)
