@@ -65,7 +65,8 @@ class FilterConfig:
 
     Measurement (eqs. 3, 6):
         sigma_inflation: factor (> 0) on each detection's ``sigma_rad`` in the
-            likelihood and in the association test (1 = as reported). Measured on the
+            likelihood, in the association test and in the ray-direction noise of the
+            particles of a new landmark (§6; 1 = as reported). Measured on the
             front-end's measurements: 2 stops the modified PF's error from growing with
             N and is 0.11 m better in position at N = 400 (README, "Particle count").
 
@@ -97,6 +98,14 @@ class FilterConfig:
             research baseline, not the paper's: the measurement source's true landmark
             ids decide (``ParticleFilter.update``'s ``true_ids``), so association errors
             can be told from estimation errors.
+        diversified_rescue: under ``diversified``, an association that only the
+            diversified test accepts — its ``eta`` at the mean state (§5.1's test, same
+            sigma^2) is ``>= gate_accept`` — is made and weighted (True, §5.2). False
+            (a project option, not the paper's): it is left ambiguous and unused, so
+            the diversified test decides only which detections start landmarks and the
+            order of the greedy assignment. Measured: those rescued associations are
+            what makes the modified PF's position worse than the standard PF's, the
+            correct ones more than the wrong (README, "Ablation", claim 5).
         known_gates: what the gates still do under ``known`` association. ``none``: a
             detection goes to its true landmark's landmark whenever one is predicted
             visible; ``accept``: only when its ``eta < gate_accept`` (else unused);
@@ -190,6 +199,7 @@ class FilterConfig:
     quality_exponent: bool = True
 
     association: str = "diversified"
+    diversified_rescue: bool = True
     known_gates: str = "none"
     gate_accept: float = 3.8
     gate_new: float = 10.8
@@ -265,6 +275,16 @@ class FilterConfig:
             self._check(name, getattr(self, name) > 0.0, "> 0")
         for name in ("single_spread_frac", "near_spread_frac", "far_spread_frac"):
             self._check(name, getattr(self, name) >= 0.0, ">= 0")
+        self._check("min_range_frac", self.min_range_frac < 1.0, "< 1 (a fraction of the camera's range)")
+        for kind in ("single", "near", "far"):
+            centre, spread = getattr(self, f"{kind}_range_frac"), getattr(self, f"{kind}_spread_frac")
+            # A band outside [min_range_frac, 1] would put every particle on its clip bound.
+            self._check(
+                f"{kind}_range_frac",
+                centre - spread <= 1.0 and centre + spread >= self.min_range_frac,
+                f"such that [{kind}_range_frac - {kind}_spread_frac, {kind}_range_frac + "
+                f"{kind}_spread_frac] overlaps [min_range_frac, 1]",
+            )
         self._check("initial_capital", self.initial_capital >= 1, ">= 1")
         self._check("goal_capital", self.goal_capital > self.initial_capital, "> initial_capital")
         self._check("detection_probability", 0.0 < self.detection_probability <= 1.0, "in (0, 1]")

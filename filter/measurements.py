@@ -11,6 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Smallest accepted bearing sigma, radians: far below any camera's (a pixel of a
+#: 320-column strip is ~3e-3 rad), far above where ``sigma**2`` underflows (~1e-154).
+MIN_SIGMA_RAD = 1e-12
+
 
 @dataclass(frozen=True)
 class Detections:
@@ -18,7 +22,8 @@ class Detections:
 
     Attributes:
         bearing_rad: ``(K,)`` float64, robot frame, positive left, wrapped to (-pi, pi].
-        sigma_rad: ``(K,)`` float64 > 0, standard deviation of each bearing, radians.
+        sigma_rad: ``(K,)`` float64 >= ``MIN_SIGMA_RAD``, standard deviation of each
+            bearing, radians.
         column_px: ``(K,)`` float64, sub-pixel image column of each edge (see
             ``envs.camera``), NaN where the source has no image (never for the front-end).
         contrast: ``(K,)`` float64 >= 0, edge strength in gray levels (0..255 scale).
@@ -52,10 +57,15 @@ class Detections:
             )
         if np.asarray(self.templates).dtype.kind not in "biuf" or not np.all(np.isfinite(self.templates)):
             raise ValueError("Detections.templates must be real numbers, without NaN or inf")
+        for name in ("bearing_rad", "sigma_rad"):
+            if np.asarray(getattr(self, name)).dtype.kind not in "biuf":
+                raise ValueError(f"Detections.{name} must be real numbers, got dtype {np.asarray(getattr(self, name)).dtype}")
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("Detections.bearing_rad contains NaN or inf")
-        if not np.all(np.isfinite(self.sigma_rad)) or np.any(np.asarray(self.sigma_rad) <= 0):
-            raise ValueError("Detections.sigma_rad must be finite and > 0")
+        sigma = np.asarray(self.sigma_rad, dtype=np.float64)
+        # A sigma whose square underflows to 0 would make every likelihood -inf or NaN.
+        if not np.all(np.isfinite(sigma)) or np.any(sigma < MIN_SIGMA_RAD):
+            raise ValueError(f"Detections.sigma_rad must be finite and >= {MIN_SIGMA_RAD:g} rad")
         if not (0.0 <= float(self.frame_quality) <= 1.0):
             raise ValueError(f"Detections.frame_quality must lie in [0, 1], got {self.frame_quality!r}")
 

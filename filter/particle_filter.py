@@ -40,7 +40,7 @@ from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_
 from filter.map_management import deletions, update_capital
 from filter.measurements import Detections
 from filter.motion import OdometryNoise, check_odometry, propagate
-from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights, shift_log_weights
 from filter.state import LandmarkBook, ParticleState
 from filter.vision.quality import uiqi_rows
 
@@ -205,15 +205,14 @@ class ParticleFilter:
             none = np.zeros(0, dtype=np.int64)
             return assoc.FrameAssociation(landmark=none, code=none), cand, visible, np.zeros((0, cand.size))
         mean_bearing = None
-        if cfg.association == "nearest":
-            w, _ = normalise_log_weights(st.log_weights)
-            pose_mean = self._pose_mean(w)
-            lm_mean = st.lm[cand] @ w
-            mean_bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
+        if cfg.association == "nearest" or (cfg.association == "diversified" and not cfg.diversified_rescue):
+            mean_bearing = self._mean_state_bearings(cand)
         # Gate γ2 is the largest eta that decides anything (assign); known association
         # compares the eta of any pairing.
         cutoff = cfg.gate_new if known is None else None
-        eta = assoc.eta_from_sight(bearing, variance, sight, mean_bearing, cutoff=cutoff)
+        eta = assoc.eta_from_sight(
+            bearing, variance, sight, mean_bearing if cfg.association == "nearest" else None, cutoff=cutoff
+        )
 
         quality = np.full(eta.shape, np.nan)
         same_id = None if known is None else (st.true_id[cand][None, :] == known[:, None]) & (known[:, None] >= 0)
@@ -241,7 +240,33 @@ class ParticleFilter:
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
+        if cfg.association == "diversified" and not cfg.diversified_rescue:
+            frame = self._drop_rescued(frame, assoc.eta_from_sight(bearing, variance, sight, mean_bearing), cand)
         return frame, cand, visible, quality
+
+    def _mean_state_bearings(self, cand: np.ndarray) -> np.ndarray:
+        """``(W,)`` predicted bearings of landmark slots ``cand`` from the weighted mean
+        pose, each at its weighted mean position (§5.1)."""
+        st = self._state
+        w, _ = normalise_log_weights(st.log_weights)
+        pose_mean = self._pose_mean(w)
+        lm_mean = st.lm[cand] @ w
+        bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
+        return bearing
+
+    def _drop_rescued(
+        self, frame: assoc.FrameAssociation, eta_mean: np.ndarray, cand: np.ndarray
+    ) -> assoc.FrameAssociation:
+        """``diversified_rescue=False``: associations whose mean-state ``eta_mean``
+        ``(K, W)`` is not below γ1 become ``AMBIGUOUS`` (unused). ``cand`` ``(W,)``: the
+        columns' slots (unused here; for a subclass that judges by landmark)."""
+        ks = np.flatnonzero(frame.landmark >= 0)
+        rescued = ks[eta_mean[ks, frame.landmark[ks]] >= self.config.gate_accept]
+        if rescued.size == 0:
+            return frame
+        landmark, code, undecided = frame.landmark.copy(), frame.code.copy(), frame.undecided_partner.copy()
+        landmark[rescued], code[rescued], undecided[rescued] = -1, assoc.AMBIGUOUS, -1
+        return assoc.FrameAssociation(landmark=landmark, code=code, undecided_partner=undecided)
 
     def _assign(
         self,
@@ -312,8 +337,11 @@ class ParticleFilter:
         nu = assoc.circle_distance(bearing[twice], sub_bearing[cols].T)
         lw = sub_log_weights[:, None] - nu * nu * half_precision[twice]
         top = lw.max(axis=0)
-        evidence = top + np.log(np.exp(lw - top).sum(axis=0))
-        gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
+        with np.errstate(invalid="ignore", divide="ignore"):
+            evidence = top + np.log(np.exp(lw - top).sum(axis=0))
+            gain = evidence[ks.size :] - evidence[: ks.size]  # > 0: the partner explains z better
+        # No evidence either way (every sub-sample weight zero, log weight -inf): a tie.
+        gain[np.isnan(gain)] = 0.0
         landmark = frame.landmark.copy()
         landmark[ks] = np.where(gain > 0.0, ps, ws)
         undecided = np.full(frame.landmark.shape, -1, dtype=np.int64)
@@ -350,7 +378,8 @@ class ParticleFilter:
         for g in groups:
             if ancestors is not None:
                 ll[g] = self._log_likelihood(bearing[g], half_precision[g], slots[g], q[g])
-            w, lost = normalise_log_weights(st.log_weights + ll[g].sum(axis=0))
+            log_w = st.log_weights + ll[g].sum(axis=0)
+            w, lost = normalise_log_weights(log_w)
             if lost:
                 underflow = True
                 st.log_weights = np.zeros(n)
@@ -362,7 +391,9 @@ class ParticleFilter:
                 st.resample(idx)
                 ancestors = idx if ancestors is None else ancestors[idx]
             else:
-                st.log_weights = np.log(np.maximum(w, 1e-300))
+                # Kept in log space: the log of w would floor at log(1e-300) whatever
+                # smaller weights had been, and lose their ratios.
+                st.log_weights = shift_log_weights(log_w)
         return ess_min, ancestors, underflow
 
     def _initialise(self, detections: Detections, new: np.ndarray, known: np.ndarray | None) -> np.ndarray:
@@ -399,9 +430,9 @@ class ParticleFilter:
         ``hit_slots`` were associated this update with image quality ``hit_q``.
         """
         cfg, st = self.config, self._state
+        st.quality[hit_slots] = hit_q
         if cfg.map_management == "none" or visible_slots.size == 0:
             return np.zeros(0, dtype=np.int64)
-        st.quality[hit_slots] = hit_q
         hit_mask = np.zeros(st.capacity, dtype=bool)
         hit_mask[hit_slots] = True
         hit = hit_mask[visible_slots]

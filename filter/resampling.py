@@ -20,6 +20,13 @@ Resampler = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 _BELOW_ONE = float(np.nextafter(1.0, 0.0))
 
 
+def _finite_and_top(log_weights: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(log weights with NaN and +inf as -inf, their largest)`` (``-inf`` when empty)."""
+    lw = np.asarray(log_weights, dtype=np.float64)
+    lw = np.where(np.isfinite(lw), lw, -np.inf)
+    return lw, (lw.max() if lw.size else -np.inf)
+
+
 def normalise_log_weights(log_weights: np.ndarray) -> tuple[np.ndarray, bool]:
     """Normalised weights from log weights by log-sum-exp.
 
@@ -29,13 +36,19 @@ def normalise_log_weights(log_weights: np.ndarray) -> tuple[np.ndarray, bool]:
         ``(weights (N,), underflow)``; when no entry is finite every weight underflowed:
         the weights are reset to uniform and ``underflow`` is True.
     """
-    lw = np.asarray(log_weights, dtype=np.float64)
-    lw = np.where(np.isfinite(lw), lw, -np.inf)
-    top = lw.max() if lw.size else -np.inf
+    lw, top = _finite_and_top(log_weights)
     if not np.isfinite(top):
         return np.full(lw.shape, 1.0 / max(lw.size, 1)), True
     w = np.exp(lw - top)
     return w / w.sum(), False
+
+
+def shift_log_weights(log_weights: np.ndarray) -> np.ndarray:
+    """``log_weights`` shifted so that the largest is 0 (NaN and +inf become -inf), or all
+    zeros (uniform) when no entry is finite: the log of ``normalise_log_weights``'
+    weights up to a constant, without their underflow."""
+    lw, top = _finite_and_top(log_weights)
+    return lw - top if np.isfinite(top) else np.zeros(lw.shape)
 
 
 def effective_sample_size(weights: np.ndarray) -> float:

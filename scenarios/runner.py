@@ -86,6 +86,7 @@ FILTER_VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
     "modified-no-batch": ("modified", {"batch_update": "false"}),  # §4.2
     "modified-no-wq": ("modified", {"quality_exponent": "false"}),  # §4.3
     "modified-no-diversified": ("modified", {"association": "nearest"}),  # §5.2
+    "modified-no-rescue": ("modified", {"diversified_rescue": "false"}),  # §5.2, a project option
     "modified-no-appearance": ("modified", {"appearance_gate": "false"}),  # §5 intro
     "modified-no-pair": ("modified", {"initialisation": "single"}),  # §6
     "modified-no-map-management": ("modified", {"map_management": "none"}),  # §7
@@ -202,6 +203,10 @@ def _make_env(scenario: Any) -> Any:
     return gym.make("BearingSlam/Custom-v0", scenario=scenario, disable_env_checker=True)
 
 
+#: ``(spec, scenario, camera, rng) -> SlamFilter``: how ``run_episode`` builds its filter.
+FilterFactory = Callable[["EpisodeSpec", Any, CameraModel, np.random.Generator], SlamFilter]
+
+
 def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
     """The named filter with ``spec``'s particles and overrides, its odometry noise set
     from the scenario's ``[noise]`` section (the filter knows the robot's odometry noise,
@@ -280,13 +285,17 @@ def _seed_word(ss: np.random.SeedSequence) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0])
 
 
-def run_episode(spec: EpisodeSpec, observer: StepObserver | None = None) -> tuple[dict[str, Any], EpisodeLog]:
+def run_episode(
+    spec: EpisodeSpec, observer: StepObserver | None = None, filter_factory: FilterFactory | None = None
+) -> tuple[dict[str, Any], EpisodeLog]:
     """Run and score one episode.
 
     Args:
         spec: what to run.
         observer: called after every filter update as ``observer(step, obs, info,
             filter, labelled_detections)`` (step 0 is the reset frame); for videos.
+        filter_factory: builds the filter instead of ``make_filter`` (same arguments):
+            a filter of your own, or an instrumented one, on the same episode.
 
     Returns:
         ``(record, log)``: the flat score record (``scenarios.scoring.FIELDS``) and the
@@ -316,7 +325,7 @@ def run_episode(spec: EpisodeSpec, observer: StepObserver | None = None) -> tupl
     try:
         base = env.unwrapped
         camera: CameraModel = base.camera
-        filt = make_filter(spec, scenario, camera, np.random.default_rng(filter_ss))
+        filt = (filter_factory or make_filter)(spec, scenario, camera, np.random.default_rng(filter_ss))
         source = _make_source(spec, camera, np.random.default_rng(source_ss))
         controller = RouteController(scenario)
         arrays = _drive(spec, env, filt, source, controller, env_seed, observer)

@@ -215,3 +215,24 @@ def test_assign_known_with_an_accept_gate():
     np.testing.assert_array_equal(frame.code, [AMBIGUOUS, AMBIGUOUS])  # mapped: never new
     open_gate = assign_known(np.array([1, 2]), np.array([1, 2]), np.ones(2, bool), np.ones(2, bool), eta)
     np.testing.assert_array_equal(open_gate.landmark, [0, 1])
+
+
+@pytest.mark.parametrize("rescue", [True, False])
+def test_diversified_rescue_decides_a_detection_only_a_few_particles_explain(rescue: bool):
+    """One landmark, 5 m ahead: 190 of 200 particles hold it at bearing 0.3 rad, 10 (the
+    sub-sample's first stratum) at 0. A detection at bearing 0 is far outside γ1 of the
+    mean state (eta ~ 19) but fits one sub-sample particle exactly (eta ~ 0)."""
+    n = 200
+    pf = ParticleFilter(FilterConfig.modified(n_particles=n, diversified_rescue=rescue), CAMERA, np.random.default_rng(0))
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    st.lm[slot[0]] = 5.0 * np.exp(1j * np.where(np.arange(n) < 10, 0.0, 0.3))
+    tmpl = textures(1)
+    st.templates[slot] = tmpl
+    res = pf.update(detections_at(np.array([0.0]), 0.003, tmpl))
+    assert res.created_ids.size == 0  # below γ2 for a sub-sample particle: not a new landmark
+    if rescue:
+        assert res.associations[0] == 0 and pf.diagnostics()["resampled"][-1] == 1.0
+    else:
+        assert res.associations[0] == AMBIGUOUS and pf.diagnostics()["resampled"][-1] == 0.0

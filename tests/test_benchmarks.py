@@ -103,3 +103,22 @@ def test_lagged_errors_pairs_a_landmark_with_itself_lag_frames_later() -> None:
     earlier, later = module.lagged_errors(frames, ids, errors, 2)
     assert earlier.tolist() == [1.0, 4.0] and later.tolist() == [3.0, 5.0]
     assert module.lagged_errors(frames, ids, errors, 3)[0].size == 0
+
+
+def test_rescued_associations_splits_the_modified_pf_without_changing_its_episodes(tmp_path: Path) -> None:
+    from scenarios.runner import EpisodeSpec, run_episode
+
+    _run("rescued_associations.py", "--scenarios", "Office", "--seeds", "2", "--particles", "50",
+         "--max-steps", "80", "--jobs", "1", "--json", str(tmp_path / "r.json"))
+    episodes = json.loads((tmp_path / "r.json").read_text())["episodes"]
+    by = {(e["drop"], e["seed"]): e for e in episodes}
+    assert len(by) == 8 and all(e["status"] == "ok" for e in episodes)
+    for seed in (0, 1):
+        assert by["none", seed]["rescued"] > 0 and by["none", seed]["dropped"] == 0
+        assert by["all", seed]["dropped"] == by["all", seed]["rescued"]
+        assert by["wrong", seed]["dropped"] == by["wrong", seed]["rescued"] - by["wrong", seed]["rescued_right"]
+        assert by["right", seed]["dropped"] == by["right", seed]["rescued_right"]
+    # Dropping nothing is the modified PF; dropping all is modified-no-rescue, to the last digit.
+    for drop, name in (("none", "modified"), ("all", "modified-no-rescue")):
+        record, _ = run_episode(EpisodeSpec(scenario="Office", filter=name, seed_index=1, particles=50, max_steps=80))
+        assert record["position_rmse_m"] == by[drop, 1]["position_rmse_m"]

@@ -62,6 +62,9 @@ def test_with_overrides_parses_strings_to_field_types():
         ({"goal_capital": "2"}, "goal_capital"),
         ({"sigma_inflation": "nan"}, "sigma_inflation"),
         ({"n_particles": True}, "n_particles must be int"),
+        ({"min_range_frac": "1.0"}, "min_range_frac must be < 1"),
+        ({"far_range_frac": "1.5"}, r"far_range_frac must be such that .* overlaps \[min_range_frac, 1\]"),
+        ({"near_range_frac": "0.01", "near_spread_frac": "0.0"}, "near_range_frac must be such that"),
     ],
 )
 def test_bad_overrides_name_the_field(overrides, match):
@@ -118,6 +121,14 @@ def test_bad_update_inputs():
     nan_patch[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="templates"):
         Detections(np.array([0.1]), np.array([0.01]), np.array([150.0]), np.array([10.0]), np.ones(1, np.int8), nan_patch)
+    rest = (np.array([150.0]), np.array([10.0]), np.ones(1, np.int8), wide)
+    with pytest.raises(ValueError, match="bearing_rad must be real numbers"):
+        Detections(np.array([0.1 + 0.2j]), np.array([0.01]), *rest)
+    with pytest.raises(ValueError, match="sigma_rad must be real numbers"):
+        Detections(np.array([0.1]), np.array([0.01 + 0j]), *rest)
+    # A sigma whose square underflows would void every weighting.
+    with pytest.raises(ValueError, match="sigma_rad must be finite and >= 1e-12"):
+        Detections(np.array([0.1]), np.array([1e-200]), *rest)
 
 
 def test_heading_is_averaged_on_the_circle():
@@ -146,12 +157,12 @@ def test_same_seed_same_run_and_different_seed_differs():
 
 
 def test_total_weight_underflow_is_flagged_and_recovered():
-    pf = _pf(FilterConfig.standard(n_particles=100))
+    # (sigma * sigma_inflation)^2 underflows to 0: every log-likelihood is -inf or NaN.
+    pf = _pf(FilterConfig.standard(n_particles=100, sigma_inflation=1e-190))
     tmpl = textures(1)
     pf.update(detections_at(np.array([0.1]), 0.01, tmpl))
     pf.predict(np.array([0.3, 0.0]), 0.1)
-    # sigma^2 underflows to 0: every log-likelihood is -inf or NaN.
-    res = pf.update(detections_at(np.array([0.1]), 1e-200, tmpl))
+    res = pf.update(detections_at(np.array([0.1]), 0.01, tmpl))
     diag = pf.diagnostics()
     assert res.associations[0] >= 0
     assert diag["weight_underflow"].tolist() == [0.0, 1.0]
@@ -175,6 +186,25 @@ def test_capacity_doubles_and_ids_stay_stable():
     assert pf.landmark_diversity().shape == (12,)
     # The first pair survived the growth (its particles were resampled, not lost).
     assert np.all(np.abs(est.landmark_means[:2] - est0.landmark_means) < 3.0)
+
+
+def test_weights_kept_without_resampling_stay_in_log_space():
+    """Weights far below 1e-300 keep their ratios: a particle 5000 log units behind is
+    not raised to -690 (log 1e-300), so opposite evidence later balances it exactly."""
+    n = 20
+    cfg = FilterConfig.modified(n_particles=n, resample_always=False, ess_threshold_ratio=0.3, crossover=False)
+    pf = _pf(cfg)
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    # One landmark at bearing 0 for half the particles, 0.5 rad for the other half.
+    st.lm[slot[0]] = 5.0 * np.exp(1j * np.where(np.arange(n) < n // 2, 0.0, 0.5))
+    half_precision = np.array([0.5 / 0.005**2])  # 0.5 rad off: log-likelihood -5000
+    ess, ancestors, _ = pf._weight_and_resample(np.array([0.0]), half_precision, slot, np.ones(1))
+    assert ancestors is None and ess == pytest.approx(0.5)
+    np.testing.assert_allclose(st.log_weights[n // 2 :], -5000.0)
+    pf._weight_and_resample(np.array([0.5]), half_precision, slot, np.ones(1))
+    np.testing.assert_allclose(st.log_weights, 0.0, atol=1e-9)  # the two halves are even again
 
 
 def test_ess_threshold_skips_resampling_when_weights_are_even():

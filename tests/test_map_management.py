@@ -142,3 +142,17 @@ def test_a_confirmed_landmark_survives_misses_only_with_keep_confirmed(keep_conf
         assert deleted_on is None and pf.landmark_book().ids.tolist() == [near_id]
     else:
         assert deleted_on == 10
+
+
+@pytest.mark.parametrize("mode", ["none", "hit_count", "gamblers_ruin"])
+def test_the_book_keeps_the_last_pairing_quality_in_every_mode(mode: str) -> None:
+    pf = ParticleFilter(FilterConfig.modified(n_particles=100, map_management=mode), CAMERA, np.random.default_rng(0))
+    tmpl = textures(1)
+    pf.update(detections_at(np.array([0.1]), 0.003, tmpl))
+    assert np.all(pf.landmark_book().quality == 1.0)  # fresh landmarks start at 1
+    seen = tmpl.copy()
+    seen[0, :, 4:] += 30.0  # the same edge, a little changed: 0 < Q < 1
+    result = pf.update(detections_at(np.array([0.1]), 0.003, seen))
+    assert result.associations[0] >= 0 and 0.0 < result.quality[0] < 1.0
+    book = pf.landmark_book()
+    assert book.quality[book.ids == result.associations[0]][0] == pytest.approx(result.quality[0])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
+from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights, shift_log_weights
 
 SCHEMES = sorted(RESAMPLERS)
 
@@ -89,3 +89,10 @@ def test_log_sum_exp_handles_huge_magnitudes_and_nan_entries():
 def test_unknown_scheme_names_the_known_ones():
     with pytest.raises(ValueError, match="systematic"):
         get_resampler("bogus")
+
+
+def test_shift_log_weights_keeps_ratios_far_below_underflow():
+    shifted = shift_log_weights(np.array([10.0, -4990.0, np.nan, np.inf]))
+    np.testing.assert_array_equal(shifted, [0.0, -5000.0, -np.inf, -np.inf])
+    assert np.all(normalise_log_weights(shifted)[0] == normalise_log_weights(np.array([10.0, -4990.0, np.nan, np.inf]))[0])
+    np.testing.assert_array_equal(shift_log_weights(np.full(3, -np.inf)), np.zeros(3))

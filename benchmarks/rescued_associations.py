@@ -1,0 +1,141 @@
+"""Which of the diversified association's *rescued* associations cost the modified PF its
+position accuracy: the wrong ones, or the right ones?
+
+A rescued association is one that only the diversified test (§5.2) makes: its ``eta`` at
+the mean state (§5.1's test, the same sigma^2) is at least γ1, but some sub-sample
+particle's is below it. ``FilterConfig.diversified_rescue=False`` drops them all. This
+script tells them apart by the truth: a rescued association is *right* when the
+detection's true landmark is the one whose detection created the filter landmark it was
+associated with. On the same episodes (the runner's ``filter_factory``), the modified PF
+runs four times, dropping (leaving ambiguous and unused)
+
+* ``none``: no rescued association — the modified PF itself, to the last digit;
+* ``wrong``: only the wrong ones (an oracle: a filter cannot know);
+* ``right``: only the right ones (ditto);
+* ``all``: every one — ``diversified_rescue=False``.
+
+Prints, per variant, the mean position RMSE and its paired difference from ``none``
+(95 % Student-t CI, pairs over scenario x seed), the rescued associations and how many
+were right. ``--json PATH`` also writes ``{"episodes": [...], "summary": [...]}``.
+
+    .venv/bin/python benchmarks/rescued_associations.py            # 72 episodes, ~6 min on 2 cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from filter import association as assoc
+from filter.interface import NEW_LANDMARK, UpdateResult
+from filter.measurements import Detections
+from filter.particle_filter import ParticleFilter
+from scenarios.report import paired_difference
+from scenarios.runner import EpisodeSpec, make_filter, run_episode
+
+DROPS = ("none", "wrong", "right", "all")
+
+
+class TruthSplitFilter(ParticleFilter):
+    """The modified PF that drops the rescued associations ``drop`` says, judged by the
+    true ids the runner passes to ``update``."""
+
+    def __init__(self, pf: ParticleFilter, rng: np.random.Generator, drop: str) -> None:
+        # Mean-state eta is computed for every frame; which rescued ones go is decided here.
+        super().__init__(dataclasses.replace(pf.config, diversified_rescue=False), pf.camera, rng)
+        self.drop = drop
+        self.origin: dict[int, int] = {}  # filter landmark id -> true id of its creating detection
+        self.counts = {"rescued": 0, "rescued_right": 0, "dropped": 0}
+        self._truth = np.zeros(0, dtype=np.int64)
+
+    def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
+        self._truth = np.full(len(detections), -1, dtype=np.int64) if true_ids is None else np.asarray(true_ids)
+        result = super().update(detections, true_ids)
+        new = np.flatnonzero(result.associations == NEW_LANDMARK)
+        for k, ids in zip(new, result.created_ids.reshape(new.size, -1) if new.size else []):
+            self.origin.update((int(i), int(self._truth[k])) for i in ids)
+        return result
+
+    def _drop_rescued(
+        self, frame: assoc.FrameAssociation, eta_mean: np.ndarray, cand: np.ndarray
+    ) -> assoc.FrameAssociation:
+        ks = np.flatnonzero(frame.landmark >= 0)
+        rescued = ks[eta_mean[ks, frame.landmark[ks]] >= self.config.gate_accept]
+        cand_ids = self._state.ids[cand]
+        right = np.array(
+            [self._truth[k] >= 0 and self.origin.get(int(cand_ids[frame.landmark[k]])) == self._truth[k] for k in rescued],
+            dtype=bool,
+        )
+        self.counts["rescued"] += rescued.size
+        self.counts["rescued_right"] += int(right.sum())
+        chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
+        self.counts["dropped"] += chosen.size
+        landmark, code, undecided = frame.landmark.copy(), frame.code.copy(), frame.undecided_partner.copy()
+        landmark[chosen], code[chosen], undecided[chosen] = -1, assoc.AMBIGUOUS, -1
+        return assoc.FrameAssociation(landmark=landmark, code=code, undecided_partner=undecided)
+
+
+def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
+    """One episode: ``(scenario, seed index, particles, max_steps, drop)``."""
+    scenario, seed, particles, max_steps, drop = args
+    built: list[TruthSplitFilter] = []
+
+    def factory(spec: EpisodeSpec, scen: Any, camera: Any, rng: np.random.Generator) -> TruthSplitFilter:
+        built.append(TruthSplitFilter(make_filter(spec, scen, camera, rng), rng, drop))
+        return built[0]
+
+    spec = EpisodeSpec(scenario=scenario, filter="modified", seed_index=seed, particles=particles, max_steps=max_steps)
+    record, _ = run_episode(spec, filter_factory=factory)
+    return {"scenario": scenario, "seed": seed, "drop": drop, "status": record["status"],
+            "position_rmse_m": record["position_rmse_m"], "landmark_rmse_m": record["landmark_rmse_m"],
+            "association_accuracy": record["association_accuracy"], **built[0].counts}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
+    parser.add_argument("--seeds", type=int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
+    parser.add_argument("--particles", type=int, default=200, help="N (default 200)")
+    parser.add_argument("--max-steps", type=int, default=None, help="stop each episode after this many steps")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", metavar="PATH", help="also write the episodes and the summary as JSON")
+    args = parser.parse_args(argv)
+    jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in args.scenarios.split(",") for s in range(args.seeds)]
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        episodes = list(pool.map(run_one, jobs))
+    rows = [dict(e, filter=e["drop"]) for e in episodes]
+    print(f"{'dropped':>8} {'pos RMSE m':>10} {'minus none':>22} {'lm RMSE m':>10} {'assoc acc':>9} "
+          f"{'rescued/ep':>10} {'right':>6} {'dropped/ep':>10}")
+    summary = []
+    for drop in DROPS:
+        mine = [e for e in episodes if e["drop"] == drop]
+        d = paired_difference(rows, "none", drop, "position_rmse_m")
+        row = {
+            "drop": drop,
+            "position_rmse_m": float(np.mean([e["position_rmse_m"] for e in mine])),
+            "minus_none": {"mean": d.difference.mean, "ci95": d.difference.ci_half_width,
+                           "n_larger": d.n_larger, "n_pairs": d.n_pairs},
+            "landmark_rmse_m": float(np.mean([e["landmark_rmse_m"] for e in mine])),
+            "association_accuracy": float(np.mean([e["association_accuracy"] for e in mine])),
+            "rescued_per_episode": float(np.mean([e["rescued"] for e in mine])),
+            "rescued_right_fraction": sum(e["rescued_right"] for e in mine) / max(sum(e["rescued"] for e in mine), 1),
+            "dropped_per_episode": float(np.mean([e["dropped"] for e in mine])),
+        }
+        summary.append(row)
+        diff = "" if drop == "none" else f"{d.difference.mean:+.3f} ± {d.difference.ci_half_width:.3f} ({d.n_larger}/{d.n_pairs})"
+        print(f"{drop:>8} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
+              f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
+              f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump({"episodes": episodes, "summary": summary}, fh, indent=2)
+            fh.write("\n")
+
+
+if __name__ == "__main__":
+    main()
