@@ -57,17 +57,29 @@ class Detections:
             )
         if np.asarray(self.templates).dtype.kind not in "biuf" or not np.all(np.isfinite(self.templates)):
             raise ValueError("Detections.templates must be real numbers, without NaN or inf")
-        for name in ("bearing_rad", "sigma_rad"):
-            if np.asarray(getattr(self, name)).dtype.kind not in "biuf":
-                raise ValueError(f"Detections.{name} must be real numbers, got dtype {np.asarray(getattr(self, name)).dtype}")
+        # Stored as the documented dtypes (no copy when they already are).
+        for name in ("bearing_rad", "sigma_rad", "column_px", "contrast"):
+            values = np.asarray(getattr(self, name))
+            if values.dtype.kind not in "biuf":
+                raise ValueError(f"Detections.{name} must be real numbers, got dtype {values.dtype}")
+            object.__setattr__(self, name, values.astype(np.float64, copy=False))
+        polarity = np.asarray(self.polarity)
+        if polarity.dtype.kind not in "biuf" or not np.all((polarity == 1) | (polarity == -1)):
+            raise ValueError("Detections.polarity must be +1 or -1")
+        object.__setattr__(self, "polarity", polarity.astype(np.int8, copy=False))
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("Detections.bearing_rad contains NaN or inf")
-        sigma = np.asarray(self.sigma_rad, dtype=np.float64)
         # A sigma whose square underflows to 0 would make every likelihood -inf or NaN.
-        if not np.all(np.isfinite(sigma)) or np.any(sigma < MIN_SIGMA_RAD):
+        if not np.all(np.isfinite(self.sigma_rad)) or np.any(self.sigma_rad < MIN_SIGMA_RAD):
             raise ValueError(f"Detections.sigma_rad must be finite and >= {MIN_SIGMA_RAD:g} rad")
-        if not (0.0 <= float(self.frame_quality) <= 1.0):
-            raise ValueError(f"Detections.frame_quality must lie in [0, 1], got {self.frame_quality!r}")
+        if np.any(np.isinf(self.column_px)):
+            raise ValueError("Detections.column_px contains inf (NaN marks a detection without an image)")
+        if not np.all(np.isfinite(self.contrast)) or np.any(self.contrast < 0.0):
+            raise ValueError("Detections.contrast must be finite and >= 0")
+        q = self.frame_quality
+        if isinstance(q, bool) or not isinstance(q, (int, float, np.integer, np.floating)) or not 0.0 <= q <= 1.0:
+            raise ValueError(f"Detections.frame_quality must be a number in [0, 1], got {q!r}")
+        object.__setattr__(self, "frame_quality", float(q))
 
     def __len__(self) -> int:
         return int(np.shape(self.bearing_rad)[0])

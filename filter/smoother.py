@@ -57,6 +57,8 @@ class SmootherConfig:
         optimizer: ``"lm"`` (Levenberg-Marquardt) or ``"dogleg"``.
         lambda_initial: LM's initial damping; 1 avoids a local minimum with a
             landmark flung far away that the default (1e-5) fell into.
+        lambda_upper_bound: LM gives up when its damping passes this (GTSAM's default
+            1e5); giving up means *not converged*.
         max_iterations: iteration cap; reaching it means *not converged*.
         relative_error_tol, absolute_error_tol: GTSAM's stopping tolerances.
         max_landmark_distance_m: a solution with a landmark farther than this from every
@@ -76,6 +78,7 @@ class SmootherConfig:
     min_parallax_rad: float = float(np.deg2rad(2.0))
     optimizer: str = "lm"
     lambda_initial: float = 1.0
+    lambda_upper_bound: float = 1e5
     max_iterations: int = 200
     relative_error_tol: float = 1e-9
     absolute_error_tol: float = 1e-12
@@ -98,6 +101,7 @@ class SmootherConfig:
             "prior_sigma_m",
             "prior_sigma_rad",
             "lambda_initial",
+            "lambda_upper_bound",
             "max_landmark_distance_m",
         ):
             value = getattr(self, name)
@@ -143,6 +147,9 @@ class BearingObservations:
             raise ValueError("BearingObservations.bearing_rad contains NaN or inf")
         if not np.all(np.isfinite(self.sigma_rad)) or np.any(np.asarray(self.sigma_rad) <= 0):
             raise ValueError("BearingObservations.sigma_rad must be finite and > 0")
+        for name in ("pose_index", "landmark_id"):
+            if np.asarray(getattr(self, name)).dtype.kind not in "iu":
+                raise ValueError(f"BearingObservations.{name} must be integers, got dtype {np.asarray(getattr(self, name)).dtype}")
         if np.any(np.asarray(self.landmark_id) < 0):
             raise ValueError("BearingObservations.landmark_id must be >= 0 (true ids only)")
 
@@ -156,7 +163,8 @@ class SmootherResult:
             error is finite and no landmark was flung beyond ``max_landmark_distance_m``.
         message: why not, when not converged (empty otherwise).
         trajectory: ``(T+1, 3)`` poses ``[x, y, phi]``.
-        pose_covs: ``(T+1, 3, 3)`` marginal covariances, or None.
+        pose_covs: ``(T+1, 3, 3)`` marginal covariances in the smoother's frame (the start
+            pose's, like ``trajectory``; GTSAM gives each in its own pose's frame), or None.
         landmark_ids: ``(L,)`` int64, the landmarks solved for (sorted).
         landmark_positions: ``(L, 2)``.
         landmark_covs: ``(L, 2, 2)`` or None.
@@ -369,6 +377,7 @@ def smooth(
     if cfg.optimizer == "lm":
         params = gtsam.LevenbergMarquardtParams()
         params.setlambdaInitial(cfg.lambda_initial)
+        params.setlambdaUpperBound(cfg.lambda_upper_bound)
         _set_common(params, cfg)
         optimizer = gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
     else:
@@ -388,7 +397,11 @@ def smooth(
     lm_pos = np.array([values.atPoint2(L(lid)) for lid in kept], dtype=np.float64).reshape(-1, 2)
 
     if not message:
-        if iterations >= cfg.max_iterations:
+        if cfg.optimizer == "lm" and optimizer.lambda_() >= cfg.lambda_upper_bound:
+            # LM returns normally when its damping passes the bound: it gave up, it did
+            # not meet a tolerance.
+            message = f"Levenberg-Marquardt gave up (lambda above {cfg.lambda_upper_bound:g}) with error {final_error:.6g}"
+        elif iterations >= cfg.max_iterations:
             message = f"hit the iteration cap ({cfg.max_iterations}) with error {final_error:.6g}"
         elif not np.isfinite(final_error) or not np.all(np.isfinite(traj)) or not np.all(np.isfinite(lm_pos)):
             message = "non-finite solution"
@@ -402,7 +415,13 @@ def smooth(
     if cfg.marginals and converged:
         try:
             marginals = gtsam.Marginals(graph, values)
-            pose_covs = np.array([marginals.marginalCovariance(X(t)) for t in range(n_steps + 1)])
+            # GTSAM's Pose2 marginals are in each pose's own frame; rotate them into the
+            # smoother's (the start pose's) frame, like the trajectory.
+            local = np.array([marginals.marginalCovariance(X(t)) for t in range(n_steps + 1)])
+            c, s_ = np.cos(traj[:, 2]), np.sin(traj[:, 2])
+            rot = np.zeros((n_steps + 1, 3, 3))
+            rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s_, s_, c, 1.0
+            pose_covs = rot @ local @ rot.transpose(0, 2, 1)
             lm_covs = np.array([marginals.marginalCovariance(L(lid)) for lid in kept]).reshape(-1, 2, 2)
         except RuntimeError:
             # An ill-conditioned (but converged) system: the estimate stands, without
@@ -438,14 +457,16 @@ def _pose_tuple(pose) -> tuple[float, float, float]:
 
 
 def _odometry_covariances(odometry: np.ndarray, dt: float, cfg: SmootherConfig) -> np.ndarray:
-    """``(T, 3, 3)`` covariance of each eq. 2 increment, in the previous pose's frame."""
+    """``(T, 3, 3)`` covariance of each eq. 2 increment in the frame of its end pose,
+    where ``BetweenFactorPose2`` measures its error (the local coordinates of the measured
+    increment). There the increment is ``(v dt, 0, omega dt)``: a speed error moves it
+    along x, a turn error along y (by ``v dt^2``) and in heading."""
     v, om = odometry[:, 0], odometry[:, 1]
     sv = cfg.speed_noise_frac * np.abs(v) + cfg.speed_noise_mps
     so = cfg.turn_noise_frac * np.abs(om) + cfg.turn_noise_radps
-    dphi = om * dt
     j = np.zeros((odometry.shape[0], 3, 2))
-    j[:, 0, 0], j[:, 1, 0] = dt * np.cos(dphi), dt * np.sin(dphi)
-    j[:, 0, 1], j[:, 1, 1], j[:, 2, 1] = -v * dt * dt * np.sin(dphi), v * dt * dt * np.cos(dphi), dt
+    j[:, 0, 0] = dt
+    j[:, 1, 1], j[:, 2, 1] = v * dt * dt, dt
     cov = np.einsum("tij,tj,tkj->tik", j, np.stack([sv * sv, so * so], axis=1), j)
     cov[:, [0, 1, 2], [0, 1, 2]] += np.array([cfg.floor_sigma_m**2, cfg.floor_sigma_m**2, cfg.floor_sigma_rad**2])
     return cov

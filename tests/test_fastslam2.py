@@ -55,7 +55,7 @@ def detections(bearing: np.ndarray) -> Detections:
         sigma_rad=np.full(k, SIGMA_RAD),
         column_px=np.full(k, np.nan),
         contrast=np.zeros(k),
-        polarity=np.zeros(k, dtype=np.int8),
+        polarity=np.ones(k, dtype=np.int8),
         templates=np.zeros((k, 2, 3), dtype=np.float32),
     )
 

@@ -129,6 +129,22 @@ def test_bad_update_inputs():
     # A sigma whose square underflows would void every weighting.
     with pytest.raises(ValueError, match="sigma_rad must be finite and >= 1e-12"):
         Detections(np.array([0.1]), np.array([1e-200]), *rest)
+    good = dict(bearing_rad=np.array([0.1]), sigma_rad=np.array([0.01]), column_px=np.array([150.0]),
+                contrast=np.array([10.0]), polarity=np.ones(1, np.int8), templates=wide)
+    for field, value, match in (
+        ("contrast", np.array([np.nan]), "contrast must be finite and >= 0"),
+        ("contrast", np.array([-5.0]), "contrast must be finite and >= 0"),
+        ("polarity", np.array([7.5]), "polarity must be"),
+        ("column_px", np.array(["x"]), "column_px must be real numbers"),
+        ("column_px", np.array([np.inf]), "column_px contains inf"),
+        ("frame_quality", "0.5", "frame_quality must be a number"),
+        ("frame_quality", 1.5, "frame_quality must be a number in"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            Detections(**{**good, field: value})
+    # Lists become the documented arrays; a NaN column (no image) is allowed.
+    d = Detections(**{**good, "bearing_rad": [0.1], "polarity": [-1], "column_px": [np.nan], "frame_quality": 1})
+    assert d.bearing_rad.dtype == np.float64 and d.polarity.dtype == np.int8 and isinstance(d.frame_quality, float)
 
 
 def test_heading_is_averaged_on_the_circle():

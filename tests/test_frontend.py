@@ -173,6 +173,10 @@ def test_bad_strips_raise_naming_the_problem(strip, match):
         ("contrast_reach_px", 2.5),
         ("template_width_px", True),
         ("row_combine", "max"),
+        ("smoothing_sigma_px", 1e300),
+        ("nms_radius_px", 10**9),
+        ("column_sigma_px", "0.5"),
+        ("min_contrast_gray", True),
     ],
 )
 def test_bad_config_raises_naming_the_field(field, value):

@@ -129,3 +129,54 @@ def test_bad_input_is_rejected() -> None:
         BearingObservations(np.array([1]), np.array([-1]), np.array([0.1]), np.array([0.01]))
     with pytest.raises(ValueError, match="optimizer"):
         SmootherConfig(optimizer="gauss-newton")
+
+
+def test_odometry_noise_and_pose_covariances_are_in_the_right_frames() -> None:
+    """Turn 90 degrees in place, then drive 9 m along the new heading (world +y) with speed
+    noise only. The increment's error is measured in its end pose's frame, so a quarter
+    turn in one step must not swap the speed and lateral variances; and the final pose's
+    covariance, in the start frame, must lie along world y (Monte Carlo of eq. 2:
+    var x ~ 0, var y = 9 x 0.1^2 = 0.09 m^2, plus the odometry floor)."""
+    import gtsam
+
+    from filter.smoother import _odometry_covariances, odometry_increments
+
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.1, turn_noise_frac=0.0, turn_noise_radps=1e-4)
+    quarter = np.array([[1.0, np.pi / 2]])
+    cov = _odometry_covariances(quarter, 1.0, cfg)[0]
+    inc = gtsam.Pose2(*odometry_increments(quarter, 1.0)[0])
+    rng = np.random.default_rng(0)
+    samples = []
+    for v, w in zip(1.0 + 0.1 * rng.standard_normal(4000), np.pi / 2 + 1e-4 * rng.standard_normal(4000)):
+        samples.append(gtsam.Pose2.Logmap(inc.between(gtsam.Pose2(v * np.cos(w), v * np.sin(w), w))))
+    np.testing.assert_allclose(np.diag(cov)[:2], np.diag(np.cov(np.array(samples).T))[:2], rtol=0.1, atol=2e-4)
+
+    odometry = np.array([[0.0, np.pi / 2]] + [[1.0, 0.0]] * 9)
+    none = BearingObservations(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
+    res = smooth(odometry, 1.0, none, cfg)
+    assert res.converged, res.message
+    final = res.pose_covs[-1]
+    assert final[0, 0] < 0.01 and final[1, 1] == pytest.approx(0.09, rel=0.2)
+
+
+def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
+    """LM returns normally when its damping passes the upper bound; with the bound set
+    low it gives up after 4 iterations far from the minimum (error 108 against 22 at the
+    iteration cap; measured on this episode), and that is no convergence."""
+    from tests.filter_sim import circle_run, ring_landmarks
+
+    frames = list(circle_run(ring_landmarks(8), 80, seed=3, odo_sigma=0.3))
+    pose_index, landmark_id, bearing, sigma = [], [], [], []
+    for t, f in enumerate(frames):
+        pose_index += [t + 1] * len(f.visible)
+        landmark_id += [int(j) for j in f.visible]
+        bearing += list(f.detections.bearing_rad)
+        sigma += list(f.detections.sigma_rad)
+    obs = BearingObservations(np.array(pose_index), np.array(landmark_id), np.array(bearing), np.array(sigma))
+    odometry = np.array([f.odometry for f in frames])
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.3, turn_noise_frac=0.0, turn_noise_radps=0.3,
+                         lambda_upper_bound=0.005)
+    res = smooth(odometry, frames[0].dt_s, obs, cfg)
+    assert not res.converged and res.message.startswith("Levenberg-Marquardt gave up")
+    with pytest.raises(ValueError, match="pose_index must be integers"):
+        BearingObservations(np.array([1.7]), np.array([0]), np.array([0.1]), np.array([0.01]))

@@ -20,6 +20,10 @@ from filter.measurements import Detections
 from filter.vision.edges import ROW_COMBINE_MODES, detect_edges
 from filter.vision.quality import frame_quality
 
+#: Bound on every pixel length of the config: no strip is wider (the env's limit,
+#: ``scenarios.schema.MAX_TEXTURE_TEXELS``); larger values would only build huge kernels.
+MAX_PX = 8192
+
 
 @dataclass(frozen=True)
 class FrontEndConfig:
@@ -61,22 +65,25 @@ class FrontEndConfig:
     template_width_px: int = 9
 
     def __post_init__(self) -> None:
+        def real(value: object) -> bool:
+            return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+
         def positive(name: str) -> None:
             value = getattr(self, name)
-            require(self, name, bool(np.isfinite(value) and value > 0.0), "finite and > 0")
+            require(self, name, real(value) and bool(np.isfinite(value) and value > 0.0), "a finite number > 0")
 
-        def integer_at_least_one(name: str) -> None:
+        def integer_in_range(name: str) -> None:
             value = getattr(self, name)
-            ok = not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
-            require(self, name, ok, "an integer >= 1")
+            ok = not isinstance(value, bool) and isinstance(value, (int, np.integer)) and 1 <= value <= MAX_PX
+            require(self, name, ok, f"an integer in [1, {MAX_PX}]")
 
         positive("min_contrast_gray")
         positive("column_sigma_px")
-        require(self, "smoothing_sigma_px",
-                bool(np.isfinite(self.smoothing_sigma_px) and self.smoothing_sigma_px >= 0.0), "finite and >= 0")
-        integer_at_least_one("nms_radius_px")
-        integer_at_least_one("contrast_reach_px")
-        integer_at_least_one("template_width_px")
+        sigma = self.smoothing_sigma_px
+        require(self, "smoothing_sigma_px", real(sigma) and bool(0.0 <= sigma <= MAX_PX), f"a number in [0, {MAX_PX}]")
+        integer_in_range("nms_radius_px")
+        integer_in_range("contrast_reach_px")
+        integer_in_range("template_width_px")
         require(self, "row_combine", self.row_combine in ROW_COMBINE_MODES, f"one of {ROW_COMBINE_MODES}")
 
 
