@@ -347,7 +347,10 @@ def assign_known(
     A detection whose id has no live landmark is a ``NEW_LANDMARK``; one with no id, or
     whose id's landmarks are none predicted visible (or none below ``gate_accept``), or
     already taken this frame, is ``AMBIGUOUS`` (unused). Loops over the frame's few
-    detections, in their order.
+    detections, in their order. Two detections of one unmapped id in one frame both
+    start a landmark: the sources label by nearest true column, not one to one
+    (measured with the front-end, modified PF: 1 such frame of 916 in Office seed 0, 3 of
+    554 in Corridor seed 0; the README's known-association figures include them).
     """
     k_count = true_ids.size
     landmark = np.full(k_count, -1, dtype=np.int64)
