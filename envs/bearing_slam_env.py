@@ -88,9 +88,10 @@ class BearingSlamEnv(gym.Env):
     `H x W` is the scenario camera's `height_px x width_px` (default 32 x 320). The strip
     carries motion blur along rows (a centred box of `|omega| * exposure_s * focal_px`
     pixels), a per-frame lighting gain `N(1, noise.gain_std^2)` floored at 0.1 (off by
-    default) and additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless disabled by the
-    arguments below (`sensor_noise=False` removes gain and noise). Odometry noise std is `prop * |value| + const` for each
-    of speed and turn rate (`[noise]`). At reset the odometry is `(0, 0)`.
+    default) and additive Gaussian sensor noise (`noise.pixel_std` gray levels), unless
+    disabled by the arguments below (`sensor_noise=False` removes gain and noise).
+    Odometry noise std is `prop * |value| + const` for each of speed and turn rate
+    (`[noise]`). At reset the odometry is `(0, 0)`.
 
     ## Info
 

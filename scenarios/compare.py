@@ -141,8 +141,9 @@ def smooth_log(log: EpisodeLog, config: Any) -> tuple[dict[str, Any], Any]:
     """Run the smoother on an episode log and score it like the filters.
 
     Returns ``(record, SmootherResult)``. The record has the episode's
-    ``EPISODE_FIELDS``, ``method = "smoother"``, ``steps``, ``converged``, ``message``, ``excluded_landmarks``,
-    ``iterations``, ``final_error``, ``solve_ms_per_step`` and, only when converged, the
+    ``EPISODE_FIELDS``, ``method = "smoother"``, ``steps``, ``converged``, ``message``,
+    ``excluded_landmarks``, ``iterations``, ``final_error``, ``solve_ms_per_step``,
+    ``dead_reckoning_position_rmse_m`` and, only when converged, the
     accuracy fields of ``scenarios.scoring`` that apply (no association: it is given the
     true one).
     """
