@@ -61,11 +61,9 @@ class TruthSplitFilter(ParticleFilter):
             self.origin.update((int(i), int(self._truth[k])) for i in ids)
         return result
 
-    def _drop_rescued(
-        self, frame: assoc.FrameAssociation, eta_mean: np.ndarray, cand: np.ndarray
-    ) -> assoc.FrameAssociation:
-        ks = np.flatnonzero(frame.landmark >= 0)
-        rescued = ks[eta_mean[ks, frame.landmark[ks]] >= self.config.gate_accept]
+    def _rescued_to_drop(
+        self, frame: assoc.FrameAssociation, rescued: np.ndarray, cand: np.ndarray
+    ) -> np.ndarray:
         cand_ids = self._state.ids[cand]
         right = np.array(
             [self._truth[k] >= 0 and self.origin.get(int(cand_ids[frame.landmark[k]])) == self._truth[k] for k in rescued],
@@ -75,9 +73,7 @@ class TruthSplitFilter(ParticleFilter):
         self.counts["rescued_right"] += int(right.sum())
         chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
         self.counts["dropped"] += chosen.size
-        landmark, code, undecided = frame.landmark.copy(), frame.code.copy(), frame.undecided_partner.copy()
-        landmark[chosen], code[chosen], undecided[chosen] = -1, assoc.AMBIGUOUS, -1
-        return assoc.FrameAssociation(landmark=landmark, code=code, undecided_partner=undecided)
+        return chosen
 
 
 def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:

@@ -271,6 +271,15 @@ class FrameAssociation:
         if self.undecided_partner is None:
             object.__setattr__(self, "undecided_partner", np.full(self.landmark.shape, -1, dtype=np.int64))
 
+    def unused(self, detections: np.ndarray) -> "FrameAssociation":
+        """This association with the detections ``detections`` (indices) left
+        ``AMBIGUOUS``: associated with nothing, weighted by nothing."""
+        if detections.size == 0:
+            return self
+        landmark, code, undecided = self.landmark.copy(), self.code.copy(), self.undecided_partner.copy()
+        landmark[detections], code[detections], undecided[detections] = -1, AMBIGUOUS, -1
+        return FrameAssociation(landmark=landmark, code=code, undecided_partner=undecided)
+
 
 def assign(
     eta: np.ndarray,

@@ -241,7 +241,11 @@ class ParticleFilter:
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
         if cfg.association == "diversified" and not cfg.diversified_rescue:
-            frame = self._drop_rescued(frame, assoc.eta_from_sight(bearing, variance, sight, mean_bearing), cand)
+            # Rescued: associated although eta at the mean state is not below γ1.
+            eta_mean = assoc.eta_from_sight(bearing, variance, sight, mean_bearing)
+            ks = np.flatnonzero(frame.landmark >= 0)
+            rescued = ks[eta_mean[ks, frame.landmark[ks]] >= cfg.gate_accept]
+            frame = frame.unused(self._rescued_to_drop(frame, rescued, cand))
         return frame, cand, visible, quality
 
     def _mean_state_bearings(self, cand: np.ndarray) -> np.ndarray:
@@ -254,19 +258,13 @@ class ParticleFilter:
         bearing, _ = assoc.predicted_bearings(pose_mean[None, :], np.stack([lm_mean.real, lm_mean.imag], axis=1))
         return bearing
 
-    def _drop_rescued(
-        self, frame: assoc.FrameAssociation, eta_mean: np.ndarray, cand: np.ndarray
-    ) -> assoc.FrameAssociation:
-        """``diversified_rescue=False``: associations whose mean-state ``eta_mean``
-        ``(K, W)`` is not below γ1 become ``AMBIGUOUS`` (unused). ``cand`` ``(W,)``: the
-        columns' slots (unused here; for a subclass that judges by landmark)."""
-        ks = np.flatnonzero(frame.landmark >= 0)
-        rescued = ks[eta_mean[ks, frame.landmark[ks]] >= self.config.gate_accept]
-        if rescued.size == 0:
-            return frame
-        landmark, code, undecided = frame.landmark.copy(), frame.code.copy(), frame.undecided_partner.copy()
-        landmark[rescued], code[rescued], undecided[rescued] = -1, assoc.AMBIGUOUS, -1
-        return assoc.FrameAssociation(landmark=landmark, code=code, undecided_partner=undecided)
+    def _rescued_to_drop(
+        self, frame: assoc.FrameAssociation, rescued: np.ndarray, cand: np.ndarray
+    ) -> np.ndarray:
+        """Which of the rescued associations (detection indices ``rescued``)
+        ``diversified_rescue=False`` leaves unused: all of them. ``frame`` and ``cand``
+        (the columns' slots) are there for a subclass that chooses by landmark."""
+        return rescued
 
     def _assign(
         self,
