@@ -357,11 +357,11 @@ def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> I
 
 @dataclass(frozen=True)
 class PairedDifference:
-    """``variant - reference`` of one score over the episodes both ran: the same scenario
-    and seed, so the same world, route and env noise.
+    """``variant - reference`` of one score over the episodes both ran: the same scenario,
+    seed, root seed and step cap, so the same world, route and env noise.
 
     Attributes:
-        n_pairs: (scenario, seed) pairs where both have a finite value.
+        n_pairs: episodes where both have a finite value.
         reference_mean, variant_mean: the two means over those pairs (None when none).
         difference: mean and CI of ``variant - reference`` over the pairs.
         n_larger, n_smaller: pairs where the variant's value is larger, smaller.
@@ -489,7 +489,8 @@ def _score_table(summaries: Sequence[GroupSummary], metrics: Sequence[Metric]) -
 
 
 def _paired_table(rows: Sequence[Mapping], reference: str) -> list[str]:
-    """Each other filter minus ``reference``, paired by (scenario, seed) over all scenarios."""
+    """Each other filter minus ``reference``, paired by episode (``paired_difference``) over
+    all scenarios."""
     others = sorted({r["filter"] for r in rows} - {reference})
     body = []
     for name in others:

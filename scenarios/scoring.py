@@ -132,14 +132,15 @@ YOUNG_LANDMARK_S = 3.0
 #: Ages [s] at which the runner logs each new landmark's estimate (``aged_*`` arrays),
 #: scored as ``landmark_error_<age>s_m``.
 LANDMARK_AGES_S = (1.0, 3.0)
+#: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
+NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
 
 def age_in_steps(age_s: float, dt_s: float) -> int:
     """An age of ``LANDMARK_AGES_S`` in whole env steps (at least 1): the runner logs and
     the scorer reads the ``aged_*`` rows by it."""
     return max(1, int(round(age_s / dt_s)))
-#: Two-sided 95 % chi^2 bounds of a 3-dof NEES.
-NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
+
 
 IDENTITY_FIELDS = (
     "scenario", "filter", "seed", "status", "error", "steps", "particles",
