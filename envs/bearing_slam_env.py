@@ -34,6 +34,8 @@ _ACTION_ROUNDING = 1e-6
 #: Floor of the per-frame lighting gain: a draw of N(1, gain_std^2) can be negative,
 #: which would black the frame out.
 MIN_LIGHTING_GAIN = 0.1
+#: The keys ``reset(options=...)`` understands; any other key is refused.
+RESET_OPTIONS = ("start_pose",)
 
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
@@ -118,8 +120,9 @@ class BearingSlamEnv(gym.Env):
     ## Starting State
 
     The scenario's start pose (`[robot]`), or `options={"start_pose": [x, y, phi]}` in
-    `reset`. The textures (the map) are fixed by the scenario's `texture.seed`; the seed
-    given to `reset` drives all noise, so it fully determines the episode.
+    `reset` (the only option; any other key raises `ValueError`). The textures (the map)
+    are fixed by the scenario's `texture.seed`; the seed given to `reset` drives all
+    noise, so it fully determines the episode.
 
     ## Episode End
 
@@ -256,11 +259,22 @@ class BearingSlamEnv(gym.Env):
     def _start_pose(self, options: dict[str, Any] | None) -> np.ndarray:
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"options must be a dict (e.g. {{'start_pose': [x_m, y_m, phi_rad]}}), got {options!r}")
+        unknown = sorted(map(repr, set(options or ()) - set(RESET_OPTIONS)))
+        if unknown:
+            raise ValueError(f"options has unknown key(s) {', '.join(unknown)}; the keys reset() takes are {list(RESET_OPTIONS)}")
         if not options or options.get("start_pose") is None:
             return self.scenario.robot.start_pose
-        pose = np.asarray(options["start_pose"], dtype=np.float64)
+        raw = options["start_pose"]
+        rule = f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {raw!r}"
+        try:
+            pose = np.asarray(raw)
+        except (TypeError, ValueError):  # ragged nesting
+            raise ValueError(rule) from None
+        if pose.dtype.kind not in "iuf":
+            raise ValueError(rule)
+        pose = pose.astype(np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {options['start_pose']!r}")
+            raise ValueError(rule)
         if outside_walls_extent(pose[:2], self.walls):
             raise ValueError(f"options['start_pose'] {pose[:2].tolist()} lies outside the walls' extent")
         gap = point_segment_distance(pose[:2], self.walls)
@@ -273,8 +287,8 @@ class BearingSlamEnv(gym.Env):
         return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        start = self._start_pose(options)  # before seeding: a rejected reset changes nothing
         super().reset(seed=seed)
-        start = self._start_pose(options)
         self._world = World(self.scenario, start)
         self._progress = RouteProgress(self.scenario.waypoints_array, self.scenario.route.arrival_radius_m)
         self._step = 0

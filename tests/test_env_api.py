@@ -317,3 +317,41 @@ def test_an_env_dropped_without_close_leaves_the_others_rendering() -> None:
     obs, *_ = keep.step(np.array([0.3, 0.1]))
     assert obs["strip"].std() > 5.0
     keep.close()
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{"start": [6.0, 4.0, 0.0]}, {"start_pose": [6.0, 4.0, 0.0], "seed": 3}, {1: 2}],
+    ids=["typo", "extra", "non-str"],
+)
+def test_reset_refuses_unknown_option_keys(options: dict) -> None:
+    env = BearingSlamEnv("Office")
+    with pytest.raises(ValueError, match=r"options has unknown key\(s\) .*; the keys reset\(\) takes are \['start_pose'\]"):
+        env.reset(seed=0, options=options)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "start_pose",
+    ["abc", {"x": 1.0}, [[6.0], [4.0, 0.0]], [6.0, 4.0, 1j], ["6", "4", "0"], [True, True, False]],
+    ids=["str", "dict", "ragged", "complex", "strings", "bools"],
+)
+def test_reset_start_pose_of_wrong_type_names_the_option(start_pose: object) -> None:
+    env = BearingSlamEnv("Office")
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] must be a finite \(3,\) \[x_m, y_m, phi_rad\], got"):
+        env.reset(seed=0, options={"start_pose": start_pose})
+    env.close()
+
+
+def test_rejected_reset_leaves_the_episode_untouched() -> None:
+    env, twin = BearingSlamEnv("Office"), BearingSlamEnv("Office")
+    for e in (env, twin):
+        e.reset(seed=3)
+        e.step(np.array([0.5, 0.1]))
+    with pytest.raises(ValueError):
+        env.reset(seed=99, options={"start_pose": [0.0, 0.0]})
+    a, b = env.step(np.array([0.5, 0.1])), twin.step(np.array([0.5, 0.1]))
+    assert np.array_equal(a[0]["odometry"], b[0]["odometry"]) and np.array_equal(a[0]["strip"], b[0]["strip"])
+    env.close()
+    twin.close()
+
