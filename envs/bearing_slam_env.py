@@ -172,6 +172,11 @@ class BearingSlamEnv(gym.Env):
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        flags = {"motion_blur": motion_blur, "sensor_noise": sensor_noise, "terminate_on_collision": terminate_on_collision}
+        for name, value in flags.items():
+            # bool("False") is True: a string from a config file must not switch an effect on.
+            if not isinstance(value, (bool, np.bool_)):
+                raise TypeError(f"{name} must be a bool, got {value!r}")
         self.scenario: Scenario = resolve_scenario(scenario)
         self.render_mode = render_mode
         self.motion_blur = bool(motion_blur)
@@ -299,7 +304,10 @@ class BearingSlamEnv(gym.Env):
         return obs, self._info(pose, False, np.zeros(2), blur)
 
     def _validated_action(self, action: Any) -> np.ndarray:
-        a = np.asarray(action)
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged nesting
+            raise ValueError(f"action must be numeric [v_mps, omega_radps] of shape (2,), got {action!r}") from None
         if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
             raise ValueError(f"action must be numeric [v_mps, omega_radps], got dtype {a.dtype}")
         if a.shape != (2,):

@@ -355,3 +355,19 @@ def test_rejected_reset_leaves_the_episode_untouched() -> None:
     env.close()
     twin.close()
 
+
+def test_ragged_action_names_the_action() -> None:
+    env = BearingSlamEnv("Office")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be numeric \[v_mps, omega_radps\] of shape \(2,\), got \[\[0.5\], \[0.1, 0.0\]\]"):
+        env.step([[0.5], [0.1, 0.0]])
+    env.close()
+
+
+@pytest.mark.parametrize("flag", ["motion_blur", "sensor_noise", "terminate_on_collision"])
+def test_effect_flags_must_be_bools(flag: str) -> None:
+    with pytest.raises(TypeError, match=rf"{flag} must be a bool, got 'False'"):
+        BearingSlamEnv("Office", **{flag: "False"})
+    with pytest.raises(TypeError, match=rf"{flag} must be a bool, got 1"):
+        gym.make("BearingSlam/Office-v0", **{flag: 1})
+    assert BearingSlamEnv("Office", **{flag: np.bool_(False)}).__dict__[flag] is False
