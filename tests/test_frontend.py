@@ -201,3 +201,14 @@ def test_input_is_not_mutated_and_the_previous_frame_is_a_copy():
     again = fe.process(before)
     assert again.frame_quality == pytest.approx(1.0)  # compared with the copy, not the zeroed buffer
     np.testing.assert_array_equal(again.column_px, first.column_px)
+
+
+@pytest.mark.parametrize("field", ["nms_radius_px", "contrast_reach_px", "template_width_px"])
+@pytest.mark.parametrize("kind", [np.uint64, np.uint8, np.int32])
+def test_numpy_integer_config_values_give_the_same_detections(field, kind):
+    """The config accepts any numpy integer; uint64 once turned the int64 indices into floats."""
+    strip = render([100.3, 200.6], [60, 160, 90])
+    want = FrontEnd(CAMERA, FrontEndConfig(**{field: 3})).process(strip)
+    got = FrontEnd(CAMERA, FrontEndConfig(**{field: kind(3)})).process(strip)
+    for name in ("column_px", "contrast", "polarity", "templates"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))

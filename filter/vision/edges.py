@@ -126,7 +126,7 @@ def detect_edges(
     idx = np.arange(1, width)  # columns 0 and W are the image borders
     keep = (mag[idx] == local_max[idx]) & (mag[idx] > mag[idx - 1]) & (mag[idx] > 0.0)
     idx = idx[keep]
-    reach = contrast_reach_px
+    reach = int(contrast_reach_px)  # a numpy.uint64 would turn the int64 indices into floats
     hi = np.minimum(idx + reach, width - 1)
     lo = np.maximum(idx - 1 - reach, 0)
     step = profile[hi] - profile[lo]

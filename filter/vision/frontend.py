@@ -104,6 +104,7 @@ def validate_strip(strip: object, camera: CameraModel) -> np.ndarray:
 
 def cut_patches(strip: np.ndarray, column_px: np.ndarray, width_px: int) -> np.ndarray:
     """``(K, H, width_px)`` float32 patches around columns (border column repeated)."""
+    width_px = int(width_px)  # a numpy.uint64 would turn the int64 columns into floats
     start = np.rint(column_px).astype(np.int64) - width_px // 2
     cols = np.clip(start[:, None] + np.arange(width_px)[None, :], 0, strip.shape[1] - 1)  # (K, T)
     return np.ascontiguousarray(np.moveaxis(strip[:, cols], 1, 0), dtype=np.float32)
