@@ -49,16 +49,20 @@ class CameraModel:
     max_range_m: float = 10.0
 
     def __post_init__(self) -> None:
-        if int(self.width_px) != self.width_px or self.width_px < 8:
-            raise ValueError(f"camera width_px must be an integer >= 8, got {self.width_px!r}")
-        if int(self.height_px) != self.height_px or self.height_px < 1:
-            raise ValueError(f"camera height_px must be an integer >= 1, got {self.height_px!r}")
-        if not (0.0 < self.hfov_rad < np.pi):
+        def real(value: object) -> bool:  # a number, finite (bools and strings are not)
+            ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+            return ok and bool(np.isfinite(value))
+
+        for name, least in (("width_px", 8), ("height_px", 1)):
+            value = getattr(self, name)
+            if not (real(value) and int(value) == value and value >= least):
+                raise ValueError(f"camera {name} must be an integer >= {least}, got {value!r}")
+        if not (real(self.hfov_rad) and 0.0 < self.hfov_rad < np.pi):
             raise ValueError(f"camera hfov_rad must lie in (0, pi), got {self.hfov_rad!r}")
-        if not (self.mount_height_m > 0.0):
-            raise ValueError(f"camera mount_height_m must be > 0, got {self.mount_height_m!r}")
-        if not (self.max_range_m > 0.0):
-            raise ValueError(f"camera max_range_m must be > 0, got {self.max_range_m!r}")
+        for name in ("mount_height_m", "max_range_m"):
+            value = getattr(self, name)
+            if not (real(value) and value > 0.0):
+                raise ValueError(f"camera {name} must be a finite number > 0, got {value!r}")
 
     @property
     def focal_px(self) -> float:

@@ -7,7 +7,7 @@ import pytest
 
 from envs import BearingSlamEnv
 from envs.blur import blur_length_px, box_kernel, motion_blur
-from envs.camera import wrap_angle
+from envs.camera import CameraModel, wrap_angle
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_NAMES
 
@@ -183,3 +183,23 @@ def test_lighting_gain_never_blacks_the_frame_out() -> None:
     floored = np.isclose(ratios, 0.1, atol=0.01)
     assert min(ratios) > 0.09 and 1 <= floored.sum() <= 10
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "rule"),
+    [
+        ("width_px", float("inf"), "an integer >= 8"),
+        ("width_px", float("nan"), "an integer >= 8"),
+        ("width_px", "abc", "an integer >= 8"),
+        ("height_px", None, "an integer >= 1"),
+        ("height_px", True, "an integer >= 1"),
+        ("hfov_rad", "1", r"lie in \(0, pi\)"),
+        ("hfov_rad", None, r"lie in \(0, pi\)"),
+        ("mount_height_m", float("inf"), "a finite number > 0"),
+        ("max_range_m", float("inf"), "a finite number > 0"),
+        ("max_range_m", "10", "a finite number > 0"),
+    ],
+)
+def test_camera_model_refuses_bad_fields_with_a_value_error(field: str, value: object, rule: str) -> None:
+    with pytest.raises(ValueError, match=rf"camera {field} must (be )?{rule}, got"):
+        CameraModel(**{field: value})
