@@ -124,3 +124,13 @@ def test_scalar_and_frame_bad_input():
         frame_quality(np.zeros((4, 8)), np.full((4, 8), np.inf))
     with pytest.raises(ValueError, match=r"\(H, W\)"):
         frame_quality(np.zeros((4, 8)), np.zeros((4, 9)))
+
+
+@pytest.mark.parametrize("level", [1e160, 1e200])
+def test_values_whose_moments_overflow_raise_instead_of_returning_nan(level):
+    a = np.array([[[level, -level, 0.5 * level]]])
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="values too large"):
+        uiqi_pairs(a, a)
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="values too large"):
+        uiqi(a[0], a[0])
+    assert uiqi_pairs(a / level * 1e100, a / level * 1e100)[0] == pytest.approx(1.0)  # large but representable

@@ -83,7 +83,8 @@ def uiqi_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ``H * T`` pixels. ``K = 0`` gives an empty array.
 
     Raises:
-        ValueError: shapes are not 3-D and equal, a patch is empty, or values are NaN/inf.
+        ValueError: shapes are not 3-D and equal, a patch is empty, values are NaN/inf,
+            or so large (beyond ~1e150) that their moments overflow.
     """
     fa = _as_float_array("uiqi_pairs: a", a)
     fb = _as_float_array("uiqi_pairs: b", b)
@@ -96,7 +97,10 @@ def uiqi_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         raise ValueError(f"uiqi_pairs: patches must have at least one pixel, got shape {fa.shape}")
     _check_finite("uiqi_pairs: a", fa)
     _check_finite("uiqi_pairs: b", fb)
-    return uiqi_rows(fa.reshape(k, h * t), fb.reshape(k, h * t))
+    q = uiqi_rows(fa.reshape(k, h * t), fb.reshape(k, h * t))
+    if np.isnan(q).any():  # inf / inf: only when a squared value overflows float64
+        raise ValueError("uiqi_pairs: values too large, their moments overflow float64 (|value| must stay below ~1e150)")
+    return q
 
 
 def uiqi_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -124,7 +128,8 @@ def uiqi(a: np.ndarray, b: np.ndarray) -> float:
     """Global UIQI of two equally shaped images (any ndim >= 1), clipped to [0, 1].
 
     Raises:
-        ValueError: shapes differ, an image is empty, or values are NaN/inf.
+        ValueError: shapes differ, an image is empty, values are NaN/inf, or so large
+            (beyond ~1e150) that their moments overflow.
     """
     fa = _as_float_array("uiqi: a", a)
     fb = _as_float_array("uiqi: b", b)
