@@ -2,17 +2,21 @@
 
 Gymnasium 1.x has no plugin entry points: ids exist once this module has run, which
 importing :mod:`envs` (or ``gym.make("envs:BearingSlam/Office-v0")``) does. Registration
-is idempotent. ``BearingSlam/Custom-v0`` takes ``scenario=`` (a TOML path or a
-``Scenario``) and truncates at that scenario's ``max_episode_steps`` itself.
+is idempotent. A built-in id fixes its scenario (and its time limit): passing
+``scenario=`` to it raises. ``BearingSlam/Custom-v0`` takes ``scenario=`` (a name, a TOML
+path or a ``Scenario``) and truncates at that scenario's ``max_episode_steps`` itself.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import gymnasium as gym
 
 from scenarios.schema import BUILTIN_NAMES, builtin_scenario
 
 ENTRY_POINT = "envs.bearing_slam_env:BearingSlamEnv"
+BUILTIN_ENTRY_POINT = "envs.registration:make_builtin"
 NAMESPACE = "BearingSlam"
 CUSTOM_ID = f"{NAMESPACE}/Custom-v0"
 
@@ -27,14 +31,31 @@ def registered_ids() -> tuple[str, ...]:
     return tuple(env_id(name) for name in BUILTIN_NAMES)
 
 
+def make_builtin(builtin: str, **kwargs: Any) -> gym.Env:
+    """The entry point of ``BearingSlam/<builtin>-v0``: ``BearingSlamEnv(builtin, **kwargs)``.
+
+    Raises:
+        ValueError: ``kwargs`` has ``scenario``; the id would otherwise run another world
+            under this one's name and time limit.
+    """
+    if "scenario" in kwargs:
+        raise ValueError(
+            f"{env_id(builtin)} is the {builtin} scenario and takes no scenario= "
+            f"(got {kwargs['scenario']!r}); use gym.make({CUSTOM_ID!r}, scenario=...)"
+        )
+    from envs.bearing_slam_env import BearingSlamEnv
+
+    return BearingSlamEnv(builtin, **kwargs)
+
+
 def register_envs() -> None:
     """Register the built-ins and ``Custom-v0``; ids already registered are left alone."""
     for name in BUILTIN_NAMES:
         if env_id(name) not in gym.registry:
             gym.register(
                 id=env_id(name),
-                entry_point=ENTRY_POINT,
-                kwargs={"scenario": name},
+                entry_point=BUILTIN_ENTRY_POINT,
+                kwargs={"builtin": name},
                 max_episode_steps=builtin_scenario(name).max_episode_steps,
             )
     if CUSTOM_ID not in gym.registry:

@@ -371,3 +371,13 @@ def test_effect_flags_must_be_bools(flag: str) -> None:
     with pytest.raises(TypeError, match=rf"{flag} must be a bool, got 1"):
         gym.make("BearingSlam/Office-v0", **{flag: 1})
     assert BearingSlamEnv("Office", **{flag: np.bool_(False)}).__dict__[flag] is False
+
+
+def test_builtin_id_refuses_another_scenario() -> None:
+    with pytest.raises(ValueError, match=r"BearingSlam/Office-v0 is the Office scenario.*Custom-v0"):
+        gym.make("BearingSlam/Office-v0", scenario="Loop")
+    env = gym.make("BearingSlam/Office-v0", disable_env_checker=True)
+    try:
+        assert env.unwrapped.scenario == builtin_scenario("Office")
+    finally:
+        env.close()
