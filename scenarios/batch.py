@@ -264,12 +264,35 @@ def run_job(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
 Job = Callable[[EpisodeSpec], tuple[dict[str, Any], "bytes | None"]]
 
 
+#: How often a pool worker checks that the batch process that started it is still there.
+PARENT_POLL_S = 0.5
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: end this worker as soon as its batch process is gone.
+
+    A batch process killed alone (``kill PID``, ``kill -9 PID``; Ctrl-C signals the whole
+    process group) runs no clean-up; without this its workers would finish their episode
+    for nobody and then wait forever on the pool's queue.
+    """
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterator[tuple[dict, bytes | None]]:
     if jobs == 1:
         for spec in specs:
             yield job(spec)
         return
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_exit_with_parent, initargs=(os.getpid(),))
     try:
         futures = [pool.submit(job, spec) for spec in specs]
         for fut in as_completed(futures):

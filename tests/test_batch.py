@@ -154,3 +154,61 @@ def test_a_malformed_results_line_is_named(tmp_path: Path) -> None:
     (tmp_path / EPISODES_JSONL).write_text('{"a": 1}\nnot json\n{"b": 2}\n')
     with pytest.raises(ValueError, match=r"episodes.jsonl:2"):
         ResultStore(tmp_path)
+
+
+_SLOW_BATCH = '''
+import os, sys, time
+from pathlib import Path
+from scenarios.batch import run_batch
+from scenarios.runner import EpisodeSpec
+
+def slow_job(spec):
+    (Path(sys.argv[2]) / str(os.getpid())).touch()
+    time.sleep(120)
+
+if __name__ == "__main__":
+    run_batch([EpisodeSpec("Office", seed_index=i) for i in range(2)], sys.argv[1], jobs=2,
+              progress=False, job=slow_job)
+'''
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"  # a zombie has exited; only its parent (now init) has to reap it
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig: int) -> None:
+    # `kill PID` / `kill -9 PID` reach the batch process only, not its pool workers.
+    script, pids = tmp_path / "slow_batch.py", tmp_path / "pids"
+    script.write_text(_SLOW_BATCH)
+    pids.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out"), str(pids)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while len(workers) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, "the batch ended before its workers started"
+            time.sleep(0.05)
+            workers = [int(p.name) for p in pids.iterdir()]
+        assert len(workers) == 2, "the workers did not start"
+        proc.send_signal(sig)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), "pool workers outlived their killed batch process"
+    finally:
+        for pid in [proc.pid, *workers]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        proc.wait()
