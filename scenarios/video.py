@@ -464,6 +464,8 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
     from envs import BearingSlamEnv
     from scenarios.runner import load_scenario_for, run_episode
 
+    if isinstance(stride, bool) or int(stride) != stride or stride < 1:  # before the fps it sets
+        raise ValueError(f"video stride must be an integer >= 1, got {stride!r}")
     scenario = load_scenario_for(spec.scenario)
     env = BearingSlamEnv(scenario)
     try:
@@ -582,7 +584,7 @@ def _assignment(text: str) -> tuple[str, str]:
 
 def add_video_arguments(p: argparse.ArgumentParser) -> None:
     """The ``video`` options, for a parser or a subcommand parser (then call ``run_video``)."""
-    from scenarios.cli import measurement_source
+    from scenarios.cli import _positive_int, measurement_source
 
     p.add_argument("dir", type=Path, nargs="?", help="results folder holding the episode (else --out is required)")
     p.add_argument("--scenario", required=True, help="built-in name or .toml file")
@@ -596,7 +598,7 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--out", type=Path, default=None, help="the .mp4 (default DIR/videos/...)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default real time)")
-    p.add_argument("--stride", type=int, default=1, help="draw every K-th step (default 1)")
+    p.add_argument("--stride", type=_positive_int, default=1, help="draw every K-th step (default 1)")
     p.add_argument("--width-px", type=int, default=FRAME_WIDTH_PX, help="frame width (default %(default)s)")
 
 

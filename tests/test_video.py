@@ -128,6 +128,21 @@ def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
         video.main_video(["--scenario", "Corridor", "--stride", "x"])
 
 
+@pytest.mark.parametrize("stride", ["0", "-2"])
+def test_a_stride_below_one_is_named_not_a_crash(stride: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from scenarios.cli import main
+
+    # 0 divided by zero (a traceback); -2 was reported as a negative fps the user never gave.
+    status = main(["video", "--scenario", "Corridor", "--max-steps", "2", "--stride", stride,
+                   "--out", str(tmp_path / "x.mp4")])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "--stride" in err and "fps" not in err
+    spec = EpisodeSpec("Corridor", particles=10, max_steps=2)
+    with pytest.raises(ValueError, match="stride must be an integer >= 1, got 0"):
+        video.write_episode_video(spec, tmp_path / "y.mp4", stride=0)
+    assert not (tmp_path / "x.mp4").exists() and not (tmp_path / "y.mp4").exists()
+
+
 def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from scenarios.cli import main
 
