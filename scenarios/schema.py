@@ -16,7 +16,8 @@ headings counter-clockwise from +x)::
     start_heading_deg = 0.0
     radius_m = 0.15
 
-    [camera]                             # optional, defaults of envs.camera.CameraModel
+    [camera]                             # optional, defaults of envs.camera.CameraModel;
+                                         # mount_height_m below wall_height_m (the ceiling)
     width_px = 320, height_px = 32, hfov_deg = 60.0, mount_height_m = 0.4, max_range_m = 10.0
 
     [texture]                            # optional
@@ -339,6 +340,13 @@ def _geometry_problem(s: Scenario) -> str | None:
                 f"walls[{i}]: wall of {length:.1f} m needs more than {MAX_TEXTURE_TEXELS} texels at "
                 f"texture.texels_per_m = {s.texture.texels_per_m}; split it"
             )
+    if s.camera.mount_height_m >= s.wall_height_m:
+        # The ceiling is at wall_height_m: from on or above it the strip shows no wall,
+        # while the env still reports the landmarks as visible.
+        return (
+            f"camera.mount_height_m: {s.camera.mount_height_m} m is not below wall_height_m = "
+            f"{s.wall_height_m} m (the ceiling); the camera would see no wall"
+        )
     if s.actions.max_turn_rate_radps * s.dt_s >= np.pi:
         # The env reads the turn off the wrapped heading change.
         return (

@@ -131,6 +131,10 @@ def _mutations() -> list[tuple[str, object, str]]:
         ("infinite range", set_(("camera", "max_range_m"), float("inf")), "Office.toml: camera.max_range_m: Input should be a finite number"),
         ("huge strip", set_(("camera", "width_px"), 100000), "Office.toml: camera.width_px: at most 8192 px, got 100000"),
         ("robot too small", set_(("robot", "radius_m"), 0.05), "Office.toml: robot.radius_m: Input should be greater than or equal to 0.1"),
+        ("camera above the ceiling", set_(("camera", "mount_height_m"), 3.0),
+         "Office.toml: camera.mount_height_m: 3.0 m is not below wall_height_m = 2.5 m (the ceiling)"),
+        ("ceiling at the camera", set_(("wall_height_m",), 0.4),
+         "Office.toml: camera.mount_height_m: 0.4 m is not below wall_height_m = 0.4 m (the ceiling)"),
         ("turn past pi in a step", both(set_(("dt_s",), 0.4), set_(("actions", "max_turn_rate_radps"), 8.0)),
          "Office.toml: actions.max_turn_rate_radps: 8.0 rad/s turns 3.200 rad in one step of dt_s = 0.4; it must be below pi"),
     ]
