@@ -220,7 +220,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     from scenarios.report import write_report
 
     if not args.dir.is_dir():
-        raise UsageError(f"results folder {args.dir} does not exist")
+        what = "is not a folder" if args.dir.exists() else "does not exist"
+        raise UsageError(f"results folder {args.dir} {what}")
     print(write_report(args.dir, reference=args.reference))
     return 0
 
@@ -334,9 +335,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
-    except (ValueError, TypeError, FileNotFoundError, RuntimeError) as exc:
-        # Bad input found after parsing (a malformed results folder, a missing extra):
-        # the messages name the file or field, so one line is enough.
+    except (ValueError, TypeError, OSError, RuntimeError) as exc:
+        # Bad input found after parsing (a malformed results folder, a missing extra, an
+        # --out that is a file or not writable): the messages name the file or field, so
+        # one line is enough.
         print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -24,6 +24,10 @@ BAD = [
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),
+    (["report", "{file}"], "a_file is not a folder"),
+    (["run", "--scenarios", "Office", "--out", "{file}"], "File exists: '{file}'"),
+    (["run", "--scenarios", "Office", "--out", "{file}/sub"], "Not a directory: '{file}/sub'"),
+    (["video", "--scenario", "Office", "--out", "{file}/x.mp4"], "File exists: '{file}'"),
     (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
     (["ablate", "--out", "{out}", "--scenarios", "Office,Office-images-x4"], "no shipped images-x8 variant of 'Office-images-x4'"),
     (["ablate", "--out", "{out}", "--poor-images-scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
@@ -36,12 +40,13 @@ BAD = [
 @pytest.mark.parametrize("argv, needle", BAD, ids=[" ".join(a[:3]) + f" [{n}]" for a, n in BAD])
 def test_bad_arguments_give_one_line_and_exit_2(argv, needle, tmp_path, capsys) -> None:
     fill = {"out": str(tmp_path / "out"), "missing_toml": str(tmp_path / "none.toml"),
-            "missing_dir": str(tmp_path / "none")}
+            "missing_dir": str(tmp_path / "none"), "file": str(tmp_path / "a_file")}
+    (tmp_path / "a_file").write_text("not a folder\n")
     code = main([a.format(**fill) for a in argv])
     err = capsys.readouterr().err
     assert code == EXIT_USAGE
     assert err.startswith("bearing-slam: error:") and err.count("\n") == 1, err
-    assert needle in err
+    assert needle.format(**fill) in err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists()  # nothing ran
 
