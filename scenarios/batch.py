@@ -15,6 +15,8 @@ Results folder ``DIR``:
 * ``DIR/logs/<scenario>__<filter>__seed<i>__<key hash>.npz``: each episode's
   ``EpisodeLog``, written (atomically) *before* its record, so a recorded episode always
   has its log.
+* ``DIR/scenario_files.json``: a digest of each scenario *file* of the batch, so that a
+  resume refuses a file that changed since its episodes ran (``check_scenario_files``).
 
 Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
 particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
@@ -57,6 +59,8 @@ from scenarios.scoring import FIELDS, failed_record
 EPISODES_JSONL = "episodes.jsonl"
 EPISODES_CSV = "episodes.csv"
 LOGS_DIR = "logs"
+#: ``{scenario file as given: scenario_file_digest}`` of the batch's scenario files.
+SCENARIO_FILES_JSON = "scenario_files.json"
 
 
 @dataclass(frozen=True)
@@ -238,6 +242,45 @@ class ResultStore:
         atomic_write_bytes(self.csv, buf.getvalue().encode("utf-8"))
 
 
+def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
+    """Refuse to resume episodes of a scenario file that has changed since they ran.
+
+    A scenario given as a file is keyed by its path as given, so an edited file (or a
+    relative path run from another folder) would otherwise resume silently: the old
+    episodes kept, the new ones run on the new world, all under one name. Each file's
+    ``scenario_file_digest`` is kept in ``DIR/scenario_files.json``; a file whose digest
+    differs from the stored one while the folder holds its episodes is a ``ValueError``.
+    A folder written before the digests were kept takes the files as they are now.
+    Scenarios given by name are versioned with the code, like the filters.
+    """
+    from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file_digest
+
+    path = store.out_dir / SCENARIO_FILES_JSON
+    try:
+        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(known, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    recorded = {r.get("scenario") for r in store.records}
+    changed = False
+    for name in sorted({s.scenario for s in specs} - set(SCENARIO_NAMES)):
+        try:
+            digest = scenario_file_digest(name)
+        except ScenarioError:  # its episodes fail, and are recorded as failed
+            continue
+        if known.get(name) not in (None, digest) and name in recorded:
+            raise ValueError(
+                f"scenario file {name} is not the one the episodes of it in {store.out_dir} ran (edited "
+                "since, or a relative path that now names another file); resuming would mix the two: "
+                "restore it, or run into a new --out"
+            )
+        if known.get(name) != digest:
+            known[name], changed = digest, True
+    if changed:
+        atomic_write_bytes(path, (json.dumps(known, indent=1, sort_keys=True) + "\n").encode("utf-8"))
+
+
 # ------------------------------------------------------------------------- running
 
 
@@ -362,6 +405,7 @@ def run_batch(
     store = ResultStore(out_dir)
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
+    check_scenario_files(store, specs)
     skip = store.keys() if not retry_failed else store.keys("ok")
     seen: set[str] = set()
     todo = []

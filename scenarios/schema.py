@@ -88,6 +88,7 @@ __all__ = [
     "RouteSpec",
     "load_scenario",
     "parse_scenario",
+    "scenario_file_digest",
     "point_segment_distance",
     "builtin_scenario",
 ]
@@ -488,6 +489,17 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     return parse_scenario(_resolved(path), str(path))
+
+
+def scenario_file_digest(path: str | Path) -> str:
+    """SHA-256 (hex) of a scenario file's content with its ``extends`` chain applied,
+    ``name`` and ``description`` left out: what the file makes of an episode. Raises
+    :class:`ScenarioError` for an unreadable file."""
+    import hashlib
+    import json
+
+    data = {k: v for k, v in _resolved(Path(path)).items() if k not in ("name", "description")}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode("utf-8")).hexdigest()
 
 
 def builtin_scenario(name: str) -> Scenario:

@@ -212,3 +212,33 @@ def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig:
             except ProcessLookupError:
                 pass
         proc.wait()
+
+
+def _fake_job(spec):
+    from scenarios.batch import spec_meta
+    from scenarios.scoring import failed_record
+
+    return failed_record(spec_meta(spec), "not run"), None
+
+
+def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_path: Path) -> None:
+    from scenarios.batch import SCENARIO_FILES_JSON
+    from scenarios.runner import EpisodeSpec
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text('extends = "Office"\nname = "Mine"\n')
+    specs = [EpisodeSpec(str(mine), seed_index=i) for i in range(2)]
+    out = tmp_path / "out"
+    run_batch(specs[:1], out, jobs=1, progress=False, job=_fake_job)
+    assert (out / SCENARIO_FILES_JSON).is_file()
+    # Unchanged but for its name and description: the resume goes on.
+    mine.write_text('extends = "Office"\nname = "Mine, renamed"\ndescription = "same world"\n')
+    assert len(run_batch(specs, out, jobs=1, progress=False, job=_fake_job)) == 2
+    # A changed world: the resume would mix its two versions under one name.
+    mine.write_text('extends = "Office"\nname = "Mine"\n[noise]\npixel_std = 16.0\n')
+    specs.append(EpisodeSpec(str(mine), seed_index=2))
+    with pytest.raises(ValueError, match=r"scenario file .*mine.toml is not the one the episodes of it"):
+        run_batch(specs, out, jobs=1, progress=False, job=_fake_job)
+    assert len(_rows(out)) == 2  # nothing ran
+    # A new folder takes the file as it is now.
+    assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=_fake_job)) == 3
