@@ -24,6 +24,7 @@ from scenarios.schema import (
     builtin_scenario,
     load_scenario,
     outside_walls_extent,
+    parse_scenario,
     point_segment_distance,
 )
 
@@ -40,9 +41,12 @@ RESET_OPTIONS = ("start_pose",)
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
     """A :class:`Scenario` from itself, a name (``"Office"``, ``"Office-images-x8"``:
-    :data:`scenarios.schema.SCENARIO_NAMES`) or a TOML path."""
+    :data:`scenarios.schema.SCENARIO_NAMES`) or a TOML path.
+
+    A ``Scenario`` object is validated again (``ScenarioError`` naming the field): one
+    made by ``model_copy(update=...)`` or ``model_construct`` skipped validation."""
     if isinstance(scenario, Scenario):
-        return scenario
+        return parse_scenario(scenario.model_dump(), f"Scenario {scenario.name!r}")
     if isinstance(scenario, str) and scenario in SCENARIO_NAMES:
         return builtin_scenario(scenario)
     if isinstance(scenario, (str, Path)):

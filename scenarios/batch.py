@@ -47,7 +47,8 @@ import multiprocessing
 import os
 import re
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
@@ -336,10 +337,21 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         return
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_exit_with_parent, initargs=(os.getpid(),))
+    futures = [pool.submit(job, spec) for spec in specs]
+    given: set[Future] = set()
     try:
-        futures = [pool.submit(job, spec) for spec in specs]
         for fut in as_completed(futures):
-            yield fut.result()
+            result = fut.result()
+            given.add(fut)
+            yield result
+    except BrokenProcessPool as exc:
+        # A worker died (killed, out of memory): what the others finished is still kept.
+        for fut in futures:
+            if fut not in given and fut.done() and not fut.cancelled() and fut.exception() is None:
+                yield fut.result()
+        raise RuntimeError(
+            f"a worker process died ({exc}); the finished episodes are written: run the same command again to resume"
+        ) from None
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 

@@ -32,7 +32,7 @@ headings counter-clockwise from +x)::
     [noise]                              # optional; odometry std = prop * |value| + const
     speed_prop = 0.05, speed_mps = 0.005, turn_prop = 0.05, turn_radps = 0.005
     pixel_std = 2.0                      # additive sensor noise, gray levels
-    exposure_s = 0.01                    # motion blur exposure time
+    exposure_s = 0.01                    # motion blur exposure time, <= dt_s
     gain_std = 0.0                       # per-frame lighting/exposure gain ~ N(1, gain_std^2)
 
     [actions]                            # optional; action box is +-max
@@ -348,6 +348,10 @@ def _geometry_problem(s: Scenario) -> str | None:
             f"camera.mount_height_m: {s.camera.mount_height_m} m is not below wall_height_m = "
             f"{s.wall_height_m} m (the ceiling); the camera would see no wall"
         )
+    if s.noise.exposure_s > s.dt_s:
+        # A frame cannot expose for longer than the step between frames (and the blur
+        # kernel grows with the exposure).
+        return f"noise.exposure_s: {s.noise.exposure_s} s is longer than a step, dt_s = {s.dt_s} s"
     if s.actions.max_turn_rate_radps * s.dt_s >= np.pi:
         # The env reads the turn off the wrapped heading change.
         return (

@@ -242,3 +242,19 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
     assert len(_rows(out)) == 2  # nothing ran
     # A new folder takes the file as it is now.
     assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=_fake_job)) == 3
+
+
+def _job_dying_on_seed_1(spec):
+    if spec.seed_index == 1:
+        time.sleep(1.0)  # let seed 0 finish first
+        os._exit(1)  # as the OS's out-of-memory killer would end a worker
+    return _fake_job(spec)
+
+
+def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finished(tmp_path: Path) -> None:
+    from scenarios.runner import EpisodeSpec
+
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(2)]
+    with pytest.raises(RuntimeError, match=r"a worker process died .*run the same command again to resume"):
+        run_batch(specs, tmp_path, jobs=2, progress=False, job=_job_dying_on_seed_1)
+    assert [r["seed"] for r in _rows(tmp_path)] == [0]

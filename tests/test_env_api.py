@@ -381,3 +381,11 @@ def test_builtin_id_refuses_another_scenario() -> None:
         assert env.unwrapped.scenario == builtin_scenario("Office")
     finally:
         env.close()
+
+
+def test_a_scenario_object_is_validated_again() -> None:
+    # model_copy(update=...) skips pydantic validation; the env must not trust it.
+    office = builtin_scenario("Office")
+    bad = office.model_copy(update={"noise": office.noise.model_copy(update={"exposure_s": 5.0})})
+    with pytest.raises(ScenarioError, match=r"Scenario 'Office': noise.exposure_s: 5.0 s is longer than a step"):
+        BearingSlamEnv(bad)

@@ -135,6 +135,8 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: camera.mount_height_m: 3.0 m is not below wall_height_m = 2.5 m (the ceiling)"),
         ("ceiling at the camera", set_(("wall_height_m",), 0.4),
          "Office.toml: camera.mount_height_m: 0.4 m is not below wall_height_m = 0.4 m (the ceiling)"),
+        ("exposure longer than a step", set_(("noise", "exposure_s"), 0.2),
+         "Office.toml: noise.exposure_s: 0.2 s is longer than a step, dt_s = 0.1 s"),
         ("turn past pi in a step", both(set_(("dt_s",), 0.4), set_(("actions", "max_turn_rate_radps"), 8.0)),
          "Office.toml: actions.max_turn_rate_radps: 8.0 rad/s turns 3.200 rad in one step of dt_s = 0.4; it must be below pi"),
     ]
