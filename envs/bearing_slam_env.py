@@ -250,14 +250,15 @@ class BearingSlamEnv(gym.Env):
         assert self._world is not None and self._progress is not None
         vis = self._oracle.visible(self._world.space, pose)
         self._visible = vis
+        # Copies, as for the pose: a caller changing them must not change what render() draws.
         return {
             "pose": pose.copy(),
-            "visible_ids": vis.ids,
-            "visible_bearings_rad": vis.bearings_rad,
-            "visible_columns_px": vis.columns_px,
-            "visible_ranges_m": vis.ranges_m,
-            "visible_contrast": vis.contrast,
-            "visible_polarity": vis.polarity,
+            "visible_ids": vis.ids.copy(),
+            "visible_bearings_rad": vis.bearings_rad.copy(),
+            "visible_columns_px": vis.columns_px.copy(),
+            "visible_ranges_m": vis.ranges_m.copy(),
+            "visible_contrast": vis.contrast.copy(),
+            "visible_polarity": vis.polarity.copy(),
             "collision": bool(collision),
             "true_odometry": true_odometry.copy(),
             "blur_px": float(blur_px),

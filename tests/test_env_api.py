@@ -389,3 +389,16 @@ def test_a_scenario_object_is_validated_again() -> None:
     bad = office.model_copy(update={"noise": office.noise.model_copy(update={"exposure_s": 5.0})})
     with pytest.raises(ScenarioError, match=r"Scenario 'Office': noise.exposure_s: 5.0 s is longer than a step"):
         BearingSlamEnv(bad)
+
+
+def test_changing_info_arrays_does_not_change_the_render() -> None:
+    env = BearingSlamEnv("Office", render_mode="rgb_array")
+    try:
+        _, info = env.reset(seed=0)
+        assert info["visible_ids"].size > 0
+        before = env.render()
+        for key in ("visible_ids", "visible_bearings_rad", "visible_columns_px", "visible_ranges_m"):
+            info[key][...] = 0
+        assert np.array_equal(env.render(), before)
+    finally:
+        env.close()
