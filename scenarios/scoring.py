@@ -414,8 +414,10 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         **map_scores(log),
         **landmark_errors_at_ages(log, identity),
         association_accuracy=_share(decided_right),
-        # Ages are whole steps: half a step of slack keeps float rounding off the bound.
-        association_accuracy_young=_share(decided_right[decided_age_s + 0.5 * dt_s < YOUNG_LANDMARK_S]),
+        # Ages are whole steps times dt_s: a nanosecond of slack keeps float rounding off
+        # the bound (half a step of slack dropped ages within half a step below it, e.g.
+        # 2.8 s at dt_s = 0.4).
+        association_accuracy_young=_share(decided_right[decided_age_s < YOUNG_LANDMARK_S - 1e-9]),
         revisit_recognition=None if revisits is None else revisits["recognised"],
         revisit_misassociation=None if revisits is None else revisits["misassociated"],
         nees_mean=_mean(e),

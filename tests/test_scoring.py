@@ -265,3 +265,24 @@ def test_landmark_errors_at_ages_take_the_median_and_optionally_the_better_pair_
                                        "aged_id", "aged_steps")}, aged_xy=np.full((4, 2), np.nan))
     assert landmark_errors_at_ages(lost) == {"landmark_error_1s_m": None, "landmark_error_3s_m": None}
     json.dumps(score_from_log(lost), allow_nan=False)
+
+
+@pytest.mark.parametrize(("dt_s", "steps_young"), [(0.4, 7), (0.7, 4), (0.9, 3), (0.1, 29)])
+def test_young_bound_holds_when_3_s_is_not_a_whole_number_of_steps(dt_s: float, steps_young: int) -> None:
+    # True 10 is first mapped at step 1 (pair 0, 1); right associations follow
+    # ``steps_young`` steps later (< 3 s: young) and one step after that (>= 3 s: not).
+    later = 1 + steps_young
+    log = _log(
+        det_step=np.array([1, later, later + 1]),
+        det_true_id=np.array([10, 10, 10]),
+        det_association=np.array([NEW_LANDMARK, 0, 0]),
+        created_step=np.array([1, 1]),
+        created_id=np.array([0, 1]),
+        dt_s=np.asarray(dt_s),
+    )
+    assert steps_young * dt_s < YOUNG_LANDMARK_S <= (steps_young + 1) * dt_s + 1e-12
+    log.arrays["det_association"][2] = AMBIGUOUS  # only the young association decides
+    assert score_from_log(log)["association_accuracy_young"] == 1.0
+    log.arrays["det_association"][1] = AMBIGUOUS  # the one >= 3 s old is no young decision
+    log.arrays["det_association"][2] = 0
+    assert score_from_log(log)["association_accuracy_young"] is None
