@@ -1,7 +1,7 @@
 """Aggregate a results folder into ``report.md`` and PNG plots.
 
 A results folder (written by ``bearing-slam run``) holds ``episodes.jsonl`` (one flat
-score record per episode, field names in issue 5) and per-episode ``.npz`` logs. The
+score record per episode, fields ``scenarios.scoring.FIELDS``) and per-episode ``.npz`` logs. The
 report gives, per scenario x filter, the mean and the 95 % confidence interval over
 seeds of the key scores (Student t with ``n - 1`` degrees of freedom; with ``n = 1`` the
 interval is undefined and the table says so), lists the failed episodes, and links the
