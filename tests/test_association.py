@@ -236,3 +236,72 @@ def test_diversified_rescue_decides_a_detection_only_a_few_particles_explain(res
         assert res.associations[0] == 0 and pf.diagnostics()["resampled"][-1] == 1.0
     else:
         assert res.associations[0] == AMBIGUOUS and pf.diagnostics()["resampled"][-1] == 0.0
+
+
+def test_assign_gates_are_strict_inequalities():
+    # eta == γ1 does not associate (η < γ1 does); eta == γ2 against every landmark is not
+    # new (η > γ2 is): both boundaries fall in the ambiguous band.
+    eta = np.array([[G1, 50.0], [G2, G2], [np.nextafter(G1, 0.0), 50.0]])
+    frame = assign(eta[:2], np.ones(2, bool), np.ones((2, 2), bool), np.array([-1, -1]), G1, G2)
+    np.testing.assert_array_equal(frame.landmark, [-1, -1])
+    np.testing.assert_array_equal(frame.code, [AMBIGUOUS, AMBIGUOUS])
+    just_inside = assign(eta[2:], np.ones(2, bool), np.ones((1, 2), bool), np.array([-1, -1]), G1, G2)
+    np.testing.assert_array_equal(just_inside.landmark, [0])
+
+
+def test_assign_known_takes_the_whole_id_even_the_member_it_did_not_use():
+    from filter.association import assign_known
+
+    # Two detections of env landmark 5, whose near/far pair is columns 0 and 1. The first
+    # fits only column 1 under the gate; its id is then taken, so the second detection is
+    # unused although it fits column 0, the member the first one did not use.
+    eta = np.array([[9.0, 1.0], [1.0, 9.0]])
+    both = np.ones(2, bool)
+    frame = assign_known(np.array([5, 5]), np.array([5, 5]), both, both, eta, gate_accept=3.8)
+    np.testing.assert_array_equal(frame.landmark, [1, -1])
+    np.testing.assert_array_equal(frame.code, [0, AMBIGUOUS])
+    # The accept gate is strict: eta == gate_accept is not associated.
+    at_gate = assign_known(np.array([5]), np.array([5]), np.ones(1, bool), np.ones(1, bool), np.array([[3.8]]), 3.8)
+    np.testing.assert_array_equal(at_gate.code, [AMBIGUOUS])
+
+
+def _one_landmark_filter(config: FilterConfig, bearing_of_particle: np.ndarray, range_m: np.ndarray):
+    """A filter holding one landmark, particle ``n`` at ``range_m[n]`` along ``bearing_of_particle[n]``."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    st.lm[slot[0]] = range_m * np.exp(1j * bearing_of_particle)
+    if st.templates is not None:
+        st.templates[slot] = textures(1)
+    return pf
+
+
+def test_a_landmark_seen_by_part_of_the_subsample_blocks_a_new_landmark():
+    """200 particles, sub-sample one per stratum of 10: particles 0-59 (6 of the 20 strata)
+    hold the landmark 5 m ahead, the rest 50 m ahead (beyond the 10 m range). Seen by 0.3
+    of the sub-sample, below visible_fraction 0.5: it cannot be associated, but the
+    detection right on it (eta = 0) is not "beyond γ2 for every landmark" either, so it is
+    ambiguous, not a second landmark."""
+    n = 200
+    pf = _one_landmark_filter(
+        FilterConfig.modified(n_particles=n), np.zeros(n), np.where(np.arange(n) < 60, 5.0, 50.0)
+    )
+    pf._state.capital[pf._state.active_slots()] = 3
+    res = pf.update(detections_at(np.array([0.0]), 0.003, textures(1)))
+    assert res.associations[0] == AMBIGUOUS and res.created_ids.size == 0
+    assert pf.landmark_book().capital.tolist() == [3]  # not predicted visible: no capital change
+
+
+def test_nearest_association_judges_by_the_mean_state():
+    """The set-up of the diversified-rescue test (190 of 200 particles hold the landmark at
+    0.3 rad, 10 at 0): under nearest neighbour a detection at 0 is ~19 from the mean
+    state's bearing (beyond γ2), so it starts a new landmark instead of being associated."""
+    n = 200
+    pf = _one_landmark_filter(
+        FilterConfig.modified(n_particles=n, association="nearest"),
+        np.where(np.arange(n) < 10, 0.0, 0.3),
+        np.full(n, 5.0),
+    )
+    res = pf.update(detections_at(np.array([0.0]), 0.003, textures(1)))
+    assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
