@@ -96,3 +96,32 @@ def test_shift_log_weights_keeps_ratios_far_below_underflow():
     np.testing.assert_array_equal(shifted, [0.0, -5000.0, -np.inf, -np.inf])
     assert np.all(normalise_log_weights(shifted)[0] == normalise_log_weights(np.array([10.0, -4990.0, np.nan, np.inf]))[0])
     np.testing.assert_array_equal(shift_log_weights(np.full(3, -np.inf)), np.zeros(3))
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_a_draw_of_exactly_zero_never_picks_a_leading_zero_weight(name):
+    # Generator.random() can return 0.0: with the first weight 0, u = 0 must go to the
+    # first particle of positive weight (searchsorted side="right"), not to particle 0.
+    w = np.array([0.0, 0.3, 0.7])
+    idx = get_resampler(name)(w, _FixedDraws(0.0))
+    assert idx.shape == (3,) and np.all(idx >= 1), idx
+
+
+def test_stratified_draws_each_stratum_independently_and_systematic_does_not():
+    """w = [1/6, 2/3, 1/6], N = 3: the strata [0, 1/3) and [2/3, 1) each straddle a
+    boundary of the cumulative sum at their middle. Systematic's shared offset takes
+    particle 0 exactly when it does not take particle 2 (offspring {0,1,1} or {1,1,2},
+    1/2 each); stratified's independent offsets also give {0,1,2} and {1,1,1}, all four
+    with probability 1/4."""
+    w = np.array([1.0, 4.0, 1.0]) / 6.0
+    repeats = 400
+    for name, outcomes in (("stratified", 4), ("systematic", 2)):
+        seen: dict[tuple[int, ...], int] = {}
+        for seed in range(repeats):
+            key = tuple(get_resampler(name)(w, np.random.default_rng(seed)).tolist())
+            seen[key] = seen.get(key, 0) + 1
+        assert len(seen) == outcomes, (name, seen)
+        # Each outcome's frequency within 3.5 standard errors of 1 / outcomes.
+        p = 1.0 / outcomes
+        tol = 3.5 * np.sqrt(p * (1 - p) / repeats)
+        assert all(abs(c / repeats - p) <= tol for c in seen.values()), (name, seen)
