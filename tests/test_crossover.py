@@ -111,3 +111,34 @@ def test_a_single_particle_is_left_alone():
 def test_crossover_rejects_the_wrong_storage():
     with pytest.raises(ValueError, match="complex128"):
         crossover_landmarks(np.ones((50, 2, 2)), np.array([0]), 0.5, 0.1, np.random.default_rng(0))
+
+
+def test_pairs_per_landmark_give_the_expected_moved_fraction():
+    # A pair moves two distinct particles, so a particle escapes P pairs with probability
+    # ((N - 2) / N)^P; the pair count makes the moved fraction p_c (to rounding of P).
+    for n in (400, 5000):
+        for p_c in (0.05, 0.1, 0.3, 0.6):
+            moved = 1.0 - ((n - 2) / n) ** crossover_pairs(n, p_c)
+            assert abs(moved - p_c) < 0.002, (n, p_c, moved)
+    # The counts FilterConfig documents for p_c = 0.1.
+    assert (crossover_pairs(50, 0.1), crossover_pairs(400, 0.1)) == (3, 21)
+    # p_c = 0 crosses nothing; any p_c > 0 crosses at least one pair, however small N p_c.
+    assert crossover_pairs(1000, 0.0) == 0 and crossover_pairs(10, 0.01) == 1
+    z = _slot_major(np.random.default_rng(4).normal(size=(50, 2, 2)))
+    before = z.copy()
+    index, changed = crossover_landmarks(z, np.array([0, 1]), 0.5, 0.0, np.random.default_rng(0))
+    assert index.shape == changed.shape == (2, 0)
+    np.testing.assert_array_equal(z, before)
+
+
+def test_partners_are_two_distinct_particles_drawn_uniformly():
+    n, slots = 5, 400
+    z = _slot_major(np.random.default_rng(5).normal(size=(n, slots, 2)))
+    index, _ = crossover_landmarks(z, np.arange(slots), 0.5, 0.9, np.random.default_rng(6))
+    p = index.shape[1] // 2
+    i, j = (index[:, :p] % n).ravel(), (index[:, p:] % n).ravel()
+    assert np.all(i != j)
+    # Every ordered pair (i, j), i != j, has probability 1 / 20; 2400 pairs: sd ~0.0044.
+    freq = np.bincount(n * i + j, minlength=n * n).reshape(n, n) / i.size
+    off = ~np.eye(n, dtype=bool)
+    np.testing.assert_allclose(freq[off], 1.0 / (n * (n - 1)), atol=0.02)
