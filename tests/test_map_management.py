@@ -101,6 +101,7 @@ def test_a_frame_without_detections_charges_the_visible_landmarks():
     pf = ParticleFilter(FilterConfig.modified(n_particles=100), CAMERA, np.random.default_rng(0))
     pf.update(detections_at(np.array([0.1, -0.2]), 0.003, textures(2)))
     before = pf.landmark_book()
+    np.testing.assert_array_equal(before.capital, pf.config.initial_capital)  # new landmarks start there
     result = pf.update(Detections.empty(CAMERA.height_px, pf.config.template_width_px))
     after = pf.landmark_book()
     assert result.associations.size == 0 and result.created_ids.size == 0
@@ -156,3 +157,30 @@ def test_the_book_keeps_the_last_pairing_quality_in_every_mode(mode: str) -> Non
     assert result.associations[0] >= 0 and 0.0 < result.quality[0] < 1.0
     book = pf.landmark_book()
     assert book.quality[book.ids == result.associations[0]][0] == pytest.approx(result.quality[0])
+    # Seen from where they were made, the near and far members explain the bearing alike:
+    # the partner is not decided against, counts as seen, and takes the same Q.
+    assert book.ids.size == 2
+    np.testing.assert_allclose(book.quality, result.quality[0])
+
+
+def test_a_ruin_probability_at_the_threshold_does_not_delete():
+    # p = 1/2, K = 10, capital 5: ruin probability 1 - 5/10 = 0.5 exactly. "Exceeds the
+    # threshold" deletes: at 0.5 the landmark stays, just below 0.5 it goes.
+    cap, p = np.array([5]), np.array([0.5])
+    assert ruin_probability(cap, 10, p)[0] == 0.5
+    assert not deletions("gamblers_ruin", cap, 10, p, 0.5)[0]
+    assert deletions("gamblers_ruin", cap, 10, p, float(np.nextafter(0.5, 0.0)))[0]
+
+
+def test_a_poor_last_pairing_quality_lowers_the_win_probability_and_deletes():
+    """Two near/far pairs at capital 3; one pair's last pairing Q is set to 0.2. An empty
+    frame costs every (visible) landmark a unit: capital 2. With p = 0.9 the ruin
+    probability from 2 is ~0.012 (kept); with p = 0.9 * 0.2 = 0.18 it is ~1 (deleted)."""
+    pf = ParticleFilter(FilterConfig.modified(n_particles=100), CAMERA, np.random.default_rng(0))
+    created = pf.update(detections_at(np.array([0.1, -0.2]), 0.003, textures(2))).created_ids
+    st = pf._state
+    poor = created[:2]  # the first detection's pair
+    st.quality[st.slots_of(poor)] = 0.2
+    result = pf.update(Detections.empty(CAMERA.height_px, pf.config.template_width_px))
+    assert sorted(result.deleted_ids.tolist()) == sorted(poor.tolist())
+    assert pf.landmark_book().ids.tolist() == sorted(created[2:].tolist())
