@@ -292,14 +292,113 @@ def test_diversity_tracking_off_changes_nothing_but_the_diagnostic():
     assert np.all(on.landmark_diversity() > 0)
 
 
-def test_landmark_diversity_is_the_exact_count_of_distinct_particle_values():
+@pytest.mark.parametrize("capacity", [16, 1])
+def test_landmark_diversity_is_the_exact_count_of_distinct_particle_values(capacity: int):
     # The lineage bookkeeping (int32 labels, active prefix only) against np.unique on the
-    # particle values themselves, after resampling, crossover, creation and deletion.
+    # particle values themselves, after resampling, crossover, creation and deletion; with
+    # capacity 1 the slots also grow (to 8) during the run, which must keep the
+    # crossover's label band.
     landmarks = ring_landmarks()
-    pf = _pf(FilterConfig.modified(n_particles=200), seed=5)
+    pf = _pf(FilterConfig.modified(n_particles=200, initial_capacity=capacity), seed=5)
     for f in circle_run(landmarks, 60, seed=5):
         pf.predict(f.odometry, f.dt_s)
         pf.update(f.detections)
         snap = pf.snapshot()
         exact = [np.unique(snap.landmarks[:, i], axis=0).shape[0] / 200 for i in range(snap.landmark_ids.size)]
         np.testing.assert_allclose(pf.landmark_diversity(), exact)
+
+
+# ------------------------------------------------------- weights and estimates
+def _four_groups_filter(**overrides) -> ParticleFilter:
+    """20 particles at the origin holding one landmark 5 m away at bearing 0, 0.1, 0.2 or
+    0.3 rad (groups of 5), weights kept unless ESS/N < 0.3, no crossover."""
+    n = 20
+    cfg = FilterConfig.modified(
+        n_particles=n, resample_always=False, ess_threshold_ratio=0.3, crossover=False, **overrides
+    )
+    pf = _pf(cfg)
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    st.lm[slot[0]] = 5.0 * np.exp(1j * 0.1 * (np.arange(n) // 5))
+    return pf
+
+
+def test_resampling_and_total_underflow_leave_uniform_log_weights():
+    pf = _four_groups_filter()
+    st = pf._state
+    slot = st.active_slots()
+    # z = 0.3, sigma 0.2: log-likelihoods -1.125, -0.5, -0.125, 0 by group; ESS/N ~0.9, kept.
+    _, ancestors, _ = pf._weight_and_resample(np.array([0.3]), np.array([12.5]), slot, np.ones(1))
+    assert ancestors is None and np.ptp(st.log_weights) == pytest.approx(1.125)
+    # z = 0, sigma 0.005: only group 0 keeps weight, ESS/N = 0.25 < 0.3: resampled, and the
+    # copies carry uniform weights (the old log weights belonged to other particles).
+    _, ancestors, _ = pf._weight_and_resample(np.array([0.0]), np.array([2e4]), slot, np.ones(1))
+    assert ancestors is not None and np.all(ancestors < 5)
+    np.testing.assert_array_equal(st.log_weights, 0.0)
+    np.testing.assert_array_equal(pf.snapshot().weights, 1.0 / 20)
+
+    pf = _four_groups_filter()
+    st = pf._state
+    pf._weight_and_resample(np.array([0.3]), np.array([12.5]), slot, np.ones(1))
+    assert np.ptp(st.log_weights) > 1.0
+    # An infinite precision makes every log-likelihood -inf: reset to uniform.
+    _, ancestors, underflow = pf._weight_and_resample(np.array([0.05]), np.array([np.inf]), slot, np.ones(1))
+    assert underflow and ancestors is None
+    np.testing.assert_array_equal(st.log_weights, 0.0)
+
+
+def test_an_update_that_does_not_resample_does_not_cross_over():
+    pf = _pf(FilterConfig.modified(n_particles=100))
+    pf.update(detections_at(np.array([0.1]), 0.003, textures(1)))
+    before = pf.snapshot().landmarks
+    result = pf.update(Detections.empty(CAMERA.height_px, pf.config.template_width_px))
+    assert result.ancestors is None and result.deleted_ids.size == 0
+    np.testing.assert_array_equal(pf.snapshot().landmarks, before)
+
+
+def test_nearest_association_uses_the_weighted_mean_landmark():
+    """18 of 20 particles hold the landmark at 0.3 rad with log weight -50, 2 at 0 with
+    log weight 0: the weighted mean is at ~0 rad, the plain mean at 0.27. A detection at
+    0 is associated (eta ~0 at the weighted mean; ~9 at the plain one, ambiguous)."""
+    n = 20
+    pf = _pf(FilterConfig.standard(n_particles=n))
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    heavy = np.arange(n) < 2
+    st.lm[slot[0]] = 5.0 * np.exp(1j * np.where(heavy, 0.0, 0.3))
+    st.log_weights = np.where(heavy, 0.0, -50.0)
+    assert pf.update(detections_at(np.array([0.0]), 0.003, textures(1))).associations[0] == 0
+
+
+def test_estimates_and_diagnostics_use_the_particle_weights():
+    """With weights kept between resamplings (ESS/N threshold 0.2), every update's estimate
+    and spread diagnostics are the weighted figures of the snapshot, and the unique-ancestor
+    ratio is that of the update's ancestors."""
+    cfg = FilterConfig.modified(n_particles=200, resample_always=False, ess_threshold_ratio=0.2)
+    pf = _pf(cfg, seed=3)
+    uneven = 0
+    for f in circle_run(ring_landmarks(), 40, seed=3):
+        pf.predict(f.odometry, f.dt_s)
+        result = pf.update(f.detections)
+        snap, est, diag = pf.snapshot(), pf.estimate(), pf.diagnostics()
+        w, pose, lm = snap.weights, snap.pose, snap.landmarks
+        uneven += np.ptp(w) > 1e-3 / 200
+        heading = np.angle(w @ np.exp(1j * pose[:, 2]))
+        np.testing.assert_allclose(est.pose_mean, [w @ pose[:, 0], w @ pose[:, 1], heading], atol=1e-12)
+        resid = pose - est.pose_mean
+        resid[:, 2] = np.angle(np.exp(1j * resid[:, 2]))
+        np.testing.assert_allclose(est.pose_cov, np.einsum("n,ni,nj->ij", w, resid, resid), atol=1e-12)
+        lm_mean = np.einsum("n,nli->li", w, lm)
+        np.testing.assert_allclose(est.landmark_means, lm_mean, atol=1e-9)
+        d = lm - lm_mean
+        np.testing.assert_allclose(est.landmark_covs, np.einsum("n,nli,nlj->lij", w, d, d), atol=1e-9)
+        xy = pose[:, :2] - w @ pose[:, :2]
+        assert diag["position_spread_m"][-1] == pytest.approx(np.sqrt(w @ (xy**2).sum(axis=1)), rel=1e-9)
+        resultant = abs(w @ np.exp(1j * pose[:, 2]))
+        assert diag["heading_spread_rad"][-1] == pytest.approx(np.sqrt(-2.0 * np.log(resultant)), rel=1e-6)
+        ratio = 1.0 if result.ancestors is None else np.unique(result.ancestors).size / 200
+        assert diag["unique_ancestor_ratio"][-1] == ratio
+    assert uneven >= 10 and 0 < diag["resampled"].sum() < 40  # both kinds of update occurred
+
