@@ -402,3 +402,54 @@ def test_estimates_and_diagnostics_use_the_particle_weights():
         assert diag["unique_ancestor_ratio"][-1] == ratio
     assert uneven >= 10 and 0 < diag["resampled"].sum() < 40  # both kinds of update occurred
 
+
+# ---------------------------------------------------------- initialisation (§6)
+def test_new_landmark_particles_fill_the_range_band_clipped_to_the_camera():
+    from filter.initialisation import RangeGuess, landmark_particles
+
+    n = 4000
+    pose = np.zeros((n, 3))
+    bearing = np.array([0.2, -0.4])
+    sigma = np.array([0.01, 0.01])
+
+    def particles(guess: RangeGuess) -> np.ndarray:
+        xy = landmark_particles(pose, bearing, sigma, guess, 0.5, 2.5, np.random.default_rng(1))
+        assert xy.shape == (n, 2, 2)
+        # In front of the camera along each detection's ray (within ~4 sigma of it).
+        assert np.all(xy[..., 0] * np.cos(bearing) + xy[..., 1] * np.sin(bearing) > 0.99 * np.hypot(*xy.T).T)
+        return np.hypot(xy[..., 0], xy[..., 1])
+
+    r = particles(RangeGuess(1.0, 2.0))  # [-1, 3] clipped to [0.5, 2.5]
+    assert r.min() >= 0.5 - 1e-9 and r.max() <= 2.5 + 1e-9
+    assert r.min() < 0.52 and r.max() > 2.48  # the whole clipped band, uniformly
+    assert abs(np.corrcoef(r[:, 0], r[:, 1])[0, 1]) < 0.1  # each detection its own draw
+    # A band entirely below the minimum range puts every particle at the minimum range.
+    np.testing.assert_allclose(particles(RangeGuess(0.1, 0.05)), 0.5, rtol=1e-12)
+
+
+def test_new_landmark_ray_noise_is_the_inflated_detection_sigma():
+    # From the start pose, every particle's landmark bearing is the detection's bearing
+    # plus N(0, (sigma * sigma_inflation)^2): 0.01 * 3.
+    pf = _pf(FilterConfig.standard(n_particles=4000, sigma_inflation=3.0))
+    pf.update(detections_at(np.array([0.1]), 0.01, textures(1)))
+    lm = pf.snapshot().landmarks[:, 0]
+    angle = np.arctan2(lm[:, 1], lm[:, 0])
+    assert angle.mean() == pytest.approx(0.1, abs=0.003)
+    assert angle.std() == pytest.approx(0.03, rel=0.05)
+
+
+# --------------------------------------------------------------- motion (eq. 2)
+def test_motion_noise_scales_with_the_magnitude_of_reversed_controls():
+    from filter.motion import OdometryNoise, propagate
+
+    n = 20000
+    pose = np.zeros((n, 3))
+    noise = OdometryNoise(speed_frac=0.1, speed_mps=0.05, turn_frac=0.2, turn_radps=0.01)
+    propagate(pose, -1.0, -0.5, 1.0, noise, np.random.default_rng(2))
+    phi = pose[:, 2]
+    # The translation follows the new heading, by the particle's (signed) speed.
+    step = pose[:, 0] * np.cos(phi) + pose[:, 1] * np.sin(phi)
+    np.testing.assert_allclose(pose[:, :2], step[:, None] * np.stack([np.cos(phi), np.sin(phi)], axis=1), atol=1e-12)
+    # std = frac * |control| + constant: 0.1 * 1 + 0.05 and 0.2 * 0.5 + 0.01 (se ~0.5 %).
+    assert step.mean() == pytest.approx(-1.0, abs=0.005) and step.std() == pytest.approx(0.15, rel=0.03)
+    assert phi.mean() == pytest.approx(-0.5, abs=0.005) and phi.std() == pytest.approx(0.11, rel=0.03)
