@@ -305,3 +305,74 @@ def test_nearest_association_judges_by_the_mean_state():
     )
     res = pf.update(detections_at(np.array([0.0]), 0.003, textures(1)))
     assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
+
+
+def _landmarks_filter(config: FilterConfig, bearings: list[np.ndarray], templates: np.ndarray, pair: bool = False):
+    """A filter (particles at the origin) holding landmarks ``0 .. W-1`` 5 m away, particle
+    ``n`` of landmark ``w`` at bearing ``bearings[w][n]``, capital 3; with ``pair``,
+    landmarks 0 and 1 are a near/far pair."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
+    st = pf._state
+    slots = st.allocate(len(bearings))
+    st.activate(slots, np.arange(len(bearings)))
+    for s, b in zip(slots, bearings):
+        st.lm[s] = 5.0 * np.exp(1j * b)
+    st.capital[slots] = 3
+    if pair:
+        st.partner[slots[:2]] = [1, 0]
+    st.templates[slots] = templates
+    return pf
+
+
+def test_pair_members_are_decided_by_the_weighted_marginal_likelihood():
+    """A near/far pair, both exactly on the detection for some sub-sample particles (eta 0):
+    particles 0-5 (3 of the 10 strata) have log weight 0 and hold member 0 on the bearing,
+    member 1 0.004 rad off (~1.3 sigma); particles 6-19 (log weight -20) the reverse.
+    Weighted, member 0 explains the bearing better (log evidence ratio ~0.9, an undecided
+    round); counted without weights, member 1 would (7 particles against 3)."""
+    n = 20
+    heavy = np.arange(n) < 6
+    tmpl = textures(1)
+    pf = _landmarks_filter(
+        FilterConfig.modified(n_particles=n),
+        [np.where(heavy, 0.0, 0.004), np.where(heavy, 0.004, 0.0)],
+        np.concatenate([tmpl, tmpl]),
+        pair=True,
+    )
+    pf._state.log_weights = np.where(heavy, 0.0, -20.0)
+    res = pf.update(detections_at(np.array([0.0]), 0.003, tmpl))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 4]  # undecided: the partner counts as seen
+
+
+def test_a_pair_partner_outside_gamma1_is_not_an_undecided_member():
+    """Member 0 is on the detection (eta 0), member 1 is off it by sqrt(5) sigma in every
+    particle (eta 5 > γ1). The log evidence ratio, 2.5, is within pair_decision_margin,
+    but member 1 failed the gate: it is a visible miss and loses a unit, not a tie."""
+    n = 20
+    sigma = 0.003
+    tmpl = textures(1)
+    pf = _landmarks_filter(
+        FilterConfig.modified(n_particles=n),
+        [np.zeros(n), np.full(n, np.sqrt(5.0) * sigma)],
+        np.concatenate([tmpl, tmpl]),
+        pair=True,
+    )
+    res = pf.update(detections_at(np.array([0.0]), sigma, tmpl))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 2]
+
+
+def test_a_rejected_detection_reports_the_quality_of_its_bearing_accepted_pairings():
+    """Landmark 0 is on the detection (eta 0) but looks different (Q below the threshold:
+    rejected); landmark 1, eta 6 (between the gates), has the detection's own template.
+    The Q reported is landmark 0's: landmark 1 never passed the bearing gate."""
+    n = 20
+    sigma = 0.003
+    tmpl = textures(2)
+    pf = _landmarks_filter(
+        FilterConfig.modified(n_particles=n), [np.zeros(n), np.full(n, np.sqrt(6.0) * sigma)], tmpl[::-1]
+    )
+    res = pf.update(detections_at(np.array([0.0]), sigma, tmpl[:1]))
+    assert res.associations[0] == APPEARANCE_REJECTED and res.created_ids.size == 0
+    assert res.quality[0] < pf.config.appearance_threshold
