@@ -95,8 +95,9 @@ def stratified_subsample(n: int, size: int, rng: np.random.Generator) -> np.ndar
     ``size`` uniforms, no shuffle of ``n``.
     """
     start, width = _strata(n, size)
-    # u * width can round up to width for u just below 1.
-    return start + np.minimum((rng.random(size) * width).astype(np.int64), width - 1)
+    # u < 1 keeps u * width below width: for an integer width < 2^53 the product of the
+    # largest double below 1 and width rounds to less than width.
+    return start + (rng.random(size) * width).astype(np.int64)
 
 
 @functools.lru_cache(maxsize=16)
