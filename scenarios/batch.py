@@ -46,6 +46,8 @@ import json
 import multiprocessing
 import os
 import re
+import threading
+import time
 import traceback
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -319,8 +321,6 @@ def _exit_with_parent(parent_pid: int) -> None:
     process group) runs no clean-up; without this its workers would finish their episode
     for nobody and then wait forever on the pool's queue.
     """
-    import threading
-    import time
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -337,9 +337,10 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         return
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_exit_with_parent, initargs=(os.getpid(),))
-    futures = [pool.submit(job, spec) for spec in specs]
+    futures: list[Future] = []
     given: set[Future] = set()
     try:
+        futures = [pool.submit(job, spec) for spec in specs]
         for fut in as_completed(futures):
             result = fut.result()
             given.add(fut)

@@ -55,6 +55,8 @@ e.g. ``Office.toml: walls[3]: zero-length wall``.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 import sys
 from pathlib import Path
@@ -499,9 +501,6 @@ def scenario_file_digest(path: str | Path) -> str:
     """SHA-256 (hex) of a scenario file's content with its ``extends`` chain applied,
     ``name`` and ``description`` left out: what the file makes of an episode. Raises
     :class:`ScenarioError` for an unreadable file."""
-    import hashlib
-    import json
-
     data = {k: v for k, v in _resolved(Path(path)).items() if k not in ("name", "description")}
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode("utf-8")).hexdigest()
 
