@@ -11,12 +11,15 @@ from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import (
     FIELDS,
+    LANDMARK_GATE_M,
     NEES_BOUNDS,
     YOUNG_LANDMARK_S,
+    age_in_steps,
     association_accuracy,
     association_decisions,
     failed_record,
     landmark_errors_at_ages,
+    landmark_identities,
     match_landmarks,
     nees,
     revisit_outcomes,
@@ -102,7 +105,10 @@ def test_nees_bounds_and_heading_wrap() -> None:
     e = nees(log)
     assert e[1:] == pytest.approx(np.full(4, 0.02**2 / 1e-4), rel=1e-4)
     assert NEES_BOUNDS[0] == pytest.approx(0.2158, abs=1e-4) and NEES_BOUNDS[1] == pytest.approx(9.348, abs=1e-3)
-    assert score_from_log(log)["nees_in_bounds"] == 1.0  # 4.0 lies inside
+    r = score_from_log(log)
+    assert r["nees_in_bounds"] == 1.0  # 4.0 lies inside
+    # The heading error is wrapped too: 0.02 rad, not 2 pi - 0.02.
+    assert r["heading_rmse_rad"] == pytest.approx(0.02, abs=1e-9)
 
 
 def test_landmark_matching_is_optimal_and_gated() -> None:
@@ -286,3 +292,119 @@ def test_young_bound_holds_when_3_s_is_not_a_whole_number_of_steps(dt_s: float, 
     log.arrays["det_association"][1] = AMBIGUOUS  # the one >= 3 s old is no young decision
     log.arrays["det_association"][2] = 0
     assert score_from_log(log)["association_accuracy_young"] is None
+
+
+def test_landmark_gate_is_inclusive_at_1_m_and_excludes_beyond() -> None:
+    # Against seen true 10 at (0, 5) and 11 at (3, 5): A (0, 6) and B (1, 5) are both
+    # exactly 1.0 m from 10 (one matches, the other is a duplicate: "farther than the
+    # gate" is forbidden, at the gate is not); C (3, 6.25) is 1.25 m from 11: spurious.
+    assert LANDMARK_GATE_M == 1.0
+    log = _log(map_ids=np.array([0, 1, 2]), map_means=np.array([[0.0, 6.0], [1.0, 5.0], [3.0, 6.25]]),
+               map_covs=np.tile(np.eye(2) * 0.01, (3, 1, 1)))
+    r = score_from_log(log)
+    assert r["landmark_rmse_m"] == pytest.approx(1.0, abs=1e-12)
+    assert r["map_precision"] == pytest.approx(1 / 3) and r["map_recall"] == pytest.approx(1 / 2)
+    assert (r["spurious_landmarks"], r["duplicate_landmarks"]) == (1, 1)
+    # A pair exactly at the gate is allowed in the assignment itself: e0 takes t0 at 1.0 m
+    # so that e1 can take t1 (0.6 m), rather than e0 taking t1 (0.5 m) and e1 nothing.
+    ei, ti, d = match_landmarks(np.array([[1.0, 0.0], [2.1, 0.0]]), np.array([[0.0, 0.0], [1.5, 0.0]]))
+    assert sorted(zip(ei.tolist(), ti.tolist())) == [(0, 0), (1, 1)]
+    assert sorted(d.tolist()) == pytest.approx([0.6, 1.0])
+
+
+def test_matching_forbids_out_of_gate_pairs_inside_the_assignment() -> None:
+    # Unconstrained, the cheapest assignment is (e0, t1) 0.2 m + (e1, t0) 1.21 m = 1.41 m;
+    # dropping the 1.21 m pair afterwards would leave one match. Within the 1 m gate both
+    # can match: (e0, t0) 0.95 m and (e1, t1) 0.95 m.
+    est = np.array([[0.0, 0.0], [0.2, 0.95]])
+    true = np.array([[0.95, 0.0], [0.2, 0.0]])
+    ei, ti, d = match_landmarks(est, true, gate_m=1.0)
+    assert sorted(zip(ei.tolist(), ti.tolist())) == [(0, 0), (1, 1)]
+    assert d.tolist() == pytest.approx([0.95, 0.95])
+
+
+def test_time_series_scores_skip_the_reset_row_and_costs_follow_their_definition() -> None:
+    # Row 0 (the reset frame) carries values unlike every later row, so any score that
+    # takes it in (or leaves a row out) moves.
+    log = _log(
+        diag_ess_ratio=np.array([0.1, 0.8, 0.6, 0.7, 0.9]),
+        diag_unique_ancestor_ratio=np.array([0.1, 0.5, 0.5, 0.5, 0.5]),
+        ancestry_depth=np.array([1, 2, 3, 4, 5]),
+        t_env_ms=np.array([0.0, 2.0, 2.0, 4.0, 4.0]),  # row 0 has no env.step
+        t_filter_ms=np.array([9.0, 1.0, 2.0, 3.0, 4.0]),  # row 0's update is charged
+        t_frontend_ms=np.array([6.0, 1.0, 1.0, 1.0, 1.0]),
+    )
+    log.arrays["est_pose"][1:, 1] = [0.1, 0.4, 0.3, 0.2]  # the last error is neither the first nor the largest
+    r = score_from_log(log)
+    assert r["position_rmse_m"] == pytest.approx(np.sqrt((0.01 + 0.16 + 0.09 + 0.04) / 4))
+    assert r["final_position_error_m"] == pytest.approx(0.2)
+    assert r["ess_ratio_mean"] == pytest.approx(0.75) and r["ess_ratio_min"] == pytest.approx(0.6)
+    assert r["unique_ancestor_ratio_mean"] == pytest.approx(0.5)
+    assert r["ancestry_depth_mean_s"] == pytest.approx(3.5 * 0.1)
+    assert r["env_ms_per_step"] == pytest.approx(3.0)  # steps 1..4 only
+    assert r["filter_ms_per_step"] == pytest.approx(19.0 / 5)  # every row, reset frame included
+    assert r["frontend_ms_per_step"] == pytest.approx(10.0 / 5)
+
+
+def test_collapse_is_strictly_below_the_diversity_threshold() -> None:
+    # N = 200 (floor 0.005): 2 distinct values of 200 is exactly 0.01, not below it.
+    log = _log(diag_landmark_diversity=np.array([np.nan, 0.5, 2 / 200, 0.004, 0.3]))
+    log.meta["particles"] = 200
+    assert score_from_log(log)["collapse_step"] == 3
+
+
+def _two_detections(first: int, second: int, dt_s: float = 0.1) -> EpisodeLog:
+    """True 10 creates pair (0, 1) at ``first`` and is associated with 0 at ``second``."""
+    return _log(det_step=np.array([first, second]), det_true_id=np.array([10, 10]),
+                det_association=np.array([NEW_LANDMARK, 0]), created_step=np.array([first, first]),
+                created_id=np.array([0, 1]), dt_s=np.asarray(dt_s))
+
+
+def test_a_revisit_gap_of_exactly_the_gap_counts_and_the_gap_rounds_to_steps() -> None:
+    # dt 0.1 s: 3 s = 30 steps; a detection 30 steps after the last one is a revisit, 29 is not.
+    assert revisit_outcomes(_two_detections(1, 31))["recognised"] == 1.0
+    assert revisit_outcomes(_two_detections(1, 30)) is None
+    # dt 0.8 s: 3 s / 0.8 s = 3.75 rounds to 4 steps (not truncated to 3).
+    assert revisit_outcomes(_two_detections(1, 4, dt_s=0.8)) is None
+    assert revisit_outcomes(_two_detections(1, 5, dt_s=0.8))["recognised"] == 1.0
+
+
+def test_landmark_ages_round_to_whole_steps_of_at_least_one() -> None:
+    assert age_in_steps(1.0, 0.1) == 10 and age_in_steps(3.0, 0.1) == 30
+    assert age_in_steps(1.0, 0.6) == 2  # 1.67 steps rounds up
+    assert age_in_steps(3.0, 0.8) == 4  # 3.75
+    assert age_in_steps(1.0, 5.0) == 1  # 0.2 steps: still one step
+
+
+def test_spurious_detections_may_create_but_never_associate() -> None:
+    # A spurious detection creates pair (0, 1) at step 1 and another pair (2, 3) at step 2:
+    # both right, although landmarks of "no true id" already live. At step 3 a spurious
+    # detection is associated with landmark 0 (itself made from a spurious one): wrong.
+    log = _log(det_step=np.array([1, 2, 3]), det_true_id=np.array([-1, -1, -1]),
+               det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 0]),
+               created_step=np.array([1, 1, 2, 2]), created_id=np.array([0, 1, 2, 3]))
+    right, age_s = association_decisions(log)
+    np.testing.assert_array_equal(right, [True, True, False])
+    assert np.all(np.isnan(age_s))  # spurious detections have no age
+    assert association_accuracy(log) == pytest.approx(2 / 3)
+
+
+def test_three_landmarks_from_one_decision_are_not_traced() -> None:
+    # One new-landmark decision can make one landmark or a pair; three cannot be split by
+    # order, so only the votes name them: 7 is associated once with true 11.
+    log = _log(det_step=np.array([1, 2]), det_true_id=np.array([10, 11]),
+               det_association=np.array([NEW_LANDMARK, 7]),
+               created_step=np.array([1, 1, 1]), created_id=np.array([5, 6, 7]))
+    assert landmark_identities(log) == {7: 11}
+
+
+def test_best_of_pair_leaves_out_landmarks_whose_creation_is_not_traced() -> None:
+    # Pair (0, 1) traces to true 10's decision at step 1; landmark 5 appears at step 2 with
+    # no decision (untraced) and takes true 11 from its vote at step 3.
+    log = _log(det_step=np.array([1, 3]), det_true_id=np.array([10, 11]),
+               det_association=np.array([NEW_LANDMARK, 5]),
+               created_step=np.array([1, 1, 2]), created_id=np.array([0, 1, 5]),
+               aged_id=np.array([0, 5]), aged_steps=np.array([10, 10]),
+               aged_xy=np.array([[0.3, 5.0], [3.0, 5.2]]))
+    assert landmark_errors_at_ages(log)["landmark_error_1s_m"] == pytest.approx(0.25)  # median of 0.3, 0.2
+    assert landmark_errors_at_ages(log, best_of_pair=True)["landmark_error_1s_m"] == pytest.approx(0.3)
