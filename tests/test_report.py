@@ -13,7 +13,10 @@ from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import (
     SCORE_FIELDS,
+    Interval,
     find_episode_log,
+    format_interval,
+    format_number,
     label_variants,
     load_episodes,
     mean_ci,
@@ -318,3 +321,71 @@ def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:
     assert "## Paired differences against standard" in write_report(results, reference="standard").read_text()
     with pytest.raises(ValueError, match="'kalman' is not a filter of .*'modified', 'standard'"):
         write_report(results, reference="kalman")
+
+
+def test_paired_difference_counts_ties_as_neither_and_drops_non_finite_values() -> None:
+    rows = [_record("A", f, seed, value, None) for f, seed, value in (
+        ("ref", 0, 1.0), ("var", 0, 1.0),  # a tie: neither larger nor smaller
+        ("ref", 1, 2.0), ("var", 1, 3.0),
+        ("ref", 2, 2.0), ("var", 2, 1.0),
+        ("ref", 3, 2.0), ("var", 3, float("nan")),  # not finite: no pair
+        ("ref", 4, float("inf")), ("var", 4, 1.0),
+    )]
+    d = paired_difference(rows, "ref", "var", "position_rmse_m")
+    assert (d.n_pairs, d.n_larger, d.n_smaller) == (3, 1, 1)
+    assert d.difference.n == 3 and d.difference.mean == pytest.approx(0.0)
+
+
+def test_mean_ci_drops_empty_csv_cells() -> None:
+    # An empty CSV cell ("") is a null score, as in collapse_step.
+    ci = mean_ci(["", 1.0, 3.0])
+    assert (ci.n, ci.mean) == (2, pytest.approx(2.0))
+    assert ci.ci_half_width == pytest.approx(12.706204736174698 * math.sqrt(2.0) / math.sqrt(2.0))
+
+
+def test_cells_name_their_own_n_only_when_it_differs_and_large_numbers_take_an_exponent() -> None:
+    both = Interval(3, 2.0, 0.5)
+    assert format_interval(both, 2, 3) == "2.00 ± 0.50"
+    assert format_interval(both, 2, 4) == "2.00 ± 0.50 (n=3)"
+    assert format_interval(Interval(1, 2.0, None), 1, 4) == "2.0 (n=1, CI undefined)"
+    assert format_interval(Interval(0, None, None), 1, 4) == "n/a"
+    assert format_number(99999.0, 2) == "99999.00"  # below 1e5: fixed decimals
+    assert format_number(123456.0, 2) == "1.23e+05"
+    assert format_number(-2.0e6, 1) == "-2e+06"
+
+
+def test_an_empty_collapse_step_is_no_collapse() -> None:
+    rows = [_record("A", "f", 0, 1.0, None), _record("A", "f", 1, 1.0, None), _record("A", "f", 2, 1.0, None)]
+    rows[0]["collapse_step"], rows[1]["collapse_step"] = "", 7
+    (group,) = summarise(rows)
+    assert group.n_collapsed == 1
+    assert group.scores["collapse_step"].n == 1 and group.scores["collapse_step"].mean == 7.0
+
+
+def test_another_root_seed_is_another_episode_not_a_rerun(tmp_path: Path) -> None:
+    first = _record("A", "f", 0, 1.0, None) | {"root_seed": 0}
+    second = _record("A", "f", 0, 2.0, None) | {"root_seed": 1}
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (first, second)))
+    rows = load_episodes(tmp_path)
+    assert [(r["root_seed"], r["position_rmse_m"]) for r in rows] == [(0, 1.0), (1, 2.0)]
+    assert [r["filter"] for r in label_variants(rows)] == ["f [root_seed=0]", "f [root_seed=1]"]
+
+
+def test_plotted_episode_wraps_the_heading_error_and_scales_the_ancestry_depth(results: Path) -> None:
+    log = EpisodeLog.load(results / "logs" / "box-standard-0.npz")
+    log.arrays["true_pose"][:, 2] = np.pi - 0.01
+    log.arrays["est_pose"][:, 2] = -np.pi + 0.02  # 0.03 rad apart across the cut
+    log.arrays["ancestry_depth"] = np.arange(1, 32)
+    ep = plotted_episode(log, "X")
+    np.testing.assert_allclose(ep.heading_error_rad, 0.03, atol=1e-9)
+    np.testing.assert_allclose(ep.ancestry_depth_s, np.arange(1, 32) * 0.1)  # steps times dt_s = 0.1 s
+    log.arrays["ancestry_depth"] = np.arange(1, 31)
+    with pytest.raises(ValueError, match="ancestry_depth has 30 rows, true_pose 31"):
+        plotted_episode(log, "X")
+
+
+def test_the_paired_table_leaves_out_the_reference_itself(results: Path) -> None:
+    text = write_report(results).read_text()
+    section = text.split("## Paired differences against modified", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| filter ")]
+    assert [row.split(" | ")[0] for row in rows] == ["| standard"]
