@@ -10,6 +10,7 @@ from scenarios.ablation import (
     LOW_N_FILTERS,
     POOR_IMAGES_FILTERS,
     TESTS,
+    _claim_verdict,
     analyse,
     paired,
     poor_images_scenarios,
@@ -63,13 +64,14 @@ def test_analysis_covers_every_claim_and_writes_markdown() -> None:
     main = _records(ABLATION_FILTERS, {"standard": {"landmark_diversity_final": -0.3}})
     main[0]["status"] = "failed"
     low = _records(LOW_N_FILTERS, {}, particles=50)
+    low[-1]["status"] = "failed"  # failures of every batch are counted
     # w^Q matters only on the poor images: the main batch shows no difference.
     poor = _records(POOR_IMAGES_FILTERS, {"modified-no-wq": {"ess_ratio_mean": -0.1}})
     result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="bearing-slam ablate --out X", settings={
         "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
         "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "frontend", "root_seed": 0})
     assert [c["claim"] for c in result["claims"]] == [1, 2, 3, 4, 5, 6, 7]
-    assert result["failed_episodes"] == 1
+    assert result["failed_episodes"] == 2
     claim1 = result["claims"][0]
     assert claim1["tests"][0]["verdict"] == "reproduced"
     assert claim1["verdict"] == "partly reproduced"
@@ -85,6 +87,9 @@ def test_analysis_covers_every_claim_and_writes_markdown() -> None:
     md = to_markdown(result)
     assert "bearing-slam ablate --out X" in md and "### Claim 7" in md
     assert "## Claim 4 batch: poor images (A-images-x8; N = 200)" in md
+    # The poor-images ESS row: 12 of 12 pairs back the claim.
+    ess_row = next(line for line in md.splitlines() if line.startswith("| on poor images, w^Q keeps more effective"))
+    assert ess_row.endswith("| 12/12 | reproduced |")
 
 
 def test_the_poor_images_batch_uses_each_scenarios_shipped_variant() -> None:
@@ -92,3 +97,59 @@ def test_the_poor_images_batch_uses_each_scenarios_shipped_variant() -> None:
     assert poor_images_scenarios(["mine.toml"], ["mine-dark.toml"]) == ["mine-dark.toml"]
     with pytest.raises(ValueError, match="no shipped images-x8 variant of 'mine.toml'.*--poor-images-scenarios"):
         poor_images_scenarios(["Office", "mine.toml"], None)
+
+
+def test_paired_means_and_ci_are_those_of_the_pairs() -> None:
+    from scipy import stats
+
+    test = next(t for t in TESTS if t.field == "association_accuracy")
+    rows = _records(["modified", "modified-no-diversified"], {"modified-no-diversified": {"association_accuracy": -0.1}},
+                    noise=0.05)
+    ref = {(r["scenario"], r["seed"]): r["association_accuracy"] for r in rows if r["filter"] == "modified"}
+    var = {(r["scenario"], r["seed"]): r["association_accuracy"] for r in rows if r["filter"] != "modified"}
+    adv = np.array([ref[k] - var[k] for k in ref])  # better = +1: reference minus variant
+    r = paired(rows, test)
+    assert r["reference_mean"] == pytest.approx(np.mean(list(ref.values())))
+    assert r["variant_mean"] == pytest.approx(np.mean(list(var.values())))
+    assert r["advantage_mean"] == pytest.approx(adv.mean())
+    half = stats.t.ppf(0.975, adv.size - 1) * adv.std(ddof=1) / np.sqrt(adv.size)
+    assert r["advantage_ci95"] == pytest.approx(half, rel=1e-9)
+    assert r["share_backing"] == pytest.approx(np.mean(adv > 0))
+
+
+def test_one_pair_is_inconclusive_and_no_pair_is_not_measured() -> None:
+    test = next(t for t in TESTS if t.field == "association_accuracy")
+    one = [r for r in _records(["modified", "modified-no-diversified"],
+                               {"modified-no-diversified": {"association_accuracy": -0.3}}, seeds=1)
+           if r["scenario"] == "A"]
+    r = paired(one, test)
+    assert (r["n_pairs"], r["verdict"], r["advantage_ci95"]) == (1, "inconclusive", None)
+    assert r["advantage_mean"] == pytest.approx(0.3)
+    none = paired([row for row in one if row["filter"] == "modified"], test)
+    assert (none["n_pairs"], none["verdict"], none["advantage_mean"], none["share_backing"]) == (
+        0, "not measured", None, None)
+
+
+def test_claim_verdicts_combine_the_tests() -> None:
+    assert _claim_verdict({"reproduced"}) == "reproduced"
+    assert _claim_verdict({"reproduced", "inconclusive"}) == "partly reproduced"
+    assert _claim_verdict({"reproduced", "not measured"}) == "partly reproduced"
+    assert _claim_verdict({"reproduced", "contradicted"}) == "mixed (a test contradicts it)"
+    assert _claim_verdict({"contradicted", "inconclusive"}) == "does not reproduce (contradicted)"
+    assert _claim_verdict({"inconclusive", "not measured"}) == "does not reproduce (no significant difference)"
+
+
+def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
+    main = [r for r in _records(ABLATION_FILTERS, {"modified-no-diversified": {"association_accuracy": -0.3}}, seeds=1)
+            if r["scenario"] == "A"]
+    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings={
+        "scenarios": ["A"], "seeds": 1, "particles": 200, "low_particles": 50,
+        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0})
+    lines = to_markdown(result).splitlines()
+    # One pair: an advantage without a CI, and no verdict either way.
+    row = next(line for line in lines if line.startswith("| diversified association has higher association accuracy |"))
+    assert row.endswith("| +0.3000 | 1/1 | inconclusive |")
+    # No pair (the low-N batch is empty): every number n/a.
+    row = next(line for line in lines if line.startswith("| at low N, pairs keep more landmark diversity |"))
+    assert row.endswith("| n/a | n/a | n/a | n/a | not measured |")
+    assert result["claims"][6]["verdict"] == "does not reproduce (no significant difference)"
