@@ -164,3 +164,88 @@ def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     again = json.loads((out / "compare.json").read_text())["smoother"]
     assert [r["max_steps"] for r in again] == [30, 30]
     assert all(a["steps"] < b["steps"] for a, b in zip(again, data["smoother"]))
+
+
+def _rot(phi: float) -> np.ndarray:
+    return np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+
+
+def test_smoother_scores_are_those_of_its_trajectory_over_the_steps(monkeypatch) -> None:
+    """``smooth`` replaced by a scripted answer in the smoother's frame (the start pose's):
+    every score is recomputed by hand in that frame, where the rigid transform cancels."""
+    import filter.smoother as smoother_module
+    from filter.smoother import SmootherConfig, SmootherResult
+
+    start = np.array([1.0, 2.0, np.pi / 2])
+    # At step 3 the world headings (start + pi/2 +- 0.04) lie either side of the +-pi cut.
+    est_f = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.1], [2.0, 0.0, 0.2], [3.0, 0.5, np.pi / 2 + 0.04]])
+    true_f = np.array([[0.0, 0.0, 0.0], [1.0, 0.1, 0.1], [2.0, 0.0, 0.3], [3.0, 0.3, np.pi / 2 - 0.04]])
+    cov_f = np.tile(np.diag([0.04, 0.01, 0.01]), (4, 1, 1))  # anisotropic: its rotation matters
+    landmark_f = np.array([[2.0, 1.0]])
+    true_world = np.concatenate([true_f[:, :2] @ _rot(start[2]).T + start[:2],
+                                 wrap_angle(true_f[:, 2:] + start[2])], axis=1)
+    answer = SmootherResult(
+        converged=True, message="", trajectory=est_f, pose_covs=cov_f, landmark_ids=np.array([0]),
+        landmark_positions=landmark_f, landmark_covs=None, excluded_ids=np.zeros(0, dtype=np.int64),
+        dead_reckoning=est_f, initial_error=1.0, final_error=0.5, iterations=3, n_bearings=2, solve_time_s=0.03,
+    )
+    monkeypatch.setattr(smoother_module, "smooth", lambda *args, **kwargs: answer)
+    log = EpisodeLog(arrays={
+        "true_pose": true_world, "start_pose": start, "dt_s": np.asarray(DT_S),
+        "odometry": np.full((3, 2), 0.1), "det_step": np.array([1, 2]), "det_true_id": np.array([0, 0]),
+        "det_bearing_rad": np.array([0.3, 0.4]), "det_sigma_rad": np.full(2, SIGMA_RAD),
+        "true_landmark_ids": np.array([0]),
+        "true_landmark_positions": (landmark_f + [0.0, 0.3]) @ _rot(start[2]).T + start[:2],
+        "seen_true_ids": np.array([0]),
+    }, meta={"scenario": "S", "seed": 0, "root_seed": 0})
+    record, _ = smooth_log(log, SmootherConfig())
+    # Steps 1..3 only (row 0 is the start, error 0 by construction).
+    err = np.array([0.1, 0.0, 0.2])
+    head = np.array([0.0, -0.1, 0.08])  # est - true, wrapped (not 0.08 - 2 pi)
+    assert record["steps"] == 3
+    assert record["position_rmse_m"] == pytest.approx(np.sqrt(np.mean(err**2)))
+    assert record["final_position_error_m"] == pytest.approx(0.2)
+    assert record["heading_rmse_rad"] == pytest.approx(np.sqrt(np.mean(head**2)))
+    # NEES of e = true - est = [0, (0.1, 0, -0.2), -head]: the y error meets P_yy = 0.01 in
+    # the smoother's frame (P_xx = 0.04 would take it, had the covariance not been rotated).
+    nees = np.array([0.1, 0.0, -0.2]) ** 2 / 0.01 + head**2 / 0.01
+    assert record["nees_mean"] == pytest.approx(nees.mean(), rel=1e-6)
+    assert record["landmark_rmse_m"] == pytest.approx(0.3) and record["map_recall"] == 1.0
+    assert record["solve_ms_per_step"] == pytest.approx(1e3 * 0.03 / 3)
+
+
+def test_ratios_use_only_seeds_where_both_have_a_value_and_the_smoother_converged() -> None:
+    rows = [
+        {"scenario": "A", "filter": "standard", "seed": 0, "status": "ok", "position_rmse_m": 1.0, "landmark_rmse_m": None},
+        {"scenario": "A", "filter": "standard", "seed": 1, "status": "ok", "position_rmse_m": 3.0, "landmark_rmse_m": 4.0},
+        {"scenario": "A", "filter": "standard", "seed": 2, "status": "ok", "position_rmse_m": 9.0, "landmark_rmse_m": 9.0},
+    ]
+    smoother = [
+        {"scenario": "A", "seed": 0, "converged": True, "position_rmse_m": 0.5, "landmark_rmse_m": 1.0,
+         "dead_reckoning_position_rmse_m": 2.0},
+        {"scenario": "A", "seed": 1, "converged": True, "position_rmse_m": 1.5, "landmark_rmse_m": 2.0,
+         "dead_reckoning_position_rmse_m": 4.0},
+        # Not converged: its numbers (had it any) are no floor.
+        {"scenario": "A", "seed": 2, "converged": False, "position_rmse_m": 0.1, "landmark_rmse_m": 0.1,
+         "dead_reckoning_position_rmse_m": 8.0},
+        {"scenario": "A", "seed": 3, "converged": False, "message": "RuntimeError: x", "excluded_landmarks": None},
+    ]
+    by = {r["method"]: r for r in accuracy_rows(rows, smoother)}
+    std = by["standard"]
+    assert std["position_rmse_m_ratio_to_smoother"] == pytest.approx(2.0 / 1.0)  # seeds 0, 1
+    assert std["landmark_rmse_m_ratio_to_smoother"] == pytest.approx(4.0 / 2.0)  # seed 1 only
+    dr = by["dead-reckoning"]
+    assert dr["position_rmse_m"] == pytest.approx(14.0 / 3) and (dr["ok"], dr["episodes"]) == (3, 4)
+    assert dr["position_rmse_m_ratio_to_smoother"] == pytest.approx(3.0 / 1.0)  # (2 + 4) / (0.5 + 1.5)
+
+
+def test_cost_ratio_is_none_without_a_standard_run_at_that_n() -> None:
+    cost = [{"filter": "modified", "particles": 50, "status": "ok", "filter_ms_per_step": 2.0},
+            {"filter": "standard", "particles": 100, "status": "ok", "filter_ms_per_step": 1.0},
+            {"filter": "modified", "particles": 100, "status": "ok", "filter_ms_per_step": 3.0},
+            {"filter": "fastslam2", "particles": 100, "status": "failed", "filter_ms_per_step": 0.1}]
+    by = {(r["method"], r["N"]): r for r in cost_rows(cost, [], [], 100)}
+    assert by[("modified", 50)]["ms_per_step"] == 2.0 and by[("modified", 50)]["ratio_to_standard"] is None
+    assert by[("modified", 100)]["ratio_to_standard"] == pytest.approx(3.0)
+    assert by[("fastslam2", 100)]["ms_per_step"] is None  # a failed run has no cost
+    assert ("smoother", None) not in by  # no smoother record: no smoother row
