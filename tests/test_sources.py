@@ -127,3 +127,58 @@ def test_bad_arguments_are_named() -> None:
         info = _info([1], [20.0])
         del info["visible_contrast"]
         source.measure(_strip_with_step(20), info)
+
+
+def test_correlated_noise_follows_the_ar1_recursion_exactly_and_reset_starts_afresh() -> None:
+    sigma, rho = 0.01, 0.6
+    c = np.sqrt(1.0 - rho**2)
+    strip = _strip_with_step(20)
+    both, only_7 = _info([11, 7], [40.0, 20.0]), _info([7], [20.0])
+    draws = np.random.default_rng(5)  # the same stream as the source's: its only randomness
+    source = OracleSource(CAMERA, sigma, np.random.default_rng(5), template_width_px=5, correlation=rho)
+
+    def errors(info):
+        out = source.measure(strip, info)
+        return dict(zip(out.true_ids.tolist(), (out.detections.bearing_rad - info["visible_bearings_rad"]).tolist()))
+
+    e1, s1 = errors(both), draws.normal(0.0, sigma, 2)  # first frame: the white draws, in detection order
+    assert e1 == pytest.approx({11: s1[0], 7: s1[1]}, abs=1e-12)
+    e2, s2 = errors(both), draws.normal(0.0, sigma, 2)
+    assert e2 == pytest.approx({11: rho * e1[11] + c * s2[0], 7: rho * e1[7] + c * s2[1]}, abs=1e-12)
+    e3, s3 = errors(only_7), draws.normal(0.0, sigma, 1)
+    assert e3 == pytest.approx({7: rho * e2[7] + c * s3[0]}, abs=1e-12)
+    # 11 was out of view in the frame before: afresh; 7 carries on.
+    e4, s4 = errors(both), draws.normal(0.0, sigma, 2)
+    assert e4 == pytest.approx({11: s4[0], 7: rho * e3[7] + c * s4[1]}, abs=1e-12)
+    source.reset()  # a new episode forgets the noise
+    e5, s5 = errors(both), draws.normal(0.0, sigma, 2)
+    assert e5 == pytest.approx({11: s5[0], 7: s5[1]}, abs=1e-12)
+
+
+def test_oracle_detections_agree_with_their_noisy_bearing() -> None:
+    # A huge sigma pushes bearings past +-pi: they come back wrapped, and each column is
+    # the one its noisy bearing projects to; negative contrast reads as none.
+    source = OracleSource(CAMERA, 3.0, np.random.default_rng(2), template_width_px=5)
+    info = _info([1, 2, 3], [10.0, 32.0, 50.0], contrast=[-5.0, 0.0, 80.0])
+    bearings = np.concatenate([source.measure(_strip_with_step(20), info).detections.bearing_rad for _ in range(20)])
+    assert np.all((bearings >= -np.pi) & (bearings <= np.pi)) and np.max(np.abs(bearings)) > 2.0
+    quiet = OracleSource(CAMERA, 0.01, np.random.default_rng(2), template_width_px=5)
+    d = quiet.measure(_strip_with_step(20), info).detections
+    np.testing.assert_allclose(d.column_px, CAMERA.bearing_to_column(d.bearing_rad))
+    assert np.abs(d.column_px - [10.0, 32.0, 50.0]).max() > 1e-3  # not the true columns
+    assert d.contrast.tolist() == [0.0, 0.0, 80.0]
+
+
+def test_polarity_of_flat_odd_width_and_single_column_patches() -> None:
+    # Odd width 5: left = columns 0-1, right = columns 3-4; the centre column is neither.
+    strip = np.full((CAMERA.height_px, CAMERA.width_px), 100, dtype=np.uint8)
+    strip[:, 30] = 0  # a dark line at the centre
+    strip[:, 31:] = 110  # slightly brighter on the right
+    source = OracleSource(CAMERA, 1e-6, np.random.default_rng(0), template_width_px=5)
+    out = source.measure(strip, _info([1], [30.0]))
+    assert out.detections.templates[0, 0].tolist() == [100.0, 100.0, 0.0, 110.0, 110.0]
+    assert out.detections.polarity.tolist() == [1]
+    flat = np.full((CAMERA.height_px, CAMERA.width_px), 90, dtype=np.uint8)
+    assert source.measure(flat, _info([1], [30.0])).detections.polarity.tolist() == [1]  # a tie reads +1
+    narrow = OracleSource(CAMERA, 1e-6, np.random.default_rng(0), template_width_px=1)
+    assert narrow.measure(255 - _strip_with_step(20), _info([1], [20.0])).detections.polarity.tolist() == [1]
