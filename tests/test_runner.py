@@ -57,6 +57,18 @@ def test_filter_frame_to_world_is_the_start_pose_rigid_transform() -> None:
     assert to_world_covs(cov, start) == pytest.approx(np.diag([1.0, 4.0]))
     cov3 = np.diag([4.0, 1.0, 0.1])
     assert to_world_covs(cov3, start) == pytest.approx(np.diag([1.0, 4.0, 0.1]))
+    # At 30 degrees (unlike 90) R C R^T and R^T C R differ, and the x/y-heading cross
+    # covariances rotate with the position block: J C J^T, J = diag(R, 1).
+    start = np.array([0.5, 0.25, np.pi / 6])
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    rot = np.array([[c, -s], [s, c]])
+    cov2 = np.array([[4.0, 0.5], [0.5, 1.0]])
+    assert to_world_covs(cov2, start) == pytest.approx(rot @ cov2 @ rot.T)
+    cov3 = np.array([[4.0, 0.5, 0.2], [0.5, 1.0, -0.1], [0.2, -0.1, 0.3]])
+    jac = np.eye(3)
+    jac[:2, :2] = rot
+    assert to_world_covs(cov3, start) == pytest.approx(jac @ cov3 @ jac.T)
+    assert to_world_points(np.array([[1.0, 2.0]]), start) == pytest.approx(np.array([[0.5 + c - 2 * s, 0.25 + s + 2 * c]]))
 
 
 def test_a_short_real_episode_is_scored_from_its_log() -> None:
@@ -97,3 +109,120 @@ def test_known_association_gets_the_source_true_ids() -> None:
     assert record["status"] == "ok" and record["association_accuracy"] == 1.0
     used = log["det_association"] >= 0
     assert used.mean() > 0.5 and np.all(log["det_true_id"][used] >= 0)
+
+
+class _ScriptedFilter:
+    """A stand-in estimator whose filter-frame answers are known: after step ``t`` its pose
+    is ``(0.1 t, 0.05 t, 0.3 + 0.2 t)``, its one landmark (created at step 1) sits at (2, 1)."""
+
+    COV = np.array([[0.04, 0.01, 0.002], [0.01, 0.02, -0.003], [0.002, -0.003, 0.01]])
+    LM_COV = np.array([[0.3, 0.1], [0.1, 0.2]])
+
+    def __init__(self, n: int) -> None:
+        self.n, self.step, self.updates = n, 0, 0
+        self.odometry: list[np.ndarray] = []
+
+    def pose(self, t: int) -> np.ndarray:
+        return np.array([0.1 * t, 0.05 * t, 0.3 + 0.2 * t])
+
+    def predict(self, odometry, dt_s) -> None:
+        self.step += 1
+        self.odometry.append(np.asarray(odometry, dtype=np.float64))
+
+    def update(self, detections, true_ids=None):
+        from filter.interface import AMBIGUOUS, UpdateResult
+
+        k = len(detections)
+        self.updates += 1
+        created = np.array([0] if self.step == 1 else [], dtype=np.int64)
+        return UpdateResult(associations=np.full(k, AMBIGUOUS, dtype=np.int64), quality=np.ones(k),
+                            created_ids=created, deleted_ids=np.zeros(0, dtype=np.int64), ancestors=None)
+
+    def _ids(self) -> np.ndarray:
+        return np.array([0] if self.step >= 1 else [], dtype=np.int64)
+
+    def estimate(self):
+        from filter.interface import MapEstimate
+
+        m = self._ids().size
+        return MapEstimate(pose_mean=self.pose(self.step), pose_cov=self.COV.copy(), landmark_ids=self._ids(),
+                           landmark_means=np.tile([2.0, 1.0], (m, 1)), landmark_covs=np.tile(self.LM_COV, (m, 1, 1)))
+
+    def snapshot(self):
+        from filter.interface import ParticleSnapshot
+
+        m = self._ids().size
+        return ParticleSnapshot(pose=np.tile(self.pose(self.step), (self.n, 1)),
+                                landmarks=np.tile([2.0, 1.0], (self.n, m, 1)), landmark_ids=self._ids(),
+                                weights=np.full(self.n, 1.0 / self.n))
+
+    def diagnostics(self):
+        return {"ess_ratio": np.ones(self.updates), "unique_ancestor_ratio": np.ones(self.updates),
+                "landmark_diversity": np.full(self.updates, 0.5)}
+
+
+def test_the_log_holds_the_filters_answers_mapped_to_the_world_and_the_spawned_seeds(monkeypatch) -> None:
+    import scenarios.runner as runner
+
+    made: dict = {}
+    real_make_env, real_make_source = runner._make_env, runner._make_source
+
+    class RecordingEnv:
+        def __init__(self, env) -> None:
+            self._env, self.reset_seeds = env, []
+
+        def reset(self, *, seed=None, **kwargs):
+            self.reset_seeds.append(seed)
+            return self._env.reset(seed=seed, **kwargs)
+
+        def __getattr__(self, name):
+            return getattr(self._env, name)
+
+    def make_env(scenario):
+        made["env"] = RecordingEnv(real_make_env(scenario))
+        return made["env"]
+
+    def make_source(spec, camera, rng):
+        made["source_state"] = rng.bit_generator.state
+        return real_make_source(spec, camera, rng)
+
+    def factory(spec, scenario, camera, rng):
+        made["filter_state"] = rng.bit_generator.state
+        made["filter"] = _ScriptedFilter(spec.particles)
+        return made["filter"]
+
+    monkeypatch.setattr(runner, "_make_env", make_env)
+    monkeypatch.setattr(runner, "_make_source", make_source)
+    # Loop starts at (1, 3.5) heading -90 degrees: the filter frame is turned against the world.
+    spec = EpisodeSpec("Loop", "modified", particles=50, source="oracle", seed=7, seed_index=2, max_steps=12)
+    record, log = run_episode(spec, filter_factory=factory)
+    # Seeds: child 2 of root 7 spawns env, filter, controller, source in that order.
+    env_ss, filter_ss, controller_ss, source_ss = np.random.SeedSequence(7, spawn_key=(2,)).spawn(4)
+    words = [int(ss.generate_state(1, dtype=np.uint32)[0]) for ss in (env_ss, filter_ss, controller_ss, source_ss)]
+    assert [log.meta[k] for k in ("env_seed", "filter_seed", "controller_seed", "source_seed")] == words
+    assert made["env"].reset_seeds == [words[0]]
+    assert made["filter_state"] == np.random.default_rng(filter_ss).bit_generator.state
+    assert made["source_state"] == np.random.default_rng(source_ss).bit_generator.state
+    # One predict per env step, none for the reset frame; one update per row.
+    assert len(made["filter"].odometry) == 12 and log["true_pose"].shape == (13, 3)
+    start = log["start_pose"]
+    assert start == pytest.approx([1.0, 3.5, -np.pi / 2])
+    c, s = np.cos(start[2]), np.sin(start[2])
+    rot = np.array([[c, -s], [s, c]])
+    filt = made["filter"]
+    poses = np.array([filt.pose(t) for t in range(13)])
+    np.testing.assert_allclose(log["est_pose"][:, :2], poses[:, :2] @ rot.T + start[:2], atol=1e-12)
+    np.testing.assert_allclose(log["est_pose"][:, 2], np.angle(np.exp(1j * (poses[:, 2] + start[2]))), atol=1e-12)
+    assert np.all(np.abs(log["est_pose"][:, 2]) <= np.pi)
+    jac = np.eye(3)
+    jac[:2, :2] = rot
+    np.testing.assert_allclose(log["est_pose_cov"], np.tile(jac @ filt.COV @ jac.T, (13, 1, 1)), atol=1e-12)
+    world_lm = np.array([2.0, 1.0]) @ rot.T + start[:2]  # (2.0, 1.5)
+    np.testing.assert_allclose(log["map_means"], [world_lm], atol=1e-12)
+    np.testing.assert_allclose(log["map_covs"], [rot @ filt.LM_COV @ rot.T], atol=1e-12)
+    np.testing.assert_allclose(log["particle_landmarks"], np.tile(world_lm, (50, 1, 1)), atol=1e-5)
+    np.testing.assert_allclose(log["particle_pose"][:, :2], np.tile(log["est_pose"][-1, :2], (50, 1)), atol=1e-5)
+    # The landmark created at step 1 is logged at 1 s (10 steps) old, in the world frame.
+    assert log["aged_id"].tolist() == [0] and log["aged_steps"].tolist() == [10]
+    np.testing.assert_allclose(log["aged_xy"], [world_lm], atol=1e-12)
+    assert log["created_step"].tolist() == [1] and record["steps"] == 12
