@@ -278,7 +278,9 @@ def _mean(values: Sequence[Any]) -> float | None:
 
 def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per scenario x method means and ratios to the smoother (see the module docstring)."""
-    floor = {(str(s["scenario"]), int(s["seed"])): s for s in smoother if s.get("converged")}
+    # Paired by episode (EPISODE_FIELDS): the same scenario and seed under another root
+    # seed or step cap is another episode.
+    floor = {_episode(s): s for s in smoother if s.get("converged")}
     rows = []
     scenarios = sorted({str(r["scenario"]) for r in records} | {str(s["scenario"]) for s in smoother})
     for scenario in scenarios:
@@ -295,8 +297,7 @@ def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str
             for fld in SUMMARY_FIELDS:
                 row[fld] = _mean([e.get(fld) for e in ok])
             for fld, _, _ in ACCURACY_COLUMNS:
-                paired = [(e.get(fld), floor[(scenario, int(e["seed"]))].get(fld)) for e in ok
-                          if (scenario, int(e["seed"])) in floor]
+                paired = [(e.get(fld), floor[_episode(e)].get(fld)) for e in ok if _episode(e) in floor]
                 paired = [(a, b) for a, b in paired if a is not None and b is not None]
                 num, den = _mean([a for a, _ in paired]), _mean([b for _, b in paired])
                 row[f"{fld}_ratio_to_smoother"] = num / den if num is not None and den else None
@@ -307,7 +308,7 @@ def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str
 
 
 def _dead_reckoning_row(scenario: str, smoother: Sequence[dict[str, Any]],
-                        floor: Mapping[tuple[str, int], dict[str, Any]]) -> dict[str, Any]:
+                        floor: Mapping[tuple[Any, ...], dict[str, Any]]) -> dict[str, Any]:
     """Odometry alone (eq. 2 composed), for context: position RMSE only."""
     values = [s.get("dead_reckoning_position_rmse_m") for s in smoother]
     row: dict[str, Any] = {"scenario": scenario, "method": DEAD_RECKONING, "episodes": len(smoother),
@@ -315,8 +316,8 @@ def _dead_reckoning_row(scenario: str, smoother: Sequence[dict[str, Any]],
     row.update(dict.fromkeys(SUMMARY_FIELDS))
     row.update({f"{f}_ratio_to_smoother": None for f, _, _ in ACCURACY_COLUMNS})
     row["position_rmse_m"] = _mean(values)
-    paired = [(s.get("dead_reckoning_position_rmse_m"), floor[(scenario, int(s["seed"]))]["position_rmse_m"])
-              for s in smoother if (scenario, int(s["seed"])) in floor]
+    paired = [(s.get("dead_reckoning_position_rmse_m"), floor[_episode(s)]["position_rmse_m"])
+              for s in smoother if _episode(s) in floor]
     paired = [(a, b) for a, b in paired if a is not None and b is not None]
     num, den = _mean([a for a, _ in paired]), _mean([b for _, b in paired])
     row["position_rmse_m_ratio_to_smoother"] = num / den if num is not None and den else None

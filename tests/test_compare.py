@@ -239,6 +239,22 @@ def test_ratios_use_only_seeds_where_both_have_a_value_and_the_smoother_converge
     assert dr["position_rmse_m_ratio_to_smoother"] == pytest.approx(3.0 / 1.0)  # (2 + 4) / (0.5 + 1.5)
 
 
+def test_ratios_pair_each_record_with_the_smoother_row_of_its_own_episode() -> None:
+    # The same scenario and seed under two root seeds are two episodes.
+    base = {"scenario": "A", "filter": "standard", "seed": 0, "status": "ok", "source": "frontend", "max_steps": None}
+    rows = [{**base, "root_seed": 0, "position_rmse_m": 1.0}, {**base, "root_seed": 1, "position_rmse_m": 3.0}]
+    smoother = [
+        {"scenario": "A", "seed": 0, "root_seed": 0, "source": "frontend", "max_steps": None, "converged": True,
+         "position_rmse_m": 0.5, "dead_reckoning_position_rmse_m": 2.0},
+        {"scenario": "A", "seed": 0, "root_seed": 1, "source": "frontend", "max_steps": None, "converged": False,
+         "position_rmse_m": None, "dead_reckoning_position_rmse_m": 6.0},
+    ]
+    by = {r["method"]: r for r in accuracy_rows(rows, smoother)}
+    # Only root seed 0 has a converged smoother: 1.0 / 0.5, not (1 + 3) / 2 / 0.5.
+    assert by["standard"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(2.0)
+    assert by["dead-reckoning"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(4.0)
+
+
 def test_cost_ratio_is_none_without_a_standard_run_at_that_n() -> None:
     cost = [{"filter": "modified", "particles": 50, "status": "ok", "filter_ms_per_step": 2.0},
             {"filter": "standard", "particles": 100, "status": "ok", "filter_ms_per_step": 1.0},
