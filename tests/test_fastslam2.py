@@ -320,3 +320,67 @@ def test_landmarks_not_yet_mature_neither_move_nor_weigh_the_particles() -> None
         np.testing.assert_array_equal(slam.pose, drawn)
         assert np.ptp(slam.log_weights) == 0.0
     assert np.all(slam.lm_cov[:, slots, 1, 1] < depth_var)
+
+
+def test_gaussian_log_pdf_is_the_normal_log_density() -> None:
+    from scipy.stats import norm
+
+    from filter.ekf_landmarks import gaussian_log_pdf
+
+    rng = np.random.default_rng(11)
+    nu, var = rng.normal(size=20) * 0.01, rng.uniform(1e-6, 1e-3, size=20)
+    np.testing.assert_allclose(gaussian_log_pdf(nu, var), norm.logpdf(nu, scale=np.sqrt(var)), rtol=1e-12)
+
+
+def test_ekf_bearing_update_is_the_information_form_and_exactly_symmetric() -> None:
+    # The scalar Kalman update must equal the information form P'^-1 = P^-1 + h^T h / R,
+    # m' = m + P' h^T nu / R (for 2-D landmarks and 3-D poses alike), and its covariance
+    # must be symmetric to the last bit (Cholesky of the proposal reads one triangle).
+    from filter.ekf_landmarks import ekf_bearing_update
+
+    rng = np.random.default_rng(12)
+    for d in (2, 3):
+        a = rng.normal(size=(50, d, d))
+        cov = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(d)
+        mean, h = rng.normal(size=(50, d)), rng.normal(size=(50, d))
+        nu, r = rng.normal(size=50) * 0.1, rng.uniform(0.01, 1.0, size=50)
+        new_mean, new_cov = ekf_bearing_update(mean, cov, nu, h, r)
+        info = np.linalg.inv(cov) + h[:, :, None] * h[:, None, :] / r[:, None, None]
+        expected_cov = np.linalg.inv(info)
+        np.testing.assert_allclose(new_cov, expected_cov, rtol=1e-8, atol=1e-12)
+        expected_mean = mean + np.einsum("nij,nj->ni", expected_cov, h) * (nu / r)[:, None]
+        np.testing.assert_allclose(new_mean, expected_mean, rtol=1e-8, atol=1e-12)
+        np.testing.assert_array_equal(new_cov, np.swapaxes(new_cov, 1, 2))
+
+
+def test_inverse_depth_point_covariance_is_the_first_order_propagation() -> None:
+    from filter.ekf_landmarks import inverse_depth_point, inverse_depth_to_point
+
+    rng = np.random.default_rng(13)
+    anchor, lm = rng.normal(size=2), np.array([2.2, 0.3])
+    a = rng.normal(size=(2, 2))
+    cov = a @ a.T + 0.01 * np.eye(2)  # correlated theta / rho
+    point, point_cov = inverse_depth_to_point(anchor, lm, cov, 1e-3)
+    eps = 1e-7
+    jac = np.stack(
+        [(inverse_depth_point(anchor, lm + np.eye(2)[i] * eps, 1e-3) - point) / eps for i in range(2)], axis=1
+    )
+    np.testing.assert_allclose(point_cov, jac @ cov @ jac.T, rtol=1e-5)
+    # A depth not yet known (rho <= 0) is clamped to min_rho: far along the ray, not behind.
+    for rho in (0.0, -0.2):
+        far, _ = inverse_depth_to_point(anchor, np.array([0.4, rho]), cov, 0.01)
+        np.testing.assert_allclose(far, anchor + 100.0 * np.array([np.cos(0.4), np.sin(0.4)]))
+        np.testing.assert_allclose(inverse_depth_point(anchor, np.array([0.4, rho]), 0.01), far)
+
+
+def test_inverse_depth_bearing_is_wrapped_and_finite_on_top_of_the_robot() -> None:
+    from filter.ekf_landmarks import inverse_depth_bearing
+
+    # Heading 3.0, landmark along world direction -3.0: the raw difference is -6.0 rad.
+    pose, anchor = np.array([0.0, 0.0, 3.0]), np.zeros(2)
+    bearing, _, _ = inverse_depth_bearing(pose, anchor, np.array([-3.0, 0.5]))
+    assert bearing == pytest.approx(2.0 * np.pi - 6.0, abs=1e-12)
+    # The landmark's point exactly at the robot: a large but finite Jacobian.
+    pose = np.array([2.0, 0.0, 0.0])  # anchor + (cos 0, sin 0) / 0.5
+    bearing, h_pose, h_lm = inverse_depth_bearing(pose, anchor, np.array([0.0, 0.5]))
+    assert np.isfinite(bearing) and np.all(np.isfinite(h_pose)) and np.all(np.isfinite(h_lm))
