@@ -384,3 +384,84 @@ def test_inverse_depth_bearing_is_wrapped_and_finite_on_top_of_the_robot() -> No
     pose = np.array([2.0, 0.0, 0.0])  # anchor + (cos 0, sin 0) / 0.5
     bearing, h_pose, h_lm = inverse_depth_bearing(pose, anchor, np.array([0.0, 0.5]))
     assert np.isfinite(bearing) and np.all(np.isfinite(h_pose)) and np.all(np.isfinite(h_lm))
+
+
+def _one_landmark(n: int, bearing: float = 0.3, **overrides) -> tuple[FastSlam2, int]:
+    """A filter whose particles all sit at the origin (no predict yet) with one landmark
+    created along ``bearing``; map management, appearance and resampling off."""
+    settings = dict(n_particles=n, map_management="none", appearance_gate=False, resample_threshold=0.0)
+    slam = FastSlam2(FastSlam2Config(**{**settings, **overrides}), CameraModel(), np.random.default_rng(21))
+    slam.update(detections(np.array([bearing])))
+    return slam, int(np.flatnonzero(slam.active)[0])
+
+
+def test_association_prefers_the_likelier_landmark_over_the_smaller_eta() -> None:
+    # A tight landmark at 0.0 and a wide one (theta std 0.1) at 0.02; a detection at 0.004
+    # has eta 0.32 to the tight one and 0.03 to the wide one, but is far likelier under
+    # the tight one (eta + log sigma^2: -9.6 against -4.6): the tight one takes it.
+    slam = FastSlam2(
+        FastSlam2Config(n_particles=20, map_management="none", appearance_gate=False), CameraModel(),
+        np.random.default_rng(0),
+    )  # fmt: skip
+    created = slam.update(detections(np.array([0.0, 0.02]))).created_ids
+    wide = int(np.flatnonzero(slam.ids == created[1])[0])
+    slam.lm_cov[:, wide, 0, 0] = 0.01
+    assert slam.update(detections(np.array([0.004]))).associations[0] == created[0]
+
+
+def test_association_is_one_to_one_and_a_loser_is_ambiguous_not_new() -> None:
+    # Two detections 0.002 rad apart inside one landmark's gate: the closer takes it; the
+    # other is left ambiguous (used for nothing, no new landmark) although it is beyond
+    # gate_new of the second, distant landmark.
+    slam = FastSlam2(
+        FastSlam2Config(n_particles=20, map_management="none", appearance_gate=False), CameraModel(),
+        np.random.default_rng(0),
+    )  # fmt: skip
+    created = slam.update(detections(np.array([0.3, -0.4]))).created_ids
+    res = slam.update(detections(np.array([0.3025, 0.3005])))
+    assert res.associations.tolist() == [AMBIGUOUS, int(created[0])]
+    assert res.created_ids.size == 0
+
+
+def test_association_variance_includes_the_spread_of_the_predicted_bearings() -> None:
+    # The particles disagree on the landmark's direction (std 0.05 rad, each EKF tight):
+    # a detection one mixture sigma from the centre (eta = 1) is that landmark. Without
+    # the spread, sigma^2 would be the 5e-5 rad^2 of one EKF plus the bearing: eta ~ 50.
+    slam, slot = _one_landmark(50, bearing=0.0)
+    rng = np.random.default_rng(22)
+    theta = rng.normal(size=50) * 0.05
+    slam.lm_mean[:, slot, 0] = theta
+    centre = np.arctan2(np.sin(theta).mean(), np.cos(theta).mean())
+    sigma2 = SIGMA_RAD**2 + slam.lm_cov[0, slot, 0, 0] + np.mean(wrap_angle(theta - centre) ** 2)
+    res = slam.update(detections(np.array([centre + np.sqrt(sigma2)])))
+    assert res.associations[0] == slam.ids[slot]
+
+
+def test_a_landmark_predicted_outside_the_view_takes_no_detection() -> None:
+    # The landmark's direction moved to 0.7 rad: beyond the 30 degree half field of view
+    # plus 3 sigma. A (spurious) detection right there is not associated with it, and
+    # not new either (it matches a known landmark): ambiguous.
+    slam, slot = _one_landmark(20, bearing=0.0)
+    slam.lm_mean[:, slot, 0] = 0.7
+    res = slam.update(detections(np.array([0.7])))
+    assert res.associations[0] == AMBIGUOUS and res.created_ids.size == 0
+
+
+def test_accepted_pairing_reports_its_image_quality() -> None:
+    from filter.vision.quality import uiqi_pairs
+
+    cam = CameraModel()
+    rng = np.random.default_rng(23)
+    patch = rng.uniform(0, 255, size=(1, cam.height_px, 9)).astype(np.float32)
+    noisy = np.clip(patch + rng.normal(size=patch.shape) * 40.0, 0, 255).astype(np.float32)
+    expected = float(uiqi_pairs(patch, noisy)[0])
+    assert 0.3 < expected < 0.95  # above the gate, below a perfect match
+
+    def frame(templates: np.ndarray) -> Detections:
+        d = detections(np.array([0.2]))
+        return Detections(d.bearing_rad, d.sigma_rad, d.column_px, d.contrast, d.polarity, templates)
+
+    slam = FastSlam2(FastSlam2Config(n_particles=20, map_management="none"), cam, rng)
+    lid = int(slam.update(frame(patch)).created_ids[0])
+    res = slam.update(frame(noisy))
+    assert res.associations[0] == lid and res.quality[0] == pytest.approx(expected, rel=1e-9)
