@@ -465,3 +465,90 @@ def test_accepted_pairing_reports_its_image_quality() -> None:
     lid = int(slam.update(frame(patch)).created_ids[0])
     res = slam.update(frame(noisy))
     assert res.associations[0] == lid and res.quality[0] == pytest.approx(expected, rel=1e-9)
+
+
+def _known_landmark(n: int, anchor: np.ndarray, point: np.ndarray, cov: np.ndarray, **overrides):
+    """``_one_landmark`` with that landmark's EKFs set to ``point`` seen from ``anchor``
+    (inverse depth, covariance ``cov``), then one predict with broad motion noise."""
+    slam, slot = _one_landmark(n, speed_noise_mps=0.1, turn_noise_radps=0.2, **overrides)
+    d = point - anchor
+    slam.anchor[:, slot] = anchor
+    slam.lm_mean[:, slot] = [np.arctan2(d[1], d[0]), 1.0 / np.hypot(*d)]
+    slam.lm_cov[:, slot] = cov
+    slam.predict(np.array([0.5, 0.2]), DT_S)
+    return slam, slot
+
+
+def test_proposal_is_the_ekf_posterior_and_outlier_particles_keep_their_prior() -> None:
+    # 4000 particles share one motion prior N(m, P) and a well-known landmark 4 m away;
+    # in the odd half the landmark's direction is 0.2 rad off: the bearing is a 9-sigma
+    # outlier of their map. Even particles: the pose is drawn from the EKF posterior
+    # (innovation variance R + H_m Sigma H_m^T + H_x P H_x^T), weighed by N(nu; 0, S).
+    # Odd particles: the pose is drawn from the prior, weighed by the density at the 4-sigma
+    # gate, and their landmark is left alone.
+    from filter.ekf_landmarks import gaussian_log_pdf, inverse_depth_bearing
+
+    n = 4000
+    point = np.array([4.0 * np.cos(0.3), 4.0 * np.sin(0.3)])
+    slam, slot = _known_landmark(n, np.zeros(2), point, np.diag([1e-6, 1e-6]))
+    odd = np.arange(n) % 2 == 1
+    slam.lm_mean[odd, slot, 0] += 0.2
+    m, p = slam._prior_mean[0].copy(), slam._prior_cov[0].copy()
+    lm_before, lm_cov_before = slam.lm_mean[:, slot].copy(), slam.lm_cov[:, slot].copy()
+    r = SIGMA_RAD**2
+    pred, h_pose, h_lm = inverse_depth_bearing(m, np.zeros(2), lm_before[0])
+    z = float(pred) + 0.01
+    s = {}
+    for group, lm in (("in", lm_before[0]), ("out", lm_before[1])):
+        _, hx, hm = inverse_depth_bearing(m, np.zeros(2), lm)
+        s[group] = r + hm @ lm_cov_before[0] @ hm + hx @ p @ hx
+    gain = p @ h_pose / s["in"]
+    post_mean, post_cov = m + gain * 0.01, p - np.outer(gain, h_pose @ p)
+
+    res = slam.update(detections(np.array([z])))
+    assert res.associations[0] == slam.ids[slot]
+
+    def assert_drawn_from(poses: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> None:
+        # Tolerances in units of the target's std: sampling error ~ 1 / sqrt(2000) = 0.02.
+        sd = np.sqrt(np.diag(cov))
+        assert np.all(np.abs(poses.mean(axis=0) - mean) < 0.1 * sd)
+        assert np.all(np.abs(np.cov(poses.T) - cov) < 0.1 * np.outer(sd, sd))
+
+    assert_drawn_from(slam.pose[~odd], post_mean, post_cov)
+    assert_drawn_from(slam.pose[odd], m, p)
+    # Weights (equal before): inliers N(0.01; 0, S), outliers the density at the gate.
+    gap = slam.log_weights[~odd][0] - slam.log_weights[odd][0]
+    expected = gaussian_log_pdf(0.01, s["in"]) - gaussian_log_pdf(np.sqrt(16.0 * s["out"]), s["out"])
+    assert gap == pytest.approx(float(expected), rel=1e-9)
+    assert np.ptp(slam.log_weights[~odd]) == 0.0 and np.ptp(slam.log_weights[odd]) == 0.0
+    # The landmark EKFs: updated where the bearing is an inlier, untouched where not.
+    assert np.all(slam.lm_cov[~odd, slot, 0, 0] < lm_cov_before[~odd, 0, 0])
+    np.testing.assert_allclose(slam.lm_mean[odd, slot], lm_before[odd], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(slam.lm_cov[odd, slot], lm_cov_before[odd])
+
+
+def test_held_back_bearing_weighs_each_sampled_pose_with_the_landmark_variance() -> None:
+    # localise_depth_ratio = 0.3 and the landmark's depth std is half its inverse depth:
+    # held back from the proposal in every particle (its direction std, 1e-3, would pass).
+    # The poses are the motion prior's draws; each is weighed at its own pose by
+    # N(nu; 0, R + H_m Sigma H_m^T), where the depth term (robot 2 m off the anchor)
+    # dominates R.
+    from filter.ekf_landmarks import gaussian_log_pdf, inverse_depth_bearing
+
+    n = 2000
+    anchor, point = np.array([0.0, -2.0]), np.array([4.0, 1.0])
+    slam, slot = _known_landmark(n, anchor, point, np.diag([1e-6, (0.5 * 0.2) ** 2]), localise_depth_ratio=0.3)
+    m, p = slam._prior_mean[0].copy(), slam._prior_cov[0].copy()
+    lm, lm_cov = slam.lm_mean[0, slot].copy(), slam.lm_cov[0, slot].copy()
+    z = float(inverse_depth_bearing(m, anchor, lm)[0]) + 0.05
+    before = slam.log_weights.copy()
+    res = slam.update(detections(np.array([z])))
+    assert res.associations[0] == slam.ids[slot]
+    sd = np.sqrt(np.diag(p))
+    assert np.all(np.abs(slam.pose.mean(axis=0) - m) < 0.15 * sd)
+    pred, _, h_lm = inverse_depth_bearing(slam.pose, np.broadcast_to(anchor, (n, 2)), np.broadcast_to(lm, (n, 2)))
+    var = SIGMA_RAD**2 + np.einsum("ni,ij,nj->n", h_lm, lm_cov, h_lm)
+    assert np.all(var > 10 * SIGMA_RAD**2)
+    lik = gaussian_log_pdf(wrap_angle(z - pred), var)
+    gain = slam.log_weights - before
+    np.testing.assert_allclose(gain - gain[0], lik - lik[0], rtol=1e-9, atol=1e-9)
