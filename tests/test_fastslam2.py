@@ -552,3 +552,101 @@ def test_held_back_bearing_weighs_each_sampled_pose_with_the_landmark_variance()
     lik = gaussian_log_pdf(wrap_angle(z - pred), var)
     gain = slam.log_weights - before
     np.testing.assert_allclose(gain - gain[0], lik - lik[0], rtol=1e-9, atol=1e-9)
+
+
+def test_new_landmark_starts_on_the_measured_ray_with_the_documented_prior() -> None:
+    # theta = phi + bearing with the (scaled) bearing variance; rho ~ N(rho_0, sigma_rho^2)
+    # with rho_0 -+ 2 sigma_rho at 1 / init_range_max_m and 1 / init_range_min_m; anchored
+    # at the particle; capacity grows past a frame with more new landmarks than slots.
+    cfg = FastSlam2Config(n_particles=10, appearance_gate=False, initial_capacity=1, bearing_sigma_scale=2.0)
+    slam = FastSlam2(cfg, CameraModel(), np.random.default_rng(24))
+    slam.predict(np.array([0.5, 0.3]), DT_S)
+    pose = slam.pose.copy()
+    bearings = np.array([-0.4, -0.1, 0.2, 0.45])
+    res = slam.update(detections(bearings))
+    assert res.created_ids.tolist() == [0, 1, 2, 3] and slam.active.sum() == 4
+    slots = np.array([int(np.flatnonzero(slam.ids == i)[0]) for i in res.created_ids])
+    np.testing.assert_allclose(slam.anchor[:, slots], np.broadcast_to(pose[:, None, :2], (10, 4, 2)))
+    np.testing.assert_allclose(slam.lm_mean[:, slots, 0], wrap_angle(pose[:, 2:3] + bearings), atol=1e-12)
+    rho0, sd = slam.lm_mean[0, slots[0], 1], np.sqrt(slam.lm_cov[0, slots[0], 1, 1])
+    assert rho0 - 2 * sd == pytest.approx(1 / 10.0) and rho0 + 2 * sd == pytest.approx(1 / 0.5)
+    expected_cov = np.diag([(2.0 * SIGMA_RAD) ** 2, sd**2])
+    np.testing.assert_allclose(slam.lm_cov[:, slots], np.broadcast_to(expected_cov, (10, 4, 2, 2)), rtol=1e-12)
+
+
+def test_hit_count_charges_misses_in_view_and_confirms_at_hit_confirm() -> None:
+    cam = CameraModel()
+
+    def filt(**overrides) -> FastSlam2:
+        cfg = FastSlam2Config(n_particles=10, appearance_gate=False, hit_initial=1, hit_confirm=3, **overrides)
+        return FastSlam2(cfg, cam, np.random.default_rng(25))
+
+    empty = detections(np.zeros(0))
+    # Created with 1 point and in view: not charged by the update that creates it; the
+    # first miss takes it to 0 and deletes it.
+    slam = filt()
+    lid = int(slam.update(detections(np.array([0.1]))).created_ids[0])
+    assert slam.score[slam.ids == lid].tolist() == [1]
+    assert slam.update(empty).deleted_ids.tolist() == [lid]
+    # Two hits (1 -> 3 = hit_confirm) confirm it: no run of misses deletes it then.
+    slam = filt()
+    lid = int(slam.update(detections(np.array([0.1]))).created_ids[0])
+    for _ in range(2):
+        assert slam.update(detections(np.array([0.1]))).associations[0] == lid
+    for _ in range(5):
+        assert slam.update(empty).deleted_ids.size == 0
+    assert lid in slam.estimate().landmark_ids
+    # A landmark beyond the camera's range is not predicted in view: never charged.
+    slam = filt()
+    lid = int(slam.update(detections(np.array([0.1]))).created_ids[0])
+    slam.lm_mean[:, slam.ids == lid, 1] = 1.0 / (2.0 * cam.max_range_m)
+    for _ in range(3):
+        assert slam.update(empty).deleted_ids.size == 0
+
+
+def test_resample_threshold_one_resamples_even_even_weights() -> None:
+    slam = FastSlam2(FastSlam2Config(n_particles=10, resample_threshold=1.0), CameraModel(), np.random.default_rng(0))
+    res = slam.update(Detections.empty(CameraModel().height_px, 9))
+    assert res.ancestors is not None and res.ancestors.shape == (10,)
+    assert slam.diagnostics()["resampled"].tolist() == [1]
+
+
+def _motion(pose: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """Paper eq. 2 without noise (the translation along the new heading)."""
+    h = pose[2] + u[1] * dt
+    return np.array([pose[0] + u[0] * dt * np.cos(h), pose[1] + u[0] * dt * np.sin(h), h])
+
+
+def test_motion_prior_is_the_linearised_eq2_and_chains_over_two_predicts() -> None:
+    # The proposal's prior N(x_hat, P): controls noise through the Jacobian of eq. 2 (by
+    # finite differences here) plus the jitter; a second predict before an update
+    # propagates the pending prior through the Jacobian of eq. 2 in the pose. Reversing
+    # (negative speed) uses |v| for the speed noise.
+    cfg = FastSlam2Config(n_particles=3, pose_jitter_m=0.01, pose_jitter_rad=0.02)
+    slam = FastSlam2(cfg, CameraModel(), np.random.default_rng(26))
+    start = np.array([0.4, -0.3, 2.5])
+    slam.pose[:] = start
+    dt, controls = 0.2, (np.array([-0.8, 0.5]), np.array([1.2, -0.7]))
+    jitter = np.diag([0.01**2, 0.01**2, 0.02**2])
+    mean, cov = start, np.zeros((3, 3))
+    eps = 1e-7
+    for u in controls:
+        q = np.diag([(0.05 * abs(u[0]) + 0.01) ** 2, (0.05 * abs(u[1]) + 0.02) ** 2])
+        g = np.stack([(_motion(mean, u + eps * e, dt) - _motion(mean, u, dt)) / eps for e in np.eye(2)], axis=1)
+        f = np.stack([(_motion(mean + eps * e, u, dt) - _motion(mean, u, dt)) / eps for e in np.eye(3)], axis=1)
+        cov = f @ cov @ f.T + g @ q @ g.T + jitter
+        mean = _motion(mean, u, dt)
+        slam.predict(u, dt)
+    np.testing.assert_allclose(slam._prior_mean, np.broadcast_to(mean, (3, 3)), atol=1e-12)
+    np.testing.assert_allclose(slam._prior_cov, np.broadcast_to(cov, (3, 3, 3)), rtol=1e-5, atol=1e-12)
+
+
+def test_pose_covariance_wraps_heading_residuals_and_diversity_counts_distinct_values() -> None:
+    slam = FastSlam2(FastSlam2Config(n_particles=4, appearance_gate=False), CameraModel(), np.random.default_rng(0))
+    slam.update(detections(np.array([0.1])))
+    # Every particle at one pose: one distinct landmark value among 4 particles.
+    assert slam.landmark_diversity().tolist() == [0.25]
+    slam.pose[:, 2] = [np.pi - 0.01, -np.pi + 0.01, np.pi - 0.01, -np.pi + 0.01]
+    est = slam.estimate()
+    assert abs(est.pose_mean[2]) == pytest.approx(np.pi)
+    assert est.pose_cov[2, 2] == pytest.approx(1e-4, rel=1e-6)
