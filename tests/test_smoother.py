@@ -180,3 +180,148 @@ def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
     assert not res.converged and res.message.startswith("Levenberg-Marquardt gave up")
     with pytest.raises(ValueError, match="pose_index must be integers"):
         BearingObservations(np.array([1.7]), np.array([0]), np.array([0.1]), np.array([0.01]))
+
+
+def test_dead_reckoning_composes_eq2_from_the_start_pose() -> None:
+    rng = np.random.default_rng(31)
+    odometry = np.stack([rng.uniform(-0.5, 1.0, 30), rng.uniform(-1.0, 1.0, 30)], axis=1)
+    start = np.array([1.0, -2.0, 3.0])
+    pose, expected = start.copy(), [start.copy()]
+    for v, om in odometry:
+        h = pose[2] + om * DT_S  # the translation follows the new heading
+        pose = np.array([pose[0] + v * DT_S * np.cos(h), pose[1] + v * DT_S * np.sin(h), h])
+        expected.append(pose.copy())
+    expected = np.array(expected)
+    dr = dead_reckon(odometry, DT_S, start)
+    np.testing.assert_allclose(dr[:, :2], expected[:, :2], atol=1e-12)
+    np.testing.assert_allclose(dr[:, 2], wrap_angle(expected[:, 2]), atol=1e-12)
+    np.testing.assert_allclose(dead_reckon(odometry, DT_S)[1], [odometry[0, 0] * DT_S * np.cos(odometry[0, 1] * DT_S),
+                               odometry[0, 0] * DT_S * np.sin(odometry[0, 1] * DT_S), odometry[0, 1] * DT_S])
+
+
+def test_triangulate_parallax_across_pi_rays_behind_and_parallel_rays() -> None:
+    # Two rays whose world directions straddle +-pi (pi - 0.05 and -pi + 0.05): 0.1 rad.
+    target = np.array([-5.0, 0.0])
+    poses = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]])
+    bearing = np.arctan2(target[1] - poses[:, 1], target[0] - poses[:, 0])
+    point, parallax, ahead = triangulate(poses, bearing)
+    np.testing.assert_allclose(point, target, atol=1e-9)
+    assert ahead and parallax == pytest.approx(2 * np.arctan2(0.25, 5.0), rel=1e-9)
+    # A third ray through the same point but pointing away from it: not ahead of every ray.
+    poses3 = np.concatenate([poses, [[-2.0, 3.0, 0.0]]])
+    away = np.arctan2(poses3[2, 1] - target[1], poses3[2, 0] - target[0])
+    point, _, ahead = triangulate(poses3, np.append(bearing, away))
+    np.testing.assert_allclose(point, target, atol=1e-9)
+    assert not ahead
+    # Parallel rays do not meet.
+    point, parallax, ahead = triangulate(np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), np.array([0.5, 0.5]))
+    assert np.all(np.isnan(point)) and parallax == pytest.approx(0.0, abs=1e-12) and not ahead
+
+
+def test_initial_point_comes_from_the_sighting_with_the_widest_parallax() -> None:
+    # Poses along x (0.5 m apart). Sighting A (poses 0-4) sees the landmark at (2, 3) with
+    # ~34 degrees of parallax; sighting B (poses 20-22) has rays drifted to (3, 3), ~5
+    # degrees. The initial point is A's intersection, not B's nor a blend of all rays.
+    from filter.smoother import _initial_point
+
+    dr = np.zeros((31, 3))
+    dr[:, 0] = 0.5 * np.arange(31)
+    idx = np.array([20, 0, 21, 1, 2, 22, 3, 4])
+    aim = np.where(idx >= 20, 3.0, 2.0)
+    bearing = np.arctan2(3.0 - dr[idx, 1], aim - dr[idx, 0])
+    point = _initial_point(dr, idx, bearing, np.deg2rad(2.0))
+    np.testing.assert_allclose(point, [2.0, 3.0], atol=1e-9)
+
+
+def test_smoother_keeps_exactly_min_bearings_and_leaves_out_far_or_behind_landmarks() -> None:
+    landmarks, truth, odometry, obs = scripted_episode(1, noisy=True, steps=120)
+
+    def towards(point: np.ndarray, t: np.ndarray, flip: bool = False) -> np.ndarray:
+        b = np.arctan2(point[1] - truth[t, 1], point[0] - truth[t, 0]) - truth[t, 2]
+        return wrap_angle(b + (np.pi if flip else 0.0))
+
+    # 97: exactly min_bearings = 3 bearings, wide parallax. 96: 40 m away from three
+    # neighbouring poses (parallax ~0.2 degrees). 95: four rays pointing away from a point
+    # 1.5 m to the side (it lies behind them; ~6 degrees of parallax).
+    t97, t96, t95 = np.array([10, 30, 50]), np.array([20, 21, 22]), np.array([40, 41, 42, 43])
+    p97 = landmarks[3] * 0.5 + truth[30, :2] * 0.5
+    p96 = truth[21, :2] + 40.0 * np.array([np.cos(truth[21, 2]), np.sin(truth[21, 2])])
+    p95 = truth[41, :2] + 1.5 * np.array([-np.sin(truth[41, 2]), np.cos(truth[41, 2])])
+    rng = np.random.default_rng(32)
+    extra_b = np.concatenate([towards(p97, t97), towards(p96, t96), towards(p95, t95, flip=True)])
+    extra = BearingObservations(
+        pose_index=np.concatenate([obs.pose_index, t97, t96, t95]),
+        landmark_id=np.concatenate([obs.landmark_id, [97] * 3, [96] * 3, [95] * 4]),
+        bearing_rad=np.concatenate([obs.bearing_rad, extra_b + rng.normal(size=10) * SIGMA_RAD]),
+        sigma_rad=np.concatenate([obs.sigma_rad, np.full(10, SIGMA_RAD)]),
+    )
+    res = smooth(odometry, DT_S, extra)
+    assert res.converged, res.message
+    assert 97 in res.landmark_ids and {95, 96} <= set(res.excluded_ids.tolist())
+    assert res.n_bearings == obs.pose_index.size + 3  # the left-out landmarks' bearings are not used
+    np.testing.assert_allclose(res.landmark_positions[res.landmark_ids == 97][0], p97, atol=0.3)
+
+
+def test_flung_landmark_check_uses_the_nearest_pose_that_saw_it() -> None:
+    landmarks, _, odometry, obs = scripted_episode(1, noisy=True, steps=120)
+    res = smooth(odometry, DT_S, obs, SmootherConfig(marginals=False))
+    assert res.converged, res.message
+    near, far = [], []
+    for lid, p in zip(res.landmark_ids, res.landmark_positions):
+        dist = np.hypot(*(res.trajectory[obs.pose_index[obs.landmark_id == lid], :2] - p).T)
+        near.append(dist.min())
+        far.append(dist.max())
+    limit = max(near) + 0.2
+    assert max(far) > limit  # some pose that saw a landmark is farther than the limit
+    assert smooth(odometry, DT_S, obs, SmootherConfig(marginals=False, max_landmark_distance_m=limit)).converged
+    low = smooth(odometry, DT_S, obs, SmootherConfig(marginals=False, max_landmark_distance_m=0.5 * min(near)))
+    assert not low.converged and low.message.startswith("local minimum")
+
+
+def test_pose_covariance_off_diagonal_is_rotated_into_the_start_frame() -> None:
+    # Turn 45 degrees in place, drive 9 m with speed noise only: the final position's
+    # uncertainty lies along (1, 1) / sqrt 2, so cov_xy = 0.09 / 2 > 0 in the start frame.
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.1, turn_noise_frac=0.0, turn_noise_radps=1e-4)
+    odometry = np.array([[0.0, np.pi / 4]] + [[1.0, 0.0]] * 9)
+    none = BearingObservations(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
+    res = smooth(odometry, 1.0, none, cfg)
+    assert res.converged, res.message
+    final = res.pose_covs[-1]
+    assert final[0, 1] == pytest.approx(0.045, rel=0.2) and final[0, 0] == pytest.approx(0.045, rel=0.2)
+
+
+def test_odometry_covariance_turn_term_scales_with_dt_squared_and_speed_noise_with_abs_v() -> None:
+    import gtsam
+
+    from filter.smoother import _odometry_covariances, odometry_increments
+
+    # dt = 0.5: a turn-rate error moves the end pose sideways by v dt^2 per rad/s.
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.01, turn_noise_frac=0.0, turn_noise_radps=0.1,
+                         floor_sigma_m=1e-6, floor_sigma_rad=1e-6)  # fmt: skip
+    u, dt = np.array([[1.0, 0.4]]), 0.5
+    cov = _odometry_covariances(u, dt, cfg)[0]
+    inc = gtsam.Pose2(*odometry_increments(u, dt)[0])
+    rng = np.random.default_rng(33)
+    samples = []
+    for v, w in zip(1.0 + 0.01 * rng.standard_normal(4000), 0.4 + 0.1 * rng.standard_normal(4000)):
+        samples.append(gtsam.Pose2.Logmap(inc.between(gtsam.Pose2(*odometry_increments(np.array([[v, w]]), dt)[0]))))
+    np.testing.assert_allclose(np.diag(cov), np.diag(np.cov(np.array(samples).T)), rtol=0.1)
+    # The speed noise std is frac * |v| + const: reversing does not shrink it.
+    frac = SmootherConfig(speed_noise_frac=0.05)
+    fwd, back = _odometry_covariances(np.array([[0.5, 0.0], [-0.5, 0.0]]), DT_S, frac)
+    assert back[0, 0] == pytest.approx(fwd[0, 0], rel=1e-12)
+
+
+def test_more_bad_input_and_no_marginals_without_convergence() -> None:
+    _, _, odometry, obs = scripted_episode(2, noisy=True, steps=120)
+    capped = smooth(odometry, DT_S, obs, SmootherConfig(max_iterations=1))
+    assert not capped.converged and capped.pose_covs is None and capped.landmark_covs is None
+    with pytest.raises(ValueError, match="dt_s"):
+        smooth(odometry, 0.0, obs)
+    bad_index = BearingObservations(np.array([-1, 2, 3]), np.zeros(3, np.int64), np.zeros(3), np.full(3, 0.01))
+    with pytest.raises(ValueError, match="pose_index must lie in"):
+        smooth(odometry, DT_S, bad_index)
+    with pytest.raises(ValueError, match="bearing_rad contains NaN"):
+        BearingObservations(np.array([1]), np.array([0]), np.array([np.nan]), np.array([0.01]))
+    with pytest.raises(ValueError, match="bearing_rad must have shape"):
+        BearingObservations(np.array([1, 2]), np.array([0, 0]), np.array([0.1]), np.array([0.01, 0.01]))
