@@ -453,3 +453,26 @@ def test_motion_noise_scales_with_the_magnitude_of_reversed_controls():
     # std = frac * |control| + constant: 0.1 * 1 + 0.05 and 0.2 * 0.5 + 0.01 (se ~0.5 %).
     assert step.mean() == pytest.approx(-1.0, abs=0.005) and step.std() == pytest.approx(0.15, rel=0.03)
     assert phi.mean() == pytest.approx(-0.5, abs=0.005) and phi.std() == pytest.approx(0.11, rel=0.03)
+
+
+def test_detections_validation_edges():
+    good = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
+                contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8),
+                templates=np.zeros((2, 4, 3), np.float32))  # fmt: skip
+    for field, value, match in (
+        ("bearing_rad", np.array(0.1), "bearing_rad must be 1-D"),
+        ("bearing_rad", np.array([0.1, np.nan]), "bearing_rad contains NaN"),
+        ("polarity", np.array([1], np.int8), r"polarity must have shape \(2,\)"),
+        ("templates", np.zeros((3, 4, 3), np.float32), r"templates must have shape \(2, H, T\)"),
+        ("templates", np.zeros((2, 4, 3), np.complex64), "templates must be real numbers"),
+        ("frame_quality", True, "frame_quality must be a number"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            Detections(**{**good, field: value})
+    # The documented bounds are inclusive: sigma = MIN_SIGMA_RAD and frame quality 0.
+    from filter.measurements import MIN_SIGMA_RAD
+
+    edge = Detections(**{**good, "sigma_rad": np.full(2, MIN_SIGMA_RAD), "frame_quality": 0})
+    assert edge.frame_quality == 0.0 and type(edge.frame_quality) is float
+    empty = Detections.empty(4, 3, frame_quality=0.25)
+    assert len(empty) == 0 and empty.frame_quality == 0.25 and empty.templates.shape == (0, 4, 3)
