@@ -192,6 +192,10 @@ def test_bad_input_is_rejected() -> None:
         slam.update(np.zeros(3))
     with pytest.raises(TypeError, match="rng"):
         FastSlam2(FastSlam2Config(), cam, 0)
+    with pytest.raises(TypeError, match="camera must be a CameraModel"):
+        FastSlam2(FastSlam2Config(), None, np.random.default_rng(0))
+    with pytest.raises(TypeError, match="config must be a FastSlam2Config"):
+        FastSlam2({"n_particles": 10}, cam, np.random.default_rng(0))
     with pytest.raises(ValueError, match="n_particles"):
         FastSlam2Config(n_particles=0)
     with pytest.raises(ValueError, match="map_management"):

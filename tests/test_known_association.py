@@ -100,3 +100,14 @@ def test_fastslam2_known_association_follows_the_true_ids():
         assert all(origin[a] == t for a, t in zip(result.associations[hit], ids[hit]))
         assert np.all(ids[new] >= 0) and np.all(result.associations[ids < 0] == AMBIGUOUS)
     assert associated >= 0.8 * real > 30  # the rest: landmarks predicted out of view
+
+
+def test_check_true_ids_accepts_any_integers_and_an_empty_frame():
+    from filter.interface import check_true_ids
+
+    for ids in (np.array([3, -1], np.int32), np.array([3, 7], np.uint8)):
+        out = check_true_ids(ids, 2)
+        assert out.dtype == np.int64 and out.tolist() == ids.astype(np.int64).tolist()
+    assert check_true_ids(np.array([]), 0).dtype == np.int64  # a frame without detections
+    with pytest.raises(ValueError, match=r"\(2,\) integers"):
+        check_true_ids(np.array([[1, 2]]), 2)
