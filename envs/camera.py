@@ -30,6 +30,12 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
+def is_real_number(value: object) -> bool:
+    """A Python or numpy integer or float: the type check of the config and measurement
+    validators (a ``bool`` is an ``int`` to Python, but no number here; nor is a string)."""
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """A forward-looking pinhole camera that renders a thin horizontal strip.
@@ -49,9 +55,8 @@ class CameraModel:
     max_range_m: float = 10.0
 
     def __post_init__(self) -> None:
-        def real(value: object) -> bool:  # a number, finite (bools and strings are not)
-            ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-            return ok and bool(np.isfinite(value))
+        def real(value: object) -> bool:  # a finite number
+            return is_real_number(value) and bool(np.isfinite(value))
 
         for name, least in (("width_px", 8), ("height_px", 1)):
             value = getattr(self, name)

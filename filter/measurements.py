@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.camera import is_real_number
+
 #: Smallest accepted bearing sigma, radians: far below any camera's (a pixel of a
 #: 320-column strip is ~3e-3 rad), far above where ``sigma**2`` underflows (~1e-154).
 MIN_SIGMA_RAD = 1e-12
@@ -77,7 +79,7 @@ class Detections:
         if not np.all(np.isfinite(self.contrast)) or np.any(self.contrast < 0.0):
             raise ValueError("Detections.contrast must be finite and >= 0")
         q = self.frame_quality
-        if isinstance(q, bool) or not isinstance(q, (int, float, np.integer, np.floating)) or not 0.0 <= q <= 1.0:
+        if not is_real_number(q) or not 0.0 <= q <= 1.0:
             raise ValueError(f"Detections.frame_quality must be a number in [0, 1], got {q!r}")
         object.__setattr__(self, "frame_quality", float(q))
 

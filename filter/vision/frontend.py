@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.camera import CameraModel
+from envs.camera import CameraModel, is_real_number
 from filter.config import require
 from filter.measurements import Detections
 from filter.vision.edges import ROW_COMBINE_MODES, detect_edges
@@ -65,12 +65,9 @@ class FrontEndConfig:
     template_width_px: int = 9
 
     def __post_init__(self) -> None:
-        def real(value: object) -> bool:
-            return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-
         def positive(name: str) -> None:
             value = getattr(self, name)
-            require(self, name, real(value) and bool(np.isfinite(value) and value > 0.0), "a finite number > 0")
+            require(self, name, is_real_number(value) and bool(np.isfinite(value) and value > 0.0), "a finite number > 0")
 
         def integer_in_range(name: str) -> None:
             value = getattr(self, name)
@@ -80,7 +77,7 @@ class FrontEndConfig:
         positive("min_contrast_gray")
         positive("column_sigma_px")
         sigma = self.smoothing_sigma_px
-        require(self, "smoothing_sigma_px", real(sigma) and bool(0.0 <= sigma <= MAX_PX), f"a number in [0, {MAX_PX}]")
+        require(self, "smoothing_sigma_px", is_real_number(sigma) and bool(0.0 <= sigma <= MAX_PX), f"a number in [0, {MAX_PX}]")
         integer_in_range("nms_radius_px")
         integer_in_range("contrast_reach_px")
         integer_in_range("template_width_px")
