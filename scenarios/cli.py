@@ -191,12 +191,51 @@ def _check_executor(args: argparse.Namespace) -> None:
 # -------------------------------------------------------------------------- commands
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from scenarios.batch import BatchSpec, run_batch, score_table
-
+def _check_run(args: argparse.Namespace) -> None:
     validate_scenarios(args.scenarios)
     validate_filters(args.filters, args.particles, args.overrides)
     _check_executor(args)
+
+
+def _check_ablate(args: argparse.Namespace) -> None:
+    """Also resolves ``args.poor_images_scenarios`` (``run_ablation`` expects it resolved)."""
+    from scenarios.ablation import poor_images_scenarios
+
+    validate_scenarios(args.scenarios)
+    try:
+        args.poor_images_scenarios = poor_images_scenarios(args.scenarios, args.poor_images_scenarios)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    validate_scenarios(args.poor_images_scenarios)
+    _check_executor(args)
+
+
+def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    """Parse a command line (``argv`` without the program name) and make every check its
+    command makes before any work starts: scenario and filter names, ``--set`` fields
+    and values, the executor and the extras it needs. What ``main`` runs; nothing is
+    written.
+
+    Returns:
+        The parsed arguments; ``command`` names the subcommand.
+
+    Raises:
+        UsageError: a bad argument (``ValueError`` from ``video``'s own parser).
+    """
+    argv = list(argv)
+    if argv and argv[0] in PASSTHROUGH:
+        # These parse their own options (argparse's REMAINDER cannot start with one).
+        args = PASSTHROUGH[argv[0]](argv[1:])
+        args.command = argv[0]
+        return args
+    args = build_parser().parse_args(argv)
+    CHECKS.get(args.command, lambda _: None)(args)
+    return args
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from scenarios.batch import BatchSpec, run_batch, score_table
+
     batch = BatchSpec(
         scenarios=tuple(args.scenarios),
         filters=tuple(args.filters),
@@ -227,28 +266,33 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_video(args: argparse.Namespace) -> int:
-    from scenarios.video import main_video
+    from scenarios.video import run_video
 
-    return int(main_video(list(args.args)) or 0)
+    return int(run_video(args) or 0)
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
-    from scenarios.ablation import poor_images_scenarios, run_ablation
+    from scenarios.ablation import run_ablation
 
-    validate_scenarios(args.scenarios)
-    try:
-        args.poor_images_scenarios = poor_images_scenarios(args.scenarios, args.poor_images_scenarios)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    validate_scenarios(args.poor_images_scenarios)
-    _check_executor(args)
     return run_ablation(args)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from scenarios.compare import main_compare
+    from scenarios.compare import run_compare
 
-    return int(main_compare(list(args.args)) or 0)
+    return int(run_compare(args) or 0)
+
+
+def _video_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    from scenarios.video import build_parser as video_parser
+
+    return video_parser().parse_args(list(argv))
+
+
+def _compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    from scenarios.compare import compare_arguments
+
+    return compare_arguments(argv)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -314,7 +358,9 @@ def listing() -> str:
 COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": cmd_ablate, "compare": cmd_compare,
             "list": cmd_list}
 #: Subcommands whose own parsers (``scenarios.video``, ``scenarios.compare``) read the rest.
-PASSTHROUGH = {"video": cmd_video, "compare": cmd_compare}
+PASSTHROUGH = {"video": _video_arguments, "compare": _compare_arguments}
+#: What ``check_arguments`` checks after parsing, per subcommand (beyond argparse's own).
+CHECKS = {"run": _check_run, "ablate": _check_ablate}
 
 
 def _one_line(exc: BaseException) -> str:
@@ -327,10 +373,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv and argv[0] in PASSTHROUGH:
-            # These parse their own options (argparse's REMAINDER cannot start with one).
-            return PASSTHROUGH[argv[0]](argparse.Namespace(args=argv[1:]))
-        args = build_parser().parse_args(argv)
+        args = check_arguments(argv)
         return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)

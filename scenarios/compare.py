@@ -411,9 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main_compare(argv: Sequence[str]) -> int:
-    """Run the comparison (see the module docstring); returns the exit status."""
-    from scenarios.batch import BatchSpec, run_batch
+def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    """Parse ``bearing-slam compare``'s arguments and check them (scenarios, executor, the
+    gtsam extra) before any episode runs; ``UsageError`` names the bad one. The result
+    keeps ``argv`` (for the command line ``compare.md`` records)."""
     from scenarios.cli import UsageError, _check_executor, validate_scenarios
 
     args = build_parser().parse_args(list(argv))
@@ -423,6 +424,19 @@ def main_compare(argv: Sequence[str]) -> int:
         import gtsam  # noqa: F401
     except ImportError:
         raise UsageError("compare needs the optional gtsam extra: pip install 'bearing-slam[gtsam]'") from None
+    args.argv = list(argv)
+    return args
+
+
+def main_compare(argv: Sequence[str]) -> int:
+    """Run the comparison (see the module docstring); returns the exit status."""
+    return run_compare(compare_arguments(argv))
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    """Run the comparison ``compare_arguments`` parsed; returns the exit status."""
+    from scenarios.batch import BatchSpec, run_batch
+
     out: Path = args.out
     run = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
                progress=not args.no_progress, retry_failed=args.retry_failed, job=compare_job)
@@ -448,7 +462,7 @@ def main_compare(argv: Sequence[str]) -> int:
         "cost_particles": list(args.cost_particles), "cost_scenario": args.cost_scenario,
         "cost_steps": args.cost_steps,
     }  # fmt: skip
-    command = " ".join(["bearing-slam compare", *map(str, argv)])
+    command = " ".join(["bearing-slam compare", *map(str, args.argv)])
     failed = [r for r in [*records, *cost_records] if r.get("status") != "ok"]
     not_converged = [s for s in smoother if not s.get("converged")]
     text = "\n".join([

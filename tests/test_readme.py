@@ -1,0 +1,158 @@
+"""README works as written: its commands are accepted and its Python examples run.
+
+Each ``bash`` block of README is run by bash itself with ``bearing-slam`` (and
+``python``) replaced by shell functions that record their arguments instead of running,
+so loops, variables and ``$(ls ...)`` expand exactly as they would for a reader; the
+optional groups of the usage synopsis (``[--jobs N]``) are dropped first. Every recorded
+command, and every complete inline one (``bearing-slam <command> <argument>...``), must
+pass ``scenarios.cli.check_arguments``: the parsing and every check a command makes
+before it starts work (scenario and filter names, ``--set`` fields and values). Nothing
+runs and nothing is written. The ``python`` blocks are executed in order, as a reader
+would paste them.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from scenarios.cli import UsageError, check_arguments
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+BLOCKS = re.findall(r"^ *```(\w*)\n(.*?)^ *```", README, flags=re.S | re.M)
+#: An optional group of a usage synopsis, ``[--flag ...]``.
+OPTIONAL_GROUP = re.compile(r"\s\[--[^\]]*\]")
+UNIT, RECORD = "\x1f", "\x1e"
+SHIMS = f"""
+bearing-slam() {{ printf '%s{UNIT}' "$@" >> "$README_RECORD"; printf '{RECORD}' >> "$README_RECORD"; }}
+python() {{ :; }}
+"""
+
+
+def recorded_commands(script: str, record: Path) -> list[list[str]]:
+    """The argument lists ``bearing-slam`` is called with when bash runs ``script``."""
+    record.write_text("")
+    bash = shutil.which("bash")
+    assert bash, "bash is needed to expand README's shell blocks"
+    done = subprocess.run(
+        [bash, "-c", SHIMS + script], cwd=ROOT, env={"README_RECORD": str(record), "PATH": "/usr/bin:/bin"},
+        capture_output=True, text=True, timeout=60,
+    )
+    assert done.returncode == 0, f"bash failed on README block:\n{script}\n{done.stderr}"
+    return [cmd.split(UNIT)[:-1] for cmd in record.read_text().split(RECORD)[:-1]]
+
+
+def shell_commands(tmp_path: Path) -> list[list[str]]:
+    commands = []
+    for lang, body in BLOCKS:
+        if lang == "bash":
+            commands += recorded_commands(OPTIONAL_GROUP.sub("", body), tmp_path / "record")
+    return commands
+
+
+def inline_commands() -> list[list[str]]:
+    """Inline ``bearing-slam ...`` spans of the prose that are whole commands (a bare
+    ``bearing-slam report`` is a mention, not a command)."""
+    prose = re.sub(r"```.*?```", "", README, flags=re.S)
+    spans = [shlex.split(span) for span in re.findall(r"`bearing-slam ([^`]+)`", prose)]
+    return [argv for argv in spans if len(argv) > 1 or argv == ["list"]]
+
+
+def assert_accepted(commands: list[list[str]]) -> None:
+    refused = []
+    for argv in commands:
+        try:
+            check_arguments(argv)
+        except (UsageError, ValueError) as exc:
+            refused.append(f"bearing-slam {shlex.join(argv)}\n    {exc}")
+    assert not refused, "README commands the CLI refuses:\n" + "\n".join(refused)
+
+
+def python_blocks() -> dict[str, str]:
+    """README's ``python`` blocks by the heading of the section they are in."""
+    blocks, heading = {}, ""
+    for part in re.split(r"(^#+ .*$)", README, flags=re.M):
+        if part.startswith("#"):
+            heading = part.lstrip("# ").strip()
+            continue
+        for body in re.findall(r"^```python\n(.*?)^```", part, flags=re.S | re.M):
+            assert heading not in blocks, f"two python blocks under {heading!r}"
+            blocks[heading] = body
+    return blocks
+
+
+def test_readme_has_the_blocks_this_test_reads() -> None:
+    langs = [lang for lang, _ in BLOCKS]
+    assert langs.count("bash") >= 15, langs
+    assert set(python_blocks()) == {
+        "The environment", "The filters", "Long runs — the standard PF's map fails, its position does not"
+    }, python_blocks().keys()
+
+
+def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    commands = shell_commands(tmp_path)
+    # The Quick start's run, the loops' expansions and the synopsis' subcommands.
+    assert ["run", "--scenarios", "Office", "--filters", "standard,modified", "--seeds", "2", "--particles", "200",
+            "--out", "runs/quickstart"] in commands
+    assert {argv[0] for argv in commands} == {"run", "report", "video", "ablate", "compare", "list"}
+    assert len(commands) >= 60, len(commands)
+    monkeypatch.chdir(ROOT)  # scenario files are given relative to the checkout
+    assert_accepted(commands)
+
+
+def test_every_inline_command_in_readme_is_accepted(monkeypatch: pytest.MonkeyPatch) -> None:
+    commands = inline_commands()
+    assert len(commands) >= 6, commands
+    monkeypatch.chdir(ROOT)
+    assert_accepted(commands)
+
+
+def test_the_shims_record_what_bash_expands(tmp_path: Path) -> None:
+    # The recorder itself: quoting, loops and an empty ${x:+...} come through as bash gives them.
+    script = 'for x in "" b; do bearing-slam run "a b" ${x:+--set r=$x}; done\npython -m pytest && bearing-slam list'
+    assert recorded_commands(script, tmp_path / "r") == [["run", "a b"], ["run", "a b", "--set", "r=b"], ["list"]]
+
+
+def test_check_arguments_rejects_what_main_rejects() -> None:
+    with pytest.raises(UsageError, match="unknown filter 'modifed'"):
+        check_arguments(["run", "--scenarios", "Office", "--filters", "modifed", "--out", "x"])
+    with pytest.raises(UsageError, match="--out"):
+        check_arguments(["run", "--scenarios", "Office"])
+
+
+def test_readme_api_examples_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = python_blocks()
+    monkeypatch.chdir(ROOT)
+    namespace: dict = {}
+    for heading in ("The environment", "The filters"):  # in order, as a reader pastes them
+        exec(compile(blocks[heading], f"README.md ({heading})", "exec"), namespace)
+    # What the examples' comments promise.
+    assert namespace["obs"]["strip"].dtype.name == "uint8"
+    est, n_landmarks = namespace["est"], namespace["est"].landmark_ids.size
+    assert est.pose_mean.shape == (3,) and est.pose_cov.shape == (3, 3)
+    assert n_landmarks > 0 and est.landmark_means.shape == (n_landmarks, 2)
+    assert est.landmark_covs.shape == (n_landmarks, 2, 2)
+    assert isinstance(namespace["depth"], int)
+    assert {"ess_ratio", "unique_ancestor_ratio"} <= set(namespace["pf"].diagnostics())
+    namespace["env"].close()
+
+
+def test_readme_log_reading_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    # The Long runs section reads episode logs of a results folder; here a two-episode one.
+    from scenarios.batch import BatchSpec, run_batch
+
+    folder = tmp_path / "runs" / "long-x4"
+    run_batch(BatchSpec(scenarios=("Corridor",), filters=("standard",), seeds=2, particles=30, max_steps=12),
+              folder, jobs=1, progress=False)
+    monkeypatch.chdir(tmp_path)
+    body = python_blocks()["Long runs — the standard PF's map fails, its position does not"]
+    assert 'D = "runs/long-x4"' in body
+    exec(compile(body, "README.md (Long runs)", "exec"), {})
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[:3] for line in lines] == [["Corridor", "standard", "0"], ["Corridor", "standard", "1"]]
