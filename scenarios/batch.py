@@ -287,17 +287,26 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
 # ------------------------------------------------------------------------- running
 
 
-def run_job(spec: EpisodeSpec) -> tuple[dict[str, Any], bytes | None]:
+def run_job(spec: EpisodeSpec, blas_threads: int | None = 1) -> tuple[dict[str, Any], bytes | None]:
     """Run one episode in a worker; never raises for an episode's own failure.
+
+    ``blas_threads`` caps the BLAS libraries' threads while it runs (``None``: their
+    default, one per core). The default 1 is one core per episode: a batch's parallelism
+    is its episodes, and BLAS threads inside one only compete with the other workers
+    (``benchmarks/batch_threads.py``: a 2-worker batch on 2 cores ran ~3x slower with
+    them); the scores do not depend on the thread count.
 
     Returns the record (``log`` set to its relative path) and the log's ``.npz`` bytes,
     or a ``failed`` record and ``None``.
     """
+    from threadpoolctl import threadpool_limits
+
     from scenarios.runner import run_episode
 
     name = log_name(spec)
     try:
-        record, log = run_episode(spec)
+        with threadpool_limits(limits=blas_threads):
+            record, log = run_episode(spec)
     except Exception as exc:  # the episode's failure is data, not a batch crash
         frames = traceback.extract_tb(exc.__traceback__)
         where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""

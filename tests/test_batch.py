@@ -258,3 +258,28 @@ def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finishe
     with pytest.raises(RuntimeError, match=r"a worker process died .*run the same command again to resume"):
         run_batch(specs, tmp_path, jobs=2, progress=False, job=_job_dying_on_seed_1)
     assert [r["seed"] for r in _rows(tmp_path)] == [0]
+
+
+def test_an_episode_runs_with_one_blas_thread_and_the_limit_is_lifted_after(monkeypatch: pytest.MonkeyPatch) -> None:
+    import numpy as np
+    from threadpoolctl import threadpool_info
+
+    import scenarios.runner
+    from scenarios.batch import run_job
+    from scenarios.runner import EpisodeSpec
+
+    np.ones((4, 4)) @ np.ones(4)  # BLAS loaded
+    before = {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    assert before, "numpy has no BLAS that threadpoolctl sees"
+    seen = []
+
+    def probe(spec: EpisodeSpec) -> None:
+        seen.append({lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"})
+        raise RuntimeError("probe")
+
+    monkeypatch.setattr(scenarios.runner, "run_episode", probe)
+    record, log = run_job(EpisodeSpec(scenario="Office", filter="standard", particles=20))
+    assert record["status"] == "failed" and "probe" in record["error"] and log is None
+    assert seen == [{path: 1 for path in before}]
+    after = {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    assert after == before

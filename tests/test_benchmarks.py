@@ -122,3 +122,14 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
     for drop, name in (("none", "modified"), ("all", "modified-no-rescue")):
         record, _ = run_episode(EpisodeSpec(scenario="Office", filter=name, seed_index=1, particles=50, max_steps=80))
         assert record["position_rmse_m"] == by[drop, 1]["position_rmse_m"]
+
+
+def test_batch_threads_times_both_kinds_on_identical_scores(tmp_path: Path) -> None:
+    out = _run("batch_threads.py", "--scenarios", "Corridor", "--max-steps", "8", "--particles", "20",
+               "--jobs", "1", "--repeats", "1", "--json", str(tmp_path / "b.json"))
+    result = json.loads((tmp_path / "b.json").read_text())
+    assert result["episodes"] == 2 and result["jobs"] == 1
+    assert len(result["capped_s"]) == len(result["default_s"]) == 1
+    assert math.isclose(result["ratio"], result["default_s"][0] / result["capped_s"][0])
+    assert set(result["ms_per_step"]) == {"capped", "default"}
+    assert "scores identical" in out

@@ -133,7 +133,9 @@ def test_readme_api_examples_run(monkeypatch: pytest.MonkeyPatch) -> None:
     for heading in ("The environment", "The filters"):  # in order, as a reader pastes them
         exec(compile(blocks[heading], f"README.md ({heading})", "exec"), namespace)
     # What the examples' comments promise.
-    assert namespace["obs"]["strip"].dtype.name == "uint8"
+    obs = namespace["obs"]
+    assert obs["strip"].shape == (32, 320) and obs["strip"].dtype.name == "uint8"
+    assert obs["odometry"].shape == (2,) and obs["odometry"].dtype.name == "float32"
     est, n_landmarks = namespace["est"], namespace["est"].landmark_ids.size
     assert est.pose_mean.shape == (3,) and est.pose_cov.shape == (3, 3)
     assert n_landmarks > 0 and est.landmark_means.shape == (n_landmarks, 2)
