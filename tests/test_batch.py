@@ -283,3 +283,20 @@ def test_an_episode_runs_with_one_blas_thread_and_the_limit_is_lifted_after(monk
     assert seen == [{path: 1 for path in before}]
     after = {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
     assert after == before
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600)])
+def test_atomically_written_files_get_the_permissions_the_umask_gives(tmp_path: Path, umask: int, mode: int) -> None:
+    # episodes.csv and the .npz logs are written this way: readable by whoever may read
+    # episodes.jsonl, which is appended with open().
+    from scenarios.episode_log import atomic_write_bytes
+
+    old = os.umask(umask)
+    try:
+        atomic_write_bytes(tmp_path / "a.csv", b"x")
+        atomic_write_bytes(tmp_path / "a.csv", b"yz")  # replacing keeps the mode
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.csv").stat().st_mode & 0o777 == mode
+    assert (tmp_path / "a.csv").read_bytes() == b"yz"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]
