@@ -30,6 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from filter import association as assoc
 from filter.interface import NEW_LANDMARK, UpdateResult
@@ -37,6 +38,7 @@ from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from scenarios.report import paired_difference
 from scenarios.runner import EpisodeSpec, make_filter, run_episode
+from scenarios.schema import scenario_for
 
 DROPS = ("none", "wrong", "right", "all")
 
@@ -86,14 +88,18 @@ def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
         return built[0]
 
     spec = EpisodeSpec(scenario=scenario, filter="modified", seed_index=seed, particles=particles, max_steps=max_steps)
-    record, _ = run_episode(spec, filter_factory=factory)
+    with threadpool_limits(limits=1):  # one core per episode, as scenarios.batch.run_job
+        record, _ = run_episode(spec, filter_factory=factory)
     return {"scenario": scenario, "seed": seed, "drop": drop, "status": record["status"],
             "position_rmse_m": record["position_rmse_m"], "landmark_rmse_m": record["landmark_rmse_m"],
             "association_accuracy": record["association_accuracy"], **built[0].counts}
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description="The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
+                    "the right ones, all): position RMSE paired against none."
+    )
     parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
     parser.add_argument("--seeds", type=int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
     parser.add_argument("--particles", type=int, default=200, help="N (default 200)")
@@ -101,6 +107,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", metavar="PATH", help="also write the episodes and the summary as JSON")
     args = parser.parse_args(argv)
+    for name in ("seeds", "particles", "max_steps", "jobs"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    for name in args.scenarios.split(","):
+        try:
+            scenario_for(name)
+        except ValueError as exc:
+            parser.error(str(exc))
     jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in args.scenarios.split(",") for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))
@@ -123,7 +138,9 @@ def main(argv: list[str] | None = None) -> None:
             "dropped_per_episode": float(np.mean([e["dropped"] for e in mine])),
         }
         summary.append(row)
-        diff = "" if drop == "none" else f"{d.difference.mean:+.3f} ± {d.difference.ci_half_width:.3f} ({d.n_larger}/{d.n_pairs})"
+        ci = d.difference.ci_half_width  # None for a single pair
+        diff = "" if drop == "none" else (f"{d.difference.mean:+.3f} ± {'n/a' if ci is None else f'{ci:.3f}'} "
+                                          f"({d.n_larger}/{d.n_pairs})")
         print(f"{drop:>8} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
               f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")

@@ -18,14 +18,12 @@ from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
 from envs.world import World
 from scenarios.schema import (
-    SCENARIO_NAMES,
     WALL_RADIUS_M,
     Scenario,
-    builtin_scenario,
-    load_scenario,
     outside_walls_extent,
     parse_scenario,
     point_segment_distance,
+    scenario_for,
 )
 
 _TOPDOWN_WIDTH_PX = 480
@@ -47,10 +45,8 @@ def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
     made by ``model_copy(update=...)`` or ``model_construct`` skipped validation."""
     if isinstance(scenario, Scenario):
         return parse_scenario(scenario.model_dump(), f"Scenario {scenario.name!r}")
-    if isinstance(scenario, str) and scenario in SCENARIO_NAMES:
-        return builtin_scenario(scenario)
     if isinstance(scenario, (str, Path)):
-        return load_scenario(scenario)
+        return scenario_for(scenario)
     raise TypeError(
         f"scenario must be a Scenario, a scenario name (scenarios.schema.SCENARIO_NAMES) or a TOML path, "
         f"got {type(scenario).__name__}"

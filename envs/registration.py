@@ -15,8 +15,8 @@ import gymnasium as gym
 
 from scenarios.schema import BUILTIN_NAMES, builtin_scenario
 
-ENTRY_POINT = "envs.bearing_slam_env:BearingSlamEnv"
 BUILTIN_ENTRY_POINT = "envs.registration:make_builtin"
+CUSTOM_ENTRY_POINT = "envs.registration:make_custom"
 NAMESPACE = "BearingSlam"
 CUSTOM_ID = f"{NAMESPACE}/Custom-v0"
 
@@ -48,6 +48,22 @@ def make_builtin(builtin: str, **kwargs: Any) -> gym.Env:
     return BearingSlamEnv(builtin, **kwargs)
 
 
+def make_custom(**kwargs: Any) -> gym.Env:
+    """The entry point of ``BearingSlam/Custom-v0``: ``BearingSlamEnv(**kwargs)``.
+
+    Raises:
+        TypeError: ``kwargs`` has no ``scenario``.
+    """
+    if "scenario" not in kwargs:
+        raise TypeError(
+            f"{CUSTOM_ID} needs scenario=: a scenario name (e.g. 'Office-images-x8'), "
+            f"a .toml path or a Scenario"
+        )
+    from envs.bearing_slam_env import BearingSlamEnv
+
+    return BearingSlamEnv(**kwargs)
+
+
 def register_envs() -> None:
     """Register the built-ins and ``Custom-v0``; ids already registered are left alone."""
     for name in BUILTIN_NAMES:
@@ -59,4 +75,4 @@ def register_envs() -> None:
                 max_episode_steps=builtin_scenario(name).max_episode_steps,
             )
     if CUSTOM_ID not in gym.registry:
-        gym.register(id=CUSTOM_ID, entry_point=ENTRY_POINT)
+        gym.register(id=CUSTOM_ID, entry_point=CUSTOM_ENTRY_POINT)

@@ -257,6 +257,9 @@ class FilterConfig:
                     f"FilterConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
         self._check("n_particles", self.n_particles >= 10, ">= 10")
+        # A silent no-op otherwise, and recorded as an override that changes nothing.
+        self._check("known_gates", self.known_gates == "none" or self.association == "known",
+                    "'none' unless association is 'known' (it says what the gates do under known association)")
         self._check("ess_threshold_ratio", 0.0 < self.ess_threshold_ratio <= 1.0, "in (0, 1]")
         for name in ("speed_noise_frac", "speed_noise_mps", "turn_noise_frac", "turn_noise_radps"):
             self._check(name, getattr(self, name) >= 0.0, ">= 0")
@@ -264,7 +267,7 @@ class FilterConfig:
         self._check("crossover_alpha", self.crossover_alpha >= 0.0, ">= 0")
         self._check("crossover_prob", 0.0 <= self.crossover_prob < 1.0, "in [0, 1)")
         self._check("gate_accept", self.gate_accept > 0.0, "> 0")
-        self._check("gate_new", self.gate_new >= self.gate_accept, ">= gate_accept")
+        self._check("gate_new", self.gate_new >= self.gate_accept, f">= gate_accept ({self.gate_accept!r})")
         self._check("subsample_fraction", 0.0 < self.subsample_fraction <= 1.0, "in (0, 1]")
         self._check("subsample_min", self.subsample_min >= 1, ">= 1")
         self._check("visible_fraction", 0.0 < self.visible_fraction <= 1.0, "in (0, 1]")
@@ -286,7 +289,7 @@ class FilterConfig:
                 f"{kind}_spread_frac] overlaps [min_range_frac, 1]",
             )
         self._check("initial_capital", self.initial_capital >= 1, ">= 1")
-        self._check("goal_capital", self.goal_capital > self.initial_capital, "> initial_capital")
+        self._check("goal_capital", self.goal_capital > self.initial_capital, f"> initial_capital ({self.initial_capital!r})")
         self._check("detection_probability", 0.0 < self.detection_probability <= 1.0, "in (0, 1]")
         self._check("ruin_threshold", 0.0 < self.ruin_threshold <= 1.0, "in (0, 1]")
         self._check("initial_capacity", self.initial_capacity >= 1, ">= 1")

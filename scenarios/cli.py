@@ -78,6 +78,13 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _results_folder(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a results folder")
+    return path
+
+
 def _assignment(text: str) -> tuple[str, str]:
     name, sep, value = text.partition("=")
     if not sep or not name.strip() or not value.strip():
@@ -90,7 +97,7 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
     d = {"seeds": 3, "particles": 500, **(defaults or {})}
     p.add_argument("--seeds", type=_positive_int, default=d["seeds"], help=f"seeds per scenario x filter (default {d['seeds']})")
     p.add_argument("--particles", type=_positive_int, default=d["particles"], help=f"particles N (default {d['particles']})")
-    p.add_argument("--out", type=Path, required=True, help="results folder (resumed if it exists)")
+    p.add_argument("--out", type=_results_folder, required=True, help="results folder (resumed if it exists)")
     p.add_argument("--measurements", type=measurement_source, default=d.get("measurements", "frontend"),
                    help="measurement source: frontend, oracle, or oracle:correlation=RHO (the oracle's "
                         "noise AR(1) over frames, RHO in [0, 1)) (default %(default)s)")
@@ -109,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a batch of scored episodes")
     run.add_argument("--scenarios", type=_csv_list, required=True, help="comma-separated scenario names (built-in, or variants such as Office-images-x8) or .toml files")
-    run.add_argument("--filters", type=_csv_list, default=["standard", "modified"], help="comma-separated filter names")
+    run.add_argument("--filters", type=_csv_list, default=["standard", "modified"],
+                     help="comma-separated filter names (default standard,modified; see bearing-slam list)")
     run.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE",
                      help="filter-config override for every episode (repeatable)")
     add_batch_arguments(run)
@@ -139,11 +147,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def validate_scenarios(names: Sequence[str]) -> None:
-    from scenarios.runner import load_scenario_for
+    from scenarios.schema import scenario_for
 
     for name in names:
         try:
-            load_scenario_for(name)
+            scenario_for(name)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
 

@@ -241,7 +241,7 @@ def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[
     resumable (rows of ``smoother.jsonl`` from other episodes, or from before rows
     carried every episode field, are not reused)."""
     from scenarios.batch import append_jsonl, load_jsonl
-    from scenarios.runner import load_scenario_for
+    from scenarios.schema import scenario_for
 
     path = out_dir / SMOOTHER_JSONL
     done = {_episode(row): row for row in load_jsonl(path)}
@@ -255,7 +255,7 @@ def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[
         if key not in done:
             scenario = key[0]
             if scenario not in configs:
-                configs[scenario] = smoother_config_for(load_scenario_for(scenario))
+                configs[scenario] = smoother_config_for(scenario_for(scenario))
             try:
                 record, _ = smooth_log(EpisodeLog.load(out_dir / logs[key]), configs[scenario])
             except (ValueError, RuntimeError) as exc:  # a bad log or a GTSAM failure: no floor

@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -37,6 +36,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import SlamFilter, UpdateResult
 from scenarios.episode_log import EpisodeLog
+from scenarios.schema import scenario_for
 from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
 from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
 
@@ -180,21 +180,6 @@ class EpisodeSpec:
 # ----------------------------------------------------------------------- building
 
 
-def load_scenario_for(name_or_path: str) -> Any:
-    """The ``Scenario`` of a name (built-in or shipped variant, ``scenarios.schema.SCENARIO_NAMES``)
-    or a ``.toml`` path (``ValueError`` if neither)."""
-    from scenarios.schema import SCENARIO_NAMES, builtin_scenario, load_scenario, names_hint
-
-    if name_or_path in SCENARIO_NAMES:
-        return builtin_scenario(name_or_path)
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise ValueError(f"scenario file {path} does not exist")
-        return load_scenario(path)
-    raise ValueError(f"unknown scenario {name_or_path!r}; choose {names_hint()}, or a .toml file")
-
-
 def _make_env(scenario: Any) -> Any:
     import gymnasium as gym
 
@@ -303,7 +288,7 @@ def run_episode(
     """
     from scenarios.route import RouteController
 
-    scenario = load_scenario_for(spec.scenario)
+    scenario = scenario_for(spec.scenario)
     env_ss, filter_ss, controller_ss, source_ss = spec.seed_sequence().spawn(4)
     env_seed = _seed_word(env_ss)
     meta: dict[str, Any] = {

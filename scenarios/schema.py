@@ -93,6 +93,7 @@ __all__ = [
     "scenario_file_digest",
     "point_segment_distance",
     "builtin_scenario",
+    "scenario_for",
 ]
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
@@ -526,3 +527,27 @@ def names_hint() -> str:
     """The scenario names an error message offers: the built-ins and the variant kinds."""
     kinds = sorted({p.parent.name for p in _VARIANT_PATHS.values()})
     return f"one of {list(BUILTIN_NAMES)} or a variant <name>-<kind>, kind one of {kinds}"
+
+
+def scenario_for(name_or_path: str | Path) -> Scenario:
+    """The ``Scenario`` of a name of :data:`SCENARIO_NAMES` or of a TOML file (a path
+    ending in ``.toml``, or any existing file).
+
+    Raises:
+        ScenarioError: an unknown name (saying which worlds a variant kind exists for,
+            when the kind is known), a missing file, or a malformed scenario.
+    """
+    name = str(name_or_path)
+    if isinstance(name_or_path, str) and name in SCENARIO_NAMES:
+        return builtin_scenario(name)
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        return load_scenario(path)
+    world, _, kind = name.partition("-")
+    worlds = [w for w in BUILTIN_NAMES if f"{w}-{kind}" in _VARIANT_PATHS]
+    if world in BUILTIN_NAMES and worlds:
+        raise ScenarioError(f"unknown scenario {name!r}: no {kind} variant of {world} "
+                            f"({kind} is shipped for {', '.join(worlds)})")
+    raise ScenarioError(f"unknown scenario {name!r}; choose {names_hint()}, or a .toml file")

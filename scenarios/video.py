@@ -462,11 +462,12 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
         and the replay's score record.
     """
     from envs import BearingSlamEnv
-    from scenarios.runner import load_scenario_for, run_episode
+    from scenarios.runner import run_episode
+    from scenarios.schema import scenario_for
 
     if isinstance(stride, bool) or int(stride) != stride or stride < 1:  # before the fps it sets
         raise ValueError(f"video stride must be an integer >= 1, got {stride!r}")
-    scenario = load_scenario_for(spec.scenario)
+    scenario = scenario_for(spec.scenario)
     env = BearingSlamEnv(scenario)
     try:
         base = env.unwrapped

@@ -133,3 +133,13 @@ def test_batch_threads_times_both_kinds_on_identical_scores(tmp_path: Path) -> N
     assert math.isclose(result["ratio"], result["default_s"][0] / result["capped_s"][0])
     assert set(result["ms_per_step"]) == {"capped", "default"}
     assert "scores identical" in out
+
+
+def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
+    out = _run("rescued_associations.py", "--scenarios", "Corridor", "--seeds", "1", "--particles", "30",
+               "--max-steps", "15", "--jobs", "1")
+    assert "n/a (" in out  # one pair: no interval
+    for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds must be >= 1")):
+        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rescued_associations.py"), *args],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr

@@ -373,6 +373,11 @@ def test_effect_flags_must_be_bools(flag: str) -> None:
     assert BearingSlamEnv("Office", **{flag: np.bool_(False)}).__dict__[flag] is False
 
 
+def test_custom_id_without_a_scenario_says_what_it_needs() -> None:
+    with pytest.raises(TypeError, match=r"^BearingSlam/Custom-v0 needs scenario=: a scenario name"):
+        gym.make("BearingSlam/Custom-v0")
+
+
 def test_builtin_id_refuses_another_scenario() -> None:
     with pytest.raises(ValueError, match=r"BearingSlam/Office-v0 is the Office scenario.*Custom-v0"):
         gym.make("BearingSlam/Office-v0", scenario="Loop")

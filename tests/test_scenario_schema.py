@@ -20,8 +20,8 @@ from scenarios.schema import (
     builtin_scenario,
     load_scenario,
     parse_scenario,
+    scenario_for,
 )
-from scenarios.runner import load_scenario_for
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -225,7 +225,7 @@ def test_shipped_variants_load_by_name_and_change_only_what_they_say(name: str) 
     what, scale_text = kind.rsplit("-x", 1)
     scale = int(scale_text)
     base, variant = builtin_scenario(base_name), builtin_scenario(name)
-    assert variant.name == name and load_scenario_for(name) == variant
+    assert variant.name == name and scenario_for(name) == variant
     if what == "long":  # the same world and noise over a route `scale` times as long
         same = {"name", "description", "route", "max_episode_steps"}
         assert variant.model_dump(exclude=same) == base.model_dump(exclude=same)
@@ -271,4 +271,24 @@ def test_a_variant_name_can_be_extended(tmp_path: Path) -> None:
 
 def test_an_unknown_name_lists_the_variant_kinds() -> None:
     with pytest.raises(ValueError, match=r"unknown scenario 'Office-images-x3'.*images-x4.*odometry-x2"):
-        load_scenario_for("Office-images-x3")
+        scenario_for("Office-images-x3")
+
+
+def test_a_variant_kind_not_shipped_for_that_world_names_the_worlds_that_have_it() -> None:
+    with pytest.raises(ScenarioError, match=r"^unknown scenario 'Hall-long-x4': no long-x4 variant of Hall "
+                                            r"\(long-x4 is shipped for Corridor, Office, Loop\)$"):
+        scenario_for("Hall-long-x4")
+
+
+def test_the_env_resolves_names_and_files_as_the_command_line_does(tmp_path: Path) -> None:
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+
+    for bad, message in (("Office-images-x3", "unknown scenario 'Office-images-x3'"),
+                         ("Hall-long-x4", "no long-x4 variant of Hall"),
+                         (str(tmp_path / "gone.toml"), "gone.toml does not exist")):
+        with pytest.raises(ScenarioError, match=message):
+            gym.make("BearingSlam/Custom-v0", scenario=bad)
+    with pytest.raises(ScenarioError, match="does not exist"):
+        scenario_for(tmp_path / "gone.toml")

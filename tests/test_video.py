@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from scenarios import video
-from scenarios.runner import EpisodeSpec, load_scenario_for, run_episode
+from scenarios.runner import EpisodeSpec, run_episode
+from scenarios.schema import scenario_for
 
 
 def _read_back(path: Path) -> list[np.ndarray]:
@@ -109,7 +110,7 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
     assert info.frames == video.expected_frames(record["steps"], 3) == 12 // 3 + 1
     assert (info.width_px, info.height_px) == video.frame_size(640)
     assert len(_read_back(info.path)) == info.frames
-    dt_s = load_scenario_for("Corridor").dt_s
+    dt_s = scenario_for("Corridor").dt_s
     assert info.fps == pytest.approx(1.0 / (dt_s * 3), rel=1e-3)  # real time by default
 
     # A record that the code cannot reproduce is reported, naming the differing field.
