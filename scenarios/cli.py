@@ -157,33 +157,28 @@ def validate_scenarios(names: Sequence[str]) -> None:
 
 
 def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:
-    """Unknown filter names, ``--set`` fields and values fail here, before any episode."""
-    import dataclasses
-
-    from scenarios.runner import FILTER_VARIANTS
+    """Unknown filter names, factories that do not import, ``--set`` fields and values
+    fail here, before any episode (a factory of your own reads ``--set`` itself: its
+    overrides are checked when it builds its filter)."""
+    from scenarios.runner import FILTER_VARIANTS, filter_config, is_factory_reference, load_filter_factory
 
     for name in filters:
-        if name not in FILTER_VARIANTS:
-            raise UsageError(f"unknown filter {name!r}; choose one of {', '.join(sorted(FILTER_VARIANTS))}")
+        if name not in FILTER_VARIANTS and not is_factory_reference(name):
+            raise UsageError(f"unknown filter {name!r}; choose one of {', '.join(sorted(FILTER_VARIANTS))}, "
+                             f"or module:function, a filter factory of your own")
     names = [n for n, _ in overrides]
     if len(set(names)) != len(names):
         raise UsageError(f"--set gives a field twice: {', '.join(sorted(names))}")
     if "n_particles" in names:
         raise UsageError("set the particle count with --particles, not --set n_particles=...")
     for name in filters:
-        base, variant = FILTER_VARIANTS[name]
         try:
-            if base == "fastslam2":
-                from filter.fastslam2 import FastSlam2Config
-
-                dataclasses.replace(FastSlam2Config(), n_particles=particles).with_overrides(dict(overrides))
+            if is_factory_reference(name):
+                load_filter_factory(name)
             else:
-                from filter.config import FilterConfig
-
-                preset = FilterConfig.standard if base == "standard" else FilterConfig.modified
-                preset(n_particles=particles).with_overrides({**variant, **dict(overrides)})
+                filter_config(name, particles, overrides)
         except (ValueError, TypeError) as exc:
-            raise UsageError(f"filter {name!r}: {exc}") from None
+            raise UsageError(f"filter {name!r}: {exc}" if name in FILTER_VARIANTS else str(exc)) from None
 
 
 def _check_executor(args: argparse.Namespace) -> None:
@@ -358,6 +353,7 @@ def listing() -> str:
         with_ = ", ".join(f"{k}={v}" for k, v in overrides.items())
         detail = f"{preset} with {with_}" if overrides else _PRESETS[preset]
         lines.append(f"  {name:<27} {detail}")
+    lines.append(f"  {'MODULE:FUNCTION':<27} a filter of your own: its factory (spec, scenario, camera, rng) -> filter")
     lines.append("measurements (--measurements SOURCE):")
     lines.append(f"  {', '.join(SOURCES)}, or oracle:correlation=RHO (RHO in [0, 1))")
     return "\n".join(lines)

@@ -26,6 +26,10 @@ for logging are not charged to the filter.
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import os
+import re
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
@@ -120,7 +124,8 @@ class EpisodeSpec:
     Attributes:
         scenario: a built-in scenario name (``Office``, ...) or a path to a ``.toml`` file.
         filter: a name in ``FILTER_VARIANTS`` (``standard``, ``modified``, an ablation
-            variant, ``fastslam2``).
+            variant, ``fastslam2``), or ``module:function``, a ``FilterFactory`` of your
+            own (``make_filter``).
         particles: number of particles ``N``.
         source: ``"frontend"`` (vision on the strips), ``"oracle"`` (true bearings +
             noise) or ``"oracle:correlation=RHO"`` (that noise AR(1) over the frames,
@@ -150,8 +155,10 @@ class EpisodeSpec:
         object.__setattr__(self, "overrides", _canonical_overrides(self.overrides))
         if not isinstance(self.scenario, str) or not self.scenario:
             raise ValueError(f"scenario must be a non-empty string, got {self.scenario!r}")
-        if self.filter not in FILTER_VARIANTS:
-            raise ValueError(f"unknown filter {self.filter!r}; choose one of {sorted(FILTER_VARIANTS)}")
+        if not isinstance(self.filter, str) or (self.filter not in FILTER_VARIANTS and not is_factory_reference(self.filter)):
+            raise ValueError(
+                f"unknown filter {self.filter!r}; choose one of {sorted(FILTER_VARIANTS)} or a module:function factory"
+            )
         # Canonical, so that equal sources make equal resume keys.
         object.__setattr__(self, "source", source_name(*parse_source(self.source)))
         for name in ("particles", "seed", "seed_index"):
@@ -191,32 +198,87 @@ def _make_env(scenario: Any) -> Any:
 #: ``(spec, scenario, camera, rng) -> SlamFilter``: how ``run_episode`` builds its filter.
 FilterFactory = Callable[["EpisodeSpec", Any, CameraModel, np.random.Generator], SlamFilter]
 
+#: A filter of your own, named by its factory: ``module:function`` (``my_filters:wide``).
+_FACTORY_REFERENCE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
+
+
+def is_factory_reference(name: str) -> bool:
+    """Whether a filter name is ``module:function``, a ``FilterFactory`` of your own."""
+    return _FACTORY_REFERENCE.fullmatch(name) is not None
+
+
+def load_filter_factory(reference: str) -> FilterFactory:
+    """The ``FilterFactory`` a ``module:function`` name refers to, imported.
+
+    The module is looked up on ``sys.path`` and then in the working directory (what
+    ``python -m`` would find; pool workers start there too).
+
+    Raises:
+        ValueError: not of that form, the module does not import, or it has no such
+            callable (the message says which).
+    """
+    if not is_factory_reference(reference):
+        raise ValueError(f"filter {reference!r} is not a module:function reference")
+    module_name, _, attr = reference.partition(":")
+    if os.getcwd() not in sys.path:
+        sys.path.append(os.getcwd())
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # whatever the module raises on import, named with it
+        raise ValueError(f"filter {reference!r}: cannot import {module_name!r}: {type(exc).__name__}: {exc}") from None
+    factory = getattr(module, attr, None)
+    if not callable(factory):
+        raise ValueError(f"filter {reference!r}: module {module_name!r} has no callable {attr!r}")
+    return factory
+
+
+def filter_config(name: str, particles: int, overrides: Any = (), scenario: Any = None) -> Any:
+    """The configuration the runner gives the filter ``name`` of ``FILTER_VARIANTS``.
+
+    Its preset (``FilterConfig.standard`` / ``modified``, or ``FastSlam2Config``) with
+    ``particles``; with a ``scenario``, the odometry noise of its ``[noise]`` section (the
+    filter knows the robot's odometry noise, as a real robot's filter would be tuned to
+    it); then the variant's overrides; then ``overrides`` (``(field, value)`` pairs or a
+    mapping, the ``--set`` ones), which win over both.
+
+    Raises:
+        ValueError: an unknown name, or an override the config refuses.
+    """
+    if name not in FILTER_VARIANTS:
+        raise ValueError(f"unknown filter {name!r}; choose one of {sorted(FILTER_VARIANTS)}")
+    base, variant_overrides = FILTER_VARIANTS[name]
+    odometry = {}
+    if scenario is not None:
+        noise = scenario.noise
+        odometry = {
+            "speed_noise_frac": noise.speed_prop,
+            "speed_noise_mps": noise.speed_mps,
+            "turn_noise_frac": noise.turn_prop,
+            "turn_noise_radps": noise.turn_radps,
+        }
+    if base == "fastslam2":
+        from filter.fastslam2 import FastSlam2Config
+
+        preset = FastSlam2Config()
+    else:
+        from filter.config import FilterConfig
+
+        preset = (FilterConfig.standard if base == "standard" else FilterConfig.modified)()
+    config = dataclasses.replace(preset, n_particles=particles, **odometry)
+    return config.with_overrides({**variant_overrides, **dict(_canonical_overrides(overrides))})
+
 
 def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
-    """The named filter with ``spec``'s particles and overrides, its odometry noise set
-    from the scenario's ``[noise]`` section (the filter knows the robot's odometry noise,
-    as a real robot's filter would be tuned to it). ``--set`` overrides win over both."""
-    base, variant_overrides = FILTER_VARIANTS[spec.filter]
-    noise = scenario.noise
-    odometry = {
-        "speed_noise_frac": noise.speed_prop,
-        "speed_noise_mps": noise.speed_mps,
-        "turn_noise_frac": noise.turn_prop,
-        "turn_noise_radps": noise.turn_radps,
-    }
-    if base == "fastslam2":
-        from filter.fastslam2 import FastSlam2, FastSlam2Config
-
-        config = dataclasses.replace(FastSlam2Config(), n_particles=spec.particles, **odometry)
-        config = config.with_overrides(dict(spec.overrides))
-        return FastSlam2(config, camera, rng)
-    from filter.config import FilterConfig
+    """The filter ``spec`` names: a name of ``FILTER_VARIANTS`` with ``filter_config``'s
+    configuration, or a ``module:function`` factory of your own, called with these
+    arguments."""
+    if is_factory_reference(spec.filter):
+        return load_filter_factory(spec.filter)(spec, scenario, camera, rng)
+    from filter.fastslam2 import FastSlam2, FastSlam2Config
     from filter.particle_filter import ParticleFilter
 
-    preset = FilterConfig.standard if base == "standard" else FilterConfig.modified
-    config = dataclasses.replace(preset(n_particles=spec.particles), **odometry)
-    config = config.with_overrides({**variant_overrides, **dict(spec.overrides)})
-    return ParticleFilter(config, camera, rng)
+    config = filter_config(spec.filter, spec.particles, spec.overrides, scenario)
+    return (FastSlam2 if isinstance(config, FastSlam2Config) else ParticleFilter)(config, camera, rng)
 
 
 def _make_source(spec: EpisodeSpec, camera: CameraModel, rng: np.random.Generator) -> MeasurementSource:

@@ -300,3 +300,23 @@ def test_atomically_written_files_get_the_permissions_the_umask_gives(tmp_path: 
     assert (tmp_path / "a.csv").stat().st_mode & 0o777 == mode
     assert (tmp_path / "a.csv").read_bytes() == b"yz"
     assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]
+
+
+def test_pool_workers_run_a_filter_factory_from_the_working_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Spawned workers import the module themselves; the records carry its name.
+    (tmp_path / "bs_batch_factories.py").write_text(
+        "from filter.particle_filter import ParticleFilter\n"
+        "from scenarios.runner import filter_config\n"
+        "def plain(spec, scenario, camera, rng):\n"
+        "    return ParticleFilter(filter_config('standard', spec.particles, spec.overrides, scenario), camera, rng)\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    batch = BatchSpec(scenarios=("Corridor",), filters=("standard", "bs_batch_factories:plain"), seeds=1,
+                      particles=20, max_steps=6)
+    records = run_batch(batch, tmp_path / "out", jobs=2, progress=False)
+    by = {r["filter"]: r for r in records}
+    assert set(by) == {"standard", "bs_batch_factories:plain"} and all(r["status"] == "ok" for r in records)
+    # The same filter as the built-in standard one, on the same episode: the same scores.
+    drop = ("filter", "log", "filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
+    mine, standard = ({k: v for k, v in r.items() if k not in drop} for r in (by["bs_batch_factories:plain"], by["standard"]))
+    assert mine == standard

@@ -12,6 +12,7 @@ from scenarios.cli import EXIT_USAGE, main
 BAD = [
     (["run", "--scenarios", "Nowhere", "--out", "{out}"], "unknown scenario 'Nowhere'"),
     (["run", "--scenarios", "Office", "--filters", "standard,bogus", "--out", "{out}"], "unknown filter 'bogus'"),
+    (["run", "--scenarios", "Office", "--filters", "bs_nowhere:f", "--out", "{out}"], "filter 'bs_nowhere:f': cannot import 'bs_nowhere'"),
     (["run", "--scenarios", "Office", "--set", "nonsense=1", "--out", "{out}"], "unknown FilterConfig field 'nonsense'"),
     (["run", "--scenarios", "Office", "--set", "crossover=maybe", "--out", "{out}"], "crossover"),
     (["run", "--scenarios", "Office", "--set", "crossover_prob=2", "--out", "{out}"], "crossover_prob"),

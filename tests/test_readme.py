@@ -76,14 +76,20 @@ def assert_accepted(commands: list[list[str]]) -> None:
 
 def python_blocks() -> dict[str, str]:
     """README's ``python`` blocks by the heading of the section they are in."""
-    blocks, heading = {}, ""
-    for part in re.split(r"(^#+ .*$)", README, flags=re.M):
-        if part.startswith("#"):
-            heading = part.lstrip("# ").strip()
-            continue
-        for body in re.findall(r"^```python\n(.*?)^```", part, flags=re.S | re.M):
-            assert heading not in blocks, f"two python blocks under {heading!r}"
-            blocks[heading] = body
+    blocks: dict[str, str] = {}
+    heading, fence, body = "", None, []
+    for line in README.splitlines(keepends=True):
+        if fence is None and line.lstrip().startswith("```"):
+            fence, body = line.lstrip()[3:].strip(), []
+        elif fence is not None and line.lstrip().startswith("```"):
+            if fence == "python":
+                assert heading not in blocks, f"two python blocks under {heading!r}"
+                blocks[heading] = "".join(body)
+            fence = None
+        elif fence is not None:
+            body.append(line)
+        elif line.startswith("#"):  # a heading only outside the code blocks
+            heading = line.lstrip("#").strip()
     return blocks
 
 
@@ -91,11 +97,21 @@ def test_readme_has_the_blocks_this_test_reads() -> None:
     langs = [lang for lang, _ in BLOCKS]
     assert langs.count("bash") >= 15, langs
     assert set(python_blocks()) == {
-        "The environment", "The filters", "Long runs — the standard PF's map fails, its position does not"
+        "The environment", "The filters", OWN_FILTER, "Long runs — the standard PF's map fails, its position does not"
     }, python_blocks().keys()
 
 
+OWN_FILTER = "Your own filter"
+
+
+def own_filter_module(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """README's example filter module, written to ``folder/my_filters.py`` and importable."""
+    (folder / "my_filters.py").write_text(python_blocks()[OWN_FILTER])
+    monkeypatch.syspath_prepend(str(folder))
+
+
 def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    own_filter_module(tmp_path, monkeypatch)  # the commands that run README's own filter import it
     commands = shell_commands(tmp_path)
     # The Quick start's run, the loops' expansions and the synopsis' subcommands.
     assert ["run", "--scenarios", "Office", "--filters", "standard,modified", "--seeds", "2", "--particles", "200",
@@ -158,3 +174,23 @@ def test_readme_log_reading_example_runs(tmp_path: Path, monkeypatch: pytest.Mon
     exec(compile(body, "README.md (Long runs)", "exec"), {})
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[:3] for line in lines] == [["Corridor", "standard", "0"], ["Corridor", "standard", "1"]]
+
+
+def test_readme_own_filter_runs_an_episode_under_its_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from filter.particle_filter import ParticleFilter
+    from scenarios.runner import EpisodeSpec, make_filter, run_episode
+
+    own_filter_module(tmp_path, monkeypatch)
+    name = "my_filters:modified_fixed_pairs"
+    assert any(["--filters", f"modified,{name}"] == argv[i : i + 2] for argv in shell_commands(tmp_path)
+               for i in range(len(argv) - 1))
+    built = []
+
+    def spy(spec, scenario, camera, rng):
+        built.append(make_filter(spec, scenario, camera, rng))
+        return built[-1]
+
+    spec = EpisodeSpec(scenario="Corridor", filter=name, particles=400, max_steps=10)
+    record, _ = run_episode(spec, filter_factory=spy)
+    assert record["status"] == "ok" and record["filter"] == name
+    assert isinstance(built[0], ParticleFilter) and built[0].config.crossover_prob == 0.1  # 40 / 400

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -226,3 +228,58 @@ def test_the_log_holds_the_filters_answers_mapped_to_the_world_and_the_spawned_s
     assert log["aged_id"].tolist() == [0] and log["aged_steps"].tolist() == [10]
     np.testing.assert_allclose(log["aged_xy"], [world_lm], atol=1e-12)
     assert log["created_step"].tolist() == [1] and record["steps"] == 12
+
+
+FACTORY_MODULE = '''
+from filter.config import FilterConfig
+from filter.particle_filter import ParticleFilter
+from scenarios.runner import filter_config
+
+def wide(spec, scenario, camera, rng):
+    return ParticleFilter(filter_config("standard", spec.particles, spec.overrides, scenario), camera, rng)
+
+not_callable = 3
+'''
+
+
+def test_a_filter_factory_is_named_module_function_and_checked(tmp_path, monkeypatch) -> None:
+    from scenarios.runner import is_factory_reference, load_filter_factory
+
+    (tmp_path / "bs_factories_a.py").write_text(FACTORY_MODULE)
+    (tmp_path / "bs_factories_broken.py").write_text("raise RuntimeError('half written')\n")
+    monkeypatch.chdir(tmp_path)  # found in the working directory, as a pool worker would
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    assert is_factory_reference("bs_factories_a:wide") and is_factory_reference("pkg.sub:f_2")
+    for bad in ("standard", "a:b:c", "a:", ":f", "a-b:f", "a.:f", "1a:f"):
+        assert not is_factory_reference(bad), bad
+    assert load_filter_factory("bs_factories_a:wide").__name__ == "wide"
+    with pytest.raises(ValueError, match=r"cannot import 'bs_nowhere': ModuleNotFoundError"):
+        load_filter_factory("bs_nowhere:f")
+    with pytest.raises(ValueError, match=r"cannot import 'bs_factories_broken': RuntimeError: half written"):
+        load_filter_factory("bs_factories_broken:f")
+    for attr in ("missing", "not_callable"):
+        with pytest.raises(ValueError, match=rf"module 'bs_factories_a' has no callable '{attr}'"):
+            load_filter_factory(f"bs_factories_a:{attr}")
+    with pytest.raises(ValueError, match="not a module:function reference"):
+        load_filter_factory("standard")
+    with pytest.raises(ValueError, match=r"unknown filter 'bs-x'; .* or a module:function factory"):
+        EpisodeSpec(scenario="Office", filter="bs-x")
+
+
+def test_filter_config_is_what_the_runner_builds() -> None:
+    from filter.config import FilterConfig
+    from filter.fastslam2 import FastSlam2Config
+    from scenarios.runner import filter_config
+    from scenarios.schema import builtin_scenario
+
+    noise = builtin_scenario("Loop").noise
+    cfg = filter_config("modified-no-wq", 150, {"crossover_prob": "0.2"}, builtin_scenario("Loop"))
+    assert isinstance(cfg, FilterConfig) and cfg.n_particles == 150 and cfg.crossover_prob == 0.2
+    assert cfg.quality_exponent is False and cfg.turn_noise_radps == noise.turn_radps
+    assert cfg.speed_noise_frac == noise.speed_prop
+    assert filter_config("standard", 50) == FilterConfig.standard(n_particles=50)
+    assert isinstance(filter_config("fastslam2", 50, [("resample_threshold", "0.3")]), FastSlam2Config)
+    with pytest.raises(ValueError, match="unknown filter 'nope'"):
+        filter_config("nope", 50)
+    with pytest.raises(ValueError, match="crossover_prob"):
+        filter_config("modified", 50, {"crossover_prob": "2"})
