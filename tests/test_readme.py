@@ -190,7 +190,7 @@ def test_readme_own_filter_runs_an_episode_under_its_name(tmp_path: Path, monkey
         built.append(make_filter(spec, scenario, camera, rng))
         return built[-1]
 
-    spec = EpisodeSpec(scenario="Corridor", filter=name, particles=400, max_steps=10)
+    spec = EpisodeSpec(scenario="Corridor", filter=name, particles=50, max_steps=10)
     record, _ = run_episode(spec, filter_factory=spy)
     assert record["status"] == "ok" and record["filter"] == name
-    assert isinstance(built[0], ParticleFilter) and built[0].config.crossover_prob == 0.1  # 40 / 400
+    assert isinstance(built[0], ParticleFilter) and built[0].config.crossover_prob == 0.5  # min(0.5, 40 / 50)
