@@ -533,6 +533,15 @@ class ParticleFilter:
             return np.full(slots.size, np.nan)
         return st.distinct[slots] / st.n
 
+    @property
+    def pair_ranges_m(self) -> tuple[float, float] | None:
+        """``(near, far)`` centre pseudo-ranges of a new near/far pair, metres (§6); None
+        with single-guess initialisation."""
+        if len(self._guesses) != 2:
+            return None
+        near, far = self._guesses
+        return near.centre_m, far.centre_m
+
     def landmark_book(self) -> LandmarkBook:
         """Pair partners, capital, confirmation, last ``Q``, creation step of active landmarks."""
         return self._state.book()

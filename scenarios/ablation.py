@@ -29,12 +29,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
+
+import numpy as np
 
 ABLATION_FILTERS = (
     "standard",
@@ -86,6 +89,8 @@ class Test:
     ``non_inferior``: the claim is only that the reference is *not worse* (reproduced
     unless the CI lies wholly on the wrong side of 0). ``batch``: the records it is
     measured on, ``"main"``, ``"low_n"`` (``--low-particles``) or ``"poor_images"``.
+    ``against``: a test of the reference alone, its episodes' ``field`` against this
+    constant instead of a variant (``variant`` then only names it, e.g. ``chance``).
     """
 
     claim: int
@@ -96,6 +101,7 @@ class Test:
     better: int
     batch: str = "main"
     non_inferior: bool = False
+    against: float | None = None
 
 
 CLAIMS = {
@@ -138,7 +144,9 @@ TESTS = (
          "modified", "modified-no-pair", "landmark_error_1s_m", -1),
     Test(6, "pair initialisation converges faster: new landmarks are nearer the truth 3 s after creation",
          "modified", "modified-no-pair", "landmark_error_3s_m", -1),
-    Test(6, "the wrong pair member is removed: map precision not lower than without pairs", "modified", "modified-no-pair", "map_precision", +1,
+    Test(6, "the wrong pair member is removed: resolved pairs keep the right member more often than chance",
+         "modified", "chance (0.5)", "pair_right_kept", +1, against=0.5),
+    Test(6, "pairs leave the map no less precise than single guesses", "modified", "modified-no-pair", "map_precision", +1,
          non_inferior=True),
     Test(7, "at low N, pairs keep more landmark diversity", "modified", "modified-no-pair", "landmark_diversity_mean", +1, batch="low_n"),
     Test(7, "at low N, pairs give lower position RMSE", "modified", "modified-no-pair", "position_rmse_m", -1, batch="low_n"),
@@ -183,29 +191,43 @@ def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list
 
 
 def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
-    """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim."""
-    from scenarios.report import paired_difference
+    """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim.
+    With ``test.against``: ``better * (reference - against)`` over the reference's episodes."""
+    from scenarios.report import mean_ci, paired_difference
 
+    if test.against is not None:
+        values = [r.get(test.field) for r in records if r["filter"] == test.reference and r.get("status") == "ok"]
+        values = [v for v in values if v is not None and math.isfinite(v)]
+        advantage = mean_ci([test.better * (v - test.against) for v in values])
+        n = len(values)
+        result: dict[str, Any] = {
+            "reference_mean": float(np.mean(values)) if n else None, "variant_mean": test.against, "n_pairs": n,
+            "advantage_mean": advantage.mean, "advantage_ci95": advantage.ci_half_width,
+            "share_backing": sum(test.better * (v - test.against) > 0 for v in values) / n if n else None,
+        }  # fmt: skip
+        return {**result, "verdict": _verdict(result, test.non_inferior)}
     d = paired_difference(records, test.reference, test.variant, test.field)
     n = d.n_pairs
-    result: dict[str, Any] = {
+    result = {
         "reference_mean": d.reference_mean, "variant_mean": d.variant_mean, "n_pairs": n,
         "advantage_mean": -test.better * d.difference.mean if n else None,
         "advantage_ci95": d.difference.ci_half_width,
         "share_backing": (d.n_smaller if test.better > 0 else d.n_larger) / n if n else None,
     }  # fmt: skip
-    if n >= 2:
-        half = result["advantage_ci95"]
-        lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
-        if hi < 0:
-            result["verdict"] = "contradicted"
-        elif lo > 0 or test.non_inferior:
-            result["verdict"] = "reproduced"
-        else:
-            result["verdict"] = "inconclusive"
-    else:
-        result["verdict"] = "not measured" if n == 0 else "inconclusive"
-    return result
+    return {**result, "verdict": _verdict(result, test.non_inferior)}
+
+
+def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
+    """``reproduced`` / ``contradicted`` / ``inconclusive`` from the advantage's 95 % CI
+    (``not measured`` without a pair)."""
+    n = result["n_pairs"]
+    if n < 2:
+        return "not measured" if n == 0 else "inconclusive"
+    half = result["advantage_ci95"]
+    lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
+    if hi < 0:
+        return "contradicted"
+    return "reproduced" if lo > 0 or non_inferior else "inconclusive"
 
 
 # ----------------------------------------------------------------------------- run
@@ -360,7 +382,8 @@ def to_markdown(result: dict[str, Any]) -> str:
         "Each test is the paired difference over (scenario, seed), signed so that a positive",
         "advantage backs the claim: `reproduced` when its 95 % CI lies above 0,",
         "`contradicted` when it lies below 0, `inconclusive` otherwise. A *not worse* test",
-        "(non-inferiority) counts as reproduced unless contradicted.",
+        "(non-inferiority) counts as reproduced unless contradicted. A test against a",
+        "constant (variant `chance (0.5)`) compares the reference's episodes with it.",
         "",
     ]
     for c in result["claims"]:

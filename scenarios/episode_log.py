@@ -49,6 +49,8 @@ key                          shape          meaning
                                             creation (``scoring.LANDMARK_AGES_S``)
 ``aged_steps``               (G,)           that age, in steps
 ``aged_xy``                  (G, 2)         its mean estimate at that age
+``pair_ranges_m``            (2,)           near and far pseudo-ranges of a new near/far
+                                            pair (filters that make pairs only)
 ===========================  =============  ==============================================
 """
 

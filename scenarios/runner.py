@@ -382,6 +382,9 @@ def run_episode(
             true_landmark_ids=np.asarray(base.landmark_ids, dtype=np.int64),
             true_landmark_positions=np.asarray(base.landmark_positions, dtype=np.float64).reshape(-1, 2),
         )
+        pair_ranges = getattr(filt, "pair_ranges_m", None)
+        if pair_ranges is not None:
+            arrays["pair_ranges_m"] = np.asarray(pair_ranges, dtype=np.float64)
     finally:
         env.close()
     log = EpisodeLog(arrays=arrays, meta=meta)

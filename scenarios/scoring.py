@@ -44,6 +44,12 @@ Accuracy
     written before the ``aged_*`` arrays existed]. Both members of a near/far pair
     count while they live.
     ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
+    ``pair_right_kept``: of the near/far pairs (paper claim 6) made from detections of a
+    true landmark whose pair was resolved — one member deleted while the other still
+    lived — the share that kept the *right* member: the one whose pseudo-range guess
+    (``pair_ranges_m``) is nearer the landmark's true range from the robot at creation
+    [0-1; ``None``: the filter makes no pairs, or no pair was resolved].
+    ``pair_outcomes`` gives every pair's outcome.
     ``map_recall``: matched true landmarks / true landmarks seen [0-1].
     ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
     [count]. ``duplicate_landmarks``: unmatched estimated landmarks within the gate of
@@ -150,7 +156,7 @@ IDENTITY_FIELDS = (
 ACCURACY_FIELDS = (
     "position_rmse_m", "final_position_error_m", "heading_rmse_rad", "landmark_rmse_m",
     *(f"landmark_error_{a:g}s_m" for a in LANDMARK_AGES_S),
-    "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks",
+    "map_precision", "map_recall", "spurious_landmarks", "duplicate_landmarks", "pair_right_kept",
     "association_accuracy", "association_accuracy_young", "revisit_recognition", "revisit_misassociation",
     "nees_mean", "nees_in_bounds",
 )  # fmt: skip
@@ -271,6 +277,83 @@ def traced_creations(log: EpisodeLog) -> dict[int, tuple[int, int]]:
                 traced[int(lid)] = (int(new_labels[k // per]), decision + k // per)
             decision += new_labels.size
     return traced
+
+
+#: What ``pair_outcomes`` calls each resolution of a pair (see its doc).
+PAIR_OUTCOMES = ("right kept", "wrong kept", "both", "unresolved")
+
+
+def pair_ranges_m(log: EpisodeLog) -> tuple[float, float] | None:
+    """The near and far pseudo-ranges [m] of the episode's pairs: the log's
+    ``pair_ranges_m``; for a log written before it was recorded, those of the filter's
+    configuration as this code builds it from ``log.meta`` (None for a filter of one's
+    own); None when the filter makes no pairs."""
+    if "pair_ranges_m" in log:
+        near, far = log["pair_ranges_m"].tolist()
+        return near, far
+    from scenarios.runner import FILTER_VARIANTS, filter_config
+    from scenarios.schema import scenario_for
+
+    meta = log.meta
+    if meta.get("filter") not in FILTER_VARIANTS:
+        return None
+    overrides = [tuple(kv.split("=", 1)) for kv in (meta.get("overrides") or "").split(";") if kv]
+    config = filter_config(meta["filter"], int(meta["particles"]), overrides)
+    if getattr(config, "initialisation", None) != "pair":
+        return None
+    r = scenario_for(meta["scenario"]).camera.max_range_m
+    return config.near_range_frac * r, config.far_range_frac * r
+
+
+def pair_outcomes(log: EpisodeLog, ranges_m: tuple[float, float] | None = None) -> list[dict[str, Any]]:
+    """Every near/far pair made from a detection of a true landmark (``traced_creations``;
+    the near member has the lower id), and how it was resolved (paper claim 6).
+
+    Each is ``{"outcome", "truth", "true_range_m", "resolved_after_s"}``: ``truth`` is
+    ``"near"`` or ``"far"``, the member whose pseudo-range (``ranges_m``, default
+    ``pair_ranges_m(log)``) is nearer the landmark's true range from the robot at
+    creation (the *right* member); ``outcome`` is ``"right kept"`` (the other member was
+    deleted first, the right one still alive then), ``"wrong kept"``, ``"both"`` (deleted
+    in one update) or ``"unresolved"`` (both alive at the end); ``resolved_after_s`` is the
+    time from creation to the first deletion [s; None if unresolved]. ``[]`` without pairs.
+    """
+    ranges_m = pair_ranges_m(log) if ranges_m is None else ranges_m
+    if ranges_m is None:
+        return []
+    near_m, far_m = ranges_m
+    members: dict[int, list[tuple[int, int]]] = {}
+    for lid, (true_id, creation) in traced_creations(log).items():
+        members.setdefault(creation, []).append((lid, true_id))
+    created = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
+    deleted = dict(zip(log["deleted_id"].tolist(), log["deleted_step"].tolist()))
+    truth = dict(zip(log["true_landmark_ids"].tolist(), log["true_landmark_positions"]))
+    true_xy, dt_s = log["true_pose"][:, :2], float(log["dt_s"])
+    out = []
+    for pair in members.values():
+        if len(pair) != 2 or pair[0][1] not in truth:
+            continue  # a single guess, or a spurious detection's pair (no true range)
+        (near_id, true_id), (far_id, _) = sorted(pair)
+        row = created[near_id]
+        true_range = float(np.linalg.norm(truth[true_id] - true_xy[row]))
+        right = near_id if abs(true_range - near_m) <= abs(true_range - far_m) else far_id
+        gone = {lid: deleted[lid] for lid in (near_id, far_id) if lid in deleted}
+        first_row = min(gone.values()) if gone else None
+        first = [lid for lid, r in gone.items() if r == first_row]
+        outcome = ("unresolved" if not gone else "both" if len(first) == 2
+                   else "wrong kept" if first[0] == right else "right kept")
+        out.append({
+            "outcome": outcome, "truth": "near" if right == near_id else "far", "true_range_m": true_range,
+            "resolved_after_s": None if first_row is None else (first_row - row) * dt_s,
+        })  # fmt: skip
+    return out
+
+
+def pair_right_kept(log: EpisodeLog, pairs: list[dict[str, Any]] | None = None) -> float | None:
+    """Share of the resolved pairs (right or wrong member kept) that kept the right one
+    (``pair_outcomes``; None when none was resolved)."""
+    pairs = pair_outcomes(log) if pairs is None else pairs
+    resolved = [p["outcome"] == "right kept" for p in pairs if p["outcome"] in ("right kept", "wrong kept")]
+    return sum(resolved) / len(resolved) if resolved else None
 
 
 def landmark_identities(log: EpisodeLog) -> dict[int, int]:
@@ -413,6 +496,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
         **landmark_errors_at_ages(log, identity),
+        pair_right_kept=pair_right_kept(log),
         association_accuracy=_share(decided_right),
         # Ages are whole steps times dt_s: a nanosecond of slack keeps float rounding off
         # the bound (half a step of slack dropped ages within half a step below it, e.g.

@@ -117,6 +117,27 @@ def test_paired_means_and_ci_are_those_of_the_pairs() -> None:
     assert r["share_backing"] == pytest.approx(np.mean(adv > 0))
 
 
+def test_a_test_against_a_constant_reads_the_reference_episodes_alone() -> None:
+    from scipy import stats
+
+    test = next(t for t in TESTS if t.against is not None)
+    assert (test.claim, test.field, test.against) == (6, "pair_right_kept", 0.5)
+    rows = _records(["modified", "modified-no-pair"], {}, noise=0.05)
+    values = np.array([r["pair_right_kept"] for r in rows if r["filter"] == "modified"])
+    rows.append({**rows[0], "seed": 99, "pair_right_kept": None})  # no resolved pair: left out
+    rows.append({**rows[0], "seed": 98, "status": "failed"})
+    r = paired(rows, test)
+    adv = values - 0.5
+    assert (r["n_pairs"], r["variant_mean"]) == (12, 0.5)
+    assert r["reference_mean"] == pytest.approx(values.mean()) and r["advantage_mean"] == pytest.approx(adv.mean())
+    half = stats.t.ppf(0.975, adv.size - 1) * adv.std(ddof=1) / np.sqrt(adv.size)
+    assert r["advantage_ci95"] == pytest.approx(half, rel=1e-9)
+    assert r["share_backing"] == pytest.approx(np.mean(adv > 0))
+    high = [{**row, "pair_right_kept": 0.77 + 0.01 * row["seed"]} for row in rows[:24]]
+    low = [{**row, "pair_right_kept": 0.3 - 0.01 * row["seed"]} for row in rows[:24]]
+    assert paired(high, test)["verdict"] == "reproduced" and paired(low, test)["verdict"] == "contradicted"
+
+
 def test_one_pair_is_inconclusive_and_no_pair_is_not_measured() -> None:
     test = next(t for t in TESTS if t.field == "association_accuracy")
     one = [r for r in _records(["modified", "modified-no-diversified"],

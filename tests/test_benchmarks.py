@@ -143,3 +143,59 @@ def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
         done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rescued_associations.py"), *args],
                               cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+
+
+def _pair_resolution_module():
+    spec = importlib.util.spec_from_file_location("pair_resolution", ROOT / "benchmarks" / "pair_resolution.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
+    from scenarios.episode_log import EpisodeLog
+
+    from scenarios.scoring import pair_outcomes, pair_right_kept
+
+    pr = _pair_resolution_module()
+    i64 = lambda *v: np.array(v, dtype=np.int64)  # noqa: E731
+    log = EpisodeLog(arrays={
+        "true_pose": np.zeros((10, 3)), "dt_s": np.asarray(0.1),
+        # true ranges from the origin: 3 m (nearer the 2 m guess), 5.5 m (the 6 m one), 1 m
+        "true_landmark_ids": i64(7, 8, 9), "true_landmark_positions": np.array([[3.0, 0.0], [5.5, 0.0], [0.0, 1.0]]),
+        # new-landmark decisions: 7 and 8 at row 1, a spurious edge at 2, 9 at 3 and again at 4
+        "det_step": i64(1, 1, 2, 3, 4), "det_true_id": i64(7, 8, -1, 9, 9), "det_association": i64(-1, -1, -1, -1, -1),
+        "created_step": i64(1, 1, 1, 1, 2, 2, 3, 3, 4, 4), "created_id": i64(0, 1, 2, 3, 4, 5, 6, 7, 8, 9),
+        # 7's far member goes (right kept); 8's far member, the right one, goes; 9's first pair
+        # both at once; the last pair stays
+        "deleted_step": i64(5, 6, 7, 7), "deleted_id": i64(1, 3, 6, 7),
+    })  # fmt: skip
+    out = pair_outcomes(log, (2.0, 6.0))
+    assert [(p["outcome"], p["truth"]) for p in out] == [
+        ("right kept", "near"), ("wrong kept", "far"), ("both", "near"), ("unresolved", "near")]
+    np.testing.assert_allclose([p["true_range_m"] for p in out], [3.0, 5.5, 1.0, 1.0])
+    assert [p["resolved_after_s"] for p in out][3] is None
+    np.testing.assert_allclose([p["resolved_after_s"] for p in out][:3], [0.4, 0.5, 0.4])
+    assert pair_right_kept(log, out) == 0.5
+    log.arrays["pair_ranges_m"] = np.array([2.0, 6.0])  # as the runner logs them
+    assert pair_outcomes(log) == out
+    log.arrays["pair_ranges_m"] = np.array([0.5, 4.0])  # now 3 m is nearer the far guess; 1 m still near
+    assert [p["truth"] for p in pair_outcomes(log)] == ["far", "far", "near", "near"]
+    rows = pr.summarise([({"filter": "modified", "particles": 50, "overrides": ""}, out)])
+    assert rows[0]["pairs"] == 4 and rows[0]["shares"]["unresolved"] == 0.25
+    assert rows[0]["right_kept_of_resolved"]["all"]["mean"] == 0.5  # one of the two resolved pairs
+
+
+def test_pair_resolution_runs_on_a_results_folder(tmp_path: Path) -> None:
+    from scenarios.batch import BatchSpec, run_batch
+
+    run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "standard"), seeds=1, particles=30, max_steps=60),
+              tmp_path / "runs", jobs=1, progress=False)
+    out = _run("pair_resolution.py", str(tmp_path / "runs"), "--json", str(tmp_path / "p.json"))
+    rows = json.loads((tmp_path / "p.json").read_text())["filters"]
+    assert [r["filter"] for r in rows] == ["modified"]  # the standard PF makes no pairs
+    assert rows[0]["pairs"] > 0 and math.isclose(sum(rows[0]["shares"].values()), 1.0)
+    assert "right kept of resolved" in out
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_resolution.py"), str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr

@@ -1,0 +1,111 @@
+"""Which member of each near/far pair the map management removes (claim 6, second half).
+
+Not a speed figure: a reading of saved episodes (``scenarios.scoring.pair_outcomes``).
+For every near/far pair an episode created from a detection of a true landmark, the
+*right* member is the one whose pseudo-range guess (2 and 6 m on the built-in worlds:
+``near_range_frac`` and ``far_range_frac`` of the camera's ``max_range_m``) is nearer that
+landmark's true range from the robot at creation. The pair's outcome is read from the
+episode's deletions:
+
+* ``right kept``: the wrong member was deleted first, the right one still alive then;
+* ``wrong kept``: the right member was deleted first;
+* ``both``: both deleted in the same update;
+* ``unresolved``: both still alive at the end of the episode.
+
+Per filter (particle count and ``--set`` overrides), pooled over the episodes: the pairs,
+the share of each outcome, the share of resolved pairs (right or wrong kept) that kept
+the right member as the mean over episodes ± 95 % Student-t half-width (chance would be
+0.5; the episodes' ``pair_right_kept``), that share split by where the true landmark was
+(nearer the near guess or the far one), and the median time from creation to the first
+deletion. ``--json PATH`` also writes ``{"filters": [...]}``.
+
+    .venv/bin/python benchmarks/pair_resolution.py runs/ablation-v3 runs/ablation-v3/low_n
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios.batch import load_jsonl
+from scenarios.episode_log import EpisodeLog
+from scenarios.report import mean_ci
+from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
+from scenarios.scoring import pair_outcomes
+
+
+def _share(pairs: list[dict[str, Any]], outcome: str, among: tuple[str, ...] = OUTCOMES) -> float:
+    counted = [p for p in pairs if p["outcome"] in among]
+    return sum(p["outcome"] == outcome for p in counted) / len(counted) if counted else math.nan
+
+
+def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> list[dict[str, Any]]:
+    """Per filter (particle count, ``--set`` overrides): the outcome shares and the
+    right-kept share of resolved pairs, per episode then mean ± CI (see the module doc)."""
+    groups: dict[tuple[str, int, str], list[list[dict[str, Any]]]] = {}
+    for record, pairs in episodes:
+        key = (record["filter"], int(record["particles"]), record.get("overrides", ""))
+        groups.setdefault(key, []).append(pairs)
+    rows = []
+    resolved = ("right kept", "wrong kept")
+    for (name, n, overrides), per_episode in groups.items():
+        pooled = [p for pairs in per_episode for p in pairs]
+        kept_right = {
+            "all": mean_ci([_share(pairs, "right kept", resolved) for pairs in per_episode]),
+            **{t: mean_ci([_share([p for p in pairs if p["truth"] == t], "right kept", resolved) for pairs in per_episode])
+               for t in ("near", "far")},
+        }  # fmt: skip
+        times = [p["resolved_after_s"] for p in pooled if p["resolved_after_s"] is not None]
+        rows.append({
+            "filter": name, "particles": n, "overrides": overrides, "episodes": len(per_episode), "pairs": len(pooled),
+            "truth_near": sum(p["truth"] == "near" for p in pooled) / max(len(pooled), 1),
+            "shares": {o: _share(pooled, o) for o in OUTCOMES},
+            "right_kept_of_resolved": {k: {"mean": v.mean, "ci95": v.ci_half_width, "n": v.n} for k, v in kept_right.items()},
+            "median_resolution_s": float(np.median(times)) if times else None,
+        })  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description="Which member of each near/far pair the map management removes.")
+    parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    args = parser.parse_args(argv)
+    episodes = []
+    for folder in args.dirs:
+        if not (folder / "episodes.jsonl").is_file():
+            parser.error(f"{folder} holds no episodes.jsonl")
+        for record in load_jsonl(folder / "episodes.jsonl"):
+            if record.get("status") == "ok":
+                pairs = pair_outcomes(EpisodeLog.load(folder / record["log"]))
+                if pairs:
+                    episodes.append((record, pairs))
+    if not episodes:
+        parser.error("no episode of a filter with near/far pairs in those folders")
+    rows = summarise(episodes)
+
+    def ci(v: dict[str, Any]) -> str:
+        half = "n/a" if v["ci95"] is None else f"{v['ci95']:.3f}"
+        return "n/a" if v["mean"] is None else f"{v['mean']:.3f} ± {half}"
+
+    print(f"{'filter':>24} {'--set':>24} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
+          + " ".join(f"{o:>10}" for o in OUTCOMES)
+          + f" {'right kept of resolved':>22} {'truth near':>15} {'truth far':>15} {'median s':>8}")
+    for r in rows:
+        k = r["right_kept_of_resolved"]
+        print(f"{r['filter']:>24} {r['overrides']:>24} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
+              + " ".join(f"{r['shares'][o]:>10.3f}" for o in OUTCOMES)
+              + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
+              + ("n/a" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))
+    if args.json is not None:
+        args.json.write_text(json.dumps({"filters": rows}, indent=2) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
