@@ -293,7 +293,7 @@ def run_job(spec: EpisodeSpec, blas_threads: int | None = 1) -> tuple[dict[str, 
     ``blas_threads`` caps the BLAS libraries' threads while it runs (``None``: their
     default, one per core). The default 1 is one core per episode: a batch's parallelism
     is its episodes, and BLAS threads inside one only compete with the other workers
-    (``benchmarks/batch_threads.py``: a 2-worker batch on 2 cores ran ~3x slower with
+    (``benchmarks/batch_threads.py``: a 2-worker batch on 2 cores ran 2.4x slower with
     them); the scores do not depend on the thread count.
 
     Returns the record (``log`` set to its relative path) and the log's ``.npz`` bytes,

@@ -78,6 +78,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _paired_fields(text: str) -> list[str]:
+    from scenarios.report import METRICS
+
+    fields = _csv_list(text)
+    unknown = [f for f in fields if f not in METRICS]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown score {unknown[0]!r}; choose from {', '.join(METRICS)}")
+    return fields
+
+
 def _results_folder(text: str) -> Path:
     path = Path(text)
     if path.exists() and not path.is_dir():
@@ -127,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--reference", default=None, metavar="FILTER",
                      help="filter the paired-differences table compares the others against "
                           "(default: the first filter name in alphabetical order)")
+    rep.add_argument("--paired", type=_paired_fields, default=None, metavar="FIELD,...",
+                     help="scores of the paired-differences table (default: position and landmark RMSE, "
+                          "map precision, association accuracy, ESS, diversity, ancestry depth, spread)")
 
     vid = sub.add_parser("video", help="export one episode as an MP4")
     vid.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.video")
@@ -264,7 +277,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if not args.dir.is_dir():
         what = "is not a folder" if args.dir.exists() else "does not exist"
         raise UsageError(f"results folder {args.dir} {what}")
-    print(write_report(args.dir, reference=args.reference))
+    print(write_report(args.dir, reference=args.reference, paired_fields=args.paired))
     return 0
 
 

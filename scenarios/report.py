@@ -63,6 +63,9 @@ ACCURACY = (
 MAPPING = (
     Metric("map_precision", "map precision [share]", 2),
     Metric("map_recall", "map recall [share]", 2),
+    Metric("landmark_error_1s_m", "new landmark error at 1 s [m]", 3),
+    Metric("landmark_error_3s_m", "new landmark error at 3 s [m]", 3),
+    Metric("pair_right_kept", "pairs resolved to the right member [share]", 2),
     Metric("spurious_landmarks", "spurious landmarks [count]", 1),
     Metric("duplicate_landmarks", "duplicate landmarks [count]", 1),
     Metric("association_accuracy", "association accuracy [share]", 2),
@@ -84,13 +87,12 @@ COST = (
     Metric("frontend_ms_per_step", "front-end [ms/step]", 2),
     Metric("env_ms_per_step", "env [ms/step]", 2),
 )
-#: Scores of the paired-differences table (each filter against the reference filter).
-PAIRED = tuple(
-    next(m for m in (*ACCURACY, *MAPPING, *IMPOVERISHMENT) if m.field == name)
-    for name in ("position_rmse_m", "final_position_error_m", "landmark_rmse_m", "map_precision",
-                 "association_accuracy", "ess_ratio_mean", "landmark_diversity_mean", "landmark_diversity_final",
-                 "ancestry_depth_mean_s", "spread_to_error")
-)
+#: Every score a table shows, by field: what ``paired_fields`` may name.
+METRICS = {m.field: m for m in (*ACCURACY, *MAPPING, *IMPOVERISHMENT, *COST)}
+#: Scores of the paired-differences table (each filter against the reference filter) by default.
+PAIRED = ("position_rmse_m", "final_position_error_m", "landmark_rmse_m", "map_precision", "association_accuracy",
+          "ess_ratio_mean", "landmark_diversity_mean", "landmark_diversity_final", "ancestry_depth_mean_s",
+          "spread_to_error")
 #: Scores drawn as comparison bar charts (one PNG each).
 COMPARED = (
     Metric("position_rmse_m", "position RMSE [m]", 3),
@@ -488,14 +490,15 @@ def _score_table(summaries: Sequence[GroupSummary], metrics: Sequence[Metric]) -
     return _table(headers, body)
 
 
-def _paired_table(rows: Sequence[Mapping], reference: str) -> list[str]:
-    """Each other filter minus ``reference``, paired by episode (``paired_difference``) over
-    all scenarios."""
+def _paired_table(rows: Sequence[Mapping], reference: str, fields: Sequence[str] = PAIRED) -> list[str]:
+    """Each other filter minus ``reference`` on ``fields``, paired by episode
+    (``paired_difference``) over all scenarios."""
     others = sorted({r["filter"] for r in rows} - {reference})
+    metrics = [METRICS[f] for f in fields]
     body = []
     for name in others:
         cells = []
-        for m in PAIRED:
+        for m in metrics:
             d = paired_difference(rows, reference, name, m.field)
             if d.difference.mean is None:  # no pair
                 cells.append("n/a")
@@ -505,7 +508,7 @@ def _paired_table(rows: Sequence[Mapping], reference: str) -> list[str]:
                 text += f" ± {d.difference.ci_half_width:.{m.decimals}f}"
             cells.append(f"{text} ({d.n_larger}/{d.n_pairs})")
         body.append([name, *cells])
-    return _table(["filter", *(m.header for m in PAIRED)], body)
+    return _table(["filter", *(m.header for m in metrics)], body)
 
 
 def _episodes_table(summaries: Sequence[GroupSummary]) -> list[str]:
@@ -636,12 +639,13 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
 # ----------------------------------------------------------------------------- entry
 
 
-def write_report(results_dir: Path, reference: str | None = None) -> Path:
+def write_report(results_dir: Path, reference: str | None = None, paired_fields: Sequence[str] | None = None) -> Path:
     """Write ``results_dir/report.md`` and its PNGs under ``results_dir/plots``.
 
     ``reference``: the filter the paired-differences table compares every other filter
     against (default: the first filter name in alphabetical order); the table is left
-    out when the folder holds one filter.
+    out when the folder holds one filter. ``paired_fields``: the scores of that table,
+    any of ``METRICS`` (default ``PAIRED``).
 
     Deterministic: the same results folder gives the same files (groups sorted by
     name, no timestamps).
@@ -651,9 +655,14 @@ def write_report(results_dir: Path, reference: str | None = None) -> Path:
 
     Raises:
         FileNotFoundError: missing folder or ``episodes.jsonl``.
-        ValueError: a malformed record or episode log, naming the file, or a
-            ``reference`` the folder does not hold.
+        ValueError: a malformed record or episode log, naming the file, a
+            ``reference`` the folder does not hold, or an unknown paired field.
     """
+    paired_fields = PAIRED if paired_fields is None else tuple(paired_fields)
+    unknown = [f for f in paired_fields if f not in METRICS]
+    if unknown or not paired_fields:
+        raise ValueError(f"unknown score {unknown[0]!r} for the paired table; choose from {', '.join(METRICS)}"
+                         if unknown else "the paired table needs at least one score")
     results_dir = Path(results_dir)
     rows = label_variants(load_episodes(results_dir))
     names = sorted({r["filter"] for r in rows})
@@ -706,7 +715,7 @@ def write_report(results_dir: Path, reference: str | None = None) -> Path:
            "Student-t half-width of the differences, and in brackets the pairs where the filter's",
            "value is the larger.",
            "",
-           *_paired_table(rows, reference),
+           *_paired_table(rows, reference, paired_fields),
            ""] if len(names) > 1 else []),
         "## Failed episodes",
         "",

@@ -25,6 +25,7 @@ BAD = [
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),
+    (["report", "{missing_dir}", "--paired", "position_rmse_m,bogus"], "argument --paired: unknown score 'bogus'; choose from position_rmse_m"),
     (["report", "{file}"], "a_file is not a folder"),
     (["run", "--scenarios", "Office", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),
     (["ablate", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),

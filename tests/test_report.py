@@ -389,3 +389,15 @@ def test_the_paired_table_leaves_out_the_reference_itself(results: Path) -> None
     section = text.split("## Paired differences against modified", 1)[1].split("\n## ", 1)[0]
     rows = [line for line in section.splitlines() if line.startswith("| ") and not line.startswith("| filter ")]
     assert [row.split(" | ")[0] for row in rows] == ["| standard"]
+
+
+def test_the_paired_table_shows_the_scores_asked_for(results: Path) -> None:
+    text = write_report(results, paired_fields=["landmark_rmse_m", "position_rmse_m"]).read_text()
+    section = text.split("## Paired differences against modified", 1)[1].split("\n## ", 1)[0]
+    header = next(line for line in section.splitlines() if line.startswith("| filter "))
+    assert header == "| filter | landmark RMSE [m] | position RMSE [m] |"
+    row = next(line for line in section.splitlines() if line.startswith("| standard | "))
+    assert row.split(" | ")[2].startswith(f"{POS_RMSE[0] - 0.25:+.3f}")
+    for bad, message in ((["position_rmse_m", "bogus"], "unknown score 'bogus'"), ([], "at least one score")):
+        with pytest.raises(ValueError, match=message):
+            write_report(results, paired_fields=bad)
