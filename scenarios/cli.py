@@ -6,16 +6,17 @@ Subcommands::
         --particles 500 --out DIR [--measurements frontend|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] \\
         [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--root-seed S] \\
         [--max-steps T] [--retry-failed] [--no-progress]
-    bearing-slam report DIR
+    bearing-slam report DIR [--reference FILTER] [--paired FIELD,...]
     bearing-slam video ...          (see scenarios.video)
     bearing-slam ablate --out DIR   (see scenarios.ablation)
     bearing-slam compare --out DIR  (see scenarios.compare)
     bearing-slam list               scenario names, filters, measurement sources
 
-Every argument is checked before any episode starts; a bad one (unknown scenario,
-filter, ``--set`` field or value, ...) prints one line ``bearing-slam: error: ...`` on
-stderr and exits with status 2. Ctrl-C stops a batch with status 130; the same command
-resumes it.
+``--filters`` takes the names ``bearing-slam list`` shows, or ``module:function``: a filter
+factory of your own (``scenarios.runner.make_filter``). Every argument is checked before
+any episode starts (``check_arguments``); a bad one (unknown scenario, filter, ``--set``
+field or value, ...) prints one line ``bearing-slam: error: ...`` on stderr and exits
+with status 2. Ctrl-C stops a batch with status 130; the same command resumes it.
 """
 
 from __future__ import annotations
