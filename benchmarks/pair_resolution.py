@@ -12,12 +12,12 @@ episode's deletions:
 * ``both``: both deleted in the same update;
 * ``unresolved``: both still alive at the end of the episode.
 
-Per filter (particle count and ``--set`` overrides), pooled over the episodes: the pairs,
-the share of each outcome, the share of resolved pairs (right or wrong kept) that kept
-the right member as the mean over episodes ± 95 % Student-t half-width (chance would be
-0.5; the episodes' ``pair_right_kept``), that share split by where the true landmark was
-(nearer the near guess or the far one), and the median time from creation to the first
-deletion. ``--json PATH`` also writes ``{"filters": [...]}``.
+Per filter (particle count, ``--set`` overrides, source, step cap, root seed), pooled
+over the episodes: the pairs, the share of each outcome, the share of resolved pairs
+(right or wrong kept) that kept the right member as the mean over episodes ± 95 %
+Student-t half-width (chance would be 0.5; the episodes' ``pair_right_kept``), that share
+split by where the true landmark was (nearer the near guess or the far one), and the
+median time from creation to the first deletion. ``--json PATH`` also writes ``{"filters": [...]}``.
 
     .venv/bin/python benchmarks/pair_resolution.py runs/ablation-v3 runs/ablation-v3/low_n
 """
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -38,22 +37,25 @@ from scenarios.report import mean_ci
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes
 
+#: Episodes are pooled when they agree on these (the report's variant fields).
+GROUP_FIELDS = ("filter", "particles", "overrides", "source", "max_steps", "root_seed")
 
-def _share(pairs: list[dict[str, Any]], outcome: str, among: tuple[str, ...] = OUTCOMES) -> float:
+
+def _share(pairs: list[dict[str, Any]], outcome: str, among: tuple[str, ...] = OUTCOMES) -> float | None:
     counted = [p for p in pairs if p["outcome"] in among]
-    return sum(p["outcome"] == outcome for p in counted) / len(counted) if counted else math.nan
+    return sum(p["outcome"] == outcome for p in counted) / len(counted) if counted else None
 
 
 def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> list[dict[str, Any]]:
-    """Per filter (particle count, ``--set`` overrides): the outcome shares and the
+    """Per filter (and the other ``GROUP_FIELDS``): the outcome shares and the
     right-kept share of resolved pairs, per episode then mean ± CI (see the module doc)."""
-    groups: dict[tuple[str, int, str], list[list[dict[str, Any]]]] = {}
+    groups: dict[tuple, list[list[dict[str, Any]]]] = {}
     for record, pairs in episodes:
-        key = (record["filter"], int(record["particles"]), record.get("overrides", ""))
+        key = tuple(record.get(f) for f in GROUP_FIELDS)
         groups.setdefault(key, []).append(pairs)
     rows = []
     resolved = ("right kept", "wrong kept")
-    for (name, n, overrides), per_episode in groups.items():
+    for key, per_episode in groups.items():
         pooled = [p for pairs in per_episode for p in pairs]
         kept_right = {
             "all": mean_ci([_share(pairs, "right kept", resolved) for pairs in per_episode]),
@@ -62,7 +64,7 @@ def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> li
         }  # fmt: skip
         times = [p["resolved_after_s"] for p in pooled if p["resolved_after_s"] is not None]
         rows.append({
-            "filter": name, "particles": n, "overrides": overrides, "episodes": len(per_episode), "pairs": len(pooled),
+            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "pairs": len(pooled),
             "truth_near": sum(p["truth"] == "near" for p in pooled) / max(len(pooled), 1),
             "shares": {o: _share(pooled, o) for o in OUTCOMES},
             "right_kept_of_resolved": {k: {"mean": v.mean, "ci95": v.ci_half_width, "n": v.n} for k, v in kept_right.items()},
@@ -101,7 +103,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         print(f"{r['filter']:>24} {r['overrides']:>24} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
               + " ".join(f"{r['shares'][o]:>10.3f}" for o in OUTCOMES)
               + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
-              + ("n/a" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))
+              + (f"{'n/a':>8}" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))
     if args.json is not None:
         args.json.write_text(json.dumps({"filters": rows}, indent=2) + "\n")
     return rows

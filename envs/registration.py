@@ -13,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from envs.bearing_slam_env import BearingSlamEnv
 from scenarios.schema import BUILTIN_NAMES, builtin_scenario
 
 BUILTIN_ENTRY_POINT = "envs.registration:make_builtin"
@@ -43,8 +44,6 @@ def make_builtin(builtin: str, **kwargs: Any) -> gym.Env:
             f"{env_id(builtin)} is the {builtin} scenario and takes no scenario= "
             f"(got {kwargs['scenario']!r}); use gym.make({CUSTOM_ID!r}, scenario=...)"
         )
-    from envs.bearing_slam_env import BearingSlamEnv
-
     return BearingSlamEnv(builtin, **kwargs)
 
 
@@ -59,9 +58,12 @@ def make_custom(**kwargs: Any) -> gym.Env:
             f"{CUSTOM_ID} needs scenario=: a scenario name (e.g. 'Office-images-x8'), "
             f"a .toml path or a Scenario"
         )
-    from envs.bearing_slam_env import BearingSlamEnv
-
     return BearingSlamEnv(**kwargs)
+
+
+# gym.make reads the render modes off the entry point, to wrap "human" in HumanRendering
+# and "rgb_array_list" in RenderCollection as it would for the class itself.
+make_builtin.metadata = make_custom.metadata = BearingSlamEnv.metadata  # type: ignore[attr-defined]
 
 
 def register_envs() -> None:

@@ -287,7 +287,9 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
 # ------------------------------------------------------------------------- running
 
 
-def run_job(spec: EpisodeSpec, blas_threads: int | None = 1) -> tuple[dict[str, Any], bytes | None]:
+def run_job(
+    spec: EpisodeSpec, blas_threads: int | None = 1, recorder: Callable[[], Any] | None = None
+) -> tuple[dict[str, Any], bytes | None]:
     """Run one episode in a worker; never raises for an episode's own failure.
 
     ``blas_threads`` caps the BLAS libraries' threads while it runs (``None``: their
@@ -295,6 +297,10 @@ def run_job(spec: EpisodeSpec, blas_threads: int | None = 1) -> tuple[dict[str, 
     is its episodes, and BLAS threads inside one only compete with the other workers
     (``benchmarks/batch_threads.py``: a 2-worker batch on 2 cores ran 2.4x slower with
     them); the scores do not depend on the thread count.
+
+    ``recorder``: called once to make an observer of the episode (``run_episode``'s
+    ``observer``) whose ``arrays(log)`` then adds arrays to the saved log (what
+    ``bearing-slam compare`` keeps for the smoother).
 
     Returns the record (``log`` set to its relative path) and the log's ``.npz`` bytes,
     or a ``failed`` record and ``None``.
@@ -304,16 +310,18 @@ def run_job(spec: EpisodeSpec, blas_threads: int | None = 1) -> tuple[dict[str, 
     from scenarios.runner import run_episode
 
     name = log_name(spec)
+    observer = None if recorder is None else recorder()
     try:
         with threadpool_limits(limits=blas_threads):
-            record, log = run_episode(spec)
+            record, log = run_episode(spec, observer=observer)
+        arrays = log.arrays if observer is None else dict(log.arrays, **observer.arrays(log))
     except Exception as exc:  # the episode's failure is data, not a batch crash
         frames = traceback.extract_tb(exc.__traceback__)
         where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
         return failed_record(spec_meta(spec), f"{type(exc).__name__}: {exc}{where}"), None
     meta = dict(log.meta, log=name)
     record = dict(record, log=name)
-    return record, EpisodeLog(arrays=log.arrays, meta=meta).to_bytes()
+    return record, EpisodeLog(arrays=arrays, meta=meta).to_bytes()
 
 
 Job = Callable[[EpisodeSpec], tuple[dict[str, Any], "bytes | None"]]

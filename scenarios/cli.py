@@ -228,10 +228,11 @@ def _check_ablate(args: argparse.Namespace) -> None:
 
 
 def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
-    """Parse a command line (``argv`` without the program name) and make every check its
-    command makes before any work starts: scenario and filter names, ``--set`` fields
-    and values, the executor and the extras it needs. What ``main`` runs; nothing is
-    written.
+    """Parse a command line (``argv`` without the program name) and make every check of
+    its arguments its command makes before any work starts: scenario and filter names,
+    ``--set`` fields and values, the executor and the extras it needs. Results folders
+    are read (and a missing one refused) only when the command runs. What ``main`` runs;
+    nothing is written.
 
     Returns:
         The parsed arguments; ``command`` names the subcommand.
@@ -301,9 +302,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _video_arguments(argv: Sequence[str]) -> argparse.Namespace:
-    from scenarios.video import build_parser as video_parser
+    from scenarios.video import video_arguments
 
-    return video_parser().parse_args(list(argv))
+    return video_arguments(argv)
 
 
 def _compare_arguments(argv: Sequence[str]) -> argparse.Namespace:

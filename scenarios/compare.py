@@ -46,7 +46,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import traceback
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -92,7 +91,8 @@ class _Capture:
         self.bearing.append(np.asarray(labelled.detections.bearing_rad, dtype=np.float64))
         self.sigma.append(np.asarray(labelled.detections.sigma_rad, dtype=np.float64))
 
-    def arrays(self, n_detections: int) -> dict[str, np.ndarray]:
+    def arrays(self, log: EpisodeLog) -> dict[str, np.ndarray]:
+        n_detections = int(log["det_step"].shape[0])
         bearing = np.concatenate(self.bearing) if self.bearing else np.zeros(0)
         if bearing.shape[0] != n_detections:
             raise ValueError(f"captured {bearing.shape[0]} detections, the log has {n_detections}")
@@ -105,20 +105,9 @@ class _Capture:
 
 def compare_job(spec: Any) -> tuple[dict[str, Any], bytes | None]:
     """``scenarios.batch.run_job`` plus the odometry and bearings the smoother needs."""
-    from scenarios.batch import log_name, spec_meta
-    from scenarios.runner import run_episode
-    from scenarios.scoring import failed_record
+    from scenarios.batch import run_job
 
-    name = log_name(spec)
-    capture = _Capture()
-    try:
-        record, log = run_episode(spec, observer=capture)
-        arrays = dict(log.arrays, **capture.arrays(int(log["det_step"].shape[0])))
-    except Exception as exc:  # the episode's failure is data, not a batch crash
-        frames = traceback.extract_tb(exc.__traceback__)
-        where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
-        return failed_record(spec_meta(spec), f"{type(exc).__name__}: {exc}{where}"), None
-    return dict(record, log=name), EpisodeLog(arrays=arrays, meta=dict(log.meta, log=name)).to_bytes()
+    return run_job(spec, recorder=_Capture)
 
 
 # ------------------------------------------------------------------ the smoother

@@ -286,8 +286,9 @@ PAIR_OUTCOMES = ("right kept", "wrong kept", "both", "unresolved")
 def pair_ranges_m(log: EpisodeLog) -> tuple[float, float] | None:
     """The near and far pseudo-ranges [m] of the episode's pairs: the log's
     ``pair_ranges_m``; for a log written before it was recorded, those of the filter's
-    configuration as this code builds it from ``log.meta`` (None for a filter of one's
-    own); None when the filter makes no pairs."""
+    configuration as this code builds it from ``log.meta``. None when the filter makes no
+    pairs, or when that configuration cannot be rebuilt (a filter of one's own, a
+    scenario file no longer where it was, overrides this code refuses)."""
     if "pair_ranges_m" in log:
         near, far = log["pair_ranges_m"].tolist()
         return near, far
@@ -298,10 +299,13 @@ def pair_ranges_m(log: EpisodeLog) -> tuple[float, float] | None:
     if meta.get("filter") not in FILTER_VARIANTS:
         return None
     overrides = [tuple(kv.split("=", 1)) for kv in (meta.get("overrides") or "").split(";") if kv]
-    config = filter_config(meta["filter"], int(meta["particles"]), overrides)
-    if getattr(config, "initialisation", None) != "pair":
-        return None
-    r = scenario_for(meta["scenario"]).camera.max_range_m
+    try:
+        config = filter_config(meta["filter"], int(meta["particles"]), overrides)
+        if getattr(config, "initialisation", None) != "pair":
+            return None
+        r = scenario_for(meta["scenario"]).camera.max_range_m
+    except (ValueError, TypeError, KeyError):
+        return None  # an old log's score left empty rather than the whole folder unreadable
     return config.near_range_frac * r, config.far_range_frac * r
 
 

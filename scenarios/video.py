@@ -611,25 +611,44 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main_video(argv: Sequence[str]) -> int:
     """``bearing-slam video ARGS``: parse ``argv`` and ``run_video``."""
-    return run_video(build_parser().parse_args(list(argv)))
+    return run_video(video_arguments(argv))
 
 
-def run_video(args: argparse.Namespace) -> int:
-    """Write the video the parsed arguments ask for; print its path and frame count; return 0.
+def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
+    """Parse ``bearing-slam video``'s arguments and check them before any episode runs:
+    DIR or ``--out``, no episode settings beside DIR, the scenario, and without DIR the
+    filter and its ``--set`` overrides.
 
     Raises:
-        ValueError: contradictory arguments or an episode not in the results folder.
+        ValueError: a bad or contradictory argument (``UsageError`` for a filter).
     """
+    from scenarios.cli import validate_filters
+    from scenarios.schema import scenario_for
+
+    args = build_parser().parse_args(list(argv))
     if args.dir is not None:
         if args.overrides or args.max_steps is not None or args.measurements != "frontend" or args.root_seed:
             raise ValueError("video: with DIR the episode's settings come from its record; "
                              "drop --set/--max-steps/--measurements/--root-seed")
+        return args
+    if args.out is None:
+        raise ValueError("video: give a results folder DIR or --out FILE.mp4")
+    scenario_for(args.scenario)
+    validate_filters([args.filter], 500 if args.particles is None else args.particles, args.overrides)
+    return args
+
+
+def run_video(args: argparse.Namespace) -> int:
+    """Write the video ``video_arguments`` parsed; print its path and frame count; return 0.
+
+    Raises:
+        ValueError: an episode not in the results folder.
+    """
+    if args.dir is not None:
         info = video_from_results(args.dir, args.scenario, args.filter, args.seed, out=args.out,
                                   particles=args.particles, fps=args.fps, stride=args.stride,
                                   width_px=args.width_px)
     else:
-        if args.out is None:
-            raise ValueError("video: give a results folder DIR or --out FILE.mp4")
         from scenarios.runner import EpisodeSpec
 
         spec = EpisodeSpec(scenario=args.scenario, filter=args.filter,

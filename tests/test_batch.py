@@ -262,27 +262,33 @@ def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finishe
 
 def test_an_episode_runs_with_one_blas_thread_and_the_limit_is_lifted_after(monkeypatch: pytest.MonkeyPatch) -> None:
     import numpy as np
-    from threadpoolctl import threadpool_info
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     import scenarios.runner
     from scenarios.batch import run_job
+    from scenarios.compare import compare_job
     from scenarios.runner import EpisodeSpec
 
+    def blas_threads() -> dict[str, int]:
+        return {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+
     np.ones((4, 4)) @ np.ones(4)  # BLAS loaded
-    before = {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
-    assert before, "numpy has no BLAS that threadpoolctl sees"
     seen = []
 
-    def probe(spec: EpisodeSpec) -> None:
-        seen.append({lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"})
+    def probe(spec: EpisodeSpec, **kwargs: object) -> None:
+        seen.append(blas_threads())
         raise RuntimeError("probe")
 
     monkeypatch.setattr(scenarios.runner, "run_episode", probe)
-    record, log = run_job(EpisodeSpec(scenario="Office", filter="standard", particles=20))
-    assert record["status"] == "failed" and "probe" in record["error"] and log is None
-    assert seen == [{path: 1 for path in before}]
-    after = {lib["filepath"]: lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
-    assert after == before
+    spec = EpisodeSpec(scenario="Office", filter="standard", particles=20)
+    with threadpool_limits(limits=2):  # two threads outside, whatever this machine's default
+        before = blas_threads()
+        assert before and set(before.values()) == {2}, before
+        for job in (run_job, compare_job):  # the compare batch's episodes too
+            record, log = job(spec)
+            assert record["status"] == "failed" and "probe" in record["error"] and log is None
+            assert blas_threads() == before
+    assert seen == [{path: 1 for path in before}] * 2
 
 
 @pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600)])

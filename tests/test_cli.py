@@ -37,6 +37,11 @@ BAD = [
     (["frobnicate"], "invalid choice"),
     (["compare", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario 'Nowhere'"),
     (["video", "--bogus"], "video"),
+    (["video", "--scenario", "Offfice", "--out", "{out}/v.mp4"], "unknown scenario 'Offfice'"),
+    (["video", "--scenario", "Office", "--filter", "modifed", "--out", "{out}/v.mp4"], "unknown filter 'modifed'"),
+    (["video", "--scenario", "Office", "--set", "nonsense=1", "--out", "{out}/v.mp4"], "unknown FilterConfig field 'nonsense'"),
+    (["video", "{out}", "--scenario", "Office", "--set", "crossover=false"], "with DIR the episode's settings come from its record"),
+    (["video", "--scenario", "Office"], "give a results folder DIR or --out"),
 ]
 
 

@@ -407,3 +407,19 @@ def test_changing_info_arrays_does_not_change_the_render() -> None:
         assert np.array_equal(env.render(), before)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("env_id, kwargs", [("BearingSlam/Corridor-v0", {}), ("BearingSlam/Custom-v0", {"scenario": "Loop"})])
+def test_gym_make_wraps_render_modes_the_env_lacks(env_id: str, kwargs: dict) -> None:
+    # The entry points carry the env's render modes, so gym.make wraps as for the class.
+    from gymnasium.wrappers import RenderCollection
+
+    env = gym.make(env_id, render_mode="rgb_array_list", disable_env_checker=True, **kwargs)
+    try:
+        assert isinstance(env, RenderCollection) and env.unwrapped.render_mode == "rgb_array"
+        env.reset(seed=0)
+        env.step(np.zeros(2, dtype=np.float32))
+        frames = env.render()
+        assert len(frames) == 2 and frames[0].ndim == 3
+    finally:
+        env.close()

@@ -408,3 +408,20 @@ def test_best_of_pair_leaves_out_landmarks_whose_creation_is_not_traced() -> Non
                aged_xy=np.array([[0.3, 5.0], [3.0, 5.2]]))
     assert landmark_errors_at_ages(log)["landmark_error_1s_m"] == pytest.approx(0.25)  # median of 0.3, 0.2
     assert landmark_errors_at_ages(log, best_of_pair=True)["landmark_error_1s_m"] == pytest.approx(0.3)
+
+
+def test_pair_ranges_of_an_old_log_come_from_its_filter_or_stay_empty(tmp_path) -> None:
+    from scenarios.scoring import pair_ranges_m
+
+    def log(**meta):
+        return EpisodeLog(arrays={}, meta={"filter": "modified", "particles": 50, "overrides": "", "scenario": "Office", **meta})
+
+    assert pair_ranges_m(log()) == (2.0, 6.0)  # 0.2 and 0.6 of Office's 10 m
+    assert pair_ranges_m(log(overrides="near_range_frac=0.1")) == (1.0, 6.0)
+    assert pair_ranges_m(log(filter="modified-no-pair")) is None and pair_ranges_m(log(filter="standard")) is None
+    assert pair_ranges_m(log(filter="my_filters:f")) is None
+    # What this code cannot rebuild leaves the score empty instead of failing the folder.
+    assert pair_ranges_m(log(scenario=str(tmp_path / "moved.toml"))) is None
+    assert pair_ranges_m(log(overrides="known_gates=accept")) is None
+    logged = EpisodeLog(arrays={"pair_ranges_m": np.array([1.5, 5.0])}, meta={"filter": "my_filters:f"})
+    assert pair_ranges_m(logged) == (1.5, 5.0)
