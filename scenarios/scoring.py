@@ -13,7 +13,7 @@ empty CSV cell / JSON ``null`` where a score is undefined, e.g. no landmark matc
 Identity
     ``scenario``: scenario name (built-in) or scenario file path.
     ``filter``: filter name (``standard``, ``modified``, an ablation variant such as
-    ``modified-no-crossover``, ``fastslam2``).
+    ``modified-no-crossover``, ``fastslam2``, or a factory of one's own ``module:function``).
     ``seed``: the seed index within the batch (0, 1, ...), equal to ``seed_index``.
     ``root_seed``: the batch's root ``SeedSequence`` entropy. Episode ``seed`` runs on
     ``SeedSequence(root_seed, spawn_key=(seed,))`` (child ``seed`` of the root), which
@@ -44,17 +44,17 @@ Accuracy
     written before the ``aged_*`` arrays existed]. Both members of a near/far pair
     count while they live.
     ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
+    ``map_recall``: matched true landmarks / true landmarks seen [0-1].
+    ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
+    [count]. ``duplicate_landmarks``: unmatched estimated landmarks within the gate of
+    some true landmark (a second copy) [count]. Estimated = matched + spurious +
+    duplicate.
     ``pair_right_kept``: of the near/far pairs (paper claim 6) made from detections of a
     true landmark whose pair was resolved — one member deleted while the other still
     lived — the share that kept the *right* member: the one whose pseudo-range guess
     (``pair_ranges_m``) is nearer the landmark's true range from the robot at creation
     [0-1; ``None``: the filter makes no pairs, or no pair was resolved].
     ``pair_outcomes`` gives every pair's outcome.
-    ``map_recall``: matched true landmarks / true landmarks seen [0-1].
-    ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
-    [count]. ``duplicate_landmarks``: unmatched estimated landmarks within the gate of
-    some true landmark (a second copy) [count]. Estimated = matched + spurious +
-    duplicate.
     ``association_accuracy``: share of the filter's decisions on detections that were
     right [0-1]. A decision is an association with a landmark (code >= 0) or a
     new-landmark decision; ambiguous and appearance-rejected detections are not
