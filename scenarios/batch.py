@@ -370,6 +370,15 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         raise RuntimeError(
             f"a worker process died ({exc}); the finished episodes are written: run the same command again to resume"
         ) from None
+    except KeyboardInterrupt:
+        # Ctrl-C in a terminal interrupts the workers too, and their episodes are lost; a
+        # SIGINT to this process alone leaves them running: keep what they finish (a second
+        # one stops the wait).
+        running = [fut for fut in futures if fut not in given and not fut.cancel()]
+        for fut in as_completed(running):
+            if not fut.cancelled() and fut.exception() is None:
+                yield fut.result()
+        raise
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 

@@ -326,3 +326,51 @@ def test_pool_workers_run_a_filter_factory_from_the_working_directory(tmp_path: 
     drop = ("filter", "log", "filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
     mine, standard = ({k: v for k, v in r.items() if k not in drop} for r in (by["bs_batch_factories:plain"], by["standard"]))
     assert mine == standard
+
+
+_INTERRUPTED_BATCH = '''
+import os, sys, time
+from pathlib import Path
+from scenarios.batch import run_batch, spec_meta
+from scenarios.runner import EpisodeSpec
+from scenarios.scoring import failed_record
+
+def short_job(spec):
+    (Path(sys.argv[2]) / str(os.getpid())).touch()
+    time.sleep(3)
+    return failed_record(spec_meta(spec), "slept"), None
+
+if __name__ == "__main__":
+    run_batch([EpisodeSpec("Office", seed_index=i) for i in range(4)], sys.argv[1], jobs=2,
+              progress=False, job=short_job)
+'''
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_finish(tmp_path: Path) -> None:
+    # `kill -INT PID` reaches the batch process only: the episodes already running still
+    # end and are written; those not started are not run.
+    script, pids = tmp_path / "interrupted_batch.py", tmp_path / "pids"
+    script.write_text(_INTERRUPTED_BATCH)
+    pids.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out"), str(pids)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(pids.iterdir())) < 2 and time.monotonic() < deadline:
+            assert proc.poll() is None, "the batch ended before its workers started"
+            time.sleep(0.05)
+        assert len(list(pids.iterdir())) == 2, "the workers did not start"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode != 0 and b"KeyboardInterrupt" in err
+    records = ResultStore(tmp_path / "out").records
+    # The two running, and the one the pool had already queued behind them; never the last.
+    assert len(records) in (2, 3) and all(r["error"] == "slept" for r in records)
+    assert 3 not in {r["seed"] for r in records}
