@@ -17,6 +17,7 @@ import re
 import shlex
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -30,13 +31,13 @@ BLOCKS = re.findall(r"^ *```(\w*)\n(.*?)^ *```", README, flags=re.S | re.M)
 OPTIONAL_GROUP = re.compile(r"\s\[--[^\]]*\]")
 UNIT, RECORD = "\x1f", "\x1e"
 SHIMS = f"""
-bearing-slam() {{ printf '%s{UNIT}' "$@" >> "$README_RECORD"; printf '{RECORD}' >> "$README_RECORD"; }}
-python() {{ :; }}
+bearing-slam() {{ printf '%s{UNIT}' bearing-slam "$@" >> "$README_RECORD"; printf '{RECORD}' >> "$README_RECORD"; }}
+python() {{ printf '%s{UNIT}' python "$@" >> "$README_RECORD"; printf '{RECORD}' >> "$README_RECORD"; }}
 """
 
 
 def recorded_commands(script: str, record: Path) -> list[list[str]]:
-    """The argument lists ``bearing-slam`` is called with when bash runs ``script``."""
+    """The command lines (``bearing-slam`` or ``python`` first) bash runs for ``script``."""
     record.write_text("")
     bash = shutil.which("bash")
     assert bash, "bash is needed to expand README's shell blocks"
@@ -48,12 +49,13 @@ def recorded_commands(script: str, record: Path) -> list[list[str]]:
     return [cmd.split(UNIT)[:-1] for cmd in record.read_text().split(RECORD)[:-1]]
 
 
-def shell_commands(tmp_path: Path) -> list[list[str]]:
+def shell_commands(tmp_path: Path, program: str = "bearing-slam") -> list[list[str]]:
+    """The arguments of every ``program`` command README's bash blocks run."""
     commands = []
     for lang, body in BLOCKS:
         if lang == "bash":
             commands += recorded_commands(OPTIONAL_GROUP.sub("", body), tmp_path / "record")
-    return commands
+    return [argv[1:] for argv in commands if argv[0] == program]
 
 
 def inline_commands() -> list[list[str]]:
@@ -132,7 +134,9 @@ def test_every_inline_command_in_readme_is_accepted(monkeypatch: pytest.MonkeyPa
 def test_the_shims_record_what_bash_expands(tmp_path: Path) -> None:
     # The recorder itself: quoting, loops and an empty ${x:+...} come through as bash gives them.
     script = 'for x in "" b; do bearing-slam run "a b" ${x:+--set r=$x}; done\npython -m pytest && bearing-slam list'
-    assert recorded_commands(script, tmp_path / "r") == [["run", "a b"], ["run", "a b", "--set", "r=b"], ["list"]]
+    assert recorded_commands(script, tmp_path / "r") == [
+        ["bearing-slam", "run", "a b"], ["bearing-slam", "run", "a b", "--set", "r=b"],
+        ["python", "-m", "pytest"], ["bearing-slam", "list"]]
 
 
 def test_check_arguments_rejects_what_main_rejects() -> None:
@@ -194,3 +198,27 @@ def test_readme_own_filter_runs_an_episode_under_its_name(tmp_path: Path, monkey
     record, _ = run_episode(spec, filter_factory=spy)
     assert record["status"] == "ok" and record["filter"] == name
     assert isinstance(built[0], ParticleFilter) and built[0].config.crossover_prob == 0.5  # min(0.5, 40 / 50)
+
+
+def test_every_benchmark_command_in_readme_names_a_script_and_flags_it_has(tmp_path: Path) -> None:
+    # Each script is asked for its --help once; the README's flags must be among its options.
+    prose = re.sub(r"```.*?```", "", README, flags=re.S)
+    # Inline spans name a script with or without `python benchmarks/` before it.
+    names = "|".join(re.escape(p.name) for p in (ROOT / "benchmarks").glob("*.py"))
+    spans = re.findall(rf"`(?:python )?(?:benchmarks/)?({names})((?: [^`]*)?)`", prose)
+    inline = [[f"benchmarks/{name}", *shlex.split(args)] for name, args in spans]
+    commands = [argv for argv in shell_commands(tmp_path, "python") if argv[0].startswith("benchmarks/")] + inline
+    assert {argv[0] for argv in commands} >= {"benchmarks/filter_speed.py", "benchmarks/pair_resolution.py"}
+    assert ["benchmarks/filter_speed.py", "--steps", "150", "--phases", "--scaling"] in commands
+    helps: dict[str, str] = {}
+    for argv in commands:
+        script = ROOT / argv[0]
+        assert script.is_file(), argv
+        if argv[0] not in helps:
+            done = subprocess.run([sys.executable, str(script), "--help"], cwd=ROOT, capture_output=True,
+                                  text=True, timeout=120)
+            assert done.returncode == 0, done.stderr
+            helps[argv[0]] = done.stdout
+        flags = [a.split("=")[0] for a in argv[1:] if a.startswith("--")]
+        missing = [f for f in flags if not re.search(rf"(^|[\s,\[]){re.escape(f)}\b", helps[argv[0]])]
+        assert not missing, f"{' '.join(argv)}: {missing} not in its --help"
