@@ -12,8 +12,8 @@ episode's deletions:
 * ``both``: both deleted in the same update;
 * ``unresolved``: both still alive at the end of the episode.
 
-Per filter (particle count, ``--set`` overrides, source, step cap, root seed), pooled
-over the episodes: the pairs, the share of each outcome, the share of resolved pairs
+Per results folder and filter (particle count, ``--set`` overrides, source, step cap,
+root seed), pooled over the episodes: the pairs, the share of each outcome, the share of resolved pairs
 (right or wrong kept) that kept the right member as the mean over episodes ± 95 %
 Student-t half-width (chance would be 0.5; the episodes' ``pair_right_kept``), that share
 split by where the true landmark was (nearer the near guess or the far one), and the
@@ -37,8 +37,9 @@ from scenarios.report import mean_ci
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes
 
-#: Episodes are pooled when they agree on these (the report's variant fields).
-GROUP_FIELDS = ("filter", "particles", "overrides", "source", "max_steps", "root_seed")
+#: Episodes are pooled when they agree on these: the results folder (set by ``main``),
+#: then the report's variant fields.
+GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
 
 
 def _share(pairs: list[dict[str, Any]], outcome: str, among: tuple[str, ...] = OUTCOMES) -> float | None:
@@ -86,7 +87,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             if record.get("status") == "ok":
                 pairs = pair_outcomes(EpisodeLog.load(folder / record["log"]))
                 if pairs:
-                    episodes.append((record, pairs))
+                    episodes.append(({**record, "folder": str(folder)}, pairs))
     if not episodes:
         parser.error("no episode of a filter with near/far pairs in those folders")
     rows = summarise(episodes)
@@ -95,12 +96,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         half = "n/a" if v["ci95"] is None else f"{v['ci95']:.3f}"
         return "n/a" if v["mean"] is None else f"{v['mean']:.3f} ± {half}"
 
-    print(f"{'filter':>24} {'--set':>24} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
+    print(f"{'folder':>24} {'filter':>24} {'--set':>24} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
           + " ".join(f"{o:>10}" for o in OUTCOMES)
           + f" {'right kept of resolved':>22} {'truth near':>15} {'truth far':>15} {'median s':>8}")
     for r in rows:
         k = r["right_kept_of_resolved"]
-        print(f"{r['filter']:>24} {r['overrides']:>24} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
+        print(f"{r['folder']:>24} {r['filter']:>24} {r['overrides']:>24} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
               + " ".join(f"{r['shares'][o]:>10.3f}" for o in OUTCOMES)
               + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
               + (f"{'n/a':>8}" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))

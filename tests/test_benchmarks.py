@@ -181,7 +181,7 @@ def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
     assert pair_outcomes(log) == out
     log.arrays["pair_ranges_m"] = np.array([0.5, 4.0])  # now 3 m is nearer the far guess; 1 m still near
     assert [p["truth"] for p in pair_outcomes(log)] == ["far", "far", "near", "near"]
-    rows = pr.summarise([({"filter": "modified", "particles": 50, "overrides": ""}, out)])
+    rows = pr.summarise([({"folder": "runs", "filter": "modified", "particles": 50, "overrides": ""}, out)])
     assert rows[0]["pairs"] == 4 and rows[0]["shares"]["unresolved"] == 0.25
     assert rows[0]["right_kept_of_resolved"]["all"]["mean"] == 0.5  # one of the two resolved pairs
 
