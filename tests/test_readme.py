@@ -5,10 +5,11 @@ Each ``bash`` block of README is run by bash itself with ``bearing-slam`` (and
 so loops, variables and ``$(ls ...)`` expand exactly as they would for a reader; the
 optional groups of the usage synopsis (``[--jobs N]``) are dropped first. Every recorded
 command, and every complete inline one (``bearing-slam <command> <argument>...``), must
-pass ``scenarios.cli.check_arguments``: the parsing and every check a command makes
-before it starts work (scenario and filter names, ``--set`` fields and values). Nothing
-runs and nothing is written. The ``python`` blocks are executed in order, as a reader
-would paste them.
+pass ``scenarios.cli.check_arguments``: the parsing and every check of its arguments a
+command makes before it starts work (scenario and filter names, ``--set`` fields and
+values; the results folders they name are not read). Every benchmark command must name
+a script of ``benchmarks/`` whose ``--help`` lists its flags. Nothing runs and nothing is
+written. The ``python`` blocks are executed as a reader would paste them.
 """
 
 from __future__ import annotations
