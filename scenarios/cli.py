@@ -172,8 +172,8 @@ def validate_scenarios(names: Sequence[str]) -> None:
 
 def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:
     """Unknown filter names, factories that do not import, ``--set`` fields and values
-    fail here, before any episode (a factory of your own reads ``--set`` itself: its
-    overrides are checked when it builds its filter)."""
+    fail here, before any episode (a factory of your own reads ``--set`` itself:
+    ``check_factories`` builds it once to check them)."""
     from scenarios.runner import FILTER_VARIANTS, filter_config, is_factory_reference, load_filter_factory
 
     for name in filters:
@@ -208,9 +208,30 @@ def _check_executor(args: argparse.Namespace) -> None:
 # -------------------------------------------------------------------------- commands
 
 
+def check_factories(filters: Sequence[str], scenario: str, particles: int, overrides: Sequence[tuple[str, str]]) -> None:
+    """Build each ``module:function`` filter of ``filters`` once, for ``scenario``, so that
+    what its factory refuses (a ``--set`` field it does not know, ...) fails here as a
+    usage error and not in every episode."""
+    import numpy as np
+
+    from scenarios.runner import EpisodeSpec, is_factory_reference, load_filter_factory
+    from scenarios.schema import scenario_for
+
+    for name in filters:
+        if not is_factory_reference(name):
+            continue
+        world = scenario_for(scenario)
+        spec = EpisodeSpec(scenario=scenario, filter=name, particles=particles, overrides=tuple(overrides))
+        try:
+            load_filter_factory(name)(spec, world, world.camera.model, np.random.default_rng(0))
+        except Exception as exc:  # whatever the factory raises, named with it
+            raise UsageError(f"filter {name!r}, built once for {scenario}: {type(exc).__name__}: {exc}") from None
+
+
 def _check_run(args: argparse.Namespace) -> None:
     validate_scenarios(args.scenarios)
     validate_filters(args.filters, args.particles, args.overrides)
+    check_factories(args.filters, args.scenarios[0], args.particles, args.overrides)
     _check_executor(args)
 
 

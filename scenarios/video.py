@@ -622,7 +622,7 @@ def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
     Raises:
         ValueError: a bad or contradictory argument (``UsageError`` for a filter).
     """
-    from scenarios.cli import validate_filters
+    from scenarios.cli import check_factories, validate_filters
     from scenarios.schema import scenario_for
 
     args = build_parser().parse_args(list(argv))
@@ -634,7 +634,9 @@ def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
     if args.out is None:
         raise ValueError("video: give a results folder DIR or --out FILE.mp4")
     scenario_for(args.scenario)
-    validate_filters([args.filter], 500 if args.particles is None else args.particles, args.overrides)
+    particles = 500 if args.particles is None else args.particles
+    validate_filters([args.filter], particles, args.overrides)
+    check_factories([args.filter], args.scenario, particles, args.overrides)
     return args
 
 

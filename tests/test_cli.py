@@ -88,3 +88,25 @@ def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
     assert "noise.pixel_std 2 -> 16, noise.exposure_s 0.01 -> 0.08, noise.gain_std 0 -> 0.2" in out
     assert "long-x4         Corridor, Loop, Office; in Corridor: max_episode_steps 1400 -> 5600" in out
     assert "quality_exponent=false" in out and "oracle:correlation=RHO" in out
+
+
+def test_a_filter_factory_is_built_once_to_check_its_set_overrides(tmp_path, monkeypatch, capsys) -> None:
+    (tmp_path / "bs_cli_factories.py").write_text(
+        "from filter.particle_filter import ParticleFilter\n"
+        "from scenarios.runner import filter_config\n"
+        "def mine(spec, scenario, camera, rng):\n"
+        "    return ParticleFilter(filter_config('modified', spec.particles, spec.overrides, scenario), camera, rng)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    argv = ["run", "--scenarios", "Corridor", "--filters", "bs_cli_factories:mine", "--out", str(tmp_path / "out")]
+    assert main([*argv, "--set", "crossover_prb=0.2"]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.startswith("bearing-slam: error: filter 'bs_cli_factories:mine', built once for Corridor: "
+                          "ValueError: unknown FilterConfig field 'crossover_prb'")
+    assert not (tmp_path / "out").exists()
+    from scenarios.cli import UsageError, check_arguments
+
+    assert check_arguments([*argv, "--set", "crossover_prob=0.2"]).filters == ["bs_cli_factories:mine"]
+    with pytest.raises(UsageError, match="built once for Corridor"):
+        check_arguments(["video", "--scenario", "Corridor", "--filter", "bs_cli_factories:mine",
+                         "--set", "crossover_prb=0.2", "--out", str(tmp_path / "v.mp4")])
