@@ -153,7 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_ = sub.add_parser("compare", help="standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother")
     cmp_.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.compare")
 
-    sub.add_parser("list", help="the scenario names, filters and measurement sources a batch can use")
+    lst = sub.add_parser("list", help="the scenario names, filters and measurement sources a batch can use")
+    lst.add_argument("--fields", action="store_true",
+                     help="instead: every --set field, its value in each preset and in FastSLAM 2.0")
     return parser
 
 
@@ -335,8 +337,35 @@ def _compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    print(listing())
+    print(field_listing() if args.fields else listing())
     return 0
+
+
+def field_listing() -> str:
+    """Every ``--set`` field with its value in the standard and modified presets (the
+    particle filters') and in ``FastSlam2Config``, read from the configs themselves."""
+    import dataclasses
+
+    from filter.config import FilterConfig
+    from filter.fastslam2 import FastSlam2Config
+
+    def text(value: Any) -> str:  # as --set spells it
+        return str(value).lower() if isinstance(value, bool) else str(value)
+
+    def rows(values: dict[str, list[Any]]) -> list[str]:
+        return [f"  {name:<22} " + " ".join(f"{text(v):<14}" for v in vs).rstrip() for name, vs in values.items()]
+
+    presets = (FilterConfig.standard(), FilterConfig.modified())
+    pf = {f.name: [getattr(c, f.name) for c in presets] for f in dataclasses.fields(FilterConfig) if f.name != "n_particles"}
+    fs = {f.name: [getattr(FastSlam2Config(), f.name)] for f in dataclasses.fields(FastSlam2Config) if f.name != "n_particles"}
+    return "\n".join([
+        "particle-filter fields (--set FIELD=VALUE; filter.config.FilterConfig documents each):",
+        f"  {'field':<22} {'standard':<14} modified",
+        *rows(pf),
+        "FastSLAM 2.0 fields (filter.fastslam2.FastSlam2Config):",
+        *rows(fs),
+        "(the particle count is --particles; the runner sets the odometry noise from the scenario)",
+    ])
 
 
 _PRESETS = {

@@ -110,3 +110,23 @@ def test_a_filter_factory_is_built_once_to_check_its_set_overrides(tmp_path, mon
     with pytest.raises(UsageError, match="built once for Corridor"):
         check_arguments(["video", "--scenario", "Corridor", "--filter", "bs_cli_factories:mine",
                          "--set", "crossover_prb=0.2", "--out", str(tmp_path / "v.mp4")])
+
+
+def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
+    import dataclasses
+
+    from filter.config import FilterConfig
+    from filter.fastslam2 import FastSlam2Config
+
+    assert main(["list", "--fields"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    pf_end = next(i for i, line in enumerate(out) if line.startswith("FastSLAM 2.0 fields"))
+    pf = {line.split()[0]: line.split()[1:] for line in out[2:pf_end]}
+    fs = {line.split()[0]: line.split()[1:] for line in out[pf_end + 1 : -1]}
+    assert set(pf) == {f.name for f in dataclasses.fields(FilterConfig)} - {"n_particles"}
+    assert set(fs) == {f.name for f in dataclasses.fields(FastSlam2Config)} - {"n_particles"}
+    assert pf["crossover"] == ["false", "true"] and pf["association"] == ["nearest", "diversified"]
+    # Every value shown is one --set accepts back, giving the preset's own value.
+    for column, preset in enumerate((FilterConfig.standard(), FilterConfig.modified())):
+        assert preset.with_overrides({name: values[column] for name, values in pf.items()}) == preset
+    assert FastSlam2Config().with_overrides({name: values[0] for name, values in fs.items()}) == FastSlam2Config()
