@@ -10,7 +10,7 @@ Subcommands::
     bearing-slam video ...          (see scenarios.video)
     bearing-slam ablate --out DIR   (see scenarios.ablation)
     bearing-slam compare --out DIR  (see scenarios.compare)
-    bearing-slam list               scenario names, filters, measurement sources
+    bearing-slam list [--fields]    scenario names, filters, measurement sources; --set fields
 
 ``--filters`` takes the names ``bearing-slam list`` shows, or ``module:function``: a filter
 factory of your own (``scenarios.runner.make_filter``). Every argument is checked before
