@@ -35,16 +35,15 @@ from scenarios.batch import load_jsonl
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
-from scenarios.scoring import pair_outcomes
+from scenarios.scoring import pair_outcomes, pair_right_kept
 
 #: Episodes are pooled when they agree on these: the results folder (set by ``main``),
 #: then the report's variant fields.
 GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
 
 
-def _share(pairs: list[dict[str, Any]], outcome: str, among: tuple[str, ...] = OUTCOMES) -> float | None:
-    counted = [p for p in pairs if p["outcome"] in among]
-    return sum(p["outcome"] == outcome for p in counted) / len(counted) if counted else None
+def _share(pairs: list[dict[str, Any]], outcome: str) -> float:
+    return sum(p["outcome"] == outcome for p in pairs) / len(pairs)
 
 
 def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> list[dict[str, Any]]:
@@ -55,12 +54,11 @@ def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> li
         key = tuple(record.get(f) for f in GROUP_FIELDS)
         groups.setdefault(key, []).append(pairs)
     rows = []
-    resolved = ("right kept", "wrong kept")
     for key, per_episode in groups.items():
         pooled = [p for pairs in per_episode for p in pairs]
         kept_right = {
-            "all": mean_ci([_share(pairs, "right kept", resolved) for pairs in per_episode]),
-            **{t: mean_ci([_share([p for p in pairs if p["truth"] == t], "right kept", resolved) for pairs in per_episode])
+            "all": mean_ci([pair_right_kept(pairs) for pairs in per_episode]),
+            **{t: mean_ci([pair_right_kept([p for p in pairs if p["truth"] == t]) for pairs in per_episode])
                for t in ("near", "far")},
         }  # fmt: skip
         times = [p["resolved_after_s"] for p in pooled if p["resolved_after_s"] is not None]

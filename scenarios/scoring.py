@@ -309,7 +309,11 @@ def pair_ranges_m(log: EpisodeLog) -> tuple[float, float] | None:
     return config.near_range_frac * r, config.far_range_frac * r
 
 
-def pair_outcomes(log: EpisodeLog, ranges_m: tuple[float, float] | None = None) -> list[dict[str, Any]]:
+def pair_outcomes(
+    log: EpisodeLog,
+    ranges_m: tuple[float, float] | None = None,
+    traced: dict[int, tuple[int, int]] | None = None,
+) -> list[dict[str, Any]]:
     """Every near/far pair made from a detection of a true landmark (``traced_creations``;
     the near member has the lower id), and how it was resolved (paper claim 6).
 
@@ -320,13 +324,14 @@ def pair_outcomes(log: EpisodeLog, ranges_m: tuple[float, float] | None = None) 
     deleted first, the right one still alive then), ``"wrong kept"``, ``"both"`` (deleted
     in one update) or ``"unresolved"`` (both alive at the end); ``resolved_after_s`` is the
     time from creation to the first deletion [s; None if unresolved]. ``[]`` without pairs.
+    ``traced``: ``traced_creations(log)``, if already at hand.
     """
     ranges_m = pair_ranges_m(log) if ranges_m is None else ranges_m
     if ranges_m is None:
         return []
     near_m, far_m = ranges_m
     members: dict[int, list[tuple[int, int]]] = {}
-    for lid, (true_id, creation) in traced_creations(log).items():
+    for lid, (true_id, creation) in (traced_creations(log) if traced is None else traced).items():
         members.setdefault(creation, []).append((lid, true_id))
     created = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
     deleted = dict(zip(log["deleted_id"].tolist(), log["deleted_step"].tolist()))
@@ -352,18 +357,18 @@ def pair_outcomes(log: EpisodeLog, ranges_m: tuple[float, float] | None = None) 
     return out
 
 
-def pair_right_kept(log: EpisodeLog, pairs: list[dict[str, Any]] | None = None) -> float | None:
-    """Share of the resolved pairs (right or wrong member kept) that kept the right one
-    (``pair_outcomes``; None when none was resolved)."""
-    pairs = pair_outcomes(log) if pairs is None else pairs
+def pair_right_kept(pairs: list[dict[str, Any]]) -> float | None:
+    """Share of the resolved ones (right or wrong member kept) among ``pairs``
+    (``pair_outcomes``) that kept the right one; None when none was resolved."""
     resolved = [p["outcome"] == "right kept" for p in pairs if p["outcome"] in ("right kept", "wrong kept")]
     return sum(resolved) / len(resolved) if resolved else None
 
 
-def landmark_identities(log: EpisodeLog) -> dict[int, int]:
-    """True id of each filter landmark id (see ``association_accuracy``)."""
+def landmark_identities(log: EpisodeLog, traced: dict[int, tuple[int, int]] | None = None) -> dict[int, int]:
+    """True id of each filter landmark id (see ``association_accuracy``); ``traced``:
+    ``traced_creations(log)``, if already at hand."""
     det_assoc, det_true = log["det_association"], log["det_true_id"]
-    identity = {lid: label for lid, (label, _) in traced_creations(log).items()}
+    identity = {lid: label for lid, (label, _) in (traced_creations(log) if traced is None else traced).items()}
     votes: dict[int, Counter] = {}
     for lid, label in zip(det_assoc[det_assoc >= 0], det_true[det_assoc >= 0]):
         votes.setdefault(int(lid), Counter())[int(label)] += 1
@@ -487,7 +492,8 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
     )
     finite_div = diversity[np.isfinite(diversity)]
     rmse = float(np.sqrt(np.mean(pos_err**2)))
-    identity = landmark_identities(log)  # shared by the scores that need it
+    traced = traced_creations(log)  # shared by the identities and the pair outcomes
+    identity = landmark_identities(log, traced)  # shared by the scores that need it
     revisits = revisit_outcomes(log, identity=identity)
     decided_right, decided_age_s = association_decisions(log, identity)
     dt_s = float(log["dt_s"])
@@ -500,7 +506,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         heading_rmse_rad=_num(np.sqrt(np.mean(head_err**2))),
         **map_scores(log),
         **landmark_errors_at_ages(log, identity),
-        pair_right_kept=pair_right_kept(log),
+        pair_right_kept=pair_right_kept(pair_outcomes(log, traced=traced)),
         association_accuracy=_share(decided_right),
         # Ages are whole steps times dt_s: a nanosecond of slack keeps float rounding off
         # the bound (half a step of slack dropped ages within half a step below it, e.g.

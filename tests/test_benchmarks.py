@@ -176,7 +176,7 @@ def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
     np.testing.assert_allclose([p["true_range_m"] for p in out], [3.0, 5.5, 1.0, 1.0])
     assert [p["resolved_after_s"] for p in out][3] is None
     np.testing.assert_allclose([p["resolved_after_s"] for p in out][:3], [0.4, 0.5, 0.4])
-    assert pair_right_kept(log, out) == 0.5
+    assert pair_right_kept(out) == 0.5
     log.arrays["pair_ranges_m"] = np.array([2.0, 6.0])  # as the runner logs them
     assert pair_outcomes(log) == out
     log.arrays["pair_ranges_m"] = np.array([0.5, 4.0])  # now 3 m is nearer the far guess; 1 m still near
