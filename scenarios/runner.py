@@ -117,6 +117,12 @@ def _canonical_overrides(overrides: Any) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(out))
 
 
+def overrides_from_text(text: str | None) -> tuple[tuple[str, str], ...]:
+    """The ``(field, value)`` pairs of a recorded ``overrides`` text
+    (``EpisodeSpec.overrides_text``; empty or None: none)."""
+    return tuple(tuple(item.split("=", 1)) for item in str(text or "").split(";") if item)  # type: ignore[misc]
+
+
 @dataclass(frozen=True)
 class EpisodeSpec:
     """What to run. Frozen and hashable: the batch's resume key is built from it.
@@ -177,7 +183,8 @@ class EpisodeSpec:
 
     @property
     def overrides_text(self) -> str:
-        """``field=value`` pairs joined by ``;`` (sorted), as recorded."""
+        """``field=value`` pairs joined by ``;`` (sorted), as recorded (``overrides_from_text``
+        reads it back)."""
         return ";".join(f"{k}={v}" for k, v in self.overrides)
 
     def seed_sequence(self) -> np.random.SeedSequence:

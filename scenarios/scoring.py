@@ -292,15 +292,14 @@ def pair_ranges_m(log: EpisodeLog) -> tuple[float, float] | None:
     if "pair_ranges_m" in log:
         near, far = log["pair_ranges_m"].tolist()
         return near, far
-    from scenarios.runner import FILTER_VARIANTS, filter_config
+    from scenarios.runner import FILTER_VARIANTS, filter_config, overrides_from_text
     from scenarios.schema import scenario_for
 
     meta = log.meta
     if meta.get("filter") not in FILTER_VARIANTS:
         return None
-    overrides = [tuple(kv.split("=", 1)) for kv in (meta.get("overrides") or "").split(";") if kv]
     try:
-        config = filter_config(meta["filter"], int(meta["particles"]), overrides)
+        config = filter_config(meta["filter"], int(meta["particles"]), overrides_from_text(meta.get("overrides")))
         if getattr(config, "initialisation", None) != "pair":
             return None
         r = scenario_for(meta["scenario"]).camera.max_range_m

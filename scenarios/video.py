@@ -497,12 +497,11 @@ _UNREPEATABLE = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step"
 
 def spec_from_record(record: Mapping[str, Any]) -> Any:
     """The ``EpisodeSpec`` that reproduces a recorded episode."""
-    from scenarios.runner import EpisodeSpec
+    from scenarios.runner import EpisodeSpec, overrides_from_text
 
-    overrides = [tuple(item.split("=", 1)) for item in str(record.get("overrides") or "").split(";") if item]
     return EpisodeSpec(
         scenario=record["scenario"], filter=record["filter"], particles=int(record["particles"]),
-        source=record.get("source") or "frontend", overrides=tuple(overrides),
+        source=record.get("source") or "frontend", overrides=overrides_from_text(record.get("overrides")),
         seed=int(record.get("root_seed") or 0), seed_index=int(record.get("seed_index", record["seed"])),
         max_steps=record.get("max_steps"),
     )

@@ -283,3 +283,11 @@ def test_filter_config_is_what_the_runner_builds() -> None:
         filter_config("nope", 50)
     with pytest.raises(ValueError, match="crossover_prob"):
         filter_config("modified", 50, {"crossover_prob": "2"})
+
+
+def test_recorded_overrides_text_reads_back_to_the_spec_overrides() -> None:
+    from scenarios.runner import overrides_from_text
+
+    spec = EpisodeSpec(scenario="Office", overrides={"sigma_inflation": "2", "crossover": "false"})
+    assert overrides_from_text(spec.overrides_text) == spec.overrides
+    assert overrides_from_text("") == overrides_from_text(None) == ()
