@@ -219,10 +219,9 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
     from scenarios.runner import EpisodeSpec, is_factory_reference, load_filter_factory
     from scenarios.schema import scenario_for
 
-    for name in filters:
-        if not is_factory_reference(name):
-            continue
-        world = scenario_for(scenario)
+    factories = [name for name in filters if is_factory_reference(name)]
+    world = scenario_for(scenario) if factories else None
+    for name in factories:
         spec = EpisodeSpec(scenario=scenario, filter=name, particles=particles, overrides=tuple(overrides))
         try:
             load_filter_factory(name)(spec, world, world.camera.model, np.random.default_rng(0))

@@ -575,16 +575,9 @@ class _Parser(argparse.ArgumentParser):
         raise ValueError(f"video: {message}")
 
 
-def _assignment(text: str) -> tuple[str, str]:
-    name, sep, value = text.partition("=")
-    if not sep or not name.strip() or not value.strip():
-        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
-    return name.strip(), value.strip()
-
-
 def add_video_arguments(p: argparse.ArgumentParser) -> None:
     """The ``video`` options, for a parser or a subcommand parser (then call ``run_video``)."""
-    from scenarios.cli import _positive_int, measurement_source
+    from scenarios.cli import _assignment, _positive_int, measurement_source
 
     p.add_argument("dir", type=Path, nargs="?", help="results folder holding the episode (else --out is required)")
     p.add_argument("--scenario", required=True, help="built-in name or .toml file")
