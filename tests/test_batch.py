@@ -172,6 +172,30 @@ if __name__ == "__main__":
 '''
 
 
+def _start_batch_script(tmp_path: Path, source: str, stderr: int) -> subprocess.Popen:
+    """Run ``source`` as ``script OUT PIDS`` in its own session; its jobs touch a file named
+    by their worker's pid in ``tmp_path / "pids"``."""
+    script = tmp_path / "batch_script.py"
+    script.write_text(source)
+    (tmp_path / "pids").mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    return subprocess.Popen([sys.executable, str(script), str(tmp_path / "out"), str(tmp_path / "pids")], env=env,
+                            stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
+
+
+def _wait_for_two_workers(proc: subprocess.Popen, pids: Path) -> list[int]:
+    """The pids of the batch's two pool workers once both have started a job."""
+    workers: list[int] = []
+    deadline = time.monotonic() + 60
+    while len(workers) < 2 and time.monotonic() < deadline:
+        assert proc.poll() is None, "the batch ended before its workers started"
+        time.sleep(0.05)
+        workers = [int(p.name) for p in pids.iterdir()]
+    assert len(workers) == 2, "the workers did not start"
+    return workers
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -184,21 +208,9 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig: int) -> None:
     # `kill PID` / `kill -9 PID` reach the batch process only, not its pool workers.
-    script, pids = tmp_path / "slow_batch.py", tmp_path / "pids"
-    script.write_text(_SLOW_BATCH)
-    pids.mkdir()
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
-                                                       os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out"), str(pids)], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    workers: list[int] = []
+    proc = _start_batch_script(tmp_path, _SLOW_BATCH, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
-        while len(workers) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, "the batch ended before its workers started"
-            time.sleep(0.05)
-            workers = [int(p.name) for p in pids.iterdir()]
-        assert len(workers) == 2, "the workers did not start"
+        workers = _wait_for_two_workers(proc, tmp_path / "pids")
         proc.send_signal(sig)
         proc.wait(timeout=30)
         deadline = time.monotonic() + 10
@@ -206,7 +218,8 @@ def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig:
             time.sleep(0.1)
         assert not any(_alive(w) for w in workers), "pool workers outlived their killed batch process"
     finally:
-        for pid in [proc.pid, *workers]:
+        # Every worker that started, even if the wait for both failed.
+        for pid in [proc.pid, *(int(p.name) for p in (tmp_path / "pids").iterdir())]:
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -350,19 +363,9 @@ if __name__ == "__main__":
 def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_finish(tmp_path: Path) -> None:
     # `kill -INT PID` reaches the batch process only: the episodes already running still
     # end and are written; those not started are not run.
-    script, pids = tmp_path / "interrupted_batch.py", tmp_path / "pids"
-    script.write_text(_INTERRUPTED_BATCH)
-    pids.mkdir()
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).resolve().parents[1]),
-                                                       os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "out"), str(pids)], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    proc = _start_batch_script(tmp_path, _INTERRUPTED_BATCH, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
-        while len(list(pids.iterdir())) < 2 and time.monotonic() < deadline:
-            assert proc.poll() is None, "the batch ended before its workers started"
-            time.sleep(0.05)
-        assert len(list(pids.iterdir())) == 2, "the workers did not start"
+        _wait_for_two_workers(proc, tmp_path / "pids")
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
