@@ -29,13 +29,13 @@ from typing import Any
 import numpy as np
 
 from scenarios.batch import BatchSpec, run_batch, run_job
+from scenarios.scoring import COST_FIELDS
 
-TIMING_FIELDS = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
 KINDS = {"capped": run_job, "default": functools.partial(run_job, blas_threads=None)}
 
 
 def _scores(records: list[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
-    return {(r["scenario"], r["filter"], r["seed"]): {k: v for k, v in r.items() if k not in TIMING_FIELDS}
+    return {(r["scenario"], r["filter"], r["seed"]): {k: v for k, v in r.items() if k not in COST_FIELDS}
             for r in records}
 
 
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         raise SystemExit(f"{len(failed)} episodes failed, e.g. {failed[0]['error']}")
     if _scores(records["capped"]) != _scores(records["default"]):
         raise SystemExit("the scores differ between capped and default BLAS threads")
-    ms = {kind: {f: float(np.mean([r[f] for r in rows])) for f in TIMING_FIELDS} for kind, rows in records.items()}
+    ms = {kind: {f: float(np.mean([r[f] for r in rows])) for f in COST_FIELDS} for kind, rows in records.items()}
     result = {
         "capped_s": wall["capped"], "default_s": wall["default"],
         "ratio": float(np.median(wall["default"]) / np.median(wall["capped"])),

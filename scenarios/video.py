@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 
 from scenarios.plots import covariance_ellipses
+from scenarios.scoring import COST_FIELDS
 
 #: Default frame width; the height follows from the panels below.
 FRAME_WIDTH_PX = 960
@@ -492,7 +493,7 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
 # ------------------------------------------------------------------- results folder
 
 #: Record fields that may differ between a run and its replay (wall times, log path).
-_UNREPEATABLE = ("filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step", "log")
+_UNREPEATABLE = (*COST_FIELDS, "log")
 
 
 def spec_from_record(record: Mapping[str, Any]) -> Any:
