@@ -347,12 +347,26 @@ class ParticleFilter:
         undecided[ks[tie]] = np.where(gain[tie] > 0.0, ws[tie], ps[tie])
         return assoc.FrameAssociation(landmark=landmark, code=frame.code, undecided_partner=undecided)
 
-    def _log_likelihood(self, bearing: np.ndarray, half_precision: np.ndarray, slots: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def _log_likelihood(
+        self,
+        bearing: np.ndarray,
+        half_precision: np.ndarray,
+        slots: np.ndarray,
+        q: np.ndarray,
+        ancestors: np.ndarray | None = None,
+    ) -> np.ndarray:
         """``(P, N)`` eq. 6 log-likelihoods (constant dropped) of ``P`` pairings, times ``Q``.
 
-        ``half_precision`` is ``1 / (2 sigma^2)`` of each pairing's bearing.
+        ``half_precision`` is ``1 / (2 sigma^2)`` of each pairing's bearing. With
+        ``ancestors`` ``(N,)``, of the particles the state would hold after resampling by
+        them (read through the index; the state itself is not changed).
         """
-        nu = assoc.bearing_innovation(bearing, self._state.pose, self._state.lm[slots])
+        st = self._state
+        if ancestors is None:
+            pose, lm = st.pose, st.lm[slots]
+        else:
+            pose, lm = st.pose[ancestors], np.take(st.lm[slots], ancestors, axis=1)
+        nu = assoc.bearing_innovation(bearing, pose, lm)
         scale = -half_precision * q if self.config.quality_exponent else -half_precision
         with np.errstate(invalid="ignore"):  # 0 * inf from an underflowed variance
             return nu * nu * scale[:, None]
@@ -375,7 +389,7 @@ class ParticleFilter:
         ess_min, ancestors, underflow = 1.0, None, False
         for g in groups:
             if ancestors is not None:
-                ll[g] = self._log_likelihood(bearing[g], half_precision[g], slots[g], q[g])
+                ll[g] = self._log_likelihood(bearing[g], half_precision[g], slots[g], q[g], ancestors)
             log_w = st.log_weights + ll[g].sum(axis=0)
             w, lost = normalise_log_weights(log_w)
             if lost:
@@ -386,12 +400,18 @@ class ParticleFilter:
             ess_min = min(ess_min, ess)
             if cfg.resample_always or ess < cfg.ess_threshold_ratio:
                 idx = self._resampler(w, self._rng)
-                st.resample(idx)
                 ancestors = idx if ancestors is None else ancestors[idx]
+                st.log_weights = np.zeros(n)
             else:
                 # Kept in log space: the log of w would floor at log(1e-300) whatever
                 # smaller weights had been, and lose their ratios.
                 st.log_weights = shift_log_weights(log_w)
+        if ancestors is not None:
+            # One gather by the composed ancestors, however many times the sequential
+            # update resampled: copying the whole joint state is the costly part.
+            log_w = st.log_weights
+            st.resample(ancestors)
+            st.log_weights = log_w
         return ess_min, ancestors, underflow
 
     def _initialise(self, detections: Detections, new: np.ndarray, known: np.ndarray | None) -> np.ndarray:
