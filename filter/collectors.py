@@ -19,14 +19,16 @@ class StepRecord:
 
     Attributes:
         ess_ratio: smallest ESS/N of the update's weightings (before resampling); the
-            current ESS/N when no measurement was used.
+            current ESS/N when no measurement was used; 0 when a weighting underflowed.
         unique_ancestor_ratio: distinct ancestors / N over the update's resamplings
             (1 when it did not resample).
         landmark_diversity: ``(L,)`` distinct particle values / N of each active landmark.
         pose: ``(N, 3)`` particle poses after the update.
         weights: ``(N,)`` normalised weights after the update.
         resampled: the update resampled at least once.
-        weight_underflow: every weight underflowed in a weighting and was reset to uniform.
+        weight_underflow: every weight underflowed in a weighting and was reset to uniform
+            (a numerical failure: a cloud collapsed onto one particle shows as an
+            ``ess_ratio`` near 1/N instead).
     """
 
     ess_ratio: float

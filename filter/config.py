@@ -232,25 +232,7 @@ class FilterConfig:
     track_diversity: bool = True
 
     def __post_init__(self) -> None:
-        hints = typing.get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            kind = hints[f.name]
-            ok = (
-                isinstance(value, bool)
-                if kind is bool
-                else isinstance(value, int) and not isinstance(value, bool)
-                if kind is int
-                else isinstance(value, (int, float)) and not isinstance(value, bool)
-                if kind is float
-                else isinstance(value, str)
-            )
-            if not ok:
-                raise ValueError(
-                    f"FilterConfig.{f.name} must be {kind.__name__}, got {value!r}"
-                )
-            if kind is float and not math.isfinite(value):
-                raise ValueError(f"FilterConfig.{f.name} must be finite, got {value!r}")
+        check_field_types(self, finite_floats=True)
         for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(
@@ -343,6 +325,31 @@ class FilterConfig:
                 field's validation rejects (the message names the field).
         """
         return replace_with_overrides(self, overrides)
+
+
+def check_field_types(config: Any, finite_floats: bool) -> None:
+    """Every field of the dataclass ``config`` has its annotated type: a ``bool`` field a
+    bool, an ``int`` field an int (not a bool: ``True`` is no particle count), a ``float``
+    field an int or float that is not NaN (nor inf with ``finite_floats``), a ``str``
+    field a str. ``ValueError("Class.name must be <type>, got <value>")`` otherwise."""
+    cls = type(config)
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        kind = hints[f.name]
+        ok = (
+            isinstance(value, bool)
+            if kind is bool
+            else isinstance(value, int) and not isinstance(value, bool)
+            if kind is int
+            else isinstance(value, (int, float)) and not isinstance(value, bool)
+            if kind is float
+            else isinstance(value, str)
+        )
+        if not ok:
+            raise ValueError(f"{cls.__name__}.{f.name} must be {kind.__name__}, got {value!r}")
+        if kind is float and (math.isnan(value) or finite_floats and math.isinf(value)):
+            raise ValueError(f"{cls.__name__}.{f.name} must be {'finite' if finite_floats else 'a number, not NaN'}, got {value!r}")
 
 
 def require(config: Any, name: str, ok: bool, rule: str) -> None:

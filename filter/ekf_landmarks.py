@@ -15,6 +15,10 @@ import numpy as np
 
 from envs.camera import wrap_angle
 
+#: Smallest measurement noise variance an EKF update applies, relative to the prior's
+#: ``h P h^T``: at 1e-9 the posterior keeps seven digits above double round-off.
+REL_NOISE_FLOOR = 1e-9
+
 #: Squared distances below this (m^2) are clamped so a landmark on top of the robot
 #: gives a large but finite Jacobian rather than a division by zero.
 _MIN_RANGE_SQ_M2 = 1e-6
@@ -45,7 +49,8 @@ def ekf_bearing_update(
     h: np.ndarray,
     noise_var: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One scalar EKF update, ``P' = P - (P h^T)(P h^T)^T / s``, symmetrised.
+    """One scalar EKF update, ``P' = P - (P h^T)(P h^T)^T / s``, symmetrised, with
+    ``s = h P h^T + max(noise_var, REL_NOISE_FLOOR h P h^T)``.
 
     Args:
         mean: ``(..., d)`` prior means.
@@ -59,7 +64,10 @@ def ekf_bearing_update(
         Posterior ``(mean, cov)`` with the input shapes.
     """
     ph = _mat_vec(cov, h)
-    s = np.sum(h * ph, axis=-1) + noise_var
+    hph = np.sum(h * ph, axis=-1)
+    # A measurement far more precise than the prior (noise below REL_NOISE_FLOOR of
+    # h P h^T) would cancel P to round-off and leave it indefinite.
+    s = hph + np.maximum(noise_var, REL_NOISE_FLOOR * hph)
     new_mean = mean + ph * (innovation / s)[..., None]
     new_cov = cov - ph[..., :, None] * (ph / s[..., None])[..., None, :]
     new_cov = 0.5 * (new_cov + np.swapaxes(new_cov, -1, -2))

@@ -79,7 +79,7 @@ import numpy as np
 from envs.camera import CameraModel, wrap_angle
 from filter.association import assign_known
 from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
-from filter.config import replace_with_overrides, require
+from filter.config import check_field_types, replace_with_overrides, require
 from filter.ekf_landmarks import (
     ekf_bearing_update,
     gaussian_log_pdf,
@@ -195,10 +195,8 @@ class FastSlam2Config:
         def check(name: str, ok: bool, rule: str) -> None:
             require(self, name, ok, rule)
 
-        def whole(value: Any) -> bool:
-            return int(value) == value
-
-        check("n_particles", whole(self.n_particles) and self.n_particles >= 1, "an integer >= 1")
+        check_field_types(self, finite_floats=False)
+        check("n_particles", self.n_particles >= 1, "an integer >= 1")
         for name in (
             "speed_noise_frac",
             "speed_noise_mps",
@@ -219,14 +217,14 @@ class FastSlam2Config:
               f"> init_range_min_m = {self.init_range_min_m!r}")
         check("gate_accept", 0.0 < self.gate_accept <= self.gate_new, f"in (0, gate_new = {self.gate_new!r}]")
         check("appearance_threshold", 0.0 <= self.appearance_threshold <= 1.0, "in [0, 1]")
-        check("template_width_px", whole(self.template_width_px) and self.template_width_px >= 1, "an integer >= 1")
+        check("template_width_px", self.template_width_px >= 1, "an integer >= 1")
         check("map_management", self.map_management in _MAP_MANAGEMENT, f"one of {_MAP_MANAGEMENT}")
         check("association", self.association in _ASSOCIATION, f"one of {_ASSOCIATION}")
         check("hit_initial", 1 <= self.hit_initial < self.hit_confirm, f"in [1, hit_confirm = {self.hit_confirm!r})")
-        check("visibility_margin_px", not self.visibility_margin_px < 0, ">= 0")
+        check("visibility_margin_px", bool(np.isfinite(self.visibility_margin_px) and self.visibility_margin_px >= 0), "finite and >= 0")
         check("resampling", self.resampling in _RESAMPLING, f"one of {_RESAMPLING}")
         check("resample_threshold", 0.0 <= self.resample_threshold <= 1.0, "in [0, 1]")
-        check("initial_capacity", whole(self.initial_capacity) and self.initial_capacity >= 1, "an integer >= 1")
+        check("initial_capacity", self.initial_capacity >= 1, "an integer >= 1")
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "FastSlam2Config":
         """A copy with fields replaced; string values (``"n_particles=500"`` style CLI
@@ -594,7 +592,7 @@ class FastSlam2:
         with np.errstate(divide="ignore"):  # a weight that underflowed to 0 is log 0 = -inf
             self.log_weights = np.log(w)
         record = StepRecord(
-            ess_ratio=ess_ratio,
+            ess_ratio=0.0 if underflow else ess_ratio,
             unique_ancestor_ratio=unique_ancestor_ratio(ancestors, self._n),
             landmark_diversity=self.landmark_diversity(),
             pose=self.pose,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.camera import is_real_number
+from envs.camera import is_real_number, wrap_angle
 
 #: Smallest accepted bearing sigma, radians: far below any camera's (a pixel of a
 #: 320-column strip is ~3e-3 rad), far above where ``sigma**2`` underflows (~1e-154).
@@ -23,15 +23,17 @@ class Detections:
     """Bearing detections of one frame, as fixed-dtype arrays of length ``K``.
 
     Attributes:
-        bearing_rad: ``(K,)`` float64, robot frame, positive left, wrapped to (-pi, pi].
+        bearing_rad: ``(K,)`` float64, robot frame, positive left, wrapped to (-pi, pi]
+            (a bearing given outside it is wrapped).
         sigma_rad: ``(K,)`` float64 >= ``MIN_SIGMA_RAD``, standard deviation of each
             bearing, radians.
         column_px: ``(K,)`` float64, sub-pixel image column of each edge (see
             ``envs.camera``), NaN where the source has no image (never for the front-end).
         contrast: ``(K,)`` float64 >= 0, edge strength in gray levels (0..255 scale).
         polarity: ``(K,)`` int8, +1 when intensity rises left to right, -1 when it falls.
-        templates: ``(K, H, T)`` float32, the strip's patch of ``T`` columns around each
-            edge (all ``H`` rows), gray levels 0..255; used for appearance matching.
+        templates: ``(K, H, T)`` float32 (other real dtypes are cast), the strip's patch
+            of ``T`` columns around each edge (all ``H`` rows), gray levels 0..255; used
+            for appearance matching.
         frame_quality: scalar in [0, 1], image quality of the whole frame against the
             previous frame (1 for the first frame); low when motion blur is strong.
     """
@@ -57,8 +59,15 @@ class Detections:
             raise ValueError(
                 f"Detections.templates must have shape ({k[0]}, H, T), got {np.shape(self.templates)}"
             )
-        if np.asarray(self.templates).dtype.kind not in "biuf" or not np.all(np.isfinite(self.templates)):
-            raise ValueError("Detections.templates must be real numbers, without NaN or inf")
+        templates = np.asarray(self.templates)
+        if templates.dtype.kind not in "biuf":
+            raise ValueError(f"Detections.templates must be real numbers, got dtype {templates.dtype}")
+        # Checked after the cast: a float64 beyond float32's range becomes inf there.
+        with np.errstate(over="ignore"):
+            templates = templates.astype(np.float32, copy=False)
+        if not np.all(np.isfinite(templates)):
+            raise ValueError("Detections.templates must be finite gray levels (float32), without NaN or inf")
+        object.__setattr__(self, "templates", templates)
         # Stored as the documented dtypes (no copy when they already are).
         for name in ("bearing_rad", "sigma_rad", "column_px", "contrast"):
             values = np.asarray(getattr(self, name))
@@ -71,6 +80,10 @@ class Detections:
         object.__setattr__(self, "polarity", polarity.astype(np.int8, copy=False))
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("Detections.bearing_rad contains NaN or inf")
+        # Only bearings outside (-pi, pi] are wrapped: the others stay bit for bit.
+        outside = (self.bearing_rad <= -np.pi) | (self.bearing_rad > np.pi)
+        if np.any(outside):
+            object.__setattr__(self, "bearing_rad", np.where(outside, wrap_angle(self.bearing_rad), self.bearing_rad))
         # A sigma whose square underflows to 0 would make every likelihood -inf or NaN.
         if not np.all(np.isfinite(self.sigma_rad)) or np.any(self.sigma_rad < MIN_SIGMA_RAD):
             raise ValueError(f"Detections.sigma_rad must be finite and >= {MIN_SIGMA_RAD:g} rad")

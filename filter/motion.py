@@ -33,6 +33,13 @@ class OdometryNoise:
         return cls(config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps)
 
 
+#: Largest accepted odometry magnitude (m/s, rad/s) and step (s): far beyond any robot,
+#: small enough that poses and their covariances stay finite (a 1e300 m/s reading would
+#: overflow the squares).
+MAX_ODOMETRY = 1e6
+MAX_DT_S = 1e6
+
+
 def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]:
     """``(v, omega, dt)`` as floats, or ``ValueError`` naming the bad input."""
     odo = np.asarray(odometry, dtype=np.float64) if _numeric(odometry) else None
@@ -40,12 +47,14 @@ def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]
         raise ValueError(f"odometry must be a (2,) array (v m/s, omega rad/s), got {odometry!r}")
     if not np.all(np.isfinite(odo)):
         raise ValueError(f"odometry contains NaN or inf: {odo}")
+    if np.any(np.abs(odo) > MAX_ODOMETRY):
+        raise ValueError(f"odometry {odo} exceeds {MAX_ODOMETRY:g} (m/s, rad/s) in magnitude")
     try:
         dt = float(dt_s)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ValueError(f"dt_s must be a number, got {dt_s!r}") from None
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+    if not (np.isfinite(dt) and 0.0 < dt <= MAX_DT_S):
+        raise ValueError(f"dt_s must be finite, > 0 and <= {MAX_DT_S:g} s, got {dt_s!r}")
     return float(odo[0]), float(odo[1]), dt
 
 

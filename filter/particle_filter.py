@@ -45,6 +45,11 @@ from filter.state import LandmarkBook, ParticleState
 from filter.vision.quality import uiqi_rows
 
 
+#: How far past the field of view's edge, in the detection's own sigma, a bearing is
+#: still taken as in view (noise on an edge at the border).
+FOV_TOLERANCE_SIGMAS = 6.0
+
+
 class ParticleFilter:
     """Joint-state PF (pose and every landmark per particle) meeting ``SlamFilter``.
 
@@ -100,9 +105,10 @@ class ParticleFilter:
 
         Raises:
             TypeError: ``detections`` is not a ``Detections``.
-            ValueError: the templates' ``(H, T)`` differ from ``(camera.height_px,
-                config.template_width_px)`` while appearance is in use; ``true_ids``
-                missing or not ``(K,)`` integers under known association.
+            ValueError: a bearing outside the camera's field of view (by more than
+                ``FOV_TOLERANCE_SIGMAS`` sigma); the templates' ``(H, T)`` differ from
+                ``(camera.height_px, config.template_width_px)`` while appearance is in
+                use; ``true_ids`` missing or not ``(K,)`` integers under known association.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"update expects Detections, got {type(detections).__name__}")
@@ -116,6 +122,7 @@ class ParticleFilter:
             )
         # Wrapped once here: every later innovation is a difference of wrapped angles.
         bearing = wrap_angle(np.asarray(detections.bearing_rad, dtype=np.float64))
+        self._check_in_view(bearing, np.asarray(detections.sigma_rad, dtype=np.float64))
         variance = (np.asarray(detections.sigma_rad, dtype=np.float64) * cfg.sigma_inflation) ** 2
         # A variance that underflowed to 0 gives inf here and -inf/NaN log-likelihoods,
         # caught as a total underflow by the weighting.
@@ -160,6 +167,22 @@ class ParticleFilter:
             deleted_ids=deleted,
             ancestors=ancestors,
         )
+
+    def _check_in_view(self, bearing: np.ndarray, sigma: np.ndarray) -> None:
+        """``ValueError`` for a bearing outside the camera's field of view by more than
+        ``FOV_TOLERANCE_SIGMAS`` of its sigma: the filter predicts no landmark visible
+        there, so every sighting of it would start another landmark that map management
+        never charges (a sensor wider than ``camera.hfov_rad`` says)."""
+        half = 0.5 * self.camera.hfov_rad
+        outside = np.flatnonzero(np.abs(bearing) > half + FOV_TOLERANCE_SIGMAS * sigma)
+        if outside.size:
+            k = int(outside[0])
+            raise ValueError(
+                f"detection {k} has bearing {bearing[k]:.4f} rad, outside the camera's field of view "
+                f"(|bearing| <= hfov_rad / 2 = {half:.4f} rad, plus {FOV_TOLERANCE_SIGMAS:g} sigma = "
+                f"{FOV_TOLERANCE_SIGMAS * sigma[k]:.2g}); {outside.size} of {bearing.size} detections are: "
+                f"give the filter a CameraModel as wide as the sensor"
+            )
 
     def _associate(
         self,
@@ -393,7 +416,8 @@ class ParticleFilter:
             log_w = st.log_weights + ll[g].sum(axis=0)
             w, lost = normalise_log_weights(log_w)
             if lost:
-                underflow = True
+                # No particle kept any weight: an ESS of 0, whatever the uniform reset gives.
+                underflow, ess_min = True, 0.0
                 st.log_weights = np.zeros(n)
                 continue
             ess = effective_sample_size(w) / n

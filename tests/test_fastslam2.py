@@ -200,6 +200,17 @@ def test_bad_input_is_rejected() -> None:
         FastSlam2Config(n_particles=0)
     with pytest.raises(ValueError, match="map_management"):
         FastSlam2Config(map_management="gamblers")
+    for field, value, match in (
+        ("n_particles", True, "n_particles must be int, got True"),
+        ("n_particles", float("nan"), "n_particles must be int"),
+        ("hit_initial", 2.5, "hit_initial must be int"),  # not truncated to 2
+        ("visibility_margin_px", float("nan"), "visibility_margin_px must be a number, not NaN"),
+        ("visibility_margin_px", float("inf"), "visibility_margin_px must be finite and >= 0"),
+        ("particle_gate", "16", "particle_gate must be float"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            FastSlam2Config(**{field: value})
+    assert FastSlam2Config(localise_depth_ratio=float("inf")).localise_depth_ratio == float("inf")
 
 
 def test_with_overrides_parses_strings_and_rejects_unknown_fields() -> None:
@@ -355,6 +366,26 @@ def test_ekf_bearing_update_is_the_information_form_and_exactly_symmetric() -> N
         expected_mean = mean + np.einsum("nij,nj->ni", expected_cov, h) * (nu / r)[:, None]
         np.testing.assert_allclose(new_mean, expected_mean, rtol=1e-8, atol=1e-12)
         np.testing.assert_array_equal(new_cov, np.swapaxes(new_cov, 1, 2))
+
+
+def test_ekf_bearing_update_keeps_the_covariance_positive_under_a_near_exact_bearing() -> None:
+    # sigma = 1e-12 rad against a prior of ~0.1 rad: P - P h^T h P / s cancels to
+    # round-off; the relative noise floor keeps every posterior positive definite.
+    from filter.ekf_landmarks import REL_NOISE_FLOOR, ekf_bearing_update
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(2000, 2, 2))
+    cov = a @ np.swapaxes(a, 1, 2) * 0.01 + 1e-4 * np.eye(2)
+    h = rng.normal(size=(2000, 2)) * 10.0
+    _, new_cov = ekf_bearing_update(rng.normal(size=(2000, 2)), cov, np.zeros(2000), h, np.full(2000, 1e-24))
+    assert np.all(np.linalg.eigvalsh(new_cov)[:, 0] > 0.0)
+    # Above the floor the update is the plain one, to the last bit.
+    r = np.full(2000, 1e-4)
+    hph = np.einsum("ni,nij,nj->n", h, cov, h)
+    assert np.all(r >= REL_NOISE_FLOOR * hph)
+    ph = np.einsum("nij,nj->ni", cov, h)
+    plain = cov - ph[:, :, None] * ph[:, None, :] / (hph + r)[:, None, None]
+    np.testing.assert_allclose(ekf_bearing_update(np.zeros((2000, 2)), cov, np.zeros(2000), h, r)[1], plain, rtol=1e-10, atol=1e-18)
 
 
 def test_inverse_depth_point_covariance_is_the_first_order_propagation() -> None:

@@ -99,6 +99,10 @@ def test_meets_the_slam_filter_protocol_and_starts_at_the_origin():
         (np.zeros(2), -0.1, "dt_s"),
         (np.zeros(2), float("nan"), "dt_s"),
         (np.zeros(2), "soon", "dt_s"),
+        # Finite, but the poses' covariance would overflow.
+        (np.array([1e300, 0.0]), 0.1, "exceeds"),
+        (np.array([0.0, -1e300]), 0.1, "exceeds"),
+        (np.zeros(2), 1e308, "dt_s"),
     ],
 )
 def test_bad_predict_inputs_raise_value_error(odometry, dt, match):
@@ -184,6 +188,7 @@ def test_total_weight_underflow_is_flagged_and_recovered():
     diag = pf.diagnostics()
     assert res.associations[0] >= 0
     assert diag["weight_underflow"].tolist() == [0.0, 1.0]
+    assert diag["ess_ratio"][1] == 0.0  # no particle kept a weight, whatever the reset gives
     snap = pf.snapshot()
     np.testing.assert_allclose(snap.weights, 1.0 / 100)
     est = pf.estimate()
@@ -478,3 +483,37 @@ def test_detections_validation_edges():
     assert edge.frame_quality == 0.0 and type(edge.frame_quality) is float
     empty = Detections.empty(4, 3, frame_quality=0.25)
     assert len(empty) == 0 and empty.frame_quality == 0.25 and empty.templates.shape == (0, 4, 3)
+
+
+def test_detections_cast_templates_and_wrap_only_bearings_outside_the_half_open_interval():
+    good = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
+                contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8))  # fmt: skip
+    listed = Detections(**good, templates=np.full((2, 4, 3), 7).tolist())
+    assert listed.templates.dtype == np.float32 and np.all(listed.templates == 7.0)
+    assert Detections(**good, templates=np.zeros((2, 4, 3), np.uint8)).templates.dtype == np.float32
+    # Finite as float64, inf as the float32 the filters store: refused where it enters.
+    with pytest.raises(ValueError, match="templates must be finite"):
+        Detections(**good, templates=np.full((2, 4, 3), 1e39))
+    inside = np.array([np.pi, -np.pi + 1e-9, 0.1 + 2e-17])
+    kept = Detections(**{**good, "bearing_rad": inside, "sigma_rad": np.full(3, 0.01), "column_px": np.zeros(3),
+                         "contrast": np.ones(3), "polarity": np.ones(3, np.int8)}, templates=np.zeros((3, 4, 3)))
+    assert kept.bearing_rad.tobytes() == inside.tobytes()  # bit for bit
+    outside = np.array([4.0, -np.pi, 2 * np.pi + 0.1])
+    wrapped = Detections(**{**good, "bearing_rad": outside, "sigma_rad": np.full(3, 0.01), "column_px": np.zeros(3),
+                            "contrast": np.ones(3), "polarity": np.ones(3, np.int8)}, templates=np.zeros((3, 4, 3)))
+    np.testing.assert_allclose(wrapped.bearing_rad, [4.0 - 2 * np.pi, np.pi, 0.1], atol=1e-12)
+
+
+def test_a_bearing_outside_the_field_of_view_is_refused_not_mapped_anew_at_every_sighting():
+    from filter.particle_filter import FOV_TOLERANCE_SIGMAS
+
+    half = 0.5 * CAMERA.hfov_rad
+    for cfg in (FilterConfig.standard(n_particles=50), FilterConfig.modified(n_particles=50)):
+        pf = _pf(cfg)
+        # Noise on an edge at the border: just past the edge, within the tolerance, is taken.
+        edge = half + 0.9 * FOV_TOLERANCE_SIGMAS * 0.01
+        assert pf.update(detections_at(np.array([edge, 0.0]), 0.01, textures(2))).created_ids.size >= 2
+        with pytest.raises(ValueError, match=r"detection 1 has bearing -0\.9000 rad, outside the camera's field of view"):
+            pf.update(detections_at(np.array([0.0, -0.9]), 0.01, textures(2)))
+        with pytest.raises(ValueError, match="field of view"):
+            pf.update(detections_at(np.array([np.pi]), 0.01, textures(1)))
