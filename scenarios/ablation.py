@@ -18,8 +18,9 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
 * claim by claim, the *paired* difference (variant minus reference, paired by scenario
   and seed) of the score that tests it, with its 95 % CI, and a verdict:
   ``reproduced`` when the CI excludes 0 in the claimed direction, ``contradicted`` when
-  it excludes 0 the other way, ``inconclusive`` otherwise (a "not worse" test counts as
-  reproduced unless contradicted).
+  it excludes 0 the other way, ``inconclusive`` otherwise (a "not worse" test is
+  reproduced when the CI rules out the reference's being worse by more than
+  ``NON_INFERIORITY_MARGIN``, 10 % of its mean).
 
 The default settings finish in about 15 minutes on 2 cores; the command
 that made a result is stored in both files.
@@ -87,7 +88,7 @@ class Test:
     ``better`` is ``+1`` when the claim says the reference should have the *larger*
     value (so ``reference - variant`` should be positive), ``-1`` when smaller.
     ``non_inferior``: the claim is only that the reference is *not worse* (reproduced
-    unless the CI lies wholly on the wrong side of 0). ``batch``: the records it is
+    when the CI rules out its being worse by more than ``NON_INFERIORITY_MARGIN``). ``batch``: the records it is
     measured on, ``"main"``, ``"low_n"`` (``--low-particles``) or ``"poor_images"``.
     ``against``: a test of the reference alone, its episodes' ``field`` against this
     constant instead of a variant (``variant`` then only names it, e.g. ``chance``).
@@ -217,9 +218,16 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
     return {**result, "verdict": _verdict(result, test.non_inferior)}
 
 
+#: A *not worse* test's margin, as a share of the reference's mean: the reference is
+#: shown not worse only when the CI rules out its being worse by more than this.
+NON_INFERIORITY_MARGIN = 0.10
+
+
 def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
     """``reproduced`` / ``contradicted`` / ``inconclusive`` from the advantage's 95 % CI
-    (``not measured`` without a pair)."""
+    (``not measured`` without a pair). A not-worse test is reproduced when the CI's lower
+    end lies above ``-NON_INFERIORITY_MARGIN * |reference mean|``: a CI that merely
+    includes 0 does not show "not worse"."""
     n = result["n_pairs"]
     if n < 2:
         return "not measured" if n == 0 else "inconclusive"
@@ -227,7 +235,8 @@ def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
     lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
     if hi < 0:
         return "contradicted"
-    return "reproduced" if lo > 0 or non_inferior else "inconclusive"
+    floor = -NON_INFERIORITY_MARGIN * abs(result["reference_mean"]) if non_inferior else 0.0
+    return "reproduced" if lo > floor else "inconclusive"
 
 
 # ----------------------------------------------------------------------------- run
@@ -382,7 +391,9 @@ def to_markdown(result: dict[str, Any]) -> str:
         "Each test is the paired difference over (scenario, seed), signed so that a positive",
         "advantage backs the claim: `reproduced` when its 95 % CI lies above 0,",
         "`contradicted` when it lies below 0, `inconclusive` otherwise. A *not worse* test",
-        "(non-inferiority) counts as reproduced unless contradicted. A test against a",
+        f"(non-inferiority) is reproduced when its CI lies above -{NON_INFERIORITY_MARGIN:.0%} of the",
+        "reference's mean (it rules out the reference being worse by more), contradicted",
+        "when the CI lies below 0, inconclusive otherwise. A test against a",
         "constant (variant `chance (0.5)`) compares the reference's episodes with it.",
         "",
     ]

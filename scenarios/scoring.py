@@ -45,9 +45,9 @@ Accuracy
     count while they live.
     ``map_precision``: matched estimated landmarks / estimated landmarks [0-1].
     ``map_recall``: matched true landmarks / true landmarks seen [0-1].
-    ``spurious_landmarks``: estimated landmarks with no true landmark within the gate
-    [count]. ``duplicate_landmarks``: unmatched estimated landmarks within the gate of
-    some true landmark (a second copy) [count]. Estimated = matched + spurious +
+    ``spurious_landmarks``: estimated landmarks with no true landmark seen in the
+    episode within the gate [count]. ``duplicate_landmarks``: unmatched estimated
+    landmarks within the gate of some seen true landmark (a second copy) [count]. Estimated = matched + spurious +
     duplicate.
     ``pair_right_kept``: of the near/far pairs (paper claim 6) made from detections of a
     true landmark whose pair was resolved — one member deleted while the other still
@@ -70,8 +70,9 @@ Accuracy
     Detections of a true landmark not yet mapped, and spurious ones, are not counted.
     ``revisit_recognition``: share of revisits associated with a landmark of the right
     true id [0-1; ``None``: no revisit]. A revisit is a detection of a true landmark
-    that was detected before but not in the last ``REVISIT_GAP_S`` = 3 s (out of view,
-    or missed by the front-end): the robot comes back to something it may have mapped,
+    whose last detection before was ``REVISIT_GAP_S`` = 3 s (30 steps) or more earlier
+    (out of view, or missed by the front-end; a second detection of it in the same
+    frame is not one): the robot comes back to something it may have mapped,
     and a filter that closes the loop recognises it. Identities as for
     ``association_accuracy``.
     ``revisit_misassociation``: share of revisits associated with a landmark of another
@@ -80,9 +81,11 @@ Accuracy
     ``nees_mean``: mean over steps of the pose NEES ``e^T P^-1 e`` (``e`` the
     true-minus-estimated ``[x, y, phi]``, heading wrapped; ``P`` the filter's pose
     covariance, regularised by ``COV_FLOOR`` on its diagonal) [dimensionless; 3 for a
-    consistent filter].
+    consistent filter]. Where a collapsed cloud puts ``P`` below the floor, the floor
+    sets the NEES (1e5-1e7 for the particle filters here): ``nees_in_bounds`` is then
+    the figure to read.
     ``nees_in_bounds``: share of steps whose NEES lies inside the two-sided 95 % chi^2
-    bounds for 3 degrees of freedom, [0.216, 9.35] [0-1].
+    bounds for 3 degrees of freedom, [0.2158, 9.348] (the exact quantiles) [0-1].
 
 Impoverishment (from the filter's per-step collectors; ``spread_to_error`` from its
 pose covariance)

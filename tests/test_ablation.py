@@ -11,6 +11,7 @@ from scenarios.ablation import (
     POOR_IMAGES_FILTERS,
     TESTS,
     _claim_verdict,
+    _verdict,
     analyse,
     paired,
     poor_images_scenarios,
@@ -52,12 +53,17 @@ def test_paired_verdicts_follow_the_sign_of_the_advantage() -> None:
                   rmse)["verdict"] == "reproduced"
 
 
-def test_a_not_worse_test_is_reproduced_unless_contradicted() -> None:
+def test_a_not_worse_test_needs_its_ci_inside_the_margin() -> None:
     test = next(t for t in TESTS if t.non_inferior and t.variant == "modified-no-crossover")
     same = _records(["modified", "modified-no-crossover"], {})
     assert paired(same, test)["verdict"] == "reproduced"
     worse = _records(["modified", "modified-no-crossover"], {"modified": {"landmark_rmse_m": 0.3}})
     assert paired(worse, test)["verdict"] == "contradicted"
+    # Worse on average, the CI reaching past the margin but including 0 (claim 2's case:
+    # -0.040 +- 0.052 against a mean of 0.466): not shown "not worse".
+    result = {"n_pairs": 18, "reference_mean": 0.466, "advantage_mean": -0.040, "advantage_ci95": 0.052}
+    assert _verdict(result, non_inferior=True) == "inconclusive"
+    assert _verdict({**result, "advantage_mean": -0.005, "advantage_ci95": 0.03}, non_inferior=True) == "reproduced"
 
 
 def test_analysis_covers_every_claim_and_writes_markdown() -> None:
