@@ -53,7 +53,9 @@ class MapEstimate:
     Attributes:
         pose_mean: ``(3,)`` ``[x, y, phi]``, heading averaged on the circle, wrapped.
         pose_cov: ``(3, 3)`` covariance of the pose (heading part from wrapped residuals).
-        landmark_ids: ``(L,)`` int64, ids of the active landmarks (stable over a run).
+        landmark_ids: ``(L,)`` int64, ids of the active landmarks (stable over a run), in
+            an order of the filter's choosing (``ParticleFilter``: ascending; FastSLAM
+            2.0: its slots'); the other fields follow it. Match by id, not position.
         landmark_means: ``(L, 2)`` landmark position means.
         landmark_covs: ``(L, 2, 2)`` landmark position covariances.
     """
@@ -73,7 +75,8 @@ class ParticleSnapshot:
         pose: ``(N, 3)`` particle poses.
         landmarks: ``(N, L, 2)`` particle landmark positions of the active landmarks
             (for an EKF-per-particle filter, the per-particle means).
-        landmark_ids: ``(L,)`` int64.
+        landmark_ids: ``(L,)`` int64, in an order of the filter's choosing, as
+            ``MapEstimate``'s (not necessarily the same).
         weights: ``(N,)`` normalised weights (sum 1).
     """
 
