@@ -266,6 +266,8 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     if not isinstance(known, dict):
         raise ValueError(f"{path}: expected a JSON object")
     recorded = {r.get("scenario") for r in store.records}
+    # The folder's files by world: the same file given by another path would run again.
+    recorded_by_digest = {d: n for n, d in sorted(known.items()) if n in recorded}
     changed = False
     for name in sorted({s.scenario for s in specs} - set(SCENARIO_NAMES)):
         try:
@@ -277,6 +279,13 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
                 f"scenario file {name} is not the one the episodes of it in {store.out_dir} ran (edited "
                 "since, or a relative path that now names another file); resuming would mix the two: "
                 "restore it, or run into a new --out"
+            )
+        twin = recorded_by_digest.get(digest)
+        if name not in known and twin is not None:
+            raise ValueError(
+                f"scenario file {name} is the world of {twin}, whose episodes {store.out_dir} holds under "
+                f"that name; resuming would run them again as another scenario: give it as {twin} "
+                "(from the folder that batch ran in), or run into a new --out"
             )
         if known.get(name) != digest:
             known[name], changed = digest, True

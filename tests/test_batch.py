@@ -255,6 +255,12 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
     assert len(_rows(out)) == 2  # nothing ran
     # A new folder takes the file as it is now.
     assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=_fake_job)) == 3
+    # The same file by another path (another working folder) is refused, naming the first.
+    moved = tmp_path / "sub" / ".." / "mine.toml"
+    (tmp_path / "sub").mkdir()
+    with pytest.raises(ValueError, match=r"scenario file \S*sub/\.\./mine\.toml is the world of \S*/mine\.toml, whose episodes"):
+        run_batch([EpisodeSpec(str(moved), seed_index=0)], tmp_path / "new", jobs=1, progress=False, job=_fake_job)
+    assert len(_rows(tmp_path / "new")) == 3
 
 
 def _job_dying_on_seed_1(spec):
