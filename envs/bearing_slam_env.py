@@ -111,6 +111,16 @@ class BearingSlamEnv(gym.Env):
     | `blur_px`              | `float`       | motion-blur length applied to this strip, pixels                 |
     | `route_index`          | `int`         | next waypoint of the scenario's route (`P` when done)            |
     | `step`                 | `int`         | steps since reset                                                |
+    | `visible_count`        | `int`         | `K`; only with `pad_visible=True`                                |
+
+    `K` varies from step to step, so by default the `visible_*` arrays change length, and
+    Gymnasium's vector envs cannot stack them (`could not broadcast`, or, when one
+    sub-env sees a single landmark, its entry silently repeated). With
+    `pad_visible=True` every `visible_*` array has the fixed shape `(L,)` (`L` landmarks
+    in the world, `K <= L`): the first `K` entries as above, the rest padding (ids `-1`,
+    bearings, columns, ranges and contrast NaN, polarity 0), and `info["visible_count"]`
+    is `K`. Pass it to `gym.make_vec(..., pad_visible=True)` (sync or async); read
+    sub-env `i`'s landmarks as `info["visible_ids"][i, :info["visible_count"][i]]`.
 
     ## Rewards
 
@@ -141,11 +151,13 @@ class BearingSlamEnv(gym.Env):
     ```
 
     `BearingSlamEnv(scenario, render_mode=None, *, motion_blur=True, sensor_noise=True,
-    terminate_on_collision=False)`: `scenario` is a `Scenario`, a built-in name or a TOML
-    path; `render_mode="rgb_array"` makes `render()` return a top-down view (walls in their
-    panel grays, landmarks, visible ones in red, robot, field of view, route) above the
-    current strip. `motion_blur=False` / `sensor_noise=False` give effect-free strips;
-    `strip_without_effects()` renders the current pose without either.
+    terminate_on_collision=False, pad_visible=False)`: `scenario` is a `Scenario`, a
+    built-in name or a TOML path; `render_mode="rgb_array"` makes `render()` return a
+    top-down view (walls in their panel grays, landmarks, visible ones in red, robot, field
+    of view, route) above the current strip. `motion_blur=False` / `sensor_noise=False`
+    give effect-free strips; `strip_without_effects()` renders the current pose without
+    either. `pad_visible=True` gives the `visible_*` arrays a fixed length (see Info), for
+    vector envs. `gym.make` and `gym.make_vec` pass these keywords on.
 
     ## Attributes
 
@@ -169,10 +181,16 @@ class BearingSlamEnv(gym.Env):
         motion_blur: bool = True,
         sensor_noise: bool = True,
         terminate_on_collision: bool = False,
+        pad_visible: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        flags = {"motion_blur": motion_blur, "sensor_noise": sensor_noise, "terminate_on_collision": terminate_on_collision}
+        flags = {
+            "motion_blur": motion_blur,
+            "sensor_noise": sensor_noise,
+            "terminate_on_collision": terminate_on_collision,
+            "pad_visible": pad_visible,
+        }
         for name, value in flags.items():
             # bool("False") is True: a string from a config file must not switch an effect on.
             if not isinstance(value, (bool, np.bool_)):
@@ -182,6 +200,7 @@ class BearingSlamEnv(gym.Env):
         self.motion_blur = bool(motion_blur)
         self.sensor_noise = bool(sensor_noise)
         self.terminate_on_collision = bool(terminate_on_collision)
+        self.pad_visible = bool(pad_visible)
 
         s = self.scenario
         self.camera: CameraModel = s.camera_model
@@ -247,20 +266,31 @@ class BearingSlamEnv(gym.Env):
         vis = self._oracle.visible(self._world.space, pose)
         self._visible = vis
         # Copies, as for the pose: a caller changing them must not change what render() draws.
-        return {
+        info = {
             "pose": pose.copy(),
-            "visible_ids": vis.ids.copy(),
-            "visible_bearings_rad": vis.bearings_rad.copy(),
-            "visible_columns_px": vis.columns_px.copy(),
-            "visible_ranges_m": vis.ranges_m.copy(),
-            "visible_contrast": vis.contrast.copy(),
-            "visible_polarity": vis.polarity.copy(),
+            "visible_ids": self._visible_array(vis.ids, -1),
+            "visible_bearings_rad": self._visible_array(vis.bearings_rad, np.nan),
+            "visible_columns_px": self._visible_array(vis.columns_px, np.nan),
+            "visible_ranges_m": self._visible_array(vis.ranges_m, np.nan),
+            "visible_contrast": self._visible_array(vis.contrast, np.nan),
+            "visible_polarity": self._visible_array(vis.polarity, 0),
             "collision": bool(collision),
             "true_odometry": true_odometry.copy(),
             "blur_px": float(blur_px),
             "route_index": int(self._progress.index),
             "step": int(self._step),
         }
+        if self.pad_visible:
+            info["visible_count"] = int(vis.ids.size)
+        return info
+
+    def _visible_array(self, values: np.ndarray, fill: float) -> np.ndarray:
+        """A copy of ``values (K,)``; with ``pad_visible``, ``(L,)`` with ``fill`` after K."""
+        if not self.pad_visible:
+            return values.copy()
+        out = np.full(self.landmark_ids.shape, fill, dtype=values.dtype)
+        out[: values.size] = values
+        return out
 
     def _start_pose(self, options: dict[str, Any] | None) -> np.ndarray:
         if options is not None and not isinstance(options, dict):

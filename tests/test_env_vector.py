@@ -1,9 +1,11 @@
-"""Vectorised envs: async sub-processes each build their own world and GL context."""
+"""Vectorised envs: async sub-processes each build their own world and GL context;
+``pad_visible=True`` gives every sub-env's ``visible_*`` arrays one shape."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import envs  # noqa: F401  (registers the ids)
 
@@ -25,3 +27,70 @@ def test_make_vec_async_steps_and_resets() -> None:
         assert np.array_equal(again["strip"], first["strip"])
     finally:
         vec.close()
+
+
+#: Two sub-envs driven apart: env 0 drives straight, env 1 turns, so they see different
+#: numbers of landmarks (K differs) after a few steps.
+_APART = np.array([[0.5, 0.0], [0.5, 1.2]], dtype=np.float32)
+_VISIBLE_KEYS = ("visible_ids", "visible_bearings_rad", "visible_columns_px", "visible_ranges_m",
+                 "visible_contrast", "visible_polarity")
+
+
+def _single_env_infos(seed: int, action: np.ndarray, steps: int) -> list[dict]:
+    """What one plain env (default info) reports at reset and after each of ``steps``."""
+    env = envs.BearingSlamEnv("Office")
+    try:
+        _, info = env.reset(seed=seed)
+        infos = [info]
+        for _ in range(steps):
+            infos.append(env.step(action)[4])
+        return infos
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_make_vec_with_pad_visible_reports_each_sub_env_exactly(mode: str) -> None:
+    steps, seeds = 6, [0, 1]
+    expected = [_single_env_infos(seed, _APART[i], steps) for i, seed in enumerate(seeds)]
+    n_landmarks = envs.BearingSlamEnv("Office").landmark_ids.size
+    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=2, vectorization_mode=mode, pad_visible=True)
+    try:
+        _, info = vec.reset(seed=seeds)
+        infos = [info]
+        for _ in range(steps):
+            infos.append(vec.step(_APART)[4])
+    finally:
+        vec.close()
+    counts_differ = False
+    for t, info in enumerate(infos):
+        counts_differ |= info["visible_count"][0] != info["visible_count"][1]
+        for i in range(2):
+            k = int(info["visible_count"][i])
+            assert k == expected[i][t]["visible_ids"].size
+            for key in _VISIBLE_KEYS:
+                assert info[key].shape == (2, n_landmarks)
+                np.testing.assert_array_equal(info[key][i, :k], expected[i][t][key])
+            assert np.all(info["visible_ids"][i, k:] == -1) and np.all(info["visible_polarity"][i, k:] == 0)
+            for key in ("visible_bearings_rad", "visible_columns_px", "visible_ranges_m", "visible_contrast"):
+                assert np.all(np.isnan(info[key][i, k:]))
+    assert counts_differ, "the two sub-envs should see different numbers of landmarks"
+
+
+def test_pad_visible_through_gym_make_and_default_unpadded() -> None:
+    padded = gym.make("BearingSlam/Office-v0", pad_visible=True)
+    plain = gym.make("BearingSlam/Office-v0")
+    try:
+        _, a = padded.reset(seed=0)
+        _, b = plain.reset(seed=0)
+        n_landmarks = padded.unwrapped.landmark_ids.size
+        assert a["visible_ids"].shape == (n_landmarks,) and a["visible_ids"].dtype == np.int64
+        assert a["visible_polarity"].dtype == np.int8 and a["visible_contrast"].dtype == np.float64
+        assert a["visible_count"] == b["visible_ids"].size
+        assert "visible_count" not in b  # the default info is unchanged
+        assert set(a) - set(b) == {"visible_count"}
+    finally:
+        padded.close()
+        plain.close()
+    with pytest.raises(TypeError, match="pad_visible must be a bool"):
+        envs.BearingSlamEnv("Office", pad_visible="yes")
