@@ -3,10 +3,19 @@
 A landmark is *visible* when it is in the field of view (its column lies in
 ``[0, width_px]``), within range and not occluded by a wall. *Within range* means a depth
 along the optical axis (``range * cos(bearing)``) of at most ``camera.max_range_m``: the
-renderer's far plane, so exactly what is rendered is reported (``ranges_m`` can therefore
-reach ``max_range_m / cos(hfov / 2)`` at the image borders). Occlusion uses
+renderer's far plane, so the range test matches what is rendered (``ranges_m`` can
+therefore reach ``max_range_m / cos(hfov / 2)`` at the image borders). Occlusion uses
 pymunk segment queries with :data:`envs.world.WALL_QUERY_FILTER`; since every landmark lies
 on a wall, the wall(s) it lies on are excluded from its own query.
+
+Occlusion is therefore tested against the walls' collision shapes, which reach
+:data:`scenarios.schema.WALL_RADIUS_M` (1 cm) around each wall segment, while the
+renderer draws zero-thickness wall planes. So the report is not exactly what is
+rendered: a landmark whose sight line passes within 1 cm of another wall (in practice,
+just past a nearer wall's end) is reported hidden although it is drawn, beside that
+wall's edge in the image (within ``focal_px * 0.01 / d`` pixels for a wall end at
+distance ``d`` m: under a pixel beyond about 3 m with the default camera). Everything
+else in view, in range and not behind a wall is reported.
 
 The expected contrast of a visible landmark's edge is read off the same zero-thickness wall
 planes the renderer draws: two horizontal rays just left and right of the landmark's
