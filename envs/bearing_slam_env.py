@@ -139,7 +139,13 @@ class BearingSlamEnv(gym.Env):
     * Termination: the robot's true position has reached every waypoint of the scenario's
       route in order (the same rule as `scenarios.route.RouteController.done`); or, with
       `terminate_on_collision=True`, a collision.
-    * Truncation: `scenario.max_episode_steps` steps (also the registered `max_episode_steps`).
+    * Truncation: `scenario.max_episode_steps` steps. The env itself always truncates
+      there, whatever id or wrapper made it; a built-in id also registers it as its
+      `max_episode_steps` (Gymnasium's `TimeLimit`, same count). A `max_episode_steps=`
+      given to `gym.make` sets Gymnasium's own `TimeLimit` (and `spec.max_episode_steps`)
+      on top of the env's: the earlier of the two ends the episode, so a larger value
+      does not lengthen it (`spec.max_episode_steps` then overstates the episode). To run
+      longer, use a scenario (variant) with a larger `max_episode_steps`.
 
     ## Arguments
 

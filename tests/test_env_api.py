@@ -260,6 +260,21 @@ def test_terminate_on_collision_and_truncation() -> None:
     env.close()
 
 
+def test_scenario_truncation_holds_under_a_larger_gym_time_limit(tmp_path: Path) -> None:
+    """As the docstring's Episode End says: the env truncates at the scenario's
+    max_episode_steps itself; gym.make's max_episode_steps adds a TimeLimit on top, and
+    the earlier of the two ends the episode."""
+    path = tmp_path / "Short.toml"
+    path.write_text('extends = "Office"\nname = "Short"\nmax_episode_steps = 4\n')
+    for limit, ends_after in ((10, 4), (2, 2)):
+        env = gym.make("BearingSlam/Custom-v0", scenario=str(path), max_episode_steps=limit)
+        assert env.spec.max_episode_steps == limit
+        env.reset(seed=0)
+        flags = [env.step(np.zeros(2, dtype=np.float32))[3] for _ in range(ends_after)]
+        assert flags == [False] * (ends_after - 1) + [True]
+        env.close()
+
+
 def test_pickle_round_trip_continues_identically() -> None:
     env = BearingSlamEnv("Office")
     env.reset(seed=5)
