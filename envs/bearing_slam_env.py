@@ -23,6 +23,7 @@ from scenarios.schema import (
     outside_walls_extent,
     parse_scenario,
     point_segment_distance,
+    scenario_file,
     scenario_for,
 )
 
@@ -212,7 +213,8 @@ class BearingSlamEnv(gym.Env):
         self.camera: CameraModel = s.camera_model
         self.dt_s: float = float(s.dt_s)
         self.walls: np.ndarray = s.walls_array
-        self.textures: WorldTextures = build_textures(s)
+        source = scenario_file(scenario) if isinstance(scenario, (str, Path)) else None
+        self.textures: WorldTextures = build_textures(s, None if source is None else str(source))
         self.landmark_ids: np.ndarray = self.textures.landmark_ids
         self.landmark_positions: np.ndarray = self.textures.landmark_positions
         self.landmark_kinds: np.ndarray = self.textures.landmark_kinds

@@ -100,8 +100,14 @@ def _touch_points(walls: np.ndarray, j: int, i: int) -> list[tuple[float, float]
     return out
 
 
-def build_textures(scenario: Scenario) -> WorldTextures:
+def build_textures(scenario: Scenario, source: str | None = None) -> WorldTextures:
     """Textures and landmarks of ``scenario``; deterministic in ``scenario.texture.seed``.
+
+    Args:
+        scenario: the validated scenario.
+        source: what the error message names, as the schema's errors do: the scenario's
+            file when it came from one (``scenarios.schema.scenario_file``); the
+            scenario's name when None.
 
     Raises:
         ScenarioError: when the gray range cannot honour ``min_contrast`` at some panel.
@@ -136,7 +142,7 @@ def build_textures(scenario: Scenario) -> WorldTextures:
                     break
             else:
                 raise ScenarioError(
-                    f"{scenario.name}: texture.min_contrast: cannot give walls[{j}] panel {k} a gray in "
+                    f"{source or scenario.name}: texture.min_contrast: cannot give walls[{j}] panel {k} a gray in "
                     f"{list(tex.gray_levels)} at least {tex.min_contrast} from its neighbours {avoid}"
                 )
             grays[k] = g

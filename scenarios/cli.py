@@ -22,6 +22,7 @@ with status 2. Ctrl-C stops a batch with status 130; the same command resumes it
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 from pathlib import Path
@@ -163,13 +164,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def validate_scenarios(names: Sequence[str]) -> None:
-    from scenarios.schema import scenario_for
+    """Each scenario loads and its textures build (a gray range that cannot honour
+    ``texture.min_contrast`` fails only there): a bad one is a usage error, naming its
+    file, before any episode."""
+    from scenarios.schema import scenario_file, scenario_for
 
     for name in names:
         try:
-            scenario_for(name)
+            source = scenario_file(name)
+            _check_textures(scenario_for(name), None if source is None else str(source))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
+
+
+@functools.lru_cache(maxsize=64)
+def _check_textures(scenario: Any, source: str | None) -> None:
+    """``build_textures`` once per scenario content (commands check the same ones often)."""
+    from envs.textures import build_textures
+
+    build_textures(scenario, source)
 
 
 def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:

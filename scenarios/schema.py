@@ -94,6 +94,7 @@ __all__ = [
     "point_segment_distance",
     "builtin_scenario",
     "scenario_for",
+    "scenario_file",
 ]
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "builtin"
@@ -551,3 +552,13 @@ def scenario_for(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(f"unknown scenario {name!r}: no {kind} variant of {world} "
                             f"({kind} is shipped for {', '.join(worlds)})")
     raise ScenarioError(f"unknown scenario {name!r}; choose {names_hint()}, or a .toml file")
+
+
+def scenario_file(name_or_path: str | Path) -> Path | None:
+    """The TOML file :func:`scenario_for` reads for a name of :data:`SCENARIO_NAMES` or a
+    scenario file path; None for anything else. What an error found after loading (the
+    textures, ``envs.textures.build_textures``) names, as the schema's own errors do."""
+    if isinstance(name_or_path, str) and name_or_path in SCENARIO_NAMES:
+        return _named_path(name_or_path)
+    path = Path(name_or_path)
+    return path if path.suffix == ".toml" or path.is_file() else None

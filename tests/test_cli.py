@@ -67,6 +67,36 @@ def test_malformed_scenario_file_names_the_file(tmp_path, capsys) -> None:
     assert err.count("\n") == 1 and "bad.toml" in err
 
 
+#: A valid scenario whose textures cannot be built: five walls meet at (2, 2), and five
+#: panels pairwise 25 gray levels apart do not fit in [30, 105].
+STAR_CONTRAST_TOML = """
+name = "Star"
+dt_s = 0.1
+max_episode_steps = 50
+walls = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0],
+         [2.0, 2.0, 2.5, 2.0], [2.0, 2.0, 2.2, 2.5], [2.0, 2.0, 1.6, 2.3], [2.0, 2.0, 1.6, 1.7], [2.0, 2.0, 2.2, 1.5]]
+[robot]
+start_xy_m = [4.5, 1.0]
+[texture]
+gray_levels = [30.0, 105.0]
+min_contrast = 25.0
+[route]
+waypoints = [[4.5, 3.0]]
+"""
+
+
+@pytest.mark.parametrize("command", [["run"], ["ablate"], ["compare"]])
+def test_a_scenario_whose_textures_fail_is_a_usage_error_naming_the_file(command, tmp_path, capsys) -> None:
+    bad = tmp_path / "star.toml"
+    bad.write_text(STAR_CONTRAST_TOML)
+    out = tmp_path / "o"
+    assert main([*command, "--scenarios", str(bad), "--out", str(out)]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"{bad}: texture.min_contrast: cannot give walls[" in err
+    assert not out.exists()  # refused before any episode
+
+
 def test_python_dash_m_scenarios_is_the_same_command(tmp_path) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "scenarios", "run", "--scenarios", "Nowhere", "--out", str(tmp_path / "o")],

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from envs import BearingSlamEnv
 from envs.textures import CORNER, PANEL_EDGE, build_textures
 from envs.visibility import cast_rays
-from scenarios.schema import BUILTIN_NAMES, builtin_scenario
+from scenarios.schema import BUILTIN_NAMES, ScenarioError, builtin_scenario, load_scenario
 
 
 @pytest.mark.parametrize("name", BUILTIN_NAMES)
@@ -61,3 +64,21 @@ def test_cast_rays_hits_the_nearest_wall() -> None:
     wall, s = cast_rays(np.zeros(2), np.array([0.0, np.pi, 0.3, 0.0]), np.array([10.0, 10.0, 10.0, 1.0]), walls)
     assert wall.tolist() == [0, -1, 0, -1]
     assert np.isclose(s[0], 1.0) and np.isnan(s[1]) and np.isclose(s[2], 1.0 + 2.0 * np.tan(0.3))
+
+
+def test_a_texture_failure_names_the_scenario_file(tmp_path: Path) -> None:
+    """Five walls meet at (2, 2); five grays pairwise 25 apart do not fit in [30, 105]."""
+    path = tmp_path / "star.toml"
+    path.write_text(
+        'name = "Star"\ndt_s = 0.1\nmax_episode_steps = 50\n'
+        "walls = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0],\n"
+        "         [2.0, 2.0, 2.5, 2.0], [2.0, 2.0, 2.2, 2.5], [2.0, 2.0, 1.6, 2.3], [2.0, 2.0, 1.6, 1.7],\n"
+        "         [2.0, 2.0, 2.2, 1.5]]\n"
+        "[robot]\nstart_xy_m = [4.5, 1.0]\n"
+        "[texture]\ngray_levels = [30.0, 105.0]\nmin_contrast = 25.0\n"
+        "[route]\nwaypoints = [[4.5, 3.0]]\n"
+    )
+    with pytest.raises(ScenarioError, match=rf"^{path}: texture\.min_contrast: cannot give walls\[\d\] panel 0"):
+        BearingSlamEnv(str(path))
+    with pytest.raises(ScenarioError, match=r"^Star: texture\.min_contrast:"):  # an object: its name
+        build_textures(load_scenario(path))
