@@ -50,11 +50,20 @@ A variant of another scenario names it and gives only what differs::
     speed_prop = 0.2, speed_mps = 0.02, turn_prop = 0.2, turn_radps = 0.02
 
 Every problem raises :class:`ScenarioError` whose message names the file and the field,
-e.g. ``Office.toml: walls[3]: zero-length wall``.
+e.g. ``Office.toml: walls[3]: zero-length wall``. Beyond types and ranges, the geometry
+is checked: wall coordinates within +-1e6 m; no zero-length, duplicate or collinear
+overlapping walls (they z-fight and make landmarks without contrast); the start and every
+waypoint clear of the walls and inside their extent; the start *enclosed* (every path
+from it crossing no wall stays inside the walls: no wall missing, no start outside the
+rooms); every leg of the route clear of the walls (so every waypoint lies in the start's
+region: a waypoint inside a closed pillar or room, or in the open, is named as such);
+and ``route.arrival_radius_m`` below the distance from the start to the first waypoint
+(else the route counts as reached before the robot moves).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import re
@@ -92,6 +101,8 @@ __all__ = [
     "parse_scenario",
     "scenario_file_digest",
     "point_segment_distance",
+    "free_space_unbounded",
+    "same_free_region",
     "builtin_scenario",
     "scenario_for",
     "scenario_file",
@@ -109,6 +120,10 @@ SCENARIO_NAMES = BUILTIN_NAMES + VARIANT_NAMES
 
 #: Collision half-thickness of every wall segment, metres (the rendered wall is a plane).
 WALL_RADIUS_M = 0.01
+#: Largest |coordinate| of a wall end, metres.
+MAX_COORDINATE_M = 1e6
+#: Walls whose ends lie this close to another wall's line count as on it, metres.
+_COLLINEAR_TOL_M = 1e-6
 #: Extra free space demanded around the start pose and the route, metres.
 CLEARANCE_M = 0.02
 #: Smallest robot radius, metres. Pushed into a wall at the top speed (5 m/s) the robot
@@ -267,7 +282,8 @@ class Scenario(_Frozen):
 
     @model_validator(mode="after")
     def _check_geometry(self) -> "Scenario":
-        problem = _geometry_problem(self)
+        with np.errstate(over="ignore"):  # distances to a point at 1e300: inf, then refused
+            problem = _geometry_problem(self)
         if problem is not None:
             raise ValueError(problem)
         return self
@@ -325,10 +341,187 @@ def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> 
     return np.where(crossing, 0.0, d)
 
 
+def _segments_wall_distance(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """Smallest distance ``(N,)`` from each segment ``p[i] -> q[i]`` (``(N, 2)`` each) to
+    any of ``walls (W, 4)``; 0 where one crosses a wall."""
+    a, b = walls[None, :, :2], walls[None, :, 2:]  # (1, W, 2)
+    p, q = p[:, None, :], q[:, None, :]  # (N, 1, 2)
+
+    def point_to_segment(x: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
+        d = s1 - s0
+        t = np.clip(np.sum((x - s0) * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-300), 0.0, 1.0)
+        return np.linalg.norm(s0 + t[..., None] * d - x, axis=-1)
+
+    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    dist = np.minimum.reduce(
+        [point_to_segment(p, a, b), point_to_segment(q, a, b), point_to_segment(a, p, q), point_to_segment(b, p, q)]
+    )
+    crossing = (cross(q - p, a - p) * cross(q - p, b - p) < 0.0) & (cross(b - a, p - a) * cross(b - a, q - a) < 0.0)
+    return np.where(crossing, 0.0, dist).min(axis=1)
+
+
+def _blocked(p: np.ndarray, q: np.ndarray, walls: np.ndarray, tol: float) -> np.ndarray:
+    """``(N,)`` bool: segment ``p[i] -> q[i]`` crosses or touches (within ``tol``) a wall."""
+    p, q = np.broadcast_arrays(np.atleast_2d(p), np.atleast_2d(q))
+    out = np.empty(p.shape[0], dtype=bool)
+    step = max(1, 200_000 // max(1, walls.shape[0]))  # bounded memory on large worlds
+    for k in range(0, p.shape[0], step):
+        out[k : k + step] = _segments_wall_distance(p[k : k + step], q[k : k + step], walls) < tol
+    return out
+
+
+class _FreeSpace:
+    """The connected regions of the plane the walls leave free, of one wall set.
+
+    Two points lie in the same region when a path joins them that crosses no wall. The
+    regions are found on a visibility graph: nodes just off every wall end, corner,
+    junction and crossing (in each angular gap between the walls meeting there, several
+    in a gap wider than pi), plus one node far outside the walls; two nodes are linked
+    when the straight segment between them touches no wall. A point's region is that of
+    the nodes it sees (every point of a region sees a node of it). Exact up to the
+    tolerance ``1e-9`` of the world's size, so dangling walls (door jambs, stubs),
+    T-junctions, pillars and rooms in rooms are all handled, unlike a crossing-parity
+    test.
+    """
+
+    def __init__(self, walls: np.ndarray) -> None:
+        walls = np.asarray(walls, dtype=np.float64).reshape(-1, 4)
+        ends = walls.reshape(-1, 2)
+        self.origin = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
+        self.walls = walls - np.tile(self.origin, 2)  # local coordinates: precision near the walls
+        ends = self.walls.reshape(-1, 2)
+        self.scale = max(float(np.ptp(ends, axis=0).max()), 1e-3)
+        self.tol = 1e-9 * self.scale
+        vertices = self._vertices()
+        nodes = [self._gap_nodes(v) for v in vertices]
+        far = ends.min(axis=0) - (0.5 * self.scale + 1.0)
+        self.nodes = np.vstack([np.zeros((0, 2)), *nodes, far[None]])
+        self.outside = self.nodes.shape[0] - 1
+        n = self.nodes.shape[0]
+        i, j = np.triu_indices(n, k=1)
+        linked = ~_blocked(self.nodes[i], self.nodes[j], self.walls, self.tol)
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        graph = coo_matrix((np.ones(int(linked.sum())), (i[linked], j[linked])), shape=(n, n))
+        self.labels = connected_components(graph, directed=False)[1]
+
+    def _vertices(self) -> np.ndarray:
+        """Wall ends and crossings, duplicates merged."""
+        w = self.walls
+        points = [w[:, :2], w[:, 2:]]
+        a, d = w[:, :2], w[:, 2:] - w[:, :2]
+        for k in range(w.shape[0] - 1):
+            denom = d[k, 0] * d[k + 1 :, 1] - d[k, 1] * d[k + 1 :, 0]
+            r = a[k + 1 :] - a[k]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (r[:, 0] * d[k + 1 :, 1] - r[:, 1] * d[k + 1 :, 0]) / denom
+                u = (r[:, 0] * d[k, 1] - r[:, 1] * d[k, 0]) / denom
+            cross = (np.abs(denom) > 0.0) & (t > 0.0) & (t < 1.0) & (u > 0.0) & (u < 1.0)
+            points.append(a[k] + t[cross, None] * d[k])
+        merged: list[np.ndarray] = []
+        for x in np.vstack(points):
+            if not any(np.hypot(*(x - m)) <= self.tol for m in merged):
+                merged.append(x)
+        return np.array(merged).reshape(-1, 2)
+
+    def _gap_nodes(self, v: np.ndarray) -> np.ndarray:
+        """Points just off vertex ``v`` in every angular gap between the walls at it."""
+        w = self.walls
+        dist = point_segment_distance(v, w)
+        at = dist <= self.tol
+        angles = []
+        for seg in w[at]:
+            for end in (seg[:2], seg[2:]):
+                if np.hypot(*(v - end)) > self.tol:  # the wall runs from v towards this end
+                    angles.append(np.arctan2(end[1] - v[1], end[0] - v[0]))
+        # Far enough inside the gaps that nothing but the walls at v is nearer.
+        others = np.hypot(*(self.walls.reshape(-1, 2) - v).T)
+        near = [dist[~at].min() if np.any(~at) else np.inf, others[others > self.tol].min(initial=np.inf)]
+        radius = min(0.25 * min(near), 1e-4 * self.scale)
+        angles = np.unique(np.array(angles))
+        if angles.size == 0:
+            return np.zeros((0, 2))
+        gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
+        out = []
+        for first, gap in zip(angles, gaps):
+            if gap <= 1e-9:
+                continue
+            k = 1 if gap <= np.pi else int(np.ceil(gap / (0.5 * np.pi)))
+            for phi in first + gap * (np.arange(k) + 0.5) / k:
+                out.append(v + radius * np.array([np.cos(phi), np.sin(phi)]))
+        return np.array(out).reshape(-1, 2)
+
+    def regions_of(self, point: np.ndarray) -> set[int]:
+        """Labels of the nodes ``point`` (world metres) sees: its region's (empty only in
+        degenerate geometry)."""
+        p = np.asarray(point, dtype=np.float64) - self.origin
+        seen = ~_blocked(p[None], self.nodes, self.walls, self.tol)
+        return set(self.labels[seen].tolist())
+
+    def unbounded(self, point: np.ndarray) -> bool:
+        """The free region around ``point`` reaches outside every wall."""
+        return int(self.labels[self.outside]) in self.regions_of(point)
+
+    def same_region(self, p: np.ndarray, q: np.ndarray) -> bool:
+        """A path from ``p`` to ``q`` crosses no wall (True too when undecidable)."""
+        if not _blocked(np.asarray(p, float) - self.origin, np.asarray(q, float) - self.origin, self.walls, self.tol)[0]:
+            return True
+        rp, rq = self.regions_of(p), self.regions_of(q)
+        return not rp or not rq or bool(rp & rq)
+
+
+@functools.lru_cache(maxsize=64)
+def _free_space(walls: tuple[tuple[float, float, float, float], ...]) -> _FreeSpace:
+    return _FreeSpace(np.asarray(walls, dtype=np.float64))
+
+
+def free_space_unbounded(point: np.ndarray, walls: np.ndarray) -> bool:
+    """The walls ``(W, 4)`` do not enclose ``point`` ``(2,)``: a path from it crossing no
+    wall leaves the walls' extent (a wall missing, or the point outside the rooms)."""
+    return _free_space(_walls_key(walls)).unbounded(np.asarray(point, dtype=np.float64))
+
+
+def same_free_region(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> bool:
+    """Points ``p`` and ``q`` ``(2,)`` are joined by a path crossing none of ``walls (W, 4)``
+    (False for, e.g., a point in a closed pillar or room and one outside it)."""
+    return _free_space(_walls_key(walls)).same_region(np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64))
+
+
+def _walls_key(walls: np.ndarray) -> tuple[tuple[float, float, float, float], ...]:
+    return tuple(tuple(float(x) for x in row) for row in np.asarray(walls, dtype=np.float64).reshape(-1, 4))
+
+
 def outside_walls_extent(point: np.ndarray, walls: np.ndarray) -> bool:
     """``point`` ``(2,)`` lies on or outside the bounding box of ``walls`` ``(W, 4)``, metres."""
     ends = walls.reshape(-1, 2)
     return bool(np.any(point <= ends.min(axis=0)) or np.any(point >= ends.max(axis=0)))
+
+
+def _num(x: float, spec: str = ".3f") -> str:
+    """``x`` formatted with ``spec``, or with ``.6g`` when that would be absurdly long
+    (a coordinate of 1e300 in a message stays one short number)."""
+    return format(x, spec) if abs(x) < 1e9 else format(x, ".6g")
+
+
+def _overlapping_walls(walls: np.ndarray) -> tuple[int, int, float] | None:
+    """The first pair ``(i, j, overlap_m)``, ``i < j``, of walls that lie on one line and
+    share a stretch of positive length (duplicates included), or None."""
+    a, d = walls[:, :2], walls[:, 2:] - walls[:, :2]
+    length = np.hypot(d[:, 0], d[:, 1])
+    unit = d / length[:, None]
+    for j in range(1, walls.shape[0]):
+        for i in range(j):
+            rel = walls[j].reshape(2, 2) - a[i]  # wall j's ends from wall i's first end
+            off_line = np.abs(unit[i, 0] * rel[:, 1] - unit[i, 1] * rel[:, 0])
+            if np.all(off_line < _COLLINEAR_TOL_M):
+                along = rel @ unit[i]
+                overlap = min(length[i], along.max()) - max(0.0, along.min())
+                if overlap > _COLLINEAR_TOL_M:
+                    return i, j, float(overlap)
+    return None
 
 
 def _geometry_problem(s: Scenario) -> str | None:
@@ -336,15 +529,31 @@ def _geometry_problem(s: Scenario) -> str | None:
     walls = s.walls_array
     if walls.shape[0] == 0:
         return "walls: no walls given"
+    for i, row in enumerate(walls):
+        if np.abs(row).max() > MAX_COORDINATE_M:
+            # Products of such coordinates overflow the geometry below (and the physics).
+            return (
+                f"walls[{i}]: coordinate {_num(float(row[np.abs(row).argmax()]))} m is beyond "
+                f"+-{MAX_COORDINATE_M:g} m"
+            )
     lengths = np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1])
     for i, length in enumerate(lengths):
         if length < 1e-6:
             return f"walls[{i}]: zero-length wall"
         if length * s.texture.texels_per_m > MAX_TEXTURE_TEXELS:
             return (
-                f"walls[{i}]: wall of {length:.1f} m needs more than {MAX_TEXTURE_TEXELS} texels at "
+                f"walls[{i}]: wall of {_num(length, '.1f')} m needs more than {MAX_TEXTURE_TEXELS} texels at "
                 f"texture.texels_per_m = {s.texture.texels_per_m}; split it"
             )
+    overlap = _overlapping_walls(walls)
+    if overlap is not None:
+        i, j, length = overlap
+        # Both copies' panels z-fight in the image, and the landmarks of one are reported
+        # visible with no contrast.
+        return (
+            f"walls[{j}]: lies on the same line as walls[{i}] and overlaps it by {_num(length)} m "
+            "(a duplicate or overlapping wall); merge them into one wall"
+        )
     if s.camera.mount_height_m >= s.wall_height_m:
         # The ceiling is at wall_height_m: from on or above it the strip shows no wall,
         # while the env still reports the landmarks as visible.
@@ -365,14 +574,20 @@ def _geometry_problem(s: Scenario) -> str | None:
         )
     need = s.robot.radius_m + WALL_RADIUS_M + CLEARANCE_M
     start = np.asarray(s.robot.start_xy_m, dtype=np.float64)
-    if outside_walls_extent(start, walls):
-        return f"robot.start_xy_m: start {start.tolist()} lies outside the walls' extent"
+    # Too near a wall first: a start on the outer wall lies on the walls' extent's edge.
     dist = point_segment_distance(start, walls)
     i = int(np.argmin(dist))
     if dist[i] < need:
         return (
-            f"robot.start_xy_m: start pose {start.tolist()} is {dist[i]:.3f} m from walls[{i}]; "
+            f"robot.start_xy_m: start pose {start.tolist()} is {_num(dist[i])} m from walls[{i}]; "
             f"it must be at least radius + {need - s.robot.radius_m:.3f} = {need:.3f} m away"
+        )
+    if outside_walls_extent(start, walls):
+        return f"robot.start_xy_m: start {start.tolist()} lies outside the walls' extent"
+    if free_space_unbounded(start, walls):
+        return (
+            f"robot.start_xy_m: start {start.tolist()} is not enclosed by the walls: a path from it "
+            "crossing no wall leaves the world (a wall missing, or the start outside the rooms)"
         )
     if s.route.speed_mps > s.actions.max_speed_mps:
         return (
@@ -386,19 +601,43 @@ def _geometry_problem(s: Scenario) -> str | None:
         i = int(np.argmin(dist))
         if dist[i] < need:
             return (
-                f"route.waypoints[{k}]: waypoint {w.tolist()} lies inside or {dist[i]:.3f} m from "
+                f"route.waypoints[{k}]: waypoint {w.tolist()} lies inside or {_num(dist[i])} m from "
                 f"walls[{i}]; it must be at least {need:.3f} m away"
             )
+    for k, w in enumerate(waypoints):
+        if outside_walls_extent(w, walls):
+            return f"route.waypoints[{k}]: waypoint {w.tolist()} lies outside the walls' extent"
     previous = start
     for k, w in enumerate(waypoints):
         dist = _segment_segment_distance(previous, w, walls)
         i = int(np.argmin(dist))
         if dist[i] < s.robot.radius_m + WALL_RADIUS_M:
+            # Legs clear of the walls join every waypoint to the start, so only a waypoint
+            # behind a blocked leg can lie outside the start's region: say so if it does.
+            if free_space_unbounded(w, walls):
+                return (
+                    f"route.waypoints[{k}]: waypoint {w.tolist()} is not enclosed by the walls: a path "
+                    "from it crossing no wall leaves the world"
+                )
+            if not same_free_region(start, w, walls):
+                return (
+                    f"route.waypoints[{k}]: waypoint {w.tolist()} lies in another enclosed region than "
+                    f"the start {start.tolist()} (inside a pillar or a closed room); no path reaches it"
+                )
             return (
-                f"route.waypoints[{k}]: the leg to this waypoint passes {dist[i]:.3f} m from walls[{i}]; "
+                f"route.waypoints[{k}]: the leg to this waypoint passes {_num(dist[i])} m from walls[{i}]; "
                 f"the robot needs {s.robot.radius_m + WALL_RADIUS_M:.3f} m"
             )
         previous = w
+    first = float(np.hypot(*(waypoints[0] - start)))
+    if s.route.arrival_radius_m >= first:
+        # The env would count waypoints[0] as reached at reset (and, were the radius
+        # large enough, the whole route: the episode would end on its first step).
+        return (
+            f"route.arrival_radius_m: {_num(s.route.arrival_radius_m, 'g')} m reaches waypoints[0] "
+            f"{waypoints[0].tolist()} from the start, {_num(first)} m away: the route would count as "
+            "reached before the robot moves; it must be below that distance"
+        )
     return None
 
 

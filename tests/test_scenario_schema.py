@@ -139,6 +139,24 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: noise.exposure_s: 0.2 s is longer than a step, dt_s = 0.1 s"),
         ("turn past pi in a step", both(set_(("dt_s",), 0.4), set_(("actions", "max_turn_rate_radps"), 8.0)),
          "Office.toml: actions.max_turn_rate_radps: 8.0 rad/s turns 3.200 rad in one step of dt_s = 0.4; it must be below pi"),
+        ("start on the outer wall", set_(("robot", "start_xy_m"), [1.0, 0.0]),
+         "Office.toml: robot.start_xy_m: start pose [1.0, 0.0] is 0.000 m from walls[0]"),
+        ("duplicate wall", lambda d: d["walls"].append(list(d["walls"][1])),
+         "Office.toml: walls[12]: lies on the same line as walls[1] and overlaps it by 8.000 m"),
+        ("collinear overlapping wall", lambda d: d["walls"].append([5.0, 0.0, 2.0, 0.0]),
+         "Office.toml: walls[12]: lies on the same line as walls[0] and overlaps it by 3.000 m"),
+        ("missing outer wall", drop(("walls", 3)),
+         "Office.toml: robot.start_xy_m: start [1.0, 4.0] is not enclosed by the walls"),
+        ("waypoint outside the walls", set_(("route", "waypoints"), [[3.0, 4.0], [20.0, 4.0]]),
+         "Office.toml: route.waypoints[1]: waypoint [20.0, 4.0] lies outside the walls' extent"),
+        ("absurd coordinate", set_(("walls", 0), [0.0, 0.0, 1e300, 0.0]),
+         "Office.toml: walls[0]: coordinate 1e+300 m is beyond +-1e+06 m"),
+        ("absurd waypoint", set_(("route", "waypoints"), [[3.0, 4.0], [1e300, 4.0]]),
+         "Office.toml: route.waypoints[1]: waypoint [1e+300, 4.0] lies outside the walls' extent"),
+        ("arrival radius reaching the first waypoint", set_(("route", "arrival_radius_m"), 2.0),
+         "Office.toml: route.arrival_radius_m: 2 m reaches waypoints[0] [3.0, 4.0] from the start, 2.000 m away"),
+        ("absurd arrival radius", set_(("route", "arrival_radius_m"), 1e300),
+         "Office.toml: route.arrival_radius_m: 1e+300 m reaches waypoints[0]"),
     ]
 
 
@@ -151,6 +169,77 @@ def test_malformed_scenario_names_file_and_field(case: tuple, tmp_path: Path) ->
         load_scenario(_write(tmp_path, data))
     assert expected in str(err.value)
     assert str(tmp_path / "Office.toml") in str(err.value)
+    assert len(str(err.value)) < 400  # readable, even for absurd magnitudes
+
+
+#: An L-shaped room (6 m east, then 6 m north along x = 0..2) with a closed 0.6 m pillar
+#: in its north leg; its bounding box is 6 x 6 m, most of it outside the room.
+L_ROOM = """
+name = "LRoom"
+dt_s = 0.1
+max_episode_steps = 100
+walls = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 2.0], [6.0, 2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 6.0],
+         [2.0, 6.0, 0.0, 6.0], [0.0, 6.0, 0.0, 0.0],
+         [0.7, 4.0, 1.3, 4.0], [1.3, 4.0, 1.3, 4.6], [1.3, 4.6, 0.7, 4.6], [0.7, 4.6, 0.7, 4.0]]
+[robot]
+start_xy_m = START
+[route]
+waypoints = WAYPOINTS
+"""
+
+
+def _l_room(tmp_path: Path, start: str = "[1.0, 1.0]", waypoints: str = "[[5.0, 1.0], [1.0, 1.2], [1.0, 3.0]]") -> Path:
+    path = tmp_path / "LRoom.toml"
+    path.write_text(L_ROOM.replace("START", start).replace("WAYPOINTS", waypoints))
+    return path
+
+
+def test_the_l_room_itself_loads(tmp_path: Path) -> None:
+    assert load_scenario(_l_room(tmp_path)).name == "LRoom"
+
+
+@pytest.mark.parametrize(
+    ("start", "waypoints", "expected"),
+    [
+        # inside the bounding box but outside the L: the robot would drive off the world
+        ("[4.0, 4.0]", "[[4.5, 4.5]]", "robot.start_xy_m: start [4.0, 4.0] is not enclosed by the walls"),
+        ("[1.0, 1.0]", "[[5.0, 1.0], [4.0, 4.0]]", "route.waypoints[1]: waypoint [4.0, 4.0] is not enclosed by the walls"),
+        ("[1.0, 1.0]", "[[1.0, 3.0], [1.0, 4.3]]",
+         "route.waypoints[1]: waypoint [1.0, 4.3] lies in another enclosed region than the start [1.0, 1.0]"),
+    ],
+    ids=["start outside the L", "waypoint outside the L", "waypoint in the pillar"],
+)
+def test_a_start_or_waypoint_outside_the_room_names_the_file_and_field(
+    tmp_path: Path, start: str, waypoints: str, expected: str
+) -> None:
+    path = _l_room(tmp_path, start, waypoints)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert f"{path}: {expected}" in str(err.value)
+
+
+def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path) -> None:
+    data = _office()
+    data["walls"][0:1] = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 12.0, 0.0]]  # the south wall in two
+    assert load_scenario(_write(tmp_path, data)).walls_array.shape[0] == 13
+
+
+def test_an_arrival_radius_short_of_the_first_waypoint_is_accepted(tmp_path: Path) -> None:
+    data = _office()
+    data["route"]["arrival_radius_m"] = 1.99  # waypoints[0] is 2 m from the start
+    assert load_scenario(_write(tmp_path, data)).route.arrival_radius_m == 1.99
+
+
+@pytest.mark.parametrize("name", SCENARIO_NAMES)
+def test_every_shipped_scenario_passes_the_geometry_checks(name: str) -> None:
+    from scenarios.schema import free_space_unbounded, same_free_region
+
+    s = scenario_for(name)
+    walls = s.walls_array
+    assert not free_space_unbounded(np.asarray(s.robot.start_xy_m), walls)
+    for w in s.waypoints_array:
+        assert same_free_region(np.asarray(s.robot.start_xy_m), w, walls)
+    assert s.route.arrival_radius_m < np.hypot(*(s.waypoints_array[0] - s.robot.start_xy_m))
 
 
 def test_bad_toml_names_the_file(tmp_path: Path) -> None:
