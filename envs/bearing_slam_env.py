@@ -20,9 +20,11 @@ from envs.world import World
 from scenarios.schema import (
     WALL_RADIUS_M,
     Scenario,
+    free_space_unbounded,
     outside_walls_extent,
     parse_scenario,
     point_segment_distance,
+    same_free_region,
     scenario_file,
     scenario_for,
 )
@@ -131,7 +133,10 @@ class BearingSlamEnv(gym.Env):
     ## Starting State
 
     The scenario's start pose (`[robot]`), or `options={"start_pose": [x, y, phi]}` in
-    `reset` (the only option; any other key raises `ValueError`). The textures (the map)
+    `reset` (the only option; any other key raises `ValueError`). A start pose must leave
+    the robot clear of every wall and lie in the scenario start's region: one outside the
+    walls, where the free space is not enclosed, or one that walls separate from the
+    scenario's start (inside a closed pillar or room) raises `ValueError`. The textures (the map)
     are fixed by the scenario's `texture.seed`; the seed given to `reset` drives all
     noise, so it fully determines the episode.
 
@@ -319,14 +324,28 @@ class BearingSlamEnv(gym.Env):
         pose = pose.astype(np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(rule)
-        if outside_walls_extent(pose[:2], self.walls):
-            raise ValueError(f"options['start_pose'] {pose[:2].tolist()} lies outside the walls' extent")
-        gap = point_segment_distance(pose[:2], self.walls)
+        xy = pose[:2].tolist()
+        # Too near a wall first: a pose on an outer wall lies on the walls' extent's edge.
+        with np.errstate(over="ignore"):
+            gap = point_segment_distance(pose[:2], self.walls)
         need = self.scenario.robot.radius_m + WALL_RADIUS_M
         if gap.min() < need:
             raise ValueError(
-                f"options['start_pose'] {pose[:2].tolist()} is {gap.min():.3f} m from walls[{int(gap.argmin())}]; "
+                f"options['start_pose'] {xy} is {gap.min():.3f} m from walls[{int(gap.argmin())}]; "
                 f"the robot needs {need:.3f} m"
+            )
+        if outside_walls_extent(pose[:2], self.walls):
+            raise ValueError(f"options['start_pose'] {xy} lies outside the walls' extent")
+        if free_space_unbounded(pose[:2], self.walls):
+            raise ValueError(
+                f"options['start_pose'] {xy} is not enclosed by the walls: a path from it crossing no wall "
+                "leaves the world"
+            )
+        start = self.scenario.robot.start_xy_m
+        if not same_free_region(start, pose[:2], self.walls):
+            raise ValueError(
+                f"options['start_pose'] {xy} lies in another enclosed region than the scenario's start "
+                f"{list(start)} (inside a pillar or a closed room): walls separate it from the route"
             )
         return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
 

@@ -197,6 +197,53 @@ def test_step_before_reset_and_bad_start_pose() -> None:
     env.close()
 
 
+def test_a_start_pose_on_the_outer_wall_names_the_wall() -> None:
+    env = BearingSlamEnv("Office")
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] \[1.0, 0.0\] is 0.000 m from walls\[0\]"):
+        env.reset(options={"start_pose": [1.0, 0.0, 0.0]})
+    env.close()
+
+
+def test_a_start_pose_in_a_closed_pillar_is_refused() -> None:
+    env = BearingSlamEnv("Hall")  # pillar west: x 6.7..7.3, y 7.2..7.8
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] \[7.0, 7.5\] lies in another enclosed region "
+                                         r"than the scenario's start \[3.0, 3.0\]"):
+        env.reset(options={"start_pose": [7.0, 7.5, 0.0]})
+    env.close()
+
+
+def test_a_start_pose_outside_an_l_shaped_room_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "L.toml"
+    path.write_text(
+        'name = "L"\ndt_s = 0.1\nmax_episode_steps = 50\n'
+        "walls = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 2.0], [6.0, 2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 6.0],\n"
+        "         [2.0, 6.0, 0.0, 6.0], [0.0, 6.0, 0.0, 0.0]]\n"
+        "[robot]\nstart_xy_m = [1.0, 1.0]\n[route]\nwaypoints = [[5.0, 1.0]]\n"
+    )
+    env = BearingSlamEnv(str(path))
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] \[4.0, 4.0\] is not enclosed by the walls"):
+        env.reset(options={"start_pose": [4.0, 4.0, 0.0]})  # inside the walls' extent, outside the L
+    _, info = env.reset(seed=0, options={"start_pose": [1.0, 5.0, 0.0]})  # the L's other leg
+    assert np.allclose(info["pose"], [1.0, 5.0, 0.0])
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("name", "pose"),
+    [("Office", [4.5, 1.5, 0.0]),  # rooms off the corridor
+     ("Office", [9.0, 7.0, 0.0]),
+     ("SymmetricRoom", [6.8, 7.8, 0.0]),  # behind the stub
+     ("Hall", [8.0, 8.5, 0.0])],  # behind a pillar
+)
+def test_a_start_pose_reachable_around_walls_is_accepted(name: str, pose: list) -> None:
+    """The straight line from the scenario's start to each pose crosses walls (an odd
+    number of them for the first and third: a crossing-parity test would refuse them)."""
+    env = BearingSlamEnv(name)
+    _, info = env.reset(seed=0, options={"start_pose": pose})
+    assert np.allclose(info["pose"], pose)
+    env.close()
+
+
 def test_info_keys_and_shapes() -> None:
     env = gym.make("BearingSlam/Office-v0")
     _, info = env.reset(seed=0)
