@@ -341,139 +341,66 @@ def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> 
     return np.where(crossing, 0.0, d)
 
 
-def _segments_wall_distance(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> np.ndarray:
-    """Smallest distance ``(N,)`` from each segment ``p[i] -> q[i]`` (``(N, 2)`` each) to
-    any of ``walls (W, 4)``; 0 where one crosses a wall."""
-    a, b = walls[None, :, :2], walls[None, :, 2:]  # (1, W, 2)
-    p, q = p[:, None, :], q[:, None, :]  # (N, 1, 2)
-
-    def point_to_segment(x: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
-        d = s1 - s0
-        t = np.clip(np.sum((x - s0) * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-300), 0.0, 1.0)
-        return np.linalg.norm(s0 + t[..., None] * d - x, axis=-1)
-
-    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-    dist = np.minimum.reduce(
-        [point_to_segment(p, a, b), point_to_segment(q, a, b), point_to_segment(a, p, q), point_to_segment(b, p, q)]
-    )
-    crossing = (cross(q - p, a - p) * cross(q - p, b - p) < 0.0) & (cross(b - a, p - a) * cross(b - a, q - a) < 0.0)
-    return np.where(crossing, 0.0, dist).min(axis=1)
-
-
-def _blocked(p: np.ndarray, q: np.ndarray, walls: np.ndarray, tol: float) -> np.ndarray:
-    """``(N,)`` bool: segment ``p[i] -> q[i]`` crosses or touches (within ``tol``) a wall."""
-    p, q = np.broadcast_arrays(np.atleast_2d(p), np.atleast_2d(q))
-    out = np.empty(p.shape[0], dtype=bool)
-    step = max(1, 200_000 // max(1, walls.shape[0]))  # bounded memory on large worlds
-    for k in range(0, p.shape[0], step):
-        out[k : k + step] = _segments_wall_distance(p[k : k + step], q[k : k + step], walls) < tol
-    return out
+#: Cell of the free-space raster, metres, in worlds up to ~40 m across; larger worlds get
+#: coarser cells so that the raster holds at most ``FREE_SPACE_MAX_CELLS``.
+FREE_SPACE_CELL_M = 0.02
+FREE_SPACE_MAX_CELLS = 4_000_000
+#: Width of a wall on the raster, cells: gaps narrower than this (6 cm at the default
+#: cell) count as closed, far below the narrowest gap a robot passes (2 x 0.1 m).
+_WALL_CELLS = 3
 
 
 class _FreeSpace:
-    """The connected regions of the plane the walls leave free, of one wall set.
+    """The connected regions of the plane the walls leave free, on a raster.
 
-    Two points lie in the same region when a path joins them that crosses no wall. The
-    regions are found on a visibility graph: nodes just off every wall end, corner,
-    junction and crossing (in each angular gap between the walls meeting there, several
-    in a gap wider than pi), plus one node far outside the walls; two nodes are linked
-    when the straight segment between them touches no wall. A point's region is that of
-    the nodes it sees (every point of a region sees a node of it). Exact up to the
-    tolerance ``1e-9`` of the world's size, so dangling walls (door jambs, stubs),
-    T-junctions, pillars and rooms in rooms are all handled, unlike a crossing-parity
-    test.
+    The walls are drawn ``_WALL_CELLS`` cells wide on a grid of ``FREE_SPACE_CELL_M``
+    cells (coarser past ~40 m, see ``FREE_SPACE_MAX_CELLS``) with a free margin around
+    their extent; the 4-connected components of the free cells are the regions, and the
+    one holding the margin is the outside. A raster handles dangling walls (door jambs,
+    stubs), T-junctions, pillars and rooms in rooms alike, which a crossing-parity test
+    does not, at a cost linear in the walls and the cells (OpenCV).
     """
 
     def __init__(self, walls: np.ndarray) -> None:
-        walls = np.asarray(walls, dtype=np.float64).reshape(-1, 4)
-        ends = walls.reshape(-1, 2)
-        self.origin = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
-        self.walls = walls - np.tile(self.origin, 2)  # local coordinates: precision near the walls
-        ends = self.walls.reshape(-1, 2)
-        self.scale = max(float(np.ptp(ends, axis=0).max()), 1e-3)
-        self.tol = 1e-9 * self.scale
-        vertices = self._vertices()
-        nodes = [self._gap_nodes(v) for v in vertices]
-        far = ends.min(axis=0) - (0.5 * self.scale + 1.0)
-        self.nodes = np.vstack([np.zeros((0, 2)), *nodes, far[None]])
-        self.outside = self.nodes.shape[0] - 1
-        n = self.nodes.shape[0]
-        i, j = np.triu_indices(n, k=1)
-        linked = ~_blocked(self.nodes[i], self.nodes[j], self.walls, self.tol)
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
+        import cv2
 
-        graph = coo_matrix((np.ones(int(linked.sum())), (i[linked], j[linked])), shape=(n, n))
-        self.labels = connected_components(graph, directed=False)[1]
+        ends = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
+        lo, hi = ends.min(axis=0), ends.max(axis=0)
+        extent = np.maximum(hi - lo, 1e-3)
+        self.cell = max(FREE_SPACE_CELL_M, float(np.sqrt(extent[0] * extent[1] / FREE_SPACE_MAX_CELLS)))
+        self.origin = lo - 2 * _WALL_CELLS * self.cell
+        cols, rows = (np.ceil(extent / self.cell) + 4 * _WALL_CELLS + 1).astype(int)
+        free = np.ones((rows, cols), dtype=np.uint8)
+        for a, b in self._cells(ends).reshape(-1, 2, 2):
+            cv2.line(free, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 0, _WALL_CELLS, lineType=cv2.LINE_8)
+        # Label 0 marks the walls' cells; the free cells get labels >= 1.
+        self.labels = cv2.connectedComponents(free, connectivity=4)[1]
+        self.outside = int(self.labels[0, 0])
 
-    def _vertices(self) -> np.ndarray:
-        """Wall ends and crossings, duplicates merged."""
-        w = self.walls
-        points = [w[:, :2], w[:, 2:]]
-        a, d = w[:, :2], w[:, 2:] - w[:, :2]
-        for k in range(w.shape[0] - 1):
-            denom = d[k, 0] * d[k + 1 :, 1] - d[k, 1] * d[k + 1 :, 0]
-            r = a[k + 1 :] - a[k]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = (r[:, 0] * d[k + 1 :, 1] - r[:, 1] * d[k + 1 :, 0]) / denom
-                u = (r[:, 0] * d[k, 1] - r[:, 1] * d[k, 0]) / denom
-            cross = (np.abs(denom) > 0.0) & (t > 0.0) & (t < 1.0) & (u > 0.0) & (u < 1.0)
-            points.append(a[k] + t[cross, None] * d[k])
-        merged: list[np.ndarray] = []
-        for x in np.vstack(points):
-            if not any(np.hypot(*(x - m)) <= self.tol for m in merged):
-                merged.append(x)
-        return np.array(merged).reshape(-1, 2)
+    def _cells(self, points: np.ndarray) -> np.ndarray:
+        """``(..., 2)`` integer ``(column, row)`` of world points ``(..., 2)``."""
+        return np.rint((np.asarray(points, dtype=np.float64) - self.origin) / self.cell).astype(np.int64)
 
-    def _gap_nodes(self, v: np.ndarray) -> np.ndarray:
-        """Points just off vertex ``v`` in every angular gap between the walls at it."""
-        w = self.walls
-        dist = point_segment_distance(v, w)
-        at = dist <= self.tol
-        angles = []
-        for seg in w[at]:
-            for end in (seg[:2], seg[2:]):
-                if np.hypot(*(v - end)) > self.tol:  # the wall runs from v towards this end
-                    angles.append(np.arctan2(end[1] - v[1], end[0] - v[0]))
-        # Far enough inside the gaps that nothing but the walls at v is nearer.
-        others = np.hypot(*(self.walls.reshape(-1, 2) - v).T)
-        near = [dist[~at].min() if np.any(~at) else np.inf, others[others > self.tol].min(initial=np.inf)]
-        radius = min(0.25 * min(near), 1e-4 * self.scale)
-        angles = np.unique(np.array(angles))
-        if angles.size == 0:
-            return np.zeros((0, 2))
-        gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
-        out = []
-        for first, gap in zip(angles, gaps):
-            if gap <= 1e-9:
-                continue
-            k = 1 if gap <= np.pi else int(np.ceil(gap / (0.5 * np.pi)))
-            for phi in first + gap * (np.arange(k) + 0.5) / k:
-                out.append(v + radius * np.array([np.cos(phi), np.sin(phi)]))
-        return np.array(out).reshape(-1, 2)
-
-    def regions_of(self, point: np.ndarray) -> set[int]:
-        """Labels of the nodes ``point`` (world metres) sees: its region's (empty only in
-        degenerate geometry)."""
-        p = np.asarray(point, dtype=np.float64) - self.origin
-        seen = ~_blocked(p[None], self.nodes, self.walls, self.tol)
-        return set(self.labels[seen].tolist())
+    def region_of(self, point: np.ndarray) -> int | None:
+        """The label of ``point``'s region (world metres); the outside's beyond the
+        raster, None on a wall's cell (undecidable at this cell size)."""
+        col, row = self._cells(point)
+        if not (0 <= row < self.labels.shape[0] and 0 <= col < self.labels.shape[1]):
+            return self.outside
+        label = int(self.labels[row, col])
+        return label or None
 
     def unbounded(self, point: np.ndarray) -> bool:
         """The free region around ``point`` reaches outside every wall."""
-        return int(self.labels[self.outside]) in self.regions_of(point)
+        return self.region_of(point) == self.outside
 
     def same_region(self, p: np.ndarray, q: np.ndarray) -> bool:
         """A path from ``p`` to ``q`` crosses no wall (True too when undecidable)."""
-        if not _blocked(np.asarray(p, float) - self.origin, np.asarray(q, float) - self.origin, self.walls, self.tol)[0]:
-            return True
-        rp, rq = self.regions_of(p), self.regions_of(q)
-        return not rp or not rq or bool(rp & rq)
+        rp, rq = self.region_of(p), self.region_of(q)
+        return rp is None or rq is None or rp == rq
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=8)
 def _free_space(walls: tuple[tuple[float, float, float, float], ...]) -> _FreeSpace:
     return _FreeSpace(np.asarray(walls, dtype=np.float64))
 
