@@ -434,21 +434,22 @@ def _num(x: float, spec: str = ".3f") -> str:
 
 
 def _overlapping_walls(walls: np.ndarray) -> tuple[int, int, float] | None:
-    """The first pair ``(i, j, overlap_m)``, ``i < j``, of walls that lie on one line and
-    share a stretch of positive length (duplicates included), or None."""
+    """The first pair ``(i, j, overlap_m)``, ``i < j`` (smallest ``j``, then ``i``), of
+    walls that lie on one line and share a stretch of positive length (duplicates
+    included), or None."""
     a, d = walls[:, :2], walls[:, 2:] - walls[:, :2]
     length = np.hypot(d[:, 0], d[:, 1])
     unit = d / length[:, None]
-    for j in range(1, walls.shape[0]):
-        for i in range(j):
-            rel = walls[j].reshape(2, 2) - a[i]  # wall j's ends from wall i's first end
-            off_line = np.abs(unit[i, 0] * rel[:, 1] - unit[i, 1] * rel[:, 0])
-            if np.all(off_line < _COLLINEAR_TOL_M):
-                along = rel @ unit[i]
-                overlap = min(length[i], along.max()) - max(0.0, along.min())
-                if overlap > _COLLINEAR_TOL_M:
-                    return i, j, float(overlap)
-    return None
+    found: list[tuple[int, int, float]] = []
+    for i in range(walls.shape[0] - 1):
+        rel = walls[i + 1 :].reshape(-1, 2, 2) - a[i]  # later walls' ends from wall i's first end
+        off_line = np.abs(unit[i, 0] * rel[..., 1] - unit[i, 1] * rel[..., 0])
+        along = rel @ unit[i]
+        overlap = np.minimum(length[i], along.max(axis=1)) - np.maximum(0.0, along.min(axis=1))
+        hit = np.flatnonzero(np.all(off_line < _COLLINEAR_TOL_M, axis=1) & (overlap > _COLLINEAR_TOL_M))
+        if hit.size:
+            found.append((i, i + 1 + int(hit[0]), float(overlap[hit[0]])))
+    return min(found, key=lambda f: (f[1], f[0])) if found else None
 
 
 def _geometry_problem(s: Scenario) -> str | None:
