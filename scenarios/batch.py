@@ -27,8 +27,11 @@ and the batch goes on.
 Executors: ``"local"`` runs ``jobs`` worker processes (``spawn`` start method: each
 worker builds its own GL context; ``jobs = 1`` runs in this process); ``"dask"`` submits
 the episodes to a ``dask.distributed`` scheduler (the optional ``dask`` extra), e.g.
-``Client("tcp://host:8786")``. Workers return the log as ``.npz`` bytes, so a Dask
-cluster needs no shared file system.
+``Client("tcp://host:8786")``. Scenario files are loaded where the batch starts and
+sent with each episode (``EpisodeSpec.loaded_scenario``), and workers return the log as
+``.npz`` bytes, so a Dask cluster needs no shared file system. Before the first
+episode, ``check_dask_workers`` waits for a worker and checks that every worker imports
+the project (a worker that cannot would leave the batch waiting for ever).
 
 Scaling out with Dask: install the project with the ``dask`` extra on every machine,
 start ``dask scheduler`` on one, ``dask worker tcp://HOST:8786 --nthreads 1 --nworkers
@@ -40,6 +43,7 @@ K`` on each (one thread per worker process: each episode owns an OpenGL context)
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import io
 import json
@@ -56,7 +60,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
-from scenarios.runner import EpisodeSpec, _canonical_overrides
+from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
 from scenarios.scoring import FIELDS, failed_record
 
 EPISODES_JSONL = "episodes.jsonl"
@@ -392,13 +396,58 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _dask_results(specs: Sequence[EpisodeSpec], client: Any, job: Job) -> Iterator[tuple[dict, bytes | None]]:
-    from dask.distributed import as_completed as dask_as_completed
+#: How long a Dask batch waits for its scheduler's first worker, seconds.
+DASK_WORKER_WAIT_S = 60.0
 
+
+def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float | None = None) -> None:
+    """``RuntimeError`` unless the cluster has a worker within ``wait_s`` (default
+    ``DASK_WORKER_WAIT_S``) and every worker imports the project and the batch's
+    ``module:function`` filter modules: a worker that cannot unpickles no episode and
+    leaves the cluster, and the batch would wait for ever."""
+    wait_s = DASK_WORKER_WAIT_S if wait_s is None else wait_s
+    try:
+        client.wait_for_workers(1, timeout=wait_s)
+    except TimeoutError:
+        raise RuntimeError(
+            f"the dask scheduler has no worker after {wait_s:g} s: start one with "
+            "`dask worker ADDRESS` on a machine with this project installed"
+        ) from None
+    modules = ["scenarios.batch", *sorted({s.filter.split(":")[0] for s in specs if is_factory_reference(s.filter)})]
+    for module in modules:
+        try:
+            # exec is a builtin: it reaches a worker that lacks the module, and raises there.
+            client.run(exec, f"import {module}")
+        except Exception as exc:  # the worker's exception, re-raised here
+            raise RuntimeError(
+                f"a dask worker cannot import {module} ({type(exc).__name__}: {exc}): install this project on "
+                "every worker (and put the modules of module:function filters on their path)"
+            ) from None
+
+
+def _dask_results(specs: Sequence[EpisodeSpec], client: Any, job: Job) -> Iterator[tuple[dict, bytes | None]]:
+    from dask.distributed import KilledWorker
+    from dask.distributed import as_completed as dask_as_completed
+    from distributed.comm.core import CommClosedError
+
+    check_dask_workers(client, specs)
     futures = client.map(job, list(specs), pure=False)
+    given: set[Any] = set()
     try:
         for fut in dask_as_completed(futures):
-            yield fut.result()
+            result = fut.result()
+            given.add(fut)
+            yield result
+    except (KilledWorker, CommClosedError) as exc:
+        # The scheduler gave up on an episode (its workers kept dying) or was lost: what
+        # finished is still kept.
+        for fut in futures:
+            if fut not in given and fut.status == "finished":
+                yield fut.result()
+        raise RuntimeError(
+            f"the dask cluster lost an episode ({type(exc).__name__}: {exc}); the finished episodes are "
+            "written: run the same command again to resume"
+        ) from None
     finally:
         client.cancel(futures)
 
@@ -414,6 +463,28 @@ def dask_client(scheduler: str | None, jobs: int | None = None) -> Any:
     if scheduler:
         return Client(scheduler)
     return Client(LocalCluster(n_workers=jobs or os.cpu_count() or 1, threads_per_worker=1))
+
+
+def _with_loaded_scenarios(specs: Sequence[EpisodeSpec]) -> list[EpisodeSpec]:
+    """``specs`` with each scenario file loaded here into ``loaded_scenario``, so that
+    workers elsewhere (a Dask cluster without this folder, or with other files at the same
+    relative path) run the world this batch checked and keys. A file that does not load
+    is left to the worker, whose episode then fails with the file's error."""
+    from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_for
+
+    loaded: dict[str, Any] = {}
+    out = []
+    for spec in specs:
+        if spec.scenario in SCENARIO_NAMES or spec.loaded_scenario is not None:
+            out.append(spec)
+            continue
+        if spec.scenario not in loaded:
+            try:
+                loaded[spec.scenario] = scenario_for(spec.scenario)
+            except ScenarioError:
+                loaded[spec.scenario] = None
+        out.append(dataclasses.replace(spec, loaded_scenario=loaded[spec.scenario]))
+    return out
 
 
 def run_batch(
@@ -445,6 +516,7 @@ def run_batch(
         The latest record of every episode of this batch, sorted.
     """
     specs = batch.episodes() if isinstance(batch, BatchSpec) else list(batch)
+    specs = _with_loaded_scenarios(specs)
     if executor not in ("local", "dask"):
         raise ValueError(f"unknown executor {executor!r}; choose 'local' or 'dask'")
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)

@@ -213,6 +213,8 @@ def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence
 def _check_executor(args: argparse.Namespace) -> None:
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
+    if args.scheduler and args.jobs is not None:
+        raise UsageError("--jobs sets this machine's worker processes; a --scheduler's workers are its own (drop --jobs)")
     if args.executor == "dask":
         try:
             import dask.distributed  # noqa: F401

@@ -40,7 +40,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import SlamFilter, UpdateResult
 from scenarios.episode_log import EpisodeLog
-from scenarios.schema import scenario_for
+from scenarios.schema import Scenario, scenario_for
 from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
 from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
 
@@ -142,6 +142,10 @@ class EpisodeSpec:
         seed_index: which child of the root this episode uses (see the module docstring).
         max_steps: stop after this many env steps (``None``: the route or the scenario's
             ``max_episode_steps`` ends the episode).
+        loaded_scenario: the scenario file's ``Scenario``, loaded where the batch was
+            started (``run_batch`` sets it), so that a worker on another machine or in
+            another folder runs that world rather than whatever its own path names; not
+            part of the key. ``None``: the worker resolves ``scenario`` itself.
 
     The oracle's bearing noise std is the front-end's column sigma
     (``FrontEndConfig.column_sigma_px``, 0.5 px) at the image centre, so both sources
@@ -156,6 +160,7 @@ class EpisodeSpec:
     seed: int = 0
     seed_index: int = 0
     max_steps: int | None = None
+    loaded_scenario: Scenario | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "overrides", _canonical_overrides(self.overrides))
@@ -357,7 +362,7 @@ def run_episode(
     """
     from scenarios.route import RouteController
 
-    scenario = scenario_for(spec.scenario)
+    scenario = spec.loaded_scenario if spec.loaded_scenario is not None else scenario_for(spec.scenario)
     env_ss, filter_ss, controller_ss, source_ss = spec.seed_sequence().spawn(4)
     env_seed = _seed_word(env_ss)
     meta: dict[str, Any] = {

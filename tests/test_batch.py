@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from scenarios.batch import EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch
+from scenarios.batch import EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch, run_job
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
@@ -148,6 +148,40 @@ def test_a_dask_local_cluster_runs_the_same_episode(tmp_path: Path, two_episode_
     local = next(r for r in _rows(two_episode_dir) if r["filter"] == "modified")
     assert {k: v for k, v in records[0].items() if k not in COST_FIELDS} == {
         k: v for k, v in local.items() if k not in COST_FIELDS}
+
+
+def test_a_dask_batch_refuses_a_cluster_without_workers_or_that_cannot_import_a_filter(tmp_path: Path) -> None:
+    from dask.distributed import Client, LocalCluster
+
+    from scenarios.batch import check_dask_workers
+    from scenarios.runner import EpisodeSpec
+
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster, Client(cluster) as client:
+        with pytest.raises(RuntimeError, match="the dask scheduler has no worker after 0.5 s"):
+            check_dask_workers(client, [EpisodeSpec("Office")], wait_s=0.5)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            check_dask_workers(client, [EpisodeSpec("Office")])
+            with pytest.raises(RuntimeError, match="a dask worker cannot import no_such_filters_module"):
+                check_dask_workers(client, [EpisodeSpec("Office", filter="no_such_filters_module:make")])
+
+
+def test_a_scenario_file_travels_with_its_episodes_instead_of_being_read_by_the_worker(tmp_path: Path) -> None:
+    from scenarios.batch import _with_loaded_scenarios
+    from scenarios.runner import EpisodeSpec
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text('extends = "Office"\nname = "Mine"\n')
+    spec = EpisodeSpec(str(mine), filter="standard", particles=20, max_steps=3)
+    (loaded,) = _with_loaded_scenarios([spec])
+    assert loaded == spec and loaded.loaded_scenario is not None and loaded.loaded_scenario.name == "Mine"
+    # Where a worker's path names nothing (another machine, another folder): the world went along.
+    mine.unlink()
+    record, _ = run_job(loaded)
+    assert record["status"] == "ok" and record["scenario"] == str(mine), record["error"]
+    assert run_job(spec)[0]["status"] == "failed"
+    # A file that does not load is left to the worker, whose episode records the file's error.
+    assert _with_loaded_scenarios([spec])[0].loaded_scenario is None
 
 
 def test_a_malformed_results_line_is_named(tmp_path: Path) -> None:

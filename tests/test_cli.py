@@ -23,6 +23,8 @@ BAD = [
     (["run", "--scenarios", "Office", "--measurements", "oracle:correlation=1", "--out", "{out}"], "RHO in [0, 1)"),
     (["run", "--scenarios", "Office", "--measurements", "camera", "--out", "{out}"], "unknown measurement source"),
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
+    (["run", "--scenarios", "Office", "--out", "{out}", "--executor", "dask", "--scheduler", "tcp://x:1", "--jobs", "2"],
+     "a --scheduler's workers are its own"),
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),
     (["report", "{missing_dir}", "--paired", "position_rmse_m,bogus"], "argument --paired: unknown score 'bogus'; choose from position_rmse_m"),
