@@ -27,6 +27,8 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+import numpy as np
+
 from filter.resampling import RESAMPLERS
 
 #: Allowed values of the string-valued fields.
@@ -329,20 +331,20 @@ class FilterConfig:
 
 def check_field_types(config: Any, finite_floats: bool) -> None:
     """Every field of the dataclass ``config`` has its annotated type: a ``bool`` field a
-    bool, an ``int`` field an int (not a bool: ``True`` is no particle count), a ``float``
-    field an int or float that is not NaN (nor inf with ``finite_floats``), a ``str``
-    field a str. ``ValueError("Class.name must be <type>, got <value>")`` otherwise."""
+    bool, an ``int`` field an int (numpy's too; not a bool: ``True`` is no particle
+    count), a ``float`` field an int or float that is not NaN (nor inf with
+    ``finite_floats``), a ``str`` field a str. ``ValueError("Class.name must be <type>, got <value>")`` otherwise."""
     cls = type(config)
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
         kind = hints[f.name]
         ok = (
-            isinstance(value, bool)
+            isinstance(value, (bool, np.bool_))
             if kind is bool
-            else isinstance(value, int) and not isinstance(value, bool)
+            else isinstance(value, (int, np.integer)) and not isinstance(value, bool)
             if kind is int
-            else isinstance(value, (int, float)) and not isinstance(value, bool)
+            else isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
             if kind is float
             else isinstance(value, str)
         )

@@ -98,7 +98,7 @@ from filter.interface import (
     check_filter_arguments,
     check_true_ids,
 )
-from filter.measurements import Detections
+from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
 from filter.vision.quality import uiqi_pairs
@@ -321,7 +321,8 @@ class FastSlam2:
         """Associate, sample the proposal, update the EKFs, add/delete landmarks, resample.
 
         ``true_ids``: ``(K,)`` integer env landmark behind each detection (-1 for none);
-        required with ``association="known"``, ignored otherwise.
+        required with ``association="known"``, ignored otherwise. A bearing outside the
+        camera's field of view (``measurements.check_in_field_of_view``) is a ``ValueError``.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"detections must be a Detections, got {type(detections).__name__}")
@@ -333,6 +334,7 @@ class FastSlam2:
                 f"{self._templates.shape[1:]} (camera.height_px, FastSlam2Config.template_width_px)"
             )
         z = np.asarray(detections.bearing_rad, dtype=np.float64)
+        check_in_field_of_view(z, np.asarray(detections.sigma_rad, dtype=np.float64), self.camera)
         r_var = (np.asarray(detections.sigma_rad, dtype=np.float64) * self.config.bearing_sigma_scale) ** 2
         prior_mean = self.pose.copy() if self._prior_mean is None else self._prior_mean
         prior_cov = np.zeros((self._n, 3, 3)) if self._prior_cov is None else self._prior_cov

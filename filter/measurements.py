@@ -11,11 +11,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.camera import is_real_number, wrap_angle
+from envs.camera import CameraModel, is_real_number, wrap_angle
 
 #: Smallest accepted bearing sigma, radians: far below any camera's (a pixel of a
 #: 320-column strip is ~3e-3 rad), far above where ``sigma**2`` underflows (~1e-154).
 MIN_SIGMA_RAD = 1e-12
+
+
+#: How far past the field of view's edge, in the detection's own sigma, a bearing is
+#: still taken as in view (noise on an edge at the border).
+FOV_TOLERANCE_SIGMAS = 6.0
+
+
+def check_in_field_of_view(bearing_rad: np.ndarray, sigma_rad: np.ndarray, camera: CameraModel) -> None:
+    """``ValueError`` for a bearing (``(K,)`` radians, wrapped) outside the camera's field
+    of view by more than ``FOV_TOLERANCE_SIGMAS`` of its sigma: a filter predicts no
+    landmark visible there (the particle filter would start another landmark at every
+    sighting of it, which map management never charges). Raised for a sensor wider than
+    ``camera.hfov_rad`` says."""
+    half = 0.5 * camera.hfov_rad
+    outside = np.flatnonzero(np.abs(bearing_rad) > half + FOV_TOLERANCE_SIGMAS * sigma_rad)
+    if outside.size:
+        k = int(outside[0])
+        raise ValueError(
+            f"detection {k} has bearing {bearing_rad[k]:.4f} rad, outside the camera's field of view "
+            f"(|bearing| <= hfov_rad / 2 = {half:.4f} rad, plus {FOV_TOLERANCE_SIGMAS:g} sigma = "
+            f"{FOV_TOLERANCE_SIGMAS * sigma_rad[k]:.2g}); {outside.size} of {bearing_rad.size} detections are: "
+            f"give the filter a CameraModel as wide as the sensor"
+        )
 
 
 @dataclass(frozen=True)

@@ -38,16 +38,11 @@ from filter.crossover import crossover_landmarks
 from filter.initialisation import RangeGuess, landmark_particles
 from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_filter_arguments, check_true_ids
 from filter.map_management import deletions, update_capital
-from filter.measurements import Detections
+from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights, shift_log_weights
 from filter.state import LandmarkBook, ParticleState
 from filter.vision.quality import uiqi_rows
-
-
-#: How far past the field of view's edge, in the detection's own sigma, a bearing is
-#: still taken as in view (noise on an edge at the border).
-FOV_TOLERANCE_SIGMAS = 6.0
 
 
 class ParticleFilter:
@@ -106,7 +101,7 @@ class ParticleFilter:
         Raises:
             TypeError: ``detections`` is not a ``Detections``.
             ValueError: a bearing outside the camera's field of view (by more than
-                ``FOV_TOLERANCE_SIGMAS`` sigma); the templates' ``(H, T)`` differ from
+                ``measurements.FOV_TOLERANCE_SIGMAS`` sigma); the templates' ``(H, T)`` differ from
                 ``(camera.height_px, config.template_width_px)`` while appearance is in
                 use; ``true_ids`` missing or not ``(K,)`` integers under known association.
         """
@@ -122,7 +117,7 @@ class ParticleFilter:
             )
         # Wrapped once here: every later innovation is a difference of wrapped angles.
         bearing = wrap_angle(np.asarray(detections.bearing_rad, dtype=np.float64))
-        self._check_in_view(bearing, np.asarray(detections.sigma_rad, dtype=np.float64))
+        check_in_field_of_view(bearing, np.asarray(detections.sigma_rad, dtype=np.float64), self.camera)
         variance = (np.asarray(detections.sigma_rad, dtype=np.float64) * cfg.sigma_inflation) ** 2
         # A variance that underflowed to 0 gives inf here and -inf/NaN log-likelihoods,
         # caught as a total underflow by the weighting.
@@ -167,22 +162,6 @@ class ParticleFilter:
             deleted_ids=deleted,
             ancestors=ancestors,
         )
-
-    def _check_in_view(self, bearing: np.ndarray, sigma: np.ndarray) -> None:
-        """``ValueError`` for a bearing outside the camera's field of view by more than
-        ``FOV_TOLERANCE_SIGMAS`` of its sigma: the filter predicts no landmark visible
-        there, so every sighting of it would start another landmark that map management
-        never charges (a sensor wider than ``camera.hfov_rad`` says)."""
-        half = 0.5 * self.camera.hfov_rad
-        outside = np.flatnonzero(np.abs(bearing) > half + FOV_TOLERANCE_SIGMAS * sigma)
-        if outside.size:
-            k = int(outside[0])
-            raise ValueError(
-                f"detection {k} has bearing {bearing[k]:.4f} rad, outside the camera's field of view "
-                f"(|bearing| <= hfov_rad / 2 = {half:.4f} rad, plus {FOV_TOLERANCE_SIGMAS:g} sigma = "
-                f"{FOV_TOLERANCE_SIGMAS * sigma[k]:.2g}); {outside.size} of {bearing.size} detections are: "
-                f"give the filter a CameraModel as wide as the sensor"
-            )
 
     def _associate(
         self,

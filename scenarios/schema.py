@@ -57,8 +57,9 @@ waypoint clear of the walls and inside their extent; the start *enclosed* (every
 from it crossing no wall stays inside the walls: no wall missing, no start outside the
 rooms); every leg of the route clear of the walls (so every waypoint lies in the start's
 region: a waypoint inside a closed pillar or room, or in the open, is named as such);
-and ``route.arrival_radius_m`` below the distance from the start to the first waypoint
-(else the route counts as reached before the robot moves).
+and ``route.arrival_radius_m`` short of some waypoint from the start (else the route
+counts as done before the robot moves; a tour may list the start as its first
+waypoint).
 """
 
 from __future__ import annotations
@@ -341,24 +342,30 @@ def _segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> 
     return np.where(crossing, 0.0, d)
 
 
-#: Cell of the free-space raster, metres, in worlds up to ~40 m across; larger worlds get
-#: coarser cells so that the raster holds at most ``FREE_SPACE_MAX_CELLS``.
+#: Cell of the free-space raster, metres; larger worlds get coarser cells so that the
+#: raster holds at most ``FREE_SPACE_MAX_CELLS``.
 FREE_SPACE_CELL_M = 0.02
 FREE_SPACE_MAX_CELLS = 4_000_000
-#: Width of a wall on the raster, cells: gaps narrower than this (6 cm at the default
-#: cell) count as closed, far below the narrowest gap a robot passes (2 x 0.1 m).
-_WALL_CELLS = 3
+#: Free cells around the walls' extent: the outside region.
+_MARGIN_CELLS = 2
+#: The narrowest gap any robot passes, metres (the smallest robot between two walls).
+_NARROWEST_PASSAGE_M = 2.0 * (MIN_ROBOT_RADIUS_M + WALL_RADIUS_M)
 
 
 class _FreeSpace:
     """The connected regions of the plane the walls leave free, on a raster.
 
-    The walls are drawn ``_WALL_CELLS`` cells wide on a grid of ``FREE_SPACE_CELL_M``
-    cells (coarser past ~40 m, see ``FREE_SPACE_MAX_CELLS``) with a free margin around
-    their extent; the 4-connected components of the free cells are the regions, and the
-    one holding the margin is the outside. A raster handles dangling walls (door jambs,
-    stubs), T-junctions, pillars and rooms in rooms alike, which a crossing-parity test
-    does not, at a cost linear in the walls and the cells (OpenCV).
+    The walls are drawn as one-cell 8-connected lines on a grid of ``FREE_SPACE_CELL_M``
+    cells (coarser where the world is too large for ``FREE_SPACE_MAX_CELLS``) with a free
+    margin around their extent; the 4-connected components of the free cells are the
+    regions (an 8-connected line parts 4-connected regions, and a wall ending on another
+    rounds to a cell touching it), and the one holding the margin is the outside. A
+    raster handles dangling walls (door jambs, stubs), T-junctions, pillars and rooms in
+    rooms alike, which a crossing-parity test does not, at a cost linear in the walls and
+    the cells (OpenCV). A gap narrower than about two cells (4 cm at the default cell)
+    counts as closed; where two cells reach ``_NARROWEST_PASSAGE_M`` (worlds beyond
+    ~200 m across) a closed gap might be a passable door, and ``same_region`` answers
+    True (undecidable) instead.
     """
 
     def __init__(self, walls: np.ndarray) -> None:
@@ -367,12 +374,16 @@ class _FreeSpace:
         ends = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
         lo, hi = ends.min(axis=0), ends.max(axis=0)
         extent = np.maximum(hi - lo, 1e-3)
-        self.cell = max(FREE_SPACE_CELL_M, float(np.sqrt(extent[0] * extent[1] / FREE_SPACE_MAX_CELLS)))
-        self.origin = lo - 2 * _WALL_CELLS * self.cell
-        cols, rows = (np.ceil(extent / self.cell) + 4 * _WALL_CELLS + 1).astype(int)
+        cell = max(FREE_SPACE_CELL_M, float(np.sqrt(extent[0] * extent[1] / FREE_SPACE_MAX_CELLS)))
+        while np.prod(np.ceil(extent / cell) + 2 * _MARGIN_CELLS + 1) > FREE_SPACE_MAX_CELLS:
+            cell *= 1.25  # a long thin world: the margins count too
+        self.cell = cell
+        self.decidable = 2.0 * cell < _NARROWEST_PASSAGE_M
+        self.origin = lo - _MARGIN_CELLS * cell
+        cols, rows = (np.ceil(extent / cell) + 2 * _MARGIN_CELLS + 1).astype(int)
         free = np.ones((rows, cols), dtype=np.uint8)
         for a, b in self._cells(ends).reshape(-1, 2, 2):
-            cv2.line(free, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 0, _WALL_CELLS, lineType=cv2.LINE_8)
+            cv2.line(free, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 0, 1, lineType=cv2.LINE_8)
         # Label 0 marks the walls' cells; the free cells get labels >= 1.
         self.labels = cv2.connectedComponents(free, connectivity=4)[1]
         self.outside = int(self.labels[0, 0])
@@ -397,7 +408,7 @@ class _FreeSpace:
     def same_region(self, p: np.ndarray, q: np.ndarray) -> bool:
         """A path from ``p`` to ``q`` crosses no wall (True too when undecidable)."""
         rp, rq = self.region_of(p), self.region_of(q)
-        return rp is None or rq is None or rp == rq
+        return not self.decidable or rp is None or rq is None or rp == rq
 
 
 @functools.lru_cache(maxsize=8)
@@ -557,14 +568,14 @@ def _geometry_problem(s: Scenario) -> str | None:
                 f"the robot needs {s.robot.radius_m + WALL_RADIUS_M:.3f} m"
             )
         previous = w
-    first = float(np.hypot(*(waypoints[0] - start)))
-    if s.route.arrival_radius_m >= first:
-        # The env would count waypoints[0] as reached at reset (and, were the radius
-        # large enough, the whole route: the episode would end on its first step).
+    reach = np.hypot(*(waypoints - start).T)
+    if np.all(reach <= s.route.arrival_radius_m):
+        # The env's route progress passes every waypoint within the radius at reset: the
+        # episode would end on its first step.
         return (
-            f"route.arrival_radius_m: {_num(s.route.arrival_radius_m, 'g')} m reaches waypoints[0] "
-            f"{waypoints[0].tolist()} from the start, {_num(first)} m away: the route would count as "
-            "reached before the robot moves; it must be below that distance"
+            f"route.arrival_radius_m: {_num(s.route.arrival_radius_m, 'g')} m reaches every waypoint from "
+            f"the start (the farthest is {_num(float(reach.max()))} m away): the route would count as done "
+            "before the robot moves; it must be below that distance"
         )
     return None
 

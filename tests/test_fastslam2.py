@@ -211,6 +211,11 @@ def test_bad_input_is_rejected() -> None:
         with pytest.raises(ValueError, match=match):
             FastSlam2Config(**{field: value})
     assert FastSlam2Config(localise_depth_ratio=float("inf")).localise_depth_ratio == float("inf")
+    assert FastSlam2Config(n_particles=np.int64(100), hit_initial=np.int32(3)).n_particles == 100  # numpy ints are ints
+    # The particle filter's rule: a bearing the camera cannot see is refused, not mapped.
+    with pytest.raises(ValueError, match="outside the camera's field of view"):
+        slam.update(Detections(np.array([1.2]), np.array([0.003]), np.array([np.nan]), np.array([10.0]),
+                               np.ones(1, np.int8), np.zeros((1, cam.height_px, 9), np.float32)))
 
 
 def test_with_overrides_parses_strings_and_rejects_unknown_fields() -> None:
@@ -473,12 +478,14 @@ def test_association_variance_includes_the_spread_of_the_predicted_bearings() ->
 
 
 def test_a_landmark_predicted_outside_the_view_takes_no_detection() -> None:
-    # The landmark's direction moved to 0.7 rad: beyond the 30 degree half field of view
-    # plus 3 sigma. A (spurious) detection right there is not associated with it, and
-    # not new either (it matches a known landmark): ambiguous.
+    # The landmark's direction moved to 5 sigma past the 30 degree half field of view:
+    # beyond it plus 3 sigma. A (spurious) detection right there, still within the 6 sigma
+    # a detection may lie past the border, is not associated with it, and not new either
+    # (it matches a known landmark): ambiguous.
+    edge = 0.5 * CameraModel().hfov_rad + 5.0 * SIGMA_RAD
     slam, slot = _one_landmark(20, bearing=0.0)
-    slam.lm_mean[:, slot, 0] = 0.7
-    res = slam.update(detections(np.array([0.7])))
+    slam.lm_mean[:, slot, 0] = edge
+    res = slam.update(detections(np.array([edge])))
     assert res.associations[0] == AMBIGUOUS and res.created_ids.size == 0
 
 

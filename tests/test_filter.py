@@ -505,7 +505,7 @@ def test_detections_cast_templates_and_wrap_only_bearings_outside_the_half_open_
 
 
 def test_a_bearing_outside_the_field_of_view_is_refused_not_mapped_anew_at_every_sighting():
-    from filter.particle_filter import FOV_TOLERANCE_SIGMAS
+    from filter.measurements import FOV_TOLERANCE_SIGMAS
 
     half = 0.5 * CAMERA.hfov_rad
     for cfg in (FilterConfig.standard(n_particles=50), FilterConfig.modified(n_particles=50)):

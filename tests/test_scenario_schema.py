@@ -153,10 +153,10 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: walls[0]: coordinate 1e+300 m is beyond +-1e+06 m"),
         ("absurd waypoint", set_(("route", "waypoints"), [[3.0, 4.0], [1e300, 4.0]]),
          "Office.toml: route.waypoints[1]: waypoint [1e+300, 4.0] lies outside the walls' extent"),
-        ("arrival radius reaching the first waypoint", set_(("route", "arrival_radius_m"), 2.0),
-         "Office.toml: route.arrival_radius_m: 2 m reaches waypoints[0] [3.0, 4.0] from the start, 2.000 m away"),
+        ("arrival radius reaching every waypoint", set_(("route", "arrival_radius_m"), 20.0),
+         "Office.toml: route.arrival_radius_m: 20 m reaches every waypoint from the start (the farthest is 10.096 m away)"),
         ("absurd arrival radius", set_(("route", "arrival_radius_m"), 1e300),
-         "Office.toml: route.arrival_radius_m: 1e+300 m reaches waypoints[0]"),
+         "Office.toml: route.arrival_radius_m: 1e+300 m reaches every waypoint"),
     ]
 
 
@@ -224,10 +224,14 @@ def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path) -> No
     assert load_scenario(_write(tmp_path, data)).walls_array.shape[0] == 13
 
 
-def test_an_arrival_radius_short_of_the_first_waypoint_is_accepted(tmp_path: Path) -> None:
+def test_an_arrival_radius_short_of_some_waypoint_is_accepted(tmp_path: Path) -> None:
     data = _office()
-    data["route"]["arrival_radius_m"] = 1.99  # waypoints[0] is 2 m from the start
-    assert load_scenario(_write(tmp_path, data)).route.arrival_radius_m == 1.99
+    data["route"]["arrival_radius_m"] = 2.0  # reaches waypoints[0], 2 m from the start, not the rest
+    assert load_scenario(_write(tmp_path, data)).route.arrival_radius_m == 2.0
+    # A closed tour listing the start first: that waypoint is passed at reset, the rest is driven.
+    tour = _office()
+    tour["route"]["waypoints"] = [list(tour["robot"]["start_xy_m"]), *tour["route"]["waypoints"]]
+    assert load_scenario(_write(tmp_path, tour)).route.waypoints[0] == tuple(tour["robot"]["start_xy_m"])
 
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
@@ -239,7 +243,7 @@ def test_every_shipped_scenario_passes_the_geometry_checks(name: str) -> None:
     assert not free_space_unbounded(np.asarray(s.robot.start_xy_m), walls)
     for w in s.waypoints_array:
         assert same_free_region(np.asarray(s.robot.start_xy_m), w, walls)
-    assert s.route.arrival_radius_m < np.hypot(*(s.waypoints_array[0] - s.robot.start_xy_m))
+    assert s.route.arrival_radius_m < np.hypot(*(s.waypoints_array - s.robot.start_xy_m).T).max()
 
 
 def test_bad_toml_names_the_file(tmp_path: Path) -> None:
