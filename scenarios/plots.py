@@ -8,6 +8,7 @@ random: the same arrays give the same file.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -91,6 +92,60 @@ def covariance_ellipses(means: np.ndarray, covs: np.ndarray, n_sigma: float = 2.
     return outline + means[:, None, :]
 
 
+#: Estimated landmarks may widen the map's frame by at most this share of the world's size
+#: on each side; those farther out are marked at the frame's edge and counted in a note.
+ESTIMATE_WIDEN = 0.25
+#: Legend label of the landmark ellipses when the filter is not known (``ellipse_label``).
+GENERIC_ELLIPSE_LABEL = "2-sigma ellipses:\nthe filter's landmark covariance"
+
+
+def ellipse_label(filter_name: str) -> str:
+    """What the 2-sigma landmark ellipses of ``filter_name``'s map mean, as a legend label.
+
+    The particle filters (``standard``, ``modified`` and their variants) carry no
+    per-particle landmark covariance, so their ellipse is the spread of the particles'
+    landmark points (it collapses with the diversity); ``fastslam2``'s is the
+    moment-matched Gaussian: the particles' EKF covariances plus their spread. A name the
+    runner does not know (e.g. a user's ``module:function``) gets a generic label. A
+    report's variant label (``modified [particles=100]``) is read by its filter name.
+    """
+    from scenarios.runner import FILTER_VARIANTS
+
+    base = FILTER_VARIANTS.get(str(filter_name).split(" [", 1)[0], (None, {}))[0]
+    if base in ("standard", "modified"):
+        return "2-sigma ellipses:\nspread of the particles' landmarks"
+    if base == "fastslam2":
+        return "2-sigma ellipses:\nEKF covariance + particles' spread"
+    return GENERIC_ELLIPSE_LABEL
+
+
+def length_text(metres: float) -> str:
+    """A length for a label: ``1.2 m``, ``35 mm``, ``3e-07 m``, ``0 m``."""
+    if not np.isfinite(metres):
+        return "n/a"
+    if metres == 0.0:
+        return "0 m"
+    if metres >= 1.0:
+        return f"{metres:.3g} m"
+    if metres >= 1e-3:
+        return f"{metres * 1e3:.2g} mm"
+    return f"{metres:.0e} m"
+
+
+def cloud_spreads_m(points: np.ndarray) -> np.ndarray:
+    """RMS distance of particle points ``(N, ..., 2)`` from their mean over the particles
+    (axis 0), metres: one value per point of a particle (per landmark), finite ones only."""
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim < 2 or pts.shape[0] == 0:
+        return np.zeros(0)
+    pts = pts.reshape(pts.shape[0], -1, 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
+        dev = pts - np.nanmean(pts, axis=0)
+        rms = np.sqrt(np.nanmean(np.sum(dev * dev, axis=-1), axis=0))
+    return rms[np.isfinite(rms)]
+
+
 def plot_trajectory_map(
     path: Path,
     *,
@@ -103,8 +158,18 @@ def plot_trajectory_map(
     particle_poses: np.ndarray | None = None,
     particle_landmarks: np.ndarray | None = None,
     title: str,
+    ellipse_label: str = GENERIC_ELLIPSE_LABEL,
 ) -> Path:
     """Top-down map: true world, true vs estimated path, estimated map, particle clouds.
+
+    The frame holds the world (walls, true landmarks, true path; the estimated path
+    within one world size of it) and widens for estimated landmarks by at most
+    ``ESTIMATE_WIDEN`` of the world's size a side. Estimated landmarks beyond are marked
+    by a triangle at the frame's edge pointing towards them, and a note in the axes says
+    how many and how far the farthest lies from the world; their ellipses, and ellipses
+    larger than the frame, are not drawn (the note counts the latter). The particle
+    clouds' legend entries give their spread (``cloud_spreads_m``), since a collapsed
+    cloud is too small to see.
 
     Args:
         path: PNG to write (``map_size_in(...) * DPI`` pixels: ``MAP_WIDTH_IN`` wide, as
@@ -118,6 +183,8 @@ def plot_trajectory_map(
         particle_poses: ``(N, 3)`` final particle poses, or None.
         particle_landmarks: ``(N, M', 2)`` final particle landmark positions, or None.
         title: figure title.
+        ellipse_label: legend label of the ellipses, saying what they are
+            (``ellipse_label(filter_name)``; default generic).
     """
     walls = _as_array("walls", walls, (4,)).reshape(-1, 4)
     true_landmarks = _as_array("true landmarks", true_landmarks, (2,)).reshape(-1, 2)
@@ -134,13 +201,19 @@ def plot_trajectory_map(
     ax.add_collection(LineCollection(walls.reshape(-1, 2, 2), colors="0.2", linewidths=2.0,
                                      label="walls"))
     if particle_landmarks is not None:
-        pl = _as_array("particle landmarks", particle_landmarks, (2,)).reshape(-1, 2)
+        pl = _as_array("particle landmarks", particle_landmarks, (2,))
+        spreads = cloud_spreads_m(pl)
+        spread = (f"spread median {length_text(float(np.median(spreads)))}, max "
+                  f"{length_text(float(spreads.max()))}") if spreads.size else "no landmark"
+        pl = pl.reshape(-1, 2)
         ax.scatter(pl[:, 0], pl[:, 1], s=2.0, c="tab:purple", alpha=0.25, linewidths=0,
-                   rasterized=True, label="landmark particles")
+                   rasterized=True, label=f"landmark particles\n({spread})")
     if particle_poses is not None:
         pp = _as_array("particle poses", particle_poses, (3,)).reshape(-1, 3)
+        spreads = cloud_spreads_m(pp[:, :2])  # one value: the position cloud's RMS radius
+        spread = length_text(float(spreads[0])) if spreads.size else "n/a"
         ax.scatter(pp[:, 0], pp[:, 1], s=2.0, c="tab:orange", alpha=0.3, linewidths=0,
-                   rasterized=True, label="pose particles")
+                   rasterized=True, label=f"pose particles (spread {spread})")
     ax.plot(true_poses[:, 0], true_poses[:, 1], "-", color="tab:green", lw=1.5, label="true path")
     ax.plot(est_poses[:, 0], est_poses[:, 1], "--", color="tab:blue", lw=1.5,
             label="estimated path")
@@ -150,9 +223,36 @@ def plot_trajectory_map(
                linewidths=1.5, label="true landmarks", zorder=4)
     ax.scatter(landmark_means[:, 0], landmark_means[:, 1], marker="+", s=50, c="tab:red",
                linewidths=1.5, label="estimated landmarks", zorder=5)
+    inside = np.all((landmark_means >= lo) & (landmark_means <= hi), axis=1)
+    outside = ~inside & np.all(np.isfinite(landmark_means), axis=1)
+    notes = []
+    if outside.any():
+        world_lo, world_hi = _world_box(walls, true_landmarks, true_poses)
+        if world_lo is None:  # no true world: distances from the frame
+            world_lo, world_hi = lo, hi
+        far = landmark_means[outside]
+        gap = np.maximum(np.maximum(world_lo - far, far - world_hi), 0.0)
+        farthest = float(np.max(np.linalg.norm(gap, axis=1)))
+        count = int(outside.sum())
+        notes.append(f"{count} estimated landmark{'s' if count != 1 else ''} outside the view, "
+                     f"farthest {farthest:.3g} m from the world")
+        for k, (edge, angle) in enumerate(_edge_markers(far, lo, hi)):
+            ax.plot(edge[0], edge[1], marker=(3, 0, angle), ms=8, color="tab:red", mec="k", mew=0.5,
+                    ls="none", clip_on=False, zorder=6,
+                    label="estimated landmark outside\nthe view (towards it)" if k == 0 else None)
     if len(ellipses):
-        ax.add_collection(LineCollection(ellipses, colors="tab:red", linewidths=0.8, alpha=0.8,
-                                         label="2-sigma ellipses"))
+        extent = np.ptp(ellipses, axis=1)  # (M, 2) width and height of each outline
+        fits = np.all(extent <= hi - lo, axis=1) & np.all(np.isfinite(extent), axis=1)
+        too_big = int(np.sum(inside & ~fits))
+        if too_big:
+            notes.append(f"{too_big} ellipse{'s' if too_big != 1 else ''} larger than the view not drawn")
+        drawn = ellipses[inside & fits]
+        if len(drawn):
+            ax.add_collection(LineCollection(drawn, colors="tab:red", linewidths=0.8, alpha=0.8,
+                                             label=ellipse_label))
+    if not any(h.get_label() == ellipse_label for h in ax.collections) and len(landmark_means):
+        # No ellipse drawn: keep its legend entry, so the reader knows what would be shown.
+        ax.plot([], [], "-", color="tab:red", lw=0.8, alpha=0.8, label=ellipse_label)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
@@ -160,6 +260,9 @@ def plot_trajectory_map(
     ax.set_ylabel("y [m]")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
+    if notes:
+        ax.text(0.01, 0.01, "\n".join(notes), transform=ax.transAxes, ha="left", va="bottom", fontsize=8,
+                zorder=7, bbox={"facecolor": "white", "edgecolor": "0.5", "alpha": 0.85, "pad": 2})
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, markerscale=1.5)
     return _save(fig, path)
 
@@ -173,21 +276,52 @@ def map_size_in(extent_m: np.ndarray) -> tuple[float, float]:
     return MAP_WIDTH_IN, round(min(max(height, lo), hi) * DPI) / DPI
 
 
-def _map_limits(walls, true_landmarks, true_poses, est_poses, landmark_means) -> tuple[np.ndarray, np.ndarray]:
-    """Frame the true world; estimates flung far outside widen it by at most the world's size."""
-    world = np.concatenate([walls.reshape(-1, 2), true_landmarks, true_poses[:, :2]])
-    world = world[np.all(np.isfinite(world), axis=1)]
+def _finite_rows(points: np.ndarray) -> np.ndarray:
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return points[np.all(np.isfinite(points), axis=1)]
+
+
+def _world_box(walls, true_landmarks, true_poses) -> tuple[np.ndarray, np.ndarray] | tuple[None, None]:
+    """Bounding box of the true world (walls, true landmarks, true path), or ``(None, None)``."""
+    world = _finite_rows(np.concatenate([walls.reshape(-1, 2), true_landmarks.reshape(-1, 2),
+                                         true_poses[:, :2]]))
     if len(world) == 0:
+        return None, None
+    return world.min(axis=0), world.max(axis=0)
+
+
+def _map_limits(walls, true_landmarks, true_poses, est_poses, landmark_means) -> tuple[np.ndarray, np.ndarray]:
+    """The map's frame ``(lo, hi)``: the true world and the estimated path, 5 % padded.
+
+    The estimated path widens the world's box by at most the world's size a side, the
+    estimated landmarks by at most ``ESTIMATE_WIDEN`` of it: an estimate flung far away
+    (an inverse-depth point at 1000 m) must not shrink the world to a corner.
+    """
+    lo, hi = _world_box(walls, true_landmarks, true_poses)
+    if lo is None:
         return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-    lo, hi = world.min(axis=0), world.max(axis=0)
     size = np.maximum(hi - lo, 1.0)
-    est = np.concatenate([est_poses[:, :2], landmark_means])
-    est = est[np.all(np.isfinite(est), axis=1)]
-    if len(est):
-        lo = np.maximum(np.minimum(lo, est.min(axis=0)), lo - size)
-        hi = np.minimum(np.maximum(hi, est.max(axis=0)), hi + size)
+    for points, widen in ((est_poses[:, :2], 1.0), (landmark_means, ESTIMATE_WIDEN)):
+        est = _finite_rows(points)
+        if len(est):
+            lo, hi = (np.maximum(np.minimum(lo, est.min(axis=0)), lo - widen * size),
+                      np.minimum(np.maximum(hi, est.max(axis=0)), hi + widen * size))
     pad = 0.05 * np.maximum(hi - lo, 1.0)
     return lo - pad, hi + pad
+
+
+def _edge_markers(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """For points outside the frame ``[lo, hi]``: where the ray from the frame's centre to
+    each point leaves the frame (just inside it), and the angle in degrees of a triangle
+    marker (``(3, 0, angle)``, apex up at 0) pointing along that ray."""
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * 0.98
+    out = []
+    for p in np.asarray(points, dtype=np.float64).reshape(-1, 2):
+        d = p - centre
+        with np.errstate(divide="ignore"):
+            t = np.min(np.where(np.abs(d) > 0, half / np.abs(d), np.inf))
+        out.append((centre + min(t, 1.0) * d, float(np.degrees(np.arctan2(d[1], d[0]))) - 90.0))
+    return out
 
 
 @dataclass(frozen=True)

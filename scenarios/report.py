@@ -627,6 +627,7 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
             landmark_means=episode.map_means, landmark_covs=episode.map_covs,
             particle_poses=episode.particle_pose, particle_landmarks=episode.particle_landmarks,
             title=f"{display_name(row['scenario'])} / {row['filter']} / seed {row['seed']}: final map",
+            ellipse_label=plots.ellipse_label(row["filter"]),
         ))
     for name, by_filter in by_scenario.items():
         paths.append(plots.plot_time_series(

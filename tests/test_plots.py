@@ -96,3 +96,78 @@ def test_comparison_png_and_label_check(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="1 scenario labels for 2 scenarios"):
         plots.plot_comparison(tmp_path / "d.png", values, scenarios=["A", "B"], filters=["f"],
                               ylabel="y", title="t", scenario_labels=["A"])
+
+
+def _capture_figures(monkeypatch: pytest.MonkeyPatch) -> list:
+    """Keep every figure the plot functions save, to read its texts and legend."""
+    figures = []
+    save = plots._save
+
+    def keep(fig, path):
+        figures.append(fig)
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figures
+
+
+_BOX = np.array([[0.0, 0.0, 10.0, 0.0], [10.0, 0.0, 10.0, 10.0], [10.0, 10.0, 0.0, 10.0], [0.0, 10.0, 0.0, 0.0]])
+
+
+def test_a_far_estimated_landmark_does_not_shrink_the_world() -> None:
+    t = np.linspace(1.0, 9.0, 10)
+    poses = np.column_stack([t, t, np.zeros_like(t)])
+    means = np.array([[5.0, 5.0], [1003.0, 5.0], [5.0, -400.0]])
+    lo, hi = plots._map_limits(_BOX, np.array([[5.0, 10.0]]), poses, poses, means)
+    # The 10 m world fills >= 60 % of the frame on each axis (it was 32 %: widened by its size a side).
+    assert np.all(10.0 / (hi - lo) >= 0.6)
+    assert np.all(lo >= -2.5 - 0.75) and np.all(hi <= 12.5 + 0.75)  # 25 % a side, 5 % padding
+    # An estimated landmark a little outside the world still widens the frame to show it.
+    lo2, hi2 = plots._map_limits(_BOX, np.zeros((0, 2)), poses, poses, np.array([[11.5, 5.0]]))
+    assert hi2[0] > 11.5 and hi2[1] < 10.6
+
+
+def test_map_marks_and_counts_landmarks_outside_the_view(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    t = np.linspace(1.0, 9.0, 10)
+    poses = np.column_stack([t, t, np.zeros_like(t)])
+    means = np.array([[5.0, 5.0], [1013.0, 5.0], [5.0, -30.0]])
+    covs = np.stack([np.eye(2) * 0.01, np.eye(2) * 1e4, np.eye(2) * 0.01])  # the far one: a 400 m ellipse
+    plots.plot_trajectory_map(tmp_path / "m.png", walls=_BOX, true_landmarks=np.array([[5.0, 10.0]]),
+                              true_poses=poses, est_poses=poses, landmark_means=means, landmark_covs=covs,
+                              title="far")
+    ax = figures[-1].axes[0]
+    texts = [t.get_text() for t in ax.texts]
+    assert "2 estimated landmarks outside the view, farthest 1e+03 m from the world" in texts
+    # One edge triangle per outside landmark, inside the frame and pointing at its landmark.
+    edge = [line for line in ax.lines if isinstance(line.get_marker(), tuple)]
+    assert len(edge) == 2
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    xy = np.array([line.get_xydata()[0] for line in edge])
+    assert np.all((xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1))
+    assert xy[0, 0] > 0.95 * x1 and xy[1, 1] < 0.95 * y0  # right edge (x = 1013), bottom edge (y = -30)
+    # Only the inside landmark's ellipse is drawn: none slashes across the frame.
+    (ellipses,) = [c for c in ax.collections if c.get_label().startswith("2-sigma")]
+    assert len(ellipses.get_segments()) == 1
+
+
+def test_map_ellipse_legend_says_what_the_ellipses_are(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert "particles' landmarks" in plots.ellipse_label("standard")
+    assert plots.ellipse_label("modified-no-pair") == plots.ellipse_label("modified")
+    assert plots.ellipse_label("modified [particles=100]") == plots.ellipse_label("modified")
+    assert "EKF covariance" in plots.ellipse_label("fastslam2")
+    assert plots.ellipse_label("my_pkg.filters:make") == plots.GENERIC_ELLIPSE_LABEL
+    figures = _capture_figures(monkeypatch)
+    rng = np.random.default_rng(0)
+    poses = np.column_stack([np.linspace(1, 9, 5), np.full(5, 5.0), np.zeros(5)])
+    plots.plot_trajectory_map(
+        tmp_path / "m.png", walls=_BOX, true_landmarks=np.array([[5.0, 10.0]]), true_poses=poses, est_poses=poses,
+        landmark_means=np.array([[5.0, 9.9]]), landmark_covs=np.eye(2)[None] * 0.01,
+        particle_poses=poses[-1] + np.column_stack([rng.normal(0.0, 0.003 / np.sqrt(2), (400, 2)), np.zeros(400)]),
+        particle_landmarks=np.full((400, 1, 2), 5.0), title="t", ellipse_label=plots.ellipse_label("fastslam2"))
+    labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
+    assert plots.ellipse_label("fastslam2") in labels
+    # A collapsed cloud cannot be seen: its legend entry gives its size.
+    assert "pose particles (spread 3 mm)" in labels
+    assert "landmark particles\n(spread median 0 m, max 0 m)" in labels
+    assert [plots.length_text(v) for v in (2.5, 0.0123, 3e-7, 0.0)] == ["2.5 m", "12 mm", "3e-07 m", "0 m"]

@@ -401,3 +401,17 @@ def test_the_paired_table_shows_the_scores_asked_for(results: Path) -> None:
     for bad, message in ((["position_rmse_m", "bogus"], "unknown score 'bogus'"), ([], "at least one score")):
         with pytest.raises(ValueError, match=message):
             write_report(results, paired_fields=bad)
+
+
+def test_the_maps_say_what_their_ellipses_are(results: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    labels = {}
+    draw = plots.plot_trajectory_map
+
+    def keep(path, **kwargs):
+        labels[kwargs["title"].split(" / ")[1]] = kwargs["ellipse_label"]
+        return draw(path, **kwargs)
+
+    monkeypatch.setattr(plots, "plot_trajectory_map", keep)
+    write_report(results)
+    assert labels == {"standard": plots.ellipse_label("standard"), "modified": plots.ellipse_label("modified")}
+    assert "particles' landmarks" in labels["standard"]
