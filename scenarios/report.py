@@ -28,7 +28,7 @@ from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
-from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, score_from_log
+from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, LANDMARK_GATE_M, score_from_log
 
 EPISODES_FILE = "episodes.jsonl"
 REPORT_FILE = "report.md"
@@ -52,11 +52,13 @@ class Metric:
     decimals: int
 
 
+#: The landmark RMSE covers only the landmarks matched within the gate: say so where it is shown.
+_LANDMARK_RMSE = f"landmark RMSE, matched within {LANDMARK_GATE_M:g} m [m]"
 ACCURACY = (
     Metric("position_rmse_m", "position RMSE [m]", 3),
     Metric("final_position_error_m", "final position error [m]", 3),
     Metric("heading_rmse_rad", "heading RMSE [rad]", 3),
-    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
+    Metric("landmark_rmse_m", _LANDMARK_RMSE, 3),
     Metric("nees_mean", "pose NEES mean [-]", 2),
     Metric("nees_in_bounds", "NEES in 95 % bounds [share]", 2),
 )
@@ -96,7 +98,10 @@ PAIRED = ("position_rmse_m", "final_position_error_m", "landmark_rmse_m", "map_p
 #: Scores drawn as comparison bar charts (one PNG each).
 COMPARED = (
     Metric("position_rmse_m", "position RMSE [m]", 3),
-    Metric("landmark_rmse_m", "landmark RMSE [m]", 3),
+    Metric("landmark_rmse_m", _LANDMARK_RMSE, 3),
+    # Next to the RMSE: a map of many copies of each landmark scores a low RMSE (its best
+    # copy is matched), and its precision shows the copies.
+    Metric("map_precision", "map precision [share]", 2),
     Metric("association_accuracy", "association accuracy [share]", 2),
     Metric("revisit_recognition", "revisit recognition [share]", 2),
     Metric("ess_ratio_mean", "ESS/N mean [-]", 3),

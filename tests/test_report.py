@@ -135,8 +135,8 @@ def test_report_tables_plots_and_determinism(results: Path) -> None:
     # The failed episode is listed with its error, the pipe escaped for Markdown.
     assert "RuntimeError: weights \\| all NaN" in text
     assert "| 1/1 |" in text  # the lone modified episode collapsed
-    compared = ("position_rmse_m", "landmark_rmse_m", "association_accuracy", "ess_ratio_mean",
-                "landmark_diversity_final")
+    compared = ("position_rmse_m", "landmark_rmse_m", "map_precision", "association_accuracy",
+                "ess_ratio_mean", "landmark_diversity_final")
     pngs = sorted((results / "plots").glob("*.png"))
     names = {p.name for p in pngs}
     assert {f"compare_{f}.png" for f in compared} <= names
@@ -395,7 +395,7 @@ def test_the_paired_table_shows_the_scores_asked_for(results: Path) -> None:
     text = write_report(results, paired_fields=["landmark_rmse_m", "position_rmse_m"]).read_text()
     section = text.split("## Paired differences against modified", 1)[1].split("\n## ", 1)[0]
     header = next(line for line in section.splitlines() if line.startswith("| filter "))
-    assert header == "| filter | landmark RMSE [m] | position RMSE [m] |"
+    assert header == "| filter | landmark RMSE, matched within 1 m [m] | position RMSE [m] |"
     row = next(line for line in section.splitlines() if line.startswith("| standard | "))
     assert row.split(" | ")[2].startswith(f"{POS_RMSE[0] - 0.25:+.3f}")
     for bad, message in ((["position_rmse_m", "bogus"], "unknown score 'bogus'"), ([], "at least one score")):
@@ -415,3 +415,18 @@ def test_the_maps_say_what_their_ellipses_are(results: Path, monkeypatch: pytest
     write_report(results)
     assert labels == {"standard": plots.ellipse_label("standard"), "modified": plots.ellipse_label("modified")}
     assert "particles' landmarks" in labels["standard"]
+
+
+def test_the_landmark_rmse_is_read_with_the_map_precision(results: Path) -> None:
+    from scenarios.report import ACCURACY, COMPARED
+
+    # The RMSE covers only the landmarks matched within 1 m, so a map of duplicates scores
+    # well: the header says so, and the precision chart stands next to the RMSE chart.
+    fields = [m.field for m in COMPARED]
+    assert fields[fields.index("landmark_rmse_m") + 1] == "map_precision"
+    for metrics in (ACCURACY, COMPARED):
+        (rmse,) = [m for m in metrics if m.field == "landmark_rmse_m"]
+        assert rmse.header == "landmark RMSE, matched within 1 m [m]"
+    text = write_report(results).read_text()
+    assert "| landmark RMSE, matched within 1 m [m] |" in text
+    assert "(plots/compare_map_precision.png)" in text
