@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 #: Dots per inch of every PNG; figure sizes below are in inches, so pixels = inches * DPI.
@@ -423,11 +424,46 @@ def _ragged_nanmean(curves: Sequence[np.ndarray]) -> np.ndarray:
 
 @dataclass(frozen=True)
 class BarValue:
-    """One bar of the comparison chart: a mean and its 95 % CI half-width (None if undefined)."""
+    """One bar of the comparison chart.
+
+    Attributes:
+        mean: the mean over the episodes (None if undefined).
+        ci_half_width: its 95 % CI half-width (None if undefined, ``n < 2``).
+        n: number of episodes with a value.
+        values: those episodes' values, drawn as dots on the bar (empty: no dots).
+    """
 
     mean: float | None
     ci_half_width: float | None
     n: int
+    values: tuple[float, ...] = ()
+
+
+#: Share of the data's span added above and below it on a comparison chart's y axis.
+_COMPARISON_MARGIN = 0.08
+
+
+def comparison_ylim(values: Mapping[tuple[str, str], BarValue],
+                    domain: tuple[float | None, float | None] = (None, None)) -> tuple[float, float]:
+    """The y range of a comparison chart: the means, the episodes' values and the bars'
+    base 0, with a margin, cut to ``domain`` (``(0, 1)`` for a share, ``(0, None)`` for a
+    non-negative score). The CI whiskers do not widen it: at ``n = 2`` (t = 12.7) they
+    would run far past the quantity's range and squash the bars."""
+    data = [0.0]
+    for bar in values.values():
+        if bar.mean is not None and np.isfinite(bar.mean):
+            data.append(float(bar.mean))
+        data.extend(float(v) for v in bar.values if np.isfinite(v))
+    lo, hi = min(data), max(data)
+    span = hi - lo if hi > lo else max(abs(hi), 1.0)
+    lo = lo - _COMPARISON_MARGIN * span if lo < 0.0 else 0.0
+    hi = hi + _COMPARISON_MARGIN * span if hi > 0.0 or lo == 0.0 else 0.0
+    d_lo, d_hi = domain
+    if d_lo is not None:
+        lo = max(lo, float(d_lo))
+    if d_hi is not None:
+        hi = min(hi, float(d_hi))
+    return lo, hi
 
 
 def plot_comparison(
@@ -439,11 +475,17 @@ def plot_comparison(
     ylabel: str,
     title: str,
     scenario_labels: Sequence[str] | None = None,
+    domain: tuple[float | None, float | None] = (None, None),
 ) -> Path:
-    """Grouped bars: one group per scenario, one bar per filter, 95 % CI error bars.
+    """Grouped bars: one group per scenario, one bar per filter, 95 % CI error bars, and
+    each episode's value as a dot on its bar.
 
-    A bar with ``n = 1`` has no error bar (its CI is undefined) and is hatched; a missing
-    or undefined mean leaves a gap labelled ``n/a``.
+    The y range is ``comparison_ylim``: the data and the valid ``domain``, not the
+    whiskers; a whisker that runs past it is cut at the axis and ends in an arrowhead.
+    The number of episodes is in the title when every bar has the same, else under each
+    bar. A bar with ``n = 1`` has no error bar (its CI is undefined) and is hatched; a
+    missing or undefined mean leaves a gap labelled ``n/a``. The legend's room follows
+    from its longest label (below the axes if it would leave the bars too little).
 
     Args:
         path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels).
@@ -453,6 +495,7 @@ def plot_comparison(
         ylabel: y-axis label, with units.
         title: figure title.
         scenario_labels: tick labels of the groups (default: the scenario keys).
+        domain: ``(low, high)`` bounds of the quantity (None: unbounded), e.g. ``(0, 1)``.
     """
     labels = list(scenarios if scenario_labels is None else scenario_labels)
     if len(labels) != len(scenarios):
@@ -461,30 +504,97 @@ def plot_comparison(
     ax = fig.add_subplot(1, 1, 1)
     width = 0.8 / max(len(filters), 1)
     x = np.arange(len(scenarios), dtype=np.float64)
-    any_single = False
+    shown = {key: bar for key, bar in values.items()
+             if key[0] in scenarios and key[1] in filters}
+    y_lo, y_hi = comparison_ylim(shown, domain)
+    drawn = [bar for bar in shown.values() if bar.mean is not None and np.isfinite(bar.mean)]
+    ns = {bar.n for bar in drawn}
+    any_single = any_clipped = any_dots = False
     for index, name in enumerate(filters):
         offsets = x - 0.4 + width * (index + 0.5)
         for pos, scenario in zip(offsets, scenarios):
             bar = values.get((scenario, name))
             if bar is None or bar.mean is None or not np.isfinite(bar.mean):
-                ax.text(pos, 0.0, "n/a", ha="center", va="bottom", fontsize=7, rotation=90)
+                ax.text(pos, max(y_lo, 0.0), "n/a", ha="center", va="bottom", fontsize=7, rotation=90)
                 continue
             single = bar.ci_half_width is None
             any_single |= single
             ax.bar(pos, bar.mean, width=width * 0.95, color=colour_for(index),
-                   hatch="//" if single else None, edgecolor="k", linewidth=0.5,
-                   yerr=None if single else bar.ci_half_width, capsize=3,
-                   error_kw={"elinewidth": 1.0})
+                   hatch="//" if single else None, edgecolor="k", linewidth=0.5)
+            if not single:
+                any_clipped |= _whisker(ax, pos, bar.mean, bar.ci_half_width, (y_lo, y_hi))
+            dots = np.array([v for v in bar.values if np.isfinite(v)], dtype=np.float64)
+            if dots.size:
+                any_dots = True
+                spread = np.linspace(-0.22, 0.22, dots.size) * width if dots.size > 1 else np.zeros(1)
+                ax.scatter(pos + spread, np.clip(dots, y_lo, y_hi), s=14, c="k", edgecolors="white",
+                           linewidths=0.5, zorder=4, clip_on=False)
+            if len(ns) > 1:
+                ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center", va="bottom", fontsize=7,
+                        rotation=90, zorder=5, bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8,
+                                                     "pad": 1})
     handles = [Patch(facecolor=colour_for(i), edgecolor="k", label=name) for i, name in enumerate(filters)]
+    if any_dots:
+        handles.append(Line2D([], [], ls="none", marker="o", ms=4, mfc="k", mec="white", mew=0.5,
+                              label="one episode (seed)"))
+    if any_clipped:
+        handles.append(Line2D([], [], color="k", lw=1.0, marker="^", ms=5,
+                              label="CI cut at the axis"))
     if any_single:
         handles.append(Patch(facecolor="white", hatch="//", edgecolor="k", label="CI undefined (n < 2)"))
-    ax.axhline(0.0, color="k", lw=0.5)
+    if y_lo < 0.0 < y_hi:
+        ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_ylim(y_lo, y_hi)
     ax.set_xticks(x)
     ax.set_xticklabels(labels)
     ax.set_xlabel("scenario")
     ax.set_ylabel(ylabel)
-    ax.set_title(title + "  (mean, 95 % CI over seeds)")
+    n_text = "; n per bar" if len(ns) > 1 else ""
+    if len(ns) == 1:
+        (n,) = ns
+        n_text = f"; n = {n} seed{'s' if n != 1 else ''}"
+    ax.set_title(title + f"  (mean, 95 % CI over seeds{n_text})")
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
-    fig.subplots_adjust(left=0.1, right=0.78, bottom=0.12, top=0.9)
+    _legend_beside(fig, ax, handles, top=0.9, bottom=0.12, left=0.1)
     return _save(fig, path)
+
+
+def _whisker(ax, pos: float, mean: float, half: float, ylim: tuple[float, float]) -> bool:
+    """Draw the CI whisker ``mean ± half`` cut to ``ylim``: a cap at an end inside it, an
+    arrowhead at an end cut off. Returns whether an end was cut."""
+    lo, hi = mean - half, mean + half
+    y0, y1 = max(lo, ylim[0]), min(hi, ylim[1])
+    cut = False
+    if y1 > y0:
+        ax.plot([pos, pos], [y0, y1], color="k", lw=1.0, zorder=3, clip_on=False)
+    for end, inside, marker in ((lo, lo >= ylim[0], "v"), (hi, hi <= ylim[1], "^")):
+        if inside:
+            ax.plot(pos, end, marker="_", ms=7, mew=1.0, color="k", zorder=3)
+        else:
+            cut = True
+            ax.plot(pos, ylim[0] if marker == "v" else ylim[1], marker=marker, ms=5, color="k",
+                    zorder=3, clip_on=False)
+    return cut
+
+
+def _legend_beside(fig: Figure, ax, handles, *, top: float, bottom: float, left: float) -> None:
+    """Put the legend right of ``ax`` and make room for its longest label; if that would
+    leave the axes under half the figure's width, put it below the axes instead."""
+    renderer = fig.canvas.get_renderer()
+    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                       borderaxespad=0.0)
+    width_in = legend.get_window_extent(renderer).width / fig.dpi
+    right = 1.0 - (width_in + 0.15) / fig.get_figwidth()
+    if right - left >= 0.5:
+        fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
+        return
+    legend.remove()
+    widest = 0.0
+    for handle in handles:
+        one = ax.legend(handles=[handle], fontsize=8)
+        widest = max(widest, one.get_window_extent(renderer).width / fig.dpi)
+        one.remove()
+    ncol = max(1, int((fig.get_figwidth() - 0.3) // (widest + 0.1)))
+    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), fontsize=8, ncol=ncol)
+    height = legend.get_window_extent(renderer).height / fig.dpi / fig.get_figheight()
+    fig.subplots_adjust(left=left, right=0.97, bottom=bottom + height, top=top)

@@ -45,11 +45,13 @@ SCORE_FIELDS = ACCURACY_FIELDS + IMPOVERISHMENT_FIELDS + COST_FIELDS
 
 @dataclass(frozen=True)
 class Metric:
-    """A score shown in the report: its record field, column header (with units), decimals."""
+    """A score shown in the report: its record field, column header (with units), decimals,
+    and the bounds of its values (None: unbounded) that cut a chart's axis."""
 
     field: str
     header: str
     decimals: int
+    domain: tuple[float | None, float | None] = (None, None)
 
 
 #: The landmark RMSE covers only the landmarks matched within the gate: say so where it is shown.
@@ -95,17 +97,18 @@ METRICS = {m.field: m for m in (*ACCURACY, *MAPPING, *IMPOVERISHMENT, *COST)}
 PAIRED = ("position_rmse_m", "final_position_error_m", "landmark_rmse_m", "map_precision", "association_accuracy",
           "ess_ratio_mean", "landmark_diversity_mean", "landmark_diversity_final", "ancestry_depth_mean_s",
           "spread_to_error")
-#: Scores drawn as comparison bar charts (one PNG each).
+_SHARE, _NON_NEGATIVE = (0.0, 1.0), (0.0, None)
+#: Scores drawn as comparison bar charts (one PNG each), with their values' bounds.
 COMPARED = (
-    Metric("position_rmse_m", "position RMSE [m]", 3),
-    Metric("landmark_rmse_m", _LANDMARK_RMSE, 3),
+    Metric("position_rmse_m", "position RMSE [m]", 3, _NON_NEGATIVE),
+    Metric("landmark_rmse_m", _LANDMARK_RMSE, 3, _NON_NEGATIVE),
     # Next to the RMSE: a map of many copies of each landmark scores a low RMSE (its best
     # copy is matched), and its precision shows the copies.
-    Metric("map_precision", "map precision [share]", 2),
-    Metric("association_accuracy", "association accuracy [share]", 2),
-    Metric("revisit_recognition", "revisit recognition [share]", 2),
-    Metric("ess_ratio_mean", "ESS/N mean [-]", 3),
-    Metric("landmark_diversity_final", "landmark diversity final [-]", 3),
+    Metric("map_precision", "map precision [share]", 2, _SHARE),
+    Metric("association_accuracy", "association accuracy [share]", 2, _SHARE),
+    Metric("revisit_recognition", "revisit recognition [share]", 2, _SHARE),
+    Metric("ess_ratio_mean", "ESS/N mean [-]", 3, _SHARE),
+    Metric("landmark_diversity_final", "landmark diversity final [-]", 3, _SHARE),
 )
 
 
@@ -577,21 +580,26 @@ def file_stems(names: Iterable[str], shorten: bool = False) -> dict[str, str]:
     return stems
 
 
-def _comparison_plots(summaries: Sequence[GroupSummary], out_dir: Path) -> list[Path]:
+def _comparison_plots(summaries: Sequence[GroupSummary], rows: Sequence[Mapping], out_dir: Path) -> list[Path]:
+    """One bar chart per ``COMPARED`` score; each bar carries its ok episodes' values."""
     scenarios = sorted({s.scenario for s in summaries})
     filters = sorted({s.filter for s in summaries})
+    ok: dict[tuple[str, str], list[Mapping]] = {}
+    for row in sorted((r for r in rows if r["status"] == "ok"), key=lambda r: r["seed"]):
+        ok.setdefault((row["scenario"], row["filter"]), []).append(row)
     paths = []
     for metric in COMPARED:
-        values = {
-            (s.scenario, s.filter): plots.BarValue(
-                s.scores[metric.field].mean, s.scores[metric.field].ci_half_width,
-                s.scores[metric.field].n)
-            for s in summaries
-        }
+        values = {}
+        for s in summaries:
+            score = s.scores[metric.field]
+            episodes = [r.get(metric.field) for r in ok.get((s.scenario, s.filter), [])]
+            finite = tuple(float(v) for v in episodes
+                           if v not in (None, "") and math.isfinite(float(v)))
+            values[(s.scenario, s.filter)] = plots.BarValue(score.mean, score.ci_half_width, score.n, finite)
         paths.append(plots.plot_comparison(
             out_dir / f"compare_{metric.field}.png", values, scenarios=scenarios,
             filters=filters, ylabel=metric.header, title=metric.header.split(" [")[0],
-            scenario_labels=[display_name(name) for name in scenarios]))
+            scenario_labels=[display_name(name) for name in scenarios], domain=metric.domain))
     return paths
 
 
@@ -678,7 +686,7 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
     # Bars need at least one ok episode; an all-failed folder gets its tables only.
-    compare_paths = _comparison_plots(summaries, plot_dir) if any(s.seeds_ok for s in summaries) else []
+    compare_paths = _comparison_plots(summaries, rows, plot_dir) if any(s.seeds_ok for s in summaries) else []
     episode_paths, notes = _episode_plots(results_dir, rows, plot_dir)
 
     n_ok = sum(1 for r in rows if r["status"] == "ok")

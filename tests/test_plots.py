@@ -171,3 +171,52 @@ def test_map_ellipse_legend_says_what_the_ellipses_are(tmp_path: Path, monkeypat
     assert "pose particles (spread 3 mm)" in labels
     assert "landmark particles\n(spread median 0 m, max 0 m)" in labels
     assert [plots.length_text(v) for v in (2.5, 0.0123, 3e-7, 0.0)] == ["2.5 m", "12 mm", "3e-07 m", "0 m"]
+
+
+def test_comparison_axis_follows_the_data_and_domain_not_a_huge_ci(tmp_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    # n = 2: t = 12.7, so the CI of two shares 0.80 and 0.96 runs from -0.14 to 1.9.
+    share = {("A", "f"): plots.BarValue(0.88, 12.706 * 0.08, 2, (0.80, 0.96)),
+             ("A", "g"): plots.BarValue(0.50, 0.05, 2, (0.48, 0.52))}
+    plots.plot_comparison(tmp_path / "s.png", share, scenarios=["A"], filters=["f", "g"],
+                          ylabel="association accuracy [share]", title="association accuracy", domain=(0.0, 1.0))
+    ax = figures[-1].axes[0]
+    lo, hi = ax.get_ylim()
+    assert 0.0 <= lo and hi <= 1.0 and hi >= 0.96
+    # Each episode is a dot on its bar; n is on the figure; the cut whisker is marked.
+    dots = np.concatenate([c.get_offsets() for c in ax.collections if len(c.get_offsets())])
+    np.testing.assert_allclose(sorted(dots[:, 1]), [0.48, 0.52, 0.80, 0.96])
+    assert "n = 2 seeds" in ax.get_title()
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "CI cut at the axis" in labels and "one episode (seed)" in labels
+    # A non-negative score: the axis stops at 0 and at the data (plus a margin), not at the CI.
+    rmse = {("A", "f"): plots.BarValue(0.12, 0.78, 2, (0.06, 0.18))}
+    plots.plot_comparison(tmp_path / "r.png", rmse, scenarios=["A"], filters=["f"], ylabel="landmark RMSE [m]",
+                          title="landmark RMSE", domain=(0.0, None))
+    lo, hi = figures[-1].axes[0].get_ylim()
+    assert lo == 0.0 and 0.18 < hi < 0.25
+    assert plots.comparison_ylim(rmse) == (0.0, pytest.approx(0.18 * 1.08))
+    # Different n per bar: written under each bar instead of in the title.
+    mixed = {("A", "f"): plots.BarValue(1.0, 0.5, 3, (0.5, 1.0, 1.5)), ("A", "g"): plots.BarValue(2.0, None, 1, (2.0,))}
+    plots.plot_comparison(tmp_path / "m.png", mixed, scenarios=["A"], filters=["f", "g"], ylabel="y [m]", title="y")
+    ax = figures[-1].axes[0]
+    assert {"n=3", "n=1"} <= {t.get_text() for t in ax.texts} and "n = " not in ax.get_title()
+
+
+def test_comparison_legend_makes_room_for_long_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    for names in (["modified", "modified-no-map-management", "standard"],
+                  [f"a-very-long-filter-name-number-{i} [particles=100, overrides=x=1]" for i in range(6)]):
+        values = {("A", n): plots.BarValue(0.5, 0.1, 3, (0.4, 0.5, 0.6)) for n in names}
+        plots.plot_comparison(tmp_path / "c.png", values, scenarios=["A"], filters=names, ylabel="y [m]", title="y")
+        fig = figures[-1]
+        renderer = fig.canvas.get_renderer()
+        legend = fig.axes[0].get_legend() or fig.legends[0]
+        box = legend.get_window_extent(renderer)
+        width, height = fig.get_size_inches() * fig.dpi
+        assert 0 <= box.x0 and box.x1 <= width and 0 <= box.y0 and box.y1 <= height
+        # The legend does not overlap the axes.
+        axes_box = fig.axes[0].get_window_extent(renderer)
+        assert box.x0 >= axes_box.x1 or box.y1 <= axes_box.y0
+        assert {t.get_text() for t in legend.get_texts()} >= set(names)

@@ -430,3 +430,21 @@ def test_the_landmark_rmse_is_read_with_the_map_precision(results: Path) -> None
     text = write_report(results).read_text()
     assert "| landmark RMSE, matched within 1 m [m] |" in text
     assert "(plots/compare_map_precision.png)" in text
+
+
+def test_comparison_bars_carry_each_episode_and_the_score_domain(results: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = {}
+    draw = plots.plot_comparison
+
+    def keep(path, values, **kwargs):
+        calls[Path(path).stem] = (values, kwargs)
+        return draw(path, values, **kwargs)
+
+    monkeypatch.setattr(plots, "plot_comparison", keep)
+    write_report(results)
+    values, kwargs = calls["compare_position_rmse_m"]
+    (std,) = [v for (s, f), v in values.items() if f == "standard"]
+    assert std.values == tuple(POS_RMSE.values()) and std.n == 3
+    assert kwargs["domain"] == (0.0, None)
+    assert calls["compare_map_precision"][1]["domain"] == (0.0, 1.0)
