@@ -355,6 +355,28 @@ _SERIES_PANELS = (
     ("landmark_diversity", "landmark diversity [-]"),
     ("ancestry_depth_s", "ancestry depth [s]"),
 )
+#: With more filters than this, each filter is drawn as its mean over seeds with a min-max
+#: band; with this many or fewer, every seed is a thin line under the mean.
+SERIES_SEED_LINES_MAX = 3
+#: ESS/N jumps between resampling steps; its panel shows a centred rolling mean this long.
+ESS_SMOOTHING_S = 1.0
+
+
+def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred rolling mean over ``window`` steps, ignoring NaN; the window shrinks at the
+    ends (so the curve keeps its length) and a step with no finite value stays NaN."""
+    values = np.asarray(values, dtype=np.float64).ravel()
+    if window <= 1 or values.size == 0:
+        return values.copy()
+    finite = np.isfinite(values)
+    total = np.concatenate([[0.0], np.cumsum(np.where(finite, values, 0.0))])
+    count = np.concatenate([[0], np.cumsum(finite)])
+    idx = np.arange(values.size)
+    lo = np.clip(idx - (window - 1) // 2, 0, values.size)
+    hi = np.clip(idx + window // 2 + 1, 0, values.size)
+    n = count[hi] - count[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (total[hi] - total[lo]) / np.maximum(n, 1), np.nan)
 
 
 def plot_time_series(
@@ -366,8 +388,13 @@ def plot_time_series(
 ) -> Path:
     """Errors, ESS/N, landmark diversity and ancestry depth over time, one colour per filter.
 
-    Each seed is a thin line; the thick line is the mean over seeds at each step (over
-    the seeds still running, so episodes of different lengths are fine).
+    The thick line is each filter's mean over seeds at each step (over the seeds still
+    running, so episodes of different lengths are fine). With up to
+    ``SERIES_SEED_LINES_MAX`` filters every seed is also a thin line; with more, a light
+    band spans the seeds' minimum to maximum instead (dozens of seed lines fill the panel
+    solid). ESS/N is smoothed by an ``ESS_SMOOTHING_S`` rolling mean (per seed, before
+    the mean and band) when ``dt_s`` is given; its label says so. The legend is below
+    the panels, in as many columns as its longest label allows.
 
     Args:
         path: PNG to write (``SERIES_SIZE_IN * DPI`` pixels).
@@ -377,30 +404,51 @@ def plot_time_series(
     """
     fig = _new_figure(SERIES_SIZE_IN)
     axes = fig.subplots(len(_SERIES_PANELS), 1, sharex=True)
+    bands = len(series_by_filter) > SERIES_SEED_LINES_MAX
+    window = max(1, int(round(ESS_SMOOTHING_S / dt_s))) if dt_s else 1
+    handles = []
     for index, (name, episodes) in enumerate(series_by_filter.items()):
         colour = colour_for(index)
+        seeds = 0
         for (field, _), ax in zip(_SERIES_PANELS, axes):
             curves = [
                 np.asarray(getattr(ep, field), dtype=np.float64).ravel()
                 for ep in episodes
                 if getattr(ep, field) is not None
             ]
-            for curve in curves:
-                ax.plot(_time_axis(len(curve), dt_s), curve, color=colour, lw=0.6, alpha=0.35)
-            if curves:
-                mean = _ragged_nanmean(curves)
-                ax.plot(_time_axis(len(mean), dt_s), mean, color=colour, lw=1.8,
-                        label=f"{name} (mean of {len(curves)} seed{'s' if len(curves) != 1 else ''})")
+            if not curves:
+                continue
+            if field == "ess_ratio":
+                curves = [rolling_mean(curve, window) for curve in curves]
+            seeds = max(seeds, len(curves))
+            stack = _ragged_stack(curves)
+            t = _time_axis(stack.shape[1], dt_s)
+            if bands:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps
+                    low, high = np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
+                ax.fill_between(t, low, high, color=colour, alpha=0.1, linewidth=0)
+            else:
+                for curve in curves:
+                    ax.plot(_time_axis(len(curve), dt_s), curve, color=colour, lw=0.6, alpha=0.35)
+            ax.plot(t, _ragged_nanmean(curves), color=colour, lw=1.4 if bands else 1.8)
+        handles.append(Line2D([], [], color=colour, lw=1.8,
+                              label=f"{name} ({seeds} seed{'s' if seeds != 1 else ''})"))
     for (field, label), ax in zip(_SERIES_PANELS, axes):
+        if field == "ess_ratio" and window > 1:
+            label += f"\n({ESS_SMOOTHING_S:g} s rolling mean)"
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, alpha=0.3)
         if field in ("ess_ratio", "landmark_diversity"):
             ax.set_ylim(-0.02, 1.02)
     axes[-1].set_xlabel("time [s]" if dt_s else "step [-]")
-    if series_by_filter:
-        axes[0].legend(loc="upper left", fontsize=8)
     axes[0].set_title(title)
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.07, top=0.95, hspace=0.12)
+    if handles:
+        key = ("line: mean over seeds; band: min-max over seeds" if bands
+               else "thick line: mean over seeds; thin lines: each seed")
+        _legend_below(fig, handles, title=key, left=0.1, right=0.97, top=0.95, gap_in=0.55, hspace=0.12)
+    else:
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.07, top=0.95, hspace=0.12)
     return _save(fig, path)
 
 
@@ -409,12 +457,18 @@ def _time_axis(n: int, dt_s: float | None) -> np.ndarray:
     return steps * dt_s if dt_s else steps
 
 
-def _ragged_nanmean(curves: Sequence[np.ndarray]) -> np.ndarray:
-    """Per-step mean over curves of different lengths, ignoring NaN (NaN where none)."""
+def _ragged_stack(curves: Sequence[np.ndarray]) -> np.ndarray:
+    """Curves of different lengths as rows of one array, NaN-padded at the end."""
     length = max(len(c) for c in curves)
     stack = np.full((len(curves), length), np.nan)
     for row, curve in enumerate(curves):
         stack[row, : len(curve)] = curve
+    return stack
+
+
+def _ragged_nanmean(curves: Sequence[np.ndarray]) -> np.ndarray:
+    """Per-step mean over curves of different lengths, ignoring NaN (NaN where none)."""
+    stack = _ragged_stack(curves)
     finite = np.isfinite(stack)
     count = finite.sum(axis=0)
     total = np.where(finite, stack, 0.0).sum(axis=0)
@@ -589,12 +643,21 @@ def _legend_beside(fig: Figure, ax, handles, *, top: float, bottom: float, left:
         fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
         return
     legend.remove()
-    widest = 0.0
-    for handle in handles:
-        one = ax.legend(handles=[handle], fontsize=8)
-        widest = max(widest, one.get_window_extent(renderer).width / fig.dpi)
-        one.remove()
-    ncol = max(1, int((fig.get_figwidth() - 0.3) // (widest + 0.1)))
-    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), fontsize=8, ncol=ncol)
-    height = legend.get_window_extent(renderer).height / fig.dpi / fig.get_figheight()
-    fig.subplots_adjust(left=left, right=0.97, bottom=bottom + height, top=top)
+    _legend_below(fig, handles, left=left, right=0.97, top=top, gap_in=bottom * fig.get_figheight())
+
+
+def _legend_below(fig: Figure, handles, *, title: str | None = None, left: float, right: float, top: float,
+                  gap_in: float, hspace: float | None = None) -> None:
+    """A figure legend along the bottom, in as many columns as its widest entry allows,
+    and the axes raised above it by its height plus ``gap_in`` (ticks and x label)."""
+    renderer = fig.canvas.get_renderer()
+    probe = fig.legend(handles=handles, fontsize=8, ncol=1)
+    widest = max(t.get_window_extent(renderer).width for t in probe.get_texts()) / fig.dpi
+    probe.remove()
+    # Each entry: its handle (~0.45 in) and its text; the frame takes ~0.3 in.
+    ncol = max(1, min(len(handles), int((fig.get_figwidth() - 0.3) // (widest + 0.55))))
+    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.005), fontsize=8, ncol=ncol,
+                        title=title, title_fontsize=8)
+    height_in = legend.get_window_extent(renderer).height / fig.dpi
+    fig.subplots_adjust(left=left, right=right, top=top, bottom=(height_in + gap_in) / fig.get_figheight(),
+                        hspace=hspace)

@@ -220,3 +220,42 @@ def test_comparison_legend_makes_room_for_long_names(tmp_path: Path, monkeypatch
         axes_box = fig.axes[0].get_window_extent(renderer)
         assert box.x0 >= axes_box.x1 or box.y1 <= axes_box.y0
         assert {t.get_text() for t in legend.get_texts()} >= set(names)
+
+
+def test_rolling_mean_is_centred_shrinks_at_the_ends_and_skips_nan() -> None:
+    np.testing.assert_allclose(plots.rolling_mean(np.array([0.0, 3.0, 6.0, 9.0]), 3), [1.5, 3.0, 6.0, 7.5])
+    out = plots.rolling_mean(np.array([np.nan, np.nan, 1.0, np.nan, 3.0]), 3)
+    assert np.isnan(out[0]) and list(out[1:]) == [1.0, 1.0, 2.0, 3.0]
+    np.testing.assert_array_equal(plots.rolling_mean(np.arange(4.0), 1), np.arange(4.0))
+
+
+def test_series_with_many_filters_draw_means_and_bands_with_the_legend_outside(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    rng = np.random.default_rng(2)
+
+    def episode(seed: int) -> plots.EpisodeSeries:
+        t = 400
+        return plots.EpisodeSeries(seed, rng.random(t), rng.random(t), rng.random(t), rng.random(t), rng.random(t))
+
+    by_filter = {f"modified-no-variant-{i}": [episode(s) for s in range(6)] for i in range(9)}
+    plots.plot_time_series(tmp_path / "s.png", by_filter, title="many", dt_s=0.1)
+    fig = figures[-1]
+    axes = fig.axes
+    # One mean line per filter (not 54 seed lines) and one min-max band per filter in every panel.
+    assert all(len(ax.lines) == 9 and len(ax.collections) == 9 for ax in axes)
+    assert "1 s rolling mean" in axes[2].get_ylabel()
+    # The ESS/N curve drawn is the 1 s (10-step) rolling mean of the seeds' mean.
+    mean = plots._ragged_nanmean([plots.rolling_mean(ep.ess_ratio, 10) for ep in by_filter["modified-no-variant-0"]])
+    np.testing.assert_allclose(axes[2].lines[0].get_ydata(), mean)
+    # The legend lies outside every panel (below the lowest), inside the figure.
+    assert all(ax.get_legend() is None for ax in axes)
+    renderer = fig.canvas.get_renderer()
+    box = fig.legends[0].get_window_extent(renderer)
+    lowest = min(ax.get_window_extent(renderer).y0 for ax in axes)
+    assert box.y1 < lowest and box.y0 >= 0 and box.x0 >= 0 and box.x1 <= fig.get_figwidth() * fig.dpi
+    assert len(fig.legends[0].get_texts()) == 9
+
+    # With few filters each seed stays a thin line under the mean.
+    plots.plot_time_series(tmp_path / "f.png", {"a": by_filter["modified-no-variant-0"]}, title="few", dt_s=0.1)
+    assert len(figures[-1].axes[0].lines) == 6 + 1
