@@ -10,10 +10,13 @@ Frames are drawn with OpenCV (BGR, ``FRAME_SIZE_PX``): a header line (episode, s
 time, ESS/N, landmark diversity), the camera strip scaled to the frame's width with the
 detected edge columns (yellow, above) and the true visible landmark columns (green,
 below), and the top-down world: walls, true landmarks (black x), true path (green) and
-robot with its field of view, estimated path (blue), pose particles (orange), landmark
-particles (purple), landmark means (red +) with 2-sigma ellipses. Everything drawn is in
-the world frame (metres): the filter's snapshot is mapped out of the filter frame with
-the true start pose, as the runner does for its log.
+robot with its field of view (light green), estimated path (blue), pose particles
+(orange), landmark particles (purple), landmark means (red +) with 2-sigma ellipses, and
+a colour key under the map naming all of these (and what the ellipses are for the filter:
+``scenarios.plots.ellipse_label``). Everything drawn is in the world frame (metres): the
+filter's snapshot is mapped out of the filter frame with the true start pose, as the
+runner does for its log. With ``--stride K`` every K-th step is drawn, and always the
+last step (the episode's final state, the one its scores describe).
 
 Command line (``bearing-slam video ...``)::
 
@@ -36,7 +39,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import cv2
 import numpy as np
 
-from scenarios.plots import covariance_ellipses
+from scenarios.plots import GENERIC_ELLIPSE_LABEL, covariance_ellipses, ellipse_label as plots_ellipse_label
 from scenarios.scoring import COST_FIELDS
 
 #: Default frame width; the height follows from the panels below.
@@ -44,7 +47,9 @@ FRAME_WIDTH_PX = 960
 HEADER_PX = 28
 STRIP_PX = 96
 MAP_PX = 600
-LEGEND_PX = 22
+#: Height of one row of the colour key under the map; the key takes as many rows as the
+#: frame's width needs (``legend_rows``).
+LEGEND_ROW_PX = 20
 #: Length of the drawn field-of-view rays, metres (the camera's range would clutter the map).
 FOV_RAY_M = 1.5
 FOURCC = "mp4v"
@@ -67,7 +72,8 @@ def frame_size(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
     """``(width, height)`` in pixels of every frame for a given width (even, >= 320)."""
     if int(width_px) != width_px or width_px < 320 or width_px % 2:
         raise ValueError(f"video width_px must be an even integer >= 320, got {width_px!r}")
-    height = HEADER_PX + STRIP_PX * width_px // FRAME_WIDTH_PX + MAP_PX * width_px // FRAME_WIDTH_PX + LEGEND_PX
+    height = (HEADER_PX + STRIP_PX * width_px // FRAME_WIDTH_PX + MAP_PX * width_px // FRAME_WIDTH_PX
+              + legend_height_px(width_px))
     return int(width_px), int(height + height % 2)
 
 
@@ -310,23 +316,66 @@ def _draw_map(view: WorldView, state: FrameState, hfov_rad: float) -> np.ndarray
     return img
 
 
-_LEGEND = (("true path, robot", _TRUE), ("estimate", _EST), ("pose particles", _POSE_PARTICLE),
-           ("landmark particles", _LANDMARK_PARTICLE), ("map mean, 2-sigma", _MAP), ("true landmarks", _BLACK),
-           ("edges (strip)", _DETECTION))
+_LEGEND_FONT, _LEGEND_SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.38
 
 
-def _draw_legend(width_px: int, px_per_m: float) -> np.ndarray:
-    """The colour key in one row, and a 1 m scale bar at its right end."""
-    img = np.full((LEGEND_PX, width_px, 3), 255, dtype=np.uint8)
-    x, cy = 8, LEGEND_PX // 2
-    for label, colour in _LEGEND:
+def legend_entries(ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> tuple[tuple[str, tuple[int, int, int]], ...]:
+    """The colour key: ``(label, BGR colour)`` of everything drawn. ``ellipse_label`` says
+    what the 2-sigma ellipses are (``scenarios.plots.ellipse_label(filter)``)."""
+    ellipses = " ".join(ellipse_label.split()).replace("2-sigma ellipses:", "2-sigma =")
+    return (("true path, robot", _TRUE), ("true visible landmarks (ticks under the strip)", _TRUE),
+            ("field of view", _FOV), ("estimate", _EST), ("pose particles", _POSE_PARTICLE),
+            ("landmark particles", _LANDMARK_PARTICLE), (f"map means, {ellipses}", _MAP),
+            ("true landmarks", _BLACK), ("detected edges (ticks over the strip)", _DETECTION))
+
+
+#: The legend every frame of a width makes room for: the longest ellipse label.
+_WIDEST_LEGEND = max((legend_entries(plots_ellipse_label(name)) for name in ("standard", "fastslam2", "?")),
+                     key=lambda entries: sum(len(label) for label, _ in entries))
+
+
+def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px: int) -> list[tuple[int, int]]:
+    """``(row, x)`` of each entry's swatch, filling rows left to right."""
+    out, row, x = [], 0, 8
+    for label, _ in entries:
+        advance = 22 + cv2.getTextSize(label, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
+        if x > 8 and x + advance - 8 > width_px:
+            row, x = row + 1, 8
+        out.append((row, x))
+        x += advance
+    return out
+
+
+def legend_rows(width_px: int) -> int:
+    """Rows of the colour key in a frame of this width (room for the longest key)."""
+    return _legend_layout(_WIDEST_LEGEND, int(width_px))[-1][0] + 1
+
+
+def legend_height_px(width_px: int) -> int:
+    """Height of the colour key under the map in a frame of this width."""
+    return LEGEND_ROW_PX * legend_rows(width_px) + 2
+
+
+def _draw_legend(width_px: int, px_per_m: float, ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> np.ndarray:
+    """The colour key in rows, and a 1 m scale bar at the right end of the last row."""
+    entries = legend_entries(ellipse_label)
+    img = np.full((legend_height_px(width_px), width_px, 3), 255, dtype=np.uint8)
+    layout = _legend_layout(entries, width_px)
+    end = 8
+    for (label, colour), (row, x) in zip(entries, layout):
+        cy = LEGEND_ROW_PX * row + LEGEND_ROW_PX // 2 + 1
         cv2.rectangle(img, (x, cy - 5), (x + 10, cy + 5), colour, -1)
-        cv2.putText(img, label, (x + 14, cy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _BLACK, 1, cv2.LINE_AA)
-        x += 22 + cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.38, 1)[0][0]
+        cv2.putText(img, label, (x + 14, cy + 4), _LEGEND_FONT, _LEGEND_SCALE, _BLACK, 1, cv2.LINE_AA)
+        if row == layout[-1][0]:
+            end = x + 22 + cv2.getTextSize(label, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
     bar = int(round(px_per_m))
-    if x + 40 + bar < width_px:
+    rows = legend_rows(width_px)
+    cy = LEGEND_ROW_PX * (rows - 1) + LEGEND_ROW_PX // 2 + 1
+    if layout[-1][0] < rows - 1:
+        end = 8  # the key is shorter than the longest: the last row is free
+    if end + 40 + bar < width_px:
         cv2.line(img, (width_px - 10 - bar, cy), (width_px - 10, cy), _BLACK, 2)
-        cv2.putText(img, "1 m", (width_px - 40 - bar, cy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _BLACK, 1, cv2.LINE_AA)
+        cv2.putText(img, "1 m", (width_px - 40 - bar, cy + 4), _LEGEND_FONT, _LEGEND_SCALE, _BLACK, 1, cv2.LINE_AA)
     return img
 
 
@@ -345,10 +394,11 @@ def _draw_strip(state: FrameState, width_px: int, height_px: int) -> np.ndarray:
 
 
 def render_frame(view: WorldView, state: FrameState, caption: str, *, width_px: int = FRAME_WIDTH_PX,
-                 hfov_rad: float) -> np.ndarray:
+                 hfov_rad: float, ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> np.ndarray:
     """One video frame: header, camera strip, top-down map, legend; ``(height, width, 3)`` BGR uint8.
 
-    ``view`` must have been fitted to the map panel of this width (``map_panel_px``).
+    ``view`` must have been fitted to the map panel of this width (``map_panel_px``);
+    ``ellipse_label`` says in the legend what the 2-sigma ellipses are.
     """
     width, height = frame_size(width_px)
     strip_h = STRIP_PX * width // FRAME_WIDTH_PX
@@ -365,14 +415,14 @@ def render_frame(view: WorldView, state: FrameState, caption: str, *, width_px: 
                          f"{map_panel_px(width)} of a {width}-wide frame")
     top = HEADER_PX + strip_h
     frame[top:top + panel.shape[0]] = panel
-    frame[top + panel.shape[0]:] = _draw_legend(width, view.px_per_m)
+    frame[top + panel.shape[0]:] = _draw_legend(width, view.px_per_m, ellipse_label)
     return frame
 
 
 def map_panel_px(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
     """``(width, height)`` of the top-down panel in a frame of this width."""
     width, height = frame_size(width_px)
-    return width, height - HEADER_PX - STRIP_PX * width // FRAME_WIDTH_PX - LEGEND_PX
+    return width, height - HEADER_PX - STRIP_PX * width // FRAME_WIDTH_PX - legend_height_px(width)
 
 
 # --------------------------------------------------------------------------- replay
@@ -381,25 +431,34 @@ def map_panel_px(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
 class EpisodeRecorder:
     """The ``run_episode`` observer that draws and writes one frame per kept step.
 
+    Every ``stride``-th step is drawn as it happens; ``finish()``, called after the
+    episode, draws the last step if the stride skipped it (the episode's final state,
+    the one its scores describe, is always in the video).
+
     Args:
         sink: the open video.
         view: the world fitted to the map panel.
         camera: the env's ``CameraModel`` (field of view of the drawn rays).
         dt_s: env step length, seconds.
         caption: header text naming the episode.
-        stride: keep every ``stride``-th step (step 0 always).
+        stride: keep every ``stride``-th step (step 0 and the last step always).
         width_px: frame width.
+        ellipse_label: what the map's 2-sigma ellipses are, for the legend
+            (``scenarios.plots.ellipse_label(filter)``).
     """
 
     def __init__(self, sink: VideoSink, view: WorldView, camera: Any, dt_s: float, caption: str,
-                 stride: int = 1, width_px: int = FRAME_WIDTH_PX) -> None:
+                 stride: int = 1, width_px: int = FRAME_WIDTH_PX,
+                 ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> None:
         if int(stride) != stride or stride < 1:
             raise ValueError(f"video stride must be an integer >= 1, got {stride!r}")
         self.sink, self.view, self.camera = sink, view, camera
         self.dt_s, self.caption, self.stride, self.width_px = float(dt_s), caption, int(stride), int(width_px)
+        self.ellipse_label = ellipse_label
         self._start: np.ndarray | None = None
         self._true: list[np.ndarray] = []
         self._est: list[np.ndarray] = []
+        self._pending: FrameState | None = None  # the latest step not drawn (stride skipped it)
 
     def __call__(self, step: int, obs: Mapping[str, Any], info: Mapping[str, Any], filt: Any, labelled: Any) -> None:
         from scenarios.runner import to_world_covs, to_world_points, to_world_poses
@@ -411,8 +470,7 @@ class EpisodeRecorder:
         est_pose = to_world_poses(np.asarray(est.pose_mean, dtype=np.float64), self._start)
         self._true.append(true_pose[:2])
         self._est.append(est_pose[:2])
-        if step % self.stride:
-            return
+        # A skipped step is kept undrawn until the next one: it may be the episode's last.
         snap = filt.snapshot()
         diag = filt.diagnostics()
         state = FrameState(
@@ -433,8 +491,21 @@ class EpisodeRecorder:
             ess_ratio=_last(diag.get("ess_ratio")),
             landmark_diversity=_last(diag.get("landmark_diversity")),
         )
+        if step % self.stride:
+            self._pending = state
+            return
+        self._pending = None
+        self._draw(state)
+
+    def finish(self) -> None:
+        """Draw the last step if the stride skipped it (call once, after the episode)."""
+        if self._pending is not None:
+            self._draw(self._pending)
+            self._pending = None
+
+    def _draw(self, state: FrameState) -> None:
         self.sink.write(render_frame(self.view, state, self.caption, width_px=self.width_px,
-                                     hfov_rad=self.camera.hfov_rad))
+                                     hfov_rad=self.camera.hfov_rad, ellipse_label=self.ellipse_label))
 
 
 def _last(values: Any) -> float:
@@ -443,8 +514,9 @@ def _last(values: Any) -> float:
 
 
 def expected_frames(steps: int, stride: int) -> int:
-    """Frames of an episode of ``steps`` env steps (rows ``0..steps``) kept every ``stride``."""
-    return steps // stride + 1
+    """Frames of an episode of ``steps`` env steps (rows ``0..steps``) kept every
+    ``stride``, and the last step when the stride does not divide ``steps``."""
+    return steps // stride + 1 + (1 if steps % stride else 0)
 
 
 def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stride: int = 1,
@@ -455,12 +527,12 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
         spec: a ``scenarios.runner.EpisodeSpec``.
         path: the ``.mp4`` to write.
         fps: frames per second; default real time, ``1 / (dt_s * stride)``.
-        stride: draw every ``stride``-th step (and step 0).
+        stride: draw every ``stride``-th step (and step 0 and the last step).
         width_px: frame width (the height follows, see ``frame_size``).
 
     Returns:
-        ``(info, record)``: the verified video (``info.frames == steps // stride + 1``)
-        and the replay's score record.
+        ``(info, record)``: the verified video (``info.frames == expected_frames(steps,
+        stride)``) and the replay's score record.
     """
     from envs import BearingSlamEnv
     from scenarios.runner import run_episode
@@ -482,7 +554,10 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
     caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
               f"{spec.filter} / seed {spec.seed_index}"
     with VideoSink(path, rate, frame_size(width_px)) as sink:
-        record, _ = run_episode(spec, observer=EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px))
+        recorder = EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px,
+                                   ellipse_label=plots_ellipse_label(spec.filter))
+        record, _ = run_episode(spec, observer=recorder)
+        recorder.finish()
         info = sink.close()
     want = expected_frames(int(record["steps"]), stride)
     if info.frames != want:
@@ -592,7 +667,7 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--out", type=Path, default=None, help="the .mp4 (default DIR/videos/...)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default real time)")
-    p.add_argument("--stride", type=_positive_int, default=1, help="draw every K-th step (default 1)")
+    p.add_argument("--stride", type=_positive_int, default=1, help="draw every K-th step, and the last (default 1)")
     p.add_argument("--width-px", type=int, default=FRAME_WIDTH_PX, help="frame width (default %(default)s)")
 
 

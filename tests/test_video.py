@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scenarios import video
+from scenarios import plots, video
 from scenarios.runner import EpisodeSpec, run_episode
 from scenarios.schema import scenario_for
 
@@ -153,3 +153,41 @@ def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: p
     assert status == 0
     assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{video.frame_size(640)[1]}, 10 fps)"
     assert len(_read_back(out)) == 7
+
+
+def test_the_last_step_is_drawn_when_the_stride_does_not_divide(tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    drawn = []
+    render = video.render_frame
+
+    def keep(view, state, caption, **kwargs):
+        drawn.append((state.step, kwargs["ellipse_label"]))
+        return render(view, state, caption, **kwargs)
+
+    monkeypatch.setattr(video, "render_frame", keep)
+    spec = EpisodeSpec(scenario="Corridor", filter="standard", particles=20, source="oracle", max_steps=7)
+    info, record = video.write_episode_video(spec, tmp_path / "v.mp4", stride=3, width_px=640)
+    assert record["steps"] == 7
+    # Steps 0, 3, 6 by the stride, and 7: the final state the scores describe.
+    assert [step for step, _ in drawn] == [0, 3, 6, 7]
+    assert info.frames == video.expected_frames(7, 3) == 4 == len(_read_back(info.path))
+    assert video.expected_frames(6, 3) == 3 and video.expected_frames(915, 2) == 459
+    # The legend says what this filter's ellipses are.
+    assert {label for _, label in drawn} == {plots.ellipse_label("standard")}
+
+
+def test_the_legend_names_every_colour_drawn() -> None:
+    entries = dict((label, colour) for label, colour in video.legend_entries(plots.ellipse_label("fastslam2")))
+    # Green is also the strip's true-visible-landmark ticks, light green the field-of-view rays.
+    assert entries["true visible landmarks (ticks under the strip)"] == video._TRUE
+    assert entries["field of view"] == video._FOV
+    assert "map means, 2-sigma = EKF covariance + particles' spread" in entries
+    assert {video._TRUE, video._FOV, video._EST, video._POSE_PARTICLE, video._LANDMARK_PARTICLE, video._MAP,
+            video._BLACK, video._DETECTION} == set(entries.values())
+    # Every entry fits the frame: the key wraps onto as many rows as the width needs.
+    for width in (960, 640):
+        legend = video._draw_legend(width, 40.0, plots.ellipse_label("fastslam2"))
+        assert legend.shape == (video.legend_height_px(width), width, 3)
+        assert np.all(legend == np.array(video._FOV, np.uint8), axis=-1).sum() >= 100  # its swatch
+        layout = video._legend_layout(video.legend_entries(plots.ellipse_label("fastslam2")), width)
+        assert max(row for row, _ in layout) < video.legend_rows(width)
