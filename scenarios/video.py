@@ -303,8 +303,13 @@ def _draw_map(view: WorldView, state: FrameState, hfov_rad: float) -> np.ndarray
         cv2.drawMarker(img, (u, v), _BLACK, cv2.MARKER_TILTED_CROSS, 10, 2)
     if len(state.map_means):
         outlines = view.to_px(covariance_ellipses(state.map_means, state.map_covs))
-        cv2.polylines(img, list(np.rint(outlines).astype(np.int32).reshape(len(outlines), -1, 1, 2)), True,
-                      _MAP, 1, lineType=cv2.LINE_AA)
+        # An outline wider or taller than the panel (a depth still unknown) would slash
+        # across the whole map; the map plot leaves those out too.
+        extent = np.ptp(outlines, axis=1)
+        fits = np.all(np.isfinite(extent), axis=1) & np.all(extent <= np.asarray(view.panel_px), axis=1)
+        if fits.any():
+            cv2.polylines(img, list(np.rint(outlines[fits]).astype(np.int32).reshape(int(fits.sum()), -1, 1, 2)),
+                          True, _MAP, 1, lineType=cv2.LINE_AA)
         for u, v in np.rint(view.to_px(state.map_means)).astype(int):
             cv2.drawMarker(img, (u, v), _MAP, cv2.MARKER_CROSS, 10, 2)
     for pose, colour in ((state.true_pose, _TRUE), (state.est_pose, _EST)):
