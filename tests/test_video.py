@@ -195,16 +195,13 @@ def test_the_legend_names_every_colour_drawn() -> None:
 
 def test_an_ellipse_larger_than_the_map_panel_is_not_drawn() -> None:
     # A landmark whose depth is still unknown (FastSLAM 2.0: ~1e4 m^2 along the ray)
-    # would slash across the whole map; the small one is drawn.
+    # would slash across the whole map: drawn like a landmark with a dot-sized ellipse.
     import dataclasses
 
     walls = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
     view = video.WorldView.fit(walls, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640))
     state = _state(np.random.default_rng(3), 4)
-    small = dataclasses.replace(state, map_means=state.map_means[:1], map_covs=state.map_covs[:1])
     huge = dataclasses.replace(state, map_covs=np.stack([np.eye(2) * 0.02, np.diag([1e4, 1e-4])]))
-    drawn = [np.all(video._draw_map(view, s, 1.0) == video._MAP, axis=2).sum() for s in (small, huge)]
-    # The huge one adds only its mean's cross, not an outline across the panel.
-    cross_only = [np.all(video._draw_map(view, dataclasses.replace(s, map_covs=s.map_covs * 0), 1.0) == video._MAP, axis=2).sum()
-                  for s in (small, huge)]
-    assert drawn[1] - drawn[0] == cross_only[1] - cross_only[0]
+    tiny = dataclasses.replace(state, map_covs=np.stack([np.eye(2) * 0.02, np.eye(2) * 1e-10]))
+    differ = np.any(video._draw_map(view, huge, 1.0) != video._draw_map(view, tiny, 1.0), axis=2).sum()
+    assert differ <= 4, differ  # a 200 m outline across the panel would differ in hundreds
