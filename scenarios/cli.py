@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import functools
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -215,6 +216,8 @@ def _check_executor(args: argparse.Namespace) -> None:
         raise UsageError("--scheduler needs --executor dask")
     if args.scheduler and args.jobs is not None:
         raise UsageError("--jobs sets this machine's worker processes; a --scheduler's workers are its own (drop --jobs)")
+    if args.scheduler and not re.fullmatch(r"[a-z][a-z0-9+]*://[^\s/]+:\d+/?", args.scheduler):
+        raise UsageError(f"--scheduler must be an address such as tcp://HOST:8786, got {args.scheduler!r}")
     if args.executor == "dask":
         try:
             import dask.distributed  # noqa: F401

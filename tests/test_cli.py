@@ -25,6 +25,8 @@ BAD = [
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
     (["run", "--scenarios", "Office", "--out", "{out}", "--executor", "dask", "--scheduler", "tcp://x:1", "--jobs", "2"],
      "a --scheduler's workers are its own"),
+    (["run", "--scenarios", "Office", "--out", "{out}", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:18786x"],
+     "--scheduler must be an address such as tcp://HOST:8786, got 'tcp://127.0.0.1:18786x'"),
     (["run", "--scenarios", "{missing_toml}", "--out", "{out}"], "does not exist"),
     (["report", "{missing_dir}"], "does not exist"),
     (["report", "{missing_dir}", "--paired", "position_rmse_m,bogus"], "argument --paired: unknown score 'bogus'; choose from position_rmse_m"),
