@@ -199,3 +199,16 @@ def test_pair_resolution_runs_on_a_results_folder(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_resolution.py"), str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+
+
+def test_frontend_blur_reports_every_setting_and_one_detection_per_sharp_edge(tmp_path: Path) -> None:
+    out = _run("frontend_blur.py", "--edges", "3", "--json", str(tmp_path / "b.json"))
+    data = json.loads((tmp_path / "b.json").read_text())
+    rows = data["rows"]
+    assert [(r["noise_std"], r["blur_px"]) for r in rows] == [(n, b) for n in (2.0, 16.0)
+                                                             for b in (0.0, 2.0, 4.0, 8.0, 12.0, 16.0, 24.0, 33.0)]
+    sharp = [r for r in rows if r["blur_px"] == 0.0]
+    assert all(r["detections_per_edge_mean"] == 1.0 and r["missed"] == 0.0 for r in sharp)
+    assert all(r["column_rms_px"] < r["reported_sigma_px"] for r in sharp)
+    assert {r["scenario"] for r in data["shipped_blur"]} == {"Office", "Office-images-x4", "Office-images-x8"}
+    assert "blur length of the shipped scenarios" in out

@@ -212,3 +212,11 @@ def test_numpy_integer_config_values_give_the_same_detections(field, kind):
     got = FrontEnd(CAMERA, FrontEndConfig(**{field: kind(3)})).process(strip)
     for name in ("column_px", "contrast", "polarity", "templates"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def test_a_column_sigma_below_the_detections_floor_is_refused_at_construction():
+    # 1e-12 px is a bearing sigma of ~4e-15 rad at the border: Detections would refuse the
+    # first frame with an edge, so the front-end refuses it up front.
+    with pytest.raises(ValueError, match=r"column_sigma_px = 1e-12 gives bearing sigmas down to .* MIN_SIGMA_RAD"):
+        FrontEnd(CAMERA, FrontEndConfig(column_sigma_px=1e-12))
+    assert FrontEnd(CAMERA, FrontEndConfig(column_sigma_px=1e-6)).config.column_sigma_px == 1e-6
