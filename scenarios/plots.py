@@ -19,6 +19,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.path import Path as MarkerPath
 
 #: Dots per inch of every PNG; figure sizes below are in inches, so pixels = inches * DPI.
 DPI = 100
@@ -121,15 +122,19 @@ def ellipse_label(filter_name: str) -> str:
 
 
 def length_text(metres: float) -> str:
-    """A length for a label: ``1.2 m``, ``35 mm``, ``3e-07 m``, ``0 m``."""
+    """A length for a label: ``1.2 m``, ``0.11 m``, ``35 mm``, ``3.6 mm``, ``3e-07 m``, ``0 m``."""
     if not np.isfinite(metres):
         return "n/a"
     if metres == 0.0:
         return "0 m"
     if metres >= 1.0:
         return f"{metres:.3g} m"
+    if metres >= 0.1:
+        return f"{metres:.2f} m"
+    if metres >= 0.01:
+        return f"{metres * 1e3:.0f} mm"
     if metres >= 1e-3:
-        return f"{metres * 1e3:.2g} mm"
+        return f"{metres * 1e3:.1f} mm"
     return f"{metres:.0e} m"
 
 
@@ -238,8 +243,8 @@ def plot_trajectory_map(
         notes.append(f"{count} estimated landmark{'s' if count != 1 else ''} outside the view, "
                      f"farthest {farthest:.3g} m from the world")
         for k, (edge, angle) in enumerate(_edge_markers(far, lo, hi)):
-            ax.plot(edge[0], edge[1], marker=(3, 0, angle), ms=8, color="tab:red", mec="k", mew=0.5,
-                    ls="none", clip_on=False, zorder=6,
+            ax.plot(edge[0], edge[1], marker=arrow_marker(angle), ms=9, color="tab:red", mec="k", mew=0.5,
+                    ls="none", clip_on=False, zorder=8,
                     label="estimated landmark outside\nthe view (towards it)" if k == 0 else None)
     if len(ellipses):
         extent = np.ptp(ellipses, axis=1)  # (M, 2) width and height of each outline
@@ -313,16 +318,25 @@ def _map_limits(walls, true_landmarks, true_poses, est_poses, landmark_means) ->
 
 def _edge_markers(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tuple[np.ndarray, float]]:
     """For points outside the frame ``[lo, hi]``: where the ray from the frame's centre to
-    each point leaves the frame (just inside it), and the angle in degrees of a triangle
-    marker (``(3, 0, angle)``, apex up at 0) pointing along that ray."""
+    each point leaves the frame (just inside it), and the ray's direction in degrees
+    (counter-clockwise from +x), for ``arrow_marker``."""
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * 0.98
     out = []
     for p in np.asarray(points, dtype=np.float64).reshape(-1, 2):
         d = p - centre
         with np.errstate(divide="ignore"):
             t = np.min(np.where(np.abs(d) > 0, half / np.abs(d), np.inf))
-        out.append((centre + min(t, 1.0) * d, float(np.degrees(np.arctan2(d[1], d[0]))) - 90.0))
+        out.append((centre + min(t, 1.0) * d, float(np.degrees(np.arctan2(d[1], d[0])))))
     return out
+
+
+def arrow_marker(direction_deg: float) -> MarkerPath:
+    """A narrow triangle marker whose apex points along ``direction_deg`` (an equilateral
+    triangle turned by 60 degrees looks like one pointing the other way)."""
+    a = np.radians(direction_deg)
+    c, s = np.cos(a), np.sin(a)
+    shape = np.array([[1.0, 0.0], [-0.6, 0.45], [-0.6, -0.45], [1.0, 0.0]])  # apex along +x
+    return MarkerPath(shape @ np.array([[c, s], [-s, c]]), closed=True)
 
 
 @dataclass(frozen=True)

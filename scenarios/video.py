@@ -334,9 +334,8 @@ def legend_entries(ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> tuple[tuple[st
             ("true landmarks", _BLACK), ("detected edges (ticks over the strip)", _DETECTION))
 
 
-#: The legend every frame of a width makes room for: the longest ellipse label.
-_WIDEST_LEGEND = max((legend_entries(plots_ellipse_label(name)) for name in ("standard", "fastslam2", "?")),
-                     key=lambda entries: sum(len(label) for label, _ in entries))
+#: Every colour key a frame may carry (by the filter's ellipse label).
+_LEGEND_KEYS = tuple(legend_entries(plots_ellipse_label(name)) for name in ("standard", "fastslam2", "?"))
 
 
 def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px: int) -> list[tuple[int, int]]:
@@ -352,8 +351,9 @@ def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px
 
 
 def legend_rows(width_px: int) -> int:
-    """Rows of the colour key in a frame of this width (room for the longest key)."""
-    return _legend_layout(_WIDEST_LEGEND, int(width_px))[-1][0] + 1
+    """Rows of the colour key in a frame of this width (room for every filter's key:
+    which one needs the most rows depends on where its labels break)."""
+    return max(_legend_layout(key, int(width_px))[-1][0] + 1 for key in _LEGEND_KEYS)
 
 
 def legend_height_px(width_px: int) -> int:

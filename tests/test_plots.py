@@ -140,8 +140,13 @@ def test_map_marks_and_counts_landmarks_outside_the_view(tmp_path: Path, monkeyp
     texts = [t.get_text() for t in ax.texts]
     assert "2 estimated landmarks outside the view, farthest 1e+03 m from the world" in texts
     # One edge triangle per outside landmark, inside the frame and pointing at its landmark.
-    edge = [line for line in ax.lines if isinstance(line.get_marker(), tuple)]
+    edge = [line for line in ax.lines if isinstance(line.get_marker(), plots.MarkerPath)]
     assert len(edge) == 2
+    # Each arrow's apex (its farthest vertex from the centroid) points at its landmark.
+    for line, direction in zip(edge, ([1.0, 0.0], [0.0, -1.0])):
+        verts = line.get_marker().vertices[:3]
+        apex = verts[np.argmax(np.linalg.norm(verts - verts.mean(axis=0), axis=1))] - verts.mean(axis=0)
+        assert np.dot(apex / np.linalg.norm(apex), direction) > 0.99
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     xy = np.array([line.get_xydata()[0] for line in edge])
     assert np.all((xy[:, 0] > x0) & (xy[:, 0] < x1) & (xy[:, 1] > y0) & (xy[:, 1] < y1))
@@ -168,9 +173,10 @@ def test_map_ellipse_legend_says_what_the_ellipses_are(tmp_path: Path, monkeypat
     labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
     assert plots.ellipse_label("fastslam2") in labels
     # A collapsed cloud cannot be seen: its legend entry gives its size.
-    assert "pose particles (spread 3 mm)" in labels
+    assert "pose particles (spread 3.0 mm)" in labels
     assert "landmark particles\n(spread median 0 m, max 0 m)" in labels
-    assert [plots.length_text(v) for v in (2.5, 0.0123, 3e-7, 0.0)] == ["2.5 m", "12 mm", "3e-07 m", "0 m"]
+    assert [plots.length_text(v) for v in (2.5, 0.11, 0.999, 0.0123, 0.0036, 3e-7, 0.0)] == [
+        "2.5 m", "0.11 m", "1.00 m", "12 mm", "3.6 mm", "3e-07 m", "0 m"]  # never "1.1e+02 mm"
 
 
 def test_comparison_axis_follows_the_data_and_domain_not_a_huge_ci(tmp_path: Path,

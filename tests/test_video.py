@@ -205,3 +205,12 @@ def test_an_ellipse_larger_than_the_map_panel_is_not_drawn() -> None:
     tiny = dataclasses.replace(state, map_covs=np.stack([np.eye(2) * 0.02, np.eye(2) * 1e-10]))
     differ = np.any(video._draw_map(view, huge, 1.0) != video._draw_map(view, tiny, 1.0), axis=2).sum()
     assert differ <= 4, differ  # a 200 m outline across the panel would differ in hundreds
+
+
+def test_the_colour_key_has_room_for_every_filters_key_at_every_width() -> None:
+    # Which key needs the most rows depends on where its labels break (630 px: fastslam2's).
+    for width in range(320, 1700, 2):
+        rows = video.legend_rows(width)
+        for name in ("standard", "fastslam2", "mine:make"):
+            key = video.legend_entries(plots.ellipse_label(name))
+            assert video._legend_layout(key, width)[-1][0] + 1 <= rows, (width, name)
