@@ -413,15 +413,20 @@ def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float 
             f"the dask scheduler has no worker after {wait_s:g} s: start one with "
             "`dask worker ADDRESS` on a machine with this project installed"
         ) from None
-    modules = ["scenarios.batch", *sorted({s.filter.split(":")[0] for s in specs if is_factory_reference(s.filter)})]
-    for module in modules:
+    # exec is a builtin: it reaches a worker that lacks the project, and raises there. The
+    # factories are looked up as the episode will (load_filter_factory: the path, then the
+    # worker's working directory).
+    checks = [("scenarios.batch", "import scenarios.batch")]
+    checks += [(ref, f"from scenarios.runner import load_filter_factory; load_filter_factory({ref!r})")
+               for ref in sorted({s.filter for s in specs if is_factory_reference(s.filter)})]
+    for what, code in checks:
         try:
-            # exec is a builtin: it reaches a worker that lacks the module, and raises there.
-            client.run(exec, f"import {module}")
+            client.run(exec, code)
         except Exception as exc:  # the worker's exception, re-raised here
             raise RuntimeError(
-                f"a dask worker cannot import {module} ({type(exc).__name__}: {exc}): install this project on "
-                "every worker (and put the modules of module:function filters on their path)"
+                f"a dask worker cannot import {what} ({type(exc).__name__}: {exc}): install this project on "
+                "every worker (and put the modules of module:function filters on their path or in their "
+                "working directory)"
             ) from None
 
 
@@ -432,20 +437,26 @@ def _dask_results(specs: Sequence[EpisodeSpec], client: Any, job: Job) -> Iterat
 
     check_dask_workers(client, specs)
     futures = client.map(job, list(specs), pure=False)
+    spec_of = {fut.key: spec for fut, spec in zip(futures, specs)}
     given: set[Any] = set()
     try:
         for fut in dask_as_completed(futures):
-            result = fut.result()
-            given.add(fut)
+            try:
+                result = fut.result()
+            except KilledWorker as exc:
+                # Dask retried it on other workers and every one died: this episode kills
+                # its worker. Recorded as failed (as an episode that raises), so that a
+                # resume goes on with the others; --retry-failed runs it again.
+                result = (failed_record(spec_meta(spec_of[fut.key]), exc), None)
+            given.add(fut.key)
             yield result
-    except (KilledWorker, CommClosedError) as exc:
-        # The scheduler gave up on an episode (its workers kept dying) or was lost: what
-        # finished is still kept.
+    except CommClosedError as exc:
+        # The scheduler was lost: what finished is still kept.
         for fut in futures:
-            if fut not in given and fut.status == "finished":
+            if fut.key not in given and fut.status == "finished":
                 yield fut.result()
         raise RuntimeError(
-            f"the dask cluster lost an episode ({type(exc).__name__}: {exc}); the finished episodes are "
+            f"the dask scheduler was lost ({type(exc).__name__}: {exc}); the finished episodes are "
             "written: run the same command again to resume"
         ) from None
     finally:

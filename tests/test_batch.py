@@ -304,6 +304,27 @@ def _job_dying_on_seed_1(spec):
     return _fake_job(spec)
 
 
+def test_a_dask_episode_that_kills_its_workers_is_recorded_failed_and_the_others_run(tmp_path: Path) -> None:
+    # Were it to stop the batch, a resume would submit it first again, for ever.
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from scenarios.runner import EpisodeSpec
+
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(3)]
+    # No retries, the first death decides; one task on the worker at a time, so that the
+    # death charges only the task that caused it.
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.scheduler.worker-saturation": 1.0}):
+        with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                records = run_batch(specs, tmp_path, executor="dask", client=client, progress=False,
+                                    job=_job_dying_on_seed_1)
+    errors = {r["seed"]: r["error"] for r in records}
+    assert errors[0] == errors[2] == "not run"  # _fake_job's record: they ran
+    assert errors[1].startswith("KilledWorker: ")
+    assert sorted(r["seed"] for r in _rows(tmp_path)) == [0, 1, 2]
+
+
 def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finished(tmp_path: Path) -> None:
     from scenarios.runner import EpisodeSpec
 
