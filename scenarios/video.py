@@ -463,10 +463,10 @@ class EpisodeRecorder:
         self._start: np.ndarray | None = None
         self._true: list[np.ndarray] = []
         self._est: list[np.ndarray] = []
-        self._pending: FrameState | None = None  # the latest step not drawn (stride skipped it)
+        self._pending: tuple | None = None  # the latest step, when the stride skipped it
 
     def __call__(self, step: int, obs: Mapping[str, Any], info: Mapping[str, Any], filt: Any, labelled: Any) -> None:
-        from scenarios.runner import to_world_covs, to_world_points, to_world_poses
+        from scenarios.runner import to_world_poses
 
         true_pose = np.asarray(info["pose"], dtype=np.float64)
         if self._start is None:
@@ -475,10 +475,29 @@ class EpisodeRecorder:
         est_pose = to_world_poses(np.asarray(est.pose_mean, dtype=np.float64), self._start)
         self._true.append(true_pose[:2])
         self._est.append(est_pose[:2])
-        # A skipped step is kept undrawn until the next one: it may be the episode's last.
+        latest = (step, obs, info, filt, labelled, est, true_pose, est_pose)
+        if step % self.stride:
+            # Not drawn, but it may be the episode's last step: ``finish`` then draws it
+            # from these same objects (the filter is not updated after its last step).
+            self._pending = latest
+            return
+        self._pending = None
+        self._draw(self._state(*latest))
+
+    def finish(self) -> None:
+        """Draw the last step if the stride skipped it (call once, after the episode)."""
+        if self._pending is not None:
+            self._draw(self._state(*self._pending))
+            self._pending = None
+
+    def _state(self, step: int, obs: Mapping[str, Any], info: Mapping[str, Any], filt: Any, labelled: Any,
+               est: Any, true_pose: np.ndarray, est_pose: np.ndarray) -> FrameState:
+        """The frame of the latest step (the paths so far end there)."""
+        from scenarios.runner import to_world_covs, to_world_points, to_world_poses
+
         snap = filt.snapshot()
         diag = filt.diagnostics()
-        state = FrameState(
+        return FrameState(
             step=int(step),
             time_s=step * self.dt_s,
             strip=np.asarray(obs["strip"]),
@@ -496,17 +515,6 @@ class EpisodeRecorder:
             ess_ratio=_last(diag.get("ess_ratio")),
             landmark_diversity=_last(diag.get("landmark_diversity")),
         )
-        if step % self.stride:
-            self._pending = state
-            return
-        self._pending = None
-        self._draw(state)
-
-    def finish(self) -> None:
-        """Draw the last step if the stride skipped it (call once, after the episode)."""
-        if self._pending is not None:
-            self._draw(self._pending)
-            self._pending = None
 
     def _draw(self, state: FrameState) -> None:
         self.sink.write(render_frame(self.view, state, self.caption, width_px=self.width_px,
