@@ -344,6 +344,12 @@ class Interval:
     ci_half_width: float | None
 
 
+def finite_values(values: Iterable[float | str | None]) -> np.ndarray:
+    """The scores ``mean_ci`` counts, as float64: null, empty, NaN and inf dropped."""
+    arr = np.array([np.nan if v is None or v == "" else float(v) for v in values], dtype=np.float64)
+    return arr[np.isfinite(arr)]
+
+
 def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> Interval:
     """Mean and Student-t confidence interval over seeds; null/NaN values are dropped.
 
@@ -352,8 +358,7 @@ def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> I
     """
     if not (0.0 < confidence < 1.0):
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    arr = np.array([np.nan if v is None or v == "" else float(v) for v in values], dtype=np.float64)
-    arr = arr[np.isfinite(arr)]
+    arr = finite_values(values)
     n = int(arr.size)
     if n == 0:
         return Interval(0, None, None)
@@ -592,10 +597,9 @@ def _comparison_plots(summaries: Sequence[GroupSummary], rows: Sequence[Mapping]
         values = {}
         for s in summaries:
             score = s.scores[metric.field]
-            episodes = [r.get(metric.field) for r in ok.get((s.scenario, s.filter), [])]
-            finite = tuple(float(v) for v in episodes
-                           if v not in (None, "") and math.isfinite(float(v)))
-            values[(s.scenario, s.filter)] = plots.BarValue(score.mean, score.ci_half_width, score.n, finite)
+            episodes = finite_values(r.get(metric.field) for r in ok.get((s.scenario, s.filter), []))
+            values[(s.scenario, s.filter)] = plots.BarValue(score.mean, score.ci_half_width, score.n,
+                                                            tuple(episodes.tolist()))
         paths.append(plots.plot_comparison(
             out_dir / f"compare_{metric.field}.png", values, scenarios=scenarios,
             filters=filters, ylabel=metric.header, title=metric.header.split(" [")[0],
