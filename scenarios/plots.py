@@ -445,7 +445,7 @@ def plot_time_series(
             else:
                 for curve in curves:
                     ax.plot(_time_axis(len(curve), dt_s), curve, color=colour, lw=0.6, alpha=0.35)
-            ax.plot(t, _ragged_nanmean(curves), color=colour, lw=1.4 if bands else 1.8)
+            ax.plot(t, _column_nanmean(stack), color=colour, lw=1.4 if bands else 1.8)
         handles.append(Line2D([], [], color=colour, lw=1.8,
                               label=f"{name} ({seeds} seed{'s' if seeds != 1 else ''})"))
     for (field, label), ax in zip(_SERIES_PANELS, axes):
@@ -480,9 +480,8 @@ def _ragged_stack(curves: Sequence[np.ndarray]) -> np.ndarray:
     return stack
 
 
-def _ragged_nanmean(curves: Sequence[np.ndarray]) -> np.ndarray:
-    """Per-step mean over curves of different lengths, ignoring NaN (NaN where none)."""
-    stack = _ragged_stack(curves)
+def _column_nanmean(stack: np.ndarray) -> np.ndarray:
+    """Per-step mean over the rows of ``_ragged_stack``, ignoring NaN (NaN where none)."""
     finite = np.isfinite(stack)
     count = finite.sum(axis=0)
     total = np.where(finite, stack, 0.0).sum(axis=0)

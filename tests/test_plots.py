@@ -81,9 +81,9 @@ def test_series_handles_ragged_nan_curves(tmp_path: Path) -> None:
                                  title="series", dt_s=0.1)
     assert _pixels(out).shape[:2] == (round(plots.SERIES_SIZE_IN[1] * plots.DPI),
                                       round(plots.SERIES_SIZE_IN[0] * plots.DPI))
-    mean = plots._ragged_nanmean([a.ess_ratio, b.ess_ratio])
+    mean = plots._column_nanmean(plots._ragged_stack([a.ess_ratio, b.ess_ratio]))
     np.testing.assert_allclose(mean, [0.75] * 6 + [1.0] * 4)
-    assert np.isnan(plots._ragged_nanmean([b.landmark_diversity])).all()
+    assert np.isnan(plots._column_nanmean(plots._ragged_stack([b.landmark_diversity]))).all()
 
 
 def test_comparison_png_and_label_check(tmp_path: Path) -> None:
@@ -252,7 +252,7 @@ def test_series_with_many_filters_draw_means_and_bands_with_the_legend_outside(
     assert all(len(ax.lines) == 9 and len(ax.collections) == 9 for ax in axes)
     assert "1 s rolling mean" in axes[2].get_ylabel()
     # The ESS/N curve drawn is the 1 s (10-step) rolling mean of the seeds' mean.
-    mean = plots._ragged_nanmean([plots.rolling_mean(ep.ess_ratio, 10) for ep in by_filter["modified-no-variant-0"]])
+    mean = plots._column_nanmean(plots._ragged_stack([plots.rolling_mean(ep.ess_ratio, 10) for ep in by_filter["modified-no-variant-0"]]))
     np.testing.assert_allclose(axes[2].lines[0].get_ydata(), mean)
     # The legend lies outside every panel (below the lowest), inside the figure.
     assert all(ax.get_legend() is None for ax in axes)
