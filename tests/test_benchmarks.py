@@ -201,14 +201,21 @@ def test_pair_resolution_runs_on_a_results_folder(tmp_path: Path) -> None:
     assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
 
 
-def test_frontend_blur_reports_every_setting_and_one_detection_per_sharp_edge(tmp_path: Path) -> None:
+def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(tmp_path: Path) -> None:
     out = _run("frontend_blur.py", "--edges", "3", "--json", str(tmp_path / "b.json"))
     data = json.loads((tmp_path / "b.json").read_text())
     rows = data["rows"]
     assert [(r["noise_std"], r["blur_px"]) for r in rows] == [(n, b) for n in (2.0, 16.0)
                                                              for b in (0.0, 2.0, 4.0, 8.0, 12.0, 16.0, 24.0, 33.0)]
     sharp = [r for r in rows if r["blur_px"] == 0.0]
-    assert all(r["detections_per_edge_mean"] == 1.0 and r["missed"] == 0.0 for r in sharp)
-    assert all(r["column_rms_px"] < r["reported_sigma_px"] for r in sharp)
+    for suffix in ("", "_merge_ramps"):
+        assert all(r["detections_per_edge_mean" + suffix] == 1.0 and r["missed" + suffix] == 0.0 for r in sharp)
+        assert all(r["column_rms_px" + suffix] < r["reported_sigma_px"] for r in sharp)
+    # The limit and the option against it: 16 px of blur at noise 2.
+    blurred = next(r for r in rows if (r["noise_std"], r["blur_px"]) == (2.0, 16.0))
+    assert blurred["detections_per_edge_mean"] > 2.0 and blurred["detections_per_edge_mean_merge_ramps"] == 1.0
+    stairs = {r["front_end"]: r["kept_apart_of_10"] for r in data["staircase"]}
+    assert set(stairs) == {"default", "merge_ramps", "merge_ramps floor 0.6"}
+    assert stairs["default"][1:] == [10, 10, 10, 10]  # 3-6 px apart
     assert {r["scenario"] for r in data["shipped_blur"]} == {"Office", "Office-images-x4", "Office-images-x8"}
     assert "blur length of the shipped scenarios" in out

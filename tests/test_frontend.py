@@ -8,7 +8,7 @@ import pytest
 
 from envs.camera import CameraModel
 from filter.vision import FrontEnd, FrontEndConfig
-from filter.vision.edges import detect_edges
+from filter.vision.edges import detect_edges, ramp_bumps, ramp_runs
 
 CAMERA = CameraModel()  # 320 x 32
 SUPERSAMPLE = 200
@@ -220,3 +220,77 @@ def test_a_column_sigma_below_the_detections_floor_is_refused_at_construction():
     with pytest.raises(ValueError, match=r"column_sigma_px = 1e-12 gives bearing sigmas down to .* MIN_SIGMA_RAD"):
         FrontEnd(CAMERA, FrontEndConfig(column_sigma_px=1e-12))
     assert FrontEnd(CAMERA, FrontEndConfig(column_sigma_px=1e-6)).config.column_sigma_px == 1e-6
+
+
+MERGING = FrontEndConfig(merge_ramps=True)
+
+
+@pytest.mark.parametrize("ramp_px", [12.0, 24.0, 33.0])
+def test_merge_ramps_reports_a_long_blurred_edge_once_and_on_it(ramp_px):
+    """A step blurred over ``ramp_px`` (a box blur's linear ramp) under grain: one
+    detection per edge within 0.3 px with ``merge_ramps``; without it the same strips give
+    several detections per edge, or miss it (33 px): the limit ``merge_ramps`` is for."""
+    rng = np.random.default_rng(5)
+    counts, unmerged = [], []
+    for frac in np.linspace(0.0, 0.95, 10):
+        edges = [80.3 + frac, 240.6 - frac]
+        strip = render(edges, [60, 180, 70], grain_gray=4.0, ramp_px=ramp_px, rng=rng)
+        d = FrontEnd(CAMERA, MERGING).process(strip)
+        counts.append(len(d))
+        if len(d) == 2:
+            np.testing.assert_allclose(d.column_px, edges, atol=0.3)
+            np.testing.assert_array_equal(d.polarity, [1, -1])
+            np.testing.assert_allclose(d.contrast, [120, 110], atol=6.0)  # the whole step
+        unmerged.append(len(FrontEnd(CAMERA).process(strip)))
+    assert counts == [2] * 10
+    assert np.mean(unmerged) > 3.0 or np.mean(unmerged) < 1.0, unmerged
+
+
+def test_merge_ramps_keeps_sharp_edges_as_they_were():
+    """Sharp steps, same-sign steps 5 px apart and a 3 px panel stay separate edges at the
+    columns (and contrasts) the three-point fit gives without merging."""
+    strips = [
+        render([40.0, 100.25, 160.5, 250.75], [60, 140, 90, 200, 30]),
+        render([100.0, 105.0], [60, 120, 180]),  # a staircase: two rising steps
+        render([100.5, 105.5], [60, 120, 180]),
+        render([200.2, 203.2], [60, 160, 60]),  # a narrow light panel
+    ]
+    for strip in strips:
+        want = FrontEnd(CAMERA).process(strip)
+        got = FrontEnd(CAMERA, MERGING).process(strip)
+        for name in ("column_px", "contrast", "polarity", "templates"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def test_same_sign_steps_3_px_apart_merge_at_the_default_floor_and_not_at_0_6():
+    """The price of merging: two rising steps 3 px apart dip to ~0.4-0.55 of their peaks
+    between them, one run at ``ramp_floor`` 0.25 (one edge between them), two at 0.6."""
+    for frac in np.linspace(0.0, 0.9, 10):
+        edges = [100.0 + frac, 103.0 + frac]
+        strip = render(edges, [60, 120, 180])
+        merged = FrontEnd(CAMERA, MERGING).process(strip)
+        assert len(merged) == 1 and abs(merged.column_px[0] - np.mean(edges)) < 0.5
+        kept = FrontEnd(CAMERA, dataclasses.replace(MERGING, ramp_floor=0.6)).process(strip)
+        np.testing.assert_array_equal(kept.column_px, FrontEnd(CAMERA).process(strip).column_px)
+
+
+def test_merge_ramps_joins_only_same_sign_peaks_with_no_valley_between():
+    grad = np.zeros(30)
+    grad[3:8] = [2.0, 5.0, 4.0, 5.0, 2.0]  # one plateau, two peaks: one run
+    grad[10:13] = [3.0, 6.0, 3.0]  # a valley of 0 before it: a run of its own
+    grad[13:16] = [-3.0, -6.0, -3.0]  # the other sign: its own run
+    first, last = ramp_runs(grad, np.array([4, 6, 11, 14]), floor=0.6)
+    np.testing.assert_array_equal(first, [4, 11, 14])
+    np.testing.assert_array_equal(last, [6, 11, 14])
+    peak, start, end, centroid = ramp_bumps(grad, first, last)
+    np.testing.assert_array_equal(peak, [4, 11, 14])
+    np.testing.assert_array_equal(start, [3, 10, 13])
+    np.testing.assert_array_equal(end, [7, 12, 15])
+    np.testing.assert_allclose(centroid, [5.0, 11.0, 14.0])
+
+
+@pytest.mark.parametrize("field, value", [("ramp_floor", 0.0), ("ramp_floor", 1.5), ("ramp_floor", float("nan")),
+                                          ("ramp_floor", "0.5"), ("merge_ramps", "yes"), ("merge_ramps", 1)])
+def test_bad_merge_config_raises_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        FrontEndConfig(**{field: value})

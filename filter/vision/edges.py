@@ -24,6 +24,27 @@ Steps:
    Gaussian-smoothed step is to within a few hundredths of a pixel); where a neighbour is
    not positive the parabola is fitted to the magnitudes themselves. The offset is
    clipped to +-0.5 px.
+
+With ``merge_ramps`` (off by default), steps 3 and 5 change for motion-blurred strips,
+where a blur ramp of ``L`` px makes a gradient plateau ``L`` samples wide whose noise
+gives several local maxima (one edge reported several times; beyond ``2 r`` px the
+height across one maximum falls short of the step and the edge can be missed):
+
+3b. *Ramp runs*: neighbouring candidates of one sign join into one run when the
+    gradient between them never falls below ``ramp_floor`` times the smaller of the two
+    peaks. Between two sharp steps of one sign it dips, with the default smoothing, to
+    0.03-0.3 of the peaks at 4 px apart but only to ~0.4-0.55 at 3 px, so the default
+    floor 0.25 joins same-sign steps up to ~3 px apart, and 0.6 keeps those apart (at the
+    price of more broken runs under strong noise; ``benchmarks/frontend_blur.py``). A lone
+    candidate is a run of one.
+4b. *Contrast* of a blurred step (a bump wider than ``SHARP_BUMP_SAMPLES``) is taken
+    across the whole bump (step 5b): ``p[end + r] - p[start - 1 - r]``.
+5b. *Column* of a blurred step: the first moment of the gradient magnitude over the
+    run's bump, the samples ``start .. end`` around the run of the run's sign and above
+    ``BUMP_TAIL`` of its highest peak. For a step blurred by a centred box the sampled
+    gradient is symmetric about the step, so the moment lands on it. A sharp step (a
+    bump of at most ``SHARP_BUMP_SAMPLES``) keeps the contrast and the three-point fit at
+    its highest peak, as without merging.
 """
 
 from __future__ import annotations
@@ -34,6 +55,16 @@ import cv2
 import numpy as np
 
 ROW_COMBINE_MODES = ("mean", "median")
+
+#: Share of a run's highest gradient peak below which its bump ends (``merge_ramps``):
+#: low enough to take in nearly all of a bump, high enough that sensor noise beside it
+#: does not (on single blurred steps, 0.1 gave a column RMS of 0.04-0.06 px at 2 gray
+#: levels of noise for every blur length to 33 px, 0 gave 0.01-0.05, 0.2 gave 0.05-0.10;
+#: ``benchmarks/frontend_blur.py``).
+BUMP_TAIL = 0.1
+#: Widest bump (samples above ``BUMP_TAIL``) still taken for a sharp step, whose column
+#: the three-point fit at its peak gives best (a sharp step smoothed by 0.7 px spans 3-4).
+SHARP_BUMP_SAMPLES = 5
 
 
 @dataclass(frozen=True)
@@ -106,6 +137,8 @@ def detect_edges(
     nms_radius_px: int,
     contrast_reach_px: int,
     min_contrast_gray: float,
+    merge_ramps: bool = False,
+    ramp_floor: float = 0.25,
 ) -> Edges:
     """Vertical edges of a validated ``(H, W)`` uint8 strip; see the module docstring.
 
@@ -116,6 +149,10 @@ def detect_edges(
         nms_radius_px: half-width of the non-maximum suppression window, pixels, >= 1.
         contrast_reach_px: pixels beyond the step on each side used for its height, >= 1.
         min_contrast_gray: least step height kept, gray levels.
+        merge_ramps: one edge per run of gradient peaks (steps 3b-5b of the module
+            docstring) instead of one per peak.
+        ramp_floor: with ``merge_ramps``, the least gradient between two peaks of one
+            run, as a share of the smaller peak, in (0, 1].
     """
     profile = row_profile(strip, row_combine)
     width = profile.shape[0]
@@ -126,15 +163,95 @@ def detect_edges(
     idx = np.arange(1, width)  # columns 0 and W are the image borders
     keep = (mag[idx] == local_max[idx]) & (mag[idx] > mag[idx - 1]) & (mag[idx] > 0.0)
     idx = idx[keep]
+    peak = left = right = idx
+    if merge_ramps:
+        peak, start, end, centroid = ramp_bumps(grad, *ramp_runs(grad, idx, ramp_floor))
+        # A sharp step is measured as without merging; a blurred one over its whole bump.
+        wide = end - start + 1 > SHARP_BUMP_SAMPLES
+        left, right = np.where(wide, start, peak), np.where(wide, end, peak)
     reach = int(contrast_reach_px)  # a numpy.uint64 would turn the int64 indices into floats
-    hi = np.minimum(idx + reach, width - 1)
-    lo = np.maximum(idx - 1 - reach, 0)
+    hi = np.minimum(right + reach, width - 1)
+    lo = np.maximum(left - 1 - reach, 0)
     step = profile[hi] - profile[lo]
     strong = np.abs(step) >= min_contrast_gray
-    idx, step = idx[strong], step[strong]
-    offset = _subpixel_offsets(mag[idx - 1], mag[idx], mag[idx + 1])
+    peak, step = peak[strong], step[strong]
+    column = peak.astype(np.float64) + _subpixel_offsets(mag[peak - 1], mag[peak], mag[peak + 1])
+    if merge_ramps:
+        wide = wide[strong]
+        column[wide] = centroid[strong][wide]
     return Edges(
-        column_px=idx.astype(np.float64) + offset,
+        column_px=column,
         contrast=np.abs(step),
         polarity=np.where(step > 0.0, 1, -1).astype(np.int8),
     )
+
+
+def ramp_runs(grad: np.ndarray, peaks: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(first, last)``, each ``(R,)`` int64: the first and last peak sample of each run.
+
+    Args:
+        grad: ``(W + 1,)`` smoothed gradient.
+        peaks: ``(K,)`` ascending candidate samples (non-maximum suppression's).
+        floor: the least ``|grad|`` between two neighbouring peaks of one run, as a share
+            of the smaller peak (> 0, so the gradient keeps its sign within a run).
+    """
+    if peaks.size < 2:
+        return peaks, peaks
+    left, right = peaks[:-1], peaks[1:]
+    # Lowest and highest gradient over [left, right) of each neighbouring pair.
+    low = np.minimum.reduceat(grad[: peaks[-1]], left)
+    high = np.maximum.reduceat(grad[: peaks[-1]], left)
+    smaller = floor * np.minimum(np.abs(grad[left]), np.abs(grad[right]))
+    rising = (grad[left] > 0.0) & (grad[right] > 0.0)
+    falling = (grad[left] < 0.0) & (grad[right] < 0.0)
+    joined = (rising & (low >= smaller)) | (falling & (-high >= smaller))
+    starts = np.flatnonzero(np.concatenate([[True], ~joined]))
+    ends = np.concatenate([starts[1:] - 1, [peaks.size - 1]])
+    return peaks[starts], peaks[ends]
+
+
+def ramp_bumps(
+    grad: np.ndarray, first: np.ndarray, last: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The bump of gradient samples around each run, and its first moment.
+
+    Args:
+        grad: ``(W + 1,)`` smoothed gradient (``grad[0] = grad[W] = 0``).
+        first, last: ``(R,)`` ascending first and last peak samples of the runs.
+
+    Returns:
+        ``(peak, start, end, centroid)``, each ``(R,)``: the sample of the run's highest
+        ``|grad|``, the first and last sample of its bump (int64), and the first moment
+        of ``|grad|`` over the bump (float64 column).
+
+    The bump of the run ``first .. last`` spans the samples around it whose gradient has
+    the run's sign and exceeds ``BUMP_TAIL`` of the run's highest ``|grad|``, and stops
+    short of the lowest ``|grad|`` between it and each neighbouring run of its sign (two
+    runs never share a sample). A loop over the frame's few edges, on Python floats: each
+    walk is a few samples, where a numpy call per edge would cost more.
+    """
+    g = grad.tolist()
+    magnitude = [abs(v) for v in g]
+    starts, ends = first.tolist(), last.tolist()
+    border = len(g) - 1
+    # Bounds no bump reaches: the lowest |grad| between two neighbouring runs of one sign
+    # (between signs the sign bounds each bump), the image borders outside.
+    bound = [0]
+    for b, a in zip(ends, starts[1:]):
+        bound.append(min(range(b, a + 1), key=magnitude.__getitem__) if (g[a] > 0.0) == (g[b] > 0.0) else -1)
+    bound.append(border)
+    out = np.empty((4, first.size))
+    for t, (a, b) in enumerate(zip(starts, ends)):
+        top = max(range(a, b + 1), key=magnitude.__getitem__)
+        sign = 1.0 if g[a] > 0.0 else -1.0
+        cut = BUMP_TAIL * magnitude[top]
+        lo_bound = max(bound[t], 0)
+        hi_bound = border if bound[t + 1] < 0 else bound[t + 1]
+        while a - 1 > lo_bound and sign * g[a - 1] > cut:
+            a -= 1
+        while b + 1 < hi_bound and sign * g[b + 1] > cut:
+            b += 1
+        weights = magnitude[a : b + 1]
+        out[:, t] = top, a, b, a + sum(i * w for i, w in enumerate(weights)) / sum(weights)
+    peak, start, end = out[:3].astype(np.int64)
+    return peak, start, end, out[3]

@@ -49,6 +49,13 @@ class FrontEndConfig:
             into each bearing's sigma by ``CameraModel.bearing_sigma``. The measured
             column error on the built-in routes is 0.18 px RMS (largest 1.9 px, where
             landmarks crowd on far walls), so 0.5 px is deliberately conservative.
+        merge_ramps: report one edge per run of gradient peaks rather than one per peak
+            (``filter.vision.edges``, steps 3b-5b): for motion-blurred strips, where one
+            edge blurred over more than ~8 px is otherwise reported several times and
+            beyond ~30 px missed. Off by default (the README's results are without it).
+        ramp_floor: with ``merge_ramps``, two neighbouring gradient peaks of one sign are
+            one run when the gradient between them stays above this share of the smaller
+            peak, in (0, 1].
         template_width_px: columns ``T`` of each template patch (>= 1). The patch around
             column ``u`` spans pixels ``round(u) - T // 2`` to ``round(u) - T // 2 + T -
             1`` (all rows); beyond the strip's border the border column is repeated,
@@ -62,6 +69,8 @@ class FrontEndConfig:
     contrast_reach_px: int = 1
     row_combine: str = "mean"
     column_sigma_px: float = 0.5
+    merge_ramps: bool = False
+    ramp_floor: float = 0.25
     template_width_px: int = 9
 
     def __post_init__(self) -> None:
@@ -82,6 +91,9 @@ class FrontEndConfig:
         integer_in_range("contrast_reach_px")
         integer_in_range("template_width_px")
         require(self, "row_combine", self.row_combine in ROW_COMBINE_MODES, f"one of {ROW_COMBINE_MODES}")
+        require(self, "merge_ramps", isinstance(self.merge_ramps, (bool, np.bool_)), "True or False")
+        floor = self.ramp_floor
+        require(self, "ramp_floor", is_real_number(floor) and bool(0.0 < floor <= 1.0), "a number in (0, 1]")
 
 
 def validate_strip(strip: object, camera: CameraModel) -> np.ndarray:
@@ -156,6 +168,8 @@ class FrontEnd:
             nms_radius_px=cfg.nms_radius_px,
             contrast_reach_px=cfg.contrast_reach_px,
             min_contrast_gray=cfg.min_contrast_gray,
+            merge_ramps=bool(cfg.merge_ramps),
+            ramp_floor=float(cfg.ramp_floor),
         )
         previous, self._previous = self._previous, strip.copy()
         quality = 1.0 if previous is None else frame_quality(previous, strip)
