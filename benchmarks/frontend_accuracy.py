@@ -46,7 +46,6 @@ Run: ``.venv/bin/python benchmarks/frontend_accuracy.py [--json PATH]``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -58,9 +57,10 @@ import numpy as np
 import envs  # noqa: F401  (registers BearingSlam/<Name>-v0)
 from envs.camera import wrap_angle
 from envs.visibility import cast_rays
+from filter.config import replace_with_overrides
 from filter.vision import FrontEnd, FrontEndConfig, uiqi_pairs
 from scenarios.route import RouteController
-from scenarios.schema import BUILTIN_NAMES
+from scenarios.schema import BUILTIN_NAMES, SCENARIO_NAMES
 
 #: A true column closer than this to either image border is not expected to be found.
 BORDER_MARGIN_PX = 1.5
@@ -128,19 +128,25 @@ def is_range_clip(env: gym.Env, pose: np.ndarray, column_px: float) -> bool:
     return bool((wall[0] >= 0) != (wall[1] >= 0))
 
 
+def make_env(name: str, **kwargs: object) -> gym.Env:
+    """The env of a built-in scenario or of a shipped variant (``Custom-v0``), by name."""
+    if name in BUILTIN_NAMES:
+        return gym.make(f"BearingSlam/{name}-v0", **kwargs)
+    return gym.make("BearingSlam/Custom-v0", scenario=name, **kwargs)
+
+
 def config_with_overrides(pairs: list[str], parser: argparse.ArgumentParser) -> FrontEndConfig:
-    """``FrontEndConfig()`` with ``FIELD=VALUE`` overrides, each value cast to the field's default type."""
-    defaults = FrontEndConfig()
+    """``FrontEndConfig()`` with ``FIELD=VALUE`` overrides, each value read as the field's type."""
     changes = {}
     for pair in pairs:
         field, sep, value = pair.partition("=")
-        if not sep or not hasattr(defaults, field):
+        if not sep:
             parser.error(f"--set {pair!r}: expected FIELD=VALUE with FIELD a FrontEndConfig field")
-        try:
-            changes[field] = type(getattr(defaults, field))(value)
-        except ValueError:
-            parser.error(f"--set {pair!r}: cannot read {value!r} as {type(getattr(defaults, field)).__name__}")
-    return dataclasses.replace(defaults, **changes)
+        changes[field] = value
+    try:
+        return replace_with_overrides(FrontEndConfig(), changes)
+    except ValueError as exc:
+        parser.error(f"--set: {exc}")
 
 
 def match_frame(d, info: dict, width_px: int, config: FrontEndConfig, args: argparse.Namespace) -> dict:
@@ -172,7 +178,7 @@ def match_frame(d, info: dict, width_px: int, config: FrontEndConfig, args: argp
 
 def accuracy_run(name: str, config: FrontEndConfig, args: argparse.Namespace, effects: bool = False) -> dict:
     """Drive the route once; detection counts, errors and timings. ``effects``: blur and noise on."""
-    env = gym.make(f"BearingSlam/{name}-v0", motion_blur=effects, sensor_noise=effects)
+    env = make_env(name, motion_blur=effects, sensor_noise=effects)
     u = env.unwrapped
     fe = FrontEnd(u.camera, config)
     controller = RouteController(u.scenario)
@@ -254,7 +260,7 @@ def template_q(templates: np.ndarray, ids: np.ndarray, last: dict, first: dict,
 
 def quality_run(name: str, config: FrontEndConfig, args: argparse.Namespace) -> list[dict]:
     """Per turn rate, ``--turn-steps`` frames turning on the spot: frame Q, matches, errors."""
-    env = gym.make(f"BearingSlam/{name}-v0")
+    env = make_env(name)
     fe = FrontEnd(env.unwrapped.camera, config)
     width = env.unwrapped.camera.width_px
     out = []
@@ -366,7 +372,8 @@ def accuracy_table(names: list[str], config: FrontEndConfig, args: argparse.Name
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated built-in names")
+    p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated scenario names: built-ins (the default, all of them) and "
+                   "their shipped variants, e.g. Office-images-x8")
     p.add_argument("--gate-px", type=float, default=2.0, help="matching gate, pixels")
     p.add_argument("--min-separation-px", type=float, default=3.0,
                    help="eligible landmarks have no other visible landmark closer than this, px")
@@ -378,9 +385,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, help="write the summary figures here")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
-    unknown = sorted(set(names) - set(BUILTIN_NAMES))
+    unknown = sorted(set(names) - set(SCENARIO_NAMES))
     if unknown:
-        p.error(f"unknown scenarios {unknown}; choose from {list(BUILTIN_NAMES)}")
+        p.error(f"unknown scenarios {unknown}; choose from {list(SCENARIO_NAMES)}")
     config = config_with_overrides(args.set, p)
     print(f"front-end config: {config}")
 
@@ -403,7 +410,7 @@ def main(argv: list[str] | None = None) -> int:
             for key in acc:
                 acc[key] += rate[key]
     table = [[float(w), float(np.mean(acc["q"]))] for w, acc in zip(TURN_RATES_RADPS, per_rate)]
-    u = gym.make(f"BearingSlam/{names[0]}-v0").unwrapped
+    u = make_env(names[0]).unwrapped
     for (w, q), acc in zip(table, per_rate):
         blur = w * u.scenario.noise.exposure_s * u.camera.focal_px
         shift = w * u.dt_s * u.camera.focal_px

@@ -3,7 +3,7 @@
 Subcommands::
 
     bearing-slam run --scenarios Office,Corridor --filters standard,modified --seeds 5 \\
-        --particles 500 --out DIR [--measurements frontend|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] \\
+        --particles 500 --out DIR [--measurements frontend[:FIELD=VALUE,...]|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] \\
         [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--root-seed S] \\
         [--max-steps T] [--retry-failed] [--no-progress]
     bearing-slam report DIR [--reference FILTER] [--paired FIELD,...]
@@ -112,7 +112,8 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
     p.add_argument("--particles", type=_positive_int, default=d["particles"], help=f"particles N (default {d['particles']})")
     p.add_argument("--out", type=_results_folder, required=True, help="results folder (resumed if it exists)")
     p.add_argument("--measurements", type=measurement_source, default=d.get("measurements", "frontend"),
-                   help="measurement source: frontend, oracle, or oracle:correlation=RHO (the oracle's "
+                   help="measurement source: frontend, frontend:FIELD=VALUE,... (FrontEndConfig fields, e.g. "
+                        "frontend:merge_ramps=true), oracle, or oracle:correlation=RHO (the oracle's "
                         "noise AR(1) over frames, RHO in [0, 1)) (default %(default)s)")
     p.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where episodes run")
@@ -437,7 +438,8 @@ def listing() -> str:
         lines.append(f"  {name:<27} {detail}")
     lines.append(f"  {'MODULE:FUNCTION':<27} a filter of your own: its factory (spec, scenario, camera, rng) -> filter")
     lines.append("measurements (--measurements SOURCE):")
-    lines.append(f"  {', '.join(SOURCES)}, or oracle:correlation=RHO (RHO in [0, 1))")
+    lines.append(f"  {', '.join(SOURCES)}, oracle:correlation=RHO (RHO in [0, 1)), or frontend:FIELD=VALUE,... "
+                 "(FrontEndConfig fields, e.g. frontend:merge_ramps=true for motion-blurred images)")
     return "\n".join(lines)
 
 

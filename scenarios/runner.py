@@ -32,7 +32,7 @@ import re
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 
@@ -44,15 +44,24 @@ from scenarios.schema import Scenario, scenario_for
 from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
 from scenarios.sources import FrontEndSource, LabelledDetections, MeasurementSource, OracleSource
 
+if TYPE_CHECKING:
+    from filter.vision import FrontEndConfig
+
 SOURCES = ("frontend", "oracle")
 
 
-def parse_source(text: str) -> tuple[str, float]:
-    """``(kind, correlation)`` of a measurement-source name.
+def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
+    """``(kind, correlation, frontend_fields)`` of a measurement-source name.
 
-    ``frontend``; ``oracle`` (independent bearing noise); ``oracle:correlation=RHO``
-    (the oracle's noise an AR(1) process over the frames a landmark stays in view, RHO in
-    [0, 1); see ``OracleSource``).
+    ``frontend``; ``frontend:FIELD=VALUE[,FIELD=VALUE...]`` (the front-end with those
+    ``filter.vision.FrontEndConfig`` fields changed, e.g. ``frontend:merge_ramps=true``);
+    ``oracle`` (independent bearing noise); ``oracle:correlation=RHO`` (the oracle's noise
+    an AR(1) process over the frames a landmark stays in view, RHO in [0, 1); see
+    ``OracleSource``).
+
+    ``frontend_fields`` are the changed fields as canonical ``(field, repr(value))``
+    pairs, sorted, without those set to their default (so that equal front-ends make one
+    name); empty for the oracle.
 
     Raises:
         ValueError: an unknown source or a malformed or out-of-range parameter.
@@ -60,12 +69,15 @@ def parse_source(text: str) -> tuple[str, float]:
     if not isinstance(text, str):
         raise ValueError(f"measurement source must be a string, got {text!r}")
     kind, sep, param = text.partition(":")
-    if kind not in SOURCES or (sep and kind != "oracle"):
+    if kind not in SOURCES:
         raise ValueError(
-            f"unknown measurement source {text!r}; choose one of {list(SOURCES)} or oracle:correlation=RHO"
+            f"unknown measurement source {text!r}; choose one of {list(SOURCES)}, "
+            "frontend:FIELD=VALUE,... or oracle:correlation=RHO"
         )
+    if kind == "frontend":
+        return kind, 0.0, _frontend_fields(text, param) if sep else ()
     if not sep:
-        return kind, 0.0
+        return kind, 0.0, ()
     name, eq, value = param.partition("=")
     try:
         rho = float(value) if name == "correlation" and eq else float("nan")
@@ -73,12 +85,48 @@ def parse_source(text: str) -> tuple[str, float]:
         rho = float("nan")
     if not 0.0 <= rho < 1.0:
         raise ValueError(f"measurement source {text!r}: expected oracle:correlation=RHO with RHO in [0, 1)")
-    return kind, rho
+    return kind, rho, ()
 
 
-def source_name(kind: str, correlation: float) -> str:
-    """The canonical name ``parse_source`` reads back (``oracle`` when uncorrelated)."""
+def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
+    """The canonical changed ``FrontEndConfig`` fields of ``frontend:FIELD=VALUE,...``."""
+    from filter.config import replace_with_overrides
+    from filter.vision import FrontEndConfig
+
+    raw: dict[str, str] = {}
+    for item in param.split(","):
+        name, eq, value = item.partition("=")
+        if not (eq and name.strip() and value.strip()) or name.strip() in raw:
+            raise ValueError(
+                f"measurement source {text!r}: expected frontend:FIELD=VALUE,... with each "
+                f"FIELD a FrontEndConfig field given once, got {item!r}"
+            )
+        raw[name.strip()] = value
+    default = FrontEndConfig()
+    try:
+        config = replace_with_overrides(default, raw)
+    except ValueError as exc:
+        raise ValueError(f"measurement source {text!r}: {exc}") from None
+    return tuple(sorted(
+        (name, repr(getattr(config, name))) for name in raw if getattr(config, name) != getattr(default, name)
+    ))
+
+
+def source_name(kind: str, correlation: float, frontend_fields: tuple[tuple[str, str], ...] = ()) -> str:
+    """The canonical name ``parse_source`` reads back (``oracle`` when uncorrelated,
+    ``frontend`` when no front-end field differs from its default)."""
+    if frontend_fields:
+        return f"{kind}:" + ",".join(f"{name}={value}" for name, value in frontend_fields)
     return f"{kind}:correlation={correlation!r}" if correlation else kind
+
+
+def frontend_config(source: str) -> FrontEndConfig:
+    """The ``filter.vision.FrontEndConfig`` a measurement-source name describes (the
+    defaults for ``frontend`` and the oracle, whose templates and noise follow it)."""
+    from filter.config import replace_with_overrides
+    from filter.vision import FrontEndConfig
+
+    return replace_with_overrides(FrontEndConfig(), dict(parse_source(source)[2]))
 
 
 #: Filters by name: ``(base preset, overrides applied on top)``. The ablation variants
@@ -133,8 +181,9 @@ class EpisodeSpec:
             variant, ``fastslam2``), or ``module:function``, a ``FilterFactory`` of your
             own (``make_filter``).
         particles: number of particles ``N``.
-        source: ``"frontend"`` (vision on the strips), ``"oracle"`` (true bearings +
-            noise) or ``"oracle:correlation=RHO"`` (that noise AR(1) over the frames,
+        source: ``"frontend"`` (vision on the strips), ``"frontend:FIELD=VALUE,..."``
+            (with those ``FrontEndConfig`` fields), ``"oracle"`` (true bearings + noise)
+            or ``"oracle:correlation=RHO"`` (that noise AR(1) over the frames,
             ``parse_source``); stored in canonical form.
         overrides: filter-config fields set on top of the preset, as ``(field, value)``
             string pairs (a mapping is accepted and sorted).
@@ -294,14 +343,12 @@ def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.r
 
 
 def _make_source(spec: EpisodeSpec, camera: CameraModel, rng: np.random.Generator) -> MeasurementSource:
-    from filter.vision import FrontEndConfig
-
-    frontend_config = FrontEndConfig()
-    kind, correlation = parse_source(spec.source)
+    kind, correlation, _ = parse_source(spec.source)
+    config = frontend_config(spec.source)
     if kind == "frontend":
-        return FrontEndSource(camera, frontend_config)
-    sigma = float(camera.bearing_sigma(camera.cx_px, frontend_config.column_sigma_px))
-    return OracleSource(camera, sigma, rng, frontend_config.template_width_px, correlation)
+        return FrontEndSource(camera, config)
+    sigma = float(camera.bearing_sigma(camera.cx_px, config.column_sigma_px))
+    return OracleSource(camera, sigma, rng, config.template_width_px, correlation)
 
 
 # -------------------------------------------------------------------------- frames

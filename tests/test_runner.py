@@ -7,8 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+from filter.vision import FrontEndConfig
 from scenarios.runner import (
-    EpisodeSpec, parse_source, run_episode, to_world_covs, to_world_points, to_world_poses,
+    EpisodeSpec, frontend_config, parse_source, run_episode, to_world_covs, to_world_points, to_world_poses,
 )
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import score_from_log
@@ -32,13 +33,23 @@ def test_spec_canonicalises_overrides_and_rejects_bad_values() -> None:
 
 
 def test_source_names_are_parsed_and_canonical() -> None:
-    assert parse_source("frontend") == ("frontend", 0.0)
-    assert parse_source("oracle:correlation=0.9") == ("oracle", 0.9)
+    assert parse_source("frontend") == ("frontend", 0.0, ())
+    assert parse_source("oracle:correlation=0.9") == ("oracle", 0.9, ())
+    assert parse_source("frontend:ramp_floor=0.50, merge_ramps=true") == (
+        "frontend", 0.0, (("merge_ramps", "True"), ("ramp_floor", "0.5")))
+    assert EpisodeSpec("Office", source="frontend:ramp_floor=0.5,merge_ramps=yes").source == (
+        "frontend:merge_ramps=True,ramp_floor=0.5")
+    # Front-end fields at their defaults name the plain front-end (same resume key).
+    assert EpisodeSpec("Office", source="frontend:merge_ramps=false,min_contrast_gray=12").source == "frontend"
+    assert frontend_config("frontend:merge_ramps=true,ramp_floor=0.6") == FrontEndConfig(merge_ramps=True, ramp_floor=0.6)
+    assert frontend_config("oracle:correlation=0.5") == FrontEndConfig()
     assert EpisodeSpec("Office", source="oracle:correlation=0.90").source == "oracle:correlation=0.9"
     # An uncorrelated oracle is the plain oracle (same resume key, same episodes).
     assert EpisodeSpec("Office", source="oracle:correlation=0").source == "oracle"
     for bad in ("oracle:correlation=1", "oracle:correlation=-0.1", "oracle:correlation=nan",
-                "oracle:rho=0.5", "oracle:correlation", "frontend:correlation=0.5", "oracle:"):
+                "oracle:rho=0.5", "oracle:correlation", "frontend:correlation=0.5", "oracle:",
+                "frontend:", "frontend:merge_ramps", "frontend:ramp_floor=2", "frontend:merge_ramps=maybe",
+                "frontend:merge_ramps=true,merge_ramps=false", "frontend:ramp_floor=0.5,,"):
         with pytest.raises(ValueError, match="measurement source"):
             EpisodeSpec("Office", source=bad)
 
