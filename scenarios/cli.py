@@ -475,3 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bearing-slam: interrupted; run the same command again to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":  # ``python -m scenarios.cli``, as ``python -m scenarios``
+    sys.exit(main())

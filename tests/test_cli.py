@@ -111,6 +111,16 @@ def test_python_dash_m_scenarios_is_the_same_command(tmp_path) -> None:
     assert "unknown scenario 'Nowhere'" in proc.stderr
 
 
+def test_python_dash_m_scenarios_cli_is_the_same_command(tmp_path) -> None:
+    # Without a __main__ guard the module imported, ran nothing and exited 0.
+    proc = subprocess.run(
+        [sys.executable, "-m", "scenarios.cli", "run", "--scenarios", "Nowhere", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == EXIT_USAGE
+    assert "unknown scenario 'Nowhere'" in proc.stderr
+
+
 def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
     from scenarios.runner import FILTER_VARIANTS
     from scenarios.schema import BUILTIN_NAMES
