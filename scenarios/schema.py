@@ -55,8 +55,9 @@ is checked: wall coordinates within +-1e6 m; no zero-length, duplicate or collin
 overlapping walls (they z-fight and make landmarks without contrast); the start and every
 waypoint clear of the walls and inside their extent; the start *enclosed* (every path
 from it crossing no wall stays inside the walls: no wall missing, no start outside the
-rooms); every leg of the route clear of the walls (so every waypoint lies in the start's
-region: a waypoint inside a closed pillar or room, or in the open, is named as such);
+rooms); every leg of the route clear of the walls by the robot's radius (so the robot
+reaches every waypoint from the start: a waypoint inside a closed pillar or room, in the
+open, or behind gaps narrower than the robot, is named as such);
 and ``route.arrival_radius_m`` short of some waypoint from the start (else the route
 counts as done before the robot moves; a tour may list the start as its first
 waypoint).
@@ -104,6 +105,7 @@ __all__ = [
     "point_segment_distance",
     "free_space_unbounded",
     "same_free_region",
+    "robot_can_reach",
     "builtin_scenario",
     "scenario_for",
     "scenario_file",
@@ -350,6 +352,13 @@ FREE_SPACE_MAX_CELLS = 4_000_000
 _MARGIN_CELLS = 2
 #: The narrowest gap any robot passes, metres (the smallest robot between two walls).
 _NARROWEST_PASSAGE_M = 2.0 * (MIN_ROBOT_RADIUS_M + WALL_RADIUS_M)
+#: Slack of the robot-size regions, cells: a wall's cells lie up to ~1.2 cells from the
+#: wall (its ends rounded to cells, then the line drawn between them) and a point up to
+#: 0.71 cells from its cell's centre, so a cell whose centre is this much short of the
+#: clearance may still hold a pose that has it; counting it free never parts a region a
+#: robot can cross (instead a gap up to ~5 cells, 0.1 m at the default cell, narrower
+#: than the robot may count as passable).
+_ROBOT_SLACK_CELLS = 2.0
 
 
 class _FreeSpace:
@@ -366,6 +375,10 @@ class _FreeSpace:
     counts as closed; where two cells reach ``_NARROWEST_PASSAGE_M`` (worlds beyond
     ~200 m across) a closed gap might be a passable door, and ``same_region`` answers
     True (undecidable) instead.
+
+    ``robot_region`` answers the same for a robot: the regions of the cells at least a
+    clearance (its radius plus the walls' half-thickness) from every wall cell, which a
+    gap narrower than the robot parts.
     """
 
     def __init__(self, walls: np.ndarray) -> None:
@@ -387,6 +400,8 @@ class _FreeSpace:
         # Label 0 marks the walls' cells; the free cells get labels >= 1.
         self.labels = cv2.connectedComponents(free, connectivity=4)[1]
         self.outside = int(self.labels[0, 0])
+        self._free = free
+        self._robot_labels: dict[float, np.ndarray] = {}
 
     def _cells(self, points: np.ndarray) -> np.ndarray:
         """``(..., 2)`` integer ``(column, row)`` of world points ``(..., 2)``."""
@@ -410,6 +425,34 @@ class _FreeSpace:
         rp, rq = self.region_of(p), self.region_of(q)
         return not self.decidable or rp is None or rq is None or rp == rq
 
+    def _robot_labels_for(self, clearance_m: float) -> np.ndarray:
+        """Region labels of the cells ``clearance_m`` (metres, less the slack) from every
+        wall cell; 0 for the others. Computed once per clearance."""
+        labels = self._robot_labels.get(clearance_m)
+        if labels is None:
+            import cv2
+
+            # Exact Euclidean distance from each free cell's centre to the nearest wall cell's, cells.
+            dist = cv2.distanceTransform(self._free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+            room = (dist >= clearance_m / self.cell - _ROBOT_SLACK_CELLS).astype(np.uint8)
+            labels = self._robot_labels[clearance_m] = cv2.connectedComponents(room, connectivity=4)[1]
+        return labels
+
+    def robot_region(self, p: np.ndarray, q: np.ndarray, clearance_m: float) -> bool:
+        """A disc that needs ``clearance_m`` (metres) from every wall's line can move from
+        ``p`` to ``q`` (True too when undecidable, or when either point lacks the
+        clearance: the callers refuse that first, naming the wall)."""
+        if not self.decidable:
+            return True
+        labels = self._robot_labels_for(float(clearance_m))
+        found = []
+        for point in (p, q):
+            col, row = self._cells(point)
+            if not (0 <= row < labels.shape[0] and 0 <= col < labels.shape[1]):
+                return True
+            found.append(int(labels[row, col]))
+        return 0 in found or found[0] == found[1]
+
 
 @functools.lru_cache(maxsize=8)
 def _free_space(walls: tuple[tuple[float, float, float, float], ...]) -> _FreeSpace:
@@ -426,6 +469,18 @@ def same_free_region(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> bool:
     """Points ``p`` and ``q`` ``(2,)`` are joined by a path crossing none of ``walls (W, 4)``
     (False for, e.g., a point in a closed pillar or room and one outside it)."""
     return _free_space(_walls_key(walls)).same_region(np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64))
+
+
+def robot_can_reach(p: np.ndarray, q: np.ndarray, walls: np.ndarray, radius_m: float) -> bool:
+    """A robot of ``radius_m`` (metres) can drive from ``p`` to ``q`` ``(2,)`` among
+    ``walls (W, 4)`` without touching one (each ``WALL_RADIUS_M`` thick on either side):
+    False when every path between them passes a gap narrower than ``2 * (radius_m +
+    WALL_RADIUS_M)`` (a door the robot does not fit through) or crosses a wall. A gap up
+    to ~0.1 m too narrow may count as passable (the raster's slack; never the other way:
+    a gap the robot fits through always counts); True when the raster cannot tell."""
+    return _free_space(_walls_key(walls)).robot_region(
+        np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64), float(radius_m) + WALL_RADIUS_M
+    )
 
 
 def _walls_key(walls: np.ndarray) -> tuple[tuple[float, float, float, float], ...]:
@@ -562,6 +617,13 @@ def _geometry_problem(s: Scenario) -> str | None:
                 return (
                     f"route.waypoints[{k}]: waypoint {w.tolist()} lies in another enclosed region than "
                     f"the start {start.tolist()} (inside a pillar or a closed room); no path reaches it"
+                )
+            if not robot_can_reach(start, w, walls, s.robot.radius_m):
+                # Rerouting the leg would not help: say so, rather than name the wall.
+                return (
+                    f"route.waypoints[{k}]: waypoint {w.tolist()} cannot be reached from the start "
+                    f"{start.tolist()} by the robot (robot.radius_m = {_num(s.robot.radius_m, 'g')} m): every "
+                    f"path passes a gap narrower than the {_num(2.0 * (s.robot.radius_m + WALL_RADIUS_M))} m it needs"
                 )
             return (
                 f"route.waypoints[{k}]: the leg to this waypoint passes {_num(dist[i])} m from walls[{i}]; "

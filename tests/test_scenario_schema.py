@@ -157,7 +157,30 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: route.arrival_radius_m: 20 m reaches every waypoint from the start (the farthest is 10.096 m away)"),
         ("absurd arrival radius", set_(("route", "arrival_radius_m"), 1e300),
          "Office.toml: route.arrival_radius_m: 1e+300 m reaches every waypoint"),
+        ("start in a closed box", lambda d: d["walls"].extend(_box(0.5, 3.5, 1.5, 4.5)),
+         "Office.toml: route.waypoints[0]: waypoint [3.0, 4.0] lies in another enclosed region than the start "
+         "[1.0, 4.0] (inside a pillar or a closed room); no path reaches it"),
+        ("waypoint in a closed box",
+         both(lambda d: d["walls"].extend(_box(4.0, 3.5, 5.0, 4.5)), set_(("route", "waypoints"), [[3.0, 4.0], [4.5, 4.0]])),
+         "Office.toml: route.waypoints[1]: waypoint [4.5, 4.0] lies in another enclosed region than the start [1.0, 4.0]"),
+        ("start behind a gap narrower than the robot", lambda d: d["walls"].extend(_box(0.5, 3.5, 1.5, 4.5, gap_m=0.1)),
+         "Office.toml: route.waypoints[0]: waypoint [3.0, 4.0] cannot be reached from the start [1.0, 4.0] by the "
+         "robot (robot.radius_m = 0.15 m): every path passes a gap narrower than the 0.320 m it needs"),
+        ("waypoint behind a gap narrower than the robot",
+         both(lambda d: d["walls"].extend(_box(4.0, 3.5, 5.0, 4.5, gap_m=0.1, side="west")),
+              set_(("route", "waypoints"), [[3.0, 4.0], [4.5, 4.0]])),
+         "Office.toml: route.waypoints[1]: waypoint [4.5, 4.0] cannot be reached from the start [1.0, 4.0] by the robot"),
     ]
+
+
+def _box(x0: float, y0: float, x1: float, y1: float, gap_m: float = 0.0, side: str = "east") -> list[list[float]]:
+    """The four walls of the box ``[x0, x1] x [y0, y1]`` (metres), its east (or west)
+    side open by a centred gap of ``gap_m``."""
+    x = x1 if side == "east" else x0
+    mid = 0.5 * (y0 + y1)
+    upright = [[x, y0, x, y1]] if gap_m == 0.0 else [[x, y0, x, mid - gap_m / 2], [x, mid + gap_m / 2, x, y1]]
+    other = x0 if side == "east" else x1
+    return [[x0, y0, x1, y0], *upright, [x1, y1, x0, y1], [other, y1, other, y0]]
 
 
 @pytest.mark.parametrize("case", _mutations(), ids=lambda c: c[0])
@@ -218,6 +241,19 @@ def test_a_start_or_waypoint_outside_the_room_names_the_file_and_field(
     assert f"{path}: {expected}" in str(err.value)
 
 
+@pytest.mark.parametrize(("gap_m", "reachable"), [(0.1, False), (0.2, False), (0.32, True), (0.4, True), (1.0, True)])
+def test_the_robot_reaches_through_a_gap_only_as_wide_as_it_needs(gap_m: float, reachable: bool) -> None:
+    """A 0.15 m robot needs 2 * (0.15 + 0.01) = 0.32 m between the walls' lines; a gap
+    it fits through always counts (a slightly narrower one may too: the raster's slack)."""
+    from scenarios.schema import robot_can_reach
+
+    walls = np.array(_office()["walls"] + _box(0.5, 3.3, 1.5, 4.7, gap_m=gap_m), dtype=np.float64)
+    assert robot_can_reach([1.0, 4.0], [3.0, 4.0], walls, 0.15) is reachable
+    assert robot_can_reach([1.0, 4.0], [1.2, 4.2], walls, 0.15)  # inside the box
+    if gap_m >= 0.22:  # what the smallest robot, 0.1 m, needs
+        assert robot_can_reach([1.0, 4.0], [3.0, 4.0], walls, 0.1)
+
+
 def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path) -> None:
     data = _office()
     data["walls"][0:1] = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 12.0, 0.0]]  # the south wall in two
@@ -236,13 +272,14 @@ def test_an_arrival_radius_short_of_some_waypoint_is_accepted(tmp_path: Path) ->
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
 def test_every_shipped_scenario_passes_the_geometry_checks(name: str) -> None:
-    from scenarios.schema import free_space_unbounded, same_free_region
+    from scenarios.schema import free_space_unbounded, robot_can_reach, same_free_region
 
     s = scenario_for(name)
     walls = s.walls_array
     assert not free_space_unbounded(np.asarray(s.robot.start_xy_m), walls)
     for w in s.waypoints_array:
         assert same_free_region(np.asarray(s.robot.start_xy_m), w, walls)
+        assert robot_can_reach(np.asarray(s.robot.start_xy_m), w, walls, s.robot.radius_m)
     assert s.route.arrival_radius_m < np.hypot(*(s.waypoints_array - s.robot.start_xy_m).T).max()
 
 
