@@ -24,6 +24,7 @@ from scenarios.schema import (
     outside_walls_extent,
     parse_scenario,
     point_segment_distance,
+    robot_can_reach,
     same_free_region,
     scenario_file,
     scenario_for,
@@ -135,8 +136,9 @@ class BearingSlamEnv(gym.Env):
     The scenario's start pose (`[robot]`), or `options={"start_pose": [x, y, phi]}` in
     `reset` (the only option; any other key raises `ValueError`). A start pose must leave
     the robot clear of every wall and lie in the scenario start's region: one outside the
-    walls, where the free space is not enclosed, or one that walls separate from the
-    scenario's start (inside a closed pillar or room) raises `ValueError`. The textures (the map)
+    walls, where the free space is not enclosed, one that walls separate from the
+    scenario's start (inside a closed pillar or room), or one the robot cannot drive out
+    of to the scenario's start (behind gaps narrower than the robot) raises `ValueError`. The textures (the map)
     are fixed by the scenario's `texture.seed`; the seed given to `reset` drives all
     noise, so it fully determines the episode.
 
@@ -346,6 +348,12 @@ class BearingSlamEnv(gym.Env):
             raise ValueError(
                 f"options['start_pose'] {xy} lies in another enclosed region than the scenario's start "
                 f"{list(start)} (inside a pillar or a closed room): walls separate it from the route"
+            )
+        if not robot_can_reach(start, pose[:2], self.walls, self.scenario.robot.radius_m):
+            # The region is the start's, but the robot does not fit through its way out.
+            raise ValueError(
+                f"options['start_pose'] {xy} cannot reach the scenario's start {list(start)}: every path "
+                f"passes a gap narrower than the {2.0 * need:.3f} m the robot needs"
             )
         return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
 

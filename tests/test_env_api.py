@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 import envs
 from envs import BearingSlamEnv, registered_ids
 from scenarios.route import RouteController
-from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario
+from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario, parse_scenario
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -226,6 +226,25 @@ def test_a_start_pose_outside_an_l_shaped_room_is_refused(tmp_path: Path) -> Non
     _, info = env.reset(seed=0, options={"start_pose": [1.0, 5.0, 0.0]})  # the L's other leg
     assert np.allclose(info["pose"], [1.0, 5.0, 0.0])
     env.close()
+
+
+def test_a_start_pose_behind_a_gap_narrower_than_the_robot_is_refused() -> None:
+    """A closet off Office's corridor whose door is 0.2 m: the same free region as the
+    start, but the 0.15 m robot (0.32 m between the walls' lines) cannot drive out."""
+    data = builtin_scenario("Office").model_dump()
+    closet = [[10.5, 3.5, 11.5, 3.5], [11.5, 3.5, 11.5, 4.5], [11.5, 4.5, 10.5, 4.5]]
+    for door_m, refused in ((0.2, True), (0.4, False)):
+        walls = [*data["walls"], *closet, [10.5, 4.5, 10.5, 4.0 + door_m / 2], [10.5, 4.0 - door_m / 2, 10.5, 3.5]]
+        env = BearingSlamEnv(parse_scenario({**data, "walls": walls}, "closet"))
+        if refused:
+            with pytest.raises(ValueError, match=r"options\['start_pose'\] \[11.0, 4.0\] cannot reach the scenario's "
+                                                 r"start \[1.0, 4.0\]: every path passes a gap narrower than the "
+                                                 r"0.320 m the robot needs"):
+                env.reset(options={"start_pose": [11.0, 4.0, 0.0]})
+        else:
+            _, info = env.reset(seed=0, options={"start_pose": [11.0, 4.0, 0.0]})
+            assert np.allclose(info["pose"], [11.0, 4.0, 0.0])
+        env.close()
 
 
 @pytest.mark.parametrize(
