@@ -49,6 +49,11 @@ A variant of another scenario names it and gives only what differs::
     [noise]                              # merged into Office's [noise] field by field
     speed_prop = 0.2, speed_mps = 0.02, turn_prop = 0.2, turn_radps = 0.02
 
+Numbers have finite upper bounds (``MAX_*`` below: ``max_episode_steps <= 200000``,
+``wall_height_m <= 100``, ``|start_heading_deg| <= 360``, ``camera.max_range_m <= 1000``,
+``noise.pixel_std <= 255``, the odometry noise, ``route.lookahead_m`` in [0.01, 10]), far
+past any shipped scenario, so that no absurd value hangs a run or fills its memory.
+
 Every problem raises :class:`ScenarioError` whose message names the file and the field,
 e.g. ``Office.toml: walls[3]: zero-length wall``. Beyond types and ranges, the geometry
 is checked: wall coordinates within +-1e6 m; no zero-length, duplicate or collinear
@@ -133,9 +138,38 @@ CLEARANCE_M = 0.02
 #: sinks ~5 cm into it within a physics sub-step; a smaller robot can pass through thin
 #: walls, or bring the camera's near plane (2 cm) inside one.
 MIN_ROBOT_RADIUS_M = 0.1
-#: Largest texture the renderer builds per wall (a safe OpenGL texture size), texels;
-#: also the largest camera strip side, pixels.
+#: Largest texture the renderer builds per wall (a safe OpenGL texture size), texels,
+#: along the wall and up it; also the largest camera strip side, pixels.
 MAX_TEXTURE_TEXELS = 8192
+# Upper bounds on numbers that are otherwise only required positive: generous (far past
+# the shipped scenarios), but finite, so that no absurd value hangs a run or fills memory.
+#: Longest episode, steps: ~7x the longest shipped (Loop-long-x16, 28 800). The runner
+#: keeps every step's poses, estimate and detections (~2 kB a step) until the end.
+MAX_EPISODE_STEPS = 200_000
+#: Tallest wall, metres (the shipped are 2.5-4 m); also bounded by its texture's rows,
+#: ``wall_height_m * texture.texels_per_m <= MAX_TEXTURE_TEXELS``.
+MAX_WALL_HEIGHT_M = 100.0
+#: Start heading, degrees either way: one turn. Far beyond, radians lose a step's turn to
+#: rounding (at 1e20 degrees the robot cannot turn at all).
+MAX_START_HEADING_DEG = 360.0
+#: Farthest camera range, metres (the shipped 10-14 m). From ~1e6 m the renderer's
+#: float32 floor, ceiling and depth give a wrong strip.
+MAX_CAMERA_RANGE_M = 1000.0
+#: Largest proportional odometry noise (std per unit of speed or turn rate) and constant
+#: one (m/s, rad/s: the action box's largest limits); the shipped reach 0.2 and 0.02.
+#: Huge values make the odometry inf, and every episode fail.
+MAX_ODOMETRY_NOISE_PROP = 10.0
+MAX_ODOMETRY_NOISE_MPS = 5.0
+MAX_ODOMETRY_NOISE_RADPS = 10.0
+#: Largest sensor noise, gray levels: the whole gray scale (beyond it every pixel is
+#: clipped noise); the shipped reach 16.
+MAX_PIXEL_STD = 255.0
+#: Route look-ahead range, metres (the shipped 0.6-0.8 m). The controller turns with
+#: gain ``2 speed_mps / lookahead_m`` per second: beyond the maximum it hardly turns (at
+#: 1e300 m never, and drives into the route's first corner until the episode ends);
+#: below 1e-300 m the gain overflows and the turn is NaN.
+MIN_LOOKAHEAD_M = 0.01
+MAX_LOOKAHEAD_M = 10.0
 
 F = Annotated[float, Strict()]
 I = Annotated[int, Strict()]
@@ -155,7 +189,8 @@ class RobotSpec(_Frozen):
     """Robot start pose (world frame) and collision radius."""
 
     start_xy_m: tuple[F, F]
-    start_heading_deg: F = 0.0
+    #: Degrees, counter-clockwise from +x, within +-MAX_START_HEADING_DEG.
+    start_heading_deg: F = Field(0.0, ge=-MAX_START_HEADING_DEG, le=MAX_START_HEADING_DEG)
     radius_m: F = Field(0.15, ge=MIN_ROBOT_RADIUS_M, le=2.0)
 
     @property
@@ -171,7 +206,8 @@ class CameraSpec(_Frozen):
     height_px: I = 32
     hfov_deg: F = 60.0
     mount_height_m: F = 0.4
-    max_range_m: F = 10.0
+    #: Metres, at most MAX_CAMERA_RANGE_M.
+    max_range_m: F = Field(10.0, le=MAX_CAMERA_RANGE_M)
 
     @model_validator(mode="after")
     def _check(self) -> "CameraSpec":
@@ -240,13 +276,16 @@ class TextureSpec(_Frozen):
 
 class NoiseSpec(_Frozen):
     """Odometry noise std ``prop * |value| + const``; sensor noise, blur exposure, and a
-    per-frame multiplicative lighting gain (``gain_std = 0`` keeps the lighting constant)."""
+    per-frame multiplicative lighting gain (``gain_std = 0`` keeps the lighting constant).
+    The odometry noise is bounded by ``MAX_ODOMETRY_NOISE_PROP`` (per unit),
+    ``MAX_ODOMETRY_NOISE_MPS`` and ``MAX_ODOMETRY_NOISE_RADPS``."""
 
-    speed_prop: F = Field(0.05, ge=0.0)
-    speed_mps: F = Field(0.005, ge=0.0)
-    turn_prop: F = Field(0.05, ge=0.0)
-    turn_radps: F = Field(0.005, ge=0.0)
-    pixel_std: F = Field(2.0, ge=0.0)
+    speed_prop: F = Field(0.05, ge=0.0, le=MAX_ODOMETRY_NOISE_PROP)
+    speed_mps: F = Field(0.005, ge=0.0, le=MAX_ODOMETRY_NOISE_MPS)
+    turn_prop: F = Field(0.05, ge=0.0, le=MAX_ODOMETRY_NOISE_PROP)
+    turn_radps: F = Field(0.005, ge=0.0, le=MAX_ODOMETRY_NOISE_RADPS)
+    #: Gray levels, at most MAX_PIXEL_STD.
+    pixel_std: F = Field(2.0, ge=0.0, le=MAX_PIXEL_STD)
     exposure_s: F = Field(0.01, ge=0.0)
     gain_std: F = Field(0.0, ge=0.0, le=0.5)
 
@@ -264,7 +303,8 @@ class RouteSpec(_Frozen):
     waypoints: tuple[tuple[F, F], ...]
     speed_mps: F = Field(0.5, gt=0.0)
     arrival_radius_m: F = Field(0.25, gt=0.0)
-    lookahead_m: F = Field(0.6, gt=0.0)
+    #: Metres, in [MIN_LOOKAHEAD_M, MAX_LOOKAHEAD_M].
+    lookahead_m: F = Field(0.6, ge=MIN_LOOKAHEAD_M, le=MAX_LOOKAHEAD_M)
 
 
 class Scenario(_Frozen):
@@ -273,8 +313,10 @@ class Scenario(_Frozen):
     name: S = Field(min_length=1)
     description: S = ""
     dt_s: F = Field(gt=0.0, le=1.0)
-    max_episode_steps: I = Field(gt=0)
-    wall_height_m: F = Field(2.5, gt=0.0)
+    #: Steps, at most MAX_EPISODE_STEPS.
+    max_episode_steps: I = Field(gt=0, le=MAX_EPISODE_STEPS)
+    #: Metres, at most MAX_WALL_HEIGHT_M.
+    wall_height_m: F = Field(2.5, gt=0.0, le=MAX_WALL_HEIGHT_M)
     walls: tuple[tuple[F, F, F, F], ...]
     robot: RobotSpec
     camera: CameraSpec = Field(default_factory=CameraSpec)
@@ -539,6 +581,12 @@ def _geometry_problem(s: Scenario) -> str | None:
                 f"walls[{i}]: wall of {_num(length, '.1f')} m needs more than {MAX_TEXTURE_TEXELS} texels at "
                 f"texture.texels_per_m = {s.texture.texels_per_m}; split it"
             )
+    if s.wall_height_m * s.texture.texels_per_m > MAX_TEXTURE_TEXELS:
+        # Every wall's texture has this many rows (envs.textures).
+        return (
+            f"wall_height_m: walls of {_num(s.wall_height_m, 'g')} m need more than {MAX_TEXTURE_TEXELS} texel rows "
+            f"at texture.texels_per_m = {s.texture.texels_per_m}"
+        )
     overlap = _overlapping_walls(walls)
     if overlap is not None:
         i, j, length = overlap

@@ -157,6 +157,27 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: route.arrival_radius_m: 20 m reaches every waypoint from the start (the farthest is 10.096 m away)"),
         ("absurd arrival radius", set_(("route", "arrival_radius_m"), 1e300),
          "Office.toml: route.arrival_radius_m: 1e+300 m reaches every waypoint"),
+        # Absurd magnitudes that used to pass and hang a run or fill its memory.
+        ("huge episode", set_(("max_episode_steps",), 10**12),
+         "Office.toml: max_episode_steps: Input should be less than or equal to 200000"),
+        ("huge walls", set_(("wall_height_m",), 1e300), "Office.toml: wall_height_m: Input should be less than or equal to 100"),
+        ("walls taller than a texture", both(set_(("wall_height_m",), 90.0), set_(("texture", "texels_per_m"), 100.0)),
+         "Office.toml: wall_height_m: walls of 90 m need more than 8192 texel rows at texture.texels_per_m = 100.0"),
+        ("huge heading", set_(("robot", "start_heading_deg"), 1e20),
+         "Office.toml: robot.start_heading_deg: Input should be less than or equal to 360"),
+        ("huge negative heading", set_(("robot", "start_heading_deg"), -400.0),
+         "Office.toml: robot.start_heading_deg: Input should be greater than or equal to -360"),
+        ("huge camera range", set_(("camera", "max_range_m"), 1e300),
+         "Office.toml: camera.max_range_m: Input should be less than or equal to 1000"),
+        ("huge pixel noise", set_(("noise", "pixel_std"), 1e6), "Office.toml: noise.pixel_std: Input should be less than or equal to 255"),
+        ("huge odometry noise", set_(("noise", "speed_prop"), 1e300),
+         "Office.toml: noise.speed_prop: Input should be less than or equal to 10"),
+        ("huge turn noise", set_(("noise", "turn_radps"), 1e9),
+         "Office.toml: noise.turn_radps: Input should be less than or equal to 10"),
+        ("huge look-ahead", set_(("route", "lookahead_m"), 1e300),
+         "Office.toml: route.lookahead_m: Input should be less than or equal to 10"),
+        ("vanishing look-ahead", set_(("route", "lookahead_m"), 1e-320),
+         "Office.toml: route.lookahead_m: Input should be greater than or equal to 0.01"),
         ("start in a closed box", lambda d: d["walls"].extend(_box(0.5, 3.5, 1.5, 4.5)),
          "Office.toml: route.waypoints[0]: waypoint [3.0, 4.0] lies in another enclosed region than the start "
          "[1.0, 4.0] (inside a pillar or a closed room); no path reaches it"),
@@ -252,6 +273,48 @@ def test_the_robot_reaches_through_a_gap_only_as_wide_as_it_needs(gap_m: float, 
     assert robot_can_reach([1.0, 4.0], [1.2, 4.2], walls, 0.15)  # inside the box
     if gap_m >= 0.22:  # what the smallest robot, 0.1 m, needs
         assert robot_can_reach([1.0, 4.0], [3.0, 4.0], walls, 0.1)
+
+
+def test_the_largest_bounded_values_are_accepted(tmp_path: Path) -> None:
+    """The bounds are generous: each at its limit still makes a valid scenario."""
+    from scenarios.schema import (MAX_CAMERA_RANGE_M, MAX_EPISODE_STEPS, MAX_LOOKAHEAD_M, MAX_PIXEL_STD,
+                                  MAX_START_HEADING_DEG, MAX_WALL_HEIGHT_M, MIN_LOOKAHEAD_M)
+
+    data = _office()
+    data["max_episode_steps"] = MAX_EPISODE_STEPS
+    data["wall_height_m"] = MAX_WALL_HEIGHT_M  # 5000 texel rows at 50 texels per metre
+    data["robot"]["start_heading_deg"] = -MAX_START_HEADING_DEG
+    data["camera"]["max_range_m"] = MAX_CAMERA_RANGE_M
+    data["noise"].update(pixel_std=MAX_PIXEL_STD, speed_prop=10.0, speed_mps=5.0, turn_prop=10.0, turn_radps=10.0)
+    data["route"]["lookahead_m"] = MAX_LOOKAHEAD_M
+    s = load_scenario(_write(tmp_path, data))
+    assert (s.max_episode_steps, s.camera.max_range_m, s.route.lookahead_m) == (200_000, 1000.0, 10.0)
+    data["route"]["lookahead_m"] = MIN_LOOKAHEAD_M
+    assert load_scenario(_write(tmp_path, data)).route.lookahead_m == 0.01
+
+
+@pytest.mark.parametrize(("field", "value"), [("lookahead_m", 1e300), ("start_heading_deg", 1e20)])
+def test_what_the_bounds_refuse_would_stall_the_route(field: str, value: float) -> None:
+    """Why the bounds: past them the controller no longer turns the robot (a look-ahead
+    of 1e300 m makes its turn gain vanish; at 1e20 degrees a step's turn is lost to the
+    heading's rounding), and the episode would run to its last step at the first corner."""
+    from envs.world import World
+    from scenarios.route import RouteController
+
+    office = builtin_scenario("Office")
+    section = "route" if field == "lookahead_m" else "robot"
+    absurd = office.model_copy(update={section: getattr(office, section).model_copy(update={field: value})})
+    world, controller = World(absurd), RouteController(absurd)
+    for _ in range(300):  # 30 s: Office's first two waypoints are 2 m apart at 0.5 m/s
+        pose = world.pose
+        v, omega = controller.action(pose)
+        world.step(float(v), float(omega))
+    assert controller.waypoint_index <= 1  # stuck at the first corner
+    world, controller = World(office), RouteController(office)
+    for _ in range(300):
+        v, omega = controller.action(world.pose)
+        world.step(float(v), float(omega))
+    assert controller.waypoint_index >= 2
 
 
 def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path) -> None:
