@@ -32,6 +32,18 @@ from typing import Any, Sequence
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
+# Upper bounds of the batch options: generous, but finite, so that a typo's extra digits
+# are refused before any work instead of filling the memory or the machine.
+#: Seeds per scenario x filter: a batch lists every episode before it runs one (1e9 seeds
+#: filled the memory before the first); the README's batches use up to 10.
+MAX_SEEDS = 10_000
+#: Particles N: each episode's filter holds every particle's map (20 000 particles of a
+#: few hundred landmarks are ~0.5 GB); the README's runs use up to 1600.
+MAX_PARTICLES = 20_000
+#: Local worker processes (``--jobs``), each with its own OpenGL context; a Dask local
+#: cluster starts them all, whatever the batch's size. More than the cores only compete.
+MAX_JOBS = 256
+
 
 class UsageError(Exception):
     """A bad command-line argument: reported as one line, exit status 2."""
@@ -71,6 +83,18 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _at_most(limit: int, why: str) -> Any:
+    """An argparse type: an integer in ``[1, limit]``; ``why`` says what the limit protects."""
+
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        if value > limit:
+            raise argparse.ArgumentTypeError(f"expected an integer <= {limit} ({why}), got {value}")
+        return value
+
+    return parse
+
+
 def _non_negative_int(text: str) -> int:
     try:
         value = int(text)
@@ -108,14 +132,17 @@ def _assignment(text: str) -> tuple[str, str]:
 def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] | None = None) -> None:
     """The options ``run`` and ``ablate`` share (execution, seeds, step cap)."""
     d = {"seeds": 3, "particles": 500, **(defaults or {})}
-    p.add_argument("--seeds", type=_positive_int, default=d["seeds"], help=f"seeds per scenario x filter (default {d['seeds']})")
-    p.add_argument("--particles", type=_positive_int, default=d["particles"], help=f"particles N (default {d['particles']})")
+    p.add_argument("--seeds", type=_at_most(MAX_SEEDS, "every episode is listed before the first runs"),
+                   default=d["seeds"], help=f"seeds per scenario x filter, at most {MAX_SEEDS} (default {d['seeds']})")
+    p.add_argument("--particles", type=_at_most(MAX_PARTICLES, "each filter holds every particle's map"),
+                   default=d["particles"], help=f"particles N, at most {MAX_PARTICLES} (default {d['particles']})")
     p.add_argument("--out", type=_results_folder, required=True, help="results folder (resumed if it exists)")
     p.add_argument("--measurements", type=measurement_source, default=d.get("measurements", "frontend"),
                    help="measurement source: frontend, frontend:FIELD=VALUE,... (FrontEndConfig fields, e.g. "
                         "frontend:merge_ramps=true), oracle, or oracle:correlation=RHO (the oracle's "
                         "noise AR(1) over frames, RHO in [0, 1)) (default %(default)s)")
-    p.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: all cores)")
+    p.add_argument("--jobs", type=_at_most(MAX_JOBS, "one process and OpenGL context each"), default=None,
+                   help=f"local worker processes, at most {MAX_JOBS} (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where episodes run")
     p.add_argument("--scheduler", default=None, help="dask scheduler address (tcp://host:8786); default a local cluster")
     p.add_argument("--root-seed", type=_non_negative_int, default=0, help="root SeedSequence entropy (default 0)")

@@ -20,6 +20,14 @@ BAD = [
     (["run", "--scenarios", "Office", "--seeds", "0", "--out", "{out}"], "--seeds"),
     (["run", "--scenarios", "Office", "--particles", "5", "--out", "{out}"], "n_particles"),
     (["run", "--scenarios", "Office"], "--out"),
+    (["run", "--scenarios", "Office", "--seeds", "1000000000", "--out", "{out}"],
+     "argument --seeds: expected an integer <= 10000 (every episode is listed before the first runs), got 1000000000"),
+    (["run", "--scenarios", "Office", "--particles", "10000000", "--out", "{out}"],
+     "argument --particles: expected an integer <= 20000 (each filter holds every particle's map), got 10000000"),
+    (["run", "--scenarios", "Office", "--jobs", "100000", "--out", "{out}"],
+     "argument --jobs: expected an integer <= 256 (one process and OpenGL context each), got 100000"),
+    (["ablate", "--out", "{out}", "--seeds", "99999"], "argument --seeds: expected an integer <= 10000"),
+    (["compare", "--out", "{out}", "--particles", "99999"], "argument --particles: expected an integer <= 20000"),
     (["run", "--scenarios", "Office", "--measurements", "oracle:correlation=1", "--out", "{out}"], "RHO in [0, 1)"),
     (["run", "--scenarios", "Office", "--measurements", "camera", "--out", "{out}"], "unknown measurement source"),
     (["run", "--scenarios", "Office", "--out", "{out}", "--scheduler", "tcp://x:1"], "--executor dask"),
@@ -61,6 +69,14 @@ def test_bad_arguments_give_one_line_and_exit_2(argv, needle, tmp_path, capsys) 
     assert needle.format(**fill) in err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_the_largest_seeds_particles_and_jobs_are_accepted() -> None:
+    from scenarios.cli import MAX_JOBS, MAX_PARTICLES, MAX_SEEDS, check_arguments
+
+    args = check_arguments(["run", "--scenarios", "Office", "--filters", "standard", "--out", "unused",
+                            "--seeds", str(MAX_SEEDS), "--particles", str(MAX_PARTICLES), "--jobs", str(MAX_JOBS)])
+    assert (args.seeds, args.particles, args.jobs) == (10_000, 20_000, 256)
 
 
 def test_malformed_scenario_file_names_the_file(tmp_path, capsys) -> None:
