@@ -21,8 +21,11 @@ Results folder ``DIR``:
 Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
 particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
 ``failed`` (``retry_failed=True`` reruns failed ones; the new record supersedes the old
-in the CSV). An episode that raises is recorded with ``status = "failed"`` and its error,
-and the batch goes on.
+in the CSV). Overrides are keyed by what they mean (``canonical_overrides``: each value
+read as its config field's type and spelled one way), so ``crossover_prob=0.10`` finds
+the episodes of ``crossover_prob=0.1``, and records stored under any spelling are found;
+a batch's episodes run, and are recorded, with the canonical spelling. An episode that
+raises is recorded with ``status = "failed"`` and its error, and the batch goes on.
 
 Executors: ``"local"`` runs ``jobs`` worker processes (``spawn`` start method: each
 worker builds its own GL context; ``jobs = 1`` runs in this process); ``"dask"`` submits
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -53,6 +57,7 @@ import re
 import threading
 import time
 import traceback
+import typing
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -60,7 +65,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
-from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
+from scenarios.runner import (FILTER_VARIANTS, EpisodeSpec, _canonical_overrides, is_factory_reference,
+                              overrides_from_text)
 from scenarios.scoring import FIELDS, failed_record
 
 EPISODES_JSONL = "episodes.jsonl"
@@ -125,21 +131,84 @@ class BatchSpec:
 # ---------------------------------------------------------------------------- keys
 
 
+@functools.lru_cache(maxsize=None)
+def _override_types(filter_name: str) -> dict[str, type]:
+    """The annotated type of every field of the config ``filter_name`` builds (``{}``
+    for a ``module:function`` factory, which reads its overrides itself)."""
+    if filter_name not in FILTER_VARIANTS:
+        return {}
+    if FILTER_VARIANTS[filter_name][0] == "fastslam2":
+        from filter.fastslam2 import FastSlam2Config as config
+    else:
+        from filter.config import FilterConfig as config
+    return {f.name: typing.get_type_hints(config)[f.name] for f in dataclasses.fields(config)}
+
+
+def _spelled(kind: type, text: str) -> str:
+    """``text`` as the one spelling of its value of type ``kind``; unchanged if the
+    config cannot read it (the episode then fails, naming the field)."""
+    from filter.config import _parse  # the reading with_overrides gives it
+
+    try:
+        value = _parse("", kind, text)
+    except ValueError:
+        return text
+    if kind is bool:
+        return "true" if value else "false"
+    if kind is float:
+        # repr reads back to the same float; "2" and not "2.0", as records spell whole values.
+        shortest = repr(value)
+        return shortest[:-2] if shortest.endswith(".0") else shortest
+    return str(value)
+
+
+def canonical_overrides(filter_name: str, overrides: Any) -> tuple[tuple[str, str], ...]:
+    """``overrides`` (``(field, value)`` pairs or a mapping) sorted, with each value spelled
+    one way per meaning by the type of its field in ``filter_name``'s config: a float as
+    its shortest repr, a whole one without ``.0`` (``0.10``, ``1e-1`` -> ``0.1``; ``2.0``
+    -> ``2``), an int in decimal (``+05`` -> ``5``), a bool ``true``/``false`` (``yes``,
+    ``1``, ``True`` -> ``true``). The values parse to exactly what the given ones did. A
+    field the config lacks, a value it cannot read and a ``module:function`` filter's
+    overrides are left as given."""
+    types = _override_types(filter_name)
+    return tuple((name, _spelled(types[name], text) if name in types else text)
+                 for name, text in _canonical_overrides(overrides))
+
+
+def _canonical_overrides_text(filter_name: Any, text: Any) -> Any:
+    """A recorded ``overrides`` text (``EpisodeSpec.overrides_text``) spelled canonically;
+    anything that is not such a text, unchanged."""
+    if not isinstance(filter_name, str) or not isinstance(text, str):
+        return text
+    return _canonical_text(filter_name, text)
+
+
+@functools.lru_cache(maxsize=1024)  # a store keys every record again after each append
+def _canonical_text(filter_name: str, text: str) -> str:
+    try:
+        pairs = canonical_overrides(filter_name, overrides_from_text(text))
+    except (TypeError, ValueError):  # not field=value pairs
+        return text
+    return ";".join(f"{k}={v}" for k, v in pairs)
+
+
 def _key(scenario: Any, filt: Any, seed_index: Any, particles: Any, source: Any,
          overrides: Any, max_steps: Any, root_seed: Any) -> str:
     return json.dumps([scenario, filt, seed_index, particles, source, overrides, max_steps, root_seed])
 
 
 def spec_key(spec: EpisodeSpec) -> str:
-    """Resume key of an episode."""
+    """Resume key of an episode (its overrides spelled canonically: ``canonical_overrides``)."""
     return _key(spec.scenario, spec.filter, spec.seed_index, spec.particles, spec.source,
-                spec.overrides_text, spec.max_steps, spec.seed)
+                _canonical_overrides_text(spec.filter, spec.overrides_text), spec.max_steps, spec.seed)
 
 
 def record_key(record: dict[str, Any]) -> str:
-    """Resume key of a recorded episode (equal to ``spec_key`` of its spec)."""
+    """Resume key of a recorded episode (equal to ``spec_key`` of its spec, whichever
+    spelling of its overrides it was recorded with)."""
     return _key(record.get("scenario"), record.get("filter"), record.get("seed_index"),
-                record.get("particles"), record.get("source"), record.get("overrides"),
+                record.get("particles"), record.get("source"),
+                _canonical_overrides_text(record.get("filter"), record.get("overrides")),
                 record.get("max_steps"), record.get("root_seed"))
 
 
@@ -527,6 +596,8 @@ def run_batch(
         The latest record of every episode of this batch, sorted.
     """
     specs = batch.episodes() if isinstance(batch, BatchSpec) else list(batch)
+    # Run and record each episode with the spelling its key has.
+    specs = [dataclasses.replace(s, overrides=canonical_overrides(s.filter, s.overrides)) for s in specs]
     specs = _with_loaded_scenarios(specs)
     if executor not in ("local", "dask"):
         raise ValueError(f"unknown executor {executor!r}; choose 'local' or 'dask'")

@@ -438,3 +438,73 @@ def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_fini
     # The two running, and the one the pool had already queued behind them; never the last.
     assert len(records) in (2, 3) and all(r["error"] == "slept" for r in records)
     assert 3 not in {r["seed"] for r in records}
+
+
+@pytest.mark.parametrize(
+    ("filter_name", "spellings", "canonical"),
+    [("modified", ["crossover_prob=0.1", "crossover_prob=0.10", "crossover_prob=1e-1", "crossover_prob= .1"],
+      "crossover_prob=0.1"),
+     ("modified", ["sigma_inflation=2", "sigma_inflation=2.0", "sigma_inflation=+2.000"], "sigma_inflation=2"),
+     ("standard", ["crossover=true", "crossover=True", "crossover=yes", "crossover=1", "crossover=on"], "crossover=true"),
+     ("modified", ["subsample_min=5", "subsample_min=05", "subsample_min=+5"], "subsample_min=5"),
+     ("fastslam2", ["resample_threshold=0.25", "resample_threshold=0.250"], "resample_threshold=0.25")],
+)
+def test_overrides_spelled_differently_but_meaning_the_same_share_a_key(filter_name: str, spellings: list,
+                                                                        canonical: str) -> None:
+    from scenarios.batch import canonical_overrides, spec_key
+    from scenarios.runner import EpisodeSpec, overrides_from_text
+
+    keys = {spec_key(EpisodeSpec("Office", filter=filter_name, overrides=overrides_from_text(s))) for s in spellings}
+    assert len(keys) == 1
+    # The canonical spelling keeps the key records were stored under before keys read values.
+    assert json.loads(keys.pop())[5] == canonical
+    for text in spellings:
+        record = {"scenario": "Office", "filter": filter_name, "seed_index": 0, "particles": 500, "source": "frontend",
+                  "overrides": text, "max_steps": None, "root_seed": 0}
+        assert record_key(record) == spec_key(EpisodeSpec("Office", filter=filter_name,
+                                                          overrides=overrides_from_text(canonical)))
+    # And it reads back to exactly the value the other spellings give.
+    from filter.config import FilterConfig
+
+    if filter_name == "modified":
+        parse = FilterConfig.modified().with_overrides
+        assert {parse(dict(overrides_from_text(s))) for s in spellings} == {parse(dict(overrides_from_text(canonical)))}
+    assert canonical_overrides(filter_name, overrides_from_text(spellings[-1])) == overrides_from_text(canonical)
+
+
+def test_overrides_the_config_cannot_read_or_a_factory_reads_are_keyed_as_given() -> None:
+    from scenarios.batch import canonical_overrides
+
+    assert canonical_overrides("modified", {"crossover_prob": "lots"}) == (("crossover_prob", "lots"),)
+    assert canonical_overrides("modified", {"no_such_field": "0.10"}) == (("no_such_field", "0.10"),)
+    assert canonical_overrides("my_filters:wide", {"crossover_prob": "0.10"}) == (("crossover_prob", "0.10"),)
+    assert record_key({"filter": "modified", "overrides": "not pairs"}) == record_key({"filter": "modified",
+                                                                                       "overrides": "not pairs"})
+
+
+def _job_that_must_not_run(spec):
+    raise AssertionError(f"ran {spec} again")
+
+
+def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_one(tmp_path: Path) -> None:
+    from scenarios.batch import spec_meta
+    from scenarios.runner import EpisodeSpec
+    from scenarios.scoring import failed_record
+
+    out = tmp_path / "out"
+    batch = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES,
+                      overrides=(("crossover_prob", "0.10"),))
+    records = run_batch(batch, out, jobs=1, progress=False, job=_fake_job)
+    assert [r["overrides"] for r in records] == ["crossover_prob=0.1"]  # run and recorded canonically
+    for spelling in ("0.1", "1e-1", "0.100"):
+        again = BatchSpec(**{**batch.__dict__, "overrides": (("crossover_prob", spelling),)})
+        assert run_batch(again, out, jobs=1, progress=False, job=_job_that_must_not_run) == records
+    # A record written before keys read values, under a spelling no batch now records.
+    old = EpisodeSpec("Office", filter="modified", particles=PARTICLES, overrides={"sigma_inflation": "2.0"})
+    legacy = tmp_path / "legacy"
+    legacy.mkdir()
+    (legacy / EPISODES_JSONL).write_text(json.dumps(failed_record(spec_meta(old), "not run")) + "\n")
+    assert json.loads((legacy / EPISODES_JSONL).read_text())["overrides"] == "sigma_inflation=2.0"
+    given = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES,
+                      overrides=(("sigma_inflation", "2"),))
+    assert len(run_batch(given, legacy, jobs=1, progress=False, job=_job_that_must_not_run)) == 1
