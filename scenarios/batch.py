@@ -594,6 +594,10 @@ def run_batch(
 
     Returns:
         The latest record of every episode of this batch, sorted.
+
+    A batch that fails before it records an episode (an unreachable ``scheduler``, a
+    cluster without workers, ...) removes the ``out_dir`` it created (and the folders
+    above it that it created), so that it leaves no empty results folder behind.
     """
     specs = batch.episodes() if isinstance(batch, BatchSpec) else list(batch)
     # Run and record each episode with the spelling its key has.
@@ -604,6 +608,44 @@ def run_batch(
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
+    created = _missing_folders(Path(out_dir))
+    try:
+        return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client, scheduler=scheduler,
+                          progress=progress, retry_failed=retry_failed, job=job)
+    except BaseException:
+        if created and not (created[0] / EPISODES_JSONL).exists():
+            _remove_unused(created)
+        raise
+
+
+def _missing_folders(path: Path) -> list[Path]:
+    """``path`` and those of its ancestors that do not exist, deepest first: what
+    ``mkdir(parents=True)`` would create."""
+    missing = []
+    path = path.absolute()
+    while not path.exists() and path.parent != path:
+        missing.append(path)
+        path = path.parent
+    return missing
+
+
+def _remove_unused(created: list[Path]) -> None:
+    """Remove the folders ``created`` (deepest first) by a batch that recorded nothing:
+    the scenario digests it writes first, then each folder while it is empty (anything
+    else in one, put there by someone else, keeps it). Never raises: the batch's own
+    error is the one to report (the folder may never have been made: ``--out`` under a
+    file)."""
+    try:
+        (created[0] / SCENARIO_FILES_JSON).unlink(missing_ok=True)
+        for folder in created:
+            folder.rmdir()
+    except OSError:  # not empty, not made, or not a folder
+        return
+
+
+def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: str, client: Any,
+               scheduler: str | None, progress: bool, retry_failed: bool, job: Job) -> list[dict[str, Any]]:
+    """``run_batch``'s work, its arguments checked."""
     store = ResultStore(out_dir)
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale

@@ -508,3 +508,23 @@ def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_on
     given = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES,
                       overrides=(("sigma_inflation", "2"),))
     assert len(run_batch(given, legacy, jobs=1, progress=False, job=_job_that_must_not_run)) == 1
+
+
+def test_an_unreachable_scheduler_leaves_no_results_folder_behind(tmp_path: Path) -> None:
+    import dask
+    import dask.distributed  # noqa: F401  (its config's defaults first: leaving the set below drops a new section)
+
+    mine = tmp_path / "mine.toml"  # a scenario file: its digest is written before any episode
+    mine.write_text('extends = "Office"\nname = "Mine"\n')
+    batch = BatchSpec(scenarios=(str(mine),), filters=("modified",), seeds=1, particles=PARTICLES)
+    out = tmp_path / "new" / "out"
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        with pytest.raises(OSError, match="Timed out trying to connect to tcp://127.0.0.1:1"):
+            run_batch(batch, out, executor="dask", scheduler="tcp://127.0.0.1:1", progress=False)
+        assert not (tmp_path / "new").exists()  # nor the folder above it, made for it
+        # A folder that was there before is left as it was, with what it holds.
+        (tmp_path / "kept").mkdir()
+        (tmp_path / "kept" / "notes.txt").write_text("mine\n")
+        with pytest.raises(OSError):
+            run_batch(batch, tmp_path / "kept", executor="dask", scheduler="tcp://127.0.0.1:1", progress=False)
+        assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["notes.txt", "scenario_files.json"]

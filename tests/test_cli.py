@@ -190,3 +190,17 @@ def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
     for column, preset in enumerate((FilterConfig.standard(), FilterConfig.modified())):
         assert preset.with_overrides({name: values[column] for name, values in pf.items()}) == preset
     assert FastSlam2Config().with_overrides({name: values[0] for name, values in fs.items()}) == FastSlam2Config()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_leaves_no_out_folder(tmp_path, capsys) -> None:
+    import dask
+    import dask.distributed  # noqa: F401  (its config's defaults first: leaving the set below drops a new section)
+
+    out = tmp_path / "out"
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code = main(["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "20",
+                     "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--no-progress", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE
+    assert err == "bearing-slam: error: Timed out trying to connect to tcp://127.0.0.1:1 after 1 s\n"
+    assert not out.exists()
