@@ -383,6 +383,26 @@ def replace_with_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
     return dataclasses.replace(config, **parsed)
 
 
+def canonical_spelling(kind: type, text: str) -> str:
+    """``text`` as the one spelling of its value of type ``kind`` (``bool``, ``int``,
+    ``float`` or ``str``), so that equal values make equal resume keys: a float as its
+    shortest repr, a whole one without ``.0`` (``0.10``, ``1e-1`` -> ``0.1``; ``2.0`` ->
+    ``2``), an int in decimal (``+05`` -> ``5``), a bool ``true``/``false`` (``yes``,
+    ``1``, ``True`` -> ``true``). It parses to exactly what ``text`` did; a text that does
+    not parse is returned unchanged (the config then refuses it, naming the field).
+    """
+    try:
+        value = _parse("", kind, text)
+    except ValueError:
+        return text
+    if kind is bool:
+        return "true" if value else "false"
+    if kind is float:
+        shortest = repr(value)
+        return shortest[:-2] if shortest.endswith(".0") else shortest
+    return str(value)
+
+
 def _parse(field: str, kind: type, text: str) -> Any:
     """Parse ``text`` as a value of ``kind`` for ``field`` (``"Class.name"``, for errors)."""
     s = text.strip()

@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
+from filter.config import canonical_spelling
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
 from scenarios.runner import (FILTER_VARIANTS, EpisodeSpec, _canonical_overrides, is_factory_reference,
                               overrides_from_text)
@@ -144,24 +145,6 @@ def _override_types(filter_name: str) -> dict[str, type]:
     return {f.name: typing.get_type_hints(config)[f.name] for f in dataclasses.fields(config)}
 
 
-def _spelled(kind: type, text: str) -> str:
-    """``text`` as the one spelling of its value of type ``kind``; unchanged if the
-    config cannot read it (the episode then fails, naming the field)."""
-    from filter.config import _parse  # the reading with_overrides gives it
-
-    try:
-        value = _parse("", kind, text)
-    except ValueError:
-        return text
-    if kind is bool:
-        return "true" if value else "false"
-    if kind is float:
-        # repr reads back to the same float; "2" and not "2.0", as records spell whole values.
-        shortest = repr(value)
-        return shortest[:-2] if shortest.endswith(".0") else shortest
-    return str(value)
-
-
 def canonical_overrides(filter_name: str, overrides: Any) -> tuple[tuple[str, str], ...]:
     """``overrides`` (``(field, value)`` pairs or a mapping) sorted, with each value spelled
     one way per meaning by the type of its field in ``filter_name``'s config: a float as
@@ -171,7 +154,7 @@ def canonical_overrides(filter_name: str, overrides: Any) -> tuple[tuple[str, st
     field the config lacks, a value it cannot read and a ``module:function`` filter's
     overrides are left as given."""
     types = _override_types(filter_name)
-    return tuple((name, _spelled(types[name], text) if name in types else text)
+    return tuple((name, canonical_spelling(types[name], text) if name in types else text)
                  for name, text in _canonical_overrides(overrides))
 
 

@@ -31,6 +31,7 @@ import os
 import re
 import sys
 import time
+import typing
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Mapping
 
@@ -59,8 +60,8 @@ def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
     an AR(1) process over the frames a landmark stays in view, RHO in [0, 1); see
     ``OracleSource``).
 
-    ``frontend_fields`` are the changed fields as canonical ``(field, repr(value))``
-    pairs, sorted, without those set to their default (so that equal front-ends make one
+    ``frontend_fields`` are the changed fields as ``(field, value)`` pairs, each value
+    spelled one way (``filter.config.canonical_spelling``), sorted, without those set to their default (so that equal front-ends make one
     name); empty for the oracle.
 
     Raises:
@@ -90,7 +91,7 @@ def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
 
 def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
     """The canonical changed ``FrontEndConfig`` fields of ``frontend:FIELD=VALUE,...``."""
-    from filter.config import replace_with_overrides
+    from filter.config import canonical_spelling, replace_with_overrides
     from filter.vision import FrontEndConfig
 
     raw: dict[str, str] = {}
@@ -107,8 +108,10 @@ def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
         config = replace_with_overrides(default, raw)
     except ValueError as exc:
         raise ValueError(f"measurement source {text!r}: {exc}") from None
+    types = typing.get_type_hints(FrontEndConfig)
     return tuple(sorted(
-        (name, repr(getattr(config, name))) for name in raw if getattr(config, name) != getattr(default, name)
+        (name, canonical_spelling(types[name], value))
+        for name, value in raw.items() if getattr(config, name) != getattr(default, name)
     ))
 
 

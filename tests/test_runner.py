@@ -36,9 +36,9 @@ def test_source_names_are_parsed_and_canonical() -> None:
     assert parse_source("frontend") == ("frontend", 0.0, ())
     assert parse_source("oracle:correlation=0.9") == ("oracle", 0.9, ())
     assert parse_source("frontend:ramp_floor=0.50, merge_ramps=true") == (
-        "frontend", 0.0, (("merge_ramps", "True"), ("ramp_floor", "0.5")))
+        "frontend", 0.0, (("merge_ramps", "true"), ("ramp_floor", "0.5")))
     assert EpisodeSpec("Office", source="frontend:ramp_floor=0.5,merge_ramps=yes").source == (
-        "frontend:merge_ramps=True,ramp_floor=0.5")
+        "frontend:merge_ramps=true,ramp_floor=0.5")
     # Front-end fields at their defaults name the plain front-end (same resume key).
     assert EpisodeSpec("Office", source="frontend:merge_ramps=false,min_contrast_gray=12").source == "frontend"
     assert frontend_config("frontend:merge_ramps=true,ramp_floor=0.6") == FrontEndConfig(merge_ramps=True, ramp_floor=0.6)
