@@ -2,12 +2,15 @@
 
 Every function takes plain arrays in the **world frame** (metres, radians), draws one
 figure with matplotlib's Agg canvas (no pyplot, so no global figure state and no
-display), writes one PNG of a fixed pixel size and returns its path. Nothing here is
-random: the same arrays give the same file.
+display), writes one PNG of a fixed pixel size (a map's height follows its world; a chart
+grows taller only when its legend of many filters needs the room) and returns its path.
+Nothing here is random: the same arrays give the same file.
 """
 
 from __future__ import annotations
 
+import math
+import textwrap
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +34,13 @@ MAP_HEIGHT_BOUNDS_IN = (3.5, 9.0)
 _MAP_LEFT_IN, _MAP_AXES_W_IN, _MAP_BOTTOM_IN, _MAP_TOP_IN = 0.8, 6.6, 0.6, 0.45
 SERIES_SIZE_IN = (9.0, 9.5)
 COMPARISON_SIZE_IN = (9.0, 5.0)
+#: A legend below the axes never leaves them less than this height (all the time series'
+#: panels together, a comparison chart's axes), inches: the figure grows taller instead.
+SERIES_PANELS_MIN_IN = 6.5
+COMPARISON_AXES_MIN_IN = 2.5
+#: A legend below the axes has at most this many rows; the filters past them are counted
+#: in one entry (``+k more filters``), so that no number of filters makes an unbounded PNG.
+LEGEND_ROWS_MAX = 100
 
 _ELLIPSE_POINTS = 48
 # Tab10 cycled in a fixed order so a filter keeps its colour across all figures of a report.
@@ -408,10 +418,12 @@ def plot_time_series(
     band spans the seeds' minimum to maximum instead (dozens of seed lines fill the panel
     solid). ESS/N is smoothed by an ``ESS_SMOOTHING_S`` rolling mean (per seed, before
     the mean and band) when ``dt_s`` is given; its label says so. The legend is below
-    the panels, in as many columns as its longest label allows.
+    the panels, in as many columns as its longest label allows; a legend too long for
+    the figure makes it taller (``_legend_below``).
 
     Args:
-        path: PNG to write (``SERIES_SIZE_IN * DPI`` pixels).
+        path: PNG to write (``SERIES_SIZE_IN * DPI`` pixels; taller if the legend leaves
+            the panels less than ``SERIES_PANELS_MIN_IN``).
         series_by_filter: filter name -> its episodes' curves (insertion order = colour order).
         title: figure title.
         dt_s: step length in seconds; the time axis is in seconds when given, else steps.
@@ -460,7 +472,8 @@ def plot_time_series(
     if handles:
         key = ("line: mean over seeds; band: min-max over seeds" if bands
                else "thick line: mean over seeds; thin lines: each seed")
-        _legend_below(fig, handles, title=key, left=0.1, right=0.97, top=0.95, gap_in=0.55, hspace=0.12)
+        _legend_below(fig, handles, title=key, left=0.1, right=0.97, top=0.95, gap_in=0.55,
+                      axes_in=SERIES_PANELS_MIN_IN, hspace=0.12)
     else:
         fig.subplots_adjust(left=0.1, right=0.97, bottom=0.07, top=0.95, hspace=0.12)
     return _save(fig, path)
@@ -555,7 +568,8 @@ def plot_comparison(
     from its longest label (below the axes if it would leave the bars too little).
 
     Args:
-        path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels).
+        path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels; taller if a legend below
+            leaves the axes less than ``COMPARISON_AXES_MIN_IN``).
         values: ``(scenario, filter) -> BarValue``.
         scenarios: group order.
         filters: bar order within a group (= colour order).
@@ -656,21 +670,58 @@ def _legend_beside(fig: Figure, ax, handles, *, top: float, bottom: float, left:
         fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
         return
     legend.remove()
-    _legend_below(fig, handles, left=left, right=0.97, top=top, gap_in=bottom * fig.get_figheight())
+    _legend_below(fig, handles, left=left, right=0.97, top=top, gap_in=bottom * fig.get_figheight(),
+                  axes_in=COMPARISON_AXES_MIN_IN)
 
 
-def _legend_below(fig: Figure, handles, *, title: str | None = None, left: float, right: float, top: float,
-                  gap_in: float, hspace: float | None = None) -> None:
-    """A figure legend along the bottom, in as many columns as its widest entry allows,
-    and the axes raised above it by its height plus ``gap_in`` (ticks and x label)."""
+def _legend_below(fig: Figure, handles, *, title: str | None = None, keys: int = 0, left: float, right: float,
+                  top: float, gap_in: float, axes_in: float, hspace: float | None = None) -> None:
+    """A figure legend along the bottom, in as many columns as its widest entry allows
+    (a label wider than the figure is wrapped), and the axes raised above it by its height
+    plus ``gap_in`` (ticks and x label). The axes keep at least ``axes_in`` inches of
+    height: a legend of many entries makes the figure taller rather than squash them.
+    Past ``LEGEND_ROWS_MAX`` rows, the last filters (the entries before the final
+    ``keys``, which explain the marks) are counted in one ``+k more filters`` entry."""
     renderer = fig.canvas.get_renderer()
-    probe = fig.legend(handles=handles, fontsize=8, ncol=1)
-    widest = max(t.get_window_extent(renderer).width for t in probe.get_texts()) / fig.dpi
-    probe.remove()
+    width_in, dpi = fig.get_figwidth(), fig.dpi
     # Each entry: its handle (~0.45 in) and its text; the frame takes ~0.3 in.
-    ncol = max(1, min(len(handles), int((fig.get_figwidth() - 0.3) // (widest + 0.55))))
-    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.005), fontsize=8, ncol=ncol,
-                        title=title, title_fontsize=8)
-    height_in = legend.get_window_extent(renderer).height / fig.dpi
-    fig.subplots_adjust(left=left, right=right, top=top, bottom=(height_in + gap_in) / fig.get_figheight(),
-                        hspace=hspace)
+    labels = [_wrapped(fig, h.get_label(), (width_in - 0.85) * dpi, 8) for h in handles]
+    probe = fig.legend(handles=handles, labels=labels, fontsize=8, ncol=1)
+    widest = max(t.get_window_extent(renderer).width for t in probe.get_texts()) / dpi
+    probe.remove()
+    ncol = max(1, min(len(handles), int((width_in - 0.3) // (widest + 0.55))))
+    if len(handles) > ncol * LEGEND_ROWS_MAX:
+        named = len(handles) - keys
+        keep = max(ncol * LEGEND_ROWS_MAX - keys - 1, 0)
+        handles = [*handles[:keep], Line2D([], [], ls="none"), *handles[named:]]
+        labels = [*labels[:keep], f"+{named - keep} more filters", *labels[named:]]
+    legend = fig.legend(handles=handles, labels=labels, loc="lower center", bbox_to_anchor=(0.5, 0.005), fontsize=8,
+                        ncol=ncol, title=title, title_fontsize=8)
+    legend_in = legend.get_window_extent(renderer).height / dpi
+    top_in = (1.0 - top) * fig.get_figheight()
+    # Whole pixels, so the PNG's size is exactly size * DPI.
+    height_in = max(fig.get_figheight(), math.ceil((top_in + axes_in + gap_in + legend_in) * dpi) / dpi)
+    fig.set_size_inches(width_in, height_in)
+    fig.subplots_adjust(left=left, right=right, top=1.0 - top_in / height_in,
+                        bottom=(legend_in + gap_in) / height_in, hspace=hspace)
+
+
+def _wrapped(fig: Figure, label: str, max_px: float, fontsize: float) -> str:
+    """``label`` with each line wider than ``max_px`` at ``fontsize`` broken at spaces (a
+    word longer than the line is cut), so that no legend entry runs past its room."""
+    renderer = fig.canvas.get_renderer()
+    probe = fig.text(0.0, 0.0, "", fontsize=fontsize)
+
+    def width(text: str) -> float:
+        probe.set_text(text)
+        return probe.get_window_extent(renderer).width
+
+    lines = []
+    for line in label.split("\n"):
+        parts, chars = [line], len(line)
+        while chars > 1 and max(width(part) for part in parts) > max_px:
+            chars -= max(1, chars // 8)
+            parts = textwrap.wrap(line, chars) or [line]
+        lines += parts
+    probe.remove()
+    return "\n".join(lines)

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from matplotlib.image import imread
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from scenarios import plots
 
@@ -265,3 +267,56 @@ def test_series_with_many_filters_draw_means_and_bands_with_the_legend_outside(
     # With few filters each seed stays a thin line under the mean.
     plots.plot_time_series(tmp_path / "f.png", {"a": by_filter["modified-no-variant-0"]}, title="few", dt_s=0.1)
     assert len(figures[-1].axes[0].lines) == 6 + 1
+
+
+def _inside_figure(fig, box) -> bool:
+    width, height = fig.get_size_inches() * fig.dpi
+    return 0 <= box.x0 and box.x1 <= width and 0 <= box.y0 and box.y1 <= height
+
+
+def test_series_with_sixty_variant_labels_grow_the_figure_and_name_every_filter(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Sixty labels this long take one column each: the legend was taller than the figure,
+    # and subplots_adjust raised "bottom cannot be >= top".
+    figures = _capture_figures(monkeypatch)
+    rng = np.random.default_rng(4)
+    names = [f"modified [particles={100 * (i + 1)}, overrides=resample_threshold=0.5]" for i in range(60)]
+    by_filter = {name: [plots.EpisodeSeries(0, *rng.random((5, 20)))] for name in names}
+    out = plots.plot_time_series(tmp_path / "s.png", by_filter, title="sixty", dt_s=0.1)
+    fig = figures[-1]
+    renderer = fig.canvas.get_renderer()
+    legend = fig.legends[0]
+    box = legend.get_window_extent(renderer)
+    assert _inside_figure(fig, box)
+    panels = [ax.get_window_extent(renderer) for ax in fig.axes]
+    assert box.y1 < min(p.y0 for p in panels)
+    # The panels keep their room; the figure is taller instead, in whole pixels.
+    assert (max(p.y1 for p in panels) - min(p.y0 for p in panels)) / fig.dpi >= plots.SERIES_PANELS_MIN_IN
+    assert _pixels(out).shape[:2] == (round(fig.get_figheight() * fig.dpi), round(plots.SERIES_SIZE_IN[0] * fig.dpi))
+    assert fig.get_figheight() > plots.SERIES_SIZE_IN[1]
+    assert [t.get_text() for t in legend.get_texts()] == [f"{name} (1 seed)" for name in names]
+
+
+def test_a_legend_below_wraps_a_label_wider_than_the_figure_and_counts_what_it_cannot_show() -> None:
+    fig = plots._new_figure(plots.COMPARISON_SIZE_IN)
+    fig.add_subplot(1, 1, 1)
+    long = "my_package.filters:make [" + ", ".join(f"overrides=parameter_{i}=0.{i}" for i in range(8)) + "]"
+    plots._legend_below(fig, [Patch(label=long), Patch(label="short")], left=0.1, right=0.97, top=0.9,
+                        gap_in=0.6, axes_in=plots.COMPARISON_AXES_MIN_IN)
+    renderer = fig.canvas.get_renderer()
+    legend = fig.legends[0]
+    assert _inside_figure(fig, legend.get_window_extent(renderer))
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert texts[0].count("\n") >= 1 and texts[0].replace("\n", " ") == long
+    # More filters than LEGEND_ROWS_MAX rows hold: the last are counted, the marks' keys kept.
+    fig = plots._new_figure(plots.COMPARISON_SIZE_IN)
+    fig.add_subplot(1, 1, 1)
+    handles = [Patch(label=f"filter number {i} with a long name [particles=100, x=1]") for i in range(250)]
+    key = Line2D([], [], ls="none", marker="o", label="one episode (seed)")
+    plots._legend_below(fig, [*handles, key], keys=1, left=0.1, right=0.97, top=0.9, gap_in=0.6,
+                        axes_in=plots.COMPARISON_AXES_MIN_IN)
+    legend = fig.legends[0]
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert len(texts) == legend._ncols * plots.LEGEND_ROWS_MAX
+    assert texts[-2] == f"+{250 - len(texts) + 2} more filters" and texts[-1] == "one episode (seed)"
+    assert _inside_figure(fig, legend.get_window_extent(fig.canvas.get_renderer()))
