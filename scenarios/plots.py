@@ -563,9 +563,11 @@ def plot_comparison(
     The y range is ``comparison_ylim``: the data and the valid ``domain``, not the
     whiskers; a whisker that runs past it is cut at the axis and ends in an arrowhead.
     The number of episodes is in the title when every bar has the same, else under each
-    bar. A bar with ``n = 1`` has no error bar (its CI is undefined) and is hatched; a
-    missing or undefined mean leaves a gap labelled ``n/a``. The legend's room follows
-    from its longest label (below the axes if it would leave the bars too little).
+    bar (in type as small as the bars are narrow; with too many bars to label, the title
+    says n is in the tables). A bar with ``n = 1`` has no error bar (its CI is undefined)
+    and is hatched; a missing or undefined mean leaves a gap labelled ``n/a``. The legend
+    is beside the axes, in columns when it is taller than the figure, with room for its
+    longest label (below the axes if it would leave the bars too little).
 
     Args:
         path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels; taller if a legend below
@@ -591,12 +593,13 @@ def plot_comparison(
     drawn = [bar for bar in shown.values() if bar.mean is not None and np.isfinite(bar.mean)]
     ns = {bar.n for bar in drawn}
     any_single = any_clipped = any_dots = False
+    bar_texts = []  # "n/a" and "n=..." under the bars, sized to the bars' width once laid out
     for index, name in enumerate(filters):
         offsets = x - 0.4 + width * (index + 0.5)
         for pos, scenario in zip(offsets, scenarios):
             bar = values.get((scenario, name))
             if bar is None or bar.mean is None or not np.isfinite(bar.mean):
-                ax.text(pos, max(y_lo, 0.0), "n/a", ha="center", va="bottom", fontsize=7, rotation=90)
+                bar_texts.append(ax.text(pos, max(y_lo, 0.0), "n/a", ha="center", va="bottom", rotation=90))
                 continue
             single = bar.ci_half_width is None
             any_single |= single
@@ -611,9 +614,9 @@ def plot_comparison(
                 ax.scatter(pos + spread, np.clip(dots, y_lo, y_hi), s=14, c="k", edgecolors="white",
                            linewidths=0.5, zorder=4, clip_on=False)
             if len(ns) > 1:
-                ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center", va="bottom", fontsize=7,
-                        rotation=90, zorder=5, bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8,
-                                                     "pad": 1})
+                bar_texts.append(ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center",
+                                         va="bottom", rotation=90, zorder=5,
+                                         bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1}))
     handles = [Patch(facecolor=colour_for(i), edgecolor="k", label=name) for i, name in enumerate(filters)]
     if any_dots:
         handles.append(Line2D([], [], ls="none", marker="o", ms=4, mfc="k", mec="white", mew=0.5,
@@ -630,14 +633,58 @@ def plot_comparison(
     ax.set_xticklabels(labels)
     ax.set_xlabel("scenario")
     ax.set_ylabel(ylabel)
-    n_text = "; n per bar" if len(ns) > 1 else ""
+    ax.grid(True, axis="y", alpha=0.3)
+    _legend_beside(fig, ax, handles, keys=len(handles) - len(filters), top=0.9, bottom=0.12, left=0.1)
+    labelled = _fit_to_bars(fig, ax, bar_texts, width * 0.95)
+    n_text = ("; n per bar" if labelled else "; n per bar in the tables") if len(ns) > 1 else ""
     if len(ns) == 1:
         (n,) = ns
         n_text = f"; n = {n} seed{'s' if n != 1 else ''}"
-    ax.set_title(title + f"  (mean, 95 % CI over seeds{n_text})")
-    ax.grid(True, axis="y", alpha=0.3)
-    _legend_beside(fig, ax, handles, top=0.9, bottom=0.12, left=0.1)
+    _fit_title(fig, ax, title + f"  (mean, 95 % CI over seeds{n_text})")
     return _save(fig, path)
+
+
+#: Type size of the texts under the bars (``n/a``, ``n=3``) and width of the whiskers'
+#: caps, points; both shrink to narrow bars, and the texts are left out below the smallest.
+_BAR_TEXT_PT, _BAR_TEXT_MIN_PT, _CAP_PT = 7.0, 6.0, 7.0
+
+
+def _fit_to_bars(fig: Figure, ax, texts: Sequence, bar_width: float) -> bool:
+    """Size the vertical texts under the bars and the whiskers' caps to the bars' drawn
+    width (``bar_width`` in data units, known once the legend has its room), so that
+    neighbours never overlap; remove the texts where they would be smaller than
+    ``_BAR_TEXT_MIN_PT``. Returns whether the texts are shown."""
+    x0, x1 = ax.get_xlim()
+    bar_pt = ax.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi * 72.0 * bar_width / (x1 - x0)
+    for line in ax.lines:
+        if line.get_marker() == "_":
+            line.set_markersize(min(_CAP_PT, bar_pt))
+    # A line of text is ~1.2 times its type size across, and its white box pads it by 1 pt a side.
+    size = min(_BAR_TEXT_PT, (bar_pt - 2.0) / 1.2)
+    for text in texts:
+        if size < _BAR_TEXT_MIN_PT:
+            text.remove()
+        else:
+            text.set_fontsize(size)
+    return size >= _BAR_TEXT_MIN_PT
+
+
+#: Type size of a wrapped title (the top margins hold two lines of it).
+_WRAPPED_TITLE_PT = 10.0
+
+
+def _fit_title(fig: Figure, ax, title: str) -> None:
+    """Set ``ax``'s title, centred over it; one too wide for the figure there (a long
+    label over axes a wide legend pushed left) is wrapped, in smaller type."""
+    ax.set_title(title)
+    renderer = fig.canvas.get_renderer()
+    box, width_px = ax.title.get_window_extent(renderer), fig.get_figwidth() * fig.dpi
+    margin = 0.05 * fig.dpi
+    if box.x0 >= margin and box.x1 <= width_px - margin:
+        return
+    centre = 0.5 * (box.x0 + box.x1)
+    room = 2.0 * min(centre - margin, width_px - margin - centre)
+    ax.set_title(_wrapped(fig, title, room, _WRAPPED_TITLE_PT), fontsize=_WRAPPED_TITLE_PT)
 
 
 def _whisker(ax, pos: float, mean: float, half: float, ylim: tuple[float, float]) -> bool:
@@ -650,7 +697,7 @@ def _whisker(ax, pos: float, mean: float, half: float, ylim: tuple[float, float]
         ax.plot([pos, pos], [y0, y1], color="k", lw=1.0, zorder=3, clip_on=False)
     for end, inside, marker in ((lo, lo >= ylim[0], "v"), (hi, hi <= ylim[1], "^")):
         if inside:
-            ax.plot(pos, end, marker="_", ms=7, mew=1.0, color="k", zorder=3)
+            ax.plot(pos, end, marker="_", ms=_CAP_PT, mew=1.0, color="k", zorder=3)
         else:
             cut = True
             ax.plot(pos, ylim[0] if marker == "v" else ylim[1], marker=marker, ms=5, color="k",
@@ -658,19 +705,26 @@ def _whisker(ax, pos: float, mean: float, half: float, ylim: tuple[float, float]
     return cut
 
 
-def _legend_beside(fig: Figure, ax, handles, *, top: float, bottom: float, left: float) -> None:
-    """Put the legend right of ``ax`` and make room for its longest label; if that would
-    leave the axes under half the figure's width, put it below the axes instead."""
+def _legend_beside(fig: Figure, ax, handles, *, keys: int = 0, top: float, bottom: float, left: float) -> None:
+    """Put the legend right of ``ax``, in as few columns as keep it above the figure's
+    bottom edge, and make room for its width; if that would leave the axes under half the
+    figure's width, put it below the axes instead (``_legend_below``; ``keys``: the
+    trailing entries that explain marks, not filters)."""
     renderer = fig.canvas.get_renderer()
-    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
-                       borderaxespad=0.0)
-    width_in = legend.get_window_extent(renderer).width / fig.dpi
-    right = 1.0 - (width_in + 0.15) / fig.get_figwidth()
-    if right - left >= 0.5:
-        fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
-        return
-    legend.remove()
-    _legend_below(fig, handles, left=left, right=0.97, top=top, gap_in=bottom * fig.get_figheight(),
+    room_px = (top * fig.get_figheight() - 0.05) * fig.dpi  # from the axes' top down
+    for ncol in range(1, len(handles) + 1):
+        legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                           borderaxespad=0.0, ncol=ncol)
+        box = legend.get_window_extent(renderer)
+        right = 1.0 - (box.width / fig.dpi + 0.15) / fig.get_figwidth()
+        if right - left < 0.5:
+            legend.remove()
+            break
+        if box.height <= room_px:
+            fig.subplots_adjust(left=left, right=right, bottom=bottom, top=top)
+            return
+        legend.remove()
+    _legend_below(fig, handles, keys=keys, left=left, right=0.97, top=top, gap_in=bottom * fig.get_figheight(),
                   axes_in=COMPARISON_AXES_MIN_IN)
 
 

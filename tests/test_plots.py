@@ -214,8 +214,11 @@ def test_comparison_axis_follows_the_data_and_domain_not_a_huge_ci(tmp_path: Pat
 
 def test_comparison_legend_makes_room_for_long_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     figures = _capture_figures(monkeypatch)
+    # 27 and more filters: one column beside the axes ran past the figure's bottom.
     for names in (["modified", "modified-no-map-management", "standard"],
-                  [f"a-very-long-filter-name-number-{i} [particles=100, overrides=x=1]" for i in range(6)]):
+                  [f"a-very-long-filter-name-number-{i} [particles=100, overrides=x=1]" for i in range(6)],
+                  [f"f{i}" for i in range(27)], [f"modified-no-variant-{i}" for i in range(27)],
+                  [f"modified [particles={100 * (i + 1)}, overrides=resample_threshold=0.5]" for i in range(60)]):
         values = {("A", n): plots.BarValue(0.5, 0.1, 3, (0.4, 0.5, 0.6)) for n in names}
         plots.plot_comparison(tmp_path / "c.png", values, scenarios=["A"], filters=names, ylabel="y [m]", title="y")
         fig = figures[-1]
@@ -320,3 +323,30 @@ def test_a_legend_below_wraps_a_label_wider_than_the_figure_and_counts_what_it_c
     assert len(texts) == legend._ncols * plots.LEGEND_ROWS_MAX
     assert texts[-2] == f"+{250 - len(texts) + 2} more filters" and texts[-1] == "one episode (seed)"
     assert _inside_figure(fig, legend.get_window_extent(fig.canvas.get_renderer()))
+
+
+def test_comparison_texts_under_many_bars_never_overlap_and_the_title_stays_in_the_figure(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    names = [f"f{i}" for i in range(27)]
+    for scenarios in (["A"], ["A", "B", "C"]):
+        # Different n per bar, so each bar carries "n=..." (and the gap "n/a"): at 7 pt the
+        # 81 texts of three groups overlapped their neighbours.
+        values = {(s, f): plots.BarValue(0.5, 0.1, 3 + i % 2, (0.4, 0.5, 0.6))
+                  for s in scenarios for i, f in enumerate(names)}
+        values[("A", "f3")] = plots.BarValue(None, None, 0)
+        plots.plot_comparison(tmp_path / "c.png", values, scenarios=scenarios, filters=names, ylabel="y [m]",
+                              title="association accuracy of landmarks younger than 3 s, matched within 1 m")
+        fig = figures[-1]
+        ax = fig.axes[0]
+        renderer = fig.canvas.get_renderer()
+        boxes = sorted((t.get_window_extent(renderer) for t in ax.texts), key=lambda b: b.x0)
+        assert all(b.x0 >= a.x1 for a, b in zip(boxes, boxes[1:]))
+        assert all(t.get_fontsize() >= plots._BAR_TEXT_MIN_PT for t in ax.texts)
+        title = ax.title.get_window_extent(renderer)
+        assert 0 <= title.x0 and title.x1 <= fig.get_figwidth() * fig.dpi and title.y1 <= fig.get_figheight() * fig.dpi
+        texts = {t.get_text() for t in ax.texts}
+        if scenarios == ["A"]:  # room for every label
+            assert {"n=3", "n=4", "n/a"} <= texts and "n per bar)" in ax.get_title()
+        else:  # too narrow to label: the title says where n is
+            assert not texts and "n per bar in the tables" in ax.get_title().replace("\n", " ")
