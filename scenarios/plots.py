@@ -10,6 +10,7 @@ Nothing here is random: the same arrays give the same file.
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 import warnings
 from dataclasses import dataclass
@@ -274,13 +275,49 @@ def plot_trajectory_map(
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title)
     ax.grid(True, alpha=0.3)
     if notes:
         ax.text(0.01, 0.01, "\n".join(notes), transform=ax.transAxes, ha="left", va="bottom", fontsize=8,
                 zorder=7, bbox={"facecolor": "white", "edgecolor": "0.5", "alpha": 0.85, "pad": 2})
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, markerscale=1.5)
+    _map_legend(fig, ax)
+    _fit_title(fig, ax, title)
     return _save(fig, path)
+
+
+#: Type sizes the map's legend tries, largest first, until it fits the strip beside the map.
+_MAP_LEGEND_PT = (8.0, 7.0, 6.0)
+
+
+def _map_legend(fig: Figure, ax) -> None:
+    """The map's legend in the strip right of the map, from the map's top down. If it
+    would run past the figure's edge it starts higher, up to the figure's top, then takes
+    smaller type (``_MAP_LEGEND_PT``), and only then are its labels wrapped to the strip:
+    the figure's size follows the world (``map_size_in``), not the legend."""
+    renderer = fig.canvas.get_renderer()
+    ax.apply_aspect()  # the equal aspect shrinks the axes inside their box: the legend follows
+    axes_box = ax.get_window_extent(renderer)
+    width_px, height_px = fig.get_figwidth() * fig.dpi, fig.get_figheight() * fig.dpi
+    margin = 0.05 * fig.dpi
+    handles, labels = ax.get_legend_handles_labels()
+    x0 = (axes_box.x1 + 0.02 * axes_box.width) / width_px
+
+    def place(texts: Sequence[str], size: float, top_px: float):
+        return ax.legend(handles, texts, loc="upper left", bbox_to_anchor=(x0, top_px / height_px),
+                         bbox_transform=fig.transFigure, fontsize=size, markerscale=1.5)
+
+    tries = [(size, top, wrap) for wrap in (False, True) for size in _MAP_LEGEND_PT
+             for top in (axes_box.y1, height_px - margin)]
+    for k, (size, top, wrap) in enumerate(tries):
+        legend = place(labels, size, top)
+        over = legend.get_window_extent(renderer).x1 - (width_px - margin)
+        if wrap and over > 0:  # the widest label gives up what is over; the handles and frame keep theirs
+            widest = max(t.get_window_extent(renderer).width for t in legend.get_texts())
+            legend.remove()
+            legend = place([_wrapped(fig, label, widest - over, size) for label in labels], size, top)
+        box = legend.get_window_extent(renderer)
+        if (box.x1 <= width_px - margin and box.y0 >= margin) or k == len(tries) - 1:
+            return
+        legend.remove()
 
 
 def map_size_in(extent_m: np.ndarray) -> tuple[float, float]:
@@ -772,10 +809,12 @@ def _wrapped(fig: Figure, label: str, max_px: float, fontsize: float) -> str:
 
     lines = []
     for line in label.split("\n"):
+        # A number keeps its unit on its line ("17 mm", "3 seeds"): textwrap does not break at a no-break space.
+        line = re.sub(r"(\d) (?=[^\W\d_])", "\\1\N{NO-BREAK SPACE}", line)
         parts, chars = [line], len(line)
         while chars > 1 and max(width(part) for part in parts) > max_px:
             chars -= max(1, chars // 8)
             parts = textwrap.wrap(line, chars) or [line]
         lines += parts
     probe.remove()
-    return "\n".join(lines)
+    return "\n".join(lines).replace("\N{NO-BREAK SPACE}", " ")

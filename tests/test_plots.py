@@ -350,3 +350,32 @@ def test_comparison_texts_under_many_bars_never_overlap_and_the_title_stays_in_t
             assert {"n=3", "n=4", "n/a"} <= texts and "n per bar)" in ax.get_title()
         else:  # too narrow to label: the title says where n is
             assert not texts and "n per bar in the tables" in ax.get_title().replace("\n", " ")
+
+
+def test_map_legend_and_title_stay_in_the_figure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The legend hung from the axes' top right: on a long, low world (whose figure is
+    # MAP_HEIGHT_BOUNDS_IN[0] tall, the equal-aspect axes a strip in its middle) it ran past
+    # the bottom, and the landmark cloud's spread label past the right edge.
+    figures = _capture_figures(monkeypatch)
+    rng = np.random.default_rng(5)
+    for width, height in ((10.0, 10.0), (30.0, 3.0), (60.0, 2.0)):
+        box = np.array([[0, 0, width, 0], [width, 0, width, height], [width, height, 0, height], [0, height, 0, 0]])
+        t = np.linspace(0.5, width - 0.5, 20)
+        poses = np.column_stack([t, np.full(20, height / 2), np.zeros(20)])
+        means = np.array([[1.0, height - 0.2], [width + 1000.0, 1.0], [2.0, 0.5]])
+        plots.plot_trajectory_map(
+            tmp_path / "m.png", walls=box, true_landmarks=means[:1], true_poses=poses, est_poses=poses + 0.1,
+            landmark_means=means, landmark_covs=np.stack([np.eye(2) * 0.01, np.eye(2) * 0.01, np.eye(2) * 1e6]),
+            particle_poses=poses[-1] + rng.normal(0.0, 0.05, (100, 3)),
+            particle_landmarks=means[None] + rng.normal(0.0, 0.012, (100, 3, 2)),
+            title="Office-with-a-long-scenario-name / modified [particles=100, overrides=x=1] / seed 0: final map",
+            ellipse_label=plots.ellipse_label("fastslam2"))
+        fig = figures[-1]
+        ax = fig.axes[0]
+        renderer = fig.canvas.get_renderer()
+        legend = ax.get_legend().get_window_extent(renderer)
+        assert _inside_figure(fig, legend), (width, height, legend)
+        assert legend.x0 >= ax.get_window_extent(renderer).x1  # beside the map, not over it
+        assert _inside_figure(fig, ax.title.get_window_extent(renderer))
+        labels = [t.get_text().replace("\n", " ") for t in ax.get_legend().get_texts()]
+        assert "EKF covariance + particles' spread" in labels[-1] and labels[0] == "walls"
