@@ -338,22 +338,52 @@ def legend_entries(ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> tuple[tuple[st
 _LEGEND_KEYS = tuple(legend_entries(plots_ellipse_label(name)) for name in ("standard", "fastslam2", "?"))
 
 
-def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px: int) -> list[tuple[int, int]]:
-    """``(row, x)`` of each entry's swatch, filling rows left to right."""
+def _text_px(text: str) -> int:
+    """Width of ``text`` in the colour key's type, pixels."""
+    return cv2.getTextSize(text, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
+
+
+def _label_lines(label: str, max_px: int) -> tuple[str, ...]:
+    """``label`` broken at spaces into lines at most ``max_px`` wide (a single word wider
+    than that keeps its own line)."""
+    lines: list[str] = []
+    for word in label.split(" "):
+        if lines and _text_px(f"{lines[-1]} {word}") <= max_px:
+            lines[-1] += f" {word}"
+        else:
+            lines.append(word)
+    return tuple(lines)
+
+
+def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px: int
+                   ) -> list[tuple[int, int, tuple[str, ...]]]:
+    """``(row, x, lines)`` of each entry: the row and column of its swatch, filling rows
+    left to right, and its label's lines. A label wider than the frame (at 320 px the
+    ellipses' one was cut off at the edge) is wrapped onto the rows below its swatch,
+    which it takes for itself."""
     out, row, x = [], 0, 8
     for label, _ in entries:
-        advance = 22 + cv2.getTextSize(label, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
+        lines = _label_lines(label, width_px - 22)
+        advance = 22 + max(_text_px(line) for line in lines)
         if x > 8 and x + advance - 8 > width_px:
             row, x = row + 1, 8
-        out.append((row, x))
-        x += advance
+        out.append((row, x, lines))
+        if len(lines) > 1:
+            row, x = row + len(lines), 8
+        else:
+            x += advance
     return out
+
+
+def _rows_used(layout: Sequence[tuple[int, int, tuple[str, ...]]]) -> int:
+    """Rows a ``_legend_layout`` fills."""
+    return max(row + len(lines) for row, _, lines in layout)
 
 
 def legend_rows(width_px: int) -> int:
     """Rows of the colour key in a frame of this width (room for every filter's key:
     which one needs the most rows depends on where its labels break)."""
-    return max(_legend_layout(key, int(width_px))[-1][0] + 1 for key in _LEGEND_KEYS)
+    return max(_rows_used(_legend_layout(key, int(width_px))) for key in _LEGEND_KEYS)
 
 
 def legend_height_px(width_px: int) -> int:
@@ -365,19 +395,18 @@ def _draw_legend(width_px: int, px_per_m: float, ellipse_label: str = GENERIC_EL
     """The colour key in rows, and a 1 m scale bar at the right end of the last row."""
     entries = legend_entries(ellipse_label)
     img = np.full((legend_height_px(width_px), width_px, 3), 255, dtype=np.uint8)
-    layout = _legend_layout(entries, width_px)
-    end = 8
-    for (label, colour), (row, x) in zip(entries, layout):
+    last = legend_rows(width_px) - 1  # the scale bar's row: free when this key is shorter than the longest
+    end = 8  # where the text on the last row ends
+    for (label, colour), (row, x, lines) in zip(entries, _legend_layout(entries, width_px)):
         cy = LEGEND_ROW_PX * row + LEGEND_ROW_PX // 2 + 1
         cv2.rectangle(img, (x, cy - 5), (x + 10, cy + 5), colour, -1)
-        cv2.putText(img, label, (x + 14, cy + 4), _LEGEND_FONT, _LEGEND_SCALE, _BLACK, 1, cv2.LINE_AA)
-        if row == layout[-1][0]:
-            end = x + 22 + cv2.getTextSize(label, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
+        for k, line in enumerate(lines):
+            cv2.putText(img, line, (x + 14, cy + 4 + LEGEND_ROW_PX * k), _LEGEND_FONT, _LEGEND_SCALE, _BLACK, 1,
+                        cv2.LINE_AA)
+        if row + len(lines) - 1 == last:
+            end = x + 22 + _text_px(lines[-1])
     bar = int(round(px_per_m))
-    rows = legend_rows(width_px)
-    cy = LEGEND_ROW_PX * (rows - 1) + LEGEND_ROW_PX // 2 + 1
-    if layout[-1][0] < rows - 1:
-        end = 8  # the key is shorter than the longest: the last row is free
+    cy = LEGEND_ROW_PX * last + LEGEND_ROW_PX // 2 + 1
     if end + 40 + bar < width_px:
         cv2.line(img, (width_px - 10 - bar, cy), (width_px - 10, cy), _BLACK, 2)
         cv2.putText(img, "1 m", (width_px - 40 - bar, cy + 4), _LEGEND_FONT, _LEGEND_SCALE, _BLACK, 1, cv2.LINE_AA)

@@ -190,7 +190,7 @@ def test_the_legend_names_every_colour_drawn() -> None:
         assert legend.shape == (video.legend_height_px(width), width, 3)
         assert np.all(legend == np.array(video._FOV, np.uint8), axis=-1).sum() >= 100  # its swatch
         layout = video._legend_layout(video.legend_entries(plots.ellipse_label("fastslam2")), width)
-        assert max(row for row, _ in layout) < video.legend_rows(width)
+        assert video._rows_used(layout) <= video.legend_rows(width)
 
 
 def test_an_ellipse_larger_than_the_map_panel_is_not_drawn() -> None:
@@ -213,4 +213,21 @@ def test_the_colour_key_has_room_for_every_filters_key_at_every_width() -> None:
         rows = video.legend_rows(width)
         for name in ("standard", "fastslam2", "mine:make"):
             key = video.legend_entries(plots.ellipse_label(name))
-            assert video._legend_layout(key, width)[-1][0] + 1 <= rows, (width, name)
+            layout = video._legend_layout(key, width)
+            assert video._rows_used(layout) <= rows, (width, name)
+            # No label runs past the frame's right edge (wrapped onto more rows instead).
+            ends = [x + 14 + video._text_px(line) for _, x, lines in layout for line in lines]
+            assert max(ends) <= width, (width, name)
+
+
+def test_a_key_label_wider_than_a_narrow_frame_wraps_instead_of_running_off_its_edge() -> None:
+    # At 320 px "map means, 2-sigma = EKF covariance + particles' spread" is ~380 px wide:
+    # cv2.putText drew it past the frame's edge, cut off after "parti".
+    for name in ("standard", "fastslam2", "mine:make"):
+        label = plots.ellipse_label(name)
+        legend = video._draw_legend(320, 40.0, label)
+        assert legend.shape == (video.legend_height_px(320), 320, 3)
+        assert np.all(legend[:, -4:] == 255)  # nothing drawn at the right edge
+        (lines,) = [lines for _, _, lines in video._legend_layout(video.legend_entries(label), 320)
+                    if lines[0].startswith("map means")]
+        assert len(lines) == 2 and " ".join(lines) == video.legend_entries(label)[6][0]
