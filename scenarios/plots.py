@@ -503,7 +503,9 @@ def plot_time_series(
         ax.set_ylabel(label, fontsize=9)
         ax.grid(True, alpha=0.3)
         if field in ("ess_ratio", "landmark_diversity"):
-            ax.set_ylim(-0.02, 1.02)
+            # A share: 0 to 1, widened to a value past it (one it cannot take, shown, not cut off).
+            lo, hi = ax.dataLim.intervaly
+            ax.set_ylim(min(-0.02, lo - 0.02), max(1.02, hi + 0.02))
     axes[-1].set_xlabel("time [s]" if dt_s else "step [-]")
     axes[0].set_title(title)
     if handles:
@@ -563,22 +565,24 @@ _COMPARISON_MARGIN = 0.08
 def comparison_ylim(values: Mapping[tuple[str, str], BarValue],
                     domain: tuple[float | None, float | None] = (None, None)) -> tuple[float, float]:
     """The y range of a comparison chart: the means, the episodes' values and the bars'
-    base 0, with a margin, cut to ``domain`` (``(0, 1)`` for a share, ``(0, None)`` for a
-    non-negative score). The CI whiskers do not widen it: at ``n = 2`` (t = 12.7) they
-    would run far past the quantity's range and squash the bars."""
+    base 0, with a margin that stops at the bounds of ``domain`` (``(0, 1)`` for a share,
+    ``(0, None)`` for a non-negative score). A value past a bound is one the score cannot
+    take (a bug to see, not to hide): the range then extends past that bound to show it,
+    margin included. The CI whiskers do not widen it: at ``n = 2`` (t = 12.7) they would
+    run far past the quantity's range and squash the bars."""
     data = [0.0]
     for bar in values.values():
         if bar.mean is not None and np.isfinite(bar.mean):
             data.append(float(bar.mean))
         data.extend(float(v) for v in bar.values if np.isfinite(v))
-    lo, hi = min(data), max(data)
-    span = hi - lo if hi > lo else max(abs(hi), 1.0)
-    lo = lo - _COMPARISON_MARGIN * span if lo < 0.0 else 0.0
-    hi = hi + _COMPARISON_MARGIN * span if hi > 0.0 or lo == 0.0 else 0.0
+    data_lo, data_hi = min(data), max(data)
+    span = data_hi - data_lo if data_hi > data_lo else max(abs(data_hi), 1.0)
+    lo = data_lo - _COMPARISON_MARGIN * span if data_lo < 0.0 else 0.0
+    hi = data_hi + _COMPARISON_MARGIN * span if data_hi > 0.0 or lo == 0.0 else 0.0
     d_lo, d_hi = domain
-    if d_lo is not None:
+    if d_lo is not None and data_lo >= d_lo:
         lo = max(lo, float(d_lo))
-    if d_hi is not None:
+    if d_hi is not None and data_hi <= d_hi:
         hi = min(hi, float(d_hi))
     return lo, hi
 
@@ -598,7 +602,8 @@ def plot_comparison(
     each episode's value as a dot on its bar.
 
     The y range is ``comparison_ylim``: the data and the valid ``domain``, not the
-    whiskers; a whisker that runs past it is cut at the axis and ends in an arrowhead.
+    whiskers; a whisker that runs past it is cut at the axis and ends in an arrowhead. A
+    bound of the domain that values lie past is drawn as a dashed red line.
     The number of episodes is in the title when every bar has the same, else under each
     bar (in type as small as the bars are narrow; with too many bars to label, the title
     says n is in the tables). A bar with ``n = 1`` has no error bar (its CI is undefined)
@@ -648,8 +653,8 @@ def plot_comparison(
             if dots.size:
                 any_dots = True
                 spread = np.linspace(-0.22, 0.22, dots.size) * width if dots.size > 1 else np.zeros(1)
-                ax.scatter(pos + spread, np.clip(dots, y_lo, y_hi), s=14, c="k", edgecolors="white",
-                           linewidths=0.5, zorder=4, clip_on=False)
+                ax.scatter(pos + spread, dots, s=14, c="k", edgecolors="white", linewidths=0.5, zorder=4,
+                           clip_on=False)
             if len(ns) > 1:
                 bar_texts.append(ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center",
                                          va="bottom", rotation=90, zorder=5,
@@ -665,6 +670,12 @@ def plot_comparison(
         handles.append(Patch(facecolor="white", hatch="//", edgecolor="k", label="CI undefined (n < 2)"))
     if y_lo < 0.0 < y_hi:
         ax.axhline(0.0, color="k", lw=0.5)
+    crossed = [float(b) for b in domain if b is not None and y_lo < b < y_hi]  # values lie past it
+    for bound in crossed:
+        ax.axhline(bound, color="tab:red", lw=1.0, ls="--", zorder=2)
+    if crossed:
+        handles.append(Line2D([], [], color="tab:red", lw=1.0, ls="--",
+                              label="bound of the score\n(values past it are invalid)"))
     ax.set_ylim(y_lo, y_hi)
     ax.set_xticks(x)
     ax.set_xticklabels(labels)

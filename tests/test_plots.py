@@ -379,3 +379,37 @@ def test_map_legend_and_title_stay_in_the_figure(tmp_path: Path, monkeypatch: py
         assert _inside_figure(fig, ax.title.get_window_extent(renderer))
         labels = [t.get_text().replace("\n", " ") for t in ax.get_legend().get_texts()]
         assert "EKF covariance + particles' spread" in labels[-1] and labels[0] == "walls"
+
+
+def test_a_value_past_its_score_bound_is_shown_not_cut_off(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The domain cut the axis at 0: a negative "non-negative" mean drew no bar, its dots sat
+    # on 0 and its whisker claimed "CI cut at the axis". The axis extends to the values now.
+    figures = _capture_figures(monkeypatch)
+    values = {("A", "f"): plots.BarValue(-0.05, 0.02, 3, (-0.07, -0.05, -0.03)),
+              ("A", "g"): plots.BarValue(0.3, 0.02, 3, (0.28, 0.3, 0.32))}
+    lo, hi = plots.comparison_ylim(values, (0.0, None))
+    assert lo == pytest.approx(-0.07 - 0.08 * 0.39) and hi == pytest.approx(0.32 + 0.08 * 0.39)
+    plots.plot_comparison(tmp_path / "n.png", values, scenarios=["A"], filters=["f", "g"], ylabel="position RMSE [m]",
+                          title="position RMSE", domain=(0.0, None))
+    ax = figures[-1].axes[0]
+    assert ax.get_ylim() == (lo, hi)
+    dots = np.concatenate([c.get_offsets() for c in ax.collections if len(c.get_offsets())])
+    np.testing.assert_allclose(sorted(dots[:, 1]), [-0.07, -0.05, -0.03, 0.28, 0.30, 0.32])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "CI cut at the axis" not in labels and "bound of the score\n(values past it are invalid)" in labels
+    # A share above 1: the axis runs past 1, which is marked; within the domain it still stops there.
+    share = {("A", "f"): plots.BarValue(1.1, 0.02, 3, (1.08, 1.1, 1.12))}
+    assert plots.comparison_ylim(share, (0.0, 1.0))[1] > 1.12
+    assert plots.comparison_ylim({("A", "f"): plots.BarValue(0.9, 0.02, 3, (0.98,))}, (0.0, 1.0)) == (0.0, 1.0)
+    plots.plot_comparison(tmp_path / "s.png", share, scenarios=["A"], filters=["f"], ylabel="map precision [share]",
+                          title="map precision", domain=(0.0, 1.0))
+    ax = figures[-1].axes[0]
+    assert [line.get_ydata()[0] for line in ax.lines if line.get_linestyle() == "--"] == [1.0]
+    # The time series' share panels: 0 to 1, unless a value lies past it.
+    a = plots.EpisodeSeries(0, np.zeros(10), np.zeros(10), np.full(10, 1.3), np.linspace(-0.2, 1.0, 10))
+    plots.plot_time_series(tmp_path / "t.png", {"f": [a]}, title="t")
+    ess, diversity = figures[-1].axes[2:4]
+    assert ess.get_ylim()[1] > 1.3 and ess.get_ylim()[0] == -0.02
+    assert diversity.get_ylim()[0] < -0.2 and diversity.get_ylim()[1] == 1.02
+    plots.plot_time_series(tmp_path / "u.png", {"f": [plots.EpisodeSeries(0, *np.full((4, 10), 0.5))]}, title="u")
+    assert figures[-1].axes[2].get_ylim() == (-0.02, 1.02)
