@@ -54,6 +54,21 @@ def colour_for(index: int) -> str:
     return _COLOURS[index % len(_COLOURS)]
 
 
+def colour_indices(names: Sequence[str], colour_order: Sequence[str] | None = None) -> list[int]:
+    """Each of ``names``' place in ``colour_order`` (default: ``names`` itself), for
+    ``colour_for``. A report passes all its filters, in one order, to every chart: a
+    filter then keeps its colour where another has no data (all its episodes failed).
+
+    Raises:
+        ValueError: a name that ``colour_order`` lacks.
+    """
+    order = {name: k for k, name in enumerate(names if colour_order is None else colour_order)}
+    missing = [name for name in names if name not in order]
+    if missing:
+        raise ValueError(f"filter {missing[0]!r} is not in the colour order {list(order)}")
+    return [order[name] for name in names]
+
+
 def _new_figure(size_in: tuple[float, float]) -> Figure:
     fig = Figure(figsize=size_in, dpi=DPI)
     FigureCanvasAgg(fig)
@@ -446,6 +461,7 @@ def plot_time_series(
     *,
     title: str,
     dt_s: float | None = None,
+    colour_order: Sequence[str] | None = None,
 ) -> Path:
     """Errors, ESS/N, landmark diversity and ancestry depth over time, one colour per filter.
 
@@ -461,16 +477,19 @@ def plot_time_series(
     Args:
         path: PNG to write (``SERIES_SIZE_IN * DPI`` pixels; taller if the legend leaves
             the panels less than ``SERIES_PANELS_MIN_IN``).
-        series_by_filter: filter name -> its episodes' curves (insertion order = colour order).
+        series_by_filter: filter name -> its episodes' curves (in legend order).
         title: figure title.
         dt_s: step length in seconds; the time axis is in seconds when given, else steps.
+        colour_order: the filters whose places fix the colours (``colour_indices``;
+            default: ``series_by_filter``'s order).
     """
     fig = _new_figure(SERIES_SIZE_IN)
     axes = fig.subplots(len(_SERIES_PANELS), 1, sharex=True)
     bands = len(series_by_filter) > SERIES_SEED_LINES_MAX
     window = max(1, int(round(ESS_SMOOTHING_S / dt_s))) if dt_s else 1
     handles = []
-    for index, (name, episodes) in enumerate(series_by_filter.items()):
+    indices = colour_indices(list(series_by_filter), colour_order)
+    for index, (name, episodes) in zip(indices, series_by_filter.items()):
         colour = colour_for(index)
         seeds = 0
         for (field, _), ax in zip(_SERIES_PANELS, axes):
@@ -597,6 +616,7 @@ def plot_comparison(
     title: str,
     scenario_labels: Sequence[str] | None = None,
     domain: tuple[float | None, float | None] = (None, None),
+    colour_order: Sequence[str] | None = None,
 ) -> Path:
     """Grouped bars: one group per scenario, one bar per filter, 95 % CI error bars, and
     each episode's value as a dot on its bar.
@@ -616,11 +636,13 @@ def plot_comparison(
             leaves the axes less than ``COMPARISON_AXES_MIN_IN``).
         values: ``(scenario, filter) -> BarValue``.
         scenarios: group order.
-        filters: bar order within a group (= colour order).
+        filters: bar order within a group (and legend order).
         ylabel: y-axis label, with units.
         title: figure title.
         scenario_labels: tick labels of the groups (default: the scenario keys).
         domain: ``(low, high)`` bounds of the quantity (None: unbounded), e.g. ``(0, 1)``.
+        colour_order: the filters whose places fix the colours (``colour_indices``;
+            default: ``filters``).
     """
     labels = list(scenarios if scenario_labels is None else scenario_labels)
     if len(labels) != len(scenarios):
@@ -636,6 +658,7 @@ def plot_comparison(
     ns = {bar.n for bar in drawn}
     any_single = any_clipped = any_dots = False
     bar_texts = []  # "n/a" and "n=..." under the bars, sized to the bars' width once laid out
+    colours = [colour_for(k) for k in colour_indices(list(filters), colour_order)]
     for index, name in enumerate(filters):
         offsets = x - 0.4 + width * (index + 0.5)
         for pos, scenario in zip(offsets, scenarios):
@@ -645,7 +668,7 @@ def plot_comparison(
                 continue
             single = bar.ci_half_width is None
             any_single |= single
-            ax.bar(pos, bar.mean, width=width * 0.95, color=colour_for(index),
+            ax.bar(pos, bar.mean, width=width * 0.95, color=colours[index],
                    hatch="//" if single else None, edgecolor="k", linewidth=0.5)
             if not single:
                 any_clipped |= _whisker(ax, pos, bar.mean, bar.ci_half_width, (y_lo, y_hi))
@@ -659,7 +682,7 @@ def plot_comparison(
                 bar_texts.append(ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center",
                                          va="bottom", rotation=90, zorder=5,
                                          bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1}))
-    handles = [Patch(facecolor=colour_for(i), edgecolor="k", label=name) for i, name in enumerate(filters)]
+    handles = [Patch(facecolor=colour, edgecolor="k", label=name) for colour, name in zip(colours, filters)]
     if any_dots:
         handles.append(Line2D([], [], ls="none", marker="o", ms=4, mfc="k", mec="white", mew=0.5,
                               label="one episode (seed)"))

@@ -585,10 +585,11 @@ def file_stems(names: Iterable[str], shorten: bool = False) -> dict[str, str]:
     return stems
 
 
-def _comparison_plots(summaries: Sequence[GroupSummary], rows: Sequence[Mapping], out_dir: Path) -> list[Path]:
-    """One bar chart per ``COMPARED`` score; each bar carries its ok episodes' values."""
+def _comparison_plots(summaries: Sequence[GroupSummary], rows: Sequence[Mapping], out_dir: Path,
+                      filters: Sequence[str]) -> list[Path]:
+    """One bar chart per ``COMPARED`` score; each bar carries its ok episodes' values.
+    ``filters``: every filter of the report, in bar and colour order."""
     scenarios = sorted({s.scenario for s in summaries})
-    filters = sorted({s.filter for s in summaries})
     ok: dict[tuple[str, str], list[Mapping]] = {}
     for row in sorted((r for r in rows if r["status"] == "ok"), key=lambda r: r["seed"]):
         ok.setdefault((row["scenario"], row["filter"]), []).append(row)
@@ -603,13 +604,16 @@ def _comparison_plots(summaries: Sequence[GroupSummary], rows: Sequence[Mapping]
         paths.append(plots.plot_comparison(
             out_dir / f"compare_{metric.field}.png", values, scenarios=scenarios,
             filters=filters, ylabel=metric.header, title=metric.header.split(" [")[0],
-            scenario_labels=[display_name(name) for name in scenarios], domain=metric.domain))
+            scenario_labels=[display_name(name) for name in scenarios], domain=metric.domain,
+            colour_order=filters))
     return paths
 
 
-def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
+def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, filters: Sequence[str]
                    ) -> tuple[list[Path], list[str]]:
     """Per-scenario time series over all seeds; a map of each group's lowest-seed episode.
+    ``filters``: every filter of the report in colour order (also those without a curve
+    here, so that each keeps the colour of its bars).
 
     Returns the PNG paths and notes on ok episodes left out (no log).
     """
@@ -650,7 +654,7 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path
         paths.append(plots.plot_time_series(
             out_dir / f"series_{scenario_stem[name]}.png", by_filter,
             title=f"{display_name(name)}: errors and impoverishment over time",
-            dt_s=dt_by_scenario[name]))
+            dt_s=dt_by_scenario[name], colour_order=filters))
     return paths, notes
 
 
@@ -690,8 +694,10 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
     # Bars need at least one ok episode; an all-failed folder gets its tables only.
-    compare_paths = _comparison_plots(summaries, rows, plot_dir) if any(s.seeds_ok for s in summaries) else []
-    episode_paths, notes = _episode_plots(results_dir, rows, plot_dir)
+    # One colour per filter across every chart: its place among all the report's filters.
+    compare_paths = (_comparison_plots(summaries, rows, plot_dir, names) if any(s.seeds_ok for s in summaries)
+                     else [])
+    episode_paths, notes = _episode_plots(results_dir, rows, plot_dir, names)
 
     n_ok = sum(1 for r in rows if r["status"] == "ok")
     level = f"{CONFIDENCE * 100:g} %"

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.colors import to_rgba
 from matplotlib.image import imread
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -413,3 +414,20 @@ def test_a_value_past_its_score_bound_is_shown_not_cut_off(tmp_path: Path, monke
     assert diversity.get_ylim()[0] < -0.2 and diversity.get_ylim()[1] == 1.02
     plots.plot_time_series(tmp_path / "u.png", {"f": [plots.EpisodeSeries(0, *np.full((4, 10), 0.5))]}, title="u")
     assert figures[-1].axes[2].get_ylim() == (-0.02, 1.02)
+
+
+def test_colours_follow_the_filters_place_in_the_colour_order(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _capture_figures(monkeypatch)
+    order = ["fastslam2", "modified", "standard"]  # fastslam2: no data in these charts
+    assert plots.colour_indices(["modified", "standard"], order) == [1, 2]
+    assert plots.colour_indices(["modified", "standard"]) == [0, 1]
+    with pytest.raises(ValueError, match="filter 'mine' is not in the colour order"):
+        plots.colour_indices(["mine"], order)
+    a = plots.EpisodeSeries(0, np.zeros(5), np.zeros(5), np.ones(5), np.ones(5))
+    plots.plot_time_series(tmp_path / "s.png", {"modified": [a], "standard": [a]}, title="s", colour_order=order)
+    assert [h.get_color() for h in figures[-1].legends[0].legend_handles] == [plots.colour_for(1), plots.colour_for(2)]
+    values = {("A", "modified"): plots.BarValue(1.0, 0.1, 3), ("A", "standard"): plots.BarValue(1.0, 0.1, 3)}
+    plots.plot_comparison(tmp_path / "c.png", values, scenarios=["A"], filters=["modified", "standard"], ylabel="y [m]",
+                          title="y", colour_order=order)
+    bars = figures[-1].axes[0].patches
+    assert [b.get_facecolor() for b in bars] == [to_rgba(plots.colour_for(1)), to_rgba(plots.colour_for(2))]

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.colors import to_hex
+from matplotlib.patches import Patch
 
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
@@ -448,3 +450,33 @@ def test_comparison_bars_carry_each_episode_and_the_score_domain(results: Path,
     assert std.values == tuple(POS_RMSE.values()) and std.n == 3
     assert kwargs["domain"] == (0.0, None)
     assert calls["compare_map_precision"][1]["domain"] == (0.0, 1.0)
+
+
+def test_a_filter_keeps_its_colour_in_every_chart_when_another_filter_has_no_data(
+        results: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # fastslam2's every episode failed: it has a (n/a) bar in the comparisons but no curve, and
+    # the time series gave its colour to the next filter (modified: blue there, orange in the bars).
+    with (results / "episodes.jsonl").open("a") as fh:
+        fh.write(json.dumps({"scenario": load_episodes(results)[0]["scenario"], "filter": "fastslam2", "seed": 0,
+                             "status": "failed", "error": "RuntimeError: boom", "steps": None,
+                             "particles": 16}) + "\n")
+    figures = {}
+    save = plots._save
+
+    def keep(fig, path):
+        figures[Path(path).stem] = fig
+        return save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    write_report(results)
+    (series,) = [fig for stem, fig in figures.items() if stem.startswith("series_")]
+    legend = series.legends[0]
+    lines = {t.get_text().split(" (")[0]: to_hex(h.get_color())
+             for t, h in zip(legend.get_texts(), legend.legend_handles)}
+    assert set(lines) == {"modified", "standard"}
+    for stem in ("compare_position_rmse_m", "compare_map_precision"):
+        legend = figures[stem].axes[0].get_legend()
+        bars = {t.get_text(): to_hex(h.get_facecolor()) for t, h in zip(legend.get_texts(), legend.legend_handles)
+                if isinstance(h, Patch)}
+        assert {name: bars[name] for name in lines} == lines, stem
+        assert bars["fastslam2"] not in lines.values()
