@@ -49,9 +49,27 @@ _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
             "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
 
 
+#: Past ten filters the colours come round again: each further round is told apart by a
+#: hatch on its bars and a dash pattern on its lines ("//" is taken: CI undefined).
+_ROUND_HATCHES = ("", "..", "xx", "oo", "++", "**", "||", "--")
+_ROUND_LINESTYLES = ("-", "--", ":", "-.", (0, (6, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 3)), (0, (3, 1, 1, 1)))
+
+
 def colour_for(index: int) -> str:
     """The colour of the ``index``-th filter in a report (cycled)."""
     return _COLOURS[index % len(_COLOURS)]
+
+
+def hatch_for(index: int) -> str:
+    """The bars' hatch of the ``index``-th filter: none for the first ten, then one per
+    round of the colours, so that filters sharing a colour differ."""
+    return _ROUND_HATCHES[index // len(_COLOURS) % len(_ROUND_HATCHES)]
+
+
+def linestyle_for(index: int) -> str | tuple:
+    """The mean line's style of the ``index``-th filter: solid for the first ten, then a
+    dash pattern per round of the colours (as ``hatch_for``)."""
+    return _ROUND_LINESTYLES[index // len(_COLOURS) % len(_ROUND_LINESTYLES)]
 
 
 def colour_indices(names: Sequence[str], colour_order: Sequence[str] | None = None) -> list[int]:
@@ -463,7 +481,8 @@ def plot_time_series(
     dt_s: float | None = None,
     colour_order: Sequence[str] | None = None,
 ) -> Path:
-    """Errors, ESS/N, landmark diversity and ancestry depth over time, one colour per filter.
+    """Errors, ESS/N, landmark diversity and ancestry depth over time, one colour per filter
+    (past ten filters, a colour and a dash pattern: ``linestyle_for``).
 
     The thick line is each filter's mean over seeds at each step (over the seeds still
     running, so episodes of different lengths are fine). With up to
@@ -490,7 +509,7 @@ def plot_time_series(
     handles = []
     indices = colour_indices(list(series_by_filter), colour_order)
     for index, (name, episodes) in zip(indices, series_by_filter.items()):
-        colour = colour_for(index)
+        colour, style = colour_for(index), linestyle_for(index)
         seeds = 0
         for (field, _), ax in zip(_SERIES_PANELS, axes):
             curves = [
@@ -513,8 +532,8 @@ def plot_time_series(
             else:
                 for curve in curves:
                     ax.plot(_time_axis(len(curve), dt_s), curve, color=colour, lw=0.6, alpha=0.35)
-            ax.plot(t, _column_nanmean(stack), color=colour, lw=1.4 if bands else 1.8)
-        handles.append(Line2D([], [], color=colour, lw=1.8,
+            ax.plot(t, _column_nanmean(stack), color=colour, ls=style, lw=1.4 if bands else 1.8)
+        handles.append(Line2D([], [], color=colour, ls=style, lw=1.8,
                               label=f"{name} ({seeds} seed{'s' if seeds != 1 else ''})"))
     for (field, label), ax in zip(_SERIES_PANELS, axes):
         if field == "ess_ratio" and window > 1:
@@ -618,8 +637,9 @@ def plot_comparison(
     domain: tuple[float | None, float | None] = (None, None),
     colour_order: Sequence[str] | None = None,
 ) -> Path:
-    """Grouped bars: one group per scenario, one bar per filter, 95 % CI error bars, and
-    each episode's value as a dot on its bar.
+    """Grouped bars: one group per scenario, one bar per filter (its colour, and past ten
+    filters a hatch: ``hatch_for``), 95 % CI error bars, and each episode's value as a dot
+    on its bar.
 
     The y range is ``comparison_ylim``: the data and the valid ``domain``, not the
     whiskers; a whisker that runs past it is cut at the axis and ends in an arrowhead. A
@@ -658,7 +678,8 @@ def plot_comparison(
     ns = {bar.n for bar in drawn}
     any_single = any_clipped = any_dots = False
     bar_texts = []  # "n/a" and "n=..." under the bars, sized to the bars' width once laid out
-    colours = [colour_for(k) for k in colour_indices(list(filters), colour_order)]
+    indices = colour_indices(list(filters), colour_order)
+    colours, hatches = [colour_for(k) for k in indices], [hatch_for(k) for k in indices]
     for index, name in enumerate(filters):
         offsets = x - 0.4 + width * (index + 0.5)
         for pos, scenario in zip(offsets, scenarios):
@@ -669,7 +690,7 @@ def plot_comparison(
             single = bar.ci_half_width is None
             any_single |= single
             ax.bar(pos, bar.mean, width=width * 0.95, color=colours[index],
-                   hatch="//" if single else None, edgecolor="k", linewidth=0.5)
+                   hatch=("//" if single else "") + hatches[index] or None, edgecolor="k", linewidth=0.5)
             if not single:
                 any_clipped |= _whisker(ax, pos, bar.mean, bar.ci_half_width, (y_lo, y_hi))
             dots = np.array([v for v in bar.values if np.isfinite(v)], dtype=np.float64)
@@ -682,7 +703,8 @@ def plot_comparison(
                 bar_texts.append(ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center",
                                          va="bottom", rotation=90, zorder=5,
                                          bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1}))
-    handles = [Patch(facecolor=colour, edgecolor="k", label=name) for colour, name in zip(colours, filters)]
+    handles = [Patch(facecolor=colour, hatch=hatch or None, edgecolor="k", label=name)
+               for colour, hatch, name in zip(colours, hatches, filters)]
     if any_dots:
         handles.append(Line2D([], [], ls="none", marker="o", ms=4, mfc="k", mec="white", mew=0.5,
                               label="one episode (seed)"))

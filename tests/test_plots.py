@@ -431,3 +431,22 @@ def test_colours_follow_the_filters_place_in_the_colour_order(tmp_path: Path, mo
                           title="y", colour_order=order)
     bars = figures[-1].axes[0].patches
     assert [b.get_facecolor() for b in bars] == [to_rgba(plots.colour_for(1)), to_rgba(plots.colour_for(2))]
+
+
+def test_filters_past_ten_share_a_colour_but_not_a_hatch_or_a_dash(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # Tab10 comes round at the 11th filter: f0, f10 and f20 were three identical legend entries.
+    figures = _capture_figures(monkeypatch)
+    names = [f"f{i}" for i in range(27)]
+    values = {("A", n): plots.BarValue(0.5, None, 1, (0.5,)) for n in names}  # n = 1: hatched "//" too
+    plots.plot_comparison(tmp_path / "c.png", values, scenarios=["A"], filters=names, ylabel="y [m]", title="y")
+    ax = figures[-1].axes[0]
+    legend = ax.get_legend() or figures[-1].legends[0]
+    keys = [(to_rgba(h.get_facecolor()), h.get_hatch()) for h in legend.legend_handles[:27]]
+    assert len(set(keys)) == 27 and keys[0][1] is None and keys[10][1] == plots.hatch_for(10) != keys[20][1]
+    assert [b.get_hatch() for b in ax.patches][:11:10] == ["//", "//" + plots.hatch_for(10)]
+    a = plots.EpisodeSeries(0, np.zeros(5), np.zeros(5), np.ones(5), np.ones(5))
+    plots.plot_time_series(tmp_path / "s.png", {n: [a] for n in names}, title="s")
+    styles = [(h.get_color(), h.get_linestyle()) for h in figures[-1].legends[0].legend_handles]
+    assert len(set(styles)) == 27 and styles[0][1] == "-" and styles[10][1] != "-"
+    assert [line.get_linestyle() for line in figures[-1].axes[0].lines] == [s for _, s in styles]
