@@ -62,12 +62,12 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from filter.config import canonical_spelling
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
 from scenarios.runner import (FILTER_VARIANTS, EpisodeSpec, _canonical_overrides, is_factory_reference,
-                              overrides_from_text)
+                              overrides_from_text, parse_source, source_name)
 from scenarios.scoring import FIELDS, failed_record
 
 EPISODES_JSONL = "episodes.jsonl"
@@ -186,13 +186,32 @@ def spec_key(spec: EpisodeSpec) -> str:
                 _canonical_overrides_text(spec.filter, spec.overrides_text), spec.max_steps, spec.seed)
 
 
+def canonical_source_text(text: Any) -> Any:
+    """A recorded measurement-source name spelled canonically (``EpisodeSpec.source``:
+    ``frontend:merge_ramps=True`` -> ``frontend:merge_ramps=true``); anything that is not
+    such a name, unchanged."""
+    if not isinstance(text, str):
+        return text
+    try:
+        return source_name(*parse_source(text))
+    except ValueError:
+        return text
+
+
+def canonical_settings(record: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``record`` with its ``overrides`` and ``source`` spelled as the batch
+    keys them, so that one setting recorded under two spellings is one setting (for the
+    resume key and the report's groups)."""
+    return dict(record, overrides=_canonical_overrides_text(record.get("filter"), record.get("overrides")),
+                source=canonical_source_text(record.get("source")))
+
+
 def record_key(record: dict[str, Any]) -> str:
     """Resume key of a recorded episode (equal to ``spec_key`` of its spec, whichever
-    spelling of its overrides it was recorded with)."""
-    return _key(record.get("scenario"), record.get("filter"), record.get("seed_index"),
-                record.get("particles"), record.get("source"),
-                _canonical_overrides_text(record.get("filter"), record.get("overrides")),
-                record.get("max_steps"), record.get("root_seed"))
+    spelling of its overrides and source it was recorded with)."""
+    r = canonical_settings(record)
+    return _key(r.get("scenario"), r.get("filter"), r.get("seed_index"), r.get("particles"), r.get("source"),
+                r.get("overrides"), r.get("max_steps"), r.get("root_seed"))
 
 
 def _safe(text: str) -> str:

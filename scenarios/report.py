@@ -26,6 +26,7 @@ from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
+from scenarios.batch import canonical_settings
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, LANDMARK_GATE_M, score_from_log
@@ -125,7 +126,9 @@ def load_episodes(results_dir: Path) -> list[dict]:
     is a line torn by an interrupted run (``torn_tail`` tells; the batch cuts it off when
     it resumes). A record of an episode already recorded (same scenario, filter, seed and
     ``VARIANT_FIELDS``: a rerun, e.g. of a failed episode) supersedes the earlier one, as
-    in the batch's ``episodes.csv``; the survivors keep their file order. An ok record
+    in the batch's ``episodes.csv``; the survivors keep their file order. ``overrides``
+    and ``source`` are read as the batch keys them (``batch.canonical_settings``), so one
+    setting recorded under two spellings is one group. An ok record
     written before a score field existed gets that field recomputed from its episode log
     (``scoring.score_from_log``) when the log is in the folder.
 
@@ -153,6 +156,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
             raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
         row = with_missing_scores(row, results_dir, f"{path}:{number}")
         _validate_row(row, path, number)
+        row = canonical_settings(row)
         key = json.dumps([row["scenario"], row["filter"], row["seed"],
                           *(row.get(f) for f in VARIANT_FIELDS)])
         latest.pop(key, None)  # re-inserted last: the file order of the survivors

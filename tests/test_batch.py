@@ -482,6 +482,19 @@ def test_overrides_the_config_cannot_read_or_a_factory_reads_are_keyed_as_given(
                                                                                        "overrides": "not pairs"})
 
 
+def test_a_source_recorded_under_another_spelling_has_the_key_of_its_canonical_name() -> None:
+    from scenarios.batch import spec_key
+    from scenarios.runner import EpisodeSpec
+
+    record = {"scenario": "Office", "filter": "modified", "seed_index": 0, "particles": 500, "overrides": "",
+              "max_steps": None, "root_seed": 0}
+    want = spec_key(EpisodeSpec("Office", source="frontend:merge_ramps=true,ramp_floor=0.5"))
+    for source in ("frontend:merge_ramps=True,ramp_floor=0.5", "frontend:ramp_floor=0.50, merge_ramps=yes"):
+        assert record_key(record | {"source": source}) == want
+    assert record_key(record | {"source": "frontend:merge_ramps=false"}) == spec_key(EpisodeSpec("Office"))
+    assert record_key(record | {"source": "no such source"}) != want  # kept as recorded
+
+
 def _job_that_must_not_run(spec):
     raise AssertionError(f"ran {spec} again")
 

@@ -480,3 +480,20 @@ def test_a_filter_keeps_its_colour_in_every_chart_when_another_filter_has_no_dat
                 if isinstance(h, Patch)}
         assert {name: bars[name] for name in lines} == lines, stem
         assert bars["fastslam2"] not in lines.values()
+
+
+def test_one_setting_recorded_under_two_spellings_is_one_group(tmp_path: Path) -> None:
+    """Overrides and sources are read as the batch keys them: ``crossover_prob=0.10``
+    and ``0.1``, ``merge_ramps=True`` and ``true`` are one setting; another value is not."""
+    rows = [
+        _record("A", "modified", 0, 1.0, None) | {"overrides": "crossover_prob=0.10", "source": "frontend:merge_ramps=True"},
+        _record("A", "modified", 1, 2.0, None) | {"overrides": "crossover_prob=0.1", "source": "frontend:merge_ramps=true"},
+        _record("A", "modified", 2, 3.0, None) | {"overrides": "crossover_prob=0.2", "source": "frontend:merge_ramps=true"},
+    ]
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    loaded = load_episodes(tmp_path)
+    assert [(r["overrides"], r["source"]) for r in loaded] == [
+        ("crossover_prob=0.1", "frontend:merge_ramps=true")] * 2 + [("crossover_prob=0.2", "frontend:merge_ramps=true")]
+    groups = summarise(label_variants(loaded))
+    assert [(g.filter, g.seeds_ok) for g in groups] == [
+        ("modified [overrides=crossover_prob=0.1]", (0, 1)), ("modified [overrides=crossover_prob=0.2]", (2,))]
