@@ -388,11 +388,14 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def field_listing() -> str:
     """Every ``--set`` field with its value in the standard and modified presets (the
-    particle filters') and in ``FastSlam2Config``, read from the configs themselves."""
+    particle filters') and in ``FastSlam2Config``, and every front-end field of
+    ``--measurements frontend:FIELD=VALUE`` with its default, read from the configs
+    themselves."""
     import dataclasses
 
     from filter.config import FilterConfig
     from filter.fastslam2 import FastSlam2Config
+    from filter.vision import FrontEndConfig
 
     def text(value: Any) -> str:  # as --set spells it
         return str(value).lower() if isinstance(value, bool) else str(value)
@@ -403,6 +406,7 @@ def field_listing() -> str:
     presets = (FilterConfig.standard(), FilterConfig.modified())
     pf = {f.name: [getattr(c, f.name) for c in presets] for f in dataclasses.fields(FilterConfig) if f.name != "n_particles"}
     fs = {f.name: [getattr(FastSlam2Config(), f.name)] for f in dataclasses.fields(FastSlam2Config) if f.name != "n_particles"}
+    fe = {f.name: [getattr(FrontEndConfig(), f.name)] for f in dataclasses.fields(FrontEndConfig)}
     return "\n".join([
         "particle-filter fields (--set FIELD=VALUE; filter.config.FilterConfig documents each):",
         f"  {'field':<22} {'standard':<14} modified",
@@ -410,6 +414,8 @@ def field_listing() -> str:
         "FastSLAM 2.0 fields (filter.fastslam2.FastSlam2Config):",
         *rows(fs),
         "(the particle count is --particles; the runner sets the odometry noise from the scenario)",
+        "front-end fields (--measurements frontend:FIELD=VALUE,...; filter.vision.FrontEndConfig):",
+        *rows(fe),
     ])
 
 

@@ -177,12 +177,21 @@ def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
 
     from filter.config import FilterConfig
     from filter.fastslam2 import FastSlam2Config
+    from filter.vision import FrontEndConfig
+    from scenarios.runner import frontend_config
 
     assert main(["list", "--fields"]) == 0
     out = capsys.readouterr().out.splitlines()
     pf_end = next(i for i, line in enumerate(out) if line.startswith("FastSLAM 2.0 fields"))
+    fs_end = next(i for i, line in enumerate(out) if line.startswith("(the particle count"))
     pf = {line.split()[0]: line.split()[1:] for line in out[2:pf_end]}
-    fs = {line.split()[0]: line.split()[1:] for line in out[pf_end + 1 : -1]}
+    fs = {line.split()[0]: line.split()[1:] for line in out[pf_end + 1 : fs_end]}
+    assert out[fs_end + 1].startswith("front-end fields")
+    fe = {line.split()[0]: line.split()[1:] for line in out[fs_end + 2 :]}
+    assert set(fe) == {f.name for f in dataclasses.fields(FrontEndConfig)}
+    assert fe["merge_ramps"] == ["false"]
+    # A front-end named with every value shown is the default front-end.
+    assert frontend_config("frontend:" + ",".join(f"{k}={v[0]}" for k, v in fe.items())) == FrontEndConfig()
     assert set(pf) == {f.name for f in dataclasses.fields(FilterConfig)} - {"n_particles"}
     assert set(fs) == {f.name for f in dataclasses.fields(FastSlam2Config)} - {"n_particles"}
     assert pf["crossover"] == ["false", "true"] and pf["association"] == ["nearest", "diversified"]
