@@ -622,9 +622,10 @@ def run_batch(
 
 def _missing_folders(path: Path) -> list[Path]:
     """``path`` and those of its ancestors that do not exist, deepest first: what
-    ``mkdir(parents=True)`` would create."""
+    ``mkdir(parents=True)`` would create. ``path`` is resolved first (``..`` and links),
+    so that ``new/../existing`` does not count the folder ``existing`` as missing."""
     missing = []
-    path = path.absolute()
+    path = path.resolve()
     while not path.exists() and path.parent != path:
         missing.append(path)
         path = path.parent

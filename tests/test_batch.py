@@ -523,6 +523,28 @@ def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_on
     assert len(run_batch(given, legacy, jobs=1, progress=False, job=_job_that_must_not_run)) == 1
 
 
+def _interrupted(spec):
+    raise KeyboardInterrupt("stopped before any episode")
+
+
+def test_a_failed_batch_never_removes_a_folder_that_was_there_before(tmp_path: Path, monkeypatch) -> None:
+    """Reached through ``..`` (``new/../existing``), an empty folder that existed, or one
+    holding a file of the batch's name, stays, and so does the file."""
+    monkeypatch.chdir(tmp_path)
+    batch = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES)
+    (tmp_path / "existing").mkdir()
+    (tmp_path / "userdir").mkdir()
+    (tmp_path / "userdir" / "scenario_files.json").write_text("{}")
+    for out in ("new1/../existing", "new2/../userdir"):
+        with pytest.raises(KeyboardInterrupt):
+            run_batch(batch, out, jobs=1, progress=False, job=_interrupted)
+    assert (tmp_path / "existing").is_dir()
+    assert (tmp_path / "userdir" / "scenario_files.json").read_text() == "{}"
+    with pytest.raises(KeyboardInterrupt):  # and a folder it made is removed
+        run_batch(batch, "new3/out", jobs=1, progress=False, job=_interrupted)
+    assert not (tmp_path / "new3").exists()
+
+
 def test_an_unreachable_scheduler_leaves_no_results_folder_behind(tmp_path: Path) -> None:
     import dask
     import dask.distributed  # noqa: F401  (its config's defaults first: leaving the set below drops a new section)
