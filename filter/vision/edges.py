@@ -30,21 +30,25 @@ where a blur ramp of ``L`` px makes a gradient plateau ``L`` samples wide whose 
 gives several local maxima (one edge reported several times; beyond ``2 r`` px the
 height across one maximum falls short of the step and the edge can be missed):
 
-3b. *Ramp runs*: neighbouring candidates of one sign join into one run when the
-    gradient between them never falls below ``ramp_floor`` times the smaller of the two
-    peaks. Between two sharp steps of one sign it dips, with the default smoothing, to
-    0.03-0.3 of the peaks at 4 px apart but only to ~0.4-0.55 at 3 px, so the default
-    floor 0.25 joins same-sign steps up to ~3 px apart, and 0.6 keeps those apart (at the
-    price of more broken runs under strong noise; ``benchmarks/frontend_blur.py``). A lone
-    candidate is a run of one.
+3b. *Ramp runs*: neighbouring candidates of one sign join into one run when the smaller
+    peak is at least ``ramp_floor`` times the larger (a noise-level peak beside a step
+    stays apart) and the gradient between them never falls below ``ramp_floor`` times
+    the smaller. Between two sharp steps of one sign it dips, with the default
+    smoothing, to 0.03-0.3 of the peaks at 4 px apart but only to ~0.4-0.55 at 3 px, so
+    the default floor 0.25 joins same-sign steps up to ~3 px apart, and 0.6 keeps those
+    apart (at the price of more broken runs under strong noise;
+    ``benchmarks/frontend_blur.py``). A run whose peaks span more than ``max_ramp_px``
+    is taken for a gradual shading, not a blurred step (the two look alike locally; only
+    the length tells), and its peaks stay single. A lone candidate is a run of one.
 4b. *Contrast* of a blurred step (a bump wider than ``SHARP_BUMP_SAMPLES``) is taken
     across the whole bump (step 5b): ``p[end + r] - p[start - 1 - r]``.
 5b. *Column* of a blurred step: the first moment of the gradient magnitude over the
-    run's bump, the samples ``start .. end`` around the run of the run's sign and above
+    run's bump: the run's samples and those around it of the run's sign above
     ``BUMP_TAIL`` of its highest peak. For a step blurred by a centred box the sampled
-    gradient is symmetric about the step, so the moment lands on it. A sharp step (a
-    bump of at most ``SHARP_BUMP_SAMPLES``) keeps the contrast and the three-point fit at
-    its highest peak, as without merging.
+    gradient is symmetric about the step, so the moment lands on it; for a ramp the
+    image border cuts, it does not (a step 4 px from the border blurred over 16 px is
+    reported ~2 px inwards). A sharp step (a bump of at most ``SHARP_BUMP_SAMPLES``)
+    keeps the contrast and the three-point fit at its highest peak, as without merging.
 """
 
 from __future__ import annotations
@@ -139,6 +143,7 @@ def detect_edges(
     min_contrast_gray: float,
     merge_ramps: bool = False,
     ramp_floor: float = 0.25,
+    max_ramp_px: int = 40,
 ) -> Edges:
     """Vertical edges of a validated ``(H, W)`` uint8 strip; see the module docstring.
 
@@ -151,8 +156,11 @@ def detect_edges(
         min_contrast_gray: least step height kept, gray levels.
         merge_ramps: one edge per run of gradient peaks (steps 3b-5b of the module
             docstring) instead of one per peak.
-        ramp_floor: with ``merge_ramps``, the least gradient between two peaks of one
-            run, as a share of the smaller peak, in (0, 1].
+        ramp_floor: with ``merge_ramps``, in (0, 1]: the least share of the larger of
+            two peaks of one run the smaller must reach, and the gradient between them
+            of the smaller.
+        max_ramp_px: with ``merge_ramps``, the widest run (first to last peak, pixels)
+            taken for one blurred step; wider, its peaks stay single.
     """
     profile = row_profile(strip, row_combine)
     width = profile.shape[0]
@@ -165,10 +173,8 @@ def detect_edges(
     idx = idx[keep]
     peak = left = right = idx
     if merge_ramps:
-        peak, start, end, centroid = ramp_bumps(grad, *ramp_runs(grad, idx, ramp_floor))
         # A sharp step is measured as without merging; a blurred one over its whole bump.
-        wide = end - start + 1 > SHARP_BUMP_SAMPLES
-        left, right = np.where(wide, start, peak), np.where(wide, end, peak)
+        peak, wide, left, right, centroid = ramp_bumps(grad, *ramp_runs(grad, idx, ramp_floor, max_ramp_px))
     reach = int(contrast_reach_px)  # a numpy.uint64 would turn the int64 indices into floats
     hi = np.minimum(right + reach, width - 1)
     lo = np.maximum(left - 1 - reach, 0)
@@ -186,14 +192,23 @@ def detect_edges(
     )
 
 
-def ramp_runs(grad: np.ndarray, peaks: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
+def ramp_runs(
+    grad: np.ndarray, peaks: np.ndarray, floor: float, max_width: int
+) -> tuple[np.ndarray, np.ndarray]:
     """``(first, last)``, each ``(R,)`` int64: the first and last peak sample of each run.
 
     Args:
         grad: ``(W + 1,)`` smoothed gradient.
         peaks: ``(K,)`` ascending candidate samples (non-maximum suppression's).
-        floor: the least ``|grad|`` between two neighbouring peaks of one run, as a share
-            of the smaller peak (> 0, so the gradient keeps its sign within a run).
+        floor: in (0, 1]: two neighbouring peaks of one sign join when the smaller is at
+            least ``floor`` times the larger and ``|grad|`` between them never falls below
+            ``floor`` times the smaller (so the sign holds within a run).
+        max_width: a run whose first and last peaks lie more than this many samples
+            apart is taken for a gradual shading, not a blurred step: its peaks stay
+            single.
+
+    The first condition keeps a noise-level peak beside a step from joining it (the
+    step is then measured as without merging).
     """
     if peaks.size < 2:
         return peaks, peaks
@@ -201,57 +216,88 @@ def ramp_runs(grad: np.ndarray, peaks: np.ndarray, floor: float) -> tuple[np.nda
     # Lowest and highest gradient over [left, right) of each neighbouring pair.
     low = np.minimum.reduceat(grad[: peaks[-1]], left)
     high = np.maximum.reduceat(grad[: peaks[-1]], left)
-    smaller = floor * np.minimum(np.abs(grad[left]), np.abs(grad[right]))
+    size_left, size_right = np.abs(grad[left]), np.abs(grad[right])
+    smaller = np.minimum(size_left, size_right)
+    alike = smaller >= floor * np.maximum(size_left, size_right)
     rising = (grad[left] > 0.0) & (grad[right] > 0.0)
     falling = (grad[left] < 0.0) & (grad[right] < 0.0)
-    joined = (rising & (low >= smaller)) | (falling & (-high >= smaller))
+    joined = alike & ((rising & (low >= floor * smaller)) | (falling & (-high >= floor * smaller)))
     starts = np.flatnonzero(np.concatenate([[True], ~joined]))
     ends = np.concatenate([starts[1:] - 1, [peaks.size - 1]])
+    wide = peaks[ends] - peaks[starts] > max_width
+    if np.any(wide):
+        # Each peak of a run too wide becomes a run of its own.
+        single = np.repeat(wide, ends - starts + 1)
+        run_start = np.zeros(peaks.size, dtype=bool)
+        run_start[starts] = True
+        starts = np.flatnonzero(run_start | single)
+        ends = np.concatenate([starts[1:] - 1, [peaks.size - 1]])
     return peaks[starts], peaks[ends]
 
 
 def ramp_bumps(
     grad: np.ndarray, first: np.ndarray, last: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The bump of gradient samples around each run, and its first moment.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The bump of gradient samples around each run: is it a blurred step, and where.
 
     Args:
         grad: ``(W + 1,)`` smoothed gradient (``grad[0] = grad[W] = 0``).
         first, last: ``(R,)`` ascending first and last peak samples of the runs.
 
     Returns:
-        ``(peak, start, end, centroid)``, each ``(R,)``: the sample of the run's highest
-        ``|grad|``, the first and last sample of its bump (int64), and the first moment
-        of ``|grad|`` over the bump (float64 column).
+        ``(peak, wide, start, end, centroid)``, each ``(R,)``: the sample of the run's
+        highest ``|grad|`` (int64); whether its bump spans more than
+        ``SHARP_BUMP_SAMPLES`` samples (bool); and, where ``wide``, the bump's first and
+        last sample (int64) and the first moment of ``|grad|`` over it (float64 column;
+        elsewhere ``start = end = peak`` and the moment is NaN).
 
-    The bump of the run ``first .. last`` spans the samples around it whose gradient has
-    the run's sign and exceeds ``BUMP_TAIL`` of the run's highest ``|grad|``, and stops
-    short of the lowest ``|grad|`` between it and each neighbouring run of its sign (two
-    runs never share a sample). A loop over the frame's few edges, on Python floats: each
-    walk is a few samples, where a numpy call per edge would cost more.
+    The bump of the run ``first .. last`` is the run's samples and those around it whose
+    gradient has the run's sign and exceeds ``BUMP_TAIL`` of the run's highest
+    ``|grad|``; it stops short of the lowest ``|grad|`` between it and a neighbouring run
+    of its sign (two runs never share a sample). A lone peak is first checked without a
+    walk, all at once: most are noise or sharp steps, whose bump is narrow. The rest are
+    walked in a loop on Python floats (a few samples each, where numpy calls per run
+    would cost more).
     """
     g = grad.tolist()
     magnitude = [abs(v) for v in g]
-    starts, ends = first.tolist(), last.tolist()
     border = len(g) - 1
-    # Bounds no bump reaches: the lowest |grad| between two neighbouring runs of one sign
-    # (between signs the sign bounds each bump), the image borders outside.
-    bound = [0]
-    for b, a in zip(ends, starts[1:]):
-        bound.append(min(range(b, a + 1), key=magnitude.__getitem__) if (g[a] > 0.0) == (g[b] > 0.0) else -1)
-    bound.append(border)
-    out = np.empty((4, first.size))
-    for t, (a, b) in enumerate(zip(starts, ends)):
-        top = max(range(a, b + 1), key=magnitude.__getitem__)
-        sign = 1.0 if g[a] > 0.0 else -1.0
-        cut = BUMP_TAIL * magnitude[top]
-        lo_bound = max(bound[t], 0)
-        hi_bound = border if bound[t + 1] < 0 else bound[t + 1]
-        while a - 1 > lo_bound and sign * g[a - 1] > cut:
+    count = first.size
+    peak = first.copy()
+    multi = np.flatnonzero(first != last)
+    for t in multi.tolist():
+        peak[t] = max(range(first[t], last[t] + 1), key=magnitude.__getitem__)
+    # A lone peak's bump is narrow when, walking out from it, the gradient falls to the
+    # cut (or changes sign) within the samples a narrow bump allows on each side.
+    sign = np.where(grad[peak] > 0.0, 1.0, -1.0)
+    cut = BUMP_TAIL * np.abs(grad[peak])
+    steps = np.arange(1, SHARP_BUMP_SAMPLES + 1)
+    reach = []
+    for direction in (-1, 1):
+        side = sign[:, None] * grad[np.clip(peak[:, None] + direction * steps, 0, border)] <= cut[:, None]
+        reach.append(np.argmax(np.concatenate([side, np.ones((count, 1), bool)], axis=1), axis=1))
+    narrow = (first == last) & (reach[0] + reach[1] + 1 <= SHARP_BUMP_SAMPLES)
+    start, end = peak.copy(), peak.copy()
+    centroid = np.full(count, np.nan)
+    wide = np.zeros(count, dtype=bool)
+    starts, ends = first.tolist(), last.tolist()
+    for t in np.flatnonzero(~narrow).tolist():
+        a, b = starts[t], ends[t]
+        run_sign = 1.0 if g[a] > 0.0 else -1.0
+        # Bounds no bump reaches: the lowest |grad| towards a neighbouring run of one sign
+        # (between signs the sign bounds the bump), else the image borders.
+        lo_bound, hi_bound = 0, border
+        if t > 0 and (g[ends[t - 1]] > 0.0) == (run_sign > 0.0):
+            lo_bound = min(range(ends[t - 1], a + 1), key=magnitude.__getitem__)
+        if t + 1 < count and (g[starts[t + 1]] > 0.0) == (run_sign > 0.0):
+            hi_bound = min(range(b, starts[t + 1] + 1), key=magnitude.__getitem__)
+        run_cut = BUMP_TAIL * magnitude[peak[t]]
+        while a - 1 > lo_bound and run_sign * g[a - 1] > run_cut:
             a -= 1
-        while b + 1 < hi_bound and sign * g[b + 1] > cut:
+        while b + 1 < hi_bound and run_sign * g[b + 1] > run_cut:
             b += 1
-        weights = magnitude[a : b + 1]
-        out[:, t] = top, a, b, a + sum(i * w for i, w in enumerate(weights)) / sum(weights)
-    peak, start, end = out[:3].astype(np.int64)
-    return peak, start, end, out[3]
+        if b - a + 1 > SHARP_BUMP_SAMPLES:
+            weights = magnitude[a : b + 1]
+            wide[t], start[t], end[t] = True, a, b
+            centroid[t] = a + sum(i * w for i, w in enumerate(weights)) / sum(weights)
+    return peak, wide, start, end, centroid

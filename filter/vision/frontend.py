@@ -54,8 +54,15 @@ class FrontEndConfig:
             edge blurred over more than ~8 px is otherwise reported several times and
             beyond ~30 px missed. Off by default (the README's results are without it).
         ramp_floor: with ``merge_ramps``, two neighbouring gradient peaks of one sign are
-            one run when the gradient between them stays above this share of the smaller
-            peak, in (0, 1].
+            one run when the smaller is at least this share of the larger and the
+            gradient between them stays above this share of the smaller, in (0, 1].
+        max_ramp_px: with ``merge_ramps``, the widest run of peaks (pixels, first to
+            last) taken for one blurred edge; a wider one is a gradual shading, its
+            peaks kept single. Make it longer than the longest motion blur of the images
+            (``|omega| * exposure_s * focal_px``: 33 px in the ``images-x8`` variants at
+            1.5 rad/s), in [1, MAX_PX]. A smooth shading steeper than about
+            ``min_contrast_gray / max_ramp_px`` (0.3 gray levels per pixel) can be
+            reported as blurred edges.
         template_width_px: columns ``T`` of each template patch (>= 1). The patch around
             column ``u`` spans pixels ``round(u) - T // 2`` to ``round(u) - T // 2 + T -
             1`` (all rows); beyond the strip's border the border column is repeated,
@@ -71,6 +78,7 @@ class FrontEndConfig:
     column_sigma_px: float = 0.5
     merge_ramps: bool = False
     ramp_floor: float = 0.25
+    max_ramp_px: int = 40
     template_width_px: int = 9
 
     def __post_init__(self) -> None:
@@ -90,6 +98,7 @@ class FrontEndConfig:
         integer_in_range("nms_radius_px")
         integer_in_range("contrast_reach_px")
         integer_in_range("template_width_px")
+        integer_in_range("max_ramp_px")
         require(self, "row_combine", self.row_combine in ROW_COMBINE_MODES, f"one of {ROW_COMBINE_MODES}")
         require(self, "merge_ramps", isinstance(self.merge_ramps, (bool, np.bool_)), "True or False")
         floor = self.ramp_floor
@@ -170,6 +179,7 @@ class FrontEnd:
             min_contrast_gray=cfg.min_contrast_gray,
             merge_ramps=bool(cfg.merge_ramps),
             ramp_floor=float(cfg.ramp_floor),
+            max_ramp_px=int(cfg.max_ramp_px),
         )
         previous, self._previous = self._previous, strip.copy()
         quality = 1.0 if previous is None else frame_quality(previous, strip)
