@@ -398,7 +398,7 @@ def canonical_spelling(kind: type, text: str) -> str:
     if kind is bool:
         return "true" if value else "false"
     if kind is float:
-        shortest = repr(value)
+        shortest = repr(value + 0.0)  # -0.0 + 0.0 is 0.0: one spelling of zero
         return shortest[:-2] if shortest.endswith(".0") else shortest
     return str(value)
 

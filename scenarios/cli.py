@@ -206,6 +206,24 @@ def validate_scenarios(names: Sequence[str]) -> None:
             raise UsageError(str(exc)) from None
 
 
+def validate_source(source: str, scenarios: Sequence[str]) -> None:
+    """A front-end source's ``FrontEndConfig`` builds a ``FrontEnd`` for each scenario's
+    camera (a ``column_sigma_px`` too small for the camera fails only there): otherwise a
+    usage error before any episode, not a failure of every one."""
+    from filter.vision import FrontEnd
+    from scenarios.runner import frontend_config, parse_source
+    from scenarios.schema import scenario_for
+
+    if parse_source(source)[0] != "frontend":
+        return
+    config = frontend_config(source)
+    for name in scenarios:
+        try:
+            FrontEnd(scenario_for(name).camera.model, config)
+        except ValueError as exc:
+            raise UsageError(f"--measurements {source}, for the camera of {name}: {exc}") from None
+
+
 @functools.lru_cache(maxsize=64)
 def _check_textures(scenario: Any, source: str | None) -> None:
     """``build_textures`` once per scenario content (commands check the same ones often)."""
@@ -277,6 +295,7 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
 
 def _check_run(args: argparse.Namespace) -> None:
     validate_scenarios(args.scenarios)
+    validate_source(args.measurements, args.scenarios)
     validate_filters(args.filters, args.particles, args.overrides)
     check_factories(args.filters, args.scenarios[0], args.particles, args.overrides)
     _check_executor(args)
@@ -292,6 +311,7 @@ def _check_ablate(args: argparse.Namespace) -> None:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     validate_scenarios(args.poor_images_scenarios)
+    validate_source(args.measurements, [*args.scenarios, *args.poor_images_scenarios])
     _check_executor(args)
 
 

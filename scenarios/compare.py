@@ -3,7 +3,7 @@
 Usage::
 
     bearing-slam compare --out DIR [--scenarios Office,...] [--seeds 10] [--particles 200]
-        [--measurements frontend|oracle[:correlation=RHO]] [--jobs N] [--root-seed S] [--max-steps T]
+        [--measurements frontend[:FIELD=VALUE,...]|oracle[:correlation=RHO]] [--jobs N] [--root-seed S] [--max-steps T]
         [--cost-particles 100,500,1000] [--cost-scenario Office] [--cost-steps 300]
         [--executor local|dask] [--scheduler ADDRESS] [--retry-failed] [--no-progress]
 
@@ -404,10 +404,11 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     """Parse ``bearing-slam compare``'s arguments and check them (scenarios, executor, the
     gtsam extra) before any episode runs; ``UsageError`` names the bad one. The result
     keeps ``argv`` (for the command line ``compare.md`` records)."""
-    from scenarios.cli import UsageError, _check_executor, validate_scenarios
+    from scenarios.cli import UsageError, _check_executor, validate_scenarios, validate_source
 
     args = build_parser().parse_args(list(argv))
     validate_scenarios([*args.scenarios, args.cost_scenario])
+    validate_source(args.measurements, args.scenarios)
     _check_executor(args)
     try:
         import gtsam  # noqa: F401

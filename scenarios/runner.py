@@ -49,6 +49,8 @@ if TYPE_CHECKING:
     from filter.vision import FrontEndConfig
 
 SOURCES = ("frontend", "oracle")
+#: The ``FrontEndConfig`` fields only ``merge_ramps=True`` reads.
+MERGE_RAMPS_FIELDS = ("ramp_floor", "max_ramp_px")
 
 
 def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
@@ -61,8 +63,9 @@ def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
     ``OracleSource``).
 
     ``frontend_fields`` are the changed fields as ``(field, value)`` pairs, each value
-    spelled one way (``filter.config.canonical_spelling``), sorted, without those set to their default (so that equal front-ends make one
-    name); empty for the oracle.
+    spelled one way (``filter.config.canonical_spelling``), sorted, without those set to
+    their default or not read (``MERGE_RAMPS_FIELDS`` without ``merge_ramps``), so that
+    equal front-ends make one name; empty for the oracle.
 
     Raises:
         ValueError: an unknown source or a malformed or out-of-range parameter.
@@ -109,9 +112,11 @@ def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
     except ValueError as exc:
         raise ValueError(f"measurement source {text!r}: {exc}") from None
     types = typing.get_type_hints(FrontEndConfig)
+    # Fields the front-end reads only when merging ramps name nothing without it.
+    unread = MERGE_RAMPS_FIELDS if not config.merge_ramps else ()
     return tuple(sorted(
         (name, canonical_spelling(types[name], value))
-        for name, value in raw.items() if getattr(config, name) != getattr(default, name)
+        for name, value in raw.items() if getattr(config, name) != getattr(default, name) and name not in unread
     ))
 
 

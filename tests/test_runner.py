@@ -41,6 +41,10 @@ def test_source_names_are_parsed_and_canonical() -> None:
         "frontend:merge_ramps=true,ramp_floor=0.5")
     # Front-end fields at their defaults name the plain front-end (same resume key).
     assert EpisodeSpec("Office", source="frontend:merge_ramps=false,min_contrast_gray=12").source == "frontend"
+    # Fields only merging reads name nothing without it; zero has one spelling.
+    assert EpisodeSpec("Office", source="frontend:ramp_floor=0.5,max_ramp_px=20").source == "frontend"
+    assert EpisodeSpec("Office", source="frontend:smoothing_sigma_px=-0.0").source == (
+        EpisodeSpec("Office", source="frontend:smoothing_sigma_px=0").source) == "frontend:smoothing_sigma_px=0"
     assert frontend_config("frontend:merge_ramps=true,ramp_floor=0.6") == FrontEndConfig(merge_ramps=True, ramp_floor=0.6)
     assert frontend_config("oracle:correlation=0.5") == FrontEndConfig()
     assert EpisodeSpec("Office", source="oracle:correlation=0.90").source == "oracle:correlation=0.9"
