@@ -518,8 +518,10 @@ def robot_can_reach(p: np.ndarray, q: np.ndarray, walls: np.ndarray, radius_m: f
     ``walls (W, 4)`` without touching one (each ``WALL_RADIUS_M`` thick on either side):
     False when every path between them passes a gap narrower than ``2 * (radius_m +
     WALL_RADIUS_M)`` (a door the robot does not fit through) or crosses a wall. A gap up
-    to ~0.1 m too narrow may count as passable (the raster's slack; never the other way:
-    a gap the robot fits through always counts); True when the raster cannot tell."""
+    to ~5 raster cells too narrow may count as passable (the raster's slack; never the
+    other way: a gap the robot fits through always counts): ~0.1 m at the default
+    ``FREE_SPACE_CELL_M``, more in a world large enough to coarsen the cells (~0.3 m at
+    0.062 m cells, a 100 m world); True when the raster cannot tell."""
     return _free_space(_walls_key(walls)).robot_region(
         np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64), float(radius_m) + WALL_RADIUS_M
     )
