@@ -6,17 +6,18 @@ the recorded episode, and ``video_from_results`` checks that by comparing the re
 score record with the one in ``episodes.jsonl`` (all fields but the wall-time costs).
 Per-step particle clouds are never stored; each frame is drawn as the step happens.
 
-Frames are drawn with OpenCV (BGR, ``FRAME_SIZE_PX``): a header line (episode, step,
-time, ESS/N, landmark diversity), the camera strip scaled to the frame's width with the
-detected edge columns (yellow, above) and the true visible landmark columns (green,
-below), and the top-down world: walls, true landmarks (black x), true path (green) and
-robot with its field of view (light green), estimated path (blue), pose particles
-(orange), landmark particles (purple), landmark means (red +) with 2-sigma ellipses, and
-a colour key under the map naming all of these (and what the ellipses are for the filter:
-``scenarios.plots.ellipse_label``). Everything drawn is in the world frame (metres): the
-filter's snapshot is mapped out of the filter frame with the true start pose, as the
-runner does for its log. With ``--stride K`` every K-th step is drawn, and always the
-last step (the episode's final state, the one its scores describe).
+Frames are drawn with OpenCV (BGR, ``frame_size``): a header (episode, step, time, ESS/N,
+landmark diversity, map size: one line, wrapped onto more in a narrow frame), the camera
+strip scaled to the frame's width with the detected edge columns (yellow, above) and the
+true visible landmark columns (green, below), and the top-down world: walls, true
+landmarks (black x), true path (green) and robot with its field of view (light green),
+estimated path (blue), pose particles (orange), landmark particles (purple), landmark
+means (red +) with 2-sigma ellipses, and a colour key under the map naming all of these
+(and what the ellipses are for the filter: ``scenarios.plots.ellipse_label``). Everything
+drawn is in the world frame (metres): the filter's snapshot is mapped out of the filter
+frame with the true start pose, as the runner does for its log. With ``--stride K`` every
+K-th step is drawn, and always the last step (the episode's final state, the one its
+scores describe).
 
 Command line (``bearing-slam video ...``)::
 
@@ -30,11 +31,12 @@ Command line (``bearing-slam video ...``)::
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -44,7 +46,10 @@ from scenarios.scoring import COST_FIELDS
 
 #: Default frame width; the height follows from the panels below.
 FRAME_WIDTH_PX = 960
+#: Height of the header's one line; each further line of a wrapped header adds
+#: ``HEADER_LINE_PX`` (``header_lines``).
 HEADER_PX = 28
+HEADER_LINE_PX = 18
 STRIP_PX = 96
 MAP_PX = 600
 #: Height of one row of the colour key under the map; the key takes as many rows as the
@@ -68,12 +73,13 @@ _DETECTION = (0, 215, 255)
 _FOV = (150, 210, 150)
 
 
-def frame_size(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
-    """``(width, height)`` in pixels of every frame for a given width (even, >= 320)."""
+def frame_size(width_px: int = FRAME_WIDTH_PX, *, caption: str = "") -> tuple[int, int]:
+    """``(width, height)`` in pixels of every frame of a video of this width (even, >= 320)
+    whose header names the episode ``caption`` (its lines: ``header_height_px``)."""
     if int(width_px) != width_px or width_px < 320 or width_px % 2:
         raise ValueError(f"video width_px must be an even integer >= 320, got {width_px!r}")
-    height = (HEADER_PX + STRIP_PX * width_px // FRAME_WIDTH_PX + MAP_PX * width_px // FRAME_WIDTH_PX
-              + legend_height_px(width_px))
+    height = (header_height_px(width_px, caption=caption) + STRIP_PX * width_px // FRAME_WIDTH_PX
+              + MAP_PX * width_px // FRAME_WIDTH_PX + legend_height_px(width_px))
     return int(width_px), int(height + height % 2)
 
 
@@ -343,16 +349,22 @@ def _text_px(text: str) -> int:
     return cv2.getTextSize(text, _LEGEND_FONT, _LEGEND_SCALE, 1)[0][0]
 
 
+def _flow(pieces: Sequence[str], sep: str, max_px: int, text_px: Callable[[str], int]) -> list[str]:
+    """``pieces`` joined by ``sep`` into lines at most ``max_px`` wide as ``text_px`` measures
+    (filled in order; a piece wider than that keeps its own line)."""
+    lines: list[str] = []
+    for piece in pieces:
+        if lines and text_px(f"{lines[-1]}{sep}{piece}") <= max_px:
+            lines[-1] += f"{sep}{piece}"
+        else:
+            lines.append(piece)
+    return lines
+
+
 def _label_lines(label: str, max_px: int) -> tuple[str, ...]:
     """``label`` broken at spaces into lines at most ``max_px`` wide (a single word wider
     than that keeps its own line)."""
-    lines: list[str] = []
-    for word in label.split(" "):
-        if lines and _text_px(f"{lines[-1]} {word}") <= max_px:
-            lines[-1] += f" {word}"
-        else:
-            lines.append(word)
-    return tuple(lines)
+    return tuple(_flow(label.split(" "), " ", max_px, _text_px))
 
 
 def _legend_layout(entries: Sequence[tuple[str, tuple[int, int, int]]], width_px: int
@@ -413,6 +425,84 @@ def _draw_legend(width_px: int, px_per_m: float, ellipse_label: str = GENERIC_EL
     return img
 
 
+_HEADER_FONT, _HEADER_SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+_HEADER_SEP = "   "
+#: The header's fields at their widest (``header_fields``), which place its line breaks:
+#: five-digit steps (the longest shipped episode has 28 800), thousands of map landmarks.
+#: A field past them (a longer episode) shrinks its line's type where it would not fit.
+_HEADER_WIDEST = ("step 99999", "t = 9999.9 s", "ESS/N 0.00", "diversity 0.00", "landmarks 9999")
+
+
+def _header_px(text: str, scale: float = _HEADER_SCALE) -> int:
+    """Width of ``text`` in the header's type, pixels."""
+    return cv2.getTextSize(text, _HEADER_FONT, scale, 1)[0][0]
+
+
+def header_fields(state: FrameState) -> tuple[str, ...]:
+    """The header's texts after the caption: step, time, ESS/N, diversity, map landmarks."""
+    def fmt(x: float) -> str:
+        return "n/a" if not np.isfinite(x) else f"{x:.2f}"
+    return (f"step {state.step}", f"t = {state.time_s:.1f} s", f"ESS/N {fmt(state.ess_ratio)}",
+            f"diversity {fmt(state.landmark_diversity)}", f"landmarks {len(state.map_means)}")
+
+
+def _field_groups(room_px: int) -> tuple[tuple[int, ...], ...]:
+    """Indices of the header fields on each of their lines: as few lines as hold
+    ``_HEADER_WIDEST`` within ``room_px``, the widest of them as narrow as can be (evenly
+    filled, not full lines over a short last one). Every field fits a line alone at 320 px."""
+    widths, sep = [_header_px(text) for text in _HEADER_WIDEST], _header_px(_HEADER_SEP)
+    best: tuple[tuple[int, int], tuple[tuple[int, ...], ...]] | None = None
+    for breaks in itertools.product((False, True), repeat=len(widths) - 1):
+        groups: list[list[int]] = [[0]]
+        for k, new_line in enumerate(breaks, start=1):
+            if new_line:
+                groups.append([])
+            groups[-1].append(k)
+        widest = max(sum(widths[k] for k in g) + sep * (len(g) - 1) for g in groups)
+        key = (len(groups), widest)
+        if widest <= room_px and (best is None or key < best[0]):
+            best = key, tuple(tuple(g) for g in groups)
+    assert best is not None, room_px
+    return best[1]
+
+
+def header_lines(caption: str, fields: Sequence[str], width_px: int) -> tuple[str, ...]:
+    """The header's lines in a frame of this width: ``caption`` and ``fields``
+    (``header_fields``) on one line when it holds them at their widest; else the caption
+    on lines of its own, broken at its `` / `` (then at spaces), over the fields on as
+    few lines as hold them. The breaks are placed by the widest fields and the caption,
+    not by this frame's fields, so that they stay put and every frame of a video has as
+    many lines (``header_height_px``)."""
+    room = int(width_px) - 16
+    head = [caption] if caption else []
+    if _header_px(_HEADER_SEP.join([*head, *_HEADER_WIDEST])) <= room:
+        return (_HEADER_SEP.join([*head, *fields]),)
+    # A part too wide for a line is broken at its spaces; two of its pieces are never
+    # joined again by " / " (wider than by the space that did not fit).
+    parts = [piece for part in caption.split(" / ")
+             for piece in (_flow(part.split(" "), " ", room, _header_px) if _header_px(part) > room else [part])]
+    return (*(_flow(parts, " / ", room, _header_px) if caption else ()),
+            *(_HEADER_SEP.join(fields[k] for k in group) for group in _field_groups(room)))
+
+
+def header_height_px(width_px: int, *, caption: str = "") -> int:
+    """Height of the header in every frame of a video of this width with this caption."""
+    rows = len(header_lines(caption, _HEADER_WIDEST, width_px))
+    return HEADER_PX + HEADER_LINE_PX * (rows - 1)
+
+
+def _draw_header(frame: np.ndarray, caption: str, state: FrameState) -> None:
+    """The header's lines, left-aligned, into the top of ``frame``; a line wider than the
+    frame (a word of the caption, a field past ``_HEADER_WIDEST``) in smaller type."""
+    room = frame.shape[1] - 16
+    for k, line in enumerate(header_lines(caption, header_fields(state), frame.shape[1])):
+        scale = _HEADER_SCALE
+        while _header_px(line, scale) > room:
+            scale *= 0.95
+        cv2.putText(frame, line, (8, HEADER_PX - 9 + HEADER_LINE_PX * k), _HEADER_FONT, scale, _BLACK, 1,
+                    cv2.LINE_AA)
+
+
 def _draw_strip(state: FrameState, width_px: int, height_px: int) -> np.ndarray:
     strip = np.asarray(state.strip)
     if strip.dtype != np.uint8 or strip.ndim != 2:
@@ -431,32 +521,29 @@ def render_frame(view: WorldView, state: FrameState, caption: str, *, width_px: 
                  hfov_rad: float, ellipse_label: str = GENERIC_ELLIPSE_LABEL) -> np.ndarray:
     """One video frame: header, camera strip, top-down map, legend; ``(height, width, 3)`` BGR uint8.
 
-    ``view`` must have been fitted to the map panel of this width (``map_panel_px``);
-    ``ellipse_label`` says in the legend what the 2-sigma ellipses are.
+    ``view`` must have been fitted to the map panel of this width and caption
+    (``map_panel_px``); ``ellipse_label`` says in the legend what the 2-sigma ellipses are.
     """
-    width, height = frame_size(width_px)
-    strip_h = STRIP_PX * width // FRAME_WIDTH_PX
+    width, height = frame_size(width_px, caption=caption)
+    header_h, strip_h = header_height_px(width, caption=caption), STRIP_PX * width // FRAME_WIDTH_PX
     frame = np.full((height, width, 3), 255, dtype=np.uint8)
-    def fmt(x: float) -> str:
-        return "n/a" if not np.isfinite(x) else f"{x:.2f}"
-    text = (f"{caption}   step {state.step}   t = {state.time_s:.1f} s   ESS/N {fmt(state.ess_ratio)}   "
-            f"diversity {fmt(state.landmark_diversity)}   landmarks {len(state.map_means)}")
-    cv2.putText(frame, text, (8, HEADER_PX - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _BLACK, 1, cv2.LINE_AA)
-    frame[HEADER_PX:HEADER_PX + strip_h] = _draw_strip(state, width, strip_h)
+    _draw_header(frame, caption, state)
+    frame[header_h:header_h + strip_h] = _draw_strip(state, width, strip_h)
     panel = _draw_map(view, state, hfov_rad)
-    if (panel.shape[1], panel.shape[0]) != map_panel_px(width):
+    if (panel.shape[1], panel.shape[0]) != map_panel_px(width, caption=caption):
         raise ValueError(f"world view panel {panel.shape[1]}x{panel.shape[0]} is not the map panel "
-                         f"{map_panel_px(width)} of a {width}-wide frame")
-    top = HEADER_PX + strip_h
+                         f"{map_panel_px(width, caption=caption)} of a {width}-wide frame captioned {caption!r}")
+    top = header_h + strip_h
     frame[top:top + panel.shape[0]] = panel
     frame[top + panel.shape[0]:] = _draw_legend(width, view.px_per_m, ellipse_label)
     return frame
 
 
-def map_panel_px(width_px: int = FRAME_WIDTH_PX) -> tuple[int, int]:
-    """``(width, height)`` of the top-down panel in a frame of this width."""
-    width, height = frame_size(width_px)
-    return width, height - HEADER_PX - STRIP_PX * width // FRAME_WIDTH_PX - legend_height_px(width)
+def map_panel_px(width_px: int = FRAME_WIDTH_PX, *, caption: str = "") -> tuple[int, int]:
+    """``(width, height)`` of the top-down panel in a frame of this width and caption."""
+    width, height = frame_size(width_px, caption=caption)
+    return width, (height - header_height_px(width, caption=caption) - STRIP_PX * width // FRAME_WIDTH_PX
+                   - legend_height_px(width))
 
 
 # --------------------------------------------------------------------------- replay
@@ -591,11 +678,11 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
         camera, dt_s = base.camera, float(base.dt_s)
     finally:
         env.close()
-    view = WorldView.fit(walls, landmarks, map_panel_px(width_px))
-    rate = 1.0 / (dt_s * stride) if fps is None else float(fps)
     caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
               f"{spec.filter} / seed {spec.seed_index}"
-    with VideoSink(path, rate, frame_size(width_px)) as sink:
+    view = WorldView.fit(walls, landmarks, map_panel_px(width_px, caption=caption))
+    rate = 1.0 / (dt_s * stride) if fps is None else float(fps)
+    with VideoSink(path, rate, frame_size(width_px, caption=caption)) as sink:
         recorder = EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px,
                                    ellipse_label=plots_ellipse_label(spec.filter))
         record, _ = run_episode(spec, observer=recorder)

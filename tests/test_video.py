@@ -59,6 +59,9 @@ def test_verify_video_catches_a_wrong_count(tmp_path: Path) -> None:
         video.verify_video(tmp_path / "missing.mp4", 1, (64, 48))
 
 
+_WALLS = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
+
+
 def _state(rng: np.random.Generator, step: int) -> video.FrameState:
     landmarks = np.array([[1.0, 3.0], [5.0, 3.0]])
     pose = np.array([1.0 + 0.1 * step, 1.0, 0.3])
@@ -76,13 +79,11 @@ def _state(rng: np.random.Generator, step: int) -> video.FrameState:
 
 
 def test_render_frame_size_determinism_and_particles_drawn() -> None:
-    walls = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
-    view = video.WorldView.fit(walls, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640))
-    a = video.render_frame(view, _state(np.random.default_rng(3), 4), "Box / f / seed 0", width_px=640,
-                           hfov_rad=1.0)
-    b = video.render_frame(view, _state(np.random.default_rng(3), 4), "Box / f / seed 0", width_px=640,
-                           hfov_rad=1.0)
-    assert a.shape == (video.frame_size(640)[1], 640, 3) and a.dtype == np.uint8
+    caption = "Box / f / seed 0"
+    view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640, caption=caption))
+    a = video.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
+    b = video.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
+    assert a.shape == (video.frame_size(640, caption=caption)[1], 640, 3) and a.dtype == np.uint8
     assert np.array_equal(a, b)
     # Orange pose-particle dots appear in the map panel.
     assert np.all(a == np.array(video._POSE_PARTICLE, np.uint8), axis=-1).sum() > 50
@@ -108,7 +109,7 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
     info = video.video_from_results(out, "Corridor", "modified", 0, stride=3, width_px=640)
     assert info.path == out / "videos" / "Corridor__modified__seed0.mp4"
     assert info.frames == video.expected_frames(record["steps"], 3) == 12 // 3 + 1
-    assert (info.width_px, info.height_px) == video.frame_size(640)
+    assert (info.width_px, info.height_px) == video.frame_size(640, caption="Corridor / modified / seed 0")
     assert len(_read_back(info.path)) == info.frames
     dt_s = scenario_for("Corridor").dt_s
     assert info.fps == pytest.approx(1.0 / (dt_s * 3), rel=1e-3)  # real time by default
@@ -151,7 +152,8 @@ def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: p
     status = main(["video", "--scenario", "Corridor", "--filter", "standard", "--particles", "30",
                    "--measurements", "oracle", "--max-steps", "6", "--width-px", "640", "--out", str(out)])
     assert status == 0
-    assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{video.frame_size(640)[1]}, 10 fps)"
+    height = video.frame_size(640, caption="Corridor / standard / seed 0")[1]
+    assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{height}, 10 fps)"
     assert len(_read_back(out)) == 7
 
 
@@ -231,3 +233,62 @@ def test_a_key_label_wider_than_a_narrow_frame_wraps_instead_of_running_off_its_
         (lines,) = [lines for _, _, lines in video._legend_layout(video.legend_entries(label), 320)
                     if lines[0].startswith("map means")]
         assert len(lines) == 2 and " ".join(lines) == video.legend_entries(label)[6][0]
+
+
+def test_the_header_wraps_in_a_narrow_frame_and_every_frame_of_a_video_is_one_size() -> None:
+    # At 320-640 px the one-line header ("Office / modified / seed 0   step 915   t = 91.5 s
+    # ...", ~720 px) ran past the frame's right edge: at 400 px it was cut off after the time.
+    import dataclasses
+
+    captions = ("Office / modified / seed 0", "SymmetricRoom-images-x8 / fastslam2 / seed 12",
+                "SymmetricRoom-images-x8 / modified [particles=100, overrides=resample_threshold=0.5] / seed 3")
+    for width in (320, 360, 400, 640, 960):
+        for caption in captions:
+            size = video.frame_size(width, caption=caption)
+            assert size[0] == width and size[1] % 2 == 0  # mp4v wants even sides
+            view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]),
+                                       video.map_panel_px(width, caption=caption))
+            header_px = video.header_height_px(width, caption=caption)
+            rows = {}
+            # The first frame, a typical one and one with the widest fields (a 28 800-step
+            # episode, thousands of map landmarks): the header's lines break at the same places.
+            for step, ess, mapped in ((0, float("nan"), 0), (915, 0.5, 12), (28_800, 1.0, 2_500)):
+                state = dataclasses.replace(_state(np.random.default_rng(3), 4), step=step, time_s=0.1 * step,
+                                            ess_ratio=ess, map_means=np.full((mapped, 2), 3.0),
+                                            map_covs=np.tile(np.eye(2) * 0.02, (mapped, 1, 1)))
+                frame = video.render_frame(view, state, caption, width_px=width, hfov_rad=1.0)
+                assert (frame.shape[1], frame.shape[0]) == size, (width, caption, step)
+                # Nothing drawn in the header's right margin: every line ends inside the frame.
+                assert np.all(frame[:header_px, -6:] == 255), (width, caption, step)
+                lines = video.header_lines(caption, video.header_fields(state), width)
+                assert all(8 + video._header_px(line) <= width - 8 for line in lines), (width, caption, lines)
+                # All of it is there, in its order.
+                whole = "   ".join([caption, *video.header_fields(state)])
+                assert " ".join(lines).replace(" / ", " ").split() == whole.replace(" / ", " ").split()
+                rows[step] = [len(line.split("   ")) for line in lines]
+            assert len(set(map(tuple, rows.values()))) == 1, rows  # the same layout in every frame
+            assert header_px == video.HEADER_PX + video.HEADER_LINE_PX * (len(lines) - 1)
+    # Where it fits, the header is the one line it was (960 px: the stored quickstart's frames).
+    state = _state(np.random.default_rng(3), 4)
+    assert video.header_lines(captions[0], video.header_fields(state), 960) == (
+        "Office / modified / seed 0   step 4   t = 0.4 s   ESS/N 0.50   diversity n/a   landmarks 2",)
+    assert video.frame_size(960, caption=captions[0]) == video.frame_size(960)
+    # At 320 px the caption and the fields each have lines of their own.
+    assert video.header_lines(captions[1], video.header_fields(state), 320) == (
+        "SymmetricRoom-images-x8 / fastslam2", "seed 12", "step 4   t = 0.4 s", "ESS/N 0.50   diversity n/a",
+        "landmarks 2")
+
+
+def test_a_caption_word_wider_than_the_frame_is_drawn_smaller() -> None:
+    # A scenario file's stem wider than a 320 px frame cannot be broken at a space: its line
+    # shrinks instead of running off the edge.
+    caption = "a-scenario-file-with-a-remarkably-long-name-v2 / modified / seed 0"
+    view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(320, caption=caption))
+    state = _state(np.random.default_rng(3), 4)
+    lines = video.header_lines(caption, video.header_fields(state), 320)
+    assert lines[:2] == ("a-scenario-file-with-a-remarkably-long-name-v2", "modified / seed 0")
+    assert video._header_px(lines[0]) > 320 - 16
+    frame = video.render_frame(view, state, caption, width_px=320, hfov_rad=1.0)
+    header = frame[:video.header_height_px(320, caption=caption)]
+    assert np.all(header[:, -6:] == 255)
+    assert np.any(header[:video.HEADER_PX, 8:20] < 128) and np.any(header[:video.HEADER_PX, 290:312] < 128)
