@@ -3,12 +3,14 @@
 Every function takes plain arrays in the **world frame** (metres, radians), draws one
 figure with matplotlib's Agg canvas (no pyplot, so no global figure state and no
 display), writes one PNG of a fixed pixel size (a map's height follows its world; a chart
-grows taller only when its legend of many filters needs the room) and returns its path.
+grows taller only when its legend of many filters, or the upright labels under many
+groups, need the room) and returns its path.
 Nothing here is random: the same arrays give the same file.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import textwrap
@@ -649,11 +651,13 @@ def plot_comparison(
     says n is in the tables). A bar with ``n = 1`` has no error bar (its CI is undefined)
     and is hatched; a missing or undefined mean leaves a gap labelled ``n/a``. The legend
     is beside the axes, in columns when it is taller than the figure, with room for its
-    longest label (below the axes if it would leave the bars too little).
+    longest label (below the axes if it would leave the bars too little). The scenario
+    labels lie flat under their groups where they fit; else broken after hyphens, slanted
+    or upright (``_turn_scenario_labels``), with the room below the axes they then need.
 
     Args:
         path: PNG to write (``COMPARISON_SIZE_IN * DPI`` pixels; taller if a legend below
-            leaves the axes less than ``COMPARISON_AXES_MIN_IN``).
+            or turned scenario labels leave the axes less than ``COMPARISON_AXES_MIN_IN``).
         values: ``(scenario, filter) -> BarValue``.
         scenarios: group order.
         filters: bar order within a group (and legend order).
@@ -727,7 +731,7 @@ def plot_comparison(
     ax.set_xlabel("scenario")
     ax.set_ylabel(ylabel)
     ax.grid(True, axis="y", alpha=0.3)
-    _legend_beside(fig, ax, handles, keys=len(handles) - len(filters), top=0.9, bottom=0.12, left=0.1)
+    _lay_out_comparison(fig, ax, handles, keys=len(handles) - len(filters))
     labelled = _fit_to_bars(fig, ax, bar_texts, width * 0.95)
     n_text = ("; n per bar" if labelled else "; n per bar in the tables") if len(ns) > 1 else ""
     if len(ns) == 1:
@@ -735,6 +739,115 @@ def plot_comparison(
         n_text = f"; n = {n} seed{'s' if n != 1 else ''}"
     _fit_title(fig, ax, title + f"  (mean, 95 % CI over seeds{n_text})")
     return _save(fig, path)
+
+
+#: Smallest type of the scenario labels under the groups (upright ones shrink to their
+#: spacing down to it: past ~70 groups they overlap), smallest of labels broken onto
+#: lines (1 pt steps from the axes' type), and the gap kept between neighbours, points.
+_SCENARIO_LABEL_MIN_PT, _SCENARIO_LABEL_BROKEN_MIN_PT, _SCENARIO_LABEL_GAP_PT = 6.0, 8.0, 3.0
+#: Most lines a scenario label is broken onto before it is turned instead.
+_SCENARIO_LABEL_LINES = 3
+#: Margins of a comparison chart, inches: above the axes (title), the least below them
+#: (flat labels and the x label), and along the figure's edges kept clear of labels.
+_COMPARISON_TOP_IN, _COMPARISON_BOTTOM_IN, _FIGURE_MARGIN_IN = 0.5, 0.6, 0.05
+
+
+def _hyphen_lines(fig: Figure, text: str, max_px: float, fontsize: float) -> str | None:
+    """``text`` broken after its hyphens and at its spaces into as few lines no wider than
+    ``max_px`` at ``fontsize`` as can be, at most ``_SCENARIO_LABEL_LINES``, the widest as
+    narrow as can be (``Corridor-`` over ``images-x8``, not ``Corridor-images-`` over
+    ``x8``); None if it does not fit so."""
+    renderer = fig.canvas.get_renderer()
+    probe = fig.text(0.0, 0.0, "", fontsize=fontsize)
+
+    def width(line: str) -> float:
+        probe.set_text(line)
+        return probe.get_window_extent(renderer).width
+
+    # Pieces: up to a hyphen inside a word, or a word; a line break replaces only a space.
+    matches = list(re.finditer(r"\S+?-(?=\S)|\S+", text))
+    pieces = [(" " if text[m.start() - 1:m.start()] == " " else "") + m.group() for m in matches]
+    best: tuple[tuple[int, float], list[str]] | None = None
+    for breaks in range(min(_SCENARIO_LABEL_LINES, len(pieces))):
+        for cuts in itertools.combinations(range(1, len(pieces)), breaks):
+            bounds = (0, *cuts, len(pieces))
+            lines = ["".join(pieces[a:b]).lstrip(" ") for a, b in zip(bounds, bounds[1:])]
+            widest = max(width(line) for line in lines)
+            if widest <= max_px and (best is None or (breaks, widest) < best[0]):
+                best = (breaks, widest), lines
+        if best is not None:
+            break
+    probe.remove()
+    return None if best is None else "\n".join(best[1])
+
+
+def _turn_scenario_labels(fig: Figure, ax, texts: Sequence[str], fontsize: float) -> None:
+    """Set the labels under the groups (``texts`` at ``fontsize`` points, as laid flat):
+    flat when neighbours leave ``_SCENARIO_LABEL_GAP_PT`` between them and all lie in the
+    figure; else flat on a few lines, broken after hyphens (``Corridor-`` over
+    ``images-x8``), when each then fits its group (in type down to
+    ``_SCENARIO_LABEL_BROKEN_MIN_PT``); else slanted at 45 degrees, each ending
+    at its tick; else upright, centred on it, in smaller type if the groups are narrower
+    than a line of it."""
+    # Every setting named: set_xticklabels keeps those of an earlier turn it is not given.
+    ax.set_xticklabels(texts, fontsize=fontsize, rotation=0.0, ha="center", rotation_mode="default")
+    renderer = fig.canvas.get_renderer()
+    boxes = [label.get_window_extent(renderer) for label in ax.get_xticklabels()]
+    gap = _SCENARIO_LABEL_GAP_PT / 72.0 * fig.dpi
+    if (all(b.x0 >= a.x1 + gap for a, b in zip(boxes, boxes[1:]))
+            and all(b.x0 >= 0 and b.x1 <= fig.get_figwidth() * fig.dpi for b in boxes)):
+        return
+    x0, x1 = ax.get_xlim()
+    pitch = ax.get_window_extent(renderer).width / (x1 - x0)  # between neighbouring ticks, pixels
+    # Centred on ticks a pitch apart, labels at most pitch - gap wide keep the gap.
+    for size in np.arange(fontsize, _SCENARIO_LABEL_BROKEN_MIN_PT - 0.5, -1.0):
+        broken = [_hyphen_lines(fig, text, pitch - gap, size) for text in texts]
+        if all(text is not None for text in broken):
+            ax.set_xticklabels(broken, fontsize=size, rotation=0.0, ha="center", rotation_mode="default")
+            return
+    line = max(b.height for b in boxes)
+    # Parallel slanted lines of text lie pitch * sin(angle) apart across their direction.
+    if pitch * math.sin(math.radians(45.0)) >= line + gap:
+        ax.set_xticklabels(texts, fontsize=fontsize, rotation=45.0, ha="right", rotation_mode="anchor")
+    else:
+        size = max(_SCENARIO_LABEL_MIN_PT, min(fontsize, fontsize * (pitch - gap) / line))
+        ax.set_xticklabels(texts, fontsize=size, rotation=90.0, ha="center", rotation_mode="default")
+
+
+def _lay_out_comparison(fig: Figure, ax, handles, *, keys: int) -> None:
+    """Place the legend (``_legend_beside``: ``handles``, the last ``keys`` of them marks'
+    keys) and the scenario labels under the groups, turned so that neighbours do not
+    overlap (``_turn_scenario_labels``; flat, five names like ``SymmetricRoom-images-x8``
+    ran into each other). Labels that need more room than flat ones move the axes up
+    (and right, for slanted ones reaching past the figure's left edge), and the figure
+    grows taller rather than leave the axes less than ``COMPARISON_AXES_MIN_IN``; the
+    legend is then placed again for the new axes, whose width may turn the labels
+    otherwise. A chart whose labels lie flat is laid out as it always was."""
+    texts = [label.get_text() for label in ax.get_xticklabels()]
+    fontsize = ax.get_xticklabels()[0].get_fontsize()
+    renderer, dpi = fig.canvas.get_renderer(), fig.dpi
+    margin = _FIGURE_MARGIN_IN * dpi
+    left, bottom_in = 0.1, _COMPARISON_BOTTOM_IN
+    for attempt in range(4):  # the room only grows, so this settles in a pass or two
+        if attempt:
+            for legend in [*fig.legends, *filter(None, [ax.get_legend()])]:
+                legend.remove()
+        # Whole pixels, so the PNG's size is exactly size * DPI.
+        height_in = max(COMPARISON_SIZE_IN[1],
+                        math.ceil((_COMPARISON_TOP_IN + COMPARISON_AXES_MIN_IN + bottom_in) * dpi) / dpi)
+        fig.set_size_inches(COMPARISON_SIZE_IN[0], height_in)
+        _legend_beside(fig, ax, handles, keys=keys, top=1.0 - _COMPARISON_TOP_IN / height_in,
+                       bottom=bottom_in / height_in, left=left)
+        _turn_scenario_labels(fig, ax, texts, fontsize)
+        # How far the labels and the x label reach past the figure's edge or into a legend
+        # below, pixels (measured: _legend_below keeps a little less than its gap_in).
+        labels_box = ax.xaxis.get_tightbbox(renderer)
+        floor = max([0.0, *(legend.get_window_extent(renderer).y1 for legend in fig.legends)])
+        low, wide = floor + margin - labels_box.y0, margin - labels_box.x0
+        if low <= 0.5 and wide <= 0.5:  # half a pixel: the layout's own rounding
+            return
+        bottom_in += max(low, 0.0) / dpi
+        left += max(wide, 0.0) / (fig.get_figwidth() * dpi)
 
 
 #: Type size of the texts under the bars (``n/a``, ``n=3``) and width of the whiskers'

@@ -450,3 +450,76 @@ def test_filters_past_ten_share_a_colour_but_not_a_hatch_or_a_dash(tmp_path: Pat
     styles = [(h.get_color(), h.get_linestyle()) for h in figures[-1].legends[0].legend_handles]
     assert len(set(styles)) == 27 and styles[0][1] == "-" and styles[10][1] != "-"
     assert [line.get_linestyle() for line in figures[-1].axes[0].lines] == [s for _, s in styles]
+
+
+def _label_outlines(fig, labels) -> list[np.ndarray]:
+    """The ``(4, 2)`` corners, pixels, of each tick label's rotated text box (its axis-aligned
+    window extent is wider: neighbouring slanted labels' extents overlap though their text does not)."""
+    renderer = fig.canvas.get_renderer()
+    outlines = []
+    for label in labels:
+        box, angle = label.get_window_extent(renderer), np.radians(label.get_rotation())
+        probe = fig.text(0.0, 0.0, label.get_text(), fontsize=label.get_fontsize())
+        flat = probe.get_window_extent(renderer)
+        probe.remove()
+        w, h, c, s = flat.width, flat.height, np.cos(angle), np.sin(angle)
+        # A w x h box turned by angle (0 to 90 degrees) has its lowest corner h sin from the extent's left.
+        outlines.append(np.array([[box.x0 + h * s, box.y0], [box.x0 + h * s + w * c, box.y0 + w * s],
+                                  [box.x0 + w * c, box.y0 + w * s + h * c], [box.x0, box.y0 + h * c]]))
+    return outlines
+
+
+def _apart(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two convex outlines are disjoint (an edge's normal separates them)."""
+    for poly in (a, b):
+        for k in range(len(poly)):
+            edge = poly[(k + 1) % len(poly)] - poly[k]
+            normal = np.array([-edge[1], edge[0]])
+            pa, pb = a @ normal, b @ normal
+            if pa.max() <= pb.min() or pb.max() <= pa.min():
+                return True
+    return False
+
+
+@pytest.mark.parametrize("count", [3, 5, 8, 15, 30])
+@pytest.mark.parametrize("names", [[f"f{i}" for i in range(2)], [f"f{i}" for i in range(27)],
+                                   [f"a-very-long-filter-name-number-{i} [particles=100, overrides=x=1]" for i in range(6)]],
+                         ids=["2 filters", "27 filters", "legend below"])
+def test_comparison_scenario_labels_never_overlap_nor_leave_the_figure(
+        count: int, names: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Flat, five names like "SymmetricRoom-odometry-x4" (the stored images-x8 runs' charts)
+    # ran into each other; under 15 and 30 groups they were one smear of overprinted text.
+    from scenarios.schema import SCENARIO_NAMES
+
+    figures = _capture_figures(monkeypatch)
+    scenarios = [name for name in SCENARIO_NAMES if "-" in name][-count:]
+    scenarios += [f"SymmetricRoom-images-x{16 * k}" for k in range(1, count - len(scenarios) + 1)]  # past the 24
+    values = {(s, f): plots.BarValue(0.5, 0.1, 3, (0.4, 0.5, 0.6)) for s in scenarios for f in names}
+    out = plots.plot_comparison(tmp_path / "c.png", values, scenarios=scenarios, filters=names,
+                                ylabel="position RMSE [m]", title="position RMSE")
+    fig = figures[-1]
+    ax = fig.axes[0]
+    renderer = fig.canvas.get_renderer()
+    labels = ax.get_xticklabels()
+    # Every name whole (a label broken onto lines after its hyphens reads the same).
+    assert [t.get_text().replace("-\n", "-").replace("\n", " ") for t in labels] == scenarios
+    outlines = _label_outlines(fig, labels)
+    assert all(_apart(a, b) for a, b in zip(outlines, outlines[1:])), count
+    assert max(o[:, 1].max() for o in outlines) <= ax.get_window_extent(renderer).y0 + 0.5  # under the axes
+    width, height = fig.get_size_inches() * fig.dpi
+    for outline in outlines:
+        assert np.all((outline >= -0.5) & (outline <= [width + 0.5, height + 0.5])), (count, outline)
+    assert min(t.get_fontsize() for t in labels) >= plots._SCENARIO_LABEL_MIN_PT
+    # The x label stays in the figure, under the scenario labels, above a legend below the axes.
+    xlabel = ax.xaxis.label.get_window_extent(renderer)
+    assert 0 <= xlabel.y0 and xlabel.y1 <= min(o[:, 1].min() for o in outlines) + 0.5
+    legend = ax.get_legend() or fig.legends[0]  # placed again for the new axes, not lost
+    assert _inside_figure(fig, legend.get_window_extent(renderer))
+    if fig.legends:
+        assert legend.get_window_extent(renderer).y1 <= xlabel.y0
+    if count == 3:  # where they fit flat, they lie as they always did
+        assert {(t.get_rotation(), t.get_fontsize()) for t in labels} == {(0.0, 10.0)}
+        assert tuple(fig.get_size_inches()) == plots.COMPARISON_SIZE_IN or fig.legends
+    # The axes keep their room; the PNG is the figure's size, in whole pixels.
+    assert ax.get_window_extent(renderer).height / fig.dpi >= plots.COMPARISON_AXES_MIN_IN - 1e-9
+    assert _pixels(out).shape[:2] == (round(height), round(width))
