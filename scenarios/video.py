@@ -22,8 +22,10 @@ scores describe).
 Command line (``bearing-slam video ...``)::
 
     bearing-slam video DIR --scenario Office --filter modified --seed 0 [--out FILE.mp4]
+        [--particles N] [--measurements SOURCE] [--set FIELD=VALUE ...] [--max-steps T] [--root-seed S]
+        (these pick among the folder's episodes of that scenario, filter and seed)
     bearing-slam video --scenario Office --filter modified [--particles 500]
-        [--measurements frontend|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] [--root-seed S]
+        [--measurements frontend[:FIELD=VALUE,...]|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] [--root-seed S]
         [--seed 0] [--max-steps T] --out FILE.mp4
     common: [--fps F] [--stride K] [--width-px W]
 """
@@ -712,35 +714,52 @@ def spec_from_record(record: Mapping[str, Any]) -> Any:
     )
 
 
+#: The option of ``bearing-slam video`` that picks each setting among a folder's episodes.
+_SELECTING_OPTIONS = {"particles": "--particles", "source": "--measurements", "overrides": "--set",
+                      "max_steps": "--max-steps", "root_seed": "--root-seed"}
+
+
 def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
-                particles: int | None = None) -> dict[str, Any]:
-    """The ok record of one episode in a results folder (``particles`` picks among several).
+                select: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ok record of one episode in a results folder.
+
+    Args:
+        select: record fields among ``report.VARIANT_FIELDS`` (``particles``, ``source``,
+            ``overrides``, ``max_steps``, ``root_seed``) and the value each must have
+            (``source`` and ``overrides`` spelled canonically), to pick among several.
 
     Raises:
-        ValueError: no such ok episode, or several match (naming what tells them apart).
+        ValueError: no such ok episode, or several match (naming the settings that tell
+            them apart and the options that pick them).
     """
-    from scenarios.report import EPISODES_FILE, load_episodes
+    from scenarios.report import EPISODES_FILE, VARIANT_FIELDS, load_episodes
 
+    select = dict(select or {})
     rows = [r for r in load_episodes(results_dir)
             if r["scenario"] == scenario and r["filter"] == filter_name and r["seed"] == seed
-            and (particles is None or r.get("particles") == particles)]
+            and all(r.get(k) == v for k, v in select.items())]
     where = Path(results_dir) / EPISODES_FILE
     ok = [r for r in rows if r["status"] == "ok"]
+    chosen = "".join(f" {k}={v!r}" for k, v in select.items())
     if not ok:
         what = "only a failed episode" if rows else "no episode"
-        raise ValueError(f"{where} has {what} for scenario={scenario!r} filter={filter_name!r} seed={seed}")
+        raise ValueError(f"{where} has {what} for scenario={scenario!r} filter={filter_name!r} seed={seed}{chosen}")
     if len(ok) > 1:
+        differ = [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in ok}) > 1]
+        apart = "; ".join(f"{f} {sorted({json.dumps(r.get(f)) for r in ok})}: pick with {_SELECTING_OPTIONS[f]}"
+                          for f in differ)
         raise ValueError(f"{where} has {len(ok)} ok episodes for scenario={scenario!r} filter={filter_name!r} "
-                         f"seed={seed} (particles {sorted(r.get('particles') for r in ok)}): pass --particles")
+                         f"seed={seed}{chosen} ({apart})")
     return ok[0]
 
 
 def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed: int, *,
-                       out: Path | None = None, particles: int | None = None, fps: float | None = None,
+                       out: Path | None = None, select: Mapping[str, Any] | None = None, fps: float | None = None,
                        stride: int = 1, width_px: int = FRAME_WIDTH_PX) -> VideoInfo:
     """Replay a recorded episode of a results folder into an MP4 and check the replay.
 
-    The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``.
+    The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``; ``select``
+    picks among several episodes of that scenario, filter and seed (``find_record``).
 
     Raises:
         ValueError: the episode is not in the folder.
@@ -749,12 +768,13 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     """
     from scenarios.report import display_name, file_stems
 
-    record = find_record(results_dir, scenario, filter_name, seed, particles)
+    record = find_record(results_dir, scenario, filter_name, seed, select)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
     info, replay = write_episode_video(spec_from_record(record), out, fps=fps, stride=stride, width_px=width_px)
-    differ = [k for k in record if k not in _UNREPEATABLE and k in replay and not _same(record[k], replay[k])]
+    stored = _stored_fields(results_dir, record)
+    differ = [k for k in stored if k not in _UNREPEATABLE and k in replay and not _same(record[k], replay[k])]
     if differ:
         # Not a video of the recorded episode: remove it rather than mislabel it.
         info.path.unlink(missing_ok=True)
@@ -764,6 +784,26 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
             "(without DIR, bearing-slam video films the episode as the code runs it now)"
         )
     return info
+
+
+def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:
+    """The fields ``record`` carries in the folder's ``episodes.jsonl`` itself (its last
+    line for that episode): a score added since the run is recomputed from the episode's
+    log when the folder is read, and an older log may lack what it needs (it is then
+    null), so only what the run recorded is held against the replay."""
+    from scenarios.batch import canonical_settings
+    from scenarios.report import EPISODES_FILE, VARIANT_FIELDS
+
+    identity = ("scenario", "filter", "seed", *VARIANT_FIELDS)
+    fields: set[str] = set(record)
+    for line in (Path(results_dir) / EPISODES_FILE).read_text(encoding="utf-8").splitlines():
+        try:
+            row = canonical_settings(json.loads(line))
+        except (json.JSONDecodeError, TypeError, AttributeError):
+            continue  # load_episodes, which found the record, has judged the file
+        if all(row.get(k) == record.get(k) for k in identity):
+            fields = set(row)
+    return fields
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -789,10 +829,12 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--filter", default="modified", help="filter name (default %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed index of the episode (default 0)")
     p.add_argument("--particles", type=int, default=None, help="N (default 500 without DIR; picks among several in DIR)")
-    p.add_argument("--measurements", type=measurement_source, default="frontend",
-                   help="frontend, oracle or oracle:correlation=RHO (default %(default)s)")
+    p.add_argument("--measurements", type=measurement_source, default=None,
+                   help="frontend, frontend:FIELD=VALUE,..., oracle or oracle:correlation=RHO (default frontend; "
+                        "with DIR, like --particles, --set, --max-steps and --root-seed, it picks among the "
+                        "folder's episodes)")
     p.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE")
-    p.add_argument("--root-seed", type=int, default=0)
+    p.add_argument("--root-seed", type=int, default=None, help="root seed (default 0)")
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--out", type=Path, default=None, help="the .mp4 (default DIR/videos/...)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default real time)")
@@ -813,8 +855,8 @@ def main_video(argv: Sequence[str]) -> int:
 
 def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
     """Parse ``bearing-slam video``'s arguments and check them before any episode runs:
-    DIR or ``--out``, no episode settings beside DIR, the scenario, and without DIR the
-    filter and its ``--set`` overrides.
+    DIR or ``--out``, the scenario, and without DIR the filter and its ``--set``
+    overrides (beside DIR the settings given pick among its records: ``find_record``).
 
     Raises:
         ValueError: a bad or contradictory argument (``UsageError`` for a filter).
@@ -824,10 +866,7 @@ def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
     args = build_parser().parse_args(list(argv))
     if args.dir is not None:
-        if args.overrides or args.max_steps is not None or args.measurements != "frontend" or args.root_seed:
-            raise ValueError("video: with DIR the episode's settings come from its record; "
-                             "drop --set/--max-steps/--measurements/--root-seed")
-        return args
+        return args  # the settings given pick among the folder's records (run_video)
     if args.out is None:
         raise ValueError("video: give a results folder DIR or --out FILE.mp4")
     scenario_for(args.scenario)
@@ -835,6 +874,20 @@ def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
     validate_filters([args.filter], particles, args.overrides)
     check_factories([args.filter], args.scenario, particles, args.overrides)
     return args
+
+
+def _selection(args: argparse.Namespace) -> dict[str, Any]:
+    """The record fields the settings given beside DIR pick (those not given pick none)."""
+    from scenarios.batch import canonical_overrides
+    from scenarios.runner import EpisodeSpec
+
+    select: dict[str, Any] = {"particles": args.particles, "source": args.measurements,
+                              "max_steps": args.max_steps, "root_seed": args.root_seed}
+    if args.overrides:
+        spec = EpisodeSpec(scenario=args.scenario, filter=args.filter,
+                           overrides=canonical_overrides(args.filter, tuple(args.overrides)))
+        select["overrides"] = spec.overrides_text
+    return {k: v for k, v in select.items() if v is not None}
 
 
 def run_video(args: argparse.Namespace) -> int:
@@ -845,15 +898,15 @@ def run_video(args: argparse.Namespace) -> int:
     """
     if args.dir is not None:
         info = video_from_results(args.dir, args.scenario, args.filter, args.seed, out=args.out,
-                                  particles=args.particles, fps=args.fps, stride=args.stride,
+                                  select=_selection(args), fps=args.fps, stride=args.stride,
                                   width_px=args.width_px)
     else:
         from scenarios.runner import EpisodeSpec
 
         spec = EpisodeSpec(scenario=args.scenario, filter=args.filter,
                            particles=500 if args.particles is None else args.particles,
-                           source=args.measurements, overrides=tuple(args.overrides), seed=args.root_seed,
-                           seed_index=args.seed, max_steps=args.max_steps)
+                           source=args.measurements or "frontend", overrides=tuple(args.overrides),
+                           seed=args.root_seed or 0, seed_index=args.seed, max_steps=args.max_steps)
         info, _ = write_episode_video(spec, args.out, fps=args.fps, stride=args.stride, width_px=args.width_px)
     print(f"{info.path} ({info.frames} frames, {info.width_px}x{info.height_px}, {info.fps:g} fps)")
     return 0

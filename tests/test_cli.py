@@ -57,7 +57,6 @@ BAD = [
     (["video", "--scenario", "Offfice", "--out", "{out}/v.mp4"], "unknown scenario 'Offfice'"),
     (["video", "--scenario", "Office", "--filter", "modifed", "--out", "{out}/v.mp4"], "unknown filter 'modifed'"),
     (["video", "--scenario", "Office", "--set", "nonsense=1", "--out", "{out}/v.mp4"], "unknown FilterConfig field 'nonsense'"),
-    (["video", "{out}", "--scenario", "Office", "--set", "crossover=false"], "with DIR the episode's settings come from its record"),
     (["video", "--scenario", "Office"], "give a results folder DIR or --out"),
 ]
 

@@ -123,6 +123,44 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
         video.video_from_results(out, "Office", "modified", 0)
 
 
+def test_a_record_older_than_a_score_field_replays_against_what_it_recorded(tmp_path: Path) -> None:
+    """A folder from before the landmark-age scores: its record lacks them and its log
+    the arrays they need (the folder reads them as null); the replay scores them, and is
+    held only to what the run recorded."""
+    from scenarios.episode_log import EpisodeLog
+
+    spec = EpisodeSpec(scenario="Corridor", filter="modified", particles=40, source="oracle", max_steps=12)
+    record, log = run_episode(spec)
+    out = tmp_path / "results"
+    (out / "logs").mkdir(parents=True)
+    old_log = EpisodeLog(arrays={k: v for k, v in log.arrays.items() if not k.startswith("aged_")}, meta=log.meta)
+    (out / "logs" / "old.npz").write_bytes(old_log.to_bytes())
+    old = {k: v for k, v in record.items() if not k.startswith("landmark_error_")} | {"log": "logs/old.npz"}
+    (out / "episodes.jsonl").write_text(json.dumps(old) + "\n")
+    info = video.video_from_results(out, "Corridor", "modified", 0, stride=6, width_px=640)
+    assert info.frames == video.expected_frames(record["steps"], 6)
+
+
+def test_the_settings_given_beside_a_folder_pick_among_its_episodes(tmp_path: Path) -> None:
+    """One episode through two measurement sources in one folder: the video names the
+    option that tells them apart, and --measurements (or a --set) picks one."""
+    out = tmp_path / "results"
+    out.mkdir()
+    records = [run_episode(EpisodeSpec(scenario="Corridor", filter="modified", particles=30, source=source,
+                                       max_steps=6))[0]
+               for source in ("oracle", "oracle:correlation=0.5")]
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    with pytest.raises(ValueError, match=r"2 ok episodes .*source .*pick with --measurements"):
+        video.video_from_results(out, "Corridor", "modified", 0)
+    args = video.video_arguments([str(out), "--scenario", "Corridor", "--seed", "0",
+                                  "--measurements", "oracle:correlation=0.50", "--stride", "3", "--width-px", "480"])
+    assert video.run_video(args) == 0
+    assert (out / "videos" / "Corridor__modified__seed0.mp4").is_file()
+    with pytest.raises(ValueError, match="no episode for scenario='Corridor' filter='modified' seed=0 "
+                                         "overrides='crossover=false'"):
+        video.run_video(video.video_arguments([str(out), "--scenario", "Corridor", "--set", "crossover=no"]))
+
+
 def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="give a results folder DIR or --out"):
         video.main_video(["--scenario", "Corridor"])
