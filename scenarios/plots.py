@@ -624,6 +624,11 @@ def comparison_ylim(values: Mapping[tuple[str, str], BarValue],
         lo = max(lo, float(d_lo))
     if d_hi is not None and data_hi <= d_hi:
         hi = min(hi, float(d_hi))
+    # A bound that values lie past is drawn: keep it inside the range, not on its edge.
+    if d_lo is not None and data_lo < d_lo:
+        hi = max(hi, float(d_lo) + _COMPARISON_MARGIN * span)
+    if d_hi is not None and data_hi > d_hi:
+        lo = min(lo, float(d_hi) - _COMPARISON_MARGIN * span)
     return lo, hi
 
 

@@ -406,6 +406,14 @@ def test_a_value_past_its_score_bound_is_shown_not_cut_off(tmp_path: Path, monke
                           title="map precision", domain=(0.0, 1.0))
     ax = figures[-1].axes[0]
     assert [line.get_ydata()[0] for line in ax.lines if line.get_linestyle() == "--"] == [1.0]
+    # Every value past the bound: the bound still lies inside the range, and is drawn.
+    below = {("A", "f"): plots.BarValue(-1.0, 0.5, 2, (-2.0, 0.0))}
+    lo, hi = plots.comparison_ylim(below, (0.0, None))
+    assert lo < -2.0 and hi > 0.0
+    plots.plot_comparison(tmp_path / "b.png", below, scenarios=["A"], filters=["f"], ylabel="position RMSE [m]",
+                          title="position RMSE", domain=(0.0, None))
+    ax = figures[-1].axes[0]
+    assert [line.get_ydata()[0] for line in ax.lines if line.get_linestyle() == "--"] == [0.0]
     # The time series' share panels: 0 to 1, unless a value lies past it.
     a = plots.EpisodeSeries(0, np.zeros(10), np.zeros(10), np.full(10, 1.3), np.linspace(-0.2, 1.0, 10))
     plots.plot_time_series(tmp_path / "t.png", {"f": [a]}, title="t")
