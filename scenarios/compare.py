@@ -374,13 +374,16 @@ def cost_table(rows: Sequence[dict[str, Any]]) -> str:
 # ------------------------------------------------------------------ command line
 
 
-def _int_list(text: str) -> list[int]:
+def _particle_counts(text: str) -> list[int]:
+    """argparse type of ``--cost-particles``: particle counts in ``[1, cli.MAX_PARTICLES]``."""
+    from scenarios.cli import MAX_PARTICLES
+
     try:
         values = [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers >= 1, got {text!r}")
+    if not values or min(values) < 1 or max(values) > MAX_PARTICLES:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers in [1, {MAX_PARTICLES}], got {text!r}")
     return values
 
 
@@ -393,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", type=_csv_list, default=list(BUILTIN_NAMES),
                    help="comma-separated scenario names (built-in or variants) or .toml files (default: all built-in)")
     add_batch_arguments(p, defaults={"seeds": 10, "particles": 200})
-    p.add_argument("--cost-particles", type=_int_list, default=[100, 500, 1000],
+    p.add_argument("--cost-particles", type=_particle_counts, default=[100, 500, 1000],
                    help="particle counts of the cost table (default 100,500,1000)")
     p.add_argument("--cost-scenario", default="Office", help="scenario of the cost episodes (default Office)")
     p.add_argument("--cost-steps", type=_positive_int, default=300, help="steps of each cost episode (default 300)")

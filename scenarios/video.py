@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -48,6 +47,12 @@ from scenarios.scoring import COST_FIELDS
 
 #: Default frame width; the height follows from the panels below.
 FRAME_WIDTH_PX = 960
+#: Widest frame, pixels (4K UHD): the height follows the width, so a frame of 10^5 px
+#: would take gigabytes.
+MAX_FRAME_WIDTH_PX = 3840
+#: Frame rates the MP4 writer takes, frames per second (OpenCV's mp4v fails to open below
+#: ~0.002 and above 65 535; this range is far inside).
+MIN_FPS, MAX_FPS = 0.01, 1000.0
 #: Height of the header's one line; each further line of a wrapped header adds
 #: ``HEADER_LINE_PX`` (``header_lines``).
 HEADER_PX = 28
@@ -78,8 +83,8 @@ _FOV = (150, 210, 150)
 def frame_size(width_px: int = FRAME_WIDTH_PX, *, caption: str = "") -> tuple[int, int]:
     """``(width, height)`` in pixels of every frame of a video of this width (even, >= 320)
     whose header names the episode ``caption`` (its lines: ``header_height_px``)."""
-    if int(width_px) != width_px or width_px < 320 or width_px % 2:
-        raise ValueError(f"video width_px must be an even integer >= 320, got {width_px!r}")
+    if int(width_px) != width_px or not 320 <= width_px <= MAX_FRAME_WIDTH_PX or width_px % 2:
+        raise ValueError(f"video width_px must be an even integer in [320, {MAX_FRAME_WIDTH_PX}], got {width_px!r}")
     height = (header_height_px(width_px, caption=caption) + STRIP_PX * width_px // FRAME_WIDTH_PX
               + MAP_PX * width_px // FRAME_WIDTH_PX + legend_height_px(width_px))
     return int(width_px), int(height + height % 2)
@@ -114,13 +119,13 @@ class VideoSink:
 
     Args:
         path: the ``.mp4`` to write (parent folders are created).
-        fps: frames per second (> 0).
+        fps: frames per second, in [MIN_FPS, MAX_FPS].
         size_px: ``(width, height)`` of every frame.
     """
 
     def __init__(self, path: Path, fps: float, size_px: tuple[int, int]) -> None:
-        if not (math.isfinite(fps) and fps > 0):
-            raise ValueError(f"video fps must be finite and > 0, got {fps!r}")
+        if not MIN_FPS <= fps <= MAX_FPS:  # NaN fails too
+            raise ValueError(f"video fps must be in [{MIN_FPS:g}, {MAX_FPS:g}], got {fps!r}")
         self.path = Path(path)
         if self.path.suffix.lower() != ".mp4":
             raise ValueError(f"video file must end in .mp4, got {self.path}")
@@ -657,7 +662,8 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
     Args:
         spec: a ``scenarios.runner.EpisodeSpec``.
         path: the ``.mp4`` to write.
-        fps: frames per second; default real time, ``1 / (dt_s * stride)``.
+        fps: frames per second, in [MIN_FPS, MAX_FPS]; default real time, ``1 / (dt_s *
+            stride)`` (``MIN_FPS`` at the least).
         stride: draw every ``stride``-th step (and step 0 and the last step).
         width_px: frame width (the height follows, see ``frame_size``).
 
@@ -683,7 +689,8 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
     caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
               f"{spec.filter} / seed {spec.seed_index}"
     view = WorldView.fit(walls, landmarks, map_panel_px(width_px, caption=caption))
-    rate = 1.0 / (dt_s * stride) if fps is None else float(fps)
+    # Real time, unless a huge stride would make it slower than the writer takes.
+    rate = max(1.0 / (dt_s * stride), MIN_FPS) if fps is None else float(fps)
     with VideoSink(path, rate, frame_size(width_px, caption=caption)) as sink:
         recorder = EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px,
                                    ellipse_label=plots_ellipse_label(spec.filter))

@@ -87,8 +87,23 @@ def test_render_frame_size_determinism_and_particles_drawn() -> None:
     assert np.array_equal(a, b)
     # Orange pose-particle dots appear in the map panel.
     assert np.all(a == np.array(video._POSE_PARTICLE, np.uint8), axis=-1).sum() > 50
-    with pytest.raises(ValueError, match="even integer >= 320"):
-        video.frame_size(321)
+    for width in (321, 318, 3842, 10**5):
+        with pytest.raises(ValueError, match=r"even integer in \[320, 3840\]"):
+            video.frame_size(width)
+
+
+@pytest.mark.parametrize("fps", [0.0, -1.0, float("nan"), float("inf"), 0.001, 1e5])
+def test_a_frame_rate_the_writer_cannot_take_is_named(fps: float, tmp_path: Path) -> None:
+    # Past ~65 535 fps (or below ~0.002) OpenCV only said it could not open the file.
+    with pytest.raises(ValueError, match=r"video fps must be in \[0.01, 1000\]"):
+        video.VideoSink(tmp_path / "x.mp4", fps, (320, 240))
+    assert not (tmp_path / "x.mp4").exists()
+
+
+def test_a_huge_stride_keeps_the_default_frame_rate_in_the_writers_range(tmp_path: Path) -> None:
+    spec = EpisodeSpec("Corridor", particles=10, source="oracle", max_steps=3)
+    info, _ = video.write_episode_video(spec, tmp_path / "v.mp4", stride=10**6, width_px=320)
+    assert info.fps == pytest.approx(video.MIN_FPS) and info.frames == 2
 
 
 def test_world_view_maps_corners_inside_the_panel() -> None:
