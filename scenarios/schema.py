@@ -51,8 +51,9 @@ A variant of another scenario names it and gives only what differs::
 
 Numbers have finite upper bounds (``MAX_*`` below: ``max_episode_steps <= 200000``,
 ``wall_height_m <= 100``, ``|start_heading_deg| <= 360``, ``camera.max_range_m <= 1000``,
-``noise.pixel_std <= 255``, the odometry noise, ``route.lookahead_m`` in [0.01, 10]), far
-past any shipped scenario, so that no absurd value hangs a run or fills its memory.
+``noise.pixel_std <= 255``, the odometry noise, ``route.lookahead_m`` in [0.01, 10], at
+most 4096 walls and 10 000 waypoints), far past any shipped scenario, so that no absurd
+value hangs a run or fills its memory.
 
 Every problem raises :class:`ScenarioError` whose message names the file and the field,
 e.g. ``Office.toml: walls[3]: zero-length wall``. Beyond types and ranges, the geometry
@@ -170,6 +171,11 @@ MAX_PIXEL_STD = 255.0
 #: below 1e-300 m the gain overflows and the turn is NaN.
 MIN_LOOKAHEAD_M = 0.01
 MAX_LOOKAHEAD_M = 10.0
+#: Most walls: the env builds a texture and a mesh per wall (~13 s per 1000 walls here;
+#: the shipped worlds have at most 21).
+MAX_WALLS = 4096
+#: Most route waypoints (the shipped routes have at most 97).
+MAX_WAYPOINTS = 10_000
 
 F = Annotated[float, Strict()]
 I = Annotated[int, Strict()]
@@ -300,7 +306,8 @@ class ActionLimits(_Frozen):
 class RouteSpec(_Frozen):
     """Waypoints (world metres) visited in order by :class:`scenarios.route.RouteController`."""
 
-    waypoints: tuple[tuple[F, F], ...]
+    #: At most MAX_WAYPOINTS.
+    waypoints: tuple[tuple[F, F], ...] = Field(max_length=MAX_WAYPOINTS)
     speed_mps: F = Field(0.5, gt=0.0)
     arrival_radius_m: F = Field(0.25, gt=0.0)
     #: Metres, in [MIN_LOOKAHEAD_M, MAX_LOOKAHEAD_M].
@@ -317,7 +324,8 @@ class Scenario(_Frozen):
     max_episode_steps: I = Field(gt=0, le=MAX_EPISODE_STEPS)
     #: Metres, at most MAX_WALL_HEIGHT_M.
     wall_height_m: F = Field(2.5, gt=0.0, le=MAX_WALL_HEIGHT_M)
-    walls: tuple[tuple[F, F, F, F], ...]
+    #: At most MAX_WALLS.
+    walls: tuple[tuple[F, F, F, F], ...] = Field(max_length=MAX_WALLS)
     robot: RobotSpec
     camera: CameraSpec = Field(default_factory=CameraSpec)
     texture: TextureSpec = Field(default_factory=TextureSpec)
