@@ -283,7 +283,7 @@ def test_merge_ramps_joins_only_same_sign_peaks_with_no_valley_between():
     first, last = ramp_runs(grad, np.array([4, 6, 11, 14]), floor=0.6, max_width=40)
     np.testing.assert_array_equal(first, [4, 11, 14])
     np.testing.assert_array_equal(last, [6, 11, 14])
-    peak, wide, start, end, centroid = ramp_bumps(grad, first, last)
+    peak, wide, start, end, centroid = ramp_bumps(grad, first, last, max_width=40)
     np.testing.assert_array_equal(peak, [4, 11, 14])
     # Only the plateau's bump (5 samples) is wider than a sharp step's... at 4 it is not.
     np.testing.assert_array_equal(wide, [False, False, False])
@@ -301,7 +301,7 @@ def test_merge_ramps_keeps_a_noise_peak_out_of_a_step_and_finds_the_plateau_cent
     first, last = ramp_runs(grad, np.array([5, 8, 23, 25, 27]), floor=0.25, max_width=40)
     np.testing.assert_array_equal(first, [5, 8, 23])
     np.testing.assert_array_equal(last, [5, 8, 27])
-    peak, wide, start, end, centroid = ramp_bumps(grad, first, last)
+    peak, wide, start, end, centroid = ramp_bumps(grad, first, last, max_width=40)
     np.testing.assert_array_equal(peak, [5, 8, 25])
     np.testing.assert_array_equal(wide, [False, False, True])
     np.testing.assert_array_equal([start[2], end[2]], [21, 29])
@@ -314,6 +314,19 @@ def test_merge_ramps_keeps_a_noise_peak_out_of_a_step_and_finds_the_plateau_cent
 def test_bad_merge_config_raises_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         FrontEndConfig(**{field: value})
+
+
+def test_merge_ramps_takes_a_noise_free_shading_of_one_peak_for_no_edge():
+    """An exactly linear shading gives one gradient peak, whose bump spans the whole
+    shading: wider than ``max_ramp_px``, it is no blurred step (it was reported as one
+    edge at its middle down to 0.03 gray levels per pixel)."""
+    x = np.arange(CAMERA.width_px) + 0.5
+    for slope in (0.25, 0.0625):
+        row = 60 + slope * x
+        # Rows dithered so that their mean is exactly the shading.
+        strip = np.stack([np.floor(row + (k + 0.5) / CAMERA.height_px) for k in range(CAMERA.height_px)])
+        strip = strip.astype(np.uint8)
+        assert len(FrontEnd(CAMERA, MERGING).process(strip)) == len(FrontEnd(CAMERA).process(strip)) == 0
 
 
 def test_merge_ramps_takes_a_gentle_shading_for_no_edge():

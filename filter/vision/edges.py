@@ -39,7 +39,8 @@ height across one maximum falls short of the step and the edge can be missed):
     apart (at the price of more broken runs under strong noise;
     ``benchmarks/frontend_blur.py``). A run whose peaks span more than ``max_ramp_px``
     is taken for a gradual shading, not a blurred step (the two look alike locally; only
-    the length tells), and its peaks stay single. A lone candidate is a run of one.
+    the length tells), and its peaks stay single; so is a run whose bump (step 5b) spans
+    more, and it is measured as a sharp step. A lone candidate is a run of one.
 4b. *Contrast* of a blurred step (a bump wider than ``SHARP_BUMP_SAMPLES``) is taken
     across the whole bump (step 5b): ``p[end + r] - p[start - 1 - r]``.
 5b. *Column* of a blurred step: the first moment of the gradient magnitude over the
@@ -174,7 +175,7 @@ def detect_edges(
     peak = left = right = idx
     if merge_ramps:
         # A sharp step is measured as without merging; a blurred one over its whole bump.
-        peak, wide, left, right, centroid = ramp_bumps(grad, *ramp_runs(grad, idx, ramp_floor, max_ramp_px))
+        peak, wide, left, right, centroid = ramp_bumps(grad, *ramp_runs(grad, idx, ramp_floor, max_ramp_px), max_ramp_px)
     reach = int(contrast_reach_px)  # a numpy.uint64 would turn the int64 indices into floats
     hi = np.minimum(right + reach, width - 1)
     lo = np.maximum(left - 1 - reach, 0)
@@ -236,20 +237,24 @@ def ramp_runs(
 
 
 def ramp_bumps(
-    grad: np.ndarray, first: np.ndarray, last: np.ndarray
+    grad: np.ndarray, first: np.ndarray, last: np.ndarray, max_width: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The bump of gradient samples around each run: is it a blurred step, and where.
 
     Args:
         grad: ``(W + 1,)`` smoothed gradient (``grad[0] = grad[W] = 0``).
         first, last: ``(R,)`` ascending first and last peak samples of the runs.
+        max_width: a bump spanning more than this many samples (first to last) is a
+            gradual shading, not a blurred step: measured as a sharp one (``wide``
+            False), whose contrast across its peak alone a shading does not reach.
 
     Returns:
         ``(peak, wide, start, end, centroid)``, each ``(R,)``: the sample of the run's
-        highest ``|grad|`` (int64); whether its bump spans more than
-        ``SHARP_BUMP_SAMPLES`` samples (bool); and, where ``wide``, the bump's first and
-        last sample (int64) and the first moment of ``|grad|`` over it (float64 column;
-        elsewhere ``start = end = peak`` and the moment is NaN).
+        highest ``|grad|`` (int64); whether it is a blurred step, its bump spanning more
+        than ``SHARP_BUMP_SAMPLES`` samples and at most ``max_width`` apart (bool); and,
+        where ``wide``, the bump's first and last sample (int64) and the first moment of
+        ``|grad|`` over it (float64 column; elsewhere ``start = end = peak`` and the
+        moment is NaN).
 
     The bump of the run ``first .. last`` is the run's samples and those around it whose
     gradient has the run's sign and exceeds ``BUMP_TAIL`` of the run's highest
@@ -296,7 +301,7 @@ def ramp_bumps(
             a -= 1
         while b + 1 < hi_bound and run_sign * g[b + 1] > run_cut:
             b += 1
-        if b - a + 1 > SHARP_BUMP_SAMPLES:
+        if SHARP_BUMP_SAMPLES < b - a + 1 and b - a <= max_width:
             weights = magnitude[a : b + 1]
             wide[t], start[t], end[t] = True, a, b
             centroid[t] = a + sum(i * w for i, w in enumerate(weights)) / sum(weights)
