@@ -190,8 +190,11 @@ def canonical_source_text(text: Any) -> Any:
     """A recorded measurement-source name spelled canonically (``EpisodeSpec.source``:
     ``frontend:merge_ramps=True`` -> ``frontend:merge_ramps=true``); anything that is not
     such a name, unchanged."""
-    if not isinstance(text, str):
-        return text
+    return _canonical_source(text) if isinstance(text, str) else text
+
+
+@functools.lru_cache(maxsize=1024)  # a store keys every record again after each append
+def _canonical_source(text: str) -> str:
     try:
         return source_name(*parse_source(text))
     except ValueError:
@@ -621,15 +624,16 @@ def run_batch(
 
 
 def _missing_folders(path: Path) -> list[Path]:
-    """``path`` and those of its ancestors that do not exist, deepest first: what
-    ``mkdir(parents=True)`` would create. ``path`` is resolved first (``..`` and links),
-    so that ``new/../existing`` does not count the folder ``existing`` as missing."""
-    missing = []
-    path = path.resolve()
-    while not path.exists() and path.parent != path:
-        missing.append(path)
-        path = path.parent
-    return missing
+    """The folders ``mkdir(parents=True)`` of ``path`` would create, resolved (``..`` and
+    links), deepest first: ``path`` and each of its ancestors, as given or resolved, that
+    does not exist. Through ``new/../existing`` that is ``new``, not ``existing``."""
+    missing: list[Path] = []
+    for given in (path, path.resolve()):
+        for folder in (given, *given.parents):
+            resolved = folder.resolve()
+            if not resolved.exists() and resolved not in missing:
+                missing.append(resolved)
+    return sorted(missing, key=lambda p: len(p.parts), reverse=True)
 
 
 def _remove_unused(created: list[Path]) -> None:

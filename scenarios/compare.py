@@ -411,7 +411,7 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
     args = build_parser().parse_args(list(argv))
     validate_scenarios([*args.scenarios, args.cost_scenario])
-    validate_source(args.measurements, args.scenarios)
+    validate_source(args.measurements, [*args.scenarios, args.cost_scenario])
     _check_executor(args)
     try:
         import gtsam  # noqa: F401

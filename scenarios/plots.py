@@ -676,6 +676,8 @@ def plot_comparison(
     labels = list(scenarios if scenario_labels is None else scenario_labels)
     if len(labels) != len(scenarios):
         raise ValueError(f"{len(labels)} scenario labels for {len(scenarios)} scenarios")
+    if not scenarios or not filters:
+        raise ValueError(f"a comparison chart needs a scenario and a filter, got {len(scenarios)} and {len(filters)}")
     fig = _new_figure(COMPARISON_SIZE_IN)
     ax = fig.add_subplot(1, 1, 1)
     width = 0.8 / max(len(filters), 1)

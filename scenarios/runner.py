@@ -64,8 +64,9 @@ def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
 
     ``frontend_fields`` are the changed fields as ``(field, value)`` pairs, each value
     spelled one way (``filter.config.canonical_spelling``), sorted, without those set to
-    their default or not read (``MERGE_RAMPS_FIELDS`` without ``merge_ramps``), so that
-    equal front-ends make one name; empty for the oracle.
+    their default, so that equal front-ends make one name; empty for the oracle. A
+    ``MERGE_RAMPS_FIELDS`` field changed without ``merge_ramps=true`` is refused (the
+    front-end would not read it).
 
     Raises:
         ValueError: an unknown source or a malformed or out-of-range parameter.
@@ -111,13 +112,12 @@ def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
         config = replace_with_overrides(default, raw)
     except ValueError as exc:
         raise ValueError(f"measurement source {text!r}: {exc}") from None
+    changed = [name for name in raw if getattr(config, name) != getattr(default, name)]
+    unread = [name for name in changed if name in MERGE_RAMPS_FIELDS and not config.merge_ramps]
+    if unread:
+        raise ValueError(f"measurement source {text!r}: {', '.join(unread)} is read only with merge_ramps=true")
     types = typing.get_type_hints(FrontEndConfig)
-    # Fields the front-end reads only when merging ramps name nothing without it.
-    unread = MERGE_RAMPS_FIELDS if not config.merge_ramps else ()
-    return tuple(sorted(
-        (name, canonical_spelling(types[name], value))
-        for name, value in raw.items() if getattr(config, name) != getattr(default, name) and name not in unread
-    ))
+    return tuple(sorted((name, canonical_spelling(types[name], raw[name])) for name in changed))
 
 
 def source_name(kind: str, correlation: float, frontend_fields: tuple[tuple[str, str], ...] = ()) -> str:

@@ -33,6 +33,7 @@ Command line (``bearing-slam video ...``)::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 from dataclasses import dataclass
@@ -656,7 +657,7 @@ def expected_frames(steps: int, stride: int) -> int:
 
 
 def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stride: int = 1,
-                        width_px: int = FRAME_WIDTH_PX) -> tuple[VideoInfo, dict[str, Any]]:
+                        width_px: int = FRAME_WIDTH_PX, caption: str | None = None) -> tuple[VideoInfo, dict[str, Any]]:
     """Re-run one episode and write its MP4.
 
     Args:
@@ -666,6 +667,8 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
             stride)`` (``MIN_FPS`` at the least).
         stride: draw every ``stride``-th step (and step 0 and the last step).
         width_px: frame width (the height follows, see ``frame_size``).
+        caption: the episode's name in every frame's header (default ``<scenario> /
+            <filter> / seed <k>``).
 
     Returns:
         ``(info, record)``: the verified video (``info.frames == expected_frames(steps,
@@ -686,8 +689,9 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
         camera, dt_s = base.camera, float(base.dt_s)
     finally:
         env.close()
-    caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
-              f"{spec.filter} / seed {spec.seed_index}"
+    if caption is None:
+        caption = f"{Path(spec.scenario).stem if spec.scenario.endswith('.toml') else spec.scenario} / " \
+                  f"{spec.filter} / seed {spec.seed_index}"
     view = WorldView.fit(walls, landmarks, map_panel_px(width_px, caption=caption))
     # Real time, unless a huge stride would make it slower than the writer takes.
     rate = max(1.0 / (dt_s * stride), MIN_FPS) if fps is None else float(fps)
@@ -766,31 +770,56 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     """Replay a recorded episode of a results folder into an MP4 and check the replay.
 
     The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``; ``select``
-    picks among several episodes of that scenario, filter and seed (``find_record``).
+    picks among several episodes of that scenario, filter and seed (``find_record``), and
+    then the settings that tell them apart are in the file's name and the frames' caption
+    (``__source=frontend_merge_ramps=true``). The video is written beside ``out`` and
+    moved there once the replay checks, so a file already there is kept if it does not.
 
     Raises:
         ValueError: the episode is not in the folder.
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
-            the video is then deleted.
+            no video is then written.
     """
     from scenarios.report import display_name, file_stems
 
     record = find_record(results_dir, scenario, filter_name, seed, select)
+    variant = _variant_label(results_dir, record)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
+        if variant:
+            stem += f"__{file_stems([variant])[variant]}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
-    info, replay = write_episode_video(spec_from_record(record), out, fps=fps, stride=stride, width_px=width_px)
-    stored = _stored_fields(results_dir, record)
-    differ = [k for k in stored if k not in _UNREPEATABLE and k in replay and not _same(record[k], replay[k])]
-    if differ:
-        # Not a video of the recorded episode: remove it rather than mislabel it.
-        info.path.unlink(missing_ok=True)
-        raise RuntimeError(
-            f"replay of {display_name(scenario)} / {filter_name} / seed {seed} differs from the recorded "
-            f"episode in {', '.join(differ)}: the code or the scenario changed since the run "
-            "(without DIR, bearing-slam video films the episode as the code runs it now)"
-        )
-    return info
+    out = Path(out)
+    caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
+    partial = out.with_name(f"{out.stem}.partial.mp4")
+    try:
+        info, replay = write_episode_video(spec_from_record(record), partial, fps=fps, stride=stride,
+                                           width_px=width_px, caption=caption)
+        stored = _stored_fields(results_dir, record)
+        differ = [k for k in stored if k not in _UNREPEATABLE and k in replay and not _same(record[k], replay[k])]
+        if differ:
+            # Not a video of the recorded episode: not written rather than mislabelled.
+            raise RuntimeError(
+                f"replay of {display_name(scenario)} / {filter_name} / seed {seed} differs from the recorded "
+                f"episode in {', '.join(differ)}: the code or the scenario changed since the run "
+                "(without DIR, bearing-slam video films the episode as the code runs it now)"
+            )
+        partial.replace(out)
+    finally:
+        partial.unlink(missing_ok=True)
+    return dataclasses.replace(info, path=out)
+
+
+def _variant_label(results_dir: Path, record: Mapping[str, Any]) -> str:
+    """The settings (``report.VARIANT_FIELDS``) in which ``record`` differs from the
+    folder's other ok episodes of its scenario, filter and seed, as ``field=value``
+    pairs (``""`` when it is the only one)."""
+    from scenarios.report import VARIANT_FIELDS, load_episodes
+
+    same = [r for r in load_episodes(results_dir)
+            if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
+    differ = [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in same}) > 1]
+    return ", ".join(f"{f}={record.get(f)}" for f in differ)
 
 
 def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:

@@ -543,6 +543,9 @@ def test_a_failed_batch_never_removes_a_folder_that_was_there_before(tmp_path: P
     with pytest.raises(KeyboardInterrupt):  # and a folder it made is removed
         run_batch(batch, "new3/out", jobs=1, progress=False, job=_interrupted)
     assert not (tmp_path / "new3").exists()
+    with pytest.raises(KeyboardInterrupt):  # also one made on the way through ..
+        run_batch(batch, "new4/../fresh", jobs=1, progress=False, job=_interrupted)
+    assert not (tmp_path / "new4").exists() and not (tmp_path / "fresh").exists()
 
 
 def test_an_unreachable_scheduler_leaves_no_results_folder_behind(tmp_path: Path) -> None:

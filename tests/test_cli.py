@@ -210,6 +210,17 @@ def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
     assert FastSlam2Config().with_overrides({name: values[0] for name, values in fs.items()}) == FastSlam2Config()
 
 
+def test_compare_checks_the_front_end_against_the_cost_scenarios_camera_too(tmp_path, capsys) -> None:
+    # A column sigma Office's camera takes and a 2000-px, 150-degree camera's border does not:
+    # the cost batch's episodes all failed, and the compare exited 0.
+    wide = tmp_path / "Wide.toml"
+    wide.write_text('extends = "Office"\nname = "Wide"\n[camera]\nwidth_px = 2000\nhfov_deg = 150.0\n')
+    code = main(["compare", "--scenarios", "Office", "--out", str(tmp_path / "out"), "--cost-scenario", str(wide),
+                 "--measurements", "frontend:column_sigma_px=1e-9"])
+    err = capsys.readouterr().err
+    assert code == EXIT_USAGE and f"for the camera of {wide}" in err and not (tmp_path / "out").exists()
+
+
 def test_an_unreachable_scheduler_is_one_line_and_leaves_no_out_folder(tmp_path, capsys) -> None:
     import dask
     import dask.distributed  # noqa: F401  (its config's defaults first: leaving the set below drops a new section)

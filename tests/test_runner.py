@@ -41,8 +41,12 @@ def test_source_names_are_parsed_and_canonical() -> None:
         "frontend:merge_ramps=true,ramp_floor=0.5")
     # Front-end fields at their defaults name the plain front-end (same resume key).
     assert EpisodeSpec("Office", source="frontend:merge_ramps=false,min_contrast_gray=12").source == "frontend"
-    # Fields only merging reads name nothing without it; zero has one spelling.
-    assert EpisodeSpec("Office", source="frontend:ramp_floor=0.5,max_ramp_px=20").source == "frontend"
+    # Fields only merging reads are refused without it (at their defaults they name nothing);
+    # zero has one spelling.
+    assert EpisodeSpec("Office", source="frontend:ramp_floor=0.25,max_ramp_px=40").source == "frontend"
+    for unread in ("frontend:ramp_floor=0.5", "frontend:merge_ramps=false,max_ramp_px=20"):
+        with pytest.raises(ValueError, match="is read only with merge_ramps=true"):
+            parse_source(unread)
     assert EpisodeSpec("Office", source="frontend:smoothing_sigma_px=-0.0").source == (
         EpisodeSpec("Office", source="frontend:smoothing_sigma_px=0").source) == "frontend:smoothing_sigma_px=0"
     assert frontend_config("frontend:merge_ramps=true,ramp_floor=0.6") == FrontEndConfig(merge_ramps=True, ramp_floor=0.6)

@@ -170,7 +170,22 @@ def test_the_settings_given_beside_a_folder_pick_among_its_episodes(tmp_path: Pa
     args = video.video_arguments([str(out), "--scenario", "Corridor", "--seed", "0",
                                   "--measurements", "oracle:correlation=0.50", "--stride", "3", "--width-px", "480"])
     assert video.run_video(args) == 0
-    assert (out / "videos" / "Corridor__modified__seed0.mp4").is_file()
+    # The setting that tells the episodes apart names the file, so one pick keeps the other's.
+    correlated = out / "videos" / "Corridor__modified__seed0__source_oracle_correlation_0.5.mp4"
+    assert correlated.is_file()
+    info = video.video_from_results(out, "Corridor", "modified", 0, select={"source": "oracle"}, stride=3,
+                                    width_px=480)
+    assert info.path == out / "videos" / "Corridor__modified__seed0__source_oracle.mp4" and correlated.is_file()
+    # A replay that does not check writes nothing and leaves the file already there.
+    kept = correlated.read_bytes()
+    rows = [dict(r, position_rmse_m=123.0) if r["source"] != "oracle" else r for r in records]
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with pytest.raises(RuntimeError, match="differs from the recorded episode in position_rmse_m"):
+        video.video_from_results(out, "Corridor", "modified", 0, select={"source": "oracle:correlation=0.5"},
+                                 stride=3, width_px=480)
+    assert correlated.read_bytes() == kept
+    assert sorted(p.name for p in (out / "videos").iterdir()) == [
+        "Corridor__modified__seed0__source_oracle.mp4", correlated.name]
     with pytest.raises(ValueError, match="no episode for scenario='Corridor' filter='modified' seed=0 "
                                          "overrides='crossover=false'"):
         video.run_video(video.video_arguments([str(out), "--scenario", "Corridor", "--set", "crossover=no"]))
