@@ -434,7 +434,8 @@ def field_listing() -> str:
         "FastSLAM 2.0 fields (filter.fastslam2.FastSlam2Config):",
         *rows(fs),
         "(the particle count is --particles; the runner sets the odometry noise from the scenario)",
-        "front-end fields (--measurements frontend:FIELD=VALUE,...; filter.vision.FrontEndConfig):",
+        "front-end fields (--measurements frontend:FIELD=VALUE,...; filter.vision.FrontEndConfig;"
+        " ramp_floor and max_ramp_px only with merge_ramps=true):",
         *rows(fe),
     ])
 
