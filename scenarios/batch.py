@@ -613,37 +613,43 @@ def run_batch(
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
+    results = Path(out_dir).resolve()
     created = _missing_folders(Path(out_dir))
     try:
         return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client, scheduler=scheduler,
                           progress=progress, retry_failed=retry_failed, job=job)
     except BaseException:
-        if created and not (created[0] / EPISODES_JSONL).exists():
-            _remove_unused(created)
+        if created and not (results / EPISODES_JSONL).exists():
+            _remove_unused(created, results)
         raise
 
 
 def _missing_folders(path: Path) -> list[Path]:
     """The folders ``mkdir(parents=True)`` of ``path`` would create, resolved (``..`` and
-    links), deepest first: ``path`` and each of its ancestors, as given or resolved, that
-    does not exist. Through ``new/../existing`` that is ``new``, not ``existing``."""
+    links): ``path`` and each of its ancestors, as given or resolved, that does not
+    exist; the results folder first if it is one of them (the caller looks there for
+    what the batch wrote), the others deepest first. Through ``new/../existing`` that is
+    ``new``, not ``existing``."""
     missing: list[Path] = []
     for given in (path, path.resolve()):
         for folder in (given, *given.parents):
             resolved = folder.resolve()
             if not resolved.exists() and resolved not in missing:
                 missing.append(resolved)
-    return sorted(missing, key=lambda p: len(p.parts), reverse=True)
+    out = path.resolve()
+    rest = sorted((p for p in missing if p != out), key=lambda p: len(p.parts), reverse=True)
+    return ([out] if out in missing else []) + rest
 
 
-def _remove_unused(created: list[Path]) -> None:
-    """Remove the folders ``created`` (deepest first) by a batch that recorded nothing:
-    the scenario digests it writes first, then each folder while it is empty (anything
-    else in one, put there by someone else, keeps it). Never raises: the batch's own
-    error is the one to report (the folder may never have been made: ``--out`` under a
-    file)."""
+def _remove_unused(created: list[Path], results: Path) -> None:
+    """Remove the folders ``created`` (``_missing_folders``' order) by a batch that
+    recorded nothing: the scenario digests it writes first, if it made the results
+    folder ``results``, then each folder while it is empty (anything else in one, put
+    there by someone else, keeps it). Never raises: the batch's own error is the one to
+    report (the folder may never have been made: ``--out`` under a file)."""
     try:
-        (created[0] / SCENARIO_FILES_JSON).unlink(missing_ok=True)
+        if results in created:
+            (results / SCENARIO_FILES_JSON).unlink(missing_ok=True)
         for folder in created:
             folder.rmdir()
     except OSError:  # not empty, not made, or not a folder

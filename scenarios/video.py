@@ -34,8 +34,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import itertools
 import json
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -772,26 +775,32 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``; ``select``
     picks among several episodes of that scenario, filter and seed (``find_record``), and
     then the settings that tell them apart are in the file's name and the frames' caption
-    (``__source=frontend_merge_ramps=true``). The video is written beside ``out`` and
-    moved there once the replay checks, so a file already there is kept if it does not.
+    (``__source_frontend_merge_ramps_true``; a long one cut, see ``_label_stem``). The
+    video is written to a temporary file beside ``out`` and moved there once the replay
+    checks, so a file already there is kept if it does not.
 
     Raises:
-        ValueError: the episode is not in the folder.
+        ValueError: the episode is not in the folder, or ``out`` is not a ``.mp4`` file.
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
     from scenarios.report import display_name, file_stems
 
+    if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
+        raise ValueError(f"video file must be a file ending in .mp4, got {out}")
     record = find_record(results_dir, scenario, filter_name, seed, select)
     variant = _variant_label(results_dir, record)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         if variant:
-            stem += f"__{file_stems([variant])[variant]}"
+            stem += f"__{_label_stem(variant)}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
     out = Path(out)
     caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
-    partial = out.with_name(f"{out.stem}.partial.mp4")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=f".{out.stem[:100]}.", suffix=".partial.mp4", dir=out.parent)
+    os.close(handle)
+    partial = Path(name)
     try:
         info, replay = write_episode_video(spec_from_record(record), partial, fps=fps, stride=stride,
                                            width_px=width_px, caption=caption)
@@ -808,6 +817,17 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     finally:
         partial.unlink(missing_ok=True)
     return dataclasses.replace(info, path=out)
+
+
+def _label_stem(label: str) -> str:
+    """``label`` as a file-name-safe stem of at most 80 characters (a longer one is cut
+    and ends in 8 hex digits of its hash, so that different labels stay apart)."""
+    from scenarios.report import file_stems
+
+    stem = file_stems([label])[label]
+    if len(stem) <= 80:
+        return stem
+    return f"{stem[:71]}_{hashlib.sha256(label.encode()).hexdigest()[:8]}"
 
 
 def _variant_label(results_dir: Path, record: Mapping[str, Any]) -> str:

@@ -546,6 +546,12 @@ def test_a_failed_batch_never_removes_a_folder_that_was_there_before(tmp_path: P
     with pytest.raises(KeyboardInterrupt):  # also one made on the way through ..
         run_batch(batch, "new4/../fresh", jobs=1, progress=False, job=_interrupted)
     assert not (tmp_path / "new4").exists() and not (tmp_path / "fresh").exists()
+    mine = tmp_path / "mine.toml"  # a scenario file: its digest is written before any episode
+    mine.write_text('extends = "Office"\nname = "Mine"\n')
+    by_file = BatchSpec(scenarios=(str(mine),), filters=("modified",), seeds=1, particles=PARTICLES)
+    with pytest.raises(KeyboardInterrupt):  # the detour is deeper than the results folder
+        run_batch(by_file, "new5/x/../../fresh5", jobs=1, progress=False, job=_interrupted)
+    assert not (tmp_path / "new5").exists() and not (tmp_path / "fresh5").exists()
 
 
 def test_an_unreachable_scheduler_leaves_no_results_folder_behind(tmp_path: Path) -> None:

@@ -189,6 +189,22 @@ def test_the_settings_given_beside_a_folder_pick_among_its_episodes(tmp_path: Pa
     with pytest.raises(ValueError, match="no episode for scenario='Corridor' filter='modified' seed=0 "
                                          "overrides='crossover=false'"):
         video.run_video(video.video_arguments([str(out), "--scenario", "Corridor", "--set", "crossover=no"]))
+    # Only a .mp4 file is written (a results file named as --out was overwritten).
+    notes = out / "notes.json"
+    notes.write_text("{}")
+    for target in (notes, out / "videos"):
+        with pytest.raises(ValueError, match="video file must be a file ending in .mp4"):
+            video.video_from_results(out, "Corridor", "modified", 0, out=target, select={"source": "oracle"})
+    assert notes.read_text() == "{}"
+
+
+def test_a_long_variant_label_is_cut_to_a_stem_that_keeps_labels_apart() -> None:
+    short = "source=oracle"
+    assert video._label_stem(short) == "source_oracle"
+    long_a = "particles=21, source=frontend:" + "x" * 300
+    long_b = "particles=20, source=frontend:" + "x" * 300
+    stem_a, stem_b = video._label_stem(long_a), video._label_stem(long_b)
+    assert len(stem_a) == len(stem_b) == 80 and stem_a != stem_b
 
 
 def test_cli_argument_errors_are_value_errors(tmp_path: Path) -> None:
