@@ -734,13 +734,16 @@ _SELECTING_OPTIONS = {"particles": "--particles", "source": "--measurements", "o
 
 
 def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
-                select: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                select: Mapping[str, Any] | None = None,
+                rows: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """The ok record of one episode in a results folder.
 
     Args:
         select: record fields among ``report.VARIANT_FIELDS`` (``particles``, ``source``,
             ``overrides``, ``max_steps``, ``root_seed``) and the value each must have
             (``source`` and ``overrides`` spelled canonically), to pick among several.
+        rows: the folder's records as ``report.load_episodes`` reads them, if the caller
+            has them (else they are read here).
 
     Raises:
         ValueError: no such ok episode, or several match (naming the settings that tell
@@ -749,7 +752,7 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
     from scenarios.report import EPISODES_FILE, VARIANT_FIELDS, load_episodes
 
     select = dict(select or {})
-    rows = [r for r in load_episodes(results_dir)
+    rows = [r for r in (load_episodes(results_dir) if rows is None else rows)
             if r["scenario"] == scenario and r["filter"] == filter_name and r["seed"] == seed
             and all(r.get(k) == v for k, v in select.items())]
     where = Path(results_dir) / EPISODES_FILE
@@ -784,12 +787,13 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
-    from scenarios.report import display_name, file_stems
+    from scenarios.report import display_name, file_stems, load_episodes
 
     if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
         raise ValueError(f"video file must be a file ending in .mp4, got {out}")
-    record = find_record(results_dir, scenario, filter_name, seed, select)
-    variant = _variant_label(results_dir, record)
+    rows = load_episodes(results_dir)  # once: it rescores records older than a score from their logs
+    record = find_record(results_dir, scenario, filter_name, seed, select, rows)
+    variant = _variant_label(rows, record)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         if variant:
@@ -830,13 +834,13 @@ def _label_stem(label: str) -> str:
     return f"{stem[:71]}_{hashlib.sha256(label.encode()).hexdigest()[:8]}"
 
 
-def _variant_label(results_dir: Path, record: Mapping[str, Any]) -> str:
+def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any]) -> str:
     """The settings (``report.VARIANT_FIELDS``) in which ``record`` differs from the
-    folder's other ok episodes of its scenario, filter and seed, as ``field=value``
-    pairs (``""`` when it is the only one)."""
-    from scenarios.report import VARIANT_FIELDS, load_episodes
+    other ok episodes of its scenario, filter and seed among a folder's ``rows``, as
+    ``field=value`` pairs (``""`` when it is the only one)."""
+    from scenarios.report import VARIANT_FIELDS
 
-    same = [r for r in load_episodes(results_dir)
+    same = [r for r in rows
             if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
     differ = [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in same}) > 1]
     return ", ".join(f"{f}={record.get(f)}" for f in differ)
