@@ -142,7 +142,8 @@ def test_detect_edges_directly_matches_the_front_end():
     e = detect_edges(
         strip, row_combine=c.row_combine, smoothing_sigma_px=c.smoothing_sigma_px,
         nms_radius_px=c.nms_radius_px, contrast_reach_px=c.contrast_reach_px,
-        min_contrast_gray=c.min_contrast_gray,
+        min_contrast_gray=c.min_contrast_gray, merge_ramps=c.merge_ramps, ramp_floor=c.ramp_floor,
+        max_ramp_px=c.max_ramp_px,
     )
     np.testing.assert_allclose(e.column_px, FrontEnd(CAMERA).process(strip).column_px)
 

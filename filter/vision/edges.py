@@ -142,9 +142,9 @@ def detect_edges(
     nms_radius_px: int,
     contrast_reach_px: int,
     min_contrast_gray: float,
-    merge_ramps: bool = False,
-    ramp_floor: float = 0.25,
-    max_ramp_px: int = 40,
+    merge_ramps: bool,
+    ramp_floor: float,
+    max_ramp_px: int,
 ) -> Edges:
     """Vertical edges of a validated ``(H, W)`` uint8 strip; see the module docstring.
 
