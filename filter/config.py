@@ -383,6 +383,14 @@ def replace_with_overrides(config: Any, overrides: Mapping[str, Any]) -> Any:
     return dataclasses.replace(config, **parsed)
 
 
+def canonically_spelled(cls: type, pairs: Any) -> tuple[tuple[str, str], ...]:
+    """``(field, text)`` ``pairs`` of the dataclass ``cls`` with each text spelled as
+    ``canonical_spelling`` spells its field's type; a field ``cls`` lacks is left as given
+    (the config then refuses it, naming the field)."""
+    hints = typing.get_type_hints(cls)
+    return tuple((name, canonical_spelling(hints[name], text) if name in hints else text) for name, text in pairs)
+
+
 def canonical_spelling(kind: type, text: str) -> str:
     """``text`` as the one spelling of its value of type ``kind`` (``bool``, ``int``,
     ``float`` or ``str``), so that equal values make equal resume keys: a float as its

@@ -57,14 +57,13 @@ import re
 import threading
 import time
 import traceback
-import typing
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
-from filter.config import canonical_spelling
+from filter.config import canonically_spelled
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
 from scenarios.runner import (FILTER_VARIANTS, EpisodeSpec, _canonical_overrides, is_factory_reference,
                               overrides_from_text, parse_source, source_name)
@@ -132,30 +131,29 @@ class BatchSpec:
 # ---------------------------------------------------------------------------- keys
 
 
-@functools.lru_cache(maxsize=None)
-def _override_types(filter_name: str) -> dict[str, type]:
-    """The annotated type of every field of the config ``filter_name`` builds (``{}``
-    for a ``module:function`` factory, which reads its overrides itself)."""
+def _config_class(filter_name: str) -> type | None:
+    """The config class ``filter_name`` builds (None for a ``module:function`` factory,
+    which reads its overrides itself)."""
     if filter_name not in FILTER_VARIANTS:
-        return {}
+        return None
     if FILTER_VARIANTS[filter_name][0] == "fastslam2":
-        from filter.fastslam2 import FastSlam2Config as config
-    else:
-        from filter.config import FilterConfig as config
-    return {f.name: typing.get_type_hints(config)[f.name] for f in dataclasses.fields(config)}
+        from filter.fastslam2 import FastSlam2Config
+
+        return FastSlam2Config
+    from filter.config import FilterConfig
+
+    return FilterConfig
 
 
 def canonical_overrides(filter_name: str, overrides: Any) -> tuple[tuple[str, str], ...]:
     """``overrides`` (``(field, value)`` pairs or a mapping) sorted, with each value spelled
-    one way per meaning by the type of its field in ``filter_name``'s config: a float as
-    its shortest repr, a whole one without ``.0`` (``0.10``, ``1e-1`` -> ``0.1``; ``2.0``
-    -> ``2``), an int in decimal (``+05`` -> ``5``), a bool ``true``/``false`` (``yes``,
-    ``1``, ``True`` -> ``true``). The values parse to exactly what the given ones did. A
-    field the config lacks, a value it cannot read and a ``module:function`` filter's
-    overrides are left as given."""
-    types = _override_types(filter_name)
-    return tuple((name, canonical_spelling(types[name], text) if name in types else text)
-                 for name, text in _canonical_overrides(overrides))
+    one way per meaning by the type of its field in ``filter_name``'s config
+    (``filter.config.canonical_spelling``: ``0.10`` -> ``0.1``, ``yes`` -> ``true``). The
+    values parse to exactly what the given ones did. A field the config lacks, a value it
+    cannot read and a ``module:function`` filter's overrides are left as given."""
+    pairs = _canonical_overrides(overrides)
+    config = _config_class(filter_name)
+    return pairs if config is None else canonically_spelled(config, pairs)
 
 
 def _canonical_overrides_text(filter_name: Any, text: Any) -> Any:

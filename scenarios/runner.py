@@ -31,7 +31,6 @@ import os
 import re
 import sys
 import time
-import typing
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Mapping
 
@@ -95,7 +94,7 @@ def parse_source(text: str) -> tuple[str, float, tuple[tuple[str, str], ...]]:
 
 def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
     """The canonical changed ``FrontEndConfig`` fields of ``frontend:FIELD=VALUE,...``."""
-    from filter.config import canonical_spelling, replace_with_overrides
+    from filter.config import canonically_spelled, replace_with_overrides
     from filter.vision import FrontEndConfig
 
     raw: dict[str, str] = {}
@@ -116,8 +115,7 @@ def _frontend_fields(text: str, param: str) -> tuple[tuple[str, str], ...]:
     unread = [name for name in changed if name in MERGE_RAMPS_FIELDS and not config.merge_ramps]
     if unread:
         raise ValueError(f"measurement source {text!r}: {', '.join(unread)} is read only with merge_ramps=true")
-    types = typing.get_type_hints(FrontEndConfig)
-    return tuple(sorted((name, canonical_spelling(types[name], raw[name])) for name in changed))
+    return tuple(sorted(canonically_spelled(FrontEndConfig, [(name, raw[name]) for name in changed])))
 
 
 def source_name(kind: str, correlation: float, frontend_fields: tuple[tuple[str, str], ...] = ()) -> str:
