@@ -19,9 +19,12 @@ from envs.camera import wrap_angle
 #: ``h P h^T``: at 1e-9 the posterior keeps seven digits above double round-off.
 REL_NOISE_FLOOR = 1e-9
 
-#: Squared distances below this (m^2) are clamped so a landmark on top of the robot
-#: gives a large but finite Jacobian rather than a division by zero.
-_MIN_RANGE_SQ_M2 = 1e-6
+#: ``|u|^2`` below this is clamped (``inverse_depth_bearing``) so a landmark on top of the
+#: robot gives a large but finite Jacobian rather than a division by zero. Dimensionless:
+#: ``|u| = rho d`` is the robot-to-point distance ``d`` in units of the point's distance
+#: ``1 / rho`` from its anchor, so the clamp acts within ``1e-3 / rho`` of the point
+#: (1 cm for a landmark 10 m from its anchor); the bearing itself is not clamped.
+_MIN_SCALED_RANGE_SQ = 1e-6
 
 
 def _mat_vec(cov: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -58,7 +61,8 @@ def ekf_bearing_update(
         innovation: ``(...)`` wrapped measured-minus-predicted bearing, radians.
         h: ``(..., d)`` measurement Jacobian row.
         noise_var: ``(...)`` measurement noise variance (everything in the innovation
-            variance except ``h cov h^T``), rad^2, > 0.
+            variance except ``h cov h^T``), rad^2, > 0; ``inf`` leaves that mean and
+            covariance unchanged (how the callers skip an outlier).
 
     Returns:
         Posterior ``(mean, cov)`` with the input shapes.
@@ -83,9 +87,10 @@ def inverse_depth_bearing(
     ``anchor`` (the position it was first seen from) and the inverse of its distance
     along that ray, so the point is ``anchor + (cos theta, sin theta) / rho``. With
     ``u = rho (anchor - p) + (cos theta, sin theta)`` (the direction from the robot,
-    scaled by ``rho``) the bearing is ``atan2(u_y, u_x) - phi``: smooth through
-    ``rho = 0`` (a point at infinity) and nearly linear in ``rho`` (Civera, Davison,
-    Montiel 2008), which a Cartesian EKF is not while the depth is unknown.
+    scaled by ``rho``; reversed for ``rho < 0``, a point "beyond infinity") the bearing
+    is ``atan2(u_y, u_x) - phi``: smooth through ``rho = 0`` (a point at infinity) and
+    nearly linear in ``rho`` (Civera, Davison, Montiel 2008), which a Cartesian EKF is
+    not while the depth is unknown.
 
     Args:
         pose: ``(..., 3)`` robot poses.
@@ -100,7 +105,7 @@ def inverse_depth_bearing(
     ax = anchor[..., 0] - pose[..., 0]
     ay = anchor[..., 1] - pose[..., 1]
     ux, uy = rho * ax + c, rho * ay + s
-    q = np.maximum(ux * ux + uy * uy, _MIN_RANGE_SQ_M2)
+    q = np.maximum(ux * ux + uy * uy, _MIN_SCALED_RANGE_SQ)
     gx, gy = -uy / q, ux / q  # d bearing / d u
     bearing = wrap_angle(np.arctan2(uy, ux) - pose[..., 2])
     h_lm = np.stack([gx * -s + gy * c, gx * ax + gy * ay], axis=-1)
@@ -119,7 +124,9 @@ def inverse_depth_to_point(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cartesian point ``(..., 2)`` and first-order covariance ``(..., 2, 2)`` of
     inverse-depth landmarks; ``rho`` is clamped to ``min_rho`` (> 0) so a landmark whose
-    depth is still unknown (``rho <= 0``) lands far away rather than behind its anchor."""
+    depth is still unknown (``rho <= 0``) lands far away rather than behind its anchor.
+    The Jacobian is the unclamped point's, taken at the clamped ``rho`` (not the clamp's
+    zero derivative in ``rho``): such a landmark's covariance stays huge along its ray."""
     theta = landmark[..., 0]
     rho = np.maximum(landmark[..., 1], min_rho)
     c, s = np.cos(theta), np.sin(theta)

@@ -38,15 +38,21 @@ One step:
    a. association, shared by all particles: nearest neighbour with hysteresis gates
       (``gate_accept`` = 3.8, ``gate_new`` = 10.8) and the appearance gate on
       ``eta = nu^2 / sigma^2`` with ``sigma^2`` the innovation variance of the particle
-      mixture (bearing noise + mean per-particle EKF variance + spread of the predicted
-      bearing over particles), among the landmarks predicted in view; one-to-one per
+      mixture (bearing noise + mean per-particle predicted variance ``H_m Sigma_m H_m^T
+      + H_x P H_x^T``, landmark EKF and motion prior, + spread of the predicted bearing
+      over particles), among the landmarks predicted in view; one-to-one per
       frame, the most likely pairs (smallest ``eta + log sigma^2``) first. With
       ``association="known"`` the source's true ids decide instead (a baseline).
    b. FastSLAM 2.0 proposal: the associated bearings are folded one after another into
       each particle's pose Gaussian (an EKF update of ``N(x_hat, P)`` with innovation
-      variance ``R + H_m Sigma_m H_m^T + H_x P H_x^T``); the pose is then *sampled* from
-      that measurement-informed Gaussian. The importance weight is the product of the
-      sequential predictive densities ``N(nu_k; 0, S_k)`` (log space).
+      variance ``R + H_m Sigma_m H_m^T + H_x P H_x^T``, each bearing linearised at the
+      pose mean the bearings before it left); the pose is then *sampled* from that
+      measurement-informed Gaussian. The importance weight is the product of the
+      sequential predictive densities ``N(nu_k; 0, S_k)`` (log space): the first at the
+      predicted pose ``x_hat``, as the textbook's; for one bearing both are exactly
+      Probabilistic Robotics' Table 13.3, for several they equal its stacked form
+      (``Sigma = [G^T Q^-1 G + P^-1]^-1``, one ``N(z; z_hat(x_hat), G P G^T + Q)``) up to
+      the relinearisation, which is second order in the pose's spread.
    c. each associated landmark's EKF is updated from the sampled pose.
    d. undelayed initialisation of the new landmarks.
    e. map management by hit count (optional).
@@ -140,10 +146,10 @@ class FastSlam2Config:
             ``N(rho_0, sigma_rho^2)`` with ``rho_0 -+ 2 sigma_rho`` at ``1 / init_range_max_m``
             and ``1 / init_range_min_m``.
         localise_depth_ratio: a landmark moves the pose (the proposal) only in
-            particles where its ``sigma_rho / rho`` is below this (``inf``: always);
+            particles where its ``sigma_rho / |rho|`` is below this (``inf``: always);
             where held back, its bearing still weighs the particle, at the sampled pose.
         delay_depth_ratio: a landmark takes part in neither the proposal nor the weights
-            until its depth is known: the particle-weighted mean of ``sigma_rho / rho``
+            until its depth is known: the particle-weighted mean of ``sigma_rho / |rho|``
             below this (``inf``: from its first re-observation, undelayed). Until then
             its bearings only update its own EKFs, from poses that odometry and the
             landmarks already known give, and in every particle alike, so all particles
@@ -441,8 +447,8 @@ class FastSlam2:
         return assoc, codes.astype(np.int64), quality
 
     def _mature(self, slots: np.ndarray) -> np.ndarray:
-        """``(A,)`` bool: the landmark's particle-mean relative depth std ``sigma_rho / rho``
-        is below ``delay_depth_ratio`` (it may localise and weigh)."""
+        """``(A,)`` bool: the landmark's particle-mean relative depth std ``sigma_rho /
+        |rho|`` is below ``delay_depth_ratio`` (it may localise and weigh)."""
         if not np.isfinite(self.config.delay_depth_ratio):
             return np.ones(slots.size, dtype=bool)
         rel = np.sqrt(self.lm_cov[:, slots, 1, 1]) / np.maximum(np.abs(self.lm_mean[:, slots, 1]), 1e-12)
