@@ -253,6 +253,118 @@ def test_inverse_depth_jacobians_match_finite_differences() -> None:
         assert (inverse_depth_bearing(pose, anchor, lm + step)[0] - bearing) / eps == pytest.approx(h_lm[i], abs=1e-6)
 
 
+def test_inverse_depth_jacobians_match_central_differences_at_random_states() -> None:
+    # 4000 random poses, anchors and [theta, rho] (rho from -0.5 to 2 1/m), a quarter with
+    # the bearing within 1e-4 rad of +-pi (the wrap between the two sides of a central
+    # difference), a quarter with theta there; and the point conversion's Jacobian.
+    from filter.ekf_landmarks import inverse_depth_bearing, inverse_depth_point, inverse_depth_to_point
+
+    rng = np.random.default_rng(31)
+    n, k = 4000, 1000
+    pose = np.concatenate([rng.uniform(-5, 5, (n, 2)), rng.uniform(-np.pi, np.pi, (n, 1))], axis=1)
+    anchor = rng.uniform(-5, 5, (n, 2))
+    lm = np.stack([rng.uniform(-np.pi, np.pi, n), rng.uniform(-0.5, 2.0, n)], axis=1)
+    side = rng.choice([-1.0, 1.0], n)
+    pose[:k, 2] += inverse_depth_bearing(pose[:k], anchor[:k], lm[:k])[0] - np.pi + side[:k] * rng.uniform(1e-9, 1e-4, k)
+    lm[k : 2 * k, 0] = np.pi - side[k : 2 * k] * rng.uniform(0.0, 1e-5, k)
+    u = lm[:, 1:] * (anchor - pose[:, :2]) + np.stack([np.cos(lm[:, 0]), np.sin(lm[:, 0])], axis=1)
+    keep = np.sum(u * u, axis=1) > 1e-2  # not on top of the robot (the clamp)
+    bearing, h_pose, h_lm = inverse_depth_bearing(pose, anchor, lm)
+    assert np.sum(np.abs(bearing[:k]) > np.pi - 2e-4) == k
+    eps = 1e-6
+
+    def central(f, x):
+        steps = np.eye(x.shape[1]) * eps
+        return np.stack([wrap_angle(f(x + e) - f(x - e)) / (2 * eps) for e in steps], axis=-1)
+
+    fd_pose = central(lambda p: inverse_depth_bearing(p, anchor, lm)[0], pose)
+    fd_lm = central(lambda m: inverse_depth_bearing(pose, anchor, m)[0], lm)
+    for analytic, numeric in ((h_pose, fd_pose), (h_lm, fd_lm)):
+        err = np.abs(analytic - numeric) / np.maximum(1.0, np.abs(analytic))
+        assert err[keep].max() < 1e-6  # measured 1.1e-9
+    far = lm[:, 1] > 0.05
+    _, cov = inverse_depth_to_point(anchor[far], lm[far], np.broadcast_to(np.eye(2), (int(far.sum()), 2, 2)), 1e-3)
+    jac = np.stack(
+        [(inverse_depth_point(anchor[far], lm[far] + e, 1e-3) - inverse_depth_point(anchor[far], lm[far] - e, 1e-3)) / (2 * eps)
+         for e in np.eye(2) * eps],
+        axis=-1,
+    )  # fmt: skip
+    expected = jac @ np.swapaxes(jac, 1, 2)
+    assert np.max(np.abs(cov - expected) / np.maximum(1.0, np.abs(expected))) < 1e-5  # measured 1.1e-7
+
+
+def test_proposal_over_several_bearings_is_the_textbook_stacked_form() -> None:
+    # Three mature landmarks, 40 particles with different maps and motion priors, headings
+    # next to +-pi. With a prior small enough (std ~3 mm, 3 mrad) that the bearings are
+    # nearly linear over its spread, yet large enough that H_x P H_x^T is as large as the
+    # bearing noise, the sequential fold (relinearised after each bearing) must give
+    # Probabilistic Robotics' Table 13.3 for stacked measurements, linearised at the
+    # predicted pose x_hat: Sigma = [G^T Q^-1 G + P^-1]^-1,
+    # mu = x_hat + Sigma G^T Q^-1 (z - z_hat), Q = diag(R + G_m Sigma_m G_m^T), and the
+    # weight N(z; z_hat, G P G^T + Q). The particle gate is off (some innovations here
+    # are beyond 4 sigma: the filter's outlier rule, not the textbook's).
+    from filter.ekf_landmarks import inverse_depth_bearing
+
+    rng = np.random.default_rng(32)
+    n, a_count = 40, 3
+    cfg = FastSlam2Config(n_particles=n, map_management="none", appearance_gate=False, particle_gate=1e6)
+    slam = FastSlam2(cfg, CameraModel(), np.random.default_rng(0))
+    slots = np.arange(a_count)
+    slam.active[slots] = True
+    phi = np.pi - 0.01
+    x_hat = np.concatenate([rng.normal(size=(n, 2)) * 0.1, wrap_angle(phi + rng.normal(size=(n, 1)) * 0.02)], axis=1)
+    ray = phi + np.array([-0.3, 0.0, 0.35])
+    points = x_hat[:, None, :2] + np.stack([np.cos(ray), np.sin(ray)], -1) * np.array([3.0, 5.0, 6.0])[:, None]
+    slam.anchor[:, slots] = rng.normal(size=(n, a_count, 2))
+    d = points + rng.normal(size=(n, a_count, 2)) * 0.05 - slam.anchor[:, slots]
+    slam.lm_mean[:, slots] = np.stack([np.arctan2(d[..., 1], d[..., 0]), 1.0 / np.hypot(d[..., 0], d[..., 1])], -1)
+    b = rng.normal(size=(n, a_count, 2, 2)) * 0.01
+    slam.lm_cov[:, slots] = b @ np.swapaxes(b, -1, -2) + 1e-5 * np.eye(2)
+    c = rng.normal(size=(n, 3, 3)) * 2e-3
+    p = c @ np.swapaxes(c, 1, 2) + 1e-12 * np.eye(3)
+    d = points.mean(axis=0)
+    z = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - phi + rng.normal(size=a_count) * 0.003)
+    r = np.full(a_count, 0.003**2)
+
+    class Draws:  # the proposal's only draw: zeros, then the unit vectors (mean, then root)
+        def __init__(self, column):
+            self.column = column
+
+        def standard_normal(self, shape):
+            out = np.zeros(shape)
+            if self.column is not None:
+                out[:, self.column] = 1.0
+            return out
+
+    runs = []
+    for column in (None, 0, 1, 2):
+        trial = copy.deepcopy(slam)
+        trial._rng = Draws(column)
+        trial._proposal_and_weights(z, r, slots, x_hat.copy(), p.copy())
+        runs.append((trial.pose.copy(), trial.log_weights - slam.log_weights))
+    mean, log_w = runs[0]
+    root = np.stack([wrap_angle(pose - mean) for pose, _ in runs[1:]], axis=-1)
+    cov = root @ np.swapaxes(root, 1, 2)
+
+    for i in range(n):
+        g, q, nu = np.zeros((a_count, 3)), np.zeros(a_count), np.zeros(a_count)
+        for a in range(a_count):
+            z_hat, g[a], g_m = inverse_depth_bearing(x_hat[i], slam.anchor[i, a], slam.lm_mean[i, a])
+            q[a], nu[a] = r[a] + g_m @ slam.lm_cov[i, a] @ g_m, wrap_angle(z[a] - z_hat)
+        sigma = np.linalg.inv(g.T @ np.diag(1.0 / q) @ g + np.linalg.inv(p[i]))
+        mu = x_hat[i] + sigma @ g.T @ (nu / q)
+        s = g @ p[i] @ g.T + np.diag(q)
+        weight = -0.5 * (nu @ np.linalg.solve(s, nu) + np.linalg.slogdet(2.0 * np.pi * s)[1])
+        sd = np.sqrt(np.diag(sigma))
+        err = mean[i] - mu
+        err[2] = wrap_angle(err[2])
+        assert np.all(np.abs(err) < 2e-2 * sd)  # measured 5e-3 (the relinearisation)
+        np.testing.assert_allclose(cov[i], sigma, rtol=0, atol=3e-3 * np.max(np.abs(sigma)))  # measured 6e-4
+        # measured 0.036 nats, over a spread of 23; S_k from the prior's P instead of the
+        # running one: 0.20
+        assert log_w[i] == pytest.approx(weight, abs=0.1)
+
+
 def test_bearings_held_back_from_the_proposal_still_weigh_the_particles() -> None:
     # localise_depth_ratio tiny: no landmark moves the pose, yet every associated bearing
     # must weigh every particle alike -- a particle whose map disagrees loses weight.
