@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -125,3 +127,26 @@ def test_stratified_draws_each_stratum_independently_and_systematic_does_not():
         p = 1.0 / outcomes
         tol = 3.5 * np.sqrt(p * (1 - p) / repeats)
         assert all(abs(c / repeats - p) <= tol for c in seen.values()), (name, seen)
+
+
+def test_an_empty_or_single_population_normalises_without_dividing_by_zero():
+    # No finite entry: the weights reset to uniform over however many particles there are,
+    # none (an empty array, not a ZeroDivisionError) or one (weight 1).
+    w, underflow = normalise_log_weights(np.zeros(0))
+    assert underflow and w.shape == (0,)
+    assert shift_log_weights(np.zeros(0)).shape == (0,)
+    w, underflow = normalise_log_weights(np.array([np.nan]))
+    assert underflow and w.tolist() == [1.0]
+
+
+def test_residual_with_only_whole_copies_draws_no_remainder():
+    # N w = [1, 0, 2, 1]: the floors are all N copies. Nothing is left to draw, so the
+    # remainders (all 0) are never normalised (0 / 0 would warn) and the rng is untouched.
+    w = np.array([0.25, 0.0, 0.5, 0.25])
+    rng = np.random.default_rng(3)
+    state = rng.bit_generator.state
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        idx = get_resampler("residual")(w, rng)
+    assert idx.tolist() == [0, 2, 2, 3]
+    assert rng.bit_generator.state == state
