@@ -113,6 +113,34 @@ def test_crossover_rejects_the_wrong_storage():
         crossover_landmarks(np.ones((50, 2, 2)), np.array([0]), 0.5, 0.1, np.random.default_rng(0))
 
 
+@pytest.mark.parametrize(
+    "landmarks",
+    [np.ones((2, 50)), np.ones((2, 50, 1), np.complex128), np.ones((50, 2), np.complex128).T],
+    ids=["float", "3-d", "not-c-contiguous"],
+)
+def test_crossover_rejects_each_of_the_wrong_storages(landmarks):
+    # Each of the three requirements on its own: complex128, (R, N), C-contiguous.
+    with pytest.raises(ValueError, match=r"needs a C-contiguous \(R, N\) complex128"):
+        crossover_landmarks(landmarks, np.array([0]), 0.5, 0.1, np.random.default_rng(0))
+
+
+def test_two_particles_make_one_pair_and_both_move():
+    # N = 2, p_c = 0.5: P = round(-2 ln(0.5) / 2) = 1 pair per landmark, necessarily the two
+    # particles; both become children on their segment extended by alpha d, the sum kept.
+    assert crossover_pairs(2, 0.5) == 1
+    rng = np.random.default_rng(7)
+    z = _slot_major(rng.normal(size=(2, 3, 2)))
+    before = z.copy()
+    index, changed = crossover_landmarks(z, np.arange(3), 0.5, 0.5, rng)
+    assert index.shape == changed.shape == (3, 2) and changed.all()
+    np.testing.assert_array_equal(np.sort(index % 2, axis=1), [[0, 1]] * 3)
+    assert np.all(z != before)
+    np.testing.assert_allclose(z.sum(axis=1), before.sum(axis=1), atol=1e-12)
+    t = (z[:, 0] - before[:, 0]) / (before[:, 1] - before[:, 0])
+    np.testing.assert_allclose(t.imag, 0.0, atol=1e-9)
+    assert np.all((t.real >= -0.5 - 1e-9) & (t.real <= 1.5 + 1e-9))
+
+
 def test_pairs_per_landmark_give_the_expected_moved_fraction():
     # A pair moves two distinct particles, so a particle escapes P pairs with probability
     # ((N - 2) / N)^P; the pair count makes the moved fraction p_c (to rounding of P).
@@ -124,6 +152,7 @@ def test_pairs_per_landmark_give_the_expected_moved_fraction():
     assert (crossover_pairs(50, 0.1), crossover_pairs(400, 0.1)) == (3, 21)
     # p_c = 0 crosses nothing; any p_c > 0 crosses at least one pair, however small N p_c.
     assert crossover_pairs(1000, 0.0) == 0 and crossover_pairs(10, 0.01) == 1
+    assert crossover_pairs(10, 1e-9) == crossover_pairs(10, 5e-324) == 1
     z = _slot_major(np.random.default_rng(4).normal(size=(50, 2, 2)))
     before = z.copy()
     index, changed = crossover_landmarks(z, np.array([0, 1]), 0.5, 0.0, np.random.default_rng(0))
