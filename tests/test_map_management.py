@@ -47,6 +47,16 @@ def test_ruin_probability_closed_forms_and_extremes():
     assert np.all(np.isfinite(r)) and np.all((r >= 0) & (r <= 1)) and r[0] == pytest.approx(1.0)
 
 
+def test_fair_and_unfair_win_probabilities_mix_elementwise():
+    # One array holding p = 1/2 (the 1 - c/K limit) and other p (the general form): each
+    # entry as the Markov chain of its own p.
+    goal = 10
+    c = np.array([3, 3, 7, 7, 0, 10])
+    p = np.array([0.5, 0.7, 0.5, 0.3, 0.5, 0.5])
+    expected = [_ruin_by_linear_system(goal, pk)[ck] for ck, pk in zip(c, p)]
+    np.testing.assert_allclose(ruin_probability(c, goal, p), expected, atol=1e-9)
+
+
 def test_capital_moves_only_when_visible_and_is_capped():
     cap = update_capital(np.array([3, 3, 3, 10]), np.array([True, True, False, True]), np.array([True, False, True, True]), 10)
     np.testing.assert_array_equal(cap, [4, 2, 3, 10])
