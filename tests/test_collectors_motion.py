@@ -1,0 +1,121 @@
+"""Collectors, motion, initialisation and measurements: the edges the filter runs do not reach."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from envs.camera import CameraModel
+from filter.collectors import Collector, HeadingSpread, PositionSpread, StepRecord
+from filter.initialisation import RangeGuess
+from filter.measurements import FOV_TOLERANCE_SIGMAS, Detections, check_in_field_of_view
+from filter.motion import MAX_DT_S, MAX_ODOMETRY, OdometryNoise, check_odometry
+
+
+def _record(pose: np.ndarray, weights: np.ndarray) -> StepRecord:
+    return StepRecord(
+        ess_ratio=1.0, unique_ancestor_ratio=1.0, landmark_diversity=np.zeros(0),
+        pose=pose, weights=weights, resampled=False, weight_underflow=False,
+    )  # fmt: skip
+
+
+def _detections(**changes: object) -> Detections:
+    """Two valid detections, with ``changes`` to their fields."""
+    good = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
+                contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8),
+                templates=np.zeros((2, 4, 3), np.float32))  # fmt: skip
+    return Detections(**{**good, **changes})
+
+
+# ------------------------------------------------------------------ collectors
+def test_a_collapsed_cloud_has_zero_position_and_heading_spread():
+    # 20 copies of one pose, uniform weights: 20 * (1/20) rounds to 1 + 2e-16, and so does
+    # the heading resultant; the circular std is still exactly 0 (not a math domain error).
+    n = 20
+    pose = np.tile([1.5, -2.0, 0.3], (n, 1))
+    w = np.full(n, 1.0 / n)
+    assert abs(w @ np.exp(1j * pose[:, 2])) > 1.0
+    record = _record(pose, w)
+    assert PositionSpread().fetch(record) == pytest.approx(0.0, abs=1e-12)
+    assert HeadingSpread().fetch(record) == 0.0
+
+
+def test_the_base_collector_has_no_figure_of_its_own():
+    with pytest.raises(NotImplementedError):
+        Collector().collect(_record(np.zeros((2, 3)), np.full(2, 0.5)))
+
+
+def test_records_settings_and_detections_are_immutable():
+    # Detections are validated once, in __post_init__: a field set afterwards would skip that.
+    for obj, name in (
+        (_record(np.zeros((2, 3)), np.full(2, 0.5)), "ess_ratio"),
+        (OdometryNoise(0.1, 0.05, 0.2, 0.01), "speed_frac"),
+        (RangeGuess(1.0, 0.5), "centre_m"),
+        (_detections(), "frame_quality"),
+    ):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, name, 0.5)
+
+
+# ---------------------------------------------------------------------- motion
+def test_odometry_and_step_bounds_are_inclusive():
+    # The largest magnitudes are accepted, one ulp beyond is refused; any step > 0 is
+    # accepted, however short, and a step of 0 is not.
+    assert check_odometry(np.array([MAX_ODOMETRY, -MAX_ODOMETRY]), MAX_DT_S) == (MAX_ODOMETRY, -MAX_ODOMETRY, MAX_DT_S)
+    assert check_odometry(np.zeros(2), 1e-9)[2] == 1e-9
+    above = float(np.nextafter(MAX_ODOMETRY, np.inf))
+    for odometry in ([above, 0.0], [0.0, -above]):
+        with pytest.raises(ValueError, match="exceeds"):
+            check_odometry(np.array(odometry), 0.1)
+    for dt in (float(np.nextafter(MAX_DT_S, np.inf)), 0.0):
+        with pytest.raises(ValueError, match="dt_s must be finite, > 0"):
+            check_odometry(np.zeros(2), dt)
+
+
+def test_odometry_that_is_no_array_of_numbers_names_the_expected_shape():
+    # A ragged list cannot even become an array: the same message as a wrong shape.
+    for odometry in ([[0.5, 0.1], [0.2]], [0.5, None]):
+        with pytest.raises(ValueError, match=r"odometry must be a \(2,\) array"):
+            check_odometry(odometry, 0.1)
+
+
+# ---------------------------------------------------------------- measurements
+def test_the_field_of_view_takes_bearings_up_to_the_tolerance_and_refuses_beyond():
+    # "Outside by more than FOV_TOLERANCE_SIGMAS of its sigma": exactly at the limit is in
+    # view, on either side; 1e-5 rad past it (a tenth of sigma) is not.
+    camera = CameraModel(hfov_rad=1.0)
+    sigma = np.full(2, 1e-4)
+    edge = 0.5 * camera.hfov_rad + FOV_TOLERANCE_SIGMAS * sigma[0]
+    check_in_field_of_view(np.array([edge, -edge]), sigma, camera)
+    for beyond in (edge + 1e-5, -edge - 1e-5):
+        with pytest.raises(ValueError, match="detection 1 has bearing .* outside the camera's field of view"):
+            check_in_field_of_view(np.array([0.0, beyond]), sigma, camera)
+
+
+def test_only_the_bearings_outside_the_interval_are_wrapped_in_a_mixed_frame():
+    d = _detections(
+        bearing_rad=np.array([0.1, 4.0, -0.2, -np.pi]), sigma_rad=np.full(4, 0.01), column_px=np.zeros(4),
+        contrast=np.ones(4), polarity=np.ones(4, np.int8), templates=np.zeros((4, 4, 3)),
+    )  # fmt: skip
+    np.testing.assert_allclose(d.bearing_rad, [0.1, 4.0 - 2 * np.pi, -0.2, np.pi], atol=1e-12)
+    assert d.bearing_rad[0] == 0.1 and d.bearing_rad[2] == -0.2
+
+
+def test_contrast_zero_is_accepted_and_frame_quality_just_above_one_is_not():
+    # contrast ">= 0" and frame_quality "in [0, 1]", both inclusive at their bounds.
+    assert _detections(contrast=np.array([0.0, 3.0])).contrast[0] == 0.0
+    assert _detections(frame_quality=1.0).frame_quality == 1.0
+    with pytest.raises(ValueError, match=r"frame_quality must be a number in \[0, 1\]"):
+        _detections(frame_quality=float(np.nextafter(1.0, 2.0)))
+
+
+def test_arrays_of_the_documented_dtypes_are_stored_without_a_copy():
+    # "Stored as the documented dtypes (no copy when they already are)".
+    given = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
+                 contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8),
+                 templates=np.zeros((2, 4, 3), np.float32))  # fmt: skip
+    d = Detections(**given)
+    for name, value in given.items():
+        assert getattr(d, name) is value, name
