@@ -376,3 +376,111 @@ def test_a_rejected_detection_reports_the_quality_of_its_bearing_accepted_pairin
     res = pf.update(detections_at(np.array([0.0]), sigma, tmpl[:1]))
     assert res.associations[0] == APPEARANCE_REJECTED and res.created_ids.size == 0
     assert res.quality[0] < pf.config.appearance_threshold
+
+
+def test_sight_lines_are_robot_frame_bearings_squared_ranges_and_mean_unit_vectors():
+    from filter.association import sight_lines
+
+    rng = np.random.default_rng(21)
+    s_count, w_count = 7, 4  # S != W: the mean runs over the sub-sample's S particles
+    pose = np.column_stack([rng.normal(0.0, 1.0, (s_count, 2)), rng.uniform(-np.pi, np.pi, s_count)])
+    # Ranges from 0.5 m to 20 m, so a mean weighted by range would point elsewhere.
+    dx, dy = rng.uniform(0.5, 20.0, (2, w_count, s_count)) * rng.choice([-1.0, 1.0], (2, w_count, s_count))
+    sight = sight_lines(pose, (pose[None, :, 0] + dx) + 1j * (pose[None, :, 1] + dy))
+    bearing = wrap_angle(np.arctan2(dy, dx) - pose[None, :, 2])
+    np.testing.assert_allclose(sight.bearing, bearing, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sight.range2, dx**2 + dy**2, rtol=1e-12)
+    unit_mean = np.stack([np.cos(bearing).mean(axis=1), np.sin(bearing).mean(axis=1)])
+    np.testing.assert_allclose(sight.mean_direction, unit_mean, rtol=0, atol=1e-12)
+    kept = sight.landmarks(np.array([False, True, False, True]))
+    np.testing.assert_array_equal(kept.bearing, sight.bearing[[1, 3]])
+    np.testing.assert_array_equal(kept.mean_direction, sight.mean_direction[:, [1, 3]])
+
+
+def test_stratified_subsample_draws_one_index_from_each_stratum_and_reaches_every_particle():
+    from filter.association import _strata, stratified_subsample
+
+    n, size = 23, 5
+    edges = (np.arange(size + 1) * n) // size  # strata [0, 4), [4, 9), [9, 13), [13, 18), [18, 23)
+    rng = np.random.default_rng(4)
+    draws = np.array([stratified_subsample(n, size, rng) for _ in range(300)])
+    assert np.all(draws >= edges[:-1]) and np.all(draws < edges[1:])  # one per stratum, ascending
+    np.testing.assert_array_equal(np.unique(draws), np.arange(n))  # every particle can be drawn
+    np.testing.assert_array_equal(stratified_subsample(n, n, rng), np.arange(n))
+    start, width = _strata(n, size)
+    with pytest.raises(ValueError):  # the cached strata are read-only
+        start[0] = 1
+    with pytest.raises(ValueError):
+        width[0] = 1
+
+
+def test_wrap_near_of_nothing_and_just_beyond_three_pi():
+    from filter.association import wrap_near
+
+    assert wrap_near(np.zeros(0)).shape == (0,)
+    # Outside (-3 pi, 3 pi] one shift by 2 pi is not enough: the general wrap is used.
+    beyond = np.array([3 * np.pi + 0.05, -3 * np.pi - 0.05, 0.5])
+    np.testing.assert_allclose(wrap_near(beyond), [-np.pi + 0.05, np.pi - 0.05, 0.5], rtol=0, atol=1e-12)
+
+
+def test_assign_gives_a_detection_its_best_landmark_not_a_later_one():
+    # Detection 0 is inside γ1 of both landmarks: it takes landmark 0 (smaller eta), and
+    # landmark 1, still free, does not take it over.
+    eta = np.array([[0.5, 1.0], [50.0, 50.0]])
+    frame = assign(eta, np.ones(2, bool), np.ones(eta.shape, bool), np.array([-1, -1]), G1, G2)
+    np.testing.assert_array_equal(frame.landmark, [0, -1])
+    np.testing.assert_array_equal(frame.code, [0, NEW_LANDMARK])
+
+
+def test_frame_association_unused_leaves_the_detections_ambiguous():
+    from filter.association import FrameAssociation
+
+    frame = FrameAssociation(
+        landmark=np.array([2, 0, -1]), code=np.array([0, 0, NEW_LANDMARK]), undecided_partner=np.array([3, -1, -1])
+    )
+    dropped = frame.unused(np.array([0]))
+    np.testing.assert_array_equal(dropped.landmark, [-1, 0, -1])
+    np.testing.assert_array_equal(dropped.code, [AMBIGUOUS, 0, NEW_LANDMARK])
+    np.testing.assert_array_equal(dropped.undecided_partner, [-1, -1, -1])
+    np.testing.assert_array_equal(frame.landmark, [2, 0, -1])  # the original is unchanged
+    np.testing.assert_array_equal(frame.undecided_partner, [3, -1, -1])
+    # Without an undecided partner given, every detection has none (-1).
+    np.testing.assert_array_equal(FrameAssociation(landmark=frame.landmark, code=frame.code).undecided_partner, [-1] * 3)
+    none = frame.unused(np.zeros(0, dtype=np.int64))
+    np.testing.assert_array_equal(none.landmark, frame.landmark)
+    np.testing.assert_array_equal(none.code, frame.code)
+    np.testing.assert_array_equal(none.undecided_partner, frame.undecided_partner)
+
+
+def test_assign_known_env_id_0_is_an_id_and_no_id_is_never_associated():
+    from filter.association import assign_known
+
+    # Env landmark 0 is a landmark like any other: mapped it is associated, unmapped new.
+    eta = np.zeros((1, 1))
+    one = np.ones(1, bool)
+    mapped = assign_known(np.array([0]), np.array([0]), one, one, eta)
+    np.testing.assert_array_equal(mapped.landmark, [0])
+    np.testing.assert_array_equal(mapped.code, [0])
+    unmapped = assign_known(np.array([0]), np.array([1]), one, ~one, eta)
+    np.testing.assert_array_equal(unmapped.code, [NEW_LANDMARK])
+    # A detection with no id (-1) is unused, even against a column of no id.
+    spurious = assign_known(np.array([-1]), np.array([-1]), one, one, eta)
+    np.testing.assert_array_equal(spurious.landmark, [-1])
+    np.testing.assert_array_equal(spurious.code, [AMBIGUOUS])
+
+
+def test_diversified_eta_cutoff_is_exact_up_to_it_at_wide_bearing_variances():
+    from filter.association import SightLines, eta_from_sight
+
+    # sigma = 0.5 rad: detections 1 to 2 rad from a tight landmark still have eta near γ2
+    # (|nu|^2 / sigma^2 from 4 to 16), so the bound must prune on |nu|^2, nothing else.
+    bearing = np.array([[0.0, 0.01, -0.01]])
+    sight = SightLines(bearing, np.ones(bearing.shape), np.stack([np.cos(bearing).mean(axis=1), np.sin(bearing).mean(axis=1)]))
+    z = np.linspace(-2.0, 2.0, 41)
+    variance = np.full(z.size, 0.25)
+    exact = eta_from_sight(z, variance, sight, None)
+    screened = eta_from_sight(z, variance, sight, None, cutoff=G2)
+    near = exact <= G2
+    assert near.sum() >= 30 and (~near).sum() >= 4  # both kinds of entry, many beyond 1 rad
+    np.testing.assert_array_equal(screened[near], exact[near])
+    assert np.all((screened[~near] == exact[~near]) | np.isinf(screened[~near]))
