@@ -10,9 +10,11 @@ import pytest
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import (
+    COV_FLOOR,
     FIELDS,
     LANDMARK_GATE_M,
     NEES_BOUNDS,
+    REVISIT_GAP_S,
     YOUNG_LANDMARK_S,
     age_in_steps,
     association_accuracy,
@@ -20,10 +22,14 @@ from scenarios.scoring import (
     failed_record,
     landmark_errors_at_ages,
     landmark_identities,
+    map_scores,
     match_landmarks,
     nees,
+    nees_in_bounds,
+    pair_outcomes,
     revisit_outcomes,
     score_from_log,
+    traced_creations,
 )
 
 
@@ -439,3 +445,161 @@ def test_nees_in_bounds_is_undefined_where_the_nees_is() -> None:
     r = score_from_log(_log(est_pose_cov=cov))
     assert r["nees_mean"] == pytest.approx(1.0, rel=1e-6)
     assert r["nees_in_bounds"] == 1.0
+
+
+def test_a_collapsed_cloud_has_the_nees_the_covariance_floor_gives() -> None:
+    # P = 0 (every particle on one pose): P + COV_FLOOR I with COV_FLOOR = 1e-9, so the
+    # 0.1 m error scores 0.01 / 1e-9 = 1e7.
+    assert COV_FLOOR == 1e-9
+    e = nees(_log(est_pose_cov=np.zeros((5, 3, 3))))
+    np.testing.assert_allclose(e[1:], 1e7, rtol=1e-9)
+
+
+def test_nees_in_bounds_is_the_share_inside_the_closed_interval() -> None:
+    low, high = NEES_BOUNDS
+    e = np.array([low, high, 1.0, np.nextafter(low, 0.0), np.nextafter(high, np.inf), np.nan])
+    assert nees_in_bounds(e) == pytest.approx(3 / 5)  # the bounds themselves are inside; NaN left out
+
+
+def test_map_scores_tell_spurious_from_duplicate_landmarks_and_handle_an_empty_side() -> None:
+    # Three seen true landmarks, matched at 0.1, 0.2 and 0.6 m; a second copy of 11 (0.5 m
+    # from it); two estimates far from everything (one level with them, 14 m away).
+    positions = np.array([[0.0, 5.0], [3.0, 5.0], [6.0, 5.0]])
+    means = np.array([[0.1, 5.0], [3.0, 5.2], [6.6, 5.0], [3.5, 5.0], [20.0, 5.0], [-10.0, 0.0]])
+    log = _log(true_landmark_positions=positions, seen_true_ids=np.array([10, 11, 12]), map_means=means)
+    assert map_scores(log) == pytest.approx({
+        "landmark_rmse_m": np.sqrt((0.1**2 + 0.2**2 + 0.6**2) / 3), "map_precision": 0.5, "map_recall": 1.0,
+        "spurious_landmarks": 2, "duplicate_landmarks": 1})  # fmt: skip
+    # Nothing seen: every estimate is spurious. No estimate: nothing matched.
+    nothing_seen = _log(true_landmark_positions=positions, seen_true_ids=np.zeros(0, dtype=np.int64), map_means=means)
+    assert map_scores(nothing_seen) == {"landmark_rmse_m": None, "map_precision": 0.0, "map_recall": None,
+                                        "spurious_landmarks": 6, "duplicate_landmarks": 0}
+    no_map = _log(map_means=np.zeros((0, 2)))
+    assert map_scores(no_map) == {"landmark_rmse_m": None, "map_precision": None, "map_recall": 0.0,
+                                  "spurious_landmarks": 0, "duplicate_landmarks": 0}
+    ei, ti, d = match_landmarks(np.zeros((0, 2)), positions)
+    assert ei.size == ti.size == d.size == 0
+    ei, ti, d = match_landmarks(np.array([[3.0, 5.5]]), positions)  # a single estimate is matched
+    assert (ei.tolist(), ti.tolist()) == ([0], [1]) and d.tolist() == pytest.approx([0.5])
+    ei, ti, d = match_landmarks(positions, np.array([[3.0, 5.5]]))  # and a single true landmark
+    assert (ei.tolist(), ti.tolist()) == ([1], [0]) and d.tolist() == pytest.approx([0.5])
+
+
+def test_traced_creations_number_each_decision_once() -> None:
+    # Step 1: one decision, a pair; step 2: three decisions, three pairs; step 3: two
+    # single guesses; step 4: one decision and three landmarks (untraceable).
+    log = _log(
+        det_step=np.array([1, 2, 2, 2, 3, 3, 4]),
+        det_true_id=np.array([10, 11, 12, -1, 10, 11, 12]),
+        det_association=np.full(7, NEW_LANDMARK),
+        created_step=np.array([1, 1, 2, 2, 2, 2, 2, 2, 3, 3, 4, 4, 4]),
+        created_id=np.arange(13),
+    )
+    traced = traced_creations(log)
+    assert sorted(traced) == list(range(10))
+    assert [traced[i][0] for i in range(10)] == [10, 10, 11, 11, 12, 12, -1, -1, 10, 11]
+    creation = [traced[i][1] for i in range(10)]
+    assert creation[0::2][:4] == creation[1::2][:4]  # a pair shares its decision's number
+    assert len(set(creation)) == 6  # six decisions, six numbers
+
+
+def test_landmark_identity_by_votes_is_the_majority_and_landmark_0_has_one() -> None:
+    # Landmark 0 was never traced to a creation; its first vote (11) is the minority.
+    log = _log(det_step=np.array([1, 2, 3]), det_true_id=np.array([11, 10, 10]), det_association=np.array([0, 0, 0]))
+    assert landmark_identities(log) == {0: 10}
+
+
+def test_new_landmark_decisions_count_the_live_landmarks_through_deletions() -> None:
+    # True ids 0 and 1 (0 is an id like any other). Landmark 9 appears at step 1 from no
+    # decision and is never associated: it has no true id. Step 2: 0 and 1 each create a
+    # pair (0, 1) and (2, 3). Step 3: both associated (right); 0 -> NEW while 0, 1 live
+    # (wrong), a pair (4, 5). Step 5: every landmark deleted. Step 6: 0 and 1 -> NEW (right).
+    log = _log(
+        true_landmark_ids=np.array([0, 1, 2]),
+        det_step=np.array([2, 2, 3, 3, 3, 6, 6]),
+        det_true_id=np.array([0, 1, 0, 1, 0, 0, 1]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 0, 3, NEW_LANDMARK, NEW_LANDMARK, NEW_LANDMARK]),
+        created_step=np.array([1, 2, 2, 2, 2, 3, 3]),
+        created_id=np.array([9, 0, 1, 2, 3, 4, 5]),
+        deleted_step=np.full(7, 5),
+        deleted_id=np.array([0, 1, 2, 3, 4, 5, 9]),
+    )
+    assert 9 not in landmark_identities(log)
+    right, age_s = association_decisions(log)
+    np.testing.assert_array_equal(right, [True, True, True, True, False, True, True])
+    # First mapped at step 2 (not at step 1 by landmark 9): ages from there.
+    np.testing.assert_allclose(age_s, [np.nan, np.nan, 0.1, 0.1, 0.1, 0.4, 0.4])
+
+
+def test_a_revisit_needs_at_least_one_step_and_counts_for_landmark_0() -> None:
+    # gap_s 0.01 s rounds to 0 steps, raised to 1: the first detection of true 0 at step 2
+    # is a revisit, the second in that frame is not.
+    assert REVISIT_GAP_S == 3.0
+    log = _log(true_landmark_ids=np.array([0, 1, 2]), det_step=np.array([1, 2, 2]), det_true_id=np.array([0, 0, 0]),
+               det_association=np.array([NEW_LANDMARK, 0, AMBIGUOUS]), created_step=np.array([1, 1]),
+               created_id=np.array([0, 1]))
+    assert revisit_outcomes(log, gap_s=0.01) == pytest.approx({"recognised": 1.0, "misassociated": 0.0,
+                                                               "new_landmark": 0.0, "ambiguous": 0.0,
+                                                               "appearance_rejected": 0.0})
+
+
+def test_collapse_floor_is_one_over_n_exactly_and_none_without_a_particle_count() -> None:
+    # N = 50: 1.005 / 50 is above the floor (some landmark of ~200 still has two values).
+    log = _log(diag_landmark_diversity=np.array([np.nan, 0.5, 1.005 / 50, 0.3, 0.3]))
+    log.meta["particles"] = 50
+    assert score_from_log(log)["collapse_step"] is None
+    log.arrays["diag_landmark_diversity"] = np.array([np.nan, 0.5, 1.0 / 50, 0.3, 0.3])
+    assert score_from_log(log)["collapse_step"] == 2
+    del log.meta["particles"]  # no N, no floor: only the 0.01 threshold
+    assert score_from_log(log)["collapse_step"] is None
+
+
+def test_rms_and_mean_scores_average_over_the_steps_not_the_median() -> None:
+    # Skewed per-step values, so that a median would differ from the mean.
+    cov = np.tile(np.diag([0.01, 0.01, 1e-4]), (5, 1, 1))
+    cov[4, :2, :2] = np.diag([0.07, 0.07])  # spread^2 per step 0.02, 0.02, 0.02, 0.14
+    log = _log(ancestry_depth=np.array([1, 2, 2, 2, 10]), est_pose_cov=cov)
+    log.arrays["est_pose"][1:, 2] = [0.1, 0.1, 0.1, 0.5]
+    r = score_from_log(log)
+    assert r["heading_rmse_rad"] == pytest.approx(np.sqrt((3 * 0.01 + 0.25) / 4))
+    assert r["ancestry_depth_mean_s"] == pytest.approx(4.0 * 0.1)
+    assert r["spread_to_error"] == pytest.approx(np.sqrt(0.05) / 0.1)
+
+
+def test_landmark_errors_leave_out_lost_estimates_and_landmarks_of_no_true_id() -> None:
+    # True 0 creates pair (0, 1) at step 1; landmark 7 appears at step 2 from no decision
+    # (no true id). At 1 s: 0 is 0.3 m off, 1 has no estimate (NaN), 7 is far from all.
+    log = _log(
+        true_landmark_ids=np.array([0, 1, 2]),
+        det_step=np.array([1]), det_true_id=np.array([0]), det_association=np.array([NEW_LANDMARK]),
+        created_step=np.array([1, 1, 2]), created_id=np.array([0, 1, 7]),
+        aged_id=np.array([0, 1, 7]), aged_steps=np.array([10, 10, 10]),
+        aged_xy=np.array([[0.3, 5.0], [np.nan, np.nan], [20.0, 20.0]]),
+    )
+    assert landmark_errors_at_ages(log) == pytest.approx({"landmark_error_1s_m": 0.3, "landmark_error_3s_m": None})
+
+
+def test_pair_right_kept_is_the_share_of_the_resolved_pairs_that_kept_the_right_member() -> None:
+    # Pseudo-ranges 2 and 6 m; the robot is at (1, 0) at step 1 and (2, 0) at step 2.
+    # Step 1: A (true 20, 2 m: near right), B (21, 6.5 m: far right), C (22, 1.5 m: near
+    # right) make pairs (0, 1), (2, 3), (4, 5); step 2: D (23, 2.5 m: near), E (24, 4 m:
+    # equally far from both guesses, near), a spurious edge (no true range) pairs (6, 7),
+    # (8, 9), (10, 11); step 3: a single guess of A (12), no pair. A loses its far member
+    # (right kept; its near one goes later), B its near one (right kept), C its near one
+    # (wrong kept), D both in one update; E stays.
+    positions = np.array([[1.0, 2.0], [1.0, 6.5], [1.0, 1.5], [2.0, 2.5], [2.0, 4.0]])
+    log = _log(
+        true_landmark_ids=np.arange(20, 25), true_landmark_positions=positions, seen_true_ids=np.arange(20, 25),
+        pair_ranges_m=np.array([2.0, 6.0]),
+        det_step=np.array([1, 1, 1, 2, 2, 2, 3]), det_true_id=np.array([20, 21, 22, 23, 24, -1, 20]),
+        det_association=np.full(7, NEW_LANDMARK),
+        created_step=np.repeat([1, 2, 3], [6, 6, 1]), created_id=np.arange(13),
+        deleted_step=np.array([4, 3, 5, 4, 4, 6]), deleted_id=np.array([1, 2, 4, 6, 7, 0]),
+    )
+    out = pair_outcomes(log)
+    assert [(p["outcome"], p["truth"]) for p in out] == [
+        ("right kept", "near"), ("right kept", "far"), ("wrong kept", "near"), ("both", "near"), ("unresolved", "near")]
+    np.testing.assert_allclose([p["true_range_m"] for p in out], [2.0, 6.5, 1.5, 2.5, 4.0])
+    np.testing.assert_allclose([p["resolved_after_s"] for p in out[:4]], [0.3, 0.2, 0.4, 0.2])
+    assert out[4]["resolved_after_s"] is None
+    assert score_from_log(log)["pair_right_kept"] == pytest.approx(2 / 3)
