@@ -115,3 +115,62 @@ def test_measured_odometry_noise_matches_the_scenario() -> None:
     assert np.allclose(errors.mean(axis=0), 0.0, atol=4 * expected / np.sqrt(300))
     assert np.allclose(errors.std(axis=0), expected, rtol=0.2)
     env.close()
+
+
+def test_sub_steps_are_the_fewest_of_at_most_max_substep() -> None:
+    """The module docstring: each control period is split into sub-steps of at most
+    MAX_SUBSTEP_S, as few as that allows (0.07 s is seven, though 0.07 / 0.01 rounds above 7)."""
+    from envs.world import MAX_SUBSTEP_S
+
+    base = builtin_scenario("Hall")
+    for dt_s, n in ((0.1, 10), (0.07, 7), (0.015, 2), (0.01, 1), (0.004, 1)):
+        world = World(base.model_copy(update={"dt_s": dt_s}))
+        assert world.n_substeps == n, dt_s
+        assert world.dt_s / world.n_substeps <= MAX_SUBSTEP_S * (1 + 1e-12)
+
+
+def test_pose_heading_is_wrapped_to_keep_plus_pi() -> None:
+    s = builtin_scenario("Hall")
+    for heading in (np.pi, -np.pi, 3 * np.pi):
+        assert World(s, np.array([3.0, 3.0, heading])).pose[2] == np.pi
+    assert World(s, np.array([3.0, 3.0, 2 * np.pi + 0.5])).pose[2] == pytest.approx(0.5)
+    world = World(s, np.array([3.0, 3.0, np.pi - 0.05]))
+    world.step(0.0, 1.0)  # turns 0.1 rad past +pi: wraps to just above -pi
+    assert world.pose[2] == pytest.approx(-np.pi + 0.05)
+
+
+def test_a_wall_stops_the_robot_without_a_bounce_and_it_slides_along_it() -> None:
+    """Walls are frictionless and inelastic: driven straight into one the robot stops at it
+    (it does not bounce back); driven into it at 45 degrees it slides along it, heading held."""
+    s = builtin_scenario("Hall")
+    walls = s.walls_array
+    x_wall = walls.reshape(-1, 2)[:, 0].min()  # the west wall, x = min
+    r = s.robot.radius_m
+    world = World(s, np.array([x_wall + 0.6, 3.0, np.pi]))
+    touched = [world.step(1.0, 0.0) for _ in range(15)]
+    assert any(touched)
+    gap = world.pose[0] - x_wall
+    assert 0.8 * r < gap < r + 0.02  # against the wall, not bounced off it
+    assert world.pose[1] == pytest.approx(3.0, abs=1e-6) and world.pose[2] == pytest.approx(np.pi)
+    world.step(0.0, 0.0)
+    assert world.pose[0] - x_wall == pytest.approx(gap, abs=0.01)  # at rest: no rebound
+    # 45 degrees into the wall: the wall takes the normal part, the robot keeps sliding north.
+    world = World(s, np.array([x_wall + 0.4, 3.0, 0.75 * np.pi]))
+    ys = []
+    for _ in range(20):
+        world.step(1.0, 0.0)
+        ys.append(world.pose[1])
+    assert world.pose[2] == pytest.approx(0.75 * np.pi, abs=1e-6)  # no spin from the contact
+    slide = np.diff(ys[-10:]).mean() / s.dt_s
+    assert slide == pytest.approx(np.sin(0.25 * np.pi), rel=0.1)  # the tangential part of 1 m/s
+
+
+def test_collision_is_reported_on_contact_only() -> None:
+    s = builtin_scenario("Hall")
+    x_wall = s.walls_array.reshape(-1, 2)[:, 0].min()
+    r = s.robot.radius_m
+    near = World(s, np.array([x_wall + r + 0.015, 3.0, np.pi / 2]))  # 5 mm clear of the wall's 1 cm skin
+    assert not near.in_contact() and not near.step(0.5, 0.0)  # driving along it, never touching
+    world = World(s, np.array([x_wall + r + 0.2, 3.0, np.pi]))
+    hits = [world.step(0.5, 0.0) for _ in range(10)]
+    assert not hits[0] and any(hits)
