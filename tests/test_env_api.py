@@ -504,3 +504,105 @@ def test_gym_make_wraps_render_modes_the_env_lacks(env_id: str, kwargs: dict) ->
         assert len(frames) == 2 and frames[0].ndim == 3
     finally:
         env.close()
+
+
+def test_lighting_gain_is_one_draw_per_frame_floored_and_applied_before_rounding() -> None:
+    """With pixel_std = 0 and no blur, a frame is exactly to_uint8(clean * max(1 + gain_std * z,
+    0.1)), z the episode generator's first normal draw after reset (the docstring's Observation
+    Space); with sensor_noise=False neither gain nor noise."""
+    from gymnasium.utils.seeding import np_random
+
+    from envs.blur import to_uint8
+
+    base = builtin_scenario("Office")
+    noisy = base.model_copy(update={"noise": base.noise.model_copy(update={"gain_std": 0.5, "pixel_std": 0.0})})
+    env = BearingSlamEnv(noisy, motion_blur=False)
+    floored = 0
+    for seed in (0, 1, 2, 26):  # seed 26 draws z < -1.8: a negative gain, floored
+        obs, _ = env.reset(seed=seed)
+        clean = env.strip_without_effects().astype(np.float32)
+        gain = 1.0 + 0.5 * np_random(seed)[0].standard_normal()
+        floored += gain < 0.1
+        np.testing.assert_array_equal(obs["strip"], to_uint8(clean * np.float32(max(gain, 0.1))))
+    assert floored == 1
+    plain = BearingSlamEnv(noisy, motion_blur=False, sensor_noise=False)
+    obs, _ = plain.reset(seed=26)
+    np.testing.assert_array_equal(obs["strip"], plain.strip_without_effects())
+    env.close()
+    plain.close()
+
+
+def test_blur_px_is_zero_without_motion_blur_and_at_reset() -> None:
+    env = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False)
+    _, info = env.reset(seed=0, options={"start_pose": [9.0, 1.5, 0.0]})
+    assert info["blur_px"] == 0.0
+    obs, _, _, _, info = env.step(np.array([0.0, 1.5]))
+    assert info["blur_px"] == 0.0 and np.array_equal(obs["strip"], env.strip_without_effects())
+    env.close()
+    blurred = BearingSlamEnv("Office", sensor_noise=False)
+    _, info = blurred.reset(seed=0, options={"start_pose": [9.0, 1.5, 0.0]})
+    assert info["blur_px"] == 0.0  # at reset the robot is not turning
+    _, _, _, _, info = blurred.step(np.array([0.0, -1.5]))  # a clockwise turn blurs as much
+    assert info["blur_px"] == pytest.approx(1.5 * blurred.scenario.noise.exposure_s * blurred.camera.focal_px, rel=1e-6)
+    blurred.close()
+
+
+def test_reset_with_no_start_pose_uses_the_scenario_start() -> None:
+    env = BearingSlamEnv("Office")
+    start = env.scenario.robot.start_pose
+    for options in (None, {}, {"start_pose": None}):
+        _, info = env.reset(seed=0, options=options)
+        assert np.allclose(info["pose"], start), options
+    _, info = env.reset(seed=0, options={"start_pose": [9, 4, 0]})  # integers are numbers too
+    assert np.array_equal(info["pose"], [9.0, 4.0, 0.0]) and info["pose"].dtype == np.float64
+    env.close()
+
+
+def test_a_route_listing_the_start_first_passes_it_at_reset(tmp_path: Path) -> None:
+    """The schema's docstring: a tour may list the start as its first waypoint; the route
+    progress passes it at reset, so route_index starts at 1."""
+    office = builtin_scenario("Office")
+    tour = office.model_dump()
+    tour["route"]["waypoints"] = [list(office.robot.start_xy_m), *tour["route"]["waypoints"]]
+    env = BearingSlamEnv(parse_scenario(tour, "tour"))
+    _, info = env.reset(seed=0)
+    assert info["route_index"] == 1
+    env.close()
+
+
+def test_odometry_noise_std_uses_the_magnitude_of_backward_and_clockwise_motion() -> None:
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    env.reset(seed=4, options={"start_pose": [15.0, 10.0, 0.0]})
+    n = env.scenario.noise
+    errors = []
+    for _ in range(200):
+        obs, _, _, _, info = env.step(np.array([-0.5, -0.4]))
+        assert not info["collision"]
+        errors.append(obs["odometry"] - info["true_odometry"])
+    expected = np.array([n.speed_prop * 0.5 + n.speed_mps, n.turn_prop * 0.4 + n.turn_radps])
+    assert np.allclose(np.std(errors, axis=0), expected, rtol=0.2)
+    env.close()
+
+
+def test_termination_on_the_last_step_is_not_also_truncation(tmp_path: Path) -> None:
+    """Episode End: the route's end terminates; truncation is only for an episode not
+    otherwise ended, also when the route ends exactly at max_episode_steps."""
+    path = tmp_path / "Short.toml"
+    path.write_text('extends = "Corridor"\nname = "Short"\n[route]\nwaypoints = [[2.0, 1.0]]\n')
+    env = BearingSlamEnv(str(path), motion_blur=False, sensor_noise=False)
+    _, info = env.reset(seed=0)
+    ctrl = RouteController(env.scenario)
+    for steps in range(1, 100):
+        _, _, terminated, truncated, info = env.step(ctrl.action(info["pose"]))
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and 5 < steps < 50
+    env.close()
+    path.write_text(path.read_text().replace('name = "Short"', f'name = "Short"\nmax_episode_steps = {steps}'))
+    env = BearingSlamEnv(str(path), motion_blur=False, sensor_noise=False)
+    _, info = env.reset(seed=0)
+    ctrl = RouteController(env.scenario)
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(ctrl.action(info["pose"]))
+    assert info["step"] == steps == env.scenario.max_episode_steps and terminated and not truncated
+    env.close()
