@@ -509,3 +509,65 @@ def test_the_env_resolves_names_and_files_as_the_command_line_does(tmp_path: Pat
             gym.make("BearingSlam/Custom-v0", scenario=bad)
     with pytest.raises(ScenarioError, match="does not exist"):
         scenario_for(tmp_path / "gone.toml")
+
+
+def test_the_start_needs_radius_wall_and_clearance_from_every_wall(tmp_path: Path) -> None:
+    """The start must be at least radius + WALL_RADIUS_M + CLEARANCE_M (0.15 + 0.01 + 0.02 m)
+    from every wall: 0.1 mm more is accepted, 0.1 mm less names the wall."""
+    data = _office()
+    data["robot"]["start_xy_m"] = [0.1801, 4.0]  # walls[3] is x = 0
+    assert load_scenario(_write(tmp_path, data)).robot.start_xy_m == (0.1801, 4.0)
+    data["robot"]["start_xy_m"] = [0.1799, 4.0]
+    with pytest.raises(ScenarioError, match=r"robot\.start_xy_m: start pose \[0\.1799, 4\.0\] is 0\.180 m from walls\[3\]; "
+                                            r"it must be at least radius \+ 0\.030 = 0\.180 m away"):
+        load_scenario(_write(tmp_path, data))
+
+
+def test_a_waypoint_needs_the_same_clearance_and_a_leg_the_radius_and_wall(tmp_path: Path) -> None:
+    """A waypoint needs radius + WALL_RADIUS_M + CLEARANCE_M (0.18 m) from every wall, a leg
+    only radius + WALL_RADIUS_M (0.16 m)."""
+    data = _office()
+    data["route"]["waypoints"] = [[5.0, 4.0], [5.0, 3.1801]]  # above walls[5], y = 3 from x 3.5 to 8.5
+    assert load_scenario(_write(tmp_path, data)).waypoints_array.shape == (2, 2)
+    data["route"]["waypoints"] = [[5.0, 4.0], [5.0, 3.1799]]
+    with pytest.raises(ScenarioError, match=r"route\.waypoints\[1\]: waypoint \[5\.0, 3\.1799\] lies inside or 0\.180 m "
+                                            r"from walls\[5\]; it must be at least 0\.180 m away"):
+        load_scenario(_write(tmp_path, data))
+    # A leg north through the door x 2.5 .. 3.5 in the y = 5 wall, passing its east jamb (3.5, 5).
+    for x, ok in ((3.5 - 0.1601, True), (3.5 - 0.1599, False)):
+        data["route"]["waypoints"] = [[x, 4.0], [x, 6.0]]
+        if ok:
+            assert load_scenario(_write(tmp_path, data)).waypoints_array[1, 0] == x
+        else:
+            with pytest.raises(ScenarioError, match=r"route\.waypoints\[1\]: the leg to this waypoint passes 0\.160 m from "
+                                                    r"walls\[8\]; the robot needs 0\.160 m"):
+                load_scenario(_write(tmp_path, data))
+
+
+def test_an_arrival_radius_reaching_the_only_waypoint_exactly_is_refused(tmp_path: Path) -> None:
+    """At exactly the arrival radius a waypoint counts as reached (envs.route_progress), so
+    the schema refuses a route whose waypoints all lie within it, also at the radius."""
+    from envs.route_progress import RouteProgress
+
+    data = _office()
+    data["route"]["waypoints"] = [[3.0, 4.0]]  # 2 m east of the start (1, 4)
+    data["route"]["arrival_radius_m"] = 2.0
+    with pytest.raises(ScenarioError, match=r"route\.arrival_radius_m: 2 m reaches every waypoint from the start"):
+        load_scenario(_write(tmp_path, data))
+    progress = RouteProgress(np.array([[3.0, 4.0]]), 2.0)
+    assert progress.update(np.array([1.0, 4.0])) == 1 and progress.done
+    data["route"]["arrival_radius_m"] = 1.999
+    assert load_scenario(_write(tmp_path, data)).route.arrival_radius_m == 1.999
+
+
+def test_geometry_helpers_by_hand() -> None:
+    from scenarios.schema import outside_walls_extent, point_segment_distance
+
+    seg = np.array([[0.0, 0.0, 2.0, 0.0], [1.0, 1.0, 1.0, 3.0]])
+    assert np.allclose(point_segment_distance(np.array([1.0, 0.5]), seg), [0.5, 0.5])
+    assert np.allclose(point_segment_distance(np.array([3.0, 4.0]), seg), [np.hypot(1.0, 4.0), np.hypot(2.0, 1.0)])
+    assert np.allclose(point_segment_distance(np.array([-3.0, 0.0]), seg), [3.0, np.hypot(4.0, 1.0)])
+    # On or outside the walls' bounding box (x 0..2, y 0..3), on either side and axis.
+    for p, out in (([1.0, 1.5], False), ([0.0, 1.5], True), ([2.0, 1.5], True), ([1.0, 0.0], True), ([1.0, 3.0], True),
+                   ([-0.1, 1.5], True), ([1.0, 3.1], True), ([1e-9, 1e-9], False)):
+        assert outside_walls_extent(np.array(p), seg) is out, p
