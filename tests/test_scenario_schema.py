@@ -571,3 +571,110 @@ def test_geometry_helpers_by_hand() -> None:
     for p, out in (([1.0, 1.5], False), ([0.0, 1.5], True), ([2.0, 1.5], True), ([1.0, 0.0], True), ([1.0, 3.0], True),
                    ([-0.1, 1.5], True), ([1.0, 3.1], True), ([1e-9, 1e-9], False)):
         assert outside_walls_extent(np.array(p), seg) is out, p
+
+
+@pytest.mark.parametrize(
+    ("path", "ok", "bad", "rule"),
+    [
+        (("dt_s",), 1.0, 1.0001, "less than or equal to 1"),
+        (("dt_s",), 1e-3, 0.0, "greater than 0"),
+        (("max_episode_steps",), 1, 0, "greater than 0"),
+        (("max_episode_steps",), 200_000, 200_001, "less than or equal to 200000"),
+        (("wall_height_m",), 100.0, 100.5, "less than or equal to 100"),
+        (("robot", "radius_m"), 0.1, 0.0999, "greater than or equal to 0.1"),
+        (("robot", "radius_m"), 2.0, 2.001, "less than or equal to 2"),
+        (("robot", "start_heading_deg"), 360.0, 360.5, "less than or equal to 360"),
+        (("robot", "start_heading_deg"), -360.0, -360.5, "greater than or equal to -360"),
+        (("camera", "max_range_m"), 1000.0, 1000.5, "less than or equal to 1000"),
+        (("texture", "seed"), 0, -1, "greater than or equal to 0"),
+        (("texture", "min_contrast"), 0.5, 0.0, "greater than 0"),
+        (("texture", "grain_amplitude"), 0.0, -0.01, "greater than or equal to 0"),
+        (("texture", "texels_per_m"), 400.0, 400.5, "less than or equal to 400"),
+        (("texture", "floor_gray"), 255.0, 255.5, "less than or equal to 255"),
+        (("texture", "ceiling_gray"), 0.0, -0.5, "greater than or equal to 0"),
+        (("texture", "background_gray"), 255.0, 255.5, "less than or equal to 255"),
+        (("noise", "speed_prop"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "speed_mps"), 5.0, 5.01, "less than or equal to 5"),
+        (("noise", "turn_prop"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "turn_radps"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "pixel_std"), 255.0, 255.5, "less than or equal to 255"),
+        (("noise", "exposure_s"), 0.0, -0.001, "greater than or equal to 0"),
+        (("noise", "gain_std"), 0.5, 0.501, "less than or equal to 0.5"),
+        (("actions", "max_speed_mps"), 5.0, 5.01, "less than or equal to 5"),
+        (("actions", "max_turn_rate_radps"), 10.0, 10.05, "less than or equal to 10"),
+        (("route", "speed_mps"), 0.01, 0.0, "greater than 0"),
+        (("route", "arrival_radius_m"), 0.01, 0.0, "greater than 0"),
+        (("route", "lookahead_m"), 10.0, 10.05, "less than or equal to 10"),
+        (("route", "lookahead_m"), 0.01, 0.0099, "greater than or equal to 0.01"),
+    ],
+    ids=lambda v: ".".join(v) if isinstance(v, tuple) else None,
+)
+def test_each_bound_holds_at_its_value_and_refuses_just_past_it(path: tuple, ok: object, bad: object, rule: str) -> None:
+    """The documented bounds, exactly: the bound itself passes the field's check (the scenario
+    may still fail a geometry check for its own reason), a hair past it names the field."""
+    field = ".".join(path)
+
+    def load(value: object) -> str | None:
+        data = copy.deepcopy(_office())
+        data["texture"]["grain_amplitude"] = min(data["texture"]["grain_amplitude"], 0.1)  # a small min_contrast
+        table = data
+        for key in path[:-1]:
+            table = table[key]
+        table[path[-1]] = value
+        try:
+            parse_scenario(data, "Office.toml")
+        except ScenarioError as err:
+            return str(err)
+        return None
+
+    accepted = load(ok)
+    assert accepted is None or f"{field}: Input should be" not in accepted, accepted
+    assert f"Office.toml: {field}: Input should be {rule}" in (load(bad) or "")
+
+
+@pytest.mark.parametrize(
+    ("changes", "error"),
+    [
+        ({"texture.panel_width_m": [0.5, 0.5]}, None),  # 0 < min <= max
+        ({"texture.panel_width_m": [0.6, 0.5]}, "texture.panel_width_m: need 0 < min <= max"),
+        ({"texture.panel_width_m": [0.04, 1.4]}, None),  # the narrowest panel at exactly 2 texels
+        ({"texture.panel_width_m": [0.039, 1.4]}, "texture.texels_per_m: the narrowest panel must span at least 2 texels"),
+        ({"texture.gray_levels": [0.0, 255.0]}, None),
+        ({"texture.gray_levels": [100.0, 100.0]}, "texture.gray_levels: need 0 <= low < high <= 255"),
+        ({"texture.gray_levels": [0.0, 255.5]}, "texture.gray_levels: need 0 <= low < high <= 255"),
+        ({"texture.gray_levels": [30.0, 105.0], "texture.min_contrast": 25.0}, None),  # exactly 3 * min_contrast
+        ({"texture.gray_levels": [30.0, 104.9], "texture.min_contrast": 25.0}, "texture.min_contrast: 25.0 too large"),
+        ({"texture.grain_amplitude": 6.25, "texture.min_contrast": 25.0}, None),  # exactly min_contrast / 4
+        ({"texture.grain_amplitude": 6.26, "texture.min_contrast": 25.0}, "texture.grain_amplitude: 6.26 must be <= min_contrast / 4"),
+        ({"camera.hfov_deg": 179.9}, None),
+        ({"camera.hfov_deg": 180.0}, "camera.hfov_deg: must lie in (0, 180)"),
+        ({"camera.hfov_deg": 0.0}, "camera.hfov_deg: must lie in (0, 180)"),
+        ({"camera.max_range_m": 0.0201}, None),
+        ({"camera.max_range_m": 0.02}, "camera.max_range_m: must be beyond the renderer's near plane"),
+        ({"camera.width_px": 8192}, None),
+        ({"camera.height_px": 8193}, "camera.height_px: at most 8192 px, got 8193"),
+        ({"camera.height_px": 1}, None),
+        ({"camera.height_px": 0}, "camera.height_px: camera height_px must be an integer >= 1"),
+        ({"camera.mount_height_m": 2.49}, None),
+        ({"noise.exposure_s": 0.1}, None),  # exactly one step
+        ({"noise.exposure_s": 0.1001}, "noise.exposure_s: 0.1001 s is longer than a step"),
+        ({"dt_s": 0.4, "actions.max_turn_rate_radps": 7.85}, None),  # 3.14 rad a step, below pi
+        ({"dt_s": 0.4, "actions.max_turn_rate_radps": 7.854}, "actions.max_turn_rate_radps: 7.854 rad/s turns 3.142 rad"),
+        ({"route.speed_mps": 1.0}, None),  # exactly actions.max_speed_mps
+        ({"route.speed_mps": 1.001}, "route.speed_mps: 1.001 exceeds actions.max_speed_mps = 1.0"),
+    ],
+)
+def test_the_cross_field_rules_hold_at_equality(changes: dict, error: str | None) -> None:
+    data = copy.deepcopy(_office())
+    for dotted, value in changes.items():
+        table = data
+        *sections, key = dotted.split(".")
+        for section in sections:
+            table = table[section]
+        table[key] = value
+    if error is None:
+        parse_scenario(data, "Office.toml")
+    else:
+        with pytest.raises(ScenarioError) as err:
+            parse_scenario(data, "Office.toml")
+        assert f"Office.toml: {error}" in str(err.value)
