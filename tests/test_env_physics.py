@@ -123,7 +123,7 @@ def test_sub_steps_are_the_fewest_of_at_most_max_substep() -> None:
     from envs.world import MAX_SUBSTEP_S
 
     base = builtin_scenario("Hall")
-    for dt_s, n in ((0.1, 10), (0.07, 7), (0.015, 2), (0.01, 1), (0.004, 1)):
+    for dt_s, n in ((0.1, 10), (0.07, 7), (0.015, 2), (0.0101, 2), (0.01, 1), (0.004, 1)):
         world = World(base.model_copy(update={"dt_s": dt_s}))
         assert world.n_substeps == n, dt_s
         assert world.dt_s / world.n_substeps <= MAX_SUBSTEP_S * (1 + 1e-12)
