@@ -171,6 +171,9 @@ def test_collision_is_reported_on_contact_only() -> None:
     r = s.robot.radius_m
     near = World(s, np.array([x_wall + r + 0.015, 3.0, np.pi / 2]))  # 5 mm clear of the wall's 1 cm skin
     assert not near.in_contact() and not near.step(0.5, 0.0)  # driving along it, never touching
-    world = World(s, np.array([x_wall + r + 0.2, 3.0, np.pi]))
-    hits = [world.step(0.5, 0.0) for _ in range(10)]
-    assert not hits[0] and any(hits)
+    # 0.12 m from the wall's skin at 0.05 m a step: the third step is the one that touches it.
+    world = World(s, np.array([x_wall + r + 0.01 + 0.12, 3.0, np.pi]))
+    hits = [world.step(0.5, 0.0) for _ in range(5)]
+    assert hits == [False, False, True, True, True]
+    # Backing off: the step that leaves the wall still touched it at its start; the next does not.
+    assert [world.step(-0.5, 0.0) for _ in range(2)] == [True, False]
