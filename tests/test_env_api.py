@@ -606,3 +606,14 @@ def test_termination_on_the_last_step_is_not_also_truncation(tmp_path: Path) -> 
         _, _, terminated, truncated, info = env.step(ctrl.action(info["pose"]))
     assert info["step"] == steps == env.scenario.max_episode_steps and terminated and not truncated
     env.close()
+
+
+def test_a_collision_ends_the_episode_only_when_asked() -> None:
+    """terminate_on_collision defaults to False: the step is flagged (and costs -1) but the
+    episode goes on."""
+    env = BearingSlamEnv("Corridor", motion_blur=False, sensor_noise=False)
+    env.reset(seed=0, options={"start_pose": [1.0, 1.0, np.pi / 2]})
+    flags = [env.step(np.array([1.0, 0.0]))[1:5] for _ in range(12)]
+    hits = [(reward, terminated) for reward, terminated, _, info in flags if info["collision"]]
+    assert hits and all(h == (-1.0, False) for h in hits)
+    env.close()
