@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 import envs
 from envs import BearingSlamEnv, registered_ids
 from scenarios.route import RouteController
-from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario, parse_scenario
+from scenarios.schema import BUILTIN_DIR, WALL_RADIUS_M, ScenarioError, builtin_scenario, parse_scenario
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -616,4 +616,31 @@ def test_a_collision_ends_the_episode_only_when_asked() -> None:
     flags = [env.step(np.array([1.0, 0.0]))[1:5] for _ in range(12)]
     hits = [(reward, terminated) for reward, terminated, _, info in flags if info["collision"]]
     assert hits and all(h == (-1.0, False) for h in hits)
+    env.close()
+
+
+def test_without_a_lighting_gain_the_noise_is_the_first_draws_of_the_episode_generator() -> None:
+    """gain_std = 0 draws no gain (the same streams as before the gain existed): the reset frame
+    is exactly to_uint8(clean + pixel_std * normals), the normals the seed's generator's first."""
+    from gymnasium.utils.seeding import np_random
+
+    from envs.blur import to_uint8
+
+    env = BearingSlamEnv("Office", motion_blur=False)
+    assert env.scenario.noise.gain_std == 0.0
+    obs, _ = env.reset(seed=5)
+    clean = env.strip_without_effects().astype(np.float32)
+    noise = np_random(5)[0].normal(0.0, env.scenario.noise.pixel_std, size=clean.shape)
+    np.testing.assert_array_equal(obs["strip"], to_uint8((clean + noise).astype(np.float32)))
+    env.close()
+
+
+def test_a_start_pose_exactly_clear_of_a_wall_is_accepted_and_a_non_finite_one_refused() -> None:
+    env = BearingSlamEnv("Office")  # walls[3] is x = 0
+    need = env.scenario.robot.radius_m + WALL_RADIUS_M
+    _, info = env.reset(seed=0, options={"start_pose": [need, 4.0, 0.0]})
+    assert info["pose"][0] == pytest.approx(need)
+    for bad in ([np.nan, 4.0, 0.0], [1.0, np.inf, 0.0], [1.0, 4.0, -np.inf]):
+        with pytest.raises(ValueError, match=r"options\['start_pose'\] must be a finite \(3,\)"):
+            env.reset(seed=0, options={"start_pose": bad})
     env.close()
