@@ -644,3 +644,16 @@ def test_a_start_pose_exactly_clear_of_a_wall_is_accepted_and_a_non_finite_one_r
         with pytest.raises(ValueError, match=r"options\['start_pose'\] must be a finite \(3,\)"):
             env.reset(seed=0, options={"start_pose": bad})
     env.close()
+
+
+def test_the_top_down_view_marks_the_visible_landmarks_in_red() -> None:
+    """render(): visible landmarks in red (the class docstring), from the last step's info."""
+    env = BearingSlamEnv("Office", render_mode="rgb_array", motion_blur=False, sensor_noise=False)
+    try:
+        red = np.array([230, 30, 30])
+        _, info = env.reset(seed=0)
+        assert info["visible_ids"].size > 0
+        frame = env.render()
+        assert np.all(frame == red, axis=2).sum() > 10 * info["visible_ids"].size
+    finally:
+        env.close()
