@@ -657,3 +657,19 @@ def test_the_top_down_view_marks_the_visible_landmarks_in_red() -> None:
         assert np.all(frame == red, axis=2).sum() > 10 * info["visible_ids"].size
     finally:
         env.close()
+
+
+def test_measured_odometry_is_the_true_one_plus_std_times_the_generator_normals() -> None:
+    """Without sensor noise nothing else draws: step k's odometry is exactly float32(true + std *
+    z_k), z_k the seed generator's k-th pair of standard normals, std = prop * |value| + const."""
+    from gymnasium.utils.seeding import np_random
+
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    env.reset(seed=3)
+    n, gen = env.scenario.noise, np_random(3)[0]
+    for action in ([0.5, 0.4], [-0.3, -1.0], [0.0, 0.0]):
+        obs, _, _, _, info = env.step(np.array(action))
+        v, w = info["true_odometry"]
+        std = np.array([n.speed_prop * abs(v) + n.speed_mps, n.turn_prop * abs(w) + n.turn_radps])
+        np.testing.assert_array_equal(obs["odometry"], (info["true_odometry"] + std * gen.standard_normal(2)).astype(np.float32))
+    env.close()
