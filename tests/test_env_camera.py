@@ -227,7 +227,9 @@ def test_contrast_and_polarity_are_the_panels_either_side_of_the_edge() -> None:
     env = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False)
     grain = env.scenario.texture.grain_amplitude
     checked = signed = 0
-    for pose in ([1.0, 4.0, 0.0], [6.0, 4.0, -np.pi / 2], [9.0, 7.0, 2.5], [3.0, 6.5, -1.0], [10.5, 2.0, 1.8]):
+    # Poses down the corridor, into the rooms, and 0.5-0.8 m from a wall (probe rays under 1 m).
+    for pose in ([1.0, 4.0, 0.0], [6.0, 4.0, -np.pi / 2], [9.0, 7.0, 2.5], [3.0, 6.5, -1.0], [10.5, 2.0, 1.8],
+                 [1.5, 4.5, np.pi / 2], [5.2, 4.2, -np.pi / 2], [11.2, 1.0, 0.3]):
         obs, info = env.reset(seed=0, options={"start_pose": pose})
         row = obs["strip"][env.camera.height_px // 2].astype(np.float64)
         assert np.all(info["visible_contrast"] >= 0.0)
