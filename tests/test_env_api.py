@@ -673,3 +673,23 @@ def test_measured_odometry_is_the_true_one_plus_std_times_the_generator_normals(
         std = np.array([n.speed_prop * abs(v) + n.speed_mps, n.turn_prop * abs(w) + n.turn_radps])
         np.testing.assert_array_equal(obs["odometry"], (info["true_odometry"] + std * gen.standard_normal(2)).astype(np.float32))
     env.close()
+
+
+def test_the_action_box_is_symmetric_about_zero() -> None:
+    """Action Space: Box([-v_max, -omega_max], [v_max, omega_max]) from the scenario's [actions]."""
+    env = BearingSlamEnv("Office")
+    a = env.scenario.actions
+    assert env.action_space.low.tolist() == [-a.max_speed_mps, -a.max_turn_rate_radps]
+    assert env.action_space.high.tolist() == [a.max_speed_mps, a.max_turn_rate_radps]
+    env.close()
+
+
+def test_reset_info_reports_no_collision_and_zero_odometry_and_integer_actions_are_numbers() -> None:
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    obs, info = env.reset(seed=0)
+    assert info["collision"] is False and info["step"] == 0
+    assert info["true_odometry"].shape == (2,) and np.array_equal(info["true_odometry"], [0.0, 0.0])
+    assert np.array_equal(obs["odometry"], np.zeros(2, dtype=np.float32))
+    _, _, _, _, info = env.step(np.array([1, 0]))  # an integer action is numeric too
+    assert info["true_odometry"][0] == pytest.approx(1.0, abs=1e-6)
+    env.close()
