@@ -8,7 +8,7 @@ import pytest
 
 from envs.camera import CameraModel
 from filter.vision import FrontEnd, FrontEndConfig
-from filter.vision.edges import detect_edges, ramp_bumps, ramp_runs
+from filter.vision.edges import _subpixel_offsets, detect_edges, gaussian_kernel, ramp_bumps, ramp_runs, row_profile
 
 CAMERA = CameraModel()  # 320 x 32
 SUPERSAMPLE = 200
@@ -358,3 +358,200 @@ def test_merge_ramps_takes_a_gentle_shading_for_no_edge():
         strip = noisy(shaded + 50 * (x >= 160.3))
         np.testing.assert_array_equal(FrontEnd(CAMERA, MERGING).process(strip).column_px,
                                       FrontEnd(CAMERA).process(strip).column_px)
+
+
+# --- Mutation-testing additions: behaviour the docstrings state that nothing above pinned.
+
+
+def test_gaussian_kernel_reaches_three_sigma_and_is_normalised():
+    for sigma in (0.5, 0.7, 1.0, 2.0):
+        k = gaussian_kernel(sigma)
+        half = (k.size - 1) // 2
+        assert k.size % 2 == 1 and half - 1 < 3.0 * sigma <= half, (sigma, k.size)
+        x = np.arange(-half, half + 1)
+        want = np.exp(-0.5 * (x / sigma) ** 2)
+        np.testing.assert_allclose(k, want / want.sum(), rtol=1e-12)
+    np.testing.assert_array_equal(gaussian_kernel(0.0), [1.0])
+
+
+def test_no_smoothing_fits_the_parabola_to_the_raw_magnitudes():
+    """``smoothing_sigma_px = 0``: the gradient is the plain difference. A sharp step's
+    neighbours are 0 (not positive), so the parabola goes through the magnitudes: a step
+    at 200.25 gives samples 120 and 40 at columns 200 and 201, vertex 200.1."""
+    cfg = FrontEndConfig(smoothing_sigma_px=0.0)
+    d = FrontEnd(CAMERA, cfg).process(render([40.0, 100.5, 200.25], [60, 160, 40, 200]))
+    np.testing.assert_allclose(d.column_px, [40.0, 100.5, 200.1], atol=1e-12)
+    np.testing.assert_allclose(d.contrast, [100, 120, 160], atol=1e-12)
+    np.testing.assert_array_equal(d.polarity, [1, -1, 1])
+
+
+def test_a_flat_topped_peak_gives_one_candidate_its_leftmost_sample():
+    # Smoothed, a step at 100.5 gives two equal samples (100, 101): one edge, at 100.5.
+    d = FrontEnd(CAMERA).process(render([100.5], [60, 160]))
+    np.testing.assert_allclose(d.column_px, [100.5], atol=1e-12)
+    # Unsmoothed, a 3-pixel ramp gives three equal samples 100..102: one candidate, the
+    # leftmost, whose offset is clipped to +0.5.
+    row = np.full(CAMERA.width_px, 60, np.uint8)
+    row[100:] = [90, 120, 150] + [150] * (CAMERA.width_px - 103)
+    d = FrontEnd(CAMERA, FrontEndConfig(smoothing_sigma_px=0.0)).process(np.repeat(row[None], 32, axis=0))
+    np.testing.assert_allclose(d.column_px, [100.5], atol=1e-12)
+
+
+def test_subpixel_offsets_are_exact_for_a_gaussian_peak_and_clipped():
+    d = np.array([-0.4, -0.1, 0.0, 0.23, 0.45])
+    s = 1.3
+    left, peak, right = (np.exp(-0.5 * ((x - d) / s) ** 2) for x in (-1.0, 0.0, 1.0))
+    np.testing.assert_allclose(_subpixel_offsets(left, peak, right), d, atol=1e-12)
+    # A non-positive neighbour: the parabola through the magnitudes, vertex 0.1.
+    np.testing.assert_allclose(_subpixel_offsets(np.array([0.0]), np.array([120.0]), np.array([40.0])), [0.1])
+    # Vertices beyond a sample are clipped to +-0.5; a flat triple gives the centre.
+    got = _subpixel_offsets(np.array([0.1, 3.0, 2.0]), np.array([1.0, 1.0, 2.0]), np.array([3.0, 0.1, 2.0]))
+    np.testing.assert_array_equal(got, [0.5, -0.5, 0.0])
+
+
+def test_nms_radius_merges_closer_edges_into_the_stronger():
+    # Strong (100 gray) and weak (40 gray) steps 3 px apart, the strong one left, then right.
+    strip = render([100.0, 103.0, 200.0, 203.0], [40, 140, 180, 140, 40])
+    for radius, want in ((1, [100, 103, 200, 203]), (2, [100, 103, 200, 203]), (3, [100, 203])):
+        d = FrontEnd(CAMERA, FrontEndConfig(nms_radius_px=radius)).process(strip)
+        np.testing.assert_allclose(d.column_px, want, atol=0.05)
+
+
+def test_contrast_is_the_full_height_of_a_two_pixel_ramp_and_the_threshold_is_inclusive():
+    # Blurred over 2 px (= 2 * contrast_reach_px): p[i + 1] - p[i - 2] is the whole step.
+    d = FrontEnd(CAMERA).process(render([100.0, 200.0], [40, 120, 20], ramp_px=2.0))
+    np.testing.assert_allclose(d.contrast, [80, 100], atol=1e-12)
+    # Exactly min_contrast_gray is kept, one gray level less is dropped.
+    strip = render([100.0, 200.0], [100, 112, 123])
+    d = FrontEnd(CAMERA, FrontEndConfig(min_contrast_gray=12.0)).process(strip)
+    np.testing.assert_allclose(d.column_px, [100.0], atol=1e-9)
+
+
+def test_row_profile_refuses_an_unknown_mode():
+    with pytest.raises(ValueError, match="row_combine must be one of"):
+        row_profile(np.zeros((4, 8), np.uint8), "max")
+
+
+def test_merge_ramps_on_a_strip_without_candidates_or_with_one():
+    flat = np.full((32, 320), 90, np.uint8)
+    assert len(FrontEnd(CAMERA, MERGING).process(flat)) == 0
+    one = FrontEnd(CAMERA, MERGING).process(render([150.0], [60, 160]))
+    np.testing.assert_allclose(one.column_px, [150.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("levels", [[40, 160, 50], [200, 80, 190]])
+def test_merge_ramps_measures_a_noise_free_blurred_step_of_one_peak_on_its_bump(levels):
+    """Without grain a 12 px ramp gives one gradient peak (a lone candidate, a run of one)
+    whose bump is wide: measured by the bump's moment and height, either polarity."""
+    strip = render([100.3, 220.6], levels, ramp_px=12.0)
+    d = FrontEnd(CAMERA, MERGING).process(strip)
+    np.testing.assert_allclose(d.column_px, [100.3, 220.6], atol=0.1)
+    np.testing.assert_allclose(d.contrast, np.abs(np.diff(levels)), atol=1.0)
+    assert len(FrontEnd(CAMERA).process(strip)) > 2  # unmerged: reported several times
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ramp_runs_floor_conditions_are_inclusive_and_of_one_sign(sign):
+    """Peaks 10 and 5 at floor 0.5: the smaller is exactly the floor share of the larger;
+    the gradient between them may fall to, not below, the floor share of the smaller."""
+    for valley, joined in ((2.5, True), (2.0, False), (1.0, False)):
+        grad = sign * np.array([0.0, 10.0, valley, 5.0, 0.0])
+        first, last = ramp_runs(grad, np.array([1, 3]), floor=0.5, max_width=40)
+        np.testing.assert_array_equal(last, [3] if joined else [1, 3])
+    # floor 0.25: a valley of 2 is above a quarter of the smaller peak, though not of the larger.
+    first, last = ramp_runs(sign * np.array([0.0, 10.0, 2.0, 5.0, 0.0]), np.array([1, 3]), floor=0.25, max_width=40)
+    np.testing.assert_array_equal([first, last], [[1], [3]])
+    # Peaks of opposite signs never join, even where the sign flips right at the second.
+    first, last = ramp_runs(sign * np.array([0.0, 10.0, 5.0, -10.0, 0.0]), np.array([1, 3]), floor=0.25, max_width=40)
+    np.testing.assert_array_equal(first, [1, 3])
+
+
+def test_ramp_runs_a_run_exactly_max_width_long_stays_one():
+    grad = np.zeros(30)
+    grad[3:8] = [2.0, 5.0, 4.0, 5.0, 2.0]
+    first, last = ramp_runs(grad, np.array([4, 6]), floor=0.6, max_width=2)
+    np.testing.assert_array_equal([first, last], [[4], [6]])
+
+
+def test_ramp_bumps_lone_peaks_at_the_end_of_a_six_sample_bump_are_blurred_steps():
+    """A bump of 6 samples (> SHARP_BUMP_SAMPLES) is a blurred step wherever its peak is;
+    one of 5 is a sharp step."""
+    for samples, wide in (([10.0, 9.0, 8.0, 7.0, 6.0, 5.0], True), ([5.0, 6.0, 7.0, 8.0, 9.0, 10.0], True),
+                          ([10.0, 9.0, 8.0, 7.0, 6.0], False), ([6.0, 7.0, 8.0, 9.0, 10.0], False)):
+        for sign in (1.0, -1.0):
+            grad = np.zeros(30)
+            grad[10 : 10 + len(samples)] = sign * np.array(samples)
+            peak = np.array([10 + int(np.argmax(samples))])
+            p, w, start, end, centroid = ramp_bumps(grad, peak, peak, max_width=40)
+            assert w[0] == wide, (samples, sign)
+            if wide:
+                np.testing.assert_array_equal([start[0], end[0]], [10, 15])
+                np.testing.assert_allclose(centroid[0], np.sum(np.arange(10, 16) * samples) / np.sum(samples))
+            else:
+                assert start[0] == end[0] == p[0] == peak[0] and np.isnan(centroid[0])
+    # A bump spanning exactly max_width (first to last sample) is still a blurred step.
+    grad = np.zeros(30)
+    grad[10:16] = [10.0, 9.0, 8.0, 7.0, 6.0, 5.0]
+    for max_width, wide in ((5, True), (4, False)):
+        assert ramp_bumps(grad, np.array([10]), np.array([10]), max_width=max_width)[1][0] == wide
+
+
+def test_ramp_bumps_the_run_samples_are_its_bump_and_the_highest_peak_may_be_the_last():
+    # Two peaks joined across a valley below the tail cut: the run's samples are still its
+    # bump (7 samples: blurred), and its highest |grad| is its last peak.
+    grad = np.zeros(30)
+    grad[10:17] = [2.0, 5.0, 9.0, 0.8, 10.0, 5.0, 2.0]
+    first, last = ramp_runs(grad, np.array([12, 14]), floor=0.05, max_width=40)
+    np.testing.assert_array_equal([first, last], [[12], [14]])
+    peak, wide, start, end, centroid = ramp_bumps(grad, first, last, max_width=40)
+    np.testing.assert_array_equal([peak[0], wide[0], start[0], end[0]], [14, True, 10, 16])
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ramp_bumps_of_neighbouring_runs_stop_short_of_the_valley_and_of_the_cut(sign):
+    """Two same-sign blurred bumps (peaks 10) with a valley of 2 between them (above the
+    tail cut, 1): neither takes the valley sample; a tail sample exactly at the cut stays out."""
+    grad = np.zeros(40)
+    grad[4:16] = [1.0, 2.0, 4.0, 6.0, 8.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.5]
+    grad[16] = 2.0  # the valley
+    grad[17:29] = [2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 8.0, 6.0, 4.0, 2.0, 1.0]
+    grad *= sign
+    first = last = np.array([9, 23])
+    peak, wide, start, end, centroid = ramp_bumps(grad, first, last, max_width=40)
+    np.testing.assert_array_equal(wide, [True, True])
+    np.testing.assert_array_equal(start, [5, 17])
+    np.testing.assert_array_equal(end, [15, 27])
+
+
+def test_documented_defaults():
+    """The README's figures are measured with these (FrontEndConfig, edges docstrings)."""
+    assert FrontEndConfig() == FrontEndConfig(
+        min_contrast_gray=12.0, smoothing_sigma_px=0.7, nms_radius_px=1, contrast_reach_px=1, row_combine="mean",
+        column_sigma_px=0.5, merge_ramps=False, ramp_floor=0.25, max_ramp_px=40, template_width_px=9,
+    )
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        FrontEndConfig().min_contrast_gray = 5.0  # override with dataclasses.replace
+
+
+@pytest.mark.parametrize(
+    "field, ok, bad",
+    [
+        ("nms_radius_px", 8192, 8193),  # integers in [1, MAX_PX]
+        ("max_ramp_px", 8192, 8193),
+        ("smoothing_sigma_px", 0.0, -1e-9),  # [0, MAX_PX]
+        ("smoothing_sigma_px", 8192.0, 8192.5),
+        ("ramp_floor", 1.0, 1.005),  # (0, 1]
+        ("ramp_floor", 1e-9, 0.0),
+    ],
+)
+def test_config_range_ends_are_accepted(field, ok, bad):
+    assert getattr(FrontEndConfig(**{field: ok}), field) == ok
+    with pytest.raises(ValueError, match=field):
+        FrontEndConfig(**{field: bad})
+
+
+def test_a_strip_with_one_non_finite_value_is_refused():
+    strip = np.full((32, 320), 50.0)
+    strip[5, 7] = np.inf
+    with pytest.raises(ValueError, match="NaN or inf"):
+        FrontEnd(CAMERA).process(strip)

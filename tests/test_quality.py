@@ -134,3 +134,48 @@ def test_values_whose_moments_overflow_raise_instead_of_returning_nan(level):
     with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="values too large"):
         uiqi(a[0], a[0])
     assert uiqi_pairs(a / level * 1e100, a / level * 1e100)[0] == pytest.approx(1.0)  # large but representable
+
+
+def test_constant_is_decided_far_below_one_gray_level():
+    """A variance sum within 1e-10 of the squared levels counts as none (a 1e-3 gray level
+    wobble of one pixel: still the constant, S = 1); one pixel one gray level off is
+    structure (variance ~1e-4 on a 32 x 320 strip: S = 0 against the constant)."""
+    c = np.full((32, 320), 200.0)
+    wobble, step = c.copy(), c.copy()
+    wobble[3, 7] += 1e-3
+    step[3, 7] += 1.0
+    assert uiqi(c, wobble) == pytest.approx(1.0, abs=1e-9)
+    assert uiqi(c, step) == 0.0
+
+
+def test_scalar_index_any_ndim_and_size():
+    rng = np.random.default_rng(9)
+    a = rng.uniform(0, 255, size=(3, 5))  # odd pixel count
+    b = a + rng.normal(0, 20, size=a.shape)
+    assert uiqi(a, b) == pytest.approx(_direct_q(a, b), rel=1e-12)
+    assert uiqi(np.array([5.0]), np.array([5.0])) == 1.0  # a single pixel
+    # Halves that differ: the index is over the whole image, not its first half.
+    c = a.ravel()[:14].reshape(2, 7)
+    d = c.copy()
+    d[1] = 0.5 * d[1] + 60.0
+    assert uiqi(c, d) == pytest.approx(_direct_q(c, d), rel=1e-12)
+
+
+def test_scalar_bad_input_names_the_scalar_function():
+    with pytest.raises(ValueError, match=r"^uiqi: shapes differ"):
+        uiqi(np.zeros((2, 3)), np.zeros((3, 2)))  # same size, other shape
+    with pytest.raises(ValueError, match=r"^uiqi: images must have at least one pixel"):
+        uiqi(np.zeros(0), np.zeros(0))
+
+
+@pytest.mark.parametrize(
+    "a, b, match",
+    [
+        (np.zeros((2, 3, 4)), np.zeros((3, 4)), r"\(K, H, T\)"),  # only one not 3-D
+        (np.zeros((3, 4)), np.zeros((2, 3, 4)), r"\(K, H, T\)"),
+        (np.zeros((1, 2, 0)), np.zeros((1, 2, 0)), "at least one pixel"),
+    ],
+)
+def test_pairs_bad_input_either_side(a, b, match):
+    with pytest.raises(ValueError, match=match):
+        uiqi_pairs(a, b)
