@@ -377,23 +377,27 @@ def test_gaussian_kernel_reaches_three_sigma_and_is_normalised():
 def test_no_smoothing_fits_the_parabola_to_the_raw_magnitudes():
     """``smoothing_sigma_px = 0``: the gradient is the plain difference. A sharp step's
     neighbours are 0 (not positive), so the parabola goes through the magnitudes: a step
-    at 200.25 gives samples 120 and 40 at columns 200 and 201, vertex 200.1."""
+    at 200.25 gives samples 120 and 40 at columns 200 and 201, vertex 200.1; one at 260.75
+    gives 40 and 120 at 260 and 261, a right neighbour of 0, vertex 260.9."""
     cfg = FrontEndConfig(smoothing_sigma_px=0.0)
-    d = FrontEnd(CAMERA, cfg).process(render([40.0, 100.5, 200.25], [60, 160, 40, 200]))
-    np.testing.assert_allclose(d.column_px, [40.0, 100.5, 200.1], atol=1e-12)
-    np.testing.assert_allclose(d.contrast, [100, 120, 160], atol=1e-12)
-    np.testing.assert_array_equal(d.polarity, [1, -1, 1])
+    d = FrontEnd(CAMERA, cfg).process(render([40.0, 100.5, 200.25, 260.75], [60, 160, 40, 200, 40]))
+    assert len(d) == 4
+    np.testing.assert_allclose(d.column_px, [40.0, 100.5, 200.1, 260.9], atol=1e-12)
+    np.testing.assert_allclose(d.contrast, [100, 120, 160, 160], atol=1e-12)
+    np.testing.assert_array_equal(d.polarity, [1, -1, 1, -1])
 
 
 def test_a_flat_topped_peak_gives_one_candidate_its_leftmost_sample():
     # Smoothed, a step at 100.5 gives two equal samples (100, 101): one edge, at 100.5.
     d = FrontEnd(CAMERA).process(render([100.5], [60, 160]))
+    assert len(d) == 1
     np.testing.assert_allclose(d.column_px, [100.5], atol=1e-12)
     # Unsmoothed, a 3-pixel ramp gives three equal samples 100..102: one candidate, the
     # leftmost, whose offset is clipped to +0.5.
     row = np.full(CAMERA.width_px, 60, np.uint8)
     row[100:] = [90, 120, 150] + [150] * (CAMERA.width_px - 103)
     d = FrontEnd(CAMERA, FrontEndConfig(smoothing_sigma_px=0.0)).process(np.repeat(row[None], 32, axis=0))
+    assert len(d) == 1
     np.testing.assert_allclose(d.column_px, [100.5], atol=1e-12)
 
 
@@ -402,6 +406,10 @@ def test_subpixel_offsets_are_exact_for_a_gaussian_peak_and_clipped():
     s = 1.3
     left, peak, right = (np.exp(-0.5 * ((x - d) / s) ** 2) for x in (-1.0, 0.0, 1.0))
     np.testing.assert_allclose(_subpixel_offsets(left, peak, right), d, atol=1e-12)
+    # Still the logarithm's fit where a neighbour is tiny but positive (here ~3.5e-7).
+    left, peak, right = (np.exp(-0.5 * ((x - 0.2) / 0.22) ** 2) for x in (-1.0, 0.0, 1.0))
+    assert 0.0 < left < 1e-6
+    np.testing.assert_allclose(_subpixel_offsets(np.array([left]), np.array([peak]), np.array([right])), [0.2], atol=1e-12)
     # A non-positive neighbour: the parabola through the magnitudes, vertex 0.1.
     np.testing.assert_allclose(_subpixel_offsets(np.array([0.0]), np.array([120.0]), np.array([40.0])), [0.1])
     # Vertices beyond a sample are clipped to +-0.5; a flat triple gives the centre.
@@ -414,6 +422,7 @@ def test_nms_radius_merges_closer_edges_into_the_stronger():
     strip = render([100.0, 103.0, 200.0, 203.0], [40, 140, 180, 140, 40])
     for radius, want in ((1, [100, 103, 200, 203]), (2, [100, 103, 200, 203]), (3, [100, 203])):
         d = FrontEnd(CAMERA, FrontEndConfig(nms_radius_px=radius)).process(strip)
+        assert len(d) == len(want)
         np.testing.assert_allclose(d.column_px, want, atol=0.05)
 
 
@@ -421,9 +430,17 @@ def test_contrast_is_the_full_height_of_a_two_pixel_ramp_and_the_threshold_is_in
     # Blurred over 2 px (= 2 * contrast_reach_px): p[i + 1] - p[i - 2] is the whole step.
     d = FrontEnd(CAMERA).process(render([100.0, 200.0], [40, 120, 20], ramp_px=2.0))
     np.testing.assert_allclose(d.contrast, [80, 100], atol=1e-12)
+    # Over 4 px (pixels 98..101 at 1/8, 3/8, 5/8, 7/8 of the step, peak at 100) the height
+    # across reach 1 is p[101] - p[98] = 3/4 of it; reach 2 takes it all.
+    strip = render([100.0], [40, 120], ramp_px=4.0)
+    for reach, want in ((1, 60), (2, 80)):
+        d = FrontEnd(CAMERA, FrontEndConfig(contrast_reach_px=reach)).process(strip)
+        np.testing.assert_allclose(d.column_px, [100.0], atol=1e-9)
+        np.testing.assert_allclose(d.contrast, [want], atol=1e-12)
     # Exactly min_contrast_gray is kept, one gray level less is dropped.
     strip = render([100.0, 200.0], [100, 112, 123])
     d = FrontEnd(CAMERA, FrontEndConfig(min_contrast_gray=12.0)).process(strip)
+    assert len(d) == 1
     np.testing.assert_allclose(d.column_px, [100.0], atol=1e-9)
 
 
@@ -436,6 +453,7 @@ def test_merge_ramps_on_a_strip_without_candidates_or_with_one():
     flat = np.full((32, 320), 90, np.uint8)
     assert len(FrontEnd(CAMERA, MERGING).process(flat)) == 0
     one = FrontEnd(CAMERA, MERGING).process(render([150.0], [60, 160]))
+    assert len(one) == 1
     np.testing.assert_allclose(one.column_px, [150.0], atol=1e-9)
 
 
@@ -445,6 +463,7 @@ def test_merge_ramps_measures_a_noise_free_blurred_step_of_one_peak_on_its_bump(
     whose bump is wide: measured by the bump's moment and height, either polarity."""
     strip = render([100.3, 220.6], levels, ramp_px=12.0)
     d = FrontEnd(CAMERA, MERGING).process(strip)
+    assert len(d) == 2
     np.testing.assert_allclose(d.column_px, [100.3, 220.6], atol=0.1)
     np.testing.assert_allclose(d.contrast, np.abs(np.diff(levels)), atol=1.0)
     assert len(FrontEnd(CAMERA).process(strip)) > 2  # unmerged: reported several times
@@ -555,3 +574,15 @@ def test_a_strip_with_one_non_finite_value_is_refused():
     strip[5, 7] = np.inf
     with pytest.raises(ValueError, match="NaN or inf"):
         FrontEnd(CAMERA).process(strip)
+
+
+def test_ramp_bumps_reach_the_samples_next_to_the_image_borders():
+    """Only samples 0 and W are the borders: a bump may take samples 1 and W - 1."""
+    grad = np.zeros(30)  # W = 29
+    grad[1:8] = [5.0, 6.0, 8.0, 10.0, 8.0, 6.0, 5.0]
+    grad[22:29] = [-5.0, -6.0, -8.0, -10.0, -8.0, -6.0, -5.0]
+    first = last = np.array([4, 25])
+    peak, wide, start, end, centroid = ramp_bumps(grad, first, last, max_width=40)
+    np.testing.assert_array_equal(wide, [True, True])
+    np.testing.assert_array_equal([start, end], [[1, 22], [7, 28]])
+    np.testing.assert_allclose(centroid, [4.0, 25.0], atol=1e-12)
