@@ -410,6 +410,7 @@ def test_subpixel_offsets_are_exact_for_a_gaussian_peak_and_clipped():
     left, peak, right = (np.exp(-0.5 * ((x - 0.2) / 0.22) ** 2) for x in (-1.0, 0.0, 1.0))
     assert 0.0 < left < 1e-6
     np.testing.assert_allclose(_subpixel_offsets(np.array([left]), np.array([peak]), np.array([right])), [0.2], atol=1e-12)
+    np.testing.assert_allclose(_subpixel_offsets(np.array([right]), np.array([peak]), np.array([left])), [-0.2], atol=1e-12)
     # A non-positive neighbour: the parabola through the magnitudes, vertex 0.1.
     np.testing.assert_allclose(_subpixel_offsets(np.array([0.0]), np.array([120.0]), np.array([40.0])), [0.1])
     # Vertices beyond a sample are clipped to +-0.5; a flat triple gives the centre.
