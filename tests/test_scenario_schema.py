@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import re
 import sys
 from pathlib import Path
 
@@ -12,9 +14,11 @@ import pytest
 from scenarios.schema import (
     BUILTIN_DIR,
     BUILTIN_NAMES,
+    CLEARANCE_M,
     SCENARIO_NAMES,
     VARIANT_NAMES,
     VARIANTS_DIR,
+    WALL_RADIUS_M,
     Scenario,
     ScenarioError,
     builtin_scenario,
@@ -112,10 +116,13 @@ def _mutations() -> list[tuple[str, object, str]]:
         ("zero-length wall", set_(("walls", 3), [1.0, 1.0, 1.0, 1.0]), "Office.toml: walls[3]: zero-length wall"),
         ("missing section", drop(("robot",)), "Office.toml: robot: missing required field"),
         ("missing field", drop(("dt_s",)), "Office.toml: dt_s: missing required field"),
-        ("mistyped field", set_(("robot", "radius_m"), "big"), "Office.toml: robot.radius_m: Input should be a valid number"),
-        ("mistyped int", set_(("max_episode_steps",), 10.5), "Office.toml: max_episode_steps:"),
+        ("mistyped field", set_(("robot", "radius_m"), "big"), "Office.toml: robot.radius_m: Input should be a valid number, got str 'big'"),
+        ("mistyped int", set_(("max_episode_steps",), 10.5),
+         "Office.toml: max_episode_steps: Input should be a valid integer, got float 10.5"),
         ("short wall", set_(("walls", 0), [0.0, 0.0, 12.0]), "Office.toml: walls[0][3]: missing required field"),
         ("unknown field", set_(("texture", "bogus"), 1), "Office.toml: texture.bogus: unknown field"),
+        ("empty name", set_(("name",), ""), "Office.toml: name: String should have at least 1 character"),
+        ("no walls", set_(("walls",), []), "Office.toml: walls: no walls given"),
         ("start inside wall", set_(("robot", "start_xy_m"), [6.0, 1.0]), "Office.toml: robot.start_xy_m: start pose [6.0, 1.0] is 0.000 m from walls[10]"),
         ("start too close", set_(("robot", "start_xy_m"), [0.1, 4.0]), "Office.toml: robot.start_xy_m: start pose [0.1, 4.0] is 0.100 m from walls[3]"),
         ("start outside", set_(("robot", "start_xy_m"), [20.0, 4.0]), "Office.toml: robot.start_xy_m: start [20.0, 4.0] lies outside"),
@@ -145,6 +152,16 @@ def _mutations() -> list[tuple[str, object, str]]:
          "Office.toml: walls[12]: lies on the same line as walls[1] and overlaps it by 8.000 m"),
         ("collinear overlapping wall", lambda d: d["walls"].append([5.0, 0.0, 2.0, 0.0]),
          "Office.toml: walls[12]: lies on the same line as walls[0] and overlaps it by 3.000 m"),
+        ("duplicate of the last wall", lambda d: d["walls"].append(list(d["walls"][11])),
+         "Office.toml: walls[12]: lies on the same line as walls[11] and overlaps it by 3.000 m"),
+        ("overlapping slanted walls", lambda d: d["walls"].extend([[10.5, 6.5, 11.5, 7.5], [11.0, 7.0, 11.8, 7.8]]),
+         "Office.toml: walls[13]: lies on the same line as walls[12] and overlaps it by 0.707 m"),
+        # Two overlapping pairs: the one with the smaller later wall is named, whatever the
+        # earlier wall's index or the overlap's length.
+        ("two overlaps, the earlier of a later wall first", lambda d: d["walls"].extend([list(d["walls"][5]), list(d["walls"][1])]),
+         "Office.toml: walls[12]: lies on the same line as walls[5] and overlaps it by 5.000 m"),
+        ("two overlaps, the longer first", lambda d: d["walls"].extend([list(d["walls"][1]), list(d["walls"][5])]),
+         "Office.toml: walls[12]: lies on the same line as walls[1] and overlaps it by 8.000 m"),
         ("missing outer wall", drop(("walls", 3)),
          "Office.toml: robot.start_xy_m: start [1.0, 4.0] is not enclosed by the walls"),
         ("waypoint outside the walls", set_(("route", "waypoints"), [[3.0, 4.0], [20.0, 4.0]]),
@@ -324,10 +341,62 @@ def test_what_the_bounds_refuse_would_stall_the_route(field: str, value: float) 
     assert controller.waypoint_index >= 2
 
 
-def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("replaced", "walls"),
+    [
+        (slice(0, 1), [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 12.0, 0.0]]),  # the south wall in two
+        (slice(12, 12), [[12.0, 1.0, 11.5, 1.5]]),  # a slanted stub off the east wall, one end on its line
+    ],
+    ids=["end to end on one line", "one end on another's line"],
+)
+def test_walls_meeting_end_to_end_on_one_line_are_accepted(tmp_path: Path, replaced: slice, walls: list) -> None:
     data = _office()
-    data["walls"][0:1] = [[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 12.0, 0.0]]  # the south wall in two
+    data["walls"][replaced] = walls
     assert load_scenario(_write(tmp_path, data)).walls_array.shape[0] == 13
+
+
+@pytest.mark.parametrize(("shift_m", "problem"), [
+    (1e6 - 12.0, None),  # the east wall at x = +1e6 m exactly
+    (1e6 - 11.5, "walls[0]: coordinate 1000000.500 m is beyond +-1e+06 m"),
+    (-1e6, None),  # the west wall at x = -1e6 m exactly
+    (-1e6 - 0.5, "walls[0]: coordinate -1000000.500 m is beyond +-1e+06 m"),
+])
+def test_wall_coordinates_hold_at_one_million_metres_either_way(shift_m: float, problem: str | None) -> None:
+    """Office moved east or west along x: its walls may reach +-MAX_COORDINATE_M, not past it."""
+    data = _office()
+    data["walls"] = [[x0 + shift_m, y0, x1 + shift_m, y1] for x0, y0, x1, y1 in data["walls"]]
+    data["robot"]["start_xy_m"][0] += shift_m
+    data["route"]["waypoints"] = [[x + shift_m, y] for x, y in data["route"]["waypoints"]]
+    if problem is None:
+        assert parse_scenario(data, "Office.toml").walls_array[:, 0].min() == shift_m
+    else:
+        with pytest.raises(ScenarioError, match=re.escape(f"Office.toml: {problem}")):
+            parse_scenario(data, "Office.toml")
+
+
+def test_omitted_optional_fields_take_the_documented_defaults() -> None:
+    """Only the required fields given: the rest are the module docstring's defaults, the
+    camera's those of envs.camera.CameraModel."""
+    from envs.camera import CameraModel
+
+    office = _office()
+    data = {key: office[key] for key in ("name", "dt_s", "max_episode_steps", "walls")}
+    data["robot"] = {"start_xy_m": office["robot"]["start_xy_m"]}
+    data["route"] = {"waypoints": office["route"]["waypoints"]}
+    s = parse_scenario(data, "Minimal.toml")
+    assert (s.description, s.wall_height_m) == ("", 2.5)
+    assert s.robot.model_dump(exclude={"start_xy_m"}) == {"start_heading_deg": 0.0, "radius_m": 0.15}
+    assert s.camera.model_dump() == {"width_px": 320, "height_px": 32, "hfov_deg": 60.0, "mount_height_m": 0.4,
+                                     "max_range_m": 10.0}
+    assert s.camera_model == CameraModel()
+    assert s.texture.model_dump() == {
+        "seed": 0, "panel_width_m": (0.4, 1.4), "gray_levels": (30.0, 225.0), "min_contrast": 25.0,
+        "grain_amplitude": 3.0, "texels_per_m": 50.0, "floor_gray": 80.0, "ceiling_gray": 200.0, "background_gray": 0.0,
+    }
+    assert s.noise.model_dump() == {"speed_prop": 0.05, "speed_mps": 0.005, "turn_prop": 0.05, "turn_radps": 0.005,
+                                    "pixel_std": 2.0, "exposure_s": 0.01, "gain_std": 0.0}
+    assert s.actions.model_dump() == {"max_speed_mps": 1.0, "max_turn_rate_radps": 1.5}
+    assert s.route.model_dump(exclude={"waypoints"}) == {"speed_mps": 0.5, "arrival_radius_m": 0.25, "lookahead_m": 0.6}
 
 
 def test_an_arrival_radius_short_of_some_waypoint_is_accepted(tmp_path: Path) -> None:
@@ -417,6 +486,8 @@ def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
         ('extends = "Variant.toml"\n', "extends: 'Variant.toml' extends this file again (a cycle)"),
         ('extends = "Office"\n[noise]\nspeed_prop = -1.0\n', "Variant.toml: noise.speed_prop: Input should be greater than or equal to 0"),
         ('extends = "Office"\n[noise]\nspeed_pro = 0.1\n', "Variant.toml: noise.speed_pro: unknown field"),
+        # A value laid over a table replaces it, and is refused as no table.
+        ('extends = "Office"\nrobot = 3\n', "Variant.toml: robot: Input should be a valid dictionary or instance of RobotSpec, got int 3"),
     ],
 )
 def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expected: str) -> None:
@@ -517,6 +588,9 @@ def test_the_start_needs_radius_wall_and_clearance_from_every_wall(tmp_path: Pat
     data = _office()
     data["robot"]["start_xy_m"] = [0.1801, 4.0]  # walls[3] is x = 0
     assert load_scenario(_write(tmp_path, data)).robot.start_xy_m == (0.1801, 4.0)
+    exactly = 0.15 + WALL_RADIUS_M + CLEARANCE_M  # "at least": the clearance itself is enough
+    data["robot"]["start_xy_m"] = [exactly, 4.0]
+    assert load_scenario(_write(tmp_path, data)).robot.start_xy_m == (exactly, 4.0)
     data["robot"]["start_xy_m"] = [0.1799, 4.0]
     with pytest.raises(ScenarioError, match=r"robot\.start_xy_m: start pose \[0\.1799, 4\.0\] is 0\.180 m from walls\[3\]; "
                                             r"it must be at least radius \+ 0\.030 = 0\.180 m away"):
@@ -529,6 +603,9 @@ def test_a_waypoint_needs_the_same_clearance_and_a_leg_the_radius_and_wall(tmp_p
     data = _office()
     data["route"]["waypoints"] = [[5.0, 4.0], [5.0, 3.1801]]  # above walls[5], y = 3 from x 3.5 to 8.5
     assert load_scenario(_write(tmp_path, data)).waypoints_array.shape == (2, 2)
+    exactly = 0.15 + WALL_RADIUS_M + CLEARANCE_M  # "at least": exactly that far from walls[3], x = 0
+    data["route"]["waypoints"] = [[exactly, 4.0], [3.0, 4.0]]
+    assert load_scenario(_write(tmp_path, data)).route.waypoints[0] == (exactly, 4.0)
     data["route"]["waypoints"] = [[5.0, 4.0], [5.0, 3.1799]]
     with pytest.raises(ScenarioError, match=r"route\.waypoints\[1\]: waypoint \[5\.0, 3\.1799\] lies inside or 0\.180 m "
                                             r"from walls\[5\]; it must be at least 0\.180 m away"):
@@ -637,6 +714,7 @@ def test_each_bound_holds_at_its_value_and_refuses_just_past_it(path: tuple, ok:
     [
         ({"texture.panel_width_m": [0.5, 0.5]}, None),  # 0 < min <= max
         ({"texture.panel_width_m": [0.6, 0.5]}, "texture.panel_width_m: need 0 < min <= max"),
+        ({"texture.panel_width_m": [0.0, 1.4]}, "texture.panel_width_m: need 0 < min <= max"),
         ({"texture.panel_width_m": [0.04, 1.4]}, None),  # the narrowest panel at exactly 2 texels
         ({"texture.panel_width_m": [0.039, 1.4]}, "texture.texels_per_m: the narrowest panel must span at least 2 texels"),
         ({"texture.gray_levels": [0.0, 255.0]}, None),
@@ -651,6 +729,7 @@ def test_each_bound_holds_at_its_value_and_refuses_just_past_it(path: tuple, ok:
         ({"camera.hfov_deg": 0.0}, "camera.hfov_deg: must lie in (0, 180)"),
         ({"camera.max_range_m": 0.0201}, None),
         ({"camera.max_range_m": 0.02}, "camera.max_range_m: must be beyond the renderer's near plane"),
+        ({"camera.max_range_m": 0.0}, "camera.max_range_m: camera max_range_m must be a finite number > 0, got 0.0"),
         ({"camera.width_px": 8192}, None),
         ({"camera.height_px": 8193}, "camera.height_px: at most 8192 px, got 8193"),
         ({"camera.height_px": 1}, None),
@@ -662,6 +741,19 @@ def test_each_bound_holds_at_its_value_and_refuses_just_past_it(path: tuple, ok:
         ({"dt_s": 0.4, "actions.max_turn_rate_radps": 7.854}, "actions.max_turn_rate_radps: 7.854 rad/s turns 3.142 rad"),
         ({"route.speed_mps": 1.0}, None),  # exactly actions.max_speed_mps
         ({"route.speed_mps": 1.001}, "route.speed_mps: 1.001 exceeds actions.max_speed_mps = 1.0"),
+        ({"dt_s": 1.0, "actions.max_turn_rate_radps": math.pi},  # exactly pi a step
+         "actions.max_turn_rate_radps: 3.141592653589793 rad/s turns 3.142 rad in one step of dt_s = 1.0; it must be below pi"),
+        ({"name": "O"}, None),
+        ({"name": ""}, "name: String should have at least 1 character"),
+        ({"wall_height_m": 64.0, "texture.texels_per_m": 128.0}, None),  # exactly 8192 texel rows
+        ({"wall_height_m": 64.5, "texture.texels_per_m": 128.0},
+         "wall_height_m: walls of 64.5 m need more than 8192 texel rows at texture.texels_per_m = 128.0"),
+        # A 32 m x 4 m room: its long walls at 256 texels per metre are exactly 8192 texels.
+        ({"walls": _box(0.0, 0.0, 32.0, 4.0), "robot.start_xy_m": [1.0, 2.0], "route.waypoints": [[5.0, 2.0]],
+          "texture.texels_per_m": 256.0}, None),
+        ({"walls": _box(0.0, 0.0, 32.01, 4.0), "robot.start_xy_m": [1.0, 2.0], "route.waypoints": [[5.0, 2.0]],
+          "texture.texels_per_m": 256.0},
+         "walls[0]: wall of 32.0 m needs more than 8192 texels at texture.texels_per_m = 256.0; split it"),
     ],
 )
 def test_the_cross_field_rules_hold_at_equality(changes: dict, error: str | None) -> None:
