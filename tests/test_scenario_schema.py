@@ -24,6 +24,8 @@ from scenarios.schema import (
     builtin_scenario,
     load_scenario,
     parse_scenario,
+    scenario_file,
+    scenario_file_digest,
     scenario_for,
 )
 
@@ -83,7 +85,33 @@ def test_scenario_objects_are_frozen() -> None:
 
 
 def test_written_copy_round_trips(tmp_path: Path) -> None:
-    assert load_scenario(_write(tmp_path, _office())) == builtin_scenario("Office")
+    path = _write(tmp_path, _office())
+    assert load_scenario(path) == builtin_scenario("Office")
+    assert load_scenario(str(path)) == builtin_scenario("Office")  # a path given as text
+    assert scenario_for(path) == scenario_for(str(path)) == builtin_scenario("Office")
+
+
+def test_scenario_file_names_the_toml_a_name_or_path_reads(tmp_path: Path) -> None:
+    path = _write(tmp_path, _office())
+    assert scenario_file("Office") == BUILTIN_DIR / "Office.toml"
+    assert scenario_file("Office-images-x8") == VARIANTS_DIR / "images-x8" / "Office.toml"
+    assert scenario_file(path) == path and scenario_file(str(path)) == path
+    assert scenario_file(tmp_path / "gone.toml") == tmp_path / "gone.toml"  # a .toml path, read or not
+    assert scenario_file("Mars") is None and scenario_file(tmp_path) is None  # a directory is no file
+
+
+def test_the_file_digest_is_what_the_file_makes_of_an_episode(tmp_path: Path) -> None:
+    """Equal for the same world, route and noise however written or named; changed by any of them."""
+    office = _office()
+    digest = scenario_file_digest(OFFICE)
+    assert len(digest) == 64 and int(digest, 16) >= 0
+    renamed = dict(reversed(list({**office, "name": "Other", "description": "another"}.items())))  # keys reordered
+    assert scenario_file_digest(_write(tmp_path, renamed, "Renamed.toml")) == digest
+    (tmp_path / "Same.toml").write_text('extends = "Office"\nname = "Same"\n')
+    assert scenario_file_digest(str(tmp_path / "Same.toml")) == digest
+    (tmp_path / "Noisy.toml").write_text('extends = "Office"\n[noise]\nspeed_prop = 0.2\n')
+    assert scenario_file_digest(tmp_path / "Noisy.toml") != digest
+    assert scenario_file_digest(BUILTIN_DIR / "Loop.toml") != digest
 
 
 def _mutations() -> list[tuple[str, object, str]]:
@@ -651,36 +679,68 @@ def test_geometry_helpers_by_hand() -> None:
 
 
 @pytest.mark.parametrize(
+    "box",
+    [(0.0, 0.0, 12.0, 8.0), (0.0, 0.0, 4000.0, 2.0), (-5e5, -10.0, 5e5, 10.0)],
+    ids=["office-sized", "long and thin", "a million metres long"],
+)
+def test_the_free_space_raster_stays_within_its_cell_budget(box: tuple) -> None:
+    """However long and thin the world, the raster holds at most FREE_SPACE_MAX_CELLS cells
+    (the margins included); the inside of a closed box stays enclosed, a point beyond the
+    raster counts as outside."""
+    from scenarios.schema import FREE_SPACE_MAX_CELLS, _free_space, _walls_key, free_space_unbounded
+
+    walls = np.array(_box(*box), dtype=np.float64)
+    assert _free_space(_walls_key(walls)).labels.size <= FREE_SPACE_MAX_CELLS
+    x0, y0, x1, y1 = box
+    assert not free_space_unbounded(np.array([0.5 * (x0 + x1) + 0.3, 0.5 * (y0 + y1)]), walls)
+    for far in ([x1 + 1e3, y1 + 1e3], [x0 - 1e3, y0 - 1e3]):
+        assert free_space_unbounded(np.array(far), walls)
+
+
+@pytest.mark.parametrize(
     ("path", "ok", "bad", "rule"),
     [
         (("dt_s",), 1.0, 1.0001, "less than or equal to 1"),
-        (("dt_s",), 1e-3, 0.0, "greater than 0"),
+        (("dt_s",), 1e-9, 0.0, "greater than 0"),  # any positive value
         (("max_episode_steps",), 1, 0, "greater than 0"),
         (("max_episode_steps",), 200_000, 200_001, "less than or equal to 200000"),
         (("wall_height_m",), 100.0, 100.5, "less than or equal to 100"),
+        (("wall_height_m",), 1e-9, 0.0, "greater than 0"),
         (("robot", "radius_m"), 0.1, 0.0999, "greater than or equal to 0.1"),
         (("robot", "radius_m"), 2.0, 2.001, "less than or equal to 2"),
         (("robot", "start_heading_deg"), 360.0, 360.5, "less than or equal to 360"),
         (("robot", "start_heading_deg"), -360.0, -360.5, "greater than or equal to -360"),
         (("camera", "max_range_m"), 1000.0, 1000.5, "less than or equal to 1000"),
         (("texture", "seed"), 0, -1, "greater than or equal to 0"),
-        (("texture", "min_contrast"), 0.5, 0.0, "greater than 0"),
+        (("texture", "min_contrast"), 1e-9, 0.0, "greater than 0"),
         (("texture", "grain_amplitude"), 0.0, -0.01, "greater than or equal to 0"),
         (("texture", "texels_per_m"), 400.0, 400.5, "less than or equal to 400"),
+        (("texture", "texels_per_m"), 1e-9, 0.0, "greater than 0"),
         (("texture", "floor_gray"), 255.0, 255.5, "less than or equal to 255"),
+        (("texture", "floor_gray"), 0.0, -0.5, "greater than or equal to 0"),
+        (("texture", "ceiling_gray"), 255.0, 255.5, "less than or equal to 255"),
         (("texture", "ceiling_gray"), 0.0, -0.5, "greater than or equal to 0"),
         (("texture", "background_gray"), 255.0, 255.5, "less than or equal to 255"),
+        (("texture", "background_gray"), 0.0, -0.5, "greater than or equal to 0"),
         (("noise", "speed_prop"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "speed_prop"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "speed_mps"), 5.0, 5.01, "less than or equal to 5"),
+        (("noise", "speed_mps"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "turn_prop"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "turn_prop"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "turn_radps"), 10.0, 10.05, "less than or equal to 10"),
+        (("noise", "turn_radps"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "pixel_std"), 255.0, 255.5, "less than or equal to 255"),
+        (("noise", "pixel_std"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "exposure_s"), 0.0, -0.001, "greater than or equal to 0"),
         (("noise", "gain_std"), 0.5, 0.501, "less than or equal to 0.5"),
+        (("noise", "gain_std"), 0.0, -0.001, "greater than or equal to 0"),
         (("actions", "max_speed_mps"), 5.0, 5.01, "less than or equal to 5"),
+        (("actions", "max_speed_mps"), 1e-9, 0.0, "greater than 0"),
         (("actions", "max_turn_rate_radps"), 10.0, 10.05, "less than or equal to 10"),
-        (("route", "speed_mps"), 0.01, 0.0, "greater than 0"),
-        (("route", "arrival_radius_m"), 0.01, 0.0, "greater than 0"),
+        (("actions", "max_turn_rate_radps"), 1e-9, 0.0, "greater than 0"),
+        (("route", "speed_mps"), 1e-9, 0.0, "greater than 0"),
+        (("route", "arrival_radius_m"), 1e-9, 0.0, "greater than 0"),
         (("route", "lookahead_m"), 10.0, 10.05, "less than or equal to 10"),
         (("route", "lookahead_m"), 0.01, 0.0099, "greater than or equal to 0.01"),
     ],
