@@ -647,6 +647,10 @@ def test_a_waypoint_needs_the_same_clearance_and_a_leg_the_radius_and_wall(tmp_p
             with pytest.raises(ScenarioError, match=r"route\.waypoints\[1\]: the leg to this waypoint passes 0\.160 m from "
                                                     r"walls\[8\]; the robot needs 0\.160 m"):
                 load_scenario(_write(tmp_path, data))
+    # Exactly radius + WALL_RADIUS_M from the jamb is enough (0.24 + 0.01 = 0.25 m, exact in binary).
+    data["robot"]["radius_m"] = 0.24
+    data["route"]["waypoints"] = [[3.25, 4.0], [3.25, 6.0]]
+    assert load_scenario(_write(tmp_path, data)).robot.radius_m == 0.24
 
 
 def test_an_arrival_radius_reaching_the_only_waypoint_exactly_is_refused(tmp_path: Path) -> None:
