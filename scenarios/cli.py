@@ -61,11 +61,16 @@ def _csv_list(text: str) -> list[str]:
     items = [t.strip() for t in text.split(",") if t.strip()]
     if not items:
         raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    _refuse_repeats(items, text)
+    return items
+
+
+def _refuse_repeats(items: Sequence[Any], text: str) -> None:
+    """``ArgumentTypeError`` naming the items the comma-separated option ``text`` lists more
+    than once: their episodes would run once, and more likely another item was meant."""
     twice = sorted({t for t in items if items.count(t) > 1})
     if twice:
-        # Its episodes would run once: more likely another name was meant.
         raise argparse.ArgumentTypeError(f"{', '.join(map(repr, twice))} listed more than once in {text!r}")
-    return items
 
 
 def measurement_source(text: str) -> str:

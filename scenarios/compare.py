@@ -378,7 +378,7 @@ def cost_table(rows: Sequence[dict[str, Any]]) -> str:
 
 def _particle_counts(text: str) -> list[int]:
     """argparse type of ``--cost-particles``: particle counts in ``[1, cli.MAX_PARTICLES]``."""
-    from scenarios.cli import MAX_PARTICLES
+    from scenarios.cli import MAX_PARTICLES, _refuse_repeats
 
     try:
         values = [int(t) for t in text.split(",") if t.strip()]
@@ -386,9 +386,7 @@ def _particle_counts(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
     if not values or min(values) < 1 or max(values) > MAX_PARTICLES:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers in [1, {MAX_PARTICLES}], got {text!r}")
-    twice = sorted({n for n in values if values.count(n) > 1})
-    if twice:  # as --scenarios and --filters: a repeated count would run once
-        raise argparse.ArgumentTypeError(f"{', '.join(map(str, twice))} listed more than once in {text!r}")
+    _refuse_repeats(values, text)  # as --scenarios and --filters
     return values
 
 
