@@ -21,12 +21,16 @@ def _record(pose: np.ndarray, weights: np.ndarray) -> StepRecord:
     )  # fmt: skip
 
 
-def _detections(**changes: object) -> Detections:
-    """Two valid detections, with ``changes`` to their fields."""
-    good = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
+def _good_fields() -> dict[str, np.ndarray]:
+    """Fresh arrays of two valid detections, each in its documented dtype."""
+    return dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
                 contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8),
                 templates=np.zeros((2, 4, 3), np.float32))  # fmt: skip
-    return Detections(**{**good, **changes})
+
+
+def _detections(**changes: object) -> Detections:
+    """Two valid detections, with ``changes`` to their fields."""
+    return Detections(**{**_good_fields(), **changes})
 
 
 # ------------------------------------------------------------------ collectors
@@ -113,9 +117,7 @@ def test_contrast_zero_is_accepted_and_frame_quality_just_above_one_is_not():
 
 def test_arrays_of_the_documented_dtypes_are_stored_without_a_copy():
     # "Stored as the documented dtypes (no copy when they already are)".
-    given = dict(bearing_rad=np.array([0.1, -0.2]), sigma_rad=np.array([0.01, 0.01]), column_px=np.array([150.0, 80.0]),
-                 contrast=np.array([10.0, 3.0]), polarity=np.array([1, -1], np.int8),
-                 templates=np.zeros((2, 4, 3), np.float32))  # fmt: skip
+    given = _good_fields()
     d = Detections(**given)
     for name, value in given.items():
         assert getattr(d, name) is value, name
