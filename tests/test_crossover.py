@@ -108,18 +108,14 @@ def test_a_single_particle_is_left_alone():
     assert index.shape == changed.shape == (2, 0) and np.all(z == 1.0 + 2.0j)
 
 
-def test_crossover_rejects_the_wrong_storage():
-    with pytest.raises(ValueError, match="complex128"):
-        crossover_landmarks(np.ones((50, 2, 2)), np.array([0]), 0.5, 0.1, np.random.default_rng(0))
-
-
 @pytest.mark.parametrize(
     "landmarks",
-    [np.ones((2, 50)), np.ones((2, 50, 1), np.complex128), np.ones((50, 2), np.complex128).T],
-    ids=["float", "3-d", "not-c-contiguous"],
+    [np.ones((50, 2, 2)), np.ones((2, 50)), np.ones((2, 50, 1), np.complex128), np.ones((50, 2), np.complex128).T],
+    ids=["particle-major-float", "float", "3-d", "not-c-contiguous"],
 )
 def test_crossover_rejects_each_of_the_wrong_storages(landmarks):
-    # Each of the three requirements on its own: complex128, (R, N), C-contiguous.
+    # The particle-major (N, M, 2) float layout, then each of the three requirements on its
+    # own: complex128, (R, N), C-contiguous.
     with pytest.raises(ValueError, match=r"needs a C-contiguous \(R, N\) complex128"):
         crossover_landmarks(landmarks, np.array([0]), 0.5, 0.1, np.random.default_rng(0))
 
