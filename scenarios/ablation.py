@@ -333,7 +333,10 @@ def analyse(batches: dict[str, Sequence[dict[str, Any]]], *, command: str,
 
 
 def _claim_verdict(verdicts: set[str]) -> str:
-    """One claim's verdict from its tests' verdicts."""
+    """One claim's verdict from its tests' verdicts: ``not measured`` when no test of it
+    had a pair (a claim without a measurement is not one that failed to reproduce)."""
+    if verdicts <= {"not measured"}:
+        return "not measured"
     if verdicts == {"reproduced"}:
         return "reproduced"
     if "reproduced" in verdicts:

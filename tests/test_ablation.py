@@ -164,6 +164,8 @@ def test_claim_verdicts_combine_the_tests() -> None:
     assert _claim_verdict({"reproduced", "contradicted"}) == "mixed (a test contradicts it)"
     assert _claim_verdict({"contradicted", "inconclusive"}) == "does not reproduce (contradicted)"
     assert _claim_verdict({"inconclusive", "not measured"}) == "does not reproduce (no significant difference)"
+    # No test measured (e.g. every episode of a batch failed): not a failure to reproduce.
+    assert _claim_verdict({"not measured"}) == "not measured"
 
 
 def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
@@ -179,4 +181,5 @@ def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
     # No pair (the low-N batch is empty): every number n/a.
     row = next(line for line in lines if line.startswith("| at low N, pairs keep more landmark diversity |"))
     assert row.endswith("| n/a | n/a | n/a | n/a | not measured |")
-    assert result["claims"][6]["verdict"] == "does not reproduce (no significant difference)"
+    assert result["claims"][6]["verdict"] == "not measured"
+    assert "### Claim 7: not measured" in lines
