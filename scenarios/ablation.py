@@ -346,19 +346,22 @@ def _claim_verdict(verdicts: set[str]) -> str:
     return "does not reproduce (no significant difference)"
 
 
-def _fmt(stat: dict[str, Any], dec: int) -> str:
+def _fmt(stat: dict[str, Any], dec: int, n_ok: int) -> str:
+    """``mean ± half``; says when the CI is undefined (one value) or when fewer than the
+    ``n_ok`` ok episodes gave a value."""
     if stat["mean"] is None:
         return "n/a"
     if stat["ci95"] is None:
-        return f"{stat['mean']:.{dec}f}"
-    return f"{stat['mean']:.{dec}f} ± {stat['ci95']:.{dec}f}"
+        return f"{stat['mean']:.{dec}f} (n={stat['n']}, CI undefined)"
+    text = f"{stat['mean']:.{dec}f} ± {stat['ci95']:.{dec}f}"
+    return text if stat["n"] == n_ok else f"{text} (n={stat['n']})"
 
 
 def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
     head = ["filter", "ok/episodes", *(h for _, h, _ in TABLE_FIELDS)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [r["filter"], f"{r['ok']}/{r['episodes']}", *(_fmt(r[f], d) for f, _, d in TABLE_FIELDS)]
+        cells = [r["filter"], f"{r['ok']}/{r['episodes']}", *(_fmt(r[f], d, r["ok"]) for f, _, d in TABLE_FIELDS)]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -375,7 +378,8 @@ def to_markdown(result: dict[str, Any]) -> str:
         f"Scenarios {', '.join(s['scenarios'])}; {s['seeds']} seeds each; N = {s['particles']} "
         f"(claim 7: N = {s['low_particles']}); step cap {s['max_steps']}; measurements: "
         f"{s['measurements']}; root seed {s['root_seed']}{wall}; failed episodes: {result['failed_episodes']}.",
-        "Cells: mean ± 95 % Student-t CI half-width, pooled over scenarios × seeds.",
+        "Cells: mean ± 95 % Student-t CI half-width, pooled over scenarios × seeds; `(n=K)` when",
+        "only K of the ok episodes gave a value, `CI undefined` when one did.",
         "",
         f"## Scores per filter (N = {s['particles']})",
         "",

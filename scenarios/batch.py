@@ -714,7 +714,9 @@ TABLE_COLUMNS = (
 
 
 def score_table(records: Sequence[dict[str, Any]]) -> str:
-    """A plain-text table: per scenario x filter, ``mean ± 95 % CI half-width`` over seeds."""
+    """A plain-text table: per scenario x filter, ``mean ± 95 % CI half-width`` over seeds;
+    ``mean (n=1)`` when one seed gave a value (no CI), ``(n=K)`` after a cell whose
+    values came from fewer than the group's ok episodes."""
     from scenarios.report import mean_ci
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -730,9 +732,10 @@ def score_table(records: Sequence[dict[str, Any]]) -> str:
             if iv.mean is None:
                 cells.append("n/a")
             elif iv.ci_half_width is None:
-                cells.append(f"{iv.mean:.{dec}f}")
+                cells.append(f"{iv.mean:.{dec}f} (n={iv.n})")
             else:
-                cells.append(f"{iv.mean:.{dec}f}±{iv.ci_half_width:.{dec}f}")
+                text = f"{iv.mean:.{dec}f}±{iv.ci_half_width:.{dec}f}"
+                cells.append(text if iv.n == len(ok) else f"{text} (n={iv.n})")
         body.append(cells)
     widths = [max(len(str(x)) for x in col) for col in zip(header, *body)]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in [header, *body]]

@@ -9,6 +9,7 @@ from scenarios.ablation import (
     ABLATION_FILTERS,
     LOW_N_FILTERS,
     POOR_IMAGES_FILTERS,
+    TABLE_FIELDS,
     TESTS,
     _claim_verdict,
     _verdict,
@@ -183,3 +184,31 @@ def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
     assert row.endswith("| n/a | n/a | n/a | n/a | not measured |")
     assert result["claims"][6]["verdict"] == "not measured"
     assert "### Claim 7: not measured" in lines
+    # One episode per filter: each score cell is a mean whose CI is undefined, and says so.
+    std = next(line for line in lines if line.startswith("| standard | 1/1 |"))
+    cells = std.split(" | ")[2:]
+    assert cells.count("n/a") == 1  # revisit_recognition: no record carries it
+    assert sum("(n=1, CI undefined)" in c for c in cells) == len(TABLE_FIELDS) - 1
+
+
+def test_a_filter_cell_names_its_count_when_fewer_ok_episodes_gave_a_value() -> None:
+    from scipy import stats
+
+    main = _records(ABLATION_FILTERS, {}, noise=0.05)
+    for i, r in enumerate(main):
+        # five of the standard PF's twelve episodes had no revisit
+        r["revisit_recognition"] = None if r["filter"] == "standard" and r["seed"] < 2 and r["scenario"] != "C" \
+            or (r["filter"], r["scenario"], r["seed"]) == ("standard", "C", 0) else 0.1 + 0.05 * (i % 7)
+    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings={
+        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
+        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0})
+    row = next(r for r in result["filters"] if r["filter"] == "standard")
+    values = np.array([r["revisit_recognition"] for r in main if r["filter"] == "standard"
+                       and r["revisit_recognition"] is not None])
+    lo, hi = stats.t.interval(0.95, values.size - 1, loc=values.mean(), scale=stats.sem(values))
+    assert row["revisit_recognition"]["n"] == 7 and row["ok"] == 12
+    assert row["revisit_recognition"]["ci95"] == pytest.approx((hi - lo) / 2, rel=1e-12)
+    line = next(x for x in to_markdown(result).splitlines() if x.startswith("| standard | 12/12 |"))
+    cell = line.split(" | ")[2 + [f for f, _, _ in TABLE_FIELDS].index("revisit_recognition")]
+    assert cell == f"{values.mean():.2f} ± {(hi - lo) / 2:.2f} (n=7)"
+    assert line.count("(n=") == 1  # the other cells use all 12

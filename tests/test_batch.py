@@ -11,9 +11,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from scenarios.batch import EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch, run_job
+from scenarios.batch import (EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch, run_job,
+                             score_table)
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
@@ -587,3 +589,21 @@ def test_an_unreachable_scheduler_leaves_no_results_folder_behind(tmp_path: Path
         with pytest.raises(OSError):
             run_batch(batch, tmp_path / "kept", executor="dask", scheduler="tcp://127.0.0.1:1", progress=False)
         assert sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["notes.txt", "scenario_files.json"]
+
+
+def test_the_score_table_is_mean_and_student_t_half_width_and_says_when_there_is_no_ci() -> None:
+    from scipy import stats
+
+    def row(scenario: str, seed: int, rmse: float | None, status: str = "ok") -> dict:
+        return {"scenario": scenario, "filter": "standard", "seed": seed, "status": status, "position_rmse_m": rmse}
+
+    values = [0.2, 0.5, 0.35]
+    records = [row("Office", i, v) for i, v in enumerate(values)]
+    records += [row("Loop", 0, 0.4), row("Loop", 1, None, status="failed")]  # one ok seed
+    records += [row("Hall", 0, 0.3), row("Hall", 1, 0.6), row("Hall", 2, None)]  # a score left empty
+    lines = {line.split()[0]: line for line in score_table(records).splitlines()[2:]}
+    lo, hi = stats.t.interval(0.95, 2, loc=np.mean(values), scale=stats.sem(values))
+    assert lines["Office"].split()[3] == f"{np.mean(values):.3f}±{(hi - lo) / 2:.3f}"
+    assert "0.400 (n=1)" in lines["Loop"] and "nan" not in lines["Loop"]  # no CI from one seed
+    hall = stats.t.ppf(0.975, 1) * np.std([0.3, 0.6], ddof=1) / np.sqrt(2)
+    assert f"0.450±{hall:.3f} (n=2)" in lines["Hall"]
