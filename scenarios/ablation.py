@@ -20,7 +20,11 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
   ``reproduced`` when the CI excludes 0 in the claimed direction, ``contradicted`` when
   it excludes 0 the other way, ``inconclusive`` otherwise (a "not worse" test is
   reproduced when the CI rules out the reference's being worse by more than
-  ``NON_INFERIORITY_MARGIN``, 10 % of its mean).
+  ``NON_INFERIORITY_MARGIN``, 10 % of its mean, and does not lie wholly below 0: a CI
+  wholly below 0 is ``contradicted`` even inside the margin);
+* per claim, a verdict from its tests' (``_claim_verdict``). Each test is judged on its
+  own 95 % CI, with no correction for the number of tests (26): about one null test in
+  twenty comes out significant, and one test can make a claim partly reproduced or mixed.
 
 The default settings finish in about 15 minutes on 2 cores; the command
 that made a result is stored in both files.
@@ -88,7 +92,8 @@ class Test:
     ``better`` is ``+1`` when the claim says the reference should have the *larger*
     value (so ``reference - variant`` should be positive), ``-1`` when smaller.
     ``non_inferior``: the claim is only that the reference is *not worse* (reproduced
-    when the CI rules out its being worse by more than ``NON_INFERIORITY_MARGIN``). ``batch``: the records it is
+    when the CI rules out its being worse by more than ``NON_INFERIORITY_MARGIN``, unless
+    the CI lies wholly below 0, which contradicts it). ``batch``: the records it is
     measured on, ``"main"``, ``"low_n"`` (``--low-particles``) or ``"poor_images"``.
     ``against``: a test of the reference alone, its episodes' ``field`` against this
     constant instead of a variant (``variant`` then only names it, e.g. ``chance``).
@@ -225,9 +230,11 @@ NON_INFERIORITY_MARGIN = 0.10
 
 def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
     """``reproduced`` / ``contradicted`` / ``inconclusive`` from the advantage's 95 % CI
-    (``not measured`` without a pair). A not-worse test is reproduced when the CI's lower
-    end lies above ``-NON_INFERIORITY_MARGIN * |reference mean|``: a CI that merely
-    includes 0 does not show "not worse"."""
+    (``not measured`` without a pair, ``inconclusive`` with one). A CI wholly below 0 is
+    ``contradicted``, for a not-worse test too (even inside the margin). Otherwise a
+    not-worse test is reproduced when the CI's lower end lies above
+    ``-NON_INFERIORITY_MARGIN * |reference mean|``: a CI that merely includes 0 does not
+    show "not worse"."""
     n = result["n_pairs"]
     if n < 2:
         return "not measured" if n == 0 else "inconclusive"
@@ -398,10 +405,14 @@ def to_markdown(result: dict[str, Any]) -> str:
         "Each test is the paired difference over (scenario, seed), signed so that a positive",
         "advantage backs the claim: `reproduced` when its 95 % CI lies above 0,",
         "`contradicted` when it lies below 0, `inconclusive` otherwise. A *not worse* test",
-        f"(non-inferiority) is reproduced when its CI lies above -{NON_INFERIORITY_MARGIN:.0%} of the",
-        "reference's mean (it rules out the reference being worse by more), contradicted",
-        "when the CI lies below 0, inconclusive otherwise. A test against a",
+        "(non-inferiority) is contradicted when its CI lies below 0 (even inside the margin),",
+        f"else reproduced when its CI lies above -{NON_INFERIORITY_MARGIN:.0%} of the reference's mean (it",
+        "rules out the reference being worse by more), inconclusive otherwise. A test against a",
         "constant (variant `chance (0.5)`) compares the reference's episodes with it.",
+        "A claim is reproduced when every test is, partly reproduced when some are and none",
+        "contradicts it, mixed when tests go both ways, does not reproduce when none is, and not",
+        "measured when no test had a pair. Each test is judged on its own 95 % CI, with no",
+        f"correction for the {len(TESTS)} tests: about one null test in twenty comes out significant.",
         "",
     ]
     for c in result["claims"]:

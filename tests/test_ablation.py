@@ -65,6 +65,9 @@ def test_a_not_worse_test_needs_its_ci_inside_the_margin() -> None:
     result = {"n_pairs": 18, "reference_mean": 0.466, "advantage_mean": -0.040, "advantage_ci95": 0.052}
     assert _verdict(result, non_inferior=True) == "inconclusive"
     assert _verdict({**result, "advantage_mean": -0.005, "advantage_ci95": 0.03}, non_inferior=True) == "reproduced"
+    # Wholly below 0 but inside the margin (-0.047): shown worse, so contradicted (the
+    # documented precedence), not "not worse".
+    assert _verdict({**result, "advantage_mean": -0.02, "advantage_ci95": 0.01}, non_inferior=True) == "contradicted"
 
 
 def test_analysis_covers_every_claim_and_writes_markdown() -> None:
