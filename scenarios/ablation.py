@@ -25,6 +25,10 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
 * per claim, a verdict from its tests' (``_claim_verdict``). Each test is judged on its
   own 95 % CI, with no correction for the number of tests (26): about one null test in
   twenty comes out significant, and one test can make a claim partly reproduced or mixed.
+  So each test also gets the two-sided p-value of its paired t-test (``p_value``), that
+  p Holm-adjusted over all the run's tests (``p_holm``) and the verdict that keeps
+  (``verdict_holm``: inconclusive where ``p_holm >= 0.05``), and each claim a
+  ``verdict_holm`` from those: verdicts whose family-wise error rate is 5 %.
 
 The default settings finish in about 15 minutes on 2 cores; the command
 that made a result is stored in both files.
@@ -211,7 +215,7 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
             "advantage_mean": advantage.mean, "advantage_ci95": advantage.ci_half_width,
             "share_backing": sum(test.better * (v - test.against) > 0 for v in values) / n if n else None,
         }  # fmt: skip
-        return {**result, "verdict": _verdict(result, test.non_inferior)}
+        return _judged(result, test.non_inferior)
     d = paired_difference(records, test.reference, test.variant, test.field)
     n = d.n_pairs
     result = {
@@ -220,12 +224,28 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
         "advantage_ci95": d.difference.ci_half_width,
         "share_backing": (d.n_smaller if test.better > 0 else d.n_larger) / n if n else None,
     }  # fmt: skip
-    return {**result, "verdict": _verdict(result, test.non_inferior)}
+    return _judged(result, test.non_inferior)
+
+
+def _judged(result: dict[str, Any], non_inferior: bool) -> dict[str, Any]:
+    return {**result, "verdict": _verdict(result, non_inferior), "p_value": _p_value(result, non_inferior)}
 
 
 #: A *not worse* test's margin, as a share of the reference's mean: the reference is
 #: shown not worse only when the CI rules out its being worse by more than this.
 NON_INFERIORITY_MARGIN = 0.10
+
+
+#: Family-wise error rate of the Holm-corrected verdicts (``verdict_holm``).
+HOLM_ALPHA = 0.05
+
+
+def _threshold(result: dict[str, Any], non_inferior: bool) -> float:
+    """The advantage the verdict tests against: 0, or for a not-worse test whose CI does
+    not lie wholly below 0, ``-NON_INFERIORITY_MARGIN * |reference mean|``."""
+    if not non_inferior or result["advantage_mean"] + result["advantage_ci95"] < 0:
+        return 0.0
+    return -NON_INFERIORITY_MARGIN * abs(result["reference_mean"])
 
 
 def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
@@ -242,8 +262,39 @@ def _verdict(result: dict[str, Any], non_inferior: bool) -> str:
     lo, hi = result["advantage_mean"] - half, result["advantage_mean"] + half
     if hi < 0:
         return "contradicted"
-    floor = -NON_INFERIORITY_MARGIN * abs(result["reference_mean"]) if non_inferior else 0.0
-    return "reproduced" if lo > floor else "inconclusive"
+    return "reproduced" if lo > _threshold(result, non_inferior) else "inconclusive"
+
+
+def _p_value(result: dict[str, Any], non_inferior: bool) -> float | None:
+    """Two-sided p of the paired t-test behind ``_verdict`` (the advantage against
+    ``_threshold``): below 0.05 exactly when the verdict is reproduced or contradicted.
+    None with fewer than two pairs."""
+    from scipy import stats
+
+    n = result["n_pairs"]
+    if n < 2:
+        return None
+    gap = abs(result["advantage_mean"] - _threshold(result, non_inferior))
+    # The CI half-width is t_{0.975, n-1} standard errors (scenarios.report.mean_ci).
+    se = result["advantage_ci95"] / float(stats.t.ppf(0.975, df=n - 1))
+    if se == 0.0:  # every pair differs by the same amount
+        return 0.0 if gap > 0.0 else 1.0
+    return float(2.0 * stats.t.sf(gap / se, df=n - 1))
+
+
+def holm_adjusted(p_values: Sequence[float | None]) -> list[float | None]:
+    """Holm's step-down adjusted p-values over the family of the non-None ``p_values``
+    (None entries stay None and do not count): the ``i``-th smallest of ``m`` becomes
+    ``max_{j <= i} min(1, (m - j + 1) p_(j))``. Rejecting where the adjusted p is below
+    alpha keeps the family-wise error rate at alpha."""
+    present = [i for i, p in enumerate(p_values) if p is not None]
+    m = len(present)
+    out: list[float | None] = [None] * len(p_values)
+    running = 0.0
+    for rank, i in enumerate(sorted(present, key=lambda i: p_values[i])):
+        running = max(running, min(1.0, (m - rank) * p_values[i]))
+        out[i] = running
+    return out
 
 
 # ----------------------------------------------------------------------------- run
@@ -325,8 +376,9 @@ def analyse(batches: dict[str, Sequence[dict[str, Any]]], *, command: str,
                           "batch": t.batch,
                           "particles": settings["low_particles"] if t.batch == "low_n" else settings["particles"],
                           **paired(batches[t.batch], t)})
-        overall = _claim_verdict({t["verdict"] for t in tests})
-        claims.append({"claim": number, "text": text, "verdict": overall, "tests": tests})
+        claims.append({"claim": number, "text": text, "verdict": _claim_verdict({t["verdict"] for t in tests}),
+                       "tests": tests})
+    _add_holm(claims)
     return {
         "command": command,
         "settings": settings,
@@ -337,6 +389,19 @@ def analyse(batches: dict[str, Sequence[dict[str, Any]]], *, command: str,
         "poor_images_filters": summarise(batches["poor_images"], POOR_IMAGES_FILTERS),
         "claims": claims,
     }
+
+
+def _add_holm(claims: list[dict[str, Any]]) -> None:
+    """Give every test ``p_holm`` (Holm-adjusted over all the run's tests) and
+    ``verdict_holm`` (its verdict where ``p_holm < HOLM_ALPHA``, else inconclusive), and
+    every claim ``verdict_holm`` from its tests'."""
+    tests = [t for c in claims for t in c["tests"]]
+    for t, p in zip(tests, holm_adjusted([t["p_value"] for t in tests])):
+        t["p_holm"] = p
+        significant = t["verdict"] in ("reproduced", "contradicted")
+        t["verdict_holm"] = "inconclusive" if significant and p >= HOLM_ALPHA else t["verdict"]
+    for c in claims:
+        c["verdict_holm"] = _claim_verdict({t["verdict_holm"] for t in c["tests"]})
 
 
 def _claim_verdict(verdicts: set[str]) -> str:
@@ -413,20 +478,31 @@ def to_markdown(result: dict[str, Any]) -> str:
         "contradicts it, mixed when tests go both ways, does not reproduce when none is, and not",
         "measured when no test had a pair. Each test is judged on its own 95 % CI, with no",
         f"correction for the {len(TESTS)} tests: about one null test in twenty comes out significant.",
+        "So `p` is each test's two-sided paired-t p-value (below 0.05 exactly when its verdict is",
+        f"reproduced or contradicted), `Holm p` that p adjusted over all {len(TESTS)} tests (Holm's step-down",
+        f"method), and a claim's heading adds the verdict when only tests with `Holm p` < {HOLM_ALPHA} count",
+        "(a family-wise error rate of 5 %) where that differs.",
         "",
     ]
     for c in result["claims"]:
-        lines += [f"### Claim {c['claim']}: {c['verdict']}", "", f"*{c['text']}*", "",
-                  "| test | field | reference | variant | N | reference mean | variant mean | advantage (95 % CI) | pairs backing | verdict |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        holm = "" if c["verdict_holm"] == c["verdict"] else f" (Holm-corrected: {c['verdict_holm']})"
+        lines += [f"### Claim {c['claim']}: {c['verdict']}{holm}", "", f"*{c['text']}*", "",
+                  "| test | field | reference | variant | N | reference mean | variant mean | advantage (95 % CI) "
+                  "| pairs backing | p | Holm p | verdict |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for t in c["tests"]:
             if t["n_pairs"] == 0:
-                nums = ["n/a", "n/a", "n/a", "n/a"]
+                nums = ["n/a"] * 6
             else:
                 adv = f"{t['advantage_mean']:+.4f}" + (f" ± {t['advantage_ci95']:.4f}" if t["advantage_ci95"] is not None else "")
                 nums = [f"{t['reference_mean']:.4f}", f"{t['variant_mean']:.4f}", adv,
-                        f"{t['share_backing'] * t['n_pairs']:.0f}/{t['n_pairs']}"]
+                        f"{t['share_backing'] * t['n_pairs']:.0f}/{t['n_pairs']}", _p(t["p_value"]), _p(t["p_holm"])]
             lines.append(f"| {t['test']} | `{t['field']}` | {t['reference']} | {t['variant']} | {t['particles']} | "
                          + " | ".join(nums) + f" | {t['verdict']} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _p(p: float | None) -> str:
+    """A p-value in two significant digits (``n/a`` when undefined)."""
+    return "n/a" if p is None else f"{p:.2g}"

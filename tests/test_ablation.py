@@ -12,8 +12,10 @@ from scenarios.ablation import (
     TABLE_FIELDS,
     TESTS,
     _claim_verdict,
+    _p_value,
     _verdict,
     analyse,
+    holm_adjusted,
     paired,
     poor_images_scenarios,
     to_markdown,
@@ -99,7 +101,8 @@ def test_analysis_covers_every_claim_and_writes_markdown() -> None:
     assert "## Claim 4 batch: poor images (A-images-x8; N = 200)" in md
     # The poor-images ESS row: 12 of 12 pairs back the claim.
     ess_row = next(line for line in md.splitlines() if line.startswith("| on poor images, w^Q keeps more effective"))
-    assert ess_row.endswith("| 12/12 | reproduced |")
+    *_, backing, p, p_holm, verdict = ess_row.split(" | ")
+    assert (backing, verdict) == ("12/12", "reproduced |") and float(p) < float(p_holm) < 1e-100
 
 
 def test_the_poor_images_batch_uses_each_scenarios_shipped_variant() -> None:
@@ -181,10 +184,10 @@ def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
     lines = to_markdown(result).splitlines()
     # One pair: an advantage without a CI, and no verdict either way.
     row = next(line for line in lines if line.startswith("| diversified association has higher association accuracy |"))
-    assert row.endswith("| +0.3000 | 1/1 | inconclusive |")
+    assert row.endswith("| +0.3000 | 1/1 | n/a | n/a | inconclusive |")
     # No pair (the low-N batch is empty): every number n/a.
     row = next(line for line in lines if line.startswith("| at low N, pairs keep more landmark diversity |"))
-    assert row.endswith("| n/a | n/a | n/a | n/a | not measured |")
+    assert row.endswith("| n/a | n/a | n/a | n/a | n/a | n/a | not measured |")
     assert result["claims"][6]["verdict"] == "not measured"
     assert "### Claim 7: not measured" in lines
     # One episode per filter: each score cell is a mean whose CI is undefined, and says so.
@@ -215,3 +218,60 @@ def test_a_filter_cell_names_its_count_when_fewer_ok_episodes_gave_a_value() -> 
     cell = line.split(" | ")[2 + [f for f, _, _ in TABLE_FIELDS].index("revisit_recognition")]
     assert cell == f"{values.mean():.2f} ± {(hi - lo) / 2:.2f} (n=7)"
     assert line.count("(n=") == 1  # the other cells use all 12
+
+
+def test_p_values_are_the_paired_t_tests_behind_the_verdicts() -> None:
+    from scipy import stats
+
+    rng = np.random.default_rng(3)
+    test = next(t for t in TESTS if t.field == "association_accuracy")
+    rows = _records(["modified", "modified-no-diversified"], {"modified-no-diversified": {"association_accuracy": -0.03}})
+    for r in rows:
+        r["association_accuracy"] += 0.05 * float(rng.normal())
+    r = paired(rows, test)
+    ref = [x["association_accuracy"] for x in rows if x["filter"] == "modified"]
+    var = [x["association_accuracy"] for x in rows if x["filter"] == "modified-no-diversified"]
+    assert r["p_value"] == pytest.approx(stats.ttest_rel(ref, var).pvalue, rel=1e-9)
+    assert (r["p_value"] < 0.05) == (r["verdict"] in ("reproduced", "contradicted"))
+    # A not-worse test is tested against its margin, unless its CI lies wholly below 0.
+    ni = {"n_pairs": 18, "reference_mean": 0.466, "advantage_mean": -0.005, "advantage_ci95": 0.03}
+    se = 0.03 / stats.t.ppf(0.975, 17)
+    assert _p_value(ni, non_inferior=True) == pytest.approx(2 * stats.t.sf((0.0466 - 0.005) / se, 17))
+    assert _p_value(ni, non_inferior=False) == pytest.approx(2 * stats.t.sf(0.005 / se, 17))
+    below = {**ni, "advantage_mean": -0.02, "advantage_ci95": 0.01}
+    assert _p_value(below, non_inferior=True) == _p_value(below, non_inferior=False) < 0.05
+    # The CI edge and p = 0.05 agree.
+    edge = {**ni, "advantage_mean": 0.03}
+    assert _p_value(edge, non_inferior=False) == pytest.approx(0.05)
+    assert _p_value({**ni, "n_pairs": 1, "advantage_ci95": None}, non_inferior=False) is None
+
+
+def test_holm_adjusts_over_the_tests_that_have_a_p_value() -> None:
+    # Sorted 0.005, 0.01, 0.03, 0.04: x4, x3, x2, x1 = 0.02, 0.03, 0.06, 0.04 -> running max.
+    assert holm_adjusted([0.01, 0.04, None, 0.03, 0.005]) == pytest.approx([0.03, 0.06, None, 0.06, 0.02])
+    assert holm_adjusted([0.6, 0.9]) == [1.0, 1.0]
+    assert holm_adjusted([None]) == [None]
+
+
+def test_a_test_that_loses_significance_under_holm_turns_its_claim_inconclusive() -> None:
+    main = _records(ABLATION_FILTERS, {"standard": {"landmark_diversity_final": -0.3}})
+    low = _records(LOW_N_FILTERS, {}, particles=50)
+    poor = _records(POOR_IMAGES_FILTERS, {})
+    # One weak effect: significant alone, not among 26 tests.
+    rng = np.random.default_rng(5)
+    for r in main:
+        if r["filter"] == "modified-no-crossover":
+            r["landmark_diversity_mean"] -= 0.02 + 0.03 * float(rng.normal())
+    settings = {"scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
+                "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0}
+    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="c", settings=settings)
+    tests = {t["field"]: t for t in result["claims"][1]["tests"]}
+    weak = tests["landmark_diversity_mean"]
+    assert weak["verdict"] == "reproduced" and 0.0 < weak["p_value"] < 0.05 <= weak["p_holm"]
+    assert weak["verdict_holm"] == "inconclusive"
+    strong = result["claims"][0]["tests"][0]
+    assert strong["verdict"] == strong["verdict_holm"] == "reproduced" and strong["p_holm"] < 0.05
+    claim2 = result["claims"][1]
+    assert claim2["verdict"] != claim2["verdict_holm"]
+    assert f"### Claim 2: {claim2['verdict']} (Holm-corrected: {claim2['verdict_holm']})" in to_markdown(result)
+    assert all(t["p_holm"] >= t["p_value"] for c in result["claims"] for t in c["tests"] if t["p_value"] is not None)
