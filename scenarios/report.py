@@ -29,7 +29,14 @@ from scenarios import plots
 from scenarios.batch import canonical_settings
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
-from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, LANDMARK_GATE_M, score_from_log
+from scenarios.scoring import (
+    ACCURACY_FIELDS,
+    COST_FIELDS,
+    IMPOVERISHMENT_FIELDS,
+    LANDMARK_GATE_M,
+    ancestry_depth_s,
+    score_from_log,
+)
 
 EPISODES_FILE = "episodes.jsonl"
 REPORT_FILE = "report.md"
@@ -251,8 +258,8 @@ class PlottedEpisode:
         particle_pose: ``(N, 3)`` final particle poses; ``particle_landmarks`` ``(N, M, 2)``.
         position_error_m, heading_error_rad: ``(T,)``.
         ess_ratio, landmark_diversity: ``(T,)`` the filter's diagnostics.
-        ancestry_depth_s: ``(T,)`` the runner's ancestry depth in seconds, or None (a log
-            from before it was recorded).
+        ancestry_depth_s: ``(T,)`` the runner's ancestry depth in seconds
+            (``scoring.ancestry_depth_s``), or None (a log from before it was recorded).
         dt_s: step length, seconds.
     """
 
@@ -303,7 +310,7 @@ def plotted_episode(log: EpisodeLog, name: str = "<log>") -> PlottedEpisode:
         )
     depth = None
     if "ancestry_depth" in log:  # logs from before it was recorded lack it
-        depth = arr("ancestry_depth", ()) * float(log["dt_s"])
+        depth = ancestry_depth_s(arr("ancestry_depth", ()), float(log["dt_s"]))
         if len(depth) != len(true):
             raise ValueError(f"episode log {name}: ancestry_depth has {len(depth)} rows, true_pose {len(true)}")
     return PlottedEpisode(

@@ -97,9 +97,10 @@ pose covariance)
     active landmarks, then over the steps that have landmarks [0-1].
     ``landmark_diversity_final``: the same at the last step that has landmarks [0-1].
     ``ancestry_depth_mean_s``: mean over the steps of the ancestry depth (how far back
-    every particle descends from one particle: ``filter.genealogy``), times ``dt_s``
-    [s; ``None`` for logs written before it was recorded]. Before that depth the
-    filter's poses, and the landmark estimates built on them, are one hypothesis.
+    every particle descends from one particle: ``filter.genealogy``) in seconds,
+    ``ancestry_depth_s`` [s; ``None`` for logs written before it was recorded]. Before
+    that depth the filter's poses, and the landmark estimates built on them, are one
+    hypothesis.
     ``collapse_step``: first step whose landmark diversity falls below
     ``COLLAPSE_DIVERSITY`` = 0.01, or reaches its floor ``1/N`` (every particle of every
     active landmark identical; the only way to collapse when ``N <= 100``) [step;
@@ -185,6 +186,20 @@ def _mean(x: np.ndarray) -> float | None:
     x = np.asarray(x, dtype=np.float64)
     x = x[np.isfinite(x)]
     return _num(x.mean()) if x.size else None
+
+
+def ancestry_depth_s(depth: np.ndarray, dt_s: float) -> np.ndarray:
+    """The log's ``ancestry_depth`` ``(T,)`` (updates back, ``filter.genealogy``) as how
+    far back [s] the particles' common ancestor lives, per row.
+
+    A common ancestor in the population after update ``k >= 0`` lives ``depth`` steps
+    back. The genealogy counts the start state's copies as one update before row 0's,
+    but row 0's update is at time 0 too (the reset frame: no motion before it), so a
+    depth that reaches the start state (``t + 1`` at row ``t``) is ``t`` steps back: the
+    robot's whole past, not one step more.
+    """
+    depth = np.asarray(depth, dtype=np.float64).reshape(-1)
+    return np.minimum(depth, np.arange(depth.size)) * float(dt_s)
 
 
 def match_landmarks(
@@ -533,7 +548,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         landmark_diversity_mean=_mean(diversity),
         landmark_diversity_final=_num(finite_div[-1]) if finite_div.size else None,
         ancestry_depth_mean_s=(
-            _num(np.mean(log["ancestry_depth"][rows]) * dt_s) if "ancestry_depth" in log else None
+            _mean(ancestry_depth_s(log["ancestry_depth"], dt_s)[rows]) if "ancestry_depth" in log else None
         ),
         # Rows after the reset frame are numbered from step 1.
         collapse_step=int(collapsed[0]) + 1 if collapsed.size else None,

@@ -380,7 +380,8 @@ def test_plotted_episode_wraps_the_heading_error_and_scales_the_ancestry_depth(r
     log.arrays["ancestry_depth"] = np.arange(1, 32)
     ep = plotted_episode(log, "X")
     np.testing.assert_allclose(ep.heading_error_rad, 0.03, atol=1e-9)
-    np.testing.assert_allclose(ep.ancestry_depth_s, np.arange(1, 32) * 0.1)  # steps times dt_s = 0.1 s
+    # Never resampled: no common ancestor since the start, t steps back at row t (dt_s = 0.1 s).
+    np.testing.assert_allclose(ep.ancestry_depth_s, np.arange(31) * 0.1)
     log.arrays["ancestry_depth"] = np.arange(1, 31)
     with pytest.raises(ValueError, match="ancestry_depth has 30 rows, true_pose 31"):
         plotted_episode(log, "X")

@@ -108,7 +108,8 @@ def test_a_short_real_episode_is_scored_from_its_log() -> None:
     assert set(log["det_true_id"].tolist()) <= set(log["true_landmark_ids"].tolist())  # oracle: no spurious
     depth = log["ancestry_depth"]
     assert depth.shape == (t,) and np.all((depth >= 1) & (depth <= np.arange(1, t + 1)))
-    assert record["ancestry_depth_mean_s"] == pytest.approx(depth[1:].mean() * float(log["dt_s"]))
+    # Seconds back, a depth reaching the start state (t + 1 at row t) counted as t steps.
+    assert record["ancestry_depth_mean_s"] == pytest.approx(np.minimum(depth, np.arange(t))[1:].mean() * float(log["dt_s"]))
     # Every landmark created by step 10 and not deleted within 10 steps has its 1 s estimate.
     born = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
     died = dict(zip(log["deleted_id"].tolist(), log["deleted_step"].tolist()))

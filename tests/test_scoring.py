@@ -17,6 +17,7 @@ from scenarios.scoring import (
     REVISIT_GAP_S,
     YOUNG_LANDMARK_S,
     age_in_steps,
+    ancestry_depth_s,
     association_accuracy,
     association_decisions,
     failed_record,
@@ -335,7 +336,7 @@ def test_time_series_scores_skip_the_reset_row_and_costs_follow_their_definition
     log = _log(
         diag_ess_ratio=np.array([0.1, 0.8, 0.6, 0.7, 0.9]),
         diag_unique_ancestor_ratio=np.array([0.1, 0.5, 0.5, 0.5, 0.5]),
-        ancestry_depth=np.array([1, 2, 3, 4, 5]),
+        ancestry_depth=np.array([1, 1, 2, 1, 2]),
         t_env_ms=np.array([0.0, 2.0, 2.0, 4.0, 4.0]),  # row 0 has no env.step
         t_filter_ms=np.array([9.0, 1.0, 2.0, 3.0, 4.0]),  # row 0's update is charged
         t_frontend_ms=np.array([6.0, 1.0, 1.0, 1.0, 1.0]),
@@ -346,7 +347,7 @@ def test_time_series_scores_skip_the_reset_row_and_costs_follow_their_definition
     assert r["final_position_error_m"] == pytest.approx(0.2)
     assert r["ess_ratio_mean"] == pytest.approx(0.75) and r["ess_ratio_min"] == pytest.approx(0.6)
     assert r["unique_ancestor_ratio_mean"] == pytest.approx(0.5)
-    assert r["ancestry_depth_mean_s"] == pytest.approx(3.5 * 0.1)
+    assert r["ancestry_depth_mean_s"] == pytest.approx(1.5 * 0.1)  # (1 + 2 + 1 + 2) / 4 steps
     assert r["env_ms_per_step"] == pytest.approx(3.0)  # steps 1..4 only
     assert r["filter_ms_per_step"] == pytest.approx(19.0 / 5)  # every row, reset frame included
     assert r["frontend_ms_per_step"] == pytest.approx(10.0 / 5)
@@ -558,11 +559,11 @@ def test_rms_and_mean_scores_average_over_the_steps_not_the_median() -> None:
     # Skewed per-step values, so that a median would differ from the mean.
     cov = np.tile(np.diag([0.01, 0.01, 1e-4]), (5, 1, 1))
     cov[4, :2, :2] = np.diag([0.07, 0.07])  # spread^2 per step 0.02, 0.02, 0.02, 0.14
-    log = _log(ancestry_depth=np.array([1, 2, 2, 2, 10]), est_pose_cov=cov)
+    log = _log(ancestry_depth=np.array([1, 1, 1, 1, 4]), est_pose_cov=cov)
     log.arrays["est_pose"][1:, 2] = [0.1, 0.1, 0.1, 0.5]
     r = score_from_log(log)
     assert r["heading_rmse_rad"] == pytest.approx(np.sqrt((3 * 0.01 + 0.25) / 4))
-    assert r["ancestry_depth_mean_s"] == pytest.approx(4.0 * 0.1)
+    assert r["ancestry_depth_mean_s"] == pytest.approx(1.75 * 0.1)  # the median would be 1 step
     assert r["spread_to_error"] == pytest.approx(np.sqrt(0.05) / 0.1)
 
 
@@ -603,3 +604,19 @@ def test_pair_right_kept_is_the_share_of_the_resolved_pairs_that_kept_the_right_
     np.testing.assert_allclose([p["resolved_after_s"] for p in out[:4]], [0.3, 0.2, 0.4, 0.2])
     assert out[4]["resolved_after_s"] is None
     assert score_from_log(log)["pair_right_kept"] == pytest.approx(2 / 3)
+
+
+def test_an_ancestry_reaching_the_start_state_is_as_old_as_the_episode_not_a_step_older() -> None:
+    # The genealogy counts the start copies one update before row 0's, but both are at
+    # time 0: a depth of t + 1 at row t (no common ancestor since the start) is t steps.
+    never_resampled = np.arange(1, 6)  # depth t + 1 at rows 0..4
+    np.testing.assert_allclose(ancestry_depth_s(never_resampled, 0.1), [0.0, 0.1, 0.2, 0.3, 0.4])
+    assert score_from_log(_log(ancestry_depth=never_resampled))["ancestry_depth_mean_s"] == pytest.approx(0.25)
+    # Row 1 still reaches the start (depth 2 = 1 step); later rows have a common ancestor
+    # after update 0 and are their depth: (1 + 1 + 2 + 3) / 4 steps.
+    mixed = np.array([1, 2, 1, 2, 3])
+    np.testing.assert_allclose(ancestry_depth_s(mixed, 0.1), [0.0, 0.1, 0.1, 0.2, 0.3])
+    assert score_from_log(_log(ancestry_depth=mixed))["ancestry_depth_mean_s"] == pytest.approx(0.175)
+    one_particle = np.zeros(5, dtype=np.int64)  # N = 1: every particle is its own ancestor
+    assert score_from_log(_log(ancestry_depth=one_particle))["ancestry_depth_mean_s"] == 0.0
+
