@@ -188,6 +188,12 @@ def _mean(x: np.ndarray) -> float | None:
     return _num(x.mean()) if x.size else None
 
 
+def _min(x: np.ndarray) -> float | None:
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    return _num(x.min()) if x.size else None
+
+
 def ancestry_depth_s(depth: np.ndarray, dt_s: float) -> np.ndarray:
     """The log's ``ancestry_depth`` ``(T,)`` (updates back, ``filter.genealogy``) as how
     far back [s] the particles' common ancestor lives, per row.
@@ -543,7 +549,7 @@ def score_from_log(log: EpisodeLog) -> dict[str, Any]:
         nees_mean=_mean(e),
         nees_in_bounds=nees_in_bounds(e),
         ess_ratio_mean=_mean(log["diag_ess_ratio"][rows]),
-        ess_ratio_min=_num(np.nanmin(log["diag_ess_ratio"][rows])),
+        ess_ratio_min=_min(log["diag_ess_ratio"][rows]),
         unique_ancestor_ratio_mean=_mean(log["diag_unique_ancestor_ratio"][rows]),
         landmark_diversity_mean=_mean(diversity),
         landmark_diversity_final=_num(finite_div[-1]) if finite_div.size else None,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -620,3 +621,17 @@ def test_an_ancestry_reaching_the_start_state_is_as_old_as_the_episode_not_a_ste
     one_particle = np.zeros(5, dtype=np.int64)  # N = 1: every particle is its own ancestor
     assert score_from_log(_log(ancestry_depth=one_particle))["ancestry_depth_mean_s"] == 0.0
 
+
+def test_scores_of_all_undefined_diagnostics_are_none_without_a_warning() -> None:
+    log = _log(
+        diag_ess_ratio=np.full(5, np.nan),
+        diag_unique_ancestor_ratio=np.full(5, np.nan),
+        diag_landmark_diversity=np.full(5, np.nan),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's all-NaN RuntimeWarning would raise here
+        r = score_from_log(log)
+    assert r["ess_ratio_mean"] is None and r["ess_ratio_min"] is None
+    assert r["unique_ancestor_ratio_mean"] is None
+    assert r["landmark_diversity_mean"] is None and r["landmark_diversity_final"] is None
+    assert r["collapse_step"] is None
