@@ -91,8 +91,14 @@ Accuracy
 
 Impoverishment (from the filter's per-step collectors; ``spread_to_error`` from its
 pose covariance)
-    ``ess_ratio_mean``/``ess_ratio_min``: effective sample size / N [0-1].
-    ``unique_ancestor_ratio_mean``: distinct resampled ancestors / N [0-1].
+    ``ess_ratio_mean``/``ess_ratio_min``: mean / smallest over the steps of the effective
+    sample size ``1 / sum(w^2)`` / N of the update's weights before it resamples, the
+    smallest over its weightings (``filter.collectors.StepRecord.ess_ratio``: the
+    particle filters' sequential update weighs once per associated detection, their batch
+    update and FastSLAM 2.0 once per update; 0 where one underflowed) [0-1].
+    ``unique_ancestor_ratio_mean``: mean over the steps of the distinct ancestors / N of
+    the update's resampling (composed over the sequential update's), 1 at an update that
+    did not resample [0-1].
     ``landmark_diversity_mean``: per-landmark distinct particle values / N, averaged over
     active landmarks, then over the steps that have landmarks [0-1].
     ``landmark_diversity_final``: the same at the last step that has landmarks [0-1].
