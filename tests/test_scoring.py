@@ -635,3 +635,44 @@ def test_scores_of_all_undefined_diagnostics_are_none_without_a_warning() -> Non
     assert r["unique_ancestor_ratio_mean"] is None
     assert r["landmark_diversity_mean"] is None and r["landmark_diversity_final"] is None
     assert r["collapse_step"] is None
+
+
+def _no_nan(record: dict) -> bool:
+    return not any(isinstance(v, float) and not np.isfinite(v) for v in record.values())
+
+
+def test_episodes_with_nothing_to_score_give_none_never_nan() -> None:
+    empty_i, empty_xy = np.zeros(0, dtype=np.int64), np.zeros((0, 2))
+    no_map = dict(map_ids=empty_i, map_means=empty_xy, map_covs=np.zeros((0, 2, 2)))
+    # No landmark ever: nothing seen, detected, created or mapped.
+    r = score_from_log(_log(**no_map, seen_true_ids=empty_i, diag_landmark_diversity=np.full(5, np.nan),
+                            aged_id=empty_i, aged_steps=empty_i, aged_xy=empty_xy))  # fmt: skip
+    assert _no_nan(r)
+    assert all(r[k] is None for k in (
+        "landmark_rmse_m", "map_precision", "map_recall", "landmark_error_1s_m", "landmark_error_3s_m",
+        "pair_right_kept", "association_accuracy", "association_accuracy_young", "revisit_recognition",
+        "landmark_diversity_mean", "landmark_diversity_final", "collapse_step"))  # fmt: skip
+    assert (r["spurious_landmarks"], r["duplicate_landmarks"]) == (0, 0)
+    # Every landmark deleted: true 10 makes pair (0, 1) at row 1, both deleted at row 3
+    # ("both": no pair resolved); 11 makes landmark 2, deleted in the update that made it.
+    # Row 2 associates 10 with 0 (right); row 4 detects 11 again, a new landmark (right:
+    # none of 11 lives). The map is empty, so nothing is matched of the 2 seen.
+    r = score_from_log(_log(
+        **no_map,
+        det_step=np.array([1, 1, 2, 4]), det_true_id=np.array([10, 11, 10, 11]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 0, NEW_LANDMARK]),
+        created_step=np.array([1, 1, 1, 4]), created_id=np.array([0, 1, 2, 3]),
+        deleted_step=np.array([1, 3, 3, 4]), deleted_id=np.array([2, 0, 1, 3]),
+        pair_ranges_m=np.array([2.0, 6.0]),
+    ))  # fmt: skip
+    assert _no_nan(r)
+    assert (r["landmark_rmse_m"], r["map_precision"], r["map_recall"]) == (None, None, 0.0)
+    assert r["pair_right_kept"] is None and r["association_accuracy"] == 1.0
+    # One step: every time series has one sample.
+    r = score_from_log(_log(t=2))
+    assert _no_nan(r) and r["steps"] == 1 and r["position_rmse_m"] == pytest.approx(0.1)
+    assert r["ess_ratio_min"] == pytest.approx(0.5) and r["landmark_diversity_final"] == pytest.approx(0.5)
+    # A revisit that is only ever ambiguous: a revisit, not recognised; no decision made.
+    r = score_from_log(_log(det_step=np.array([1, 4]), det_true_id=np.array([10, 10]),
+                            det_association=np.array([AMBIGUOUS, AMBIGUOUS]), dt_s=np.asarray(1.0)))  # fmt: skip
+    assert (r["revisit_recognition"], r["revisit_misassociation"], r["association_accuracy"]) == (0.0, 0.0, None)
