@@ -228,6 +228,7 @@ def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
 
 
 def _judged(result: dict[str, Any], non_inferior: bool) -> dict[str, Any]:
+    """``result`` with its ``verdict`` and ``p_value``."""
     return {**result, "verdict": _verdict(result, non_inferior), "p_value": _p_value(result, non_inferior)}
 
 
