@@ -17,6 +17,13 @@ The graph:
   contact with walls) and to keep it full rank;
 * one ``BearingFactor2D`` per bearing, std = the bearing's ``sigma_rad``.
 
+The noise std belongs to the true speed and turn rate, which the smoother does not
+know. Taken at the measured ones, a reading that came out high gets a larger std and
+less weight than one that came out low, and the solution is shrunk (by 5 % at 4x the
+built-in odometry noise: 0.32 m position RMSE where 0.08 m is possible). So after the
+first solve the graph is solved again (``reweight_passes`` times) with the stds taken
+at the speed and turn rate of the solved increments, starting from that solution.
+
 Landmarks are initialised by linear least-squares triangulation of their rays from the
 dead-reckoned trajectory (from the contiguous sighting with the widest parallax, since
 rays of distant passes disagree by the drift). A landmark with fewer than
@@ -42,6 +49,9 @@ from filter.config import MAX_NOISE_STD, check_field_types
 
 #: Largest ``SmootherConfig.max_iterations``: GTSAM takes the cap as a C ``int``.
 MAX_ITERATIONS = 2**31 - 1
+
+#: Largest ``SmootherConfig.reweight_passes``.
+MAX_REWEIGHT_PASSES = 10
 
 #: Largest landmark id: a GTSAM symbol keeps its index in 56 bits (``L(2**56)`` raises
 #: "Symbol index is too large").
@@ -75,6 +85,10 @@ class SmootherConfig:
             >= 0.
         max_landmark_distance_m: a solution with a landmark farther than this from every
             pose that saw it is a local minimum (*not converged*).
+        reweight_passes: re-solves, in [0, ``MAX_REWEIGHT_PASSES``], with the odometry
+            noise std taken at the previous solution's speed and turn rate rather than
+            the measured ones (module docstring); 0 keeps the measured ones. Each pass
+            must converge.
         marginals: compute pose and landmark marginal covariances.
     """
 
@@ -95,6 +109,7 @@ class SmootherConfig:
     relative_error_tol: float = 1e-9
     absolute_error_tol: float = 1e-12
     max_landmark_distance_m: float = 50.0
+    reweight_passes: int = 1
     marginals: bool = True
 
     def __post_init__(self) -> None:
@@ -127,6 +142,10 @@ class SmootherConfig:
             raise ValueError(f"SmootherConfig.min_parallax_rad must lie in [0, pi), got {self.min_parallax_rad!r}")
         if self.optimizer not in ("lm", "dogleg"):
             raise ValueError(f"SmootherConfig.optimizer must be 'lm' or 'dogleg', got {self.optimizer!r}")
+        if not 0 <= self.reweight_passes <= MAX_REWEIGHT_PASSES:
+            raise ValueError(
+                f"SmootherConfig.reweight_passes must be an integer in [0, {MAX_REWEIGHT_PASSES}], got {self.reweight_passes!r}"
+            )
         if not 1 <= self.max_iterations <= MAX_ITERATIONS:
             raise ValueError(
                 f"SmootherConfig.max_iterations must be an integer in [1, {MAX_ITERATIONS}], got {self.max_iterations!r}"
@@ -196,8 +215,9 @@ class SmootherResult:
         excluded_ids: ``(E,)`` int64, landmarks left out (too few bearings / parallax).
         dead_reckoning: ``(T+1, 3)`` the odometry-only trajectory used to initialise.
         initial_error, final_error: GTSAM graph error (half the sum of squared
-            whitened residuals) before and after.
-        iterations: optimizer iterations.
+            whitened residuals) at the initial values and at the solution, both of the
+            last pass's graph (its odometry stds).
+        iterations: optimizer iterations, summed over the passes.
         n_bearings: bearing factors used.
         solve_time_s: wall time of graph build plus optimisation plus marginals.
     """
@@ -351,7 +371,7 @@ def smooth(
 
     cfg = config
     dr = dead_reckon(odometry, dt)
-    graph = gtsam.NonlinearFactorGraph()
+    graph = gtsam.NonlinearFactorGraph()  # the prior and the bearings; odometry per pass below
     initial = gtsam.Values()
     graph.add(
         gtsam.PriorFactorPose2(
@@ -363,12 +383,17 @@ def smooth(
     for t in range(n_steps + 1):
         initial.insert(X(t), gtsam.Pose2(*dr[t]))
     inc = odometry_increments(odometry, dt)
-    for t, cov in enumerate(_odometry_covariances(odometry, dt, cfg)):
-        graph.add(
-            gtsam.BetweenFactorPose2(
-                X(t), X(t + 1), gtsam.Pose2(*inc[t]), gtsam.noiseModel.Gaussian.Covariance(cov)
+
+    def with_odometry(noise_at: np.ndarray):
+        full = gtsam.NonlinearFactorGraph()
+        full.push_back(graph)
+        for t, cov in enumerate(_odometry_covariances(odometry, dt, cfg, noise_at)):
+            full.add(
+                gtsam.BetweenFactorPose2(
+                    X(t), X(t + 1), gtsam.Pose2(*inc[t]), gtsam.noiseModel.Gaussian.Covariance(cov)
+                )
             )
-        )
+        return full
 
     kept, excluded = [], []
     positions: dict[int, np.ndarray] = {}
@@ -398,37 +423,38 @@ def smooth(
             )
     n_bearings = int(sum(np.count_nonzero(lm_id == lid) for lid in kept))
 
+    # Pass 0 takes the odometry noise std at the measured speed and turn rate; each
+    # reweighting pass at the previous solution's (SmootherConfig.reweight_passes).
+    values, message, iterations, noise_at = initial, "", 0, odometry
+    for _ in range(1 + cfg.reweight_passes):
+        full = with_odometry(noise_at)
+        optimizer = _optimizer(gtsam, full, values, cfg)
+        try:
+            values = optimizer.optimize()
+        except RuntimeError as exc:  # e.g. IndeterminateSystemException
+            message = f"optimizer failed: {exc}"
+        iterations += int(optimizer.iterations())
+        final_error = float(full.error(values))
+        if message:
+            break
+        if cfg.optimizer == "lm" and optimizer.lambda_() >= cfg.lambda_upper_bound:
+            # LM returns normally when its damping passes the bound: it gave up, it did
+            # not meet a tolerance.
+            message = f"Levenberg-Marquardt gave up (lambda above {cfg.lambda_upper_bound:g}) with error {final_error:.6g}"
+        elif optimizer.iterations() >= cfg.max_iterations:
+            message = f"hit the iteration cap ({cfg.max_iterations}) with error {final_error:.6g}"
+        if message:
+            break
+        noise_at = _solved_odometry(values, n_steps, dt)
+    graph = full
     initial_error = float(graph.error(initial))
-    if cfg.optimizer == "lm":
-        params = gtsam.LevenbergMarquardtParams()
-        params.setlambdaInitial(cfg.lambda_initial)
-        params.setlambdaUpperBound(cfg.lambda_upper_bound)
-        _set_common(params, cfg)
-        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
-    else:
-        params = gtsam.DoglegParams()
-        _set_common(params, cfg)
-        optimizer = gtsam.DoglegOptimizer(graph, initial, params)
-    message = ""
-    try:
-        values = optimizer.optimize()
-    except RuntimeError as exc:  # e.g. IndeterminateSystemException
-        values, message = initial, f"optimizer failed: {exc}"
-    iterations = int(optimizer.iterations())
-    final_error = float(graph.error(values))
 
     traj = np.array([[*_pose_tuple(values.atPose2(X(t)))] for t in range(n_steps + 1)])
     lm_ids = np.array(kept, dtype=np.int64)
     lm_pos = np.array([values.atPoint2(L(lid)) for lid in kept], dtype=np.float64).reshape(-1, 2)
 
     if not message:
-        if cfg.optimizer == "lm" and optimizer.lambda_() >= cfg.lambda_upper_bound:
-            # LM returns normally when its damping passes the bound: it gave up, it did
-            # not meet a tolerance.
-            message = f"Levenberg-Marquardt gave up (lambda above {cfg.lambda_upper_bound:g}) with error {final_error:.6g}"
-        elif iterations >= cfg.max_iterations:
-            message = f"hit the iteration cap ({cfg.max_iterations}) with error {final_error:.6g}"
-        elif not np.isfinite(final_error) or not np.all(np.isfinite(traj)) or not np.all(np.isfinite(lm_pos)):
+        if not np.isfinite(final_error) or not np.all(np.isfinite(traj)) or not np.all(np.isfinite(lm_pos)):
             message = "non-finite solution"
         else:
             far = _flung_landmarks(traj, lm_ids, lm_pos, pose_index, lm_id, cfg.max_landmark_distance_m)
@@ -471,6 +497,32 @@ def smooth(
     )
 
 
+def _optimizer(gtsam, graph, initial, cfg: SmootherConfig):
+    if cfg.optimizer == "lm":
+        params = gtsam.LevenbergMarquardtParams()
+        params.setlambdaInitial(cfg.lambda_initial)
+        params.setlambdaUpperBound(cfg.lambda_upper_bound)
+        _set_common(params, cfg)
+        return gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
+    params = gtsam.DoglegParams()
+    _set_common(params, cfg)
+    return gtsam.DoglegOptimizer(graph, initial, params)
+
+
+def _solved_odometry(values, n_steps: int, dt: float) -> np.ndarray:
+    """``(T, 2)`` the ``(v, omega)`` that eq. 2 turns into each solved increment: omega
+    from the heading change, v from the displacement along the new heading (as the env
+    inverts the achieved motion)."""
+    from gtsam.symbol_shorthand import X
+
+    out = np.empty((n_steps, 2))
+    for t in range(n_steps):
+        rel = values.atPose2(X(t)).between(values.atPose2(X(t + 1)))
+        dphi = rel.theta()
+        out[t] = (rel.x() * np.cos(dphi) + rel.y() * np.sin(dphi)) / dt, dphi / dt
+    return out
+
+
 def _set_common(params, cfg: SmootherConfig) -> None:
     params.setMaxIterations(int(cfg.max_iterations))
     params.setRelativeErrorTol(cfg.relative_error_tol)
@@ -481,14 +533,19 @@ def _pose_tuple(pose) -> tuple[float, float, float]:
     return float(pose.x()), float(pose.y()), float(pose.theta())
 
 
-def _odometry_covariances(odometry: np.ndarray, dt: float, cfg: SmootherConfig) -> np.ndarray:
+def _odometry_covariances(
+    odometry: np.ndarray, dt: float, cfg: SmootherConfig, noise_at: np.ndarray | None = None
+) -> np.ndarray:
     """``(T, 3, 3)`` covariance of each eq. 2 increment in the frame of its end pose,
     where ``BetweenFactorPose2`` measures its error (the local coordinates of the measured
     increment). There the increment is ``(v dt, 0, omega dt)``: a speed error moves it
-    along x, a turn error along y (by ``v dt^2``) and in heading."""
+    along x, a turn error along y (by ``v dt^2``) and in heading. The stds
+    ``frac * |value| + const`` take the values of ``noise_at`` ``(T, 2)`` (default: the
+    measured ``odometry``)."""
     v, om = odometry[:, 0], odometry[:, 1]
-    sv = cfg.speed_noise_frac * np.abs(v) + cfg.speed_noise_mps
-    so = cfg.turn_noise_frac * np.abs(om) + cfg.turn_noise_radps
+    at = odometry if noise_at is None else noise_at
+    sv = cfg.speed_noise_frac * np.abs(at[:, 0]) + cfg.speed_noise_mps
+    so = cfg.turn_noise_frac * np.abs(at[:, 1]) + cfg.turn_noise_radps
     j = np.zeros((odometry.shape[0], 3, 2))
     j[:, 0, 0] = dt
     j[:, 1, 1], j[:, 2, 1] = v * dt * dt, dt

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -149,6 +151,9 @@ def test_bad_input_is_rejected() -> None:
         # As FastSlam2Config's and FilterConfig's: 1e200 m/s gave inf and NaN odometry covariances.
         ("speed_noise_mps", 1e200, r"speed_noise_mps must lie in \[0, 1e\+06\]"),
         ("turn_noise_frac", 1e7, r"turn_noise_frac must lie in \[0, 1e\+06\]"),
+        ("reweight_passes", 11, r"reweight_passes must be an integer in \[0, 10\]"),
+        ("reweight_passes", -1, r"reweight_passes must be an integer in \[0, 10\]"),
+        ("reweight_passes", 1.0, "reweight_passes must be int"),
     ],
 )
 def test_bad_config_is_rejected_naming_the_field(field: str, value: object, match: str) -> None:
@@ -350,3 +355,45 @@ def test_more_bad_input_and_no_marginals_without_convergence() -> None:
         BearingObservations(np.array([1]), np.array([0]), np.array([np.nan]), np.array([0.01]))
     with pytest.raises(ValueError, match="bearing_rad must have shape"):
         BearingObservations(np.array([1, 2]), np.array([0, 0]), np.array([0.1]), np.array([0.01, 0.01]))
+
+
+def straight_drive(seed: int, steps: int = 400, frac: float = 0.2, const: float = 0.02):
+    """0.5 m/s straight along x past posts 1.5 m either side (one a metre), speed and
+    turn noise ``frac * |value| + const`` (4x the built-in worlds'), bearings 0.0016 rad."""
+    rng = np.random.default_rng(seed)
+    cam = CameraModel()
+    xs = np.arange(-2.0, 0.05 * steps + 8.0, 1.0)
+    posts = np.concatenate([np.stack([xs, np.full_like(xs, 1.5)], 1), np.stack([xs + 0.5, np.full_like(xs, -1.5)], 1)])
+    truth = np.zeros((steps + 1, 3))
+    truth[:, 0] = 0.05 * np.arange(steps + 1)
+    odometry = np.stack([0.5 + (frac * 0.5 + const) * rng.standard_normal(steps), const * rng.standard_normal(steps)], 1)
+    index, ids, bearings = [], [], []
+    for t in range(1, steps + 1):
+        d = posts - truth[t, :2]
+        b = np.arctan2(d[:, 1], d[:, 0])
+        seen = np.flatnonzero(cam.in_view(b) & (np.hypot(d[:, 0], d[:, 1]) < cam.max_range_m))
+        index += [t] * seen.size
+        ids += seen.tolist()
+        bearings += wrap_angle(b[seen] + 0.0016 * rng.standard_normal(seen.size)).tolist()
+    obs = BearingObservations(np.array(index), np.array(ids), np.array(bearings), np.full(len(bearings), 0.0016))
+    return truth, odometry, obs
+
+
+def test_odometry_noise_taken_at_the_solved_speed_does_not_shrink_the_trajectory() -> None:
+    """With the odometry std taken at the *measured* speed, readings that came out high
+    weigh less than those that came out low, and the solution is shrunk: 0.92-0.94 of the
+    true 20 m here (measured), as on the 4x-noise variants of the built-in worlds. Taken
+    at the solved speed (one reweighting pass, the default) the length is unbiased
+    (0.98-1.01 measured; its own std is ~1 %)."""
+    cfg = SmootherConfig(speed_noise_frac=0.2, speed_noise_mps=0.02, turn_noise_frac=0.2, turn_noise_radps=0.02,
+                         marginals=False)  # fmt: skip
+    episodes = [straight_drive(seed) for seed in range(3)]
+    ratio = []
+    for truth, odometry, obs in episodes:
+        res = smooth(odometry, DT_S, obs, cfg)
+        assert res.converged, res.message
+        ratio.append(res.trajectory[-1, 0] / truth[-1, 0])
+    assert abs(np.mean(ratio) - 1.0) < 0.02, ratio
+    at_measured = dataclasses.replace(cfg, reweight_passes=0)
+    shrunk = [smooth(o, DT_S, b, at_measured).trajectory[-1, 0] / t[-1, 0] for t, o, b in episodes]
+    assert np.mean(shrunk) < 0.95, shrunk
