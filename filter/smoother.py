@@ -45,6 +45,8 @@ import numpy as np
 
 from envs.camera import wrap_angle
 from filter.config import MAX_NOISE_STD, check_field_types
+from filter.measurements import MAX_SIGMA_RAD, MIN_SIGMA_RAD
+from filter.motion import MAX_DT_S, MAX_ODOMETRY
 
 
 #: Largest ``SmootherConfig.max_iterations``: GTSAM takes the cap as a C ``int``.
@@ -165,8 +167,9 @@ class BearingObservations:
         pose_index: ``(B,)`` int64 in ``[0, T]``: the pose the bearing was taken from
             (pose ``t`` is the one after the ``t``-th odometry reading; 0 is the start).
         landmark_id: ``(B,)`` int64 in [0, ``MAX_LANDMARK_ID``], the true landmark id.
-        bearing_rad: ``(B,)`` robot-frame bearings.
-        sigma_rad: ``(B,)`` their standard deviations, > 0.
+        bearing_rad: ``(B,)`` robot-frame bearings, finite.
+        sigma_rad: ``(B,)`` their standard deviations, in [``MIN_SIGMA_RAD``,
+            ``MAX_SIGMA_RAD``] (``filter.measurements``, as a detection's).
     """
 
     pose_index: np.ndarray
@@ -183,10 +186,17 @@ class BearingObservations:
                 raise ValueError(
                     f"BearingObservations.{name} must have shape {b}, got {np.shape(getattr(self, name))}"
                 )
+        for name in ("bearing_rad", "sigma_rad"):
+            if np.asarray(getattr(self, name)).dtype.kind not in "iuf":
+                raise ValueError(f"BearingObservations.{name} must be real numbers, got dtype {np.asarray(getattr(self, name)).dtype}")
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("BearingObservations.bearing_rad contains NaN or inf")
-        if not np.all(np.isfinite(self.sigma_rad)) or np.any(np.asarray(self.sigma_rad) <= 0):
-            raise ValueError("BearingObservations.sigma_rad must be finite and > 0")
+        # As a detection's: a sigma whose square under- or overflows gives an inf or NaN error.
+        sigma = np.asarray(self.sigma_rad, dtype=np.float64)
+        if not np.all((sigma >= MIN_SIGMA_RAD) & (sigma <= MAX_SIGMA_RAD)):
+            raise ValueError(
+                f"BearingObservations.sigma_rad must lie in [{MIN_SIGMA_RAD:g}, {MAX_SIGMA_RAD:.6g}] rad (finite)"
+            )
         for name in ("pose_index", "landmark_id"):
             if np.asarray(getattr(self, name)).dtype.kind not in "iu":
                 raise ValueError(f"BearingObservations.{name} must be integers, got dtype {np.asarray(getattr(self, name)).dtype}")
@@ -212,7 +222,8 @@ class SmootherResult:
         landmark_ids: ``(L,)`` int64, the landmarks solved for (sorted).
         landmark_positions: ``(L, 2)``.
         landmark_covs: ``(L, 2, 2)`` or None.
-        excluded_ids: ``(E,)`` int64, landmarks left out (too few bearings / parallax).
+        excluded_ids: ``(E,)`` int64, landmarks left out (too few bearings, too little
+            parallax, or triangulated behind their rays).
         dead_reckoning: ``(T+1, 3)`` the odometry-only trajectory used to initialise.
         initial_error, final_error: GTSAM graph error (half the sum of squared
             whitened residuals) at the initial values and at the solution, both of the
@@ -262,11 +273,16 @@ def dead_reckon(odometry: np.ndarray, dt_s: float, start: np.ndarray | None = No
 
 
 def _check_odometry(odometry: np.ndarray) -> np.ndarray:
+    if np.asarray(odometry).dtype.kind not in "iuf":
+        raise ValueError(f"odometry must be real numbers (v, omega), got dtype {np.asarray(odometry).dtype}")
     odometry = np.asarray(odometry, dtype=np.float64)
     if odometry.ndim != 2 or odometry.shape[1] != 2:
         raise ValueError(f"odometry must have shape (T, 2) (v, omega), got {odometry.shape}")
     if not np.all(np.isfinite(odometry)):
         raise ValueError("odometry contains NaN or inf")
+    # As the filters' (filter.motion): beyond it the odometry covariances overflow to inf/NaN.
+    if np.any(np.abs(odometry) > MAX_ODOMETRY):
+        raise ValueError(f"odometry exceeds {MAX_ODOMETRY:g} (m/s, rad/s) in magnitude")
     return odometry
 
 
@@ -355,11 +371,15 @@ def smooth(
     from gtsam.symbol_shorthand import L, X
 
     odometry = _check_odometry(odometry)
+    if np.ndim(dt_s) != 0 or np.asarray(dt_s).dtype.kind not in "iuf":
+        raise ValueError(f"dt_s must be a number, got {dt_s!r}")
     dt = float(dt_s)
-    if not (np.isfinite(dt) and dt > 0.0):
-        raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+    if not (np.isfinite(dt) and 0.0 < dt <= MAX_DT_S):
+        raise ValueError(f"dt_s must be finite, > 0 and <= {MAX_DT_S:g} s, got {dt_s!r}")
     if not isinstance(observations, BearingObservations):
         raise TypeError(f"observations must be BearingObservations, got {type(observations).__name__}")
+    if not isinstance(config, SmootherConfig):
+        raise TypeError(f"config must be SmootherConfig, got {type(config).__name__}")
     n_steps = odometry.shape[0]
     pose_index = np.asarray(observations.pose_index, dtype=np.int64)
     if pose_index.size and (pose_index.min() < 0 or pose_index.max() > n_steps):

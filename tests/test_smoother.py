@@ -397,3 +397,29 @@ def test_odometry_noise_taken_at_the_solved_speed_does_not_shrink_the_trajectory
     at_measured = dataclasses.replace(cfg, reweight_passes=0)
     shrunk = [smooth(o, DT_S, b, at_measured).trajectory[-1, 0] / t[-1, 0] for t, o, b in episodes]
     assert np.mean(shrunk) < 0.95, shrunk
+
+
+@pytest.mark.parametrize(
+    "call, error, match",
+    [
+        # Each used to end in a NaN-error "Levenberg-Marquardt gave up" or a numpy/Python
+        # error naming no argument.
+        (lambda o, b: smooth(np.array([[1e200, 0.0]]), DT_S, b), ValueError, r"odometry exceeds 1e\+06"),
+        (lambda o, b: smooth(np.array([["a", "b"]]), DT_S, b), ValueError, "odometry must be real numbers"),
+        (lambda o, b: smooth(o, 1e300, b), ValueError, r"dt_s must be finite, > 0 and <= 1e\+06"),
+        (lambda o, b: smooth(o, None, b), ValueError, "dt_s must be a number"),
+        (lambda o, b: smooth(o, np.array([DT_S]), b), ValueError, "dt_s must be a number"),
+        (lambda o, b: smooth(o, DT_S, b, {"optimizer": "lm"}), TypeError, "config must be SmootherConfig"),
+        (lambda o, b: BearingObservations(np.array([1]), np.array([0]), np.array([0.1]), np.array([1e-300])),
+         ValueError, r"sigma_rad must lie in \[1e-12, 6.28319\]"),
+        (lambda o, b: BearingObservations(np.array([1]), np.array([0]), np.array([0.1]), np.array([1e300])),
+         ValueError, r"sigma_rad must lie in \[1e-12, 6.28319\]"),
+        (lambda o, b: BearingObservations(np.array([1]), np.array([0]), np.array(["x"]), np.array([0.01])),
+         ValueError, "bearing_rad must be real numbers"),
+    ],
+)
+def test_bad_input_is_a_value_error_naming_it(call, error, match) -> None:
+    _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
+    with pytest.raises(error, match=match):
+        call(odometry, obs)
+    assert smooth(odometry, np.float64(DT_S), obs).converged  # a numpy scalar is a number
