@@ -4,9 +4,11 @@ Two sources, one interface (``reset()`` then ``measure(strip, info)`` once per f
 
 * ``FrontEndSource`` runs the vision front-end on the camera strip, exactly what a
   filter on a real robot would see. Each detection is *labelled* afterwards with the
-  true id of the nearest truly visible landmark column within ``gate_px`` (``-1`` when
-  none is that close: a spurious edge). The labels go to scoring only (association
-  accuracy), never to the filter.
+  true id of the nearest truly visible landmark column within ``gate_px`` whose edge has
+  the detection's polarity (``-1`` when none is that close: a spurious edge, e.g. where
+  a wall is cut off by the far plane). The labels go to scoring (association accuracy),
+  to ``bearing-slam compare``'s smoother, and to the filter only under
+  ``association="known"``.
 * ``OracleSource`` skips vision: the environment's true bearings of the visible
   landmarks plus Gaussian noise of ``bearing_sigma_rad`` (independent in every frame, or
   AR(1) over the frames a landmark stays in view), wrapped, with templates cut
@@ -221,7 +223,9 @@ class FrontEndSource:
         camera: the env's camera model.
         frontend_config: a ``filter.vision.FrontEndConfig`` (``None``: its defaults).
         gate_px: a detection is labelled with the id of the nearest truly visible
-            landmark whose true column lies within this many pixels; else ``SPURIOUS``.
+            landmark whose true column lies within this many pixels and whose edge has
+            the detection's polarity (``info["visible_polarity"]``); else ``SPURIOUS``.
+            Labels are not one to one: two detections can take one landmark's id.
     """
 
     def __init__(self, camera: CameraModel, frontend_config: Any = None, gate_px: float = 3.0) -> None:
@@ -246,25 +250,52 @@ class FrontEndSource:
         strip = _check_strip(strip, self.camera)
         detections = self._frontend.process(strip)
         ids, _, columns, _ = _visible(info)
-        return LabelledDetections(
-            detections=detections,
-            true_ids=label_by_nearest_column(detections.column_px, ids, columns, self.gate_px),
+        try:
+            polarity = np.asarray(info["visible_polarity"], dtype=np.int64).reshape(-1)
+        except KeyError:
+            raise ValueError("env info lacks the ground-truth key 'visible_polarity'") from None
+        if polarity.shape != ids.shape:
+            raise ValueError(f"env info visible_polarity has shape {polarity.shape}, visible_ids {ids.shape}")
+        labels = label_by_nearest_column(
+            detections.column_px, ids, columns, self.gate_px, detections.polarity, polarity
         )
+        return LabelledDetections(detections=detections, true_ids=labels)
 
 
 def label_by_nearest_column(
-    detected_px: np.ndarray, true_ids: np.ndarray, true_px: np.ndarray, gate_px: float
+    detected_px: np.ndarray,
+    true_ids: np.ndarray,
+    true_px: np.ndarray,
+    gate_px: float,
+    detected_polarity: np.ndarray | None = None,
+    true_polarity: np.ndarray | None = None,
 ) -> np.ndarray:
     """For each detected column, the id of the nearest true column within ``gate_px``.
 
-    Returns ``(K,)`` int64, ``SPURIOUS`` where no true column is within the gate.
+    With polarities (``(K,)`` and ``(V,)``, +1 / -1, 0: no edge; give both or neither),
+    a true column is a candidate only for detections of its own polarity, so a landmark
+    without an edge is never a label: an edge of the opposite sign near a landmark (the
+    far plane cutting a wall off just beside it, a landmark reported hidden but drawn)
+    is not that landmark.
+
+    Returns ``(K,)`` int64, ``SPURIOUS`` where no (candidate) true column is within the gate.
     """
     detected_px = np.asarray(detected_px, dtype=np.float64).reshape(-1)
     true_px = np.asarray(true_px, dtype=np.float64).reshape(-1)
+    if (detected_polarity is None) != (true_polarity is None):
+        raise ValueError("give both detected_polarity and true_polarity, or neither")
     labels = np.full(detected_px.shape[0], SPURIOUS, dtype=np.int64)
     if detected_px.size == 0 or true_px.size == 0:
         return labels
     dist = np.abs(detected_px[:, None] - true_px[None, :])  # (K, V)
+    if detected_polarity is not None:
+        det_pol = np.asarray(detected_polarity, dtype=np.int64).reshape(-1)
+        true_pol = np.asarray(true_polarity, dtype=np.int64).reshape(-1)
+        if det_pol.shape != detected_px.shape or true_pol.shape != true_px.shape:
+            raise ValueError(
+                f"polarities of shapes {det_pol.shape}, {true_pol.shape} for columns {detected_px.shape}, {true_px.shape}"
+            )
+        dist = np.where((det_pol[:, None] == true_pol[None, :]) & (true_pol[None, :] != 0), dist, np.inf)
     nearest = np.argmin(dist, axis=1)
     close = dist[np.arange(detected_px.shape[0]), nearest] <= gate_px
     labels[close] = np.asarray(true_ids, dtype=np.int64)[nearest[close]]

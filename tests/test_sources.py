@@ -115,6 +115,36 @@ def test_label_by_nearest_column_gates_spurious_edges() -> None:
     assert labels.tolist() == [5, SPURIOUS, 6, 5]
 
 
+def test_a_front_end_edge_is_labelled_only_with_a_landmark_of_its_polarity() -> None:
+    # An edge of the opposite sign beside a landmark (the far plane cutting a wall off
+    # next to it, on the Corridor 1.3% of the labels) is not that landmark.
+    from scenarios.sources import FrontEndSource
+
+    source = FrontEndSource(CAMERA, gate_px=3.0)
+    strip = _strip_with_step(30)  # dark to bright: polarity +1
+    info = {**_info([7, 8], [31.0, 32.5]), "visible_polarity": np.array([-1, 1], dtype=np.int8)}
+    out = source.measure(strip, info)
+    assert out.detections.polarity.tolist() == [1]
+    assert out.true_ids.tolist() == [8]
+    alone = {**_info([7], [31.0]), "visible_polarity": np.array([-1], dtype=np.int8)}
+    assert source.measure(strip, alone).true_ids.tolist() == [SPURIOUS]
+    # A landmark seen without an edge (polarity 0, contrast 0) is no label either.
+    flat = {**_info([9], [30.0], contrast=[0.0]), "visible_polarity": np.array([0], dtype=np.int8)}
+    assert source.measure(strip, flat).true_ids.tolist() == [SPURIOUS]
+    with pytest.raises(ValueError, match="visible_polarity"):
+        source.measure(strip, _info([7], [31.0]))
+
+
+def test_label_by_nearest_column_with_polarities() -> None:
+    labels = label_by_nearest_column(
+        np.array([10.4, 10.4, 49.0]), np.array([5, 6, 7]), np.array([10.0, 11.0, 50.0]), gate_px=2.0,
+        detected_polarity=np.array([1, -1, 1]), true_polarity=np.array([1, -1, 0]),
+    )
+    assert labels.tolist() == [5, 6, SPURIOUS]
+    with pytest.raises(ValueError, match="both"):
+        label_by_nearest_column(np.array([1.0]), np.array([1]), np.array([1.0]), 2.0, detected_polarity=np.array([1]))
+
+
 @pytest.mark.parametrize("field, value", [
     ("bearing_sigma_rad", True), ("bearing_sigma_rad", "0.01"), ("bearing_sigma_rad", None),
     ("bearing_sigma_rad", np.array([0.01])), ("bearing_sigma_rad", 0.01 + 0j), ("bearing_sigma_rad", np.array(True)),
