@@ -11,6 +11,9 @@ so scores are the same in either frame. Metres and radians.
 Time-indexed arrays have ``T = steps + 1`` rows: row 0 is the reset frame (the filter
 updates on the first strip before any motion), row ``t`` follows env step ``t``.
 
+Dtypes: ids, steps, rows, counts and ``ancestry_depth`` are int64; ``particle_pose`` and
+``particle_landmarks`` float32; everything else float64.
+
 Arrays (``M`` estimated landmarks, ``L`` true landmarks, ``D`` detections over the run,
 ``C``/``X`` landmarks created/deleted over the run, ``G`` landmark-age estimates, ``N`` particles):
 
@@ -40,7 +43,8 @@ key                          shape          meaning
 ``particle_landmarks``       (N, M, 2)      final particle landmarks, ``map_ids`` order
 ``particle_weights``         (N,)           final normalised weights
 ``det_step``                 (D,)           row of each detection
-``det_true_id``              (D,)           true id behind it (-1: spurious)
+``det_true_id``              (D,)           true id behind it (-1: spurious;
+                                            ``scenarios.sources``)
 ``det_association``          (D,)           filter's association (id >= 0 or a code)
 ``det_quality``              (D,)           quality ``Q`` the filter used
 ``created_step``, ``_id``    (C,)           landmarks created, by row

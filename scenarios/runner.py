@@ -203,8 +203,10 @@ class EpisodeSpec:
             part of the key. ``None``: the worker resolves ``scenario`` itself.
 
     The oracle's bearing noise std is the front-end's column sigma
-    (``FrontEndConfig.column_sigma_px``, 0.5 px) at the image centre, so both sources
-    claim the same accuracy.
+    (``FrontEndConfig.column_sigma_px``, 0.5 px) at the image centre, one value for every
+    detection, so both sources claim the same accuracy there (the front-end's sigma,
+    propagated through the column, is smaller off centre: 0.75 of it at the borders of
+    the default 60 degree camera).
     """
 
     scenario: str
