@@ -359,8 +359,9 @@ def assign_known(
     already taken this frame, is ``AMBIGUOUS`` (unused). Loops over the frame's few
     detections, in their order. Two detections of one unmapped id in one frame both
     start a landmark: the sources label by nearest true column, not one to one
-    (measured with the front-end, modified PF: 1 such frame of 916 in Office seed 0, 3 of
-    554 in Corridor seed 0; the README's known-association figures include them).
+    (measured with the front-end, modified PF, before the labels checked polarity: 1 such
+    frame of 916 in Office seed 0, 3 of 554 in Corridor seed 0; the README's
+    known-association figures, measured then too, include them).
     """
     k_count = true_ids.size
     landmark = np.full(k_count, -1, dtype=np.int64)
