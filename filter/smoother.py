@@ -562,7 +562,7 @@ def _odometry_covariances(
     along x, a turn error along y (by ``v dt^2``) and in heading. The stds
     ``frac * |value| + const`` take the values of ``noise_at`` ``(T, 2)`` (default: the
     measured ``odometry``)."""
-    v, om = odometry[:, 0], odometry[:, 1]
+    v = odometry[:, 0]
     at = odometry if noise_at is None else noise_at
     sv = cfg.speed_noise_frac * np.abs(at[:, 0]) + cfg.speed_noise_mps
     so = cfg.turn_noise_frac * np.abs(at[:, 1]) + cfg.turn_noise_radps
