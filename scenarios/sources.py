@@ -81,15 +81,21 @@ def _check_strip(strip: np.ndarray, camera: CameraModel) -> np.ndarray:
     return strip
 
 
+def _truth_array(info: Mapping[str, Any], key: str, dtype: type) -> np.ndarray:
+    """The env ground truth ``info[key]`` as a flat ``dtype`` array (``ValueError`` naming a
+    missing key)."""
+    try:
+        return np.asarray(info[key], dtype=dtype).reshape(-1)
+    except KeyError:
+        raise ValueError(f"env info lacks the ground-truth key {key!r}") from None
+
+
 def _visible(info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(ids, bearings, columns, contrast)`` of the truly visible landmarks in ``info``."""
-    try:
-        ids = np.asarray(info["visible_ids"], dtype=np.int64).reshape(-1)
-        bearings = np.asarray(info["visible_bearings_rad"], dtype=np.float64).reshape(-1)
-        columns = np.asarray(info["visible_columns_px"], dtype=np.float64).reshape(-1)
-        contrast = np.asarray(info["visible_contrast"], dtype=np.float64).reshape(-1)
-    except KeyError as exc:
-        raise ValueError(f"env info lacks the ground-truth key {exc.args[0]!r}") from None
+    ids = _truth_array(info, "visible_ids", np.int64)
+    bearings = _truth_array(info, "visible_bearings_rad", np.float64)
+    columns = _truth_array(info, "visible_columns_px", np.float64)
+    contrast = _truth_array(info, "visible_contrast", np.float64)
     if not (ids.shape == bearings.shape == columns.shape == contrast.shape):
         raise ValueError(
             "env info visible_* arrays differ in length: "
@@ -256,10 +262,7 @@ class FrontEndSource:
         strip = _check_strip(strip, self.camera)
         detections = self._frontend.process(strip)
         ids, _, columns, _ = _visible(info)
-        try:
-            polarity = np.asarray(info["visible_polarity"], dtype=np.int64).reshape(-1)
-        except KeyError:
-            raise ValueError("env info lacks the ground-truth key 'visible_polarity'") from None
+        polarity = _truth_array(info, "visible_polarity", np.int64)
         if polarity.shape != ids.shape:
             raise ValueError(f"env info visible_polarity has shape {polarity.shape}, visible_ids {ids.shape}")
         labels = label_by_nearest_column(
