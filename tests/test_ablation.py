@@ -40,6 +40,13 @@ def _records(filters, shift: dict[str, dict[str, float]], seeds: int = 4, partic
     return rows
 
 
+def _settings(**changes) -> dict:
+    """``analyse``'s settings for the scripted records (scenarios A, B, C; 4 seeds), with ``changes``."""
+    return {"scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
+            "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0,
+            **changes}
+
+
 def test_paired_verdicts_follow_the_sign_of_the_advantage() -> None:
     test = next(t for t in TESTS if t.field == "association_accuracy")
     better = _records(["modified", "modified-no-diversified"], {"modified-no-diversified": {"association_accuracy": -0.1}})
@@ -79,9 +86,8 @@ def test_analysis_covers_every_claim_and_writes_markdown() -> None:
     low[-1]["status"] = "failed"  # failures of every batch are counted
     # w^Q matters only on the poor images: the main batch shows no difference.
     poor = _records(POOR_IMAGES_FILTERS, {"modified-no-wq": {"ess_ratio_mean": -0.1}})
-    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="bearing-slam ablate --out X", settings={
-        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
-        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "frontend", "root_seed": 0})
+    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="bearing-slam ablate --out X",
+                      settings=_settings(measurements="frontend"))
     assert [c["claim"] for c in result["claims"]] == [1, 2, 3, 4, 5, 6, 7]
     assert result["failed_episodes"] == 2
     claim1 = result["claims"][0]
@@ -178,9 +184,8 @@ def test_claim_verdicts_combine_the_tests() -> None:
 def test_markdown_of_a_single_pair_and_of_an_unmeasured_test() -> None:
     main = [r for r in _records(ABLATION_FILTERS, {"modified-no-diversified": {"association_accuracy": -0.3}}, seeds=1)
             if r["scenario"] == "A"]
-    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings={
-        "scenarios": ["A"], "seeds": 1, "particles": 200, "low_particles": 50,
-        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0})
+    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c",
+                      settings=_settings(scenarios=["A"], seeds=1))
     lines = to_markdown(result).splitlines()
     # One pair: an advantage without a CI, and no verdict either way.
     row = next(line for line in lines if line.startswith("| diversified association has higher association accuracy |"))
@@ -205,9 +210,7 @@ def test_a_filter_cell_names_its_count_when_fewer_ok_episodes_gave_a_value() -> 
         # five of the standard PF's twelve episodes had no revisit
         r["revisit_recognition"] = None if r["filter"] == "standard" and r["seed"] < 2 and r["scenario"] != "C" \
             or (r["filter"], r["scenario"], r["seed"]) == ("standard", "C", 0) else 0.1 + 0.05 * (i % 7)
-    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings={
-        "scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
-        "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0})
+    result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings=_settings())
     row = next(r for r in result["filters"] if r["filter"] == "standard")
     values = np.array([r["revisit_recognition"] for r in main if r["filter"] == "standard"
                        and r["revisit_recognition"] is not None])
@@ -262,9 +265,7 @@ def test_a_test_that_loses_significance_under_holm_turns_its_claim_inconclusive(
     for r in main:
         if r["filter"] == "modified-no-crossover":
             r["landmark_diversity_mean"] -= 0.02 + 0.03 * float(rng.normal())
-    settings = {"scenarios": ["A", "B", "C"], "seeds": 4, "particles": 200, "low_particles": 50,
-                "poor_images_scenarios": ["A-images-x8"], "max_steps": None, "measurements": "oracle", "root_seed": 0}
-    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="c", settings=settings)
+    result = analyse({"main": main, "low_n": low, "poor_images": poor}, command="c", settings=_settings())
     tests = {t["field"]: t for t in result["claims"][1]["tests"]}
     weak = tests["landmark_diversity_mean"]
     assert weak["verdict"] == "reproduced" and 0.0 < weak["p_value"] < 0.05 <= weak["p_holm"]
