@@ -15,6 +15,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _benchmark_module(name: str):
+    """Import ``benchmarks/<name>.py`` (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _run(script: str, *args: str) -> str:
     done = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / script), *args],
@@ -92,9 +100,7 @@ def test_frontend_accuracy_writes_its_figures(tmp_path: Path) -> None:
 
 
 def test_lagged_errors_pairs_a_landmark_with_itself_lag_frames_later() -> None:
-    spec = importlib.util.spec_from_file_location("frontend_accuracy", ROOT / "benchmarks" / "frontend_accuracy.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _benchmark_module("frontend_accuracy")
     frames = np.array([2, 0, 1, 0, 2])
     ids = np.array([7, 7, 7, 9, 9])
     errors = np.array([3.0, 1.0, 2.0, 4.0, 5.0])
@@ -145,19 +151,12 @@ def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
         assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
 
 
-def _pair_resolution_module():
-    spec = importlib.util.spec_from_file_location("pair_resolution", ROOT / "benchmarks" / "pair_resolution.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
     from scenarios.episode_log import EpisodeLog
 
     from scenarios.scoring import pair_outcomes, pair_right_kept
 
-    pr = _pair_resolution_module()
+    pr = _benchmark_module("pair_resolution")
     i64 = lambda *v: np.array(v, dtype=np.int64)  # noqa: E731
     log = EpisodeLog(arrays={
         "true_pose": np.zeros((10, 3)), "dt_s": np.asarray(0.1),
@@ -199,6 +198,47 @@ def test_pair_resolution_runs_on_a_results_folder(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_resolution.py"), str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+
+
+def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None:
+    aa = _benchmark_module("association_ages")
+    right = np.array([True, False, True, True, False])
+    age_s = np.array([0.5, 1.0, 3.0, np.nan, 12.0])  # exactly on an edge goes to the bin above
+    assert aa.shares_by_age(right, age_s, (0.0, 1.0, 3.0, 10.0)) == [
+        (1, 1), (0, 1), (1, 1), (0, 1),  # 0-1, 1-3, 3-10, over 10 s
+        (1, 2),  # young: under 3 s
+        (3, 5),  # all, the unaged one included
+    ]
+    assert aa.bin_labels((0.0, 1.0, 3.0, 10.0)) == ["0-1 s", "1-3 s", "3-10 s", "over 10 s"]
+    # Two episodes, two rows: the second row has no reference decision in episode 1.
+    rows = aa.paired_rows([[(3, 4), (1, 2)], [(1, 1), (2, 2)]], [[(1, 4), (0, 0)], [(1, 2), (1, 2)]], ["a", "b"])
+    assert rows[0]["pairs"] == 2 and rows[0]["variant_larger"] == 2 and rows[0]["variant_decisions"] == 5
+    assert math.isclose(rows[0]["difference"], ((0.75 - 0.25) + (1.0 - 0.5)) / 2)
+    assert rows[1]["pairs"] == 1 and math.isclose(rows[1]["difference"], 0.5) and rows[1]["ci95"] is None
+
+
+def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
+    from scenarios.batch import BatchSpec, load_jsonl, run_batch
+
+    run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "modified-no-diversified"), seeds=1, particles=30,
+                        max_steps=80), tmp_path / "runs", jobs=1, progress=False)
+    out = _run("association_ages.py", str(tmp_path / "runs"), "--json", str(tmp_path / "a.json"))
+    data = json.loads((tmp_path / "a.json").read_text())
+    assert data["episodes"] == 1 and "young (< 3 s)" in out
+    by_age = {r["age"]: r for r in data["rows"]}
+    records = {r["filter"]: r for r in load_jsonl(tmp_path / "runs" / "episodes.jsonl")}
+    for row, field in (("young (< 3 s)", "association_accuracy_young"), ("all", "association_accuracy")):
+        assert math.isclose(by_age[row]["variant_mean"], records["modified"][field])
+        assert math.isclose(by_age[row]["reference_mean"], records["modified-no-diversified"][field])
+    for args, message in (
+        (["--reference", "standard"], "no episode that both modified and standard ran"),
+        (["--edges", "1,3"], "--edges must start at 0 and rise"),
+        (["--edges", "0,x"], "--edges must be comma-separated numbers"),
+        (["--variant", "modified-no-diversified"], "name the same filter"),
+    ):
+        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "association_ages.py"), str(tmp_path / "runs"), *args],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
 
 
 def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(tmp_path: Path) -> None:

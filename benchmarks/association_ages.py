@@ -1,0 +1,146 @@
+"""Association accuracy by the landmark's age, one filter against another (claim 5).
+
+Not a speed figure: a reading of saved episodes (``scenarios.scoring.association_decisions``).
+Every association or new-landmark decision of an episode is right or wrong against the
+true ids (as ``association_accuracy`` counts it) and has an age: seconds since the filter
+first mapped the detection's true landmark (none for a spurious edge or a landmark not
+mapped yet). Per age bin, each episode's share of right decisions, paired between the
+two filters on the same episodes (results folder, scenario, seed, root seed, particle
+count, ``--set`` overrides, source, step cap): each filter's mean over the episodes, the
+mean difference ``variant - reference`` ± 95 % Student-t half-width, the episodes where
+the variant's share is the larger, and the variant's decisions in the bin. Two more
+rows: ``young`` (age under ``scoring.YOUNG_LANDMARK_S``, the records'
+``association_accuracy_young``) and ``all`` (every decision, ``association_accuracy``).
+An episode with no decision in a bin leaves that bin's pairs. ``--json PATH`` also writes
+``{"variant", "reference", "episodes", "rows": [...]}``.
+
+    .venv/bin/python benchmarks/association_ages.py runs/ablation
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from scenarios.batch import load_jsonl
+from scenarios.episode_log import EpisodeLog
+from scenarios.report import mean_ci
+from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
+
+#: Two records are the same episode when they agree on these (``folder`` set by ``main``).
+EPISODE_FIELDS = ("folder", "scenario", "seed", "root_seed", "particles", "overrides", "source", "max_steps")
+#: Lower edges of the age bins [s]; the last bin is open.
+DEFAULT_EDGES_S = (0.0, 1.0, 3.0, 10.0)
+# Ages are whole steps times dt; the margin keeps a decision exactly on an edge in the bin above.
+_EDGE_MARGIN_S = 1e-9
+
+
+def bin_labels(edges_s: Sequence[float]) -> list[str]:
+    """``["0-1 s", "1-3 s", ..., "over 10 s"]`` for the lower edges ``edges_s``."""
+    labels = [f"{lo:g}-{hi:g} s" for lo, hi in zip(edges_s[:-1], edges_s[1:])]
+    return labels + [f"over {edges_s[-1]:g} s"]
+
+
+def shares_by_age(right: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]) -> list[tuple[int, int]]:
+    """``(right, decisions)`` per age bin, then for ``young`` and ``all``.
+
+    Args:
+        right: ``(D,)`` bool, each decision right.
+        age_s: ``(D,)`` its age in seconds, NaN where it has none.
+        edges_s: ascending lower edges of the bins, seconds.
+    """
+    upper = list(edges_s[1:]) + [math.inf]
+    known = ~np.isnan(age_s)
+    aged = np.where(known, age_s, -math.inf)
+    counts = []
+    for lo, hi in zip(edges_s, upper):
+        in_bin = (aged >= lo - _EDGE_MARGIN_S) & (aged < hi - _EDGE_MARGIN_S)
+        counts.append((int(right[in_bin].sum()), int(in_bin.sum())))
+    young = known & (aged < YOUNG_LANDMARK_S - _EDGE_MARGIN_S)
+    counts.append((int(right[young].sum()), int(young.sum())))
+    counts.append((int(right.sum()), int(right.size)))
+    return counts
+
+
+def paired_rows(
+    variant: list[list[tuple[int, int]]], reference: list[list[tuple[int, int]]], labels: Sequence[str]
+) -> list[dict[str, Any]]:
+    """One row per label: means, paired difference ± CI, episodes larger, variant decisions.
+
+    ``variant[e][b]`` and ``reference[e][b]`` are ``(right, decisions)`` of episode ``e``
+    in row ``b`` (the same episodes in the same order).
+    """
+    rows = []
+    for b, label in enumerate(labels):
+        pairs = [(v[b][0] / v[b][1], r[b][0] / r[b][1]) for v, r in zip(variant, reference) if v[b][1] and r[b][1]]
+        ours = np.array([p[0] for p in pairs])
+        theirs = np.array([p[1] for p in pairs])
+        diff = mean_ci(ours - theirs)
+        rows.append({
+            "age": label, "pairs": len(pairs),
+            "variant_mean": float(ours.mean()) if pairs else None,
+            "reference_mean": float(theirs.mean()) if pairs else None,
+            "difference": diff.mean, "ci95": diff.ci_half_width, "variant_larger": int(np.sum(ours > theirs)),
+            "variant_decisions": sum(v[b][1] for v in variant),
+        })  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description="Association accuracy by the landmark's age, paired between two filters.")
+    parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
+    parser.add_argument("--variant", default="modified", help="filter name (default modified)")
+    parser.add_argument("--reference", default="modified-no-diversified", help="filter name (default modified-no-diversified)")
+    parser.add_argument("--edges", default=",".join(f"{e:g}" for e in DEFAULT_EDGES_S),
+                        help="ascending lower edges of the age bins in seconds, the first 0 (default 0,1,3,10)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    args = parser.parse_args(argv)
+    try:
+        edges = tuple(float(e) for e in args.edges.split(","))
+    except ValueError:
+        parser.error(f"--edges must be comma-separated numbers, got {args.edges!r}")
+    if edges[0] != 0.0 or any(not math.isfinite(e) for e in edges) or any(b <= a for a, b in zip(edges, edges[1:])):
+        parser.error(f"--edges must start at 0 and rise, finite, got {args.edges!r}")
+    if args.variant == args.reference:
+        parser.error("--variant and --reference name the same filter")
+    found: dict[str, dict[tuple, dict[str, Any]]] = {args.variant: {}, args.reference: {}}
+    for folder in args.dirs:
+        if not (folder / "episodes.jsonl").is_file():
+            parser.error(f"{folder} holds no episodes.jsonl")
+        for record in load_jsonl(folder / "episodes.jsonl"):
+            if record.get("status") == "ok" and record.get("filter") in found:
+                key = tuple({**record, "folder": str(folder)}.get(f) for f in EPISODE_FIELDS)
+                found[record["filter"]][key] = {**record, "folder": folder}
+    keys = sorted(set(found[args.variant]) & set(found[args.reference]), key=str)
+    if not keys:
+        parser.error(f"no episode that both {args.variant} and {args.reference} ran in those folders")
+
+    def counts(record: dict[str, Any]) -> list[tuple[int, int]]:
+        return shares_by_age(*association_decisions(EpisodeLog.load(record["folder"] / record["log"])), edges)
+
+    labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
+    rows = paired_rows([counts(found[args.variant][k]) for k in keys],
+                       [counts(found[args.reference][k]) for k in keys], labels)
+    print(f"{args.variant} against {args.reference}, {len(keys)} episodes: share of right decisions by the age "
+          "of the detection's landmark (mean over episodes; difference paired, 95 % Student-t)")
+    print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} {'decisions':>10}")
+    for r in rows:
+        if not r["pairs"]:
+            print(f"{r['age']:>14} {'no decisions':>24}")
+            continue
+        half = "n/a" if r["ci95"] is None else f"{r['ci95']:.3f}"
+        print(f"{r['age']:>14} {r['variant_mean']:>24.3f} {r['reference_mean']:>24.3f} "
+              f"{r['difference']:>+10.3f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {r['variant_decisions']:>10}")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"variant": args.variant, "reference": args.reference,
+                                         "episodes": len(keys), "rows": rows}, indent=2) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
