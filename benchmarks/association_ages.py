@@ -32,7 +32,8 @@ from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci
 from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
 
-#: Two records are the same episode when they agree on these (``folder`` set by ``main``).
+#: Two records are the same episode when they agree on these (``folder``: the results
+#: folder given on the command line, not a record field).
 EPISODE_FIELDS = ("folder", "scenario", "seed", "root_seed", "particles", "overrides", "source", "max_steps")
 #: Lower edges of the age bins [s]; the last bin is open.
 DEFAULT_EDGES_S = (0.0, 1.0, 3.0, 10.0)
@@ -108,20 +109,21 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         parser.error(f"--edges must start at 0 and rise, finite, got {args.edges!r}")
     if args.variant == args.reference:
         parser.error("--variant and --reference name the same filter")
-    found: dict[str, dict[tuple, dict[str, Any]]] = {args.variant: {}, args.reference: {}}
+    # filter -> episode key -> the episode's log file
+    found: dict[str, dict[tuple, Path]] = {args.variant: {}, args.reference: {}}
     for folder in args.dirs:
         if not (folder / "episodes.jsonl").is_file():
             parser.error(f"{folder} holds no episodes.jsonl")
         for record in load_jsonl(folder / "episodes.jsonl"):
             if record.get("status") == "ok" and record.get("filter") in found:
-                key = tuple({**record, "folder": str(folder)}.get(f) for f in EPISODE_FIELDS)
-                found[record["filter"]][key] = {**record, "folder": folder}
+                key = (str(folder), *(record.get(f) for f in EPISODE_FIELDS[1:]))
+                found[record["filter"]][key] = folder / record["log"]
     keys = sorted(set(found[args.variant]) & set(found[args.reference]), key=str)
     if not keys:
         parser.error(f"no episode that both {args.variant} and {args.reference} ran in those folders")
 
-    def counts(record: dict[str, Any]) -> list[tuple[int, int]]:
-        return shares_by_age(*association_decisions(EpisodeLog.load(record["folder"] / record["log"])), edges)
+    def counts(log_path: Path) -> list[tuple[int, int]]:
+        return shares_by_age(*association_decisions(EpisodeLog.load(log_path)), edges)
 
     labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
     rows = paired_rows([counts(found[args.variant][k]) for k in keys],
