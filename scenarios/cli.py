@@ -186,6 +186,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--paired", type=_paired_fields, default=None, metavar="FIELD,...",
                      help="scores of the paired-differences table (default: position and landmark RMSE, "
                           "map precision, association accuracy, ESS, diversity, ancestry depth, spread)")
+    rep.add_argument("--with", dest="also", type=Path, action="append", default=[], metavar="DIR",
+                     help="another results folder whose episodes join DIR's, to pair filters run into "
+                          "different folders (repeatable; the report is written into DIR)")
+    rep.add_argument("--by-seed", action="store_true",
+                     help="paired intervals over seeds (each the mean of its worlds' pairs), not over episodes: "
+                          "the worlds of one seed share its noise")
 
     vid = sub.add_parser("video", help="export one episode as an MP4")
     vid.add_argument("args", nargs=argparse.REMAINDER, help="arguments of scenarios.video")
@@ -419,10 +425,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from scenarios.report import write_report
 
-    if not args.dir.is_dir():
-        what = "is not a folder" if args.dir.exists() else "does not exist"
-        raise UsageError(f"results folder {args.dir} {what}")
-    print(write_report(args.dir, reference=args.reference, paired_fields=args.paired))
+    for folder in (args.dir, *args.also):
+        if not folder.is_dir():
+            what = "is not a folder" if folder.exists() else "does not exist"
+            raise UsageError(f"results folder {folder} {what}")
+    print(write_report(args.dir, reference=args.reference, paired_fields=args.paired, by_seed=args.by_seed,
+                       also=args.also))
     return 0
 
 

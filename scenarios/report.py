@@ -173,6 +173,31 @@ def load_episodes(results_dir: Path) -> list[dict]:
     return list(latest.values())
 
 
+def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
+    """``load_episodes`` of each folder, in order, as one list. The records of the folders
+    after the first name their logs by absolute path, so ``find_episode_log`` finds them
+    from the first folder.
+
+    Raises:
+        ValueError: an episode (scenario, filter, seed and ``VARIANT_FIELDS``) recorded
+            in two of the folders, naming both; and what ``load_episodes`` raises.
+    """
+    rows: list[dict] = []
+    seen: dict[str, Path] = {}
+    for folder in map(Path, results_dirs):
+        for row in load_episodes(folder):
+            key = json.dumps([row["scenario"], row["filter"], row["seed"], *(row.get(f) for f in VARIANT_FIELDS)])
+            if key in seen:
+                raise ValueError(f"{row['scenario']} / {row['filter']} / seed {row['seed']} is in both {seen[key]} "
+                                 f"and {folder} with the same settings; report one of them")
+            seen[key] = folder
+            if folder != Path(results_dirs[0]):
+                log = find_episode_log(folder, row)
+                row = {**row, "log": str(log.resolve()) if log is not None else row.get("log")}
+            rows.append(row)
+    return rows
+
+
 def torn_tail(results_dir: Path) -> bool:
     """Whether ``episodes.jsonl`` ends in an unfinished line (ignored by ``load_episodes``)."""
     data = (Path(results_dir) / EPISODES_FILE).read_bytes()
@@ -395,8 +420,10 @@ class PairedDifference:
     Attributes:
         n_pairs: episodes where both have a finite value.
         reference_mean, variant_mean: the two means over those pairs (None when none).
-        difference: mean and CI of ``variant - reference`` over the pairs.
-        n_larger, n_smaller: pairs where the variant's value is larger, smaller.
+        difference: mean and CI of ``variant - reference`` over the pairs, or with
+            ``by_seed`` over the seeds (``difference.n`` of them).
+        n_larger, n_smaller: pairs (with ``by_seed``: seeds) where the variant's value is
+            larger, smaller.
     """
 
     n_pairs: int
@@ -407,10 +434,18 @@ class PairedDifference:
     n_smaller: int
 
 
-def paired_difference(rows: Sequence[Mapping], reference: str, variant: str, field: str) -> PairedDifference:
+def paired_difference(
+    rows: Sequence[Mapping], reference: str, variant: str, field: str, by_seed: bool = False
+) -> PairedDifference:
     """``PairedDifference`` of ``field`` between filters ``reference`` and ``variant`` over
     the ``ok`` rows, paired by env episode: scenario, seed, root seed and step cap (the
-    measurement source may differ: the same episode seen through another source)."""
+    measurement source may differ: the same episode seen through another source).
+
+    ``by_seed``: the interval is taken over seeds, not pairs: each seed (seed and root
+    seed) contributes the mean of its pairs' differences. The episodes of one seed share
+    their noise streams in every world (the env spawns them from the seeds alone), so
+    the pairs of one seed are not independent draws; the seeds are.
+    """
     def by_pair(name: str) -> dict[tuple, float]:
         out = {}
         for r in rows:
@@ -423,6 +458,11 @@ def paired_difference(rows: Sequence[Mapping], reference: str, variant: str, fie
     ref, var = by_pair(reference), by_pair(variant)
     keys = sorted(set(ref) & set(var))
     diffs = np.array([var[k] - ref[k] for k in keys], dtype=np.float64)
+    if by_seed:
+        seeds: dict[tuple, list[float]] = {}
+        for k, d in zip(keys, diffs):
+            seeds.setdefault(k[1:3], []).append(float(d))
+        diffs = np.array([np.mean(v) for v in seeds.values()])
     return PairedDifference(
         n_pairs=len(keys),
         reference_mean=float(np.mean([ref[k] for k in keys])) if keys else None,
@@ -520,23 +560,25 @@ def _score_table(summaries: Sequence[GroupSummary], metrics: Sequence[Metric]) -
     return _table(headers, body)
 
 
-def _paired_table(rows: Sequence[Mapping], reference: str, fields: Sequence[str] = PAIRED) -> list[str]:
+def _paired_table(
+    rows: Sequence[Mapping], reference: str, fields: Sequence[str] = PAIRED, by_seed: bool = False
+) -> list[str]:
     """Each other filter minus ``reference`` on ``fields``, paired by episode
-    (``paired_difference``) over all scenarios."""
+    (``paired_difference``, over seeds with ``by_seed``) over all scenarios."""
     others = sorted({r["filter"] for r in rows} - {reference})
     metrics = [METRICS[f] for f in fields]
     body = []
     for name in others:
         cells = []
         for m in metrics:
-            d = paired_difference(rows, reference, name, m.field)
+            d = paired_difference(rows, reference, name, m.field, by_seed)
             if d.difference.mean is None:  # no pair
                 cells.append("n/a")
                 continue
             text = f"{d.difference.mean:+.{m.decimals}f}"
             if d.difference.ci_half_width is not None:
                 text += f" ± {d.difference.ci_half_width:.{m.decimals}f}"
-            cells.append(f"{text} ({d.n_larger}/{d.n_pairs})")
+            cells.append(f"{text} ({d.n_larger}/{d.difference.n})")
         body.append([name, *cells])
     return _table(["filter", *(m.header for m in metrics)], body)
 
@@ -678,13 +720,23 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, fi
 # ----------------------------------------------------------------------------- entry
 
 
-def write_report(results_dir: Path, reference: str | None = None, paired_fields: Sequence[str] | None = None) -> Path:
+def write_report(
+    results_dir: Path,
+    reference: str | None = None,
+    paired_fields: Sequence[str] | None = None,
+    by_seed: bool = False,
+    also: Sequence[Path] = (),
+) -> Path:
     """Write ``results_dir/report.md`` and its PNGs under ``results_dir/plots``.
 
     ``reference``: the filter the paired-differences table compares every other filter
     against (default: the first filter name in alphabetical order); the table is left
     out when the folder holds one filter. ``paired_fields``: the scores of that table,
-    any of ``METRICS`` (default ``PAIRED``).
+    any of ``METRICS`` (default ``PAIRED``). ``by_seed``: that table's intervals are
+    over seeds, each the mean of its worlds' pairs (``paired_difference``), for folders
+    whose worlds share seeds. ``also``: more results folders whose episodes join
+    ``results_dir``'s (``pooled_episodes``), so that filters run into different folders
+    can be paired; the report is still written into ``results_dir``.
 
     Deterministic: the same results folder gives the same files (groups sorted by
     name, no timestamps).
@@ -695,7 +747,8 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
     Raises:
         FileNotFoundError: missing folder or ``episodes.jsonl``.
         ValueError: a malformed record or episode log, naming the file, a
-            ``reference`` the folder does not hold, or an unknown paired field.
+            ``reference`` the folder does not hold, an unknown paired field, or an
+            episode found in two of the folders.
     """
     paired_fields = PAIRED if paired_fields is None else tuple(paired_fields)
     unknown = [f for f in paired_fields if f not in METRICS]
@@ -703,10 +756,12 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
         raise ValueError(f"unknown score {unknown[0]!r} for the paired table; choose from {', '.join(METRICS)}"
                          if unknown else "the paired table needs at least one score")
     results_dir = Path(results_dir)
-    rows = label_variants(load_episodes(results_dir))
+    folders = [results_dir, *(Path(d) for d in also)]
+    rows = label_variants(pooled_episodes(folders))
     names = sorted({r["filter"] for r in rows})
     if reference is not None and reference not in names:
-        raise ValueError(f"--reference {reference!r} is not a filter of {results_dir}; it holds {names}")
+        where = results_dir if not also else " + ".join(str(d) for d in folders)
+        raise ValueError(f"--reference {reference!r} is not a filter of {where}; it holds {names}")
     reference = names[0] if reference is None and names else reference
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
@@ -722,7 +777,8 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
         f"# bearing-slam report: {results_dir.name}",
         "",
         f"{len(rows)} episode{'s' if len(rows) != 1 else ''} ({n_ok} ok, {len(rows) - n_ok} failed) "
-        f"from `{EPISODES_FILE}`.",
+        f"from `{EPISODES_FILE}`"
+        + ("." if not also else " and from " + ", ".join(f"`{Path(d) / EPISODES_FILE}`" for d in also) + "."),
         _settings_line(rows),
         "",
         f"Cells are `mean ± half-width` of the {level} Student-t confidence interval over the",
@@ -753,10 +809,13 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
            "",
            f"Each filter minus {reference} on the same episodes (scenario, seed, root seed and step",
            f"cap: the same world, route and env noise), pooled over the scenarios: mean ± {level}",
-           "Student-t half-width of the differences, and in brackets the pairs where the filter's",
-           "value is the larger.",
+           *(["Student-t half-width over the seeds of each seed's mean difference (the worlds of one",
+              "seed share its noise), and in brackets the seeds whose mean difference is positive."]
+             if by_seed else
+             ["Student-t half-width of the differences, and in brackets the pairs where the filter's",
+              "value is the larger."]),
            "",
-           *_paired_table(rows, reference, paired_fields),
+           *_paired_table(rows, reference, paired_fields, by_seed),
            ""] if len(names) > 1 else []),
         "## Failed episodes",
         "",
@@ -777,9 +836,11 @@ def write_report(results_dir: Path, reference: str | None = None, paired_fields:
             lines += [f"### {heading}", ""]
         for path in paths:
             lines += [f"![{path.stem}]({path.relative_to(results_dir).as_posix()})", ""]
-    if torn_tail(results_dir):
-        notes.insert(0, f"the unfinished last line of {EPISODES_FILE} (a run interrupted while "
-                        "writing it) was ignored; resuming the run redoes that episode")
+    for folder in reversed(folders):
+        if torn_tail(folder):
+            name = EPISODES_FILE if folder == results_dir else Path(folder) / EPISODES_FILE
+            notes.insert(0, f"the unfinished last line of {name} (a run interrupted while "
+                            "writing it) was ignored; resuming the run redoes that episode")
     lines += [f"- Note: {note}." for note in notes]
     report = results_dir / REPORT_FILE
     tmp = report.with_suffix(".md.tmp")

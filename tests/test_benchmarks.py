@@ -259,3 +259,64 @@ def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(t
     assert stairs["default"][1:] == [10, 10, 10, 10]  # 3-6 px apart
     assert {r["scenario"] for r in data["shipped_blur"]} == {"Office", "Office-images-x4", "Office-images-x8"}
     assert "blur length of the shipped scenarios" in out
+
+
+def test_pair_convergence_pairs_both_readings_and_agrees_with_the_records(tmp_path: Path) -> None:
+    from scenarios.batch import BatchSpec, load_jsonl, run_batch
+
+    runs = tmp_path / "runs"
+    run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "modified-no-pair"), seeds=1, particles=30,
+                        max_steps=80), runs, jobs=1, progress=False)
+    out = _run("pair_convergence.py", str(runs), "--json", str(tmp_path / "c.json"))
+    rows = {(r["age_s"], r["reading"]): r for r in json.loads((tmp_path / "c.json").read_text())["rows"]}
+    assert set(rows) == {(a, k) for a in (1.0, 3.0) for k in ("every member", "best of pair")}
+    assert "best of pair" in out
+    records = {r["filter"]: r for r in load_jsonl(runs / "episodes.jsonl")}
+    for age in (1.0, 3.0):
+        field = f"landmark_error_{age:g}s_m"
+        every, best = rows[(age, "every member")], rows[(age, "best of pair")]
+        assert every["pairs"] == 1 and math.isclose(every["variant_mean"], records["modified"][field])
+        assert math.isclose(every["reference_mean"], records["modified-no-pair"][field])
+        # Without pairs each landmark is its own best; with them the better member can only help.
+        assert math.isclose(best["reference_mean"], every["reference_mean"])
+        assert best["variant_mean"] <= every["variant_mean"] + 1e-12
+    for args, message in (
+        (["--reference", "standard"], "--reference 'standard' is not a filter of"),
+        (["--variant", "modified-no-pair"], "name the same filter"),
+    ):
+        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_convergence.py"), str(runs), *args],
+                              cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_convergence.py"), str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "episodes.jsonl not found" in done.stderr
+
+
+def test_spurious_detections_pools_and_averages_the_shares() -> None:
+    sd = _benchmark_module("spurious_detections")
+    record = {"folder": "runs", "filter": "modified", "particles": 30}
+    episodes = [(record, {"detections": 10, "spurious": 5, "quality": np.array([0.5, 0.9])}),
+                (record, {"detections": 30, "spurious": 3, "quality": np.array([0.8])}),
+                ({**record, "filter": "standard"}, {"detections": 4, "spurious": 0, "quality": None})]
+    rows = {r["filter"]: r for r in sd.summarise(episodes)}
+    mod = rows["modified"]
+    assert (mod["episodes"], mod["detections"], mod["spurious"]) == (2, 40, 8)
+    assert math.isclose(mod["pooled_share"], 0.2) and math.isclose(mod["mean_share"], 0.3)
+    assert math.isclose(mod["median_quality_associated"], 0.8)
+    assert rows["standard"]["mean_share"] == 0.0 and rows["standard"]["median_quality_associated"] is None
+
+
+def test_spurious_detections_finds_none_in_the_oracles_detections(tmp_path: Path) -> None:
+    from scenarios.batch import BatchSpec, run_batch
+
+    for source in ("frontend", "oracle"):
+        run_batch(BatchSpec(scenarios=("Office",), filters=("standard",), seeds=1, particles=20, max_steps=60,
+                            source=source), tmp_path / source, jobs=1, progress=False)
+    _run("spurious_detections.py", str(tmp_path / "frontend"), str(tmp_path / "oracle"), "--json", str(tmp_path / "s.json"))
+    rows = {r["source"]: r for r in json.loads((tmp_path / "s.json").read_text())["groups"]}
+    assert rows["oracle"]["detections"] > 0 and rows["oracle"]["spurious"] == 0
+    # The front-end's false edges (5 of 869 detections in these 60 steps).
+    assert 0 < rows["frontend"]["spurious"] < 0.05 * rows["frontend"]["detections"]
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "spurious_detections.py"), str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr

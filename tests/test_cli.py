@@ -51,6 +51,7 @@ BAD = [
     (["report", "{missing_dir}"], "does not exist"),
     (["report", "{missing_dir}", "--paired", "position_rmse_m,bogus"], "argument --paired: unknown score 'bogus'; choose from position_rmse_m"),
     (["report", "{file}"], "a_file is not a folder"),
+    (["report", "{dir}", "--with", "{missing_dir}"], "results folder {missing_dir} does not exist"),
     (["run", "--scenarios", "Office", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),
     (["ablate", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),
     # An empty --out was the current folder: the batch ran and wrote its results there.
@@ -87,7 +88,7 @@ BAD = [
 @pytest.mark.parametrize("argv, needle", BAD, ids=[" ".join(a[:3]) + f" [{n}]" for a, n in BAD])
 def test_bad_arguments_give_one_line_and_exit_2(argv, needle, tmp_path, capsys) -> None:
     fill = {"out": str(tmp_path / "out"), "missing_toml": str(tmp_path / "none.toml"),
-            "missing_dir": str(tmp_path / "none"), "file": str(tmp_path / "a_file")}
+            "missing_dir": str(tmp_path / "none"), "file": str(tmp_path / "a_file"), "dir": str(tmp_path)}
     (tmp_path / "a_file").write_text("not a folder\n")
     code = main([a.format(**fill) for a in argv])
     err = capsys.readouterr().err

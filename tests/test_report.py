@@ -314,6 +314,33 @@ def test_paired_difference_pairs_by_episode() -> None:
     assert paired_difference(other, "ref", "var", "position_rmse_m").n_pairs == 3
 
 
+def test_paired_difference_by_seed_averages_each_seeds_worlds_first() -> None:
+    # Seed 0 in worlds A and B (differences +0.5, +1.0), seed 1 in A only (-1.0); another
+    # root seed's seed 0 is another seed (+2.0).
+    rows = [_record(s, f, seed, value, None) for s, f, seed, value in (
+        ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
+        ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0),
+    )]
+    rows += [{**_record("C", f, 0, value, None), "root_seed": 7} for f, value in (("ref", 1.0), ("var", 3.0))]
+    d = paired_difference(rows, "ref", "var", "position_rmse_m", by_seed=True)
+    per_seed = [0.75, -1.0, 2.0]
+    assert d.n_pairs == 4 and d.difference.n == 3
+    assert (d.n_larger, d.n_smaller) == (2, 1)
+    assert d.difference.mean == pytest.approx(np.mean(per_seed))
+    assert d.difference.ci_half_width == pytest.approx(mean_ci(per_seed).ci_half_width)
+    # The pair means are the episodes' either way.
+    plain = paired_difference(rows, "ref", "var", "position_rmse_m")
+    assert (d.reference_mean, d.variant_mean) == (plain.reference_mean, plain.variant_mean)
+    assert plain.difference.n == 4
+
+
+def test_report_by_seed_says_so_and_counts_seeds(results: Path) -> None:
+    text = write_report(results, reference="modified", by_seed=True).read_text()
+    assert "over the seeds of each seed's mean difference" in text
+    row = next(line for line in text.splitlines() if line.startswith("| standard | "))
+    assert f"{POS_RMSE[0] - 0.25:+.3f}" in row and "(1/1)" in row
+
+
 def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:
     text = write_report(results).read_text()
     # Default reference: the first name alphabetically; modified seed 0 (0.25) vs standard seed 0.
@@ -323,6 +350,28 @@ def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:
     assert "## Paired differences against standard" in write_report(results, reference="standard").read_text()
     with pytest.raises(ValueError, match="'kalman' is not a filter of .*'modified', 'standard'"):
         write_report(results, reference="kalman")
+
+
+def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(results: Path, tmp_path: Path) -> None:
+    # The same standard episodes at another particle count, run into another folder.
+    other = tmp_path / "other"
+    (other / "logs").mkdir(parents=True)
+    rows = []
+    for seed in POS_RMSE:
+        name = f"logs/box-standard-{seed}.npz"
+        (other / name).write_bytes((results / name).read_bytes())
+        rows.append({**_record(next(iter(load_episodes(results)))["scenario"], "standard", seed, 1.0, name),
+                     "particles": 64})
+    (other / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    text = write_report(results, reference="standard [particles=16]", also=[other]).read_text()
+    assert f"from `episodes.jsonl` and from `{other / 'episodes.jsonl'}`." in text
+    row = next(line for line in text.splitlines() if line.startswith("| standard [particles=64] | "))
+    assert f"{np.mean([1.0 - v for v in POS_RMSE.values()]):+.3f}" in row and f"/{len(POS_RMSE)})" in row
+    assert "no episode log" not in text  # the other folder's logs are found from its records
+    assert (results / "plots").is_dir() and not (other / "plots").exists() and not (other / "report.md").exists()
+    # The same episode in both folders is refused, naming them.
+    with pytest.raises(ValueError, match=r"seed 0 is in both .*results and .*results"):
+        write_report(results, also=[results])
 
 
 def test_paired_difference_counts_ties_as_neither_and_drops_non_finite_values() -> None:

@@ -1,0 +1,96 @@
+"""How many of the detections the filters were given are spurious (no true landmark).
+
+Not a speed figure: a reading of saved episodes. Every detection in an episode log
+carries the true landmark behind it (``det_true_id``, -1 for a spurious one: a false
+edge, or a true landmark's edge with the wrong polarity; ``scenarios.sources``). Per
+results folder and filter (particle count, ``--set`` overrides, source, step cap, root
+seed), over the ``ok`` episodes: the detections, the spurious ones, their pooled share,
+the share as a mean over episodes ± 95 % Student-t half-width, and the median quality
+``Q`` the filter used for the detections it associated with a landmark (``n/a`` when the
+log holds no ``det_quality``). ``--json PATH`` also writes ``{"groups": [...]}``.
+
+    .venv/bin/python benchmarks/spurious_detections.py runs/images-x8-frontends
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios.batch import load_jsonl
+from scenarios.episode_log import EpisodeLog
+from scenarios.report import mean_ci
+
+#: Episodes are pooled when they agree on these: the results folder (set by ``main``),
+#: then the report's variant fields.
+GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
+
+
+def episode_counts(log: EpisodeLog) -> dict[str, Any]:
+    """``detections``, ``spurious`` and the ``Q`` of the associated detections of one episode."""
+    true_id = np.asarray(log["det_true_id"])
+    quality = None
+    if "det_quality" in log:
+        quality = np.asarray(log["det_quality"])[np.asarray(log["det_association"]) >= 0]
+    return {"detections": int(true_id.size), "spurious": int(np.count_nonzero(true_id < 0)), "quality": quality}
+
+
+def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per group of ``GROUP_FIELDS``: the counts, pooled and mean shares, median ``Q``."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for record, counts in episodes:
+        groups.setdefault(tuple(record.get(f) for f in GROUP_FIELDS), []).append(counts)
+    rows = []
+    for key, per_episode in groups.items():
+        detections = sum(c["detections"] for c in per_episode)
+        spurious = sum(c["spurious"] for c in per_episode)
+        share = mean_ci([c["spurious"] / c["detections"] for c in per_episode if c["detections"]])
+        quality = [c["quality"] for c in per_episode if c["quality"] is not None]
+        quality = np.concatenate(quality) if quality else np.zeros(0)
+        rows.append({
+            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "detections": detections,
+            "spurious": spurious, "pooled_share": spurious / detections if detections else None,
+            "mean_share": share.mean, "mean_share_ci95": share.ci_half_width,
+            "median_quality_associated": float(np.median(quality)) if quality.size else None,
+        })  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description="The spurious share of the detections in saved episodes.")
+    parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    args = parser.parse_args(argv)
+    episodes = []
+    for folder in args.dirs:
+        if not (folder / "episodes.jsonl").is_file():
+            parser.error(f"{folder} holds no episodes.jsonl")
+        for record in load_jsonl(folder / "episodes.jsonl"):
+            if record.get("status") == "ok":
+                counts = episode_counts(EpisodeLog.load(folder / record["log"]))
+                episodes.append(({**record, "folder": str(folder)}, counts))
+    if not episodes:
+        parser.error("no ok episode in those folders")
+    rows = summarise(episodes)
+
+    def pct(value: float | None) -> str:
+        return "n/a" if value is None else f"{100 * value:.2f}"
+
+    print(f"{'folder':>24} {'filter':>24} {'--set':>24} {'source':>28} {'N':>5} {'ep':>3} {'detections':>10} "
+          f"{'spurious':>8} {'pooled %':>8} {'mean % over episodes':>20} {'median Q assoc':>14}")
+    for r in rows:
+        mean = f"{pct(r['mean_share'])} ± {pct(r['mean_share_ci95'])}"
+        q = "n/a" if r["median_quality_associated"] is None else f"{r['median_quality_associated']:.3f}"
+        print(f"{r['folder']:>24} {r['filter']:>24} {str(r['overrides']):>24} {str(r['source']):>28} {r['particles']:>5} "
+              f"{r['episodes']:>3} {r['detections']:>10} {r['spurious']:>8} {pct(r['pooled_share']):>8} {mean:>20} {q:>14}")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
