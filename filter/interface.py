@@ -123,13 +123,15 @@ def check_true_ids(true_ids: np.ndarray | None, k_count: int) -> np.ndarray:
     """``update``'s ``true_ids`` for known association, checked: ``(K,)`` int64.
 
     Raises:
-        ValueError: missing, or not ``(K,)`` integers.
+        ValueError: missing, not ``(K,)`` integers, or an id below -1 (the one "none").
     """
     if true_ids is None:
         raise ValueError('association="known" needs update(detections, true_ids=...)')
     ids = np.asarray(true_ids)
     if ids.shape != (k_count,) or (ids.size and ids.dtype.kind not in "iu"):
         raise ValueError(f"true_ids must be ({k_count},) integers, got shape {ids.shape} dtype {ids.dtype}")
+    if ids.size and ids.min() < -1:
+        raise ValueError(f"true_ids must be env landmark ids >= 0, or -1 for none; got {int(ids.min())}")
     return ids.astype(np.int64)
 
 

@@ -45,9 +45,18 @@ def check_in_field_of_view(bearing_rad: np.ndarray, sigma_rad: np.ndarray, camer
         )
 
 
+def _frozen(values: np.ndarray, dtype: type) -> np.ndarray:
+    """A read-only copy of ``values`` as ``dtype``: what ``Detections`` checked is what the
+    filters read, whatever the caller does later with the array it passed."""
+    out = np.array(values, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True)
 class Detections:
-    """Bearing detections of one frame, as fixed-dtype arrays of length ``K``.
+    """Bearing detections of one frame, as fixed-dtype, read-only arrays of length ``K``
+    (copies of those given, checked once here).
 
     Attributes:
         bearing_rad: ``(K,)`` float64, robot frame, positive left, wrapped to (-pi, pi]
@@ -86,31 +95,32 @@ class Detections:
             raise ValueError(
                 f"Detections.templates must have shape ({k[0]}, H, T), got {np.shape(self.templates)}"
             )
+        # Booleans are refused: True would pass for a bearing of 1 rad or a polarity of +1.
         templates = np.asarray(self.templates)
-        if templates.dtype.kind not in "biuf":
+        if templates.dtype.kind not in "iuf":
             raise ValueError(f"Detections.templates must be real numbers, got dtype {templates.dtype}")
         # Checked after the cast: a float64 beyond float32's range becomes inf there.
         with np.errstate(over="ignore"):
-            templates = templates.astype(np.float32, copy=False)
+            templates = _frozen(templates, np.float32)
         if not np.all(np.isfinite(templates)):
             raise ValueError("Detections.templates must be finite gray levels (float32), without NaN or inf")
         object.__setattr__(self, "templates", templates)
-        # Stored as the documented dtypes (no copy when they already are).
         for name in ("bearing_rad", "sigma_rad", "column_px", "contrast"):
             values = np.asarray(getattr(self, name))
-            if values.dtype.kind not in "biuf":
+            if values.dtype.kind not in "iuf":
                 raise ValueError(f"Detections.{name} must be real numbers, got dtype {values.dtype}")
-            object.__setattr__(self, name, values.astype(np.float64, copy=False))
+            object.__setattr__(self, name, _frozen(values, np.float64))
         polarity = np.asarray(self.polarity)
-        if polarity.dtype.kind not in "biuf" or not np.all((polarity == 1) | (polarity == -1)):
+        if polarity.dtype.kind not in "iuf" or not np.all((polarity == 1) | (polarity == -1)):
             raise ValueError("Detections.polarity must be +1 or -1")
-        object.__setattr__(self, "polarity", polarity.astype(np.int8, copy=False))
+        object.__setattr__(self, "polarity", _frozen(polarity, np.int8))
         if not np.all(np.isfinite(self.bearing_rad)):
             raise ValueError("Detections.bearing_rad contains NaN or inf")
         # Only bearings outside (-pi, pi] are wrapped: the others stay bit for bit.
         outside = (self.bearing_rad <= -np.pi) | (self.bearing_rad > np.pi)
         if np.any(outside):
-            object.__setattr__(self, "bearing_rad", np.where(outside, wrap_angle(self.bearing_rad), self.bearing_rad))
+            wrapped = np.where(outside, wrap_angle(self.bearing_rad), self.bearing_rad)
+            object.__setattr__(self, "bearing_rad", _frozen(wrapped, np.float64))
         # A sigma whose square underflows to 0 would make every likelihood -inf or NaN.
         if not np.all((self.sigma_rad >= MIN_SIGMA_RAD) & (self.sigma_rad <= MAX_SIGMA_RAD)):
             raise ValueError(f"Detections.sigma_rad must lie in [{MIN_SIGMA_RAD:g}, {MAX_SIGMA_RAD:.6g}] rad (finite)")

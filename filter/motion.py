@@ -50,6 +50,8 @@ def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]
     if np.any(np.abs(odo) > MAX_ODOMETRY):
         raise ValueError(f"odometry {odo} exceeds {MAX_ODOMETRY:g} (m/s, rad/s) in magnitude")
     try:
+        if isinstance(dt_s, (bool, np.bool_)):  # float(True) is 1.0: a flag, not a time step
+            raise TypeError
         dt = float(dt_s)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ValueError(f"dt_s must be a number, got {dt_s!r}") from None
@@ -60,7 +62,7 @@ def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]
 
 def _numeric(x: object) -> bool:
     try:
-        return np.asarray(x).dtype.kind in "biuf"
+        return np.asarray(x).dtype.kind in "iuf"  # not bool: True is no speed
     except (TypeError, ValueError):
         return False
 

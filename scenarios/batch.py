@@ -50,6 +50,7 @@ import dataclasses
 import functools
 import hashlib
 import io
+import itertools
 import json
 import multiprocessing
 import os
@@ -58,7 +59,7 @@ import sys
 import threading
 import time
 import traceback
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -426,18 +427,29 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         return
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_exit_with_parent, initargs=(os.getpid(),))
-    futures: list[Future] = []
-    given: set[Future] = set()
+    waiting = iter(specs)
+    # At most one episode per worker is handed to the pool: the pool feeds its workers
+    # from a queue whose items can no longer be cancelled, so a deeper backlog would go
+    # on starting episodes after a SIGINT.
+    running: set[Future] = set()
+
+    def hand_out() -> None:
+        for spec in itertools.islice(waiting, jobs - len(running)):
+            running.add(pool.submit(job, spec))
+
     try:
-        futures = [pool.submit(job, spec) for spec in specs]
-        for fut in as_completed(futures):
-            result = fut.result()
-            given.add(fut)
-            yield result
+        hand_out()
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                result = fut.result()
+                running.discard(fut)
+                yield result
+            hand_out()
     except BrokenProcessPool as exc:
         # A worker died (killed, out of memory): what the others finished is still kept.
-        for fut in futures:
-            if fut not in given and fut.done() and not fut.cancelled() and fut.exception() is None:
+        for fut in running:
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
                 yield fut.result()
         raise RuntimeError(
             f"a worker process died ({exc}); the finished episodes are written: run the same command again to resume"
@@ -445,8 +457,7 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
     except KeyboardInterrupt:
         # Ctrl-C in a terminal interrupts the workers too, and their episodes are lost; a
         # SIGINT to this process alone leaves them running: keep what they finish (a second
-        # one stops the wait).
-        running = [fut for fut in futures if fut not in given and not fut.cancel()]
+        # one stops the wait). No further episode starts.
         for fut in as_completed(running):
             if not fut.cancelled() and fut.exception() is None:
                 yield fut.result()

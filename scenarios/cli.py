@@ -32,6 +32,8 @@ from typing import Any, Sequence
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+#: Exit status when stdout's reader went away (what Python's docs suggest for EPIPE).
+EXIT_BROKEN_PIPE = 1
 
 # Upper bounds of the batch options: generous, but finite, so that a typo's extra digits
 # are refused before any work instead of filling the memory or the machine.
@@ -285,6 +287,29 @@ def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence
             raise UsageError(message) from None
 
 
+def validate_template_widths(
+    filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]], source: str
+) -> None:
+    """A built-in filter that compares appearance templates (the gate, or ``w^Q``) must
+    expect them as wide as the measurement source cuts them (``FrontEndConfig.
+    template_width_px``, which the oracle follows too): otherwise every episode fails at
+    its first detection. Run after ``validate_filters`` and on a valid ``source``."""
+    from scenarios.runner import FILTER_VARIANTS, filter_config, frontend_config
+
+    width = frontend_config(source).template_width_px
+    for name in filters:
+        if name not in FILTER_VARIANTS:
+            continue
+        config = filter_config(name, particles, overrides)
+        if (config.appearance_gate or getattr(config, "quality_exponent", False)) and config.template_width_px != width:
+            raise UsageError(
+                f"filter {name!r} expects templates {config.template_width_px} px wide (template_width_px), but "
+                f"--measurements {source} cuts them {width} px wide: give both the same width, "
+                f"--set template_width_px=W with --measurements frontend:template_width_px=W "
+                "(the oracle's are the front-end's default width)"
+            )
+
+
 def _config_fields(name: str) -> set[str]:
     """The ``--set`` fields of the built-in filter ``name`` (its config class's fields)."""
     from scenarios.runner import config_class
@@ -335,11 +360,11 @@ def _check_executor(args: argparse.Namespace) -> None:
 
 def check_factories(filters: Sequence[str], scenario: str, particles: int, overrides: Sequence[tuple[str, str]]) -> None:
     """Build each ``module:function`` filter of ``filters`` once, for ``scenario``, so that
-    what its factory refuses (a ``--set`` field it does not know, ...) fails here as a
-    usage error and not in every episode."""
+    what its factory refuses (a ``--set`` field it does not know, ...) or returns in place
+    of a filter fails here as a usage error and not in every episode."""
     import numpy as np
 
-    from scenarios.runner import EpisodeSpec, is_factory_reference, load_filter_factory
+    from scenarios.runner import EpisodeSpec, is_factory_reference, make_filter
     from scenarios.schema import scenario_for
 
     factories = [name for name in filters if is_factory_reference(name)]
@@ -347,7 +372,7 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
     for name in factories:
         spec = EpisodeSpec(scenario=scenario, filter=name, particles=particles, overrides=tuple(overrides))
         try:
-            load_filter_factory(name)(spec, world, world.camera.model, np.random.default_rng(0))
+            make_filter(spec, world, world.camera.model, np.random.default_rng(0))
         except Exception as exc:  # whatever the factory raises, named with it
             raise UsageError(f"filter {name!r}, built once for {scenario}: {type(exc).__name__}: {exc}") from None
 
@@ -356,6 +381,7 @@ def _check_run(args: argparse.Namespace) -> None:
     validate_scenarios(args.scenarios)
     validate_source(args.measurements, args.scenarios)
     validate_filters(args.filters, args.particles, args.overrides)
+    validate_template_widths(args.filters, args.particles, args.overrides, args.measurements)
     check_factories(args.filters, args.scenarios[0], args.particles, args.overrides)
     _check_executor(args)
 
@@ -373,6 +399,7 @@ def _check_ablate(args: argparse.Namespace) -> None:
     validate_source(args.measurements, [*args.scenarios, *args.poor_images_scenarios])
     validate_particle_counts(ABLATION_FILTERS + POOR_IMAGES_FILTERS, "--particles", [args.particles])
     validate_particle_counts(LOW_N_FILTERS, "--low-particles", [args.low_particles])
+    validate_template_widths(ABLATION_FILTERS + POOR_IMAGES_FILTERS, args.particles, (), args.measurements)
     _check_executor(args)
 
 
@@ -583,6 +610,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:
+        # Whoever read stdout has stopped (`bearing-slam list | head -1`): nothing to report.
+        # Python's own flush of stdout at exit would fail again; point stdout at devnull.
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):  # no file descriptor behind stdout
+            pass
+        return EXIT_BROKEN_PIPE
     except (ValueError, TypeError, OSError, RuntimeError) as exc:
         # Bad input found after parsing (a malformed results folder, a missing extra, an
         # --out that is a file or not writable): the messages name the file or field, so

@@ -412,6 +412,7 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     bad one. The result keeps ``argv`` (for the command line ``compare.md`` records)."""
     from scenarios.cli import (
         UsageError, _check_executor, validate_particle_counts, validate_scenarios, validate_source,
+        validate_template_widths,
     )
 
     args = build_parser().parse_args(list(argv))
@@ -419,6 +420,7 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     validate_source(args.measurements, [*args.scenarios, args.cost_scenario])
     validate_particle_counts(METHODS, "--particles", [args.particles])
     validate_particle_counts(METHODS, "--cost-particles", args.cost_particles)
+    validate_template_widths(METHODS, args.particles, (), args.measurements)
     _check_executor(args)
     try:
         import gtsam  # noqa: F401

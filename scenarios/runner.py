@@ -352,12 +352,26 @@ def filter_config(name: str, particles: int, overrides: Any = (), scenario: Any 
     return config.with_overrides({**variant_overrides, **dict(_canonical_overrides(overrides))})
 
 
+#: The methods the runner calls on a filter (``filter.interface.SlamFilter``).
+SLAM_FILTER_METHODS = ("predict", "update", "estimate", "snapshot", "diagnostics")
+
+
+def checked_slam_filter(built: Any) -> SlamFilter:
+    """``built`` (what a filter factory returned) if it has every ``SlamFilter`` method,
+    else a ``TypeError`` naming its type and what it lacks."""
+    missing = [m for m in SLAM_FILTER_METHODS if not callable(getattr(built, m, None))]
+    if missing:
+        raise TypeError(f"the filter factory returned {type(built).__name__}, which lacks the "
+                        f"filter.interface.SlamFilter method{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+    return built
+
+
 def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
     """The filter ``spec`` names: a name of ``FILTER_VARIANTS`` with ``filter_config``'s
     configuration, or a ``module:function`` factory of your own, called with these
     arguments."""
     if is_factory_reference(spec.filter):
-        return load_filter_factory(spec.filter)(spec, scenario, camera, rng)
+        return checked_slam_filter(load_filter_factory(spec.filter)(spec, scenario, camera, rng))
     from filter.fastslam2 import FastSlam2, FastSlam2Config
     from filter.particle_filter import ParticleFilter
 
@@ -507,6 +521,8 @@ def _drive(
             filt.predict(np.asarray(obs["odometry"], dtype=np.float64), dt_s)
         result: UpdateResult = filt.update(labelled.detections, true_ids=labelled.true_ids)
         t2 = time.perf_counter()
+        if not isinstance(result, UpdateResult):
+            raise TypeError(f"the filter's update returned {type(result).__name__}, not a filter.interface.UpdateResult")
         k = len(labelled.detections)
         if np.shape(result.associations) != (k,):
             raise ValueError(f"filter returned {np.shape(result.associations)} associations for {k} detections")

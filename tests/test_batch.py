@@ -440,9 +440,9 @@ def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_fini
             proc.wait()
     assert proc.returncode != 0 and b"KeyboardInterrupt" in err
     records = ResultStore(tmp_path / "out").records
-    # The two running, and the one the pool had already queued behind them; never the last.
-    assert len(records) in (2, 3) and all(r["error"] == "slept" for r in records)
-    assert 3 not in {r["seed"] for r in records}
+    # The two running, and none after them: the pool holds no queued episode to start.
+    assert len(records) == 2 and all(r["error"] == "slept" for r in records)
+    assert {r["seed"] for r in records} == {0, 1}
 
 
 @pytest.mark.parametrize(

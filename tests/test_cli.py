@@ -52,6 +52,12 @@ BAD = [
     (["report", "{missing_dir}", "--paired", "position_rmse_m,bogus"], "argument --paired: unknown score 'bogus'; choose from position_rmse_m"),
     (["report", "{file}"], "a_file is not a folder"),
     (["report", "{dir}", "--with", "{missing_dir}"], "results folder {missing_dir} does not exist"),
+    (["run", "--scenarios", "Office", "--filters", "standard,modified", "--set", "template_width_px=5", "--out", "{out}"],
+     "filter 'modified' expects templates 5 px wide (template_width_px), but --measurements frontend cuts them 9 px wide"),
+    (["run", "--scenarios", "Office", "--filters", "fastslam2", "--measurements", "frontend:template_width_px=5",
+      "--out", "{out}"], "filter 'fastslam2' expects templates 9 px wide"),
+    (["compare", "--out", "{out}", "--measurements", "frontend:template_width_px=7"], "filter 'modified' expects templates 9"),
+    (["ablate", "--out", "{out}", "--measurements", "frontend:template_width_px=7"], "expects templates 9 px wide"),
     (["run", "--scenarios", "Office", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),
     (["ablate", "--out", "{file}"], "argument --out: {file} is a file, not a results folder"),
     # An empty --out was the current folder: the batch ran and wrote its results there.
@@ -249,6 +255,36 @@ def test_a_filter_factory_is_built_once_to_check_its_set_overrides(tmp_path, mon
                          "--set", "crossover_prb=0.2", "--out", str(tmp_path / "v.mp4")])
 
 
+def test_a_filter_factory_that_returns_no_filter_is_a_usage_error(tmp_path, monkeypatch, capsys) -> None:
+    (tmp_path / "bs_cli_not_filters.py").write_text(
+        "def nothing(spec, scenario, camera, rng):\n    return None\n"
+        "class Half:\n    def predict(self, odometry, dt_s):\n        pass\n"
+        "def half(spec, scenario, camera, rng):\n    return Half()\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for name, what in (("nothing", "NoneType, which lacks the filter.interface.SlamFilter methods predict, update,"),
+                       ("half", "Half, which lacks the filter.interface.SlamFilter methods update, estimate,")):
+        argv = ["run", "--scenarios", "Corridor", "--filters", f"bs_cli_not_filters:{name}", "--out", str(tmp_path / "out")]
+        assert main(argv) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert err.startswith(f"bearing-slam: error: filter 'bs_cli_not_filters:{name}', built once for Corridor: "
+                              f"TypeError: the filter factory returned {what}"), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_update_that_returns_no_update_result_fails_its_episode_by_name(tmp_path) -> None:
+    from scenarios.runner import EpisodeSpec, make_filter, run_episode
+
+    def lazy_update(spec, scenario, camera, rng):
+        filt = make_filter(EpisodeSpec(scenario="Corridor", filter="standard", particles=20), scenario, camera, rng)
+        filt.update = lambda detections, true_ids=None: None
+        return filt
+
+    with pytest.raises(TypeError, match="the filter's update returned NoneType, not a filter.interface.UpdateResult"):
+        run_episode(EpisodeSpec(scenario="Corridor", filter="standard", particles=20, max_steps=3),
+                    filter_factory=lazy_update)
+
+
 def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
     import dataclasses
 
@@ -301,3 +337,12 @@ def test_an_unreachable_scheduler_is_one_line_and_leaves_no_out_folder(tmp_path,
     assert code == EXIT_USAGE
     assert err == "bearing-slam: error: Timed out trying to connect to tcp://127.0.0.1:1 after 1 s\n"
     assert not out.exists()
+
+
+def test_a_reader_that_stops_reading_gets_no_error_message() -> None:
+    # `bearing-slam list | head -1`: the pipe is closed before the command writes.
+    proc = subprocess.Popen([sys.executable, "-m", "scenarios.cli", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1 and err == "", err

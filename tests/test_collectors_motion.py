@@ -115,9 +115,28 @@ def test_contrast_zero_is_accepted_and_frame_quality_just_above_one_is_not():
         _detections(frame_quality=float(np.nextafter(1.0, 2.0)))
 
 
-def test_arrays_of_the_documented_dtypes_are_stored_without_a_copy():
-    # "Stored as the documented dtypes (no copy when they already are)".
+def test_the_arrays_are_read_only_copies_so_what_was_checked_is_what_is_read():
     given = _good_fields()
     d = Detections(**given)
-    for name, value in given.items():
-        assert getattr(d, name) is value, name
+    before = {name: np.array(getattr(d, name)) for name in given}
+    given["bearing_rad"][1] = np.nan  # the caller changes its arrays after the checks
+    given["sigma_rad"][0] = 0.0
+    given["templates"][:] = np.inf
+    for name in given:
+        np.testing.assert_array_equal(getattr(d, name), before[name], err_msg=name)
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(d, name)[0] = 0
+
+
+def test_booleans_are_no_bearings_polarities_odometry_or_time_steps():
+    from filter.motion import check_odometry
+
+    for name, value in (("bearing_rad", np.array([True, False])), ("polarity", np.array([True, True])),
+                        ("templates", np.ones((2, 4, 3), dtype=bool))):
+        with pytest.raises(ValueError, match=f"Detections.{name} must be"):
+            _detections(**{name: value})
+    with pytest.raises(ValueError, match="odometry must be a"):
+        check_odometry(np.array([True, False]), 0.1)
+    for dt in (True, np.bool_(True)):
+        with pytest.raises(ValueError, match="dt_s must be a number"):
+            check_odometry(np.array([0.1, 0.0]), dt)

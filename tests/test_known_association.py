@@ -102,7 +102,7 @@ def test_fastslam2_known_association_follows_the_true_ids():
     assert associated >= 0.8 * real > 30  # the rest: landmarks predicted out of view
 
 
-def test_check_true_ids_accepts_any_integers_and_an_empty_frame():
+def test_check_true_ids_accepts_any_integer_ids_and_an_empty_frame():
     from filter.interface import check_true_ids
 
     for ids in (np.array([3, -1], np.int32), np.array([3, 7], np.uint8)):
@@ -111,3 +111,5 @@ def test_check_true_ids_accepts_any_integers_and_an_empty_frame():
     assert check_true_ids(np.array([]), 0).dtype == np.int64  # a frame without detections
     with pytest.raises(ValueError, match=r"\(2,\) integers"):
         check_true_ids(np.array([[1, 2]]), 2)
+    with pytest.raises(ValueError, match="ids >= 0, or -1 for none; got -5"):
+        check_true_ids(np.array([-5, 1]), 2)
