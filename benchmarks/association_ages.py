@@ -28,6 +28,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from scenarios.batch import load_jsonl
+from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci
 from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
@@ -99,7 +100,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--reference", default="modified-no-diversified", help="filter name (default modified-no-diversified)")
     parser.add_argument("--edges", default=",".join(f"{e:g}" for e in DEFAULT_EDGES_S),
                         help="ascending lower edges of the age bins in seconds, the first 0 (default 0,1,3,10)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
     try:
         edges = tuple(float(e) for e in args.edges.split(","))
@@ -126,8 +127,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         return shares_by_age(*association_decisions(EpisodeLog.load(log_path)), edges)
 
     labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
-    rows = paired_rows([counts(found[args.variant][k]) for k in keys],
-                       [counts(found[args.reference][k]) for k in keys], labels)
+    try:
+        rows = paired_rows([counts(found[args.variant][k]) for k in keys],
+                           [counts(found[args.reference][k]) for k in keys], labels)
+    except ValueError as exc:  # a damaged episode log, named
+        parser.error(str(exc))
     print(f"{args.variant} against {args.reference}, {len(keys)} episodes: share of right decisions by the age "
           "of the detection's landmark (mean over episodes; difference paired, 95 % Student-t)")
     print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} {'decisions':>10}")

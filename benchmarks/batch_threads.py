@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.batch import BatchSpec, run_batch, run_job
+from scenarios.cli import int_at_least, json_output, positive_int
 from scenarios.scoring import COST_FIELDS
 
 KINDS = {"capped": run_job, "default": functools.partial(run_job, blas_threads=None)}
@@ -42,16 +43,13 @@ def _scores(records: list[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default="Office,Corridor", help="comma-separated (default Office,Corridor)")
-    parser.add_argument("--seeds", type=int, default=1, help="seeds per scenario x filter (default 1)")
-    parser.add_argument("--particles", type=int, default=200, help="N (default 200)")
-    parser.add_argument("--max-steps", type=int, default=400, help="steps per episode (default 400)")
-    parser.add_argument("--jobs", type=int, default=2, help="local worker processes (default 2)")
-    parser.add_argument("--repeats", type=int, default=2, help="runs of each kind (default 2)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
+    parser.add_argument("--seeds", type=positive_int, default=1, help="seeds per scenario x filter (default 1)")
+    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
+    parser.add_argument("--max-steps", type=positive_int, default=400, help="steps per episode (default 400)")
+    parser.add_argument("--jobs", type=positive_int, default=2, help="local worker processes (default 2)")
+    parser.add_argument("--repeats", type=positive_int, default=2, help="runs of each kind (default 2)")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
-    for name in ("seeds", "particles", "max_steps", "jobs", "repeats"):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be >= 1")
 
     batch = BatchSpec(scenarios=tuple(args.scenarios.split(",")), filters=("standard", "modified"),
                       seeds=args.seeds, particles=args.particles, max_steps=args.max_steps)

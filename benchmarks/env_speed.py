@@ -20,12 +20,12 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
 from envs import BearingSlamEnv
 from envs.world import World
+from scenarios.cli import json_output, non_negative_int, positive_int
 from scenarios.route import RouteController
 
 WARMUP_STEPS = 20
@@ -79,12 +79,10 @@ def _timed_reference_steps(n_steps: int) -> float:
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1000, help="timed steps (default 1000)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
+    parser.add_argument("--steps", type=positive_int, default=1000, help="timed steps (default 1000)")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--json", type=json_output, default=None, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error("--steps must be >= 1")
 
     total, render = _timed_env_steps(args.steps, args.seed)
     reference = _timed_reference_steps(args.steps)

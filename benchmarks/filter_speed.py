@@ -57,6 +57,7 @@ from filter.config import FilterConfig
 from filter.measurements import Detections
 import filter.particle_filter as pf_module
 from filter.particle_filter import ParticleFilter
+from scenarios.cli import json_output, positive_int
 
 SIZES = ((500, 20), (1000, 40), (5000, 40), (1000, 200))
 # (axis, the other axis held at, sizes): the --scaling series.
@@ -265,13 +266,11 @@ def print_scaling(series: list[dict[str, Any]]) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=60, help="timed steps per size (default 60)")
-    parser.add_argument("--json", metavar="PATH", help="also write the rows as JSON to PATH")
+    parser.add_argument("--steps", type=positive_int, default=60, help="timed steps per size (default 60)")
+    parser.add_argument("--json", type=json_output, metavar="PATH", help="also write the rows as JSON to PATH")
     parser.add_argument("--phases", action="store_true", help="also print where the modified step's time goes")
     parser.add_argument("--scaling", action="store_true", help="also print how the cost grows with N and with M")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error("--steps must be >= 1")
     rows = []
     print(
         f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>6} "

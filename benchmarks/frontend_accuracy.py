@@ -49,7 +49,6 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -59,6 +58,7 @@ from envs.camera import wrap_angle
 from envs.visibility import cast_rays
 from filter.config import replace_with_overrides
 from filter.vision import FrontEnd, FrontEndConfig, uiqi_pairs
+from scenarios.cli import json_output, non_negative_int, positive_float, positive_int
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_NAMES, SCENARIO_NAMES
 
@@ -374,15 +374,15 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated scenario names: built-ins (the default, all of them) and "
                    "their shipped variants, e.g. Office-images-x8")
-    p.add_argument("--gate-px", type=float, default=2.0, help="matching gate, pixels")
-    p.add_argument("--min-separation-px", type=float, default=3.0,
+    p.add_argument("--gate-px", type=positive_float, default=2.0, help="matching gate, pixels")
+    p.add_argument("--min-separation-px", type=positive_float, default=3.0,
                    help="eligible landmarks have no other visible landmark closer than this, px")
-    p.add_argument("--max-steps", type=int, default=0, help="cap on route steps per scenario (0: whole route)")
-    p.add_argument("--turn-steps", type=int, default=30, help="frames per commanded turn rate")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=non_negative_int, default=0, help="cap on route steps per scenario (0: whole route)")
+    p.add_argument("--turn-steps", type=positive_int, default=30, help="frames per commanded turn rate")
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a FrontEndConfig field (repeatable), e.g. --set nms_radius_px=2")
-    p.add_argument("--json", type=Path, help="write the summary figures here")
+    p.add_argument("--json", type=json_output, help="write the summary figures here")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()]
     unknown = sorted(set(names) - set(SCENARIO_NAMES))
@@ -435,7 +435,6 @@ def main(argv: list[str] | None = None) -> int:
           and monotonic)
     print(f"\ntargets (recall >= 0.95, precision >= 0.95, RMS <= 0.5 px, Q monotonic): {'met' if ok else 'NOT met'}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(summary, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0

@@ -37,6 +37,7 @@ import numpy as np
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
 from envs.camera import CameraModel
 from filter.vision import FrontEnd, FrontEndConfig
+from scenarios.cli import json_output, non_negative_int, positive_int
 from scenarios.schema import scenario_for
 
 BLUR_PX = (0.0, 2.0, 4.0, 8.0, 12.0, 16.0, 24.0, 33.0)
@@ -125,12 +126,10 @@ def shipped_blur() -> list[dict[str, float]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--edges", type=int, default=40, help="edge positions per setting, each both polarities (default 40)")
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    parser.add_argument("--json", help="also write the tables to this JSON file")
+    parser.add_argument("--edges", type=positive_int, default=40, help="edge positions per setting, each both polarities (default 40)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="noise seed (default 0)")
+    parser.add_argument("--json", type=json_output, help="also write the tables to this JSON file")
     args = parser.parse_args()
-    if args.edges < 1:
-        parser.error(f"--edges must be >= 1, got {args.edges}")
     rng = np.random.default_rng(args.seed)
     rows = [measure(b, n, args.edges, rng) for n in NOISE_STD for b in BLUR_PX]
     print("detections per edge (max), missed, column RMS px; default front-end | merge_ramps=True")

@@ -28,6 +28,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import label_variants, load_episodes, paired_difference
 from scenarios.scoring import LANDMARK_AGES_S, landmark_errors_at_ages
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--variant", default="modified", help="filter name (default modified)")
     parser.add_argument("--reference", default="modified-no-pair", help="filter name (default modified-no-pair)")
     parser.add_argument("--by-seed", action="store_true", help="intervals over seeds, not episodes")
-    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
     if args.variant == args.reference:
         parser.error("--variant and --reference name the same filter")
@@ -81,8 +82,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     for flag, name in (("--variant", args.variant), ("--reference", args.reference)):
         if name not in names:
             parser.error(f"{flag} {name!r} is not a filter of {args.dir}; it holds {names}")
-    rows = convergence_rows(with_best_of_pair(records, args.dir, {args.variant, args.reference}),
-                            args.variant, args.reference, args.by_seed)
+    try:
+        scored = with_best_of_pair(records, args.dir, {args.variant, args.reference})
+    except ValueError as exc:  # a damaged episode log, named
+        parser.error(str(exc))
+    rows = convergence_rows(scored, args.variant, args.reference, args.by_seed)
     if not rows[0]["pairs"]:
         parser.error(f"no episode that both {args.variant} and {args.reference} ran in {args.dir}")
     over = "seeds" if args.by_seed else "pairs"

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.batch import load_jsonl
+from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
@@ -75,7 +76,7 @@ def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> li
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser = argparse.ArgumentParser(description="Which member of each near/far pair the map management removes.")
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
     episodes = []
     for folder in args.dirs:
@@ -83,7 +84,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             parser.error(f"{folder} holds no episodes.jsonl")
         for record in load_jsonl(folder / "episodes.jsonl"):
             if record.get("status") == "ok":
-                pairs = pair_outcomes(EpisodeLog.load(folder / record["log"]))
+                try:
+                    pairs = pair_outcomes(EpisodeLog.load(folder / record["log"]))
+                except ValueError as exc:  # a damaged episode log, named
+                    parser.error(str(exc))
                 if pairs:
                     episodes.append(({**record, "folder": str(folder)}, pairs))
     if not episodes:

@@ -36,6 +36,7 @@ from filter import association as assoc
 from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
+from scenarios.cli import int_at_least, json_output, positive_int
 from scenarios.report import paired_difference
 from scenarios.runner import EpisodeSpec, make_filter, run_episode
 from scenarios.schema import scenario_for
@@ -101,16 +102,12 @@ def main(argv: list[str] | None = None) -> None:
                     "the right ones, all): position RMSE paired against none."
     )
     parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
-    parser.add_argument("--seeds", type=int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
-    parser.add_argument("--particles", type=int, default=200, help="N (default 200)")
-    parser.add_argument("--max-steps", type=int, default=None, help="stop each episode after this many steps")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--json", metavar="PATH", help="also write the episodes and the summary as JSON")
+    parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
+    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
+    parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
+    parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", type=json_output, metavar="PATH", help="also write the episodes and the summary as JSON")
     args = parser.parse_args(argv)
-    for name in ("seeds", "particles", "max_steps", "jobs"):
-        value = getattr(args, name)
-        if value is not None and value < 1:
-            parser.error(f"--{name.replace('_', '-')} must be >= 1")
     for name in args.scenarios.split(","):
         try:
             scenario_for(name)

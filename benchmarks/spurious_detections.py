@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.batch import load_jsonl
+from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci
 
@@ -63,7 +64,7 @@ def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dic
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser = argparse.ArgumentParser(description="The spurious share of the detections in saved episodes.")
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the table to this JSON file")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
     episodes = []
     for folder in args.dirs:
@@ -71,7 +72,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             parser.error(f"{folder} holds no episodes.jsonl")
         for record in load_jsonl(folder / "episodes.jsonl"):
             if record.get("status") == "ok":
-                counts = episode_counts(EpisodeLog.load(folder / record["log"]))
+                try:
+                    counts = episode_counts(EpisodeLog.load(folder / record["log"]))
+                except ValueError as exc:  # a damaged episode log, named
+                    parser.error(str(exc))
                 episodes.append(({**record, "folder": str(folder)}, counts))
     if not episodes:
         parser.error("no ok episode in those folders")

@@ -165,11 +165,11 @@ TESTS = (
 
 
 def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
-    from scenarios.cli import _csv_list, _positive_int, add_batch_arguments
+    from scenarios.cli import _csv_list, positive_int, add_batch_arguments
 
     p.add_argument("--scenarios", type=_csv_list, default=list(DEFAULT_SCENARIOS),
                    help=f"comma-separated scenarios (default {','.join(DEFAULT_SCENARIOS)})")
-    p.add_argument("--low-particles", type=_positive_int, default=DEFAULTS["low_particles"],
+    p.add_argument("--low-particles", type=positive_int, default=DEFAULTS["low_particles"],
                    help=f"N of the claim-7 batch (default {DEFAULTS['low_particles']})")
     p.add_argument("--poor-images-scenarios", type=_csv_list, default=None,
                    help=f"comma-separated scenarios of the claim-4 poor-images batch (default: each "

@@ -24,11 +24,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import math
 import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -85,36 +86,56 @@ def measurement_source(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _positive_int(text: str) -> int:
+def int_at_least(least: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= least`` (the benchmark scripts use these too)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {value}")
+        return value
+
+    return parse
+
+
+positive_int = int_at_least(1)
+non_negative_int = int_at_least(0)
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
     try:
-        value = int(text)
+        value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
     return value
+
+
+def json_output(text: str) -> Path:
+    """An argparse type: a file path to write JSON to, in an existing folder (checked
+    before the work whose result it would hold, not after)."""
+    path = Path(text)
+    if path.is_dir() or not path.parent.is_dir():
+        what = "is a folder" if path.is_dir() else f"is in {path.parent}, which is not an existing folder"
+        raise argparse.ArgumentTypeError(f"{text!r} {what}")
+    return path
 
 
 def _at_most(limit: int, why: str) -> Any:
     """An argparse type: an integer in ``[1, limit]``; ``why`` says what the limit protects."""
 
     def parse(text: str) -> int:
-        value = _positive_int(text)
+        value = positive_int(text)
         if value > limit:
             raise argparse.ArgumentTypeError(f"expected an integer <= {limit} ({why}), got {value}")
         return value
 
     return parse
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
 
 
 def _paired_fields(text: str) -> list[str]:
@@ -162,8 +183,8 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
                    help=f"local worker processes, at most {MAX_JOBS} (default: all cores)")
     p.add_argument("--executor", choices=("local", "dask"), default="local", help="where episodes run")
     p.add_argument("--scheduler", default=None, help="dask scheduler address (tcp://host:8786); default a local cluster")
-    p.add_argument("--root-seed", type=_non_negative_int, default=0, help="root SeedSequence entropy (default 0)")
-    p.add_argument("--max-steps", type=_positive_int, default=d.get("max_steps"), help="cap on env steps per episode")
+    p.add_argument("--root-seed", type=non_negative_int, default=0, help="root SeedSequence entropy (default 0)")
+    p.add_argument("--max-steps", type=positive_int, default=d.get("max_steps"), help="cap on env steps per episode")
     p.add_argument("--retry-failed", action="store_true", help="rerun episodes recorded as failed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -630,4 +651,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":  # ``python -m scenarios.cli``, as ``python -m scenarios``
-    sys.exit(main())
+    # Run the imported module's main, not this __main__ copy's: the commands that import
+    # scenarios.cli (compare, video) raise its UsageError, which this copy's main would
+    # not know as its own.
+    from scenarios.cli import main as imported_main
+
+    sys.exit(imported_main())

@@ -391,7 +391,7 @@ def _particle_counts(text: str) -> list[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from scenarios.cli import _Parser, _csv_list, _positive_int, add_batch_arguments
+    from scenarios.cli import _Parser, _csv_list, positive_int, add_batch_arguments
     from scenarios.schema import BUILTIN_NAMES
 
     p = _Parser(prog="bearing-slam compare",
@@ -402,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cost-particles", type=_particle_counts, default=[100, 500, 1000],
                    help="particle counts of the cost table (default 100,500,1000)")
     p.add_argument("--cost-scenario", default="Office", help="scenario of the cost episodes (default Office)")
-    p.add_argument("--cost-steps", type=_positive_int, default=300, help="steps of each cost episode (default 300)")
+    p.add_argument("--cost-steps", type=positive_int, default=300, help="steps of each cost episode (default 300)")
     return p
 
 

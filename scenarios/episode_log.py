@@ -135,13 +135,22 @@ class EpisodeLog:
             return cls._from_npz(io.BytesIO(fh.read()), str(path))
 
     @classmethod
-    def _from_npz(cls, fh: Any, name: str) -> "EpisodeLog":
+    def _from_npz(cls, fh: io.BytesIO, name: str) -> "EpisodeLog":
+        # An .npz is a zip archive; np.load takes anything else for a pickle, and its
+        # message would suggest loading the file unsafely.
+        if not fh.getvalue().startswith(b"PK"):
+            raise ValueError(f"episode log {name} is not a readable .npz: not a zip archive")
         try:
             with np.load(fh, allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
-        except Exception as exc:  # a truncated or foreign file: say which
+        except Exception as exc:  # a truncated or damaged archive: say which
             raise ValueError(f"episode log {name} is not a readable .npz: {exc}") from None
         if "meta_json" not in arrays:
             raise ValueError(f"episode log {name} lacks meta_json")
-        meta = json.loads(str(arrays.pop("meta_json")))
+        try:
+            meta = json.loads(str(arrays.pop("meta_json")))
+        except ValueError as exc:
+            raise ValueError(f"episode log {name}: meta_json is not valid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise ValueError(f"episode log {name}: meta_json must be a JSON object, got {type(meta).__name__}")
         return cls(arrays=arrays, meta=meta)

@@ -237,7 +237,7 @@ def with_missing_scores(row: object, results_dir: Path, where: str) -> object:
         return row
     try:
         scores = score_from_log(EpisodeLog.load(log))
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError) as exc:  # a damaged log
         raise ValueError(f"{where}: ok episode lacks score field {missing[0]!r}, and its log {log} "
                          f"cannot be scored again ({type(exc).__name__}: {exc})") from None
     return {**row, **{f: scores[f] for f in missing}}
@@ -257,6 +257,17 @@ def _validate_row(row: object, path: Path, number: int) -> None:
         raise ValueError(f"{where}: field 'seed' must be an integer, got {row['seed']!r}")
     if row["status"] not in ("ok", "failed"):
         raise ValueError(f"{where}: field 'status' must be 'ok' or 'failed', got {row['status']!r}")
+    # The settings that key an episode and name its group, when the record has them.
+    for field, kind, least in (("particles", "integer", 1), ("max_steps", "integer or null", 1),
+                               ("root_seed", "integer or null", 0)):
+        value = row.get(field)
+        if value is None and (field not in row or kind.endswith("null")):
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{where}: field {field!r} must be an {kind} >= {least}, got {value!r}")
+    for field in ("source", "overrides"):
+        if field in row and not isinstance(row[field], str):
+            raise ValueError(f"{where}: field {field!r} must be a string, got {row[field]!r}")
     if row["status"] != "ok":
         return
     for field in ("steps", "particles", *SCORE_FIELDS):
@@ -313,8 +324,18 @@ def plotted_episode(log: EpisodeLog, name: str = "<log>") -> PlottedEpisode:
     """The arrays of ``log`` the plots need; ``name`` labels errors.
 
     Raises:
-        ValueError: a missing key or inconsistent row counts, naming ``name``.
+        ValueError: a missing key, inconsistent row counts or an unreadable value (a
+            damaged log), naming ``name``.
     """
+    try:
+        return _plotted_episode(log, name)
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as exc:
+        if isinstance(exc, ValueError) and str(exc).startswith(f"episode log {name}"):
+            raise
+        raise ValueError(f"episode log {name} cannot be read ({type(exc).__name__}: {exc})") from None
+
+
+def _plotted_episode(log: EpisodeLog, name: str) -> PlottedEpisode:
     missing = [k for k in _LOG_KEYS if k not in log]
     if missing:
         raise ValueError(f"episode log {name} lacks {', '.join(repr(k) for k in missing)}")

@@ -906,13 +906,13 @@ class _Parser(argparse.ArgumentParser):
 
 def add_video_arguments(p: argparse.ArgumentParser) -> None:
     """The ``video`` options, for a parser or a subcommand parser (then call ``run_video``)."""
-    from scenarios.cli import _assignment, _non_negative_int, _positive_int, measurement_source
+    from scenarios.cli import _assignment, non_negative_int, positive_int, measurement_source
 
     p.add_argument("dir", type=Path, nargs="?", help="results folder holding the episode (else --out is required)")
     p.add_argument("--scenario", required=True,
                    help="built-in name, shipped variant (e.g. Office-images-x8) or .toml file")
     p.add_argument("--filter", default="modified", help="filter name (default %(default)s)")
-    p.add_argument("--seed", type=_non_negative_int, default=0, help="seed index of the episode (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed index of the episode (default 0)")
     p.add_argument("--particles", type=int, default=None, help="N (default 500 without DIR; picks among several in DIR)")
     p.add_argument("--measurements", type=measurement_source, default=None,
                    help="frontend, frontend:FIELD=VALUE,..., oracle or oracle:correlation=RHO (default frontend; "
@@ -920,12 +920,12 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
                         "folder's episodes)")
     p.add_argument("--set", dest="overrides", type=_assignment, action="append", default=[], metavar="FIELD=VALUE",
                    help="filter-config override (repeatable; with DIR it picks among the folder's episodes)")
-    p.add_argument("--root-seed", type=_non_negative_int, default=None, help="root seed (default 0)")
-    p.add_argument("--max-steps", type=_positive_int, default=None,
+    p.add_argument("--root-seed", type=non_negative_int, default=None, help="root seed (default 0)")
+    p.add_argument("--max-steps", type=positive_int, default=None,
                    help="cap on env steps (default none: the whole route)")
     p.add_argument("--out", type=Path, default=None, help="the .mp4 (default DIR/videos/...)")
     p.add_argument("--fps", type=float, default=None, help="frames per second (default real time)")
-    p.add_argument("--stride", type=_positive_int, default=1, help="draw every K-th step, and the last (default 1)")
+    p.add_argument("--stride", type=positive_int, default=1, help="draw every K-th step, and the last (default 1)")
     p.add_argument("--width-px", type=int, default=FRAME_WIDTH_PX, help="frame width (default %(default)s)")
 
 

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -70,12 +71,21 @@ def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path)
     assert "cost against N at M = 40" in out and "us per landmark at the top" in out
 
 
-def test_filter_speed_rejects_zero_steps() -> None:
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "filter_speed.py"), "--steps", "0"],
-        cwd=ROOT, capture_output=True, text=True, timeout=60,
-    )
-    assert done.returncode == 2 and "--steps must be >= 1" in done.stderr
+@pytest.mark.parametrize(("script", "args", "message"), [
+    ("filter_speed.py", ["--steps", "0"], "argument --steps: expected an integer >= 1, got 0"),
+    ("env_speed.py", ["--json", "/nonexistent/x.json"], "is in /nonexistent, which is not an existing folder"),
+    ("frontend_accuracy.py", ["--turn-steps", "0"], "argument --turn-steps: expected an integer >= 1"),
+    ("frontend_accuracy.py", ["--max-steps", "-3"], "argument --max-steps: expected an integer >= 0, got -3"),
+    ("frontend_accuracy.py", ["--gate-px", "-1"], "argument --gate-px: expected a finite number > 0"),
+    ("frontend_blur.py", ["--json", str(ROOT)], "is a folder"),
+    ("rescued_associations.py", ["--particles", "5"], "argument --particles: expected an integer >= 10, got 5"),
+    ("batch_threads.py", ["--repeats", "0"], "argument --repeats: expected an integer >= 1"),
+    ("spurious_detections.py", [str(ROOT), "--json", "/nonexistent/x.json"], "not an existing folder"),
+])
+def test_benchmark_scripts_refuse_bad_arguments_before_any_work(script: str, args: list, message: str) -> None:
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
 
 
 def test_env_speed_writes_its_figures(tmp_path: Path) -> None:
@@ -145,7 +155,7 @@ def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
     out = _run("rescued_associations.py", "--scenarios", "Corridor", "--seeds", "1", "--particles", "30",
                "--max-steps", "15", "--jobs", "1")
     assert "n/a (" in out  # one pair: no interval
-    for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds must be >= 1")):
+    for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds: expected an integer >= 1")):
         done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rescued_associations.py"), *args],
                               cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
@@ -320,3 +330,9 @@ def test_spurious_detections_finds_none_in_the_oracles_detections(tmp_path: Path
     done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "spurious_detections.py"), str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+    log = next((tmp_path / "oracle" / "logs").iterdir())
+    log.write_bytes(log.read_bytes()[:100])  # a log cut short
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "spurious_detections.py"), str(tmp_path / "oracle")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and f"episode log {log} is not a readable .npz" in done.stderr
+    assert "Traceback" not in done.stderr

@@ -346,3 +346,14 @@ def test_a_reader_that_stops_reading_gets_no_error_message() -> None:
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 1 and err == "", err
+
+
+@pytest.mark.parametrize("module", ["scenarios.cli", "scenarios"])
+def test_python_dash_m_gives_the_commands_one_line_errors_too(module: str, tmp_path) -> None:
+    # compare and video raise scenarios.cli's UsageError: under `python -m scenarios.cli`
+    # that module is also __main__, a second copy whose main must not be the one run.
+    for argv in (["compare", "--seeds", "0", "--out", str(tmp_path / "c")],
+                 ["video", "--scenario", "Office", "--particles", "5", "--out", str(tmp_path / "v.mp4")]):
+        done = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)
+        assert done.returncode == EXIT_USAGE and done.stderr.startswith("bearing-slam: error:"), done.stderr
+        assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import io
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +192,35 @@ def test_plotted_episode_reads_and_checks_the_log(results: Path) -> None:
         plotted_episode(log, "X")
 
 
+def test_damaged_logs_are_named_in_one_line(results: Path) -> None:
+    path = find_episode_log(results, load_episodes(results)[0])
+    good = path.read_bytes()
+    path.write_text("hello")  # not an archive: not a pickle either, whatever np.load guesses
+    with pytest.raises(ValueError, match=r"episode log .*box-standard-0.npz is not a readable .npz: not a zip archive"):
+        write_report(results)
+    log = EpisodeLog.from_bytes(good)
+    for meta_json, message in (("{bad", "meta_json is not valid JSON"), ("[1, 2]", "meta_json must be a JSON object")):
+        arrays = {**log.arrays, "meta_json": np.asarray(meta_json)}
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        path.write_bytes(buf.getvalue())
+        with pytest.raises(ValueError, match=f"episode log .*box-standard-0.npz: {re.escape(message)}"):
+            write_report(results)
+    log.arrays["dt_s"] = np.asarray("abc")
+    path.write_bytes(log.to_bytes())
+    with pytest.raises(ValueError, match=r"episode log .*box-standard-0.npz cannot be read \(ValueError: could not"):
+        write_report(results)
+    # A record without a score, whose log cannot be scored again: named, with the line.
+    log = EpisodeLog.from_bytes(good)
+    log.arrays["true_pose"] = log.arrays["true_pose"][:3]
+    path.write_bytes(log.to_bytes())
+    rows = [json.loads(line) for line in (results / "episodes.jsonl").read_text().splitlines()]
+    del rows[0]["position_rmse_m"]
+    (results / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with pytest.raises(ValueError, match=r"episodes.jsonl:1: ok episode lacks score field 'position_rmse_m', and its log"):
+        write_report(results)
+
+
 def test_missing_log_is_noted(results: Path) -> None:
     rows = [json.loads(line) for line in (results / "episodes.jsonl").read_text().splitlines()]
     rows[0]["log"] = "gone.npz"
@@ -216,6 +247,18 @@ def test_missing_folder_or_file(tmp_path: Path) -> None:
         ('{"scenario": "A", "filter": "f", "seed": 0, "status": "done"}', r"field 'status' must be"),
         ('{"scenario": "A", "filter": "f", "seed": 0, "status": "ok", "steps": 1, "particles": 4}',
          r"episodes.jsonl:2: ok episode lacks score field 'position_rmse_m'"),
+        # The settings that key an episode: a wrong type would make a group of its own.
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "particles": 1.5}',
+         r"episodes.jsonl:2: field 'particles' must be an integer >= 1, got 1.5"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "particles": null}',
+         r"field 'particles' must be an integer >= 1, got None"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "max_steps": [1]}',
+         r"field 'max_steps' must be an integer or null >= 1, got \[1\]"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "max_steps": "abc"}', r"'max_steps'"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "root_seed": -1}', r"'root_seed'"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "overrides": 5}',
+         r"field 'overrides' must be a string, got 5"),
+        ('{"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "source": 7}', r"field 'source' must be"),
     ],
 )
 def test_malformed_rows_name_file_and_line(tmp_path: Path, line: str, message: str) -> None:
