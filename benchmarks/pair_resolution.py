@@ -31,10 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.batch import load_jsonl
 from scenarios.cli import json_output
-from scenarios.episode_log import EpisodeLog
-from scenarios.report import mean_ci
+from scenarios.report import mean_ci, ok_episodes_with_logs
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes, pair_right_kept
 
@@ -78,18 +76,11 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    episodes = []
-    for folder in args.dirs:
-        if not (folder / "episodes.jsonl").is_file():
-            parser.error(f"{folder} holds no episodes.jsonl")
-        for record in load_jsonl(folder / "episodes.jsonl"):
-            if record.get("status") == "ok":
-                try:
-                    pairs = pair_outcomes(EpisodeLog.load(folder / record["log"]))
-                except ValueError as exc:  # a damaged episode log, named
-                    parser.error(str(exc))
-                if pairs:
-                    episodes.append(({**record, "folder": str(folder)}, pairs))
+    try:
+        outcomes = [(record, pair_outcomes(log)) for record, log in ok_episodes_with_logs(args.dirs)]
+    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
+        parser.error(str(exc))
+    episodes = [(record, pairs) for record, pairs in outcomes if pairs]
     if not episodes:
         parser.error("no episode of a filter with near/far pairs in those folders")
     rows = summarise(episodes)

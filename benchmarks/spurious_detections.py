@@ -21,10 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.batch import load_jsonl
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import mean_ci
+from scenarios.report import mean_ci, ok_episodes_with_logs
 
 #: Episodes are pooled when they agree on these: the results folder (set by ``main``),
 #: then the report's variant fields.
@@ -66,17 +65,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    episodes = []
-    for folder in args.dirs:
-        if not (folder / "episodes.jsonl").is_file():
-            parser.error(f"{folder} holds no episodes.jsonl")
-        for record in load_jsonl(folder / "episodes.jsonl"):
-            if record.get("status") == "ok":
-                try:
-                    counts = episode_counts(EpisodeLog.load(folder / record["log"]))
-                except ValueError as exc:  # a damaged episode log, named
-                    parser.error(str(exc))
-                episodes.append(({**record, "folder": str(folder)}, counts))
+    try:
+        episodes = [(record, episode_counts(log)) for record, log in ok_episodes_with_logs(args.dirs)]
+    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
+        parser.error(str(exc))
     if not episodes:
         parser.error("no ok episode in those folders")
     rows = summarise(episodes)

@@ -19,14 +19,14 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
-from scenarios.batch import canonical_settings
+from scenarios.batch import canonical_settings, load_jsonl
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import (
@@ -196,6 +196,23 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
                 row = {**row, "log": str(log.resolve()) if log is not None else row.get("log")}
             rows.append(row)
     return rows
+
+
+def ok_episodes_with_logs(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, EpisodeLog]]:
+    """Each ``ok`` record of each folder's ``episodes.jsonl``, in file order, with its
+    episode log; the record's ``folder`` is the folder as given. For analyses of the logs
+    (the ``benchmarks`` readings), which need no score validation.
+
+    Raises:
+        ValueError: a folder without ``episodes.jsonl``, or a log that cannot be read
+            (named).
+    """
+    for folder in map(Path, results_dirs):
+        if not (folder / EPISODES_FILE).is_file():
+            raise ValueError(f"{folder} holds no {EPISODES_FILE}")
+        for record in load_jsonl(folder / EPISODES_FILE):
+            if record.get("status") == "ok":
+                yield {**record, "folder": str(folder)}, EpisodeLog.load(folder / record["log"])
 
 
 def torn_tail(results_dir: Path) -> bool:
