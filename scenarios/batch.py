@@ -227,11 +227,42 @@ def spec_meta(spec: EpisodeSpec) -> dict[str, Any]:
 # ------------------------------------------------------------------------- storage
 
 
-def load_jsonl(path: Path) -> list[dict[str, Any]]:
+def check_record(row: object, where: str) -> None:
+    """``ValueError`` naming ``where`` (file and line) unless ``row`` is an episode record
+    with its identity (``scenario``, ``filter``, ``seed``, ``status``) and, where present,
+    well-typed settings (``particles``, ``max_steps``, ``root_seed``, ``source``,
+    ``overrides``): the fields that key an episode and name its group. Scores are the
+    report's to check."""
+    if not isinstance(row, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(row).__name__}")
+    for name in ("scenario", "filter", "seed", "status"):
+        if name not in row:
+            raise ValueError(f"{where}: missing field {name!r}")
+    for name in ("scenario", "filter"):
+        if not isinstance(row[name], str) or not row[name]:
+            raise ValueError(f"{where}: field {name!r} must be a non-empty string, got {row[name]!r}")
+    if isinstance(row["seed"], bool) or not isinstance(row["seed"], int):
+        raise ValueError(f"{where}: field 'seed' must be an integer, got {row['seed']!r}")
+    if row["status"] not in ("ok", "failed"):
+        raise ValueError(f"{where}: field 'status' must be 'ok' or 'failed', got {row['status']!r}")
+    for name, kind, least in (("particles", "integer", 1), ("max_steps", "integer or null", 1),
+                              ("root_seed", "integer or null", 0)):
+        value = row.get(name)
+        if value is None and (name not in row or kind.endswith("null")):
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"{where}: field {name!r} must be an {kind} >= {least}, got {value!r}")
+    for name in ("source", "overrides"):
+        if name in row and not isinstance(row[name], str):
+            raise ValueError(f"{where}: field {name!r} must be a string, got {row[name]!r}")
+
+
+def load_jsonl(path: Path, check: Callable[[dict[str, Any], str], None] | None = None) -> list[dict[str, Any]]:
     """The JSON objects of a JSON-lines file written by ``append_jsonl`` ([] if absent).
 
     A torn last line (a write cut short by a kill) is cut off the file; any other line
-    that is not a JSON object is a ``ValueError`` naming the file and line.
+    that is not a JSON object is a ``ValueError`` naming the file and line, as is one
+    that ``check(row, "FILE:LINE")`` refuses.
     """
     if not path.exists():
         return []
@@ -251,6 +282,8 @@ def load_jsonl(path: Path) -> list[dict[str, Any]]:
                 raise ValueError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
             if not isinstance(row, dict):
                 raise ValueError(f"{path}:{number}: expected a JSON object")
+            if check is not None:
+                check(row, f"{path}:{number}")
             records.append(row)
         good_bytes += len(line) + 1
     if good_bytes != len(data):
@@ -281,7 +314,8 @@ class ResultStore:
         self.records: list[dict[str, Any]] = self._load()
 
     def _load(self) -> list[dict[str, Any]]:
-        return load_jsonl(self.jsonl)
+        # A damaged record is refused here, before a resumed batch runs, not by the report after.
+        return load_jsonl(self.jsonl, check_record)
 
     def keys(self, status: str | None = None) -> set[str]:
         return {record_key(r) for r in self.records if status is None or r.get("status") == status}

@@ -26,7 +26,7 @@ from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
-from scenarios.batch import canonical_settings, load_jsonl
+from scenarios.batch import canonical_settings, check_record, load_jsonl
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import (
@@ -262,29 +262,7 @@ def with_missing_scores(row: object, results_dir: Path, where: str) -> object:
 
 def _validate_row(row: object, path: Path, number: int) -> None:
     where = f"{path}:{number}"
-    if not isinstance(row, dict):
-        raise ValueError(f"{where}: expected a JSON object, got {type(row).__name__}")
-    for field in ("scenario", "filter", "seed", "status"):
-        if field not in row:
-            raise ValueError(f"{where}: missing field {field!r}")
-    for field in ("scenario", "filter"):
-        if not isinstance(row[field], str) or not row[field]:
-            raise ValueError(f"{where}: field {field!r} must be a non-empty string, got {row[field]!r}")
-    if isinstance(row["seed"], bool) or not isinstance(row["seed"], int):
-        raise ValueError(f"{where}: field 'seed' must be an integer, got {row['seed']!r}")
-    if row["status"] not in ("ok", "failed"):
-        raise ValueError(f"{where}: field 'status' must be 'ok' or 'failed', got {row['status']!r}")
-    # The settings that key an episode and name its group, when the record has them.
-    for field, kind, least in (("particles", "integer", 1), ("max_steps", "integer or null", 1),
-                               ("root_seed", "integer or null", 0)):
-        value = row.get(field)
-        if value is None and (field not in row or kind.endswith("null")):
-            continue
-        if isinstance(value, bool) or not isinstance(value, int) or value < least:
-            raise ValueError(f"{where}: field {field!r} must be an {kind} >= {least}, got {value!r}")
-    for field in ("source", "overrides"):
-        if field in row and not isinstance(row[field], str):
-            raise ValueError(f"{where}: field {field!r} must be a string, got {row[field]!r}")
+    check_record(row, where)
     if row["status"] != "ok":
         return
     for field in ("steps", "particles", *SCORE_FIELDS):

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -187,8 +189,12 @@ def test_a_scenario_file_travels_with_its_episodes_instead_of_being_read_by_the_
 
 
 def test_a_malformed_results_line_is_named(tmp_path: Path) -> None:
-    (tmp_path / EPISODES_JSONL).write_text('{"a": 1}\nnot json\n{"b": 2}\n')
-    with pytest.raises(ValueError, match=r"episodes.jsonl:2"):
+    good = '{"scenario": "Office", "filter": "standard", "seed": 0, "status": "failed"}'
+    (tmp_path / EPISODES_JSONL).write_text(f'{good}\nnot json\n{good}\n')
+    with pytest.raises(ValueError, match=r"episodes.jsonl:2: not valid JSON"):
+        ResultStore(tmp_path)
+    (tmp_path / EPISODES_JSONL).write_text(f'{good}\n{{"a": 1}}\n')
+    with pytest.raises(ValueError, match=r"episodes.jsonl:2: missing field 'scenario'"):
         ResultStore(tmp_path)
 
 
@@ -607,3 +613,19 @@ def test_the_score_table_is_mean_and_student_t_half_width_and_says_when_there_is
     assert "0.400 (n=1)" in lines["Loop"] and "nan" not in lines["Loop"]  # no CI from one seed
     hall = stats.t.ppf(0.975, 1) * np.std([0.3, 0.6], ddof=1) / np.sqrt(2)
     assert f"0.450±{hall:.3f} (n=2)" in lines["Hall"]
+
+
+@pytest.mark.parametrize(("line", "message"), [
+    ('{"scenario": "Corridor", "seed": 0, "status": "ok"}', "episodes.jsonl:2: missing field 'filter'"),
+    ('{"scenario": "Corridor", "filter": "standard", "seed": 0, "status": "ok", "max_steps": [1]}',
+     "episodes.jsonl:2: field 'max_steps' must be an integer or null >= 1, got [1]"),
+])
+def test_a_resume_refuses_a_damaged_record_before_running_anything(tmp_path: Path, line: str, message: str) -> None:
+    out = tmp_path / "out"
+    spec = BatchSpec(scenarios=("Corridor",), filters=("standard",), seeds=1, particles=20, max_steps=5)
+    run_batch(spec, out, jobs=1, progress=False)
+    good = (out / "episodes.jsonl").read_text()
+    (out / "episodes.jsonl").write_text(good + line + "\n")
+    with pytest.raises(ValueError, match=re.escape(message)):
+        run_batch(dataclasses.replace(spec, seeds=2), out, jobs=1, progress=False)
+    assert (out / "episodes.jsonl").read_text() == good + line + "\n"  # nothing ran, nothing written
