@@ -336,3 +336,34 @@ def test_spurious_detections_finds_none_in_the_oracles_detections(tmp_path: Path
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and f"episode log {log} is not a readable .npz" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_them(tmp_path: Path) -> None:
+    from scenarios.episode_log import EpisodeLog
+
+    md = _benchmark_module("map_deletions")
+    # Rows 3 and 5: landmark 7 is associated at row 3 (Q 0.4) and deleted there; landmark 8 is
+    # deleted at row 5, associated only at row 4; landmark 9 is deleted unseen.
+    log = EpisodeLog(arrays={
+        "det_step": np.array([3, 3, 4, 5]), "det_association": np.array([7, -1, 8, -2]),  # < 0: not associated
+        "det_quality": np.array([0.4, np.nan, 0.9, np.nan]),
+        "deleted_step": np.array([3, 5, 5]), "deleted_id": np.array([7, 8, 9]),
+    }, meta={})
+    counts = md.episode_deletions(log)
+    assert counts == {"deletions": 3, "hit_quality": [0.4]}
+    record = {"folder": "runs", "filter": "modified", "particles": 30}
+    rows = md.summarise([(record, counts), (record, {"deletions": 1, "hit_quality": []})])
+    assert (rows[0]["deletions"], rows[0]["deleted_when_associated"]) == (4, 1)
+    assert math.isclose(rows[0]["pooled_share"], 0.25) and math.isclose(rows[0]["mean_share"], 1 / 6)
+    assert math.isclose(rows[0]["median_quality"], 0.4)
+    # On a results folder, and a folder that is none.
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "e.npz").write_bytes(log.to_bytes())
+    (tmp_path / "episodes.jsonl").write_text(json.dumps({**record, "scenario": "Office", "seed": 0, "status": "ok",
+                                                         "log": "logs/e.npz"}) + "\n")
+    out = _run("map_deletions.py", str(tmp_path), "--json", str(tmp_path / "d.json"))
+    assert json.loads((tmp_path / "d.json").read_text())["groups"][0]["deleted_when_associated"] == 1
+    assert "just associated" in out
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "map_deletions.py"), str(tmp_path / "logs")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr

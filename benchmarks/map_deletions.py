@@ -1,0 +1,97 @@
+"""How many of the map management's deletions remove a landmark that was just associated.
+
+Not a speed figure: a reading of saved episodes. Under Gambler's Ruin a landmark's win
+probability is ``p = detection_probability * Q`` with ``Q`` the image quality of its last
+pairing (``filter.particle_filter``, ``_manage_map``). A hit whose ``Q`` is middling
+(below about 0.46 from the initial capital 3 + 1, with the defaults) takes ``p`` far
+enough below 1/2 that the ruin probability passes ``ruin_threshold``: the landmark wins
+its unit and is deleted in the same update. Per results folder and filter (particle
+count, ``--set`` overrides, source, step cap, root seed), over the ``ok`` episodes: the
+deletions (``deleted_id``), those of a landmark associated in the update that deleted it
+(``det_association`` at the same row), their pooled share and the mean share over
+episodes ± 95 % Student-t half-width, and the median ``Q`` of those associations.
+``--json PATH`` also writes ``{"groups": [...]}``.
+
+    .venv/bin/python benchmarks/map_deletions.py runs/ablation
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios.cli import json_output
+from scenarios.episode_log import EpisodeLog
+from scenarios.report import mean_ci, ok_episodes_with_logs
+
+#: Episodes are pooled when they agree on these: the results folder (set by
+#: ``ok_episodes_with_logs``), then the report's variant fields.
+GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
+
+
+def episode_deletions(log: EpisodeLog) -> dict[str, Any]:
+    """``deletions``, and the ``Q`` of each association whose landmark the same update deleted."""
+    det_step, det_assoc = np.asarray(log["det_step"]), np.asarray(log["det_association"])
+    quality = np.asarray(log["det_quality"]) if "det_quality" in log else np.full(det_step.size, np.nan)
+    associated = det_assoc >= 0
+    q_of = {(s, a): q for s, a, q in zip(det_step[associated].tolist(), det_assoc[associated].tolist(),
+                                         quality[associated].tolist())}
+    deleted = list(zip(np.asarray(log["deleted_step"]).tolist(), np.asarray(log["deleted_id"]).tolist()))
+    return {"deletions": len(deleted), "hit_quality": [q_of[d] for d in deleted if d in q_of]}
+
+
+def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per group of ``GROUP_FIELDS``: the deletions and those of a just-associated landmark."""
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for record, counts in episodes:
+        groups.setdefault(tuple(record.get(f) for f in GROUP_FIELDS), []).append(counts)
+    rows = []
+    for key, per_episode in groups.items():
+        deletions = sum(c["deletions"] for c in per_episode)
+        hit_q = [q for c in per_episode for q in c["hit_quality"]]
+        share = mean_ci([len(c["hit_quality"]) / c["deletions"] for c in per_episode if c["deletions"]])
+        finite_q = [q for q in hit_q if np.isfinite(q)]
+        rows.append({
+            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "deletions": deletions,
+            "deleted_when_associated": len(hit_q),
+            "pooled_share": len(hit_q) / deletions if deletions else None,
+            "mean_share": share.mean, "mean_share_ci95": share.ci_half_width,
+            "median_quality": float(np.median(finite_q)) if finite_q else None,
+        })  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description="Deletions of landmarks associated in the update that deleted them.")
+    parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
+    args = parser.parse_args(argv)
+    try:
+        episodes = [(record, episode_deletions(log)) for record, log in ok_episodes_with_logs(args.dirs)]
+    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
+        parser.error(str(exc))
+    rows = [r for r in summarise(episodes) if r["deletions"]]
+    if not rows:
+        parser.error("no episode in those folders deleted a landmark")
+
+    def pct(value: float | None) -> str:
+        return "n/a" if value is None else f"{100 * value:.2f}"
+
+    print(f"{'folder':>24} {'filter':>26} {'--set':>24} {'N':>5} {'ep':>3} {'deletions':>9} {'just associated':>15} "
+          f"{'pooled %':>8} {'mean % over episodes':>20} {'median Q':>8}")
+    for r in rows:
+        mean = f"{pct(r['mean_share'])} ± {pct(r['mean_share_ci95'])}"
+        q = "n/a" if r["median_quality"] is None else f"{r['median_quality']:.3f}"
+        print(f"{r['folder']:>24} {r['filter']:>26} {str(r['overrides']):>24} {r['particles']:>5} {r['episodes']:>3} "
+              f"{r['deletions']:>9} {r['deleted_when_associated']:>15} {pct(r['pooled_share']):>8} {mean:>20} {q:>8}")
+    if args.json is not None:
+        args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
