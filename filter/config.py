@@ -193,6 +193,12 @@ class FilterConfig:
             False: it loses capital and can be deleted like any other), so the map keeps
             what it has confirmed for when the robot comes back. Only
             ``gamblers_ruin`` confirms landmarks.
+        ruin_on_hit: the ruin test also judges the landmarks associated in this update
+            (default True, the rule as stated: a hit of middling ``Q`` lowers ``p`` below
+            what its capital needs, and the landmark is deleted in the update that
+            associated it). False: a landmark associated in this update (or its pair
+            partner counted as seen) is not deleted by its ruin probability; misses still
+            are (project option, README The filters).
 
     Storage and diagnostics:
         initial_capacity: landmark slots allocated at start (doubled when full).
@@ -251,6 +257,7 @@ class FilterConfig:
     detection_probability: float = 0.9
     ruin_threshold: float = 0.9
     keep_confirmed: bool = False
+    ruin_on_hit: bool = True
 
     initial_capacity: int = 16
     track_diversity: bool = True

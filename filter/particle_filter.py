@@ -460,6 +460,8 @@ class ParticleFilter:
         st.capital[visible_slots] = update_capital(st.capital[visible_slots], True, hit, cfg.goal_capital)
         p = cfg.detection_probability * st.quality[visible_slots]
         doomed_mask = deletions(cfg.map_management, st.capital[visible_slots], cfg.goal_capital, p, cfg.ruin_threshold)
+        if not cfg.ruin_on_hit:
+            doomed_mask &= ~hit  # a hit leaves capital >= 1: only the ruin test could delete it
         if cfg.keep_confirmed:
             doomed_mask &= ~st.confirmed[visible_slots]
         doomed = visible_slots[doomed_mask]
