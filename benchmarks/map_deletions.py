@@ -9,8 +9,12 @@ its unit and is deleted in the same update. Per results folder and filter (parti
 count, ``--set`` overrides, source, step cap, root seed), over the ``ok`` episodes: the
 deletions (``deleted_id``), those of a landmark associated in the update that deleted it
 (``det_association`` at the same row), their pooled share and the mean share over
-episodes ± 95 % Student-t half-width, and the median ``Q`` of those associations.
-``--json PATH`` also writes ``{"groups": [...]}``.
+episodes ± 95 % Student-t half-width, and the median ``Q`` of those associations. Not
+every one is the ruin test's: a pair member is also deleted when its partner is
+confirmed. Those with ``Q`` at or above ``ruin_ceiling_quality()`` (0.556 with the
+defaults; the records' ``--set`` overrides are not read) cannot be, since no capital
+is ruined at that ``p``; the ``below ceiling`` column counts the others, an upper bound
+on the ruin test's deletions on a hit. ``--json PATH`` also writes ``{"groups": [...]}``.
 
     .venv/bin/python benchmarks/map_deletions.py runs/ablation
 """
@@ -24,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from filter.config import FilterConfig
+from filter.map_management import ruin_probability
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import mean_ci, ok_episodes_with_logs
@@ -31,6 +37,23 @@ from scenarios.report import mean_ci, ok_episodes_with_logs
 #: Episodes are pooled when they agree on these: the results folder (set by
 #: ``ok_episodes_with_logs``), then the report's variant fields.
 GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
+
+
+def ruin_ceiling_quality(config: FilterConfig | None = None) -> float:
+    """The ``Q`` at and above which a hit cannot ruin a landmark at any capital >= 1
+    (the ruin probability falls with the capital: capital 1 decides), by bisection."""
+    cfg = FilterConfig.modified() if config is None else config
+
+    def ruined(q: float) -> bool:
+        return bool(ruin_probability(1, cfg.goal_capital, cfg.detection_probability * q) > cfg.ruin_threshold)
+
+    low, high = 0.0, 1.0
+    if not ruined(1e-12):
+        return 0.0
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if ruined(mid) else (low, mid)
+    return high
 
 
 def episode_deletions(log: EpisodeLog) -> dict[str, Any]:
@@ -44,8 +67,9 @@ def episode_deletions(log: EpisodeLog) -> dict[str, Any]:
     return {"deletions": len(deleted), "hit_quality": [q_of[d] for d in deleted if d in q_of]}
 
 
-def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Per group of ``GROUP_FIELDS``: the deletions and those of a just-associated landmark."""
+def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]], ceiling: float) -> list[dict[str, Any]]:
+    """Per group of ``GROUP_FIELDS``: the deletions, those of a just-associated landmark,
+    and of those the ones with ``Q`` below ``ceiling``."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for record, counts in episodes:
         groups.setdefault(tuple(record.get(f) for f in GROUP_FIELDS), []).append(counts)
@@ -58,6 +82,7 @@ def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dic
         rows.append({
             **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "deletions": deletions,
             "deleted_when_associated": len(hit_q),
+            "below_ceiling": sum(1 for q in hit_q if q < ceiling),
             "pooled_share": len(hit_q) / deletions if deletions else None,
             "mean_share": share.mean, "mean_share_ci95": share.ci_half_width,
             "median_quality": float(np.median(finite_q)) if finite_q else None,
@@ -74,20 +99,23 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         episodes = [(record, episode_deletions(log)) for record, log in ok_episodes_with_logs(args.dirs)]
     except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
         parser.error(str(exc))
-    rows = [r for r in summarise(episodes) if r["deletions"]]
+    ceiling = ruin_ceiling_quality()
+    rows = [r for r in summarise(episodes, ceiling) if r["deletions"]]
     if not rows:
         parser.error("no episode in those folders deleted a landmark")
+    print(f"ruin ceiling: no capital >= 1 is ruined by a hit of Q >= {ceiling:.3f} (default map management)")
 
     def pct(value: float | None) -> str:
         return "n/a" if value is None else f"{100 * value:.2f}"
 
     print(f"{'folder':>24} {'filter':>26} {'--set':>24} {'N':>5} {'ep':>3} {'deletions':>9} {'just associated':>15} "
-          f"{'pooled %':>8} {'mean % over episodes':>20} {'median Q':>8}")
+          f"{'pooled %':>8} {'mean % over episodes':>20} {'median Q':>8} {'below ceiling':>13}")
     for r in rows:
         mean = f"{pct(r['mean_share'])} ± {pct(r['mean_share_ci95'])}"
         q = "n/a" if r["median_quality"] is None else f"{r['median_quality']:.3f}"
         print(f"{r['folder']:>24} {r['filter']:>26} {str(r['overrides']):>24} {r['particles']:>5} {r['episodes']:>3} "
-              f"{r['deletions']:>9} {r['deleted_when_associated']:>15} {pct(r['pooled_share']):>8} {mean:>20} {q:>8}")
+              f"{r['deletions']:>9} {r['deleted_when_associated']:>15} {pct(r['pooled_share']):>8} {mean:>20} {q:>8} "
+              f"{r['below_ceiling']:>13}")
     if args.json is not None:
         args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")
     return rows

@@ -339,6 +339,7 @@ def test_spurious_detections_finds_none_in_the_oracles_detections(tmp_path: Path
 
 
 def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_them(tmp_path: Path) -> None:
+    from filter.map_management import ruin_probability
     from scenarios.episode_log import EpisodeLog
 
     md = _benchmark_module("map_deletions")
@@ -352,10 +353,14 @@ def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_th
     counts = md.episode_deletions(log)
     assert counts == {"deletions": 3, "hit_quality": [0.4]}
     record = {"folder": "runs", "filter": "modified", "particles": 30}
-    rows = md.summarise([(record, counts), (record, {"deletions": 1, "hit_quality": []})])
-    assert (rows[0]["deletions"], rows[0]["deleted_when_associated"]) == (4, 1)
-    assert math.isclose(rows[0]["pooled_share"], 0.25) and math.isclose(rows[0]["mean_share"], 1 / 6)
-    assert math.isclose(rows[0]["median_quality"], 0.4)
+    rows = md.summarise([(record, counts), (record, {"deletions": 1, "hit_quality": [0.9]})], ceiling=0.5)
+    assert (rows[0]["deletions"], rows[0]["deleted_when_associated"], rows[0]["below_ceiling"]) == (4, 2, 1)
+    # With the defaults (p = 0.9 Q, threshold 0.9, K = 10) capital 1 is ruined below Q = 0.556.
+    ceiling = md.ruin_ceiling_quality()
+    assert 0.55 < ceiling < 0.56
+    assert ruin_probability(1, 10, 0.9 * (ceiling - 1e-6)) > 0.9 >= ruin_probability(1, 10, 0.9 * (ceiling + 1e-6))
+    assert math.isclose(rows[0]["pooled_share"], 0.5) and math.isclose(rows[0]["mean_share"], (1 / 3 + 1) / 2)
+    assert math.isclose(rows[0]["median_quality"], 0.65)
     # On a results folder, and a folder that is none.
     (tmp_path / "logs").mkdir()
     (tmp_path / "logs" / "e.npz").write_bytes(log.to_bytes())
