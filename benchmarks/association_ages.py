@@ -27,14 +27,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from scenarios.batch import load_jsonl
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import mean_ci
+from scenarios.report import mean_ci, ok_records
 from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
 
 #: Two records are the same episode when they agree on these (``folder``: the results
-#: folder given on the command line, not a record field).
+#: folder given on the command line, which ``ok_records`` sets).
 EPISODE_FIELDS = ("folder", "scenario", "seed", "root_seed", "particles", "overrides", "source", "max_steps")
 #: Lower edges of the age bins [s]; the last bin is open.
 DEFAULT_EDGES_S = (0.0, 1.0, 3.0, 10.0)
@@ -110,15 +109,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         parser.error(f"--edges must start at 0 and rise, finite, got {args.edges!r}")
     if args.variant == args.reference:
         parser.error("--variant and --reference name the same filter")
-    # filter -> episode key -> the episode's log file
+    # filter -> episode key -> the episode's log file (loaded only for the pairs found)
     found: dict[str, dict[tuple, Path]] = {args.variant: {}, args.reference: {}}
-    for folder in args.dirs:
-        if not (folder / "episodes.jsonl").is_file():
-            parser.error(f"{folder} holds no episodes.jsonl")
-        for record in load_jsonl(folder / "episodes.jsonl"):
-            if record.get("status") == "ok" and record.get("filter") in found:
-                key = (str(folder), *(record.get(f) for f in EPISODE_FIELDS[1:]))
-                found[record["filter"]][key] = folder / record["log"]
+    try:
+        for record, log_path in ok_records(args.dirs):
+            if record.get("filter") in found:
+                found[record["filter"]][tuple(record.get(f) for f in EPISODE_FIELDS)] = log_path
+    except ValueError as exc:  # a folder without episodes.jsonl
+        parser.error(str(exc))
     keys = sorted(set(found[args.variant]) & set(found[args.reference]), key=str)
     if not keys:
         parser.error(f"no episode that both {args.variant} and {args.reference} ran in those folders")

@@ -32,11 +32,7 @@ from filter.config import FilterConfig
 from filter.map_management import ruin_probability
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import mean_ci, ok_episodes_with_logs
-
-#: Episodes are pooled when they agree on these: the results folder (set by
-#: ``ok_episodes_with_logs``), then the report's variant fields.
-GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
 
 
 def ruin_ceiling_quality(config: FilterConfig | None = None) -> float:
@@ -68,19 +64,16 @@ def episode_deletions(log: EpisodeLog) -> dict[str, Any]:
 
 
 def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]], ceiling: float) -> list[dict[str, Any]]:
-    """Per group of ``GROUP_FIELDS``: the deletions, those of a just-associated landmark,
+    """Per group of ``SETTINGS_GROUP_FIELDS``: the deletions, those of a just-associated landmark,
     and of those the ones with ``Q`` below ``ceiling``."""
-    groups: dict[tuple, list[dict[str, Any]]] = {}
-    for record, counts in episodes:
-        groups.setdefault(tuple(record.get(f) for f in GROUP_FIELDS), []).append(counts)
     rows = []
-    for key, per_episode in groups.items():
+    for key, per_episode in grouped_by_settings(episodes).items():
         deletions = sum(c["deletions"] for c in per_episode)
         hit_q = [q for c in per_episode for q in c["hit_quality"]]
         share = mean_ci([len(c["hit_quality"]) / c["deletions"] for c in per_episode if c["deletions"]])
         finite_q = [q for q in hit_q if np.isfinite(q)]
         rows.append({
-            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "deletions": deletions,
+            **dict(zip(SETTINGS_GROUP_FIELDS, key)), "episodes": len(per_episode), "deletions": deletions,
             "deleted_when_associated": len(hit_q),
             "below_ceiling": sum(1 for q in hit_q if q < ceiling),
             "pooled_share": len(hit_q) / deletions if deletions else None,

@@ -32,13 +32,9 @@ from typing import Any
 import numpy as np
 
 from scenarios.cli import json_output
-from scenarios.report import mean_ci, ok_episodes_with_logs
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes, pair_right_kept
-
-#: Episodes are pooled when they agree on these: the results folder (set by ``main``),
-#: then the report's variant fields.
-GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
 
 
 def _share(pairs: list[dict[str, Any]], outcome: str) -> float:
@@ -46,14 +42,10 @@ def _share(pairs: list[dict[str, Any]], outcome: str) -> float:
 
 
 def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> list[dict[str, Any]]:
-    """Per filter (and the other ``GROUP_FIELDS``): the outcome shares and the
+    """Per filter (and the other ``SETTINGS_GROUP_FIELDS``): the outcome shares and the
     right-kept share of resolved pairs, per episode then mean ± CI (see the module doc)."""
-    groups: dict[tuple, list[list[dict[str, Any]]]] = {}
-    for record, pairs in episodes:
-        key = tuple(record.get(f) for f in GROUP_FIELDS)
-        groups.setdefault(key, []).append(pairs)
     rows = []
-    for key, per_episode in groups.items():
+    for key, per_episode in grouped_by_settings(episodes).items():
         pooled = [p for pairs in per_episode for p in pairs]
         kept_right = {
             "all": mean_ci([pair_right_kept(pairs) for pairs in per_episode]),
@@ -62,7 +54,7 @@ def summarise(episodes: list[tuple[dict[str, Any], list[dict[str, Any]]]]) -> li
         }  # fmt: skip
         times = [p["resolved_after_s"] for p in pooled if p["resolved_after_s"] is not None]
         rows.append({
-            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "pairs": len(pooled),
+            **dict(zip(SETTINGS_GROUP_FIELDS, key)), "episodes": len(per_episode), "pairs": len(pooled),
             "truth_near": sum(p["truth"] == "near" for p in pooled) / max(len(pooled), 1),
             "shares": {o: _share(pooled, o) for o in OUTCOMES},
             "right_kept_of_resolved": {k: {"mean": v.mean, "ci95": v.ci_half_width, "n": v.n} for k, v in kept_right.items()},

@@ -23,11 +23,7 @@ import numpy as np
 
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import mean_ci, ok_episodes_with_logs
-
-#: Episodes are pooled when they agree on these: the results folder (set by ``main``),
-#: then the report's variant fields.
-GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
 
 
 def episode_counts(log: EpisodeLog) -> dict[str, Any]:
@@ -40,19 +36,16 @@ def episode_counts(log: EpisodeLog) -> dict[str, Any]:
 
 
 def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:
-    """Per group of ``GROUP_FIELDS``: the counts, pooled and mean shares, median ``Q``."""
-    groups: dict[tuple, list[dict[str, Any]]] = {}
-    for record, counts in episodes:
-        groups.setdefault(tuple(record.get(f) for f in GROUP_FIELDS), []).append(counts)
+    """Per group of ``SETTINGS_GROUP_FIELDS``: the counts, pooled and mean shares, median ``Q``."""
     rows = []
-    for key, per_episode in groups.items():
+    for key, per_episode in grouped_by_settings(episodes).items():
         detections = sum(c["detections"] for c in per_episode)
         spurious = sum(c["spurious"] for c in per_episode)
         share = mean_ci([c["spurious"] / c["detections"] for c in per_episode if c["detections"]])
         quality = [c["quality"] for c in per_episode if c["quality"] is not None]
         quality = np.concatenate(quality) if quality else np.zeros(0)
         rows.append({
-            **dict(zip(GROUP_FIELDS, key)), "episodes": len(per_episode), "detections": detections,
+            **dict(zip(SETTINGS_GROUP_FIELDS, key)), "episodes": len(per_episode), "detections": detections,
             "spurious": spurious, "pooled_share": spurious / detections if detections else None,
             "mean_share": share.mean, "mean_share_ci95": share.ci_half_width,
             "median_quality_associated": float(np.median(quality)) if quality.size else None,

@@ -19,7 +19,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator, Mapping, Sequence
+from typing import Iterable, Iterator, Mapping, Sequence, TypeVar
 
 import numpy as np
 from scipy import stats
@@ -38,6 +38,8 @@ from scenarios.scoring import (
     score_from_log,
 )
 
+T = TypeVar("T")
+
 EPISODES_FILE = "episodes.jsonl"
 REPORT_FILE = "report.md"
 PLOTS_DIR = "plots"
@@ -47,6 +49,9 @@ CONFIDENCE = 0.95
 #: Record fields besides scenario, filter and seed that tell two episodes' settings apart
 #: (the batch's resume key).
 VARIANT_FIELDS = ("particles", "source", "overrides", "max_steps", "root_seed")
+#: What the readings of saved logs (``benchmarks``) pool episodes by: the results folder
+#: (``ok_records`` sets it), the filter and its settings.
+SETTINGS_GROUP_FIELDS = ("folder", "filter", "particles", "overrides", "source", "max_steps", "root_seed")
 #: Score fields every ok record carries (the runner's ``scenarios.scoring`` defines them).
 SCORE_FIELDS = ACCURACY_FIELDS + IMPOVERISHMENT_FIELDS + COST_FIELDS
 
@@ -164,13 +169,17 @@ def load_episodes(results_dir: Path) -> list[dict]:
         row = with_missing_scores(row, results_dir, f"{path}:{number}")
         _validate_row(row, path, number)
         row = canonical_settings(row)
-        key = json.dumps([row["scenario"], row["filter"], row["seed"],
-                          *(row.get(f) for f in VARIANT_FIELDS)])
+        key = _episode_key(row)
         latest.pop(key, None)  # re-inserted last: the file order of the survivors
         latest[key] = row
     if not latest:
         raise ValueError(f"{path} holds no episode records")
     return list(latest.values())
+
+
+def _episode_key(row: Mapping) -> str:
+    """One episode at one setting: scenario, filter, seed and ``VARIANT_FIELDS``."""
+    return json.dumps([row["scenario"], row["filter"], row["seed"], *(row.get(f) for f in VARIANT_FIELDS)])
 
 
 def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
@@ -186,7 +195,7 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     seen: dict[str, Path] = {}
     for folder in map(Path, results_dirs):
         for row in load_episodes(folder):
-            key = json.dumps([row["scenario"], row["filter"], row["seed"], *(row.get(f) for f in VARIANT_FIELDS)])
+            key = _episode_key(row)
             if key in seen:
                 raise ValueError(f"{row['scenario']} / {row['filter']} / seed {row['seed']} is in both {seen[key]} "
                                  f"and {folder} with the same settings; report one of them")
@@ -198,21 +207,36 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     return rows
 
 
-def ok_episodes_with_logs(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, EpisodeLog]]:
-    """Each ``ok`` record of each folder's ``episodes.jsonl``, in file order, with its
-    episode log; the record's ``folder`` is the folder as given. For analyses of the logs
-    (the ``benchmarks`` readings), which need no score validation.
+def ok_records(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, Path]]:
+    """Each ``ok`` record of each folder's ``episodes.jsonl``, in file order, with the path
+    of its episode log; the record's ``folder`` is the folder as given. For analyses of
+    the logs (the ``benchmarks`` readings), which need no score validation.
 
     Raises:
-        ValueError: a folder without ``episodes.jsonl``, or a log that cannot be read
-            (named).
+        ValueError: a folder without ``episodes.jsonl``.
     """
     for folder in map(Path, results_dirs):
         if not (folder / EPISODES_FILE).is_file():
             raise ValueError(f"{folder} holds no {EPISODES_FILE}")
         for record in load_jsonl(folder / EPISODES_FILE):
             if record.get("status") == "ok":
-                yield {**record, "folder": str(folder)}, EpisodeLog.load(folder / record["log"])
+                yield {**record, "folder": str(folder)}, folder / record["log"]
+
+
+def ok_episodes_with_logs(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, EpisodeLog]]:
+    """``ok_records`` with each episode log loaded (``ValueError`` naming one that cannot
+    be read)."""
+    for record, log_path in ok_records(results_dirs):
+        yield record, EpisodeLog.load(log_path)
+
+
+def grouped_by_settings(episodes: Iterable[tuple[Mapping, T]]) -> dict[tuple, list[T]]:
+    """The second members of ``(record, value)`` pairs, grouped by the records'
+    ``SETTINGS_GROUP_FIELDS`` (the key tuple in that order), groups in first-seen order."""
+    groups: dict[tuple, list[T]] = {}
+    for record, value in episodes:
+        groups.setdefault(tuple(record.get(f) for f in SETTINGS_GROUP_FIELDS), []).append(value)
+    return groups
 
 
 def torn_tail(results_dir: Path) -> bool:
