@@ -358,6 +358,15 @@ class BearingSlamEnv(gym.Env):
         return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Start an episode: ``(obs, info)`` at the scenario's start pose or
+        ``options["start_pose"]`` ``[x m, y m, phi rad]`` (world frame); odometry ``(0, 0)``.
+
+        ``seed`` seeds ``self.np_random``, which drives every noise of the episode.
+
+        Raises:
+            ValueError: ``options`` not a dict, an unknown key, or a start pose that is not
+                a finite ``(3,)`` or not a reachable free pose (see Starting State).
+        """
         start = self._start_pose(options)  # before seeding: a rejected reset changes nothing
         super().reset(seed=seed)
         self._world = World(self.scenario, start)
@@ -392,6 +401,14 @@ class BearingSlamEnv(gym.Env):
         return np.clip(a, -high, high)
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Drive one ``dt_s`` with ``action`` ``(2,)`` ``[v m/s, omega rad/s]``: returns
+        ``(obs, reward, terminated, truncated, info)`` (see the class docstring).
+
+        Raises:
+            RuntimeError: before ``reset()``.
+            ValueError: an action that is not numeric ``(2,)``, holds NaN or inf, or lies
+                outside the action space beyond float32 rounding.
+        """
         if self._world is None or self._progress is None:
             raise RuntimeError("call reset() before step()")
         v_cmd, omega_cmd = self._validated_action(action)

@@ -63,6 +63,7 @@ class ESSRatio(Collector):
     name: str = "ess_ratio"
 
     def fetch(self, record: StepRecord) -> float:
+        """``record.ess_ratio``."""
         return record.ess_ratio
 
 
@@ -73,6 +74,7 @@ class UniqueAncestorRatio(Collector):
     name: str = "unique_ancestor_ratio"
 
     def fetch(self, record: StepRecord) -> float:
+        """``record.unique_ancestor_ratio``."""
         return record.unique_ancestor_ratio
 
 
@@ -83,6 +85,7 @@ class LandmarkDiversity(Collector):
     name: str = "landmark_diversity"
 
     def fetch(self, record: StepRecord) -> float:
+        """Mean of ``record.landmark_diversity`` ``(L,)``; NaN when ``L == 0``."""
         d = record.landmark_diversity
         return float(d.sum()) / d.size if d.size else float("nan")
 
@@ -94,6 +97,7 @@ class PositionSpread(Collector):
     name: str = "position_spread_m"
 
     def fetch(self, record: StepRecord) -> float:
+        """Weighted spread of ``record.pose[:, :2]`` ``(N, 2)``, metres (filter frame)."""
         w = record.weights
         xy = record.pose[:, :2]
         d = xy - w @ xy
@@ -107,6 +111,7 @@ class HeadingSpread(Collector):
     name: str = "heading_spread_rad"
 
     def fetch(self, record: StepRecord) -> float:
+        """Circular standard deviation of ``record.pose[:, 2]`` ``(N,)``, radians."""
         resultant = abs(complex(record.weights @ np.exp(1j * record.pose[:, 2])))
         return math.sqrt(-2.0 * math.log(min(max(resultant, 1e-300), 1.0)))
 
@@ -118,6 +123,7 @@ class LandmarkCount(Collector):
     name: str = "n_landmarks"
 
     def fetch(self, record: StepRecord) -> float:
+        """``L``, the length of ``record.landmark_diversity``."""
         return float(record.landmark_diversity.size)
 
 
@@ -128,6 +134,7 @@ class Resampled(Collector):
     name: str = "resampled"
 
     def fetch(self, record: StepRecord) -> float:
+        """``record.resampled`` as 1.0 or 0.0."""
         return float(record.resampled)
 
 
@@ -138,6 +145,7 @@ class WeightUnderflow(Collector):
     name: str = "weight_underflow"
 
     def fetch(self, record: StepRecord) -> float:
+        """``record.weight_underflow`` as 1.0 or 0.0."""
         return float(record.weight_underflow)
 
 

@@ -54,6 +54,10 @@ def crossover_landmarks(
         landmarks: ``(R, N)`` complex128 slot-major landmark particles ``x + iy``
             (``ParticleState.lm``); modified.
         slots: ``(A,)`` slot indices (rows), all ``< R``.
+        alpha: BLX-α extension ``α`` (``FilterConfig.crossover_alpha``).
+        crossover_prob: expected fraction of particles moved per slot; ``P =
+            crossover_pairs(N, crossover_prob)`` pairs are drawn per slot.
+        rng: the source of the pairs and the mixing ``r``.
 
     For every slot, ``P`` pairs ``(i, j)``, ``i != j``, are drawn uniformly and
     independently of the other slots; all slots are processed at once by flat indexing,

@@ -296,6 +296,9 @@ class FastSlam2:
         Args:
             odometry: ``(2,)`` measured ``(v [m/s], omega [rad/s])``.
             dt_s: time step, seconds, > 0.
+
+        Raises:
+            ValueError: as ``ParticleFilter.predict`` (``filter.motion.check_odometry``).
         """
         v, om, dt = check_odometry(odometry, dt_s)
         cfg = self.config
@@ -328,8 +331,15 @@ class FastSlam2:
         """Associate, sample the proposal, update the EKFs, add/delete landmarks, resample.
 
         ``true_ids``: ``(K,)`` integer env landmark behind each detection (-1 for none);
-        required with ``association="known"``, ignored otherwise. A bearing outside the
-        camera's field of view (``measurements.check_in_field_of_view``) is a ``ValueError``.
+        required with ``association="known"``, ignored otherwise.
+
+        Raises:
+            TypeError: ``detections`` is not a ``Detections``.
+            ValueError: a bearing outside the camera's field of view
+                (``measurements.check_in_field_of_view``); the templates' ``(H, T)``
+                differ from ``(camera.height_px, config.template_width_px)`` with the
+                appearance gate on; ``true_ids`` missing, not ``(K,)`` integers or below
+                -1 under known association.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"detections must be a Detections, got {type(detections).__name__}")

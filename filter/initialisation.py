@@ -35,12 +35,16 @@ def landmark_particles(
     """Landmark particles for ``K`` detections, one per particle pose.
 
     Args:
-        pose: ``(N, 3)`` particle poses (filter frame).
-        bearing_rad: ``(K,)`` robot-frame bearings, positive left.
-        sigma_rad: ``(K,)`` bearing standard deviations.
+        pose: ``(N, 3)`` particle poses ``[x m, y m, phi rad]`` (filter frame).
+        bearing_rad: ``(K,)`` robot-frame bearings, radians, positive left.
+        sigma_rad: ``(K,)`` bearing standard deviations, radians (the ray direction's noise).
+        guess: the pseudo-range band, metres.
+        min_range_m, max_range_m: the band is clipped to ``[min_range_m, max_range_m]``
+            (collapsed onto the clipped centre when the two do not overlap).
+        rng: the source of the ranges and directions.
 
     Returns:
-        ``(N, K, 2)`` landmark positions in the filter frame.
+        ``(N, K, 2)`` landmark positions in the filter frame, metres.
     """
     n = pose.shape[0]
     k = bearing_rad.size

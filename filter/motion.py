@@ -77,12 +77,17 @@ def propagate(
 ) -> None:
     """Move every particle in place by eq. 2 with per-particle noisy controls.
 
-    ``phi' = phi + gamma dt``; ``x' = x + v dt cos(phi')``; ``y' = y + v dt sin(phi')``
-    (the *new* heading drives the translation), with ``v`` and ``gamma`` each drawn from
-    a Gaussian around the measured odometry.
+    ``phi' = phi + omega dt``; ``x' = x + v dt cos(phi')``; ``y' = y + v dt sin(phi')``
+    (the *new* heading drives the translation), with ``v`` and ``omega`` drawn per
+    particle from Gaussians around the measured odometry, std ``frac * |value| + const``.
 
     Args:
         pose: ``(N, 3)`` particle poses ``[x m, y m, phi rad]``, filter frame; modified.
+        v_mps: measured speed, m/s.
+        omega_radps: measured turn rate, rad/s (counter-clockwise positive).
+        dt_s: time step, seconds.
+        noise: the control noise stds.
+        rng: the source of the control noise.
     """
     n = pose.shape[0]
     sv = noise.speed_frac * abs(v_mps) + noise.speed_mps

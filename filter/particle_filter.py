@@ -55,7 +55,8 @@ class ParticleFilter:
 
     Besides the ``SlamFilter`` methods: ``landmark_diversity()`` (per-landmark distinct
     particle values / N, aligned with ``estimate().landmark_ids``), ``landmark_book()``
-    (pair partners, capital, quality, creation step), ``config``, ``camera``.
+    (pair partners, capital, quality, creation step), ``pair_ranges_m`` (the near/far
+    pseudo-range centres, metres), ``config``, ``camera``.
     """
 
     def __init__(self, config: FilterConfig, camera: CameraModel, rng: np.random.Generator) -> None:
@@ -83,8 +84,14 @@ class ParticleFilter:
     def predict(self, odometry: np.ndarray, dt_s: float) -> None:
         """Propagate every particle by eq. 2 with measured ``(v m/s, omega rad/s)``.
 
+        Args:
+            odometry: ``(2,)`` measured ``(v [m/s], omega [rad/s])``.
+            dt_s: time step, seconds.
+
         Raises:
-            ValueError: odometry not a finite ``(2,)`` array, or ``dt_s`` not finite > 0.
+            ValueError: odometry not a finite numeric ``(2,)`` array or beyond
+                ``filter.motion.MAX_ODOMETRY`` in magnitude, or ``dt_s`` not a number in
+                ``(0, MAX_DT_S]``.
         """
         v, w, dt = check_odometry(odometry, dt_s)
         propagate(self._state.pose, v, w, dt, self._noise, self._rng)
@@ -103,7 +110,8 @@ class ParticleFilter:
             ValueError: a bearing outside the camera's field of view (by more than
                 ``measurements.FOV_TOLERANCE_SIGMAS`` sigma); the templates' ``(H, T)`` differ from
                 ``(camera.height_px, config.template_width_px)`` while appearance is in
-                use; ``true_ids`` missing or not ``(K,)`` integers under known association.
+                use; ``true_ids`` missing, not ``(K,)`` integers or holding an id below -1
+                under known association.
         """
         if not isinstance(detections, Detections):
             raise TypeError(f"update expects Detections, got {type(detections).__name__}")

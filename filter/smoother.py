@@ -69,9 +69,10 @@ class SmootherConfig:
     """Settings of ``smooth``.
 
     Attributes:
-        speed_noise_frac, speed_noise_mps: odometry speed noise std ``frac * |v| + const``.
-        turn_noise_frac, turn_noise_radps: turn-rate noise std ``frac * |omega| + const``.
-            All four lie in [0, ``filter.config.MAX_NOISE_STD``].
+        speed_noise_frac, speed_noise_mps: odometry speed noise std ``frac * |v| + const``
+            (m/s).
+        turn_noise_frac, turn_noise_radps: turn-rate noise std ``frac * |omega| + const``
+            (rad/s). All four lie in [0, ``filter.config.MAX_NOISE_STD``].
         floor_sigma_m, floor_sigma_rad: per-step std added to every odometry factor.
         prior_sigma_m, prior_sigma_rad: std of the prior on the start pose.
         min_bearings: landmarks with fewer bearings are left out.
@@ -216,11 +217,11 @@ class SmootherResult:
         converged: the optimizer stopped on its tolerance (not the iteration cap), the
             error is finite and no landmark was flung beyond ``max_landmark_distance_m``.
         message: why not, when not converged (empty otherwise).
-        trajectory: ``(T+1, 3)`` poses ``[x, y, phi]``.
+        trajectory: ``(T+1, 3)`` poses ``[x m, y m, phi rad]`` in the filter frame.
         pose_covs: ``(T+1, 3, 3)`` marginal covariances in the smoother's frame (the start
             pose's, like ``trajectory``; GTSAM gives each in its own pose's frame), or None.
         landmark_ids: ``(L,)`` int64, the landmarks solved for (sorted).
-        landmark_positions: ``(L, 2)``.
+        landmark_positions: ``(L, 2)`` metres, filter frame, in ``landmark_ids`` order.
         landmark_covs: ``(L, 2, 2)`` or None.
         excluded_ids: ``(E,)`` int64, landmarks left out (too few bearings, too little
             parallax, or triangulated behind their rays).
@@ -296,8 +297,9 @@ def triangulate(
         bearing_rad: ``(B,)`` robot-frame bearings.
 
     Returns:
-        ``point (2,)``, the rays' angular span (parallax, radians) and whether the
-        point lies in front of (positive depth along) every ray.
+        ``(point, parallax, ahead)``: ``point (2,)`` in the poses' frame (NaN when the
+        rays are near parallel), the rays' angular span (parallax, radians) and whether
+        the point lies in front of (positive depth along) every ray (False for NaN).
     """
     direction = poses[:, 2] + bearing_rad
     d = np.stack([np.cos(direction), np.sin(direction)], axis=1)
@@ -366,6 +368,12 @@ def smooth(
 
     Returns:
         A ``SmootherResult``; check ``converged`` before using its numbers.
+
+    Raises:
+        SmootherUnavailable: GTSAM is not installed.
+        ValueError: odometry not a finite ``(T, 2)`` array within ``MAX_ODOMETRY``,
+            ``dt_s`` not a number in ``(0, MAX_DT_S]``, or a ``pose_index`` beyond ``T``.
+        TypeError: ``observations`` or ``config`` of the wrong type.
     """
     gtsam = _import_gtsam()
     from gtsam.symbol_shorthand import L, X

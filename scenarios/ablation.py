@@ -165,6 +165,8 @@ TESTS = (
 
 
 def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``ablate`` options (scenarios, claim-7 N, poor-images scenarios and the
+    batch options) to ``p``."""
     from scenarios.cli import _csv_list, positive_int, add_batch_arguments
 
     p.add_argument("--scenarios", type=_csv_list, default=list(DEFAULT_SCENARIOS),
@@ -440,6 +442,8 @@ def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def to_markdown(result: dict[str, Any]) -> str:
+    """The ablation's Markdown report from the result ``run_ablation`` builds (command,
+    settings, per-filter score table and the claims' tests)."""
     s = result["settings"]
     # Episodes a resumed run found recorded cost it nothing: the time is this invocation's.
     wall = f", this invocation's wall time {result['wall_time_s'] / 60:.1f} min" if result.get("wall_time_s") else ""

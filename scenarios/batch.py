@@ -318,12 +318,15 @@ class ResultStore:
         return load_jsonl(self.jsonl, check_record)
 
     def keys(self, status: str | None = None) -> set[str]:
+        """``record_key`` of every recorded episode, or of those with ``status``."""
         return {record_key(r) for r in self.records if status is None or r.get("status") == status}
 
     def write_log(self, name: str, data: bytes) -> None:
+        """Write an episode log's bytes atomically to ``out_dir / name``."""
         atomic_write_bytes(self.out_dir / name, data)
 
     def append(self, record: dict[str, Any]) -> None:
+        """Append ``record`` to ``episodes.jsonl`` (fsync) and rewrite ``episodes.csv``."""
         append_jsonl(self.jsonl, record)
         self.records.append(record)
         self.write_csv()
@@ -335,6 +338,7 @@ class ResultStore:
                                                       int(r.get("seed") or 0), json.dumps(r.get("particles"))))
 
     def write_csv(self) -> None:
+        """Rewrite ``episodes.csv`` atomically from ``latest()`` (columns ``FIELDS``)."""
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=list(FIELDS), extrasaction="ignore", lineterminator="\n")
         writer.writeheader()
@@ -623,6 +627,7 @@ def run_batch(
         executor: ``"local"`` or ``"dask"``.
         client: an existing ``dask.distributed.Client`` (``executor="dask"``); else one is
             made for ``scheduler`` (address) or, without one, a local cluster.
+        scheduler: a Dask scheduler address (``executor="dask"`` without ``client``).
         progress: show a tqdm progress bar with ETA (on stderr).
         retry_failed: rerun episodes recorded as failed.
         job: the per-episode function (picklable; ``run_job`` in production).

@@ -190,6 +190,7 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``bearing-slam`` parser with its subcommands (``COMMANDS``)."""
     parser = _Parser(prog="bearing-slam", description="Particle-filter bearing-only SLAM: batches, reports, ablations.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -449,6 +450,7 @@ def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    """The ``run`` subcommand: run the batch, print the score table; returns 0."""
     from scenarios.batch import BatchSpec, run_batch, score_table
 
     batch = BatchSpec(
@@ -471,6 +473,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    """The ``report`` subcommand: write ``report.md`` and print its path; returns 0."""
     from scenarios.report import write_report
 
     for folder in (args.dir, *args.also):
@@ -483,18 +486,21 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_video(args: argparse.Namespace) -> int:
+    """The ``video`` subcommand (``scenarios.video.run_video``); returns the exit status."""
     from scenarios.video import run_video
 
     return int(run_video(args) or 0)
 
 
 def cmd_ablate(args: argparse.Namespace) -> int:
+    """The ``ablate`` subcommand (``scenarios.ablation.run_ablation``); returns the exit status."""
     from scenarios.ablation import run_ablation
 
     return run_ablation(args)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    """The ``compare`` subcommand (``scenarios.compare.run_compare``); returns the exit status."""
     from scenarios.compare import run_compare
 
     return int(run_compare(args) or 0)
@@ -513,6 +519,7 @@ def _compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
+    """The ``list`` subcommand: print the names (or, with ``--fields``, the fields); returns 0."""
     print(field_listing() if args.fields else listing())
     return 0
 

@@ -353,6 +353,8 @@ def _table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
 
 
 def accuracy_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of the accuracy rows: each ``ACCURACY_COLUMNS`` score with its ratio
+    to the smoother's in brackets."""
     header = ["scenario", "method", "ok/n", *(f"{h} (x smoother)" for _, h, _ in ACCURACY_COLUMNS)]
     body = []
     for r in rows:
@@ -365,6 +367,8 @@ def accuracy_table(rows: Sequence[dict[str, Any]]) -> str:
 
 
 def cost_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of the cost rows (method, N, ms/step, ratio to the standard PF),
+    followed by the rows' notes."""
     header = ["method", "N", "ms/step", "x standard"]
     body = [[r["method"], "-" if r["N"] is None else str(r["N"]), _fmt(r["ms_per_step"], 2),
              _fmt(r["ratio_to_standard"], 2)] for r in rows]
@@ -391,6 +395,7 @@ def _particle_counts(text: str) -> list[int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``bearing-slam compare`` parser."""
     from scenarios.cli import _Parser, _csv_list, positive_int, add_batch_arguments
     from scenarios.schema import BUILTIN_NAMES
 

@@ -124,10 +124,12 @@ class EpisodeLog:
 
     @classmethod
     def from_bytes(cls, data: bytes, name: str = "<bytes>") -> "EpisodeLog":
+        """The log of an ``.npz`` image (``to_bytes``); ``ValueError`` naming ``name`` if unreadable."""
         return cls._from_npz(io.BytesIO(data), name)
 
     @classmethod
     def load(cls, path: str | Path) -> "EpisodeLog":
+        """The log saved at ``path``; ``ValueError`` naming it if missing or unreadable."""
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"episode log {path} does not exist")

@@ -146,7 +146,8 @@ def load_episodes(results_dir: Path) -> list[dict]:
 
     Raises:
         FileNotFoundError: the folder or the file does not exist.
-        ValueError: a malformed line, naming the file, line and field.
+        ValueError: a malformed line, naming the file, line and field; a file that is not
+            UTF-8 or holds no record.
     """
     results_dir = Path(results_dir)
     if not results_dir.is_dir():
@@ -311,7 +312,8 @@ class PlottedEpisode:
         map_means: ``(M, 2)`` final landmark means; ``map_covs`` ``(M, 2, 2)``.
         true_landmarks: ``(L, 2)``; ``walls`` ``(W, 4)``.
         particle_pose: ``(N, 3)`` final particle poses; ``particle_landmarks`` ``(N, M, 2)``.
-        position_error_m, heading_error_rad: ``(T,)``.
+        position_error_m, heading_error_rad: ``(T,)`` Euclidean position error [m] and
+            absolute wrapped heading error [rad] of the estimate.
         ess_ratio, landmark_diversity: ``(T,)`` the filter's diagnostics.
         ancestry_depth_s: ``(T,)`` the runner's ancestry depth in seconds
             (``scoring.ancestry_depth_s``), or None (a log from before it was recorded).
@@ -437,6 +439,9 @@ def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> I
 
     ``half = t_{(1 + confidence) / 2, n - 1} * s / sqrt(n)`` with ``s`` the sample
     standard deviation (``ddof = 1``).
+
+    Raises:
+        ValueError: ``confidence`` outside (0, 1).
     """
     if not (0.0 < confidence < 1.0):
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")

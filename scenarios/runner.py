@@ -250,6 +250,8 @@ class EpisodeSpec:
         return ";".join(f"{k}={v}" for k, v in self.overrides)
 
     def seed_sequence(self) -> np.random.SeedSequence:
+        """``SeedSequence(seed, spawn_key=(seed_index,))``: the episode's root, which the
+        runner spawns into the env, filter, controller and source streams."""
         return np.random.SeedSequence(int(self.seed), spawn_key=(int(self.seed_index),))
 
 

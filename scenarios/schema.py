@@ -242,6 +242,7 @@ class CameraSpec(_Frozen):
 
     @property
     def model(self) -> CameraModel:
+        """This spec as an ``envs.camera.CameraModel`` (``hfov_deg`` converted to ``hfov_rad``)."""
         from envs.camera import CameraModel
 
         return CameraModel(

@@ -217,9 +217,12 @@ def ancestry_depth_s(depth: np.ndarray, dt_s: float) -> np.ndarray:
 def match_landmarks(
     est: np.ndarray, true: np.ndarray, gate_m: float = LANDMARK_GATE_M
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Optimal one-to-one matching of estimated ``(L, 2)`` to true ``(G, 2)`` landmarks.
+    """Optimal one-to-one matching of estimated ``(L, 2)`` to true ``(G, 2)`` landmarks
+    (positions in metres, one frame; the log's world frame).
 
-    Returns ``(est_idx, true_idx, dist)`` of the matched pairs, each within ``gate_m``.
+    Returns ``(est_idx, true_idx, dist)`` of the ``P`` matched pairs, each ``(P,)``:
+    int64 row indices into ``est`` and ``true``, and float64 distances [m], each within
+    ``gate_m`` [m].
     """
     est = np.asarray(est, dtype=np.float64).reshape(-1, 2)
     true = np.asarray(true, dtype=np.float64).reshape(-1, 2)
@@ -262,9 +265,10 @@ def landmark_errors_at_ages(
 ) -> dict[str, float | None]:
     """``landmark_error_<age>s_m`` for each of ``LANDMARK_AGES_S`` (see the module doc).
 
-    ``best_of_pair``: count each new-landmark decision once, by the member of its near/far
-    pair nearer its true landmark (the most favourable reading for pairs; a single-guess
-    landmark is its own best). Only landmarks whose creation traces to a decision count.
+    ``identity``: ``landmark_identities(log)``, if already at hand. ``best_of_pair``:
+    count each new-landmark decision once, by the member of its near/far pair nearer its
+    true landmark (the most favourable reading for pairs; a single-guess landmark is its
+    own best). Only landmarks whose creation traces to a decision count.
     """
     names = [f"landmark_error_{a:g}s_m" for a in LANDMARK_AGES_S]
     if "aged_id" not in log:
@@ -497,7 +501,8 @@ def revisit_outcomes(
 
 
 def nees(log: EpisodeLog) -> np.ndarray:
-    """Pose NEES per row ``(T,)``."""
+    """Pose NEES ``e^T (P + COV_FLOOR I)^-1 e`` per row ``(T,)`` (every row, the reset
+    frame's too; ``e`` true minus estimated ``[x, y, phi]``, heading wrapped)."""
     err = log["true_pose"] - log["est_pose"]
     err[:, 2] = wrap_angle(err[:, 2])
     cov = log["est_pose_cov"] + COV_FLOOR * np.eye(3)
@@ -512,7 +517,11 @@ def nees_in_bounds(e: np.ndarray) -> float | None:
 
 
 def score_from_log(log: EpisodeLog) -> dict[str, Any]:
-    """The flat score record of one episode (fields in ``FIELDS`` order)."""
+    """The flat score record of one episode (fields in ``FIELDS`` order).
+
+    Raises:
+        ValueError: the log has no row after the reset frame.
+    """
     meta = log.meta
     rows = slice(1, None)  # skip the reset frame: no motion, no error yet
     true, est = log["true_pose"][rows], log["est_pose"][rows]

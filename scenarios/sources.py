@@ -184,6 +184,7 @@ class OracleSource:
         self._noise = np.zeros(0)
 
     def reset(self) -> None:
+        """Forget the previous frame and the AR(1) noise (call at the start of every episode)."""
         self._previous = None
         self._noise_ids, self._noise = np.zeros(0, dtype=np.int64), np.zeros(0)
 
@@ -203,6 +204,8 @@ class OracleSource:
         return noise
 
     def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
+        """Noisy true bearings (radians, robot frame) of ``info``'s visible landmarks, with
+        templates cut from ``strip`` ``(H, W)`` uint8 at their true columns."""
         strip = _check_strip(strip, self.camera)
         ids, bearings, columns, contrast = _visible(info)
         k = ids.shape[0]
@@ -255,10 +258,12 @@ class FrontEndSource:
         return FrontEnd(self.camera, config)
 
     def reset(self) -> None:
+        """Forget the previous frame (call at the start of every episode)."""
         # A fresh front-end forgets the previous frame used for frame quality.
         self._frontend = self._make_frontend()
 
     def measure(self, strip: np.ndarray, info: Mapping[str, Any]) -> LabelledDetections:
+        """The front-end's detections of ``strip`` ``(H, W)`` uint8, labelled from ``info``."""
         strip = _check_strip(strip, self.camera)
         detections = self._frontend.process(strip)
         ids, _, columns, _ = _visible(info)

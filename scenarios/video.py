@@ -72,7 +72,6 @@ FOURCC = "mp4v"
 VIDEOS_DIR = "videos"
 
 # BGR colours.
-_WHITE = (255, 255, 255)
 _BLACK = (0, 0, 0)
 _WALL = (60, 60, 60)
 _TRUE = (44, 160, 44)
@@ -930,6 +929,7 @@ def add_video_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``bearing-slam video`` parser."""
     p = _Parser(prog="bearing-slam video", description="Export one episode as an MP4 (strip, world, particles).")
     add_video_arguments(p)
     return p
