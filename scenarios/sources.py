@@ -135,9 +135,9 @@ class OracleSource:
 
     Every landmark the env reports visible (``info["visible_ids"]``: in view, in range,
     not occluded) is detected, also one seen without an edge (``visible_contrast`` 0,
-    which the front-end cannot detect: 5% of the visible landmarks on the first 150
-    Office steps), and two landmarks at one point (a panel boundary on a T-junction's
-    corner, Office ids 16 and 27) give two detections.
+    which the front-end cannot detect: 2.1 % of the landmark sightings on Office's
+    whole route, seed 0), and two landmarks at one point (a panel boundary on a
+    T-junction's corner, Office ids 16 and 27) give two detections.
 
     Args:
         camera: the env's camera model.
