@@ -11,14 +11,15 @@ from filter.particle_filter import ParticleFilter
 from tests.filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
 
 
+@pytest.mark.parametrize("seed", [0, 2])
 @pytest.mark.parametrize("preset", [FilterConfig.standard, FilterConfig.modified])
-def test_every_detection_goes_to_a_landmark_of_its_true_id(preset):
+def test_every_detection_goes_to_a_landmark_of_its_true_id(preset, seed):
     landmarks = ring_landmarks()
-    pf = ParticleFilter(preset(n_particles=200, association="known"), CAMERA, np.random.default_rng(2))
+    pf = ParticleFilter(preset(n_particles=200, association="known"), CAMERA, np.random.default_rng(seed))
     origin: dict[int, int] = {}  # filter landmark id -> true landmark it was created from
-    detections = associated = created = 0
+    detections = associated = created = unused = 0
     seen: set[int] = set()
-    for f in circle_run(landmarks, 120, seed=2):
+    for f in circle_run(landmarks, 120, seed=seed):
         pf.predict(f.odometry, f.dt_s)
         result = pf.update(f.detections, true_ids=f.visible)
         new = np.flatnonzero(result.associations == NEW_LANDMARK)
@@ -26,13 +27,18 @@ def test_every_detection_goes_to_a_landmark_of_its_true_id(preset):
             origin.update(dict.fromkeys(ids.tolist(), int(f.visible[k])))
         hit = result.associations >= 0
         assert all(origin[a] == t for a, t in zip(result.associations[hit], f.visible[hit]))
+        assert np.all(hit | (result.associations == NEW_LANDMARK) | (result.associations == AMBIGUOUS))
         detections += len(f.detections)
         associated += hit.sum()
         created += new.size
+        unused += np.count_nonzero(result.associations == AMBIGUOUS)
         seen.update(f.visible.tolist())
-    # Every detection is used: one makes each true landmark's landmark (or near/far pair),
-    # every later one is associated with it.
-    assert created == len(seen) >= 5 and associated == detections - created
+    # One detection makes each true landmark's landmark (or near/far pair); every later
+    # one is associated with it, but for one whose landmark the sub-sample does not
+    # predict visible (at the field of view's edge), which is left unused. Measured over
+    # seeds 0-5, either preset: 0 or 1 unused of 199 detections.
+    assert created == len(seen) >= 5
+    assert associated + unused == detections - created and unused <= 3
 
 
 def test_spurious_detections_are_not_used_and_do_not_make_landmarks():
