@@ -13,7 +13,9 @@ from typing import Iterator
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
+from filter.config import FilterConfig
 from filter.measurements import Detections
+from filter.particle_filter import ParticleFilter
 
 CAMERA = CameraModel(width_px=320, height_px=16, max_range_m=10.0)
 TEMPLATE_W = 9
@@ -54,6 +56,35 @@ def detections_at(bearings: np.ndarray, sigma: float, templates: np.ndarray) -> 
         polarity=np.ones(k, dtype=np.int8),
         templates=np.asarray(templates, dtype=np.float32).reshape(k, CAMERA.height_px, TEMPLATE_W),
     )
+
+
+def filter_with_landmarks(
+    config: FilterConfig, bearings: list[np.ndarray], templates: np.ndarray | None = None, pair: bool = False
+) -> ParticleFilter:
+    """A filter (particles at the origin) holding landmarks ``0 .. W-1`` 5 m away, particle
+    ``n`` of landmark ``w`` at bearing ``bearings[w][n]``, capital 3, stored ``templates``
+    ``(W, H, T)`` when the filter keeps templates; with ``pair``, landmarks 0 and 1 are a
+    near/far pair."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
+    st = pf._state
+    slots = st.allocate(len(bearings))
+    st.activate(slots, np.arange(len(bearings)))
+    for s, b in zip(slots, bearings):
+        st.lm[s] = 5.0 * np.exp(1j * b)
+    st.capital[slots] = 3
+    if pair:
+        st.partner[slots[:2]] = [1, 0]
+    if st.templates is not None and templates is not None:
+        st.templates[slots] = templates
+    return pf
+
+
+def template_at_quality(template: np.ndarray, rho: float, rng: np.random.Generator) -> np.ndarray:
+    """A template whose correlation with ``template`` is about ``rho`` (same mean and
+    spread), so that its UIQI against it is about ``rho``."""
+    noise = rng.normal(0.0, 1.0, template.shape)
+    noise = (noise - noise.mean()) / noise.std() * template.std()
+    return rho * (template - template.mean()) + np.sqrt(1.0 - rho**2) * noise + template.mean()
 
 
 def true_bearings(pose: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from filter.association import assign, circular_mean, eta_matrix, predicted_bear
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, detections_at, textures, true_bearings
+from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, textures, true_bearings
 
 G1, G2 = 3.8, 10.8
 
@@ -307,23 +307,6 @@ def test_nearest_association_judges_by_the_mean_state():
     assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
 
 
-def _landmarks_filter(config: FilterConfig, bearings: list[np.ndarray], templates: np.ndarray, pair: bool = False):
-    """A filter (particles at the origin) holding landmarks ``0 .. W-1`` 5 m away, particle
-    ``n`` of landmark ``w`` at bearing ``bearings[w][n]``, capital 3; with ``pair``,
-    landmarks 0 and 1 are a near/far pair."""
-    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
-    st = pf._state
-    slots = st.allocate(len(bearings))
-    st.activate(slots, np.arange(len(bearings)))
-    for s, b in zip(slots, bearings):
-        st.lm[s] = 5.0 * np.exp(1j * b)
-    st.capital[slots] = 3
-    if pair:
-        st.partner[slots[:2]] = [1, 0]
-    st.templates[slots] = templates
-    return pf
-
-
 def test_pair_members_are_decided_by_the_weighted_marginal_likelihood():
     """A near/far pair, both exactly on the detection for some sub-sample particles (eta 0):
     particles 0-5 (3 of the 10 strata) have log weight 0 and hold member 0 on the bearing,
@@ -333,7 +316,7 @@ def test_pair_members_are_decided_by_the_weighted_marginal_likelihood():
     n = 20
     heavy = np.arange(n) < 6
     tmpl = textures(1)
-    pf = _landmarks_filter(
+    pf = filter_with_landmarks(
         FilterConfig.modified(n_particles=n),
         [np.where(heavy, 0.0, 0.004), np.where(heavy, 0.004, 0.0)],
         np.concatenate([tmpl, tmpl]),
@@ -352,7 +335,7 @@ def test_a_pair_partner_outside_gamma1_is_not_an_undecided_member():
     n = 20
     sigma = 0.003
     tmpl = textures(1)
-    pf = _landmarks_filter(
+    pf = filter_with_landmarks(
         FilterConfig.modified(n_particles=n),
         [np.zeros(n), np.full(n, np.sqrt(5.0) * sigma)],
         np.concatenate([tmpl, tmpl]),
@@ -370,7 +353,7 @@ def test_a_rejected_detection_reports_the_quality_of_its_bearing_accepted_pairin
     n = 20
     sigma = 0.003
     tmpl = textures(2)
-    pf = _landmarks_filter(
+    pf = filter_with_landmarks(
         FilterConfig.modified(n_particles=n), [np.zeros(n), np.full(n, np.sqrt(6.0) * sigma)], tmpl[::-1]
     )
     res = pf.update(detections_at(np.array([0.0]), sigma, tmpl[:1]))

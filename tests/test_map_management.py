@@ -11,7 +11,7 @@ from filter.interface import NEW_LANDMARK
 from filter.map_management import deletions, ruin_probability, update_capital
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, detections_at, textures, true_bearings
+from tests.filter_sim import CAMERA, detections_at, template_at_quality, textures, true_bearings
 
 
 def _ruin_by_linear_system(goal: int, p: float) -> np.ndarray:
@@ -196,13 +196,6 @@ def test_a_poor_last_pairing_quality_lowers_the_win_probability_and_deletes():
     assert pf.landmark_book().ids.tolist() == sorted(created[2:].tolist())
 
 
-def _matched_at_quality(template: np.ndarray, rho: float, rng: np.random.Generator) -> np.ndarray:
-    """A template whose correlation with ``template`` is about ``rho`` (same mean and spread)."""
-    noise = rng.normal(0.0, 1.0, template.shape)
-    noise = (noise - noise.mean()) / noise.std() * template.std()
-    return rho * (template - template.mean()) + np.sqrt(1.0 - rho**2) * noise + template.mean()
-
-
 @pytest.mark.parametrize("ruin_on_hit", [True, False])
 def test_a_middling_hit_deletes_its_landmark_only_with_ruin_on_hit(ruin_on_hit: bool) -> None:
     # A new pair (capital 3 each) seen again with Q about 0.4: above the appearance gate
@@ -214,7 +207,7 @@ def test_a_middling_hit_deletes_its_landmark_only_with_ruin_on_hit(ruin_on_hit: 
     pf = ParticleFilter(cfg, CAMERA, np.random.default_rng(0))
     created = pf.update(detections_at(np.array([0.05]), 0.01, tmpl)).created_ids
     pf.predict(np.array([0.2, 0.0]), 0.1)
-    result = pf.update(detections_at(np.array([0.05]), 0.01, _matched_at_quality(tmpl, 0.38, rng)))
+    result = pf.update(detections_at(np.array([0.05]), 0.01, template_at_quality(tmpl, 0.38, rng)))
     assert result.associations[0] in created and 0.3 < result.quality[0] < 0.46
     assert ruin_probability(4, cfg.goal_capital, cfg.detection_probability * result.quality[0]) > cfg.ruin_threshold
     if ruin_on_hit:

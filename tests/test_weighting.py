@@ -18,28 +18,7 @@ from filter.config import FilterConfig
 from filter.interface import APPEARANCE_REJECTED
 from filter.particle_filter import ParticleFilter
 from filter.vision.quality import uiqi_rows
-from tests.filter_sim import CAMERA, detections_at, textures
-
-
-def _filter_with_landmarks(config: FilterConfig, bearings: list[np.ndarray], templates: np.ndarray) -> ParticleFilter:
-    """Particles at the origin; landmark ``w`` 5 m away, particle ``n`` at ``bearings[w][n]``."""
-    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
-    st = pf._state
-    slots = st.allocate(len(bearings))
-    st.activate(slots, np.arange(len(bearings)))
-    for s, b in zip(slots, bearings):
-        st.lm[s] = 5.0 * np.exp(1j * b)
-    st.capital[slots] = 3
-    if st.templates is not None:
-        st.templates[slots] = templates
-    return pf
-
-
-def _like(template: np.ndarray, rho: float, rng: np.random.Generator) -> np.ndarray:
-    """A template correlated about ``rho`` with ``template`` (same mean and spread)."""
-    noise = rng.normal(0.0, 1.0, template.shape)
-    noise = (noise - noise.mean()) / noise.std() * template.std()
-    return rho * (template - template.mean()) + np.sqrt(1.0 - rho**2) * noise + template.mean()
+from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, template_at_quality, textures
 
 
 # ------------------------------------------------------------- eq. 6 with w^Q
@@ -52,11 +31,11 @@ def test_log_weights_gain_q_times_the_bearing_log_likelihood(quality_exponent: b
     n, sigma, z = 20, 0.003, 0.001
     b = np.linspace(-0.006, 0.006, n)
     stored = textures(1)
-    seen = _like(stored, 0.6, np.random.default_rng(3)).astype(np.float32)
+    seen = template_at_quality(stored, 0.6, np.random.default_rng(3)).astype(np.float32)
     cfg = FilterConfig.modified(
         n_particles=n, quality_exponent=quality_exponent, resample_always=False, ess_threshold_ratio=1e-9
     )
-    pf = _filter_with_landmarks(cfg, [b], stored)
+    pf = filter_with_landmarks(cfg, [b], stored)
     res = pf.update(detections_at(np.array([z]), sigma, seen))
     assert res.associations[0] == 0 and res.ancestors is None
     q = uiqi_rows(stored.reshape(1, -1), seen.reshape(1, -1))[0]
@@ -106,7 +85,7 @@ def test_sequential_update_composes_its_resamplings_and_batch_weighs_once(batch:
     fit_b = (idx < 10) | ((idx >= 20) & (idx < 30))
     tmpl = textures(2)
     cfg = FilterConfig.modified(n_particles=n, batch_update=batch, crossover=False)
-    pf = _filter_with_landmarks(cfg, [np.where(fit_a, 0.2, 0.2 + off), np.where(fit_b, -0.2, -0.2 + off)], tmpl)
+    pf = filter_with_landmarks(cfg, [np.where(fit_a, 0.2, 0.2 + off), np.where(fit_b, -0.2, -0.2 + off)], tmpl)
     res = pf.update(detections_at(np.array([0.2, -0.2]), sigma, tmpl))
     assert res.associations.tolist() == [0, 1]
     assert pf.diagnostics()["ess_ratio"][-1] == pytest.approx(0.25 if batch else 0.5, abs=1e-9)
@@ -140,8 +119,8 @@ def test_a_rejected_detection_reports_its_best_bearing_accepted_quality() -> Non
     n, sigma = 20, 0.003
     det = textures(1)
     rng = np.random.default_rng(2)
-    stored = np.concatenate([_like(det, 0.25, rng), _like(det, 0.05, rng)]).astype(np.float32)
-    pf = _filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n), np.zeros(n)], stored)
+    stored = np.concatenate([template_at_quality(det, 0.25, rng), template_at_quality(det, 0.05, rng)]).astype(np.float32)
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n), np.zeros(n)], stored)
     res = pf.update(detections_at(np.array([0.0]), sigma, det))
     q = uiqi_rows(stored.reshape(2, -1), np.repeat(det.reshape(1, -1), 2, axis=0))
     assert res.associations[0] == APPEARANCE_REJECTED and np.all(q < 0.3) and q[0] - q[1] > 0.1
@@ -154,7 +133,7 @@ def test_an_ess_exactly_at_the_threshold_does_not_resample() -> None:
     n, sigma = 64, 0.003
     tmpl = textures(1)
     cfg = FilterConfig.modified(n_particles=n, resample_always=False, ess_threshold_ratio=0.5)
-    pf = _filter_with_landmarks(cfg, [np.where(np.arange(n) < 32, 0.0, 0.2)], tmpl)
+    pf = filter_with_landmarks(cfg, [np.where(np.arange(n) < 32, 0.0, 0.2)], tmpl)
     res = pf.update(detections_at(np.array([0.0]), sigma, tmpl))
     assert res.associations[0] == 0
     assert pf.diagnostics()["ess_ratio"][-1] == 0.5
