@@ -67,7 +67,15 @@ make_builtin.metadata = make_custom.metadata = BearingSlamEnv.metadata  # type: 
 
 
 def register_envs() -> None:
-    """Register the built-ins and ``Custom-v0``; ids already registered are left alone."""
+    """Register the built-ins and ``Custom-v0``; ids already registered are left alone.
+
+    The ids are registered with ``disable_env_checker=True``: ``gym.make`` does not wrap
+    the env in Gymnasium's ``PassiveEnvChecker`` unless asked (``disable_env_checker=False``).
+    The env passes ``gymnasium.utils.env_checker.check_env`` (tests/test_env_api.py), and
+    the wrapper breaks on a reset that raised: it counts the failed call as its checked
+    first reset, then fails the next ``step`` with "cannot unpack non-iterable NoneType"
+    (Gymnasium 1.4.0), where the env had refused bad ``options`` with a clear error.
+    """
     for name in BUILTIN_NAMES:
         if env_id(name) not in gym.registry:
             gym.register(
@@ -75,6 +83,7 @@ def register_envs() -> None:
                 entry_point=BUILTIN_ENTRY_POINT,
                 kwargs={"builtin": name},
                 max_episode_steps=builtin_scenario(name).max_episode_steps,
+                disable_env_checker=True,
             )
     if CUSTOM_ID not in gym.registry:
-        gym.register(id=CUSTOM_ID, entry_point=CUSTOM_ENTRY_POINT)
+        gym.register(id=CUSTOM_ID, entry_point=CUSTOM_ENTRY_POINT, disable_env_checker=True)

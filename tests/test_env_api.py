@@ -42,6 +42,28 @@ def test_registration_is_idempotent_and_complete() -> None:
     assert "BearingSlam/Custom-v0" in gym.registry
 
 
+@pytest.mark.parametrize("env_id", ["BearingSlam/Office-v0", "BearingSlam/Custom-v0"])
+def test_a_refused_reset_leaves_the_made_env_usable(env_id: str) -> None:
+    kwargs = {"scenario": "Loop"} if env_id.endswith("Custom-v0") else {}
+    env = gym.make(env_id, **kwargs)
+    try:
+        with pytest.raises(ValueError, match="start_pose"):
+            env.reset(seed=0, options={"start_pose": [100.0, 100.0, 0.0]})
+        with pytest.raises(RuntimeError, match=r"reset\(\) before step"):
+            env.step(np.zeros(2))
+        env.reset(seed=0)
+        obs, _, terminated, truncated, _ = env.step(np.array([0.1, 0.0]))
+        assert obs["strip"].shape == (32, 320) and not (terminated or truncated)
+    finally:
+        env.close()
+    # Gymnasium's PassiveEnvChecker stays on request (and is what failed that sequence).
+    checked = gym.make(env_id, disable_env_checker=False, **kwargs)
+    try:
+        assert "PassiveEnvChecker" in str(checked)
+    finally:
+        checked.close()
+
+
 def test_module_prefixed_make_in_a_fresh_interpreter() -> None:
     code = (
         "import gymnasium as gym\n"
