@@ -78,7 +78,9 @@ def test_a_texture_failure_names_the_scenario_file(tmp_path: Path) -> None:
         "[texture]\ngray_levels = [30.0, 105.0]\nmin_contrast = 25.0\n"
         "[route]\nwaypoints = [[4.5, 3.0]]\n"
     )
-    with pytest.raises(ScenarioError, match=rf"^{path}: texture\.min_contrast: cannot give walls\[\d\] panel 0"):
+    # Which wall and panel fail first depends on the gray draws before them (walls[3]
+    # panel 3 on another stream): only the message's form is fixed.
+    with pytest.raises(ScenarioError, match=rf"^{path}: texture\.min_contrast: cannot give walls\[\d+\] panel \d+ a gray"):
         BearingSlamEnv(str(path))
     with pytest.raises(ScenarioError, match=r"^Star: texture\.min_contrast:"):  # an object: its name
         build_textures(load_scenario(path))

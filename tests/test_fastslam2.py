@@ -410,28 +410,33 @@ def straight_corridor(seed: int, steps: int = 120):
     return cam, truth, odometry, frames
 
 
-def distance_travelled(seed: int, **overrides) -> float:
-    """The estimated x at the end of ``straight_corridor`` (true: 6 m), known association."""
+def distance_travelled(seed: int, filter_seed: int, **overrides) -> float:
+    """The estimated x at the end of ``straight_corridor(seed)`` (true: 6 m), known
+    association, the filter drawing from ``filter_seed``."""
     cam, truth, odometry, frames = straight_corridor(seed)
     config = FastSlam2Config(
         n_particles=100, appearance_gate=False, association="known", map_management="none",
         speed_noise_frac=0.2, turn_noise_frac=0.2, **overrides,
     )  # fmt: skip
-    slam = FastSlam2(config, cam, np.random.default_rng(50 + seed))
+    slam = FastSlam2(config, cam, np.random.default_rng(filter_seed))
     for (ids, bearing), odo in zip(frames, odometry):
         slam.predict(odo, DT_S)
         slam.update(detections(bearing), true_ids=ids.astype(np.int64))
     return float(slam.estimate().pose_mean[0])
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_delayed_use_stops_the_depth_prior_dragging_the_pose(seed: int) -> None:
+def test_delayed_use_stops_the_depth_prior_dragging_the_pose() -> None:
     # Undelayed, new landmarks start at ~1 m mean range (the inverse-depth prior) while
-    # they are 3-10 m away, and their bearings shrink the estimated forward motion:
-    # measured, x = 4.0 and 3.6 m of 6 m at the end. Delayed until sigma_rho / rho < 0.3
-    # they do not weigh or move the pose before their depth is known: 5.6 and 5.2 m.
-    undelayed = distance_travelled(seed)
-    delayed = distance_travelled(seed, delay_depth_ratio=0.3)
+    # they are 3-10 m away, and their bearings shrink the estimated forward motion.
+    # Delayed until sigma_rho / rho < 0.3 they do not weigh or move the pose before their
+    # depth is known. Measured over 12 other filter seeds on each of corridors 0 and 1: x
+    # at the end 2.76-4.58 m of 6 undelayed (mean 3.5), 5.03-6.13 delayed (mean 5.75); on
+    # the four episodes here 3.37 and 5.44 on average. One episode can miss the second
+    # bound (delayed 5.03 against undelayed 4.48), so the bounds are on the mean of four:
+    # two corridors, two filter seeds each.
+    episodes = [(seed, 50 + seed + 10 * k) for seed in (0, 1) for k in range(2)]
+    undelayed = np.mean([distance_travelled(s, f) for s, f in episodes])
+    delayed = np.mean([distance_travelled(s, f, delay_depth_ratio=0.3) for s, f in episodes])
     assert undelayed < 6.0 - 1.2
     assert abs(delayed - 6.0) < 0.5 * abs(undelayed - 6.0)
 
