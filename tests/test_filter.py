@@ -299,11 +299,12 @@ def test_ess_threshold_skips_resampling_when_weights_are_even():
 # -------------------------------------------------------------- a simulated run
 @pytest.fixture(scope="module")
 def circle_runs():
-    """Standard and modified presets, N = 300, 300 steps (1.9 laps of a 2 m circle), 2 seeds."""
+    """Standard and modified presets, N = 300, 300 steps (1.9 laps of a 2 m circle), seeds
+    0-5 (world and filter seed alike); both tests below judge all six."""
     landmarks = ring_landmarks()
     out = {}
     for name, make in (("standard", FilterConfig.standard), ("modified", FilterConfig.modified)):
-        for seed in (0, 1):
+        for seed in range(6):
             pf = ParticleFilter(make(n_particles=300), CAMERA, np.random.default_rng(seed))
             for f in circle_run(landmarks, 300, seed=seed):
                 pf.predict(f.odometry, f.dt_s)
@@ -313,17 +314,8 @@ def circle_runs():
 
 
 def test_standard_landmark_diversity_collapses_and_modified_does_not(circle_runs):
-    landmarks = ring_landmarks()
-
     def final_diversity(name: str, seed: int) -> float:
-        if (name, seed) in circle_runs:
-            pf = circle_runs[name, seed][0]
-        else:
-            make = FilterConfig.standard if name == "standard" else FilterConfig.modified
-            pf = ParticleFilter(make(n_particles=300), CAMERA, np.random.default_rng(seed))
-            for f in circle_run(landmarks, 300, seed=seed):
-                pf.predict(f.odometry, f.dt_s)
-                pf.update(f.detections)
+        pf = circle_runs[name, seed][0]
         return float(np.nanmean(pf.diagnostics()["landmark_diversity"][-50:]))
 
     seeds = range(6)
@@ -339,19 +331,32 @@ def test_standard_landmark_diversity_collapses_and_modified_does_not(circle_runs
 
 
 def test_modified_run_tracks_the_pose_and_maps_the_landmarks(circle_runs):
-    for seed in (0, 1):
+    # Measured with the modified preset over seeds 0-89, and over seeds 0-5 under 1-5 extra
+    # draws before the association sub-sample (126 runs). One run's landmark RMSE has a long
+    # tail (0.48-2.87 m, 5 of 90 seeds above 2.0 m: a landmark or two mapped off its ring;
+    # seed 16 at 2.87 m, and seed 1 at 2.54 m after one extra draw, against the former
+    # per-seed bound of 2.5 m), as has its count of resampling steps (216-299 of 300;
+    # seeds 5, 7, 16, 60 at or below the former per-seed 250): the former checks of seeds 0
+    # and 1 failed 4 of 90 seeds, about one stream shift in 11. So the map and the
+    # resampling rate are judged on the median of seeds 0-5 (RMSE median 1.02-1.40 m,
+    # resampled median 292-299 over the six stream shifts), each seed only against a gross
+    # failure (RMSE 4 m, 150 resamplings); the position error stays per seed (0.017-0.37 m
+    # over the 126 runs, bound 0.6 m).
+    rmse, resampled = [], []
+    for seed in range(6):
         pf, pose, landmarks = circle_runs["modified", seed]
         est = pf.estimate()
-        # Measured final position error, seeds 0-3: 0.03-0.30 m.
         assert np.hypot(*(est.pose_mean[:2] - pose[:2])) < 0.6
         dist = np.linalg.norm(est.landmark_means[:, None] - landmarks[None], axis=2)
-        # Every true landmark has an estimate; measured RMSE (best estimate per true
-        # landmark) 0.9-1.4 m over seeds 0-3 for this joint-state PF with N = 300.
-        assert np.sqrt(np.mean(dist.min(axis=0) ** 2)) < 2.5
+        # Every true landmark has an estimate (best estimate per true landmark).
+        rmse.append(float(np.sqrt(np.mean(dist.min(axis=0) ** 2))))
         diag = pf.diagnostics()
         assert all(v.shape == (300,) for v in diag.values())
-        assert diag["resampled"].sum() > 250 and diag["weight_underflow"].sum() == 0
+        resampled.append(int(diag["resampled"].sum()))
+        assert diag["weight_underflow"].sum() == 0
         np.testing.assert_allclose(pf.landmark_diversity().mean(), diag["landmark_diversity"][-1])
+    assert np.median(rmse) < 2.0 and max(rmse) < 4.0, rmse
+    assert np.median(resampled) > 270 and min(resampled) > 150, resampled
 
 
 def test_diversity_tracking_off_changes_nothing_but_the_diagnostic():
