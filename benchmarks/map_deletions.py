@@ -30,9 +30,9 @@ import numpy as np
 
 from filter.config import FilterConfig
 from filter.map_management import ruin_probability
-from scenarios.cli import json_output
+from scenarios.cli import episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci
 
 
 def ruin_ceiling_quality(config: FilterConfig | None = None) -> float:
@@ -88,10 +88,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    try:
-        episodes = [(record, episode_deletions(log)) for record, log in ok_episodes_with_logs(args.dirs)]
-    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
-        parser.error(str(exc))
+    episodes = episode_readings(parser, args.dirs, episode_deletions)
     ceiling = ruin_ceiling_quality()
     rows = [r for r in summarise(episodes, ceiling) if r["deletions"]]
     if not rows:

@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.cli import json_output
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
+from scenarios.cli import episode_readings, json_output
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes, pair_right_kept
 
@@ -68,10 +68,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    try:
-        outcomes = [(record, pair_outcomes(log)) for record, log in ok_episodes_with_logs(args.dirs)]
-    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
-        parser.error(str(exc))
+    outcomes = episode_readings(parser, args.dirs, pair_outcomes)
     episodes = [(record, pairs) for record, pairs in outcomes if pairs]
     if not episodes:
         parser.error("no episode of a filter with near/far pairs in those folders")

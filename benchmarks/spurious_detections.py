@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.cli import json_output
+from scenarios.cli import episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci, ok_episodes_with_logs
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci
 
 
 def episode_counts(log: EpisodeLog) -> dict[str, Any]:
@@ -58,10 +58,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate / compare)")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    try:
-        episodes = [(record, episode_counts(log)) for record, log in ok_episodes_with_logs(args.dirs)]
-    except ValueError as exc:  # no episodes.jsonl, or a damaged log (named)
-        parser.error(str(exc))
+    episodes = episode_readings(parser, args.dirs, episode_counts)
     if not episodes:
         parser.error("no ok episode in those folders")
     rows = summarise(episodes)

@@ -29,7 +29,9 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, TypeVar
+
+T = TypeVar("T")
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -124,6 +126,21 @@ def json_output(text: str) -> Path:
         what = "is a folder" if path.is_dir() else f"is in {path.parent}, which is not an existing folder"
         raise argparse.ArgumentTypeError(f"{text!r} {what}")
     return path
+
+
+def episode_readings(
+    parser: argparse.ArgumentParser, results_dirs: Sequence[Path], reading: Callable[[Any], T]
+) -> list[tuple[dict, T]]:
+    """``(record, reading(log))`` of every ``ok`` episode of ``results_dirs``
+    (``scenarios.report.ok_episodes_with_logs``), for the benchmark scripts that read saved
+    logs: a folder without ``episodes.jsonl`` or a damaged log (named) is the parser's
+    usage error."""
+    from scenarios.report import ok_episodes_with_logs
+
+    try:
+        return [(record, reading(log)) for record, log in ok_episodes_with_logs(results_dirs)]
+    except ValueError as exc:
+        parser.error(str(exc))
 
 
 def _at_most(limit: int, why: str) -> Any:
