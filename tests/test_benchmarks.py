@@ -33,6 +33,14 @@ def _run(script: str, *args: str) -> str:
     return done.stdout
 
 
+def _refused(script: str, *args: str) -> str:
+    """The stderr of ``benchmarks/script args``, which must exit 2 (a usage error) without a traceback."""
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    return done.stderr
+
+
 def test_filter_speed_writes_every_size_and_the_phase_table(tmp_path: Path) -> None:
     out = _run("filter_speed.py", "--steps", "2", "--phases", "--json", str(tmp_path / "f.json"))
     rows = json.loads((tmp_path / "f.json").read_text())["rows"]
@@ -83,9 +91,7 @@ def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path)
     ("spurious_detections.py", [str(ROOT), "--json", "/nonexistent/x.json"], "not an existing folder"),
 ])
 def test_benchmark_scripts_refuse_bad_arguments_before_any_work(script: str, args: list, message: str) -> None:
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert message in _refused(script, *args)
 
 
 def test_env_speed_writes_its_figures(tmp_path: Path) -> None:
@@ -156,9 +162,7 @@ def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
                "--max-steps", "15", "--jobs", "1")
     assert "n/a (" in out  # one pair: no interval
     for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds: expected an integer >= 1")):
-        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "rescued_associations.py"), *args],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+        assert message in _refused("rescued_associations.py", *args)
 
 
 def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
@@ -205,9 +209,7 @@ def test_pair_resolution_runs_on_a_results_folder(tmp_path: Path) -> None:
     assert [r["filter"] for r in rows] == ["modified"]  # the standard PF makes no pairs
     assert rows[0]["pairs"] > 0 and math.isclose(sum(rows[0]["shares"].values()), 1.0)
     assert "right kept of resolved" in out
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_resolution.py"), str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+    assert "holds no episodes.jsonl" in _refused("pair_resolution.py", str(tmp_path))
 
 
 def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None:
@@ -246,9 +248,7 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
         (["--edges", "0,x"], "--edges must be comma-separated numbers"),
         (["--variant", "modified-no-diversified"], "name the same filter"),
     ):
-        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "association_ages.py"), str(tmp_path / "runs"), *args],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+        assert message in _refused("association_ages.py", str(tmp_path / "runs"), *args)
 
 
 def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(tmp_path: Path) -> None:
@@ -294,12 +294,8 @@ def test_pair_convergence_pairs_both_readings_and_agrees_with_the_records(tmp_pa
         (["--reference", "standard"], "--reference 'standard' is not a filter of"),
         (["--variant", "modified-no-pair"], "name the same filter"),
     ):
-        done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_convergence.py"), str(runs), *args],
-                              cwd=ROOT, capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pair_convergence.py"), str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "episodes.jsonl not found" in done.stderr
+        assert message in _refused("pair_convergence.py", str(runs), *args)
+    assert "episodes.jsonl not found" in _refused("pair_convergence.py", str(tmp_path))
 
 
 def test_spurious_detections_pools_and_averages_the_shares() -> None:
@@ -327,15 +323,10 @@ def test_spurious_detections_finds_none_in_the_oracles_detections(tmp_path: Path
     assert rows["oracle"]["detections"] > 0 and rows["oracle"]["spurious"] == 0
     # The front-end's false edges (5 of 869 detections in these 60 steps).
     assert 0 < rows["frontend"]["spurious"] < 0.05 * rows["frontend"]["detections"]
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "spurious_detections.py"), str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+    assert "holds no episodes.jsonl" in _refused("spurious_detections.py", str(tmp_path))
     log = next((tmp_path / "oracle" / "logs").iterdir())
     log.write_bytes(log.read_bytes()[:100])  # a log cut short
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "spurious_detections.py"), str(tmp_path / "oracle")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and f"episode log {log} is not a readable .npz" in done.stderr
-    assert "Traceback" not in done.stderr
+    assert f"episode log {log} is not a readable .npz" in _refused("spurious_detections.py", str(tmp_path / "oracle"))
 
 
 def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_them(tmp_path: Path) -> None:
@@ -369,6 +360,4 @@ def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_th
     out = _run("map_deletions.py", str(tmp_path), "--json", str(tmp_path / "d.json"))
     assert json.loads((tmp_path / "d.json").read_text())["groups"][0]["deleted_when_associated"] == 1
     assert "just associated" in out
-    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "map_deletions.py"), str(tmp_path / "logs")],
-                          cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2 and "holds no episodes.jsonl" in done.stderr
+    assert "holds no episodes.jsonl" in _refused("map_deletions.py", str(tmp_path / "logs"))
