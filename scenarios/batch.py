@@ -347,6 +347,23 @@ class ResultStore:
         atomic_write_bytes(self.csv, buf.getvalue().encode("utf-8"))
 
 
+def scenario_file_digests(results_dir: Path) -> dict[str, str]:
+    """``{scenario file as given: digest}`` of the files whose episodes ran into
+    ``results_dir`` (its ``scenario_files.json``; empty when the folder has none).
+
+    Raises:
+        ValueError: the file is not a readable JSON object, naming it.
+    """
+    path = Path(results_dir) / SCENARIO_FILES_JSON
+    try:
+        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(known, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    return known
+
+
 def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
     """Refuse to resume episodes of a scenario file that has changed since they ran.
 
@@ -361,12 +378,7 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file_digest
 
     path = store.out_dir / SCENARIO_FILES_JSON
-    try:
-        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
-    if not isinstance(known, dict):
-        raise ValueError(f"{path}: expected a JSON object")
+    known = scenario_file_digests(store.out_dir)
     recorded = {r.get("scenario") for r in store.records}
     # The folder's files by world: the same file given by another path would run again.
     recorded_by_digest = {d: n for n, d in sorted(known.items()) if n in recorded}

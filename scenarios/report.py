@@ -26,7 +26,7 @@ from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
-from scenarios.batch import canonical_settings, check_record, load_jsonl
+from scenarios.batch import canonical_settings, check_record, load_jsonl, scenario_file_digests
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import (
@@ -188,13 +188,25 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     after the first name their logs by absolute path, so ``find_episode_log`` finds them
     from the first folder.
 
+    A scenario file recorded in several folders must be the same world in each (its
+    digest in each folder's ``scenario_files.json``): an edited file, or a relative path
+    run from another working folder, would otherwise pair two worlds as one scenario.
+
     Raises:
         ValueError: an episode (scenario, filter, seed and ``VARIANT_FIELDS``) recorded
-            in two of the folders, naming both; and what ``load_episodes`` raises.
+            in two of the folders, naming both; a scenario file whose digests differ
+            between two folders, naming both; and what ``load_episodes`` raises.
     """
     rows: list[dict] = []
     seen: dict[str, Path] = {}
+    world_of: dict[str, tuple[str, Path]] = {}
     for folder in map(Path, results_dirs):
+        for scenario, digest in scenario_file_digests(folder).items():
+            first = world_of.setdefault(scenario, (digest, folder))
+            if first[0] != digest:
+                raise ValueError(f"scenario file {scenario} is another world in {folder} than in {first[1]} "
+                                 "(edited between the two batches, or a relative path run from another "
+                                 "folder): pairing them would compare two worlds; report them apart")
         for row in load_episodes(folder):
             key = _episode_key(row)
             if key in seen:

@@ -417,6 +417,25 @@ def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(resul
         write_report(results, also=[results])
 
 
+def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_world_there(
+        results: Path, tmp_path: Path) -> None:
+    # The same path, edited between the two batches: each folder's scenario_files.json
+    # keeps the digest of the file its episodes ran.
+    from scenarios.batch import SCENARIO_FILES_JSON
+    scenario = next(iter(load_episodes(results)))["scenario"]
+    other = tmp_path / "other"
+    other.mkdir()
+    rows = [{**_record(scenario, "modified", seed, 1.0, None), "particles": 64} for seed in POS_RMSE]
+    (other / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (results / SCENARIO_FILES_JSON).write_text(json.dumps({scenario: "a" * 16}))
+    (other / SCENARIO_FILES_JSON).write_text(json.dumps({scenario: "a" * 16}))
+    assert "modified [particles=64]" in write_report(results, reference="standard [particles=16]", also=[other]).read_text()
+    (other / SCENARIO_FILES_JSON).write_text(json.dumps({scenario: "b" * 16}))
+    with pytest.raises(ValueError, match=rf"scenario file {re.escape(scenario)} is another world in "
+                                         rf"{re.escape(str(other))} than in {re.escape(str(results))}"):
+        write_report(results, reference="standard [particles=16]", also=[other])
+
+
 def test_paired_difference_counts_ties_as_neither_and_drops_non_finite_values() -> None:
     rows = [_record("A", f, seed, value, None) for f, seed, value in (
         ("ref", 0, 1.0), ("var", 0, 1.0),  # a tie: neither larger nor smaller
