@@ -38,7 +38,6 @@ import hashlib
 import itertools
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -730,6 +729,8 @@ def spec_from_record(record: Mapping[str, Any]) -> Any:
 #: The option of ``bearing-slam video`` that picks each setting among a folder's episodes.
 _SELECTING_OPTIONS = {"particles": "--particles", "source": "--measurements", "overrides": "--set",
                       "max_steps": "--max-steps", "root_seed": "--root-seed"}
+#: The record values of an episode run without ``--set`` and ``--max-steps``.
+_PLAIN = {"overrides": "", "max_steps": None}
 
 
 def _what_it_holds(rows: Sequence[Mapping[str, Any]], wanted: Mapping[str, Any]) -> str:
@@ -764,6 +765,9 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
         rows: the folder's records as ``report.load_episodes`` reads them, if the caller
             has them (else they are read here).
 
+    Of several matches, the one without overrides and step cap is taken when ``select``
+    names neither (as ``run`` without ``--set`` and ``--max-steps``) and it is the only such.
+
     Raises:
         ValueError: no such ok episode (naming, for the first of scenario, filter, seed
             and ``select`` that no record has, the values the folder holds), or several
@@ -786,6 +790,11 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
         raise ValueError(f"{where} has {what} for scenario={scenario!r} filter={filter_name!r} seed={seed}{chosen}"
                          f"{held}")
     if len(ok) > 1:
+        # As in ``run``, no --set means no overrides and no --max-steps the whole route:
+        # the plain episode, when the folder holds it beside its variants.
+        plain = [r for r in ok if all(r.get(k) == v for k, v in _PLAIN.items() if k not in select)]
+        if len(plain) == 1:
+            return plain[0]
         differ = varying_fields(ok)
         apart = "; ".join(f"{f} {sorted({json.dumps(r.get(f)) for r in ok})}: pick with {_SELECTING_OPTIONS[f]}"
                           for f in differ)
@@ -826,9 +835,10 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     out = Path(out)
     caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
     out.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{out.stem[:100]}.", suffix=".partial.mp4", dir=out.parent)
-    os.close(handle)
-    partial = Path(name)
+    partial = out.parent / f".{out.stem[:100]}.{os.urandom(6).hex()}.partial.mp4"
+    # Reserved as open() would create it, so the umask decides who may read the video
+    # (mkstemp's files are owner-only, and the rename keeps that).
+    os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:
         info, replay = write_episode_video(spec_from_record(record), partial, fps=fps, stride=stride,
                                            width_px=width_px, caption=caption)

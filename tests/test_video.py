@@ -4,6 +4,7 @@ real episode is replayed into a video and its scores match the original run."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import cv2
@@ -155,6 +156,24 @@ def test_an_episode_the_folder_lacks_is_named_with_what_it_holds(tmp_path: Path)
     assert video.find_record(tmp_path, "Office", "modified", 1, rows=rows) == rows[3]
 
 
+def test_without_set_or_max_steps_the_plain_episode_is_picked_from_beside_its_variants(tmp_path: Path) -> None:
+    """As ``run`` without ``--set`` and ``--max-steps`` runs the plain episode, so a video
+    without them picks it; before, it could not be picked once a variant was beside it."""
+    def row(overrides: str, max_steps: int | None) -> dict:
+        return {"scenario": "Office", "filter": "modified", "seed": 0, "status": "ok", "particles": 200,
+                "overrides": overrides, "max_steps": max_steps}
+
+    plain, variant, capped = row("", None), row("crossover=false", None), row("", 50)
+    assert video.find_record(tmp_path, "Office", "modified", 0, rows=[variant, plain, capped]) == plain
+    assert video.find_record(tmp_path, "Office", "modified", 0, select={"max_steps": 50},
+                             rows=[variant, plain, capped]) == capped
+    assert video.find_record(tmp_path, "Office", "modified", 0, select={"overrides": "crossover=false"},
+                             rows=[variant, plain, capped]) == variant
+    # Without the plain episode the choice is still the user's, and the message says how.
+    with pytest.raises(ValueError, match=r"2 ok episodes .*overrides .*pick with --set"):
+        video.find_record(tmp_path, "Office", "modified", 0, rows=[variant, row("batch_update=false", None)])
+
+
 def test_a_record_older_than_a_score_field_replays_against_what_it_recorded(tmp_path: Path) -> None:
     """A folder from before the landmark-age scores: its record lacks them and its log
     the arrays they need (the folder reads them as null); the replay scores them, and is
@@ -190,6 +209,9 @@ def test_the_settings_given_beside_a_folder_pick_among_its_episodes(tmp_path: Pa
     # The setting that tells the episodes apart names the file, so one pick keeps the other's.
     correlated = out / "videos" / "Corridor__modified__seed0__source_oracle_correlation_0.5.mp4"
     assert correlated.is_file()
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert correlated.stat().st_mode & 0o777 == 0o666 & ~umask  # as the folder's other files, not owner-only
     info = video.video_from_results(out, "Corridor", "modified", 0, select={"source": "oracle"}, stride=3,
                                     width_px=480)
     assert info.path == out / "videos" / "Corridor__modified__seed0__source_oracle.mp4" and correlated.is_file()
