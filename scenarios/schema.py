@@ -206,6 +206,12 @@ class RobotSpec(_Frozen):
         return np.array([*self.start_xy_m, np.deg2rad(self.start_heading_deg)], dtype=np.float64)
 
 
+#: Degrees. Narrower, a pixel's bearing spread falls below what the measurements accept
+#: (``filter.measurements.MIN_SIGMA_RAD``: 2.7e-14 rad at the border at 1e-9 degrees), and
+#: every episode would fail at run time rather than the file be refused.
+MIN_HFOV_DEG = 1.0
+
+
 class CameraSpec(_Frozen):
     """The camera section; :attr:`model` is the shared :class:`envs.camera.CameraModel`."""
 
@@ -222,8 +228,8 @@ class CameraSpec(_Frozen):
 
         from envs.renderer import ZNEAR_M  # envs is imported by CameraModel's import anyway
 
-        if not 0.0 < self.hfov_deg < 180.0:
-            raise ValueError(f"hfov_deg: must lie in (0, 180), got {self.hfov_deg}")
+        if not MIN_HFOV_DEG <= self.hfov_deg < 180.0:
+            raise ValueError(f"hfov_deg: must lie in [{MIN_HFOV_DEG:g}, 180), got {self.hfov_deg}")
         if 0.0 < self.max_range_m <= ZNEAR_M:
             # The renderer's far plane is the range: at or before its near plane nothing
             # is drawn and pyrender refuses the camera.

@@ -157,7 +157,7 @@ def _mutations() -> list[tuple[str, object, str]]:
         ("empty route", set_(("route", "waypoints"), []), "Office.toml: route.waypoints: empty route"),
         ("waypoint in wall", set_(("route", "waypoints"), [[3.0, 4.0], [5.0, 3.0]]), "Office.toml: route.waypoints[1]: waypoint [5.0, 3.0] lies inside"),
         ("leg through wall", set_(("route", "waypoints"), [[3.0, 4.0], [5.0, 1.0]]), "Office.toml: route.waypoints[1]: the leg to this waypoint passes 0.000 m from walls[5]"),
-        ("bad fov", set_(("camera", "hfov_deg"), 200.0), "Office.toml: camera.hfov_deg: must lie in (0, 180)"),
+        ("bad fov", set_(("camera", "hfov_deg"), 200.0), "Office.toml: camera.hfov_deg: must lie in [1, 180)"),
         ("bad width", set_(("camera", "width_px"), 4), "Office.toml: camera.width_px:"),
         ("grain too strong", set_(("texture", "grain_amplitude"), 20.0), "Office.toml: texture.grain_amplitude:"),
         ("gray range too small", set_(("texture", "gray_levels"), [100.0, 120.0]), "Office.toml: texture.min_contrast: 25.0 too large for gray_levels"),
@@ -789,8 +789,11 @@ def test_each_bound_holds_at_its_value_and_refuses_just_past_it(path: tuple, ok:
         ({"texture.grain_amplitude": 6.25, "texture.min_contrast": 25.0}, None),  # exactly min_contrast / 4
         ({"texture.grain_amplitude": 6.26, "texture.min_contrast": 25.0}, "texture.grain_amplitude: 6.26 must be <= min_contrast / 4"),
         ({"camera.hfov_deg": 179.9}, None),
-        ({"camera.hfov_deg": 180.0}, "camera.hfov_deg: must lie in (0, 180)"),
-        ({"camera.hfov_deg": 0.0}, "camera.hfov_deg: must lie in (0, 180)"),
+        ({"camera.hfov_deg": 180.0}, "camera.hfov_deg: must lie in [1, 180)"),
+        ({"camera.hfov_deg": 1.0}, None),
+        ({"camera.hfov_deg": 0.99}, "camera.hfov_deg: must lie in [1, 180), got 0.99"),
+        ({"camera.hfov_deg": 1e-9}, "camera.hfov_deg: must lie in [1, 180)"),  # an oracle run failed every episode
+        ({"camera.hfov_deg": 0.0}, "camera.hfov_deg: must lie in [1, 180)"),
         ({"camera.max_range_m": 0.0201}, None),
         ({"camera.max_range_m": 0.02}, "camera.max_range_m: must be beyond the renderer's near plane"),
         ({"camera.max_range_m": 0.0}, "camera.max_range_m: camera max_range_m must be a finite number > 0, got 0.0"),
