@@ -126,6 +126,7 @@ Cost (mean wall time per row, the env's over the steps since row 0 has no
 from __future__ import annotations
 
 import math
+import os
 from collections import Counter
 from typing import Any
 
@@ -516,12 +517,19 @@ def nees_in_bounds(e: np.ndarray) -> float | None:
     return float(np.mean((e >= NEES_BOUNDS[0]) & (e <= NEES_BOUNDS[1]))) if e.size else None
 
 
-def score_from_log(log: EpisodeLog) -> dict[str, Any]:
-    """The flat score record of one episode (fields in ``FIELDS`` order).
+def score_from_log(log: EpisodeLog | str | os.PathLike) -> dict[str, Any]:
+    """The flat score record of one episode (fields in ``FIELDS`` order), from its log or
+    the path of its ``.npz`` (``EpisodeLog.load``).
 
     Raises:
-        ValueError: the log has no row after the reset frame.
+        TypeError: ``log`` is neither.
+        ValueError: the log has no row after the reset frame, or the file is not a
+            readable episode log (naming it).
     """
+    if isinstance(log, (str, os.PathLike)):
+        log = EpisodeLog.load(log)
+    elif not isinstance(log, EpisodeLog):
+        raise TypeError(f"score_from_log takes an EpisodeLog or the path of its .npz, got {type(log).__name__}")
     meta = log.meta
     rows = slice(1, None)  # skip the reset frame: no motion, no error yet
     true, est = log["true_pose"][rows], log["est_pose"][rows]

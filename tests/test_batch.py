@@ -50,6 +50,10 @@ def test_two_episode_batch_scores_match_a_recomputation_from_the_logs(two_episod
         log = EpisodeLog.load(two_episode_dir / row["log"])
         assert log["true_pose"].shape == (STEPS + 1, 3)
         assert score_from_log(log) == row
+        # The README's spelling: the log's path, as given or as a str.
+        assert score_from_log(two_episode_dir / row["log"]) == score_from_log(str(two_episode_dir / row["log"])) == row
+    with pytest.raises(TypeError, match="score_from_log takes an EpisodeLog or the path of its .npz, got dict"):
+        score_from_log(rows[0])
     csv_lines = (two_episode_dir / EPISODES_CSV).read_text().splitlines()
     assert csv_lines[0].split(",") == list(FIELDS) and len(csv_lines) == 3
 
