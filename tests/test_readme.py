@@ -223,3 +223,11 @@ def test_every_benchmark_command_in_readme_names_a_script_and_flags_it_has(tmp_p
         flags = [a.split("=")[0] for a in argv[1:] if a.startswith("--")]
         missing = [f for f in flags if not re.search(rf"(^|[\s,\[]){re.escape(f)}\b", helps[argv[0]])]
         assert not missing, f"{' '.join(argv)}: {missing} not in its --help"
+
+
+def test_the_development_layout_names_every_module_and_benchmark_script() -> None:
+    """The Development section's tree lists each benchmark script by file name; a new
+    script left out of it went unnoticed (four were)."""
+    layout = next(body for lang, body in BLOCKS if body.startswith("envs/"))
+    listed = set(re.findall(r"\b(\w+\.py)\b", layout))
+    assert listed == {p.name for p in (ROOT / "benchmarks").glob("*.py")}
