@@ -301,6 +301,10 @@ class FilterConfig:
                 f"such that [{kind}_range_frac - {kind}_spread_frac, {kind}_range_frac + "
                 f"{kind}_spread_frac] overlaps [min_range_frac, 1]",
             )
+        # Else the pair's "near" member is the far guess: the pair-resolution scores and the
+        # near/far labels of the logs would read the wrong way round.
+        self._check("near_range_frac", self.near_range_frac < self.far_range_frac,
+                    f"< far_range_frac ({self.far_range_frac!r}): the near guess nearer than the far one")
         self._check("initial_capital", self.initial_capital >= 1, ">= 1")
         self._check("goal_capital", self.goal_capital > self.initial_capital, f"> initial_capital ({self.initial_capital!r})")
         self._check("detection_probability", 0.0 < self.detection_probability <= 1.0, "in (0, 1]")

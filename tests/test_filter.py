@@ -78,6 +78,9 @@ def test_with_overrides_parses_strings_to_field_types():
         ({"min_range_frac": "1.0"}, "min_range_frac must be < 1"),
         ({"far_range_frac": "1.5"}, r"far_range_frac must be such that .* overlaps \[min_range_frac, 1\]"),
         ({"near_range_frac": "0.01", "near_spread_frac": "0.0"}, "near_range_frac must be such that"),
+        ({"near_range_frac": "0.9", "far_range_frac": "0.1"},
+         r"near_range_frac must be < far_range_frac \(0.1\): the near guess nearer than the far one, got 0.9"),
+        ({"near_range_frac": "0.6"}, r"near_range_frac must be < far_range_frac \(0.6\)"),
     ],
 )
 def test_bad_overrides_name_the_field(overrides, match):
