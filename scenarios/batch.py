@@ -16,7 +16,8 @@ Results folder ``DIR``:
   ``EpisodeLog``, written (atomically) *before* its record, so a recorded episode always
   has its log.
 * ``DIR/scenario_files.json``: a digest of each scenario *file* of the batch, so that a
-  resume refuses a file that changed since its episodes ran (``check_scenario_files``).
+  resume refuses a file that changed since its episodes ran, and a world the folder
+  holds under another name (``check_scenario_files``).
 
 Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
 particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
@@ -365,7 +366,8 @@ def scenario_file_digests(results_dir: Path) -> dict[str, str]:
 
 
 def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
-    """Refuse to resume episodes of a scenario file that has changed since they ran.
+    """Refuse to resume episodes of a scenario file that has changed since they ran, and
+    to run a world the folder holds under another name.
 
     A scenario given as a file is keyed by its path as given, so an edited file (or a
     relative path run from another folder) would otherwise resume silently: the old
@@ -373,35 +375,46 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     ``scenario_file_digest`` is kept in ``DIR/scenario_files.json``; a file whose digest
     differs from the stored one while the folder holds its episodes is a ``ValueError``.
     A folder written before the digests were kept takes the files as they are now.
-    Scenarios given by name are versioned with the code, like the filters.
+    Scenarios given by name are versioned with the code, like the filters: their digests
+    are not stored, but read off their files as the code has them now.
+
+    A scenario whose world (digest) is that of another scenario the folder holds episodes
+    of, under a name this one is not, is a ``ValueError`` too: a file given by another
+    path, a copy of it, or a built-in given by name and by its file (``Office`` and
+    ``scenarios/builtin/Office.toml``) would run the same episodes again as a second
+    scenario, which the report would then pair as two.
     """
-    from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file_digest
+    from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file, scenario_file_digest
 
     path = store.out_dir / SCENARIO_FILES_JSON
     known = scenario_file_digests(store.out_dir)
     recorded = {r.get("scenario") for r in store.records}
-    # The folder's files by world: the same file given by another path would run again.
+    # The folder's worlds by digest: the same world given by another name would run again.
     recorded_by_digest = {d: n for n, d in sorted(known.items()) if n in recorded}
+    for name in sorted(recorded & set(SCENARIO_NAMES)):
+        recorded_by_digest.setdefault(scenario_file_digest(scenario_file(name)), name)
     changed = False
-    for name in sorted({s.scenario for s in specs} - set(SCENARIO_NAMES)):
+    for name in sorted({s.scenario for s in specs}):
+        named = name in SCENARIO_NAMES
         try:
-            digest = scenario_file_digest(name)
+            digest = scenario_file_digest(scenario_file(name) if named else name)
         except ScenarioError:  # its episodes fail, and are recorded as failed
             continue
-        if known.get(name) not in (None, digest) and name in recorded:
+        if not named and known.get(name) not in (None, digest) and name in recorded:
             raise ValueError(
                 f"scenario file {name} is not the one the episodes of it in {store.out_dir} ran (edited "
                 "since, or a relative path that now names another file); resuming would mix the two: "
                 "restore it, or run into a new --out"
             )
         twin = recorded_by_digest.get(digest)
-        if name not in known and twin is not None:
+        if twin not in (None, name) and name not in known and name not in recorded:
+            where = "" if twin in SCENARIO_NAMES or os.path.isabs(twin) else " (from the folder that batch ran in)"
             raise ValueError(
-                f"scenario file {name} is the world of {twin}, whose episodes {store.out_dir} holds under "
-                f"that name; resuming would run them again as another scenario: give it as {twin} "
-                "(from the folder that batch ran in), or run into a new --out"
+                f"{'scenario' if named else 'scenario file'} {name} is the world of {twin}, whose episodes "
+                f"{store.out_dir} holds under that name; resuming would run them again as another scenario: "
+                f"give it as {twin}{where}, or run into a new --out"
             )
-        if known.get(name) != digest:
+        if not named and known.get(name) != digest:
             known[name], changed = digest, True
     if changed:
         atomic_write_bytes(path, (json.dumps(known, indent=1, sort_keys=True) + "\n").encode("utf-8"))

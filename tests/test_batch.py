@@ -309,6 +309,30 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
     assert len(_rows(tmp_path / "new")) == 3
 
 
+def test_a_built_in_given_by_its_file_is_the_same_world_under_another_name_as_a_copy_is(tmp_path: Path) -> None:
+    """``Office`` and ``scenarios/builtin/Office.toml`` are one world: the second name is
+    refused as a copy of the file is, either way round, not run again as a second scenario."""
+    from scenarios.runner import EpisodeSpec
+    from scenarios.schema import BUILTIN_DIR
+
+    copy = tmp_path / "OfficeCopy.toml"
+    copy.write_bytes((BUILTIN_DIR / "Office.toml").read_bytes())
+    by_name = tmp_path / "by_name"
+    run_batch([EpisodeSpec("Office")], by_name, jobs=1, progress=False, job=_fake_job)
+    for other in (BUILTIN_DIR / "Office.toml", copy):
+        with pytest.raises(ValueError, match=rf"^scenario file {re.escape(str(other))} is the world of Office, whose "
+                                             r"episodes \S+ holds under that name; .*: give it as Office, or run"):
+            run_batch([EpisodeSpec(str(other))], by_name, jobs=1, progress=False, job=_job_that_must_not_run)
+    by_file = tmp_path / "by_file"
+    run_batch([EpisodeSpec(str(BUILTIN_DIR / "Office.toml"))], by_file, jobs=1, progress=False, job=_fake_job)
+    with pytest.raises(ValueError, match=r"^scenario Office is the world of \S+/builtin/Office\.toml, whose episodes"):
+        run_batch([EpisodeSpec("Office")], by_file, jobs=1, progress=False, job=_job_that_must_not_run)
+    assert len(_rows(by_name)) == len(_rows(by_file)) == 1
+    # Each name resumes itself, and another world is run.
+    assert len(run_batch([EpisodeSpec("Office"), EpisodeSpec("Corridor")], by_name, jobs=1, progress=False,
+                         job=_fake_job)) == 2
+
+
 def _job_dying_on_seed_1(spec):
     if spec.seed_index == 1:
         time.sleep(1.0)  # let seed 0 finish first
