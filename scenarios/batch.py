@@ -348,6 +348,12 @@ class ResultStore:
         atomic_write_bytes(self.csv, buf.getvalue().encode("utf-8"))
 
 
+def recorded_episodes(out_dir: str | Path) -> int:
+    """How many episodes (distinct resume keys, ``ok`` or ``failed``) ``out_dir`` holds,
+    from every batch run into it."""
+    return len({record_key(r) for r in load_jsonl(Path(out_dir) / EPISODES_JSONL, check_record)})
+
+
 def scenario_file_digests(results_dir: Path) -> dict[str, str]:
     """``{scenario file as given: digest}`` of the files whose episodes ran into
     ``results_dir`` (its ``scenario_files.json``; empty when the folder has none).

@@ -468,7 +468,7 @@ def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """The ``run`` subcommand: run the batch, print the score table; returns 0."""
-    from scenarios.batch import BatchSpec, run_batch, score_table
+    from scenarios.batch import BatchSpec, recorded_episodes, run_batch, score_table
 
     batch = BatchSpec(
         scenarios=tuple(args.scenarios),
@@ -483,10 +483,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     records = run_batch(batch, args.out, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
                         progress=not args.no_progress, retry_failed=args.retry_failed)
     print(score_table(records))
-    failed = sum(1 for r in records if r.get("status") != "ok")
-    print(f"\n{len(records)} episodes in {args.out} ({failed} failed); "
+    print(f"\n{run_summary(records, args.out, recorded_episodes(args.out))}; "
           f"rows in {args.out / 'episodes.csv'}; report: bearing-slam report {args.out}")
     return 0
+
+
+def run_summary(records: Sequence[dict[str, Any]], out: Path, held: int) -> str:
+    """What a batch of ``records`` left in ``out``, which holds ``held`` episodes in all:
+    ``"4 episodes in DIR (0 failed)"``, or, when the folder holds other batches' episodes
+    too, ``"this batch: 1 episode (0 failed); DIR holds 5 in all"`` (so that the batch's
+    count is not read as the folder's)."""
+    failed = sum(1 for r in records if r.get("status") != "ok")
+    counted = f"{len(records)} episode{'' if len(records) == 1 else 's'}"
+    if held == len(records):
+        return f"{counted} in {out} ({failed} failed)"
+    return f"this batch: {counted} ({failed} failed); {out} holds {held} in all"
 
 
 def cmd_report(args: argparse.Namespace) -> int:

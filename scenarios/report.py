@@ -264,15 +264,21 @@ def varying_fields(rows: Iterable[Mapping]) -> list[str]:
     return [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in rows}) > 1]
 
 
+def settings_label(row: Mapping, fields: Iterable[str]) -> str:
+    """``row``'s ``fields`` as ``field=value, ...``: what a group's label and a video's
+    name say of its settings. An unset one (null: no step cap, say) reads ``none``, not
+    Python's ``None``; an empty one (no overrides) stays empty."""
+    return ", ".join(f"{f}={'none' if row.get(f) is None else row.get(f)}" for f in fields)
+
+
 def label_variants(rows: Sequence[Mapping]) -> list[dict]:
     """Copies of ``rows`` whose ``filter`` also names the ``VARIANT_FIELDS`` that differ
     across the folder (e.g. ``modified [particles=100]`` next to ``modified
-    [particles=500]``), so different settings never share a group."""
+    [particles=500]``; ``settings_label``), so different settings never share a group."""
     varying = varying_fields(rows)
     if not varying:
         return [dict(r) for r in rows]
-    return [dict(r, filter=f"{r['filter']} [" + ", ".join(f"{f}={r.get(f)}" for f in varying) + "]")
-            for r in rows]
+    return [dict(r, filter=f"{r['filter']} [{settings_label(r, varying)}]") for r in rows]
 
 
 def with_missing_scores(row: object, results_dir: Path, where: str) -> object:

@@ -872,11 +872,11 @@ def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any])
     """The settings (``report.VARIANT_FIELDS``) in which ``record`` differs from the
     other ok episodes of its scenario, filter and seed among a folder's ``rows``, as
     ``field=value`` pairs (``""`` when it is the only one)."""
-    from scenarios.report import varying_fields
+    from scenarios.report import settings_label, varying_fields
 
     same = [r for r in rows
             if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
-    return ", ".join(f"{f}={record.get(f)}" for f in varying_fields(same))
+    return settings_label(record, varying_fields(same))
 
 
 def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:

@@ -220,6 +220,29 @@ def test_python_dash_m_scenarios_cli_is_the_same_command(tmp_path) -> None:
     assert "unknown scenario 'Nowhere'" in proc.stderr
 
 
+def test_the_run_summary_counts_this_batch_and_the_folder_in_right_plurals(tmp_path, monkeypatch, capsys) -> None:
+    """One episode is "1 episode"; a folder holding other batches' episodes too says both
+    counts, so that the batch's is not read as the folder's."""
+    import functools
+
+    import scenarios.batch
+    from scenarios.scoring import failed_record
+
+    def not_run(spec):
+        return failed_record(scenarios.batch.spec_meta(spec), "not run"), None
+
+    monkeypatch.setattr(scenarios.batch, "run_batch", functools.partial(scenarios.batch.run_batch, job=not_run))
+    out = tmp_path / "out"
+    argv = ["run", "--filters", "standard", "--seeds", "1", "--particles", "20", "--jobs", "1", "--no-progress",
+            "--out", str(out), "--scenarios"]
+    assert main([*argv, "Office"]) == 0
+    assert f"\n1 episode in {out} (1 failed); rows in " in capsys.readouterr().out
+    assert main([*argv, "Corridor"]) == 0
+    assert f"\nthis batch: 1 episode (1 failed); {out} holds 2 in all; rows in " in capsys.readouterr().out
+    assert main([*argv, "Office,Corridor"]) == 0
+    assert f"\n2 episodes in {out} (2 failed); rows in " in capsys.readouterr().out
+
+
 def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
     from scenarios.runner import FILTER_VARIANTS
     from scenarios.schema import BUILTIN_NAMES
