@@ -22,8 +22,10 @@ Results folder ``DIR``:
 Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
 particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
 ``failed`` (``retry_failed=True`` reruns failed ones; the new record supersedes the old
-in the CSV). Overrides are keyed by what they mean (``canonical_overrides``: each value
-read as its config field's type and spelled one way), so ``crossover_prob=0.10`` finds
+in the CSV), but for an ``ok`` one whose log is missing or unreadable (deleted, cut
+short): that one runs again, and its new log replaces the damaged one. Overrides are
+keyed by what they mean (``canonical_overrides``: each value read as its config field's
+type and spelled one way), so ``crossover_prob=0.10`` finds
 the episodes of ``crossover_prob=0.1``, and records stored under any spelling are found;
 a batch's episodes run, and are recorded, with the canonical spelling. An episode that
 raises is recorded with ``status = "failed"`` and its error, and the batch goes on.
@@ -67,7 +69,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from filter.config import canonically_spelled
-from scenarios.episode_log import EpisodeLog, atomic_write_bytes
+from scenarios.episode_log import EpisodeLog, atomic_write_bytes, log_is_whole
 from scenarios.runner import (EpisodeSpec, _canonical_overrides, config_class, is_factory_reference,
                               overrides_from_text, parse_source, source_name)
 from scenarios.scoring import FIELDS, failed_record
@@ -321,6 +323,14 @@ class ResultStore:
     def keys(self, status: str | None = None) -> set[str]:
         """``record_key`` of every recorded episode, or of those with ``status``."""
         return {record_key(r) for r in self.records if status is None or r.get("status") == status}
+
+    def lost_logs(self) -> dict[str, dict[str, Any]]:
+        """The latest record, by ``record_key``, of each episode recorded ``ok`` whose log
+        (its ``log`` field) is missing or unreadable (``episode_log.log_is_whole``): an
+        episode a resume runs again, since its record stands for a log that is not there."""
+        return {record_key(r): r for r in self.latest()
+                if r.get("status") == "ok" and isinstance(r.get("log"), str) and r["log"]
+                and not log_is_whole(self.out_dir / r["log"])}
 
     def write_log(self, name: str, data: bytes) -> None:
         """Write an episode log's bytes atomically to ``out_dir / name``."""
@@ -729,7 +739,9 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
     check_scenario_files(store, specs)
-    skip = store.keys() if not retry_failed else store.keys("ok")
+    wanted = {spec_key(s) for s in specs}
+    lost = {k: r for k, r in store.lost_logs().items() if k in wanted}
+    skip = (store.keys() if not retry_failed else store.keys("ok")) - set(lost)
     seen: set[str] = set()
     todo = []
     for spec in specs:
@@ -741,7 +753,10 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
     from tqdm import tqdm
 
     recorded = len(specs) - len(todo)
-    if recorded:
+    for r in lost.values():
+        print(f"episode log {out_dir / r['log']} is missing or unreadable: running {r['scenario']} / "
+              f"{r['filter']} / seed {r['seed']} again", file=sys.stderr)
+    if recorded or lost:
         # Said on stderr, as the bar: a resume that reran nothing looks like a very fast run.
         print(f"resuming {out_dir}: {recorded} of {len(specs)} episodes already recorded, {len(todo)} to run",
               file=sys.stderr)
@@ -772,7 +787,6 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
             own_client.close()
             if cluster is not None:
                 cluster.close()
-    wanted = {spec_key(s) for s in specs}
     return [r for r in store.latest() if record_key(r) in wanted]
 
 

@@ -63,6 +63,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,6 +89,18 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def log_is_whole(path: str | Path) -> bool:
+    """Whether ``path`` holds an episode log as far as its ``.npz`` (zip) directory tells:
+    the file is there, its directory is whole and lists ``meta_json``. A deleted log, one
+    cut short (a partial copy, a full disk) or another file fails; the arrays themselves
+    are not read (a resume checks every log of its folder, and would decompress them all)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return "meta_json.npy" in archive.namelist()
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence, TypeVar
@@ -142,7 +143,8 @@ def load_episodes(results_dir: Path) -> list[dict]:
     and ``source`` are read as the batch keys them (``batch.canonical_settings``), so one
     setting recorded under two spellings is one group. An ok record
     written before a score field existed gets that field recomputed from its episode log
-    (``scoring.score_from_log``) when the log is in the folder.
+    (``scoring.score_from_log``), or null with a warning when the log is missing or
+    unreadable (``with_missing_scores``).
 
     Raises:
         FileNotFoundError: the folder or the file does not exist.
@@ -283,24 +285,30 @@ def label_variants(rows: Sequence[Mapping]) -> list[dict]:
 
 def with_missing_scores(row: object, results_dir: Path, where: str) -> object:
     """``row`` with the score fields it lacks recomputed from its log, if it is an ok
-    record whose log is in ``results_dir`` (otherwise ``row`` unchanged, for
-    ``_validate_row`` to judge).
-
-    Raises:
-        ValueError: the log is there but cannot be scored (``where`` names the line).
+    record that names a log (otherwise ``row`` unchanged, for ``_validate_row`` to
+    judge). A log that is missing or cannot be scored leaves those fields null (n/a for
+    that episode), with a warning on stderr naming the line and the log: the other
+    episodes are still reported, and resuming the run reruns that episode.
     """
     if not isinstance(row, dict) or row.get("status") != "ok" or not isinstance(row.get("log"), str):
         return row
     missing = [f for f in SCORE_FIELDS if f not in row]
-    log = results_dir / row["log"]
-    if not missing or not log.is_file():
+    if not missing:
         return row
+    log = results_dir / row["log"]
     try:
         scores = score_from_log(EpisodeLog.load(log))
-    except (KeyError, ValueError, TypeError, IndexError, AttributeError) as exc:  # a damaged log
-        raise ValueError(f"{where}: ok episode lacks score field {missing[0]!r}, and its log {log} "
-                         f"cannot be scored again ({type(exc).__name__}: {exc})") from None
+    except (OSError, KeyError, ValueError, TypeError, IndexError, AttributeError) as exc:  # a damaged log
+        warn_of_log(f"{where}: ok episode lacks score field {missing[0]!r}, and its log {log} cannot be "
+                    f"scored again ({type(exc).__name__}: {exc}): n/a for that episode")
+        scores = dict.fromkeys(missing)
     return {**row, **{f: scores[f] for f in missing}}
+
+
+def warn_of_log(text: str) -> None:
+    """Say on stderr that an episode log was missing or unreadable (``text`` names it and
+    what was left out), with the way to get it back."""
+    print(f"warning: {text}; running the batch again (the same command) reruns that episode", file=sys.stderr)
 
 
 def _validate_row(row: object, path: Path, number: int) -> None:
@@ -750,11 +758,16 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, fi
     filter_stem = file_stems(r["filter"] for r in ok)
     for row in ok:
         log_path = find_episode_log(results_dir, row)
-        if log_path is None:
-            notes.append(f"no episode log for {row['scenario']} / {row['filter']} / seed "
-                         f"{row['seed']} (log field {row.get('log')!r}): left out of the plots")
+        try:
+            if log_path is None:
+                raise ValueError(f"no episode log for {row['scenario']} / {row['filter']} / seed "
+                                 f"{row['seed']} (log field {row.get('log')!r})")
+            episode = plotted_episode(EpisodeLog.load(log_path), str(log_path))
+        except (OSError, ValueError) as exc:  # missing, damaged or unreadable: one episode's plots, not the report
+            what = "" if log_path is None else f" ({row['scenario']} / {row['filter']} / seed {row['seed']})"
+            notes.append(f"{exc}{what}: left out of the plots")
+            warn_of_log(notes[-1])
             continue
-        episode = plotted_episode(EpisodeLog.load(log_path), str(log_path))
         by_scenario.setdefault(row["scenario"], {}).setdefault(row["filter"], []).append(
             plots.EpisodeSeries(row["seed"], episode.position_error_m, episode.heading_error_rad,
                                 episode.ess_ratio, episode.landmark_diversity, episode.ancestry_depth_s))
@@ -809,9 +822,11 @@ def write_report(
 
     Raises:
         FileNotFoundError: missing folder or ``episodes.jsonl``.
-        ValueError: a malformed record or episode log, naming the file, a
-            ``reference`` the folder does not hold, an unknown paired field, or an
-            episode found in two of the folders.
+        ValueError: a malformed record, naming the file, a ``reference`` the folder
+            does not hold, an unknown paired field, or an episode found in two of the
+            folders. A missing or unreadable episode log is not an error: that episode
+            is left out of the plots, with a note in the report and a warning on stderr
+            naming the log.
     """
     paired_fields = PAIRED if paired_fields is None else tuple(paired_fields)
     unknown = [f for f in paired_fields if f not in METRICS]

@@ -58,8 +58,8 @@ def test_two_episode_batch_scores_match_a_recomputation_from_the_logs(two_episod
     assert csv_lines[0].split(",") == list(FIELDS) and len(csv_lines) == 3
 
 
-def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_episode_dir: Path,
-                                                                         tmp_path: Path) -> None:
+def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_episode_dir: Path, tmp_path: Path,
+                                                                         capsys) -> None:
     # Records written before a score existed lack it; the report recomputes it.
     shutil.copytree(two_episode_dir, tmp_path / "old")
     rows = _rows(two_episode_dir)
@@ -70,18 +70,17 @@ def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_ep
     for row in rows:
         assert row["association_accuracy"] is not None
         assert {k: loaded[row["filter"]][k] for k in newer} == {k: row[k] for k in newer}
-    # A log that cannot be scored again (here: an array missing) is refused, naming it.
+    # A log that cannot be scored again (here: an array missing), or none: those scores
+    # are n/a for that episode, with a warning naming the line and the log.
     log_path = tmp_path / "old" / rows[0]["log"]
     log = EpisodeLog.load(log_path)
     del log.arrays["det_association"]
     log.save(log_path)
-    with pytest.raises(ValueError, match=r"episodes.jsonl:1: .*lacks score field 'association_accuracy', and its "
-                                         r"log .* cannot be scored again \(KeyError"):
-        load_episodes(tmp_path / "old")
-    # Without its log the record stays incomplete and is refused, naming the field.
-    log_path.unlink()
-    with pytest.raises(ValueError, match="lacks score field 'association_accuracy'"):
-        load_episodes(tmp_path / "old")
+    for why in (r"\(KeyError", r"\(ValueError: episode log \S+ does not exist\)"):
+        assert all(load_episodes(tmp_path / "old")[0][k] is None for k in newer)
+        assert re.search(r"^warning: \S*episodes.jsonl:1: .*lacks score field 'association_accuracy', and its log "
+                         rf"\S+ cannot be scored again {why}.*: n/a for that episode", capsys.readouterr().err, re.M)
+        log_path.unlink(missing_ok=True)
 
 
 def test_the_same_root_seed_gives_identical_scores_apart_from_cost(two_episode_dir: Path, tmp_path: Path) -> None:
@@ -572,6 +571,33 @@ def test_a_resume_says_how_many_episodes_it_found_recorded(tmp_path: Path, capsy
     two = BatchSpec(**{**one.__dict__, "seeds": 2})
     run_batch(two, out, jobs=1, progress=False, job=_fake_job)
     assert capsys.readouterr().err == f"resuming {out}: 1 of 2 episodes already recorded, 1 to run\n"
+
+
+def _ok_job(spec):
+    from scenarios.batch import log_name, spec_meta
+
+    return dict(spec_meta(spec), status="ok", log=log_name(spec)), EpisodeLog({"x": np.zeros(1)}).to_bytes()
+
+
+def test_a_resume_reruns_an_ok_episode_whose_log_is_missing_or_unreadable(tmp_path: Path, capsys) -> None:
+    """A record stands for its log: one whose log was deleted or cut short runs again (its
+    new log replaces the damaged one), the others are skipped, and no record is lost."""
+    from scenarios.episode_log import log_is_whole
+
+    out = tmp_path / "out"
+    batch = BatchSpec(scenarios=("Office",), filters=("standard",), seeds=3, particles=PARTICLES)
+    logs = [out / r["log"] for r in run_batch(batch, out, jobs=1, progress=False, job=_ok_job)]
+    logs[0].unlink()
+    logs[1].write_bytes(logs[1].read_bytes()[:100])
+    capsys.readouterr()
+    assert len(run_batch(batch, out, jobs=1, progress=False, job=_ok_job)) == 3
+    err = capsys.readouterr().err
+    for seed in (0, 1):
+        assert (f"episode log {logs[seed]} is missing or unreadable: running Office / standard / seed {seed} "
+                "again\n") in err
+    assert err.endswith(f"resuming {out}: 1 of 3 episodes already recorded, 2 to run\n")
+    assert all(log_is_whole(p) for p in logs) and len(_rows(out)) == 5
+    run_batch(batch, out, jobs=1, progress=False, job=_job_that_must_not_run)
 
 
 def _interrupted(spec):

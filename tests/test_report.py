@@ -192,41 +192,51 @@ def test_plotted_episode_reads_and_checks_the_log(results: Path) -> None:
         plotted_episode(log, "X")
 
 
-def test_damaged_logs_are_named_in_one_line(results: Path) -> None:
+def test_a_damaged_log_is_warned_of_and_the_other_episodes_are_reported(results: Path, capsys) -> None:
+    """One unreadable log leaves its episode out of the plots (and of the scores it alone
+    could give), with a warning on stderr and a note naming it: the report is written."""
     path = find_episode_log(results, load_episodes(results)[0])
     good = path.read_bytes()
-    path.write_text("hello")  # not an archive: not a pickle either, whatever np.load guesses
-    with pytest.raises(ValueError, match=r"episode log .*box-standard-0.npz is not a readable .npz: not a zip archive"):
-        write_report(results)
     log = EpisodeLog.from_bytes(good)
-    for meta_json, message in (("{bad", "meta_json is not valid JSON"), ("[1, 2]", "meta_json must be a JSON object")):
-        arrays = {**log.arrays, "meta_json": np.asarray(meta_json)}
+    # Not an archive (not a pickle either, whatever np.load guesses), one cut short, bad meta, a bad array.
+    damaged = [(b"hello", " is not a readable .npz: not a zip archive"),
+               (good[:1000], " is not a readable .npz: File is not a zip file")]
+    for meta_json, message in (("{bad", ": meta_json is not valid JSON"),
+                               ("[1, 2]", ": meta_json must be a JSON object")):
         buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        path.write_bytes(buf.getvalue())
-        with pytest.raises(ValueError, match=f"episode log .*box-standard-0.npz: {re.escape(message)}"):
-            write_report(results)
-    log.arrays["dt_s"] = np.asarray("abc")
-    path.write_bytes(log.to_bytes())
-    with pytest.raises(ValueError, match=r"episode log .*box-standard-0.npz cannot be read \(ValueError: could not"):
-        write_report(results)
-    # A record without a score, whose log cannot be scored again: named, with the line.
-    log = EpisodeLog.from_bytes(good)
+        np.savez(buf, **{**log.arrays, "meta_json": np.asarray(meta_json)})
+        damaged.append((buf.getvalue(), message))
+    bad_dt = EpisodeLog.from_bytes(good)
+    bad_dt.arrays["dt_s"] = np.asarray("abc")
+    damaged.append((bad_dt.to_bytes(), " cannot be read (ValueError: could not"))
+    for data, message in damaged:
+        path.write_bytes(data)
+        text = write_report(results).read_text()
+        err = capsys.readouterr().err
+        warning = (rf"^warning: episode log \S*box-standard-0\.npz{re.escape(message)}.*\(\S*Box.toml / standard / "
+                   r"seed 0\): left out of the plots; running the batch again .* reruns that episode$")
+        assert re.search(warning, err, re.M), err
+        assert f"- Note: episode log {path}{message}" in text
+        assert len(list((results / "plots").glob("map_*.png"))) == 2  # seed 1 drew standard's map
+    # A record without a score, whose log cannot be scored again: that score is n/a, named with the line.
     log.arrays["true_pose"] = log.arrays["true_pose"][:3]
     path.write_bytes(log.to_bytes())
     rows = [json.loads(line) for line in (results / "episodes.jsonl").read_text().splitlines()]
     del rows[0]["position_rmse_m"]
     (results / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    with pytest.raises(ValueError, match=r"episodes.jsonl:1: ok episode lacks score field 'position_rmse_m', and its log"):
-        write_report(results)
+    assert load_episodes(results)[0]["position_rmse_m"] is None
+    assert "episodes.jsonl:1: ok episode lacks score field 'position_rmse_m', and its log" in capsys.readouterr().err
+    summary = next(s for s in summarise(load_episodes(results)) if s.filter == "standard")
+    assert summary.scores["position_rmse_m"].n == 2
 
 
-def test_missing_log_is_noted(results: Path) -> None:
+def test_missing_log_is_noted(results: Path, capsys) -> None:
     rows = [json.loads(line) for line in (results / "episodes.jsonl").read_text().splitlines()]
     rows[0]["log"] = "gone.npz"
     (results / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     text = write_report(results).read_text()
     assert f"no episode log for {rows[0]['scenario']} / standard / seed 0 (log field 'gone.npz')" in text
+    assert f"warning: no episode log for {rows[0]['scenario']} / standard / seed 0" in capsys.readouterr().err
     assert len(list((results / "plots").glob("map_*.png"))) == 2  # seed 1 drew the map
 
 
@@ -295,12 +305,6 @@ def test_rerun_supersedes_and_settings_split_groups(tmp_path: Path) -> None:
     groups = summarise(label_variants(rows))
     assert [(g.filter, g.seeds_ok, g.n_failed) for g in groups] == [
         ("f [particles=64]", (0,), 0), ("f [particles=8]", (0, 1), 0)]
-
-
-def test_broken_log_names_the_file(results: Path) -> None:
-    (results / "logs" / "box-standard-1.npz").write_bytes(b"not an npz")
-    with pytest.raises(ValueError, match="box-standard-1.npz"):
-        write_report(results)
 
 
 def test_report_of_a_real_batch(tmp_path: Path) -> None:
