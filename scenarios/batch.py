@@ -169,9 +169,19 @@ def _key(scenario: Any, filt: Any, seed_index: Any, particles: Any, source: Any,
     return json.dumps([scenario, filt, seed_index, particles, source, overrides, max_steps, root_seed])
 
 
+def canonical_scenario(name: Any) -> Any:
+    """A scenario as a results folder keys it: a ``.toml`` path spelled one way
+    (``os.path.normpath``: ``./toml/a.toml`` and ``toml//a.toml`` are ``toml/a.toml``);
+    a scenario name, or anything else, unchanged. The episodes still run the path as
+    given; a spelling that names another file (``..`` after a link) is another world,
+    which ``check_scenario_files`` refuses by its digest."""
+    return os.path.normpath(name) if isinstance(name, str) and name.endswith(".toml") else name
+
+
 def spec_key(spec: EpisodeSpec) -> str:
-    """Resume key of an episode (its overrides spelled canonically: ``canonical_overrides``)."""
-    return _key(spec.scenario, spec.filter, spec.seed_index, spec.particles, spec.source,
+    """Resume key of an episode (its overrides spelled canonically: ``canonical_overrides``;
+    a scenario file's path as ``canonical_scenario``)."""
+    return _key(canonical_scenario(spec.scenario), spec.filter, spec.seed_index, spec.particles, spec.source,
                 _canonical_overrides_text(spec.filter, spec.overrides_text), spec.max_steps, spec.seed)
 
 
@@ -191,11 +201,12 @@ def _canonical_source(text: str) -> str:
 
 
 def canonical_settings(record: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of ``record`` with its ``overrides`` and ``source`` spelled as the batch
-    keys them, so that one setting recorded under two spellings is one setting (for the
-    resume key and the report's groups)."""
+    """A copy of ``record`` with its ``overrides``, ``source`` and scenario file path
+    spelled as the batch keys them, so that one setting recorded under two spellings is
+    one setting (for the resume key and the report's groups)."""
     return dict(record, overrides=_canonical_overrides_text(record.get("filter"), record.get("overrides")),
-                source=canonical_source_text(record.get("source")))
+                source=canonical_source_text(record.get("source")),
+                scenario=canonical_scenario(record.get("scenario")))
 
 
 def record_key(record: dict[str, Any]) -> str:
@@ -364,29 +375,48 @@ def recorded_episodes(out_dir: str | Path) -> int:
     return len({record_key(r) for r in load_jsonl(Path(out_dir) / EPISODES_JSONL, check_record)})
 
 
-def scenario_file_digests(results_dir: Path) -> dict[str, str]:
-    """``{scenario file as given: digest}`` of the files whose episodes ran into
-    ``results_dir`` (its ``scenario_files.json``; empty when the folder has none).
+def stored_scenario_files(out_dir: str | Path) -> dict[str, str]:
+    """``DIR/scenario_files.json``: ``{scenario file (canonical_scenario): digest}``
+    (``{}`` when absent).
 
     Raises:
         ValueError: the file is not a readable JSON object, naming it.
     """
-    path = Path(results_dir) / SCENARIO_FILES_JSON
+    path = Path(out_dir) / SCENARIO_FILES_JSON
     try:
         known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
     if not isinstance(known, dict):
         raise ValueError(f"{path}: expected a JSON object")
-    return known
+    return {canonical_scenario(name): digest for name, digest in known.items()}
+
+
+def check_scenario_file_here(name: str, out_dir: str | Path) -> None:
+    """``ValueError`` when ``name`` is a relative ``.toml`` path that does not exist from
+    this working folder while ``out_dir`` keeps a digest of it: a batch keys a file by its
+    path as given, relative to the working folder it ran in, so that is where to name it
+    from. Anything else (found here, absolute, unknown to the folder) passes, for the
+    usual checks to judge."""
+    if not name.endswith(".toml") or os.path.isabs(name) or os.path.exists(name):
+        return
+    try:
+        known = stored_scenario_files(out_dir)
+    except ValueError:  # the folder's own problem, said where the batch reads it
+        return
+    if canonical_scenario(name) in known:
+        raise ValueError(f"scenario file {name} does not exist (from the working folder {os.getcwd()}); {out_dir} "
+                         "holds episodes of it by that path, relative to the working folder its batch ran in: "
+                         "run from that folder (or restore the file)")
 
 
 def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
     """Refuse to resume episodes of a scenario file that has changed since they ran, and
     to run a world the folder holds under another name.
 
-    A scenario given as a file is keyed by its path as given, so an edited file (or a
-    relative path run from another folder) would otherwise resume silently: the old
+    A scenario given as a file is keyed by its path as given (spelled one way:
+    ``canonical_scenario``), so an edited file (or a relative path run from another
+    folder) would otherwise resume silently: the old
     episodes kept, the new ones run on the new world, all under one name. Each file's
     ``scenario_file_digest`` is kept in ``DIR/scenario_files.json``; a file whose digest
     differs from the stored one while the folder holds its episodes is a ``ValueError``.
@@ -403,22 +433,22 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file, scenario_file_digest
 
     path = store.out_dir / SCENARIO_FILES_JSON
-    known = scenario_file_digests(store.out_dir)
-    recorded = {r.get("scenario") for r in store.records}
+    known = stored_scenario_files(store.out_dir)
+    recorded = {canonical_scenario(r.get("scenario")) for r in store.records}
     # The folder's worlds by digest: the same world given by another name would run again.
     recorded_by_digest = {d: n for n, d in sorted(known.items()) if n in recorded}
     for name in sorted(recorded & set(SCENARIO_NAMES)):
         recorded_by_digest.setdefault(scenario_file_digest(scenario_file(name)), name)
     changed = False
-    for name in sorted({s.scenario for s in specs}):
-        named = name in SCENARIO_NAMES
+    for given in sorted({s.scenario for s in specs}):
+        name, named = canonical_scenario(given), given in SCENARIO_NAMES
         try:
-            digest = scenario_file_digest(scenario_file(name) if named else name)
+            digest = scenario_file_digest(scenario_file(given) if named else given)
         except ScenarioError:  # its episodes fail, and are recorded as failed
             continue
         if not named and known.get(name) not in (None, digest) and name in recorded:
             raise ValueError(
-                f"scenario file {name} is not the one the episodes of it in {store.out_dir} ran (edited "
+                f"scenario file {given} is not the one the episodes of it in {store.out_dir} ran (edited "
                 "since, or a relative path that now names another file); resuming would mix the two: "
                 "restore it, or run into a new --out"
             )
@@ -426,7 +456,7 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
         if twin not in (None, name) and name not in known and name not in recorded:
             where = "" if twin in SCENARIO_NAMES or os.path.isabs(twin) else " (from the folder that batch ran in)"
             raise ValueError(
-                f"{'scenario' if named else 'scenario file'} {name} is the world of {twin}, whose episodes "
+                f"{'scenario' if named else 'scenario file'} {given} is the world of {twin}, whose episodes "
                 f"{store.out_dir} holds under that name; resuming would run them again as another scenario: "
                 f"give it as {twin}{where}, or run into a new --out"
             )

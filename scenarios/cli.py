@@ -254,14 +254,19 @@ def build_parser() -> argparse.ArgumentParser:
 # ------------------------------------------------------------------------ validation
 
 
-def validate_scenarios(names: Sequence[str]) -> None:
+def validate_scenarios(names: Sequence[str], results: Path | None = None) -> None:
     """Each scenario loads and its textures build (a gray range that cannot honour
     ``texture.min_contrast`` fails only there): a bad one is a usage error, naming its
-    file, before any episode."""
+    file, before any episode. ``results``: the batch's results folder, whose relative
+    scenario files not found from here are said to be named from the folder its batch
+    ran in (``batch.check_scenario_file_here``)."""
+    from scenarios.batch import check_scenario_file_here
     from scenarios.schema import scenario_file, scenario_for
 
     for name in names:
         try:
+            if results is not None:
+                check_scenario_file_here(name, results)
             source = scenario_file(name)
             _check_textures(scenario_for(name), None if source is None else str(source))
         except ValueError as exc:
@@ -417,7 +422,7 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
 
 
 def _check_run(args: argparse.Namespace) -> None:
-    validate_scenarios(args.scenarios)
+    validate_scenarios(args.scenarios, args.out)
     validate_source(args.measurements, args.scenarios)
     validate_filters(args.filters, args.particles, args.overrides)
     validate_template_widths(args.filters, args.particles, args.overrides, args.measurements)
@@ -446,8 +451,9 @@ def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
     """Parse a command line (``argv`` without the program name) and make every check of
     its arguments its command makes before any work starts: scenario and filter names,
     ``--set`` fields and values, the executor and the extras it needs. Results folders
-    are read (and a missing one refused) only when the command runs. What ``main`` runs;
-    nothing is written.
+    are read (and a missing one refused) only when the command runs, but for the scenario
+    digests of ``run``'s ``--out`` when a relative scenario file is not found here
+    (``validate_scenarios``). What ``main`` runs; nothing is written.
 
     Returns:
         The parsed arguments; ``command`` names the subcommand.

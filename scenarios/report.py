@@ -27,7 +27,7 @@ from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
-from scenarios.batch import canonical_settings, check_record, load_jsonl, scenario_file_digests
+from scenarios.batch import canonical_settings, check_record, load_jsonl, stored_scenario_files
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import (
@@ -203,7 +203,7 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     seen: dict[str, Path] = {}
     world_of: dict[str, tuple[str, Path]] = {}
     for folder in map(Path, results_dirs):
-        for scenario, digest in scenario_file_digests(folder).items():
+        for scenario, digest in stored_scenario_files(folder).items():
             first = world_of.setdefault(scenario, (digest, folder))
             if first[0] != digest:
                 raise ValueError(f"scenario file {scenario} is another world in {folder} than in {first[1]} "

@@ -773,8 +773,10 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
             and ``select`` that no record has, the values the folder holds), or several
             match (naming the settings that tell them apart and the options that pick them).
     """
+    from scenarios.batch import canonical_scenario
     from scenarios.report import EPISODES_FILE, load_episodes, varying_fields
 
+    scenario = canonical_scenario(scenario)  # as the folder's records are read
     select = dict(select or {})
     every = list(load_episodes(results_dir) if rows is None else rows)
     rows = [r for r in every
@@ -820,12 +822,14 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
+    from scenarios.batch import check_scenario_file_here
     from scenarios.report import display_name, file_stems, load_episodes
 
     if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
         raise ValueError(f"video file must be a file ending in .mp4, got {out}")
     rows = load_episodes(results_dir)  # once: it rescores records older than a score from their logs
     record = find_record(results_dir, scenario, filter_name, seed, select, rows)
+    check_scenario_file_here(record["scenario"], results_dir)
     variant = _variant_label(rows, record)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"

@@ -279,7 +279,7 @@ def _fake_job(spec):
     return failed_record(spec_meta(spec), "not run"), None
 
 
-def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_path: Path) -> None:
+def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_path: Path, monkeypatch) -> None:
     from scenarios.batch import SCENARIO_FILES_JSON
     from scenarios.runner import EpisodeSpec
 
@@ -300,12 +300,34 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
     assert len(_rows(out)) == 2  # nothing ran
     # A new folder takes the file as it is now.
     assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=_fake_job)) == 3
-    # The same file by another path (another working folder) is refused, naming the first.
-    moved = tmp_path / "sub" / ".." / "mine.toml"
-    (tmp_path / "sub").mkdir()
-    with pytest.raises(ValueError, match=r"scenario file \S*sub/\.\./mine\.toml is the world of \S*/mine\.toml, whose episodes"):
-        run_batch([EpisodeSpec(str(moved), seed_index=0)], tmp_path / "new", jobs=1, progress=False, job=_fake_job)
+    # The same file by another path (relative, from its folder) is refused, naming the first.
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=r"^scenario file mine\.toml is the world of /\S*/mine\.toml, whose episodes"):
+        run_batch([EpisodeSpec("mine.toml", seed_index=0)], tmp_path / "new", jobs=1, progress=False, job=_fake_job)
     assert len(_rows(tmp_path / "new")) == 3
+
+
+def test_trivially_different_spellings_of_a_scenario_path_are_one_key(tmp_path: Path, monkeypatch) -> None:
+    """``./toml/edit.toml`` and ``toml//edit.toml`` are the ``toml/edit.toml`` a folder holds
+    (``os.path.normpath``): resumed, not refused as the same world under another name."""
+    from scenarios.batch import canonical_scenario, spec_key
+    from scenarios.runner import EpisodeSpec
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "toml").mkdir()
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "toml" / "edit.toml").write_text('extends = "Office"\nname = "Edit"\n')
+    run_batch([EpisodeSpec("toml/edit.toml")], "out", jobs=1, progress=False, job=_fake_job)
+    for spelling in ("./toml/edit.toml", "toml//edit.toml", "toml/./edit.toml", "sub/../toml/edit.toml"):
+        assert spec_key(EpisodeSpec(spelling)) == spec_key(EpisodeSpec("toml/edit.toml"))
+        assert len(run_batch([EpisodeSpec(spelling)], "out", jobs=1, progress=False, job=_job_that_must_not_run)) == 1
+    # An absolute path is another name (another working folder would read another file): refused as such.
+    absolute = str(tmp_path / "sub/../toml/edit.toml")
+    assert canonical_scenario(absolute) == str(tmp_path / "toml/edit.toml")
+    with pytest.raises(ValueError, match=f"^scenario file {re.escape(absolute)} is the world of toml/edit.toml, whose"):
+        run_batch([EpisodeSpec(absolute)], "out", jobs=1, progress=False, job=_job_that_must_not_run)
+    assert len(_rows(tmp_path / "out")) == 1
+    assert canonical_scenario("Office") == "Office"
 
 
 def test_a_built_in_given_by_its_file_is_the_same_world_under_another_name_as_a_copy_is(tmp_path: Path) -> None:

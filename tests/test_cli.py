@@ -243,6 +243,40 @@ def test_the_run_summary_counts_this_batch_and_the_folder_in_right_plurals(tmp_p
     assert f"\n2 episodes in {out} (2 failed); rows in " in capsys.readouterr().out
 
 
+def test_a_relative_scenario_file_not_found_from_another_folder_says_where_its_batch_ran(
+        tmp_path, monkeypatch, capsys) -> None:
+    """A folder keys a relative scenario file by its path from the working folder its batch
+    ran in: named from another folder, run and video say so (and a spelling such as
+    ``./toml/edit.toml`` finds the episodes of ``toml/edit.toml``)."""
+    import os
+
+    from scenarios.report import load_episodes
+    from scenarios.video import find_record
+
+    ran, elsewhere, runs = tmp_path / "ran", tmp_path / "elsewhere", tmp_path / "runs"
+    (ran / "toml").mkdir(parents=True)
+    elsewhere.mkdir()
+    (ran / "toml" / "edit.toml").write_text('extends = "Corridor"\nname = "Edit"\n')
+    run = ["run", "--filters", "standard", "--seeds", "1", "--particles", "20", "--max-steps", "3", "--jobs", "1",
+           "--no-progress", "--out", str(runs), "--scenarios"]
+    monkeypatch.chdir(ran)
+    assert main([*run, "toml/edit.toml"]) == 0
+    assert find_record(runs, "./toml/edit.toml", "standard", 0, rows=load_episodes(runs))["scenario"] == "toml/edit.toml"
+    monkeypatch.chdir(elsewhere)
+    capsys.readouterr()
+    for argv, given in (([*run, "./toml/edit.toml"], "./toml/edit.toml"),
+                        (["video", str(runs), "--scenario", "toml/edit.toml", "--filter", "standard"], "toml/edit.toml")):
+        assert main(argv) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err
+        assert err.startswith(f"bearing-slam: error: scenario file {given} does not exist (from the working folder "
+                              f"{os.getcwd()}); {runs} holds episodes of it by that path, relative to the working "
+                              "folder its batch ran in: run from that folder (or restore the file)"), err
+    assert main([*run, "toml/other.toml"]) == EXIT_USAGE  # a file the folder does not know: just missing
+    err = capsys.readouterr().err
+    assert "toml/other.toml does not exist" in err and "holds episodes" not in err
+
+
 def test_list_names_every_scenario_variant_filter_and_source(capsys) -> None:
     from scenarios.runner import FILTER_VARIANTS
     from scenarios.schema import BUILTIN_NAMES
