@@ -662,10 +662,21 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+def _out_option(exc: BaseException, args: argparse.Namespace | None) -> str:
+    """``"argument --out: "`` when ``exc`` is the ``OSError`` of making the command's
+    ``--out`` (that path, or a folder above it, could not be made), so that it reads as
+    the other ``--out`` errors do; ``""`` otherwise (a file written inside it, say)."""
+    out = getattr(args, "out", None)
+    if not isinstance(exc, OSError) or not isinstance(exc.filename, (str, bytes)) or not isinstance(out, Path):
+        return ""
+    return "argument --out: " if Path(os.fsdecode(exc.filename)) in (out, *out.parents) else ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     argv = list(sys.argv[1:] if argv is None else argv)
+    args = None
     try:
         args = check_arguments(argv)
         return COMMANDS[args.command](args)
@@ -684,7 +695,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Bad input found after parsing (a malformed results folder, a missing extra, an
         # --out that is a file or not writable): the messages name the file or field, so
         # one line is enough.
-        print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"bearing-slam: error: {_out_option(exc, args)}{_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("bearing-slam: interrupted; run the same command again to resume", file=sys.stderr)

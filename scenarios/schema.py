@@ -763,7 +763,9 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
 def _read_toml(path: Path) -> dict[str, Any]:
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (some Windows editors write one) is not TOML, and
+        # the parser would refuse the first line for it.
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as err:
         raise ScenarioError(f"{source}: cannot read scenario file: {err.strerror or err}") from None
     except UnicodeDecodeError as err:  # TOML is UTF-8
@@ -794,12 +796,15 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     if not isinstance(base_ref, str) or not base_ref:
         raise ScenarioError(f"{path}: extends: expected a scenario name or a .toml path, got {base_ref!r}")
     base_path = _named_path(base_ref)
-    if base_path is None and base_ref.endswith(".toml"):
+    if base_path is None:
         base_path = (path.parent / base_ref).resolve()
+        if base_path.is_dir():
+            raise ScenarioError(f"{path}: extends: {base_ref!r} is a folder, not a scenario file")
+        if not base_ref.endswith(".toml"):
+            raise ScenarioError(f"{path}: extends: unknown built-in scenario {base_ref!r}; choose {names_hint()} "
+                                "or give a .toml path")
         if not base_path.is_file():
             raise ScenarioError(f"{path}: extends: {base_ref!r}: no scenario file {base_path}")
-    elif base_path is None:
-        raise ScenarioError(f"{path}: extends: unknown built-in scenario {base_ref!r}; choose {names_hint()} or give a .toml path")
     chain = (*chain, path.resolve())
     if base_path.resolve() in chain:
         raise ScenarioError(f"{path}: extends: {base_ref!r} extends this file again (a cycle)")
@@ -853,13 +858,19 @@ def scenario_for(name_or_path: str | Path) -> Scenario:
     ending in ``.toml``, or any existing file).
 
     Raises:
-        ScenarioError: an unknown name (saying which worlds a variant kind exists for,
-            when the kind is known), a missing file, or a malformed scenario.
+        ScenarioError: an empty name, an unknown name (saying which worlds a variant
+            kind exists for, when the kind is known), a missing file, a folder, or a
+            malformed scenario.
     """
     name = str(name_or_path)
+    if isinstance(name_or_path, str) and not name.strip():
+        # Path("") is the current folder.
+        raise ScenarioError(f"scenario must not be empty, got {name!r}: give a scenario name or a .toml file")
     if isinstance(name_or_path, str) and name in SCENARIO_NAMES:
         return builtin_scenario(name)
     path = Path(name_or_path)
+    if path.is_dir():
+        raise ScenarioError(f"{path} is a folder, not a scenario file: give a scenario name or a .toml file")
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ScenarioError(f"scenario file {path} does not exist")

@@ -63,8 +63,10 @@ BAD = [
     # An empty --out was the current folder: the batch ran and wrote its results there.
     (["run", "--scenarios", "Office", "--out", ""], "argument --out: expected a results folder, got ''"),
     (["compare", "--out", " "], "argument --out: expected a results folder, got ' '"),
-    (["run", "--scenarios", "Office", "--out", "{file}/sub"], "Not a directory: '{file}/sub'"),
-    (["video", "--scenario", "Office", "--out", "{file}/x.mp4"], "File exists: '{file}'"),
+    # An --out that cannot be made reads as the other --out errors.
+    (["run", "--scenarios", "Office", "--out", "{file}/sub"], "error: argument --out: [Errno 20] Not a directory: '{file}/sub'"),
+    (["video", "--scenario", "Office", "--out", "{file}/x.mp4"], "error: argument --out: [Errno 17] File exists: '{file}'"),
+    (["run", "--scenarios", "{dir}", "--out", "{out}"], "error: {dir} is a folder, not a scenario file"),
     (["ablate", "--out", "{out}", "--scenarios", "Nowhere"], "unknown scenario"),
     (["run", "--scenarios", "Office,Loop,Office", "--out", "{out}"], "argument --scenarios: 'Office' listed more than once"),
     (["run", "--scenarios", "Office", "--filters", "standard,fastslam2", "--set", "delay_depth_ratio=2", "--out", "{out}"],
@@ -103,6 +105,18 @@ def test_bad_arguments_give_one_line_and_exit_2(argv, needle, tmp_path, capsys) 
     assert needle.format(**fill) in err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists()  # nothing ran
+
+
+def test_only_the_error_of_making_out_itself_is_named_as_the_out_argument() -> None:
+    import argparse
+    from pathlib import Path
+
+    from scenarios.cli import _out_option
+
+    args = argparse.Namespace(out=Path("runs/x"))
+    assert _out_option(FileNotFoundError(2, "No such file or directory", "runs"), args) == "argument --out: "
+    assert _out_option(OSError(28, "No space left on device", "runs/x/episodes.jsonl"), args) == ""
+    assert _out_option(ValueError("runs/x"), args) == "" and _out_option(OSError(5, "I/O"), None) == ""
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -110,6 +111,13 @@ def test_custom_scenario_errors_are_clear(tmp_path: Path) -> None:
         BearingSlamEnv(42)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="render_mode must be None or one of"):
         BearingSlamEnv("Office", render_mode="human")
+
+
+def test_a_custom_scenario_that_is_a_folder_or_empty_is_named_as_such(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=rf"^{re.escape(str(tmp_path))} is a folder, not a scenario file"):
+        gym.make("BearingSlam/Custom-v0", scenario=str(tmp_path))
+    with pytest.raises(ScenarioError, match="^scenario must not be empty"):
+        gym.make("BearingSlam/Custom-v0", scenario="")
 
 
 def test_public_attributes() -> None:

@@ -465,6 +465,33 @@ def test_non_utf8_file_names_the_file(tmp_path: Path) -> None:
         load_scenario(path)
 
 
+def test_a_byte_order_mark_at_the_start_of_a_file_is_read_past(tmp_path: Path) -> None:
+    # What some Windows editors write: was "invalid TOML: Invalid statement (at line 1, column 1)".
+    plain = BUILTIN_DIR / "Office.toml"
+    marked = tmp_path / "Bom.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_scenario(marked) == load_scenario(plain)
+    assert scenario_file_digest(marked) == scenario_file_digest(plain)
+
+
+def test_a_folder_or_an_empty_name_given_as_a_scenario_is_named_as_such(tmp_path: Path) -> None:
+    """A folder was 'does not exist' (it does) or 'unknown built-in scenario'; an empty
+    name was the current folder, 'scenario file . does not exist'."""
+    (tmp_path / "worlds.toml").mkdir()
+    for folder in (str(tmp_path), tmp_path, str(tmp_path / "worlds.toml")):
+        with pytest.raises(ScenarioError, match=rf"^{re.escape(str(folder))} is a folder, not a scenario file"):
+            scenario_for(folder)
+    for ref in (str(tmp_path), "..", "worlds.toml"):
+        variant = tmp_path / "Variant.toml"
+        variant.write_text(f'extends = "{ref}"\n')
+        with pytest.raises(ScenarioError, match=rf"^\S*Variant\.toml: extends: {re.escape(repr(ref))} is a folder, "
+                                                r"not a scenario file$"):
+            load_scenario(variant)
+    for empty in ("", "  "):
+        with pytest.raises(ScenarioError, match=rf"^scenario must not be empty, got {empty!r}"):
+            scenario_for(empty)
+
+
 def test_missing_file_names_the_file(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match=r"Nowhere\.toml: cannot read scenario file"):
         load_scenario(tmp_path / "Nowhere.toml")
