@@ -361,3 +361,12 @@ def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_th
     assert json.loads((tmp_path / "d.json").read_text())["groups"][0]["deleted_when_associated"] == 1
     assert "just associated" in out
     assert "holds no episodes.jsonl" in _refused("map_deletions.py", str(tmp_path / "logs"))
+
+
+def test_readme_phase_table_has_the_rows_filter_speed_prints() -> None:
+    """README's ``--phases`` table names its rows as the script prints them, in its order
+    (it had merged two, left one out and reordered them)."""
+    labels = [label for label, _, _ in _benchmark_module("filter_speed").PHASES] + ["other", "total"]
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    table = readme[readme.index("| phase | 500, 20 |"):].split("\n\n")[0].splitlines()[2:]
+    assert [row.split("|")[1].split(" (")[0].strip() for row in table] == labels
