@@ -424,8 +424,9 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     Scenarios given by name are versioned with the code, like the filters: their digests
     are not stored, but read off their files as the code has them now.
 
-    A scenario whose world (digest) is that of another scenario the folder holds episodes
-    of, under a name this one is not, is a ``ValueError`` too: a file given by another
+    Two scenarios of the batch with one world are a ``ValueError``; so is a scenario
+    whose world (digest) is that of another scenario the folder holds episodes of, under
+    a name this one is not: a file given by another
     path, a copy of it, or a built-in given by name and by its file (``Office`` and
     ``scenarios/builtin/Office.toml``) would run the same episodes again as a second
     scenario, which the report would then pair as two.
@@ -440,12 +441,18 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
     for name in sorted(recorded & set(SCENARIO_NAMES)):
         recorded_by_digest.setdefault(scenario_file_digest(scenario_file(name)), name)
     changed = False
+    batch_by_digest: dict[str, str] = {}
     for given in sorted({s.scenario for s in specs}):
         name, named = canonical_scenario(given), given in SCENARIO_NAMES
         try:
             digest = scenario_file_digest(scenario_file(given) if named else given)
         except ScenarioError:  # its episodes fail, and are recorded as failed
             continue
+        first = batch_by_digest.setdefault(digest, given)
+        if canonical_scenario(first) != name:
+            # The batch would run each episode twice, and the report pair them as two worlds.
+            raise ValueError(f"scenarios {first} and {given} are one world (a file and a copy of it, or a built-in "
+                             "and its file): give it once")
         if not named and known.get(name) not in (None, digest) and name in recorded:
             raise ValueError(
                 f"scenario file {given} is not the one the episodes of it in {store.out_dir} ran (edited "

@@ -354,6 +354,26 @@ def test_a_built_in_given_by_its_file_is_the_same_world_under_another_name_as_a_
                          job=_fake_job)) == 2
 
 
+def test_one_world_under_two_names_in_one_batch_is_refused_before_any_episode(tmp_path: Path) -> None:
+    """``--scenarios Office,scenarios/builtin/Office.toml`` (or a file and its copy) would
+    run every episode twice, as two scenarios the report then pairs as two worlds."""
+    from scenarios.runner import EpisodeSpec
+    from scenarios.schema import BUILTIN_DIR
+
+    copy = tmp_path / "mine.toml"
+    copy.write_bytes((BUILTIN_DIR / "Corridor.toml").read_bytes())
+    for pair in ([EpisodeSpec("Office"), EpisodeSpec(str(BUILTIN_DIR / "Office.toml"))],
+                 [EpisodeSpec(str(BUILTIN_DIR / "Corridor.toml")), EpisodeSpec(str(copy))]):
+        out = tmp_path / f"out{len(list(tmp_path.iterdir()))}"
+        with pytest.raises(ValueError, match=r"^scenarios \S+ and \S+ are one world \(a file and a copy of it, or a "
+                                             r"built-in and its file\): give it once$"):
+            run_batch(pair, out, jobs=1, progress=False, job=_job_that_must_not_run)
+        assert not (out / "episodes.jsonl").exists()
+    # The same name twice is one scenario, and two worlds are two.
+    assert len(run_batch([EpisodeSpec("Office"), EpisodeSpec("Office"), EpisodeSpec(str(copy))], tmp_path / "ok",
+                         jobs=1, progress=False, job=_fake_job)) == 2
+
+
 def _job_dying_on_seed_1(spec):
     if spec.seed_index == 1:
         time.sleep(1.0)  # let seed 0 finish first
