@@ -443,6 +443,11 @@ def _check_ablate(args: argparse.Namespace) -> None:
     validate_source(args.measurements, [*args.scenarios, *args.poor_images_scenarios])
     validate_particle_counts(ABLATION_FILTERS + POOR_IMAGES_FILTERS, "--particles", [args.particles])
     validate_particle_counts(LOW_N_FILTERS, "--low-particles", [args.low_particles])
+    if args.low_particles >= args.particles:
+        # Claim 7 is about fewer particles than the main batch's: otherwise its test would
+        # be judged on a batch that is not low-N.
+        raise UsageError(f"--low-particles {args.low_particles} must be below --particles {args.particles} "
+                         "(claim 7's batch is the low-N one)")
     validate_template_widths(ABLATION_FILTERS + POOR_IMAGES_FILTERS, args.particles, (), args.measurements)
     _check_executor(args)
 

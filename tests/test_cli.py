@@ -134,6 +134,11 @@ def test_ablate_and_compare_refuse_a_particle_count_their_filters_refuse(argv, n
         check_arguments(argv)
     assert needle in str(info.value)
     assert check_arguments(["ablate", "--out", "x", "--low-particles", "10"]).low_particles == 10
+    for low, n in (("200", "200"), ("300", "200"), ("50", "50")):
+        with pytest.raises(UsageError, match=rf"^--low-particles {low} must be below --particles {n} "
+                                             r"\(claim 7's batch is the low-N one\)$"):
+            check_arguments(["ablate", "--out", "x", "--low-particles", low, "--particles", n])
+    assert check_arguments(["ablate", "--out", "x", "--low-particles", "199"]).particles == 200
 
 
 @pytest.mark.parametrize("filters, field, hinted", [
