@@ -410,6 +410,26 @@ def check_scenario_file_here(name: str, out_dir: str | Path) -> None:
                          "run from that folder (or restore the file)")
 
 
+def check_scenario_file_unchanged(name: str, out_dir: str | Path) -> None:
+    """``ValueError`` when ``out_dir`` keeps a digest of the scenario file ``name`` that
+    the file no longer has (edited since its episodes ran): a replay of them would run
+    another world. A built-in name, a file the folder keeps no digest of, or one that
+    cannot be read (its replay names the problem) passes."""
+    from scenarios.schema import SCENARIO_NAMES, ScenarioError, scenario_file_digest
+
+    if name in SCENARIO_NAMES:
+        return
+    stored = stored_scenario_files(out_dir).get(canonical_scenario(name))
+    try:
+        changed = stored is not None and scenario_file_digest(name) != stored
+    except ScenarioError:
+        return
+    if changed:
+        raise ValueError(f"scenario file {name} changed since its episodes in {out_dir} ran (its digest is not the "
+                         f"one {Path(out_dir) / SCENARIO_FILES_JSON} keeps): a replay would run another world; "
+                         "restore the file")
+
+
 def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
     """Refuse to resume episodes of a scenario file that has changed since they ran, and
     to run a world the folder holds under another name.

@@ -818,11 +818,12 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     checks, so a file already there is kept if it does not.
 
     Raises:
-        ValueError: the episode is not in the folder, or ``out`` is not a ``.mp4`` file.
+        ValueError: the episode is not in the folder, its scenario file is not found from
+            here or was edited since the run, or ``out`` is not a ``.mp4`` file.
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
-    from scenarios.batch import check_scenario_file_here
+    from scenarios.batch import check_scenario_file_here, check_scenario_file_unchanged
     from scenarios.report import display_name, file_stems, load_episodes
 
     if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
@@ -830,6 +831,7 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     rows = load_episodes(results_dir)  # once: it rescores records older than a score from their logs
     record = find_record(results_dir, scenario, filter_name, seed, select, rows)
     check_scenario_file_here(record["scenario"], results_dir)
+    check_scenario_file_unchanged(record["scenario"], results_dir)
     variant = _variant_label(rows, record)
     if out is None:
         stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 import cv2
@@ -415,3 +416,21 @@ def test_a_caption_word_wider_than_the_frame_is_drawn_smaller() -> None:
     header = frame[:video.header_height_px(320, caption=caption)]
     assert np.all(header[:, -6:] == 255)
     assert np.any(header[:video.HEADER_PX, 8:20] < 128) and np.any(header[:video.HEADER_PX, 290:312] < 128)
+
+
+def test_a_scenario_file_edited_since_the_run_is_refused_before_the_replay(tmp_path: Path) -> None:
+    """The folder keeps the digest of each scenario file its episodes ran; an edited file
+    is refused at once, naming it, rather than replayed in full to differ in its scores."""
+    from scenarios.batch import run_batch
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text('extends = "Corridor"\nname = "Mine"\n')
+    out = tmp_path / "results"
+    run_batch([EpisodeSpec(str(mine), filter="modified", particles=30, max_steps=6)], out, jobs=1, progress=False)
+    mine.write_text('extends = "Corridor"\nname = "Mine, renamed"\n')  # the same world: filmed
+    assert video.video_from_results(out, str(mine), "modified", 0, stride=6, width_px=480).frames >= 1
+    mine.write_text('extends = "Corridor"\nname = "Mine"\n[noise]\npixel_std = 16.0\n')
+    with pytest.raises(ValueError, match=rf"^scenario file {re.escape(str(mine))} changed since its episodes in "
+                                         r"\S+ ran .*: a replay would run another world; restore the file$"):
+        video.video_from_results(out, str(mine), "modified", 0, out=tmp_path / "edited.mp4")
+    assert not (tmp_path / "edited.mp4").exists()
