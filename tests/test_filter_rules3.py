@@ -11,23 +11,10 @@ import pytest
 from envs.camera import CameraModel
 from filter.fastslam2 import FastSlam2, FastSlam2Config
 from filter.initialisation import RangeGuess, landmark_particles
-from filter.measurements import Detections
 from filter.resampling import effective_sample_size, normalise_log_weights
+from tests.test_fastslam2 import detections
 
-SIGMA_RAD = 0.005
 DT_S = 0.1
-
-
-def _detections(bearing: np.ndarray) -> Detections:
-    k = bearing.size
-    return Detections(
-        bearing_rad=bearing,
-        sigma_rad=np.full(k, SIGMA_RAD),
-        column_px=np.full(k, np.nan),
-        contrast=np.zeros(k),
-        polarity=np.ones(k, dtype=np.int8),
-        templates=np.zeros((k, 2, 3), dtype=np.float32),
-    )
 
 
 def _slam_with_known_landmark(n: int, seed: int, theta: float, rho: float, **overrides) -> tuple[FastSlam2, int]:
@@ -36,7 +23,7 @@ def _slam_with_known_landmark(n: int, seed: int, theta: float, rho: float, **ove
     settings = dict(n_particles=n, map_management="none", appearance_gate=False, resample_threshold=0.0,
                     speed_noise_mps=0.1, turn_noise_radps=0.2)  # fmt: skip
     slam = FastSlam2(FastSlam2Config(**{**settings, **overrides}), CameraModel(), np.random.default_rng(seed))
-    slam.update(_detections(np.array([theta])))
+    slam.update(detections(np.array([theta])))
     slot = int(np.flatnonzero(slam.active)[0])
     slam.anchor[:, slot] = 0.0
     slam.lm_mean[:, slot] = [theta, rho]
@@ -58,7 +45,7 @@ def test_a_landmark_beyond_infinity_still_localises_the_pose(rho: float) -> None
         slam.predict(np.array([0.5, 0.0]), DT_S)
         prior_sd = float(np.sqrt(slam._prior_cov[0, 2, 2]))
         assert prior_sd == pytest.approx(0.02, rel=0.01)
-        res = slam.update(_detections(np.array([0.3])))
+        res = slam.update(detections(np.array([0.3])))
         assert res.associations[0] == slam.ids[slot]
         assert slam.pose[:, 2].std() < 0.4 * prior_sd, seed
 
@@ -73,7 +60,7 @@ def test_fastslam2_resamples_on_the_weights_of_the_update_itself() -> None:
         slam, _ = _slam_with_known_landmark(200, seed, 0.3, 0.25, resample_threshold=0.5)
         slam.pose[:, 2] = np.random.default_rng(100 + seed).normal(0.0, 0.2, 200)
         slam.predict(np.array([0.5, 0.0]), DT_S)
-        res = slam.update(_detections(np.array([0.3])))
+        res = slam.update(detections(np.array([0.3])))
         assert res.associations[0] >= 0
         ess = slam.diagnostics()["ess_ratio"][-1]
         assert ess < 0.3 and res.ancestors is not None, (seed, ess)
