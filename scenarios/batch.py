@@ -809,15 +809,16 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
 
     from tqdm import tqdm
 
-    recorded = len(specs) - len(todo)
+    # Counted by episode: a spec given twice (``x.toml`` and ``./x.toml``) is one.
+    recorded = len(wanted) - len(todo)
     for r in lost.values():
         print(f"episode log {out_dir / r['log']} is missing or unreadable: running {r['scenario']} / "
               f"{r['filter']} / seed {r['seed']} again", file=sys.stderr)
     if recorded or lost:
         # Said on stderr, as the bar: a resume that reran nothing looks like a very fast run.
-        print(f"resuming {out_dir}: {recorded} of {len(specs)} episodes already recorded, {len(todo)} to run",
+        print(f"resuming {out_dir}: {recorded} of {len(wanted)} episodes already recorded, {len(todo)} to run",
               file=sys.stderr)
-    bar = tqdm(total=len(specs), initial=recorded, unit="episode", disable=not progress,
+    bar = tqdm(total=len(wanted), initial=recorded, unit="episode", disable=not progress,
                desc="episodes", dynamic_ncols=True)
     own_client = None
     try:

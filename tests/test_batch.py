@@ -725,3 +725,17 @@ def test_a_resume_refuses_a_damaged_record_before_running_anything(tmp_path: Pat
     with pytest.raises(ValueError, match=re.escape(message)):
         run_batch(dataclasses.replace(spec, seeds=2), out, jobs=1, progress=False)
     assert (out / "episodes.jsonl").read_text() == good + line + "\n"  # nothing ran, nothing written
+
+
+def test_one_episode_given_under_two_spellings_is_counted_once(tmp_path: Path, monkeypatch, capsys) -> None:
+    """``x.toml`` and ``./x.toml`` are one episode: a fresh folder is not "resuming" with
+    one of two recorded, and a resume counts one of one."""
+    from scenarios.runner import EpisodeSpec
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x.toml").write_text('extends = "Office"\nname = "X"\n')
+    specs = [EpisodeSpec("x.toml"), EpisodeSpec("./x.toml")]
+    assert len(run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=_fake_job)) == 1
+    assert "resuming" not in capsys.readouterr().err
+    run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=_job_that_must_not_run)
+    assert "fresh: 1 of 1 episodes already recorded, 0 to run" in capsys.readouterr().err
