@@ -21,16 +21,13 @@ from scenarios.batch import (EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStor
 from scenarios.episode_log import EpisodeLog
 from scenarios.report import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
+from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
 
 # Short episodes and few particles keep each episode to a few seconds.
 STEPS = 25
 PARTICLES = 20
 TWO = BatchSpec(scenarios=("Office",), filters=("standard", "modified"), seeds=1, particles=PARTICLES,
                 max_steps=STEPS, root_seed=7)
-
-
-def _rows(out: Path) -> list[dict]:
-    return [json.loads(line) for line in (out / EPISODES_JSONL).read_text().splitlines() if line.strip()]
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +38,7 @@ def two_episode_dir(tmp_path_factory) -> Path:
 
 
 def test_two_episode_batch_scores_match_a_recomputation_from_the_logs(two_episode_dir: Path) -> None:
-    rows = _rows(two_episode_dir)
+    rows = records_in(two_episode_dir)
     assert sorted(r["filter"] for r in rows) == ["modified", "standard"]
     for row in rows:
         assert row["status"] == "ok", row["error"]
@@ -62,7 +59,7 @@ def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_ep
                                                                          capsys) -> None:
     # Records written before a score existed lack it; the report recomputes it.
     shutil.copytree(two_episode_dir, tmp_path / "old")
-    rows = _rows(two_episode_dir)
+    rows = records_in(two_episode_dir)
     newer = ("association_accuracy", "revisit_recognition", "revisit_misassociation")
     old = [{k: v for k, v in r.items() if k not in newer} for r in rows]
     (tmp_path / "old" / EPISODES_JSONL).write_text("".join(json.dumps(r) + "\n" for r in old))
@@ -89,10 +86,10 @@ def test_the_same_root_seed_gives_identical_scores_apart_from_cost(two_episode_d
     def strip(rows: list[dict]) -> list[dict]:
         return sorted(({k: v for k, v in r.items() if k not in COST_FIELDS} for r in rows), key=record_key)
 
-    assert strip(_rows(tmp_path)) == strip(_rows(two_episode_dir))
+    assert strip(records_in(tmp_path)) == strip(records_in(two_episode_dir))
     other = BatchSpec(**{**TWO.__dict__, "root_seed": 8})
     run_batch(other, tmp_path / "other", jobs=1, progress=False)
-    assert strip(_rows(tmp_path / "other")) != strip(_rows(two_episode_dir))
+    assert strip(records_in(tmp_path / "other")) != strip(records_in(two_episode_dir))
 
 
 def test_a_failing_episode_is_recorded_and_the_others_finish(tmp_path: Path) -> None:
@@ -107,9 +104,9 @@ def test_a_failing_episode_is_recorded_and_the_others_finish(tmp_path: Path) -> 
     assert failed["status"] == "failed" and "broken.toml" in failed["error"]
     assert failed["position_rmse_m"] is None
     # A rerun skips both: the failure is recorded, not retried by default.
-    n = len(_rows(tmp_path / "out"))
+    n = len(records_in(tmp_path / "out"))
     run_batch(batch, tmp_path / "out", jobs=1, progress=False)
-    assert len(_rows(tmp_path / "out")) == n
+    assert len(records_in(tmp_path / "out")) == n
 
 
 def test_resume_after_kill_9_neither_repeats_nor_loses_an_episode(tmp_path: Path) -> None:
@@ -121,21 +118,21 @@ def test_resume_after_kill_9_neither_repeats_nor_loses_an_episode(tmp_path: Path
     deadline = time.monotonic() + 180
     try:
         while time.monotonic() < deadline:
-            if (out / EPISODES_JSONL).exists() and _rows(out):
+            if (out / EPISODES_JSONL).exists() and records_in(out):
                 break
             assert proc.poll() is None, "the batch ended before it could be interrupted"
             time.sleep(0.05)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    first = _rows(out)
+    first = records_in(out)
     assert 1 <= len(first) < 3
     # A torn write, as kill -9 during an append would leave it.
     with open(out / EPISODES_JSONL, "a") as fh:
         fh.write('{"scenario": "Office", "filt')
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    rows = _rows(out)
+    rows = records_in(out)
     assert len(rows) == 3 and rows[: len(first)] == first
     assert len({record_key(r) for r in rows}) == 3
     assert sorted(r["seed"] for r in rows) == [0, 1, 2]
@@ -152,7 +149,7 @@ def test_a_dask_local_cluster_runs_the_same_episode(tmp_path: Path, two_episode_
         with Client(cluster) as client:
             records = run_batch(one, tmp_path, executor="dask", client=client, progress=False)
     assert len(records) == 1 and records[0]["status"] == "ok"
-    local = next(r for r in _rows(two_episode_dir) if r["filter"] == "modified")
+    local = next(r for r in records_in(two_episode_dir) if r["filter"] == "modified")
     assert {k: v for k, v in records[0].items() if k not in COST_FIELDS} == {
         k: v for k, v in local.items() if k not in COST_FIELDS}
 
@@ -272,13 +269,6 @@ def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig:
         proc.wait()
 
 
-def _fake_job(spec):
-    from scenarios.batch import spec_meta
-    from scenarios.scoring import failed_record
-
-    return failed_record(spec_meta(spec), "not run"), None
-
-
 def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_path: Path, monkeypatch) -> None:
     from scenarios.batch import SCENARIO_FILES_JSON
     from scenarios.runner import EpisodeSpec
@@ -287,24 +277,24 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
     mine.write_text('extends = "Office"\nname = "Mine"\n')
     specs = [EpisodeSpec(str(mine), seed_index=i) for i in range(2)]
     out = tmp_path / "out"
-    run_batch(specs[:1], out, jobs=1, progress=False, job=_fake_job)
+    run_batch(specs[:1], out, jobs=1, progress=False, job=fake_job)
     assert (out / SCENARIO_FILES_JSON).is_file()
     # Unchanged but for its name and description: the resume goes on.
     mine.write_text('extends = "Office"\nname = "Mine, renamed"\ndescription = "same world"\n')
-    assert len(run_batch(specs, out, jobs=1, progress=False, job=_fake_job)) == 2
+    assert len(run_batch(specs, out, jobs=1, progress=False, job=fake_job)) == 2
     # A changed world: the resume would mix its two versions under one name.
     mine.write_text('extends = "Office"\nname = "Mine"\n[noise]\npixel_std = 16.0\n')
     specs.append(EpisodeSpec(str(mine), seed_index=2))
     with pytest.raises(ValueError, match=r"scenario file .*mine.toml is not the one the episodes of it"):
-        run_batch(specs, out, jobs=1, progress=False, job=_fake_job)
-    assert len(_rows(out)) == 2  # nothing ran
+        run_batch(specs, out, jobs=1, progress=False, job=fake_job)
+    assert len(records_in(out)) == 2  # nothing ran
     # A new folder takes the file as it is now.
-    assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=_fake_job)) == 3
+    assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=fake_job)) == 3
     # The same file by another path (relative, from its folder) is refused, naming the first.
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ValueError, match=r"^scenario file mine\.toml is the world of /\S*/mine\.toml, whose episodes"):
-        run_batch([EpisodeSpec("mine.toml", seed_index=0)], tmp_path / "new", jobs=1, progress=False, job=_fake_job)
-    assert len(_rows(tmp_path / "new")) == 3
+        run_batch([EpisodeSpec("mine.toml", seed_index=0)], tmp_path / "new", jobs=1, progress=False, job=fake_job)
+    assert len(records_in(tmp_path / "new")) == 3
 
 
 def test_trivially_different_spellings_of_a_scenario_path_are_one_key(tmp_path: Path, monkeypatch) -> None:
@@ -317,16 +307,16 @@ def test_trivially_different_spellings_of_a_scenario_path_are_one_key(tmp_path: 
     (tmp_path / "toml").mkdir()
     (tmp_path / "sub").mkdir()
     (tmp_path / "toml" / "edit.toml").write_text('extends = "Office"\nname = "Edit"\n')
-    run_batch([EpisodeSpec("toml/edit.toml")], "out", jobs=1, progress=False, job=_fake_job)
+    run_batch([EpisodeSpec("toml/edit.toml")], "out", jobs=1, progress=False, job=fake_job)
     for spelling in ("./toml/edit.toml", "toml//edit.toml", "toml/./edit.toml", "sub/../toml/edit.toml"):
         assert spec_key(EpisodeSpec(spelling)) == spec_key(EpisodeSpec("toml/edit.toml"))
-        assert len(run_batch([EpisodeSpec(spelling)], "out", jobs=1, progress=False, job=_job_that_must_not_run)) == 1
+        assert len(run_batch([EpisodeSpec(spelling)], "out", jobs=1, progress=False, job=job_that_must_not_run)) == 1
     # An absolute path is another name (another working folder would read another file): refused as such.
     absolute = str(tmp_path / "sub/../toml/edit.toml")
     assert canonical_scenario(absolute) == str(tmp_path / "toml/edit.toml")
     with pytest.raises(ValueError, match=f"^scenario file {re.escape(absolute)} is the world of toml/edit.toml, whose"):
-        run_batch([EpisodeSpec(absolute)], "out", jobs=1, progress=False, job=_job_that_must_not_run)
-    assert len(_rows(tmp_path / "out")) == 1
+        run_batch([EpisodeSpec(absolute)], "out", jobs=1, progress=False, job=job_that_must_not_run)
+    assert len(records_in(tmp_path / "out")) == 1
     assert canonical_scenario("Office") == "Office"
 
 
@@ -339,19 +329,19 @@ def test_a_built_in_given_by_its_file_is_the_same_world_under_another_name_as_a_
     copy = tmp_path / "OfficeCopy.toml"
     copy.write_bytes((BUILTIN_DIR / "Office.toml").read_bytes())
     by_name = tmp_path / "by_name"
-    run_batch([EpisodeSpec("Office")], by_name, jobs=1, progress=False, job=_fake_job)
+    run_batch([EpisodeSpec("Office")], by_name, jobs=1, progress=False, job=fake_job)
     for other in (BUILTIN_DIR / "Office.toml", copy):
         with pytest.raises(ValueError, match=rf"^scenario file {re.escape(str(other))} is the world of Office, whose "
                                              r"episodes \S+ holds under that name; .*: give it as Office, or run"):
-            run_batch([EpisodeSpec(str(other))], by_name, jobs=1, progress=False, job=_job_that_must_not_run)
+            run_batch([EpisodeSpec(str(other))], by_name, jobs=1, progress=False, job=job_that_must_not_run)
     by_file = tmp_path / "by_file"
-    run_batch([EpisodeSpec(str(BUILTIN_DIR / "Office.toml"))], by_file, jobs=1, progress=False, job=_fake_job)
+    run_batch([EpisodeSpec(str(BUILTIN_DIR / "Office.toml"))], by_file, jobs=1, progress=False, job=fake_job)
     with pytest.raises(ValueError, match=r"^scenario Office is the world of \S+/builtin/Office\.toml, whose episodes"):
-        run_batch([EpisodeSpec("Office")], by_file, jobs=1, progress=False, job=_job_that_must_not_run)
-    assert len(_rows(by_name)) == len(_rows(by_file)) == 1
+        run_batch([EpisodeSpec("Office")], by_file, jobs=1, progress=False, job=job_that_must_not_run)
+    assert len(records_in(by_name)) == len(records_in(by_file)) == 1
     # Each name resumes itself, and another world is run.
     assert len(run_batch([EpisodeSpec("Office"), EpisodeSpec("Corridor")], by_name, jobs=1, progress=False,
-                         job=_fake_job)) == 2
+                         job=fake_job)) == 2
 
 
 def test_one_world_under_two_names_in_one_batch_is_refused_before_any_episode(tmp_path: Path) -> None:
@@ -367,18 +357,18 @@ def test_one_world_under_two_names_in_one_batch_is_refused_before_any_episode(tm
         out = tmp_path / f"out{len(list(tmp_path.iterdir()))}"
         with pytest.raises(ValueError, match=r"^scenarios \S+ and \S+ are one world \(a file and a copy of it, or a "
                                              r"built-in and its file\): give it once$"):
-            run_batch(pair, out, jobs=1, progress=False, job=_job_that_must_not_run)
+            run_batch(pair, out, jobs=1, progress=False, job=job_that_must_not_run)
         assert not (out / "episodes.jsonl").exists()
     # The same name twice is one scenario, and two worlds are two.
     assert len(run_batch([EpisodeSpec("Office"), EpisodeSpec("Office"), EpisodeSpec(str(copy))], tmp_path / "ok",
-                         jobs=1, progress=False, job=_fake_job)) == 2
+                         jobs=1, progress=False, job=fake_job)) == 2
 
 
 def _job_dying_on_seed_1(spec):
     if spec.seed_index == 1:
         time.sleep(1.0)  # let seed 0 finish first
         os._exit(1)  # as the OS's out-of-memory killer would end a worker
-    return _fake_job(spec)
+    return fake_job(spec)
 
 
 def test_a_dask_episode_that_kills_its_workers_is_recorded_failed_and_the_others_run(tmp_path: Path) -> None:
@@ -397,9 +387,9 @@ def test_a_dask_episode_that_kills_its_workers_is_recorded_failed_and_the_others
                 records = run_batch(specs, tmp_path, executor="dask", client=client, progress=False,
                                     job=_job_dying_on_seed_1)
     errors = {r["seed"]: r["error"] for r in records}
-    assert errors[0] == errors[2] == "not run"  # _fake_job's record: they ran
+    assert errors[0] == errors[2] == "not run"  # fake_job's record: they ran
     assert errors[1].startswith("KilledWorker: ")
-    assert sorted(r["seed"] for r in _rows(tmp_path)) == [0, 1, 2]
+    assert sorted(r["seed"] for r in records_in(tmp_path)) == [0, 1, 2]
 
 
 def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finished(tmp_path: Path) -> None:
@@ -408,7 +398,7 @@ def test_a_dead_worker_stops_the_batch_with_a_resume_hint_and_keeps_what_finishe
     specs = [EpisodeSpec("Office", seed_index=i) for i in range(2)]
     with pytest.raises(RuntimeError, match=r"a worker process died .*run the same command again to resume"):
         run_batch(specs, tmp_path, jobs=2, progress=False, job=_job_dying_on_seed_1)
-    assert [r["seed"] for r in _rows(tmp_path)] == [0]
+    assert [r["seed"] for r in records_in(tmp_path)] == [0]
 
 
 def test_an_episode_runs_with_one_blas_thread_and_the_limit_is_lifted_after(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -575,10 +565,6 @@ def test_a_source_recorded_under_another_spelling_has_the_key_of_its_canonical_n
     assert record_key(record | {"source": "no such source"}) != want  # kept as recorded
 
 
-def _job_that_must_not_run(spec):
-    raise AssertionError(f"ran {spec} again")
-
-
 def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_one(tmp_path: Path) -> None:
     from scenarios.batch import spec_meta
     from scenarios.runner import EpisodeSpec
@@ -587,11 +573,11 @@ def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_on
     out = tmp_path / "out"
     batch = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES,
                       overrides=(("crossover_prob", "0.10"),))
-    records = run_batch(batch, out, jobs=1, progress=False, job=_fake_job)
+    records = run_batch(batch, out, jobs=1, progress=False, job=fake_job)
     assert [r["overrides"] for r in records] == ["crossover_prob=0.1"]  # run and recorded canonically
     for spelling in ("0.1", "1e-1", "0.100"):
         again = BatchSpec(**{**batch.__dict__, "overrides": (("crossover_prob", spelling),)})
-        assert run_batch(again, out, jobs=1, progress=False, job=_job_that_must_not_run) == records
+        assert run_batch(again, out, jobs=1, progress=False, job=job_that_must_not_run) == records
     # A record written before keys read values, under a spelling no batch now records.
     old = EpisodeSpec("Office", filter="modified", particles=PARTICLES, overrides={"sigma_inflation": "2.0"})
     legacy = tmp_path / "legacy"
@@ -600,25 +586,19 @@ def test_a_resume_finds_records_of_another_spelling_and_records_the_canonical_on
     assert json.loads((legacy / EPISODES_JSONL).read_text())["overrides"] == "sigma_inflation=2.0"
     given = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES,
                       overrides=(("sigma_inflation", "2"),))
-    assert len(run_batch(given, legacy, jobs=1, progress=False, job=_job_that_must_not_run)) == 1
+    assert len(run_batch(given, legacy, jobs=1, progress=False, job=job_that_must_not_run)) == 1
 
 
 def test_a_resume_says_how_many_episodes_it_found_recorded(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     one = BatchSpec(scenarios=("Office",), filters=("modified",), seeds=1, particles=PARTICLES)
-    run_batch(one, out, jobs=1, progress=False, job=_fake_job)
+    run_batch(one, out, jobs=1, progress=False, job=fake_job)
     assert "resuming" not in capsys.readouterr().err  # a fresh folder
-    run_batch(one, out, jobs=1, progress=False, job=_job_that_must_not_run)
+    run_batch(one, out, jobs=1, progress=False, job=job_that_must_not_run)
     assert capsys.readouterr().err == f"resuming {out}: 1 of 1 episodes already recorded, 0 to run\n"
     two = BatchSpec(**{**one.__dict__, "seeds": 2})
-    run_batch(two, out, jobs=1, progress=False, job=_fake_job)
+    run_batch(two, out, jobs=1, progress=False, job=fake_job)
     assert capsys.readouterr().err == f"resuming {out}: 1 of 2 episodes already recorded, 1 to run\n"
-
-
-def _ok_job(spec):
-    from scenarios.batch import log_name, spec_meta
-
-    return dict(spec_meta(spec), status="ok", log=log_name(spec)), EpisodeLog({"x": np.zeros(1)}).to_bytes()
 
 
 def test_a_resume_reruns_an_ok_episode_whose_log_is_missing_or_unreadable(tmp_path: Path, capsys) -> None:
@@ -628,22 +608,18 @@ def test_a_resume_reruns_an_ok_episode_whose_log_is_missing_or_unreadable(tmp_pa
 
     out = tmp_path / "out"
     batch = BatchSpec(scenarios=("Office",), filters=("standard",), seeds=3, particles=PARTICLES)
-    logs = [out / r["log"] for r in run_batch(batch, out, jobs=1, progress=False, job=_ok_job)]
+    logs = [out / r["log"] for r in run_batch(batch, out, jobs=1, progress=False, job=ok_job)]
     logs[0].unlink()
     logs[1].write_bytes(logs[1].read_bytes()[:100])
     capsys.readouterr()
-    assert len(run_batch(batch, out, jobs=1, progress=False, job=_ok_job)) == 3
+    assert len(run_batch(batch, out, jobs=1, progress=False, job=ok_job)) == 3
     err = capsys.readouterr().err
     for seed in (0, 1):
         assert (f"episode log {logs[seed]} is missing or unreadable: running Office / standard / seed {seed} "
                 "again\n") in err
     assert err.endswith(f"resuming {out}: 1 of 3 episodes already recorded, 2 to run\n")
-    assert all(log_is_whole(p) for p in logs) and len(_rows(out)) == 5
-    run_batch(batch, out, jobs=1, progress=False, job=_job_that_must_not_run)
-
-
-def _interrupted(spec):
-    raise KeyboardInterrupt("stopped before any episode")
+    assert all(log_is_whole(p) for p in logs) and len(records_in(out)) == 5
+    run_batch(batch, out, jobs=1, progress=False, job=job_that_must_not_run)
 
 
 def test_a_failed_batch_never_removes_a_folder_that_was_there_before(tmp_path: Path, monkeypatch) -> None:
@@ -656,20 +632,20 @@ def test_a_failed_batch_never_removes_a_folder_that_was_there_before(tmp_path: P
     (tmp_path / "userdir" / "scenario_files.json").write_text("{}")
     for out in ("new1/../existing", "new2/../userdir"):
         with pytest.raises(KeyboardInterrupt):
-            run_batch(batch, out, jobs=1, progress=False, job=_interrupted)
+            run_batch(batch, out, jobs=1, progress=False, job=interrupted)
     assert (tmp_path / "existing").is_dir()
     assert (tmp_path / "userdir" / "scenario_files.json").read_text() == "{}"
     with pytest.raises(KeyboardInterrupt):  # and a folder it made is removed
-        run_batch(batch, "new3/out", jobs=1, progress=False, job=_interrupted)
+        run_batch(batch, "new3/out", jobs=1, progress=False, job=interrupted)
     assert not (tmp_path / "new3").exists()
     with pytest.raises(KeyboardInterrupt):  # also one made on the way through ..
-        run_batch(batch, "new4/../fresh", jobs=1, progress=False, job=_interrupted)
+        run_batch(batch, "new4/../fresh", jobs=1, progress=False, job=interrupted)
     assert not (tmp_path / "new4").exists() and not (tmp_path / "fresh").exists()
     mine = tmp_path / "mine.toml"  # a scenario file: its digest is written before any episode
     mine.write_text('extends = "Office"\nname = "Mine"\n')
     by_file = BatchSpec(scenarios=(str(mine),), filters=("modified",), seeds=1, particles=PARTICLES)
     with pytest.raises(KeyboardInterrupt):  # the detour is deeper than the results folder
-        run_batch(by_file, "new5/x/../../fresh5", jobs=1, progress=False, job=_interrupted)
+        run_batch(by_file, "new5/x/../../fresh5", jobs=1, progress=False, job=interrupted)
     assert not (tmp_path / "new5").exists() and not (tmp_path / "fresh5").exists()
 
 
@@ -735,7 +711,7 @@ def test_one_episode_given_under_two_spellings_is_counted_once(tmp_path: Path, m
     monkeypatch.chdir(tmp_path)
     (tmp_path / "x.toml").write_text('extends = "Office"\nname = "X"\n')
     specs = [EpisodeSpec("x.toml"), EpisodeSpec("./x.toml")]
-    assert len(run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=_fake_job)) == 1
+    assert len(run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=fake_job)) == 1
     assert "resuming" not in capsys.readouterr().err
-    run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=_job_that_must_not_run)
+    run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=job_that_must_not_run)
     assert "fresh: 1 of 1 episodes already recorded, 0 to run" in capsys.readouterr().err

@@ -16,36 +16,14 @@ import numpy as np
 import pytest
 
 import scenarios.batch as batch_module
-from scenarios.batch import (EPISODES_JSONL, SCENARIO_FILES_JSON, BatchSpec, ResultStore, log_name,
-                             recorded_episodes, run_batch, spec_meta)
+from scenarios.batch import (EPISODES_JSONL, SCENARIO_FILES_JSON, BatchSpec, ResultStore, recorded_episodes,
+                             run_batch, spec_meta)
 from scenarios.episode_log import EpisodeLog
 from scenarios.runner import EpisodeSpec
-from scenarios.scoring import failed_record
-
-# ------------------------------------------------------------------ helpers (as in test_batch)
+from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
 
 
-def _rows(out: Path) -> list[dict]:
-    return [json.loads(line) for line in (out / EPISODES_JSONL).read_text().splitlines() if line.strip()]
-
-
-def _fake_job(spec):
-    return failed_record(spec_meta(spec), "not run"), None
-
-
-def _ok_job(spec):
-    return dict(spec_meta(spec), status="ok", log=log_name(spec)), EpisodeLog({"x": np.zeros(1)}).to_bytes()
-
-
-def _job_that_must_not_run(spec):
-    raise AssertionError(f"ran {spec} again")
-
-
-def _interrupted(spec):
-    raise KeyboardInterrupt("stopped before any episode")
-
-
-def _run(specs, out, job=_fake_job, **kwargs):
+def _run(specs, out, job=fake_job, **kwargs):
     return run_batch(specs, out, jobs=1, progress=False, job=job, **kwargs)
 
 
@@ -64,8 +42,8 @@ def test_a_record_stored_under_another_spelling_of_its_file_path_is_resumed(tmp_
     (tmp_path / "toml").mkdir()
     (tmp_path / "toml" / "edit.toml").write_text(MINE)
     _run([EpisodeSpec("./toml/edit.toml")], "out")
-    assert [r["scenario"] for r in _rows(tmp_path / "out")] == ["./toml/edit.toml"]
-    assert len(_run([EpisodeSpec("toml/edit.toml")], "out", job=_job_that_must_not_run)) == 1
+    assert [r["scenario"] for r in records_in(tmp_path / "out")] == ["./toml/edit.toml"]
+    assert len(_run([EpisodeSpec("toml/edit.toml")], "out", job=job_that_must_not_run)) == 1
 
 
 def test_one_episode_listed_twice_in_a_batch_runs_once(tmp_path: Path, monkeypatch) -> None:
@@ -73,9 +51,9 @@ def test_one_episode_listed_twice_in_a_batch_runs_once(tmp_path: Path, monkeypat
     # once, not twice under one key.
     monkeypatch.chdir(tmp_path)
     (tmp_path / "edit.toml").write_text(MINE)
-    records = _run([EpisodeSpec("edit.toml"), EpisodeSpec("./edit.toml"), EpisodeSpec("Office"),
-                    EpisodeSpec("Office")], "out")
-    assert len(records) == 2 and len(_rows(tmp_path / "out")) == 2
+    records = _run([EpisodeSpec("edit.toml"), EpisodeSpec("./edit.toml"), EpisodeSpec("Corridor"),
+                    EpisodeSpec("Corridor")], "out")
+    assert len(records) == 2 and len(records_in(tmp_path / "out")) == 2
 
 
 def test_a_folder_counts_an_episode_and_its_rerun_as_one(tmp_path: Path) -> None:
@@ -104,11 +82,11 @@ def test_a_lost_log_of_an_episode_outside_the_batch_is_not_said_to_run_again(tmp
     # that another batch's episode does.
     out = tmp_path / "out"
     two = BatchSpec(scenarios=("Office",), filters=("standard",), seeds=2, particles=20)
-    records = _run(two, out, job=_ok_job)
+    records = _run(two, out, job=ok_job)
     (out / records[1]["log"]).unlink()
     capsys.readouterr()
     one = BatchSpec(**{**two.__dict__, "seeds": 1})
-    assert len(_run(one, out, job=_job_that_must_not_run)) == 1
+    assert len(_run(one, out, job=job_that_must_not_run)) == 1
     assert capsys.readouterr().err == f"resuming {out}: 1 of 1 episodes already recorded, 0 to run\n"
 
 
@@ -123,9 +101,9 @@ def _digest_without_episodes(tmp_path: Path) -> tuple[Path, Path]:
     mine = tmp_path / "mine.toml"
     mine.write_text(MINE)
     with pytest.raises(KeyboardInterrupt):
-        _run([EpisodeSpec(str(mine))], out, job=_interrupted)
+        _run([EpisodeSpec(str(mine))], out, job=interrupted)
     assert str(mine) in json.loads((out / SCENARIO_FILES_JSON).read_text())
-    assert not (out / EPISODES_JSONL).exists() or not _rows(out)
+    assert not (out / EPISODES_JSONL).exists() or not records_in(out)
     return out, mine
 
 
@@ -158,7 +136,7 @@ def test_a_folder_written_before_digests_were_kept_takes_its_files_as_they_are(t
     _run([EpisodeSpec(str(mine))], out)
     (out / SCENARIO_FILES_JSON).unlink()
     mine.write_text(MINE_EDITED)
-    assert len(_run([EpisodeSpec(str(mine))], out, job=_job_that_must_not_run)) == 1
+    assert len(_run([EpisodeSpec(str(mine))], out, job=job_that_must_not_run)) == 1
     assert str(mine) in json.loads((out / SCENARIO_FILES_JSON).read_text())
 
 
@@ -167,7 +145,7 @@ def test_a_batch_stopped_after_it_recorded_an_episode_keeps_the_digests(tmp_path
     # the digest of its file must stay, or an edited file would later resume silently.
     def one_then_interrupted(spec):
         if spec.seed_index == 0:
-            return _fake_job(spec)
+            return fake_job(spec)
         raise KeyboardInterrupt
 
     mine = tmp_path / "mine.toml"
@@ -176,10 +154,10 @@ def test_a_batch_stopped_after_it_recorded_an_episode_keeps_the_digests(tmp_path
     specs = [EpisodeSpec(str(mine), seed_index=i) for i in range(2)]
     with pytest.raises(KeyboardInterrupt):
         run_batch(specs, out, jobs=1, progress=False, job=one_then_interrupted)
-    assert len(_rows(out)) == 1 and (out / SCENARIO_FILES_JSON).is_file()
+    assert len(records_in(out)) == 1 and (out / SCENARIO_FILES_JSON).is_file()
     mine.write_text(MINE_EDITED)
     with pytest.raises(ValueError, match="is not the one the episodes of it"):
-        _run(specs, out, job=_job_that_must_not_run)
+        _run(specs, out, job=job_that_must_not_run)
 
 
 # ------------------------------------------------------------------ the local pool
@@ -219,7 +197,7 @@ def test_at_most_one_episode_per_worker_is_handed_to_the_pool(tmp_path: Path, mo
     monkeypatch.setattr(batch_module, "ProcessPoolExecutor", _InlinePool)
     monkeypatch.setattr(batch_module, "wait", one_done)
     specs = [EpisodeSpec("Office", seed_index=i) for i in range(5)]
-    assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=_fake_job)) == 5
+    assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == 5
     assert in_pool == [2, 2, 2, 2, 1]
 
 
@@ -236,8 +214,8 @@ def test_a_dead_worker_keeps_an_episode_that_finished_in_the_same_wait(tmp_path:
     monkeypatch.setattr(batch_module, "wait", broken_first)
     specs = [EpisodeSpec("Office", seed_index=i) for i in range(2)]
     with pytest.raises(RuntimeError, match="a worker process died"):
-        run_batch(specs, tmp_path, jobs=2, progress=False, job=_fake_job)
-    assert [r["seed"] for r in _rows(tmp_path)] == [0]
+        run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    assert [r["seed"] for r in records_in(tmp_path)] == [0]
 
 
 # ------------------------------------------------------------------ command line
