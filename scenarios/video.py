@@ -765,8 +765,8 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
         rows: the folder's records as ``report.load_episodes`` reads them, if the caller
             has them (else they are read here).
 
-    Of several matches, the one without overrides and step cap is taken when ``select``
-    names neither (as ``run`` without ``--set`` and ``--max-steps``) and it is the only such.
+    Of several matches, overrides and step cap that ``select`` does not name are taken as
+    none (as ``run`` without ``--set`` or ``--max-steps`` runs them), when that leaves one.
 
     Raises:
         ValueError: no such ok episode (naming, for the first of scenario, filter, seed
