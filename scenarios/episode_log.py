@@ -71,14 +71,23 @@ from typing import Any
 import numpy as np
 
 
+def create_beside(path: Path, suffix: str) -> tuple[int, Path]:
+    """Create a new hidden file beside ``path`` (``.<name>.<random hex><suffix>``, the name
+    cut to 100 characters) to be moved onto it once written; returns its descriptor, open
+    for writing, and its path.
+
+    It is created as ``open()`` would create it, so the umask decides who may read the
+    result (``mkstemp``'s files are owner-only, and ``os.replace`` keeps that).
+    """
+    tmp = path.parent / f".{path.name[:100]}.{os.urandom(6).hex()}{suffix}"
+    return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666), tmp
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file in the same folder + ``os.replace``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.urandom(6).hex()}.tmp"
-    # Created as open() would, so the umask decides who may read the result (mkstemp's
-    # files are owner-only, and os.replace keeps that).
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    fd, tmp = create_beside(path, ".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

@@ -45,6 +45,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import cv2
 import numpy as np
 
+from scenarios.episode_log import create_beside
 from scenarios.plots import GENERIC_ELLIPSE_LABEL, covariance_ellipses, ellipse_label as plots_ellipse_label
 from scenarios.scoring import COST_FIELDS
 
@@ -841,10 +842,8 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     out = Path(out)
     caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.parent / f".{out.stem[:100]}.{os.urandom(6).hex()}.partial.mp4"
-    # Reserved as open() would create it, so the umask decides who may read the video
-    # (mkstemp's files are owner-only, and the rename keeps that).
-    os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    handle, partial = create_beside(out, ".partial.mp4")  # the video's name, as the folder's other files
+    os.close(handle)
     try:
         info, replay = write_episode_video(spec_from_record(record), partial, fps=fps, stride=stride,
                                            width_px=width_px, caption=caption)
