@@ -796,13 +796,13 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
     check_scenario_files(store, specs)
-    wanted = {spec_key(s) for s in specs}
+    keys = [spec_key(s) for s in specs]
+    wanted = set(keys)
     lost = {k: r for k, r in store.lost_logs().items() if k in wanted}
     skip = (store.keys() if not retry_failed else store.keys("ok")) - set(lost)
     seen: set[str] = set()
     todo = []
-    for spec in specs:
-        key = spec_key(spec)
+    for spec, key in zip(specs, keys):
         if key not in skip and key not in seen:
             todo.append(spec)
         seen.add(key)
