@@ -758,14 +758,17 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, fi
     filter_stem = file_stems(r["filter"] for r in ok)
     for row in ok:
         log_path = find_episode_log(results_dir, row)
-        try:
-            if log_path is None:
-                raise ValueError(f"no episode log for {row['scenario']} / {row['filter']} / seed "
-                                 f"{row['seed']} (log field {row.get('log')!r})")
-            episode = plotted_episode(EpisodeLog.load(log_path), str(log_path))
-        except (OSError, ValueError) as exc:  # missing, damaged or unreadable: one episode's plots, not the report
-            what = "" if log_path is None else f" ({row['scenario']} / {row['filter']} / seed {row['seed']})"
-            notes.append(f"{exc}{what}: left out of the plots")
+        problem = None
+        if log_path is None:
+            problem = (f"no episode log for {row['scenario']} / {row['filter']} / seed {row['seed']} "
+                       f"(log field {row.get('log')!r})")
+        else:
+            try:
+                episode = plotted_episode(EpisodeLog.load(log_path), str(log_path))
+            except (OSError, ValueError) as exc:  # damaged or unreadable: one episode's plots, not the report
+                problem = f"{exc} ({row['scenario']} / {row['filter']} / seed {row['seed']})"
+        if problem is not None:
+            notes.append(f"{problem}: left out of the plots")
             warn_of_log(notes[-1])
             continue
         by_scenario.setdefault(row["scenario"], {}).setdefault(row["filter"], []).append(
