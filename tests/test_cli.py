@@ -245,12 +245,9 @@ def test_the_run_summary_counts_this_batch_and_the_folder_in_right_plurals(tmp_p
     import functools
 
     import scenarios.batch
-    from scenarios.scoring import failed_record
+    from tests.batch_jobs import fake_job
 
-    def not_run(spec):
-        return failed_record(scenarios.batch.spec_meta(spec), "not run"), None
-
-    monkeypatch.setattr(scenarios.batch, "run_batch", functools.partial(scenarios.batch.run_batch, job=not_run))
+    monkeypatch.setattr(scenarios.batch, "run_batch", functools.partial(scenarios.batch.run_batch, job=fake_job))
     out = tmp_path / "out"
     argv = ["run", "--filters", "standard", "--seeds", "1", "--particles", "20", "--jobs", "1", "--no-progress",
             "--out", str(out), "--scenarios"]
