@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scenarios import plots, video
+from scenarios import plots, video, video_file, video_frame
 from scenarios.runner import EpisodeSpec, run_episode
 from scenarios.schema import scenario_for
 
@@ -32,7 +32,7 @@ def _read_back(path: Path) -> list[np.ndarray]:
 def test_write_video_frame_count_size_and_content(tmp_path: Path) -> None:
     levels = [20, 120, 220, 60, 180]
     frames = [np.full((120, 160, 3), level, dtype=np.uint8) for level in levels]
-    info = video.write_video(frames, tmp_path / "grey.mp4", fps=5.0)
+    info = video_file.write_video(frames, tmp_path / "grey.mp4", fps=5.0)
     assert (info.frames, info.width_px, info.height_px, info.fps) == (5, 160, 120, 5.0)
     back = _read_back(info.path)
     assert len(back) == 5
@@ -42,32 +42,32 @@ def test_write_video_frame_count_size_and_content(tmp_path: Path) -> None:
 
 def test_writer_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="no frames"):
-        video.write_video([], tmp_path / "empty.mp4", fps=5.0)
+        video_file.write_video([], tmp_path / "empty.mp4", fps=5.0)
     with pytest.raises(ValueError, match=r"must end in \.mp4"):
-        video.VideoSink(tmp_path / "x.avi", 5.0, (64, 48))
+        video_file.VideoSink(tmp_path / "x.avi", 5.0, (64, 48))
     with pytest.raises(ValueError, match="fps"):
-        video.VideoSink(tmp_path / "x.mp4", 0.0, (64, 48))
+        video_file.VideoSink(tmp_path / "x.mp4", 0.0, (64, 48))
     good = np.zeros((48, 64, 3), np.uint8)
     with pytest.raises(ValueError, match=r"shape \(48, 64, 3\)"):
-        video.write_video([good, np.zeros((48, 60, 3), np.uint8)], tmp_path / "mixed.mp4", fps=5.0)
+        video_file.write_video([good, np.zeros((48, 60, 3), np.uint8)], tmp_path / "mixed.mp4", fps=5.0)
     assert not (tmp_path / "mixed.mp4").exists()  # no half-written file left
 
 
 def test_verify_video_catches_a_wrong_count(tmp_path: Path) -> None:
-    info = video.write_video([np.zeros((48, 64, 3), np.uint8)] * 3, tmp_path / "three.mp4", fps=5.0)
+    info = video_file.write_video([np.zeros((48, 64, 3), np.uint8)] * 3, tmp_path / "three.mp4", fps=5.0)
     with pytest.raises(RuntimeError, match=r"three.mp4 reads back as 3 frames of 64x48, expected 4"):
-        video.verify_video(info.path, 4, (64, 48))
+        video_file.verify_video(info.path, 4, (64, 48))
     with pytest.raises(RuntimeError, match="cannot open"):
-        video.verify_video(tmp_path / "missing.mp4", 1, (64, 48))
+        video_file.verify_video(tmp_path / "missing.mp4", 1, (64, 48))
 
 
 _WALLS = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
 
 
-def _state(rng: np.random.Generator, step: int) -> video.FrameState:
+def _state(rng: np.random.Generator, step: int) -> video_frame.FrameState:
     landmarks = np.array([[1.0, 3.0], [5.0, 3.0]])
     pose = np.array([1.0 + 0.1 * step, 1.0, 0.3])
-    return video.FrameState(
+    return video_frame.FrameState(
         step=step, time_s=0.1 * step,
         strip=rng.integers(0, 256, (32, 320), dtype=np.uint8),
         detection_columns_px=np.array([40.5]), true_columns_px=np.array([41.0]),
@@ -82,39 +82,39 @@ def _state(rng: np.random.Generator, step: int) -> video.FrameState:
 
 def test_render_frame_size_determinism_and_particles_drawn() -> None:
     caption = "Box / f / seed 0"
-    view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640, caption=caption))
-    a = video.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
-    b = video.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
-    assert a.shape == (video.frame_size(640, caption=caption)[1], 640, 3) and a.dtype == np.uint8
+    view = video_frame.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video_frame.map_panel_px(640, caption=caption))
+    a = video_frame.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
+    b = video_frame.render_frame(view, _state(np.random.default_rng(3), 4), caption, width_px=640, hfov_rad=1.0)
+    assert a.shape == (video_frame.frame_size(640, caption=caption)[1], 640, 3) and a.dtype == np.uint8
     assert np.array_equal(a, b)
     # Orange pose-particle dots appear in the map panel.
-    assert np.all(a == np.array(video._POSE_PARTICLE, np.uint8), axis=-1).sum() > 50
+    assert np.all(a == np.array(video_frame._POSE_PARTICLE, np.uint8), axis=-1).sum() > 50
     for width in (321, 318, 3842, 10**5):
         with pytest.raises(ValueError, match=r"even integer in \[320, 3840\]"):
-            video.frame_size(width)
+            video_frame.frame_size(width)
 
 
 @pytest.mark.parametrize("fps", [0.0, -1.0, float("nan"), float("inf"), 0.001, 1e5])
 def test_a_frame_rate_the_writer_cannot_take_is_named(fps: float, tmp_path: Path) -> None:
     # Past ~65 535 fps (or below ~0.002) OpenCV only said it could not open the file.
     with pytest.raises(ValueError, match=r"video fps must be in \[0.01, 1000\]"):
-        video.VideoSink(tmp_path / "x.mp4", fps, (320, 240))
+        video_file.VideoSink(tmp_path / "x.mp4", fps, (320, 240))
     assert not (tmp_path / "x.mp4").exists()
 
 
 def test_a_huge_stride_keeps_the_default_frame_rate_in_the_writers_range(tmp_path: Path) -> None:
     spec = EpisodeSpec("Corridor", particles=10, source="oracle", max_steps=3)
     info, _ = video.write_episode_video(spec, tmp_path / "v.mp4", stride=10**6, width_px=320)
-    assert info.fps == pytest.approx(video.MIN_FPS) and info.frames == 2
+    assert info.fps == pytest.approx(video_file.MIN_FPS) and info.frames == 2
 
 
 def test_world_view_maps_corners_inside_the_panel() -> None:
-    view = video.WorldView.fit(np.array([[0.0, 0.0, 10.0, 5.0]]), np.zeros((0, 2)), (400, 300))
+    view = video_frame.WorldView.fit(np.array([[0.0, 0.0, 10.0, 5.0]]), np.zeros((0, 2)), (400, 300))
     px = view.to_px(np.array([[0.0, 0.0], [10.0, 5.0]]))
     assert np.all((px >= 0) & (px <= [[400, 300]]))
     assert px[0, 1] > px[1, 1]  # world y up is image y down
     with pytest.raises(ValueError, match="finite walls or landmarks"):
-        video.WorldView.fit(np.zeros((0, 4)), np.zeros((0, 2)), (400, 300))
+        video_frame.WorldView.fit(np.zeros((0, 4)), np.zeros((0, 2)), (400, 300))
 
 
 def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
@@ -126,7 +126,7 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
     info = video.video_from_results(out, "Corridor", "modified", 0, stride=3, width_px=640)
     assert info.path == out / "videos" / "Corridor__modified__seed0.mp4"
     assert info.frames == video.expected_frames(record["steps"], 3) == 12 // 3 + 1
-    assert (info.width_px, info.height_px) == video.frame_size(640, caption="Corridor / modified / seed 0")
+    assert (info.width_px, info.height_px) == video_frame.frame_size(640, caption="Corridor / modified / seed 0")
     assert len(_read_back(info.path)) == info.frames
     dt_s = scenario_for("Corridor").dt_s
     assert info.fps == pytest.approx(1.0 / (dt_s * 3), rel=1e-3)  # real time by default
@@ -276,7 +276,7 @@ def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: p
     status = main(["video", "--scenario", "Corridor", "--filter", "standard", "--particles", "30",
                    "--measurements", "oracle", "--max-steps", "6", "--width-px", "640", "--out", str(out)])
     assert status == 0
-    height = video.frame_size(640, caption="Corridor / standard / seed 0")[1]
+    height = video_frame.frame_size(640, caption="Corridor / standard / seed 0")[1]
     assert capsys.readouterr().out.strip() == f"{out} (7 frames, 640x{height}, 10 fps)"
     assert len(_read_back(out)) == 7
 
@@ -284,7 +284,7 @@ def test_cli_films_an_episode_without_a_results_folder(tmp_path: Path, capsys: p
 def test_the_last_step_is_drawn_when_the_stride_does_not_divide(tmp_path: Path,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     drawn = []
-    render = video.render_frame
+    render = video_frame.render_frame
 
     def keep(view, state, caption, **kwargs):
         drawn.append((state.step, kwargs["ellipse_label"]))
@@ -303,20 +303,20 @@ def test_the_last_step_is_drawn_when_the_stride_does_not_divide(tmp_path: Path,
 
 
 def test_the_legend_names_every_colour_drawn() -> None:
-    entries = dict((label, colour) for label, colour in video.legend_entries(plots.ellipse_label("fastslam2")))
+    entries = dict((label, colour) for label, colour in video_frame.legend_entries(plots.ellipse_label("fastslam2")))
     # Green is also the strip's true-visible-landmark ticks, light green the field-of-view rays.
-    assert entries["true visible landmarks (ticks under the strip)"] == video._TRUE
-    assert entries["field of view"] == video._FOV
+    assert entries["true visible landmarks (ticks under the strip)"] == video_frame._TRUE
+    assert entries["field of view"] == video_frame._FOV
     assert "map means, 2-sigma = EKF covariance + particles' spread" in entries
-    assert {video._TRUE, video._FOV, video._EST, video._POSE_PARTICLE, video._LANDMARK_PARTICLE, video._MAP,
-            video._BLACK, video._DETECTION} == set(entries.values())
+    assert {video_frame._TRUE, video_frame._FOV, video_frame._EST, video_frame._POSE_PARTICLE, video_frame._LANDMARK_PARTICLE, video_frame._MAP,
+            video_frame._BLACK, video_frame._DETECTION} == set(entries.values())
     # Every entry fits the frame: the key wraps onto as many rows as the width needs.
     for width in (960, 640):
-        legend = video._draw_legend(width, 40.0, plots.ellipse_label("fastslam2"))
-        assert legend.shape == (video.legend_height_px(width), width, 3)
-        assert np.all(legend == np.array(video._FOV, np.uint8), axis=-1).sum() >= 100  # its swatch
-        layout = video._legend_layout(video.legend_entries(plots.ellipse_label("fastslam2")), width)
-        assert video._rows_used(layout) <= video.legend_rows(width)
+        legend = video_frame._draw_legend(width, 40.0, plots.ellipse_label("fastslam2"))
+        assert legend.shape == (video_frame.legend_height_px(width), width, 3)
+        assert np.all(legend == np.array(video_frame._FOV, np.uint8), axis=-1).sum() >= 100  # its swatch
+        layout = video_frame._legend_layout(video_frame.legend_entries(plots.ellipse_label("fastslam2")), width)
+        assert video_frame._rows_used(layout) <= video_frame.legend_rows(width)
 
 
 def test_an_ellipse_larger_than_the_map_panel_is_not_drawn() -> None:
@@ -325,24 +325,24 @@ def test_an_ellipse_larger_than_the_map_panel_is_not_drawn() -> None:
     import dataclasses
 
     walls = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
-    view = video.WorldView.fit(walls, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(640))
+    view = video_frame.WorldView.fit(walls, np.array([[1.0, 3.0], [5.0, 3.0]]), video_frame.map_panel_px(640))
     state = _state(np.random.default_rng(3), 4)
     huge = dataclasses.replace(state, map_covs=np.stack([np.eye(2) * 0.02, np.diag([1e4, 1e-4])]))
     tiny = dataclasses.replace(state, map_covs=np.stack([np.eye(2) * 0.02, np.eye(2) * 1e-10]))
-    differ = np.any(video._draw_map(view, huge, 1.0) != video._draw_map(view, tiny, 1.0), axis=2).sum()
+    differ = np.any(video_frame._draw_map(view, huge, 1.0) != video_frame._draw_map(view, tiny, 1.0), axis=2).sum()
     assert differ <= 4, differ  # a 200 m outline across the panel would differ in hundreds
 
 
 def test_the_colour_key_has_room_for_every_filters_key_at_every_width() -> None:
     # Which key needs the most rows depends on where its labels break (630 px: fastslam2's).
     for width in range(320, 1700, 2):
-        rows = video.legend_rows(width)
+        rows = video_frame.legend_rows(width)
         for name in ("standard", "fastslam2", "mine:make"):
-            key = video.legend_entries(plots.ellipse_label(name))
-            layout = video._legend_layout(key, width)
-            assert video._rows_used(layout) <= rows, (width, name)
+            key = video_frame.legend_entries(plots.ellipse_label(name))
+            layout = video_frame._legend_layout(key, width)
+            assert video_frame._rows_used(layout) <= rows, (width, name)
             # No label runs past the frame's right edge (wrapped onto more rows instead).
-            ends = [x + 14 + video._text_px(line) for _, x, lines in layout for line in lines]
+            ends = [x + 14 + video_frame._text_px(line) for _, x, lines in layout for line in lines]
             assert max(ends) <= width, (width, name)
 
 
@@ -351,12 +351,12 @@ def test_a_key_label_wider_than_a_narrow_frame_wraps_instead_of_running_off_its_
     # cv2.putText drew it past the frame's edge, cut off after "parti".
     for name in ("standard", "fastslam2", "mine:make"):
         label = plots.ellipse_label(name)
-        legend = video._draw_legend(320, 40.0, label)
-        assert legend.shape == (video.legend_height_px(320), 320, 3)
+        legend = video_frame._draw_legend(320, 40.0, label)
+        assert legend.shape == (video_frame.legend_height_px(320), 320, 3)
         assert np.all(legend[:, -4:] == 255)  # nothing drawn at the right edge
-        (lines,) = [lines for _, _, lines in video._legend_layout(video.legend_entries(label), 320)
+        (lines,) = [lines for _, _, lines in video_frame._legend_layout(video_frame.legend_entries(label), 320)
                     if lines[0].startswith("map means")]
-        assert len(lines) == 2 and " ".join(lines) == video.legend_entries(label)[6][0]
+        assert len(lines) == 2 and " ".join(lines) == video_frame.legend_entries(label)[6][0]
 
 
 def test_the_header_wraps_in_a_narrow_frame_and_every_frame_of_a_video_is_one_size() -> None:
@@ -368,11 +368,11 @@ def test_the_header_wraps_in_a_narrow_frame_and_every_frame_of_a_video_is_one_si
                 "SymmetricRoom-images-x8 / modified [particles=100, overrides=resample_threshold=0.5] / seed 3")
     for width in (320, 360, 400, 640, 960):
         for caption in captions:
-            size = video.frame_size(width, caption=caption)
+            size = video_frame.frame_size(width, caption=caption)
             assert size[0] == width and size[1] % 2 == 0  # mp4v wants even sides
-            view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]),
-                                       video.map_panel_px(width, caption=caption))
-            header_px = video.header_height_px(width, caption=caption)
+            view = video_frame.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]),
+                                       video_frame.map_panel_px(width, caption=caption))
+            header_px = video_frame.header_height_px(width, caption=caption)
             rows = {}
             # The first frame, a typical one and one with the widest fields (a 28 800-step
             # episode, thousands of map landmarks): the header's lines break at the same places.
@@ -380,25 +380,25 @@ def test_the_header_wraps_in_a_narrow_frame_and_every_frame_of_a_video_is_one_si
                 state = dataclasses.replace(_state(np.random.default_rng(3), 4), step=step, time_s=0.1 * step,
                                             ess_ratio=ess, map_means=np.full((mapped, 2), 3.0),
                                             map_covs=np.tile(np.eye(2) * 0.02, (mapped, 1, 1)))
-                frame = video.render_frame(view, state, caption, width_px=width, hfov_rad=1.0)
+                frame = video_frame.render_frame(view, state, caption, width_px=width, hfov_rad=1.0)
                 assert (frame.shape[1], frame.shape[0]) == size, (width, caption, step)
                 # Nothing drawn in the header's right margin: every line ends inside the frame.
                 assert np.all(frame[:header_px, -6:] == 255), (width, caption, step)
-                lines = video.header_lines(caption, video.header_fields(state), width)
-                assert all(8 + video._header_px(line) <= width - 8 for line in lines), (width, caption, lines)
+                lines = video_frame.header_lines(caption, video_frame.header_fields(state), width)
+                assert all(8 + video_frame._header_px(line) <= width - 8 for line in lines), (width, caption, lines)
                 # All of it is there, in its order.
-                whole = "   ".join([caption, *video.header_fields(state)])
+                whole = "   ".join([caption, *video_frame.header_fields(state)])
                 assert " ".join(lines).replace(" / ", " ").split() == whole.replace(" / ", " ").split()
                 rows[step] = [len(line.split("   ")) for line in lines]
             assert len(set(map(tuple, rows.values()))) == 1, rows  # the same layout in every frame
-            assert header_px == video.HEADER_PX + video.HEADER_LINE_PX * (len(lines) - 1)
+            assert header_px == video_frame.HEADER_PX + video_frame.HEADER_LINE_PX * (len(lines) - 1)
     # Where it fits, the header is the one line it was (960 px: the stored quickstart's frames).
     state = _state(np.random.default_rng(3), 4)
-    assert video.header_lines(captions[0], video.header_fields(state), 960) == (
+    assert video_frame.header_lines(captions[0], video_frame.header_fields(state), 960) == (
         "Office / modified / seed 0   step 4   t = 0.4 s   ESS/N 0.50   diversity n/a   landmarks 2",)
-    assert video.frame_size(960, caption=captions[0]) == video.frame_size(960)
+    assert video_frame.frame_size(960, caption=captions[0]) == video_frame.frame_size(960)
     # At 320 px the caption and the fields each have lines of their own.
-    assert video.header_lines(captions[1], video.header_fields(state), 320) == (
+    assert video_frame.header_lines(captions[1], video_frame.header_fields(state), 320) == (
         "SymmetricRoom-images-x8 / fastslam2", "seed 12", "step 4   t = 0.4 s", "ESS/N 0.50   diversity n/a",
         "landmarks 2")
 
@@ -407,15 +407,15 @@ def test_a_caption_word_wider_than_the_frame_is_drawn_smaller() -> None:
     # A scenario file's stem wider than a 320 px frame cannot be broken at a space: its line
     # shrinks instead of running off the edge.
     caption = "a-scenario-file-with-a-remarkably-long-name-v2 / modified / seed 0"
-    view = video.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video.map_panel_px(320, caption=caption))
+    view = video_frame.WorldView.fit(_WALLS, np.array([[1.0, 3.0], [5.0, 3.0]]), video_frame.map_panel_px(320, caption=caption))
     state = _state(np.random.default_rng(3), 4)
-    lines = video.header_lines(caption, video.header_fields(state), 320)
+    lines = video_frame.header_lines(caption, video_frame.header_fields(state), 320)
     assert lines[:2] == ("a-scenario-file-with-a-remarkably-long-name-v2", "modified / seed 0")
-    assert video._header_px(lines[0]) > 320 - 16
-    frame = video.render_frame(view, state, caption, width_px=320, hfov_rad=1.0)
-    header = frame[:video.header_height_px(320, caption=caption)]
+    assert video_frame._header_px(lines[0]) > 320 - 16
+    frame = video_frame.render_frame(view, state, caption, width_px=320, hfov_rad=1.0)
+    header = frame[:video_frame.header_height_px(320, caption=caption)]
     assert np.all(header[:, -6:] == 255)
-    assert np.any(header[:video.HEADER_PX, 8:20] < 128) and np.any(header[:video.HEADER_PX, 290:312] < 128)
+    assert np.any(header[:video_frame.HEADER_PX, 8:20] < 128) and np.any(header[:video_frame.HEADER_PX, 290:312] < 128)
 
 
 def test_a_scenario_file_edited_since_the_run_is_refused_before_the_replay(tmp_path: Path) -> None:
