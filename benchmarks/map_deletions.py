@@ -32,7 +32,8 @@ from filter.config import FilterConfig
 from filter.map_management import ruin_probability
 from scenarios.cli import episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci
+from scenarios.intervals import mean_ci
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings
 
 
 def ruin_ceiling_quality(config: FilterConfig | None = None) -> float:

@@ -11,7 +11,7 @@ error at that age [m]:
   for pairs; a single-guess landmark is its own best).
 
 Each is paired between ``--variant`` (default ``modified``) and ``--reference`` (default
-``modified-no-pair``) over the episodes both ran (``scenarios.report.paired_difference``:
+``modified-no-pair``) over the episodes both ran (``scenarios.intervals.paired_difference``:
 same scenario, seed, root seed and step cap; filters named as the report names them, so
 ``modified [particles=100]`` when a folder holds several settings): each filter's mean,
 the difference ``variant - reference`` ± 95 % Student-t half-width (``--by-seed``: over
@@ -30,7 +30,8 @@ from typing import Any
 
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import label_variants, load_episodes, paired_difference
+from scenarios.intervals import paired_difference
+from scenarios.report import label_variants, load_episodes
 from scenarios.scoring import LANDMARK_AGES_S, landmark_errors_at_ages
 
 #: Prefix of the fields holding the best-of-pair readings in the rows this script builds.

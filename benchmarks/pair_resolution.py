@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from scenarios.cli import episode_readings, json_output
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings, mean_ci
+from scenarios.intervals import mean_ci
+from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes, pair_right_kept
 

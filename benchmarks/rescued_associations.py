@@ -37,7 +37,7 @@ from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from scenarios.cli import int_at_least, json_output, positive_int
-from scenarios.report import paired_difference
+from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, make_filter, run_episode
 from scenarios.schema import scenario_for
 

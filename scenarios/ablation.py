@@ -14,7 +14,7 @@ gain; ``scenarios/variants/images-x8``), or ``--poor-images-scenarios``.
 Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
 
 * per filter, pooled over scenarios and seeds, the mean and 95 % Student-t confidence
-  interval of the key scores (``scenarios.report.mean_ci``);
+  interval of the key scores (``scenarios.intervals.mean_ci``);
 * claim by claim, the *paired* difference (variant minus reference, paired by scenario
   and seed) of the score that tests it, with its 95 % CI, and a verdict:
   ``reproduced`` when the CI excludes 0 in the claimed direction, ``contradicted`` when
@@ -185,7 +185,7 @@ def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
 def mean_ci(values: Sequence[float | None]) -> dict[str, Any]:
     """``{"n", "mean", "ci95"}`` (half-width; ``None`` when undefined); null or empty
     values are dropped."""
-    from scenarios.report import mean_ci as report_mean_ci
+    from scenarios.intervals import mean_ci as report_mean_ci
 
     iv = report_mean_ci(values)
     return {"n": iv.n, "mean": iv.mean, "ci95": iv.ci_half_width}
@@ -205,7 +205,7 @@ def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list
 def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
     """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim.
     With ``test.against``: ``better * (reference - against)`` over the reference's episodes."""
-    from scenarios.report import mean_ci, paired_difference
+    from scenarios.intervals import mean_ci, paired_difference
 
     if test.against is not None:
         values = [r.get(test.field) for r in records if r["filter"] == test.reference and r.get("status") == "ok"]
@@ -278,7 +278,7 @@ def _p_value(result: dict[str, Any], non_inferior: bool) -> float | None:
     if n < 2:
         return None
     gap = abs(result["advantage_mean"] - _threshold(result, non_inferior))
-    # The CI half-width is t_{0.975, n-1} standard errors (scenarios.report.mean_ci).
+    # The CI half-width is t_{0.975, n-1} standard errors (scenarios.intervals.mean_ci).
     se = result["advantage_ci95"] / float(stats.t.ppf(0.975, df=n - 1))
     if se == 0.0:  # every pair differs by the same amount
         return 0.0 if gap > 0.0 else 1.0

@@ -870,7 +870,7 @@ def score_table(records: Sequence[dict[str, Any]]) -> str:
     """A plain-text table: per scenario x filter, ``mean ± 95 % CI half-width`` over seeds;
     ``mean (n=1)`` when one seed gave a value (no CI), ``(n=K)`` after a cell whose
     values came from fewer than the group's ok episodes."""
-    from scenarios.report import mean_ci
+    from scenarios.intervals import mean_ci
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in records:

@@ -15,7 +15,6 @@ score's mean, and the cell shows its own ``n`` when it differs from the group's.
 from __future__ import annotations
 
 import json
-import math
 import re
 import sys
 from dataclasses import dataclass
@@ -23,12 +22,12 @@ from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence, TypeVar
 
 import numpy as np
-from scipy import stats
 
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.batch import canonical_settings, check_record, load_jsonl, stored_scenario_files
 from scenarios.episode_log import EpisodeLog
+from scenarios.intervals import CONFIDENCE, Interval, finite_values, mean_ci, paired_difference
 from scenarios.schema import SCENARIO_NAMES
 from scenarios.scoring import (
     ACCURACY_FIELDS,
@@ -45,7 +44,6 @@ EPISODES_FILE = "episodes.jsonl"
 REPORT_FILE = "report.md"
 PLOTS_DIR = "plots"
 LOGS_DIR = "logs"
-CONFIDENCE = 0.95
 
 #: Record fields besides scenario, filter and seed that tell two episodes' settings apart
 #: (the batch's resume key).
@@ -435,113 +433,7 @@ def find_episode_log(results_dir: Path, row: Mapping) -> Path | None:
     return None
 
 
-# ------------------------------------------------------------------------ statistics
-
-
-@dataclass(frozen=True)
-class Interval:
-    """Mean and two-sided confidence interval of a sample.
-
-    Attributes:
-        n: number of finite values used.
-        mean: their mean (None when ``n == 0``).
-        ci_half_width: half-width of the ``CONFIDENCE`` Student-t interval, None when
-            ``n < 2`` (a single seed says nothing about the spread).
-    """
-
-    n: int
-    mean: float | None
-    ci_half_width: float | None
-
-
-def finite_values(values: Iterable[float | str | None]) -> np.ndarray:
-    """The scores ``mean_ci`` counts, as float64: null, empty, NaN and inf dropped."""
-    arr = np.array([np.nan if v is None or v == "" else float(v) for v in values], dtype=np.float64)
-    return arr[np.isfinite(arr)]
-
-
-def mean_ci(values: Iterable[float | None], confidence: float = CONFIDENCE) -> Interval:
-    """Mean and Student-t confidence interval over seeds; null/NaN values are dropped.
-
-    ``half = t_{(1 + confidence) / 2, n - 1} * s / sqrt(n)`` with ``s`` the sample
-    standard deviation (``ddof = 1``).
-
-    Raises:
-        ValueError: ``confidence`` outside (0, 1).
-    """
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
-    arr = finite_values(values)
-    n = int(arr.size)
-    if n == 0:
-        return Interval(0, None, None)
-    mean = float(arr.mean())
-    if n == 1:
-        return Interval(1, mean, None)
-    sem = float(arr.std(ddof=1)) / math.sqrt(n)
-    half = float(stats.t.ppf(0.5 * (1.0 + confidence), df=n - 1)) * sem
-    return Interval(n, mean, half)
-
-
-@dataclass(frozen=True)
-class PairedDifference:
-    """``variant - reference`` of one score over the episodes both ran: the same scenario,
-    seed, root seed and step cap, so the same world, route and env noise.
-
-    Attributes:
-        n_pairs: episodes where both have a finite value.
-        reference_mean, variant_mean: the two means over those pairs (None when none).
-        difference: mean and CI of ``variant - reference`` over the pairs, or with
-            ``by_seed`` over the seeds (``difference.n`` of them).
-        n_larger, n_smaller: pairs (with ``by_seed``: seeds) where the variant's value is
-            larger, smaller.
-    """
-
-    n_pairs: int
-    reference_mean: float | None
-    variant_mean: float | None
-    difference: Interval
-    n_larger: int
-    n_smaller: int
-
-
-def paired_difference(
-    rows: Sequence[Mapping], reference: str, variant: str, field: str, by_seed: bool = False
-) -> PairedDifference:
-    """``PairedDifference`` of ``field`` between filters ``reference`` and ``variant`` over
-    the ``ok`` rows, paired by env episode: scenario, seed, root seed and step cap (the
-    measurement source may differ: the same episode seen through another source).
-
-    ``by_seed``: the interval is taken over seeds, not pairs: each seed (seed and root
-    seed) contributes the mean of its pairs' differences. The episodes of one seed share
-    their noise streams in every world (the env spawns them from the seeds alone), so
-    the pairs of one seed are not independent draws; the seeds are.
-    """
-    def by_pair(name: str) -> dict[tuple, float]:
-        out = {}
-        for r in rows:
-            value = r.get(field)
-            if r["filter"] == name and r.get("status") == "ok" and value not in (None, ""):
-                if math.isfinite(float(value)):
-                    out[(r["scenario"], int(r["seed"]), r.get("root_seed"), r.get("max_steps"))] = float(value)
-        return out
-
-    ref, var = by_pair(reference), by_pair(variant)
-    keys = sorted(set(ref) & set(var))
-    diffs = np.array([var[k] - ref[k] for k in keys], dtype=np.float64)
-    if by_seed:
-        seeds: dict[tuple, list[float]] = {}
-        for k, d in zip(keys, diffs):
-            seeds.setdefault(k[1:3], []).append(float(d))
-        diffs = np.array([np.mean(v) for v in seeds.values()])
-    return PairedDifference(
-        n_pairs=len(keys),
-        reference_mean=float(np.mean([ref[k] for k in keys])) if keys else None,
-        variant_mean=float(np.mean([var[k] for k in keys])) if keys else None,
-        difference=mean_ci(diffs.tolist()),
-        n_larger=int(np.sum(diffs > 0)),
-        n_smaller=int(np.sum(diffs < 0)),
-    )
+# ------------------------------------------------------------------------- summaries
 
 
 @dataclass(frozen=True)

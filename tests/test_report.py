@@ -15,18 +15,16 @@ from matplotlib.patches import Patch
 
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
+from scenarios.intervals import Interval, mean_ci, paired_difference
 from scenarios.report import (
     SCORE_FIELDS,
-    Interval,
     find_episode_log,
     format_interval,
     format_number,
     label_variants,
     load_episodes,
-    mean_ci,
     summarise,
     plotted_episode,
-    paired_difference,
     write_report,
 )
 
