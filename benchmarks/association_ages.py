@@ -30,7 +30,7 @@ import numpy as np
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
-from scenarios.report import ok_records
+from scenarios.results import ok_records
 from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
 
 #: Two records are the same episode when they agree on these (``folder``: the results

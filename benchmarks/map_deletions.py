@@ -33,7 +33,7 @@ from filter.map_management import ruin_probability
 from scenarios.cli import episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings
+from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
 
 
 def ruin_ceiling_quality(config: FilterConfig | None = None) -> float:

@@ -31,7 +31,7 @@ from typing import Any
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import paired_difference
-from scenarios.report import label_variants, load_episodes
+from scenarios.results import label_variants, load_episodes
 from scenarios.scoring import LANDMARK_AGES_S, landmark_errors_at_ages
 
 #: Prefix of the fields holding the best-of-pair readings in the rows this script builds.

@@ -33,7 +33,7 @@ import numpy as np
 
 from scenarios.cli import episode_readings, json_output
 from scenarios.intervals import mean_ci
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings
+from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
 from scenarios.scoring import pair_outcomes, pair_right_kept
 

@@ -24,7 +24,7 @@ import numpy as np
 from scenarios.cli import episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
-from scenarios.report import SETTINGS_GROUP_FIELDS, grouped_by_settings
+from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
 
 
 def episode_counts(log: EpisodeLog) -> dict[str, Any]:

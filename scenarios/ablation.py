@@ -323,7 +323,7 @@ def run_ablation(args: argparse.Namespace) -> int:
     already resolved by :func:`poor_images_scenarios`)."""
     from scenarios.batch import BatchSpec, run_batch
     from scenarios.episode_log import atomic_write_bytes
-    from scenarios.report import with_missing_scores
+    from scenarios.results import with_missing_scores
 
     command = "bearing-slam ablate " + " ".join(shlex.quote(a) for a in _argv_of(args))
     common = dict(scenarios=tuple(args.scenarios), seeds=args.seeds, source=args.measurements,

@@ -132,10 +132,10 @@ def episode_readings(
     parser: argparse.ArgumentParser, results_dirs: Sequence[Path], reading: Callable[[Any], T]
 ) -> list[tuple[dict, T]]:
     """``(record, reading(log))`` of every ``ok`` episode of ``results_dirs``
-    (``scenarios.report.ok_episodes_with_logs``), for the benchmark scripts that read saved
+    (``scenarios.results.ok_episodes_with_logs``), for the benchmark scripts that read saved
     logs: a folder without ``episodes.jsonl`` or a damaged log (named) is the parser's
     usage error."""
-    from scenarios.report import ok_episodes_with_logs
+    from scenarios.results import ok_episodes_with_logs
 
     try:
         return [(record, reading(log)) for record, log in ok_episodes_with_logs(results_dirs)]

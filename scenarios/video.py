@@ -247,10 +247,10 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
     """The ok record of one episode in a results folder.
 
     Args:
-        select: record fields among ``report.VARIANT_FIELDS`` (``particles``, ``source``,
+        select: record fields among ``results.VARIANT_FIELDS`` (``particles``, ``source``,
             ``overrides``, ``max_steps``, ``root_seed``) and the value each must have
             (``source`` and ``overrides`` spelled canonically), to pick among several.
-        rows: the folder's records as ``report.load_episodes`` reads them, if the caller
+        rows: the folder's records as ``results.load_episodes`` reads them, if the caller
             has them (else they are read here).
 
     Of several matches, overrides and step cap that ``select`` does not name are taken as
@@ -262,7 +262,7 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
             match (naming the settings that tell them apart and the options that pick them).
     """
     from scenarios.batch import canonical_scenario
-    from scenarios.report import EPISODES_FILE, load_episodes, varying_fields
+    from scenarios.results import EPISODES_FILE, load_episodes, varying_fields
 
     scenario = canonical_scenario(scenario)  # as the folder's records are read
     select = dict(select or {})
@@ -312,7 +312,8 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
             no video is then written.
     """
     from scenarios.batch import check_scenario_file_here, check_scenario_file_unchanged
-    from scenarios.report import display_name, file_stems, load_episodes
+    from scenarios.report import display_name, file_stems
+    from scenarios.results import load_episodes
 
     if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
         raise ValueError(f"video file must be a file ending in .mp4, got {out}")
@@ -361,10 +362,10 @@ def _label_stem(label: str) -> str:
 
 
 def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any]) -> str:
-    """The settings (``report.VARIANT_FIELDS``) in which ``record`` differs from the
+    """The settings (``results.VARIANT_FIELDS``) in which ``record`` differs from the
     other ok episodes of its scenario, filter and seed among a folder's ``rows``, as
     ``field=value`` pairs (``""`` when it is the only one)."""
-    from scenarios.report import settings_label, varying_fields
+    from scenarios.results import settings_label, varying_fields
 
     same = [r for r in rows
             if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
@@ -377,7 +378,7 @@ def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:
     log when the folder is read, and an older log may lack what it needs (it is then
     null), so only what the run recorded is held against the replay."""
     from scenarios.batch import canonical_settings
-    from scenarios.report import EPISODES_FILE, VARIANT_FIELDS
+    from scenarios.results import EPISODES_FILE, VARIANT_FIELDS
 
     identity = ("scenario", "filter", "seed", *VARIANT_FIELDS)
     fields: set[str] = set(record)

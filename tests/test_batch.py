@@ -19,7 +19,7 @@ import pytest
 from scenarios.batch import (EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch, run_job,
                              score_table)
 from scenarios.episode_log import EpisodeLog
-from scenarios.report import load_episodes
+from scenarios.results import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
 from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
 

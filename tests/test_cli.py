@@ -266,7 +266,7 @@ def test_a_relative_scenario_file_not_found_from_another_folder_says_where_its_b
     ``./toml/edit.toml`` finds the episodes of ``toml/edit.toml``)."""
     import os
 
-    from scenarios.report import load_episodes
+    from scenarios.results import load_episodes
     from scenarios.video import find_record
 
     ran, elsewhere, runs = tmp_path / "ran", tmp_path / "elsewhere", tmp_path / "runs"

@@ -16,17 +16,8 @@ from matplotlib.patches import Patch
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import Interval, mean_ci, paired_difference
-from scenarios.report import (
-    SCORE_FIELDS,
-    find_episode_log,
-    format_interval,
-    format_number,
-    label_variants,
-    load_episodes,
-    summarise,
-    plotted_episode,
-    write_report,
-)
+from scenarios.report import format_interval, format_number, summarise, plotted_episode, write_report
+from scenarios.results import SCORE_FIELDS, find_episode_log, label_variants, load_episodes
 
 # Hand-computed: values (1, 2, 4): mean 7/3, s = sqrt(7/3), t_{0.975, 2} = 4.302652729749464.
 POS_RMSE = {0: 1.0, 1: 2.0, 2: 4.0}

@@ -9,7 +9,8 @@ import pytest
 
 from envs.camera import CameraModel
 from filter.vision import FrontEndConfig
-from scenarios.report import SCORE_FIELDS, _paired_table
+from scenarios.report import _paired_table
+from scenarios.results import SCORE_FIELDS
 from scenarios.runner import EpisodeSpec, _make_source
 from scenarios.sources import OracleSource
 
