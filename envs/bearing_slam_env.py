@@ -18,16 +18,18 @@ from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
 from envs.world import World
 from scenarios.schema import (
-    WALL_RADIUS_M,
     Scenario,
+    parse_scenario,
+    scenario_file,
+    scenario_for,
+)
+from scenarios.wall_geometry import (
+    WALL_RADIUS_M,
     free_space_unbounded,
     outside_walls_extent,
-    parse_scenario,
     point_segment_distance,
     robot_can_reach,
     same_free_region,
-    scenario_file,
-    scenario_for,
 )
 
 _TOPDOWN_WIDTH_PX = 480

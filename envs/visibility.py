@@ -9,7 +9,7 @@ pymunk segment queries with :data:`envs.world.WALL_QUERY_FILTER`; since every la
 on a wall, the wall(s) it lies on are excluded from its own query.
 
 Occlusion is therefore tested against the walls' collision shapes, which reach
-:data:`scenarios.schema.WALL_RADIUS_M` (1 cm) around each wall segment, while the
+:data:`scenarios.wall_geometry.WALL_RADIUS_M` (1 cm) around each wall segment, while the
 renderer draws zero-thickness wall planes. So the report is not exactly what is
 rendered: a landmark whose sight line passes within 1 cm of another wall (in practice,
 just past a nearer wall's end) is reported hidden although it is drawn, beside that

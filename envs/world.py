@@ -21,7 +21,8 @@ import math
 import numpy as np
 import pymunk
 
-from scenarios.schema import WALL_RADIUS_M, Scenario
+from scenarios.schema import Scenario
+from scenarios.wall_geometry import WALL_RADIUS_M
 
 #: Longest physics sub-step, seconds (1 cm per sub-step at 1 m/s, far below the radius).
 MAX_SUBSTEP_S = 0.01

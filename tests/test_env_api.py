@@ -16,7 +16,8 @@ from gymnasium.utils.env_checker import check_env
 import envs
 from envs import BearingSlamEnv, registered_ids
 from scenarios.route import RouteController
-from scenarios.schema import BUILTIN_DIR, WALL_RADIUS_M, ScenarioError, builtin_scenario, parse_scenario
+from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario, parse_scenario
+from scenarios.wall_geometry import WALL_RADIUS_M
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 

@@ -183,7 +183,8 @@ def test_visible_landmarks_are_those_in_view_in_range_and_unoccluded(name: str) 
     from envs.textures import build_textures
     from envs.visibility import FAR_PLANE_EPS_M, VisibilityOracle
     from envs.world import World
-    from scenarios.schema import WALL_RADIUS_M, builtin_scenario, point_segment_distance
+    from scenarios.schema import builtin_scenario
+    from scenarios.wall_geometry import WALL_RADIUS_M, point_segment_distance
 
     s = builtin_scenario(name)
     cam, walls = s.camera_model, s.walls_array

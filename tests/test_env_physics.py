@@ -11,7 +11,8 @@ from envs import BearingSlamEnv
 from envs.camera import wrap_angle
 from envs.world import World
 from scenarios.route import RouteController
-from scenarios.schema import BUILTIN_NAMES, builtin_scenario, point_segment_distance
+from scenarios.schema import BUILTIN_NAMES, builtin_scenario
+from scenarios.wall_geometry import point_segment_distance
 
 
 def _crosses(p: np.ndarray, q: np.ndarray, walls: np.ndarray) -> bool:

@@ -18,7 +18,6 @@ from scenarios.schema import (
     SCENARIO_NAMES,
     VARIANT_NAMES,
     VARIANTS_DIR,
-    WALL_RADIUS_M,
     Scenario,
     ScenarioError,
     builtin_scenario,
@@ -28,6 +27,7 @@ from scenarios.schema import (
     scenario_file_digest,
     scenario_for,
 )
+from scenarios.wall_geometry import WALL_RADIUS_M
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -318,7 +318,7 @@ def test_a_start_or_waypoint_outside_the_room_names_the_file_and_field(
 def test_the_robot_reaches_through_a_gap_only_as_wide_as_it_needs(gap_m: float, reachable: bool) -> None:
     """A 0.15 m robot needs 2 * (0.15 + 0.01) = 0.32 m between the walls' lines; a gap
     it fits through always counts (a slightly narrower one may too: the raster's slack)."""
-    from scenarios.schema import robot_can_reach
+    from scenarios.wall_geometry import robot_can_reach
 
     walls = np.array(_office()["walls"] + _box(0.5, 3.3, 1.5, 4.7, gap_m=gap_m), dtype=np.float64)
     assert robot_can_reach([1.0, 4.0], [3.0, 4.0], walls, 0.15) is reachable
@@ -439,7 +439,7 @@ def test_an_arrival_radius_short_of_some_waypoint_is_accepted(tmp_path: Path) ->
 
 @pytest.mark.parametrize("name", SCENARIO_NAMES)
 def test_every_shipped_scenario_passes_the_geometry_checks(name: str) -> None:
-    from scenarios.schema import free_space_unbounded, robot_can_reach, same_free_region
+    from scenarios.wall_geometry import free_space_unbounded, robot_can_reach, same_free_region
 
     s = scenario_for(name)
     walls = s.walls_array
@@ -697,7 +697,7 @@ def test_an_arrival_radius_reaching_the_only_waypoint_exactly_is_refused(tmp_pat
 
 
 def test_geometry_helpers_by_hand() -> None:
-    from scenarios.schema import outside_walls_extent, point_segment_distance
+    from scenarios.wall_geometry import outside_walls_extent, point_segment_distance
 
     seg = np.array([[0.0, 0.0, 2.0, 0.0], [1.0, 1.0, 1.0, 3.0]])
     assert np.allclose(point_segment_distance(np.array([1.0, 0.5]), seg), [0.5, 0.5])
@@ -718,7 +718,7 @@ def test_the_free_space_raster_stays_within_its_cell_budget(box: tuple) -> None:
     """However long and thin the world, the raster holds at most FREE_SPACE_MAX_CELLS cells
     (the margins included); the inside of a closed box stays enclosed, a point beyond the
     raster counts as outside."""
-    from scenarios.schema import FREE_SPACE_MAX_CELLS, _free_space, _walls_key, free_space_unbounded
+    from scenarios.wall_geometry import FREE_SPACE_MAX_CELLS, _free_space, _walls_key, free_space_unbounded
 
     walls = np.array(_box(*box), dtype=np.float64)
     assert _free_space(_walls_key(walls)).labels.size <= FREE_SPACE_MAX_CELLS
