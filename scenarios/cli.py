@@ -259,8 +259,8 @@ def validate_scenarios(names: Sequence[str], results: Path | None = None) -> Non
     ``texture.min_contrast`` fails only there): a bad one is a usage error, naming its
     file, before any episode. ``results``: the batch's results folder, whose relative
     scenario files not found from here are said to be named from the folder its batch
-    ran in (``batch.check_scenario_file_here``)."""
-    from scenarios.batch import check_scenario_file_here
+    ran in (``result_store.check_scenario_file_here``)."""
+    from scenarios.result_store import check_scenario_file_here
     from scenarios.schema import scenario_file, scenario_for
 
     for name in names:
@@ -479,7 +479,8 @@ def check_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """The ``run`` subcommand: run the batch, print the score table; returns 0."""
-    from scenarios.batch import BatchSpec, recorded_episodes, run_batch, score_table
+    from scenarios.batch import BatchSpec, run_batch, score_table
+    from scenarios.result_store import recorded_episodes
 
     batch = BatchSpec(
         scenarios=tuple(args.scenarios),

@@ -229,7 +229,7 @@ def _smoother_records(records: Sequence[dict[str, Any]], out_dir: Path) -> list[
     """Smoother records for every episode (``EPISODE_FIELDS``) with an ok filter log;
     resumable (rows of ``smoother.jsonl`` from other episodes, or from before rows
     carried every episode field, are not reused)."""
-    from scenarios.batch import append_jsonl, load_jsonl
+    from scenarios.result_store import append_jsonl, load_jsonl
     from scenarios.schema import scenario_for
 
     path = out_dir / SMOOTHER_JSONL

@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence, TypeVar
 
-from scenarios.batch import canonical_settings, check_record, load_jsonl, stored_scenario_files
+from scenarios.episode_keys import canonical_settings
+from scenarios.result_store import check_record, load_jsonl, stored_scenario_files
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, score_from_log
 
@@ -45,7 +46,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
     it resumes). A record of an episode already recorded (same scenario, filter, seed and
     ``VARIANT_FIELDS``: a rerun, e.g. of a failed episode) supersedes the earlier one, as
     in the batch's ``episodes.csv``; the survivors keep their file order. ``overrides``
-    and ``source`` are read as the batch keys them (``batch.canonical_settings``), so one
+    and ``source`` are read as the batch keys them (``episode_keys.canonical_settings``), so one
     setting recorded under two spellings is one group. An ok record
     written before a score field existed gets that field recomputed from its episode log
     (``scoring.score_from_log``), or null with a warning when the log is missing or

@@ -261,7 +261,7 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
             and ``select`` that no record has, the values the folder holds), or several
             match (naming the settings that tell them apart and the options that pick them).
     """
-    from scenarios.batch import canonical_scenario
+    from scenarios.episode_keys import canonical_scenario
     from scenarios.results import EPISODES_FILE, load_episodes, varying_fields
 
     scenario = canonical_scenario(scenario)  # as the folder's records are read
@@ -311,7 +311,7 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
-    from scenarios.batch import check_scenario_file_here, check_scenario_file_unchanged
+    from scenarios.result_store import check_scenario_file_here, check_scenario_file_unchanged
     from scenarios.report import display_name, file_stems
     from scenarios.results import load_episodes
 
@@ -377,7 +377,7 @@ def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:
     line for that episode): a score added since the run is recomputed from the episode's
     log when the folder is read, and an older log may lack what it needs (it is then
     null), so only what the run recorded is held against the replay."""
-    from scenarios.batch import canonical_settings
+    from scenarios.episode_keys import canonical_settings
     from scenarios.results import EPISODES_FILE, VARIANT_FIELDS
 
     identity = ("scenario", "filter", "seed", *VARIANT_FIELDS)
@@ -468,7 +468,7 @@ def video_arguments(argv: Sequence[str]) -> argparse.Namespace:
 
 def _selection(args: argparse.Namespace) -> dict[str, Any]:
     """The record fields the settings given beside DIR pick (those not given pick none)."""
-    from scenarios.batch import canonical_overrides
+    from scenarios.episode_keys import canonical_overrides
     from scenarios.runner import EpisodeSpec
 
     select: dict[str, Any] = {"particles": args.particles, "source": args.measurements,

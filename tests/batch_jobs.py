@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.batch import EPISODES_JSONL, log_name, spec_meta
+from scenarios.batch import spec_meta
+from scenarios.result_store import EPISODES_JSONL, log_name
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import failed_record
 

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scenarios.batch import (EPISODES_CSV, EPISODES_JSONL, BatchSpec, ResultStore, record_key, run_batch, run_job,
-                             score_table)
+from scenarios.batch import BatchSpec, run_batch, run_job, score_table
+from scenarios.episode_keys import record_key
+from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore
 from scenarios.episode_log import EpisodeLog
 from scenarios.results import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
@@ -270,7 +271,7 @@ def test_workers_end_when_the_batch_process_alone_is_killed(tmp_path: Path, sig:
 
 
 def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_path: Path, monkeypatch) -> None:
-    from scenarios.batch import SCENARIO_FILES_JSON
+    from scenarios.result_store import SCENARIO_FILES_JSON
     from scenarios.runner import EpisodeSpec
 
     mine = tmp_path / "mine.toml"
@@ -300,7 +301,7 @@ def test_a_resume_refuses_a_scenario_file_changed_since_its_episodes_ran(tmp_pat
 def test_trivially_different_spellings_of_a_scenario_path_are_one_key(tmp_path: Path, monkeypatch) -> None:
     """``./toml/edit.toml`` and ``toml//edit.toml`` are the ``toml/edit.toml`` a folder holds
     (``os.path.normpath``): resumed, not refused as the same world under another name."""
-    from scenarios.batch import canonical_scenario, spec_key
+    from scenarios.episode_keys import canonical_scenario, spec_key
     from scenarios.runner import EpisodeSpec
 
     monkeypatch.chdir(tmp_path)
@@ -521,7 +522,7 @@ def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_fini
 )
 def test_overrides_spelled_differently_but_meaning_the_same_share_a_key(filter_name: str, spellings: list,
                                                                         canonical: str) -> None:
-    from scenarios.batch import canonical_overrides, spec_key
+    from scenarios.episode_keys import canonical_overrides, spec_key
     from scenarios.runner import EpisodeSpec, overrides_from_text
 
     keys = {spec_key(EpisodeSpec("Office", filter=filter_name, overrides=overrides_from_text(s))) for s in spellings}
@@ -543,7 +544,7 @@ def test_overrides_spelled_differently_but_meaning_the_same_share_a_key(filter_n
 
 
 def test_overrides_the_config_cannot_read_or_a_factory_reads_are_keyed_as_given() -> None:
-    from scenarios.batch import canonical_overrides
+    from scenarios.episode_keys import canonical_overrides
 
     assert canonical_overrides("modified", {"crossover_prob": "lots"}) == (("crossover_prob", "lots"),)
     assert canonical_overrides("modified", {"no_such_field": "0.10"}) == (("no_such_field", "0.10"),)
@@ -553,7 +554,7 @@ def test_overrides_the_config_cannot_read_or_a_factory_reads_are_keyed_as_given(
 
 
 def test_a_source_recorded_under_another_spelling_has_the_key_of_its_canonical_name() -> None:
-    from scenarios.batch import spec_key
+    from scenarios.episode_keys import spec_key
     from scenarios.runner import EpisodeSpec
 
     record = {"scenario": "Office", "filter": "modified", "seed_index": 0, "particles": 500, "overrides": "",

@@ -230,7 +230,8 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
 
 
 def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
-    from scenarios.batch import BatchSpec, load_jsonl, run_batch
+    from scenarios.batch import BatchSpec, run_batch
+    from scenarios.result_store import load_jsonl
 
     run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "modified-no-diversified"), seeds=1, particles=30,
                         max_steps=80), tmp_path / "runs", jobs=1, progress=False)
@@ -272,7 +273,8 @@ def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(t
 
 
 def test_pair_convergence_pairs_both_readings_and_agrees_with_the_records(tmp_path: Path) -> None:
-    from scenarios.batch import BatchSpec, load_jsonl, run_batch
+    from scenarios.batch import BatchSpec, run_batch
+    from scenarios.result_store import load_jsonl
 
     runs = tmp_path / "runs"
     run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "modified-no-pair"), seeds=1, particles=30,

@@ -414,7 +414,7 @@ def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_worl
         results: Path, tmp_path: Path) -> None:
     # The same path, edited between the two batches: each folder's scenario_files.json
     # keeps the digest of the file its episodes ran.
-    from scenarios.batch import SCENARIO_FILES_JSON
+    from scenarios.result_store import SCENARIO_FILES_JSON
     scenario = next(iter(load_episodes(results)))["scenario"]
     other = tmp_path / "other"
     other.mkdir()
