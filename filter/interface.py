@@ -21,6 +21,10 @@ NEW_LANDMARK = -1  #: the detection started a new landmark (or a near/far pair)
 AMBIGUOUS = -2  #: inside the hysteresis band (gamma1 <= eta <= gamma2): used for nothing
 APPEARANCE_REJECTED = -3  #: passed the bearing gate but failed the image-quality gate
 
+#: The ``diagnostics()`` keys every filter must record: the episode's impoverishment scores
+#: (``scenarios.scoring``) are read off them.
+REQUIRED_DIAGNOSTICS = ("ess_ratio", "unique_ancestor_ratio", "landmark_diversity")
+
 
 @dataclass(frozen=True)
 class UpdateResult:
@@ -116,6 +120,8 @@ class SlamFilter(Protocol):
         active landmarks of distinct particle values / N; NaN with no landmark),
         ``position_spread_m``, ``heading_spread_rad``, ``n_landmarks``, ``resampled``
         (0/1), ``weight_underflow`` (0/1: every weight underflowed and the step recovered).
+        The runner needs ``REQUIRED_DIAGNOSTICS`` (the impoverishment scores) and logs
+        every key, these and any other, as ``diag_<key>``.
         """
 
 

@@ -405,9 +405,14 @@ def _check_executor(args: argparse.Namespace) -> None:
 def check_factories(filters: Sequence[str], scenario: str, particles: int, overrides: Sequence[tuple[str, str]]) -> None:
     """Build each ``module:function`` filter of ``filters`` once, for ``scenario``, so that
     what its factory refuses (a ``--set`` field it does not know, ...) or returns in place
-    of a filter fails here as a usage error and not in every episode."""
+    of a filter fails here as a usage error and not in every episode; so does a filter of
+    another particle count than ``particles`` (the runner tracks ancestry and records N
+    by it), and one whose ``diagnostics()`` lacks a key of
+    ``filter.interface.REQUIRED_DIAGNOSTICS`` (the episode would run to its end, then
+    fail when it is logged)."""
     import numpy as np
 
+    from filter.interface import REQUIRED_DIAGNOSTICS
     from scenarios.runner import EpisodeSpec, is_factory_reference, make_filter
     from scenarios.schema import scenario_for
 
@@ -416,9 +421,19 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
     for name in factories:
         spec = EpisodeSpec(scenario=scenario, filter=name, particles=particles, overrides=tuple(overrides))
         try:
-            make_filter(spec, world, world.camera.model, np.random.default_rng(0))
-        except Exception as exc:  # whatever the factory raises, named with it
+            built = make_filter(spec, world, world.camera.model, np.random.default_rng(0))
+            n = len(built.snapshot().weights)
+            missing = [key for key in REQUIRED_DIAGNOSTICS if key not in built.diagnostics()]
+        except Exception as exc:  # whatever the factory or its filter raises, named with it
             raise UsageError(f"filter {name!r}, built once for {scenario}: {type(exc).__name__}: {exc}") from None
+        if n != particles:
+            raise UsageError(f"filter {name!r}, built once for {scenario}, has {n} particles, but --particles is "
+                             f"{particles}: build it with spec.particles (the runner tracks ancestry and records "
+                             "N by it)")
+        if missing:
+            raise UsageError(f"filter {name!r}, built once for {scenario}: its diagnostics() lacks "
+                             f"{', '.join(map(repr, missing))} (every filter must record "
+                             f"{', '.join(REQUIRED_DIAGNOSTICS)}: the scores are read off them)")
 
 
 def _check_run(args: argparse.Namespace) -> None:

@@ -38,7 +38,7 @@ import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
-from filter.interface import SlamFilter, UpdateResult
+from filter.interface import REQUIRED_DIAGNOSTICS, SlamFilter, UpdateResult
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import Scenario, scenario_for
 from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
@@ -627,7 +627,7 @@ def _drive(
         if values.shape != (rows,):
             raise ValueError(f"filter diagnostic {name!r} has shape {values.shape}, expected ({rows},)")
         arrays[f"diag_{name}"] = values
-    for name in ("ess_ratio", "unique_ancestor_ratio", "landmark_diversity"):
+    for name in REQUIRED_DIAGNOSTICS:
         if f"diag_{name}" not in arrays:
             raise ValueError(f"filter diagnostics lack {name!r}")
     return arrays

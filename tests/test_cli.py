@@ -345,6 +345,48 @@ def test_a_filter_factory_that_returns_no_filter_is_a_usage_error(tmp_path, monk
     assert not (tmp_path / "out").exists()
 
 
+def test_a_filter_factory_of_another_particle_count_or_without_the_scored_diagnostics_is_a_usage_error(
+        tmp_path, monkeypatch, capsys) -> None:
+    """Both would otherwise start the batch and fail every episode: the first at the
+    runner's ancestry tracker (sized by --particles), the second only when the finished
+    episode is logged."""
+    (tmp_path / "bs_cli_odd_filters.py").write_text(
+        "from filter.particle_filter import ParticleFilter\n"
+        "from scenarios.runner import filter_config\n"
+        "def _pf(spec, scenario, camera, rng, n):\n"
+        "    return ParticleFilter(filter_config('modified', n, spec.overrides, scenario), camera, rng)\n"
+        "def half(spec, scenario, camera, rng):\n"
+        "    return _pf(spec, scenario, camera, rng, spec.particles // 2)\n"
+        "class Quiet:\n"
+        "    def __init__(self, inner):\n        self.inner = inner\n"
+        "    def __getattr__(self, name):\n        return getattr(self.inner, name)\n"
+        "    def predict(self, odometry, dt_s):\n        self.inner.predict(odometry, dt_s)\n"
+        "    def update(self, detections, true_ids=None):\n        return self.inner.update(detections, true_ids)\n"
+        "    def estimate(self):\n        return self.inner.estimate()\n"
+        "    def snapshot(self):\n        return self.inner.snapshot()\n"
+        "    def diagnostics(self):\n"
+        "        return {k: v for k, v in self.inner.diagnostics().items() if k != 'landmark_diversity'}\n"
+        "def quiet(spec, scenario, camera, rng):\n"
+        "    return Quiet(_pf(spec, scenario, camera, rng, spec.particles))\n"
+        "def extra(spec, scenario, camera, rng):\n"
+        "    return _pf(spec, scenario, camera, rng, spec.particles)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run = ["run", "--scenarios", "Corridor", "--particles", "40", "--out", str(tmp_path / "out"), "--filters"]
+    assert main([*run, "bs_cli_odd_filters:half"]) == EXIT_USAGE
+    assert capsys.readouterr().err.startswith(
+        "bearing-slam: error: filter 'bs_cli_odd_filters:half', built once for Corridor, has 20 particles, but "
+        "--particles is 40: build it with spec.particles")
+    assert main([*run, "bs_cli_odd_filters:quiet"]) == EXIT_USAGE
+    assert capsys.readouterr().err.startswith(
+        "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: its diagnostics() lacks "
+        "'landmark_diversity' (every filter must record ess_ratio, unique_ancestor_ratio, landmark_diversity")
+    assert not (tmp_path / "out").exists()
+    from scenarios.cli import check_arguments
+
+    assert check_arguments([*run, "bs_cli_odd_filters:extra"]).filters == ["bs_cli_odd_filters:extra"]
+
+
 def test_an_update_that_returns_no_update_result_fails_its_episode_by_name(tmp_path) -> None:
     from scenarios.runner import EpisodeSpec, make_filter, run_episode
 
