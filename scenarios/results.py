@@ -99,23 +99,37 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     A scenario file recorded in several folders must be the same world in each (its
     digest in each folder's ``scenario_files.json``): an edited file, or a relative path
     run from another working folder, would otherwise pair two worlds as one scenario.
+    One world under two names (a file given by two paths, a copy of it, a built-in and
+    its file: one digest) is one scenario, named as the first folder that holds it names
+    it, so that its episodes pair up and one episode in two folders is found.
 
     Raises:
         ValueError: an episode (scenario, filter, seed and ``VARIANT_FIELDS``) recorded
             in two of the folders, naming both; a scenario file whose digests differ
             between two folders, naming both; and what ``load_episodes`` raises.
     """
+    from scenarios.schema import SCENARIO_NAMES, scenario_file, scenario_file_digest
+
     rows: list[dict] = []
     seen: dict[str, Path] = {}
     world_of: dict[str, tuple[str, Path]] = {}
+    name_of_world: dict[str, str] = {}  # digest -> the scenario name it is reported under
     for folder in map(Path, results_dirs):
-        for scenario, digest in stored_scenario_files(folder).items():
+        stored = stored_scenario_files(folder)
+        for scenario, digest in stored.items():
             first = world_of.setdefault(scenario, (digest, folder))
             if first[0] != digest:
                 raise ValueError(f"scenario file {scenario} is another world in {folder} than in {first[1]} "
                                  "(edited between the two batches, or a relative path run from another "
                                  "folder): pairing them would compare two worlds; report them apart")
-        for row in load_episodes(folder):
+        episodes = load_episodes(folder)
+        digests = dict(stored)
+        for name in {r["scenario"] for r in episodes} & set(SCENARIO_NAMES):
+            digests[name] = scenario_file_digest(scenario_file(name))  # a built-in's world is its file
+        renamed = {name: name_of_world.setdefault(digest, name) for name, digest in sorted(digests.items())}
+        for row in episodes:
+            if renamed.get(row["scenario"], row["scenario"]) != row["scenario"]:
+                row = {**row, "scenario": renamed[row["scenario"]]}
             key = _episode_key(row)
             if key in seen:
                 raise ValueError(f"{row['scenario']} / {row['filter']} / seed {row['seed']} is in both {seen[key]} "

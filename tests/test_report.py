@@ -429,6 +429,39 @@ def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_worl
         write_report(results, reference="standard [particles=16]", also=[other])
 
 
+@pytest.mark.parametrize("first, second", [
+    ("toml/box.toml", "/elsewhere/toml/box.toml"),  # one file given by two paths (two working folders)
+    ("Office", "scenarios/builtin/Office.toml"),  # a built-in by name and by its file
+])
+def test_one_world_under_two_names_in_two_folders_is_one_scenario(tmp_path: Path, first: str, second: str) -> None:
+    """Pooled by name, the two folders' episodes of one world were two scenarios: their
+    pairs were counted twice (intervals too narrow), and one episode in both folders was
+    not found. Found by digest, they are one scenario under the first folder's name."""
+    from scenarios.result_store import SCENARIO_FILES_JSON
+    from scenarios.results import pooled_episodes
+    from scenarios.schema import BUILTIN_DIR, scenario_file_digest
+
+    digest = scenario_file_digest(BUILTIN_DIR / "Office.toml") if first == "Office" else "a" * 16
+    a, b = tmp_path / "a", tmp_path / "b"
+    for folder, name, filt in ((a, first, "standard"), (b, second, "modified")):
+        folder.mkdir()
+        rows = [_record(name, filt, seed, 1.0, None) for seed in range(3)]
+        (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        if name.endswith(".toml"):
+            (folder / SCENARIO_FILES_JSON).write_text(json.dumps({name: digest}))
+    pooled = pooled_episodes([a, b])
+    assert [r["scenario"] for r in pooled] == [first] * 6
+    assert paired_difference(pooled, "standard", "modified", "position_rmse_m").n_pairs == 3
+    # Now one episode of both folders is the same one, and refused.
+    (b / "episodes.jsonl").write_text(json.dumps(_record(second, "standard", 0, 1.0, None)) + "\n")
+    with pytest.raises(ValueError, match=rf"{re.escape(first)} / standard / seed 0 is in both "):
+        pooled_episodes([a, b])
+    # Another world under the second name stays a scenario of its own.
+    if second.endswith(".toml"):
+        (b / SCENARIO_FILES_JSON).write_text(json.dumps({second: "c" * 16}))
+        assert {r["scenario"] for r in pooled_episodes([a, b])} == {first, second}
+
+
 def test_paired_difference_counts_ties_as_neither_and_drops_non_finite_values() -> None:
     rows = [_record("A", f, seed, value, None) for f, seed, value in (
         ("ref", 0, 1.0), ("var", 0, 1.0),  # a tie: neither larger nor smaller
