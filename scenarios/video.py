@@ -298,7 +298,9 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
                        stride: int = 1, width_px: int = FRAME_WIDTH_PX) -> VideoInfo:
     """Replay a recorded episode of a results folder into an MP4 and check the replay.
 
-    The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4``; ``select``
+    The default file is ``DIR/videos/<scenario>__<filter>__seed<seed>.mp4`` (the
+    scenario's stem as the report's plots name it: ``a_2`` for the second of two files
+    named ``a.toml``); ``select``
     picks among several episodes of that scenario, filter and seed (``find_record``), and
     then the settings that tell them apart are in the file's name and the frames' caption
     (``__source_frontend_merge_ramps_true``; a long one cut, see ``_label_stem``). The
@@ -323,7 +325,10 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     check_scenario_file_unchanged(record["scenario"], results_dir)
     variant = _variant_label(rows, record)
     if out is None:
-        stem = f"{file_stems([scenario], shorten=True)[scenario]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
+        # Stemmed among the folder's scenarios, as the report's plots are: two files of one
+        # name in two folders (a.toml, sub/a.toml) get two videos, not one overwritten.
+        scenario_stem = file_stems((r["scenario"] for r in rows if r["status"] == "ok"), shorten=True)
+        stem = f"{scenario_stem[record['scenario']]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         if variant:
             stem += f"__{_label_stem(variant)}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"

@@ -140,6 +140,25 @@ def test_episode_video_replays_the_recorded_episode(tmp_path: Path) -> None:
         video.video_from_results(out, "Office", "modified", 0)
 
 
+def test_two_scenario_files_of_one_name_get_two_videos(tmp_path: Path) -> None:
+    """``a.toml`` and ``sub/a.toml`` (two worlds) in one folder: the second video had
+    overwritten the first under ``a__modified__seed0.mp4``. They are stemmed as the
+    report's plots are: ``a`` and ``a_2``."""
+    (tmp_path / "sub").mkdir()
+    first, second = tmp_path / "a.toml", tmp_path / "sub" / "a.toml"
+    first.write_text('extends = "Corridor"\nname = "A"\n')
+    second.write_text('extends = "Corridor"\nname = "A"\n[texture]\nseed = 7\n')
+    out = tmp_path / "results"
+    out.mkdir()
+    records = [run_episode(EpisodeSpec(scenario=str(path), filter="modified", particles=20, source="oracle",
+                                       max_steps=4))[0] for path in (first, second)]
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    paths = [video.video_from_results(out, str(path), "modified", 0, stride=4, width_px=320).path
+             for path in (first, second)]
+    assert [p.name for p in paths] == ["a__modified__seed0.mp4", "a_2__modified__seed0.mp4"]
+    assert all(p.is_file() for p in paths)
+
+
 def test_an_episode_the_folder_lacks_is_named_with_what_it_holds(tmp_path: Path) -> None:
     rows = [{"scenario": "Office", "filter": f, "seed": s, "status": "ok", "particles": 200, "overrides": ""}
             for f in ("standard", "modified") for s in (0, 1)]
