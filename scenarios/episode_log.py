@@ -112,6 +112,15 @@ def log_is_whole(path: str | Path) -> bool:
         return False
 
 
+class MissingArrayError(KeyError, ValueError):
+    """An episode log lacks an array that was asked for: a ``KeyError`` (a lookup by name
+    failed) and a ``ValueError`` (the log is not one the runner writes), so that what
+    refuses an unreadable log refuses this one too."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""  # the message as written (KeyError's str quotes it)
+
+
 @dataclass(frozen=True)
 class EpisodeLog:
     """Named arrays of one episode (see the module docstring) and its metadata."""
@@ -123,7 +132,8 @@ class EpisodeLog:
         try:
             return self.arrays[key]
         except KeyError:
-            raise KeyError(f"episode log has no array {key!r}") from None
+            raise MissingArrayError(f"episode log has no array {key!r} (the runner's logs hold every array "
+                                    "of the module docstring of scenarios.episode_log)") from None
 
     def __contains__(self, key: object) -> bool:
         return key in self.arrays

@@ -676,3 +676,18 @@ def test_episodes_with_nothing_to_score_give_none_never_nan() -> None:
     r = score_from_log(_log(det_step=np.array([1, 4]), det_true_id=np.array([10, 10]),
                             det_association=np.array([AMBIGUOUS, AMBIGUOUS]), dt_s=np.asarray(1.0)))  # fmt: skip
     assert (r["revisit_recognition"], r["revisit_misassociation"], r["association_accuracy"]) == (0.0, 0.0, None)
+
+
+def test_a_log_lacking_an_array_the_scores_read_is_a_value_error_naming_it() -> None:
+    """A log built by hand (not by the runner) raised a bare ``KeyError`` from deep in the
+    scoring, where the docstring promises a ``ValueError`` for a log it cannot read."""
+    from scenarios.episode_log import EpisodeLog, MissingArrayError
+
+    pose = np.zeros((3, 3))
+    log = EpisodeLog({"true_pose": pose, "est_pose": pose, "est_pose_cov": np.tile(np.eye(3), (3, 1, 1)),
+                      "dt_s": np.array(0.1)}, {"particles": 10})
+    with pytest.raises(ValueError, match=r"^episode log has no array 'diag_[a-z_]+' \(the runner's logs hold"):
+        score_from_log(log)
+    with pytest.raises(KeyError):  # still a failed lookup for those who catch that
+        log["nothing"]
+    assert isinstance(MissingArrayError("x"), ValueError)
