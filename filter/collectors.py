@@ -2,13 +2,17 @@
 
 The filter builds one ``StepRecord`` per ``update``; each collector reads the figure it
 is named after and appends it. ``summary`` turns them into ``(T,)`` arrays, the
-``SlamFilter.diagnostics`` mapping the scorer reads impoverishment from.
+``SlamFilter.diagnostics`` mapping the scorer reads impoverishment from. A filter takes
+collectors of its own beside these (``ParticleFilter(..., collectors=[...])``, the same
+for ``FastSlam2``; ``collectors_with``): subclass ``Collector`` with a ``name`` and a
+``fetch(record)``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -169,6 +173,33 @@ def default_collectors() -> list[Collector]:
         Resampled(),
         WeightUnderflow(),
     ]
+
+
+def collectors_with(extra: Sequence[Collector] = ()) -> list[Collector]:
+    """``default_collectors()`` followed by ``extra``: collectors of your own, each a fresh
+    ``Collector`` whose ``fetch`` reads a ``StepRecord`` (its ``name`` the diagnostics key,
+    logged by the runner as ``diag_<name>``).
+
+    Raises:
+        TypeError: an item that is not a ``Collector``.
+        ValueError: a name that is empty or taken (by a default collector or another
+            item), or a collector that already holds values (one per filter: a shared one
+            would mix two filters' steps).
+    """
+    collectors = default_collectors()
+    for item in extra:
+        if not isinstance(item, Collector):
+            raise TypeError(f"a collector must be a filter.collectors.Collector, got {type(item).__name__}")
+        if not isinstance(item.name, str) or not item.name:
+            raise ValueError(f"collector {type(item).__name__} needs a non-empty name (its diagnostics key)")
+        if item.name in {c.name for c in collectors}:
+            raise ValueError(f"collector name {item.name!r} is taken; the diagnostics keys are "
+                             f"{', '.join(c.name for c in collectors)}")
+        if item.values:
+            raise ValueError(f"collector {item.name!r} already holds {len(item.values)} values: give each filter "
+                             "a fresh one")
+        collectors.append(item)
+    return collectors
 
 
 def summary(collectors: list[Collector]) -> dict[str, np.ndarray]:

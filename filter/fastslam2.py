@@ -78,13 +78,13 @@ theta) / rho`` with covariance by first-order propagation (``rho`` clamped to
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.association import assign_known
-from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
+from filter.collectors import Collector, StepRecord, collectors_with, summary, unique_ancestor_ratio
 from filter.config import MAX_NOISE_STD, MAX_SIGMA_SCALE, check_field_types, replace_with_overrides, require
 from filter.ekf_landmarks import (
     ekf_bearing_update,
@@ -256,9 +256,12 @@ class FastSlam2:
         camera: the camera model (field of view and range for association and map
             management, strip height for templates).
         rng: the only source of randomness.
+        collectors: diagnostics of your own beside the default ones, each a fresh
+            ``filter.collectors.Collector`` (``collectors_with``).
     """
 
-    def __init__(self, config: FastSlam2Config, camera: CameraModel, rng: np.random.Generator) -> None:
+    def __init__(self, config: FastSlam2Config, camera: CameraModel, rng: np.random.Generator,
+                 collectors: Sequence[Collector] = ()) -> None:
         check_filter_arguments(config, FastSlam2Config, camera, rng)
         self.config = config
         self.camera = camera
@@ -287,7 +290,7 @@ class FastSlam2:
         # since the last update, so the pose is not uncertain beyond the particles).
         self._prior_mean: np.ndarray | None = None
         self._prior_cov: np.ndarray | None = None
-        self._collectors = default_collectors()
+        self._collectors = collectors_with(collectors)
 
     # ------------------------------------------------------------------ predict
     def predict(self, odometry: np.ndarray, dt_s: float) -> None:

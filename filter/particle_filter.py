@@ -26,13 +26,13 @@ radians, bearings positive left (``envs.camera``).
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter import association as assoc
-from filter.collectors import StepRecord, default_collectors, summary, unique_ancestor_ratio
+from filter.collectors import Collector, StepRecord, collectors_with, summary, unique_ancestor_ratio
 from filter.config import FilterConfig
 from filter.crossover import crossover_landmarks
 from filter.initialisation import RangeGuess, landmark_particles
@@ -52,6 +52,8 @@ class ParticleFilter:
         config: the filter's switches and parameters.
         camera: the camera model (field of view, range, strip height for templates).
         rng: the only source of randomness.
+        collectors: diagnostics of your own beside the default ones, each a fresh
+            ``filter.collectors.Collector`` (``collectors_with``).
 
     Besides the ``SlamFilter`` methods: ``landmark_diversity()`` (per-landmark distinct
     particle values / N, aligned with ``estimate().landmark_ids``), ``landmark_book()``
@@ -59,7 +61,8 @@ class ParticleFilter:
     pseudo-range centres, metres), ``config``, ``camera``.
     """
 
-    def __init__(self, config: FilterConfig, camera: CameraModel, rng: np.random.Generator) -> None:
+    def __init__(self, config: FilterConfig, camera: CameraModel, rng: np.random.Generator,
+                 collectors: Sequence[Collector] = ()) -> None:
         check_filter_arguments(config, FilterConfig, camera, rng)
         self.config = config
         self.camera = camera
@@ -76,7 +79,7 @@ class ParticleFilter:
             if config.initialisation == "pair"
             else (RangeGuess(config.single_range_frac * r, config.single_spread_frac * r),)
         )
-        self._collectors = default_collectors()
+        self._collectors = collectors_with(collectors)
         self._step = 0
         self._next_id = 0
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from envs.camera import CameraModel
-from filter.collectors import Collector, HeadingSpread, PositionSpread, StepRecord
+from filter.collectors import Collector, HeadingSpread, PositionSpread, StepRecord, collectors_with
 from filter.initialisation import RangeGuess
 from filter.measurements import FOV_TOLERANCE_SIGMAS, Detections, check_in_field_of_view
 from filter.motion import MAX_DT_S, MAX_ODOMETRY, OdometryNoise, check_odometry
@@ -140,3 +140,54 @@ def test_booleans_are_no_bearings_polarities_odometry_or_time_steps():
     for dt in (True, np.bool_(True)):
         with pytest.raises(ValueError, match="dt_s must be a number"):
             check_odometry(np.array([0.1, 0.0]), dt)
+
+
+@dataclasses.dataclass
+class _LeastDiversity(Collector):
+    """The least per-landmark diversity of a step (NaN with no landmark)."""
+
+    name: str = "least_landmark_diversity"
+
+    def fetch(self, record: StepRecord) -> float:
+        d = record.landmark_diversity
+        return float(d.min()) if d.size else float("nan")
+
+
+@pytest.mark.parametrize("filter_name", ["modified", "fastslam2"])
+def test_a_collector_of_your_own_is_a_diagnostic_and_a_logged_array(filter_name: str) -> None:
+    """Both filters take collectors beside the default ones; the runner logs each as
+    ``diag_<name>``, one value per update, and the default diagnostics are unchanged."""
+    from filter.fastslam2 import FastSlam2, FastSlam2Config
+    from filter.particle_filter import ParticleFilter
+    from scenarios.runner import EpisodeSpec, filter_config, make_filter, run_episode
+
+    def instrumented(spec, scenario, camera, rng):
+        config = filter_config(spec.filter, spec.particles, spec.overrides, scenario)
+        kind = FastSlam2 if isinstance(config, FastSlam2Config) else ParticleFilter
+        return kind(config, camera, rng, collectors=[_LeastDiversity()])
+
+    spec = EpisodeSpec(scenario="Corridor", filter=filter_name, particles=30, source="oracle", max_steps=15)
+    record, log = run_episode(spec, filter_factory=instrumented)
+    plain, plain_log = run_episode(spec, filter_factory=make_filter)
+    least, mean = log["diag_least_landmark_diversity"], log["diag_landmark_diversity"]
+    assert least.shape == mean.shape == (16,)
+    seen = np.isfinite(mean)
+    assert seen.sum() >= 10 and np.all(least[seen] <= mean[seen] + 1e-12) and np.all(np.isnan(least[~seen]))
+    for key in plain_log.arrays:
+        if key.startswith("diag_"):
+            assert np.array_equal(log[key], plain_log[key], equal_nan=True), key
+
+
+def test_collectors_of_your_own_are_checked() -> None:
+    with pytest.raises(TypeError, match="must be a filter.collectors.Collector, got str"):
+        collectors_with(["ess"])
+    with pytest.raises(ValueError, match="collector name 'ess_ratio' is taken"):
+        collectors_with([_LeastDiversity(name="ess_ratio")])
+    with pytest.raises(ValueError, match="needs a non-empty name"):
+        collectors_with([_LeastDiversity(name="")])
+    with pytest.raises(ValueError, match="'least_landmark_diversity' is taken"):
+        collectors_with([_LeastDiversity(), _LeastDiversity()])
+    used = _LeastDiversity(values=[0.5])
+    with pytest.raises(ValueError, match="already holds 1 values: give each filter a fresh one"):
+        collectors_with([used])
+    assert [c.name for c in collectors_with([_LeastDiversity()])][-1] == "least_landmark_diversity"
