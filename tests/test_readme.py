@@ -21,6 +21,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from scenarios.cli import UsageError, check_arguments
@@ -100,11 +101,13 @@ def test_readme_has_the_blocks_this_test_reads() -> None:
     langs = [lang for lang, _ in BLOCKS]
     assert langs.count("bash") >= 15, langs
     assert set(python_blocks()) == {
-        "The environment", "The filters", OWN_FILTER, "Long runs — the standard PF's map fails, its position does not"
+        "The environment", "The filters", HOOKED_EPISODE, OWN_FILTER,
+        "Long runs — the standard PF's map fails, its position does not"
     }, python_blocks().keys()
 
 
 OWN_FILTER = "Your own filter"
+HOOKED_EPISODE = "The runner's episode, with a hook on each step"
 
 
 def own_filter_module(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -164,6 +167,22 @@ def test_readme_api_examples_run(monkeypatch: pytest.MonkeyPatch) -> None:
     assert isinstance(namespace["depth"], int)
     assert {"ess_ratio", "unique_ancestor_ratio"} <= set(namespace["pf"].diagnostics())
     namespace["env"].close()
+
+
+def test_readme_hooked_episode_example_runs_the_runners_episode(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Its comment promises a score and 31 hook calls (the reset frame and 30 steps), and
+    the record is that of the same episode run without the hook."""
+    from scenarios.runner import EpisodeSpec, run_episode
+    from scenarios.scoring import COST_FIELDS
+
+    namespace: dict = {}
+    monkeypatch.chdir(ROOT)
+    exec(compile(python_blocks()[HOOKED_EPISODE], f"README.md ({HOOKED_EPISODE})", "exec"), namespace)
+    record, spreads = namespace["record"], namespace["spreads"]
+    assert len(spreads) == 31 and all(np.isfinite(spreads))
+    plain, _ = run_episode(EpisodeSpec(scenario="Office", filter="modified", particles=200, max_steps=30))
+    assert {k: v for k, v in record.items() if k not in COST_FIELDS} == \
+        {k: v for k, v in plain.items() if k not in COST_FIELDS}
 
 
 def test_readme_log_reading_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
