@@ -6,13 +6,14 @@ Usage::
         [--measurements frontend[:FIELD=VALUE,...]|oracle[:correlation=RHO]] [--jobs N] [--root-seed S] [--max-steps T]
         [--cost-particles 100,500,1000] [--cost-scenario Office] [--cost-steps 300]
         [--executor local|dask] [--scheduler ADDRESS] [--retry-failed] [--no-progress]
+        [--filters NAME,...]   (more filters beside the three: built-in names or module:function)
 
 What it does:
 
 1. **Accuracy.** One batch (``scenarios.batch.run_batch``, resumable, into ``DIR``) of
-   the standard PF, the modified PF and FastSLAM 2.0 on every scenario x seed. Seed
-   index ``i`` is the same child of the root ``SeedSequence`` for every filter, so all
-   three see *identical episodes* (route, env noise and measurements do not depend on
+   the standard PF, the modified PF and FastSLAM 2.0 (and the ``--filters`` given: a
+   variant or a filter of your own) on every scenario x seed. Seed index ``i`` is the
+   same child of the root ``SeedSequence`` for every filter, so all see *identical episodes* (route, env noise and measurements do not depend on
    the filter). Each episode's log also keeps the measured odometry and every
    detection's bearing and sigma (``odometry``, ``det_bearing_rad``, ``det_sigma_rad``).
 2. **Smoother.** For each scenario x seed, the GTSAM batch smoother
@@ -21,7 +22,7 @@ What it does:
    noise. It is scored with the runner's scorer functions (``scenarios.scoring``). A
    smoother that did not converge gives no numbers (its row says so); records go to
    ``DIR/smoother.jsonl``.
-3. **Cost.** Filter time per step (``predict`` + ``update``) of the three filters at
+3. **Cost.** Filter time per step (``predict`` + ``update``) of every filter at
    each ``--cost-particles`` N, on the first ``--cost-steps`` steps of seed 0 of
    ``--cost-scenario``, run one episode at a time (``DIR/cost``) so timings do not
    compete for cores; as ratios to the standard PF at the same N. The smoother's cost is
@@ -265,15 +266,17 @@ def _mean(values: Sequence[Any]) -> float | None:
     return float(arr.mean()) if arr.size else None
 
 
-def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per scenario x method means and ratios to the smoother (see the module docstring)."""
+def accuracy_rows(records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]],
+                  methods: Sequence[str] = METHODS) -> list[dict[str, Any]]:
+    """Per scenario x method (filter names ``methods``, in order, then the smoother) means
+    and ratios to the smoother (see the module docstring)."""
     # Paired by episode (EPISODE_FIELDS): the same scenario and seed under another root
     # seed or step cap is another episode.
     floor = {_episode(s): s for s in smoother if s.get("converged")}
     rows = []
     scenarios = sorted({str(r["scenario"]) for r in records} | {str(s["scenario"]) for s in smoother})
     for scenario in scenarios:
-        groups: dict[str, list[dict[str, Any]]] = {m: [] for m in METHODS}
+        groups: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
         for r in records:
             if str(r["scenario"]) == scenario and r.get("filter") in groups:
                 groups[str(r["filter"])].append(r)
@@ -314,8 +317,10 @@ def _dead_reckoning_row(scenario: str, smoother: Sequence[dict[str, Any]],
 
 
 def cost_rows(cost_records: Sequence[dict[str, Any]], smoother: Sequence[dict[str, Any]],
-              accuracy_records: Sequence[dict[str, Any]], particles: int) -> list[dict[str, Any]]:
-    """Filter ms per step per method x N (ratio to standard at that N), then the smoother."""
+              accuracy_records: Sequence[dict[str, Any]], particles: int,
+              methods: Sequence[str] = METHODS) -> list[dict[str, Any]]:
+    """Filter ms per step per method (``methods``) x N (ratio to standard at that N), then
+    the smoother."""
     ms: dict[tuple[str, int], float | None] = {}
     for r in cost_records:
         if r.get("status") == "ok":
@@ -323,7 +328,7 @@ def cost_rows(cost_records: Sequence[dict[str, Any]], smoother: Sequence[dict[st
     rows = []
     for n in sorted({n for _, n in ms}):
         ref = ms.get(("standard", n))
-        for method in METHODS:
+        for method in methods:
             value = ms.get((method, n))
             rows.append({"method": method, "N": n, "ms_per_step": value,
                          "ratio_to_standard": value / ref if value is not None and ref else None})
@@ -408,6 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="particle counts of the cost table (default 100,500,1000)")
     p.add_argument("--cost-scenario", default="Office", help="scenario of the cost episodes (default Office)")
     p.add_argument("--cost-steps", type=positive_int, default=300, help="steps of each cost episode (default 300)")
+    p.add_argument("--filters", type=_csv_list, default=[],
+                   help="more filters beside standard, modified and fastslam2, on the same episodes and in the "
+                        "cost table: names of `bearing-slam list` or module:function factories of your own")
     return p
 
 
@@ -416,16 +424,20 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     counts, executor, the gtsam extra) before any episode runs; ``UsageError`` names the
     bad one. The result keeps ``argv`` (for the command line ``compare.md`` records)."""
     from scenarios.cli import (
-        UsageError, _check_executor, validate_particle_counts, validate_scenarios, validate_source,
-        validate_template_widths,
+        UsageError, _check_executor, check_factories, validate_filters, validate_particle_counts, validate_scenarios,
+        validate_source, validate_template_widths,
     )
 
     args = build_parser().parse_args(list(argv))
+    args.methods = (*METHODS, *dict.fromkeys(f for f in args.filters if f not in METHODS))
     validate_scenarios([*args.scenarios, args.cost_scenario])
     validate_source(args.measurements, [*args.scenarios, args.cost_scenario])
-    validate_particle_counts(METHODS, "--particles", [args.particles])
-    validate_particle_counts(METHODS, "--cost-particles", args.cost_particles)
-    validate_template_widths(METHODS, args.particles, (), args.measurements)
+    validate_filters(args.methods, args.particles, ())  # an unknown name, before the counts it has nothing to do with
+    validate_particle_counts(args.methods, "--particles", [args.particles])
+    validate_particle_counts(args.methods, "--cost-particles", args.cost_particles)
+    validate_template_widths(args.methods, args.particles, (), args.measurements)
+    for n in sorted({args.particles, *args.cost_particles}):
+        check_factories(args.methods, args.cost_scenario, n, ())
     _check_executor(args)
     try:
         import gtsam  # noqa: F401
@@ -447,7 +459,7 @@ def run_compare(args: argparse.Namespace) -> int:
     out: Path = args.out
     run = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
                progress=not args.no_progress, retry_failed=args.retry_failed, job=compare_job)
-    batch = BatchSpec(scenarios=tuple(args.scenarios), filters=METHODS, seeds=args.seeds,
+    batch = BatchSpec(scenarios=tuple(args.scenarios), filters=args.methods, seeds=args.seeds,
                       particles=args.particles, source=args.measurements, root_seed=args.root_seed,
                       max_steps=args.max_steps)
     records = run_batch(batch, out, **run)
@@ -455,25 +467,26 @@ def run_compare(args: argparse.Namespace) -> int:
     cost_specs = [
         spec
         for n in args.cost_particles
-        for spec in BatchSpec(scenarios=(args.cost_scenario,), filters=METHODS, seeds=1, particles=n,
+        for spec in BatchSpec(scenarios=(args.cost_scenario,), filters=args.methods, seeds=1, particles=n,
                               source=args.measurements, root_seed=args.root_seed,
                               max_steps=args.cost_steps).episodes()
     ]
     cost_records = run_batch(cost_specs, out / COST_DIR, **dict(run, jobs=1, executor="local"))
 
-    acc = accuracy_rows(records, smoother)
-    cost = cost_rows(cost_records, smoother, records, args.particles)
+    acc = accuracy_rows(records, smoother, args.methods)
+    cost = cost_rows(cost_records, smoother, records, args.particles, args.methods)
     settings = {
         "scenarios": list(args.scenarios), "seeds": args.seeds, "particles": args.particles,
         "measurements": args.measurements, "root_seed": args.root_seed, "max_steps": args.max_steps,
         "cost_particles": list(args.cost_particles), "cost_scenario": args.cost_scenario,
-        "cost_steps": args.cost_steps,
+        "cost_steps": args.cost_steps, "filters": list(args.methods),
     }  # fmt: skip
     command = " ".join(["bearing-slam compare", *map(str, args.argv)])
     failed = [r for r in [*records, *cost_records] if r.get("status") != "ok"]
     not_converged = [s for s in smoother if not s.get("converged")]
     text = "\n".join([
-        "# Standard PF, modified PF, FastSLAM 2.0 and the GTSAM smoother",
+        "# Standard PF, modified PF, FastSLAM 2.0" + "".join(f", {m}" for m in args.methods[len(METHODS):])
+        + " and the GTSAM smoother",
         "",
         f"Command: `{command}`",
         "",

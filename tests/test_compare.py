@@ -130,21 +130,25 @@ def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     out = tmp_path / "cmp"
     argv = ["--out", str(out), "--scenarios", "Corridor", "--seeds", "2", "--particles", "20",
             "--measurements", "oracle", "--max-steps", "40", "--jobs", "1", "--no-progress",
-            "--cost-particles", "10,20", "--cost-steps", "5", "--cost-scenario", "Corridor"]  # fmt: skip
+            "--cost-particles", "10,20", "--cost-steps", "5", "--cost-scenario", "Corridor",
+            "--filters", "modified-no-crossover,modified"]  # fmt: skip  (an extra filter; modified is one of the three)
     assert main_compare(argv) == 0
     printed = capsys.readouterr().out
     assert "## Accuracy" in printed and "## Cost" in printed
-    assert (out / "compare.md").read_text().startswith("# Standard PF")
+    assert (out / "compare.md").read_text().startswith(
+        "# Standard PF, modified PF, FastSLAM 2.0, modified-no-crossover and the GTSAM smoother")
     data = json.loads((out / "compare.json").read_text())
-    methods = {r["method"] for r in data["accuracy"]}
-    assert methods == {*METHODS, "smoother", "dead-reckoning"}
+    assert data["settings"]["filters"] == [*METHODS, "modified-no-crossover"]
+    methods = [r["method"] for r in data["accuracy"]]
+    assert methods == [*METHODS, "modified-no-crossover", "smoother", "dead-reckoning"]
     for row in data["accuracy"]:
         assert {"scenario", "method", "position_rmse_m", "landmark_rmse_m", "map_precision", "map_recall",
                 "nees_mean", "position_rmse_m_ratio_to_smoother"} <= set(row)
         assert row["ok"] == 2
     dr = next(r for r in data["accuracy"] if r["method"] == "dead-reckoning")
     assert dr["position_rmse_m"] > 0 and dr["landmark_rmse_m"] is None
-    assert {(c["method"], c["N"]) for c in data["cost"]} >= {(m, n) for m in METHODS for n in (10, 20)}
+    assert {(c["method"], c["N"]) for c in data["cost"]} >= {(m, n) for m in (*METHODS, "modified-no-crossover")
+                                                            for n in (10, 20)}
     for c in data["cost"]:
         assert c["ms_per_step"] > 0
         if c["method"] == "standard":
@@ -267,3 +271,16 @@ def test_cost_ratio_is_none_without_a_standard_run_at_that_n() -> None:
     assert by[("modified", 100)]["ratio_to_standard"] == pytest.approx(3.0)
     assert by[("fastslam2", 100)]["ms_per_step"] is None  # a failed run has no cost
     assert ("smoother", None) not in by  # no smoother record: no smoother row
+
+
+def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
+    from scenarios.cli import UsageError
+    from scenarios.compare import compare_arguments
+
+    base = ["--out", str(tmp_path / "cmp"), "--scenarios", "Corridor"]
+    with pytest.raises(UsageError, match=r"^unknown filter 'modifed' \(did you mean 'modified'\?\)"):
+        compare_arguments([*base, "--filters", "modifed"])
+    with pytest.raises(UsageError, match=r"--cost-particles 5: filter .standard.: FilterConfig.n_particles must be >= 10"):
+        compare_arguments([*base, "--filters", "modified-no-crossover", "--cost-particles", "5"])
+    assert compare_arguments([*base, "--filters", "modified-no-crossover"]).methods == (
+        *METHODS, "modified-no-crossover")

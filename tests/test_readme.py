@@ -128,7 +128,8 @@ def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: 
     assert_accepted(commands)
 
 
-def test_every_inline_command_in_readme_is_accepted(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_every_inline_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    own_filter_module(tmp_path, monkeypatch)  # an inline command runs README's own filter too
     commands = inline_commands()
     assert len(commands) >= 6, commands
     monkeypatch.chdir(ROOT)
