@@ -299,18 +299,25 @@ def _check_textures(scenario: Any, source: str | None) -> None:
     build_textures(scenario, source)
 
 
-def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:
-    """Unknown filter names, factories that do not import, ``--set`` fields and values
-    fail here, before any episode (a factory of your own reads ``--set`` itself:
-    ``check_factories`` builds it once to check them)."""
+def validate_filter_names(filters: Sequence[str]) -> None:
+    """Each of ``filters`` is a built-in filter name or a ``module:function`` reference."""
     from filter.config import did_you_mean
-    from scenarios.runner import FILTER_VARIANTS, filter_config, is_factory_reference, load_filter_factory
+    from scenarios.runner import FILTER_VARIANTS, is_factory_reference
 
     for name in filters:
         if name not in FILTER_VARIANTS and not is_factory_reference(name):
             raise UsageError(f"unknown filter {name!r}{did_you_mean(name, FILTER_VARIANTS)}; "
                              f"choose one of {', '.join(sorted(FILTER_VARIANTS))}, "
                              f"or module:function, a filter factory of your own")
+
+
+def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence[tuple[str, str]]) -> None:
+    """Unknown filter names, factories that do not import, ``--set`` fields and values
+    fail here, before any episode (a factory of your own reads ``--set`` itself:
+    ``check_factories`` builds it once to check them)."""
+    from scenarios.runner import FILTER_VARIANTS, filter_config, is_factory_reference, load_filter_factory
+
+    validate_filter_names(filters)
     names = [n for n, _ in overrides]
     if len(set(names)) != len(names):
         raise UsageError(f"--set gives a field twice: {', '.join(sorted(names))}")

@@ -424,7 +424,7 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     counts, executor, the gtsam extra) before any episode runs; ``UsageError`` names the
     bad one. The result keeps ``argv`` (for the command line ``compare.md`` records)."""
     from scenarios.cli import (
-        UsageError, _check_executor, check_factories, validate_filters, validate_particle_counts, validate_scenarios,
+        UsageError, _check_executor, check_factories, validate_filter_names, validate_particle_counts, validate_scenarios,
         validate_source, validate_template_widths,
     )
 
@@ -432,7 +432,7 @@ def compare_arguments(argv: Sequence[str]) -> argparse.Namespace:
     args.methods = (*METHODS, *dict.fromkeys(f for f in args.filters if f not in METHODS))
     validate_scenarios([*args.scenarios, args.cost_scenario])
     validate_source(args.measurements, [*args.scenarios, args.cost_scenario])
-    validate_filters(args.methods, args.particles, ())  # an unknown name, before the counts it has nothing to do with
+    validate_filter_names(args.methods)  # before the particle counts, which an unknown name has nothing to do with
     validate_particle_counts(args.methods, "--particles", [args.particles])
     validate_particle_counts(args.methods, "--cost-particles", args.cost_particles)
     validate_template_widths(args.methods, args.particles, (), args.measurements)

@@ -26,8 +26,8 @@ from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import CONFIDENCE, Interval, finite_values, mean_ci, paired_difference
+from scenarios.result_store import EPISODES_JSONL
 from scenarios.results import (
-    EPISODES_FILE,
     SCORE_FIELDS,
     VARIANT_FIELDS,
     find_episode_log,
@@ -527,8 +527,8 @@ def write_report(
         f"# bearing-slam report: {results_dir.name}",
         "",
         f"{len(rows)} episode{'s' if len(rows) != 1 else ''} ({n_ok} ok, {len(rows) - n_ok} failed) "
-        f"from `{EPISODES_FILE}`"
-        + ("." if not also else " and from " + ", ".join(f"`{Path(d) / EPISODES_FILE}`" for d in also) + "."),
+        f"from `{EPISODES_JSONL}`"
+        + ("." if not also else " and from " + ", ".join(f"`{Path(d) / EPISODES_JSONL}`" for d in also) + "."),
         _settings_line(rows),
         "",
         f"Cells are `mean ± half-width` of the {level} Student-t confidence interval over the",
@@ -588,7 +588,7 @@ def write_report(
             lines += [f"![{path.stem}]({path.relative_to(results_dir).as_posix()})", ""]
     for folder in reversed(folders):
         if torn_tail(folder):
-            name = EPISODES_FILE if folder == results_dir else Path(folder) / EPISODES_FILE
+            name = EPISODES_JSONL if folder == results_dir else Path(folder) / EPISODES_JSONL
             notes.insert(0, f"the unfinished last line of {name} (a run interrupted while "
                             "writing it) was ignored; resuming the run redoes that episode")
     lines += [f"- Note: {note}." for note in notes]

@@ -16,14 +16,11 @@ from pathlib import Path
 from typing import Iterable, Iterator, Mapping, Sequence, TypeVar
 
 from scenarios.episode_keys import canonical_settings
-from scenarios.result_store import check_record, load_jsonl, stored_scenario_files
 from scenarios.episode_log import EpisodeLog
+from scenarios.result_store import EPISODES_JSONL, LOGS_DIR, check_record, load_jsonl, stored_scenario_files
 from scenarios.scoring import ACCURACY_FIELDS, COST_FIELDS, IMPOVERISHMENT_FIELDS, score_from_log
 
 T = TypeVar("T")
-
-EPISODES_FILE = "episodes.jsonl"
-LOGS_DIR = "logs"
 
 #: Record fields besides scenario, filter and seed that tell two episodes' settings apart
 #: (the batch's resume key).
@@ -60,7 +57,7 @@ def load_episodes(results_dir: Path) -> list[dict]:
     results_dir = Path(results_dir)
     if not results_dir.is_dir():
         raise FileNotFoundError(f"results folder {results_dir} does not exist")
-    path = results_dir / EPISODES_FILE
+    path = results_dir / EPISODES_JSONL
     if not path.is_file():
         raise FileNotFoundError(f"{path} not found: is {results_dir} a results folder?")
     latest: dict[str, dict] = {}
@@ -151,9 +148,9 @@ def ok_records(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, Path]]:
         ValueError: a folder without ``episodes.jsonl``.
     """
     for folder in map(Path, results_dirs):
-        if not (folder / EPISODES_FILE).is_file():
-            raise ValueError(f"{folder} holds no {EPISODES_FILE}")
-        for record in load_jsonl(folder / EPISODES_FILE):
+        if not (folder / EPISODES_JSONL).is_file():
+            raise ValueError(f"{folder} holds no {EPISODES_JSONL}")
+        for record in load_jsonl(folder / EPISODES_JSONL):
             if record.get("status") == "ok":
                 yield {**record, "folder": str(folder)}, folder / record["log"]
 
@@ -176,7 +173,7 @@ def grouped_by_settings(episodes: Iterable[tuple[Mapping, T]]) -> dict[tuple, li
 
 def torn_tail(results_dir: Path) -> bool:
     """Whether ``episodes.jsonl`` ends in an unfinished line (ignored by ``load_episodes``)."""
-    data = (Path(results_dir) / EPISODES_FILE).read_bytes()
+    data = (Path(results_dir) / EPISODES_JSONL).read_bytes()
     return bool(data.rpartition(b"\n")[2].strip())
 
 

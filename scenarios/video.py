@@ -262,7 +262,8 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
             match (naming the settings that tell them apart and the options that pick them).
     """
     from scenarios.episode_keys import canonical_scenario
-    from scenarios.results import EPISODES_FILE, load_episodes, varying_fields
+    from scenarios.result_store import EPISODES_JSONL
+    from scenarios.results import load_episodes, varying_fields
 
     scenario = canonical_scenario(scenario)  # as the folder's records are read
     select = dict(select or {})
@@ -270,7 +271,7 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
     rows = [r for r in every
             if r["scenario"] == scenario and r["filter"] == filter_name and r["seed"] == seed
             and all(r.get(k) == v for k, v in select.items())]
-    where = Path(results_dir) / EPISODES_FILE
+    where = Path(results_dir) / EPISODES_JSONL
     ok = [r for r in rows if r["status"] == "ok"]
     chosen = "".join(f" {k}={v!r}" for k, v in select.items())
     if not ok:
@@ -313,8 +314,8 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
         RuntimeError: the replay's scores differ from the recorded ones (naming the fields);
             no video is then written.
     """
-    from scenarios.result_store import check_scenario_file_here, check_scenario_file_unchanged
     from scenarios.report import display_name, file_stems
+    from scenarios.result_store import check_scenario_file_here, check_scenario_file_unchanged
     from scenarios.results import load_episodes
 
     if out is not None and (Path(out).suffix.lower() != ".mp4" or Path(out).is_dir()):
@@ -383,11 +384,12 @@ def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:
     log when the folder is read, and an older log may lack what it needs (it is then
     null), so only what the run recorded is held against the replay."""
     from scenarios.episode_keys import canonical_settings
-    from scenarios.results import EPISODES_FILE, VARIANT_FIELDS
+    from scenarios.result_store import EPISODES_JSONL
+    from scenarios.results import VARIANT_FIELDS
 
     identity = ("scenario", "filter", "seed", *VARIANT_FIELDS)
     fields: set[str] = set(record)
-    for line in (Path(results_dir) / EPISODES_FILE).read_text(encoding="utf-8").splitlines():
+    for line in (Path(results_dir) / EPISODES_JSONL).read_text(encoding="utf-8").splitlines():
         try:
             row = canonical_settings(json.loads(line))
         except (json.JSONDecodeError, TypeError, AttributeError):

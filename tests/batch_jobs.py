@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from scenarios.batch import spec_meta
-from scenarios.result_store import EPISODES_JSONL, log_name
 from scenarios.episode_log import EpisodeLog
+from scenarios.result_store import EPISODES_JSONL, log_name
 from scenarios.scoring import failed_record
 
 

@@ -18,8 +18,8 @@ import pytest
 
 from scenarios.batch import BatchSpec, run_batch, run_job, score_table
 from scenarios.episode_keys import record_key
-from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore
 from scenarios.episode_log import EpisodeLog
+from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore
 from scenarios.results import load_episodes
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
 from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
@@ -74,7 +74,8 @@ def test_a_report_fills_scores_missing_from_older_records_from_their_logs(two_ep
     log = EpisodeLog.load(log_path)
     del log.arrays["det_association"]
     log.save(log_path)
-    for why in (r"\(KeyError", r"\(ValueError: episode log \S+ does not exist\)"):
+    for why in (r"\(MissingArrayError: episode log has no array 'det_association'",
+                r"\(ValueError: episode log \S+ does not exist\)"):
         assert all(load_episodes(tmp_path / "old")[0][k] is None for k in newer)
         assert re.search(r"^warning: \S*episodes.jsonl:1: .*lacks score field 'association_accuracy', and its log "
                          rf"\S+ cannot be scored again {why}.*: n/a for that episode", capsys.readouterr().err, re.M)

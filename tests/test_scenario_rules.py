@@ -15,8 +15,8 @@ import pytest
 from envs.camera import CameraModel
 from scenarios.ablation import TESTS, paired
 from scenarios.batch import BatchSpec, run_batch, spec_meta
-from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore, append_jsonl
 from scenarios.episode_log import atomic_write_bytes
+from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore, append_jsonl
 from scenarios.sources import FrontEndSource
 
 

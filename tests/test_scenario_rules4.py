@@ -17,8 +17,8 @@ import pytest
 
 import scenarios.batch as batch_module
 from scenarios.batch import BatchSpec, run_batch, spec_meta
-from scenarios.result_store import EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, recorded_episodes
 from scenarios.episode_log import EpisodeLog
+from scenarios.result_store import EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, recorded_episodes
 from scenarios.runner import EpisodeSpec
 from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
 
@@ -271,8 +271,8 @@ def test_a_ratio_to_the_smoother_leaves_out_episodes_where_the_smoother_has_no_v
 def test_a_resumed_compare_reuses_the_smoother_rows_it_wrote(tmp_path: Path) -> None:
     # smoother.jsonl is resumable: an episode it already holds is not smoothed again (its
     # log is not even read) nor appended a second time.
-    from scenarios.result_store import append_jsonl
     from scenarios.compare import SMOOTHER_JSONL, _smoother_records
+    from scenarios.result_store import append_jsonl
 
     episode = {"scenario": "Office", "seed": 0, "root_seed": 0, "source": "frontend", "max_steps": 5}
     stored = {**episode, "method": "smoother", "converged": True, "position_rmse_m": 0.25}
