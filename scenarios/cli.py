@@ -6,7 +6,7 @@ Subcommands::
         --particles 500 --out DIR [--measurements frontend[:FIELD=VALUE,...]|oracle[:correlation=RHO]] [--set FIELD=VALUE ...] \\
         [--jobs N] [--executor local|dask] [--scheduler ADDRESS] [--root-seed S] \\
         [--max-steps T] [--retry-failed] [--no-progress]
-    bearing-slam report DIR [--reference FILTER] [--paired FIELD,...]
+    bearing-slam report DIR [--reference FILTER ...] [--paired FIELD,...]
     bearing-slam video ...          (see scenarios.video)
     bearing-slam ablate --out DIR   (see scenarios.ablation)
     bearing-slam compare --out DIR  (see scenarios.compare)
@@ -221,9 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="write DIR/report.md and plots from a results folder")
     rep.add_argument("dir", type=Path)
-    rep.add_argument("--reference", default=None, metavar="FILTER",
-                     help="filter the paired-differences table compares the others against "
-                          "(default: the first filter name in alphabetical order)")
+    rep.add_argument("--reference", action="append", default=None, metavar="FILTER",
+                     help="filter the paired-differences table compares the others against (repeatable: "
+                          "one table each; default: the first filter name in alphabetical order)")
     rep.add_argument("--paired", type=_paired_fields, default=None, metavar="FIELD,...",
                      help="scores of the paired-differences table (default: position and landmark RMSE, "
                           "map precision, association accuracy, ESS, diversity, ancestry depth, spread)")

@@ -470,7 +470,7 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, fi
 
 def write_report(
     results_dir: Path,
-    reference: str | None = None,
+    reference: str | Sequence[str] | None = None,
     paired_fields: Sequence[str] | None = None,
     by_seed: bool = False,
     also: Sequence[Path] = (),
@@ -478,8 +478,8 @@ def write_report(
     """Write ``results_dir/report.md`` and its PNGs under ``results_dir/plots``.
 
     ``reference``: the filter the paired-differences table compares every other filter
-    against (default: the first filter name in alphabetical order); the table is left
-    out when the folder holds one filter. ``paired_fields``: the scores of that table,
+    against, or several (one table each, in the order given; default: the first filter
+    name in alphabetical order); the table is left out when the folder holds one filter. ``paired_fields``: the scores of that table,
     any of ``METRICS`` (default ``PAIRED``). ``by_seed``: that table's intervals are
     over seeds, each the mean of its worlds' pairs (``paired_difference``), for folders
     whose worlds share seeds. ``also``: more results folders whose episodes join
@@ -509,10 +509,11 @@ def write_report(
     folders = [results_dir, *(Path(d) for d in also)]
     rows = label_variants(pooled_episodes(folders))
     names = sorted({r["filter"] for r in rows})
-    if reference is not None and reference not in names:
-        where = results_dir if not also else " + ".join(str(d) for d in folders)
-        raise ValueError(f"--reference {reference!r} is not a filter of {where}; it holds {names}")
-    reference = names[0] if reference is None and names else reference
+    references = [reference] if isinstance(reference, str) else list(dict.fromkeys(reference or names[:1]))
+    for ref in references:
+        if ref not in names:
+            where = results_dir if not also else " + ".join(str(d) for d in folders)
+            raise ValueError(f"--reference {ref!r} is not a filter of {where}; it holds {names}")
     summaries = summarise(rows)
     plot_dir = results_dir / PLOTS_DIR
     # Bars need at least one ok episode; an all-failed folder gets its tables only.
@@ -555,18 +556,19 @@ def write_report(
         "",
         *_score_table(summaries, COST),
         "",
-        *([f"## Paired differences against {reference}",
-           "",
-           f"Each filter minus {reference} on the same episodes (scenario, seed, root seed and step",
-           f"cap: the same world, route and env noise), pooled over the scenarios: mean ± {level}",
-           *(["Student-t half-width over the seeds of each seed's mean difference (the worlds of one",
-              "seed share its noise), and in brackets the seeds whose mean difference is positive."]
-             if by_seed else
-             ["Student-t half-width of the differences, and in brackets the pairs where the filter's",
-              "value is the larger."]),
-           "",
-           *_paired_table(rows, reference, paired_fields, by_seed),
-           ""] if len(names) > 1 else []),
+        *(line for ref in (references if len(names) > 1 else []) for line in [
+            f"## Paired differences against {ref}",
+            "",
+            f"Each filter minus {ref} on the same episodes (scenario, seed, root seed and step",
+            f"cap: the same world, route and env noise), pooled over the scenarios: mean ± {level}",
+            *(["Student-t half-width over the seeds of each seed's mean difference (the worlds of one",
+               "seed share its noise), and in brackets the seeds whose mean difference is positive."]
+              if by_seed else
+              ["Student-t half-width of the differences, and in brackets the pairs where the filter's",
+               "value is the larger."]),
+            "",
+            *_paired_table(rows, ref, paired_fields, by_seed),
+            ""]),
         "## Failed episodes",
         "",
         *_failed_table(rows),

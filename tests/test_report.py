@@ -386,6 +386,12 @@ def test_report_pairs_every_filter_against_the_reference(results: Path) -> None:
     assert "## Paired differences against standard" in write_report(results, reference="standard").read_text()
     with pytest.raises(ValueError, match="'kalman' is not a filter of .*'modified', 'standard'"):
         write_report(results, reference="kalman")
+    # Several references, one table each in the order given (the same one given twice: once).
+    text = write_report(results, reference=["standard", "modified", "standard"]).read_text()
+    headings = [line for line in text.splitlines() if line.startswith("## Paired differences against")]
+    assert headings == ["## Paired differences against standard", "## Paired differences against modified"]
+    with pytest.raises(ValueError, match="'kalman' is not a filter"):
+        write_report(results, reference=["standard", "kalman"])
 
 
 def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(results: Path, tmp_path: Path) -> None:
