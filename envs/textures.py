@@ -3,7 +3,12 @@
 Every wall is cut into vertical panels of one gray level each, plus a fine grain far
 below the contrast between panels. Neighbouring panels (along a wall, and across walls
 that touch at a corner or T-junction) differ by at least ``texture.min_contrast`` gray
-levels. Each interior panel boundary and each wall endpoint is a landmark with an id and
+levels, but for one case: a wall ending on another exactly at a panel boundary of it is
+held to the panel on one side of that boundary only (``gray_at`` there), so the panel on
+its other side may come closer. Office has one: its divider ends on the south wall at
+(6, 0), 20 gray levels from the panel west of it (172 against 192), not 25. It is kept
+because holding both sides changes the draws, and so Office's textures and every figure
+measured on them. Each interior panel boundary and each wall endpoint is a landmark with an id and
 a world position ``(x, y)`` in metres. Everything is a deterministic function of the
 scenario (``texture.seed``), so the map is fixed per scenario.
 
