@@ -52,7 +52,15 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from scenarios.episode_keys import canonical_overrides, record_key, spec_key
 from scenarios.episode_log import EpisodeLog
-from scenarios.result_store import EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, check_scenario_files, log_name
+from scenarios.result_store import (
+    EPISODES_JSONL,
+    FACTORY_FILES_JSON,
+    SCENARIO_FILES_JSON,
+    ResultStore,
+    check_factory_files,
+    check_scenario_files,
+    log_name,
+)
 from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
 from scenarios.scoring import failed_record
 
@@ -403,13 +411,14 @@ def _missing_folders(path: Path) -> list[Path]:
 
 def _remove_unused(created: list[Path], results: Path) -> None:
     """Remove the folders ``created`` (``_missing_folders``' order) by a batch that
-    recorded nothing: the scenario digests it writes first, if it made the results
+    recorded nothing: the scenario and factory digests it writes first, if it made the results
     folder ``results``, then each folder while it is empty (anything else in one, put
     there by someone else, keeps it). Never raises: the batch's own error is the one to
     report (the folder may never have been made: ``--out`` under a file)."""
     try:
         if results in created:
             (results / SCENARIO_FILES_JSON).unlink(missing_ok=True)
+            (results / FACTORY_FILES_JSON).unlink(missing_ok=True)
         for folder in created:
             folder.rmdir()
     except OSError:  # not empty, not made, or not a folder
@@ -423,6 +432,7 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
     check_scenario_files(store, specs)
+    check_factory_files(store, specs)
     keys = [spec_key(s) for s in specs]
     wanted = set(keys)
     lost = {k: r for k, r in store.lost_logs().items() if k in wanted}

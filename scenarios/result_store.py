@@ -14,6 +14,9 @@ The folder ``DIR`` holds:
 * ``DIR/scenario_files.json``: a digest of each scenario *file* of the batch, so that a
   resume refuses a file that changed since its episodes ran, and a world the folder
   holds under another name (``check_scenario_files``).
+* ``DIR/factory_files.json``: a digest of the module file of each ``module:function``
+  filter of the batch, so that a resume refuses a filter whose module changed since its
+  episodes ran (``check_factory_files``).
 
 Written by ``scenarios.batch``; read back for reports by ``scenarios.results``.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import importlib
 import io
 import json
 import os
@@ -39,6 +43,8 @@ EPISODES_CSV = "episodes.csv"
 LOGS_DIR = "logs"
 #: ``{scenario file as given: scenario_file_digest}`` of the batch's scenario files.
 SCENARIO_FILES_JSON = "scenario_files.json"
+#: ``{module:function filter: factory_file_digest}`` of the batch's filters of your own.
+FACTORY_FILES_JSON = "factory_files.json"
 
 
 def _safe(text: str) -> str:
@@ -300,5 +306,62 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
             )
         if not named and known.get(name) != digest:
             known[name], changed = digest, True
+    if changed:
+        atomic_write_bytes(path, (json.dumps(known, indent=1, sort_keys=True) + "\n").encode("utf-8"))
+
+
+def factory_file_digest(reference: str) -> tuple[str, str] | None:
+    """``(path, digest)`` of the source file of a ``module:function`` filter's module
+    (``sha256``, 16 hex digits), imported as the runner imports it; None when the module
+    has no source file. A change in a module it imports is not seen."""
+    from scenarios.runner import load_filter_factory
+
+    load_filter_factory(reference)  # imports the module the way the episodes will
+    module = importlib.import_module(reference.partition(":")[0])
+    path = getattr(module, "__file__", None)
+    if not path or not os.path.isfile(path):
+        return None
+    return path, hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def check_factory_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
+    """Refuse to resume the episodes of a ``module:function`` filter whose module file
+    changed since they ran: the resume key names the filter, not its code, so the old
+    episodes would be kept beside new ones of another filter under one name. Each
+    module's ``factory_file_digest`` is kept in ``DIR/factory_files.json``; a folder
+    written before the digests were kept takes the modules as they are now.
+
+    Raises:
+        ValueError: a changed module of a filter the folder holds episodes of, naming
+            it; ``DIR/factory_files.json`` not a readable JSON object.
+    """
+    from scenarios.runner import is_factory_reference
+
+    references = sorted({s.filter for s in specs if is_factory_reference(s.filter)})
+    if not references:
+        return
+    path = store.out_dir / FACTORY_FILES_JSON
+    try:
+        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(known, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    recorded = {r.get("filter") for r in store.records}
+    changed = False
+    for reference in references:
+        found = factory_file_digest(reference)
+        if found is None:
+            continue
+        module_file, digest = found
+        if known.get(reference) not in (None, digest) and reference in recorded:
+            raise ValueError(
+                f"filter {reference}: its module {module_file} changed since its episodes in {store.out_dir} ran "
+                f"(its digest is not the one {path} keeps); resuming would keep them beside episodes of the "
+                "changed filter under one name: give the changed filter a new name, restore the module, or run "
+                "into a new --out"
+            )
+        if known.get(reference) != digest:
+            known[reference], changed = digest, True
     if changed:
         atomic_write_bytes(path, (json.dumps(known, indent=1, sort_keys=True) + "\n").encode("utf-8"))

@@ -451,6 +451,30 @@ def test_atomically_written_files_get_the_permissions_the_umask_gives(tmp_path: 
     assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]
 
 
+def test_a_resume_refuses_a_filter_whose_module_changed_since_its_episodes_ran(tmp_path: Path, monkeypatch) -> None:
+    """The resume key names a factory, not its code: an edited module would have its new
+    episodes recorded beside the old ones under one filter name."""
+    from scenarios.result_store import FACTORY_FILES_JSON
+    from scenarios.runner import EpisodeSpec
+
+    module = tmp_path / "bs_batch_edited.py"
+    module.write_text("def mine(spec, scenario, camera, rng):\n    raise RuntimeError('version 1')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    specs = [EpisodeSpec("Office", "bs_batch_edited:mine", seed_index=i) for i in range(2)]
+    out = tmp_path / "out"
+    run_batch(specs[:1], out, jobs=1, progress=False, job=fake_job)
+    stored = json.loads((out / FACTORY_FILES_JSON).read_text())
+    assert list(stored) == ["bs_batch_edited:mine"] and len(stored["bs_batch_edited:mine"]) == 16
+    assert len(run_batch(specs, out, jobs=1, progress=False, job=fake_job)) == 2  # unchanged: resumed
+    module.write_text("def mine(spec, scenario, camera, rng):\n    raise RuntimeError('version 2')\n")
+    specs.append(EpisodeSpec("Office", "bs_batch_edited:mine", seed_index=2))
+    with pytest.raises(ValueError, match=r"^filter bs_batch_edited:mine: its module \S*bs_batch_edited\.py changed "
+                                         r"since its episodes in \S+ ran"):
+        run_batch(specs, out, jobs=1, progress=False, job=fake_job)
+    assert len(records_in(out)) == 2  # nothing ran
+    assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=fake_job)) == 3  # a new folder
+
+
 def test_pool_workers_run_a_filter_factory_from_the_working_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # Spawned workers import the module themselves; the records carry its name.
     (tmp_path / "bs_batch_factories.py").write_text(
