@@ -407,6 +407,25 @@ def _add_holm(claims: list[dict[str, Any]]) -> None:
         c["verdict_holm"] = _claim_verdict({t["verdict_holm"] for t in c["tests"]})
 
 
+#: Below this many pairs per test the report says how little "no significant difference" means.
+FEW_PAIRS = 6
+
+
+def _few_pairs_note(claims: Sequence[dict[str, Any]]) -> list[str]:
+    """A warning when the tests' fewest pairs (of those with two or more) is below
+    ``FEW_PAIRS``: over so few a paired t interval is too wide for a claim's "does not
+    reproduce (no significant difference)" to say much (at 2 pairs, t_{0.975, 1} = 12.7)."""
+    from scipy import stats
+
+    counts = [t["n_pairs"] for c in claims for t in c["tests"] if t["n_pairs"] >= 2]
+    if not counts or min(counts) >= FEW_PAIRS:
+        return []
+    n = min(counts)
+    return [f"**Few pairs:** as few as {n} per test (a 95 % interval of {stats.t.ppf(0.975, n - 1):.1f} standard "
+            "errors each side): a claim that does not reproduce for want of a significant difference is not "
+            "shown false here; run more seeds (`--seeds`).", ""]
+
+
 def _claim_verdict(verdicts: set[str]) -> str:
     """One claim's verdict from its tests' verdicts: ``not measured`` when no test of it
     had a pair (a claim without a measurement is not one that failed to reproduce)."""
@@ -488,6 +507,7 @@ def to_markdown(result: dict[str, Any]) -> str:
         f"method), and a claim's heading adds the verdict when only tests with `Holm p` < {HOLM_ALPHA} count",
         "(a family-wise error rate of 5 %) where that differs.",
         "",
+        *_few_pairs_note(result["claims"]),
     ]
     for c in result["claims"]:
         holm = "" if c["verdict_holm"] == c["verdict"] else f" (Holm-corrected: {c['verdict_holm']})"

@@ -276,3 +276,26 @@ def test_a_test_that_loses_significance_under_holm_turns_its_claim_inconclusive(
     assert claim2["verdict"] != claim2["verdict_holm"]
     assert f"### Claim 2: {claim2['verdict']} (Holm-corrected: {claim2['verdict_holm']})" in to_markdown(result)
     assert all(t["p_holm"] >= t["p_value"] for c in result["claims"] for t in c["tests"] if t["p_value"] is not None)
+
+
+def test_a_run_of_few_pairs_says_how_little_no_significant_difference_means() -> None:
+    """At 2 seeds a claim read "does not reproduce (no significant difference)" as if it
+    were shown false; the report now says the pairs are too few (below FEW_PAIRS)."""
+    from scenarios.ablation import FEW_PAIRS, _few_pairs_note
+
+    def note(n_pairs: list[int]) -> list[str]:
+        return _few_pairs_note([{"tests": [{"n_pairs": n} for n in n_pairs]}])
+
+    assert note([18, FEW_PAIRS]) == [] and note([0, 1]) == []  # enough, or nothing to judge
+    assert note([18, 2, 0])[0].startswith("**Few pairs:** as few as 2 per test (a 95 % interval of 12.7 standard")
+    assert note([FEW_PAIRS - 1])[0].startswith(f"**Few pairs:** as few as {FEW_PAIRS - 1} per test (a 95 % interval "
+                                               "of 2.8 standard errors")
+    main = _records(ABLATION_FILTERS, {})
+    result = analyse({"main": main, "low_n": _records(LOW_N_FILTERS, {}, particles=50),
+                      "poor_images": _records(POOR_IMAGES_FILTERS, {})},
+                     command="bearing-slam ablate --out X", settings=_settings(measurements="frontend"))
+    assert "**Few pairs:**" not in to_markdown(result)  # 12 pairs a test
+    for claim in result["claims"]:
+        for test in claim["tests"]:
+            test["n_pairs"] = min(test["n_pairs"], 3)
+    assert "**Few pairs:** as few as 3 per test" in to_markdown(result)
