@@ -97,8 +97,11 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
     digest in each folder's ``scenario_files.json``): an edited file, or a relative path
     run from another working folder, would otherwise pair two worlds as one scenario.
     One world under two names (a file given by two paths, a copy of it, a built-in and
-    its file: one digest) is one scenario, named as the first folder that holds it names
-    it, so that its episodes pair up and one episode in two folders is found.
+    its file: one digest) in two folders is one scenario, named as the first folder that
+    holds episodes of it names it, so that its episodes pair up and one episode in two
+    folders is found. Within one folder names are kept as they are. A scenario file of a
+    folder written before ``scenario_files.json`` existed has no digest, and is matched
+    by its name only.
 
     Raises:
         ValueError: an episode (scenario, filter, seed and ``VARIANT_FIELDS``) recorded
@@ -120,10 +123,19 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
                                  "(edited between the two batches, or a relative path run from another "
                                  "folder): pairing them would compare two worlds; report them apart")
         episodes = load_episodes(folder)
-        digests = dict(stored)
-        for name in {r["scenario"] for r in episodes} & set(SCENARIO_NAMES):
+        held = {r["scenario"] for r in episodes}
+        # Only the worlds this folder holds episodes of: a digest kept of a file whose batch
+        # recorded nothing (killed before its first episode) names no scenario here.
+        digests = {name: digest for name, digest in stored.items() if name in held}
+        for name in held & set(SCENARIO_NAMES):
             digests[name] = scenario_file_digest(scenario_file(name))  # a built-in's world is its file
-        renamed = {name: name_of_world.setdefault(digest, name) for name, digest in sorted(digests.items())}
+        # Renamed to the name of an earlier folder only: two names of one world within a
+        # folder (written before a resume refused that) stay two scenarios, as its own
+        # report has them, not one whose episodes collide with themselves.
+        earlier = dict(name_of_world)
+        renamed = {name: earlier.get(digest, name) for name, digest in digests.items()}
+        for name, digest in sorted(digests.items()):
+            name_of_world.setdefault(digest, name)
         for row in episodes:
             if renamed.get(row["scenario"], row["scenario"]) != row["scenario"]:
                 row = {**row, "scenario": renamed[row["scenario"]]}

@@ -655,3 +655,27 @@ def test_one_setting_recorded_under_two_spellings_is_one_group(tmp_path: Path) -
     groups = summarise(label_variants(loaded))
     assert [(g.filter, g.seeds_ok) for g in groups] == [
         ("modified [overrides=crossover_prob=0.1]", (0, 1)), ("modified [overrides=crossover_prob=0.2]", (2,))]
+
+
+def test_pooling_renames_only_to_a_scenario_an_earlier_folder_holds_episodes_of(tmp_path: Path) -> None:
+    """A digest kept of a file with no episode (its batch killed before the first record)
+    must not rename the episodes of another name of that world; and one folder holding a
+    world under two names (written before the resume refused that) keeps both, as its own
+    report did, rather than refusing its episodes as found "in both" itself."""
+    from scenarios.result_store import SCENARIO_FILES_JSON
+    from scenarios.results import pooled_episodes
+    from scenarios.schema import BUILTIN_DIR, scenario_file_digest
+
+    a = tmp_path / "a"
+    a.mkdir()
+    (a / "episodes.jsonl").write_text("".join(json.dumps(_record("b.toml", f, 0, 1.0, None)) + "\n"
+                                              for f in ("standard", "modified")))
+    (a / SCENARIO_FILES_JSON).write_text(json.dumps({"a.toml": "x" * 16, "b.toml": "x" * 16}))
+    assert {r["scenario"] for r in pooled_episodes([a])} == {"b.toml"}
+    old = tmp_path / "old"
+    old.mkdir()
+    names = ("Office", "scenarios/builtin/Office.toml")
+    (old / "episodes.jsonl").write_text("".join(json.dumps(_record(n, "standard", 0, 1.0, None)) + "\n"
+                                                for n in names))
+    (old / SCENARIO_FILES_JSON).write_text(json.dumps({names[1]: scenario_file_digest(BUILTIN_DIR / "Office.toml")}))
+    assert [r["scenario"] for r in pooled_episodes([old])] == list(names)
