@@ -11,6 +11,7 @@ for ``FastSlam2``; ``collectors_with``): subclass ``Collector`` with a ``name`` 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -183,8 +184,8 @@ def collectors_with(extra: Sequence[Collector] = ()) -> list[Collector]:
     Raises:
         TypeError: an item that is not a ``Collector``.
         ValueError: a name that is empty or taken (by a default collector or another
-            item), or a collector that already holds values (one per filter: a shared one
-            would mix two filters' steps).
+            item), or a collector that already holds values or was given to another
+            filter (one per filter: a shared one would mix two filters' steps).
     """
     collectors = default_collectors()
     for item in extra:
@@ -195,11 +196,21 @@ def collectors_with(extra: Sequence[Collector] = ()) -> list[Collector]:
         if item.name in {c.name for c in collectors}:
             raise ValueError(f"collector name {item.name!r} is taken; the diagnostics keys are "
                              f"{', '.join(c.name for c in collectors)}")
-        if item.values:
-            raise ValueError(f"collector {item.name!r} already holds {len(item.values)} values: give each filter "
-                             "a fresh one")
+        if item.values or _CLAIMED.get(id(item)) is item:
+            held = f"already holds {len(item.values)} values" if item.values else "is already another filter's"
+            raise ValueError(f"collector {item.name!r} {held}: give each filter a fresh one")
         collectors.append(item)
+    for item in extra:
+        try:
+            _CLAIMED[id(item)] = item
+        except TypeError:  # a collector that takes no weak reference (__slots__): its values tell
+            pass
     return collectors
+
+
+#: The collectors ``collectors_with`` gave a filter, by ``id`` (a ``Collector`` dataclass is
+#: unhashable), so that one given to a second filter before either ran is refused too.
+_CLAIMED: "weakref.WeakValueDictionary[int, Collector]" = weakref.WeakValueDictionary()
 
 
 def summary(collectors: list[Collector]) -> dict[str, np.ndarray]:

@@ -191,3 +191,12 @@ def test_collectors_of_your_own_are_checked() -> None:
     with pytest.raises(ValueError, match="already holds 1 values: give each filter a fresh one"):
         collectors_with([used])
     assert [c.name for c in collectors_with([_LeastDiversity()])][-1] == "least_landmark_diversity"
+
+
+def test_a_collector_given_to_two_filters_before_either_ran_is_refused() -> None:
+    # Both filters would append to one list: each step counted twice, the two mixed.
+    shared = _LeastDiversity()
+    collectors_with([shared])
+    with pytest.raises(ValueError, match="is already another filter's: give each filter a fresh one"):
+        collectors_with([shared])
+    assert collectors_with([_LeastDiversity()])[-1].name == "least_landmark_diversity"  # a fresh one is fine
