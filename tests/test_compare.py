@@ -284,3 +284,26 @@ def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
         compare_arguments([*base, "--filters", "modified-no-crossover", "--cost-particles", "5"])
     assert compare_arguments([*base, "--filters", "modified-no-crossover"]).methods == (
         *METHODS, "modified-no-crossover")
+
+
+def test_compare_builds_its_factories_once_at_every_particle_count_before_any_episode(tmp_path, monkeypatch) -> None:
+    # The check above that names --cost-particles is the standard filter's, which compare
+    # checked before --filters existed; a factory's own refusals are check_factories'.
+    from scenarios.cli import UsageError
+    from scenarios.compare import compare_arguments
+
+    (tmp_path / "bs_cmp_factories.py").write_text(
+        "from filter.particle_filter import ParticleFilter\n"
+        "from scenarios.runner import filter_config\n"
+        "def at_most_300(spec, scenario, camera, rng):\n"
+        "    if spec.particles > 300:\n"
+        "        raise ValueError('too many particles')\n"
+        "    return ParticleFilter(filter_config('modified', spec.particles, (), scenario), camera, rng)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    base = ["--out", str(tmp_path / "cmp"), "--scenarios", "Corridor", "--filters", "bs_cmp_factories:at_most_300"]
+    with pytest.raises(UsageError, match=r"^filter 'bs_cmp_factories:at_most_300', built once for Office: "
+                                         r"ValueError: too many particles"):
+        compare_arguments(base)  # the default --cost-particles 100,500,1000
+    assert compare_arguments([*base, "--cost-particles", "100,300"]).methods[-1] == "bs_cmp_factories:at_most_300"
+    assert not (tmp_path / "cmp").exists()
