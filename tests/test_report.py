@@ -679,3 +679,14 @@ def test_pooling_renames_only_to_a_scenario_an_earlier_folder_holds_episodes_of(
                                                 for n in names))
     (old / SCENARIO_FILES_JSON).write_text(json.dumps({names[1]: scenario_file_digest(BUILTIN_DIR / "Office.toml")}))
     assert [r["scenario"] for r in pooled_episodes([old])] == list(names)
+
+
+def test_report_command_takes_reference_more_than_once(results: Path, capsys) -> None:
+    # write_report takes several; the command's --reference must hand it every one given
+    # (argparse would otherwise keep the last).
+    from scenarios.cli import main
+
+    assert main(["report", str(results), "--reference", "standard", "--reference", "modified"]) == 0
+    text = (results / "report.md").read_text()
+    assert [line for line in text.splitlines() if line.startswith("## Paired differences against")] == [
+        "## Paired differences against standard", "## Paired differences against modified"]
