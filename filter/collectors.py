@@ -52,6 +52,13 @@ class Collector:
     name: str = ""
     values: list[float] = field(default_factory=list)
 
+    def __post_init__(self) -> None:
+        # A subclass that is no dataclass names itself by a class attribute (``name =
+        # "mine"``), which the inherited ``__init__`` would otherwise shadow with "".
+        declared = getattr(type(self), "name", "")
+        if not self.name and declared != self.__dataclass_fields__["name"].default:
+            self.name = declared
+
     def collect(self, record: StepRecord) -> None:
         """Append this step's figure."""
         self.values.append(float(self.fetch(record)))

@@ -200,3 +200,17 @@ def test_a_collector_given_to_two_filters_before_either_ran_is_refused() -> None
     with pytest.raises(ValueError, match="is already another filter's: give each filter a fresh one"):
         collectors_with([shared])
     assert collectors_with([_LeastDiversity()])[-1].name == "least_landmark_diversity"  # a fresh one is fine
+
+
+def test_a_collector_subclass_that_is_no_dataclass_keeps_its_class_attribute_name() -> None:
+    # README: "subclasses of filter.collectors.Collector, each with a name and a fetch";
+    # Collector's dataclass __init__ set every instance's name to "", so a plain subclass
+    # with `name = "mine"` was refused as needing a non-empty name.
+    class Mine(Collector):
+        name = "mine"
+
+        def fetch(self, record: StepRecord) -> float:
+            return 1.0
+
+    assert Mine().name == "mine" and collectors_with([Mine()])[-1].name == "mine"
+    assert _LeastDiversity(name="other").name == "other"  # a name given still wins
