@@ -185,9 +185,9 @@ def add_ablation_arguments(p: argparse.ArgumentParser) -> None:
 def mean_ci(values: Sequence[float | None]) -> dict[str, Any]:
     """``{"n", "mean", "ci95"}`` (half-width; ``None`` when undefined); null or empty
     values are dropped."""
-    from scenarios.intervals import mean_ci as report_mean_ci
+    from scenarios.intervals import mean_ci as interval_of
 
-    iv = report_mean_ci(values)
+    iv = interval_of(values)
     return {"n": iv.n, "mean": iv.mean, "ci95": iv.ci_half_width}
 
 

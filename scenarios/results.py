@@ -3,9 +3,10 @@
 A results folder (written by ``bearing-slam run``, ``scenarios.batch``) holds
 ``episodes.jsonl``, one flat score record per episode (fields ``scenarios.scoring.FIELDS``),
 and per-episode ``.npz`` logs under ``logs/``. ``load_episodes`` reads and validates the
-records (the report, the comparison, the video and the benchmark readings all start
-there); ``ok_records`` and ``ok_episodes_with_logs`` walk the ok episodes' logs for the
-readings that need no score validation.
+records (the report, the video and the benchmark readings start there; the ablation
+fills old records' scores with ``with_missing_scores``); ``ok_records`` and
+``ok_episodes_with_logs`` walk the ok episodes' logs for the readings that need no score
+validation.
 """
 
 from __future__ import annotations
