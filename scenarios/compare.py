@@ -414,8 +414,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cost-scenario", default="Office", help="scenario of the cost episodes (default Office)")
     p.add_argument("--cost-steps", type=positive_int, default=300, help="steps of each cost episode (default 300)")
     p.add_argument("--filters", type=_csv_list, default=[],
-                   help="more filters beside standard, modified and fastslam2, on the same episodes and in the "
-                        "cost table: names of `bearing-slam list` or module:function factories of your own")
+                   help="more filters beside standard, modified and fastslam2 (which are run once whether "
+                        "named or not), on the same episodes and in the cost table: names of `bearing-slam "
+                        "list` or module:function factories of your own")
     return p
 
 

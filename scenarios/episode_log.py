@@ -132,8 +132,8 @@ class EpisodeLog:
         try:
             return self.arrays[key]
         except KeyError:
-            raise MissingArrayError(f"episode log has no array {key!r} (the runner's logs hold every array "
-                                    "of the module docstring of scenarios.episode_log)") from None
+            raise MissingArrayError(f"episode log has no array {key!r} (a log written by an older version of "
+                                    "the runner, or not by the runner, may lack it)") from None
 
     def __contains__(self, key: object) -> bool:
         return key in self.arrays

@@ -524,9 +524,9 @@ def score_from_log(log: EpisodeLog | str | os.PathLike) -> dict[str, Any]:
     Raises:
         TypeError: ``log`` is neither.
         ValueError: the log has no row after the reset frame, lacks an array the scores
-            read (``episode_log.MissingArrayError``, naming it: a log the runner did not
-            write; ``scenarios.runner.run_episode`` scores an episode of your own), or
-            the file is not a readable episode log (naming it).
+            read (``episode_log.MissingArrayError``, naming it: a log of an older runner,
+            or not the runner's; ``scenarios.runner.run_episode`` scores an episode of
+            your own), or the file is not a readable episode log (naming it).
     """
     if isinstance(log, (str, os.PathLike)):
         log = EpisodeLog.load(log)

@@ -686,7 +686,7 @@ def test_a_log_lacking_an_array_the_scores_read_is_a_value_error_naming_it() -> 
     pose = np.zeros((3, 3))
     log = EpisodeLog({"true_pose": pose, "est_pose": pose, "est_pose_cov": np.tile(np.eye(3), (3, 1, 1)),
                       "dt_s": np.array(0.1)}, {"particles": 10})
-    with pytest.raises(ValueError, match=r"^episode log has no array 'diag_[a-z_]+' \(the runner's logs hold"):
+    with pytest.raises(ValueError, match=r"^episode log has no array 'diag_[a-z_]+' \(a log written by an older version"):
         score_from_log(log)
     with pytest.raises(KeyError):  # still a failed lookup for those who catch that
         log["nothing"]
