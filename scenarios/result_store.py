@@ -192,6 +192,21 @@ def recorded_episodes(out_dir: str | Path) -> int:
     return len({record_key(r) for r in load_jsonl(Path(out_dir) / EPISODES_JSONL, check_record)})
 
 
+def _json_object(path: Path) -> dict[str, Any]:
+    """The JSON object a digests file holds (``{}`` when absent).
+
+    Raises:
+        ValueError: the file is not a readable JSON object, naming it.
+    """
+    try:
+        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(known, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    return known
+
+
 def stored_scenario_files(out_dir: str | Path) -> dict[str, str]:
     """``DIR/scenario_files.json``: ``{scenario file (canonical_scenario): digest}``
     (``{}`` when absent).
@@ -200,12 +215,7 @@ def stored_scenario_files(out_dir: str | Path) -> dict[str, str]:
         ValueError: the file is not a readable JSON object, naming it.
     """
     path = Path(out_dir) / SCENARIO_FILES_JSON
-    try:
-        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
-    if not isinstance(known, dict):
-        raise ValueError(f"{path}: expected a JSON object")
+    known = _json_object(path)
     return {canonical_scenario(name): digest for name, digest in known.items()}
 
 
@@ -341,12 +351,7 @@ def check_factory_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> Non
     if not references:
         return
     path = store.out_dir / FACTORY_FILES_JSON
-    try:
-        known = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable JSON file ({exc})") from None
-    if not isinstance(known, dict):
-        raise ValueError(f"{path}: expected a JSON object")
+    known = _json_object(path)
     recorded = {r.get("filter") for r in store.records}
     changed = False
     for reference in references:
