@@ -11,7 +11,6 @@ for ``FastSlam2``; ``collectors_with``): subclass ``Collector`` with a ``name`` 
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -203,21 +202,16 @@ def collectors_with(extra: Sequence[Collector] = ()) -> list[Collector]:
         if item.name in {c.name for c in collectors}:
             raise ValueError(f"collector name {item.name!r} is taken; the diagnostics keys are "
                              f"{', '.join(c.name for c in collectors)}")
-        if item.values or _CLAIMED.get(id(item)) is item:
+        if item.values or getattr(item, "_given_to_a_filter", False):
             held = f"already holds {len(item.values)} values" if item.values else "is already another filter's"
             raise ValueError(f"collector {item.name!r} {held}: give each filter a fresh one")
         collectors.append(item)
     for item in extra:
         try:
-            _CLAIMED[id(item)] = item
-        except TypeError:  # a collector that takes no weak reference (__slots__): its values tell
+            item._given_to_a_filter = True  # type: ignore[attr-defined]
+        except AttributeError:  # a collector with __slots__: its values tell once it has run
             pass
     return collectors
-
-
-#: The collectors ``collectors_with`` gave a filter, by ``id`` (a ``Collector`` dataclass is
-#: unhashable), so that one given to a second filter before either ran is refused too.
-_CLAIMED: "weakref.WeakValueDictionary[int, Collector]" = weakref.WeakValueDictionary()
 
 
 def summary(collectors: list[Collector]) -> dict[str, np.ndarray]:
