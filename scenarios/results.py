@@ -133,9 +133,8 @@ def pooled_episodes(results_dirs: Sequence[Path]) -> list[dict]:
         # Renamed to the name of an earlier folder only: two names of one world within a
         # folder (written before a resume refused that) stay two scenarios, as its own
         # report has them, not one whose episodes collide with themselves.
-        earlier = dict(name_of_world)
-        renamed = {name: earlier.get(digest, name) for name, digest in digests.items()}
-        for name, digest in sorted(digests.items()):
+        renamed = {name: name_of_world.get(digest, name) for name, digest in digests.items()}
+        for name, digest in sorted(digests.items()):  # after the renaming: earlier folders' names only
             name_of_world.setdefault(digest, name)
         for row in episodes:
             if renamed.get(row["scenario"], row["scenario"]) != row["scenario"]:

@@ -473,6 +473,19 @@ def test_a_resume_refuses_a_filter_whose_module_changed_since_its_episodes_ran(t
         run_batch(specs, out, jobs=1, progress=False, job=fake_job)
     assert len(records_in(out)) == 2  # nothing ran
     assert len(run_batch(specs, tmp_path / "new", jobs=1, progress=False, job=fake_job)) == 3  # a new folder
+    # A digest kept but no episode of the filter (its batch stopped before one): the module as it
+    # is now runs, and its digest replaces the kept one.
+    other = tmp_path / "other"
+    run_batch([EpisodeSpec("Office", "modified")], other, jobs=1, progress=False, job=fake_job)
+    (other / FACTORY_FILES_JSON).write_text(json.dumps({"bs_batch_edited:mine": "0" * 16}))
+    run_batch(specs[:1], other, jobs=1, progress=False, job=fake_job)
+    assert len(records_in(other)) == 2
+    assert json.loads((other / FACTORY_FILES_JSON).read_text()) == \
+        json.loads((tmp_path / "new" / FACTORY_FILES_JSON).read_text())
+    # A batch that records nothing leaves no folder behind, digests included.
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(specs[:1], tmp_path / "gone" / "out", jobs=1, progress=False, job=interrupted)
+    assert not (tmp_path / "gone").exists()
 
 
 def test_pool_workers_run_a_filter_factory_from_the_working_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

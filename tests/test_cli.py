@@ -357,6 +357,8 @@ def test_a_filter_factory_of_another_particle_count_or_without_the_scored_diagno
         "    return ParticleFilter(filter_config('modified', n, spec.overrides, scenario), camera, rng)\n"
         "def half(spec, scenario, camera, rng):\n"
         "    return _pf(spec, scenario, camera, rng, spec.particles // 2)\n"
+        "def double(spec, scenario, camera, rng):\n"
+        "    return _pf(spec, scenario, camera, rng, spec.particles * 2)\n"
         "class Quiet:\n"
         "    def __init__(self, inner):\n        self.inner = inner\n"
         "    def __getattr__(self, name):\n        return getattr(self.inner, name)\n"
@@ -377,6 +379,8 @@ def test_a_filter_factory_of_another_particle_count_or_without_the_scored_diagno
     assert capsys.readouterr().err.startswith(
         "bearing-slam: error: filter 'bs_cli_odd_filters:half', built once for Corridor, has 20 particles, but "
         "--particles is 40: build it with spec.particles")
+    assert main([*run, "bs_cli_odd_filters:double"]) == EXIT_USAGE  # more particles than asked too
+    assert "has 80 particles, but --particles is 40" in capsys.readouterr().err
     assert main([*run, "bs_cli_odd_filters:quiet"]) == EXIT_USAGE
     assert capsys.readouterr().err.startswith(
         "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: its diagnostics() lacks "

@@ -672,6 +672,11 @@ def test_pooling_renames_only_to_a_scenario_an_earlier_folder_holds_episodes_of(
                                               for f in ("standard", "modified")))
     (a / SCENARIO_FILES_JSON).write_text(json.dumps({"a.toml": "x" * 16, "b.toml": "x" * 16}))
     assert {r["scenario"] for r in pooled_episodes([a])} == {"b.toml"}
+    later = tmp_path / "later"  # the world under a third name: named as a's episodes name it, b.toml
+    later.mkdir()
+    (later / "episodes.jsonl").write_text(json.dumps(_record("c.toml", "fastslam2", 0, 1.0, None)) + "\n")
+    (later / SCENARIO_FILES_JSON).write_text(json.dumps({"c.toml": "x" * 16}))
+    assert [r["scenario"] for r in pooled_episodes([a, later])] == ["b.toml"] * 3
     old = tmp_path / "old"
     old.mkdir()
     names = ("Office", "scenarios/builtin/Office.toml")
