@@ -31,11 +31,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from envs.camera import is_real_number
-from filter.resampling import RESAMPLERS
+from filter.references import is_reference
+from filter.resampling import RESAMPLERS, load_resampler
 
-#: Allowed values of the string-valued fields.
+#: Allowed values of the string-valued fields (``resampling``: ``check_resampling``).
 CHOICES: dict[str, tuple[str, ...]] = {
-    "resampling": tuple(sorted(RESAMPLERS)),
     "association": ("nearest", "diversified", "known"),
     "known_gates": ("none", "accept", "hysteresis"),
     "initialisation": ("single", "pair"),
@@ -72,7 +72,8 @@ class FilterConfig:
     Particles and resampling (§3.1):
         n_particles: number of joint-state particles ``N`` (>= 10).
         resampling: scheme name in ``filter.resampling.RESAMPLERS`` (``systematic``,
-            ``multinomial``, ``stratified``, ``residual``).
+            ``multinomial``, ``stratified``, ``residual``), or ``module:function``, a
+            resampler of your own (``filter.resampling.load_resampler``).
         resample_always: resample after every weighting that used a measurement (the
             paper's PF); if False, only when ``ESS / N < ess_threshold_ratio``. A step with
             no usable measurement never resamples (its weights are unchanged).
@@ -269,6 +270,7 @@ class FilterConfig:
                 raise ValueError(
                     f"FilterConfig.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
+        check_resampling(self)
         self._check("n_particles", self.n_particles >= 10, ">= 10")
         # A silent no-op otherwise, and recorded as an override that changes nothing.
         self._check("known_gates", self.known_gates == "none" or self.association == "known",
@@ -394,6 +396,21 @@ def require(config: Any, name: str, ok: bool, rule: str) -> None:
     ``ValueError("Class.name must be <rule>, got <value>")``."""
     if not ok:
         raise ValueError(f"{type(config).__name__}.{name} must be {rule}, got {getattr(config, name)!r}")
+
+
+def check_resampling(config: Any) -> None:
+    """The check of ``config.resampling`` every config class runs: a scheme of
+    ``filter.resampling.RESAMPLERS``, or a ``module:function`` resampler of your own that
+    imports (``load_resampler``); ``ValueError`` naming the config class otherwise."""
+    name = config.resampling
+    if is_reference(name):
+        try:
+            load_resampler(name)
+        except ValueError as exc:
+            raise ValueError(f"{type(config).__name__}.resampling: {exc}") from None
+        return
+    require(config, "resampling", name in RESAMPLERS,
+            f"one of {tuple(sorted(RESAMPLERS))}, or module:function (a resampler of your own)")
 
 
 def did_you_mean(name: object, choices: Any) -> str:

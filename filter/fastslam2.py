@@ -85,7 +85,14 @@ import numpy as np
 from envs.camera import CameraModel, wrap_angle
 from filter.association import assign_known
 from filter.collectors import Collector, StepRecord, collectors_with, summary, unique_ancestor_ratio
-from filter.config import MAX_NOISE_STD, MAX_SIGMA_SCALE, check_field_types, replace_with_overrides, require
+from filter.config import (
+    MAX_NOISE_STD,
+    MAX_SIGMA_SCALE,
+    check_field_types,
+    check_resampling,
+    replace_with_overrides,
+    require,
+)
 from filter.ekf_landmarks import (
     ekf_bearing_update,
     gaussian_log_pdf,
@@ -106,12 +113,11 @@ from filter.interface import (
 )
 from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
-from filter.resampling import RESAMPLERS, effective_sample_size, get_resampler, normalise_log_weights
+from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
 _ASSOCIATION = ("own", "known")
-_RESAMPLING = tuple(sorted(RESAMPLERS))
 
 
 @dataclass(frozen=True)
@@ -165,7 +171,8 @@ class FastSlam2Config:
         hit_initial, hit_confirm: hit-count points at creation and for confirmation.
         visibility_margin_px: a landmark counts as predicted in view only this far
             inside the image borders (its miss is not charged near the border).
-        resampling: ``"systematic"``, ``"multinomial"``, ``"stratified"``, ``"residual"``.
+        resampling: ``"systematic"``, ``"multinomial"``, ``"stratified"``, ``"residual"``,
+            or ``module:function``, a resampler of your own (as ``FilterConfig``'s).
         resample_threshold: resample when ESS / N is below this (1.0 = every update).
             Measured: 0.2 instead of 0.5 raised the position RMSE on 4 of the 5 built-in
             scenarios (front-end, N = 200, 10 seeds each), e.g. Corridor 0.28 -> 0.37 m.
@@ -229,7 +236,7 @@ class FastSlam2Config:
         check("association", self.association in _ASSOCIATION, f"one of {_ASSOCIATION}")
         check("hit_initial", 1 <= self.hit_initial < self.hit_confirm, f"in [1, hit_confirm = {self.hit_confirm!r})")
         check("visibility_margin_px", bool(np.isfinite(self.visibility_margin_px) and self.visibility_margin_px >= 0), "finite and >= 0")
-        check("resampling", self.resampling in _RESAMPLING, f"one of {_RESAMPLING}")
+        check_resampling(self)
         check("resample_threshold", 0.0 <= self.resample_threshold <= 1.0, "in [0, 1]")
         check("initial_capacity", self.initial_capacity >= 1, "an integer >= 1")
 

@@ -7,6 +7,10 @@ order (order is irrelevant to the filter; ascending keeps copies of one ancestor
 adjacent). All draw by ``np.searchsorted`` on a cumulative sum whose last element is
 forced to exactly 1, so a uniform draw just below 1 can never index past the end nor
 select a zero-weight particle.
+
+A resampler of your own is named ``module:function`` (``FilterConfig(resampling=
+"my_resamplers:keep_best")``, ``--set resampling=my_resamplers:keep_best``) and has the
+same signature; ``get_resampler`` imports it and checks each result it returns.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+
+from filter.references import import_callable, is_reference
 
 Resampler = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
@@ -114,8 +120,54 @@ RESAMPLERS: dict[str, Resampler] = {
 
 
 def get_resampler(name: str) -> Resampler:
-    """The resampler registered as ``name``; ``ValueError`` naming the known ones otherwise."""
+    """The resampler registered as ``name``, or the one a ``module:function`` name refers
+    to (``load_resampler``).
+
+    Raises:
+        ValueError: an unknown name (naming the known ones), or a reference that does not
+            import.
+    """
+    if is_reference(name):
+        return load_resampler(name)
     try:
         return RESAMPLERS[name]
     except KeyError:
-        raise ValueError(f"unknown resampling scheme {name!r}; known: {sorted(RESAMPLERS)}") from None
+        raise ValueError(
+            f"unknown resampling scheme {name!r}; known: {sorted(RESAMPLERS)}, or module:function, "
+            "a resampler of your own"
+        ) from None
+
+
+def load_resampler(reference: str) -> Resampler:
+    """A resampler of your own, ``module:function``, imported (on ``sys.path``, then in
+    the working directory) and wrapped so that each call is checked.
+
+    The wrapper hands the function a read-only view of the weights and the filter's
+    ``rng``, and returns its result as ``(N,)`` int64 ancestors; anything else it
+    returns (another shape, a non-integer dtype, an index outside ``[0, N)``) is a
+    ``ValueError`` naming the resampler.
+
+    Raises:
+        ValueError: the reference does not import, or names no callable.
+    """
+    resampler = import_callable(reference, "resampler")
+
+    def checked(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n = weights.size
+        view = weights.view()
+        view.flags.writeable = False  # the weights are the filter's, not the resampler's to change
+        out = np.asarray(resampler(view, rng))
+        if out.shape != (n,) or not np.issubdtype(out.dtype, np.integer):
+            raise ValueError(
+                f"resampler {reference!r} returned a {out.dtype} array of shape {out.shape}; "
+                f"it must return ({n},) integer ancestor indices"
+            )
+        if n and (out.min() < 0 or out.max() >= n):
+            raise ValueError(
+                f"resampler {reference!r} returned ancestor indices in [{out.min()}, {out.max()}]; "
+                f"they must lie in [0, {n})"
+            )
+        return out.astype(np.int64, copy=False)
+
+    checked.__name__ = checked.__qualname__ = f"checked_{getattr(resampler, '__name__', 'resampler')}"
+    return checked

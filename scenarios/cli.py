@@ -315,6 +315,7 @@ def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence
     """Unknown filter names, factories that do not import, ``--set`` fields and values
     fail here, before any episode (a factory of your own reads ``--set`` itself:
     ``check_factories`` builds it once to check them)."""
+    from filter.references import is_reference
     from scenarios.runner import FILTER_VARIANTS, filter_config, is_factory_reference, load_filter_factory
 
     validate_filter_names(filters)
@@ -336,6 +337,24 @@ def validate_filters(filters: Sequence[str], particles: int, overrides: Sequence
                 message += ("; --set applies to every filter of the batch: run the filters that have the field "
                             "in a batch of their own (bearing-slam list --fields lists each filter's fields)")
             raise UsageError(message) from None
+    resampling = dict(overrides).get("resampling", "")
+    if is_reference(resampling):
+        _check_resampler(resampling, particles)
+
+
+def _check_resampler(reference: str, particles: int) -> None:
+    """Call a ``--set resampling=module:function`` resampler once, on ``particles``
+    uniform weights, so that one that returns no ``(N,)`` ancestors fails here and not
+    in every episode."""
+    import numpy as np
+
+    from filter.resampling import load_resampler
+
+    try:
+        load_resampler(reference)(np.full(particles, 1.0 / particles), np.random.default_rng(0))
+    except Exception as exc:  # whatever the resampler raises, named with it
+        raise UsageError(f"--set resampling={reference}, called once on {particles} uniform weights: "
+                         f"{type(exc).__name__}: {exc}") from None
 
 
 def validate_template_widths(

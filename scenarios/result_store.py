@@ -15,8 +15,8 @@ The folder ``DIR`` holds:
   resume refuses a file that changed since its episodes ran, and a world the folder
   holds under another name (``check_scenario_files``).
 * ``DIR/factory_files.json``: a digest of the module file of each ``module:function``
-  filter of the batch, so that a resume refuses a filter whose module changed since its
-  episodes ran (``check_factory_files``).
+  filter and resampler of the batch, so that a resume refuses one whose module changed
+  since its episodes ran (``check_factory_files``).
 
 Written by ``scenarios.batch``; read back for reports by ``scenarios.results``.
 """
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import importlib
 import io
 import json
 import os
@@ -33,9 +32,10 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from filter.references import import_callable, is_reference, module_file
 from scenarios.episode_keys import canonical_scenario, record_key, spec_key
 from scenarios.episode_log import atomic_write_bytes, log_is_whole
-from scenarios.runner import EpisodeSpec
+from scenarios.runner import EpisodeSpec, overrides_from_text
 from scenarios.scoring import FIELDS
 
 EPISODES_JSONL = "episodes.jsonl"
@@ -320,50 +320,54 @@ def check_scenario_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> No
         atomic_write_bytes(path, (json.dumps(known, indent=1, sort_keys=True) + "\n").encode("utf-8"))
 
 
-def factory_file_digest(reference: str) -> tuple[str, str] | None:
-    """``(path, digest)`` of the source file of a ``module:function`` filter's module
-    (``sha256``, 16 hex digits), imported as the runner imports it; None when the module
-    has no source file. A change in a module it imports is not seen."""
-    from scenarios.runner import load_filter_factory
+def factory_file_digest(reference: str, what: str = "filter") -> tuple[str, str] | None:
+    """``(path, digest)`` of the source file of a ``module:function`` reference's module
+    (``sha256``, 16 hex digits), imported as the episodes import it
+    (``filter.references.import_callable``; ``what`` names it in errors); None when the
+    module has no source file. A change in a module it imports is not seen."""
+    import_callable(reference, what)
+    path = module_file(reference)
+    return None if path is None else (path, hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16])
 
-    load_filter_factory(reference)  # imports the module the way the episodes will
-    module = importlib.import_module(reference.partition(":")[0])
-    path = getattr(module, "__file__", None)
-    if not path or not os.path.isfile(path):
-        return None
-    return path, hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+def _references(filter_name: Any, overrides: Any) -> list[tuple[str, str]]:
+    """``(what, reference)`` of each ``module:function`` code an episode runs: its filter
+    (a factory of your own) and its ``resampling`` override (a resampler of your own)."""
+    found = [("filter", filter_name)] if is_reference(filter_name) else []
+    resampling = dict(overrides_from_text(overrides)).get("resampling")
+    return found + ([("resampler", resampling)] if is_reference(resampling) else [])
 
 
 def check_factory_files(store: ResultStore, specs: Sequence[EpisodeSpec]) -> None:
-    """Refuse to resume the episodes of a ``module:function`` filter whose module file
-    changed since they ran: the resume key names the filter, not its code, so the old
-    episodes would be kept beside new ones of another filter under one name. Each
-    module's ``factory_file_digest`` is kept in ``DIR/factory_files.json``; a folder
-    written before the digests were kept takes the modules as they are now.
+    """Refuse to resume the episodes of code of your own (a ``module:function`` filter,
+    or a ``--set resampling=module:function`` resampler) whose module file changed since
+    they ran: the resume key names the code, not the code itself, so the old episodes
+    would be kept beside new ones of other code under one name. Each module's
+    ``factory_file_digest`` is kept in ``DIR/factory_files.json``, keyed by the
+    reference; a folder written before the digests were kept takes the modules as they
+    are now.
 
     Raises:
-        ValueError: a changed module of a filter the folder holds episodes of, naming
-            it; ``DIR/factory_files.json`` not a readable JSON object.
+        ValueError: a changed module of code the folder holds episodes of, naming it;
+            ``DIR/factory_files.json`` not a readable JSON object.
     """
-    from scenarios.runner import is_factory_reference
-
-    references = sorted({s.filter for s in specs if is_factory_reference(s.filter)})
+    references = sorted({found for s in specs for found in _references(s.filter, s.overrides_text)})
     if not references:
         return
     path = store.out_dir / FACTORY_FILES_JSON
     known = _json_object(path)
-    recorded = {r.get("filter") for r in store.records}
+    recorded = {found[1] for r in store.records for found in _references(r.get("filter"), r.get("overrides"))}
     changed = False
-    for reference in references:
-        found = factory_file_digest(reference)
+    for what, reference in references:
+        found = factory_file_digest(reference, what)
         if found is None:
             continue
-        module_file, digest = found
+        module_file_path, digest = found
         if known.get(reference) not in (None, digest) and reference in recorded:
             raise ValueError(
-                f"filter {reference}: its module {module_file} changed since its episodes in {store.out_dir} ran "
-                f"(its digest is not the one {path} keeps); resuming would keep them beside episodes of the "
-                "changed filter under one name: give the changed filter a new name, restore the module, or run "
+                f"{what} {reference}: its module {module_file_path} changed since its episodes in {store.out_dir} "
+                f"ran (its digest is not the one {path} keeps); resuming would keep them beside episodes of the "
+                f"changed {what} under one name: give the changed {what} a new name, restore the module, or run "
                 "into a new --out"
             )
         if known.get(reference) != digest:

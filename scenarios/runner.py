@@ -26,10 +26,6 @@ for logging are not charged to the filter.
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import os
-import re
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Mapping
@@ -39,6 +35,7 @@ import numpy as np
 from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import REQUIRED_DIAGNOSTICS, SlamFilter, UpdateResult
+from filter.references import import_callable, is_reference
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import Scenario, scenario_for
 from scenarios.scoring import LANDMARK_AGES_S, age_in_steps, score_from_log
@@ -269,10 +266,6 @@ def _make_env(scenario: Any) -> Any:
 #: ``(spec, scenario, camera, rng) -> SlamFilter``: how ``run_episode`` builds its filter.
 FilterFactory = Callable[["EpisodeSpec", Any, CameraModel, np.random.Generator], SlamFilter]
 
-#: A filter of your own, named by its factory: ``module:function`` (``my_filters:wide``).
-_FACTORY_REFERENCE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
-
-
 def config_class(filter_name: str) -> type | None:
     """The config class the built-in filter ``filter_name`` builds (``FastSlam2Config`` or
     ``FilterConfig``); None for any other name (a ``module:function`` factory reads its
@@ -290,32 +283,19 @@ def config_class(filter_name: str) -> type | None:
 
 def is_factory_reference(name: str) -> bool:
     """Whether a filter name is ``module:function``, a ``FilterFactory`` of your own."""
-    return _FACTORY_REFERENCE.fullmatch(name) is not None
+    return is_reference(name)
 
 
 def load_filter_factory(reference: str) -> FilterFactory:
-    """The ``FilterFactory`` a ``module:function`` name refers to, imported.
-
-    The module is looked up on ``sys.path`` and then in the working directory (what
-    ``python -m`` would find; pool workers start there too).
+    """The ``FilterFactory`` a ``module:function`` name refers to, imported
+    (``filter.references.import_callable``: on ``sys.path``, then in the working
+    directory).
 
     Raises:
         ValueError: not of that form, the module does not import, or it has no such
             callable (the message says which).
     """
-    if not is_factory_reference(reference):
-        raise ValueError(f"filter {reference!r} is not a module:function reference")
-    module_name, _, attr = reference.partition(":")
-    if os.getcwd() not in sys.path:
-        sys.path.append(os.getcwd())
-    try:
-        module = importlib.import_module(module_name)
-    except Exception as exc:  # whatever the module raises on import, named with it
-        raise ValueError(f"filter {reference!r}: cannot import {module_name!r}: {type(exc).__name__}: {exc}") from None
-    factory = getattr(module, attr, None)
-    if not callable(factory):
-        raise ValueError(f"filter {reference!r}: module {module_name!r} has no callable {attr!r}")
-    return factory
+    return import_callable(reference, "filter")
 
 
 def filter_config(name: str, particles: int, overrides: Any = (), scenario: Any = None) -> Any:

@@ -101,12 +101,13 @@ def test_readme_has_the_blocks_this_test_reads() -> None:
     langs = [lang for lang, _ in BLOCKS]
     assert langs.count("bash") >= 15, langs
     assert set(python_blocks()) == {
-        "The environment", "The filters", HOOKED_EPISODE, OWN_FILTER,
+        "The environment", "The filters", HOOKED_EPISODE, OWN_FILTER, OWN_RESAMPLER,
         "Long runs — the standard PF's map fails, its position does not"
     }, python_blocks().keys()
 
 
 OWN_FILTER = "Your own filter"
+OWN_RESAMPLER = "Your own resampler"
 HOOKED_EPISODE = "The runner's episode, with a hook on each step"
 
 
@@ -116,8 +117,16 @@ def own_filter_module(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(folder))
 
 
+def own_resampler_module(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """README's example resampler module, written to ``folder/my_resamplers.py`` and importable."""
+    (folder / "my_resamplers.py").write_text(python_blocks()[OWN_RESAMPLER])
+    monkeypatch.syspath_prepend(str(folder))
+
+
 def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    own_filter_module(tmp_path, monkeypatch)  # the commands that run README's own filter import it
+    # The commands that run README's own filter and resampler import them.
+    own_filter_module(tmp_path, monkeypatch)
+    own_resampler_module(tmp_path, monkeypatch)
     commands = shell_commands(tmp_path)
     # The Quick start's run, the loops' expansions and the synopsis' subcommands.
     assert ["run", "--scenarios", "Office", "--filters", "standard,modified", "--seeds", "2", "--particles", "200",
@@ -219,6 +228,35 @@ def test_readme_own_filter_runs_an_episode_under_its_name(tmp_path: Path, monkey
     record, _ = run_episode(spec, filter_factory=spy)
     assert record["status"] == "ok" and record["filter"] == name
     assert isinstance(built[0], ParticleFilter) and built[0].config.crossover_prob == 0.5  # min(0.5, 40 / 50)
+
+
+def test_readme_own_resampler_keeps_ancestors_as_it_says_and_runs_an_episode(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from scenarios.runner import EpisodeSpec, run_episode
+
+    own_resampler_module(tmp_path, monkeypatch)
+    reference = "my_resamplers:metropolis"
+    assert any(f"resampling={reference}" in argv for argv in shell_commands(tmp_path))
+    from my_resamplers import metropolis
+
+    rng = np.random.default_rng(4)
+    # Mixed chains are unbiased: over 2000 draws of 100 steps each mean count lies within
+    # 0.2 of N w (its standard error is below 0.04 on these weights).
+    w = rng.dirichlet(np.full(100, 3.0))
+    counts = np.array([np.bincount(metropolis(w, rng, iterations=100), minlength=100) for _ in range(2000)])
+    assert counts.sum(axis=1).tolist() == [100] * 2000
+    assert np.abs(counts.mean(axis=0) - 100 * w).max() < 0.2
+    # Few steps keep particles as their own ancestors: on peaked weights, more distinct
+    # ancestors the fewer the steps (about 52, 26 and 11 of 100).
+    peaked = rng.dirichlet(np.full(100, 0.05))
+    distinct = [np.mean([np.unique(metropolis(peaked, rng, iterations=k)).size for _ in range(100)])
+                for k in (2, 10, 100)]
+    assert distinct[0] > distinct[1] > distinct[2], distinct
+    spec = EpisodeSpec(scenario="Corridor", filter="modified", particles=50, max_steps=10,
+                       overrides={"resampling": reference})
+    record, _ = run_episode(spec)
+    assert record["status"] == "ok" and record["overrides"] == f"resampling={reference}"
 
 
 def test_every_benchmark_command_in_readme_names_a_script_and_flags_it_has(tmp_path: Path) -> None:
