@@ -170,10 +170,16 @@ class BearingSlamEnv(gym.Env):
     terminate_on_collision=False, pad_visible=False)`: `scenario` is a `Scenario`, a
     built-in name or a TOML path; `render_mode="rgb_array"` makes `render()` return a
     top-down view (walls in their panel grays, landmarks, visible ones in red, robot, field
-    of view, route) above the current strip. `motion_blur=False` / `sensor_noise=False`
+    of view, route) above the current strip, at `metadata["render_fps"]` = 1 / `dt_s`
+    frames a second (Gymnasium's `RecordVideo` wrapper needs `moviepy`, which this
+    project does not install; `bearing-slam video` writes MP4 without it). `motion_blur=False` / `sensor_noise=False`
     give effect-free strips; `strip_without_effects()` renders the current pose without
     either. `pad_visible=True` gives the `visible_*` arrays a fixed length (see Info), for
-    vector envs. `gym.make` and `gym.make_vec` pass these keywords on.
+    vector envs: without it the sub-envs' arrays differ in length, and the vector env
+    fails at the first step where they do ("could not broadcast input array from shape
+    ..."). `gym.make` and `gym.make_vec` pass these keywords on. A vector env's sub-envs
+    each need a front-end of their own (`filter.vision.FrontEnd`), reset where a sub-env
+    starts an episode (its `info["step"]` is 0).
 
     ## Attributes
 
@@ -181,6 +187,8 @@ class BearingSlamEnv(gym.Env):
     `walls` `(W, 4)` `[x0, y0, x1, y1]` metres, `landmark_ids` `(L,)` int64,
     `landmark_positions` `(L, 2)` world metres, `landmark_kinds` `(L,)` int8
     (`envs.textures.CORNER` / `PANEL_EDGE`), `textures` (the walls' panels).
+    `visible_from(pose)` gives `info`'s `visible_*` arrays for any world-frame pose
+    (occlusion included), for an estimator of your own.
 
     ## Version History
 
@@ -221,6 +229,8 @@ class BearingSlamEnv(gym.Env):
         s = self.scenario
         self.camera: CameraModel = s.camera_model
         self.dt_s: float = float(s.dt_s)
+        # A recorded video plays at the world's own rate (the class's 10 fps is dt_s = 0.1 s).
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.dt_s}
         self.walls: np.ndarray = s.walls_array
         source = scenario_file(scenario) if isinstance(scenario, (str, Path)) else None
         self.textures: WorldTextures = build_textures(s, None if source is None else str(source))
@@ -275,6 +285,40 @@ class BearingSlamEnv(gym.Env):
         if self._world is None:
             raise RuntimeError("call reset() before strip_without_effects()")
         return self._clean_strip(self._world.pose)
+
+    def visible_from(self, pose: Any) -> dict[str, np.ndarray]:
+        """The landmarks the camera would see from a world-frame ``pose`` ``(3,)``
+        ``[x_m, y_m, heading_rad]``, as the env finds them for ``info``: in view, not
+        deeper than the far plane, not hidden by a wall. For an estimator of your own
+        that predicts what a hypothesised pose sees; the robot does not move and no random
+        stream is drawn from.
+
+        Returns:
+            ``info``'s ``visible_*`` arrays for that pose (``visible_ids``,
+            ``visible_bearings_rad``, ``visible_columns_px``, ``visible_ranges_m``,
+            ``visible_contrast``, ``visible_polarity``), ``(K,)`` each, never padded.
+
+        Raises:
+            RuntimeError: before ``reset()``.
+            ValueError: ``pose`` not three finite numbers.
+        """
+        if self._world is None:
+            raise RuntimeError("call reset() before visible_from()")
+        try:
+            p = np.asarray(pose, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"pose must be [x_m, y_m, heading_rad], got {pose!r}") from None
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
+        vis = self._oracle.visible(self._world.space, p)
+        return {
+            "visible_ids": vis.ids.copy(),
+            "visible_bearings_rad": vis.bearings_rad.copy(),
+            "visible_columns_px": vis.columns_px.copy(),
+            "visible_ranges_m": vis.ranges_m.copy(),
+            "visible_contrast": vis.contrast.copy(),
+            "visible_polarity": vis.polarity.copy(),
+        }
 
     # --- gymnasium API ---------------------------------------------------------------
 

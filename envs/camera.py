@@ -50,7 +50,11 @@ class CameraModel:
         height_px: strip height in pixels.
         hfov_rad: horizontal field of view in radians, in (0, pi).
         mount_height_m: height of the optical centre above the floor, metres.
-        max_range_m: range beyond which nothing is rendered or reported visible, metres.
+        max_range_m: the far plane's depth, metres: nothing farther along the optical
+            axis is rendered or reported visible (``envs.visibility``), so a point at
+            bearing ``b`` is seen out to a range of ``max_range_m / cos(b)``, up to
+            ``max_range_m / cos(hfov / 2)`` at the image border. ``sees`` tests the
+            range, a little stricter off the axis.
     """
 
     width_px: int = 320
@@ -119,7 +123,11 @@ class CameraModel:
     def sees(self, bearing_rad: np.ndarray, range2_m2: np.ndarray) -> np.ndarray:
         """Boolean mask: a point at robot-frame bearing ``bearing_rad`` (wrapped) and squared
         range ``range2_m2`` is in the field of view (``in_view`` without margin: ``|bearing|
-        <= hfov / 2``) and within ``max_range_m``; two comparisons, for large arrays."""
+        <= hfov / 2``) and within ``max_range_m`` of *range*; two comparisons, for large
+        arrays. The env reports by depth (``max_range_m`` along the optical axis), so off
+        the axis it sees a little farther than this: of the env's reported sightings on
+        the first 400 route steps (seed 0) this refuses 0.2 % in Office, 0.6 % in Corridor
+        and 2.7 % in Hall (60° field of view, far plane at 14 m)."""
         return (np.abs(bearing_rad) <= 0.5 * self.hfov_rad) & (range2_m2 <= self.max_range_m**2)
 
     def in_view(self, bearing_rad: ArrayLike, margin_px: float = 0.0) -> np.ndarray:

@@ -188,7 +188,7 @@ class StripRenderer:
     def render(self, pose: np.ndarray) -> np.ndarray:
         """``(height_px, width_px)`` uint8 strip seen from robot ``pose`` ``[x, y, phi]``; row 0 on top."""
         if self._gl is None:
-            self._gl = _safe_offscreen_class(self._pyrender)(self.camera.width_px, self.camera.height_px)
+            self._gl = _open_context(self._pyrender, self.camera.width_px, self.camera.height_px)
         self._scene.set_pose(self._camera_node, camera_pose_matrix(np.asarray(pose, float), self.mount_height_m))
         color, _ = self._gl.render(self._scene, flags=self._flags)
         # Gray textures live in the red channel (single-channel GL textures).
@@ -199,6 +199,21 @@ class StripRenderer:
         if self._gl is not None:
             gl, self._gl = self._gl, None
             gl.delete()
+
+
+def _open_context(pyrender: Any, width_px: int, height_px: int) -> Any:
+    """The offscreen GL context of one renderer; ``DependencyNotInstalled`` saying what
+    to set when none opens (a ``DISPLAY`` with no X server behind it sends pyglet after
+    it, and its error names neither)."""
+    try:
+        return _safe_offscreen_class(pyrender)(width_px, height_px)
+    except Exception as err:  # pyglet's, EGL's or OSMesa's own error types
+        raise DependencyNotInstalled(
+            f"no OpenGL context for the camera ({type(err).__name__}: {err}); PYOPENGL_PLATFORM is "
+            f"{os.environ.get('PYOPENGL_PLATFORM')!r} and DISPLAY {os.environ.get('DISPLAY')!r}. Without a "
+            "working X display, set PYOPENGL_PLATFORM=egl (Mesa's libegl1) before envs is imported, or unset "
+            "DISPLAY"
+        ) from err
 
 
 # pyrender's EGL platform calls eglTerminate on delete, which invalidates the display that

@@ -104,9 +104,20 @@ class World:
 
     def in_contact(self) -> bool:
         """True when the robot touches a wall."""
-        touching = []
-        self._robot.each_arbiter(lambda arb: touching.append(len(arb.contact_point_set.points) > 0))
-        return any(touching)
+        return len(self.contact_normals()) > 0
+
+    def contact_normals(self) -> list[tuple[float, float]]:
+        """Unit normals ``(nx, ny)`` of the robot's wall contacts, from the robot towards
+        the wall (world frame); empty when it touches none."""
+        normals = []
+
+        def collect(arb: pymunk.Arbiter) -> None:
+            if arb.contact_point_set.points:
+                n = arb.contact_point_set.normal
+                normals.append((float(n.x), float(n.y)))
+
+        self._robot.each_arbiter(collect)
+        return normals
 
     def step(self, speed_mps: float, turn_rate_radps: float) -> bool:
         """Advance one control period ``dt_s`` under command ``(v, omega)``; True if a wall was touched."""
@@ -116,12 +127,19 @@ class World:
         self._control.angle = self._robot.angle
         self._control.velocity = velocity
         self._control.angular_velocity = turn_rate_radps
-        collided = self.in_contact()
-        if not collided:
-            # pymunk integrates positions with the previous sub-step's velocity; starting
-            # free motion at the commanded velocity makes the period follow eq. 2 exactly.
-            self._robot.velocity = velocity
-            self._robot.angular_velocity = turn_rate_radps
+        normals = self.contact_normals()
+        collided = len(normals) > 0
+        # pymunk integrates positions with the previous sub-step's velocity; starting the
+        # period at the commanded velocity makes it follow eq. 2 exactly. Against a wall,
+        # less what would drive into it (the contacts would stop that anyway, but only
+        # after the first sub-step had pushed the robot into the wall): turning, sliding
+        # and backing away are then carried out at once, not a sub-step late.
+        for nx, ny in normals:
+            into = velocity[0] * nx + velocity[1] * ny
+            if into > 0.0:
+                velocity = (velocity[0] - into * nx, velocity[1] - into * ny)
+        self._robot.velocity = velocity
+        self._robot.angular_velocity = turn_rate_radps  # frictionless: no wall opposes a turn
         h = self.dt_s / self.n_substeps
         for _ in range(self.n_substeps):
             self.space.step(h)

@@ -724,3 +724,41 @@ def test_reset_info_reports_no_collision_and_zero_odometry_and_integer_actions_a
     _, _, _, _, info = env.step(np.array([1, 0]))  # an integer action is numeric too
     assert info["true_odometry"][0] == pytest.approx(1.0, abs=1e-6)
     env.close()
+
+
+def test_render_fps_is_the_worlds_own_step_rate() -> None:
+    """A video recorded from ``rgb_array`` frames plays in real time: a world stepping
+    every 0.25 s renders at 4 fps (it said 10 whatever ``dt_s``), and the class's own
+    metadata is left as it was."""
+    data = builtin_scenario("Office").model_dump()
+    slow = BearingSlamEnv(parse_scenario({**data, "dt_s": 0.25}, "slow"))
+    assert slow.metadata["render_fps"] == 4.0 and slow.metadata["render_modes"] == ["rgb_array"]
+    assert BearingSlamEnv("Office").metadata["render_fps"] == 10.0
+    assert BearingSlamEnv.metadata["render_fps"] == 10
+
+
+def test_visible_from_a_pose_is_what_info_reports_there_and_draws_nothing() -> None:
+    """``visible_from`` is the env's own visibility (occlusion included) for a pose of the
+    caller's choosing: at the robot's pose it equals ``info``'s arrays, it moves nothing
+    and draws no noise (the next step is the one an untouched twin takes)."""
+    env, twin = BearingSlamEnv("Office"), BearingSlamEnv("Office")
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before visible_from\(\)"):
+        env.visible_from([1.0, 4.0, 0.0])
+    _, info = env.reset(seed=3)
+    twin.reset(seed=3)
+    seen = env.visible_from(info["pose"])
+    assert set(seen) == {k for k in info if k.startswith("visible_")}
+    for key, values in seen.items():
+        np.testing.assert_array_equal(values, info[key])
+    # Facing the wall at 0.5 m: occluded and out-of-view landmarks are gone.
+    behind_wall = env.visible_from([1.0, 4.5, np.pi / 2])
+    assert behind_wall["visible_ids"].size < seen["visible_ids"].size
+    assert np.all(np.abs(behind_wall["visible_bearings_rad"]) <= env.camera.hfov_rad / 2)
+    a, b = env.step([0.3, 0.1]), twin.step([0.3, 0.1])
+    np.testing.assert_array_equal(a[0]["strip"], b[0]["strip"])
+    np.testing.assert_array_equal(a[0]["odometry"], b[0]["odometry"])
+    for bad in ([1.0, 2.0], [1.0, np.nan, 0.0], "pose"):
+        with pytest.raises(ValueError, match=r"^pose must be"):
+            env.visible_from(bad)
+    env.close()
+    twin.close()

@@ -178,3 +178,28 @@ def test_collision_is_reported_on_contact_only() -> None:
     assert hits == [False, False, True, True, True]
     # Backing off: the step that leaves the wall still touched it at its start; the next does not.
     assert [world.step(-0.5, 0.0) for _ in range(2)] == [True, False]
+
+
+def test_against_a_wall_what_no_wall_opposes_is_carried_out_in_the_step_it_is_commanded() -> None:
+    """A turn in place and a back-off from a wall follow eq. 2 in their own step, and a
+    zero command then leaves the robot where it is: the command is not a sub-step late
+    (a turn at 1 rad/s gave 0.9 rad/s, and 0.1 rad/s more under the next zero command)."""
+    s = builtin_scenario("Hall")
+    x_wall = s.walls_array.reshape(-1, 2)[:, 0].min()
+    world = World(s, np.array([x_wall + 0.6, 3.0, np.pi]))
+    for _ in range(15):
+        world.step(1.0, 0.0)
+    assert world.in_contact()
+    (nx, ny), = world.contact_normals()
+    assert (nx, ny) == pytest.approx((-1.0, 0.0), abs=1e-9)  # from the robot towards the west wall
+    pinned = world.pose
+    assert world.step(0.0, 1.0)
+    assert world.pose[2] == pytest.approx(float(wrap_angle(pinned[2] + 1.0 * s.dt_s)), abs=1e-9)
+    assert world.pose[:2] == pytest.approx(pinned[:2], abs=1e-9)
+    turned = world.pose
+    world.step(0.0, 0.0)
+    assert world.pose == pytest.approx(turned, abs=1e-9)
+    # Backing away along the new heading: eq. 2's displacement, all of it.
+    world.step(-0.5, 0.0)
+    step = world.pose[:2] - turned[:2]
+    assert step == pytest.approx(-0.5 * s.dt_s * np.array([np.cos(turned[2]), np.sin(turned[2])]), abs=1e-9)

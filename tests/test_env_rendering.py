@@ -205,3 +205,27 @@ def test_lighting_gain_never_blacks_the_frame_out() -> None:
 def test_camera_model_refuses_bad_fields_with_a_value_error(field: str, value: object, rule: str) -> None:
     with pytest.raises(ValueError, match=rf"camera {field} must (be )?{rule}, got"):
         CameraModel(**{field: value})
+
+
+def test_a_gl_context_that_will_not_open_is_a_dependency_error_saying_what_to_set(monkeypatch) -> None:
+    """A ``DISPLAY`` with no X server behind it (containers, ssh) sent pyglet after it and
+    failed 17 frames deep with 'Cannot connect to "None"'; the error now says what to set."""
+    from gymnasium.error import DependencyNotInstalled
+
+    import envs.renderer as renderer
+
+    class NoDisplay(Exception):
+        pass
+
+    def refusing(pyrender):
+        def open_context(width_px, height_px):
+            raise NoDisplay('Cannot connect to "None"')
+        return open_context
+
+    env = BearingSlamEnv("Corridor")
+    monkeypatch.setattr(renderer, "_safe_offscreen_class", refusing)
+    monkeypatch.setenv("DISPLAY", ":99")
+    with pytest.raises(DependencyNotInstalled, match=r"no OpenGL context for the camera \(NoDisplay: Cannot connect "
+                                                     r"to \"None\"\); .* DISPLAY ':99'\. .*set PYOPENGL_PLATFORM=egl"):
+        env.reset(seed=0)
+    env.close()
