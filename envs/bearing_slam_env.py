@@ -140,7 +140,11 @@ class BearingSlamEnv(gym.Env):
     the robot clear of every wall and lie in the scenario start's region: one outside the
     walls, where the free space is not enclosed, one that walls separate from the
     scenario's start (inside a closed pillar or room), or one the robot cannot drive out
-    of to the scenario's start (behind gaps narrower than the robot) raises `ValueError`. The textures (the map)
+    of to the scenario's start (behind gaps narrower than the robot) raises `ValueError`.
+    "Clear" is the robot's radius plus the walls' 1 cm skin; driven into a wall the robot
+    comes to rest a little nearer (0.14 m from Office's north wall at 1 m/s, radius
+    0.15 m), so such a pose is refused as a start: to save an episode and carry it on,
+    `copy.deepcopy` or `pickle` the env (its continuation is bit-identical). The textures (the map)
     are fixed by the scenario's `texture.seed`; the seed given to `reset` drives all
     noise, so it fully determines the episode.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import pickle
 import re
 import subprocess
@@ -372,12 +373,15 @@ def test_scenario_truncation_holds_under_a_larger_gym_time_limit(tmp_path: Path)
         env.close()
 
 
-def test_pickle_round_trip_continues_identically() -> None:
+@pytest.mark.parametrize("copy_env", [lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy], ids=["pickle", "deepcopy"])
+def test_a_pickled_or_deep_copied_env_continues_identically(copy_env) -> None:
+    # The documented way to save an episode and carry it on (a pose pressed against a wall
+    # is refused as a start pose).
     env = BearingSlamEnv("Office")
     env.reset(seed=5)
     for _ in range(3):
         env.step(np.array([0.4, 0.3]))
-    clone = pickle.loads(pickle.dumps(env))
+    clone = copy_env(env)
     assert clone._renderer is None  # a GL context never travels; the clone makes its own
     for _ in range(3):
         a = env.step(np.array([0.4, -0.2]))
