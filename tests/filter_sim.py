@@ -72,6 +72,7 @@ def filter_with_landmarks(
     for s, b in zip(slots, bearings):
         st.lm[s] = 5.0 * np.exp(1j * b)
     st.capital[slots] = 3
+    pf._next_id = len(bearings)  # the landmarks the filter creates get the ids that follow
     if pair:
         st.partner[slots[:2]] = [1, 0]
     if st.templates is not None and templates is not None:

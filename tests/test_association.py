@@ -227,6 +227,7 @@ def test_diversified_rescue_decides_a_detection_only_a_few_particles_explain(res
     st = pf._state
     slot = st.allocate(1)
     st.activate(slot, np.array([0]))
+    pf._next_id = 1  # the landmarks the filter creates get the ids that follow
     st.lm[slot[0]] = 5.0 * np.exp(1j * np.where(np.arange(n) < 10, 0.0, 0.3))
     tmpl = textures(1)
     st.templates[slot] = tmpl
@@ -271,6 +272,7 @@ def _one_landmark_filter(config: FilterConfig, bearing_of_particle: np.ndarray, 
     st = pf._state
     slot = st.allocate(1)
     st.activate(slot, np.array([0]))
+    pf._next_id = 1  # the landmarks the filter creates get the ids that follow
     st.lm[slot[0]] = range_m * np.exp(1j * bearing_of_particle)
     if st.templates is not None:
         st.templates[slot] = textures(1)

@@ -186,7 +186,6 @@ def test_a_new_landmark_in_a_freed_slot_starts_afresh() -> None:
     start unconfirmed, with Q 1, the initial capital and this update's creation step."""
     n = 20
     pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
-    pf._next_id = 1
     st = pf._state
     slot = st.active_slots()[0]
     st.capital[slot], st.confirmed[slot], st.quality[slot] = 1, True, 0.2
