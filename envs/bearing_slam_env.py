@@ -155,7 +155,9 @@ class BearingSlamEnv(gym.Env):
       `terminate_on_collision=True`, a collision.
     * Truncation: `scenario.max_episode_steps` steps. The env itself always truncates
       there, whatever id or wrapper made it; a built-in id also registers it as its
-      `max_episode_steps` (Gymnasium's `TimeLimit`, same count). A `max_episode_steps=`
+      `max_episode_steps` (Gymnasium's `TimeLimit`, same count). `Custom-v0` cannot (its
+      scenario is given to `make`), so its `spec.max_episode_steps` is None: read the
+      horizon as `env.unwrapped.scenario.max_episode_steps`. A `max_episode_steps=`
       given to `gym.make` sets Gymnasium's own `TimeLimit` (and `spec.max_episode_steps`)
       on top of the env's: the earlier of the two ends the episode, so a larger value
       does not lengthen it (`spec.max_episode_steps` then overstates the episode). To run
