@@ -10,6 +10,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numpy.typing import ArrayLike
 
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
 from envs.camera import CameraModel, wrap_angle
@@ -143,8 +144,10 @@ class BearingSlamEnv(gym.Env):
     of to the scenario's start (behind gaps narrower than the robot) raises `ValueError`.
     "Clear" is the robot's radius plus the walls' 1 cm skin; driven into a wall the robot
     comes to rest a little nearer (0.14 m from Office's north wall at 1 m/s, radius
-    0.15 m), so such a pose is refused as a start: to save an episode and carry it on,
-    `copy.deepcopy` or `pickle` the env (its continuation is bit-identical). The textures (the map)
+    0.15 m), so such a pose is refused as a start. To save an episode and carry it on,
+    `copy.deepcopy` or `pickle` the env: the copy continues bit for bit as the original
+    would, unless the robot touches a wall when it is copied (pymunk does not copy its
+    contacts; the continuations then part by about 1 cm). The textures (the map)
     are fixed by the scenario's `texture.seed`; the seed given to `reset` drives all
     noise, so it fully determines the episode.
 
@@ -292,17 +295,18 @@ class BearingSlamEnv(gym.Env):
             raise RuntimeError("call reset() before strip_without_effects()")
         return self._clean_strip(self._world.pose)
 
-    def visible_from(self, pose: Any) -> dict[str, np.ndarray]:
+    def visible_from(self, pose: ArrayLike) -> dict[str, np.ndarray]:
         """The landmarks the camera would see from a world-frame ``pose`` ``(3,)``
-        ``[x_m, y_m, heading_rad]``, as the env finds them for ``info``: in view, not
-        deeper than the far plane, not hidden by a wall. For an estimator of your own
-        that predicts what a hypothesised pose sees; the robot does not move and no random
-        stream is drawn from.
+        ``[x_m, y_m, heading_rad]`` (any finite heading, wrapped first), as the env finds
+        them for ``info``: in view, not deeper than the far plane, not hidden by a wall.
+        For an estimator of your own that predicts what a hypothesised pose sees; the
+        robot does not move and no random stream is drawn from.
 
         Returns:
-            ``info``'s ``visible_*`` arrays for that pose (``visible_ids``,
-            ``visible_bearings_rad``, ``visible_columns_px``, ``visible_ranges_m``,
-            ``visible_contrast``, ``visible_polarity``), ``(K,)`` each, never padded.
+            ``info``'s ``visible_*`` arrays for that pose, ``(K,)`` each, never padded:
+            ``visible_ids`` int64, ``visible_bearings_rad``, ``visible_columns_px``,
+            ``visible_ranges_m`` (metres), ``visible_contrast`` (gray levels) float64,
+            ``visible_polarity`` int8.
 
         Raises:
             RuntimeError: before ``reset()``.
@@ -316,6 +320,8 @@ class BearingSlamEnv(gym.Env):
             raise ValueError(f"pose must be [x_m, y_m, heading_rad], got {pose!r}") from None
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
+        # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.
+        p = np.array([p[0], p[1], math.remainder(float(p[2]), 2.0 * math.pi)])
         vis = self._oracle.visible(self._world.space, p)
         return {
             "visible_ids": vis.ids.copy(),

@@ -208,11 +208,16 @@ def _open_context(pyrender: Any, width_px: int, height_px: int) -> Any:
     try:
         return _safe_offscreen_class(pyrender)(width_px, height_px)
     except Exception as err:  # pyglet's, EGL's or OSMesa's own error types
+        platform = os.environ.get("PYOPENGL_PLATFORM")
+        if platform in (None, "", "pyglet"):
+            advice = (f"pyglet was used, as DISPLAY is {os.environ.get('DISPLAY')!r}: without a working X display "
+                      "there, set PYOPENGL_PLATFORM=egl (Mesa's libegl1), or unset DISPLAY")
+        else:
+            advice = (f"PYOPENGL_PLATFORM is {platform!r}: check that its library loads here "
+                      "(egl: Mesa's libegl1; osmesa: libosmesa6)")
         raise DependencyNotInstalled(
-            f"no OpenGL context for the camera ({type(err).__name__}: {err}); PYOPENGL_PLATFORM is "
-            f"{os.environ.get('PYOPENGL_PLATFORM')!r} and DISPLAY {os.environ.get('DISPLAY')!r}. Without a "
-            "working X display, set PYOPENGL_PLATFORM=egl (Mesa's libegl1) before envs is imported, or unset "
-            "DISPLAY"
+            f"no OpenGL context for the camera ({type(err).__name__}: {err}); {advice}. Set it in the process's "
+            "environment before the first env renders (OpenGL reads it once, when first imported)"
         ) from err
 
 

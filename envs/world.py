@@ -41,6 +41,27 @@ _DRIVE_MAX_FORCE_N = 1000.0
 _TURN_MAX_TORQUE_NM = 1000.0
 
 
+def _clear_of_walls(velocity: tuple[float, float], normals: list[tuple[float, float]]) -> tuple[float, float]:
+    """``velocity`` (m/s, world frame) less what would drive into the walls of the unit
+    contact ``normals`` (from the robot towards each wall): itself when it drives into
+    none, else its slide along the one wall whose slide leaves every other wall alone,
+    else zero (wedged between walls that face each other, as in a door narrower than the
+    robot: the drive's bounded force, which the walls beat, moves it from there)."""
+
+    def clear(v: tuple[float, float]) -> bool:
+        return all(v[0] * nx + v[1] * ny <= 1e-12 for nx, ny in normals)
+
+    if clear(velocity):
+        return velocity
+    for nx, ny in normals:
+        into = velocity[0] * nx + velocity[1] * ny
+        if into > 0.0:
+            slide = (velocity[0] - into * nx, velocity[1] - into * ny)
+            if clear(slide):
+                return slide
+    return (0.0, 0.0)
+
+
 class World:
     """A fresh pymunk space for one episode.
 
@@ -130,15 +151,11 @@ class World:
         normals = self.contact_normals()
         collided = len(normals) > 0
         # pymunk integrates positions with the previous sub-step's velocity; starting the
-        # period at the commanded velocity makes it follow eq. 2 exactly. Against a wall,
-        # less what would drive into it (the contacts would stop that anyway, but only
-        # after the first sub-step had pushed the robot into the wall): turning, sliding
-        # and backing away are then carried out at once, not a sub-step late.
-        for nx, ny in normals:
-            into = velocity[0] * nx + velocity[1] * ny
-            if into > 0.0:
-                velocity = (velocity[0] - into * nx, velocity[1] - into * ny)
-        self._robot.velocity = velocity
+        # period at the commanded velocity makes it follow eq. 2 exactly. Against walls,
+        # the part of it that no wall opposes: turning, sliding and backing away are then
+        # carried out at once, not a sub-step late, and nothing drives into a wall before
+        # the contacts can stop it.
+        self._robot.velocity = _clear_of_walls(velocity, normals)
         self._robot.angular_velocity = turn_rate_radps  # frictionless: no wall opposes a turn
         h = self.dt_s / self.n_substeps
         for _ in range(self.n_substeps):

@@ -24,7 +24,8 @@ def import_callable(reference: str, what: str) -> Callable[..., Any]:
     """The callable a ``module:function`` reference names, imported.
 
     The module is looked up on ``sys.path`` and then in the working directory (what
-    ``python -m`` would find; pool workers start there too).
+    ``python -m`` would find; pool workers start there too): the working directory is
+    appended to ``sys.path`` for the rest of the process.
 
     Args:
         reference: ``module:function``.

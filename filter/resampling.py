@@ -140,34 +140,51 @@ def get_resampler(name: str) -> Resampler:
 
 def load_resampler(reference: str) -> Resampler:
     """A resampler of your own, ``module:function``, imported (on ``sys.path``, then in
-    the working directory) and wrapped so that each call is checked.
-
-    The wrapper hands the function a read-only view of the weights and the filter's
-    ``rng``, and returns its result as ``(N,)`` int64 ancestors; anything else it
-    returns (another shape, a non-integer dtype, an index outside ``[0, N)``) is a
-    ``ValueError`` naming the resampler.
+    the working directory) and wrapped so that each call is checked
+    (``CheckedResampler``).
 
     Raises:
         ValueError: the reference does not import, or names no callable.
     """
-    resampler = import_callable(reference, "resampler")
+    return CheckedResampler(reference)
 
-    def checked(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+
+class CheckedResampler:
+    """A ``module:function`` resampler, each call checked; pickles by its reference (a
+    filter holding one goes to a pool worker or a checkpoint as a built-in's does).
+
+    A call hands the function a read-only copy of the ``(N,)`` weights and the filter's
+    ``rng``, and returns a ``(N,)`` int64 copy of its ancestors. What the function raises,
+    and a result of another shape, a non-integer dtype or an index outside ``[0, N)``, is
+    a ``ValueError`` naming the resampler.
+
+    Raises:
+        ValueError: on construction, the reference does not import or names no callable.
+    """
+
+    def __init__(self, reference: str) -> None:
+        self.reference = reference
+        self._resampler = import_callable(reference, "resampler")
+
+    def __reduce__(self) -> tuple[type, tuple[str]]:
+        return (CheckedResampler, (self.reference,))
+
+    def __call__(self, weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         n = weights.size
-        view = weights.view()
-        view.flags.writeable = False  # the weights are the filter's, not the resampler's to change
-        out = np.asarray(resampler(view, rng))
+        given = np.array(weights, dtype=np.float64)
+        given.flags.writeable = False  # a resampler that writes to its weights is told so
+        try:
+            out = np.asarray(self._resampler(given, rng))
+        except Exception as exc:  # whatever the function raises, named with it
+            raise ValueError(f"resampler {self.reference!r} raised {type(exc).__name__}: {exc}") from exc
         if out.shape != (n,) or not np.issubdtype(out.dtype, np.integer):
             raise ValueError(
-                f"resampler {reference!r} returned a {out.dtype} array of shape {out.shape}; "
+                f"resampler {self.reference!r} returned {out.dtype} values of shape {out.shape}; "
                 f"it must return ({n},) integer ancestor indices"
             )
         if n and (out.min() < 0 or out.max() >= n):
             raise ValueError(
-                f"resampler {reference!r} returned ancestor indices in [{out.min()}, {out.max()}]; "
+                f"resampler {self.reference!r} returned ancestor indices in [{out.min()}, {out.max()}]; "
                 f"they must lie in [0, {n})"
             )
-        return out.astype(np.int64, copy=False)
-
-    checked.__name__ = checked.__qualname__ = f"checked_{getattr(resampler, '__name__', 'resampler')}"
-    return checked
+        return np.array(out, dtype=np.int64)  # a copy: the function may reuse its array

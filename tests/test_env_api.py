@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import pickle
 import re
 import subprocess
@@ -16,6 +17,7 @@ from gymnasium.utils.env_checker import check_env
 
 import envs
 from envs import BearingSlamEnv, registered_ids
+from envs.camera import wrap_angle
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_DIR, ScenarioError, builtin_scenario, parse_scenario
 from scenarios.wall_geometry import WALL_RADIUS_M
@@ -375,8 +377,8 @@ def test_scenario_truncation_holds_under_a_larger_gym_time_limit(tmp_path: Path)
 
 @pytest.mark.parametrize("copy_env", [lambda e: pickle.loads(pickle.dumps(e)), copy.deepcopy], ids=["pickle", "deepcopy"])
 def test_a_pickled_or_deep_copied_env_continues_identically(copy_env) -> None:
-    # The documented way to save an episode and carry it on (a pose pressed against a wall
-    # is refused as a start pose).
+    # The documented way to save an episode and carry it on, away from walls (pymunk does
+    # not copy its contacts: a copy made against a wall parts from the original by ~1 cm).
     env = BearingSlamEnv("Office")
     env.reset(seed=5)
     for _ in range(3):
@@ -754,10 +756,19 @@ def test_visible_from_a_pose_is_what_info_reports_there_and_draws_nothing() -> N
     assert set(seen) == {k for k in info if k.startswith("visible_")}
     for key, values in seen.items():
         np.testing.assert_array_equal(values, info[key])
-    # Facing the wall at 0.5 m: occluded and out-of-view landmarks are gone.
-    behind_wall = env.visible_from([1.0, 4.5, np.pi / 2])
-    assert behind_wall["visible_ids"].size < seen["visible_ids"].size
-    assert np.all(np.abs(behind_wall["visible_bearings_rad"]) <= env.camera.hfov_rad / 2)
+    # From the south-west room, looking east along the south wall: its panel edges 28-31
+    # east of the divider (walls[10], x = 6 m) are in view and within depth, but hidden.
+    pose = np.array([1.0, 0.5, -0.5])
+    rel = env.landmark_positions[28:32] - pose[:2]
+    bearing = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - pose[2])
+    assert np.all(np.abs(bearing) < env.camera.hfov_rad / 2)
+    assert np.all(np.hypot(rel[:, 0], rel[:, 1]) * np.cos(bearing) < env.camera.max_range_m)
+    from_room = env.visible_from(pose)
+    assert from_room["visible_ids"].size > 0 and not set(range(28, 32)) & set(from_room["visible_ids"].tolist())
+    # Any finite heading, wrapped exactly before the bearings are taken off it.
+    huge = 1e17
+    for key, values in env.visible_from([1.0, 0.5, huge]).items():
+        np.testing.assert_array_equal(values, env.visible_from([1.0, 0.5, math.remainder(huge, 2 * math.pi)])[key])
     a, b = env.step([0.3, 0.1]), twin.step([0.3, 0.1])
     np.testing.assert_array_equal(a[0]["strip"], b[0]["strip"])
     np.testing.assert_array_equal(a[0]["odometry"], b[0]["odometry"])

@@ -203,3 +203,41 @@ def test_against_a_wall_what_no_wall_opposes_is_carried_out_in_the_step_it_is_co
     world.step(-0.5, 0.0)
     step = world.pose[:2] - turned[:2]
     assert step == pytest.approx(-0.5 * s.dt_s * np.array([np.cos(turned[2]), np.sin(turned[2])]), abs=1e-9)
+
+
+def _bare_world(walls: list[list[float]], start_pose: list[float]) -> World:
+    """A ``World`` of these walls alone (what ``World`` reads of a scenario), radius 0.15 m."""
+    from types import SimpleNamespace
+
+    robot = SimpleNamespace(radius_m=0.15, start_pose=np.array(start_pose))
+    return World(SimpleNamespace(walls_array=np.array(walls, dtype=float), dt_s=0.1, robot=robot))
+
+
+@pytest.mark.parametrize("speed_mps", [0.3, 5.0])
+def test_the_robot_never_squeezes_through_a_door_narrower_than_itself(speed_mps: float) -> None:
+    """A door 0.28 m wide in a wall the robot (0.32 m with the walls' skin) drives at: its
+    two jambs face each other, and the command's part that no wall opposes is then
+    nothing (a slide along one jamb drove into the other, and 500 pushes took the robot
+    through the door)."""
+    half_gap = 0.14
+    box = [[-5, -5, 5, -5], [-5, 5, 5, 5], [-5, -5, -5, 5], [5, -5, 5, 5]]
+    world = _bare_world([[0, -5, 0, -half_gap], [0, half_gap, 0, 5], *box], [-1.0, 0.0, 0.0])
+    for _ in range(500):
+        world.step(speed_mps, 0.0)
+        assert world.pose[0] < -0.03  # the centre stays ~5 cm short of the door's line
+    assert len(world.contact_normals()) == 2
+
+
+@pytest.mark.parametrize("speed_mps", [1.0, 5.0])
+def test_pushed_into_an_acute_wedge_the_robot_stays_out_of_its_walls(speed_mps: float) -> None:
+    """An 11-degree wedge: pushed into its apex 2000 times, the robot (radius 0.15 m) keeps
+    more than 0.1 m from either wall (its own contacts, not the command, decide how far
+    it sinks)."""
+    walls = [[0, 0, 20, 0], [0, 0, 10, 2], [20, 0, 20, 15], [0, 0, 0, 15]]
+    world = _bare_world(walls, [3.0, 0.3, np.pi])
+    nearest = np.inf
+    for _ in range(2000):
+        world.step(speed_mps, 0.0)
+        nearest = min(nearest, float(point_segment_distance(world.pose[:2], np.array(walls, float)).min()))
+    assert nearest > 0.1
+    assert 0.0 < world.pose[1] < 0.2 * world.pose[0]  # still inside the wedge

@@ -222,10 +222,18 @@ def test_a_gl_context_that_will_not_open_is_a_dependency_error_saying_what_to_se
             raise NoDisplay('Cannot connect to "None"')
         return open_context
 
-    env = BearingSlamEnv("Corridor")
     monkeypatch.setattr(renderer, "_safe_offscreen_class", refusing)
     monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    env = BearingSlamEnv("Corridor")
     with pytest.raises(DependencyNotInstalled, match=r"no OpenGL context for the camera \(NoDisplay: Cannot connect "
-                                                     r"to \"None\"\); .* DISPLAY ':99'\. .*set PYOPENGL_PLATFORM=egl"):
+                                                     r"to \"None\"\); pyglet was used, as DISPLAY is ':99': .*set "
+                                                     r"PYOPENGL_PLATFORM=egl"):
+        env.reset(seed=0)
+    env.close()
+    # Already on EGL: the advice is about EGL's library, not to set what is set.
+    monkeypatch.setenv("PYOPENGL_PLATFORM", "egl")
+    env = BearingSlamEnv("Corridor")
+    with pytest.raises(DependencyNotInstalled, match=r"PYOPENGL_PLATFORM is 'egl': check that its library loads"):
         env.reset(seed=0)
     env.close()

@@ -235,18 +235,20 @@ def test_a_diversified_detection_between_the_gates_is_ambiguous() -> None:
 
 
 # ------------------------------------------------------------ config defaults
-def test_resampling_on_demand_resamples_below_half_the_particles_by_default() -> None:
+@pytest.mark.parametrize("on_it, resamples", [(26, True), (33, False)])
+def test_resampling_on_demand_resamples_below_half_the_particles_by_default(on_it: int, resamples: bool) -> None:
     """``resample_always=False`` (README: "resampling only below ESS/N = 0.5") with the
-    default threshold: 26 of 64 particles on the detection, the rest 0.2 rad off (weight
-    0 once normalised), give ESS/N = 26/64 ~ 0.41 < 0.5, and the update resamples."""
+    default threshold: ``on_it`` of 64 particles on the detection, the rest 0.2 rad off
+    (weight 0 once normalised), give ESS/N = 26/64 ~ 0.41 < 0.5, and the update
+    resamples, or 33/64 ~ 0.52, and it does not."""
     n = 64
     tmpl = textures(1)
     cfg = FilterConfig.modified(n_particles=n, resample_always=False)
-    pf = filter_with_landmarks(cfg, [np.where(np.arange(n) < 26, 0.0, 0.2)], tmpl)
+    pf = filter_with_landmarks(cfg, [np.where(np.arange(n) < on_it, 0.0, 0.2)], tmpl)
     res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
     assert res.associations[0] == 0
-    assert pf.diagnostics()["ess_ratio"][-1] == pytest.approx(26 / 64, abs=1e-12)
-    assert res.ancestors is not None and pf.diagnostics()["resampled"][-1] == 1.0
+    assert pf.diagnostics()["ess_ratio"][-1] == pytest.approx(on_it / 64, abs=1e-12)
+    assert (res.ancestors is not None) == resamples and pf.diagnostics()["resampled"][-1] == float(resamples)
 
 
 def test_crossover_switched_on_in_the_standard_preset_is_the_papers_blx_alpha() -> None:
@@ -255,3 +257,14 @@ def test_crossover_switched_on_in_the_standard_preset_is_the_papers_blx_alpha() 
     modified preset does."""
     std, mod = FilterConfig.standard(crossover=True), FilterConfig.modified()
     assert (std.crossover_alpha, std.crossover_prob) == (mod.crossover_alpha, mod.crossover_prob) == (0.5, 0.1)
+    # And it does cross over: after an update that resamples, some landmark particles hold
+    # values no particle held before (BLX-α children), none without crossover.
+    n = 200
+    tmpl = textures(1)
+    spread = np.random.default_rng(3).normal(0.0, 2 * SIGMA, n)
+    for crossover in (True, False):
+        pf = filter_with_landmarks(FilterConfig.standard(n_particles=n, crossover=crossover), [spread], tmpl)
+        before = set(pf._state.lm[pf._state.active_slots()[0]].tolist())
+        assert pf.update(detections_at(np.array([0.0]), SIGMA, tmpl)).ancestors is not None
+        new = [v for v in pf._state.lm[pf._state.active_slots()[0]].tolist() if v not in before]
+        assert (len(new) > 0) == crossover

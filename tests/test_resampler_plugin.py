@@ -37,6 +37,23 @@ def floats(weights, rng):
 def shifted(weights, rng):
     return np.arange(weights.size) + 1
 
+def flags(weights, rng):
+    return np.ones(weights.size, dtype=bool)
+
+def scalar(weights, rng):
+    return np.int64(0)
+
+def ragged(weights, rng):
+    return [[0], [0, 1]]
+
+def fails(weights, rng):
+    return 1 / 0
+
+_buffer = np.zeros(8, dtype=np.int64)
+
+def reused(weights, rng):
+    return _buffer
+
 def zeroes_weights(weights, rng):
     weights[:] = 0.0
     return np.arange(weights.size)
@@ -96,9 +113,13 @@ def test_the_filter_resamples_by_the_resampler_it_is_given(plugin: str) -> None:
 @pytest.mark.parametrize(
     "function, message",
     [
-        ("three", r"returned a int64 array of shape \(3,\); it must return \(8,\) integer ancestor indices"),
-        ("floats", r"returned a float64 array of shape \(8,\); it must return \(8,\) integer"),
+        ("three", r"returned int64 values of shape \(3,\); it must return \(8,\) integer ancestor indices"),
+        ("floats", r"returned float64 values of shape \(8,\); it must return \(8,\) integer"),
+        ("flags", r"returned bool values of shape \(8,\); it must return \(8,\) integer"),
+        ("scalar", r"returned int64 values of shape \(\); it must return \(8,\) integer"),
         ("shifted", r"returned ancestor indices in \[1, 8\]; they must lie in \[0, 8\)"),
+        ("ragged", r"raised ValueError: setting an array element with a sequence"),
+        ("fails", r"raised ZeroDivisionError: division by zero"),
     ],
 )
 def test_each_result_of_a_resampler_of_your_own_is_checked(plugin: str, function: str, message: str) -> None:
@@ -107,11 +128,36 @@ def test_each_result_of_a_resampler_of_your_own_is_checked(plugin: str, function
         resampler(np.full(8, 1 / 8), np.random.default_rng(0))
 
 
-def test_a_resampler_of_your_own_may_not_change_the_filters_weights(plugin: str) -> None:
+def test_a_resampler_of_your_own_may_not_change_the_filters_weights_nor_keep_its_ancestors(plugin: str) -> None:
     weights = np.full(8, 1 / 8)
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(ValueError, match=r"raised ValueError: assignment destination is read-only"):
         get_resampler(f"{plugin}:zeroes_weights")(weights, np.random.default_rng(0))
     assert np.all(weights == 1 / 8)
+    # A function that hands back one array each call: each call's ancestors are the filter's own.
+    reused = get_resampler(f"{plugin}:reused")
+    first = reused(weights, np.random.default_rng(0))
+    assert first is not reused(weights, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("kind", ["pf", "fastslam2"])
+def test_a_filter_with_a_resampler_of_your_own_pickles_and_runs_on(plugin: str, kind: str) -> None:
+    import pickle
+
+    if kind == "pf":
+        f = ParticleFilter(FilterConfig.modified(n_particles=40, resampling=f"{plugin}:same"), CAMERA,
+                           np.random.default_rng(5))
+    else:
+        f = FastSlam2(FastSlam2Config(n_particles=20, resampling=f"{plugin}:same"), CAMERA, np.random.default_rng(5))
+    frames = list(circle_run(ring_landmarks(), 10))
+    for frame in frames[:5]:
+        f.predict(frame.odometry, frame.dt_s)
+        f.update(frame.detections)
+    copy = pickle.loads(pickle.dumps(f))
+    for frame in frames[5:]:
+        for each in (f, copy):
+            each.predict(frame.odometry, frame.dt_s)
+            each.update(frame.detections)
+    np.testing.assert_array_equal(f.estimate().pose_mean, copy.estimate().pose_mean)
 
 
 def test_a_checked_resampler_returns_what_the_function_drew_with_the_rng_it_was_given(plugin: str) -> None:
@@ -148,7 +194,7 @@ def test_the_cli_refuses_a_resampler_that_returns_no_ancestors_before_any_episod
             "--max-steps", "2", "--out", str(out), "--set", f"resampling={plugin}:three"]
     assert main(argv) == EXIT_USAGE
     assert (f"--set resampling={plugin}:three, called once on 20 uniform weights: ValueError: resampler "
-            f"'{plugin}:three' returned a int64 array of shape (3,)") in capsys.readouterr().err
+            f"'{plugin}:three' returned int64 values of shape (3,)") in capsys.readouterr().err
     assert not out.exists()
 
 
