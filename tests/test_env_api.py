@@ -738,9 +738,10 @@ def test_render_fps_is_the_worlds_own_step_rate() -> None:
     metadata is left as it was."""
     data = builtin_scenario("Office").model_dump()
     slow = BearingSlamEnv(parse_scenario({**data, "dt_s": 0.25}, "slow"))
-    assert slow.metadata["render_fps"] == 4.0 and slow.metadata["render_modes"] == ["rgb_array"]
-    assert BearingSlamEnv("Office").metadata["render_fps"] == 10.0
     assert BearingSlamEnv.metadata["render_fps"] == 10
+    office = BearingSlamEnv("Office")
+    assert slow.metadata["render_fps"] == 4.0 and slow.metadata["render_modes"] == ["rgb_array"]
+    assert office.metadata["render_fps"] == 10.0
 
 
 def test_visible_from_a_pose_is_what_info_reports_there_and_draws_nothing() -> None:
