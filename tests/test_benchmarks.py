@@ -89,6 +89,8 @@ def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path)
     ("rescued_associations.py", ["--particles", "5"], "argument --particles: expected an integer >= 10, got 5"),
     ("batch_threads.py", ["--repeats", "0"], "argument --repeats: expected an integer >= 1"),
     ("spurious_detections.py", [str(ROOT), "--json", "/nonexistent/x.json"], "not an existing folder"),
+    ("landmark_sightings.py", ["--first-steps", "0"], "argument --first-steps: expected an integer >= 1, got 0"),
+    ("landmark_sightings.py", ["--scenarios", "Nope"], "--scenarios: unknown scenario 'Nope'"),
 ])
 def test_benchmark_scripts_refuse_bad_arguments_before_any_work(script: str, args: list, message: str) -> None:
     assert message in _refused(script, *args)
@@ -372,3 +374,31 @@ def test_readme_phase_table_has_the_rows_filter_speed_prints() -> None:
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     table = readme[readme.index("| phase | 500, 20 |"):].split("\n\n")[0].splitlines()[2:]
     assert [row.split("|")[1].split(" (")[0].strip() for row in table] == labels
+
+
+def test_landmark_sightings_counts_what_the_env_reports_along_the_route(tmp_path: Path) -> None:
+    """The counts equal an independent drive of the route: the env's visible landmarks
+    depend on the true pose alone, which the route controller sets whatever the noise."""
+    from envs import BearingSlamEnv
+    from envs.camera import CameraModel
+    from scenarios.route import RouteController
+
+    rows = _benchmark_module("landmark_sightings").main(["--scenarios", "Office", "--max-steps", "40", "--first-steps", "10",
+                                             "--range-steps", "30", "--json", str(tmp_path / "s.json")])
+    assert json.loads((tmp_path / "s.json").read_text())["rows"] == rows
+    (row,) = rows
+    env = BearingSlamEnv("Office")
+    controller = RouteController(env.scenario)
+    _, info = env.reset(seed=123)
+    frames = [info]
+    for _ in range(40):
+        info = env.step(controller.action(info["pose"]))[4]
+        frames.append(info)
+    assert row["frames"] == 41 and row["sightings"] == sum(f["visible_ids"].size for f in frames)
+    assert row["edgeless"] == sum(int(np.sum(f["visible_contrast"] == 0)) for f in frames)
+    assert row["sightings_first"] == sum(f["visible_ids"].size for f in frames[:11])
+    camera: CameraModel = env.camera
+    refused = [int(np.sum(~camera.sees(f["visible_bearings_rad"], f["visible_ranges_m"] ** 2))) for f in frames[:31]]
+    assert row["refused_by_sees"] == sum(refused)
+    assert row["oracle_detections"] == row["sightings"]  # the oracle detects every visible landmark
+    env.close()
