@@ -488,24 +488,34 @@ def test_a_resume_refuses_a_filter_whose_module_changed_since_its_episodes_ran(t
     assert not (tmp_path / "gone").exists()
 
 
-def test_pool_workers_run_a_filter_factory_from_the_working_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_pool_workers_run_a_filter_factory_and_a_resampler_from_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # Spawned workers import the module themselves; the records carry its name.
     (tmp_path / "bs_batch_factories.py").write_text(
         "from filter.particle_filter import ParticleFilter\n"
+        "from filter.resampling import systematic\n"
         "from scenarios.runner import filter_config\n"
         "def plain(spec, scenario, camera, rng):\n"
         "    return ParticleFilter(filter_config('standard', spec.particles, spec.overrides, scenario), camera, rng)\n"
+        "def same(weights, rng):\n"
+        "    return systematic(weights, rng)\n"
     )
+    from scenarios.runner import EpisodeSpec
+
     monkeypatch.chdir(tmp_path)
-    batch = BatchSpec(scenarios=("Corridor",), filters=("standard", "bs_batch_factories:plain"), seeds=1,
-                      particles=20, max_steps=6)
-    records = run_batch(batch, tmp_path / "out", jobs=2, progress=False)
-    by = {r["filter"]: r for r in records}
-    assert set(by) == {"standard", "bs_batch_factories:plain"} and all(r["status"] == "ok" for r in records)
+    plain, own_resampler = "bs_batch_factories:plain", {"resampling": "bs_batch_factories:same"}
+    specs = [EpisodeSpec("Corridor", "standard", particles=20, max_steps=6),
+             EpisodeSpec("Corridor", plain, particles=20, max_steps=6),
+             EpisodeSpec("Corridor", "standard", particles=20, max_steps=6, overrides=own_resampler)]
+    records = run_batch(specs, tmp_path / "out", jobs=2, progress=False)
+    assert all(r["status"] == "ok" for r in records)
+    by = {(r["filter"], r["overrides"]): r for r in records}
     # The same filter as the built-in standard one, on the same episode: the same scores.
-    drop = ("filter", "log", "filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
-    mine, standard = ({k: v for k, v in r.items() if k not in drop} for r in (by["bs_batch_factories:plain"], by["standard"]))
-    assert mine == standard
+    drop = ("filter", "overrides", "log", "filter_ms_per_step", "frontend_ms_per_step", "env_ms_per_step")
+    mine, standard, resampled = ({k: v for k, v in r.items() if k not in drop} for r in (
+        by[(plain, "")], by[("standard", "")], by[("standard", "resampling=bs_batch_factories:same")]))
+    assert mine == standard and resampled == standard
 
 
 _INTERRUPTED_BATCH = '''
