@@ -42,6 +42,15 @@ _ACTION_ROUNDING = 1e-6
 MIN_LIGHTING_GAIN = 0.1
 #: The keys ``reset(options=...)`` understands; any other key is refused.
 RESET_OPTIONS = ("start_pose",)
+#: ``info``'s ``visible_*`` arrays: ``(key, envs.visibility.Visible field, pad_visible's fill)``.
+VISIBLE_FIELDS = (
+    ("visible_ids", "ids", -1),
+    ("visible_bearings_rad", "bearings_rad", np.nan),
+    ("visible_columns_px", "columns_px", np.nan),
+    ("visible_ranges_m", "ranges_m", np.nan),
+    ("visible_contrast", "contrast", np.nan),
+    ("visible_polarity", "polarity", 0),
+)
 
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
@@ -322,15 +331,7 @@ class BearingSlamEnv(gym.Env):
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
         # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.
         p = np.array([p[0], p[1], math.remainder(float(p[2]), 2.0 * math.pi)])
-        vis = self._oracle.visible(self._world.space, p)
-        return {
-            "visible_ids": vis.ids.copy(),
-            "visible_bearings_rad": vis.bearings_rad.copy(),
-            "visible_columns_px": vis.columns_px.copy(),
-            "visible_ranges_m": vis.ranges_m.copy(),
-            "visible_contrast": vis.contrast.copy(),
-            "visible_polarity": vis.polarity.copy(),
-        }
+        return self._visible_arrays(self._oracle.visible(self._world.space, p), pad=False)
 
     # --- gymnasium API ---------------------------------------------------------------
 
@@ -341,12 +342,7 @@ class BearingSlamEnv(gym.Env):
         # Copies, as for the pose: a caller changing them must not change what render() draws.
         info = {
             "pose": pose.copy(),
-            "visible_ids": self._visible_array(vis.ids, -1),
-            "visible_bearings_rad": self._visible_array(vis.bearings_rad, np.nan),
-            "visible_columns_px": self._visible_array(vis.columns_px, np.nan),
-            "visible_ranges_m": self._visible_array(vis.ranges_m, np.nan),
-            "visible_contrast": self._visible_array(vis.contrast, np.nan),
-            "visible_polarity": self._visible_array(vis.polarity, 0),
+            **self._visible_arrays(vis, pad=self.pad_visible),
             "collision": bool(collision),
             "true_odometry": true_odometry.copy(),
             "blur_px": float(blur_px),
@@ -357,13 +353,18 @@ class BearingSlamEnv(gym.Env):
             info["visible_count"] = int(vis.ids.size)
         return info
 
-    def _visible_array(self, values: np.ndarray, fill: float) -> np.ndarray:
-        """A copy of ``values (K,)``; with ``pad_visible``, ``(L,)`` with ``fill`` after K."""
-        if not self.pad_visible:
-            return values.copy()
-        out = np.full(self.landmark_ids.shape, fill, dtype=values.dtype)
-        out[: values.size] = values
-        return out
+    def _visible_arrays(self, vis: Visible, pad: bool) -> dict[str, np.ndarray]:
+        """``info``'s ``visible_*`` arrays of ``vis`` (``VISIBLE_FIELDS``): copies ``(K,)``,
+        or with ``pad`` ``(L,)`` each, its fill after the first K."""
+        arrays = {}
+        for key, field, fill in VISIBLE_FIELDS:
+            values = getattr(vis, field)
+            if pad:
+                arrays[key] = np.full(self.landmark_ids.shape, fill, dtype=values.dtype)
+                arrays[key][: values.size] = values
+            else:
+                arrays[key] = values.copy()
+        return arrays
 
     def _start_pose(self, options: dict[str, Any] | None) -> np.ndarray:
         if options is not None and not isinstance(options, dict):
