@@ -238,7 +238,9 @@ def test_readme_own_resampler_keeps_ancestors_as_it_says_and_runs_an_episode(
     own_resampler_module(tmp_path, monkeypatch)
     reference = "my_resamplers:metropolis"
     assert any(f"resampling={reference}" in argv for argv in shell_commands(tmp_path))
-    from my_resamplers import metropolis
+    from filter.references import import_callable
+
+    metropolis = import_callable(reference, "resampler")  # README's module, written above
 
     rng = np.random.default_rng(4)
     # Mixed chains are unbiased: over 2000 draws of 100 steps each mean count lies within
