@@ -70,8 +70,10 @@ Accuracy
     Detections of a true landmark not yet mapped, and spurious ones, are not counted.
     ``revisit_recognition``: share of revisits associated with a landmark of the right
     true id [0-1; ``None``: no revisit]. A revisit is a detection of a true landmark
-    whose last detection before was ``REVISIT_GAP_S`` = 3 s (30 steps) or more earlier
-    (out of view, or missed by the front-end; a second detection of it in the same
+    whose last detection before was ``REVISIT_GAP_S`` = 3 s or more earlier, the gap
+    rounded to whole steps (30 at dt 0.1 s; at a step that does not divide 3 s the
+    rounded gap can be a little shorter, 4 steps = 2.8 s at dt 0.7 s) (out of view, or
+    missed by the front-end; a second detection of it in the same
     frame is not one): the robot comes back to something it may have mapped,
     and a filter that closes the loop recognises it. Identities as for
     ``association_accuracy``.

@@ -1,0 +1,15 @@
+"""Audit 31: the scoring definitions' edge cases, as the docs now state them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenarios.scoring import REVISIT_GAP_S, revisit_outcomes
+from tests.test_scoring import _two_detections
+
+
+def test_the_revisit_gap_is_rounded_to_whole_steps_as_the_docs_say() -> None:
+    # dt 0.7 s: 3 s / 0.7 s = 4.29 steps rounds to 4 = 2.8 s, a little under 3 s.
+    assert REVISIT_GAP_S == 3.0
+    assert revisit_outcomes(_two_detections(1, 5, dt_s=0.7))["recognised"] == 1.0  # 4 steps, 2.8 s
+    assert revisit_outcomes(_two_detections(1, 4, dt_s=0.7)) is None  # 3 steps, 2.1 s
