@@ -84,7 +84,7 @@ Accuracy
     true-minus-estimated ``[x, y, phi]``, heading wrapped; ``P`` the filter's pose
     covariance, regularised by ``COV_FLOOR`` on its diagonal) [dimensionless; 3 for a
     consistent filter]. Where a collapsed cloud puts ``P`` below the floor, the floor
-    sets the NEES (1e5-1e7 for the particle filters here): ``nees_in_bounds`` is then
+    sets the NEES (1e5-1e8 for the particle filters here): ``nees_in_bounds`` is then
     the figure to read.
     ``nees_in_bounds``: share of steps whose NEES lies inside the two-sided 95 % chi^2
     bounds for 3 degrees of freedom, [0.2158, 9.348] (the exact quantiles) [0-1], over
