@@ -58,7 +58,8 @@ Accuracy
     ``association_accuracy``: share of the filter's decisions on detections that were
     right [0-1]. A decision is an association with a landmark (code >= 0) or a
     new-landmark decision; ambiguous and appearance-rejected detections are not
-    decisions. Each filter landmark takes the true id of the detection that created it
+    decisions. The reset frame's decisions count too (decisions, not a time series:
+    row 0's are new landmarks, all right). Each filter landmark takes the true id of the detection that created it
     (both members of a near/far pair alike); where creation cannot be traced, the most
     frequent true id among its associated detections. An association is right when the
     landmark's true id equals the detection's; a new-landmark decision is right when no
