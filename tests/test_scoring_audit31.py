@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from scenarios.scoring import REVISIT_GAP_S, revisit_outcomes
-from tests.test_scoring import _two_detections
+from filter.interface import NEW_LANDMARK
+from scenarios.scoring import REVISIT_GAP_S, revisit_outcomes, score_from_log
+from tests.test_scoring import _log, _two_detections
 
 
 def test_the_revisit_gap_is_rounded_to_whole_steps_as_the_docs_say() -> None:
@@ -18,10 +19,6 @@ def test_the_revisit_gap_is_rounded_to_whole_steps_as_the_docs_say() -> None:
 def test_association_accuracy_counts_the_reset_frames_decisions() -> None:
     # True 10 makes pair (0, 1) at row 0 (right: nothing was live); row 2 associates a
     # detection of 10 with 0 (right) and one of 11 with 1 (wrong): 2 of 3, not 1 of 2.
-    from filter.interface import NEW_LANDMARK
-    from tests.test_scoring import _log
-    from scenarios.scoring import score_from_log
-
     log = _log(det_step=np.array([0, 2, 2]), det_true_id=np.array([10, 10, 11]),
                det_association=np.array([NEW_LANDMARK, 0, 1]), created_step=np.array([0, 0]),
                created_id=np.array([0, 1]))
