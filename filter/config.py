@@ -139,7 +139,11 @@ class FilterConfig:
             of them starts a new landmark for that id.
         gate_accept: γ1 (paper 3.8, 95 % for 1 dof): ``eta < γ1`` associates.
         gate_new: γ2 (paper 10.8, 99.9 %): ``eta > γ2`` for every candidate landmark
-            starts a new one; in between the detection is ambiguous and unused.
+            starts a new one; in between the detection is ambiguous and unused. The
+            candidates are the landmarks at least one sub-sample particle sees (in the
+            field of view, within the camera's range), not every landmark as §5.1 has
+            it: a landmark no sub-sample particle sees does not stop a detection on its
+            bearing from starting a new one (project choice).
         subsample_fraction, subsample_min: the sub-sample has
             ``max(subsample_min, round(subsample_fraction * N))`` particles (capped at N),
             drawn without replacement once per update (one particle from each of that

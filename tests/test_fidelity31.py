@@ -1,0 +1,33 @@
+"""Method-fidelity audit 31: rules where the code's behaviour differs from the method as
+``paper-notes.md`` states it and the difference was not among the documented departures
+(README, The filters; ``filter/config.py``). Each test pins the behaviour the docs now
+state, so a change to either shows here."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from filter.config import FilterConfig
+from filter.interface import NEW_LANDMARK
+from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, textures
+
+SIGMA = 0.003
+
+
+def test_the_new_landmark_test_skips_landmarks_no_subsample_particle_sees() -> None:
+    """Notes §4: "eta > gamma2 for every landmark: a new landmark". The code takes that
+    over the candidate landmarks only, those at least one sub-sample particle sees (in
+    the field of view, within ``max_range_m``). A landmark whose every particle sits on
+    the detection's bearing (eta = 0) but 12 m away, beyond the camera's 10 m, does not
+    stop the detection from starting a new pair."""
+    n = 200
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
+    st = pf._state
+    st.lm[st.active_slots()[0]] = np.full(n, 12.0 + 0.0j)
+    assert 12.0 > CAMERA.max_range_m
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, textures(1)))
+    assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
+    # Inside the range the same landmark is associated (eta 0 < gamma1).
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
+    assert pf.update(detections_at(np.array([0.0]), SIGMA, textures(1))).associations[0] == 0
+
