@@ -122,7 +122,11 @@ class FilterConfig:
             that growth is not significant (README, "Particle count"). ``known`` is a
             research baseline, not the paper's: the measurement source's true landmark
             ids decide (``ParticleFilter.update``'s ``true_ids``), so association errors
-            can be told from estimation errors.
+            can be told from estimation errors. Under ``nearest`` and ``diversified`` a
+            frame is assigned greedily one to one by ascending ``eta``
+            (``association.assign``; project addition, §5.1 tests each measurement on its
+            own): a landmark, with its near/far pair partner, takes at most one detection
+            per frame, and another detection inside γ1 of it is ambiguous and unused.
         diversified_rescue: under ``diversified``, an association that only the
             diversified test accepts — its ``eta`` at the mean state (§5.1's test, same
             sigma^2) is ``>= gate_accept`` — is made and weighted (True, §5.2). False

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from filter.config import FilterConfig
-from filter.interface import NEW_LANDMARK
+from filter.interface import AMBIGUOUS, NEW_LANDMARK
 from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, textures
 
 SIGMA = 0.003
@@ -30,4 +30,14 @@ def test_the_new_landmark_test_skips_landmarks_no_subsample_particle_sees() -> N
     # Inside the range the same landmark is associated (eta 0 < gamma1).
     pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
     assert pf.update(detections_at(np.array([0.0]), SIGMA, textures(1))).associations[0] == 0
+
+
+def test_a_landmark_takes_one_detection_per_frame_and_the_other_is_unused() -> None:
+    """§5.1 tests each measurement on its own; the code assigns greedily one to one (by
+    ascending eta). Two detections inside gamma1 of the one landmark: the closer is
+    associated, the other is neither associated nor new, but ambiguous and unused."""
+    n = 200
+    pf = filter_with_landmarks(FilterConfig.standard(n_particles=n), [np.zeros(n)])
+    res = pf.update(detections_at(np.array([0.0, 0.5 * SIGMA]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+    assert res.associations.tolist() == [0, AMBIGUOUS] and res.created_ids.size == 0
 
