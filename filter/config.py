@@ -109,6 +109,10 @@ class FilterConfig:
     §4.2 batch update:
         batch_update: True sums the log-likelihoods of all of a frame's associated
             measurements and resamples once; False resamples after each (sequential).
+            Either way the frame is associated once, on the particles before any
+            resampling: the sequential update does not re-associate its later
+            measurements after the earlier ones' resamplings (project choice; the two
+            modes then differ in the resampling alone).
 
     §4.3 measurement quality:
         quality_exponent: ``w <- w^Q`` (``log w <- Q log w``) with ``Q`` the pairing's
