@@ -289,6 +289,7 @@ def assign(
     partner_col: np.ndarray,
     gate_accept: float,
     gate_new: float,
+    taken: np.ndarray | None = None,
 ) -> FrameAssociation:
     """Greedy one-to-one association by ascending ``eta`` with hysteresis.
 
@@ -299,6 +300,10 @@ def assign(
         appearance_ok: ``(K, W)`` bool, the pairing passes the appearance gate.
         partner_col: ``(W,)`` int64 candidate column of each landmark's pair partner, -1.
         gate_accept, gate_new: γ1 and γ2.
+        taken: ``(W,)`` bool, columns already taken this frame (by earlier detections,
+            ``FilterConfig.sequential_reassociation``): associated with none of these
+            detections, as a column this assignment took, but still in the new-landmark
+            test. None: none.
 
     A landmark and its near/far pair partner are two hypotheses of one feature: the
     detection associated with either takes both, and only the better-fitting member is
@@ -313,14 +318,14 @@ def assign(
     # A loop over the few candidate pairs of one frame; each decision depends on the last
     # (plain Python lists: numpy scalar indexing costs more than the loop itself).
     chosen = [-1] * k_count
-    taken: set[int] = set()
+    taken_cols: set[int] = set() if taken is None else set(np.flatnonzero(taken).tolist())
     partners = partner_col.tolist()
     for k, w in zip(ks[order].tolist(), ws[order].tolist()):
-        if chosen[k] >= 0 or w in taken:
+        if chosen[k] >= 0 or w in taken_cols:
             continue
         chosen[k] = w
-        taken.add(w)
-        taken.add(partners[w])
+        taken_cols.add(w)
+        taken_cols.add(partners[w])
     landmark = np.array(chosen, dtype=np.int64)
     free = landmark < 0
     new = free & (eta > gate_new).all(axis=1)
@@ -339,6 +344,7 @@ def assign_known(
     mapped: np.ndarray,
     eta: np.ndarray,
     gate_accept: float = np.inf,
+    taken: np.ndarray | None = None,
 ) -> FrameAssociation:
     """Association by the detections' true landmark ids (a research baseline, not §5).
 
@@ -353,6 +359,8 @@ def assign_known(
             rule of the filter may still swap them).
         gate_accept: a pairing is associated only when its ``eta`` is below this
             (``inf``: always).
+        taken: ``(W,)`` bool, columns already taken this frame (as in ``assign``), or
+            None.
 
     A detection whose id has no live landmark is a ``NEW_LANDMARK``; one with no id, or
     whose id's landmarks are none predicted visible (or none below ``gate_accept``), or
@@ -367,7 +375,7 @@ def assign_known(
     landmark = np.full(k_count, -1, dtype=np.int64)
     code = np.full(k_count, AMBIGUOUS, dtype=np.int64)
     code[(true_ids >= 0) & ~mapped] = NEW_LANDMARK
-    taken = np.zeros(column_true_ids.size, dtype=bool)
+    taken = np.zeros(column_true_ids.size, dtype=bool) if taken is None else taken.copy()
     for k in np.flatnonzero((true_ids >= 0) & mapped):
         own = column_true_ids == true_ids[k]
         cols = np.flatnonzero(own & associable & ~taken & (eta[k] < gate_accept))

@@ -112,7 +112,21 @@ class FilterConfig:
             Either way the frame is associated once, on the particles before any
             resampling: the sequential update does not re-associate its later
             measurements after the earlier ones' resamplings (project choice; the two
-            modes then differ in the resampling alone).
+            modes then differ in the resampling alone), unless
+            ``sequential_reassociation``.
+        sequential_reassociation: with ``batch_update=False``, True associates each of
+            the frame's detections, in the frame's order, against the particle set as
+            resampled (and weighted) by the detections before it: the textbook sequential
+            update. The first detection keeps its decision from the frame's association
+            (made as with False); each later one is associated alone by the same rules
+            (association mode, gates, appearance gate, pair-member pick, rescue rule,
+            a fresh sub-sample of the current particles), the landmarks the earlier
+            detections of the frame took, with their pair partners, excluded. Map
+            management's predicted-visible set is the frame's association's; new
+            landmarks are initialised after all weighting, as with False. False
+            (default): the frame is associated once (above). Requires
+            ``batch_update=False`` (a batch update has no earlier measurements to
+            re-associate after). Measured: README, Ablation, claim 3.
 
     §4.3 measurement quality:
         quality_exponent: ``w <- w^Q`` (``log w <- Q log w``) with ``Q`` the pairing's
@@ -239,6 +253,7 @@ class FilterConfig:
     crossover_prob: float = 0.1
 
     batch_update: bool = True
+    sequential_reassociation: bool = False
     quality_exponent: bool = True
 
     association: str = "diversified"
@@ -287,6 +302,9 @@ class FilterConfig:
         # A silent no-op otherwise, and recorded as an override that changes nothing.
         self._check("known_gates", self.known_gates == "none" or self.association == "known",
                     "'none' unless association is 'known' (it says what the gates do under known association)")
+        self._check("sequential_reassociation", not (self.sequential_reassociation and self.batch_update),
+                    "false when batch_update is true (it re-associates the sequential update's later "
+                    "measurements; set batch_update=false)")
         self._check("ess_threshold_ratio", 0.0 < self.ess_threshold_ratio <= 1.0, "in (0, 1]")
         for name in ("speed_noise_frac", "speed_noise_mps", "turn_noise_frac", "turn_noise_radps"):
             self._check(name, 0.0 <= getattr(self, name) <= MAX_NOISE_STD, f"in [0, {MAX_NOISE_STD:g}]")

@@ -14,7 +14,8 @@ One class; ``FilterConfig`` switches every modification (see ``filter.config``).
    what the gates still do);
 3. weight by eq. 6 in the wrapped innovation, ``log w += Q^e * loglik`` (``e`` = 1 with
    ``quality_exponent``), and resample: once after all measurements (batch) or after
-   each (sequential);
+   each (sequential; with ``sequential_reassociation`` each later measurement is
+   associated again, step 2, against the particles the earlier ones' resamplings left);
 4. after resampling, BLX-α crossover of all landmark particles (§4.1);
 5. initialise a landmark (single or near/far pair) for every ``NEW_LANDMARK`` detection;
 6. map management on the predicted-visible landmarks (hit count / Gambler's Ruin);
@@ -136,13 +137,39 @@ class ParticleFilter:
             half_precision = 0.5 / variance
         slots = st.active_slots()
 
-        frame, cand, visible, quality = self._associate(detections, bearing, variance, half_precision, slots, known)
-        pairs = np.flatnonzero(frame.landmark >= 0)
-        pair_slots = cand[frame.landmark[pairs]]
-        associations = frame.code.copy()
-        associations[pairs] = st.ids[pair_slots]
-        pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
-        ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
+        frame, cand, visible, quality = self._associate(
+            detections.templates, bearing, variance, half_precision, slots, known
+        )
+        if cfg.sequential_reassociation:
+            seq = self._reassociate_sequentially(
+                detections.templates, bearing, variance, half_precision, slots, known, frame, cand, quality
+            )
+            codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
+            pairs = np.flatnonzero(slot_of >= 0)
+            pair_slots = slot_of[pairs]
+            associations = codes.copy()
+            associations[pairs] = st.ids[pair_slots]
+            pair_q = det_q[pairs]
+            tied_slots = tied_slot[pairs]
+            hit_slots = np.concatenate([pair_slots, tied_slots[tied_slots >= 0]])
+            hit_q = np.concatenate([pair_q, pair_q[tied_slots >= 0]])
+            result_q = det_q if self._uses_quality else np.ones(k_count)
+        else:
+            pairs = np.flatnonzero(frame.landmark >= 0)
+            pair_slots = cand[frame.landmark[pairs]]
+            codes = frame.code
+            associations = frame.code.copy()
+            associations[pairs] = st.ids[pair_slots]
+            pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
+            ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
+            tied = frame.undecided_partner[pairs]
+            hit_slots = np.concatenate([pair_slots, cand[tied[tied >= 0]]])
+            hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
+            result_q = np.ones(k_count)
+            if self._uses_quality and cand.size:
+                result_q[pairs] = pair_q
+                rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
+                result_q[rejected] = np.nanmax(quality[rejected], axis=1)
         if cfg.template_refresh and st.templates is not None:
             # After weighting: this frame's Q compared with the sighting before.
             st.templates[pair_slots] = detections.templates[pairs]
@@ -151,21 +178,13 @@ class ParticleFilter:
             index, changed = crossover_landmarks(st.lm, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng)
             st.mark_moved(slots, index, changed)
 
-        created = self._initialise(detections, np.flatnonzero(frame.code == assoc.NEW_LANDMARK), known)
-        tied = frame.undecided_partner[pairs]
-        hit_slots = np.concatenate([pair_slots, cand[tied[tied >= 0]]])
-        hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
+        created = self._initialise(detections, np.flatnonzero(codes == assoc.NEW_LANDMARK), known)
         deleted = self._manage_map(cand[visible], hit_slots, hit_q)
 
         st.count_distinct()
         self._record(ess, ancestors, underflow)
         self._step += 1
 
-        result_q = np.ones(k_count)
-        if self._uses_quality and cand.size:
-            result_q[pairs] = pair_q
-            rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
-            result_q[rejected] = np.nanmax(quality[rejected], axis=1)
         return UpdateResult(
             associations=associations,
             quality=result_q,
@@ -176,15 +195,21 @@ class ParticleFilter:
 
     def _associate(
         self,
-        detections: Detections,
+        templates: np.ndarray,
         bearing: np.ndarray,
         variance: np.ndarray,
         half_precision: np.ndarray,
         slots: np.ndarray,
         known: np.ndarray | None,
+        taken_slots: np.ndarray | None = None,
     ) -> tuple[assoc.FrameAssociation, np.ndarray, np.ndarray, np.ndarray]:
         """Associate the frame against the landmarks any sub-sample particle sees
         (by ``eta`` and the gates, or by the true ids ``known``).
+
+        ``templates`` ``(K, H, T)`` are the detections' (read only when appearance is in
+        use). ``taken_slots``: landmark slots already taken this frame (with their pair
+        partners), which none of these detections may take
+        (``FilterConfig.sequential_reassociation``); None: none.
 
         Returns:
             ``(frame, cand, visible, quality)``: the association over candidate columns,
@@ -236,7 +261,7 @@ class ParticleFilter:
             # Both sides were checked when they entered (Detections validates its templates).
             pixels = st.template_shape[0] * st.template_shape[1]
             quality[ks, ws] = uiqi_rows(
-                st.templates[cand[ws]].reshape(ks.size, pixels), detections.templates[ks].reshape(ks.size, pixels)
+                st.templates[cand[ws]].reshape(ks.size, pixels), templates[ks].reshape(ks.size, pixels)
             )
         appearance_ok = (
             ~(quality < cfg.appearance_threshold)
@@ -249,7 +274,14 @@ class ParticleFilter:
             col_of_slot = np.full(st.capacity, -1, dtype=np.int64)
             col_of_slot[cand] = np.arange(cand.size)
             partner_col[paired] = col_of_slot[st.slots_of(st.partner[cand[paired]])]
-        frame = self._assign(eta, visible, appearance_ok, partner_col, known, st.true_id[cand], same_id, mapped)
+        taken = None
+        if taken_slots is not None and taken_slots.size:
+            taken = np.isin(cand, taken_slots)
+            if known is not None and cfg.known_gates != "hysteresis":
+                # assign_known takes every landmark of the detection's true id.
+                ids = st.true_id[cand]
+                taken |= np.isin(ids, ids[taken]) & (ids >= 0)
+        frame = self._assign(eta, visible, appearance_ok, partner_col, known, st.true_id[cand], same_id, mapped, taken)
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]
         )
@@ -289,6 +321,7 @@ class ParticleFilter:
         column_true_ids: np.ndarray,
         same_id: np.ndarray | None,
         mapped: np.ndarray | None,
+        taken: np.ndarray | None = None,
     ) -> assoc.FrameAssociation:
         """The frame's association over the ``W`` candidate columns: by the gates
         (``assign``), or under known association by the true ids ``known`` as
@@ -296,19 +329,21 @@ class ParticleFilter:
 
         ``column_true_ids`` ``(W,)``, ``same_id`` ``(K, W)`` (detection and column share a
         true id) and ``mapped`` ``(K,)`` (some live landmark has the detection's true id)
-        are read only under known association.
+        are read only under known association. ``taken`` ``(W,)``: columns earlier
+        detections of the frame took (None: none).
         """
         cfg = self.config
         if known is None:
-            return assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new)
+            return assoc.assign(eta, visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new, taken)
         if cfg.known_gates == "hysteresis":
             frame = assoc.assign(
-                np.where(same_id, eta, np.inf), visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new
+                np.where(same_id, eta, np.inf), visible, appearance_ok, partner_col, cfg.gate_accept, cfg.gate_new,
+                taken,
             )
             # A spurious edge starts nothing.
             return assoc.FrameAssociation(landmark=frame.landmark, code=np.where(known < 0, assoc.AMBIGUOUS, frame.code))
         gate = cfg.gate_accept if cfg.known_gates == "accept" else np.inf
-        return assoc.assign_known(known, column_true_ids, visible, mapped, eta, gate)
+        return assoc.assign_known(known, column_true_ids, visible, mapped, eta, gate, taken)
 
     def _pick_pair_members(
         self,
@@ -403,23 +438,14 @@ class ParticleFilter:
         for g in groups:
             if ancestors is not None:
                 ll[g] = self._log_likelihood(bearing[g], half_precision[g], slots[g], q[g], ancestors)
-            log_w = st.log_weights + ll[g].sum(axis=0)
-            w, lost = normalise_log_weights(log_w)
-            if lost:
+            ess, idx = self._weigh(ll[g].sum(axis=0))
+            if ess is None:
                 # No particle kept any weight: an ESS of 0, whatever the uniform reset gives.
                 underflow, ess_min = True, 0.0
-                st.log_weights = np.zeros(n)
                 continue
-            ess = effective_sample_size(w) / n
             ess_min = min(ess_min, ess)
-            if cfg.resample_always or ess < cfg.ess_threshold_ratio:
-                idx = self._resampler(w, self._rng)
+            if idx is not None:
                 ancestors = idx if ancestors is None else ancestors[idx]
-                st.log_weights = np.zeros(n)
-            else:
-                # Kept in log space: the log of w would floor at log(1e-300) whatever
-                # smaller weights had been, and lose their ratios.
-                st.log_weights = shift_log_weights(log_w)
         if ancestors is not None:
             # One gather by the composed ancestors, however many times the sequential
             # update resampled: copying the whole joint state is the costly part.
@@ -427,6 +453,103 @@ class ParticleFilter:
             st.resample(ancestors)
             st.log_weights = log_w
         return ess_min, ancestors, underflow
+
+    def _reassociate_sequentially(
+        self,
+        templates: np.ndarray,
+        bearing: np.ndarray,
+        variance: np.ndarray,
+        half_precision: np.ndarray,
+        slots: np.ndarray,
+        known: np.ndarray | None,
+        frame: assoc.FrameAssociation,
+        cand: np.ndarray,
+        quality: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
+        """The sequential update with ``sequential_reassociation``: detection 0 as the
+        frame's association (``frame`` over the columns ``cand``, ``quality`` its ``Q``)
+        decided; each later detection, in the frame's order, associated alone against the
+        particles as the earlier ones left them, the landmarks they took (and their pair
+        partners) excluded; each associated detection weighted, and resampled as the
+        sequential update does (the state gathered after each resampling, so that the next
+        association reads it).
+
+        Returns:
+            ``(codes, slot, tied_slot, q, min ESS/N, composed ancestors or None, underflow)``:
+            per detection ``(K,)`` its decision code, associated landmark slot (-1 if
+            none), undecided pair partner's slot (-1 if none) and ``Q`` (of the pairing
+            weighted, the best rejected pairing's for ``APPEARANCE_REJECTED``, else 1).
+        """
+        st = self._state
+        k_count = bearing.size
+        codes = np.zeros(k_count, dtype=np.int64)
+        slot_of = np.full(k_count, -1, dtype=np.int64)
+        tied_slot = np.full(k_count, -1, dtype=np.int64)
+        det_q = np.ones(k_count)
+        taken: list[int] = []
+        ess_min, ancestors, underflow, weighed = 1.0, None, False, False
+        for k in range(k_count):
+            # Row i = 0 of the association: detection 0 is row 0 of the frame's, each
+            # later one is the only row of its own.
+            i = 0
+            if k == 0:
+                f, c, q = frame, cand, quality
+            else:
+                one = slice(k, k + 1)
+                f, c, _, q = self._associate(
+                    templates[one], bearing[one], variance[one], half_precision[one], slots,
+                    None if known is None else known[one], np.array(taken, dtype=np.int64),
+                )
+            codes[k] = f.code[i]
+            if self._uses_quality and c.size and f.code[i] == assoc.APPEARANCE_REJECTED:
+                det_q[k] = np.nanmax(q[i])
+            col = f.landmark[i]
+            if col < 0:
+                continue
+            slot = int(c[col])
+            slot_of[k] = slot
+            if f.undecided_partner[i] >= 0:
+                tied_slot[k] = int(c[f.undecided_partner[i]])
+            taken.append(slot)
+            if st.partner[slot] >= 0:
+                taken.extend(st.slots_of(st.partner[[slot]]).tolist())
+            pq = q[i, col] if self._uses_quality else 1.0
+            det_q[k] = pq
+            ll = self._log_likelihood(bearing[k : k + 1], half_precision[k : k + 1], np.array([slot]), np.array([pq]))
+            weighed = True
+            ess, idx = self._weigh(ll[0])
+            if ess is None:  # an ESS of 0, as in _weight_and_resample
+                underflow, ess_min = True, 0.0
+                continue
+            ess_min = min(ess_min, ess)
+            if idx is not None:
+                ancestors = idx if ancestors is None else ancestors[idx]
+                st.resample(idx)  # gathered now: the next association reads the particles
+        if not weighed:
+            w, _ = normalise_log_weights(st.log_weights)
+            ess_min = effective_sample_size(w) / st.n
+        return codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
+
+    def _weigh(self, ll: np.ndarray) -> tuple[float | None, np.ndarray | None]:
+        """One weighting of the particles by the ``(N,)`` log-likelihoods ``ll``, and a
+        resampling if due. Returns ``(ESS/N, ancestors or None if not resampled)``;
+        ``(None, None)`` when no particle kept any weight (the weights reset uniform)."""
+        cfg, st = self.config, self._state
+        n = st.n
+        log_w = st.log_weights + ll
+        w, lost = normalise_log_weights(log_w)
+        if lost:
+            st.log_weights = np.zeros(n)
+            return None, None
+        ess = effective_sample_size(w) / n
+        if cfg.resample_always or ess < cfg.ess_threshold_ratio:
+            idx = self._resampler(w, self._rng)
+            st.log_weights = np.zeros(n)
+            return ess, idx
+        # Kept in log space: the log of w would floor at log(1e-300) whatever smaller
+        # weights had been, and lose their ratios.
+        st.log_weights = shift_log_weights(log_w)
+        return ess, None
 
     def _initialise(self, detections: Detections, new: np.ndarray, known: np.ndarray | None) -> np.ndarray:
         """Create a landmark (or near/far pair) for each detection index in ``new``

@@ -1,0 +1,200 @@
+"""``FilterConfig.sequential_reassociation``: the textbook sequential update, each detection
+associated against the particles the detections before it left (off by default; the
+default sequential update associates the frame once, ``tests/test_fidelity31``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from filter.config import FilterConfig
+from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.measurements import Detections
+from filter.particle_filter import ParticleFilter
+from tests.filter_sim import CAMERA, circle_run, detections_at, filter_with_landmarks, ring_landmarks, textures
+
+SIGMA = 0.003
+
+
+def _first(d: Detections) -> Detections:
+    """The frame's first detection alone."""
+    one = slice(0, 1)
+    return Detections(d.bearing_rad[one], d.sigma_rad[one], d.column_px[one], d.contrast[one], d.polarity[one],
+                      d.templates[one], d.frame_quality)
+
+
+def _run(config: FilterConfig, steps: int = 60, one_per_frame: bool = False) -> tuple[list, ParticleFilter]:
+    """Drive a filter along ``circle_run``; the updates' outcomes and the filter."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(5))
+    out = []
+    for fr in circle_run(ring_landmarks(), steps):
+        pf.predict(fr.odometry, fr.dt_s)
+        det = _first(fr.detections) if one_per_frame and len(fr.detections) else fr.detections
+        res = pf.update(det)
+        out.append((res.associations.tolist(), res.quality.tolist(), res.created_ids.tolist(),
+                    res.deleted_ids.tolist(), None if res.ancestors is None else res.ancestors.tolist()))
+    return out, pf
+
+
+def _same_filters(a: ParticleFilter, b: ParticleFilter) -> None:
+    ea, eb = a.estimate(), b.estimate()
+    assert np.array_equal(ea.landmark_ids, eb.landmark_ids)
+    assert np.array_equal(ea.pose_mean, eb.pose_mean)
+    assert np.array_equal(a._state.pose, b._state.pose)
+    assert np.array_equal(a._state.log_weights, b._state.log_weights)
+    assert np.array_equal(a.landmark_diversity(), b.landmark_diversity())
+    # The same random draws: the generators are in the same state.
+    assert a._rng.bit_generator.state == b._rng.bit_generator.state
+    for key, value in a.diagnostics().items():
+        assert np.array_equal(value, b.diagnostics()[key], equal_nan=True), key
+
+
+@pytest.mark.parametrize("preset", ["standard", "modified-no-batch", "modified"])
+def test_the_switch_off_is_the_default_and_changes_nothing(preset: str) -> None:
+    """Absent and False give the same run, outcome by outcome and draw by draw."""
+    def config(**kw):
+        if preset == "standard":
+            return FilterConfig.standard(n_particles=100, **kw)
+        return FilterConfig.modified(n_particles=100, batch_update=preset == "modified", **kw)
+
+    assert config().sequential_reassociation is False
+    absent, pf_absent = _run(config())
+    off, pf_off = _run(config(sequential_reassociation=False))
+    assert absent == off
+    assert any(len(a) > 1 for a, *_ in absent)  # frames of several detections were updated
+    _same_filters(pf_absent, pf_off)
+
+
+def test_with_it_the_later_detection_is_associated_after_the_resampling() -> None:
+    """``test_fidelity31``'s frame: particle headings over +-0.1 rad, landmark A (0.2) and
+    B (-0.2) 5 m away, detection 1 on A fits heading 0.05, detection 2 on B heading -0.05.
+    Associated once, detection 2 goes to B. Re-associated after detection 1's resampling
+    (heading ~0.05), B is ~33 sigma off, beyond gamma2 (and no other landmark is near):
+    detection 2 starts a new landmark, and only detection 1 is weighed (heading ~0.05)."""
+    n = 400
+    results = {}
+    for reassociate in (False, True):
+        cfg = FilterConfig.standard(n_particles=n, sequential_reassociation=reassociate)
+        pf = filter_with_landmarks(cfg, [np.full(n, 0.2), np.full(n, -0.2)])
+        pf._state.pose[:, 2] = np.linspace(-0.1, 0.1, n)
+        res = pf.update(detections_at(np.array([0.2 - 0.05, -0.2 + 0.05]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+        results[reassociate] = (res, pf.estimate().pose_mean[2])
+    off, on = results[False][0], results[True][0]
+    assert off.associations.tolist() == [0, 1] and off.created_ids.size == 0
+    assert on.associations.tolist() == [0, NEW_LANDMARK]
+    assert on.created_ids.tolist() == [2]  # standard: a single guess, the next id
+    assert 0.045 < results[True][1] < 0.055
+    # Resampled once (detection 1 only): composed ancestors are that resampling's.
+    assert on.ancestors is not None and on.ancestors.shape == (n,)
+
+
+def test_a_landmark_taken_earlier_in_the_frame_is_excluded_but_blocks_a_new_one() -> None:
+    """Two detections inside gamma1 of one landmark: the first takes it, the second, re-
+    associated, may not take it again and is not new either (the landmark still counts in
+    the new-landmark test): ambiguous, as with the frame associated once."""
+    n = 200
+    for reassociate in (False, True):
+        pf = filter_with_landmarks(FilterConfig.standard(n_particles=n, sequential_reassociation=reassociate),
+                                   [np.zeros(n)])
+        res = pf.update(detections_at(np.array([0.0, 0.5 * SIGMA]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+        assert res.associations.tolist() == [0, AMBIGUOUS] and res.created_ids.size == 0, reassociate
+
+
+def test_a_pair_partner_of_a_taken_landmark_is_excluded_too() -> None:
+    """A near/far pair on one bearing: detection 1 takes one member, detection 2 on the same
+    bearing may take neither (they are one feature), so it is ambiguous."""
+    n = 200
+    cfg = FilterConfig.modified(n_particles=n, batch_update=False, sequential_reassociation=True)
+    tex = textures(1)
+    pf = filter_with_landmarks(cfg, [np.zeros(n), np.zeros(n)], np.repeat(tex, 2, axis=0), pair=True)
+    res = pf.update(detections_at(np.array([0.0, 0.5 * SIGMA]), SIGMA, np.repeat(tex, 2, axis=0)))
+    assert res.associations[0] in (0, 1)
+    assert res.associations[1] == AMBIGUOUS and res.created_ids.size == 0
+
+
+@pytest.mark.parametrize("preset", ["standard", "modified-no-batch"])
+def test_with_one_detection_per_frame_on_and_off_are_identical(preset: str) -> None:
+    def config(reassociate: bool) -> FilterConfig:
+        if preset == "standard":
+            return FilterConfig.standard(n_particles=100, sequential_reassociation=reassociate)
+        return FilterConfig.modified(n_particles=100, batch_update=False, sequential_reassociation=reassociate)
+
+    off, pf_off = _run(config(False), one_per_frame=True)
+    on, pf_on = _run(config(True), one_per_frame=True)
+    assert off == on
+    assert sum(1 for a, *_ in off if a and a[0] >= 0) > 20  # associations were made and weighed
+    _same_filters(pf_off, pf_on)
+
+
+@pytest.mark.parametrize("preset", ["standard", "modified-no-batch"])
+def test_with_several_detections_per_frame_it_runs_and_differs(preset: str) -> None:
+    """On the ring world (several detections a frame) the run completes, stays on the
+    robot's track, and makes other decisions than the frame associated once."""
+    def config(reassociate: bool) -> FilterConfig:
+        if preset == "standard":
+            return FilterConfig.standard(n_particles=100, sequential_reassociation=reassociate)
+        return FilterConfig.modified(n_particles=100, batch_update=False, sequential_reassociation=reassociate)
+
+    off, _ = _run(config(False), steps=80)
+    on, pf_on = _run(config(True), steps=80)
+    assert off != on
+    truth = list(circle_run(ring_landmarks(), 80))[-1].pose
+    assert np.hypot(*(pf_on.estimate().pose_mean[:2] - truth[:2])) < 0.5
+    diag = pf_on.diagnostics()
+    assert all(np.all(np.isfinite(np.asarray(v, dtype=float))) for k, v in diag.items() if "ess" in k)
+
+
+def test_known_association_is_re_associated_too() -> None:
+    """Under known association a second detection of an id taken earlier in the frame is
+    ambiguous (assign_known's one-to-one rule), with the switch as without it."""
+    n = 200
+    for reassociate in (False, True):
+        cfg = FilterConfig.standard(n_particles=n, association="known", sequential_reassociation=reassociate)
+        pf = filter_with_landmarks(cfg, [np.zeros(n), np.full(n, 0.3)])
+        pf._state.true_id[pf._state.active_slots()] = [7, 8]
+        res = pf.update(detections_at(np.array([0.0, 0.001, 0.3]), SIGMA, np.repeat(textures(1), 3, axis=0)),
+                        true_ids=np.array([7, 7, 8]))
+        assert res.associations.tolist() == [0, AMBIGUOUS, 1], reassociate
+
+
+def test_it_needs_the_sequential_update() -> None:
+    with pytest.raises(ValueError, match="sequential_reassociation must be false when batch_update is true"):
+        FilterConfig(sequential_reassociation=True)  # the default batch_update is True
+    with pytest.raises(ValueError, match="batch_update"):
+        FilterConfig.modified(sequential_reassociation=True)
+    assert FilterConfig.standard(sequential_reassociation=True).sequential_reassociation
+    assert FilterConfig.modified(batch_update=False, sequential_reassociation=True).sequential_reassociation
+
+
+def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
+    """``--set sequential_reassociation=true`` reaches the filter's config (the function the
+    runner builds configs with), is refused with the batch update, and a tiny run records
+    it and runs the re-associating update."""
+    from scenarios.cli import main
+    from scenarios.runner import filter_config
+
+    assert filter_config("standard", 200, [("sequential_reassociation", "true")]).sequential_reassociation
+    assert filter_config("modified-no-batch", 200, [("sequential_reassociation", "true")]).sequential_reassociation
+    assert not filter_config("modified-no-batch", 200).sequential_reassociation
+    with pytest.raises(ValueError, match="batch_update"):
+        filter_config("modified", 200, [("sequential_reassociation", "true")])
+
+    calls = []
+    original = ParticleFilter._reassociate_sequentially
+
+    def counting(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(ParticleFilter, "_reassociate_sequentially", counting)
+    out = tmp_path / "run"
+    argv = ["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "50",
+            "--max-steps", "20", "--jobs", "1", "--no-progress", "--out", str(out),
+            "--set", "sequential_reassociation=true"]
+    assert main(argv) == 0
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["status"] == "ok", rows
+    assert rows[0]["overrides"] == "sequential_reassociation=true"
+    assert calls  # in this process (--jobs 1): the switch reached the filter
