@@ -117,12 +117,12 @@ class FilterConfig:
         sequential_reassociation: with ``batch_update=False``, True associates each of
             the frame's detections, in the frame's order, against the particle set as
             resampled (and weighted) by the detections before it: the textbook sequential
-            update. The first detection keeps its decision from the frame's association
-            (made as with False); each later one is associated alone by the same rules
-            (association mode, gates, appearance gate, pair-member pick, rescue rule,
-            a fresh sub-sample of the current particles), the landmarks the earlier
-            detections of the frame took, with their pair partners, excluded. Map
-            management's predicted-visible set is the frame's association's; new
+            update. Each detection is associated alone by the same rules (association
+            mode, gates, appearance gate, pair-member pick, rescue rule, a fresh
+            sub-sample of the current particles), the landmarks the earlier detections of
+            the frame took, with their pair partners, excluded (they still count in the
+            new-landmark test). Map management's predicted-visible set is the first
+            detection's association's (the particles before any resampling); new
             landmarks are initialised after all weighting, as with False. False
             (default): the frame is associated once (above). Requires
             ``batch_update=False`` (a batch update has no earlier measurements to

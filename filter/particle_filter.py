@@ -137,14 +137,9 @@ class ParticleFilter:
             half_precision = 0.5 / variance
         slots = st.active_slots()
 
-        frame, cand, visible, quality = self._associate(
-            detections.templates, bearing, variance, half_precision, slots, known
-        )
-        if cfg.sequential_reassociation:
-            seq = self._reassociate_sequentially(
-                detections.templates, bearing, variance, half_precision, slots, known, frame, cand, quality
-            )
-            codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
+        if cfg.sequential_reassociation and k_count:
+            seq = self._reassociate_sequentially(detections.templates, bearing, variance, half_precision, slots, known)
+            cand, visible, codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
             pairs = np.flatnonzero(slot_of >= 0)
             pair_slots = slot_of[pairs]
             associations = codes.copy()
@@ -155,6 +150,9 @@ class ParticleFilter:
             hit_q = np.concatenate([pair_q, pair_q[tied_slots >= 0]])
             result_q = det_q if self._uses_quality else np.ones(k_count)
         else:
+            frame, cand, visible, quality = self._associate(
+                detections.templates, bearing, variance, half_precision, slots, known
+            )
             pairs = np.flatnonzero(frame.landmark >= 0)
             pair_slots = cand[frame.landmark[pairs]]
             codes = frame.code
@@ -462,23 +460,22 @@ class ParticleFilter:
         half_precision: np.ndarray,
         slots: np.ndarray,
         known: np.ndarray | None,
-        frame: assoc.FrameAssociation,
-        cand: np.ndarray,
-        quality: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
-        """The sequential update with ``sequential_reassociation``: detection 0 as the
-        frame's association (``frame`` over the columns ``cand``, ``quality`` its ``Q``)
-        decided; each later detection, in the frame's order, associated alone against the
-        particles as the earlier ones left them, the landmarks they took (and their pair
-        partners) excluded; each associated detection weighted, and resampled as the
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
+        """The sequential update with ``sequential_reassociation``, for ``K >= 1``
+        detections: each, in the frame's order, associated alone against the particles as
+        the detections before it left them, the landmarks they took (and their pair
+        partners) excluded; each associated detection weighted and resampled as the
         sequential update does (the state gathered after each resampling, so that the next
         association reads it).
 
         Returns:
-            ``(codes, slot, tied_slot, q, min ESS/N, composed ancestors or None, underflow)``:
-            per detection ``(K,)`` its decision code, associated landmark slot (-1 if
-            none), undecided pair partner's slot (-1 if none) and ``Q`` (of the pairing
-            weighted, the best rejected pairing's for ``APPEARANCE_REJECTED``, else 1).
+            ``(cand, visible, codes, slot, tied_slot, q, min ESS/N, composed ancestors or
+            None, underflow)``: ``cand`` ``(W,)`` and ``visible`` ``(W,)`` the candidate
+            slots and predicted-visible mask of the first detection's association (on the
+            particles before any resampling, for map management); per detection ``(K,)``
+            its decision code, associated landmark slot (-1 if none), undecided pair
+            partner's slot (-1 if none) and ``Q`` (of the pairing weighted, the best
+            rejected pairing's for ``APPEARANCE_REJECTED``, else 1).
         """
         st = self._state
         k_count = bearing.size
@@ -489,33 +486,29 @@ class ParticleFilter:
         taken: list[int] = []
         ess_min, ancestors, underflow, weighed = 1.0, None, False, False
         for k in range(k_count):
-            # Row i = 0 of the association: detection 0 is row 0 of the frame's, each
-            # later one is the only row of its own.
-            i = 0
+            one = slice(k, k + 1)
+            f, c, visible_k, q = self._associate(
+                templates[one], bearing[one], variance[one], half_precision[one], slots,
+                None if known is None else known[one], np.array(taken, dtype=np.int64),
+            )
             if k == 0:
-                f, c, q = frame, cand, quality
-            else:
-                one = slice(k, k + 1)
-                f, c, _, q = self._associate(
-                    templates[one], bearing[one], variance[one], half_precision[one], slots,
-                    None if known is None else known[one], np.array(taken, dtype=np.int64),
-                )
-            codes[k] = f.code[i]
-            if self._uses_quality and c.size and f.code[i] == assoc.APPEARANCE_REJECTED:
-                det_q[k] = np.nanmax(q[i])
-            col = f.landmark[i]
+                cand, visible = c, visible_k
+            codes[k] = f.code[0]
+            if self._uses_quality and c.size and f.code[0] == assoc.APPEARANCE_REJECTED:
+                det_q[k] = np.nanmax(q[0])
+            col = f.landmark[0]
             if col < 0:
                 continue
             slot = int(c[col])
             slot_of[k] = slot
-            if f.undecided_partner[i] >= 0:
-                tied_slot[k] = int(c[f.undecided_partner[i]])
+            if f.undecided_partner[0] >= 0:
+                tied_slot[k] = int(c[f.undecided_partner[0]])
             taken.append(slot)
             if st.partner[slot] >= 0:
                 taken.extend(st.slots_of(st.partner[[slot]]).tolist())
-            pq = q[i, col] if self._uses_quality else 1.0
+            pq = q[0, col] if self._uses_quality else 1.0
             det_q[k] = pq
-            ll = self._log_likelihood(bearing[k : k + 1], half_precision[k : k + 1], np.array([slot]), np.array([pq]))
+            ll = self._log_likelihood(bearing[one], half_precision[one], np.array([slot]), np.array([pq]))
             weighed = True
             ess, idx = self._weigh(ll[0])
             if ess is None:  # an ESS of 0, as in _weight_and_resample
@@ -528,7 +521,7 @@ class ParticleFilter:
         if not weighed:
             w, _ = normalise_log_weights(st.log_weights)
             ess_min = effective_sample_size(w) / st.n
-        return codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
+        return cand, visible, codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
 
     def _weigh(self, ll: np.ndarray) -> tuple[float | None, np.ndarray | None]:
         """One weighting of the particles by the ``(N,)`` log-likelihoods ``ll``, and a

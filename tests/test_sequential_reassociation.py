@@ -102,6 +102,21 @@ def test_a_landmark_taken_earlier_in_the_frame_is_excluded_but_blocks_a_new_one(
         assert res.associations.tolist() == [0, AMBIGUOUS] and res.created_ids.size == 0, reassociate
 
 
+def test_each_detection_is_associated_alone_in_the_frames_order() -> None:
+    """Two detections inside gamma1 of one landmark, the second nearer it. Associated once,
+    the frame is assigned by ascending eta: the second takes the landmark and the first is
+    ambiguous. Re-associated, the first detection is associated alone, before the second
+    is looked at: it takes the landmark and the second is ambiguous."""
+    n = 200
+    outcomes = {}
+    for reassociate in (False, True):
+        pf = filter_with_landmarks(FilterConfig.standard(n_particles=n, sequential_reassociation=reassociate),
+                                   [np.zeros(n)])
+        res = pf.update(detections_at(np.array([1.0 * SIGMA, 0.2 * SIGMA]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+        outcomes[reassociate] = res.associations.tolist()
+    assert outcomes == {False: [AMBIGUOUS, 0], True: [0, AMBIGUOUS]}
+
+
 def test_a_pair_partner_of_a_taken_landmark_is_excluded_too() -> None:
     """A near/far pair on one bearing: detection 1 takes one member, detection 2 on the same
     bearing may take neither (they are one feature), so it is ambiguous."""
