@@ -9,15 +9,8 @@ import numpy as np
 import pytest
 
 from scenarios.result_store import SCENARIO_FILES_JSON
-from scenarios.results import SCORE_FIELDS, find_episode_log, pooled_episodes
-
-
-def _record(scenario: str, filt: str, seed: int, value: float, log: str | None) -> dict:
-    row = {"scenario": scenario, "filter": filt, "seed": seed, "status": "ok", "error": "",
-           "steps": 30, "particles": 16, "log": log}
-    row.update({f: 0.5 for f in SCORE_FIELDS})
-    row.update(position_rmse_m=value, collapse_step=None)
-    return row
+from scenarios.results import find_episode_log, pooled_episodes
+from tests.test_report import _record
 
 
 def _folder(path: Path, rows: list[dict], digests: dict[str, str] | None = None) -> Path:
