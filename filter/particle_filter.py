@@ -276,9 +276,10 @@ class ParticleFilter:
         if taken_slots is not None and taken_slots.size:
             taken = np.isin(cand, taken_slots)
             if known is not None and cfg.known_gates != "hysteresis":
-                # assign_known takes every landmark of the detection's true id.
+                # assign_known takes every landmark of the detection's true id, also when
+                # the taken one is no candidate now (no sub-sample particle sees it).
                 ids = st.true_id[cand]
-                taken |= np.isin(ids, ids[taken]) & (ids >= 0)
+                taken |= np.isin(ids, st.true_id[taken_slots]) & (ids >= 0)
         frame = self._assign(eta, visible, appearance_ok, partner_col, known, st.true_id[cand], same_id, mapped, taken)
         frame = self._pick_pair_members(
             frame, partner_col, eta, visible, appearance_ok, bearing, half_precision, sight.bearing, st.log_weights[sub]

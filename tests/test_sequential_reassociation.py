@@ -213,3 +213,28 @@ def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
     assert len(rows) == 1 and rows[0]["status"] == "ok", rows
     assert rows[0]["overrides"] == "sequential_reassociation=true"
     assert calls  # in this process (--jobs 1): the switch reached the filter
+
+
+def test_known_association_excludes_the_id_even_when_its_taken_landmark_left_the_candidates() -> None:
+    """Two unpaired landmarks of one true id 7 (two detections of an unmapped id in one
+    frame each start one): slot 0 on bearing 0, 60 % of its particles 5 m away 0.02 rad
+    off, 40 % 12 m away (beyond the camera's 10 m) on the bearing; slot 1 on bearing 0.3.
+    Detection 1 (id 7, bearing 0) takes slot 0, and its resampling keeps only the far
+    particles, which no particle then sees: slot 0 is no candidate of detection 2 (id 7,
+    bearing 0.3). assign_known takes every landmark of the id, so detection 2 is
+    ambiguous, as with the frame associated once; the exclusion must come from the taken
+    slots' ids, not from the candidates'."""
+    n = 400
+    near = np.arange(n) < 0.6 * n
+    for reassociate in (False, True):
+        cfg = FilterConfig.standard(n_particles=n, association="known", sequential_reassociation=reassociate)
+        pf = filter_with_landmarks(cfg, [np.zeros(n), np.full(n, 0.3)])
+        st = pf._state
+        slots = st.active_slots()
+        st.lm[slots[0]] = np.where(near, 5.0 * np.exp(0.02j), 12.0 + 0.0j)
+        st.true_id[slots] = [7, 7]
+        res = pf.update(detections_at(np.array([0.0, 0.3]), SIGMA, np.repeat(textures(1), 2, axis=0)),
+                        true_ids=np.array([7, 7]))
+        assert res.associations.tolist() == [0, AMBIGUOUS], reassociate
+        if reassociate:  # the case: after the resampling no particle sees slot 0
+            assert np.all(np.abs(st.lm[slots[0]]) > CAMERA.max_range_m)
