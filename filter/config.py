@@ -122,8 +122,10 @@ class FilterConfig:
             sub-sample of the current particles), the landmarks the earlier detections of
             the frame took, with their pair partners, excluded (they still count in the
             new-landmark test). Map management's predicted-visible set is the first
-            detection's association's (the particles before any resampling); new
-            landmarks are initialised after all weighting, as with False. False
+            detection's association's (the particles before any resampling) with the
+            landmarks later detections took (each predicted visible in its own
+            association, so every associated landmark wins its unit); new landmarks are
+            initialised after all weighting, as with False. False
             (default): the frame is associated once (above). Requires
             ``batch_update=False`` (a batch update has no earlier measurements to
             re-associate after). Measured: README, Ablation, claim 3.

@@ -139,7 +139,7 @@ class ParticleFilter:
 
         if cfg.sequential_reassociation and k_count:
             seq = self._reassociate_sequentially(detections.templates, bearing, variance, half_precision, slots, known)
-            cand, visible, codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
+            visible_slots, codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
             pairs = np.flatnonzero(slot_of >= 0)
             pair_slots = slot_of[pairs]
             associations = codes.copy()
@@ -149,10 +149,13 @@ class ParticleFilter:
             hit_slots = np.concatenate([pair_slots, tied_slots[tied_slots >= 0]])
             hit_q = np.concatenate([pair_q, pair_q[tied_slots >= 0]])
             result_q = det_q if self._uses_quality else np.ones(k_count)
+            # Each associated landmark was predicted visible in its own association.
+            visible_slots = np.union1d(visible_slots, hit_slots)
         else:
             frame, cand, visible, quality = self._associate(
                 detections.templates, bearing, variance, half_precision, slots, known
             )
+            visible_slots = cand[visible]
             pairs = np.flatnonzero(frame.landmark >= 0)
             pair_slots = cand[frame.landmark[pairs]]
             codes = frame.code
@@ -177,7 +180,7 @@ class ParticleFilter:
             st.mark_moved(slots, index, changed)
 
         created = self._initialise(detections, np.flatnonzero(codes == assoc.NEW_LANDMARK), known)
-        deleted = self._manage_map(cand[visible], hit_slots, hit_q)
+        deleted = self._manage_map(visible_slots, hit_slots, hit_q)
 
         st.count_distinct()
         self._record(ess, ancestors, underflow)
@@ -461,7 +464,7 @@ class ParticleFilter:
         half_precision: np.ndarray,
         slots: np.ndarray,
         known: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
         """The sequential update with ``sequential_reassociation``, for ``K >= 1``
         detections: each, in the frame's order, associated alone against the particles as
         the detections before it left them, the landmarks they took (and their pair
@@ -470,10 +473,10 @@ class ParticleFilter:
         association reads it).
 
         Returns:
-            ``(cand, visible, codes, slot, tied_slot, q, min ESS/N, composed ancestors or
-            None, underflow)``: ``cand`` ``(W,)`` and ``visible`` ``(W,)`` the candidate
-            slots and predicted-visible mask of the first detection's association (on the
-            particles before any resampling, for map management); per detection ``(K,)``
+            ``(visible_slots, codes, slot, tied_slot, q, min ESS/N, composed ancestors or
+            None, underflow)``: ``visible_slots`` the landmark slots the first detection's
+            association predicted visible (on the particles before any resampling, for
+            map management, which adds the slots later detections took); per detection ``(K,)``
             its decision code, associated landmark slot (-1 if none), undecided pair
             partner's slot (-1 if none) and ``Q`` (of the pairing weighted, the best
             rejected pairing's for ``APPEARANCE_REJECTED``, else 1).
@@ -493,7 +496,7 @@ class ParticleFilter:
                 None if known is None else known[one], np.array(taken, dtype=np.int64),
             )
             if k == 0:
-                cand, visible = c, visible_k
+                visible_slots = c[visible_k]
             codes[k] = f.code[0]
             if self._uses_quality and c.size and f.code[0] == assoc.APPEARANCE_REJECTED:
                 det_q[k] = np.nanmax(q[0])
@@ -522,7 +525,7 @@ class ParticleFilter:
         if not weighed:
             w, _ = normalise_log_weights(st.log_weights)
             ess_min = effective_sample_size(w) / st.n
-        return cand, visible, codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
+        return visible_slots, codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
 
     def _weigh(self, ll: np.ndarray) -> tuple[float | None, np.ndarray | None]:
         """One weighting of the particles by the ``(N,)`` log-likelihoods ``ll``, and a

@@ -238,3 +238,22 @@ def test_known_association_excludes_the_id_even_when_its_taken_landmark_left_the
         assert res.associations.tolist() == [0, AMBIGUOUS], reassociate
         if reassociate:  # the case: after the resampling no particle sees slot 0
             assert np.all(np.abs(st.lm[slots[0]]) > CAMERA.max_range_m)
+
+
+def test_map_management_counts_every_association_and_the_first_detections_visible_set() -> None:
+    """Particle headings: 60 % at -0.1 rad, 40 % at 0 (the truth). Landmarks 5 m away at
+    world angles A 0, B 0.5, C -0.6 (half field of view 0.524 rad): before any resampling
+    B is seen by 40 % (not predicted visible), C by 60 % (visible). Detection 1 on A pins
+    the heading at 0; detection 2 on B, re-associated, then takes B (all particles see it)
+    and C leaves the field of view. Map management: A and B, both associated and
+    weighed, win a unit (an associated landmark wins capital, as without the switch);
+    C, predicted visible when the frame began and not detected, loses one."""
+    n = 400
+    cfg = FilterConfig.standard(n_particles=n, map_management="hit_count", sequential_reassociation=True)
+    pf = filter_with_landmarks(cfg, [np.zeros(n), np.full(n, 0.5), np.full(n, -0.6)])
+    st = pf._state
+    st.pose[:, 2] = np.where(np.arange(n) < 0.6 * n, -0.1, 0.0)
+    res = pf.update(detections_at(np.array([0.0, 0.5]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+    assert res.associations.tolist() == [0, 1]
+    assert np.all(st.pose[:, 2] == 0.0)
+    assert st.capital[st.active_slots()].tolist() == [4, 4, 2]
