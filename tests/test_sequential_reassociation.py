@@ -257,3 +257,27 @@ def test_map_management_counts_every_association_and_the_first_detections_visibl
     assert res.associations.tolist() == [0, 1]
     assert np.all(st.pose[:, 2] == 0.0)
     assert st.capital[st.active_slots()].tolist() == [4, 4, 2]
+
+
+def test_the_ancestors_compose_the_frames_resamplings() -> None:
+    """The update's ancestors say which pre-frame particle each final one copies, however
+    many resamplings the frame made: poses and landmark particles are the pre-frame ones
+    gathered by them (standard: no crossover moves them), and the distinct-value counts
+    are the landmark particles' (the keys were gathered with them)."""
+    pf = ParticleFilter(FilterConfig.standard(n_particles=60, sequential_reassociation=True), CAMERA,
+                        np.random.default_rng(1))
+    st = pf._state
+    several = 0
+    for fr in circle_run(ring_landmarks(), 40):
+        pf.predict(fr.odometry, fr.dt_s)
+        pose, lm, slots = st.pose.copy(), st.lm.copy(), st.active_slots().copy()
+        res = pf.update(fr.detections)
+        if res.ancestors is None:  # nothing weighed (the first frame): nothing moved
+            assert np.array_equal(st.pose, pose)
+            continue
+        assert np.array_equal(st.pose, pose[res.ancestors])
+        assert np.array_equal(st.lm[slots], lm[slots][:, res.ancestors])
+        distinct = [np.unique(st.lm[s]).size for s in st.active_slots()]
+        assert pf.landmark_diversity().tolist() == [d / st.n for d in distinct]
+        several += int(np.count_nonzero(res.associations >= 0) >= 2)
+    assert several >= 10  # frames that resampled twice or more
