@@ -281,3 +281,23 @@ def test_the_ancestors_compose_the_frames_resamplings() -> None:
         assert pf.landmark_diversity().tolist() == [d / st.n for d in distinct]
         several += int(np.count_nonzero(res.associations >= 0) >= 2)
     assert several >= 10  # frames that resampled twice or more
+
+
+def test_a_total_underflow_is_flagged_and_the_frame_goes_on() -> None:
+    """(sigma * sigma_inflation)^2 underflows to 0: every weighting of the frame leaves no
+    particle any weight (known association, which no eta gates, makes the associations).
+    With the switch as without it the step records an underflow and an ESS of 0, the
+    weights are reset uniform, and the detections stay associated."""
+    for reassociate in (False, True):
+        cfg = FilterConfig.standard(n_particles=100, sigma_inflation=1e-190, association="known",
+                                    sequential_reassociation=reassociate)
+        pf = filter_with_landmarks(cfg, [np.linspace(-0.01, 0.01, 100), np.linspace(0.29, 0.31, 100)])
+        pf._state.true_id[pf._state.active_slots()] = [7, 8]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            res = pf.update(detections_at(np.array([0.0, 0.3]), 0.01, np.repeat(textures(1), 2, axis=0)),
+                            true_ids=np.array([7, 8]))
+        diag = pf.diagnostics()
+        assert res.associations.tolist() == [0, 1], reassociate
+        assert diag["weight_underflow"].tolist() == [1.0] and diag["ess_ratio"].tolist() == [0.0], reassociate
+        assert np.array_equal(pf._state.log_weights, np.zeros(100))
+
