@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 
 from filter.config import FilterConfig
-from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, circle_run, detections_at, filter_with_landmarks, ring_landmarks, textures
+from filter.vision.quality import uiqi_rows
+from tests.filter_sim import (CAMERA, circle_run, detections_at, filter_with_landmarks, ring_landmarks,
+                              template_at_quality, textures)
 
 SIGMA = 0.003
 
@@ -301,3 +303,29 @@ def test_a_total_underflow_is_flagged_and_the_frame_goes_on() -> None:
         assert diag["weight_underflow"].tolist() == [1.0] and diag["ess_ratio"].tolist() == [0.0], reassociate
         assert np.array_equal(pf._state.log_weights, np.zeros(100))
 
+
+def test_appearance_bookkeeping_per_detection() -> None:
+    """Modified-no-batch, landmarks A (bearing 0) and B (0.3) with their templates. Detection
+    1 on A's bearing with another texture fails the appearance gate; detection 2 on B with
+    a template of Q ~0.95 is associated. With the switch as without it: the rejected
+    detection reports its best pairing's Q, the associated one its pairing's, and the
+    associated landmark's stored template is refreshed to the detection's with
+    ``template_refresh`` (A's is not)."""
+    n = 200
+    tex = textures(2)
+    for reassociate in (False, True):
+        rng = np.random.default_rng(4)
+        det_t = np.stack([textures(1, seed=99)[0], template_at_quality(tex[1], 0.95, rng)]).astype(np.float32)
+        cfg = FilterConfig.modified(n_particles=n, batch_update=False, template_refresh=True,
+                                    sequential_reassociation=reassociate)
+        pf = filter_with_landmarks(cfg, [np.zeros(n), np.full(n, 0.3)], tex)
+        st = pf._state
+        slots = st.active_slots()
+        res = pf.update(detections_at(np.array([0.0, 0.3]), SIGMA, det_t))
+        assert res.associations.tolist() == [APPEARANCE_REJECTED, 1], reassociate
+        q_rejected = uiqi_rows(tex[:1].reshape(1, -1), det_t[:1].reshape(1, -1))[0]
+        q_taken = uiqi_rows(tex[1:].reshape(1, -1), det_t[1:].reshape(1, -1))[0]
+        assert q_rejected < cfg.appearance_threshold < q_taken
+        np.testing.assert_allclose(res.quality, [q_rejected, q_taken], rtol=1e-6)
+        assert np.array_equal(st.templates[slots[1]], det_t[1]), reassociate
+        assert np.array_equal(st.templates[slots[0]], tex[0]), reassociate
