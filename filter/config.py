@@ -121,7 +121,9 @@ class FilterConfig:
             mode, gates, appearance gate, pair-member pick, rescue rule, a fresh
             sub-sample of the current particles), the landmarks the earlier detections of
             the frame took, with their pair partners, excluded (they still count in the
-            new-landmark test). Map management's predicted-visible set is the first
+            new-landmark test); under ``association="known"`` with ``known_gates`` none or
+            accept, every landmark of a taken true id is excluded, as ``assign_known``
+            excludes them within a frame. Map management's predicted-visible set is the first
             detection's association's (the particles before any resampling) with the
             landmarks later detections took (each predicted visible in its own
             association, so every associated landmark wins its unit); new landmarks are
@@ -146,7 +148,9 @@ class FilterConfig:
             frame is assigned greedily one to one by ascending ``eta``
             (``association.assign``; project addition, §5.1 tests each measurement on its
             own): a landmark, with its near/far pair partner, takes at most one detection
-            per frame, and another detection inside γ1 of it is ambiguous and unused.
+            per frame; another detection inside γ1 of it goes to the next free landmark
+            inside γ1, or, with none, is ambiguous and unused (in the frame's order,
+            not by ``eta``, with ``sequential_reassociation``).
         diversified_rescue: under ``diversified``, an association that only the
             diversified test accepts — its ``eta`` at the mean state (§5.1's test, same
             sigma^2) is ``>= gate_accept`` — is made and weighted (True, §5.2). False

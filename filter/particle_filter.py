@@ -14,8 +14,9 @@ One class; ``FilterConfig`` switches every modification (see ``filter.config``).
    what the gates still do);
 3. weight by eq. 6 in the wrapped innovation, ``log w += Q^e * loglik`` (``e`` = 1 with
    ``quality_exponent``), and resample: once after all measurements (batch) or after
-   each (sequential; with ``sequential_reassociation`` each later measurement is
-   associated again, step 2, against the particles the earlier ones' resamplings left);
+   each (sequential; with ``sequential_reassociation`` each measurement is associated
+   alone, step 2, in the frame's order, against the particles the earlier ones'
+   resamplings left);
 4. after resampling, BLX-α crossover of all landmark particles (§4.1);
 5. initialise a landmark (single or near/far pair) for every ``NEW_LANDMARK`` detection;
 6. map management on the predicted-visible landmarks (hit count / Gambler's Ruin);
@@ -27,7 +28,7 @@ radians, bearings positive left (``envs.camera``).
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -44,6 +45,26 @@ from filter.motion import OdometryNoise, check_odometry, propagate
 from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights, shift_log_weights
 from filter.state import LandmarkBook, ParticleState
 from filter.vision.quality import uiqi_rows
+
+
+class DetectionOutcome(NamedTuple):
+    """What one update decided for each of its ``K`` detections.
+
+    Attributes:
+        code: ``(K,)`` int64, 0 when associated, else ``NEW_LANDMARK``, ``AMBIGUOUS`` or
+            ``APPEARANCE_REJECTED``.
+        slot: ``(K,)`` int64 landmark slot associated (and weighted), -1 if none.
+        tied_slot: ``(K,)`` int64 slot of the associated landmark's pair partner when the
+            detection did not decide between the two (both are hits for map management),
+            -1 if none.
+        quality: ``(K,)`` ``Q`` of the pairing weighted, the best rejected pairing's for
+            ``APPEARANCE_REJECTED``, else 1 (1 throughout when appearance is not in use).
+    """
+
+    code: np.ndarray
+    slot: np.ndarray
+    tied_slot: np.ndarray
+    quality: np.ndarray
 
 
 class ParticleFilter:
@@ -137,40 +158,29 @@ class ParticleFilter:
             half_precision = 0.5 / variance
         slots = st.active_slots()
 
-        if cfg.sequential_reassociation and k_count:
-            seq = self._reassociate_sequentially(detections.templates, bearing, variance, half_precision, slots, known)
-            visible_slots, codes, slot_of, tied_slot, det_q, ess, ancestors, underflow = seq
-            pairs = np.flatnonzero(slot_of >= 0)
-            pair_slots = slot_of[pairs]
-            associations = codes.copy()
-            associations[pairs] = st.ids[pair_slots]
-            pair_q = det_q[pairs]
-            tied_slots = tied_slot[pairs]
-            hit_slots = np.concatenate([pair_slots, tied_slots[tied_slots >= 0]])
-            hit_q = np.concatenate([pair_q, pair_q[tied_slots >= 0]])
-            result_q = det_q if self._uses_quality else np.ones(k_count)
-            # Each associated landmark was predicted visible in its own association.
-            visible_slots = np.union1d(visible_slots, hit_slots)
+        reassociate = cfg.sequential_reassociation and k_count > 0
+        if reassociate:
+            outcome, visible_slots, weighting = self._reassociate_sequentially(
+                detections.templates, bearing, variance, half_precision, slots, known
+            )
         else:
             frame, cand, visible, quality = self._associate(
                 detections.templates, bearing, variance, half_precision, slots, known
             )
-            visible_slots = cand[visible]
-            pairs = np.flatnonzero(frame.landmark >= 0)
-            pair_slots = cand[frame.landmark[pairs]]
-            codes = frame.code
-            associations = frame.code.copy()
-            associations[pairs] = st.ids[pair_slots]
-            pair_q = quality[pairs, frame.landmark[pairs]] if self._uses_quality else np.ones(pairs.size)
-            ess, ancestors, underflow = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
-            tied = frame.undecided_partner[pairs]
-            hit_slots = np.concatenate([pair_slots, cand[tied[tied >= 0]]])
-            hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
-            result_q = np.ones(k_count)
-            if self._uses_quality and cand.size:
-                result_q[pairs] = pair_q
-                rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
-                result_q[rejected] = np.nanmax(quality[rejected], axis=1)
+            outcome, visible_slots = self._frame_outcome(frame, cand, quality), cand[visible]
+        pairs = np.flatnonzero(outcome.slot >= 0)
+        pair_slots, pair_q = outcome.slot[pairs], outcome.quality[pairs]
+        if not reassociate:
+            weighting = self._weight_and_resample(bearing[pairs], half_precision[pairs], pair_slots, pair_q)
+        ess, ancestors, underflow = weighting
+        associations = outcome.code.copy()
+        associations[pairs] = st.ids[pair_slots]
+        tied = outcome.tied_slot[pairs]
+        hit_slots = np.concatenate([pair_slots, tied[tied >= 0]])
+        hit_q = np.concatenate([pair_q, pair_q[tied >= 0]])
+        if reassociate:
+            # Each associated landmark was predicted visible in its own association.
+            visible_slots = np.union1d(visible_slots, hit_slots)
         if cfg.template_refresh and st.templates is not None:
             # After weighting: this frame's Q compared with the sighting before.
             st.templates[pair_slots] = detections.templates[pairs]
@@ -179,7 +189,7 @@ class ParticleFilter:
             index, changed = crossover_landmarks(st.lm, slots, cfg.crossover_alpha, cfg.crossover_prob, self._rng)
             st.mark_moved(slots, index, changed)
 
-        created = self._initialise(detections, np.flatnonzero(codes == assoc.NEW_LANDMARK), known)
+        created = self._initialise(detections, np.flatnonzero(outcome.code == assoc.NEW_LANDMARK), known)
         deleted = self._manage_map(visible_slots, hit_slots, hit_q)
 
         st.count_distinct()
@@ -188,7 +198,7 @@ class ParticleFilter:
 
         return UpdateResult(
             associations=associations,
-            quality=result_q,
+            quality=outcome.quality,
             created_ids=created,
             deleted_ids=deleted,
             ancestors=ancestors,
@@ -310,7 +320,9 @@ class ParticleFilter:
     ) -> np.ndarray:
         """Which of the rescued associations (detection indices ``rescued``)
         ``diversified_rescue=False`` leaves unused: all of them. ``frame`` and ``cand``
-        (the columns' slots) are there for a subclass that chooses by landmark."""
+        (the columns' slots) are there for a subclass that chooses by landmark. With
+        ``sequential_reassociation`` each detection is associated alone, so ``frame``
+        holds that one detection and ``rescued`` is ``[0]`` or empty."""
         return rescued
 
     def _assign(
@@ -456,6 +468,25 @@ class ParticleFilter:
             st.log_weights = log_w
         return ess_min, ancestors, underflow
 
+    def _frame_outcome(
+        self, frame: assoc.FrameAssociation, cand: np.ndarray, quality: np.ndarray
+    ) -> DetectionOutcome:
+        """The per-detection outcome of a frame's association ``frame`` over the candidate
+        slots ``cand`` ``(W,)``, with the pairings' ``quality`` ``(K, W)``."""
+        k_count = frame.code.size
+        pairs = np.flatnonzero(frame.landmark >= 0)
+        slot = np.full(k_count, -1, dtype=np.int64)
+        slot[pairs] = cand[frame.landmark[pairs]]
+        tied_slot = np.full(k_count, -1, dtype=np.int64)
+        tied = pairs[frame.undecided_partner[pairs] >= 0]
+        tied_slot[tied] = cand[frame.undecided_partner[tied]]
+        q = np.ones(k_count)
+        if self._uses_quality and cand.size:
+            q[pairs] = quality[pairs, frame.landmark[pairs]]
+            rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
+            q[rejected] = np.nanmax(quality[rejected], axis=1)
+        return DetectionOutcome(code=frame.code, slot=slot, tied_slot=tied_slot, quality=q)
+
     def _reassociate_sequentially(
         self,
         templates: np.ndarray,
@@ -464,7 +495,7 @@ class ParticleFilter:
         half_precision: np.ndarray,
         slots: np.ndarray,
         known: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray | None, bool]:
+    ) -> tuple[DetectionOutcome, np.ndarray, tuple[float, np.ndarray | None, bool]]:
         """The sequential update with ``sequential_reassociation``, for ``K >= 1``
         detections: each, in the frame's order, associated alone against the particles as
         the detections before it left them, the landmarks they took (and their pair
@@ -473,13 +504,10 @@ class ParticleFilter:
         association reads it).
 
         Returns:
-            ``(visible_slots, codes, slot, tied_slot, q, min ESS/N, composed ancestors or
-            None, underflow)``: ``visible_slots`` the landmark slots the first detection's
-            association predicted visible (on the particles before any resampling, for
-            map management, which adds the slots later detections took); per detection ``(K,)``
-            its decision code, associated landmark slot (-1 if none), undecided pair
-            partner's slot (-1 if none) and ``Q`` (of the pairing weighted, the best
-            rejected pairing's for ``APPEARANCE_REJECTED``, else 1).
+            ``(outcome, visible_slots, (min ESS/N, composed ancestors or None,
+            underflow))``: each detection's outcome, and the landmark slots the first
+            detection's association predicted visible (on the particles before any
+            resampling; map management adds the slots later detections took).
         """
         st = self._state
         k_count = bearing.size
@@ -488,7 +516,7 @@ class ParticleFilter:
         tied_slot = np.full(k_count, -1, dtype=np.int64)
         det_q = np.ones(k_count)
         taken: list[int] = []
-        ess_min, ancestors, underflow, weighed = 1.0, None, False, False
+        ess_min, ancestors, underflow, any_weighted = 1.0, None, False, False
         for k in range(k_count):
             one = slice(k, k + 1)
             f, c, visible_k, q = self._associate(
@@ -513,7 +541,7 @@ class ParticleFilter:
             pq = q[0, col] if self._uses_quality else 1.0
             det_q[k] = pq
             ll = self._log_likelihood(bearing[one], half_precision[one], np.array([slot]), np.array([pq]))
-            weighed = True
+            any_weighted = True
             ess, idx = self._weigh(ll[0])
             if ess is None:  # an ESS of 0, as in _weight_and_resample
                 underflow, ess_min = True, 0.0
@@ -522,10 +550,11 @@ class ParticleFilter:
             if idx is not None:
                 ancestors = idx if ancestors is None else ancestors[idx]
                 st.resample(idx)  # gathered now: the next association reads the particles
-        if not weighed:
+        if not any_weighted:
             w, _ = normalise_log_weights(st.log_weights)
             ess_min = effective_sample_size(w) / st.n
-        return visible_slots, codes, slot_of, tied_slot, det_q, ess_min, ancestors, underflow
+        outcome = DetectionOutcome(code=codes, slot=slot_of, tied_slot=tied_slot, quality=det_q)
+        return outcome, visible_slots, (ess_min, ancestors, underflow)
 
     def _weigh(self, ll: np.ndarray) -> tuple[float | None, np.ndarray | None]:
         """One weighting of the particles by the ``(N,)`` log-likelihoods ``ll``, and a
