@@ -40,6 +40,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "known_gates": ("none", "accept", "hysteresis"),
     "initialisation": ("single", "pair"),
     "map_management": ("none", "hit_count", "gamblers_ruin"),
+    "new_landmark_test": ("candidates", "all"),
 }
 
 #: The range of an ``int`` field: the filters keep capitals, ids and counts in int64 arrays.
@@ -171,7 +172,17 @@ class FilterConfig:
             candidates are the landmarks at least one sub-sample particle sees (in the
             field of view, within the camera's range), not every landmark as §5.1 has
             it: a landmark no sub-sample particle sees does not stop a detection on its
-            bearing from starting a new one (project choice).
+            bearing from starting a new one (project choice; ``new_landmark_test``).
+        new_landmark_test: which landmarks the ``eta > gate_new`` test of a new landmark
+            runs over. ``candidates`` (default, the project choice above): the
+            candidate landmarks only. ``all`` (§5.1 as written): every active landmark,
+            seen by the sub-sample or not, with the same ``eta`` and sigma^2 as the
+            association mode uses (``nearest``: the mean state's predicted bearing;
+            ``diversified``: the best over the sub-sample); a detection within
+            ``gate_new`` of a non-candidate landmark is ambiguous and unused instead of
+            new. Only candidates can be associated, either way. Under ``known``
+            association the true ids decide which detections start landmarks, so
+            ``all`` is refused there. Measured: README, The filters.
         subsample_fraction, subsample_min: the sub-sample has
             ``max(subsample_min, round(subsample_fraction * N))`` particles (capped at N),
             drawn without replacement once per update (one particle from each of that
@@ -265,6 +276,7 @@ class FilterConfig:
     association: str = "diversified"
     diversified_rescue: bool = True
     known_gates: str = "none"
+    new_landmark_test: str = "candidates"
     gate_accept: float = 3.8
     gate_new: float = 10.8
     subsample_fraction: float = 0.1
@@ -308,6 +320,9 @@ class FilterConfig:
         # A silent no-op otherwise, and recorded as an override that changes nothing.
         self._check("known_gates", self.known_gates == "none" or self.association == "known",
                     "'none' unless association is 'known' (it says what the gates do under known association)")
+        self._check("new_landmark_test", self.new_landmark_test == "candidates" or self.association != "known",
+                    "'candidates' when association is 'known' (the true ids decide which detections start "
+                    "landmarks there)")
         self._check("sequential_reassociation", not (self.sequential_reassociation and self.batch_update),
                     "false when batch_update is true (it re-associates the sequential update's later "
                     "measurements; set batch_update=false)")

@@ -244,9 +244,14 @@ class ParticleFilter:
                 np.zeros((k_count, 0)), np.zeros(0, bool), np.ones((k_count, 0), bool), empty,
                 known, empty, np.zeros((k_count, 0), bool), mapped,
             )
+            if slots.size and k_count and self._tests_all_landmarks(known):
+                frame = self._block_new_near_unseen(frame, bearing, variance, sight, slots)
             return frame, empty, np.zeros(0, bool), np.full((k_count, 0), np.nan)
         cand = slots
+        unseen = None
         if not np.all(keep):
+            if k_count and self._tests_all_landmarks(known):
+                unseen = (sight.landmarks(~keep), slots[~keep])
             cand, fraction = slots[keep], fraction[keep]
             sight = sight.landmarks(keep)
         visible = fraction >= cfg.visible_fraction
@@ -303,7 +308,38 @@ class ParticleFilter:
             ks = np.flatnonzero(frame.landmark >= 0)
             rescued = ks[eta_mean[ks, frame.landmark[ks]] >= cfg.gate_accept]
             frame = frame.unused(self._rescued_to_drop(frame, rescued, cand))
+        if unseen is not None:
+            frame = self._block_new_near_unseen(frame, bearing, variance, *unseen)
         return frame, cand, visible, quality
+
+    def _tests_all_landmarks(self, known: np.ndarray | None) -> bool:
+        """``new_landmark_test="all"`` applies: the gates decide new landmarks (not the
+        true ids; the config refuses ``all`` with known association anyway)."""
+        return self.config.new_landmark_test == "all" and known is None
+
+    def _block_new_near_unseen(
+        self,
+        frame: assoc.FrameAssociation,
+        bearing: np.ndarray,
+        variance: np.ndarray,
+        sight: assoc.SightLines,
+        unseen_slots: np.ndarray,
+    ) -> assoc.FrameAssociation:
+        """``new_landmark_test="all"`` (§5.1 as written: ``eta > gamma2`` for every
+        landmark): a ``NEW_LANDMARK`` detection whose ``eta`` is ``<= gate_new`` against
+        any of the active landmarks no sub-sample particle sees (``unseen_slots``
+        ``(U,)``, their sub-sample ``sight`` lines) is left ``AMBIGUOUS`` and unused.
+        The same ``eta`` and sigma^2 as the association mode's; the ``cutoff`` makes an
+        entry +inf only when it provably exceeds ``gate_new``, so the test is exact. No
+        random draw."""
+        cfg = self.config
+        new = frame.code == assoc.NEW_LANDMARK
+        if not np.any(new):
+            return frame
+        ks = np.flatnonzero(new)
+        mean_bearing = self._mean_state_bearings(unseen_slots) if cfg.association == "nearest" else None
+        eta = assoc.eta_from_sight(bearing[ks], variance[ks], sight, mean_bearing, cutoff=cfg.gate_new)
+        return frame.unused(ks[(eta <= cfg.gate_new).any(axis=1)])
 
     def _mean_state_bearings(self, cand: np.ndarray) -> np.ndarray:
         """``(W,)`` predicted bearings of landmark slots ``cand`` from the weighted mean
