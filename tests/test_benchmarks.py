@@ -402,3 +402,27 @@ def test_landmark_sightings_counts_what_the_env_reports_along_the_route(tmp_path
     assert row["refused_by_sees"] == sum(refused)
     assert row["oracle_detections"] == row["sightings"]  # the oracle detects every visible landmark
     env.close()
+
+
+def test_new_landmark_blocks_counts_the_rule_on_the_episodes_the_override_runs(tmp_path: Path) -> None:
+    from filter.interface import NEW_LANDMARK
+    from scenarios.runner import EpisodeSpec, run_episode
+
+    _run("new_landmark_blocks.py", "--scenarios", "Loop", "--filters", "modified", "--seeds", "2", "--particles", "50",
+         "--max-steps", "300", "--jobs", "1", "--json", str(tmp_path / "b.json"))
+    result = json.loads((tmp_path / "b.json").read_text())
+    by = {e["seed"]: e for e in result["episodes"]}
+    assert set(by) == {0, 1} and all(e["status"] == "ok" for e in by.values())
+    assert by[1]["blocked"] > 0  # the rule fired (10 times when written)
+    (row,) = result["summary"]
+    assert row["blocked"] == sum(e["blocked"] for e in by.values())
+    assert row["blocked_share"] == row["blocked"] / (row["blocked"] + sum(e["new_landmark_decisions"] for e in by.values()))
+    # Counting changes nothing: the episode is the --set new_landmark_test=all one.
+    spec = EpisodeSpec(scenario="Loop", filter="modified", seed_index=1, particles=50, max_steps=300,
+                       overrides=(("new_landmark_test", "all"),))
+    record, log = run_episode(spec)
+    assert record["position_rmse_m"] == by[1]["position_rmse_m"]
+    assert int((log["det_association"] == NEW_LANDMARK).sum()) == by[1]["new_landmark_decisions"]
+    assert "unknown scenario 'Lop'" in _refused("new_landmark_blocks.py", "--scenarios", "Lop")
+    assert "--filters: expected names of standard, modified, got 'fastslam2'" in _refused(
+        "new_landmark_blocks.py", "--filters", "fastslam2")
