@@ -116,3 +116,26 @@ def circle_run(
         noisy = b[vis] + sigma_rad * rng.standard_normal(vis.size)
         tmpl = tex[vis] + rng.normal(0.0, 4.0, size=tex[vis].shape)
         yield Frame(odo, dt_s, detections_at(noisy, sigma_rad, tmpl), pose, vis)
+
+
+def cli_run_calls(monkeypatch, out_dir, method: str, override: str, max_steps: int) -> tuple[dict, int]:
+    """Run one small Office episode of the standard PF through the CLI (one process) with
+    ``--set override``, counting the calls of ``ParticleFilter.<method>``: the episode's
+    record and the count (how a test sees that a switch reached the filter)."""
+    import json
+
+    from scenarios.cli import main
+
+    calls = []
+    original = getattr(ParticleFilter, method)
+
+    def counting(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(ParticleFilter, method, counting)
+    argv = ["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "50",
+            "--max-steps", str(max_steps), "--jobs", "1", "--no-progress", "--out", str(out_dir), "--set", override]
+    assert main(argv) == 0
+    (row,) = [json.loads(line) for line in (out_dir / "episodes.jsonl").read_text().splitlines()]
+    return row, len(calls)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 
 import numpy as np
 import pytest
@@ -16,7 +15,8 @@ from filter import association as assoc
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, circle_run, detections_at, filter_with_landmarks, ring_landmarks, textures
+from tests.filter_sim import (CAMERA, circle_run, cli_run_calls, detections_at, filter_with_landmarks, ring_landmarks,
+                              textures)
 from tests.test_sequential_reassociation import _run, _same_filters
 
 SIGMA = 0.003
@@ -185,7 +185,6 @@ def test_bad_values_are_refused() -> None:
 
 def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
     """``--set new_landmark_test=all`` reaches the filter's config and the filter."""
-    from scenarios.cli import main
     from scenarios.runner import filter_config
 
     assert filter_config("standard", 200, [("new_landmark_test", "all")]).new_landmark_test == "all"
@@ -194,20 +193,6 @@ def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
     with pytest.raises(ValueError, match="new_landmark_test"):
         filter_config("modified", 200, [("new_landmark_test", "some")])
 
-    calls = []
-    original = ParticleFilter._block_new_near_unseen
-
-    def counting(self, *args, **kwargs):
-        calls.append(1)
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(ParticleFilter, "_block_new_near_unseen", counting)
-    out = tmp_path / "run"
-    argv = ["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "50",
-            "--max-steps", "60", "--jobs", "1", "--no-progress", "--out", str(out),
-            "--set", "new_landmark_test=all"]
-    assert main(argv) == 0
-    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    assert len(rows) == 1 and rows[0]["status"] == "ok", rows
-    assert rows[0]["overrides"] == "new_landmark_test=all"
+    row, calls = cli_run_calls(monkeypatch, tmp_path / "run", "_block_new_near_unseen", "new_landmark_test=all", 60)
+    assert row["status"] == "ok" and row["overrides"] == "new_landmark_test=all", row
     assert calls  # in this process (--jobs 1): the rule ran in the filter

@@ -4,7 +4,6 @@ default sequential update associates the frame once, ``tests/test_fidelity31``).
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from filter.vision.quality import uiqi_rows
-from tests.filter_sim import (CAMERA, circle_run, detections_at, filter_with_landmarks, ring_landmarks,
+from tests.filter_sim import (CAMERA, circle_run, cli_run_calls, detections_at, filter_with_landmarks, ring_landmarks,
                               template_at_quality, textures)
 
 SIGMA = 0.003
@@ -189,7 +188,6 @@ def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
     """``--set sequential_reassociation=true`` reaches the filter's config (the function the
     runner builds configs with), is refused with the batch update, and a tiny run records
     it and runs the re-associating update."""
-    from scenarios.cli import main
     from scenarios.runner import filter_config
 
     assert filter_config("standard", 200, [("sequential_reassociation", "true")]).sequential_reassociation
@@ -198,22 +196,8 @@ def test_the_command_line_sets_it(tmp_path, monkeypatch) -> None:
     with pytest.raises(ValueError, match="batch_update"):
         filter_config("modified", 200, [("sequential_reassociation", "true")])
 
-    calls = []
-    original = ParticleFilter._reassociate_sequentially
-
-    def counting(self, *args, **kwargs):
-        calls.append(1)
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(ParticleFilter, "_reassociate_sequentially", counting)
-    out = tmp_path / "run"
-    argv = ["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "50",
-            "--max-steps", "20", "--jobs", "1", "--no-progress", "--out", str(out),
-            "--set", "sequential_reassociation=true"]
-    assert main(argv) == 0
-    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    assert len(rows) == 1 and rows[0]["status"] == "ok", rows
-    assert rows[0]["overrides"] == "sequential_reassociation=true"
+    row, calls = cli_run_calls(monkeypatch, tmp_path / "run", "_reassociate_sequentially", "sequential_reassociation=true", 20)
+    assert row["status"] == "ok" and row["overrides"] == "sequential_reassociation=true", row
     assert calls  # in this process (--jobs 1): the switch reached the filter
 
 
