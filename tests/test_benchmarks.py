@@ -426,3 +426,36 @@ def test_new_landmark_blocks_counts_the_rule_on_the_episodes_the_override_runs(t
     assert "unknown scenario 'Lop'" in _refused("new_landmark_blocks.py", "--scenarios", "Lop")
     assert "--filters: expected names of standard, modified, got 'fastslam2'" in _refused(
         "new_landmark_blocks.py", "--filters", "fastslam2")
+
+
+def test_duplicate_origins_classifies_every_second_copy_without_changing_the_episode(tmp_path: Path) -> None:
+    from scenarios.runner import EpisodeSpec, run_episode
+
+    out = _run("duplicate_origins.py", "--scenarios", "Office", "--seeds", "1", "--particles", "50",
+               "--max-steps", "200", "--jobs", "1", "--json", str(tmp_path / "d.json"))
+    result = json.loads((tmp_path / "d.json").read_text())
+    by = {e["filter"]: e for e in result["episodes"]}
+    assert set(by) == {"standard", "modified"} and all(e["status"] == "ok" for e in by.values())
+    for name, e in by.items():
+        # The counts add up, and the second copies are the scorer's wrong new-landmark decisions.
+        assert e["first_copy_births"] + e["spurious_births"] + e["second_copy_births"] == e["new_landmark_decisions"]
+        assert sum(e[f"class_{c}"] for c in "abcd") == e["second_copy_births"] > 0
+        assert e["second_copy_births"] == e["scorer_wrong_new_decisions"]
+        assert e["class_d"] == 0 and e["eta_check"] < 1e-9  # the filter's own eta, recomputed
+        births = [b for b in result["births"] if b["filter"] == name]
+        assert len(births) == e["second_copy_births"]
+        assert all(b["eta"] > 10.8 for b in births if b["class"] in "bc")
+        (row,) = [r for r in result["summary"]["classification"] if r["filter"] == name and r["scenario"] == "all"]
+        assert math.isclose(sum(row[f"share_{c}"] for c in "abcd"), 1.0)
+        dups = [d for d in result["duplicates"] if d["filter"] == name]
+        assert len(dups) == e["duplicate_landmarks"]
+        # Counting changes no draw: the plain episode to the last digit.
+        record, _ = run_episode(EpisodeSpec(scenario="Office", filter=name, seed_index=0, particles=50, max_steps=200))
+        assert record["position_rmse_m"] == e["position_rmse_m"]
+        assert record["duplicate_landmarks"] == e["duplicate_landmarks"]
+    assert by["standard"]["deletions"] == 0  # the standard preset deletes nothing
+    assert "second copies" in out and "final duplicates" in out
+    assert "unknown scenario 'Lop'" in _refused("duplicate_origins.py", "--scenarios", "Lop")
+    assert "--filters: expected names of standard, modified, got 'fastslam2'" in _refused(
+        "duplicate_origins.py", "--filters", "fastslam2")
+    assert "argument --particles: expected an integer >= 10, got 5" in _refused("duplicate_origins.py", "--particles", "5")
