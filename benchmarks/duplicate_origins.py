@@ -46,12 +46,10 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from envs.camera import wrap_angle
 from filter import association as assoc
@@ -59,9 +57,8 @@ from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from filter.resampling import normalise_log_weights
-from scenarios.cli import int_at_least, json_output, positive_int
-from scenarios.runner import EpisodeSpec, make_filter, run_episode, to_world_points, to_world_poses
-from scenarios.schema import scenario_for
+from scenarios.cli import add_episode_grid_arguments, grid_filters, grid_scenarios, write_json
+from scenarios.runner import EpisodeSpec, run_wrapped_episode, to_world_points, to_world_poses
 from scenarios.scoring import LANDMARK_GATE_M, association_decisions, match_landmarks
 
 FILTERS = ("standard", "modified")
@@ -237,16 +234,8 @@ def _duplicates(log: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
     """One episode: ``(scenario, filter, seed index, particles, max_steps)``."""
     scenario, name, seed, particles, max_steps = args
-    built: list[DuplicateOriginFilter] = []
-
-    def factory(spec: EpisodeSpec, scen: Any, camera: Any, rng: np.random.Generator) -> DuplicateOriginFilter:
-        built.append(DuplicateOriginFilter(make_filter(spec, scen, camera, rng), rng))
-        return built[0]
-
     spec = EpisodeSpec(scenario=scenario, filter=name, seed_index=seed, particles=particles, max_steps=max_steps)
-    with threadpool_limits(limits=1):  # one core per episode, as scenarios.batch.run_job
-        record, log = run_episode(spec, filter_factory=factory)
-    pf = built[0]
+    record, log, pf = run_wrapped_episode(spec, DuplicateOriginFilter)
     start = log["start_pose"]
     truth = dict(zip(log["true_landmark_ids"].tolist(), log["true_landmark_positions"]))
     tag = {"scenario": scenario, "filter": name, "seed": seed}
@@ -471,24 +460,11 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description="Why the particle filters create second copies of landmarks they already have."
     )
-    parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
+    add_episode_grid_arguments(parser, json_help="also write the episodes and the tables as JSON")
     parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated (default standard,modified)")
-    parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
-    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
-    parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
-    parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--json", type=json_output, metavar="PATH", help="also write the episodes and the tables as JSON")
     args = parser.parse_args(argv)
-    scenarios = args.scenarios.split(",")
-    for name in scenarios:
-        try:
-            scenario_for(name)
-        except ValueError as exc:
-            parser.error(str(exc))
-    filters = args.filters.split(",")
-    for name in filters:
-        if name not in FILTERS:
-            parser.error(f"--filters: expected names of {', '.join(FILTERS)}, got {name!r}")
+    scenarios = grid_scenarios(parser, args.scenarios)
+    filters = grid_filters(parser, args.filters, FILTERS)
     jobs = [(sc, f, s, args.particles, args.max_steps) for f in filters for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         results = list(pool.map(run_one, jobs))
@@ -498,9 +474,7 @@ def main(argv: list[str] | None = None) -> None:
     summary = summarise(episodes, births, duplicates, filters, scenarios)
     print_tables(summary)
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"episodes": episodes, "births": births, "duplicates": duplicates, "summary": summary}, fh, indent=2)
-            fh.write("\n")
+        write_json(args.json, {"episodes": episodes, "births": births, "duplicates": duplicates, "summary": summary})
 
 
 if __name__ == "__main__":

@@ -46,7 +46,6 @@ interleaved so that all see the same load.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from typing import Any, Callable
 
@@ -57,7 +56,7 @@ from filter.config import FilterConfig
 from filter.measurements import Detections
 import filter.particle_filter as pf_module
 from filter.particle_filter import ParticleFilter
-from scenarios.cli import json_output, positive_int
+from scenarios.cli import json_output, positive_int, write_json
 
 SIZES = ((500, 20), (1000, 40), (5000, 40), (1000, 200))
 # (axis, the other axis held at, sizes): the --scaling series.
@@ -302,9 +301,7 @@ def main(argv: list[str] | None = None) -> None:
         out["scaling"] = time_scaling(args.steps)
         print_scaling(out["scaling"])
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
+        write_json(args.json, out)
 
 
 if __name__ == "__main__":

@@ -17,18 +17,15 @@ rule looked at (blocked + new). ``--json PATH`` also writes
 from __future__ import annotations
 
 import argparse
-import json
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from filter import association as assoc
 from filter.particle_filter import ParticleFilter
-from scenarios.cli import int_at_least, json_output, positive_int
-from scenarios.runner import EpisodeSpec, make_filter, run_episode
-from scenarios.schema import scenario_for
+from scenarios.cli import add_episode_grid_arguments, grid_filters, grid_scenarios, write_json
+from scenarios.runner import EpisodeSpec, run_wrapped_episode
 
 FILTERS = ("standard", "modified")
 OVERRIDES = (("new_landmark_test", "all"),)
@@ -50,18 +47,11 @@ class BlockCountingFilter(ParticleFilter):
 def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
     """One episode: ``(scenario, filter, seed index, particles, max_steps)``."""
     scenario, name, seed, particles, max_steps = args
-    built: list[BlockCountingFilter] = []
-
-    def factory(spec: EpisodeSpec, scen: Any, camera: Any, rng: np.random.Generator) -> BlockCountingFilter:
-        built.append(BlockCountingFilter(make_filter(spec, scen, camera, rng), rng))
-        return built[0]
-
     spec = EpisodeSpec(scenario=scenario, filter=name, seed_index=seed, particles=particles, max_steps=max_steps,
                        overrides=OVERRIDES)
-    with threadpool_limits(limits=1):  # one core per episode, as scenarios.batch.run_job
-        record, log = run_episode(spec, filter_factory=factory)
+    record, log, pf = run_wrapped_episode(spec, BlockCountingFilter)
     return {"scenario": scenario, "filter": name, "seed": seed, "status": record["status"],
-            "position_rmse_m": record["position_rmse_m"], "blocked": built[0].blocked,
+            "position_rmse_m": record["position_rmse_m"], "blocked": pf.blocked,
             "new_landmark_decisions": int(np.count_nonzero(log["det_association"] == assoc.NEW_LANDMARK))}
 
 
@@ -69,25 +59,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         description='How many detections new_landmark_test="all" turns from new landmarks into ambiguous ones.'
     )
-    parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
+    add_episode_grid_arguments(parser)
     parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated (default standard,modified)")
-    parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
-    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
-    parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
-    parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--json", type=json_output, metavar="PATH", help="also write the episodes and the summary as JSON")
     args = parser.parse_args(argv)
-    for name in args.scenarios.split(","):
-        try:
-            scenario_for(name)
-        except ValueError as exc:
-            parser.error(str(exc))
-    filters = args.filters.split(",")
-    for name in filters:
-        if name not in FILTERS:
-            parser.error(f"--filters: expected names of {', '.join(FILTERS)}, got {name!r}")
-    jobs = [(sc, f, s, args.particles, args.max_steps) for f in filters for sc in args.scenarios.split(",")
-            for s in range(args.seeds)]
+    scenarios = grid_scenarios(parser, args.scenarios)
+    filters = grid_filters(parser, args.filters, FILTERS)
+    jobs = [(sc, f, s, args.particles, args.max_steps) for f in filters for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))
     print(f"{'filter':>9} {'episodes':>8} {'blocked':>7} {'per ep':>6} {'median':>6} {'max':>5} {'none':>5} "
@@ -107,9 +84,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{row['blocked_median']:>6.1f} {row['blocked_max']:>5} {row['episodes_without']:>5} "
               f"{row['new_landmark_decisions_per_episode']:>7.1f} {row['blocked_share']:>13.4f}")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"episodes": episodes, "summary": summary}, fh, indent=2)
-            fh.write("\n")
+        write_json(args.json, {"episodes": episodes, "summary": summary})
 
 
 if __name__ == "__main__":

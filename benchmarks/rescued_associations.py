@@ -25,21 +25,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from filter import association as assoc
 from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from scenarios.cli import int_at_least, json_output, positive_int
+from scenarios.cli import add_episode_grid_arguments, grid_scenarios, write_json
 from scenarios.intervals import paired_difference
-from scenarios.runner import EpisodeSpec, make_filter, run_episode
-from scenarios.schema import scenario_for
+from scenarios.runner import EpisodeSpec, run_wrapped_episode
 
 DROPS = ("none", "wrong", "right", "all")
 
@@ -82,18 +79,11 @@ class TruthSplitFilter(ParticleFilter):
 def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
     """One episode: ``(scenario, seed index, particles, max_steps, drop)``."""
     scenario, seed, particles, max_steps, drop = args
-    built: list[TruthSplitFilter] = []
-
-    def factory(spec: EpisodeSpec, scen: Any, camera: Any, rng: np.random.Generator) -> TruthSplitFilter:
-        built.append(TruthSplitFilter(make_filter(spec, scen, camera, rng), rng, drop))
-        return built[0]
-
     spec = EpisodeSpec(scenario=scenario, filter="modified", seed_index=seed, particles=particles, max_steps=max_steps)
-    with threadpool_limits(limits=1):  # one core per episode, as scenarios.batch.run_job
-        record, _ = run_episode(spec, filter_factory=factory)
+    record, _, pf = run_wrapped_episode(spec, lambda filt, rng: TruthSplitFilter(filt, rng, drop))
     return {"scenario": scenario, "seed": seed, "drop": drop, "status": record["status"],
             "position_rmse_m": record["position_rmse_m"], "landmark_rmse_m": record["landmark_rmse_m"],
-            "association_accuracy": record["association_accuracy"], **built[0].counts}
+            "association_accuracy": record["association_accuracy"], **pf.counts}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -101,19 +91,10 @@ def main(argv: list[str] | None = None) -> None:
         description="The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
                     "the right ones, all): position RMSE paired against none."
     )
-    parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
-    parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
-    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
-    parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
-    parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
-    parser.add_argument("--json", type=json_output, metavar="PATH", help="also write the episodes and the summary as JSON")
+    add_episode_grid_arguments(parser)
     args = parser.parse_args(argv)
-    for name in args.scenarios.split(","):
-        try:
-            scenario_for(name)
-        except ValueError as exc:
-            parser.error(str(exc))
-    jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in args.scenarios.split(",") for s in range(args.seeds)]
+    scenarios = grid_scenarios(parser, args.scenarios)
+    jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))
     rows = [dict(e, filter=e["drop"]) for e in episodes]
@@ -142,9 +123,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"episodes": episodes, "summary": summary}, fh, indent=2)
-            fh.write("\n")
+        write_json(args.json, {"episodes": episodes, "summary": summary})
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import json
 import math
 import os
 import re
@@ -126,6 +127,52 @@ def json_output(text: str) -> Path:
         what = "is a folder" if path.is_dir() else f"is in {path.parent}, which is not an existing folder"
         raise argparse.ArgumentTypeError(f"{text!r} {what}")
     return path
+
+
+def write_json(path: Path, value: Any) -> None:
+    """Write ``value`` to ``path`` as indented JSON with a final newline (a benchmark
+    script's ``--json``, checked by ``json_output`` before the work)."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(value, fh, indent=2)
+        fh.write("\n")
+
+
+def add_episode_grid_arguments(
+    parser: argparse.ArgumentParser, json_help: str = "also write the episodes and the summary as JSON"
+) -> None:
+    """The arguments of the benchmark scripts that run the ablation's episodes of their own
+    (root seed 0): ``--scenarios``, ``--seeds``, ``--particles``, ``--max-steps``,
+    ``--jobs`` and ``--json``; ``grid_scenarios`` checks the scenario names."""
+    parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
+    parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
+    parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
+    parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
+    parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--json", type=json_output, metavar="PATH", help=json_help)
+
+
+def grid_scenarios(parser: argparse.ArgumentParser, text: str) -> list[str]:
+    """The scenario names of a comma-separated ``--scenarios``, each one a scenario
+    ``scenarios.schema.scenario_for`` resolves (else a usage error before any work)."""
+    from scenarios.schema import scenario_for
+
+    names = text.split(",")
+    for name in names:
+        try:
+            scenario_for(name)
+        except ValueError as exc:
+            parser.error(str(exc))
+    return names
+
+
+def grid_filters(parser: argparse.ArgumentParser, text: str, allowed: Sequence[str]) -> list[str]:
+    """The filter names of a comma-separated ``--filters``, each one of ``allowed`` (else a
+    usage error before any work)."""
+    names = text.split(",")
+    for name in names:
+        if name not in allowed:
+            parser.error(f"--filters: expected names of {', '.join(allowed)}, got {name!r}")
+    return names
 
 
 def episode_readings(

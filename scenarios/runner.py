@@ -469,6 +469,27 @@ def run_episode(
     return score_from_log(log), log
 
 
+
+def run_wrapped_episode(
+    spec: EpisodeSpec, wrap: Callable[[SlamFilter, np.random.Generator], SlamFilter]
+) -> tuple[dict[str, Any], EpisodeLog, SlamFilter]:
+    """Run and score ``spec`` with its filter passed through ``wrap(filter, rng)`` first,
+    e.g. a subclass that counts what happens inside the filter (the benchmark scripts'
+    instrumented runs), on one BLAS thread as ``scenarios.batch`` runs an episode.
+    Returns ``(record, log, the wrapped filter)``; a ``wrap`` that draws nothing from
+    ``rng`` leaves the episode as ``run_episode(spec)`` runs it."""
+    from threadpoolctl import threadpool_limits
+
+    built: list[SlamFilter] = []
+
+    def factory(episode: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
+        built.append(wrap(make_filter(episode, scenario, camera, rng), rng))
+        return built[0]
+
+    with threadpool_limits(limits=1):
+        record, log = run_episode(spec, filter_factory=factory)
+    return record, log, built[0]
+
 def _drive(
     spec: EpisodeSpec,
     env: Any,
