@@ -59,7 +59,7 @@ from filter.particle_filter import ParticleFilter
 from filter.resampling import normalise_log_weights
 from scenarios.cli import add_episode_grid_arguments, grid_filters, grid_scenarios, write_json
 from scenarios.runner import EpisodeSpec, run_wrapped_episode, to_world_points, to_world_poses
-from scenarios.scoring import LANDMARK_GATE_M, association_decisions, match_landmarks
+from scenarios.scoring import LANDMARK_GATE_M, association_decisions, map_matching
 
 FILTERS = ("standard", "modified")
 CLASSES = ("a", "b", "c", "d")
@@ -214,23 +214,6 @@ class DuplicateOriginFilter(ParticleFilter):
         return super()._manage_map(visible_slots, hit_slots, hit_q)
 
 
-def _duplicates(log: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(map row indices of the duplicates, their nearest seen true id, all true ids)``,
-    as ``scoring.map_scores`` counts them."""
-    est = log["map_means"].reshape(-1, 2)
-    seen = np.isin(log["true_landmark_ids"], log["seen_true_ids"])
-    true = log["true_landmark_positions"].reshape(-1, 2)[seen]
-    true_ids = log["true_landmark_ids"][seen]
-    ei, _, _ = match_landmarks(est, true)
-    if not (est.shape[0] and true.shape[0]):
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), true_ids
-    dist = np.linalg.norm(est[:, None, :] - true[None, :, :], axis=2)
-    unmatched = np.ones(est.shape[0], dtype=bool)
-    unmatched[ei] = False
-    rows = np.flatnonzero(unmatched & (dist <= LANDMARK_GATE_M).any(axis=1))
-    return rows, true_ids[np.argmin(dist[rows], axis=1)], true_ids
-
-
 def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
     """One episode: ``(scenario, filter, seed index, particles, max_steps)``."""
     scenario, name, seed, particles, max_steps = args
@@ -268,7 +251,10 @@ def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
     for b in pf.births:
         for lid in b.get("created_ids", []):
             made_by[lid] = b
-    rows, nearest_true, _ = _duplicates(log)
+    matching = map_matching(log)
+    rows = np.flatnonzero(matching.unmatched & matching.near_any)  # the duplicates, as map_scores counts them
+    gap = np.linalg.norm(matching.est[rows, None, :] - matching.true[None, :, :], axis=2)
+    nearest_true = matching.true_ids[np.argmin(gap, axis=1)] if rows.size else np.zeros(0, dtype=np.int64)
     map_ids = log["map_ids"]
     book = pf.landmark_book()
     book_row = {int(i): r for r, i in enumerate(book.ids)}
@@ -282,7 +268,7 @@ def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
         t = pf.origin.get(int(lid), -1)
         if t >= 0:
             final_copies[t] = final_copies.get(t, 0) + 1
-    est = log["map_means"].reshape(-1, 2)
+    est = matching.est
     for r, near in zip(rows.tolist(), nearest_true.tolist()):
         lid = int(map_ids[r])
         t = pf.origin.get(lid, -1)

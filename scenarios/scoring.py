@@ -131,7 +131,7 @@ from __future__ import annotations
 import math
 import os
 from collections import Counter
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -242,25 +242,54 @@ def match_landmarks(
     return rows[keep].astype(np.int64), cols[keep].astype(np.int64), dist[rows[keep], cols[keep]]
 
 
-def map_scores(log: EpisodeLog, gate_m: float = LANDMARK_GATE_M) -> dict[str, Any]:
-    """``landmark_rmse_m``, precision/recall, spurious and duplicate counts."""
+class MapMatching(NamedTuple):
+    """The final map matched against the true landmarks seen (``map_scores``' matching).
+
+    Attributes:
+        est: ``(L, 2)`` estimated landmarks (``map_means``, world frame, metres).
+        true: ``(G, 2)`` true landmarks seen in the episode; ``true_ids`` ``(G,)`` their ids.
+        est_idx, true_idx, dist: ``(P,)`` the matched pairs (``match_landmarks``).
+        unmatched: ``(L,)`` the estimate has no match.
+        near_any: ``(L,)`` the estimate lies within the gate of some seen true landmark
+            (unmatched and near: a duplicate; unmatched and not near: spurious).
+    """
+
+    est: np.ndarray
+    true: np.ndarray
+    true_ids: np.ndarray
+    est_idx: np.ndarray
+    true_idx: np.ndarray
+    dist: np.ndarray
+    unmatched: np.ndarray
+    near_any: np.ndarray
+
+
+def map_matching(log: EpisodeLog, gate_m: float = LANDMARK_GATE_M) -> MapMatching:
+    """The final map of ``log`` matched one to one against the true landmarks it saw,
+    with ``gate_m`` [m] (see ``MapMatching``)."""
     est = log["map_means"].reshape(-1, 2)
     seen = np.isin(log["true_landmark_ids"], log["seen_true_ids"])
     true = log["true_landmark_positions"].reshape(-1, 2)[seen]
-    ei, _, d = match_landmarks(est, true, gate_m)
-    n_est, n_true, n_match = est.shape[0], true.shape[0], ei.shape[0]
-    if n_est and n_true:
+    ei, ti, d = match_landmarks(est, true, gate_m)
+    if est.shape[0] and true.shape[0]:
         near_any = (np.linalg.norm(est[:, None, :] - true[None, :, :], axis=2) <= gate_m).any(axis=1)
     else:
-        near_any = np.zeros(n_est, dtype=bool)
-    unmatched = np.ones(n_est, dtype=bool)
+        near_any = np.zeros(est.shape[0], dtype=bool)
+    unmatched = np.ones(est.shape[0], dtype=bool)
     unmatched[ei] = False
+    return MapMatching(est, true, log["true_landmark_ids"][seen], ei, ti, d, unmatched, near_any)
+
+
+def map_scores(log: EpisodeLog, gate_m: float = LANDMARK_GATE_M) -> dict[str, Any]:
+    """``landmark_rmse_m``, precision/recall, spurious and duplicate counts."""
+    m = map_matching(log, gate_m)
+    n_est, n_true, n_match = m.est.shape[0], m.true.shape[0], m.est_idx.shape[0]
     return {
-        "landmark_rmse_m": _num(np.sqrt(np.mean(d**2))) if n_match else None,
+        "landmark_rmse_m": _num(np.sqrt(np.mean(m.dist**2))) if n_match else None,
         "map_precision": n_match / n_est if n_est else None,
         "map_recall": n_match / n_true if n_true else None,
-        "spurious_landmarks": int(np.sum(unmatched & ~near_any)),
-        "duplicate_landmarks": int(np.sum(unmatched & near_any)),
+        "spurious_landmarks": int(np.sum(m.unmatched & ~m.near_any)),
+        "duplicate_landmarks": int(np.sum(m.unmatched & m.near_any)),
     }
 
 
