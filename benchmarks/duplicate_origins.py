@@ -259,7 +259,7 @@ def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
     book = pf.landmark_book()
     book_row = {int(i): r for r, i in enumerate(book.ids)}
     id_set = set(map_ids.tolist())
-    matched = set(map_ids.tolist()) - set(map_ids[rows].tolist())
+    matched = set(map_ids[matching.est_idx].tolist())
     duplicates = []
     created_step = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
     # Copies of each true id in the final map, by the detection that created them.
