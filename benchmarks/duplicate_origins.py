@@ -44,7 +44,6 @@ digit. ``--json PATH`` also writes ``{"episodes": [...], "births": [...],
 
 from __future__ import annotations
 
-import argparse
 import copy
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -57,7 +56,7 @@ from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from filter.resampling import normalise_log_weights
-from scenarios.cli import add_episode_grid_arguments, grid_filters, grid_scenarios, write_json
+from scenarios.cli import parse_episode_grid, write_json
 from scenarios.runner import EpisodeSpec, run_wrapped_episode, to_world_points, to_world_poses
 from scenarios.scoring import LANDMARK_GATE_M, association_decisions, map_matching
 
@@ -443,14 +442,10 @@ def print_tables(summary: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description="Why the particle filters create second copies of landmarks they already have."
+    args, scenarios, filters = parse_episode_grid(
+        "Why the particle filters create second copies of landmarks they already have.", argv, FILTERS,
+        json_help="also write the episodes and the tables as JSON",
     )
-    add_episode_grid_arguments(parser, json_help="also write the episodes and the tables as JSON")
-    parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated (default standard,modified)")
-    args = parser.parse_args(argv)
-    scenarios = grid_scenarios(parser, args.scenarios)
-    filters = grid_filters(parser, args.filters, FILTERS)
     jobs = [(sc, f, s, args.particles, args.max_steps) for f in filters for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         results = list(pool.map(run_one, jobs))

@@ -16,7 +16,6 @@ rule looked at (blocked + new). ``--json PATH`` also writes
 
 from __future__ import annotations
 
-import argparse
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -24,7 +23,7 @@ import numpy as np
 
 from filter import association as assoc
 from filter.particle_filter import ParticleFilter
-from scenarios.cli import add_episode_grid_arguments, grid_filters, grid_scenarios, write_json
+from scenarios.cli import parse_episode_grid, write_json
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
 
 FILTERS = ("standard", "modified")
@@ -56,14 +55,9 @@ def run_one(args: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description='How many detections new_landmark_test="all" turns from new landmarks into ambiguous ones.'
+    args, scenarios, filters = parse_episode_grid(
+        'How many detections new_landmark_test="all" turns from new landmarks into ambiguous ones.', argv, FILTERS
     )
-    add_episode_grid_arguments(parser)
-    parser.add_argument("--filters", default=",".join(FILTERS), help="comma-separated (default standard,modified)")
-    args = parser.parse_args(argv)
-    scenarios = grid_scenarios(parser, args.scenarios)
-    filters = grid_filters(parser, args.filters, FILTERS)
     jobs = [(sc, f, s, args.particles, args.max_steps) for f in filters for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))

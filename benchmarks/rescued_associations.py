@@ -23,7 +23,6 @@ were right. ``--json PATH`` also writes ``{"episodes": [...], "summary": [...]}`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -34,7 +33,7 @@ from filter import association as assoc
 from filter.interface import NEW_LANDMARK, UpdateResult
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from scenarios.cli import add_episode_grid_arguments, grid_scenarios, write_json
+from scenarios.cli import parse_episode_grid, write_json
 from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
 
@@ -87,13 +86,10 @@ def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        description="The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
-                    "the right ones, all): position RMSE paired against none."
+    args, scenarios, _ = parse_episode_grid(
+        "The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
+        "the right ones, all): position RMSE paired against none.", argv,
     )
-    add_episode_grid_arguments(parser)
-    args = parser.parse_args(argv)
-    scenarios = grid_scenarios(parser, args.scenarios)
     jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))

@@ -137,42 +137,43 @@ def write_json(path: Path, value: Any) -> None:
         fh.write("\n")
 
 
-def add_episode_grid_arguments(
-    parser: argparse.ArgumentParser, json_help: str = "also write the episodes and the summary as JSON"
-) -> None:
-    """The arguments of the benchmark scripts that run the ablation's episodes of their own
+def parse_episode_grid(
+    description: str,
+    argv: Sequence[str] | None,
+    filters: Sequence[str] = (),
+    json_help: str = "also write the episodes and the summary as JSON",
+) -> tuple[argparse.Namespace, list[str], list[str]]:
+    """The command line of a benchmark script that runs the ablation's episodes of its own
     (root seed 0): ``--scenarios``, ``--seeds``, ``--particles``, ``--max-steps``,
-    ``--jobs`` and ``--json``; ``grid_scenarios`` checks the scenario names."""
+    ``--jobs``, ``--json``, and ``--filters`` among ``filters`` when any are given.
+
+    Returns:
+        ``(args, scenario names, filter names)``; an unknown scenario, or a filter not in
+        ``filters``, is a usage error before any work.
+    """
+    from scenarios.schema import scenario_for
+
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--scenarios", default="Office,Corridor,Loop", help="comma-separated (default Office,Corridor,Loop)")
+    if filters:
+        parser.add_argument("--filters", default=",".join(filters), help=f"comma-separated (default {','.join(filters)})")
     parser.add_argument("--seeds", type=positive_int, default=6, help="seed indices 0..S-1 of root seed 0 (default 6)")
     parser.add_argument("--particles", type=int_at_least(10), default=200, help="N (default 200)")
     parser.add_argument("--max-steps", type=positive_int, default=None, help="stop each episode after this many steps")
     parser.add_argument("--jobs", type=positive_int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=json_output, metavar="PATH", help=json_help)
-
-
-def grid_scenarios(parser: argparse.ArgumentParser, text: str) -> list[str]:
-    """The scenario names of a comma-separated ``--scenarios``, each one a scenario
-    ``scenarios.schema.scenario_for`` resolves (else a usage error before any work)."""
-    from scenarios.schema import scenario_for
-
-    names = text.split(",")
-    for name in names:
+    args = parser.parse_args(argv)
+    scenarios = args.scenarios.split(",")
+    for name in scenarios:
         try:
             scenario_for(name)
         except ValueError as exc:
             parser.error(str(exc))
-    return names
-
-
-def grid_filters(parser: argparse.ArgumentParser, text: str, allowed: Sequence[str]) -> list[str]:
-    """The filter names of a comma-separated ``--filters``, each one of ``allowed`` (else a
-    usage error before any work)."""
-    names = text.split(",")
+    names = args.filters.split(",") if filters else []
     for name in names:
-        if name not in allowed:
-            parser.error(f"--filters: expected names of {', '.join(allowed)}, got {name!r}")
-    return names
+        if name not in filters:
+            parser.error(f"--filters: expected names of {', '.join(filters)}, got {name!r}")
+    return args, scenarios, names
 
 
 def episode_readings(
