@@ -130,12 +130,13 @@ class BearingSlamEnv(gym.Env):
     | `visible_count`        | `int`         | `K`; only with `pad_visible=True`                                |
 
     `K` varies from step to step, so by default the `visible_*` arrays change length, and
-    Gymnasium's vector envs cannot stack them (`could not broadcast`, or, when one
-    sub-env sees a single landmark, its entry silently repeated). With
+    Gymnasium's vector envs cannot stack them (`could not broadcast`, or, when a later
+    sub-env sees a single landmark, its entry silently repeated to the first's length). With
     `pad_visible=True` every `visible_*` array has the fixed shape `(L,)` (`L` landmarks
     in the world, `K <= L`): the first `K` entries as above, the rest padding (ids `-1`,
     bearings, columns, ranges and contrast NaN, polarity 0), and `info["visible_count"]`
-    is `K`. Pass it to `gym.make_vec(..., pad_visible=True)` (sync or async); read
+    is `K`. `gym.make_vec(id, num_envs)` sets it (the ids' vector entry point); with
+    `vectorization_mode="sync"` or `"async"` pass `pad_visible=True` yourself. Read
     sub-env `i`'s landmarks as `info["visible_ids"][i, :info["visible_count"][i]]`.
 
     ## Rewards
@@ -193,9 +194,10 @@ class BearingSlamEnv(gym.Env):
     project does not install; `bearing-slam video` writes MP4 without it). `motion_blur=False` / `sensor_noise=False`
     give effect-free strips; `strip_without_effects()` renders the current pose without
     either. `pad_visible=True` gives the `visible_*` arrays a fixed length (see Info), for
-    vector envs: without it the sub-envs' arrays differ in length, and the vector env
-    fails at the first step where they do ("could not broadcast input array from shape
-    ..."). `gym.make` and `gym.make_vec` pass these keywords on. A vector env's sub-envs
+    vector envs (`gym.make_vec`'s default mode sets it): without it the sub-envs' arrays
+    differ in length, and a sync or async vector env fails at the first step where they
+    do ("could not broadcast input array from shape ..."). `gym.make` and `gym.make_vec`
+    pass these keywords on. A vector env's sub-envs
     each need a front-end of their own (`filter.vision.FrontEnd`), reset where a sub-env
     starts an episode (its `info["step"]` is 0).
 

@@ -5,10 +5,15 @@ importing :mod:`envs` (or ``gym.make("envs:BearingSlam/Office-v0")``) does. Regi
 is idempotent. A built-in id fixes its scenario (and its time limit): passing
 ``scenario=`` to it raises. ``BearingSlam/Custom-v0`` takes ``scenario=`` (a name, a TOML
 path or a ``Scenario``) and truncates at that scenario's ``max_episode_steps`` itself.
+
+Every id also has a vector entry point, :func:`make_vector`, which ``gym.make_vec``
+uses unless told a ``vectorization_mode``: its sub-envs pad their ``visible_*`` info
+arrays (``pad_visible=True``), the only layout a vector env can stack.
 """
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -61,6 +66,23 @@ def make_custom(**kwargs: Any) -> gym.Env:
     return BearingSlamEnv(**kwargs)
 
 
+def make_vector(env_id: str, num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
+    """The vector entry point of ``env_id``: ``num_envs`` sub-envs made by ``gym.make(env_id,
+    **kwargs)`` in a ``SyncVectorEnv``, with ``pad_visible=True`` unless ``kwargs`` says.
+
+    Unpadded, the ``visible_*`` arrays change length from sub-env to sub-env, which the
+    vector env's info stacking refuses ("could not broadcast") or, where one sub-env sees
+    a single landmark, fills by repeating it.
+
+    Raises:
+        ValueError: ``num_envs`` is not a positive integer.
+    """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"{env_id}: num_envs must be a positive integer, got {num_envs!r}")
+    kwargs.setdefault("pad_visible", True)
+    return gym.vector.SyncVectorEnv([partial(gym.make, env_id, **kwargs) for _ in range(num_envs)])
+
+
 # gym.make reads the render modes off the entry point, to wrap "human" in HumanRendering
 # and "rgb_array_list" in RenderCollection as it would for the class itself.
 make_builtin.metadata = make_custom.metadata = BearingSlamEnv.metadata  # type: ignore[attr-defined]
@@ -84,6 +106,12 @@ def register_envs() -> None:
                 kwargs={"builtin": name},
                 max_episode_steps=builtin_scenario(name).max_episode_steps,
                 disable_env_checker=True,
+                vector_entry_point=partial(make_vector, env_id(name)),
             )
     if CUSTOM_ID not in gym.registry:
-        gym.register(id=CUSTOM_ID, entry_point=CUSTOM_ENTRY_POINT, disable_env_checker=True)
+        gym.register(
+            id=CUSTOM_ID,
+            entry_point=CUSTOM_ENTRY_POINT,
+            disable_env_checker=True,
+            vector_entry_point=partial(make_vector, CUSTOM_ID),
+        )

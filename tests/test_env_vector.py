@@ -1,5 +1,6 @@
 """Vectorised envs: async sub-processes each build their own world and GL context;
-``pad_visible=True`` gives every sub-env's ``visible_*`` arrays one shape."""
+``pad_visible=True`` gives every sub-env's ``visible_*`` arrays one shape, and
+``gym.make_vec``'s default mode (the ids' vector entry point) sets it."""
 
 from __future__ import annotations
 
@@ -49,12 +50,14 @@ def _single_env_infos(seed: int, action: np.ndarray, steps: int) -> list[dict]:
         env.close()
 
 
-@pytest.mark.parametrize("mode", ["sync", "async"])
-def test_make_vec_with_pad_visible_reports_each_sub_env_exactly(mode: str) -> None:
+@pytest.mark.parametrize("mode", ["sync", "async", None])
+def test_make_vec_with_pad_visible_reports_each_sub_env_exactly(mode: str | None) -> None:
     steps, seeds = 6, [0, 1]
     expected = [_single_env_infos(seed, _APART[i], steps) for i, seed in enumerate(seeds)]
     n_landmarks = envs.BearingSlamEnv("Office").landmark_ids.size
-    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=2, vectorization_mode=mode, pad_visible=True)
+    # No mode: the id's vector entry point, which pads without being asked.
+    padding = {} if mode is None else {"vectorization_mode": mode, "pad_visible": True}
+    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=2, **padding)
     try:
         _, info = vec.reset(seed=seeds)
         infos = [info]
@@ -94,3 +97,26 @@ def test_pad_visible_through_gym_make_and_default_unpadded() -> None:
         plain.close()
     with pytest.raises(TypeError, match="pad_visible must be a bool"):
         envs.BearingSlamEnv("Office", pad_visible="yes")
+
+
+def test_default_make_vec_keeps_the_time_limit_and_takes_custom_scenarios() -> None:
+    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=2)
+    try:
+        limit = envs.BearingSlamEnv("Office").scenario.max_episode_steps
+        assert [env.spec.max_episode_steps for env in vec.envs] == [limit, limit]
+        assert isinstance(vec.envs[0], gym.wrappers.TimeLimit)
+    finally:
+        vec.close()
+    custom = gym.make_vec("BearingSlam/Custom-v0", num_envs=2, scenario="Loop", pad_visible=False)
+    try:
+        _, info = custom.reset(seed=0)
+        assert [env.unwrapped.scenario.name for env in custom.envs] == ["Loop", "Loop"]
+        assert "visible_count" not in info  # pad_visible=False is the caller's to choose
+    finally:
+        custom.close()
+
+
+@pytest.mark.parametrize("num_envs", [0, -2, 2.0, True])
+def test_default_make_vec_refuses_a_bad_num_envs(num_envs: object) -> None:
+    with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+        gym.make_vec("BearingSlam/Office-v0", num_envs=num_envs)
