@@ -36,10 +36,12 @@ K`` on each (one thread per worker process: each episode owns an OpenGL context)
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import multiprocessing
 import os
+import signal
 import sys
 import threading
 import time
@@ -191,10 +193,42 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
+@contextlib.contextmanager
+def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
+    """For an episode run in this process (``jobs = 1``): a first SIGINT lets it finish,
+    as a pool worker's episode does, and a second one interrupts at once.
+
+    Yields a function that tells whether a SIGINT came. Only where Python's own SIGINT
+    handler is in place, in the main thread: an ignored SIGINT or a handler of the
+    caller's is left alone.
+    """
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield lambda: False
+        return
+    held: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        held.append(signum)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        # os.write, not print: a handler that interrupts a print to stderr cannot print.
+        os.write(2, b"bearing-slam: interrupted; finishing the running episode (interrupt again to stop now)\n")
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield lambda: bool(held)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterator[tuple[dict, bytes | None]]:
     if jobs == 1:
         for spec in specs:
-            yield job(spec)
+            with _sigint_held_to_episode_end() as interrupted:
+                result = job(spec)
+            yield result
+            if interrupted():
+                raise KeyboardInterrupt
         return
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_exit_with_parent, initargs=(os.getpid(),))

@@ -559,6 +559,43 @@ def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_fini
     assert {r["seed"] for r in records} == {0, 1}
 
 
+_INTERRUPTED_IN_PROCESS = _INTERRUPTED_BATCH.replace("jobs=2", "jobs=1")
+
+
+def _wait_for_first_episode(proc: subprocess.Popen, pids: Path) -> None:
+    deadline = time.monotonic() + 60
+    while not any(pids.iterdir()) and time.monotonic() < deadline:
+        assert proc.poll() is None, "the batch ended before its first episode started"
+        time.sleep(0.05)
+    assert any(pids.iterdir()), "the first episode did not start"
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+@pytest.mark.parametrize("signals", [1, 2])
+def test_a_sigint_with_one_job_lets_the_running_episode_finish_and_a_second_stops_it(
+    tmp_path: Path, signals: int
+) -> None:
+    # --jobs 1 runs the episodes in the batch process itself: the first SIGINT is held
+    # until the running episode is written, as a pool worker's would be; a second one
+    # interrupts it (and it is lost, as a worker's under Ctrl-C).
+    proc = _start_batch_script(tmp_path, _INTERRUPTED_IN_PROCESS, stderr=subprocess.PIPE)
+    try:
+        _wait_for_first_episode(proc, tmp_path / "pids")
+        for _ in range(signals):
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.2)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode != 0 and b"KeyboardInterrupt" in err
+    assert b"finishing the running episode (interrupt again to stop now)" in err
+    kept = ResultStore(tmp_path / "out").records if (tmp_path / "out").exists() else []
+    assert [r["seed"] for r in kept] == ([0] if signals == 1 else [])
+    assert len(list((tmp_path / "pids").iterdir())) == 1  # no other episode started
+
+
 @pytest.mark.parametrize(
     ("filter_name", "spellings", "canonical"),
     [("modified", ["crossover_prob=0.1", "crossover_prob=0.10", "crossover_prob=1e-1", "crossover_prob= .1"],
