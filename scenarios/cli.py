@@ -273,8 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="filter the paired-differences table compares the others against (repeatable: "
                           "one table each; default: the first filter name in alphabetical order)")
     rep.add_argument("--paired", type=_paired_fields, default=None, metavar="FIELD,...",
-                     help="scores of the paired-differences table (default: position and landmark RMSE, "
-                          "map precision, association accuracy, ESS, diversity, ancestry depth, spread)")
+                     help="scores of the paired-differences table (default: position RMSE, final position "
+                          "error, landmark RMSE, map precision, association accuracy, ESS, diversity (mean and "
+                          "final), ancestry depth, spread)")
     rep.add_argument("--with", dest="also", type=Path, action="append", default=[], metavar="DIR",
                      help="another results folder whose episodes join DIR's, to pair filters run into "
                           "different folders (repeatable; the report is written into DIR)")
@@ -667,16 +668,18 @@ def field_listing() -> str:
     def text(value: Any) -> str:  # as --set spells it
         return str(value).lower() if isinstance(value, bool) else str(value)
 
-    def rows(values: dict[str, list[Any]]) -> list[str]:
-        return [f"  {name:<22} " + " ".join(f"{text(v):<14}" for v in vs).rstrip() for name, vs in values.items()]
-
     presets = (FilterConfig.standard(), FilterConfig.modified())
     pf = {f.name: [getattr(c, f.name) for c in presets] for f in dataclasses.fields(FilterConfig) if f.name != "n_particles"}
     fs = {f.name: [getattr(FastSlam2Config(), f.name)] for f in dataclasses.fields(FastSlam2Config) if f.name != "n_particles"}
     fe = {f.name: [getattr(FrontEndConfig(), f.name)] for f in dataclasses.fields(FrontEndConfig)}
+    width = max(len(name) for name in (*pf, *fs, *fe))
+
+    def rows(values: dict[str, list[Any]]) -> list[str]:
+        return [f"  {name:<{width}} " + " ".join(f"{text(v):<14}" for v in vs).rstrip() for name, vs in values.items()]
+
     return "\n".join([
         "particle-filter fields (--set FIELD=VALUE; filter.config.FilterConfig documents each):",
-        f"  {'field':<22} {'standard':<14} modified",
+        f"  {'field':<{width}} {'standard':<14} modified",
         *rows(pf),
         "FastSLAM 2.0 fields (filter.fastslam2.FastSlam2Config):",
         *rows(fs),

@@ -283,10 +283,12 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
     if len(ok) > 1:
         # As in ``run``, no --set means no overrides and no --max-steps the whole route:
         # the plain episode, when the folder holds it beside its variants.
-        plain = [r for r in ok if all(r.get(k) == v for k, v in _PLAIN.items() if k not in select)]
+        # Only the settings that tell the matches apart: a step cap they all share does
+        # not make the episode without overrides a variant.
+        differ = varying_fields(ok)
+        plain = [r for r in ok if all(r.get(k) == v for k, v in _PLAIN.items() if k not in select and k in differ)]
         if len(plain) == 1:
             return plain[0]
-        differ = varying_fields(ok)
         apart = "; ".join(f"{f} {sorted({json.dumps(r.get(f)) for r in ok})}: pick with {_SELECTING_OPTIONS[f]}"
                           for f in differ)
         raise ValueError(f"{where} has {len(ok)} ok episodes for scenario={scenario!r} filter={filter_name!r} "
@@ -331,7 +333,7 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
         scenario_stem = file_stems((r["scenario"] for r in rows if r["status"] == "ok"), shorten=True)
         stem = f"{scenario_stem[record['scenario']]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         if variant:
-            stem += f"__{_label_stem(variant)}"
+            stem += f"__{_label_stem(_variant_label(rows, record, in_file_name=True))}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
     out = Path(out)
     caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
@@ -367,15 +369,20 @@ def _label_stem(label: str) -> str:
     return f"{stem[:71]}_{hashlib.sha256(label.encode()).hexdigest()[:8]}"
 
 
-def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any]) -> str:
+def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any], in_file_name: bool = False) -> str:
     """The settings (``results.VARIANT_FIELDS``) in which ``record`` differs from the
     other ok episodes of its scenario, filter and seed among a folder's ``rows``, as
-    ``field=value`` pairs (``""`` when it is the only one)."""
+    ``field=value`` pairs (``""`` when it is the only one). ``in_file_name``: an empty
+    setting (no overrides) reads ``none``, since ``overrides`` is all a file name keeps of
+    ``overrides=`` and would read as the opposite."""
     from scenarios.results import settings_label, varying_fields
 
     same = [r for r in rows
             if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
-    return settings_label(record, varying_fields(same))
+    fields = varying_fields(same)
+    if in_file_name:
+        record = {**record, **{f: None for f in fields if record.get(f) == ""}}
+    return settings_label(record, fields)
 
 
 def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:

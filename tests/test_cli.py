@@ -431,6 +431,10 @@ def test_list_fields_shows_every_set_field_as_set_spells_it(capsys) -> None:
     for column, preset in enumerate((FilterConfig.standard(), FilterConfig.modified())):
         assert preset.with_overrides({name: values[column] for name, values in pf.items()}) == preset
     assert FastSlam2Config().with_overrides({name: values[0] for name, values in fs.items()}) == FastSlam2Config()
+    # One column for the values, the longest name's (sequential_reassociation) included.
+    rows = [line for line in out if line.startswith("  ")]
+    starts = {len(line) - len(line[2:].split(maxsplit=1)[1]) for line in rows}
+    assert len(starts) == 1, starts
 
 
 def test_compare_checks_the_front_end_against_the_cost_scenarios_camera_too(tmp_path, capsys) -> None:

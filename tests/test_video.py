@@ -192,6 +192,15 @@ def test_without_set_or_max_steps_the_plain_episode_is_picked_from_beside_its_va
     # Without the plain episode the choice is still the user's, and the message says how.
     with pytest.raises(ValueError, match=r"2 ok episodes .*overrides .*pick with --set"):
         video.find_record(tmp_path, "Office", "modified", 0, rows=[variant, row("batch_update=false", None)])
+    # A step cap every match shares does not tell them apart: the episode without overrides
+    # of a folder run with --max-steps is picked without naming the cap again.
+    shared = [row("crossover=false", 100), row("", 100)]
+    assert video.find_record(tmp_path, "Office", "modified", 0, rows=shared) == shared[1]
+    # Its video's name says it has no overrides ("overrides" alone would say the opposite).
+    from scenarios.video import _label_stem, _variant_label
+
+    assert _label_stem(_variant_label(shared, shared[1], in_file_name=True)) == "overrides_none"
+    assert _variant_label(shared, shared[1]) == "overrides="  # the caption, as the report's group
 
 
 def test_a_record_older_than_a_score_field_replays_against_what_it_recorded(tmp_path: Path) -> None:
