@@ -487,8 +487,7 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
     fail when it is logged)."""
     import numpy as np
 
-    from filter.interface import REQUIRED_DIAGNOSTICS
-    from scenarios.runner import EpisodeSpec, is_factory_reference, make_filter
+    from scenarios.runner import EpisodeSpec, checked_episode_filter, is_factory_reference, make_filter
     from scenarios.schema import scenario_for
 
     factories = [name for name in filters if is_factory_reference(name)]
@@ -496,19 +495,9 @@ def check_factories(filters: Sequence[str], scenario: str, particles: int, overr
     for name in factories:
         spec = EpisodeSpec(scenario=scenario, filter=name, particles=particles, overrides=tuple(overrides))
         try:
-            built = make_filter(spec, world, world.camera.model, np.random.default_rng(0))
-            n = len(built.snapshot().weights)
-            missing = [key for key in REQUIRED_DIAGNOSTICS if key not in built.diagnostics()]
+            checked_episode_filter(make_filter(spec, world, world.camera.model, np.random.default_rng(0)), particles)
         except Exception as exc:  # whatever the factory or its filter raises, named with it
             raise UsageError(f"filter {name!r}, built once for {scenario}: {type(exc).__name__}: {exc}") from None
-        if n != particles:
-            raise UsageError(f"filter {name!r}, built once for {scenario}, has {n} particles, but --particles is "
-                             f"{particles}: build it with spec.particles (the runner tracks ancestry and records "
-                             "N by it)")
-        if missing:
-            raise UsageError(f"filter {name!r}, built once for {scenario}: its diagnostics() lacks "
-                             f"{', '.join(map(repr, missing))} (every filter must record "
-                             f"{', '.join(REQUIRED_DIAGNOSTICS)}: the scores are read off them)")
 
 
 def _check_run(args: argparse.Namespace) -> None:

@@ -348,6 +348,25 @@ def checked_slam_filter(built: Any) -> SlamFilter:
     return built
 
 
+def checked_episode_filter(built: Any, particles: int) -> SlamFilter:
+    """``built`` if the runner can drive and score it: every ``SlamFilter`` method
+    (``checked_slam_filter``'s ``TypeError``), ``particles`` particles (the runner tracks
+    ancestry and records N by it; another count fails inside the episode) and every key
+    of ``filter.interface.REQUIRED_DIAGNOSTICS`` in its ``diagnostics()`` (the episode
+    would run to its end, then fail when it is logged), else a ``ValueError``."""
+    filt = checked_slam_filter(built)
+    n = len(filt.snapshot().weights)
+    if n != particles:
+        raise ValueError(f"the filter has {n} particles, but the episode's particle count (--particles, "
+                         f"spec.particles) is {particles}: build it with spec.particles (the runner tracks "
+                         "ancestry and records N by it)")
+    missing = [key for key in REQUIRED_DIAGNOSTICS if key not in filt.diagnostics()]
+    if missing:
+        raise ValueError(f"its diagnostics() lacks {', '.join(map(repr, missing))} (every filter must record "
+                         f"{', '.join(REQUIRED_DIAGNOSTICS)}: the scores are read off them)")
+    return filt
+
+
 def make_filter(spec: EpisodeSpec, scenario: Any, camera: CameraModel, rng: np.random.Generator) -> SlamFilter:
     """The filter ``spec`` names: a name of ``FILTER_VARIANTS`` with ``filter_config``'s
     configuration, or a ``module:function`` factory of your own, called with these
@@ -420,11 +439,16 @@ def run_episode(
         observer: called after every filter update as ``observer(step, obs, info,
             filter, labelled_detections)`` (step 0 is the reset frame); for videos.
         filter_factory: builds the filter instead of ``make_filter`` (same arguments):
-            a filter of your own, or an instrumented one, on the same episode.
+            a filter of your own, or an instrumented one, on the same episode. The
+            record keeps ``spec.filter``'s name.
 
     Returns:
         ``(record, log)``: the flat score record (``scenarios.scoring.FIELDS``) and the
         episode log it was computed from (``record == score_from_log(log)``).
+
+    Raises:
+        TypeError, ValueError: the filter built is not one the runner can drive and score
+            (``checked_episode_filter``), before the episode starts.
     """
     from scenarios.route import RouteController
 
@@ -450,7 +474,8 @@ def run_episode(
     try:
         base = env.unwrapped
         camera: CameraModel = base.camera
-        filt = (filter_factory or make_filter)(spec, scenario, camera, np.random.default_rng(filter_ss))
+        filt = checked_episode_filter((filter_factory or make_filter)(spec, scenario, camera,
+                                                                      np.random.default_rng(filter_ss)), spec.particles)
         source = _make_source(spec, camera, np.random.default_rng(source_ss))
         controller = RouteController(scenario)
         arrays = _drive(spec, env, filt, source, controller, env_seed, observer)

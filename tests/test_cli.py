@@ -377,14 +377,17 @@ def test_a_filter_factory_of_another_particle_count_or_without_the_scored_diagno
     run = ["run", "--scenarios", "Corridor", "--particles", "40", "--out", str(tmp_path / "out"), "--filters"]
     assert main([*run, "bs_cli_odd_filters:half"]) == EXIT_USAGE
     assert capsys.readouterr().err.startswith(
-        "bearing-slam: error: filter 'bs_cli_odd_filters:half', built once for Corridor, has 20 particles, but "
-        "--particles is 40: build it with spec.particles")
+        "bearing-slam: error: filter 'bs_cli_odd_filters:half', built once for Corridor: ValueError: the filter "
+        "has 20 particles, but the episode's particle count (--particles, spec.particles) is 40: build it with "
+        "spec.particles")
     assert main([*run, "bs_cli_odd_filters:double"]) == EXIT_USAGE  # more particles than asked too
-    assert "has 80 particles, but --particles is 40" in capsys.readouterr().err
+    assert "has 80 particles, but the episode's particle count (--particles, spec.particles) is 40" in \
+        capsys.readouterr().err
     assert main([*run, "bs_cli_odd_filters:quiet"]) == EXIT_USAGE
     assert capsys.readouterr().err.startswith(
-        "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: its diagnostics() lacks "
-        "'landmark_diversity' (every filter must record ess_ratio, unique_ancestor_ratio, landmark_diversity")
+        "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: ValueError: its "
+        "diagnostics() lacks 'landmark_diversity' (every filter must record ess_ratio, unique_ancestor_ratio, "
+        "landmark_diversity")
     assert not (tmp_path / "out").exists()
     from scenarios.cli import check_arguments
 

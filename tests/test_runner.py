@@ -311,3 +311,25 @@ def test_recorded_overrides_text_reads_back_to_the_spec_overrides() -> None:
     spec = EpisodeSpec(scenario="Office", overrides={"sigma_inflation": "2", "crossover": "false"})
     assert overrides_from_text(spec.overrides_text) == spec.overrides
     assert overrides_from_text("") == overrides_from_text(None) == ()
+
+
+def test_run_episode_refuses_a_factory_filter_it_cannot_drive_before_the_episode(monkeypatch) -> None:
+    # filter_factory skips the CLI's checks: the runner makes them itself, before the first
+    # step, rather than failing inside the ancestry tracker or when the log is written.
+    import scenarios.runner as runner
+    from filter.particle_filter import ParticleFilter
+    from scenarios.runner import filter_config
+
+    steps = []
+    real_drive = runner._drive
+    monkeypatch.setattr(runner, "_drive", lambda *args: steps.append(1) or real_drive(*args))
+    spec = EpisodeSpec("Corridor", "modified", particles=40, max_steps=3)
+
+    def other_count(spec, scenario, camera, rng):
+        return ParticleFilter(filter_config("modified", 20, spec.overrides, scenario), camera, rng)
+
+    with pytest.raises(ValueError, match=r"the filter has 20 particles, but the episode's particle count .* is 40"):
+        run_episode(spec, filter_factory=other_count)
+    with pytest.raises(TypeError, match="returned NoneType, which lacks"):
+        run_episode(spec, filter_factory=lambda *args: None)
+    assert steps == []
