@@ -253,8 +253,9 @@ def find_record(results_dir: Path, scenario: str, filter_name: str, seed: int,
         rows: the folder's records as ``results.load_episodes`` reads them, if the caller
             has them (else they are read here).
 
-    Of several matches, overrides and step cap that ``select`` does not name are taken as
-    none (as ``run`` without ``--set`` or ``--max-steps`` runs them), when that leaves one.
+    Of several matches, overrides and step cap that ``select`` does not name and that
+    differ among them are taken as none (as ``run`` without ``--set`` or ``--max-steps``
+    runs them), when that leaves one.
 
     Raises:
         ValueError: no such ok episode (naming, for the first of scenario, filter, seed
