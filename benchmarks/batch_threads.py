@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ms_per_step": ms, "episodes": len(records["capped"]), "jobs": args.jobs,
     }  # fmt: skip
     print(f"{result['episodes']} episodes ({args.scenarios} x standard, modified x {args.seeds} seeds, "
-          f"N = {args.particles}, {args.max_steps} steps) on {args.jobs} workers; scores identical")
+          f"N = {args.particles}, {args.max_steps} steps) on {args.jobs} worker{'s' if args.jobs != 1 else ''}; scores identical")
     for kind in KINDS:
         t = ms[kind]
         print(f"  BLAS threads {kind:>7}: wall " + " ".join(f"{s:6.1f}" for s in wall[kind]) + " s; ms per step: "

@@ -58,7 +58,7 @@ from envs.camera import wrap_angle
 from envs.visibility import cast_rays
 from filter.config import replace_with_overrides
 from filter.vision import FrontEnd, FrontEndConfig, uiqi_pairs
-from scenarios.cli import json_output, non_negative_int, positive_float, positive_int
+from scenarios.cli import json_output, non_negative_float, non_negative_int, positive_float, positive_int
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_NAMES, SCENARIO_NAMES
 
@@ -375,8 +375,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", default=",".join(BUILTIN_NAMES), help="comma-separated scenario names: built-ins (the default, all of them) and "
                    "their shipped variants, e.g. Office-images-x8")
     p.add_argument("--gate-px", type=positive_float, default=2.0, help="matching gate, pixels")
-    p.add_argument("--min-separation-px", type=positive_float, default=3.0,
-                   help="eligible landmarks have no other visible landmark closer than this, px")
+    p.add_argument("--min-separation-px", type=non_negative_float, default=3.0,
+                   help="eligible landmarks have no other visible landmark closer than this, px "
+                        "(0: no such condition)")
     p.add_argument("--max-steps", type=non_negative_int, default=0, help="cap on route steps per scenario (0: whole route)")
     p.add_argument("--turn-steps", type=positive_int, default=30, help="frames per commanded turn rate")
     p.add_argument("--seed", type=non_negative_int, default=0)

@@ -79,12 +79,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         half = "n/a" if v["ci95"] is None else f"{v['ci95']:.3f}"
         return "n/a" if v["mean"] is None else f"{v['mean']:.3f} ± {half}"
 
-    print(f"{'folder':>24} {'filter':>24} {'--set':>24} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
+    # Columns as wide as their longest entry (a variant's name outgrows 24).
+    wd, wf, ws = (max([24, *(len(str(r[key])) for r in rows)]) for key in ("folder", "filter", "overrides"))
+    print(f"{'folder':>{wd}} {'filter':>{wf}} {'--set':>{ws}} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
           + " ".join(f"{o:>10}" for o in OUTCOMES)
           + f" {'right kept of resolved':>22} {'truth near':>15} {'truth far':>15} {'median s':>8}")
     for r in rows:
         k = r["right_kept_of_resolved"]
-        print(f"{r['folder']:>24} {r['filter']:>24} {r['overrides']:>24} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
+        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {r['overrides']:>{ws}} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
               + " ".join(f"{r['shares'][o]:>10.3f}" for o in OUTCOMES)
               + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
               + (f"{'n/a':>8}" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))

@@ -67,12 +67,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     def pct(value: float | None) -> str:
         return "n/a" if value is None else f"{100 * value:.2f}"
 
-    print(f"{'folder':>24} {'filter':>24} {'--set':>24} {'source':>28} {'N':>5} {'ep':>3} {'detections':>10} "
+    # Columns as wide as their longest entry (a variant's name outgrows 24).
+    wd, wf, ws = (max([24, *(len(str(r[key])) for r in rows)]) for key in ("folder", "filter", "overrides"))
+    print(f"{'folder':>{wd}} {'filter':>{wf}} {'--set':>{ws}} {'source':>28} {'N':>5} {'ep':>3} {'detections':>10} "
           f"{'spurious':>8} {'pooled %':>8} {'mean % over episodes':>20} {'median Q assoc':>14}")
     for r in rows:
         mean = f"{pct(r['mean_share'])} ± {pct(r['mean_share_ci95'])}"
         q = "n/a" if r["median_quality_associated"] is None else f"{r['median_quality_associated']:.3f}"
-        print(f"{r['folder']:>24} {r['filter']:>24} {str(r['overrides']):>24} {str(r['source']):>28} {r['particles']:>5} "
+        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {str(r['overrides']):>{ws}} {str(r['source']):>28} {r['particles']:>5} "
               f"{r['episodes']:>3} {r['detections']:>10} {r['spurious']:>8} {pct(r['pooled_share']):>8} {mean:>20} {q:>14}")
     if args.json is not None:
         args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")

@@ -22,7 +22,8 @@ Identity
     each (``env_seed`` is what ``env.reset`` gets).
     ``status``: ``ok`` or ``failed``; ``error``: ``""`` or ``ExceptionType: message``.
     ``steps``: env steps run [count]; ``particles``: N [count].
-    ``source``: ``frontend`` or ``oracle``; ``overrides``: the ``--set`` overrides as
+    ``source``: ``frontend``, ``frontend:FIELD=VALUE,...``, ``oracle`` or
+    ``oracle:correlation=RHO`` (``scenarios.runner.parse_source``); ``overrides``: the ``--set`` overrides as
     ``field=value`` joined by ``;`` (sorted); ``max_steps``: step cap (``None``: none);
     ``log``: the episode log's path relative to the results folder (``logs/...npz``).
 

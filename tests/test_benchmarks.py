@@ -85,6 +85,8 @@ def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path)
     ("frontend_accuracy.py", ["--turn-steps", "0"], "argument --turn-steps: expected an integer >= 1"),
     ("frontend_accuracy.py", ["--max-steps", "-3"], "argument --max-steps: expected an integer >= 0, got -3"),
     ("frontend_accuracy.py", ["--gate-px", "-1"], "argument --gate-px: expected a finite number > 0"),
+    ("frontend_accuracy.py", ["--min-separation-px", "-1"], "argument --min-separation-px: expected a finite number >= 0"),
+    ("frontend_accuracy.py", ["--min-separation-px", "inf"], "argument --min-separation-px: expected a finite number,"),
     ("frontend_blur.py", ["--json", str(ROOT)], "is a folder"),
     ("rescued_associations.py", ["--particles", "5"], "argument --particles: expected an integer >= 10, got 5"),
     ("batch_threads.py", ["--repeats", "0"], "argument --repeats: expected an integer >= 1"),
@@ -94,6 +96,21 @@ def test_filter_speed_scaling_reports_slopes_and_marginal_ratios(tmp_path: Path)
 ])
 def test_benchmark_scripts_refuse_bad_arguments_before_any_work(script: str, args: list, message: str) -> None:
     assert message in _refused(script, *args)
+
+
+def test_a_non_negative_option_takes_zero_and_refuses_what_is_not_a_finite_number() -> None:
+    # frontend_accuracy.py --min-separation-px 0 (README, Benchmarks: every landmark
+    # counted, however crowded) was refused by a positive-only type.
+    import argparse
+
+    from scenarios.cli import non_negative_float, positive_float
+
+    assert non_negative_float("0") == 0.0 and non_negative_float("2.5") == 2.5
+    for bad in ("-0.5", "nan", "inf", "x"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            non_negative_float(bad)
+    with pytest.raises(argparse.ArgumentTypeError, match="> 0"):
+        positive_float("0")
 
 
 def test_env_speed_writes_its_figures(tmp_path: Path) -> None:
