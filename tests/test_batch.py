@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -539,19 +540,29 @@ if __name__ == "__main__":
 '''
 
 
-@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
-def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_finish(tmp_path: Path) -> None:
-    # `kill -INT PID` reaches the batch process only: the episodes already running still
-    # end and are written; those not started are not run.
-    proc = _start_batch_script(tmp_path, _INTERRUPTED_BATCH, stderr=subprocess.PIPE)
+def _interrupted(proc: subprocess.Popen, started: Callable[[], object], signals: int = 1) -> bytes:
+    """Once ``started()`` returns, SIGINT ``proc`` alone ``signals`` times (0.2 s apart)
+    and wait for it to end; its stderr. It is killed if it outlives the test."""
     try:
-        _wait_for_two_workers(proc, tmp_path / "pids")
-        proc.send_signal(signal.SIGINT)
+        started()
+        for i in range(signals):
+            if i:
+                time.sleep(0.2)
+            proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    return err
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_a_sigint_to_the_batch_process_alone_keeps_the_episodes_its_workers_finish(tmp_path: Path) -> None:
+    # `kill -INT PID` reaches the batch process only: the episodes already running still
+    # end and are written; those not started are not run.
+    proc = _start_batch_script(tmp_path, _INTERRUPTED_BATCH, stderr=subprocess.PIPE)
+    err = _interrupted(proc, lambda: _wait_for_two_workers(proc, tmp_path / "pids"))
     assert proc.returncode != 0 and b"KeyboardInterrupt" in err
     records = ResultStore(tmp_path / "out").records
     # The two running, and none after them: the pool holds no queued episode to start.
@@ -579,16 +590,7 @@ def test_a_sigint_with_one_job_lets_the_running_episode_finish_and_a_second_stop
     # until the running episode is written, as a pool worker's would be; a second one
     # interrupts it (and it is lost, as a worker's under Ctrl-C).
     proc = _start_batch_script(tmp_path, _INTERRUPTED_IN_PROCESS, stderr=subprocess.PIPE)
-    try:
-        _wait_for_first_episode(proc, tmp_path / "pids")
-        for _ in range(signals):
-            proc.send_signal(signal.SIGINT)
-            time.sleep(0.2)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    err = _interrupted(proc, lambda: _wait_for_first_episode(proc, tmp_path / "pids"), signals)
     assert proc.returncode != 0 and b"KeyboardInterrupt" in err
     assert b"finishing the running episode (interrupt again to stop now)" in err
     kept = ResultStore(tmp_path / "out").records if (tmp_path / "out").exists() else []
