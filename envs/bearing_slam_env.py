@@ -136,7 +136,8 @@ class BearingSlamEnv(gym.Env):
     in the world, `K <= L`): the first `K` entries as above, the rest padding (ids `-1`,
     bearings, columns, ranges and contrast NaN, polarity 0), and `info["visible_count"]`
     is `K`. `gym.make_vec(id, num_envs)` sets it (the ids' vector entry point); with
-    `vectorization_mode="sync"` or `"async"` pass `pad_visible=True` yourself. Read
+    `vectorization_mode="sync"` or `"async"` (which `wrappers=` and `vector_kwargs=`
+    need) pass `pad_visible=True` yourself. Read
     sub-env `i`'s landmarks as `info["visible_ids"][i, :info["visible_count"][i]]`.
 
     ## Rewards

@@ -7,12 +7,14 @@ is idempotent. A built-in id fixes its scenario (and its time limit): passing
 path or a ``Scenario``) and truncates at that scenario's ``max_episode_steps`` itself.
 
 Every id also has a vector entry point, :func:`make_vector`, which ``gym.make_vec``
-uses unless told a ``vectorization_mode``: its sub-envs pad their ``visible_*`` info
-arrays (``pad_visible=True``), the only layout a vector env can stack.
+uses unless told a ``vectorization_mode`` (or given ``wrappers=`` / ``vector_kwargs=``,
+which Gymnasium then refuses): its sub-envs pad their ``visible_*`` info arrays
+(``pad_visible=True``), the only layout a vector env can stack.
 """
 
 from __future__ import annotations
 
+import numbers
 from functools import partial
 from typing import Any
 
@@ -23,6 +25,8 @@ from scenarios.schema import BUILTIN_NAMES, builtin_scenario
 
 BUILTIN_ENTRY_POINT = "envs.registration:make_builtin"
 CUSTOM_ENTRY_POINT = "envs.registration:make_custom"
+# A string, not a callable: EnvSpec.to_json refuses a callable entry point.
+VECTOR_ENTRY_POINT = "envs.registration:make_vector"
 NAMESPACE = "BearingSlam"
 CUSTOM_ID = f"{NAMESPACE}/Custom-v0"
 
@@ -66,21 +70,26 @@ def make_custom(**kwargs: Any) -> gym.Env:
     return BearingSlamEnv(**kwargs)
 
 
-def make_vector(env_id: str, num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
-    """The vector entry point of ``env_id``: ``num_envs`` sub-envs made by ``gym.make(env_id,
+def make_vector(num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
+    """The vector entry point of every id: ``num_envs`` sub-envs made by ``gym.make(id,
     **kwargs)`` in a ``SyncVectorEnv``, with ``pad_visible=True`` unless ``kwargs`` says.
+    The id is the built-in one of ``kwargs["builtin"]`` (its spec's own keyword, which
+    ``gym.make_vec`` passes on), else ``Custom-v0``.
 
     Unpadded, the ``visible_*`` arrays change length from sub-env to sub-env, which the
-    vector env's info stacking refuses ("could not broadcast") or, where one sub-env sees
-    a single landmark, fills by repeating it.
+    vector env's info stacking refuses ("could not broadcast") or, where a later sub-env
+    sees a single landmark, fills by repeating it. (Gymnasium takes no ``wrappers=`` or
+    ``vector_kwargs=`` on this path: with those, ask for ``vectorization_mode="sync"`` or
+    ``"async"`` and pass ``pad_visible=True``.)
 
     Raises:
         ValueError: ``num_envs`` is not a positive integer.
     """
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"{env_id}: num_envs must be a positive integer, got {num_envs!r}")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, numbers.Integral) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    made = env_id(kwargs["builtin"]) if "builtin" in kwargs else CUSTOM_ID
     kwargs.setdefault("pad_visible", True)
-    return gym.vector.SyncVectorEnv([partial(gym.make, env_id, **kwargs) for _ in range(num_envs)])
+    return gym.vector.SyncVectorEnv([partial(gym.make, made, **kwargs) for _ in range(int(num_envs))])
 
 
 # gym.make reads the render modes off the entry point, to wrap "human" in HumanRendering
@@ -106,12 +115,12 @@ def register_envs() -> None:
                 kwargs={"builtin": name},
                 max_episode_steps=builtin_scenario(name).max_episode_steps,
                 disable_env_checker=True,
-                vector_entry_point=partial(make_vector, env_id(name)),
+                vector_entry_point=VECTOR_ENTRY_POINT,
             )
     if CUSTOM_ID not in gym.registry:
         gym.register(
             id=CUSTOM_ID,
             entry_point=CUSTOM_ENTRY_POINT,
             disable_env_checker=True,
-            vector_entry_point=partial(make_vector, CUSTOM_ID),
+            vector_entry_point=VECTOR_ENTRY_POINT,
         )

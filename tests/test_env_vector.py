@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -120,3 +122,29 @@ def test_default_make_vec_keeps_the_time_limit_and_takes_custom_scenarios() -> N
 def test_default_make_vec_refuses_a_bad_num_envs(num_envs: object) -> None:
     with pytest.raises(ValueError, match="num_envs must be a positive integer"):
         gym.make_vec("BearingSlam/Office-v0", num_envs=num_envs)
+
+
+def test_the_vector_entry_point_keeps_specs_serialisable_and_takes_numpy_counts() -> None:
+    # A callable entry point made EnvSpec.to_json fail for every id, gym.make's too.
+    for env_id in (*envs.registered_ids(), "BearingSlam/Custom-v0"):
+        assert json.loads(gym.spec(env_id).to_json())["vector_entry_point"] == "envs.registration:make_vector"
+    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=np.int64(2))
+    try:
+        assert vec.num_envs == 2
+    finally:
+        vec.close()
+
+
+def test_wrappers_need_an_explicit_mode_and_then_padding_by_hand() -> None:
+    # Gymnasium refuses wrappers= on the vector entry point; sync/async take them, and
+    # pad only when told.
+    wrapper = [gym.wrappers.RecordEpisodeStatistics]
+    with pytest.raises(gym.error.Error, match="vector_entry_point.* wrappers"):
+        gym.make_vec("BearingSlam/Office-v0", num_envs=2, wrappers=wrapper)
+    vec = gym.make_vec("BearingSlam/Office-v0", num_envs=2, vectorization_mode="sync", wrappers=wrapper,
+                       pad_visible=True)
+    try:
+        _, info = vec.reset(seed=[0, 1])
+        assert isinstance(vec.envs[0], gym.wrappers.RecordEpisodeStatistics) and "visible_count" in info
+    finally:
+        vec.close()
