@@ -195,8 +195,8 @@ def _exit_with_parent(parent_pid: int) -> None:
 
 @contextlib.contextmanager
 def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
-    """For an episode run in this process (``jobs = 1``): a first SIGINT lets it finish,
-    as a pool worker's episode does, and a second one interrupts at once.
+    """For an episode run in this process (``jobs = 1``): a first SIGINT lets it finish
+    and be written, as a pool worker's episode does, and a second one interrupts at once.
 
     Yields a function that tells whether a SIGINT came. Only where Python's own SIGINT
     handler is in place, in the main thread: an ignored SIGINT or a handler of the
@@ -212,7 +212,12 @@ def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
         held.append(signum)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         # os.write, not print: a handler that interrupts a print to stderr cannot print.
-        os.write(2, b"bearing-slam: interrupted; finishing the running episode (interrupt again to stop now)\n")
+        # On a line of its own, past the progress bar; nowhere if there is no stderr.
+        try:
+            os.write(sys.stderr.fileno(),
+                     b"\nbearing-slam: interrupted; finishing the running episode (interrupt again to stop now)\n")
+        except (AttributeError, OSError, ValueError):
+            pass
 
     signal.signal(signal.SIGINT, hold)
     try:
@@ -223,12 +228,14 @@ def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
 
 def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterator[tuple[dict, bytes | None]]:
     if jobs == 1:
+        stop = False
         for spec in specs:
-            with _sigint_held_to_episode_end() as interrupted:
-                result = job(spec)
-            yield result
-            if interrupted():
+            if stop:  # after the last episode there is nothing left to stop: the batch ends as run
                 raise KeyboardInterrupt
+            # Held through the yield too: the batch writes the episode before asking for the next.
+            with _sigint_held_to_episode_end() as interrupted:
+                yield job(spec)
+            stop = interrupted()
         return
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_exit_with_parent, initargs=(os.getpid(),))

@@ -598,6 +598,80 @@ def test_a_sigint_with_one_job_lets_the_running_episode_finish_and_a_second_stop
     assert len(list((tmp_path / "pids").iterdir())) == 1  # no other episode started
 
 
+@pytest.fixture
+def python_sigint_handler():
+    """Python's own SIGINT handler in place (a shell without job control starts a
+    background pytest with SIGINT ignored), and the previous one back afterwards."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+def _self_interrupting_jobs(when: set[int], ran: list[int]) -> Callable:
+    def job(spec):
+        ran.append(spec.seed_index)
+        if spec.seed_index in when:
+            os.kill(os.getpid(), signal.SIGINT)
+        return fake_job(spec)
+    return job
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_with_one_job_a_sigint_while_the_episode_is_written_is_held_too(python_sigint_handler) -> None:
+    from scenarios.batch import _local_results
+    from scenarios.runner import EpisodeSpec
+
+    ran: list[int] = []
+    results = _local_results([EpisodeSpec("Office", seed_index=i) for i in range(3)], 1,
+                             _self_interrupting_jobs(set(), ran))
+    next(results)
+    os.kill(os.getpid(), signal.SIGINT)  # as the batch writes episode 0: held, not raised here
+    with pytest.raises(KeyboardInterrupt):
+        next(results)  # and no other episode starts
+    assert ran == [0]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_with_one_job_a_sigint_in_the_last_episode_ends_the_batch_as_run(python_sigint_handler, capfd) -> None:
+    from scenarios.batch import _local_results
+    from scenarios.runner import EpisodeSpec
+
+    ran: list[int] = []
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(2)]
+    assert len(list(_local_results(specs, 1, _self_interrupting_jobs({1}, ran)))) == 2
+    assert "\nbearing-slam: interrupted; finishing the running episode" in capfd.readouterr().err
+    with pytest.raises(KeyboardInterrupt):  # one in an earlier episode stops the batch after it
+        list(_local_results(specs, 1, _self_interrupting_jobs({0}, ran)))
+    assert ran == [0, 1, 0]
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_with_one_job_a_callers_sigint_handler_and_a_thread_are_left_alone(python_sigint_handler) -> None:
+    import threading
+
+    from scenarios.batch import _sigint_held_to_episode_end
+
+    def own(signum, frame):
+        pass
+
+    signal.signal(signal.SIGINT, own)
+    with _sigint_held_to_episode_end() as interrupted:
+        assert signal.getsignal(signal.SIGINT) is own
+    assert signal.getsignal(signal.SIGINT) is own and not interrupted()
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    seen = []
+
+    def in_thread():
+        with _sigint_held_to_episode_end() as interrupted:
+            seen.append((signal.getsignal(signal.SIGINT), interrupted()))
+
+    worker = threading.Thread(target=in_thread)
+    worker.start()
+    worker.join()
+    assert seen == [(signal.default_int_handler, False)]
+
+
 @pytest.mark.parametrize(
     ("filter_name", "spellings", "canonical"),
     [("modified", ["crossover_prob=0.1", "crossover_prob=0.10", "crossover_prob=1e-1", "crossover_prob= .1"],
