@@ -111,7 +111,8 @@ class SlamFilter(Protocol):
         """The current point estimate."""
 
     def snapshot(self) -> ParticleSnapshot:
-        """The current particle cloud."""
+        """The current particle cloud (also before the first update: the runner reads its
+        particle count from it before an episode starts)."""
 
     def diagnostics(self) -> Mapping[str, np.ndarray]:
         """Per-step diagnostics recorded so far, each a ``(T,)`` array (one per update).
@@ -120,8 +121,10 @@ class SlamFilter(Protocol):
         active landmarks of distinct particle values / N; NaN with no landmark),
         ``position_spread_m``, ``heading_spread_rad``, ``n_landmarks``, ``resampled``
         (0/1), ``weight_underflow`` (0/1: every weight underflowed and the step recovered).
-        The runner needs ``REQUIRED_DIAGNOSTICS`` (the impoverishment scores) and logs
-        every key, these and any other, as ``diag_<key>``.
+        The runner needs ``REQUIRED_DIAGNOSTICS`` (the impoverishment scores), each key
+        there from construction on (a ``(0,)`` array before the first update: it checks
+        them before an episode starts), and logs every key, these and any other, as
+        ``diag_<key>``.
         """
 
 

@@ -352,8 +352,10 @@ def checked_episode_filter(built: Any, particles: int) -> SlamFilter:
     """``built`` if the runner can drive and score it: every ``SlamFilter`` method
     (``checked_slam_filter``'s ``TypeError``), ``particles`` particles (the runner tracks
     ancestry and records N by it; another count fails inside the episode) and every key
-    of ``filter.interface.REQUIRED_DIAGNOSTICS`` in its ``diagnostics()`` (the episode
-    would run to its end, then fail when it is logged), else a ``ValueError``."""
+    of ``filter.interface.REQUIRED_DIAGNOSTICS`` in its ``diagnostics()`` before the
+    first update, as ``SlamFilter.diagnostics`` asks (the episode would otherwise run to
+    its end, then fail when it is logged), else a ``ValueError``. Whatever ``snapshot()``
+    or ``diagnostics()`` raises propagates."""
     filt = checked_slam_filter(built)
     n = len(filt.snapshot().weights)
     if n != particles:
@@ -362,8 +364,9 @@ def checked_episode_filter(built: Any, particles: int) -> SlamFilter:
                          "ancestry and records N by it)")
     missing = [key for key in REQUIRED_DIAGNOSTICS if key not in filt.diagnostics()]
     if missing:
-        raise ValueError(f"its diagnostics() lacks {', '.join(map(repr, missing))} (every filter must record "
-                         f"{', '.join(REQUIRED_DIAGNOSTICS)}: the scores are read off them)")
+        raise ValueError(f"the filter's diagnostics() lacks {', '.join(map(repr, missing))} before its first "
+                         f"update (every filter must record {', '.join(REQUIRED_DIAGNOSTICS)} from construction "
+                         "on: the scores are read off them)")
     return filt
 
 
@@ -448,7 +451,8 @@ def run_episode(
 
     Raises:
         TypeError, ValueError: the filter built is not one the runner can drive and score
-            (``checked_episode_filter``), before the episode starts.
+            (``checked_episode_filter``), before the episode starts; so does what its
+            ``snapshot()`` or ``diagnostics()`` raises there.
     """
     from scenarios.route import RouteController
 

@@ -385,9 +385,9 @@ def test_a_filter_factory_of_another_particle_count_or_without_the_scored_diagno
         capsys.readouterr().err
     assert main([*run, "bs_cli_odd_filters:quiet"]) == EXIT_USAGE
     assert capsys.readouterr().err.startswith(
-        "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: ValueError: its "
-        "diagnostics() lacks 'landmark_diversity' (every filter must record ess_ratio, unique_ancestor_ratio, "
-        "landmark_diversity")
+        "bearing-slam: error: filter 'bs_cli_odd_filters:quiet', built once for Corridor: ValueError: the "
+        "filter's diagnostics() lacks 'landmark_diversity' before its first update (every filter must record "
+        "ess_ratio, unique_ancestor_ratio, landmark_diversity from construction on")
     assert not (tmp_path / "out").exists()
     from scenarios.cli import check_arguments
 
