@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.cli import episode_readings, json_output
+from scenarios.cli import column_widths, episode_readings, json_output
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
@@ -79,14 +79,13 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         half = "n/a" if v["ci95"] is None else f"{v['ci95']:.3f}"
         return "n/a" if v["mean"] is None else f"{v['mean']:.3f} ± {half}"
 
-    # Columns as wide as their longest entry (a variant's name outgrows 24).
-    wd, wf, ws = (max([24, *(len(str(r[key])) for r in rows)]) for key in ("folder", "filter", "overrides"))
+    wd, wf, ws = column_widths(rows, ("folder", "filter", "overrides"))
     print(f"{'folder':>{wd}} {'filter':>{wf}} {'--set':>{ws}} {'N':>5} {'ep':>3} {'pairs':>6} {'truth near':>10} "
           + " ".join(f"{o:>10}" for o in OUTCOMES)
           + f" {'right kept of resolved':>22} {'truth near':>15} {'truth far':>15} {'median s':>8}")
     for r in rows:
         k = r["right_kept_of_resolved"]
-        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {r['overrides']:>{ws}} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
+        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {str(r['overrides']):>{ws}} {r['particles']:>5} {r['episodes']:>3} {r['pairs']:>6} {r['truth_near']:>10.2f} "
               + " ".join(f"{r['shares'][o]:>10.3f}" for o in OUTCOMES)
               + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
               + (f"{'n/a':>8}" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))

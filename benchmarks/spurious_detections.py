@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.cli import episode_readings, json_output
+from scenarios.cli import column_widths, episode_readings, json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
@@ -67,14 +67,13 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     def pct(value: float | None) -> str:
         return "n/a" if value is None else f"{100 * value:.2f}"
 
-    # Columns as wide as their longest entry (a variant's name outgrows 24).
-    wd, wf, ws = (max([24, *(len(str(r[key])) for r in rows)]) for key in ("folder", "filter", "overrides"))
-    print(f"{'folder':>{wd}} {'filter':>{wf}} {'--set':>{ws}} {'source':>28} {'N':>5} {'ep':>3} {'detections':>10} "
+    wd, wf, ws, wsrc = column_widths(rows, ("folder", "filter", "overrides", "source"))
+    print(f"{'folder':>{wd}} {'filter':>{wf}} {'--set':>{ws}} {'source':>{wsrc}} {'N':>5} {'ep':>3} {'detections':>10} "
           f"{'spurious':>8} {'pooled %':>8} {'mean % over episodes':>20} {'median Q assoc':>14}")
     for r in rows:
         mean = f"{pct(r['mean_share'])} ± {pct(r['mean_share_ci95'])}"
         q = "n/a" if r["median_quality_associated"] is None else f"{r['median_quality_associated']:.3f}"
-        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {str(r['overrides']):>{ws}} {str(r['source']):>28} {r['particles']:>5} "
+        print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {str(r['overrides']):>{ws}} {str(r['source']):>{wsrc}} {r['particles']:>5} "
               f"{r['episodes']:>3} {r['detections']:>10} {r['spurious']:>8} {pct(r['pooled_share']):>8} {mean:>20} {q:>14}")
     if args.json is not None:
         args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")

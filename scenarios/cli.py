@@ -30,7 +30,7 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
 
@@ -150,6 +150,13 @@ def write_json(path: Path, value: Any) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(value, fh, indent=2)
         fh.write("\n")
+
+
+def column_widths(rows: Sequence[Mapping[str, Any]], keys: Sequence[str], least: int = 24) -> tuple[int, ...]:
+    """The width of each ``keys`` column of a benchmark script's printed table: its
+    longest entry's (as ``str``), at least ``least``, so that a long name such as
+    ``modified-no-map-management`` does not push its row out of line."""
+    return tuple(max([least, *(len(str(row[key])) for row in rows)]) for key in keys)
 
 
 def parse_episode_grid(

@@ -195,11 +195,14 @@ def varying_fields(rows: Iterable[Mapping]) -> list[str]:
     return [f for f in VARIANT_FIELDS if len({json.dumps(r.get(f)) for r in rows}) > 1]
 
 
-def settings_label(row: Mapping, fields: Iterable[str]) -> str:
+def settings_label(row: Mapping, fields: Iterable[str], empty: str = "") -> str:
     """``row``'s ``fields`` as ``field=value, ...``: what a group's label and a video's
     name say of its settings. An unset one (null: no step cap, say) reads ``none``, not
-    Python's ``None``; an empty one (no overrides) stays empty."""
-    return ", ".join(f"{f}={'none' if row.get(f) is None else row.get(f)}" for f in fields)
+    Python's ``None``; an empty one (no overrides) reads ``empty``."""
+    def text(value: object) -> object:
+        return "none" if value is None else empty if value == "" else value
+
+    return ", ".join(f"{f}={text(row.get(f))}" for f in fields)
 
 
 def label_variants(rows: Sequence[Mapping]) -> list[dict]:

@@ -327,14 +327,14 @@ def video_from_results(results_dir: Path, scenario: str, filter_name: str, seed:
     record = find_record(results_dir, scenario, filter_name, seed, select, rows)
     check_scenario_file_here(record["scenario"], results_dir)
     check_scenario_file_unchanged(record["scenario"], results_dir)
-    variant = _variant_label(rows, record)
+    variant, variant_in_name = _variant_labels(rows, record)
     if out is None:
         # Stemmed among the folder's scenarios, as the report's plots are: two files of one
         # name in two folders (a.toml, sub/a.toml) get two videos, not one overwritten.
         scenario_stem = file_stems((r["scenario"] for r in rows if r["status"] == "ok"), shorten=True)
         stem = f"{scenario_stem[record['scenario']]}__{file_stems([filter_name])[filter_name]}__seed{seed}"
         if variant:
-            stem += f"__{_label_stem(_variant_label(rows, record, in_file_name=True))}"
+            stem += f"__{_label_stem(variant_in_name)}"
         out = Path(results_dir) / VIDEOS_DIR / f"{stem}.mp4"
     out = Path(out)
     caption = f"{display_name(scenario)} / {filter_name} / seed {seed}" + (f" [{variant}]" if variant else "")
@@ -370,20 +370,19 @@ def _label_stem(label: str) -> str:
     return f"{stem[:71]}_{hashlib.sha256(label.encode()).hexdigest()[:8]}"
 
 
-def _variant_label(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any], in_file_name: bool = False) -> str:
+def _variant_labels(rows: Sequence[Mapping[str, Any]], record: Mapping[str, Any]) -> tuple[str, str]:
     """The settings (``results.VARIANT_FIELDS``) in which ``record`` differs from the
     other ok episodes of its scenario, filter and seed among a folder's ``rows``, as
-    ``field=value`` pairs (``""`` when it is the only one). ``in_file_name``: an empty
-    setting (no overrides) reads ``none``, since ``overrides`` is all a file name keeps of
-    ``overrides=`` and would read as the opposite."""
+    ``field=value`` pairs (``""`` when it is the only one): for the caption, as the
+    report's group labels spell them, and for the file name, where an empty setting (no
+    overrides) reads ``none``: ``overrides`` is all a file name keeps of ``overrides=``,
+    and would read as the opposite."""
     from scenarios.results import settings_label, varying_fields
 
     same = [r for r in rows
             if r["status"] == "ok" and all(r[k] == record[k] for k in ("scenario", "filter", "seed"))]
     fields = varying_fields(same)
-    if in_file_name:
-        record = {**record, **{f: None for f in fields if record.get(f) == ""}}
-    return settings_label(record, fields)
+    return settings_label(record, fields), settings_label(record, fields, empty="none")
 
 
 def _stored_fields(results_dir: Path, record: Mapping[str, Any]) -> set[str]:

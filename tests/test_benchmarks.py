@@ -113,6 +113,14 @@ def test_a_non_negative_option_takes_zero_and_refuses_what_is_not_a_finite_numbe
         positive_float("0")
 
 
+def test_table_columns_are_as_wide_as_their_longest_entry() -> None:
+    from scenarios.cli import column_widths
+
+    rows = [{"filter": "modified-no-map-management", "overrides": None}, {"filter": "standard", "overrides": ""}]
+    assert column_widths(rows, ("filter", "overrides")) == (26, 24)
+    assert column_widths([], ("filter",), least=6) == (6,)
+
+
 def test_env_speed_writes_its_figures(tmp_path: Path) -> None:
     _run("env_speed.py", "--steps", "5", "--json", str(tmp_path / "e.json"))
     fig = json.loads((tmp_path / "e.json").read_text())

@@ -519,14 +519,14 @@ def test_another_root_seed_is_another_episode_not_a_rerun(tmp_path: Path) -> Non
 def test_an_unset_setting_reads_none_in_group_labels_and_video_names(tmp_path: Path) -> None:
     """No step cap is ``max_steps=none`` (``--reference "f [max_steps=none]"`` picks it),
     in the report's groups and in a video's caption and file name, not Python's ``None``."""
-    from scenarios.video import _label_stem, _variant_label
+    from scenarios.video import _label_stem, _variant_labels
 
     capped = _record("A", "f", 0, 1.0, None) | {"max_steps": 10}
     whole = _record("A", "f", 0, 2.0, None) | {"max_steps": None}
     (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (capped, whole)))
     rows = load_episodes(tmp_path)
     assert [r["filter"] for r in label_variants(rows)] == ["f [max_steps=10]", "f [max_steps=none]"]
-    assert _label_stem(_variant_label(rows, rows[1])) == "max_steps_none"
+    assert [_label_stem(label) for label in _variant_labels(rows, rows[1])] == ["max_steps_none"] * 2
     assert "| f [max_steps=none] |" in write_report(tmp_path, reference="f [max_steps=none]").read_text()
 
 

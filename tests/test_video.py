@@ -197,10 +197,11 @@ def test_without_set_or_max_steps_the_plain_episode_is_picked_from_beside_its_va
     shared = [row("crossover=false", 100), row("", 100)]
     assert video.find_record(tmp_path, "Office", "modified", 0, rows=shared) == shared[1]
     # Its video's name says it has no overrides ("overrides" alone would say the opposite).
-    from scenarios.video import _label_stem, _variant_label
+    from scenarios.video import _label_stem, _variant_labels
 
-    assert _label_stem(_variant_label(shared, shared[1], in_file_name=True)) == "overrides_none"
-    assert _variant_label(shared, shared[1]) == "overrides="  # the caption, as the report's group
+    caption, in_name = _variant_labels(shared, shared[1])
+    assert _label_stem(in_name) == "overrides_none"
+    assert caption == "overrides="  # as the report's group label
 
 
 def test_a_record_older_than_a_score_field_replays_against_what_it_recorded(tmp_path: Path) -> None:
