@@ -273,6 +273,8 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         for fut in as_completed(running):
             if not fut.cancelled() and fut.exception() is None:
                 yield fut.result()
+        if next(waiting, None) is None:  # it came during the last episodes: the batch ends as run
+            return
         raise
     finally:
         pool.shutdown(wait=False, cancel_futures=True)

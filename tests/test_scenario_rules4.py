@@ -201,6 +201,33 @@ def test_at_most_one_episode_per_worker_is_handed_to_the_pool(tmp_path: Path, mo
     assert in_pool == [2, 2, 2, 2, 1]
 
 
+@pytest.mark.parametrize(("episodes", "interrupted_at", "kept"), [(5, 2, 3), (3, 2, 3)])
+def test_a_sigint_in_the_pools_last_episodes_ends_the_batch_as_run(
+    tmp_path: Path, monkeypatch, episodes: int, interrupted_at: int, kept: int
+) -> None:
+    # The SIGINT stops the wait; the two episodes in the pool are kept. With episodes
+    # left to start the batch stops (KeyboardInterrupt); after the last ones it ends as
+    # run, with nothing left to resume, as --jobs 1 does.
+    waits = []
+
+    def interrupted_wait(futures, return_when):
+        waits.append(len(futures))
+        if len(waits) == interrupted_at:
+            raise KeyboardInterrupt
+        first = next(iter(futures))
+        return {first}, set(futures) - {first}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", _InlinePool)
+    monkeypatch.setattr(batch_module, "wait", interrupted_wait)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(episodes)]
+    if kept < episodes:
+        with pytest.raises(KeyboardInterrupt):
+            run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    else:
+        assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == episodes
+    assert len(records_in(tmp_path)) == kept
+
+
 def test_a_dead_worker_keeps_an_episode_that_finished_in_the_same_wait(tmp_path: Path, monkeypatch) -> None:
     # One wait can return a finished episode beside the broken one; whichever is looked at
     # first, the finished episode is written before the batch stops.
