@@ -547,10 +547,7 @@ class ParticleFilter:
         """
         st = self._state
         k_count = bearing.size
-        codes = np.zeros(k_count, dtype=np.int64)
-        slot_of = np.full(k_count, -1, dtype=np.int64)
-        tied_slot = np.full(k_count, -1, dtype=np.int64)
-        det_q = np.ones(k_count)
+        alone: list[DetectionOutcome] = []  # each detection's, associated alone
         taken: list[int] = []
         ess_min, ancestors, underflow, any_weighted = 1.0, None, False, False
         for k in range(k_count):
@@ -561,22 +558,15 @@ class ParticleFilter:
             )
             if k == 0:
                 visible_slots = c[visible_k]
-            codes[k] = f.code[0]
-            if self._uses_quality and c.size and f.code[0] == assoc.APPEARANCE_REJECTED:
-                det_q[k] = np.nanmax(q[0])
-            col = f.landmark[0]
-            if col < 0:
+            outcome = self._frame_outcome(f, c, q)
+            alone.append(outcome)
+            slot = int(outcome.slot[0])
+            if slot < 0:
                 continue
-            slot = int(c[col])
-            slot_of[k] = slot
-            if f.undecided_partner[0] >= 0:
-                tied_slot[k] = int(c[f.undecided_partner[0]])
             taken.append(slot)
             if st.partner[slot] >= 0:
                 taken.extend(st.slots_of(st.partner[[slot]]).tolist())
-            pq = q[0, col] if self._uses_quality else 1.0
-            det_q[k] = pq
-            ll = self._log_likelihood(bearing[one], half_precision[one], np.array([slot]), np.array([pq]))
+            ll = self._log_likelihood(bearing[one], half_precision[one], outcome.slot, outcome.quality)
             any_weighted = True
             ess, idx = self._weigh(ll[0])
             if ess is None:  # an ESS of 0, as in _weight_and_resample
@@ -589,8 +579,8 @@ class ParticleFilter:
         if not any_weighted:
             w, _ = normalise_log_weights(st.log_weights)
             ess_min = effective_sample_size(w) / st.n
-        outcome = DetectionOutcome(code=codes, slot=slot_of, tied_slot=tied_slot, quality=det_q)
-        return outcome, visible_slots, (ess_min, ancestors, underflow)
+        combined = DetectionOutcome(*(np.concatenate(field) for field in zip(*alone)))
+        return combined, visible_slots, (ess_min, ancestors, underflow)
 
     def _weigh(self, ll: np.ndarray) -> tuple[float | None, np.ndarray | None]:
         """One weighting of the particles by the ``(N,)`` log-likelihoods ``ll``, and a

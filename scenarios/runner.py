@@ -498,7 +498,6 @@ def run_episode(
     return score_from_log(log), log
 
 
-
 def run_wrapped_episode(
     spec: EpisodeSpec, wrap: Callable[[SlamFilter, np.random.Generator], SlamFilter]
 ) -> tuple[dict[str, Any], EpisodeLog, SlamFilter]:
@@ -518,6 +517,7 @@ def run_wrapped_episode(
     with threadpool_limits(limits=1):
         record, log = run_episode(spec, filter_factory=factory)
     return record, log, built[0]
+
 
 def _drive(
     spec: EpisodeSpec,
