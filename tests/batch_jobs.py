@@ -1,6 +1,6 @@
 """Stand-in episode jobs for the batch tests (``run_batch(..., job=...)``): they record
 an episode without running it, so that resume, skip and interrupt rules are checked in
-milliseconds."""
+milliseconds; ``ONE_EPISODE`` is a batch of one short episode to hand them."""
 
 from __future__ import annotations
 
@@ -9,10 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.batch import spec_meta
+from scenarios.batch import BatchSpec, spec_meta
 from scenarios.episode_log import EpisodeLog
 from scenarios.result_store import EPISODES_JSONL, log_name
 from scenarios.scoring import failed_record
+
+#: One short episode (standard filter, Office, 5 steps) for the resume and store tests.
+ONE_EPISODE = BatchSpec(scenarios=("Office",), filters=("standard",), seeds=1, particles=20, max_steps=5)
 
 
 def records_in(out: Path) -> list[dict]:

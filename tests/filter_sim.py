@@ -19,6 +19,7 @@ from filter.particle_filter import ParticleFilter
 
 CAMERA = CameraModel(width_px=320, height_px=16, max_range_m=10.0)
 TEMPLATE_W = 9
+SIGMA = 0.003  # the bearing sigma (rad) of the one-frame tests' detections
 
 
 @dataclass(frozen=True)

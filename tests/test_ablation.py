@@ -299,3 +299,41 @@ def test_a_run_of_few_pairs_says_how_little_no_significant_difference_means() ->
         for test in claim["tests"]:
             test["n_pairs"] = min(test["n_pairs"], 3)
     assert "**Few pairs:** as few as 3 per test" in to_markdown(result)
+
+
+def _pairs(reference: str, variant: str, field: str, shift: float) -> list[dict]:
+    """Three scenarios x 4 seeds; the variant's ``field`` is the reference's plus ``shift``."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for scenario in ("A", "B", "C"):
+        for seed in range(4):
+            base = float(rng.uniform(0.2, 0.8))
+            for name, value in ((reference, base), (variant, base + shift)):
+                rows.append({"scenario": scenario, "filter": name, "seed": seed, "status": "ok", field: value})
+    return rows
+
+
+def test_pairs_backing_a_lower_is_better_claim_are_those_where_the_variant_is_larger() -> None:
+    # Claim 6: pairs give lower landmark RMSE (better = -1). Every one of the 12 pairs
+    # has the variant 0.2 m worse, so all 12 back the claim (share 1.0, "12/12" in the
+    # report); the share of pairs where the variant is *smaller* would be 0.
+    test = next(t for t in TESTS if t.field == "landmark_rmse_m" and t.variant == "modified-no-pair")
+    assert test.better == -1
+    r = paired(_pairs("modified", "modified-no-pair", "landmark_rmse_m", +0.2), test)
+    assert (r["n_pairs"], r["verdict"], r["share_backing"]) == (12, "reproduced", 1.0)
+    r = paired(_pairs("modified", "modified-no-pair", "landmark_rmse_m", -0.2), test)
+    assert (r["verdict"], r["share_backing"]) == ("contradicted", 0.0)
+
+
+def test_a_test_whose_pairs_all_agree_exactly_has_p_one_not_zero() -> None:
+    # Every pair differs by exactly 0 (e.g. map_recall = 1.0 for both filters): CI
+    # half-width 0, advantage 0, inconclusive; the p-value is 1 (the documented
+    # "below 0.05 exactly when reproduced or contradicted"), never 0.
+    test = next(t for t in TESTS if t.field == "association_accuracy")
+    r = paired(_pairs(test.reference, test.variant, test.field, 0.0), test)
+    assert (r["advantage_mean"], r["advantage_ci95"], r["verdict"]) == (0.0, 0.0, "inconclusive")
+    assert r["p_value"] == 1.0
+    # The same with a constant nonzero difference: certain, so p = 0 and reproduced.
+    r = paired(_pairs(test.reference, test.variant, test.field, -0.1), test)
+    assert r["advantage_ci95"] == pytest.approx(0.0, abs=1e-12) and r["verdict"] == "reproduced"
+    assert r["p_value"] < 1e-6

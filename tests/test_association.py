@@ -1,4 +1,7 @@
-"""Data association (§5): hysteresis gates, diversified test, appearance gate, pairs."""
+"""Data association (§5): hysteresis gates, diversified test, appearance gate, pairs (the
+near/far decision: its margin, its gates, its evidence whatever the weights' scale), the
+sub-sample and which landmarks are candidates or predicted visible, one detection per
+landmark and frame."""
 
 from __future__ import annotations
 
@@ -6,11 +9,11 @@ import numpy as np
 import pytest
 
 from envs.camera import wrap_angle
-from filter.association import assign, circular_mean, eta_matrix, predicted_bearings
+from filter.association import assign, circular_mean, eta_matrix, predicted_bearings, stratified_subsample
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, textures, true_bearings
+from tests.filter_sim import CAMERA, SIGMA, detections_at, filter_with_landmarks, textures, true_bearings
 
 G1, G2 = 3.8, 10.8
 
@@ -469,3 +472,150 @@ def test_diversified_eta_cutoff_is_exact_up_to_it_at_wide_bearing_variances():
     assert near.sum() >= 30 and (~near).sum() >= 4  # both kinds of entry, many beyond 1 rad
     np.testing.assert_array_equal(screened[near], exact[near])
     assert np.all((screened[~near] == exact[~near]) | np.isinf(screened[~near]))
+
+
+@pytest.mark.parametrize("n, minimum, want", [(50, 80, 50), (10, 10, 10), (200, 30, 30), (5000, 10, 500)])
+def test_the_association_sub_sample_is_capped_at_n(n: int, minimum: int, want: int) -> None:
+    # max(subsample_min, round(0.1 N)) capped at N (FilterConfig docstring): 80 wanted of
+    # 50 particles gives all 50; beyond N the strata would be empty and repeat particles.
+    cfg = FilterConfig.modified(n_particles=n, subsample_min=minimum)
+    assert cfg.subsample_size == want
+    sub = stratified_subsample(n, cfg.subsample_size, np.random.default_rng(0))
+    assert np.unique(sub).size == want and sub.min() >= 0 and sub.max() < n
+
+
+def _landmark_ahead_filter(config: FilterConfig, range_m: np.ndarray) -> ParticleFilter:
+    """One landmark (id 0) straight ahead, particle ``n`` at ``range_m[n]``, the stored
+    template ``textures(1)``."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(0))
+    st = pf._state
+    slot = st.allocate(1)
+    st.activate(slot, np.array([0]))
+    st.lm[slot[0]] = range_m.astype(np.complex128)
+    st.capital[slot] = 3
+    st.templates[slot] = textures(1)
+    pf._next_id = 1  # the ids of landmarks it creates follow
+    return pf
+
+
+def test_a_landmark_no_particle_sees_does_not_block_a_new_landmark() -> None:
+    """Every particle holds the landmark 50 m straight ahead, beyond the camera's 10 m:
+    no sub-sample particle sees it, so it is no candidate. A detection on its bearing
+    (eta 0 against it) starts a new pair, and the unseen landmark keeps its capital."""
+    n = 200
+    pf = _landmark_ahead_filter(FilterConfig.modified(n_particles=n), np.full(n, 50.0))
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, textures(1)))
+    assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
+    book = pf.landmark_book()
+    assert book.capital[book.ids == 0].tolist() == [3]
+
+
+def test_a_landmark_seen_by_exactly_the_visible_fraction_is_predicted_visible() -> None:
+    """200 particles, a sub-sample of one per stratum of 10: particles 0-99 (10 of the 20
+    strata) hold the landmark 5 m ahead, the rest 50 m (out of range). Seen by exactly
+    0.5 of the sub-sample, it is predicted visible ("at least visible_fraction"), so the
+    detection on it is associated and the landmark wins a unit."""
+    n = 200
+    pf = _landmark_ahead_filter(FilterConfig.modified(n_particles=n), np.where(np.arange(n) < 100, 5.0, 50.0))
+    assert pf.config.subsample_size == 20 and pf.config.visible_fraction == 0.5
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, textures(1)))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4]
+
+
+def test_a_pairing_whose_quality_equals_the_appearance_threshold_is_accepted() -> None:
+    """The gate rejects a Q *below* appearance_threshold: with the threshold at 1, the
+    landmark's own template (Q exactly 1) still passes, and the detection is associated."""
+    tmpl = textures(1)
+    n = 20
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n, appearance_threshold=1.0), [np.zeros(n)], tmpl)
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.quality[0] == 1.0
+    assert res.associations[0] == 0
+
+
+def test_a_pair_with_no_evidence_either_way_is_undecided_even_at_margin_zero() -> None:
+    """Both members of a pair hold the same particles (a log evidence ratio of exactly 0).
+    The partner loses capital only when the ratio *exceeds* pair_decision_margin: at a
+    margin of 0 a ratio of 0 is still a tie, and both members count as seen."""
+    n = 20
+    tmpl = textures(1)
+    b = np.linspace(-0.002, 0.002, n)
+    pf = filter_with_landmarks(
+        FilterConfig.modified(n_particles=n, pair_decision_margin=0.0), [b, b], np.concatenate([tmpl, tmpl]), pair=True
+    )
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 4]
+
+
+def test_a_pair_partner_that_fails_the_appearance_gate_is_a_miss_not_a_tie() -> None:
+    """Both members sit on the detection's bearing in every particle, but the partner's
+    stored template looks nothing like the detection's (Q 0, under the 0.3 gate): it
+    failed a gate, so it is a visible miss and loses a unit; the member that looks right
+    is associated and wins one."""
+    n = 20
+    tmpl = textures(2)
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n), np.zeros(n)], tmpl, pair=True)
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl[:1]))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 2]
+
+
+def test_a_strong_pair_decision_holds_when_the_fitting_particles_weigh_little() -> None:
+    """Every particle is in the sub-sample. Particles 0-9 (log weight 0) hold both members
+    0.3 rad off the detection; particles 10-19 (log weight -800, e^-800 underflowing to 0)
+    hold member 0 on it and member 1 2.5 sigma off. The marginal likelihoods are each
+    ~e^-800, their log ratio 3.1 > pair_decision_margin 3: member 0 is associated and
+    member 1 decided against (it loses a unit), however small both evidences are."""
+    n = 20
+    tmpl = textures(1)
+    fit = np.arange(n) >= 10
+    cfg = FilterConfig.modified(n_particles=n, subsample_fraction=1.0)
+    pf = filter_with_landmarks(
+        cfg, [np.where(fit, 0.0, 0.3), np.where(fit, 2.5 * SIGMA, 0.3)], np.concatenate([tmpl, tmpl]), pair=True
+    )
+    pf._state.log_weights = np.where(fit, -800.0, 0.0)
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 2]
+
+
+def test_a_pair_member_not_predicted_visible_is_never_the_one_associated() -> None:
+    """200 particles, a sub-sample of 20. Member 0 is 5 m away, 1.5 sigma off the
+    detection in every particle (eta 2.25 < γ1): predicted visible. Member 1 is on the
+    detection's bearing, but only particles 0-59 (0.3 of the sub-sample) hold it within
+    the camera's range: not predicted visible, so it may not be associated, however
+    well it fits. The detection goes to member 0."""
+    n = 200
+    tmpl = textures(1)
+    pf = filter_with_landmarks(
+        FilterConfig.modified(n_particles=n), [np.full(n, 1.5 * SIGMA), np.zeros(n)], np.concatenate([tmpl, tmpl]),
+        pair=True,
+    )
+    st = pf._state
+    st.lm[st.slots_of(np.array([1]))[0]] *= np.where(np.arange(n) < 60, 1.0, 10.0)  # 5 m or 50 m
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.associations[0] == 0
+    assert pf.landmark_book().capital.tolist() == [4, 3]  # member 1 unseen: unchanged
+
+
+def test_a_diversified_detection_between_the_gates_is_ambiguous() -> None:
+    """Diversified association, every particle holding the landmark at bearing 0 (no
+    spread): a detection sqrt(7) sigma off has eta 7, between γ1 = 3.8 and γ2 = 10.8, so
+    it is used for nothing: no association, no new landmark, no weighting."""
+    n = 20
+    tmpl = textures(1)
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], tmpl)
+    res = pf.update(detections_at(np.array([np.sqrt(7.0) * SIGMA]), SIGMA, tmpl))
+    assert res.associations[0] == AMBIGUOUS and res.created_ids.size == 0 and res.ancestors is None
+
+
+def test_a_landmark_takes_one_detection_per_frame_and_the_other_is_unused() -> None:
+    """§5.1 tests each measurement on its own; the code assigns greedily one to one (by
+    ascending eta). Two detections inside gamma1 of the one landmark: the closer is
+    associated, the other is neither associated nor new, but ambiguous and unused."""
+    n = 200
+    pf = filter_with_landmarks(FilterConfig.standard(n_particles=n), [np.zeros(n)])
+    res = pf.update(detections_at(np.array([0.0, 0.5 * SIGMA]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+    assert res.associations.tolist() == [0, AMBIGUOUS] and res.created_ids.size == 0

@@ -1,4 +1,10 @@
-"""Batches end to end on short real episodes: scores, logs, resume, failures, determinism."""
+"""Batches end to end on short real episodes: scores, logs, resume, failures, determinism.
+
+With stand-in jobs (``tests/batch_jobs.py``): resume keys of records stored under another
+spelling, an episode listed twice, the scenario-file digests of a folder that holds no
+episodes of a file, the local pool's hand-out and a dead worker, a failed atomic write,
+and what counts as a whole episode log.
+"""
 
 from __future__ import annotations
 
@@ -11,19 +17,24 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import pytest
 
-from scenarios.batch import BatchSpec, run_batch, run_job, score_table
+import scenarios.batch as batch_module
+from scenarios.batch import BatchSpec, run_batch, run_job, score_table, spec_meta
 from scenarios.episode_keys import record_key
-from scenarios.episode_log import EpisodeLog
-from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, ResultStore
+from scenarios.episode_log import EpisodeLog, atomic_write_bytes
+from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, append_jsonl
 from scenarios.results import load_episodes
+from scenarios.runner import EpisodeSpec
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
-from tests.batch_jobs import fake_job, interrupted, job_that_must_not_run, ok_job, records_in
+from tests.batch_jobs import ONE_EPISODE, fake_job, interrupted, job_that_must_not_run, ok_job, records_in
+from tests.results_folders import csv_rows
 
 # Short episodes and few particles keep each episode to a few seconds.
 STEPS = 25
@@ -452,6 +463,21 @@ def test_atomically_written_files_get_the_permissions_the_umask_gives(tmp_path: 
     assert [p.name for p in tmp_path.iterdir()] == ["a.csv"]
 
 
+def test_a_failed_atomic_write_leaves_the_old_file_and_no_temporary_file(tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    target = tmp_path / "episodes.csv"
+    atomic_write_bytes(target, b"old")
+
+    def full_disk(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        atomic_write_bytes(target, b"new")
+    assert [p.name for p in tmp_path.iterdir()] == ["episodes.csv"]
+    assert target.read_bytes() == b"old"
+
+
 def test_a_resume_refuses_a_filter_whose_module_changed_since_its_episodes_ran(tmp_path: Path, monkeypatch) -> None:
     """The resume key names a factory, not its code: an edited module would have its new
     episodes recorded beside the old ones under one filter name."""
@@ -877,3 +903,219 @@ def test_one_episode_given_under_two_spellings_is_counted_once(tmp_path: Path, m
     assert "resuming" not in capsys.readouterr().err
     run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=job_that_must_not_run)
     assert "fresh: 1 of 1 episodes already recorded, 0 to run" in capsys.readouterr().err
+
+
+def test_a_resume_with_nothing_to_run_rewrites_a_stale_csv(tmp_path: Path) -> None:
+    # A kill between a record's append and the CSV rewrite leaves the CSV without it;
+    # the next run of the batch, with nothing left to run, brings the CSV up to date.
+    (spec,) = ONE_EPISODE.episodes()
+    append_jsonl(tmp_path / EPISODES_JSONL, {**spec_meta(spec), "status": "ok", "error": ""})
+    (tmp_path / EPISODES_CSV).write_text("stale\n")
+    records = run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=job_that_must_not_run)
+    assert [r["status"] for r in records] == ["ok"]
+    assert [(r["scenario"], r["status"]) for r in csv_rows(tmp_path)] == [("Office", "ok")]
+
+
+def _run(specs, out, job=fake_job, **kwargs):
+    return run_batch(specs, out, jobs=1, progress=False, job=job, **kwargs)
+
+
+MINE = 'extends = "Office"\nname = "Mine"\n'
+MINE_EDITED = 'extends = "Office"\nname = "Mine"\n[noise]\npixel_std = 16.0\n'
+
+
+def test_a_record_stored_under_another_spelling_of_its_file_path_is_resumed(tmp_path: Path, monkeypatch) -> None:
+    # A record keeps the path as its batch was given it ("./toml/edit.toml"); its key is the
+    # path spelled one way (canonical_settings -> canonical_scenario), so the same file
+    # given as "toml/edit.toml" resumes it instead of running it again.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "toml").mkdir()
+    (tmp_path / "toml" / "edit.toml").write_text(MINE)
+    _run([EpisodeSpec("./toml/edit.toml")], "out")
+    assert [r["scenario"] for r in records_in(tmp_path / "out")] == ["./toml/edit.toml"]
+    assert len(_run([EpisodeSpec("toml/edit.toml")], "out", job=job_that_must_not_run)) == 1
+
+
+def test_one_episode_listed_twice_in_a_batch_runs_once(tmp_path: Path, monkeypatch) -> None:
+    # Two specs with one key (here two spellings of one file) are one episode: recorded
+    # once, not twice under one key.
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "edit.toml").write_text(MINE)
+    records = _run([EpisodeSpec("edit.toml"), EpisodeSpec("./edit.toml"), EpisodeSpec("Corridor"),
+                    EpisodeSpec("Corridor")], "out")
+    assert len(records) == 2 and len(records_in(tmp_path / "out")) == 2
+
+
+def test_a_lost_log_of_an_episode_outside_the_batch_is_not_said_to_run_again(tmp_path: Path, capsys) -> None:
+    # Only this batch's episodes run again: the message about a missing log must not claim
+    # that another batch's episode does.
+    out = tmp_path / "out"
+    two = BatchSpec(scenarios=("Office",), filters=("standard",), seeds=2, particles=20)
+    records = _run(two, out, job=ok_job)
+    (out / records[1]["log"]).unlink()
+    capsys.readouterr()
+    one = BatchSpec(**{**two.__dict__, "seeds": 1})
+    assert len(_run(one, out, job=job_that_must_not_run)) == 1
+    assert capsys.readouterr().err == f"resuming {out}: 1 of 1 episodes already recorded, 0 to run\n"
+
+
+def _digest_without_episodes(tmp_path: Path) -> tuple[Path, Path]:
+    """A results folder (there before) that keeps the digest of ``mine.toml`` but holds no
+    episode of it: its batch was interrupted before the first episode."""
+    out = tmp_path / "out"
+    out.mkdir()
+    mine = tmp_path / "mine.toml"
+    mine.write_text(MINE)
+    with pytest.raises(KeyboardInterrupt):
+        _run([EpisodeSpec(str(mine))], out, job=interrupted)
+    assert str(mine) in json.loads((out / SCENARIO_FILES_JSON).read_text())
+    assert not (out / EPISODES_JSONL).exists() or not records_in(out)
+    return out, mine
+
+
+def test_a_file_edited_before_any_episode_of_it_was_recorded_runs(tmp_path: Path) -> None:
+    # The edited-file refusal protects recorded episodes from being mixed with a new world;
+    # with none recorded there is nothing to mix: the batch runs, and keeps the new digest.
+    from scenarios.schema import scenario_file_digest
+
+    out, mine = _digest_without_episodes(tmp_path)
+    mine.write_text(MINE_EDITED)
+    assert len(_run([EpisodeSpec(str(mine))], out)) == 1
+    assert json.loads((out / SCENARIO_FILES_JSON).read_text())[str(mine)] == scenario_file_digest(mine)
+
+
+def test_a_copy_of_a_file_the_folder_holds_no_episodes_of_is_no_twin(tmp_path: Path) -> None:
+    # "The same world under another name" is refused because the folder holds episodes of
+    # the first name; a digest with no episodes behind it names no world of the folder.
+    out, mine = _digest_without_episodes(tmp_path)
+    copy = tmp_path / "copy.toml"
+    copy.write_text(MINE)
+    assert len(_run([EpisodeSpec(str(copy))], out)) == 1
+
+
+def test_a_folder_written_before_digests_were_kept_takes_its_files_as_they_are(tmp_path: Path) -> None:
+    # check_scenario_files: "A folder written before the digests were kept takes the files
+    # as they are now" -- resumed, not refused as edited, and the digest is kept from then on.
+    out = tmp_path / "out"
+    mine = tmp_path / "mine.toml"
+    mine.write_text(MINE)
+    _run([EpisodeSpec(str(mine))], out)
+    (out / SCENARIO_FILES_JSON).unlink()
+    mine.write_text(MINE_EDITED)
+    assert len(_run([EpisodeSpec(str(mine))], out, job=job_that_must_not_run)) == 1
+    assert str(mine) in json.loads((out / SCENARIO_FILES_JSON).read_text())
+
+
+def test_a_batch_stopped_after_it_recorded_an_episode_keeps_the_digests(tmp_path: Path) -> None:
+    # run_batch cleans up only a folder that recorded nothing: once an episode is recorded,
+    # the digest of its file must stay, or an edited file would later resume silently.
+    def one_then_interrupted(spec):
+        if spec.seed_index == 0:
+            return fake_job(spec)
+        raise KeyboardInterrupt
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text(MINE)
+    out = tmp_path / "new" / "out"
+    specs = [EpisodeSpec(str(mine), seed_index=i) for i in range(2)]
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(specs, out, jobs=1, progress=False, job=one_then_interrupted)
+    assert len(records_in(out)) == 1 and (out / SCENARIO_FILES_JSON).is_file()
+    mine.write_text(MINE_EDITED)
+    with pytest.raises(ValueError, match="is not the one the episodes of it"):
+        _run(specs, out, job=job_that_must_not_run)
+
+
+class _InlinePool:
+    """A ``ProcessPoolExecutor`` stand-in: each job runs when it is submitted (its
+    ``BrokenProcessPool`` too, for the seeds in ``dies``)."""
+
+    dies: set[int] = set()
+
+    def __init__(self, *args, **kwargs) -> None:
+        pass
+
+    def submit(self, fn, spec):
+        fut: Future = Future()
+        if spec.seed_index in self.dies:
+            fut.set_exception(BrokenProcessPool("a worker died"))
+        else:
+            fut.set_result(fn(spec))
+        return fut
+
+    def shutdown(self, **kwargs) -> None:
+        pass
+
+
+def test_at_most_one_episode_per_worker_is_handed_to_the_pool(tmp_path: Path, monkeypatch) -> None:
+    # The pool's queue cannot be cancelled: a deeper backlog would go on starting episodes
+    # after a SIGINT. So the batch never has more episodes in the pool than workers.
+    in_pool = []
+
+    def one_done(futures, return_when):
+        in_pool.append(len(futures))
+        first = next(iter(futures))
+        return {first}, set(futures) - {first}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", _InlinePool)
+    monkeypatch.setattr(batch_module, "wait", one_done)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(5)]
+    assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == 5
+    assert in_pool == [2, 2, 2, 2, 1]
+
+
+@pytest.mark.parametrize(("episodes", "interrupted_at", "kept"), [(5, 2, 3), (3, 2, 3)])
+def test_a_sigint_in_the_pools_last_episodes_ends_the_batch_as_run(
+    tmp_path: Path, monkeypatch, episodes: int, interrupted_at: int, kept: int
+) -> None:
+    # The SIGINT stops the wait; the two episodes in the pool are kept. With episodes
+    # left to start the batch stops (KeyboardInterrupt); after the last ones it ends as
+    # run, with nothing left to resume, as --jobs 1 does.
+    waits = []
+
+    def interrupted_wait(futures, return_when):
+        waits.append(len(futures))
+        if len(waits) == interrupted_at:
+            raise KeyboardInterrupt
+        first = next(iter(futures))
+        return {first}, set(futures) - {first}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", _InlinePool)
+    monkeypatch.setattr(batch_module, "wait", interrupted_wait)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(episodes)]
+    if kept < episodes:
+        with pytest.raises(KeyboardInterrupt):
+            run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    else:
+        assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == episodes
+    assert len(records_in(tmp_path)) == kept
+
+
+def test_a_dead_worker_keeps_an_episode_that_finished_in_the_same_wait(tmp_path: Path, monkeypatch) -> None:
+    # One wait can return a finished episode beside the broken one; whichever is looked at
+    # first, the finished episode is written before the batch stops.
+    class Pool(_InlinePool):
+        dies = {1}
+
+    def broken_first(futures, return_when):
+        return sorted(futures, key=lambda f: f.exception() is None), set()
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(batch_module, "wait", broken_first)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(2)]
+    with pytest.raises(RuntimeError, match="a worker process died"):
+        run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    assert [r["seed"] for r in records_in(tmp_path)] == [0]
+
+
+def test_a_zip_without_meta_json_is_no_whole_episode_log(tmp_path: Path) -> None:
+    # log_is_whole: "the file is there, its directory is whole and lists meta_json ... another
+    # file fails": an .npz that is not an EpisodeLog's would be taken for the episode's log,
+    # and a resume would skip the episode whose log it is not.
+    from scenarios.episode_log import log_is_whole
+
+    other = tmp_path / "other.npz"
+    np.savez(other, x=np.zeros(3))
+    log = EpisodeLog({"x": np.zeros(3)}).save(tmp_path / "log.npz")
+    assert not log_is_whole(other)
+    assert log_is_whole(log)

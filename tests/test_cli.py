@@ -483,3 +483,16 @@ def test_python_dash_m_gives_the_commands_one_line_errors_too(module: str, tmp_p
         done = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=120)
         assert done.returncode == EXIT_USAGE and done.stderr.startswith("bearing-slam: error:"), done.stderr
         assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+
+
+def test_a_list_option_ignores_empty_items_and_refuses_a_list_of_none() -> None:
+    # "--scenarios Office," (a trailing comma, a doubled one) names Office alone, not an
+    # extra scenario "" that would fail as an empty name; a list of nothing is refused as such.
+    import argparse
+
+    from scenarios.cli import _csv_list
+
+    assert _csv_list("Office,") == ["Office"]
+    assert _csv_list(" standard, ,modified ,") == ["standard", "modified"]
+    with pytest.raises(argparse.ArgumentTypeError, match=r"^expected a comma-separated list, got ' , '$"):
+        _csv_list(" , ")

@@ -1,8 +1,10 @@
-"""``bearing-slam compare``: the smoother on an episode log, the aggregation, and a tiny run."""
+"""``bearing-slam compare``: the smoother on an episode log (with its scenario's odometry
+noise), the aggregation, a resumed compare, and a tiny run."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +18,10 @@ from scenarios.compare import (
     cost_table,
     main_compare,
     smooth_log,
+    smoother_config_for,
 )
 from scenarios.episode_log import EpisodeLog
+from scenarios.schema import builtin_scenario
 
 pytest.importorskip("gtsam", reason="the comparison's smoother needs the optional extra bearing-slam[gtsam]")
 
@@ -307,3 +311,42 @@ def test_compare_builds_its_factories_once_at_every_particle_count_before_any_ep
         compare_arguments(base)  # the default --cost-particles 100,500,1000
     assert compare_arguments([*base, "--cost-particles", "100,300"]).methods[-1] == "bs_cmp_factories:at_most_300"
     assert not (tmp_path / "cmp").exists()
+
+
+def test_a_ratio_to_the_smoother_leaves_out_episodes_where_the_smoother_has_no_value() -> None:
+    # Each ratio is the ratio of the means over the episodes where *both* have a value: a
+    # converged smoother that matched no landmark (landmark_rmse_m null) pairs with nothing.
+    # Here seed 1 alone: 2.0 / 1.0, not mean(3, 2) / 1.0.
+    rows = [{"scenario": "A", "filter": "standard", "seed": s, "status": "ok", "position_rmse_m": 1.0,
+             "landmark_rmse_m": v} for s, v in ((0, 3.0), (1, 2.0))]
+    smoother = [{"scenario": "A", "seed": s, "converged": True, "position_rmse_m": 0.5, "landmark_rmse_m": v,
+                 "dead_reckoning_position_rmse_m": 2.0} for s, v in ((0, None), (1, 1.0))]
+    by = {r["method"]: r for r in accuracy_rows(rows, smoother)}
+    assert by["standard"]["landmark_rmse_m_ratio_to_smoother"] == pytest.approx(2.0)
+    assert by["standard"]["position_rmse_m_ratio_to_smoother"] == pytest.approx(2.0)
+
+
+def test_a_resumed_compare_reuses_the_smoother_rows_it_wrote(tmp_path: Path) -> None:
+    # smoother.jsonl is resumable: an episode it already holds is not smoothed again (its
+    # log is not even read) nor appended a second time.
+    from scenarios.compare import SMOOTHER_JSONL, _smoother_records
+    from scenarios.result_store import append_jsonl
+
+    episode = {"scenario": "Office", "seed": 0, "root_seed": 0, "source": "frontend", "max_steps": 5}
+    stored = {**episode, "method": "smoother", "converged": True, "position_rmse_m": 0.25}
+    append_jsonl(tmp_path / SMOOTHER_JSONL, stored)
+    records = [{**episode, "filter": f, "status": "ok", "log": "logs/gone.npz"} for f in ("standard", "modified")]
+    assert _smoother_records(records, tmp_path) == [stored]
+    assert len((tmp_path / SMOOTHER_JSONL).read_text().splitlines()) == 1
+
+
+def test_the_smoother_gets_each_odometry_noise_of_its_scenario_in_its_own_field() -> None:
+    # smoother_config_for: the smoother is given the scenario's odometry noise "as the
+    # filters get it": speed_prop -> speed_noise_frac, speed_mps -> speed_noise_mps,
+    # turn_prop -> turn_noise_frac, turn_radps -> turn_noise_radps. Office has the same
+    # noise on speed and turn (0.05 and 0.005 each), so four distinct values are set here.
+    office = builtin_scenario("Office")
+    noise = office.noise.model_copy(update={"speed_prop": 0.03, "speed_mps": 0.004, "turn_prop": 0.07, "turn_radps": 0.011})
+    config = smoother_config_for(office.model_copy(update={"noise": noise}))
+    assert (config.speed_noise_frac, config.speed_noise_mps, config.turn_noise_frac, config.turn_noise_radps) == (
+        0.03, 0.004, 0.07, 0.011)

@@ -1,11 +1,14 @@
-"""BLX-α crossover (§4.1): geometry of the children, fraction moved, unbiased means."""
+"""BLX-α crossover (§4.1): geometry of the children, fraction moved, unbiased means, and the
+standard preset's crossover when switched on."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from filter.config import FilterConfig
 from filter.crossover import blx_children, crossover_landmarks, crossover_pairs
+from tests.filter_sim import SIGMA, detections_at, filter_with_landmarks, textures
 
 
 def test_children_lie_on_the_parent_segment_extended_by_alpha_d():
@@ -167,3 +170,22 @@ def test_partners_are_two_distinct_particles_drawn_uniformly():
     freq = np.bincount(n * i + j, minlength=n * n).reshape(n, n) / i.size
     off = ~np.eye(n, dtype=bool)
     np.testing.assert_allclose(freq[off], 1.0 / (n * (n - 1)), atol=0.02)
+
+
+def test_crossover_switched_on_in_the_standard_preset_is_the_papers_blx_alpha() -> None:
+    """``FilterConfig.standard(crossover=True)`` (``--filter standard --set
+    crossover=true``) crosses over as §4.1 says, with α = 0.5 and p_c = 0.1, as the
+    modified preset does."""
+    std, mod = FilterConfig.standard(crossover=True), FilterConfig.modified()
+    assert (std.crossover_alpha, std.crossover_prob) == (mod.crossover_alpha, mod.crossover_prob) == (0.5, 0.1)
+    # And it does cross over: after an update that resamples, some landmark particles hold
+    # values no particle held before (BLX-α children), none without crossover.
+    n = 200
+    tmpl = textures(1)
+    spread = np.random.default_rng(3).normal(0.0, 2 * SIGMA, n)
+    for crossover in (True, False):
+        pf = filter_with_landmarks(FilterConfig.standard(n_particles=n, crossover=crossover), [spread], tmpl)
+        before = set(pf._state.lm[pf._state.active_slots()[0]].tolist())
+        assert pf.update(detections_at(np.array([0.0]), SIGMA, tmpl)).ancestors is not None
+        new = [v for v in pf._state.lm[pf._state.active_slots()[0]].tolist() if v not in before]
+        assert (len(new) > 0) == crossover

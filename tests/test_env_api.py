@@ -778,3 +778,32 @@ def test_visible_from_a_pose_is_what_info_reports_there_and_draws_nothing() -> N
             env.visible_from(bad)
     env.close()
     twin.close()
+
+
+def test_an_action_past_the_box_by_float32_rounding_drives_at_the_bound() -> None:
+    # Action Space: one "beyond the box by no more than float32 rounding (a relative
+    # 1e-6) is clipped to it". In free space the robot achieves the command exactly (eq.
+    # 2; pymunk to ~1e-12 here), so the achieved speed and turn rate are the bounds to
+    # 1e-9 relative: unclipped they would be 5e-7 relative beyond them.
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)  # open floor at the start
+    try:
+        env.reset(seed=0)
+        high = env.action_space.high.astype(np.float64)
+        _, _, _, _, info = env.step(np.array([high[0] * (1 + 5e-7), -high[1] * (1 + 5e-7)]))
+        assert not info["collision"]
+        np.testing.assert_allclose(info["true_odometry"], [high[0], -high[1]], rtol=1e-9)
+    finally:
+        env.close()
+
+
+def test_a_start_pose_nearer_a_wall_than_the_robot_radius_plus_the_walls_is_refused() -> None:
+    # _start_pose: the robot needs radius_m + WALL_RADIUS_M (the walls are segments of
+    # that radius) from every wall. Half a wall radius short of it, the robot's circle
+    # already overlaps the wall's, and the start is refused, naming the wall.
+    env = BearingSlamEnv("Office")  # walls[3] is x = 0
+    try:
+        need = env.scenario.robot.radius_m + WALL_RADIUS_M
+        with pytest.raises(ValueError, match=r"from walls\[3\]; the robot needs"):
+            env.reset(seed=0, options={"start_pose": [need - 0.5 * WALL_RADIUS_M, 4.0, 0.0]})
+    finally:
+        env.close()

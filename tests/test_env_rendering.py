@@ -1,4 +1,5 @@
-"""The camera strip agrees with the camera model; blur and noise do what they say."""
+"""The camera strip agrees with the camera model (its vertical principal point, its far
+plane); blur and noise do what they say."""
 
 from __future__ import annotations
 
@@ -237,3 +238,42 @@ def test_a_gl_context_that_will_not_open_is_a_dependency_error_saying_what_to_se
     with pytest.raises(DependencyNotInstalled, match=r"PYOPENGL_PLATFORM is 'egl': check that its library loads"):
         env.reset(seed=0)
     env.close()
+
+
+def test_a_walls_foot_renders_at_the_row_the_vertical_principal_point_puts_it() -> None:
+    # StripRenderer: the principal point is the strip's centre in both axes (cy = H / 2).
+    # Facing Hall's east wall (x = 20) head-on from 10 m, its foot (z = 0, the camera
+    # 0.4 m up) is f * 0.4 / 10 = 11.09 px below the centre: row boundary 27.09 (f =
+    # 160 / tan 30 deg = 277.1 px). Rows 27..31 (centres 27.5 and lower) show the floor,
+    # rows up to 26 (centre 26.5) the wall: 0.41 px of margin either side, so a principal
+    # point off by a pixel or more moves a row across.
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    try:
+        env.reset(seed=0, options={"start_pose": [10.0, 3.0, 0.0]})
+        cam = env.camera
+        foot = 0.5 * cam.height_px + cam.focal_px * cam.mount_height_m / 10.0
+        assert foot == pytest.approx(27.09, abs=0.01)
+        centre = env.strip_without_effects()[:, 150:170]  # all on the east wall, at depth 10 m
+        floor = centre == env.scenario.texture.floor_gray
+        assert floor[27:].all()
+        assert floor[:27].mean(axis=1).max() < 0.5  # a wall texel may share the floor's gray
+    finally:
+        env.close()
+
+
+def test_a_wall_beyond_the_cameras_range_is_not_drawn() -> None:
+    # The renderer's far plane is camera.max_range_m (14 m in Hall), where the visibility
+    # oracle stops reporting landmarks too: a wall beyond it must show the background,
+    # or its panel edges would be detected as edges no landmark explains. From Hall's
+    # start (3, 3) facing east, the east wall (x = 20) is 17 m away along the middle row;
+    # the lowest row meets the floor at ~7 m, well inside the range.
+    env = BearingSlamEnv("Hall", motion_blur=False, sensor_noise=False)
+    try:
+        _, info = env.reset(seed=0)
+        assert info["pose"].tolist() == [3.0, 3.0, 0.0] and env.camera.max_range_m == 14.0
+        strip = env.strip_without_effects()
+        tex = env.scenario.texture
+        assert np.all(strip[env.camera.height_px // 2, 150:170] == tex.background_gray)
+        assert np.all(strip[-1, 150:170] == tex.floor_gray)
+    finally:
+        env.close()

@@ -1,4 +1,6 @@
-"""FastSLAM 2.0 on a scripted bearing-only world, its interface and its input checks."""
+"""FastSLAM 2.0 on a scripted bearing-only world, its interface and its input checks, and
+on hand-set landmarks: the proposal's localisation rule on ``|rho|``, resampling on the
+update's own weights, an unknown-depth landmark's clamped point and spread."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.fastslam2 import FastSlam2, FastSlam2Config
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.measurements import Detections
+from filter.resampling import effective_sample_size, normalise_log_weights
 
 DT_S = 0.1
 SIGMA_RAD = 0.005
@@ -817,3 +820,72 @@ def test_pose_covariance_wraps_heading_residuals_and_diversity_counts_distinct_v
     est = slam.estimate()
     assert abs(est.pose_mean[2]) == pytest.approx(np.pi)
     assert est.pose_cov[2, 2] == pytest.approx(1e-4, rel=1e-6)
+
+
+def _slam_with_known_landmark(n: int, seed: int, theta: float, rho: float, **overrides) -> tuple[FastSlam2, int]:
+    """A filter whose particles share one landmark anchored at the origin, direction
+    ``theta`` and inverse depth ``rho`` known to 1e-4 (std), with broad turn-rate noise."""
+    settings = dict(n_particles=n, map_management="none", appearance_gate=False, resample_threshold=0.0,
+                    speed_noise_mps=0.1, turn_noise_radps=0.2)  # fmt: skip
+    slam = FastSlam2(FastSlam2Config(**{**settings, **overrides}), CameraModel(), np.random.default_rng(seed))
+    slam.update(detections(np.array([theta])))
+    slot = int(np.flatnonzero(slam.active)[0])
+    slam.anchor[:, slot] = 0.0
+    slam.lm_mean[:, slot] = [theta, rho]
+    slam.lm_cov[:, slot] = np.diag([1e-8, 1e-8])
+    return slam, slot
+
+
+@pytest.mark.parametrize("rho", [0.01, -0.01])
+def test_a_landmark_beyond_infinity_still_localises_the_pose(rho: float) -> None:
+    # localise_depth_ratio compares sigma_rho with |rho| (FastSlam2Config docstring; inf:
+    # always). A landmark whose inverse depth has crossed 0 ("beyond infinity", rho < 0,
+    # which the EKF reaches for distant points) is as well known as one at +100 m and
+    # must refine the proposal: the heading prior's std of 0.02 rad (turn noise 0.2 rad/s
+    # over 0.1 s) shrinks to the bearing's ~0.005. Measured over seeds 0-9: 0.0047-0.0049
+    # for either sign; held back (compared against rho itself) it stays 0.020.
+    for seed in range(3):
+        slam, slot = _slam_with_known_landmark(2000, seed, 0.3, rho)
+        slam.predict(np.array([0.5, 0.0]), DT_S)
+        prior_sd = float(np.sqrt(slam._prior_cov[0, 2, 2]))
+        assert prior_sd == pytest.approx(0.02, rel=0.01)
+        res = slam.update(detections(np.array([0.3])))
+        assert res.associations[0] == slam.ids[slot]
+        assert slam.pose[:, 2].std() < 0.4 * prior_sd, seed
+
+
+def test_fastslam2_resamples_on_the_weights_of_the_update_itself() -> None:
+    # The ESS / N that decides on resampling (and is recorded) is that of the weights after
+    # this update's bearings: headings spread 0.2 rad before a well-known landmark's
+    # bearing leave few particles with weight, and the same update resamples. Judged on
+    # the weights before the update (all equal: ESS / N = 1) it would not. Measured over
+    # seeds 0-29: ESS / N 0.09-0.18.
+    for seed in range(3):
+        slam, _ = _slam_with_known_landmark(200, seed, 0.3, 0.25, resample_threshold=0.5)
+        slam.pose[:, 2] = np.random.default_rng(100 + seed).normal(0.0, 0.2, 200)
+        slam.predict(np.array([0.5, 0.0]), DT_S)
+        res = slam.update(detections(np.array([0.3])))
+        assert res.associations[0] >= 0
+        ess = slam.diagnostics()["ess_ratio"][-1]
+        assert ess < 0.3 and res.ancestors is not None, (seed, ess)
+        # After resampling the weights are even again.
+        assert effective_sample_size(normalise_log_weights(slam.log_weights)[0]) == pytest.approx(200.0)
+
+
+def test_an_unknown_depth_landmark_is_placed_and_spread_as_one_at_the_clamped_depth() -> None:
+    """``inverse_depth_to_point``: ``rho`` below ``min_rho`` (a depth still unknown, or
+    "beyond infinity") is clamped; the point *and* the covariance's Jacobian are taken at
+    the clamped ``rho``, so the covariance stays finite and huge along the ray instead of
+    blowing up (rho = 0) or flipping behind the anchor (rho < 0)."""
+    from filter.ekf_landmarks import inverse_depth_to_point
+
+    anchor = np.array([[1.0, 2.0]] * 3)
+    landmarks = np.array([[0.3, 0.0], [0.3, -0.05], [0.3, 0.02]])  # the last at min_rho
+    cov = np.tile(np.diag([1e-4, 1e-4]), (3, 1, 1))
+    point, pcov = inverse_depth_to_point(anchor, landmarks, cov, min_rho=0.02)
+    assert np.all(np.isfinite(pcov))
+    np.testing.assert_allclose(point[:2], point[[2, 2]])
+    np.testing.assert_allclose(pcov[:2], pcov[[2, 2]])
+    # Along the ray (theta = 0.3) the spread is rho's: sigma_rho / rho^2 = 0.01 / 4e-4 = 25 m.
+    ray = np.array([np.cos(0.3), np.sin(0.3)])
+    assert ray @ pcov[2] @ ray == pytest.approx(25.0**2, rel=1e-9)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from filter.config import FilterConfig, did_you_mean
+from filter.initialisation import RangeGuess, landmark_particles
 from filter.interface import NEW_LANDMARK, SlamFilter
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
@@ -523,6 +524,28 @@ def test_new_landmark_ray_noise_is_the_inflated_detection_sigma():
     angle = np.arctan2(lm[:, 1], lm[:, 0])
     assert angle.mean() == pytest.approx(0.1, abs=0.003)
     assert angle.std() == pytest.approx(0.03, rel=0.05)
+
+
+def test_a_range_band_beyond_the_maximum_range_collapses_onto_it() -> None:
+    # The band is clipped to [min_range_m, max_range_m] and, when it lies wholly outside,
+    # collapses onto the clipped centre: the maximum range for a band beyond it (the
+    # minimum range for one below it: the test above).
+    pose = np.zeros((500, 3))
+    xy = landmark_particles(pose, np.array([0.2, -0.3]), np.full(2, 0.01), RangeGuess(20.0, 1.0), 0.5, 2.5,
+                            np.random.default_rng(0))  # fmt: skip
+    np.testing.assert_allclose(np.hypot(xy[..., 0], xy[..., 1]), 2.5, rtol=1e-12)
+
+
+def test_each_detection_draws_its_own_ray_direction() -> None:
+    # The ray direction noise is per particle and per detection: two detections of one
+    # frame do not share it (correlation measured 0.01 over 4000 particles; shared, 1).
+    n = 4000
+    pose = np.zeros((n, 3))
+    bearing = np.array([0.2, -0.3])
+    xy = landmark_particles(pose, bearing, np.full(2, 0.01), RangeGuess(1.5, 0.5), 0.5, 2.5, np.random.default_rng(1))
+    noise = np.arctan2(xy[..., 1], xy[..., 0]) - bearing
+    assert noise.std(axis=0) == pytest.approx([0.01, 0.01], rel=0.05)
+    assert abs(np.corrcoef(noise[:, 0], noise[:, 1])[0, 1]) < 0.1
 
 
 # --------------------------------------------------------------- motion (eq. 2)

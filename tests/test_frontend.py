@@ -1,4 +1,5 @@
-"""Vision front-end on synthetic strips with known edges: columns, contrast, templates, input checks."""
+"""Vision front-end on synthetic strips with known edges: columns, bearing sigmas, contrast,
+templates (cut at the rounded column), input checks."""
 
 import dataclasses
 
@@ -9,6 +10,7 @@ import pytest
 from envs.camera import CameraModel
 from filter.vision import FrontEnd, FrontEndConfig
 from filter.vision.edges import _subpixel_offsets, detect_edges, gaussian_kernel, ramp_bumps, ramp_runs, row_profile
+from scenarios.sources import cut_templates
 
 CAMERA = CameraModel()  # 320 x 32
 SUPERSAMPLE = 200
@@ -587,3 +589,52 @@ def test_ramp_bumps_reach_the_samples_next_to_the_image_borders():
     np.testing.assert_array_equal(wide, [True, True])
     np.testing.assert_array_equal([start, end], [[1, 22], [7, 28]])
     np.testing.assert_allclose(centroid, [4.0, 25.0], atol=1e-12)
+
+
+# --- Templates, bearing sigmas and the strip's shape.
+
+
+def _step_strip(edge_px: float, left: float, right: float) -> np.ndarray:
+    """Noise-free area-sampled step at ``edge_px``: pixel ``floor(edge_px)`` is the mix."""
+    row = np.full(CAMERA.width_px, left)
+    i = int(np.floor(edge_px))
+    frac = edge_px - i
+    row[i + 1 :] = right
+    row[i] = left * frac + right * (1.0 - frac)
+    return np.repeat(np.rint(row)[None, :], CAMERA.height_px, axis=0).astype(np.uint8)
+
+
+@pytest.mark.parametrize("edge_px, first", [(120.7, 117), (200.8, 197), (60.3, 56)])
+def test_a_sub_pixel_edges_template_starts_at_its_rounded_column_minus_half_the_width(edge_px, first) -> None:
+    # FrontEndConfig.template_width_px: pixels round(u) - T // 2 .. + T - 1 (T = 9): for
+    # u ~ 120.7 that is 117..125 (truncating u would give 116..124, a pixel off for
+    # every edge whose fraction is >= 0.5).
+    strip = _step_strip(edge_px, 60, 180)
+    d = FrontEnd(CAMERA, FrontEndConfig()).process(strip)
+    assert d.column_px.size == 1 and abs(d.column_px[0] - edge_px) < 0.1
+    assert int(np.rint(d.column_px[0])) - 4 == first
+    np.testing.assert_array_equal(d.templates[0], strip[:, first : first + 9].astype(np.float32))
+    # The oracle's templates follow the same rule: appearance matching compares like with like.
+    np.testing.assert_array_equal(d.templates, cut_templates(strip, d.column_px, 9))
+
+
+def test_a_sub_pixel_edges_bearing_sigma_is_the_cameras_at_its_own_column() -> None:
+    # The sigma is CameraModel.bearing_sigma at the detected column (FrontEnd.process),
+    # which varies with the column: 0.4 px away from the nearest integer column, 100 px
+    # off the centre, it differs by 8.4e-4 relative, far above the 1e-12 asked here (both
+    # sides are the same float64 formula).
+    cfg = FrontEndConfig(column_sigma_px=0.4)
+    d = FrontEnd(CAMERA, cfg).process(render([60.4, 259.6], [50, 150, 50]))
+    assert d.column_px == pytest.approx([60.4, 259.6], abs=0.1)
+    np.testing.assert_allclose(d.sigma_rad, CAMERA.bearing_sigma(d.column_px, 0.4), rtol=1e-12)
+    rounded = CAMERA.bearing_sigma(np.rint(d.column_px), 0.4)
+    assert np.all(np.abs(d.sigma_rad / rounded - 1.0) > 1e-5)  # so the check above can tell them apart
+
+
+@pytest.mark.parametrize("shape", [(16, 320), (33, 320)])
+def test_a_strip_of_the_cameras_width_but_another_height_is_refused(shape) -> None:
+    # validate_strip: the strip must be the camera's (height_px, width_px); one of the
+    # right width and another height would otherwise give templates of another height
+    # than every landmark's, which uiqi_pairs then refuses mid-episode.
+    with pytest.raises(ValueError, match=r"shape \(32, 320\)"):
+        FrontEnd(CAMERA).process(np.zeros(shape, np.uint8))

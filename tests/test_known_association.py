@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from filter.config import FilterConfig
-from filter.interface import AMBIGUOUS, NEW_LANDMARK
+from filter.interface import AMBIGUOUS, NEW_LANDMARK, check_true_ids
 from filter.particle_filter import ParticleFilter
 from tests.filter_sim import CAMERA, circle_run, detections_at, ring_landmarks, textures
 
@@ -119,3 +119,11 @@ def test_check_true_ids_accepts_any_integer_ids_and_an_empty_frame():
         check_true_ids(np.array([[1, 2]]), 2)
     with pytest.raises(ValueError, match="ids >= 0, or -1 for none; got -5"):
         check_true_ids(np.array([-5, 1]), 2)
+
+
+@pytest.mark.parametrize("bad", [-2, -3])
+def test_known_association_refuses_true_ids_below_minus_one(bad: int) -> None:
+    # -1 is the only "none"; -2 is UpdateResult's AMBIGUOUS code, not an env id.
+    assert check_true_ids(np.array([0, -1]), 2).tolist() == [0, -1]
+    with pytest.raises(ValueError, match=rf"env landmark ids >= 0, or -1 for none; got {bad}"):
+        check_true_ids(np.array([0, bad]), 2)

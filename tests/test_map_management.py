@@ -1,4 +1,5 @@
-"""Map management (§7): Gambler's-Ruin probability, capital, pair resolution in a run."""
+"""Map management (§7): Gambler's-Ruin probability, capital, pair resolution in a run, a
+landmark deleted twice over reported once, a new landmark in a freed slot."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from filter.interface import NEW_LANDMARK
 from filter.map_management import deletions, ruin_probability, update_capital
 from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, detections_at, template_at_quality, textures, true_bearings
+from tests.filter_sim import (CAMERA, SIGMA, detections_at, filter_with_landmarks, template_at_quality, textures,
+                              true_bearings)
 
 
 def _ruin_by_linear_system(goal: int, p: float) -> np.ndarray:
@@ -215,3 +217,44 @@ def test_a_middling_hit_deletes_its_landmark_only_with_ruin_on_hit(ruin_on_hit: 
     else:
         assert result.deleted_ids.size == 0 and set(pf.landmark_book().ids) == set(created)
         assert pf.landmark_book().capital.tolist() == [4, 4]
+
+
+def test_a_new_landmark_in_a_freed_slot_starts_afresh() -> None:
+    """A confirmed landmark whose last pairing Q was 0.2 loses its last unit of capital
+    and is deleted; the next detection's pair takes the freed slot. The new landmarks
+    start unconfirmed, with Q 1, the initial capital and this update's creation step."""
+    n = 20
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
+    st = pf._state
+    slot = st.active_slots()[0]
+    st.capital[slot], st.confirmed[slot], st.quality[slot] = 1, True, 0.2
+    gone = pf.update(Detections.empty(CAMERA.height_px, pf.config.template_width_px)).deleted_ids
+    assert gone.tolist() == [0]
+    created = pf.update(detections_at(np.array([0.2]), SIGMA, textures(1))).created_ids
+    assert created.size == 2 and slot in st.slots_of(created)
+    book = pf.landmark_book()
+    assert book.ids.tolist() == sorted(created.tolist())
+    assert book.confirmed.tolist() == [False, False]
+    assert book.quality.tolist() == [1.0, 1.0]
+    assert book.capital.tolist() == [pf.config.initial_capital] * 2
+    assert book.created_step.tolist() == [1, 1]
+
+
+def test_a_partner_both_ruined_and_beaten_is_reported_deleted_once() -> None:
+    """A pair, member 0 at capital 9 on the detection, member 1 at capital 1 and sqrt(5)
+    sigma off it in every particle (outside γ1: a visible miss). Member 0 reaches the
+    goal and is confirmed, member 1 reaches capital 0: deleted both for its ruin and as
+    the confirmed member's partner, and reported once."""
+    n = 20
+    tmpl = textures(1)
+    pf = filter_with_landmarks(
+        FilterConfig.modified(n_particles=n), [np.zeros(n), np.full(n, np.sqrt(5.0) * SIGMA)],
+        np.concatenate([tmpl, tmpl]), pair=True,
+    )
+    st = pf._state
+    st.capital[st.slots_of(np.array([0, 1]))] = [9, 1]
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.associations[0] == 0
+    assert res.deleted_ids.tolist() == [1]
+    book = pf.landmark_book()
+    assert book.ids.tolist() == [0] and book.confirmed.tolist() == [True] and book.partner_ids.tolist() == [-1]

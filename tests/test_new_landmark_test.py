@@ -1,7 +1,7 @@
 """``FilterConfig.new_landmark_test``: which landmarks the ``eta > gate_new`` test of a new
 landmark runs over. ``candidates`` (default, project choice): those at least one
-sub-sample particle sees (``tests/test_fidelity31``); ``all`` (§5.1 as written, paper
-notes §4): every active landmark."""
+sub-sample particle sees (``test_the_new_landmark_test_skips_landmarks_no_subsample_particle_sees``);
+``all`` (§5.1 as written, paper notes §4): every active landmark."""
 
 from __future__ import annotations
 
@@ -58,9 +58,27 @@ def test_the_default_is_candidates_and_changes_nothing(preset: str) -> None:
     _same_filters(pf_absent, pf_explicit)
 
 
+def test_the_new_landmark_test_skips_landmarks_no_subsample_particle_sees() -> None:
+    """Notes §4: "eta > gamma2 for every landmark: a new landmark". The code takes that
+    over the candidate landmarks only, those at least one sub-sample particle sees (in
+    the field of view, within ``max_range_m``). A landmark whose every particle sits on
+    the detection's bearing (eta = 0) but 12 m away, beyond the camera's 10 m, does not
+    stop the detection from starting a new pair."""
+    n = 200
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
+    st = pf._state
+    st.lm[st.active_slots()[0]] = np.full(n, 12.0 + 0.0j)
+    assert 12.0 > CAMERA.max_range_m
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, textures(1)))
+    assert res.associations[0] == NEW_LANDMARK and res.created_ids.size == 2
+    # Inside the range the same landmark is associated (eta 0 < gamma1).
+    pf = filter_with_landmarks(FilterConfig.modified(n_particles=n), [np.zeros(n)], textures(1))
+    assert pf.update(detections_at(np.array([0.0]), SIGMA, textures(1))).associations[0] == 0
+
+
 @pytest.mark.parametrize("preset", ["standard", "modified", "modified-seq"])
 def test_a_landmark_beyond_range_on_the_bearing_blocks_a_new_one(preset: str) -> None:
-    """``test_fidelity31``'s case (the no-candidate branch: the one landmark is seen by no
+    """The case of the test above (the no-candidate branch: the one landmark is seen by no
     sub-sample particle): with ``all`` the detection on its bearing is ambiguous and
     unused, and nothing is created."""
     pf = _beyond_range(_config(preset))

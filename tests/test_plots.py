@@ -1,4 +1,5 @@
-"""The plot functions: ellipse geometry, PNG size and validity, input checks."""
+"""The plot functions: ellipse geometry, the time series' rolling mean and seed lines, PNG
+size and validity, input checks."""
 
 from __future__ import annotations
 
@@ -531,3 +532,35 @@ def test_comparison_scenario_labels_never_overlap_nor_leave_the_figure(
     # The axes keep their room; the PNG is the figure's size, in whole pixels.
     assert ax.get_window_extent(renderer).height / fig.dpi >= plots.COMPARISON_AXES_MIN_IN - 1e-9
     assert _pixels(out).shape[:2] == (round(height), round(width))
+
+
+def test_a_rolling_mean_of_an_even_window_averages_exactly_that_many_steps() -> None:
+    # The time series' ESS/N curve is a rolling mean of ESS_SMOOTHING_S / dt_s steps: 10
+    # at the built-in dt_s = 0.1, an even window. Inside the curve each value averages
+    # exactly `window` steps, so an impulse spreads over `window` values of 1 / window
+    # (centred as far as an even window can be: one step more ahead than behind).
+    impulse = np.zeros(40)
+    impulse[20] = 1.0
+    for window in (2, 4, 10):
+        out = plots.rolling_mean(impulse, window)
+        np.testing.assert_allclose(out[out > 0], np.full(window, 1.0 / window), rtol=1e-12)
+        assert np.flatnonzero(out).tolist() == list(range(20 - window // 2, 20 + (window - 1) // 2 + 1))
+
+
+def test_three_filters_still_draw_every_seed_and_four_draw_bands(tmp_path, monkeypatch) -> None:
+    # plot_time_series: "with up to SERIES_SEED_LINES_MAX (3) filters every seed is also a
+    # thin line; with more, a light band". Exactly 3 filters of 2 seeds: per panel 3 x
+    # (2 seed lines + 1 mean) lines and no band; 4 filters: 4 mean lines and 4 bands.
+    assert plots.SERIES_SEED_LINES_MAX == 3
+    figures = _capture_figures(monkeypatch)
+    rng = np.random.default_rng(5)
+
+    def episode(seed):
+        return plots.EpisodeSeries(seed, rng.random(20), rng.random(20), rng.random(20), rng.random(20), rng.random(20))
+
+    three = {f"f{i}": [episode(0), episode(1)] for i in range(3)}
+    plots.plot_time_series(tmp_path / "three.png", three, title="three", dt_s=0.1)
+    assert all(len(ax.lines) == 9 and len(ax.collections) == 0 for ax in figures[-1].axes[:5])
+    four = {**three, "f3": [episode(0), episode(1)]}
+    plots.plot_time_series(tmp_path / "four.png", four, title="four", dt_s=0.1)
+    assert all(len(ax.lines) == 4 and len(ax.collections) == 4 for ax in figures[-1].axes[:5])

@@ -179,3 +179,10 @@ def test_scalar_bad_input_names_the_scalar_function():
 def test_pairs_bad_input_either_side(a, b, match):
     with pytest.raises(ValueError, match=match):
         uiqi_pairs(a, b)
+
+
+@pytest.mark.parametrize("shape", [(320,), (2, 32, 320)])
+def test_frame_quality_refuses_anything_but_two_dimensional_strips(shape) -> None:
+    a = np.zeros(shape, dtype=np.uint8)
+    with pytest.raises(ValueError, match=r"frame_quality expects two equal \(H, W\) strips"):
+        frame_quality(a, a)

@@ -1,4 +1,6 @@
-"""report.md from a tiny synthetic results folder: CI numbers, failures, plots, bad input."""
+"""report.md from tiny synthetic results folders: CI numbers (``scenarios.intervals``),
+paired tables, failures, plots, bad input, and several folders pooled
+(``scenarios.results``)."""
 
 from __future__ import annotations
 
@@ -16,8 +18,9 @@ from matplotlib.patches import Patch
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import Interval, mean_ci, paired_difference
-from scenarios.report import format_interval, format_number, summarise, plotted_episode, write_report
-from scenarios.results import SCORE_FIELDS, find_episode_log, label_variants, load_episodes
+from scenarios.report import _paired_table, format_interval, format_number, summarise, plotted_episode, write_report
+from scenarios.results import SCORE_FIELDS, find_episode_log, label_variants, load_episodes, pooled_episodes
+from tests.results_folders import results_folder
 
 # Hand-computed: values (1, 2, 4): mean 7/3, s = sqrt(7/3), t_{0.975, 2} = 4.302652729749464.
 POS_RMSE = {0: 1.0, 1: 2.0, 2: 4.0}
@@ -695,3 +698,73 @@ def test_report_command_takes_reference_more_than_once(results: Path, capsys) ->
     text = (results / "report.md").read_text()
     assert [line for line in text.splitlines() if line.startswith("## Paired differences against")] == [
         "## Paired differences against standard", "## Paired differences against modified"]
+
+
+def test_one_world_in_three_folders_is_named_as_the_first_folder_names_it(tmp_path: Path) -> None:
+    """The second folder's name of a world must not become the name the third folder's
+    episodes of it are renamed to: all three are the first folder's scenario."""
+    names = ("toml/a.toml", "/elsewhere/toml/a.toml", "/third/toml/a.toml")
+    folders = [results_folder(tmp_path / f"f{k}", [_record(name, filt, 0, 1.0, None)], {name: "d" * 16})
+               for k, (name, filt) in enumerate(zip(names, ("standard", "modified", "fastslam2")))]
+    assert [r["scenario"] for r in pooled_episodes(folders)] == [names[0]] * 3
+
+
+def test_a_later_folders_log_is_found_from_the_first_folder(tmp_path: Path) -> None:
+    """A record of a folder after the first names its log by absolute path, so a log that
+    only that folder holds is found (the plots read logs from the first folder)."""
+    first = results_folder(tmp_path / "first", [_record("A", "standard", 0, 1.0, None)])
+    other = results_folder(tmp_path / "other", [_record("A", "modified", 0, 1.0, "logs/only-here.npz"),
+                                               _record("A", "modified", 1, 1.0, "bare.npz")])
+    (other / "logs").mkdir()
+    for name in ("only-here.npz", "bare.npz"):
+        (other / "logs" / name).write_bytes(b"x")
+    rows = {r["seed"]: r for r in pooled_episodes([first, other]) if r["filter"] == "modified"}
+    assert Path(rows[0]["log"]).is_absolute()
+    assert find_episode_log(first, rows[0]) == (other / "logs" / "only-here.npz").resolve()
+    # A bare file name inside the other folder's logs/ is found there too.
+    assert find_episode_log(first, rows[1]) == (other / "logs" / "bare.npz").resolve()
+
+
+def test_an_empty_collapse_step_in_a_record_is_read_as_no_collapse(tmp_path: Path) -> None:
+    """``collapse_step`` may be recorded empty (as the CSV spells "no collapse"): the
+    record loads, and the report counts it as no collapse."""
+    rows = [_record("A", "f", seed, 1.0, None) for seed in range(3)]
+    rows[0]["collapse_step"], rows[1]["collapse_step"] = "", 7
+    folder = results_folder(tmp_path / "r", rows)
+    (group,) = summarise(load_episodes(folder))
+    assert group.n_collapsed == 1 and group.scores["collapse_step"].n == 1
+
+
+def test_mean_ci_leaves_out_infinite_values() -> None:
+    """"Null, NaN and inf values are left out": an inf score (a diverged episode's
+    RMSE, say) would make the mean and the interval inf."""
+    from scenarios.intervals import finite_values
+
+    ci = mean_ci([1.0, float("inf"), 3.0, float("-inf"), None])
+    assert ci.n == 2 and ci.mean == pytest.approx(2.0)
+    assert ci.ci_half_width == pytest.approx(mean_ci([1.0, 3.0]).ci_half_width)
+    np.testing.assert_array_equal(finite_values(["", "inf", 2, "nan"]), [2.0])
+
+
+def _record_of_root_seed(scenario: str, filt: str, seed: int, value: float, root_seed: int = 0) -> dict:
+    row = {"scenario": scenario, "filter": filt, "seed": seed, "status": "ok", "error": "", "steps": 30,
+           "particles": 16, "log": None, "root_seed": root_seed}
+    row.update({f: 0.5 for f in SCORE_FIELDS})
+    row.update(position_rmse_m=value, collapse_step=None)
+    return row
+
+
+def test_the_by_seed_paired_table_counts_seeds_whose_mean_difference_is_positive() -> None:
+    # write_report's text: "in brackets the seeds whose mean difference is positive" --
+    # positive seeds over seeds, not over pairs. Seed 0 in worlds A and B (+0.5, +1.0),
+    # seed 1 in A only (-1.0), root seed 7's seed 0 in C (+2.0): 2 of 3 seeds, from 4
+    # pairs (3 of them positive).
+    rows = [_record_of_root_seed(s, f, seed, value) for s, f, seed, value in (
+        ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
+        ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0),
+    )]  # fmt: skip
+    rows += [_record_of_root_seed("C", f, 0, value, root_seed=7) for f, value in (("ref", 1.0), ("var", 3.0))]
+    by_seed = _paired_table(rows, "ref", ("position_rmse_m",), by_seed=True)
+    by_pair = _paired_table(rows, "ref", ("position_rmse_m",))
+    assert by_seed[2].startswith("| var | ") and by_seed[2].endswith(" (2/3) |")
+    assert by_pair[2].startswith("| var | ") and by_pair[2].endswith(" (3/4) |")

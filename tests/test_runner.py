@@ -1,4 +1,5 @@
-"""The episode runner: specs, seeds, frames, and one real short episode."""
+"""The episode runner: specs, seeds, sources (the oracle's noise), frames, filter factories
+(``module:function`` references), and one real short episode."""
 
 from __future__ import annotations
 
@@ -7,12 +8,15 @@ import sys
 import numpy as np
 import pytest
 
+from envs.camera import CameraModel
 from filter.vision import FrontEndConfig
 from scenarios.runner import (
-    EpisodeSpec, frontend_config, parse_source, run_episode, to_world_covs, to_world_points, to_world_poses,
+    EpisodeSpec, _make_source, frontend_config, parse_source, run_episode, to_world_covs, to_world_points,
+    to_world_poses,
 )
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import score_from_log
+from scenarios.sources import OracleSource
 
 
 def test_spec_canonicalises_overrides_and_rejects_bad_values() -> None:
@@ -333,3 +337,32 @@ def test_run_episode_refuses_a_factory_filter_it_cannot_drive_before_the_episode
     with pytest.raises(TypeError, match="returned NoneType, which lacks"):
         run_episode(spec, filter_factory=lambda *args: None)
     assert steps == []
+
+
+@pytest.mark.parametrize("source", ["oracle", "oracle:correlation=0.5"])
+def test_the_oracle_noise_is_the_front_end_column_sigma_at_the_image_centre(source: str) -> None:
+    # EpisodeSpec: "the oracle's bearing noise std is the front-end's column sigma
+    # (FrontEndConfig.column_sigma_px, 0.5 px) at the image centre", column_sigma /
+    # focal_px = 1.80e-3 rad with the default camera (at the border it would be 0.75 of
+    # that, 1.35e-3).
+    camera = CameraModel()
+    oracle = _make_source(EpisodeSpec("Office", source=source), camera, np.random.default_rng(0))
+    assert isinstance(oracle, OracleSource)
+    assert oracle.bearing_sigma_rad == pytest.approx(FrontEndConfig().column_sigma_px / camera.focal_px, rel=1e-12)
+
+
+@pytest.mark.parametrize("name, ok", [
+    ("my_filters:wide", True), ("lab.resamplers:keep_best", True),
+    ("my_filters:wide extra", False), ("my_filters:wide()", False), ("mod:fn:more", False),
+    ("mod:fn.attr", False), (" mod:fn", False), ("mod:", False), (":fn", False), ("1mod:fn", False),
+])
+def test_a_reference_is_exactly_module_colon_function(name: str, ok: bool) -> None:
+    """``is_reference``: the whole string is ``module:function``, not a string that starts
+    with one: ``import_callable`` refuses ``my_filters:wide extra`` as no reference
+    rather than importing ``my_filters``."""
+    from filter.references import import_callable, is_reference
+
+    assert is_reference(name) is ok
+    if not ok:
+        with pytest.raises(ValueError, match="is not a module:function reference"):
+            import_callable(name, "filter")

@@ -1,4 +1,6 @@
-"""The waypoint controller: actions inside the box, turns toward the route, finishes."""
+"""The waypoint controller and the route's progress: waypoints reached in order (several at
+once, one exactly at the arrival radius), actions inside the box, turns toward the route,
+finishes."""
 
 from __future__ import annotations
 
@@ -90,3 +92,21 @@ def test_controller_hand_values_and_the_second_leg() -> None:
     assert ctrl.waypoint_index == 1
     want_v, want_omega = _pure_pursuit(pose, s.waypoints_array[0], s.waypoints_array[1])
     assert (v, omega) == (pytest.approx(want_v, abs=1e-6), pytest.approx(want_omega, abs=1e-6))
+
+
+def test_route_progress_passes_every_waypoint_within_the_radius_at_once() -> None:
+    # Waypoints 0 and 1 lie 0.05 m and 0.05 m from (1.05, 0), both inside the 0.2 m radius:
+    # one update passes both ("every waypoint (in order) within the arrival radius").
+    p = RouteProgress(np.array([[1.0, 0.0], [1.1, 0.0], [3.0, 0.0]]), 0.2)
+    assert p.update(np.array([1.05, 0.0])) == 2
+    # The last two at once end the route.
+    q = RouteProgress(np.array([[1.0, 0.0], [3.0, 0.0], [3.1, 0.0]]), 0.2)
+    assert q.update(np.array([1.0, 0.0])) == 1
+    assert q.update(np.array([3.05, 0.0])) == 3 and q.done
+
+
+def test_route_progress_counts_a_waypoint_exactly_at_the_radius_as_reached() -> None:
+    # hypot(0.5, 0) is exactly 0.5: "within" is <=, the same rule as the schema's
+    # route.arrival_radius_m check ("reach <= arrival_radius_m" counts as done at reset).
+    p = RouteProgress(np.array([[1.0, 0.0], [5.0, 0.0]]), 0.5)
+    assert p.update(np.array([0.5, 0.0])) == 1

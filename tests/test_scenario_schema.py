@@ -1,4 +1,5 @@
-"""Scenario files: the built-ins load; every malformed file fails naming the file and field."""
+"""Scenario files: the built-ins load; every malformed file fails naming the file and field;
+the wall geometry the checks rely on (closed rooms, diagonal ones too; reachability)."""
 
 from __future__ import annotations
 
@@ -864,3 +865,31 @@ def test_the_cross_field_rules_hold_at_equality(changes: dict, error: str | None
         with pytest.raises(ScenarioError) as err:
             parse_scenario(data, "Office.toml")
         assert f"Office.toml: {error}" in str(err.value)
+
+
+DIAMOND = np.array([[0.0, -2.0, 2.0, 0.0], [2.0, 0.0, 0.0, 2.0], [0.0, 2.0, -2.0, 0.0], [-2.0, 0.0, 0.0, -2.0]])
+
+
+def test_a_room_of_diagonal_walls_is_closed() -> None:
+    """Diagonal walls are drawn as 8-connected cell lines, which part only 4-connected
+    free regions: a room turned 45 degrees encloses its inside like any other room."""
+    from scenarios.wall_geometry import free_space_unbounded, robot_can_reach, same_free_region
+
+    inside, also_inside, outside = np.array([0.0, 0.0]), np.array([0.5, 0.7]), np.array([1.8, 1.8])
+    assert not free_space_unbounded(inside, DIAMOND)
+    assert free_space_unbounded(outside, DIAMOND)
+    assert same_free_region(inside, also_inside, DIAMOND)
+    assert not same_free_region(inside, outside, DIAMOND)
+    assert not robot_can_reach(inside, outside, DIAMOND, 0.1)
+    assert robot_can_reach(inside, also_inside, DIAMOND, 0.1)
+
+
+def test_robot_can_reach_answers_true_for_a_point_without_the_clearance() -> None:
+    """``robot_can_reach`` leaves a point too close to a wall to the callers (which refuse
+    it first, naming the wall): True, not "no path"."""
+    from scenarios.wall_geometry import robot_can_reach
+
+    room = np.array([[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 4.0], [4.0, 4.0, 0.0, 4.0], [0.0, 4.0, 0.0, 0.0]])
+    assert robot_can_reach(np.array([1.0, 1.0]), np.array([3.0, 3.0]), room, 0.2)
+    assert robot_can_reach(np.array([0.05, 2.0]), np.array([3.0, 3.0]), room, 0.2)  # 5 cm from a wall
+    assert robot_can_reach(np.array([3.0, 3.0]), np.array([2.0, 3.97]), room, 0.2)

@@ -1,6 +1,7 @@
 """``FilterConfig.sequential_reassociation``: the textbook sequential update, each detection
 associated against the particles the detections before it left (off by default; the
-default sequential update associates the frame once, ``tests/test_fidelity31``)."""
+default sequential update associates the frame once,
+``test_the_sequential_update_associates_the_frame_once_before_resampling``)."""
 
 from __future__ import annotations
 
@@ -68,8 +69,36 @@ def test_the_switch_off_is_the_default_and_changes_nothing(preset: str) -> None:
     _same_filters(pf_absent, pf_off)
 
 
+def test_the_sequential_update_associates_the_frame_once_before_resampling() -> None:
+    """§4.2's sequential update resamples after each measurement, but the frame is
+    associated once, on the particles before the first resampling. Particle headings
+    spread over +-0.1 rad; landmark A (world angle 0.2) and B (-0.2) 5 m away. Detection
+    1 on A fits heading 0.05, detection 2 on B heading -0.05. Before any resampling B's
+    predicted bearing spreads over 0.2 rad, so detection 2 is inside gamma1 of it; after
+    resampling on detection 1 (heading ~0.05) it would be ~33 sigma off, beyond gamma2.
+    Sequential and batch associate alike: detection 2 goes to B in both (and is
+    weighed: batch settles between the two headings, ~0; sequential keeps what detection
+    1 left, ~0.04, as detection 2 then fits no particle better than another)."""
+    n = 400
+    for batch in (False, True):
+        cfg = FilterConfig.standard(n_particles=n, batch_update=batch)
+        pf = filter_with_landmarks(cfg, [np.full(n, 0.2), np.full(n, -0.2)])
+        pf._state.pose[:, 2] = np.linspace(-0.1, 0.1, n)
+        res = pf.update(detections_at(np.array([0.2 - 0.05, -0.2 + 0.05]), SIGMA, np.repeat(textures(1), 2, axis=0)))
+        assert res.associations.tolist() == [0, 1], batch
+        heading = pf.estimate().pose_mean[2]
+        assert abs(heading) < 0.01 if batch else 0.03 < heading < 0.06
+    # What a re-association after the first resampling would have seen: B ~0.1 rad off
+    # the detection with the heading pinned near 0.05 by detection 1 alone.
+    one = filter_with_landmarks(FilterConfig.standard(n_particles=n), [np.full(n, 0.2), np.full(n, -0.2)])
+    one._state.pose[:, 2] = np.linspace(-0.1, 0.1, n)
+    one.update(detections_at(np.array([0.2 - 0.05]), SIGMA, textures(1)))
+    predicted_b = -0.2 - one.estimate().pose_mean[2]
+    assert ((-0.2 + 0.05) - predicted_b) ** 2 / SIGMA**2 > FilterConfig().gate_new
+
+
 def test_with_it_the_later_detection_is_associated_after_the_resampling() -> None:
-    """``test_fidelity31``'s frame: particle headings over +-0.1 rad, landmark A (0.2) and
+    """The frame of the test above: particle headings over +-0.1 rad, landmark A (0.2) and
     B (-0.2) 5 m away, detection 1 on A fits heading 0.05, detection 2 on B heading -0.05.
     Associated once, detection 2 goes to B. Re-associated after detection 1's resampling
     (heading ~0.05), B is ~33 sigma off, beyond gamma2 (and no other landmark is near):

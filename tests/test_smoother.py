@@ -1,4 +1,5 @@
-"""The GTSAM batch smoother on scripted bearing-only worlds."""
+"""The GTSAM batch smoother on scripted bearing-only worlds, and the odometry its
+reweighting passes read back (solved increments, covariance floor)."""
 
 from __future__ import annotations
 
@@ -423,3 +424,32 @@ def test_bad_input_is_a_value_error_naming_it(call, error, match) -> None:
     with pytest.raises(error, match=match):
         call(odometry, obs)
     assert smooth(odometry, np.float64(DT_S), obs).converged  # a numpy scalar is a number
+
+
+def test_solved_odometry_inverts_eq2_also_reversing_and_turning() -> None:
+    # The reweighting passes take the odometry stds at the (v, omega) that eq. 2 turns into
+    # each solved increment: v from the displacement along the new heading (negative when
+    # reversing), omega = heading change / dt.
+    gtsam = pytest.importorskip("gtsam")
+    from gtsam.symbol_shorthand import X
+
+    from filter.smoother import _solved_odometry
+
+    dt = 0.1
+    odometry = np.array([[0.5, 0.3], [-0.4, 0.0], [0.0, -1.2], [1.5, 2.0], [-0.7, -0.6]])
+    poses = dead_reckon(odometry, dt, start=np.array([1.0, -2.0, 2.5]))
+    values = gtsam.Values()
+    for t, pose in enumerate(poses):
+        values.insert(X(t), gtsam.Pose2(*pose))
+    np.testing.assert_allclose(_solved_odometry(values, odometry.shape[0], dt), odometry, atol=1e-9)
+
+
+def test_the_odometry_floor_is_metres_on_x_and_y_and_radians_on_the_heading() -> None:
+    # Without control noise an increment's covariance is the floor alone:
+    # diag(floor_sigma_m^2, floor_sigma_m^2, floor_sigma_rad^2).
+    from filter.smoother import _odometry_covariances
+
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.0, turn_noise_frac=0.0, turn_noise_radps=0.0,
+                         floor_sigma_m=0.1, floor_sigma_rad=0.01)  # fmt: skip
+    cov = _odometry_covariances(np.array([[0.5, 0.2], [-1.0, 0.0]]), 0.1, cfg)
+    np.testing.assert_allclose(cov, np.broadcast_to(np.diag([0.01, 0.01, 1e-4]), (2, 3, 3)), rtol=1e-12, atol=0)

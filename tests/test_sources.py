@@ -1,4 +1,5 @@
-"""Measurement sources: oracle noise, templates at true columns, front-end labelling."""
+"""Measurement sources: oracle noise, templates at true columns, front-end labelling (never
+by a landmark without an edge), the front-end source's gate check and its reset."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from envs.camera import CameraModel
-from scenarios.sources import SPURIOUS, OracleSource, cut_templates, label_by_nearest_column
+from scenarios.sources import SPURIOUS, FrontEndSource, OracleSource, cut_templates, label_by_nearest_column
 
 CAMERA = CameraModel(width_px=64, height_px=4)
 
@@ -228,3 +229,34 @@ def test_polarity_of_flat_odd_width_and_single_column_patches() -> None:
     assert source.measure(flat, _info([1], [30.0])).detections.polarity.tolist() == [1]  # a tie reads +1
     narrow = OracleSource(CAMERA, 1e-6, np.random.default_rng(0), template_width_px=1)
     assert narrow.measure(255 - _strip_with_step(20), _info([1], [20.0])).detections.polarity.tolist() == [1]
+
+
+@pytest.mark.parametrize("gate", [0.0, -1.0, float("nan"), float("inf")])
+def test_the_front_end_source_refuses_a_gate_that_is_not_finite_and_positive(gate: float) -> None:
+    # gate_px <= 0 would label every detection spurious without a word.
+    with pytest.raises(ValueError, match="gate_px must be finite and > 0"):
+        FrontEndSource(CameraModel(), gate_px=gate)
+
+
+def test_a_landmark_without_an_edge_labels_no_detection_even_one_without_an_edge() -> None:
+    # label_by_nearest_column: polarities are +1 / -1 or 0 (no edge), and "a landmark
+    # without an edge is never a label". The pipeline's detections always have an edge
+    # (+1 or -1), but the function is public: a 0 beside a 0 must not match either.
+    labels = label_by_nearest_column(
+        np.array([10.0, 30.0, 30.5]), np.array([4, 5]), np.array([10.2, 30.2]), gate_px=2.0,
+        detected_polarity=np.array([0, 1, 0]), true_polarity=np.array([0, 1]),
+    )
+    assert labels.tolist() == [SPURIOUS, 5, SPURIOUS]
+
+
+def test_a_front_end_source_reset_forgets_the_previous_frame() -> None:
+    # FrontEndSource.reset: "forget the previous frame (call at the start of every
+    # episode)". The first frame after it scores frame_quality 1, as the front-end's own
+    # first frame does, however unlike the last frame of the episode before it was.
+    # Without the reset the last two step strips below (edges 10 px apart) score 0.71.
+    source = FrontEndSource(CAMERA)
+    info = {**_info([3], [20.0]), "visible_polarity": np.array([1], dtype=np.int8)}
+    assert source.measure(_strip_with_step(20), info).detections.frame_quality == 1.0
+    assert source.measure(_strip_with_step(30), info).detections.frame_quality < 0.9
+    source.reset()
+    assert source.measure(_strip_with_step(40), info).detections.frame_quality == 1.0

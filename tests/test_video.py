@@ -1,5 +1,6 @@
-"""MP4 export: the writer's frame count is checked by reading the file back; one short
-real episode is replayed into a video and its scores match the original run."""
+"""MP4 export: the writer's frame count and size are checked by reading the file back;
+which episode a video picks; one short real episode is replayed into a video and its
+scores match the original run."""
 
 from __future__ import annotations
 
@@ -463,3 +464,40 @@ def test_a_scenario_file_edited_since_the_run_is_refused_before_the_replay(tmp_p
                                          r"\S+ ran .*: a replay would run another world; restore the file$"):
         video.video_from_results(out, str(mine), "modified", 0, out=tmp_path / "edited.mp4")
     assert not (tmp_path / "edited.mp4").exists()
+
+
+def test_verify_video_refuses_a_file_of_another_frame_size(tmp_path: Path) -> None:
+    """A video whose frames read back at another size than expected is refused, naming the
+    file and both sizes (the count alone matching is not enough)."""
+    from scenarios.video_file import verify_video, write_video
+
+    path = tmp_path / "v.mp4"
+    info = write_video([np.zeros((48, 64, 3), np.uint8)] * 3, path, fps=10.0)
+    assert (info.frames, info.width_px, info.height_px) == (3, 64, 48)
+    assert verify_video(path, 3, (64, 48)).frames == 3
+    with pytest.raises(RuntimeError, match=r"v\.mp4 reads back as 3 frames of 64x48, expected 3 of 80x48"):
+        verify_video(path, 3, (80, 48))
+    with pytest.raises(RuntimeError, match=r"expected 3 of 64x60"):
+        verify_video(path, 3, (64, 60))
+
+
+def _video_row(overrides: str, max_steps: int | None, particles: int = 200, source: str = "frontend") -> dict:
+    return {"scenario": "Office", "filter": "modified", "seed": 0, "status": "ok", "particles": particles,
+            "source": source, "overrides": overrides, "max_steps": max_steps}
+
+
+def test_a_step_cap_given_alone_still_picks_the_episode_without_overrides(tmp_path: Path) -> None:
+    # "--max-steps 50" without --set: as `run` with that cap and no --set, the episode at
+    # that cap without overrides, beside a variant at the same cap; only the settings not
+    # given are taken as the plain run's.
+    capped, variant = _video_row("", 50), _video_row("crossover=false", 50)
+    rows = [variant, capped, _video_row("", None)]
+    assert video.find_record(tmp_path, "Office", "modified", 0, select={"max_steps": 50}, rows=rows) == capped
+
+
+def test_two_plain_episodes_are_not_picked_between_silently(tmp_path: Path) -> None:
+    # The plain episode is picked only when it is the only one: two without overrides and
+    # step cap (here at two particle counts) are the user's to choose, and the message says how.
+    rows = [_video_row("", None, particles=200), _video_row("", None, particles=500), _video_row("crossover=false", None)]
+    with pytest.raises(ValueError, match=r"3 ok episodes .*particles \['200', '500'\]: pick with --particles"):
+        video.find_record(tmp_path, "Office", "modified", 0, rows=rows)

@@ -3,8 +3,10 @@
 Each test pins one rule of ``filter.particle_filter`` that a statistical end-to-end run
 only detects by chance: the ``Q`` exponent of eq. 6 (``log w += Q * loglik``), the wrap
 of the bearing innovation across +-pi, the composition of the sequential update's
-resamplings (and batch vs sequential weighting), the near/far pseudo-range bands, and
-the quality reported for an appearance-rejected detection.
+resamplings (and batch vs sequential weighting), the near/far pseudo-range bands,
+the quality reported for an appearance-rejected detection, the smallest ESS a sequential
+update records and the weights it leaves after a resampling, and the resampling threshold
+(exactly at it, and the default on demand).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from filter.config import FilterConfig
 from filter.interface import APPEARANCE_REJECTED
 from filter.particle_filter import ParticleFilter
 from filter.vision.quality import uiqi_rows
-from tests.filter_sim import CAMERA, detections_at, filter_with_landmarks, template_at_quality, textures
+from tests.filter_sim import CAMERA, SIGMA, detections_at, filter_with_landmarks, template_at_quality, textures
 
 
 # ------------------------------------------------------------- eq. 6 with w^Q
@@ -138,3 +140,62 @@ def test_an_ess_exactly_at_the_threshold_does_not_resample() -> None:
     assert res.associations[0] == 0
     assert pf.diagnostics()["ess_ratio"][-1] == 0.5
     assert res.ancestors is None and pf.diagnostics()["resampled"][-1] == 0.0
+
+
+# ----------------------------------- the sequential update and its resamplings
+def _two_landmark_filter(config: FilterConfig, fit_a: np.ndarray, off_b: np.ndarray) -> ParticleFilter:
+    """40 particles at the origin; landmark A at 0.2 rad in the particles ``fit_a``, 10
+    sigma off in the others; landmark B at ``-0.2 + off_b[n]`` rad."""
+    tmpl = textures(2)
+    return filter_with_landmarks(config, [np.where(fit_a, 0.2, 0.2 + 10 * SIGMA), -0.2 + off_b], tmpl)
+
+
+def test_a_sequential_update_records_its_smallest_ess() -> None:
+    """Sequential update of two detections: A fits particles 0-9 of 40 (ESS/N 0.25, then
+    resampled), B fits every particle (ESS/N 1). The update's ess_ratio is the smaller."""
+    n = 40
+    cfg = FilterConfig.modified(n_particles=n, batch_update=False, crossover=False)
+    pf = _two_landmark_filter(cfg, np.arange(n) < 10, np.zeros(n))
+    res = pf.update(detections_at(np.array([0.2, -0.2]), SIGMA, textures(2)))
+    assert res.associations.tolist() == [0, 1]
+    assert pf.diagnostics()["ess_ratio"][-1] == pytest.approx(0.25, abs=1e-12)
+
+
+def test_a_sequential_update_keeps_the_weights_of_a_measurement_after_its_resampling() -> None:
+    """Sequential update, ESS/N threshold 0.5: A fits particles 0-9 of 40 (ESS/N 0.25:
+    resampled, every particle now a copy of one of 0-9); B is then on its detection in
+    the copies of even particles and 1 sigma off in those of odd ones (ESS/N ~0.95: not
+    resampled). The update leaves B's weights, exp(-nu^2 / 2 sigma^2) of each particle
+    after the resampling, in the snapshot and the estimate."""
+    n = 40
+    idx = np.arange(n)
+    cfg = FilterConfig.modified(n_particles=n, batch_update=False, crossover=False, resample_always=False)
+    pf = _two_landmark_filter(cfg, idx < 10, np.where(idx % 2 == 0, 0.0, SIGMA))
+    res = pf.update(detections_at(np.array([0.2, -0.2]), SIGMA, textures(2)))
+    assert res.associations.tolist() == [0, 1]
+    assert res.ancestors is not None and np.all(res.ancestors < 10)
+    snap = pf.snapshot()
+    lm_b = snap.landmarks[:, snap.landmark_ids.tolist().index(1)]
+    nu = -0.2 - np.arctan2(lm_b[:, 1], lm_b[:, 0])
+    expected = np.exp(-(nu**2) / (2 * SIGMA**2))
+    expected /= expected.sum()
+    assert 0.0 < np.ptp(expected)
+    np.testing.assert_allclose(snap.weights, expected, rtol=1e-9)
+    np.testing.assert_allclose(pf.estimate().landmark_means[1], snap.weights @ lm_b, rtol=1e-12)
+
+
+# -------------------------------------------- the default resampling threshold
+@pytest.mark.parametrize("on_it, resamples", [(26, True), (33, False)])
+def test_resampling_on_demand_resamples_below_half_the_particles_by_default(on_it: int, resamples: bool) -> None:
+    """``resample_always=False`` (README: "resampling only below ESS/N = 0.5") with the
+    default threshold: ``on_it`` of 64 particles on the detection, the rest 0.2 rad off
+    (weight 0 once normalised), give ESS/N = 26/64 ~ 0.41 < 0.5, and the update
+    resamples, or 33/64 ~ 0.52, and it does not."""
+    n = 64
+    tmpl = textures(1)
+    cfg = FilterConfig.modified(n_particles=n, resample_always=False)
+    pf = filter_with_landmarks(cfg, [np.where(np.arange(n) < on_it, 0.0, 0.2)], tmpl)
+    res = pf.update(detections_at(np.array([0.0]), SIGMA, tmpl))
+    assert res.associations[0] == 0
+    assert pf.diagnostics()["ess_ratio"][-1] == pytest.approx(on_it / 64, abs=1e-12)
+    assert (res.ancestors is not None) == resamples and pf.diagnostics()["resampled"][-1] == float(resamples)
