@@ -362,7 +362,8 @@ def test_merge_ramps_takes_a_gentle_shading_for_no_edge():
                                       FrontEnd(CAMERA).process(strip).column_px)
 
 
-# --- Mutation-testing additions: behaviour the docstrings state that nothing above pinned.
+# --- What the edge detector's and the config's docstrings state: kernel, sub-pixel fit,
+# NMS, contrast threshold, ramps, defaults, config ranges, a strip with a non-finite value.
 
 
 def test_gaussian_kernel_reaches_three_sigma_and_is_normalised():

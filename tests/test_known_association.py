@@ -83,7 +83,6 @@ def test_known_gates_decide_a_detection_far_from_its_landmark(gates, outcome):
     assert again.created_ids.size == (2 if outcome == NEW_LANDMARK else 0)  # a near/far pair, for id 4
 
 
-
 def test_fastslam2_known_association_follows_the_true_ids():
     from filter.fastslam2 import FastSlam2, FastSlam2Config
 
