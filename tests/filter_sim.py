@@ -119,6 +119,43 @@ def circle_run(
         yield Frame(odo, dt_s, detections_at(noisy, sigma_rad, tmpl), pose, vis)
 
 
+def first_detection(d: Detections) -> Detections:
+    """The frame's first detection alone."""
+    one = slice(0, 1)
+    return Detections(d.bearing_rad[one], d.sigma_rad[one], d.column_px[one], d.contrast[one], d.polarity[one],
+                      d.templates[one], d.frame_quality)
+
+
+def outcomes_along_circle(
+    config: FilterConfig, steps: int = 60, one_per_frame: bool = False
+) -> tuple[list, ParticleFilter]:
+    """Drive a filter along ``circle_run``; the updates' outcomes and the filter."""
+    pf = ParticleFilter(config, CAMERA, np.random.default_rng(5))
+    out = []
+    for fr in circle_run(ring_landmarks(), steps):
+        pf.predict(fr.odometry, fr.dt_s)
+        det = first_detection(fr.detections) if one_per_frame and len(fr.detections) else fr.detections
+        res = pf.update(det)
+        out.append((res.associations.tolist(), res.quality.tolist(), res.created_ids.tolist(),
+                    res.deleted_ids.tolist(), None if res.ancestors is None else res.ancestors.tolist()))
+    return out, pf
+
+
+def assert_same_filters(a: ParticleFilter, b: ParticleFilter) -> None:
+    """Assert that two filters are in the same state: estimates, particles, weights,
+    diversity, diagnostics and random generator."""
+    ea, eb = a.estimate(), b.estimate()
+    assert np.array_equal(ea.landmark_ids, eb.landmark_ids)
+    assert np.array_equal(ea.pose_mean, eb.pose_mean)
+    assert np.array_equal(a._state.pose, b._state.pose)
+    assert np.array_equal(a._state.log_weights, b._state.log_weights)
+    assert np.array_equal(a.landmark_diversity(), b.landmark_diversity())
+    # The same random draws: the generators are in the same state.
+    assert a._rng.bit_generator.state == b._rng.bit_generator.state
+    for key, value in a.diagnostics().items():
+        assert np.array_equal(value, b.diagnostics()[key], equal_nan=True), key
+
+
 def cli_run_calls(monkeypatch, out_dir, method: str, override: str, max_steps: int) -> tuple[dict, int]:
     """Run one small Office episode of the standard PF through the CLI (one process) with
     ``--set override``, counting the calls of ``ParticleFilter.<method>``: the episode's

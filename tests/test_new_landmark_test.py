@@ -15,11 +15,9 @@ from filter import association as assoc
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import (CAMERA, circle_run, cli_run_calls, detections_at, filter_with_landmarks, ring_landmarks,
-                              textures)
-from tests.test_sequential_reassociation import _run, _same_filters
+from tests.filter_sim import (CAMERA, SIGMA, assert_same_filters, circle_run, cli_run_calls, detections_at,
+                              filter_with_landmarks, outcomes_along_circle, ring_landmarks, textures)
 
-SIGMA = 0.003
 N = 200
 
 
@@ -51,11 +49,11 @@ def test_the_default_is_candidates_and_changes_nothing(preset: str) -> None:
         return dataclasses.replace(_config(preset, **kw), n_particles=100)
 
     assert config().new_landmark_test == "candidates"
-    absent, pf_absent = _run(config())
-    explicit, pf_explicit = _run(config(new_landmark_test="candidates"))
+    absent, pf_absent = outcomes_along_circle(config())
+    explicit, pf_explicit = outcomes_along_circle(config(new_landmark_test="candidates"))
     assert absent == explicit
     assert any(NEW_LANDMARK in a for a, *_ in absent)  # landmarks were started
-    _same_filters(pf_absent, pf_explicit)
+    assert_same_filters(pf_absent, pf_explicit)
 
 
 def test_the_new_landmark_test_skips_landmarks_no_subsample_particle_sees() -> None:

@@ -19,8 +19,8 @@ from scenarios import plots
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import Interval, mean_ci, paired_difference
 from scenarios.report import _paired_table, format_interval, format_number, summarise, plotted_episode, write_report
-from scenarios.results import SCORE_FIELDS, find_episode_log, label_variants, load_episodes, pooled_episodes
-from tests.results_folders import results_folder
+from scenarios.results import find_episode_log, label_variants, load_episodes, pooled_episodes
+from tests.results_folders import results_folder, scored_record
 
 # Hand-computed: values (1, 2, 4): mean 7/3, s = sqrt(7/3), t_{0.975, 2} = 4.302652729749464.
 POS_RMSE = {0: 1.0, 1: 2.0, 2: 4.0}
@@ -61,14 +61,6 @@ def _log(seed: int, scenario: str, filt: str) -> EpisodeLog:
     return EpisodeLog(arrays=arrays, meta={"scenario": scenario, "filter": filt, "seed": seed})
 
 
-def _record(scenario: str, filt: str, seed: int, value: float, log: str | None) -> dict:
-    row = {"scenario": scenario, "filter": filt, "seed": seed, "status": "ok", "error": "",
-           "steps": 30, "particles": 16, "log": log}
-    row.update({f: 0.5 for f in SCORE_FIELDS})
-    row.update(position_rmse_m=value, collapse_step=None)
-    return row
-
-
 @pytest.fixture
 def results(tmp_path: Path) -> Path:
     scenario = str(tmp_path / "Box.toml")  # a scenario file: plots are named by its stem
@@ -78,8 +70,8 @@ def results(tmp_path: Path) -> Path:
     for seed, value in POS_RMSE.items():
         name = f"logs/box-standard-{seed}.npz"
         (out / name).write_bytes(_log(seed, scenario, "standard").to_bytes())
-        rows.append(_record(scenario, "standard", seed, value, name))
-    lone = _record(scenario, "modified", 0, 0.25, "logs/box-modified-0.npz")
+        rows.append(scored_record(scenario, "standard", seed, value, name))
+    lone = scored_record(scenario, "modified", 0, 0.25, "logs/box-modified-0.npz")
     lone["collapse_step"] = 12
     (out / "logs" / "box-modified-0.npz").write_bytes(_log(0, scenario, "modified").to_bytes())
     rows.append(lone)
@@ -264,14 +256,14 @@ def test_missing_folder_or_file(tmp_path: Path) -> None:
     ],
 )
 def test_malformed_rows_name_file_and_line(tmp_path: Path, line: str, message: str) -> None:
-    good = _record("A", "f", 9, 1.0, None)
+    good = scored_record("A", "f", 9, 1.0, None)
     (tmp_path / "episodes.jsonl").write_text(json.dumps(good) + "\n" + line + "\n")
     with pytest.raises(ValueError, match=message):
         load_episodes(tmp_path)
 
 
 def test_bad_score_value_and_duplicates(tmp_path: Path) -> None:
-    bad = _record("A", "f", 0, 1.0, None)
+    bad = scored_record("A", "f", 0, 1.0, None)
     bad["landmark_rmse_m"] = "0.3"
     (tmp_path / "episodes.jsonl").write_text(json.dumps(bad) + "\n")
     with pytest.raises(ValueError, match=r"episodes.jsonl:1: field 'landmark_rmse_m' must be a number"):
@@ -287,9 +279,9 @@ def test_bad_score_value_and_duplicates(tmp_path: Path) -> None:
 def test_rerun_supersedes_and_settings_split_groups(tmp_path: Path) -> None:
     failed = {"scenario": "A", "filter": "f", "seed": 0, "status": "failed", "error": "x",
               "steps": 0, "particles": 8}
-    rerun = _record("A", "f", 0, 1.0, None) | {"particles": 8}
-    other = _record("A", "f", 1, 3.0, None) | {"particles": 8}
-    bigger = _record("A", "f", 0, 2.0, None) | {"particles": 64}
+    rerun = scored_record("A", "f", 0, 1.0, None) | {"particles": 8}
+    other = scored_record("A", "f", 1, 3.0, None) | {"particles": 8}
+    bigger = scored_record("A", "f", 0, 2.0, None) | {"particles": 64}
     (tmp_path / "episodes.jsonl").write_text(
         "".join(json.dumps(r) + "\n" for r in (failed, other, rerun, bigger)))
     rows = load_episodes(tmp_path)
@@ -333,11 +325,11 @@ def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
 
 
 def test_paired_difference_pairs_by_episode() -> None:
-    rows = [_record(s, f, seed, value, None) for s, f, seed, value in (
+    rows = [scored_record(s, f, seed, value, None) for s, f, seed, value in (
         ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
         ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0), ("B", "ref", 2, 9.0),  # seed 2 has no partner
     )]
-    rows.append({**_record("B", "var", 2, 0.0, None), "status": "failed"})
+    rows.append({**scored_record("B", "var", 2, 0.0, None), "status": "failed"})
     d = paired_difference(rows, "ref", "var", "position_rmse_m")
     assert (d.n_pairs, d.n_larger, d.n_smaller) == (3, 2, 1)
     assert d.reference_mean == pytest.approx(2.0) and d.variant_mean == pytest.approx(6.5 / 3)
@@ -356,11 +348,11 @@ def test_paired_difference_pairs_by_episode() -> None:
 def test_paired_difference_by_seed_averages_each_seeds_worlds_first() -> None:
     # Seed 0 in worlds A and B (differences +0.5, +1.0), seed 1 in A only (-1.0); another
     # root seed's seed 0 is another seed (+2.0).
-    rows = [_record(s, f, seed, value, None) for s, f, seed, value in (
+    rows = [scored_record(s, f, seed, value, None) for s, f, seed, value in (
         ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
         ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0),
     )]
-    rows += [{**_record("C", f, 0, value, None), "root_seed": 7} for f, value in (("ref", 1.0), ("var", 3.0))]
+    rows += [{**scored_record("C", f, 0, value, None), "root_seed": 7} for f, value in (("ref", 1.0), ("var", 3.0))]
     d = paired_difference(rows, "ref", "var", "position_rmse_m", by_seed=True)
     per_seed = [0.75, -1.0, 2.0]
     assert d.n_pairs == 4 and d.difference.n == 3
@@ -405,7 +397,7 @@ def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(resul
     for seed in POS_RMSE:
         name = f"logs/box-standard-{seed}.npz"
         (other / name).write_bytes((results / name).read_bytes())
-        rows.append({**_record(next(iter(load_episodes(results)))["scenario"], "standard", seed, 1.0, name),
+        rows.append({**scored_record(next(iter(load_episodes(results)))["scenario"], "standard", seed, 1.0, name),
                      "particles": 64})
     (other / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     text = write_report(results, reference="standard [particles=16]", also=[other]).read_text()
@@ -427,7 +419,7 @@ def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_worl
     scenario = next(iter(load_episodes(results)))["scenario"]
     other = tmp_path / "other"
     other.mkdir()
-    rows = [{**_record(scenario, "modified", seed, 1.0, None), "particles": 64} for seed in POS_RMSE]
+    rows = [{**scored_record(scenario, "modified", seed, 1.0, None), "particles": 64} for seed in POS_RMSE]
     (other / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (results / SCENARIO_FILES_JSON).write_text(json.dumps({scenario: "a" * 16}))
     (other / SCENARIO_FILES_JSON).write_text(json.dumps({scenario: "a" * 16}))
@@ -454,7 +446,7 @@ def test_one_world_under_two_names_in_two_folders_is_one_scenario(tmp_path: Path
     a, b = tmp_path / "a", tmp_path / "b"
     for folder, name, filt in ((a, first, "standard"), (b, second, "modified")):
         folder.mkdir()
-        rows = [_record(name, filt, seed, 1.0, None) for seed in range(3)]
+        rows = [scored_record(name, filt, seed, 1.0, None) for seed in range(3)]
         (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
         if name.endswith(".toml"):
             (folder / SCENARIO_FILES_JSON).write_text(json.dumps({name: digest}))
@@ -462,7 +454,7 @@ def test_one_world_under_two_names_in_two_folders_is_one_scenario(tmp_path: Path
     assert [r["scenario"] for r in pooled] == [first] * 6
     assert paired_difference(pooled, "standard", "modified", "position_rmse_m").n_pairs == 3
     # Now one episode of both folders is the same one, and refused.
-    (b / "episodes.jsonl").write_text(json.dumps(_record(second, "standard", 0, 1.0, None)) + "\n")
+    (b / "episodes.jsonl").write_text(json.dumps(scored_record(second, "standard", 0, 1.0, None)) + "\n")
     with pytest.raises(ValueError, match=rf"{re.escape(first)} / standard / seed 0 is in both "):
         pooled_episodes([a, b])
     # Another world under the second name stays a scenario of its own.
@@ -472,7 +464,7 @@ def test_one_world_under_two_names_in_two_folders_is_one_scenario(tmp_path: Path
 
 
 def test_paired_difference_counts_ties_as_neither_and_drops_non_finite_values() -> None:
-    rows = [_record("A", f, seed, value, None) for f, seed, value in (
+    rows = [scored_record("A", f, seed, value, None) for f, seed, value in (
         ("ref", 0, 1.0), ("var", 0, 1.0),  # a tie: neither larger nor smaller
         ("ref", 1, 2.0), ("var", 1, 3.0),
         ("ref", 2, 2.0), ("var", 2, 1.0),
@@ -503,7 +495,7 @@ def test_cells_name_their_own_n_only_when_it_differs_and_large_numbers_take_an_e
 
 
 def test_an_empty_collapse_step_is_no_collapse() -> None:
-    rows = [_record("A", "f", 0, 1.0, None), _record("A", "f", 1, 1.0, None), _record("A", "f", 2, 1.0, None)]
+    rows = [scored_record("A", "f", 0, 1.0, None), scored_record("A", "f", 1, 1.0, None), scored_record("A", "f", 2, 1.0, None)]
     rows[0]["collapse_step"], rows[1]["collapse_step"] = "", 7
     (group,) = summarise(rows)
     assert group.n_collapsed == 1
@@ -511,8 +503,8 @@ def test_an_empty_collapse_step_is_no_collapse() -> None:
 
 
 def test_another_root_seed_is_another_episode_not_a_rerun(tmp_path: Path) -> None:
-    first = _record("A", "f", 0, 1.0, None) | {"root_seed": 0}
-    second = _record("A", "f", 0, 2.0, None) | {"root_seed": 1}
+    first = scored_record("A", "f", 0, 1.0, None) | {"root_seed": 0}
+    second = scored_record("A", "f", 0, 2.0, None) | {"root_seed": 1}
     (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (first, second)))
     rows = load_episodes(tmp_path)
     assert [(r["root_seed"], r["position_rmse_m"]) for r in rows] == [(0, 1.0), (1, 2.0)]
@@ -524,8 +516,8 @@ def test_an_unset_setting_reads_none_in_group_labels_and_video_names(tmp_path: P
     in the report's groups and in a video's caption and file name, not Python's ``None``."""
     from scenarios.video import _label_stem, _variant_labels
 
-    capped = _record("A", "f", 0, 1.0, None) | {"max_steps": 10}
-    whole = _record("A", "f", 0, 2.0, None) | {"max_steps": None}
+    capped = scored_record("A", "f", 0, 1.0, None) | {"max_steps": 10}
+    whole = scored_record("A", "f", 0, 2.0, None) | {"max_steps": None}
     (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in (capped, whole)))
     rows = load_episodes(tmp_path)
     assert [r["filter"] for r in label_variants(rows)] == ["f [max_steps=10]", "f [max_steps=none]"]
@@ -647,9 +639,9 @@ def test_one_setting_recorded_under_two_spellings_is_one_group(tmp_path: Path) -
     """Overrides and sources are read as the batch keys them: ``crossover_prob=0.10``
     and ``0.1``, ``merge_ramps=True`` and ``true`` are one setting; another value is not."""
     rows = [
-        _record("A", "modified", 0, 1.0, None) | {"overrides": "crossover_prob=0.10", "source": "frontend:merge_ramps=True"},
-        _record("A", "modified", 1, 2.0, None) | {"overrides": "crossover_prob=0.1", "source": "frontend:merge_ramps=true"},
-        _record("A", "modified", 2, 3.0, None) | {"overrides": "crossover_prob=0.2", "source": "frontend:merge_ramps=true"},
+        scored_record("A", "modified", 0, 1.0, None) | {"overrides": "crossover_prob=0.10", "source": "frontend:merge_ramps=True"},
+        scored_record("A", "modified", 1, 2.0, None) | {"overrides": "crossover_prob=0.1", "source": "frontend:merge_ramps=true"},
+        scored_record("A", "modified", 2, 3.0, None) | {"overrides": "crossover_prob=0.2", "source": "frontend:merge_ramps=true"},
     ]
     (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     loaded = load_episodes(tmp_path)
@@ -671,19 +663,19 @@ def test_pooling_renames_only_to_a_scenario_an_earlier_folder_holds_episodes_of(
 
     a = tmp_path / "a"
     a.mkdir()
-    (a / "episodes.jsonl").write_text("".join(json.dumps(_record("b.toml", f, 0, 1.0, None)) + "\n"
+    (a / "episodes.jsonl").write_text("".join(json.dumps(scored_record("b.toml", f, 0, 1.0, None)) + "\n"
                                               for f in ("standard", "modified")))
     (a / SCENARIO_FILES_JSON).write_text(json.dumps({"a.toml": "x" * 16, "b.toml": "x" * 16}))
     assert {r["scenario"] for r in pooled_episodes([a])} == {"b.toml"}
     later = tmp_path / "later"  # the world under a third name: named as a's episodes name it, b.toml
     later.mkdir()
-    (later / "episodes.jsonl").write_text(json.dumps(_record("c.toml", "fastslam2", 0, 1.0, None)) + "\n")
+    (later / "episodes.jsonl").write_text(json.dumps(scored_record("c.toml", "fastslam2", 0, 1.0, None)) + "\n")
     (later / SCENARIO_FILES_JSON).write_text(json.dumps({"c.toml": "x" * 16}))
     assert [r["scenario"] for r in pooled_episodes([a, later])] == ["b.toml"] * 3
     old = tmp_path / "old"
     old.mkdir()
     names = ("Office", "scenarios/builtin/Office.toml")
-    (old / "episodes.jsonl").write_text("".join(json.dumps(_record(n, "standard", 0, 1.0, None)) + "\n"
+    (old / "episodes.jsonl").write_text("".join(json.dumps(scored_record(n, "standard", 0, 1.0, None)) + "\n"
                                                 for n in names))
     (old / SCENARIO_FILES_JSON).write_text(json.dumps({names[1]: scenario_file_digest(BUILTIN_DIR / "Office.toml")}))
     assert [r["scenario"] for r in pooled_episodes([old])] == list(names)
@@ -704,7 +696,7 @@ def test_one_world_in_three_folders_is_named_as_the_first_folder_names_it(tmp_pa
     """The second folder's name of a world must not become the name the third folder's
     episodes of it are renamed to: all three are the first folder's scenario."""
     names = ("toml/a.toml", "/elsewhere/toml/a.toml", "/third/toml/a.toml")
-    folders = [results_folder(tmp_path / f"f{k}", [_record(name, filt, 0, 1.0, None)], {name: "d" * 16})
+    folders = [results_folder(tmp_path / f"f{k}", [scored_record(name, filt, 0, 1.0, None)], {name: "d" * 16})
                for k, (name, filt) in enumerate(zip(names, ("standard", "modified", "fastslam2")))]
     assert [r["scenario"] for r in pooled_episodes(folders)] == [names[0]] * 3
 
@@ -712,9 +704,9 @@ def test_one_world_in_three_folders_is_named_as_the_first_folder_names_it(tmp_pa
 def test_a_later_folders_log_is_found_from_the_first_folder(tmp_path: Path) -> None:
     """A record of a folder after the first names its log by absolute path, so a log that
     only that folder holds is found (the plots read logs from the first folder)."""
-    first = results_folder(tmp_path / "first", [_record("A", "standard", 0, 1.0, None)])
-    other = results_folder(tmp_path / "other", [_record("A", "modified", 0, 1.0, "logs/only-here.npz"),
-                                               _record("A", "modified", 1, 1.0, "bare.npz")])
+    first = results_folder(tmp_path / "first", [scored_record("A", "standard", 0, 1.0, None)])
+    other = results_folder(tmp_path / "other", [scored_record("A", "modified", 0, 1.0, "logs/only-here.npz"),
+                                               scored_record("A", "modified", 1, 1.0, "bare.npz")])
     (other / "logs").mkdir()
     for name in ("only-here.npz", "bare.npz"):
         (other / "logs" / name).write_bytes(b"x")
@@ -728,7 +720,7 @@ def test_a_later_folders_log_is_found_from_the_first_folder(tmp_path: Path) -> N
 def test_an_empty_collapse_step_in_a_record_is_read_as_no_collapse(tmp_path: Path) -> None:
     """``collapse_step`` may be recorded empty (as the CSV spells "no collapse"): the
     record loads, and the report counts it as no collapse."""
-    rows = [_record("A", "f", seed, 1.0, None) for seed in range(3)]
+    rows = [scored_record("A", "f", seed, 1.0, None) for seed in range(3)]
     rows[0]["collapse_step"], rows[1]["collapse_step"] = "", 7
     folder = results_folder(tmp_path / "r", rows)
     (group,) = summarise(load_episodes(folder))
@@ -746,24 +738,16 @@ def test_mean_ci_leaves_out_infinite_values() -> None:
     np.testing.assert_array_equal(finite_values(["", "inf", 2, "nan"]), [2.0])
 
 
-def _record_of_root_seed(scenario: str, filt: str, seed: int, value: float, root_seed: int = 0) -> dict:
-    row = {"scenario": scenario, "filter": filt, "seed": seed, "status": "ok", "error": "", "steps": 30,
-           "particles": 16, "log": None, "root_seed": root_seed}
-    row.update({f: 0.5 for f in SCORE_FIELDS})
-    row.update(position_rmse_m=value, collapse_step=None)
-    return row
-
-
 def test_the_by_seed_paired_table_counts_seeds_whose_mean_difference_is_positive() -> None:
     # write_report's text: "in brackets the seeds whose mean difference is positive" --
     # positive seeds over seeds, not over pairs. Seed 0 in worlds A and B (+0.5, +1.0),
     # seed 1 in A only (-1.0), root seed 7's seed 0 in C (+2.0): 2 of 3 seeds, from 4
     # pairs (3 of them positive).
-    rows = [_record_of_root_seed(s, f, seed, value) for s, f, seed, value in (
+    rows = [scored_record(s, f, seed, value, root_seed=0) for s, f, seed, value in (
         ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
         ("B", "ref", 0, 3.0), ("B", "var", 0, 4.0),
     )]  # fmt: skip
-    rows += [_record_of_root_seed("C", f, 0, value, root_seed=7) for f, value in (("ref", 1.0), ("var", 3.0))]
+    rows += [scored_record("C", f, 0, value, root_seed=7) for f, value in (("ref", 1.0), ("var", 3.0))]
     by_seed = _paired_table(rows, "ref", ("position_rmse_m",), by_seed=True)
     by_pair = _paired_table(rows, "ref", ("position_rmse_m",))
     assert by_seed[2].startswith("| var | ") and by_seed[2].endswith(" (2/3) |")

@@ -14,8 +14,7 @@ import pytest
 from scenarios.batch import BatchSpec, spec_meta
 from scenarios.result_store import EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, recorded_episodes
 from tests.batch_jobs import ONE_EPISODE
-from tests.results_folders import csv_rows, results_folder
-from tests.test_report import _record
+from tests.results_folders import csv_rows, results_folder, scored_record
 
 
 def test_a_malformed_line_before_a_torn_tail_is_named_not_cut_off(tmp_path: Path) -> None:
@@ -83,8 +82,8 @@ def test_a_folder_holding_one_world_under_two_names_resumes_either_name(tmp_path
     from scenarios.schema import BUILTIN_DIR, scenario_file_digest
 
     office_file = str(BUILTIN_DIR / "Office.toml")
-    out = results_folder(tmp_path / "old", [_record("Office", "standard", 0, 1.0, None),
-                                            _record(office_file, "standard", 0, 1.0, None)],
+    out = results_folder(tmp_path / "old", [scored_record("Office", "standard", 0, 1.0, None),
+                                            scored_record(office_file, "standard", 0, 1.0, None)],
                          {office_file: scenario_file_digest(office_file)})
     store = ResultStore(out)
     check_scenario_files(store, [EpisodeSpec("Office", seed_index=1)])
@@ -105,7 +104,7 @@ def test_a_scenario_file_the_folder_keeps_no_digest_of_passes_the_unchanged_chec
 
     mine = tmp_path / "mine.toml"
     mine.write_text((BUILTIN_DIR / "Office.toml").read_text())
-    out = results_folder(tmp_path / "out", [_record(str(mine), "standard", 0, 1.0, None)])
+    out = results_folder(tmp_path / "out", [scored_record(str(mine), "standard", 0, 1.0, None)])
     check_scenario_file_unchanged(str(mine), out)  # no scenario_files.json at all
     (out / SCENARIO_FILES_JSON).write_text(json.dumps({"other.toml": "e" * 16}))
     check_scenario_file_unchanged(str(mine), out)  # digests of other files only

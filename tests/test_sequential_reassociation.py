@@ -5,53 +5,16 @@ default sequential update associates the frame once,
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
-from filter.measurements import Detections
 from filter.particle_filter import ParticleFilter
 from filter.vision.quality import uiqi_rows
-from tests.filter_sim import (CAMERA, circle_run, cli_run_calls, detections_at, filter_with_landmarks, ring_landmarks,
+from tests.filter_sim import (CAMERA, SIGMA, assert_same_filters, circle_run, cli_run_calls, detections_at,
+                              filter_with_landmarks, outcomes_along_circle, ring_landmarks,
                               template_at_quality, textures)
-
-SIGMA = 0.003
-
-
-def _first(d: Detections) -> Detections:
-    """The frame's first detection alone."""
-    one = slice(0, 1)
-    return Detections(d.bearing_rad[one], d.sigma_rad[one], d.column_px[one], d.contrast[one], d.polarity[one],
-                      d.templates[one], d.frame_quality)
-
-
-def _run(config: FilterConfig, steps: int = 60, one_per_frame: bool = False) -> tuple[list, ParticleFilter]:
-    """Drive a filter along ``circle_run``; the updates' outcomes and the filter."""
-    pf = ParticleFilter(config, CAMERA, np.random.default_rng(5))
-    out = []
-    for fr in circle_run(ring_landmarks(), steps):
-        pf.predict(fr.odometry, fr.dt_s)
-        det = _first(fr.detections) if one_per_frame and len(fr.detections) else fr.detections
-        res = pf.update(det)
-        out.append((res.associations.tolist(), res.quality.tolist(), res.created_ids.tolist(),
-                    res.deleted_ids.tolist(), None if res.ancestors is None else res.ancestors.tolist()))
-    return out, pf
-
-
-def _same_filters(a: ParticleFilter, b: ParticleFilter) -> None:
-    ea, eb = a.estimate(), b.estimate()
-    assert np.array_equal(ea.landmark_ids, eb.landmark_ids)
-    assert np.array_equal(ea.pose_mean, eb.pose_mean)
-    assert np.array_equal(a._state.pose, b._state.pose)
-    assert np.array_equal(a._state.log_weights, b._state.log_weights)
-    assert np.array_equal(a.landmark_diversity(), b.landmark_diversity())
-    # The same random draws: the generators are in the same state.
-    assert a._rng.bit_generator.state == b._rng.bit_generator.state
-    for key, value in a.diagnostics().items():
-        assert np.array_equal(value, b.diagnostics()[key], equal_nan=True), key
-
 
 @pytest.mark.parametrize("preset", ["standard", "modified-no-batch", "modified"])
 def test_the_switch_off_is_the_default_and_changes_nothing(preset: str) -> None:
@@ -62,11 +25,11 @@ def test_the_switch_off_is_the_default_and_changes_nothing(preset: str) -> None:
         return FilterConfig.modified(n_particles=100, batch_update=preset == "modified", **kw)
 
     assert config().sequential_reassociation is False
-    absent, pf_absent = _run(config())
-    off, pf_off = _run(config(sequential_reassociation=False))
+    absent, pf_absent = outcomes_along_circle(config())
+    off, pf_off = outcomes_along_circle(config(sequential_reassociation=False))
     assert absent == off
     assert any(len(a) > 1 for a, *_ in absent)  # frames of several detections were updated
-    _same_filters(pf_absent, pf_off)
+    assert_same_filters(pf_absent, pf_off)
 
 
 def test_the_sequential_update_associates_the_frame_once_before_resampling() -> None:
@@ -166,11 +129,11 @@ def test_with_one_detection_per_frame_on_and_off_are_identical(preset: str) -> N
             return FilterConfig.standard(n_particles=100, sequential_reassociation=reassociate)
         return FilterConfig.modified(n_particles=100, batch_update=False, sequential_reassociation=reassociate)
 
-    off, pf_off = _run(config(False), one_per_frame=True)
-    on, pf_on = _run(config(True), one_per_frame=True)
+    off, pf_off = outcomes_along_circle(config(False), one_per_frame=True)
+    on, pf_on = outcomes_along_circle(config(True), one_per_frame=True)
     assert off == on
     assert sum(1 for a, *_ in off if a and a[0] >= 0) > 20  # associations were made and weighed
-    _same_filters(pf_off, pf_on)
+    assert_same_filters(pf_off, pf_on)
 
 
 @pytest.mark.parametrize("preset", ["standard", "modified-no-batch"])
@@ -182,8 +145,8 @@ def test_with_several_detections_per_frame_it_runs_and_differs(preset: str) -> N
             return FilterConfig.standard(n_particles=100, sequential_reassociation=reassociate)
         return FilterConfig.modified(n_particles=100, batch_update=False, sequential_reassociation=reassociate)
 
-    off, _ = _run(config(False), steps=80)
-    on, pf_on = _run(config(True), steps=80)
+    off, _ = outcomes_along_circle(config(False), steps=80)
+    on, pf_on = outcomes_along_circle(config(True), steps=80)
     assert off != on
     truth = list(circle_run(ring_landmarks(), 80))[-1].pose
     assert np.hypot(*(pf_on.estimate().pose_mean[:2] - truth[:2])) < 0.5
