@@ -205,6 +205,24 @@ def test_without_set_or_max_steps_the_plain_episode_is_picked_from_beside_its_va
     assert caption == "overrides="  # as the report's group label
 
 
+def test_the_plain_episode_beside_a_variant_is_filmed_under_overrides_none(tmp_path: Path) -> None:
+    """End to end, from a folder run with one step cap: the episode without overrides is
+    picked, replayed and written as ``..._seed0__overrides_none.mp4``; the variant's
+    video names its override."""
+    records = [run_episode(EpisodeSpec(scenario="Corridor", filter="modified", particles=20, source="oracle",
+                                       overrides=overrides, max_steps=4))[0]
+               for overrides in ((), (("crossover", False),))]
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    plain = video.video_from_results(out, "Corridor", "modified", 0, stride=4, width_px=320)
+    assert plain.path == out / "videos" / "Corridor__modified__seed0__overrides_none.mp4"
+    assert plain.path.is_file() and len(_read_back(plain.path)) == plain.frames
+    variant = video.video_from_results(out, "Corridor", "modified", 0, select={"overrides": "crossover=false"},
+                                       stride=4, width_px=320)
+    assert variant.path.name == "Corridor__modified__seed0__overrides_crossover_false.mp4"
+
+
 def test_a_record_older_than_a_score_field_replays_against_what_it_recorded(tmp_path: Path) -> None:
     """A folder from before the landmark-age scores: its record lacks them and its log
     the arrays they need (the folder reads them as null); the replay scores them, and is
