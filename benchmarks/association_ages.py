@@ -11,10 +11,16 @@ mean difference ``variant - reference`` ± 95 % Student-t half-width, the episod
 the variant's share is the larger, and the variant's decisions in the bin. Two more
 rows: ``young`` (age under ``scoring.YOUNG_LANDMARK_S``, the records'
 ``association_accuracy_young``) and ``all`` (every decision, ``association_accuracy``).
-An episode with no decision in a bin leaves that bin's pairs. ``--json PATH`` also writes
-``{"variant", "reference", "episodes", "rows": [...]}``.
+An episode with no decision in a bin leaves that bin's pairs.
 
-    .venv/bin/python benchmarks/association_ages.py runs/ablation
+``--outcomes`` adds what became of every detection in each bin, the undecided ones too
+(``scoring.detection_outcomes``: associated right or wrong, a new landmark right or a
+copy, ambiguous, refused by the appearance gate): each outcome's share of the bin's
+detections, paired the same way. It shows where a filter that decides more often puts
+the decisions it adds. ``--json PATH`` also writes ``{"variant", "reference",
+"episodes", "rows": [...]}``, with ``--outcomes`` also ``"outcome_rows"``.
+
+    .venv/bin/python benchmarks/association_ages.py runs/ablation --outcomes
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import ok_records
-from scenarios.scoring import YOUNG_LANDMARK_S, association_decisions
+from scenarios.scoring import (DETECTION_OUTCOMES, YOUNG_LANDMARK_S, association_decisions, detection_outcomes,
+                               landmark_identities)
 
 #: Two records are the same episode when they agree on these (``folder``: the results
 #: folder given on the command line, which ``ok_records`` sets).
@@ -48,6 +55,18 @@ def bin_labels(edges_s: Sequence[float]) -> list[str]:
     return labels + [f"over {edges_s[-1]:g} s"]
 
 
+def _bin_masks(age_s: np.ndarray, edges_s: Sequence[float]) -> list[np.ndarray]:
+    """``(K,)`` bool masks of the ages ``age_s`` (NaN: none) in each bin, then ``young``
+    and ``all``."""
+    upper = list(edges_s[1:]) + [math.inf]
+    known = ~np.isnan(age_s)
+    aged = np.where(known, age_s, -math.inf)
+    masks = [(aged >= lo - _EDGE_MARGIN_S) & (aged < hi - _EDGE_MARGIN_S) for lo, hi in zip(edges_s, upper)]
+    masks.append(known & (aged < YOUNG_LANDMARK_S - _EDGE_MARGIN_S))
+    masks.append(np.ones(age_s.shape, dtype=bool))
+    return masks
+
+
 def shares_by_age(right: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]) -> list[tuple[int, int]]:
     """``(right, decisions)`` per age bin, then for ``young`` and ``all``.
 
@@ -56,17 +75,14 @@ def shares_by_age(right: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]
         age_s: ``(D,)`` its age in seconds, NaN where it has none.
         edges_s: ascending lower edges of the bins, seconds.
     """
-    upper = list(edges_s[1:]) + [math.inf]
-    known = ~np.isnan(age_s)
-    aged = np.where(known, age_s, -math.inf)
-    counts = []
-    for lo, hi in zip(edges_s, upper):
-        in_bin = (aged >= lo - _EDGE_MARGIN_S) & (aged < hi - _EDGE_MARGIN_S)
-        counts.append((int(right[in_bin].sum()), int(in_bin.sum())))
-    young = known & (aged < YOUNG_LANDMARK_S - _EDGE_MARGIN_S)
-    counts.append((int(right[young].sum()), int(young.sum())))
-    counts.append((int(right.sum()), int(right.size)))
-    return counts
+    return [(int(right[m].sum()), int(m.sum())) for m in _bin_masks(age_s, edges_s)]
+
+
+def outcomes_by_age(outcome: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]) -> list[np.ndarray]:
+    """Per age bin, then for ``young`` and ``all``: ``(len(DETECTION_OUTCOMES),)`` counts of
+    the detections by outcome (``outcome``, ``age_s``: ``scoring.detection_outcomes``)."""
+    size = len(DETECTION_OUTCOMES)
+    return [np.bincount(outcome[m], minlength=size) for m in _bin_masks(age_s, edges_s)]
 
 
 def paired_rows(
@@ -93,6 +109,33 @@ def paired_rows(
     return rows
 
 
+def paired_outcome_rows(
+    variant: list[list[np.ndarray]], reference: list[list[np.ndarray]], labels: Sequence[str]
+) -> list[dict[str, Any]]:
+    """One row per label and outcome: each filter's mean share of the label's detections
+    with that outcome, the paired difference ± CI and the episodes where the variant's
+    share is the larger.
+
+    ``variant[e][b]`` and ``reference[e][b]`` are ``outcomes_by_age`` counts of episode
+    ``e`` in row ``b`` (the same episodes in the same order).
+    """
+    rows = []
+    for b, label in enumerate(labels):
+        pairs = [(v[b] / v[b].sum(), r[b] / r[b].sum()) for v, r in zip(variant, reference) if v[b].sum() and r[b].sum()]
+        for k, outcome in enumerate(DETECTION_OUTCOMES):
+            ours = np.array([p[0][k] for p in pairs])
+            theirs = np.array([p[1][k] for p in pairs])
+            diff = mean_ci(ours - theirs)
+            rows.append({
+                "age": label, "outcome": outcome, "pairs": len(pairs),
+                "variant_mean": float(ours.mean()) if pairs else None,
+                "reference_mean": float(theirs.mean()) if pairs else None,
+                "difference": diff.mean, "ci95": diff.ci_half_width, "variant_larger": int(np.sum(ours > theirs)),
+                "variant_detections": int(sum(v[b].sum() for v in variant)),
+            })  # fmt: skip
+    return rows
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser = argparse.ArgumentParser(description="Association accuracy by the landmark's age, paired between two filters.")
     parser.add_argument("dirs", nargs="+", type=Path, help="results folders (bearing-slam run / ablate)")
@@ -100,7 +143,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--reference", default="modified-no-diversified", help="filter name (default modified-no-diversified)")
     parser.add_argument("--edges", default=",".join(f"{e:g}" for e in DEFAULT_EDGES_S),
                         help="ascending lower edges of the age bins in seconds, the first 0 (default 0,1,3,10)")
-    parser.add_argument("--json", type=json_output, default=None, help="also write the table to this JSON file")
+    parser.add_argument("--outcomes", action="store_true",
+                        help="also: each age bin's detections by outcome (associated right or wrong, new right or a "
+                             "copy, ambiguous, rejected), as shares paired between the two filters")
+    parser.add_argument("--json", type=json_output, default=None, help="also write the table(s) to this JSON file")
     args = parser.parse_args(argv)
     try:
         edges = tuple(float(e) for e in args.edges.split(","))
@@ -122,15 +168,19 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     if not keys:
         parser.error(f"no episode that both {args.variant} and {args.reference} ran in those folders")
 
-    def counts(log_path: Path) -> list[tuple[int, int]]:
-        return shares_by_age(*association_decisions(EpisodeLog.load(log_path)), edges)
+    def counts(log_path: Path) -> tuple[list[tuple[int, int]], list[np.ndarray] | None]:
+        log = EpisodeLog.load(log_path)
+        identity = landmark_identities(log)
+        decided = shares_by_age(*association_decisions(log, identity), edges)
+        return decided, (outcomes_by_age(*detection_outcomes(log, identity), edges) if args.outcomes else None)
 
     labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
     try:
-        rows = paired_rows([counts(found[args.variant][k]) for k in keys],
-                           [counts(found[args.reference][k]) for k in keys], labels)
+        ours = [counts(found[args.variant][k]) for k in keys]
+        theirs = [counts(found[args.reference][k]) for k in keys]
     except ValueError as exc:  # a damaged episode log, named
         parser.error(str(exc))
+    rows = paired_rows([c[0] for c in ours], [c[0] for c in theirs], labels)
     print(f"{args.variant} against {args.reference}, {len(keys)} episodes: share of right decisions by the age "
           "of the detection's landmark (mean over episodes; difference paired, 95 % Student-t)")
     print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} {'decisions':>10}")
@@ -141,9 +191,22 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         half = "n/a" if r["ci95"] is None else f"{r['ci95']:.3f}"
         print(f"{r['age']:>14} {r['variant_mean']:>24.3f} {r['reference_mean']:>24.3f} "
               f"{r['difference']:>+10.3f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {r['variant_decisions']:>10}")
+    result: dict[str, Any] = {"variant": args.variant, "reference": args.reference, "episodes": len(keys), "rows": rows}
+    if args.outcomes:
+        outcome_rows = paired_outcome_rows([c[1] for c in ours], [c[1] for c in theirs], labels)
+        print()
+        print("share of the detections of each age bin by outcome (mean over episodes; difference paired, 95 % "
+              "Student-t; decisions are the first four)")
+        print(f"{'age':>14} {'outcome':>17} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7}")
+        for r in outcome_rows:
+            if not r["pairs"]:
+                continue
+            half = "n/a" if r["ci95"] is None else f"{r['ci95']:.4f}"
+            print(f"{r['age']:>14} {r['outcome']:>17} {r['variant_mean']:>24.4f} {r['reference_mean']:>24.4f} "
+                  f"{r['difference']:>+10.4f} ± {half:>6} {r['variant_larger']:>3}/{r['pairs']:<3}")
+        result["outcome_rows"] = outcome_rows
     if args.json is not None:
-        args.json.write_text(json.dumps({"variant": args.variant, "reference": args.reference,
-                                         "episodes": len(keys), "rows": rows}, indent=2) + "\n")
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
     return rows
 
 

@@ -458,13 +458,24 @@ def _share(right: np.ndarray) -> float | None:
     return float(right.mean()) if right.size else None
 
 
-def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Every association / new-landmark decision of the episode, in order: ``(right, age_s)``.
+#: What became of a detection (``detection_outcomes``), by index: associated with a
+#: landmark of its true id, or with another (a spurious edge associated at all is wrong);
+#: a new landmark when no live landmark carried its true id or it had none (a spurious
+#: edge), or beside a live one (a second copy); ambiguous (between the gates, used for
+#: nothing); refused by the appearance gate. The first four are decisions
+#: (``association_decisions``), the first and third the right ones.
+DETECTION_OUTCOMES = ("associated right", "associated wrong", "new right", "new copy", "ambiguous", "rejected")
+_ASSOCIATED_RIGHT, _ASSOCIATED_WRONG, _NEW_RIGHT, _NEW_COPY, _AMBIGUOUS, _REJECTED = range(len(DETECTION_OUTCOMES))
+
+
+def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every detection of the episode, in order: ``(outcome, age_s)``.
 
     Returns:
-        ``right`` ``(D,)`` bool, the decision was right (see ``association_accuracy``);
-        ``age_s`` ``(D,)`` float, seconds since the filter first mapped the detection's
+        ``outcome`` ``(K,)`` int64, an index into ``DETECTION_OUTCOMES``;
+        ``age_s`` ``(K,)`` float, seconds since the filter first mapped the detection's
         true landmark (NaN for a spurious detection or one of a landmark not mapped yet).
+    ``identity``: ``landmark_identities(log)``, if already at hand.
     """
     identity = landmark_identities(log) if identity is None else identity
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
@@ -477,24 +488,39 @@ def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = Non
             first_mapped[label] = min(int(step), first_mapped.get(label, int(step)))
     dt_s = float(log["dt_s"])
     live: Counter = Counter()  # true id -> number of live filter landmarks carrying it
-    right: list[bool] = []
+    outcome: list[int] = []
     age_s: list[float] = []
     for step in np.unique(np.concatenate([det_step, created_step, deleted_step])):
         here = det_step == step
         for label, assoc in zip(det_true[here], det_assoc[here]):
             if assoc >= 0:
-                right.append(bool(label >= 0 and identity.get(int(assoc), -1) == label))
+                right = label >= 0 and identity.get(int(assoc), -1) == label
+                outcome.append(_ASSOCIATED_RIGHT if right else _ASSOCIATED_WRONG)
             elif assoc == NEW_LANDMARK:
-                right.append(bool(label < 0 or live[int(label)] == 0))
+                outcome.append(_NEW_RIGHT if label < 0 or live[int(label)] == 0 else _NEW_COPY)
             else:
-                continue
+                outcome.append(_AMBIGUOUS if assoc == AMBIGUOUS else _REJECTED)
             first = first_mapped.get(int(label)) if label >= 0 else None
             age_s.append((step - first) * dt_s if first is not None and first < step else math.nan)
         for lid in created_id[created_step == step]:
             live[identity.get(int(lid), -1)] += 1
         for lid in deleted_id[deleted_step == step]:
             live[identity.get(int(lid), -1)] -= 1
-    return np.array(right, dtype=bool), np.array(age_s, dtype=np.float64)
+    return np.array(outcome, dtype=np.int64), np.array(age_s, dtype=np.float64)
+
+
+def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Every association / new-landmark decision of the episode, in order: ``(right, age_s)``.
+
+    Returns:
+        ``right`` ``(D,)`` bool, the decision was right (see ``association_accuracy``);
+        ``age_s`` ``(D,)`` float, seconds since the filter first mapped the detection's
+        true landmark (NaN for a spurious detection or one of a landmark not mapped yet).
+    The detections of ``detection_outcomes`` less the ambiguous and refused ones.
+    """
+    outcome, age_s = detection_outcomes(log, identity)
+    decided = outcome < _AMBIGUOUS
+    return np.isin(outcome[decided], (_ASSOCIATED_RIGHT, _NEW_RIGHT)), age_s[decided]
 
 
 def revisit_outcomes(

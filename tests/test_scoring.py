@@ -12,6 +12,7 @@ from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 from scenarios.scoring import (
     COV_FLOOR,
+    DETECTION_OUTCOMES,
     FIELDS,
     LANDMARK_GATE_M,
     NEES_BOUNDS,
@@ -21,6 +22,7 @@ from scenarios.scoring import (
     ancestry_depth_s,
     association_accuracy,
     association_decisions,
+    detection_outcomes,
     failed_record,
     landmark_errors_at_ages,
     landmark_identities,
@@ -170,6 +172,32 @@ def test_young_association_accuracy_counts_landmarks_mapped_less_than_3_s_before
     r = score_from_log(log)
     assert r["association_accuracy"] == pytest.approx(7 / 9)
     assert r["association_accuracy_young"] == pytest.approx(2 / 4)  # ages 0.1, 0.1, 0.2, 0.3
+
+
+def test_detection_outcomes_name_every_detection_and_the_decisions_are_the_first_four() -> None:
+    # The young-accuracy log above, plus a detection of 10 refused by the appearance gate at
+    # step 41. Step 1 maps 10 as the pair (0, 1) and 11 as (2, 3). Step 2: 10 -> 1 (right),
+    # 11 -> 0 (wrong), a spurious edge makes a new landmark (right), 10 ambiguous; step 3:
+    # 11 makes a new landmark beside its live 2 and 3 (a copy).
+    log = _log(
+        det_step=np.array([1, 1, 2, 2, 2, 2, 3, 4, 31, 40, 41]),
+        det_true_id=np.array([10, 11, 10, 11, -1, 10, 11, 10, 11, 10, 10]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 1, 0, NEW_LANDMARK, AMBIGUOUS, NEW_LANDMARK, 0, 2, 0,
+                                  APPEARANCE_REJECTED]),
+        created_step=np.array([1, 1, 1, 1, 2, 2, 3, 3]),
+        created_id=np.array([0, 1, 2, 3, 4, 5, 6, 7]),
+        deleted_step=np.array([3]),
+        deleted_id=np.array([1]),
+    )
+    outcome, age_s = detection_outcomes(log)
+    assert [DETECTION_OUTCOMES[k] for k in outcome] == [
+        "new right", "new right", "associated right", "associated wrong", "new right", "ambiguous", "new copy",
+        "associated right", "associated right", "associated right", "rejected"]
+    np.testing.assert_allclose(age_s, [np.nan, np.nan, 0.1, 0.1, np.nan, 0.1, 0.2, 0.3, 3.0, 3.9, 4.0])
+    right, decided_age_s = association_decisions(log)
+    decided = np.isin(outcome, range(4))
+    np.testing.assert_array_equal(right, np.isin(outcome[decided], (0, 2)))
+    np.testing.assert_array_equal(decided_age_s, age_s[decided])
 
 
 def _revisit_log() -> EpisodeLog:
