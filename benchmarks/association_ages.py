@@ -14,8 +14,9 @@ rows: ``young`` (age under ``scoring.YOUNG_LANDMARK_S``, the records'
 An episode with no decision in a bin leaves that bin's pairs.
 
 ``--outcomes`` adds what became of every detection in each bin, the undecided ones too
-(``scoring.detection_outcomes``: associated right or wrong, a new landmark right or a
-copy, ambiguous, refused by the appearance gate): each outcome's share of the bin's
+(``scoring.detection_outcomes``: associated right, wrong past a live landmark of its
+true id or wrong with none live, a new landmark right or a copy, ambiguous, refused by
+the appearance gate): each outcome's share of the bin's
 detections, paired the same way. It shows where a filter that decides more often puts
 the decisions it adds. ``--json PATH`` also writes ``{"variant", "reference",
 "episodes", "rows": [...]}``, with ``--outcomes`` also ``"outcome_rows"``.
@@ -144,8 +145,9 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--edges", default=",".join(f"{e:g}" for e in DEFAULT_EDGES_S),
                         help="ascending lower edges of the age bins in seconds, the first 0 (default 0,1,3,10)")
     parser.add_argument("--outcomes", action="store_true",
-                        help="also: each age bin's detections by outcome (associated right or wrong, new right or a "
-                             "copy, ambiguous, rejected), as shares paired between the two filters")
+                        help="also: each age bin's detections by outcome (scoring.DETECTION_OUTCOMES: associated "
+                             "right, wrong, wrong with none of its id live; new right or a copy; ambiguous; "
+                             "rejected), as shares paired between the two filters")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table(s) to this JSON file")
     args = parser.parse_args(argv)
     try:
@@ -196,13 +198,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         outcome_rows = paired_outcome_rows([c[1] for c in ours], [c[1] for c in theirs], labels)
         print()
         print("share of the detections of each age bin by outcome (mean over episodes; difference paired, 95 % "
-              "Student-t; decisions are the first four)")
-        print(f"{'age':>14} {'outcome':>17} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7}")
+              "Student-t; decisions are the first five)")
+        width = max(len(o) for o in DETECTION_OUTCOMES)
+        print(f"{'age':>14} {'outcome':>{width}} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7}")
         for r in outcome_rows:
             if not r["pairs"]:
                 continue
             half = "n/a" if r["ci95"] is None else f"{r['ci95']:.4f}"
-            print(f"{r['age']:>14} {r['outcome']:>17} {r['variant_mean']:>24.4f} {r['reference_mean']:>24.4f} "
+            print(f"{r['age']:>14} {r['outcome']:>{width}} {r['variant_mean']:>24.4f} {r['reference_mean']:>24.4f} "
                   f"{r['difference']:>+10.4f} ± {half:>6} {r['variant_larger']:>3}/{r['pairs']:<3}")
         result["outcome_rows"] = outcome_rows
     if args.json is not None:

@@ -459,13 +459,18 @@ def _share(right: np.ndarray) -> float | None:
 
 
 #: What became of a detection (``detection_outcomes``), by index: associated with a
-#: landmark of its true id, or with another (a spurious edge associated at all is wrong);
-#: a new landmark when no live landmark carried its true id or it had none (a spurious
-#: edge), or beside a live one (a second copy); ambiguous (between the gates, used for
-#: nothing); refused by the appearance gate. The first four are decisions
-#: (``association_decisions``), the first and third the right ones.
-DETECTION_OUTCOMES = ("associated right", "associated wrong", "new right", "new copy", "ambiguous", "rejected")
-_ASSOCIATED_RIGHT, _ASSOCIATED_WRONG, _NEW_RIGHT, _NEW_COPY, _AMBIGUOUS, _REJECTED = range(len(DETECTION_OUTCOMES))
+#: landmark of its true id; with another while one of its true id was live; with a
+#: landmark when none of its true id was live or it had none (a spurious edge), where a
+#: new landmark would have been right; a new landmark then (right), or beside a live one
+#: of its true id (a copy); ambiguous (between the gates, used for nothing); refused by
+#: the appearance gate. The first five are decisions (``association_decisions``), the
+#: first and fourth the right ones.
+DETECTION_OUTCOMES = (
+    "associated right", "associated wrong", "associated, none live", "new right", "new copy", "ambiguous", "rejected"
+)
+_ASSOCIATED_RIGHT, _ASSOCIATED_WRONG, _ASSOCIATED_NONE_LIVE, _NEW_RIGHT, _NEW_COPY, _AMBIGUOUS, _REJECTED = range(
+    len(DETECTION_OUTCOMES)
+)
 
 
 def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -493,11 +498,14 @@ def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) 
     for step in np.unique(np.concatenate([det_step, created_step, deleted_step])):
         here = det_step == step
         for label, assoc in zip(det_true[here], det_assoc[here]):
+            none_live = label < 0 or live[int(label)] == 0
             if assoc >= 0:
-                right = label >= 0 and identity.get(int(assoc), -1) == label
-                outcome.append(_ASSOCIATED_RIGHT if right else _ASSOCIATED_WRONG)
+                if label >= 0 and identity.get(int(assoc), -1) == label:
+                    outcome.append(_ASSOCIATED_RIGHT)
+                else:
+                    outcome.append(_ASSOCIATED_NONE_LIVE if none_live else _ASSOCIATED_WRONG)
             elif assoc == NEW_LANDMARK:
-                outcome.append(_NEW_RIGHT if label < 0 or live[int(label)] == 0 else _NEW_COPY)
+                outcome.append(_NEW_RIGHT if none_live else _NEW_COPY)
             else:
                 outcome.append(_AMBIGUOUS if assoc == AMBIGUOUS else _REJECTED)
             first = first_mapped.get(int(label)) if label >= 0 else None

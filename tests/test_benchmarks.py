@@ -255,16 +255,15 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     assert math.isclose(rows[0]["difference"], ((0.75 - 0.25) + (1.0 - 0.5)) / 2)
     assert rows[1]["pairs"] == 1 and math.isclose(rows[1]["difference"], 0.5) and rows[1]["ci95"] is None
     # Outcomes by age: counts per outcome in each bin, then shares paired between filters.
-    outcome = np.array([0, 1, 4, 3, 2])
-    counts = aa.outcomes_by_age(outcome, age_s, (0.0, 1.0, 3.0, 10.0))
-    assert [c.tolist() for c in counts] == [
-        [1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 1, 0, 0, 0],
-        [1, 1, 0, 0, 0, 0], [1, 1, 1, 1, 1, 0]]
     size = len(aa.DETECTION_OUTCOMES)
-    ours, theirs = [np.array([3, 1, 0, 0, 0, 0])], [np.array([1, 0, 0, 0, 1, 0])]
+    outcome = np.array([0, 1, 5, 4, 2])
+    counts = aa.outcomes_by_age(outcome, age_s, (0.0, 1.0, 3.0, 10.0))
+    assert [np.flatnonzero(c).tolist() for c in counts] == [[0], [1], [5], [2], [0, 1], [0, 1, 2, 4, 5]]
+    assert all(c.shape == (size,) for c in counts) and counts[-1].sum() == 5
+    ours, theirs = [np.array([3, 1] + [0] * (size - 2))], [np.array([1, 0, 0, 0, 0, 1] + [0] * (size - 6))]
     rows = aa.paired_outcome_rows([ours], [theirs], ["a"])
-    assert [r["outcome"] for r in rows] == list(aa.DETECTION_OUTCOMES) and len(rows) == size
-    assert math.isclose(rows[0]["difference"], 0.75 - 0.5) and math.isclose(rows[4]["difference"], -0.5)
+    assert [r["outcome"] for r in rows] == list(aa.DETECTION_OUTCOMES)
+    assert math.isclose(rows[0]["difference"], 0.75 - 0.5) and math.isclose(rows[5]["difference"], -0.5)
     assert rows[0]["variant_detections"] == 4 and rows[0]["pairs"] == 1
 
 
@@ -278,10 +277,11 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
     data = json.loads((tmp_path / "a.json").read_text())
     assert data["episodes"] == 1 and "young (< 3 s)" in out and "associated wrong" in out
     # Per filter, the shares of the decisions' outcomes give the share of right decisions.
+    aa_decisions = ("associated right", "associated wrong", "associated, none live", "new right", "new copy")
     shares = {(r["age"], r["outcome"]): r for r in data["outcome_rows"]}
     for side in ("variant_mean", "reference_mean"):
         right, decided = (sum(shares["all", o][side] for o in names) for names in (
-            ("associated right", "new right"), ("associated right", "associated wrong", "new right", "new copy")))
+            ("associated right", "new right"), aa_decisions))
         assert math.isclose(right / decided, {r["age"]: r for r in data["rows"]}["all"][side])
     by_age = {r["age"]: r for r in data["rows"]}
     records = {r["filter"]: r for r in load_jsonl(tmp_path / "runs" / "episodes.jsonl")}

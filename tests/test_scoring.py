@@ -174,16 +174,17 @@ def test_young_association_accuracy_counts_landmarks_mapped_less_than_3_s_before
     assert r["association_accuracy_young"] == pytest.approx(2 / 4)  # ages 0.1, 0.1, 0.2, 0.3
 
 
-def test_detection_outcomes_name_every_detection_and_the_decisions_are_the_first_four() -> None:
+def test_detection_outcomes_name_every_detection_and_the_decisions_are_the_first_five() -> None:
     # The young-accuracy log above, plus a detection of 10 refused by the appearance gate at
-    # step 41. Step 1 maps 10 as the pair (0, 1) and 11 as (2, 3). Step 2: 10 -> 1 (right),
-    # 11 -> 0 (wrong), a spurious edge makes a new landmark (right), 10 ambiguous; step 3:
-    # 11 makes a new landmark beside its live 2 and 3 (a copy).
+    # step 41 and a spurious edge associated with landmark 0 at step 42. Step 1 maps 10 as
+    # the pair (0, 1) and 11 as (2, 3). Step 2: 10 -> 1 (right), 11 -> 0 (wrong: 11's 2 and
+    # 3 are live), a spurious edge makes a new landmark (right), 10 ambiguous; step 3: 11
+    # makes a new landmark beside its live 2 and 3 (a copy).
     log = _log(
-        det_step=np.array([1, 1, 2, 2, 2, 2, 3, 4, 31, 40, 41]),
-        det_true_id=np.array([10, 11, 10, 11, -1, 10, 11, 10, 11, 10, 10]),
+        det_step=np.array([1, 1, 2, 2, 2, 2, 3, 4, 31, 40, 41, 42]),
+        det_true_id=np.array([10, 11, 10, 11, -1, 10, 11, 10, 11, 10, 10, -1]),
         det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 1, 0, NEW_LANDMARK, AMBIGUOUS, NEW_LANDMARK, 0, 2, 0,
-                                  APPEARANCE_REJECTED]),
+                                  APPEARANCE_REJECTED, 0]),
         created_step=np.array([1, 1, 1, 1, 2, 2, 3, 3]),
         created_id=np.array([0, 1, 2, 3, 4, 5, 6, 7]),
         deleted_step=np.array([3]),
@@ -192,12 +193,26 @@ def test_detection_outcomes_name_every_detection_and_the_decisions_are_the_first
     outcome, age_s = detection_outcomes(log)
     assert [DETECTION_OUTCOMES[k] for k in outcome] == [
         "new right", "new right", "associated right", "associated wrong", "new right", "ambiguous", "new copy",
-        "associated right", "associated right", "associated right", "rejected"]
-    np.testing.assert_allclose(age_s, [np.nan, np.nan, 0.1, 0.1, np.nan, 0.1, 0.2, 0.3, 3.0, 3.9, 4.0])
+        "associated right", "associated right", "associated right", "rejected", "associated, none live"]
+    np.testing.assert_allclose(age_s, [np.nan, np.nan, 0.1, 0.1, np.nan, 0.1, 0.2, 0.3, 3.0, 3.9, 4.0, np.nan])
     right, decided_age_s = association_decisions(log)
-    decided = np.isin(outcome, range(4))
-    np.testing.assert_array_equal(right, np.isin(outcome[decided], (0, 2)))
+    decided = np.isin(outcome, range(5))
+    np.testing.assert_array_equal(right, np.isin(outcome[decided], (0, 3)))
     np.testing.assert_array_equal(decided_age_s, age_s[decided])
+
+
+def test_an_association_when_no_landmark_of_its_true_id_is_live_is_none_live() -> None:
+    # 10 maps (0, 1) at step 1, both deleted at step 2; at step 3 a detection of 10 goes to
+    # 11's landmark 2: a new landmark would have been right.
+    log = _log(
+        det_step=np.array([1, 1, 3]), det_true_id=np.array([10, 11, 10]),
+        det_association=np.array([NEW_LANDMARK, NEW_LANDMARK, 2]),
+        created_step=np.array([1, 1, 1, 1]), created_id=np.array([0, 1, 2, 3]),
+        deleted_step=np.array([2, 2]), deleted_id=np.array([0, 1]),
+    )
+    outcome, _ = detection_outcomes(log)
+    assert DETECTION_OUTCOMES[outcome[-1]] == "associated, none live"
+    assert association_decisions(log)[0].tolist() == [True, True, False]
 
 
 def _revisit_log() -> EpisodeLog:
