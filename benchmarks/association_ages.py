@@ -1,6 +1,6 @@
 """Association accuracy by the landmark's age, one filter against another (claim 5).
 
-Not a speed figure: a reading of saved episodes (``scenarios.scoring.association_decisions``).
+Not a speed figure: a reading of saved episodes (``scenarios.scoring.detection_outcomes``).
 Every association or new-landmark decision of an episode is right or wrong against the
 true ids (as ``association_accuracy`` counts it) and has an age: seconds since the filter
 first mapped the detection's true landmark (none for a spurious edge or a landmark not
@@ -38,8 +38,7 @@ from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import ok_records
-from scenarios.scoring import (DETECTION_OUTCOMES, YOUNG_LANDMARK_S, association_decisions, detection_outcomes,
-                               landmark_identities)
+from scenarios.scoring import DETECTION_OUTCOMES, YOUNG_LANDMARK_S, decisions_from_outcomes, detection_outcomes
 
 #: Two records are the same episode when they agree on these (``folder``: the results
 #: folder given on the command line, which ``ok_records`` sets).
@@ -172,9 +171,12 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
 
     def counts(log_path: Path) -> tuple[list[tuple[int, int]], list[np.ndarray] | None]:
         log = EpisodeLog.load(log_path)
-        identity = landmark_identities(log)
-        decided = shares_by_age(*association_decisions(log, identity), edges)
-        return decided, (outcomes_by_age(*detection_outcomes(log, identity), edges) if args.outcomes else None)
+        try:
+            outcome, age_s = detection_outcomes(log)
+        except ValueError as exc:  # a log that lacks an array or holds an unknown code
+            raise ValueError(f"episode log {log_path}: {exc}") from exc
+        decided = shares_by_age(*decisions_from_outcomes(outcome, age_s), edges)
+        return decided, (outcomes_by_age(outcome, age_s, edges) if args.outcomes else None)
 
     labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
     try:

@@ -34,7 +34,14 @@ import numpy as np
 
 from envs.camera import CameraModel, wrap_angle
 from filter.genealogy import AncestryTracker
-from filter.interface import REQUIRED_DIAGNOSTICS, SlamFilter, UpdateResult
+from filter.interface import (
+    AMBIGUOUS,
+    APPEARANCE_REJECTED,
+    NEW_LANDMARK,
+    REQUIRED_DIAGNOSTICS,
+    SlamFilter,
+    UpdateResult,
+)
 from filter.references import import_callable, is_reference
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import Scenario, scenario_for
@@ -558,6 +565,13 @@ def _drive(
         k = len(labelled.detections)
         if np.shape(result.associations) != (k,):
             raise ValueError(f"filter returned {np.shape(result.associations)} associations for {k} detections")
+        codes = np.asarray(result.associations)
+        if k and (not np.issubdtype(codes.dtype, np.integer) or codes.min() < APPEARANCE_REJECTED):
+            raise ValueError(
+                f"filter returned associations {codes.tolist()}: each must be an integer, a landmark id >= 0 or "
+                f"filter.interface's NEW_LANDMARK ({NEW_LANDMARK}), AMBIGUOUS ({AMBIGUOUS}) or "
+                f"APPEARANCE_REJECTED ({APPEARANCE_REJECTED})"
+            )
         ancestry_depth.append(ancestry.update(result.ancestors))
         est = filt.estimate()
         due = [(age, born[step - age]) for age in age_steps if step - age in born]

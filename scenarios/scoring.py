@@ -474,13 +474,17 @@ _ASSOCIATED_RIGHT, _ASSOCIATED_WRONG, _ASSOCIATED_NONE_LIVE, _NEW_RIGHT, _NEW_CO
 
 
 def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Every detection of the episode, in order: ``(outcome, age_s)``.
+    """What became of every detection of the episode: ``(outcome, age_s)``, one entry per
+    detection of the log (the ``det_*`` arrays' length), in step order.
 
     Returns:
-        ``outcome`` ``(K,)`` int64, an index into ``DETECTION_OUTCOMES``;
-        ``age_s`` ``(K,)`` float, seconds since the filter first mapped the detection's
-        true landmark (NaN for a spurious detection or one of a landmark not mapped yet).
+        ``outcome`` int64, an index into ``DETECTION_OUTCOMES``;
+        ``age_s`` float, seconds since the filter first mapped the detection's true
+        landmark (NaN for a spurious detection or one of a landmark not mapped yet).
     ``identity``: ``landmark_identities(log)``, if already at hand.
+
+    Raises:
+        ValueError: an association code that is none of ``filter.interface``'s.
     """
     identity = landmark_identities(log) if identity is None else identity
     det_step, det_true, det_assoc = log["det_step"], log["det_true_id"], log["det_association"]
@@ -506,8 +510,15 @@ def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) 
                     outcome.append(_ASSOCIATED_NONE_LIVE if none_live else _ASSOCIATED_WRONG)
             elif assoc == NEW_LANDMARK:
                 outcome.append(_NEW_RIGHT if none_live else _NEW_COPY)
+            elif assoc == AMBIGUOUS:
+                outcome.append(_AMBIGUOUS)
+            elif assoc == APPEARANCE_REJECTED:
+                outcome.append(_REJECTED)
             else:
-                outcome.append(_AMBIGUOUS if assoc == AMBIGUOUS else _REJECTED)
+                raise ValueError(
+                    f"episode log has association code {int(assoc)} at step {int(step)}: codes are landmark ids "
+                    f">= 0, {NEW_LANDMARK}, {AMBIGUOUS} or {APPEARANCE_REJECTED} (filter.interface)"
+                )
             first = first_mapped.get(int(label)) if label >= 0 else None
             age_s.append((step - first) * dt_s if first is not None and first < step else math.nan)
         for lid in created_id[created_step == step]:
@@ -526,7 +537,11 @@ def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = Non
         true landmark (NaN for a spurious detection or one of a landmark not mapped yet).
     The detections of ``detection_outcomes`` less the ambiguous and refused ones.
     """
-    outcome, age_s = detection_outcomes(log, identity)
+    return decisions_from_outcomes(*detection_outcomes(log, identity))
+
+
+def decisions_from_outcomes(outcome: np.ndarray, age_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``association_decisions``' ``(right, age_s)`` from ``detection_outcomes``' arrays."""
     decided = outcome < _AMBIGUOUS
     return np.isin(outcome[decided], (_ASSOCIATED_RIGHT, _NEW_RIGHT)), age_s[decided]
 

@@ -260,11 +260,14 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     counts = aa.outcomes_by_age(outcome, age_s, (0.0, 1.0, 3.0, 10.0))
     assert [np.flatnonzero(c).tolist() for c in counts] == [[0], [1], [5], [2], [0, 1], [0, 1, 2, 4, 5]]
     assert all(c.shape == (size,) for c in counts) and counts[-1].sum() == 5
-    ours, theirs = [np.array([3, 1] + [0] * (size - 2))], [np.array([1, 0, 0, 0, 0, 1] + [0] * (size - 6))]
+    # Variant: 3 right, 1 wrong, 1 ambiguous of 5; reference: 1 right, 1 ambiguous of 2.
+    ours, theirs = [np.array([3, 1, 0, 0, 0, 1, 0])], [np.array([1, 0, 0, 0, 0, 1, 0])]
+    assert size == 7
     rows = aa.paired_outcome_rows([ours], [theirs], ["a"])
     assert [r["outcome"] for r in rows] == list(aa.DETECTION_OUTCOMES)
-    assert math.isclose(rows[0]["difference"], 0.75 - 0.5) and math.isclose(rows[5]["difference"], -0.5)
-    assert rows[0]["variant_detections"] == 4 and rows[0]["pairs"] == 1
+    assert math.isclose(rows[0]["difference"], 0.6 - 0.5) and math.isclose(rows[5]["difference"], 0.2 - 0.5)
+    assert [r["variant_larger"] for r in rows] == [1, 1, 0, 0, 0, 0, 0]
+    assert rows[0]["variant_detections"] == 5 and rows[0]["pairs"] == 1  # every detection, undecided too
 
 
 def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
@@ -295,6 +298,14 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
         (["--variant", "modified-no-diversified"], "name the same filter"),
     ):
         assert message in _refused("association_ages.py", str(tmp_path / "runs"), *args)
+    # A log without an array the reading needs is named with the array.
+    from scenarios.episode_log import EpisodeLog
+
+    log_path = tmp_path / "runs" / records["modified"]["log"]
+    log = EpisodeLog.load(log_path)
+    EpisodeLog({k: v for k, v in log.arrays.items() if k != "det_association"}, log.meta).save(log_path)
+    assert f"episode log {log_path}: episode log has no array 'det_association'" in _refused(
+        "association_ages.py", str(tmp_path / "runs"))
 
 
 def test_frontend_blur_reports_every_setting_both_front_ends_and_the_staircase(tmp_path: Path) -> None:

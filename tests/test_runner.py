@@ -339,6 +339,24 @@ def test_run_episode_refuses_a_factory_filter_it_cannot_drive_before_the_episode
     assert steps == []
 
 
+@pytest.mark.parametrize("codes, match", [
+    (lambda k: np.full(k, -4, dtype=np.int64), r"associations \[-4"),
+    (lambda k: np.full(k, 0.5), r"each must be an integer"),
+])
+def test_an_association_code_that_is_none_of_the_interfaces_is_refused_at_its_step(codes, match) -> None:
+    # The log would hold it and the scoring stumble on it after the whole episode.
+    from filter.interface import UpdateResult
+
+    class BadCodes(_ScriptedFilter):
+        def update(self, detections, true_ids=None):
+            result = super().update(detections, true_ids)
+            return UpdateResult(codes(len(detections)), result.quality, result.created_ids, result.deleted_ids)
+
+    spec = EpisodeSpec("Corridor", "modified", particles=40, source="oracle", max_steps=3)
+    with pytest.raises(ValueError, match=match):
+        run_episode(spec, filter_factory=lambda spec, *args: BadCodes(spec.particles))
+
+
 @pytest.mark.parametrize("source", ["oracle", "oracle:correlation=0.5"])
 def test_the_oracle_noise_is_the_front_end_column_sigma_at_the_image_centre(source: str) -> None:
     # EpisodeSpec: "the oracle's bearing noise std is the front-end's column sigma

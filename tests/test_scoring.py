@@ -215,6 +215,14 @@ def test_an_association_when_no_landmark_of_its_true_id_is_live_is_none_live() -
     assert association_decisions(log)[0].tolist() == [True, True, False]
 
 
+def test_an_association_code_none_of_the_interfaces_is_named_not_counted() -> None:
+    log = _log(det_step=np.array([1, 2]), det_true_id=np.array([10, 10]), det_association=np.array([NEW_LANDMARK, -7]),
+               created_step=np.array([1, 1]), created_id=np.array([0, 1]),
+               deleted_step=np.zeros(0, dtype=np.int64), deleted_id=np.zeros(0, dtype=np.int64))
+    with pytest.raises(ValueError, match="association code -7 at step 2"):
+        detection_outcomes(log)
+
+
 def _revisit_log() -> EpisodeLog:
     # dt 0.1 s: a revisit is a detection 30 steps or more after the last of its landmark.
     # True 10 creates pair (0, 1) and true 11 pair (2, 3) at step 1; 11 again makes a new
