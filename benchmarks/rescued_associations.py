@@ -16,7 +16,10 @@ runs four times, dropping (leaving ambiguous and unused)
 
 Prints, per variant, the mean position RMSE and its paired difference from ``none``
 (95 % Student-t CI, pairs over scenario x seed), the rescued associations and how many
-were right. ``--json PATH`` also writes ``{"episodes": [...], "summary": [...]}``.
+were right; then the modified PF's own rescued associations (``none``) by the age of the
+detection's landmark (``scoring.detection_outcomes``: seconds since the filter first
+mapped it; young is under ``scoring.YOUNG_LANDMARK_S``), with the share right in each.
+``--json PATH`` also writes ``{"episodes": [...], "summary": [...], "by_age": [...]}``.
 
     .venv/bin/python benchmarks/rescued_associations.py            # 72 episodes, ~6 min on 2 cores
 """
@@ -36,8 +39,14 @@ from filter.particle_filter import ParticleFilter
 from scenarios.cli import parse_episode_grid, write_json
 from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
+from scenarios.scoring import YOUNG_LANDMARK_S, detection_outcomes
 
 DROPS = ("none", "wrong", "right", "all")
+#: The age bins of the rescued associations: (label, lower edge, upper edge) in seconds.
+AGE_BINS = ((f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S), (f"{YOUNG_LANDMARK_S:g}-10 s", YOUNG_LANDMARK_S, 10.0),
+            ("over 10 s", 10.0, np.inf))
+# Ages are whole steps times dt; the margin keeps an age exactly on an edge in the bin above.
+_EDGE_MARGIN_S = 1e-9
 
 
 class TruthSplitFilter(ParticleFilter):
@@ -50,11 +59,14 @@ class TruthSplitFilter(ParticleFilter):
         self.drop = drop
         self.origin: dict[int, int] = {}  # filter landmark id -> true id of its creating detection
         self.counts = {"rescued": 0, "rescued_right": 0, "dropped": 0}
+        self.rescues: list[tuple[int, int, bool]] = []  # (update index, detection index, right) of each
         self._truth = np.zeros(0, dtype=np.int64)
+        self._updates = 0
 
     def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
         self._truth = np.full(len(detections), -1, dtype=np.int64) if true_ids is None else np.asarray(true_ids)
         result = super().update(detections, true_ids)
+        self._updates += 1
         new = np.flatnonzero(result.associations == NEW_LANDMARK)
         for k, ids in zip(new, result.created_ids.reshape(new.size, -1) if new.size else []):
             self.origin.update((int(i), int(self._truth[k])) for i in ids)
@@ -70,6 +82,7 @@ class TruthSplitFilter(ParticleFilter):
         )
         self.counts["rescued"] += rescued.size
         self.counts["rescued_right"] += int(right.sum())
+        self.rescues.extend((self._updates, int(k), bool(r)) for k, r in zip(rescued, right))
         chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
         self.counts["dropped"] += chosen.size
         return chosen
@@ -79,10 +92,33 @@ def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
     """One episode: ``(scenario, seed index, particles, max_steps, drop)``."""
     scenario, seed, particles, max_steps, drop = args
     spec = EpisodeSpec(scenario=scenario, filter="modified", seed_index=seed, particles=particles, max_steps=max_steps)
-    record, _, pf = run_wrapped_episode(spec, lambda filt, rng: TruthSplitFilter(filt, rng, drop))
+    record, log, pf = run_wrapped_episode(spec, lambda filt, rng: TruthSplitFilter(filt, rng, drop))
     return {"scenario": scenario, "seed": seed, "drop": drop, "status": record["status"],
             "position_rmse_m": record["position_rmse_m"], "landmark_rmse_m": record["landmark_rmse_m"],
-            "association_accuracy": record["association_accuracy"], **pf.counts}
+            "association_accuracy": record["association_accuracy"], **pf.counts,
+            "rescued_by_age": rescues_by_age(pf.rescues, log["det_step"], detection_outcomes(log)[1])}
+
+
+def rescues_by_age(rescues: list[tuple[int, int, bool]], det_step: np.ndarray, age_s: np.ndarray) -> list[list[int]]:
+    """``[right, rescued]`` per ``AGE_BINS`` bin, then for the rescues with no age.
+
+    Args:
+        rescues: ``(update index, detection index in its frame, right)`` of each rescued
+            association; the runner updates once per step, so update ``u`` is step ``u``.
+        det_step: ``(K,)`` the log's step of every detection, ascending.
+        age_s: ``(K,)`` each detection's age in seconds, NaN where it has none
+            (``scoring.detection_outcomes``).
+    """
+    counts = [[0, 0] for _ in range(len(AGE_BINS) + 1)]
+    first = np.searchsorted(det_step, [u for u, _, _ in rescues])  # each frame's first detection
+    for start, (_, k, right) in zip(first, rescues):
+        age = age_s[start + k]
+        b = len(AGE_BINS)
+        if not np.isnan(age):
+            b = next(i for i, (_, lo, hi) in enumerate(AGE_BINS) if lo - _EDGE_MARGIN_S <= age < hi - _EDGE_MARGIN_S)
+        counts[b][0] += int(right)
+        counts[b][1] += 1
+    return counts
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -118,8 +154,17 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{drop:>8} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
               f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
+    by_age = []
+    mine = [e for e in episodes if e["drop"] == "none"]
+    print("\nthe modified PF's rescued associations (none dropped) by the age of the detection's landmark")
+    print(f"{'age':>15} {'rescued':>8} {'per episode':>11} {'right':>6}")
+    for b, label in enumerate([label for label, _, _ in AGE_BINS] + ["no age"]):
+        right, rescued = (sum(e["rescued_by_age"][b][i] for e in mine) for i in (0, 1))
+        by_age.append({"age": label, "rescued": rescued, "right": right})
+        share = f"{right / rescued:.3f}" if rescued else "n/a"
+        print(f"{label:>15} {rescued:>8} {rescued / len(mine):>11.1f} {share:>6}")
     if args.json:
-        write_json(args.json, {"episodes": episodes, "summary": summary})
+        write_json(args.json, {"episodes": episodes, "summary": summary, "by_age": by_age})
 
 
 if __name__ == "__main__":

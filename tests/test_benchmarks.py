@@ -167,6 +167,13 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
         assert by["all", seed]["dropped"] == by["all", seed]["rescued"]
         assert by["wrong", seed]["dropped"] == by["wrong", seed]["rescued"] - by["wrong", seed]["rescued_right"]
         assert by["right", seed]["dropped"] == by["right", seed]["rescued_right"]
+    # Every rescue lands in one age bin (or has no age), whatever was dropped.
+    for e in episodes:
+        assert sum(c[1] for c in e["rescued_by_age"]) == e["rescued"]
+        assert sum(c[0] for c in e["rescued_by_age"]) == e["rescued_right"]
+    by_age = json.loads((tmp_path / "r.json").read_text())["by_age"]
+    assert [r["age"] for r in by_age] == ["young (< 3 s)", "3-10 s", "over 10 s", "no age"]
+    assert sum(r["rescued"] for r in by_age) == sum(by["none", s]["rescued"] for s in (0, 1))
     # Dropping nothing is the modified PF; dropping all is modified-no-rescue, to the last digit.
     for drop, name in (("none", "modified"), ("all", "modified-no-rescue")):
         record, _ = run_episode(EpisodeSpec(scenario="Office", filter=name, seed_index=1, particles=50, max_steps=80))
@@ -182,6 +189,14 @@ def test_batch_threads_times_both_kinds_on_identical_scores(tmp_path: Path) -> N
     assert math.isclose(result["ratio"], result["default_s"][0] / result["capped_s"][0])
     assert set(result["ms_per_step"]) == {"capped", "default"}
     assert "scores identical" in out
+
+
+def test_rescues_are_binned_by_the_age_of_their_detection_in_the_log() -> None:
+    ra = _benchmark_module("rescued_associations")
+    det_step = np.array([0, 0, 3, 3, 3, 7])
+    age_s = np.array([np.nan, np.nan, 0.2, 3.0, 12.5, 9.9])  # exactly on an edge goes to the bin above
+    rescues = [(3, 0, True), (3, 1, False), (3, 2, True), (7, 0, True), (0, 1, False)]
+    assert ra.rescues_by_age(rescues, det_step, age_s) == [[1, 1], [1, 2], [1, 1], [0, 1]]
 
 
 def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
