@@ -43,8 +43,11 @@ from scenarios.scoring import YOUNG_LANDMARK_S, detection_outcomes
 
 DROPS = ("none", "wrong", "right", "all")
 #: The age bins of the rescued associations: (label, lower edge, upper edge) in seconds.
-AGE_BINS = ((f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S), (f"{YOUNG_LANDMARK_S:g}-10 s", YOUNG_LANDMARK_S, 10.0),
-            ("over 10 s", 10.0, np.inf))
+AGE_BINS = (
+    (f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S),
+    (f"{YOUNG_LANDMARK_S:g}-10 s", YOUNG_LANDMARK_S, 10.0),
+    ("over 10 s", 10.0, np.inf),
+)
 # Ages are whole steps times dt; the margin keeps an age exactly on an edge in the bin above.
 _EDGE_MARGIN_S = 1e-9
 
