@@ -7,12 +7,14 @@ particle's is below it. ``FilterConfig.diversified_rescue=False`` drops them all
 script tells them apart by the truth: a rescued association is *right* when the
 detection's true landmark is the one whose detection created the filter landmark it was
 associated with. On the same episodes (the runner's ``filter_factory``), the modified PF
-runs four times, dropping (leaving ambiguous and unused)
+runs six times, dropping (leaving ambiguous and unused)
 
 * ``none``: no rescued association — the modified PF itself, to the last digit;
 * ``wrong``: only the wrong ones (an oracle: a filter cannot know);
 * ``right``: only the right ones (ditto);
-* ``all``: every one — ``diversified_rescue=False``.
+* ``all``: every one — ``diversified_rescue=False``;
+* ``over 3 s``, ``over 10 s``: the ones onto a landmark the filter created more than
+  3 s (10 s) before, a rule a filter can apply: §5.2's test kept while a landmark is new.
 
 Prints, per variant, the mean position RMSE and its paired difference from ``none``
 (95 % Student-t CI, pairs over scenario x seed), the rescued associations and how many
@@ -21,7 +23,7 @@ detection's landmark (``scoring.detection_outcomes``: seconds since the filter f
 mapped it; young is under ``scoring.YOUNG_LANDMARK_S``), with the share right in each.
 ``--json PATH`` also writes ``{"episodes": [...], "summary": [...], "by_age": [...]}``.
 
-    .venv/bin/python benchmarks/rescued_associations.py            # 72 episodes, ~6 min on 2 cores
+    .venv/bin/python benchmarks/rescued_associations.py            # 108 episodes, ~3 min on 2 cores
 """
 
 from __future__ import annotations
@@ -41,7 +43,9 @@ from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
 from scenarios.scoring import YOUNG_LANDMARK_S, detection_outcomes
 
-DROPS = ("none", "wrong", "right", "all")
+DROPS = ("none", "wrong", "right", "all", "over 3 s", "over 10 s")
+#: The landmark age [s] past which the ``over ...`` variants drop a rescue.
+DROP_OLDER_THAN_S = {"over 3 s": 3.0, "over 10 s": 10.0}
 #: The age bins of the rescued associations: (label, lower edge, upper edge) in seconds.
 AGE_BINS = (
     (f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S),
@@ -64,12 +68,15 @@ class TruthSplitFilter(ParticleFilter):
         self.counts = {"rescued": 0, "rescued_right": 0, "dropped": 0}
         self.rescues: list[tuple[int, int, bool]] = []  # (update index, detection index, right) of each
         self._truth = np.zeros(0, dtype=np.int64)
-        self._updates = 0
+        self._dt_s = 0.0
+
+    def predict(self, odometry: np.ndarray, dt_s: float) -> None:
+        self._dt_s = float(dt_s)  # the built-in worlds' steps are all one length
+        super().predict(odometry, dt_s)
 
     def update(self, detections: Detections, true_ids: np.ndarray | None = None) -> UpdateResult:
         self._truth = np.full(len(detections), -1, dtype=np.int64) if true_ids is None else np.asarray(true_ids)
         result = super().update(detections, true_ids)
-        self._updates += 1
         new = np.flatnonzero(result.associations == NEW_LANDMARK)
         for k, ids in zip(new, result.created_ids.reshape(new.size, -1) if new.size else []):
             self.origin.update((int(i), int(self._truth[k])) for i in ids)
@@ -85,8 +92,13 @@ class TruthSplitFilter(ParticleFilter):
         )
         self.counts["rescued"] += rescued.size
         self.counts["rescued_right"] += int(right.sum())
-        self.rescues.extend((self._updates, int(k), bool(r)) for k, r in zip(rescued, right))
-        chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
+        self.rescues.extend((self._step, int(k), bool(r)) for k, r in zip(rescued, right))
+        if self.drop in DROP_OLDER_THAN_S:
+            # The landmark's age as the filter knows it: updates since the one that created it.
+            age_s = (self._step - self._state.created_step[cand[frame.landmark[rescued]]]) * self._dt_s
+            chosen = rescued[age_s > DROP_OLDER_THAN_S[self.drop]]
+        else:
+            chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
         self.counts["dropped"] += chosen.size
         return chosen
 
@@ -133,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))
     rows = [dict(e, filter=e["drop"]) for e in episodes]
-    print(f"{'dropped':>8} {'pos RMSE m':>10} {'minus none':>22} {'lm RMSE m':>10} {'assoc acc':>9} "
+    print(f"{'dropped':>9} {'pos RMSE m':>10} {'minus none':>22} {'lm RMSE m':>10} {'assoc acc':>9} "
           f"{'rescued/ep':>10} {'right':>6} {'dropped/ep':>10}")
     summary = []
     for drop in DROPS:
@@ -154,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
         ci = d.difference.ci_half_width  # None for a single pair
         diff = "" if drop == "none" else (f"{d.difference.mean:+.3f} ± {'n/a' if ci is None else f'{ci:.3f}'} "
                                           f"({d.n_larger}/{d.n_pairs})")
-        print(f"{drop:>8} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
+        print(f"{drop:>9} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
               f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
     by_age = []

@@ -161,12 +161,15 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
          "--max-steps", "80", "--jobs", "1", "--json", str(tmp_path / "r.json"))
     episodes = json.loads((tmp_path / "r.json").read_text())["episodes"]
     by = {(e["drop"], e["seed"]): e for e in episodes}
-    assert len(by) == 8 and all(e["status"] == "ok" for e in episodes)
+    assert len(by) == 12 and all(e["status"] == "ok" for e in episodes)
     for seed in (0, 1):
         assert by["none", seed]["rescued"] > 0 and by["none", seed]["dropped"] == 0
         assert by["all", seed]["dropped"] == by["all", seed]["rescued"]
         assert by["wrong", seed]["dropped"] == by["wrong", seed]["rescued"] - by["wrong", seed]["rescued_right"]
         assert by["right", seed]["dropped"] == by["right", seed]["rescued_right"]
+        # By the filter's landmark age: some but not all; fewer past 10 s than past 3 s.
+        assert 0 < by["over 3 s", seed]["dropped"] < by["over 3 s", seed]["rescued"]
+    assert sum(by["over 10 s", s]["dropped"] for s in (0, 1)) < sum(by["over 3 s", s]["dropped"] for s in (0, 1))
     # Every rescue lands in one age bin (or has no age), whatever was dropped.
     for e in episodes:
         assert sum(c[1] for c in e["rescued_by_age"]) == e["rescued"]
