@@ -17,8 +17,9 @@ An episode with no decision in a bin leaves that bin's pairs.
 (``scoring.detection_outcomes``: associated right, wrong past a live landmark of its
 true id or wrong with none live, a new landmark right or a copy, ambiguous, refused by
 the appearance gate): each outcome's share of the bin's detections, paired the same
-way. It shows where a filter that decides more often puts the decisions it adds. ``--json PATH`` also writes ``{"variant", "reference",
-"episodes", "rows": [...]}``, with ``--outcomes`` also ``"outcome_rows"``.
+way. It shows where a filter that decides more often puts the decisions it adds.
+``--json PATH`` also writes ``{"variant", "reference", "episodes", "rows": [...]}``, with
+``--outcomes`` also ``"outcome_rows"``.
 
     .venv/bin/python benchmarks/association_ages.py runs/ablation --outcomes
 """

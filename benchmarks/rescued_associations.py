@@ -13,15 +13,17 @@ runs six times, dropping (leaving ambiguous and unused)
 * ``wrong``: only the wrong ones (an oracle: a filter cannot know);
 * ``right``: only the right ones (ditto);
 * ``all``: every one — ``diversified_rescue=False``;
-* ``over 3 s``, ``over 10 s``: the ones onto a landmark the filter created more than
-  3 s (10 s) before, a rule a filter can apply: §5.2's test kept while a landmark is new.
+* ``over 3 s``, ``over 10 s``: the ones onto a landmark the filter created 3 s (10 s)
+  or more before, a rule a filter can apply: §5.2's test kept while a landmark is new.
 
 Prints, per variant, the mean position RMSE and its paired difference from ``none``
 (95 % Student-t CI, pairs over scenario x seed), the rescued associations and how many
-were right; then the modified PF's own rescued associations (``none``) by the age of the
-detection's landmark (``scoring.detection_outcomes``: seconds since the filter first
-mapped it; young is under ``scoring.YOUNG_LANDMARK_S``), with the share right in each.
-``--json PATH`` also writes ``{"episodes": [...], "summary": [...], "by_age": [...]}``.
+were right; then the modified PF's own rescued associations (``none``) by two ages, with
+the share right in each: the detection's true landmark's (``scoring.detection_outcomes``:
+seconds since the filter first mapped it; young is under ``scoring.YOUNG_LANDMARK_S``)
+and the age of the filter landmark it went to (seconds since the filter created that
+landmark). ``--json PATH`` also writes ``{"episodes": [...], "summary": [...],
+"by_age": [...]}``.
 
     .venv/bin/python benchmarks/rescued_associations.py            # 108 episodes, ~3 min on 2 cores
 """
@@ -44,8 +46,8 @@ from scenarios.runner import EpisodeSpec, run_wrapped_episode
 from scenarios.scoring import YOUNG_LANDMARK_S, detection_outcomes
 
 DROPS = ("none", "wrong", "right", "all", "over 3 s", "over 10 s")
-#: The landmark age [s] past which the ``over ...`` variants drop a rescue.
-DROP_OLDER_THAN_S = {"over 3 s": 3.0, "over 10 s": 10.0}
+#: The filter landmark's age [s] from which the ``over ...`` variants drop a rescue.
+DROP_FROM_AGE_S = {"over 3 s": YOUNG_LANDMARK_S, "over 10 s": 10.0}
 #: The age bins of the rescued associations: (label, lower edge, upper edge) in seconds.
 AGE_BINS = (
     (f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S),
@@ -54,6 +56,18 @@ AGE_BINS = (
 )
 # Ages are whole steps times dt; the margin keeps an age exactly on an edge in the bin above.
 _EDGE_MARGIN_S = 1e-9
+
+
+def at_least(age_s: np.ndarray, edge_s: float) -> np.ndarray:
+    """``age_s >= edge_s``, an age exactly on the edge (whole steps times dt) included."""
+    return np.asarray(age_s) >= edge_s - _EDGE_MARGIN_S
+
+
+def age_bin(age_s: float) -> int:
+    """The ``AGE_BINS`` index of ``age_s`` [s], ``len(AGE_BINS)`` for NaN (no age)."""
+    if np.isnan(age_s):
+        return len(AGE_BINS)
+    return next(i for i, (_, lo, hi) in enumerate(AGE_BINS) if at_least(age_s, lo) and not at_least(age_s, hi))
 
 
 class TruthSplitFilter(ParticleFilter):
@@ -66,7 +80,8 @@ class TruthSplitFilter(ParticleFilter):
         self.drop = drop
         self.origin: dict[int, int] = {}  # filter landmark id -> true id of its creating detection
         self.counts = {"rescued": 0, "rescued_right": 0, "dropped": 0}
-        self.rescues: list[tuple[int, int, bool]] = []  # (update index, detection index, right) of each
+        # (update index, detection index in its frame, right, filter landmark's age [s]) of each
+        self.rescues: list[tuple[int, int, bool, float]] = []
         self._truth = np.zeros(0, dtype=np.int64)
         self._dt_s = 0.0
 
@@ -92,15 +107,19 @@ class TruthSplitFilter(ParticleFilter):
         )
         self.counts["rescued"] += rescued.size
         self.counts["rescued_right"] += int(right.sum())
-        self.rescues.extend((self._step, int(k), bool(r)) for k, r in zip(rescued, right))
-        if self.drop in DROP_OLDER_THAN_S:
-            # The landmark's age as the filter knows it: updates since the one that created it.
-            age_s = (self._step - self._state.created_step[cand[frame.landmark[rescued]]]) * self._dt_s
-            chosen = rescued[age_s > DROP_OLDER_THAN_S[self.drop]]
+        age_s = self._landmark_age_s(frame, rescued, cand)
+        self.rescues.extend((self._step, int(k), bool(r), float(a)) for k, r, a in zip(rescued, right, age_s))
+        if self.drop in DROP_FROM_AGE_S:
+            chosen = rescued[at_least(age_s, DROP_FROM_AGE_S[self.drop])]
         else:
             chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
         self.counts["dropped"] += chosen.size
         return chosen
+
+    def _landmark_age_s(self, frame: assoc.FrameAssociation, rescued: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """``(R,)`` seconds since the filter created the landmark each rescued detection went
+        to: updates since the one that created it (``_step`` counts them), times dt."""
+        return (self._step - self._state.created_step[cand[frame.landmark[rescued]]]) * self._dt_s
 
 
 def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
@@ -114,32 +133,34 @@ def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
             "rescued_by_age": rescues_by_age(pf.rescues, log["det_step"], detection_outcomes(log)[1])}
 
 
-def rescues_by_age(rescues: list[tuple[int, int, bool]], det_step: np.ndarray, age_s: np.ndarray) -> list[list[int]]:
-    """``[right, rescued]`` per ``AGE_BINS`` bin, then for the rescues with no age.
+def rescues_by_age(
+    rescues: list[tuple[int, int, bool, float]], det_step: np.ndarray, age_s: np.ndarray
+) -> list[list[list[int]]]:
+    """``[right, rescued]`` by the age of the detection's true landmark (rows: the
+    ``AGE_BINS``, then no age) and of the filter landmark it went to (columns: the
+    ``AGE_BINS``).
 
     Args:
-        rescues: ``(update index, detection index in its frame, right)`` of each rescued
-            association; the runner updates once per step, so update ``u`` is step ``u``.
+        rescues: ``TruthSplitFilter.rescues``; the runner updates once per step, so update
+            ``u`` is step ``u``.
         det_step: ``(K,)`` the log's step of every detection, ascending.
-        age_s: ``(K,)`` each detection's age in seconds, NaN where it has none
-            (``scoring.detection_outcomes``).
+        age_s: ``(K,)`` each detection's true landmark's age in seconds, NaN where it has
+            none (``scoring.detection_outcomes``).
     """
-    counts = [[0, 0] for _ in range(len(AGE_BINS) + 1)]
-    first = np.searchsorted(det_step, [u for u, _, _ in rescues])  # each frame's first detection
-    for start, (_, k, right) in zip(first, rescues):
-        age = age_s[start + k]
-        b = len(AGE_BINS)
-        if not np.isnan(age):
-            b = next(i for i, (_, lo, hi) in enumerate(AGE_BINS) if lo - _EDGE_MARGIN_S <= age < hi - _EDGE_MARGIN_S)
-        counts[b][0] += int(right)
-        counts[b][1] += 1
+    counts = [[[0, 0] for _ in AGE_BINS] for _ in range(len(AGE_BINS) + 1)]
+    first = np.searchsorted(det_step, [u for u, *_ in rescues])  # each frame's first detection
+    for start, (_, k, right, landmark_age_s) in zip(first, rescues):
+        cell = counts[age_bin(age_s[start + k])][age_bin(landmark_age_s)]
+        cell[0] += int(right)
+        cell[1] += 1
     return counts
 
 
 def main(argv: list[str] | None = None) -> None:
     args, scenarios, _ = parse_episode_grid(
         "The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
-        "the right ones, all): position RMSE paired against none.", argv,
+        "the right ones, all) or by the age of the landmark they go to (3 s or more, 10 s or more): "
+        "position RMSE paired against none; the rescues by age.", argv,
     )
     jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
@@ -169,17 +190,27 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{drop:>9} {row['position_rmse_m']:>10.3f} {diff:>22} {row['landmark_rmse_m']:>10.3f} "
               f"{row['association_accuracy']:>9.3f} {row['rescued_per_episode']:>10.0f} "
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
-    by_age = []
     mine = [e for e in episodes if e["drop"] == "none"]
-    print("\nthe modified PF's rescued associations (none dropped) by the age of the detection's landmark")
-    print(f"{'age':>15} {'rescued':>8} {'per episode':>11} {'right':>6}")
-    for b, label in enumerate([label for label, _, _ in AGE_BINS] + ["no age"]):
-        right, rescued = (sum(e["rescued_by_age"][b][i] for e in mine) for i in (0, 1))
-        by_age.append({"age": label, "rescued": rescued, "right": right})
-        share = f"{right / rescued:.3f}" if rescued else "n/a"
-        print(f"{label:>15} {rescued:>8} {rescued / len(mine):>11.1f} {share:>6}")
+    table = np.sum([e["rescued_by_age"] for e in mine], axis=0)  # (true bin, filter bin, [right, rescued])
+    labels = [label for label, _, _ in AGE_BINS]
+    print("\nthe modified PF's rescued associations (none dropped): rescued (share right) by the age of the "
+          "detection's true landmark (rows) and of the filter landmark it went to (columns)")
+    print(f"{'true / filter':>15}" + "".join(f"{c:>22}" for c in labels + ["any"]))
+    by_age = []
+    for b, label in enumerate(labels + ["no age"]):
+        cells = [*table[b], table[b].sum(axis=0)]
+        print(f"{label:>15}" + "".join(f"{_cell(right, rescued):>22}" for right, rescued in cells))
+        by_age.append({"age": label, "rescued": int(cells[-1][1]), "right": int(cells[-1][0]),
+                       "by_filter_landmark_age": [{"age": c, "rescued": int(n), "right": int(r)}
+                                                  for c, (r, n) in zip(labels, table[b])]})
+    cells = [*table.sum(axis=0), table.sum(axis=(0, 1))]
+    print(f"{'any':>15}" + "".join(f"{_cell(right, rescued):>22}" for right, rescued in cells))
     if args.json:
         write_json(args.json, {"episodes": episodes, "summary": summary, "by_age": by_age})
+
+
+def _cell(right: int, rescued: int) -> str:
+    return f"{rescued} ({right / rescued:.3f})" if rescued else "0"
 
 
 if __name__ == "__main__":

@@ -172,11 +172,12 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
     assert sum(by["over 10 s", s]["dropped"] for s in (0, 1)) < sum(by["over 3 s", s]["dropped"] for s in (0, 1))
     # Every rescue lands in one age bin (or has no age), whatever was dropped.
     for e in episodes:
-        assert sum(c[1] for c in e["rescued_by_age"]) == e["rescued"]
-        assert sum(c[0] for c in e["rescued_by_age"]) == e["rescued_right"]
+        assert sum(cell[1] for row in e["rescued_by_age"] for cell in row) == e["rescued"]
+        assert sum(cell[0] for row in e["rescued_by_age"] for cell in row) == e["rescued_right"]
     by_age = json.loads((tmp_path / "r.json").read_text())["by_age"]
     assert [r["age"] for r in by_age] == ["young (< 3 s)", "3-10 s", "over 10 s", "no age"]
     assert sum(r["rescued"] for r in by_age) == sum(by["none", s]["rescued"] for s in (0, 1))
+    assert all(r["rescued"] == sum(c["rescued"] for c in r["by_filter_landmark_age"]) for r in by_age)
     # Dropping nothing is the modified PF; dropping all is modified-no-rescue, to the last digit.
     for drop, name in (("none", "modified"), ("all", "modified-no-rescue")):
         record, _ = run_episode(EpisodeSpec(scenario="Office", filter=name, seed_index=1, particles=50, max_steps=80))
@@ -198,8 +199,56 @@ def test_rescues_are_binned_by_the_age_of_their_detection_in_the_log() -> None:
     ra = _benchmark_module("rescued_associations")
     det_step = np.array([0, 0, 3, 3, 3, 7])
     age_s = np.array([np.nan, np.nan, 0.2, 3.0, 12.5, 9.9])  # exactly on an edge goes to the bin above
-    rescues = [(3, 0, True), (3, 1, False), (3, 2, True), (7, 0, True), (0, 1, False)]
-    assert ra.rescues_by_age(rescues, det_step, age_s) == [[1, 1], [1, 2], [1, 1], [0, 1]]
+    # (step, detection in its frame, right, the filter landmark's age)
+    rescues = [(3, 0, True, 0.2), (3, 1, False, 3.0), (3, 2, True, 0.5), (7, 0, True, 9.9), (0, 1, False, 12.0)]
+    table = ra.rescues_by_age(rescues, det_step, age_s)
+    # Rows: true landmark young, 3-10 s, over 10 s, no age; columns: the filter landmark's age.
+    assert table == [
+        [[1, 1], [0, 0], [0, 0]],
+        [[0, 0], [1, 2], [0, 0]],
+        [[1, 1], [0, 0], [0, 0]],
+        [[0, 0], [0, 0], [0, 1]],
+    ]
+    assert [ra.age_bin(a) for a in (0.0, 2.9, 3.0, 10.0, np.nan)] == [0, 0, 1, 2, 3]
+
+
+def test_recorded_rescues_are_the_logs_associations_and_the_age_rule_drops_by_the_landmarks_creation() -> None:
+    from scenarios.runner import EpisodeSpec, run_wrapped_episode
+    from scenarios.scoring import detection_outcomes
+
+    ra = _benchmark_module("rescued_associations")
+    spec = EpisodeSpec(scenario="Office", filter="modified", seed_index=0, particles=50, max_steps=80)
+    _, log, pf = run_wrapped_episode(spec, lambda filt, rng: ra.TruthSplitFilter(filt, rng, "none"))
+    outcome, _ = detection_outcomes(log)
+    steps = np.array([u for u, *_ in pf.rescues])
+    index = np.searchsorted(log["det_step"], steps) + np.array([k for _, k, _, _ in pf.rescues])
+    assert steps.size and np.array_equal(log["det_step"][index], steps)
+    assert np.all(outcome[index] < 3)  # each an association in the log: right, wrong or none live
+    assert np.array_equal(outcome[index] == 0, [r for _, _, r, _ in pf.rescues])
+
+    class Probe(ra.TruthSplitFilter):
+        """Notes the id of the landmark each rescue went to and whether it was dropped."""
+
+        def _rescued_to_drop(self, frame, rescued, cand):
+            chosen = super()._rescued_to_drop(frame, rescued, cand)
+            ids = self._state.ids[cand[frame.landmark[rescued]]]
+            ages = self._landmark_age_s(frame, rescued, cand)
+            self.probe.extend((self._step, int(i), bool(np.isin(k, chosen)), a) for k, i, a in zip(rescued, ids, ages))
+            return chosen
+
+    def probe(filt, rng):
+        made = Probe(filt, rng, "over 3 s")
+        made.probe = []
+        return made
+
+    _, log, pf = run_wrapped_episode(spec, probe)
+    created = dict(zip(log["created_id"].tolist(), log["created_step"].tolist()))
+    # Dropped exactly when the landmark was created 3 s (30 steps of 0.1 s) or more before.
+    ages = np.array([step - created[lid] for step, lid, _, _ in pf.probe]) * float(log["dt_s"])
+    np.testing.assert_allclose([a for *_, a in pf.probe], ages, rtol=0, atol=1e-12)  # the filter's own reckoning
+    dropped = np.array([d for _, _, d, _ in pf.probe])
+    assert dropped.any() and not dropped.all()
+    np.testing.assert_array_equal(dropped, ages >= 3.0 - 1e-9)
 
 
 def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
