@@ -38,15 +38,14 @@ from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import ok_records
-from scenarios.scoring import DETECTION_OUTCOMES, YOUNG_LANDMARK_S, decisions_from_outcomes, detection_outcomes
+from scenarios.scoring import (DETECTION_OUTCOMES, YOUNG_LANDMARK_S, age_bins, decisions_from_outcomes,
+                               detection_outcomes)
 
 #: Two records are the same episode when they agree on these (``folder``: the results
 #: folder given on the command line, which ``ok_records`` sets).
 EPISODE_FIELDS = ("folder", "scenario", "seed", "root_seed", "particles", "overrides", "source", "max_steps")
 #: Lower edges of the age bins [s]; the last bin is open.
 DEFAULT_EDGES_S = (0.0, 1.0, 3.0, 10.0)
-# Ages are whole steps times dt; the margin keeps a decision exactly on an edge in the bin above.
-_EDGE_MARGIN_S = 1e-9
 
 
 def bin_labels(edges_s: Sequence[float]) -> list[str]:
@@ -58,12 +57,10 @@ def bin_labels(edges_s: Sequence[float]) -> list[str]:
 def _bin_masks(age_s: np.ndarray, edges_s: Sequence[float]) -> list[np.ndarray]:
     """``(K,)`` bool masks of the ages ``age_s`` (NaN: none) in each bin, then ``young``
     and ``all``."""
-    upper = list(edges_s[1:]) + [math.inf]
-    known = ~np.isnan(age_s)
-    aged = np.where(known, age_s, -math.inf)
-    masks = [(aged >= lo - _EDGE_MARGIN_S) & (aged < hi - _EDGE_MARGIN_S) for lo, hi in zip(edges_s, upper)]
-    masks.append(known & (aged < YOUNG_LANDMARK_S - _EDGE_MARGIN_S))
-    masks.append(np.ones(age_s.shape, dtype=bool))
+    bins = age_bins(age_s, edges_s)
+    masks = [bins == b for b in range(len(edges_s))]
+    masks.append(age_bins(age_s, (0.0, YOUNG_LANDMARK_S)) == 0)
+    masks.append(np.ones(bins.shape, dtype=bool))
     return masks
 
 

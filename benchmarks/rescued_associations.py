@@ -43,31 +43,14 @@ from filter.particle_filter import ParticleFilter
 from scenarios.cli import parse_episode_grid, write_json
 from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
-from scenarios.scoring import YOUNG_LANDMARK_S, detection_outcomes
+from scenarios.scoring import YOUNG_LANDMARK_S, age_bins, detection_outcomes
 
 DROPS = ("none", "wrong", "right", "all", "over 3 s", "over 10 s")
 #: The filter landmark's age [s] from which the ``over ...`` variants drop a rescue.
 DROP_FROM_AGE_S = {"over 3 s": YOUNG_LANDMARK_S, "over 10 s": 10.0}
-#: The age bins of the rescued associations: (label, lower edge, upper edge) in seconds.
-AGE_BINS = (
-    (f"young (< {YOUNG_LANDMARK_S:g} s)", 0.0, YOUNG_LANDMARK_S),
-    (f"{YOUNG_LANDMARK_S:g}-10 s", YOUNG_LANDMARK_S, 10.0),
-    ("over 10 s", 10.0, np.inf),
-)
-# Ages are whole steps times dt; the margin keeps an age exactly on an edge in the bin above.
-_EDGE_MARGIN_S = 1e-9
-
-
-def at_least(age_s: np.ndarray, edge_s: float) -> np.ndarray:
-    """``age_s >= edge_s``, an age exactly on the edge (whole steps times dt) included."""
-    return np.asarray(age_s) >= edge_s - _EDGE_MARGIN_S
-
-
-def age_bin(age_s: float) -> int:
-    """The ``AGE_BINS`` index of ``age_s`` [s], ``len(AGE_BINS)`` for NaN (no age)."""
-    if np.isnan(age_s):
-        return len(AGE_BINS)
-    return next(i for i, (_, lo, hi) in enumerate(AGE_BINS) if at_least(age_s, lo) and not at_least(age_s, hi))
+#: Lower edges [s] of the age bins of the rescued associations (the last bin open), and their labels.
+AGE_EDGES_S = (0.0, YOUNG_LANDMARK_S, 10.0)
+AGE_LABELS = (f"young (< {YOUNG_LANDMARK_S:g} s)", f"{YOUNG_LANDMARK_S:g}-10 s", "over 10 s")
 
 
 class TruthSplitFilter(ParticleFilter):
@@ -110,7 +93,7 @@ class TruthSplitFilter(ParticleFilter):
         age_s = self._landmark_age_s(frame, rescued, cand)
         self.rescues.extend((self._step, int(k), bool(r), float(a)) for k, r, a in zip(rescued, right, age_s))
         if self.drop in DROP_FROM_AGE_S:
-            chosen = rescued[at_least(age_s, DROP_FROM_AGE_S[self.drop])]
+            chosen = rescued[age_bins(age_s, (DROP_FROM_AGE_S[self.drop],)) == 0]
         else:
             chosen = {"none": rescued[:0], "wrong": rescued[~right], "right": rescued[right], "all": rescued}[self.drop]
         self.counts["dropped"] += chosen.size
@@ -137,8 +120,8 @@ def rescues_by_age(
     rescues: list[tuple[int, int, bool, float]], det_step: np.ndarray, age_s: np.ndarray
 ) -> list[list[list[int]]]:
     """``[right, rescued]`` by the age of the detection's true landmark (rows: the
-    ``AGE_BINS``, then no age) and of the filter landmark it went to (columns: the
-    ``AGE_BINS``).
+    ``AGE_EDGES_S`` bins, then no age) and of the filter landmark it went to (columns: the
+    ``AGE_EDGES_S`` bins).
 
     Args:
         rescues: ``TruthSplitFilter.rescues``; the runner updates once per step, so update
@@ -147,12 +130,15 @@ def rescues_by_age(
         age_s: ``(K,)`` each detection's true landmark's age in seconds, NaN where it has
             none (``scoring.detection_outcomes``).
     """
-    counts = [[[0, 0] for _ in AGE_BINS] for _ in range(len(AGE_BINS) + 1)]
-    first = np.searchsorted(det_step, [u for u, *_ in rescues])  # each frame's first detection
-    for start, (_, k, right, landmark_age_s) in zip(first, rescues):
-        cell = counts[age_bin(age_s[start + k])][age_bin(landmark_age_s)]
-        cell[0] += int(right)
-        cell[1] += 1
+    counts = [[[0, 0] for _ in AGE_EDGES_S] for _ in range(len(AGE_EDGES_S) + 1)]
+    if not rescues:
+        return counts
+    steps, ks, rights, landmark_ages_s = zip(*rescues)
+    detection = np.searchsorted(det_step, steps) + np.array(ks)  # each frame's first detection, plus k
+    # A true landmark with no age is bin -1: the last row.
+    for row, col, right in zip(age_bins(age_s[detection], AGE_EDGES_S), age_bins(landmark_ages_s, AGE_EDGES_S), rights):
+        counts[row][col][0] += int(right)
+        counts[row][col][1] += 1
     return counts
 
 
@@ -192,7 +178,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{row['rescued_right_fraction']:>6.3f} {row['dropped_per_episode']:>10.0f}")
     mine = [e for e in episodes if e["drop"] == "none"]
     table = np.sum([e["rescued_by_age"] for e in mine], axis=0)  # (true bin, filter bin, [right, rescued])
-    labels = [label for label, _, _ in AGE_BINS]
+    labels = list(AGE_LABELS)
     print("\nthe modified PF's rescued associations (none dropped): rescued (share right) by the age of the "
           "detection's true landmark (rows) and of the filter landmark it went to (columns)")
     print(f"{'true / filter':>15}" + "".join(f"{c:>22}" for c in labels + ["any"]))

@@ -132,7 +132,7 @@ from __future__ import annotations
 import math
 import os
 from collections import Counter
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -152,6 +152,10 @@ COV_FLOOR = 1e-9
 REVISIT_GAP_S = 3.0
 #: Landmarks first mapped less than this long ago count as young: ``association_accuracy_young``.
 YOUNG_LANDMARK_S = 3.0
+#: Ages are whole steps times dt_s: an age this close below a bin edge counts as on it, so
+#: float rounding stays off the edge (half a step of slack dropped ages within half a step
+#: below it, e.g. 2.8 s at dt_s = 0.4).
+AGE_EDGE_SLACK_S = 1e-9
 #: Ages [s] at which the runner logs each new landmark's estimate (``aged_*`` arrays),
 #: scored as ``landmark_error_<age>s_m``.
 LANDMARK_AGES_S = (1.0, 3.0)
@@ -528,6 +532,15 @@ def detection_outcomes(log: EpisodeLog, identity: dict[int, int] | None = None) 
     return np.array(outcome, dtype=np.int64), np.array(age_s, dtype=np.float64)
 
 
+def age_bins(age_s: np.ndarray, edges_s: Sequence[float]) -> np.ndarray:
+    """``(K,)`` int64: for each age [s] the index ``i`` of its bin ``[edges_s[i],
+    edges_s[i + 1])`` (the last one open; ``edges_s`` ascending), an age on an edge in the
+    bin above (``AGE_EDGE_SLACK_S``); -1 for NaN (no age) or an age below the first edge."""
+    age_s = np.asarray(age_s, dtype=np.float64)
+    bins = np.searchsorted(np.asarray(edges_s, dtype=np.float64) - AGE_EDGE_SLACK_S, age_s, side="right") - 1
+    return np.where(np.isnan(age_s), -1, bins).astype(np.int64)
+
+
 def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every association / new-landmark decision of the episode, in order: ``(right, age_s)``.
 
@@ -647,10 +660,7 @@ def score_from_log(log: EpisodeLog | str | os.PathLike) -> dict[str, Any]:
         **landmark_errors_at_ages(log, identity),
         pair_right_kept=pair_right_kept(pair_outcomes(log, traced=traced)),
         association_accuracy=_share(decided_right),
-        # Ages are whole steps times dt_s: a nanosecond of slack keeps float rounding off
-        # the bound (half a step of slack dropped ages within half a step below it, e.g.
-        # 2.8 s at dt_s = 0.4).
-        association_accuracy_young=_share(decided_right[decided_age_s < YOUNG_LANDMARK_S - 1e-9]),
+        association_accuracy_young=_share(decided_right[age_bins(decided_age_s, (0.0, YOUNG_LANDMARK_S)) == 0]),
         revisit_recognition=None if revisits is None else revisits["recognised"],
         revisit_misassociation=None if revisits is None else revisits["misassociated"],
         nees_mean=_mean(e),

@@ -209,7 +209,8 @@ def test_rescues_are_binned_by_the_age_of_their_detection_in_the_log() -> None:
         [[1, 1], [0, 0], [0, 0]],
         [[0, 0], [0, 0], [0, 1]],
     ]
-    assert [ra.age_bin(a) for a in (0.0, 2.9, 3.0, 10.0, np.nan)] == [0, 0, 1, 2, 3]
+    # Bin -1 (no age) is the table's last row.
+    assert ra.age_bins(np.array([0.0, 2.9, 3.0, 10.0, np.nan]), ra.AGE_EDGES_S).tolist() == [0, 0, 1, 2, -1]
 
 
 def test_recorded_rescues_are_the_logs_associations_and_the_age_rule_drops_by_the_landmarks_creation() -> None:

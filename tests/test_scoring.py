@@ -18,6 +18,7 @@ from scenarios.scoring import (
     NEES_BOUNDS,
     REVISIT_GAP_S,
     YOUNG_LANDMARK_S,
+    age_bins,
     age_in_steps,
     ancestry_depth_s,
     association_accuracy,
@@ -221,6 +222,13 @@ def test_an_association_code_none_of_the_interfaces_is_named_not_counted() -> No
                deleted_step=np.zeros(0, dtype=np.int64), deleted_id=np.zeros(0, dtype=np.int64))
     with pytest.raises(ValueError, match="association code -7 at step 2"):
         detection_outcomes(log)
+
+
+def test_age_bins_put_an_age_on_an_edge_in_the_bin_above_whatever_the_float_rounding() -> None:
+    # Ages are whole steps times dt: 29 * 0.1 is just above 2.9, 3 * 0.1 * 10 just above 3.
+    ages = np.array([0.0, 29 * 0.1, 0.30000000000000004 * 10, 2.9999999999, 3.0, 12.5, np.nan, -0.5])
+    assert age_bins(ages, (0.0, 3.0, 10.0)).tolist() == [0, 0, 1, 1, 1, 2, -1, -1]
+    assert age_bins(np.array([2.8, 3 * 0.1 * 10 - 4e-16]), (3.0,)).tolist() == [-1, 0]
 
 
 def _revisit_log() -> EpisodeLog:
