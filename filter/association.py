@@ -368,8 +368,8 @@ def assign_known(
     detections, in their order. Two detections of one unmapped id in one frame both
     start a landmark: the sources label by nearest true column, not one to one
     (measured with the front-end, modified PF, before the labels checked polarity: 1 such
-    frame of 916 in Office seed 0, 3 of 554 in Corridor seed 0; the README's
-    known-association figures, measured then too, include them).
+    frame of 916 in Office seed 0, 3 of 554 in Corridor seed 0; the
+    known-association figures of scenarios/RESULTS.md, measured then too, include them).
     """
     k_count = true_ids.size
     landmark = np.full(k_count, -1, dtype=np.int64)

@@ -94,7 +94,7 @@ class FilterConfig:
             likelihood, in the association test and in the ray-direction noise of the
             particles of a new landmark (§6; 1 = as reported). Measured on the
             front-end's measurements: 2 stops the modified PF's error from growing with
-            N and is 0.11 m better in position at N = 400 (README, "Particle count").
+            N and is 0.11 m better in position at N = 400 (scenarios/RESULTS.md, "Particle count").
 
     §4.1 BLX-α crossover (landmark particles only, once per update, after resampling; an
     update that did not resample does not cross over). Each landmark draws its own
@@ -105,7 +105,7 @@ class FilterConfig:
         crossover_prob: p_c in [0, 1) (paper 0.1), the expected fraction of particles
             moved per landmark. Being a fraction, the pairs drawn grow with N (3 at
             N = 50, 21 at N = 400); holding their number removes most of the modified
-            PF's growth of position error with N (README, "Particle count").
+            PF's growth of position error with N (scenarios/RESULTS.md, "Particle count").
 
     §4.2 batch update:
         batch_update: True sums the log-likelihoods of all of a frame's associated
@@ -131,7 +131,7 @@ class FilterConfig:
             initialised after all weighting, as with False. False
             (default): the frame is associated once (above). Requires
             ``batch_update=False`` (a batch update has no earlier measurements to
-            re-associate after). Measured: README, Ablation, claim 3.
+            re-associate after). Measured: scenarios/RESULTS.md, Ablation, claim 3.
 
     §4.3 measurement quality:
         quality_exponent: ``w <- w^Q`` (``log w <- Q log w``) with ``Q`` the pairing's
@@ -142,7 +142,7 @@ class FilterConfig:
         association: ``nearest`` (§5.1, predicted bearing of the mean pose and mean
             landmark) or ``diversified`` (§5.2, best ``eta`` over a particle sub-sample).
             Measured: the modified PF's position error grows with N; with ``nearest``
-            that growth is not significant (README, "Particle count"). ``known`` is a
+            that growth is not significant (scenarios/RESULTS.md, "Particle count"). ``known`` is a
             research baseline, not the paper's: the measurement source's true landmark
             ids decide (``ParticleFilter.update``'s ``true_ids``), so association errors
             can be told from estimation errors. Under ``nearest`` and ``diversified`` a
@@ -159,7 +159,7 @@ class FilterConfig:
             the diversified test decides only which detections start landmarks and the
             order of the greedy assignment. Measured: those rescued associations are
             what makes the modified PF's position worse than the standard PF's, the
-            correct ones more than the wrong (README, "Ablation", claim 5).
+            correct ones more than the wrong (scenarios/RESULTS.md, "Ablation", claim 5).
         known_gates: what the gates still do under ``known`` association. ``none``: a
             detection goes to its true landmark's landmark whenever one is predicted
             visible; ``accept``: only when its ``eta < gate_accept`` (else unused);
@@ -207,8 +207,8 @@ class FilterConfig:
             that created it, so ``Q`` measures the change since then and falls with the
             landmark's age. True: each associated detection's template replaces it, so
             ``Q`` compares consecutive sightings (nearer the paper's "similarity between
-            consecutive frames"). Project choice; measured in the README ("Particle
-            count").
+            consecutive frames"). Project choice; measured in scenarios/RESULTS.md
+            ("Particle count").
         template_width_px: template width ``T`` expected from the front-end (its
             ``FrontEndConfig.template_width_px``, default 9); used when ``Q`` is needed.
 

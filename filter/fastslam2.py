@@ -161,7 +161,7 @@ class FastSlam2Config:
             landmarks already known give, and in every particle alike, so all particles
             are weighed on the same bearings. Undelayed, the inverse-depth prior (mean
             range ~1 m with the default ranges, most landmarks 3-10 m away) drags the
-            pose. Measured with 0.3 (README, "Odometry noise"): on the built-in worlds
+            pose. Measured with 0.3 (scenarios/RESULTS.md, "Odometry noise"): on the built-in worlds
             with 4x their odometry noise the position RMSE fell from 1.77 to 1.22 m;
             with their own noise it is level (0.232 -> 0.204 m, -0.028 +- 0.053).
         particle_gate: in one particle, a bearing whose ``nu^2 / S`` exceeds this (16: 4

@@ -1,4 +1,4 @@
-"""``bearing-slam ablate``: the paper's claims (README, Ablation) as measured ablations.
+"""``bearing-slam ablate``: the paper's claims (scenarios/RESULTS.md, Ablation) as measured ablations.
 
 One batch runs the standard preset, the modified preset, and the modified preset with
 each modification switched off in turn (``scenarios.runner.FILTER_VARIANTS``:

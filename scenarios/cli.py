@@ -42,10 +42,10 @@ EXIT_BROKEN_PIPE = 1
 # Upper bounds of the batch options: generous, but finite, so that a typo's extra digits
 # are refused before any work instead of filling the memory or the machine.
 #: Seeds per scenario x filter: a batch lists every episode before it runs one (1e9 seeds
-#: filled the memory before the first); the README's batches use up to 10.
+#: filled the memory before the first); the batches in scenarios/RESULTS.md use up to 36.
 MAX_SEEDS = 10_000
 #: Particles N: each episode's filter holds every particle's map (20 000 particles of a
-#: few hundred landmarks are ~0.5 GB); the README's runs use up to 1600.
+#: few hundred landmarks are ~0.5 GB); the runs in scenarios/RESULTS.md use up to 1600.
 MAX_PARTICLES = 20_000
 #: Local worker processes (``--jobs``), each with its own OpenGL context; a Dask local
 #: cluster starts them all, whatever the batch's size. More than the cores only compete.

@@ -99,7 +99,7 @@ def test_benchmark_scripts_refuse_bad_arguments_before_any_work(script: str, arg
 
 
 def test_a_non_negative_option_takes_zero_and_refuses_what_is_not_a_finite_number() -> None:
-    # frontend_accuracy.py --min-separation-px 0 (README, Benchmarks: every landmark
+    # frontend_accuracy.py --min-separation-px 0 (benchmarks/README.md: every landmark
     # counted, however crowded) was refused by a positive-only type.
     import argparse
 
@@ -489,11 +489,11 @@ def test_map_deletions_counts_landmarks_deleted_in_the_update_that_associated_th
     assert "holds no episodes.jsonl" in _refused("map_deletions.py", str(tmp_path / "logs"))
 
 
-def test_readme_phase_table_has_the_rows_filter_speed_prints() -> None:
-    """README's ``--phases`` table names its rows as the script prints them, in its order
-    (it had merged two, left one out and reordered them)."""
+def test_the_documented_phase_table_has_the_rows_filter_speed_prints() -> None:
+    """benchmarks/README.md's ``--phases`` table names its rows as the script prints them,
+    in its order (it had merged two, left one out and reordered them)."""
     labels = [label for label, _, _ in _benchmark_module("filter_speed").PHASES] + ["other", "total"]
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    readme = (ROOT / "benchmarks" / "README.md").read_text(encoding="utf-8")
     table = readme[readme.index("| phase | 500, 20 |"):].split("\n\n")[0].splitlines()[2:]
     assert [row.split("|")[1].split(" (")[0].strip() for row in table] == labels
 

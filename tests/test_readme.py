@@ -1,15 +1,19 @@
-"""README works as written: its commands are accepted and its Python examples run.
+"""README and the pages it links to work as written: their commands are accepted, their
+Python examples run and their links land.
 
-Each ``bash`` block of README is run by bash itself with ``bearing-slam`` (and
-``python``) replaced by shell functions that record their arguments instead of running,
-so loops, variables and ``$(ls ...)`` expand exactly as they would for a reader; the
-optional groups of the usage synopsis (``[--jobs N]``) are dropped first. Every recorded
-command, and every complete inline one (``bearing-slam <command> <argument>...``), must
-pass ``scenarios.cli.check_arguments``: the parsing and every check of its arguments a
-command makes before it starts work (scenario and filter names, ``--set`` fields and
-values; the results folders they name are not read). Every benchmark command must name
-a script of ``benchmarks/`` whose ``--help`` lists its flags. Nothing runs and nothing is
-written. The ``python`` blocks are executed as a reader would paste them.
+The pages are ``DOC_PAGES``: README, ``scenarios/RESULTS.md`` (every measured figure) and
+``benchmarks/README.md``. Each ``bash`` block of them is run by bash itself with
+``bearing-slam`` (and ``python``) replaced by shell functions that record their arguments
+instead of running, so loops, variables and ``$(ls ...)`` expand exactly as they would
+for a reader; the optional groups of the usage synopsis (``[--jobs N]``) are dropped
+first. Every recorded command, and every complete inline one (``bearing-slam
+<command> <argument>...``), must pass ``scenarios.cli.check_arguments``: the parsing and
+every check of its arguments a command makes before it starts work (scenario and filter
+names, ``--set`` fields and values; the results folders they name are not read). Every
+benchmark command must name a script of ``benchmarks/`` whose ``--help`` lists its flags.
+Nothing runs and nothing is written. The ``python`` blocks are executed as a reader would
+paste them. Every relative link must name a page of the checkout and, with ``#anchor``,
+one of its headings.
 """
 
 from __future__ import annotations
@@ -27,8 +31,12 @@ import pytest
 from scenarios.cli import UsageError, check_arguments
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text(encoding="utf-8")
-BLOCKS = re.findall(r"^ *```(\w*)\n(.*?)^ *```", README, flags=re.S | re.M)
+#: The documentation pages, README first, by path from the checkout's root.
+DOC_PAGES = ("README.md", "scenarios/RESULTS.md", "benchmarks/README.md")
+PAGES = {path: (ROOT / path).read_text(encoding="utf-8") for path in DOC_PAGES}
+#: Every page's text, one after another (a fenced block never spans two pages).
+DOCS = "\n".join(PAGES.values())
+BLOCKS = re.findall(r"^ *```(\w*)\n(.*?)^ *```", DOCS, flags=re.S | re.M)
 #: An optional group of a usage synopsis, ``[--flag ...]``.
 OPTIONAL_GROUP = re.compile(r"\s\[--[^\]]*\]")
 UNIT, RECORD = "\x1f", "\x1e"
@@ -42,17 +50,17 @@ def recorded_commands(script: str, record: Path) -> list[list[str]]:
     """The command lines (``bearing-slam`` or ``python`` first) bash runs for ``script``."""
     record.write_text("")
     bash = shutil.which("bash")
-    assert bash, "bash is needed to expand README's shell blocks"
+    assert bash, "bash is needed to expand the pages' shell blocks"
     done = subprocess.run(
         [bash, "-c", SHIMS + script], cwd=ROOT, env={"README_RECORD": str(record), "PATH": "/usr/bin:/bin"},
         capture_output=True, text=True, timeout=60,
     )
-    assert done.returncode == 0, f"bash failed on README block:\n{script}\n{done.stderr}"
+    assert done.returncode == 0, f"bash failed on a block of the pages:\n{script}\n{done.stderr}"
     return [cmd.split(UNIT)[:-1] for cmd in record.read_text().split(RECORD)[:-1]]
 
 
 def shell_commands(tmp_path: Path, program: str = "bearing-slam") -> list[list[str]]:
-    """The arguments of every ``program`` command README's bash blocks run."""
+    """The arguments of every ``program`` command the pages' bash blocks run."""
     commands = []
     for lang, body in BLOCKS:
         if lang == "bash":
@@ -63,7 +71,7 @@ def shell_commands(tmp_path: Path, program: str = "bearing-slam") -> list[list[s
 def inline_commands() -> list[list[str]]:
     """Inline ``bearing-slam ...`` spans of the prose that are whole commands (a bare
     ``bearing-slam report`` is a mention, not a command)."""
-    prose = re.sub(r"```.*?```", "", README, flags=re.S)
+    prose = re.sub(r"```.*?```", "", DOCS, flags=re.S)
     spans = [shlex.split(span) for span in re.findall(r"`bearing-slam ([^`]+)`", prose)]
     return [argv for argv in spans if len(argv) > 1 or argv == ["list"]]
 
@@ -75,14 +83,14 @@ def assert_accepted(commands: list[list[str]]) -> None:
             check_arguments(argv)
         except (UsageError, ValueError) as exc:
             refused.append(f"bearing-slam {shlex.join(argv)}\n    {exc}")
-    assert not refused, "README commands the CLI refuses:\n" + "\n".join(refused)
+    assert not refused, "commands of the pages the CLI refuses:\n" + "\n".join(refused)
 
 
 def python_blocks() -> dict[str, str]:
-    """README's ``python`` blocks by the heading of the section they are in."""
+    """The pages' ``python`` blocks by the heading of the section they are in."""
     blocks: dict[str, str] = {}
     heading, fence, body = "", None, []
-    for line in README.splitlines(keepends=True):
+    for line in DOCS.splitlines(keepends=True):
         if fence is None and line.lstrip().startswith("```"):
             fence, body = line.lstrip()[3:].strip(), []
         elif fence is not None and line.lstrip().startswith("```"):
@@ -205,7 +213,7 @@ def test_readme_log_reading_example_runs(tmp_path: Path, monkeypatch: pytest.Mon
     monkeypatch.chdir(tmp_path)
     body = python_blocks()["Long runs — the standard PF's map fails, its position does not"]
     assert 'D = "runs/long-x4"' in body
-    exec(compile(body, "README.md (Long runs)", "exec"), {})
+    exec(compile(body, "scenarios/RESULTS.md (Long runs)", "exec"), {})
     lines = capsys.readouterr().out.splitlines()
     assert [line.split()[:3] for line in lines] == [["Corridor", "standard", "0"], ["Corridor", "standard", "1"]]
 
@@ -262,8 +270,8 @@ def test_readme_own_resampler_keeps_ancestors_as_it_says_and_runs_an_episode(
 
 
 def test_every_benchmark_command_in_readme_names_a_script_and_flags_it_has(tmp_path: Path) -> None:
-    # Each script is asked for its --help once; the README's flags must be among its options.
-    prose = re.sub(r"```.*?```", "", README, flags=re.S)
+    # Each script is asked for its --help once; the pages' flags must be among its options.
+    prose = re.sub(r"```.*?```", "", DOCS, flags=re.S)
     # Inline spans name a script with or without `python benchmarks/` before it.
     names = "|".join(re.escape(p.name) for p in (ROOT / "benchmarks").glob("*.py"))
     spans = re.findall(rf"`(?:python )?(?:benchmarks/)?({names})((?: [^`]*)?)`", prose)
@@ -291,3 +299,41 @@ def test_the_development_layout_names_every_module_and_benchmark_script() -> Non
     layout = next(body for lang, body in BLOCKS if body.startswith("envs/"))
     listed = set(re.findall(r"\b(\w+\.py)\b", layout))
     assert listed == {p.name for p in (ROOT / "benchmarks").glob("*.py")}
+
+
+def github_anchor(heading: str) -> str:
+    """The anchor GitHub gives a heading: lower case, punctuation dropped (hyphens and
+    underscores kept), each space a hyphen."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def anchors(text: str) -> set[str]:
+    """The anchors of a page's headings (those outside its code blocks)."""
+    prose = re.sub(r"^ *```.*?^ *```", "", text, flags=re.S | re.M)
+    return {github_anchor(h) for h in re.findall(r"^#+ (.+)$", prose, flags=re.M)}
+
+
+def test_github_anchor_is_githubs() -> None:
+    assert github_anchor("Ablation — `bearing-slam ablate --out runs/ablation`") == \
+        "ablation--bearing-slam-ablate---out-runsablation"
+    assert github_anchor("Long runs — the standard PF's map fails, its position does not") == \
+        "long-runs--the-standard-pfs-map-fails-its-position-does-not"
+
+
+def test_every_relative_link_names_a_page_and_one_of_its_headings() -> None:
+    """A link into a page that moved, or to a heading that was renamed, fails here; and
+    README links every other page, so none is left where no reader finds it."""
+    broken, linked_pages = [], set()
+    for path, text in PAGES.items():
+        prose = re.sub(r"^ *```.*?^ *```", "", text, flags=re.S | re.M)
+        for target in re.findall(r"\]\(([^)\s]+)\)", prose):
+            if re.match(r"[a-z]+:", target):  # https: and the like
+                continue
+            page, _, anchor = target.partition("#")
+            resolved = ((ROOT / path).parent / page).resolve() if page else (ROOT / path).resolve()
+            if not resolved.is_file() or (anchor and anchor not in anchors(resolved.read_text(encoding="utf-8"))):
+                broken.append(f"{path}: {target}")
+            elif path == "README.md" and page:
+                linked_pages.add(resolved.relative_to(ROOT.resolve()).as_posix())
+    assert not broken, "links to no page or no heading:\n" + "\n".join(broken)
+    assert linked_pages >= set(DOC_PAGES[1:]), linked_pages

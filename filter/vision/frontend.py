@@ -52,7 +52,8 @@ class FrontEndConfig:
         merge_ramps: report one edge per run of gradient peaks rather than one per peak
             (``filter.vision.edges``, steps 3b-5b): for motion-blurred strips, where one
             edge blurred over more than ~8 px is otherwise reported several times and
-            beyond ~30 px missed. Off by default (the README's results are without it).
+            beyond ~30 px missed. Off by default (the results in scenarios/RESULTS.md are
+            without it).
         ramp_floor: with ``merge_ramps``, two neighbouring gradient peaks of one sign are
             one run when the smaller is at least this share of the larger and the
             gradient between them stays above this share of the smaller, in (0, 1].
