@@ -370,14 +370,11 @@ def smooth(
         A ``SmootherResult``; check ``converged`` before using its numbers.
 
     Raises:
-        SmootherUnavailable: GTSAM is not installed.
+        SmootherUnavailable: GTSAM is not installed (raised after the argument checks).
         ValueError: odometry not a finite ``(T, 2)`` array within ``MAX_ODOMETRY``,
             ``dt_s`` not a number in ``(0, MAX_DT_S]``, or a ``pose_index`` beyond ``T``.
         TypeError: ``observations`` or ``config`` of the wrong type.
     """
-    gtsam = _import_gtsam()
-    from gtsam.symbol_shorthand import L, X
-
     odometry = _check_odometry(odometry)
     if np.ndim(dt_s) != 0 or np.asarray(dt_s).dtype.kind not in "iuf":
         raise ValueError(f"dt_s must be a number, got {dt_s!r}")
@@ -395,6 +392,10 @@ def smooth(
     lm_id = np.asarray(observations.landmark_id, dtype=np.int64)
     bearing = wrap_angle(np.asarray(observations.bearing_rad, dtype=np.float64))
     sigma = np.asarray(observations.sigma_rad, dtype=np.float64)
+    # After the argument checks: bad input is named whether or not the extra is installed.
+    gtsam = _import_gtsam()
+    from gtsam.symbol_shorthand import L, X
+
     t_start = time.perf_counter()
 
     cfg = config

@@ -22,8 +22,8 @@ from scenarios.compare import (
 )
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import builtin_scenario
+from tests.optional_extras import needs_gtsam
 
-pytest.importorskip("gtsam", reason="the comparison's smoother needs the optional extra bearing-slam[gtsam]")
 
 DT_S = 0.1
 SIGMA_RAD = 0.005
@@ -74,6 +74,7 @@ def synthetic_log(seed: int, start: np.ndarray, steps: int = 250) -> EpisodeLog:
     return EpisodeLog(arrays=arrays, meta={"scenario": "Ring", "seed": seed, "root_seed": 0})
 
 
+@needs_gtsam
 def test_smoother_on_a_log_is_scored_in_the_world_frame() -> None:
     from filter.smoother import SmootherConfig, dead_reckon
 
@@ -130,6 +131,7 @@ def test_ratios_pair_seeds_and_skip_unconverged_smoothers() -> None:
                                      "in the accuracy episodes.")
 
 
+@needs_gtsam
 def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     out = tmp_path / "cmp"
     argv = ["--out", str(out), "--scenarios", "Corridor", "--seeds", "2", "--particles", "20",
@@ -277,6 +279,7 @@ def test_cost_ratio_is_none_without_a_standard_run_at_that_n() -> None:
     assert ("smoother", None) not in by  # no smoother record: no smoother row
 
 
+@needs_gtsam
 def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
     from scenarios.cli import UsageError
     from scenarios.compare import compare_arguments
@@ -290,6 +293,7 @@ def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
         *METHODS, "modified-no-crossover")
 
 
+@needs_gtsam
 def test_compare_builds_its_factories_once_at_every_particle_count_before_any_episode(tmp_path, monkeypatch) -> None:
     # The check above that names --cost-particles is the standard filter's, which compare
     # checked before --filters existed; a factory's own refusals are check_factories'.

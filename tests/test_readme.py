@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 from scenarios.cli import UsageError, check_arguments
+from tests.optional_extras import needs_gtsam
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The documentation pages, README first, by path from the checkout's root.
@@ -131,6 +132,11 @@ def own_resampler_module(folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(folder))
 
 
+#: Commands that need an optional extra: ``compare`` runs the GTSAM smoother and refuses
+#: to start without it.
+NEEDS_GTSAM = {"compare"}
+
+
 def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # The commands that run README's own filter and resampler import them.
     own_filter_module(tmp_path, monkeypatch)
@@ -142,6 +148,15 @@ def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: 
     assert {argv[0] for argv in commands} == {"run", "report", "video", "ablate", "compare", "list"}
     assert len(commands) >= 60, len(commands)
     monkeypatch.chdir(ROOT)  # scenario files are given relative to the checkout
+    assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM])
+
+
+@needs_gtsam
+def test_every_compare_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    own_filter_module(tmp_path, monkeypatch)
+    commands = [argv for argv in shell_commands(tmp_path) + inline_commands() if argv[0] in NEEDS_GTSAM]
+    assert len(commands) >= 5, commands
+    monkeypatch.chdir(ROOT)
     assert_accepted(commands)
 
 
@@ -150,7 +165,7 @@ def test_every_inline_command_in_readme_is_accepted(tmp_path: Path, monkeypatch:
     commands = inline_commands()
     assert len(commands) >= 6, commands
     monkeypatch.chdir(ROOT)
-    assert_accepted(commands)
+    assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM])
 
 
 def test_the_shims_record_what_bash_expands(tmp_path: Path) -> None:

@@ -16,8 +16,8 @@ from filter.smoother import (
     smooth,
     triangulate,
 )
+from tests.optional_extras import needs_gtsam
 
-pytest.importorskip("gtsam", reason="the batch smoother needs the optional extra bearing-slam[gtsam]")
 
 DT_S = 0.1
 SIGMA_RAD = 0.005
@@ -59,6 +59,7 @@ def position_rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((a[:, :2] - b[:, :2]) ** 2, axis=1))))
 
 
+@needs_gtsam
 def test_noise_free_episode_is_recovered_exactly() -> None:
     landmarks, truth, odometry, obs = scripted_episode(0, noisy=False)
     res = smooth(odometry, DT_S, obs)
@@ -69,6 +70,7 @@ def test_noise_free_episode_is_recovered_exactly() -> None:
     assert res.excluded_ids.size == 0 and res.final_error < 1e-9
 
 
+@needs_gtsam
 @pytest.mark.parametrize("optimizer", ["lm", "dogleg"])
 @pytest.mark.parametrize("seed", [1, 2])
 def test_noisy_episode_beats_dead_reckoning(seed: int, optimizer: str) -> None:
@@ -90,6 +92,7 @@ def test_noisy_episode_beats_dead_reckoning(seed: int, optimizer: str) -> None:
     assert 0.5 < nees.mean() < 10.0
 
 
+@needs_gtsam
 def test_landmarks_without_parallax_or_enough_bearings_are_left_out() -> None:
     landmarks, truth, odometry, obs = scripted_episode(1, noisy=True, steps=120)
     # Landmark 99: seen once. Landmark 98: three bearings from one pose (no parallax).
@@ -105,6 +108,7 @@ def test_landmarks_without_parallax_or_enough_bearings_are_left_out() -> None:
     assert not ({98, 99} & set(res.landmark_ids.tolist()))
 
 
+@needs_gtsam
 def test_iteration_cap_is_not_convergence() -> None:
     _, _, odometry, obs = scripted_episode(2, noisy=True, steps=120)
     res = smooth(odometry, DT_S, obs, SmootherConfig(max_iterations=1, marginals=False))
@@ -162,6 +166,7 @@ def test_bad_config_is_rejected_naming_the_field(field: str, value: object, matc
         SmootherConfig(**{field: value})
 
 
+@needs_gtsam
 def test_odometry_noise_and_pose_covariances_are_in_the_right_frames() -> None:
     """Turn 90 degrees in place, then drive 9 m along the new heading (world +y) with speed
     noise only. The increment's error is measured in its end pose's frame, so a quarter
@@ -190,6 +195,7 @@ def test_odometry_noise_and_pose_covariances_are_in_the_right_frames() -> None:
     assert final[0, 0] < 0.01 and final[1, 1] == pytest.approx(0.09, rel=0.2)
 
 
+@needs_gtsam
 def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
     """LM returns normally when its damping passes the upper bound; with the bound set
     low it gives up after 4 iterations far from the minimum (error 108 against 22 at the
@@ -264,6 +270,7 @@ def test_initial_point_comes_from_the_sighting_with_the_widest_parallax() -> Non
     np.testing.assert_allclose(point, [2.0, 3.0], atol=1e-9)
 
 
+@needs_gtsam
 def test_smoother_keeps_exactly_min_bearings_and_leaves_out_far_or_behind_landmarks() -> None:
     landmarks, truth, odometry, obs = scripted_episode(1, noisy=True, steps=120)
 
@@ -293,6 +300,7 @@ def test_smoother_keeps_exactly_min_bearings_and_leaves_out_far_or_behind_landma
     np.testing.assert_allclose(res.landmark_positions[res.landmark_ids == 97][0], p97, atol=0.3)
 
 
+@needs_gtsam
 def test_flung_landmark_check_uses_the_nearest_pose_that_saw_it() -> None:
     landmarks, _, odometry, obs = scripted_episode(1, noisy=True, steps=120)
     res = smooth(odometry, DT_S, obs, SmootherConfig(marginals=False))
@@ -309,6 +317,7 @@ def test_flung_landmark_check_uses_the_nearest_pose_that_saw_it() -> None:
     assert not low.converged and low.message.startswith("local minimum")
 
 
+@needs_gtsam
 def test_pose_covariance_off_diagonal_is_rotated_into_the_start_frame() -> None:
     # Turn 45 degrees in place, drive 9 m with speed noise only: the final position's
     # uncertainty lies along (1, 1) / sqrt 2, so cov_xy = 0.09 / 2 > 0 in the start frame.
@@ -321,6 +330,7 @@ def test_pose_covariance_off_diagonal_is_rotated_into_the_start_frame() -> None:
     assert final[0, 1] == pytest.approx(0.045, rel=0.2) and final[0, 0] == pytest.approx(0.045, rel=0.2)
 
 
+@needs_gtsam
 def test_odometry_covariance_turn_term_scales_with_dt_squared_and_speed_noise_with_abs_v() -> None:
     import gtsam
 
@@ -343,6 +353,7 @@ def test_odometry_covariance_turn_term_scales_with_dt_squared_and_speed_noise_wi
     assert back[0, 0] == pytest.approx(fwd[0, 0], rel=1e-12)
 
 
+@needs_gtsam
 def test_more_bad_input_and_no_marginals_without_convergence() -> None:
     _, _, odometry, obs = scripted_episode(2, noisy=True, steps=120)
     capped = smooth(odometry, DT_S, obs, SmootherConfig(max_iterations=1))
@@ -380,6 +391,7 @@ def straight_drive(seed: int, steps: int = 400, frac: float = 0.2, const: float 
     return truth, odometry, obs
 
 
+@needs_gtsam
 def test_odometry_noise_taken_at_the_solved_speed_does_not_shrink_the_trajectory() -> None:
     """With the odometry std taken at the *measured* speed, readings that came out high
     weigh less than those that came out low, and the solution is shrunk: 0.92-0.94 of the
@@ -423,14 +435,20 @@ def test_bad_input_is_a_value_error_naming_it(call, error, match) -> None:
     _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
     with pytest.raises(error, match=match):
         call(odometry, obs)
-    assert smooth(odometry, np.float64(DT_S), obs).converged  # a numpy scalar is a number
 
 
+@needs_gtsam
+def test_a_numpy_scalar_time_step_is_a_number() -> None:
+    _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
+    assert smooth(odometry, np.float64(DT_S), obs).converged
+
+
+@needs_gtsam
 def test_solved_odometry_inverts_eq2_also_reversing_and_turning() -> None:
     # The reweighting passes take the odometry stds at the (v, omega) that eq. 2 turns into
     # each solved increment: v from the displacement along the new heading (negative when
     # reversing), omega = heading change / dt.
-    gtsam = pytest.importorskip("gtsam")
+    import gtsam
     from gtsam.symbol_shorthand import X
 
     from filter.smoother import _solved_odometry
