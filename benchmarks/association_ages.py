@@ -18,8 +18,15 @@ An episode with no decision in a bin leaves that bin's pairs.
 true id or wrong with none live, a new landmark right or a copy, ambiguous, refused by
 the appearance gate): each outcome's share of the bin's detections, paired the same
 way. It shows where a filter that decides more often puts the decisions it adds.
+``--heading`` adds each filter's heading error at its decisions, per age bin: the mean
+over the bin's decisions of ``|wrap(estimated - true heading)|`` in degrees at the
+decision's step (the log's ``est_pose`` and ``true_pose``), paired the same way, and
+Spearman's rank correlation over the pairs between the difference in heading error and
+the difference in the share of right decisions. Two filters run on their own particles,
+so a difference in accuracy may come from the state each has made (its drift) as much as
+from its test.
 ``--json PATH`` also writes ``{"variant", "reference", "episodes", "rows": [...]}``, with
-``--outcomes`` also ``"outcome_rows"``.
+``--outcomes`` also ``"outcome_rows"``, with ``--heading`` also ``"heading_rows"``.
 
     .venv/bin/python benchmarks/association_ages.py runs/ablation --outcomes
 """
@@ -33,7 +40,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from scipy.stats import spearmanr
 
+from envs.camera import wrap_angle
 from scenarios.cli import json_output
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
@@ -64,6 +73,19 @@ def _bin_masks(age_s: np.ndarray, edges_s: Sequence[float]) -> list[np.ndarray]:
     return masks
 
 
+def heading_errors_deg(log: EpisodeLog) -> np.ndarray:
+    """``(K,)`` ``|wrap(estimated - true heading)|`` [deg] at the step of each of the log's
+    detections (world frame, the log's ``est_pose`` and ``true_pose``)."""
+    error = np.abs(wrap_angle(log["est_pose"][:, 2] - log["true_pose"][:, 2]))
+    return np.degrees(error)[log["det_step"]]
+
+
+def sums_by_age(value: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]) -> list[tuple[float, int]]:
+    """``(sum of value, count)`` per age bin, then for ``young`` and ``all`` (``value``,
+    ``age_s`` ``(D,)``, one entry per decision)."""
+    return [(float(value[m].sum()), int(m.sum())) for m in _bin_masks(age_s, edges_s)]
+
+
 def shares_by_age(right: np.ndarray, age_s: np.ndarray, edges_s: Sequence[float]) -> list[tuple[int, int]]:
     """``(right, decisions)`` per age bin, then for ``young`` and ``all``.
 
@@ -83,12 +105,13 @@ def outcomes_by_age(outcome: np.ndarray, age_s: np.ndarray, edges_s: Sequence[fl
 
 
 def paired_rows(
-    variant: list[list[tuple[int, int]]], reference: list[list[tuple[int, int]]], labels: Sequence[str]
+    variant: list[list[tuple[float, int]]], reference: list[list[tuple[float, int]]], labels: Sequence[str]
 ) -> list[dict[str, Any]]:
     """One row per label: means, paired difference ± CI, episodes larger, variant decisions.
 
     ``variant[e][b]`` and ``reference[e][b]`` are ``(right, decisions)`` of episode ``e``
-    in row ``b`` (the same episodes in the same order).
+    in row ``b`` (the same episodes in the same order), or ``(sum, decisions)`` of any
+    per-decision value (``sums_by_age``): each episode counts its mean over its decisions.
     """
     rows = []
     for b, label in enumerate(labels):
@@ -103,6 +126,30 @@ def paired_rows(
             "difference": diff.mean, "ci95": diff.ci_half_width, "variant_larger": int(np.sum(ours > theirs)),
             "variant_decisions": sum(v[b][1] for v in variant),
         })  # fmt: skip
+    return rows
+
+
+def paired_correlations(
+    x_variant: list[list[tuple[float, int]]], x_reference: list[list[tuple[float, int]]],
+    y_variant: list[list[tuple[float, int]]], y_reference: list[list[tuple[float, int]]], labels: Sequence[str],
+) -> list[dict[str, Any]]:
+    """Per label, Spearman's rank correlation over the episodes between the paired
+    difference of one per-decision mean (``x``, e.g. ``sums_by_age`` of the heading error)
+    and of another (``y``, e.g. ``shares_by_age``), each ``(sum, decisions)`` of episode
+    ``e`` in row ``b`` as ``paired_rows`` reads them. ``rho`` and ``p`` are None with fewer
+    than three pairs or a constant difference."""
+    rows = []
+    for b, label in enumerate(labels):
+        pairs = [(xv[b][0] / xv[b][1] - xr[b][0] / xr[b][1], yv[b][0] / yv[b][1] - yr[b][0] / yr[b][1])
+                 for xv, xr, yv, yr in zip(x_variant, x_reference, y_variant, y_reference)
+                 if xv[b][1] and xr[b][1] and yv[b][1] and yr[b][1]]
+        rho = p = None
+        if len(pairs) >= 3:
+            dx, dy = np.array(pairs).T
+            if np.ptp(dx) > 0 and np.ptp(dy) > 0:
+                result = spearmanr(dx, dy)
+                rho, p = float(result.statistic), float(result.pvalue)
+        rows.append({"age": label, "pairs": len(pairs), "rho": rho, "p": p})
     return rows
 
 
@@ -144,6 +191,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                         help="also: each age bin's detections by outcome (scoring.DETECTION_OUTCOMES: associated "
                              "right, wrong, wrong with none of its id live; new right or a copy; ambiguous; "
                              "rejected), as shares paired between the two filters")
+    parser.add_argument("--heading", action="store_true",
+                        help="also: each filter's mean heading error [deg] at its decisions in each age bin, paired")
     parser.add_argument("--json", type=json_output, default=None, help="also write the table(s) to this JSON file")
     args = parser.parse_args(argv)
     try:
@@ -166,14 +215,18 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     if not keys:
         parser.error(f"no episode that both {args.variant} and {args.reference} ran in those folders")
 
-    def counts(log_path: Path) -> tuple[list[tuple[int, int]], list[np.ndarray] | None]:
+    def counts(log_path: Path) -> tuple[list[tuple[int, int]], list[np.ndarray] | None, list[tuple[float, int]] | None]:
         log = EpisodeLog.load(log_path)
         try:
             outcome, age_s = detection_outcomes(log)
+            heading = None
+            if args.heading:
+                decided = outcome < DETECTION_OUTCOMES.index("ambiguous")
+                heading = sums_by_age(heading_errors_deg(log)[decided], age_s[decided], edges)
         except ValueError as exc:  # a log that lacks an array or holds an unknown code
             raise ValueError(f"episode log {log_path}: {exc}") from exc
-        decided = shares_by_age(*decisions_from_outcomes(outcome, age_s), edges)
-        return decided, (outcomes_by_age(outcome, age_s, edges) if args.outcomes else None)
+        shares = shares_by_age(*decisions_from_outcomes(outcome, age_s), edges)
+        return shares, (outcomes_by_age(outcome, age_s, edges) if args.outcomes else None), heading
 
     labels = bin_labels(edges) + [f"young (< {YOUNG_LANDMARK_S:g} s)", "all"]
     try:
@@ -207,6 +260,24 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             print(f"{r['age']:>14} {r['outcome']:>{width}} {r['variant_mean']:>24.4f} {r['reference_mean']:>24.4f} "
                   f"{r['difference']:>+10.4f} ± {half:>6} {r['variant_larger']:>3}/{r['pairs']:<3}")
         result["outcome_rows"] = outcome_rows
+    if args.heading:
+        heading_rows = paired_rows([c[2] for c in ours], [c[2] for c in theirs], labels)
+        correlations = paired_correlations([c[2] for c in ours], [c[2] for c in theirs],
+                                           [c[0] for c in ours], [c[0] for c in theirs], labels)
+        print()
+        print("heading error at the decisions of each age bin, degrees (mean over the bin's decisions, then over "
+              "episodes; difference paired, 95 % Student-t; Spearman's rho over the pairs between its difference and "
+              "the difference in the share of right decisions)")
+        print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} {'rho (p)':>16}")
+        for r, c in zip(heading_rows, correlations):
+            r["share_difference_rho"], r["share_difference_p"] = c["rho"], c["p"]
+            if not r["pairs"]:
+                continue
+            half = "n/a" if r["ci95"] is None else f"{r['ci95']:.2f}"
+            rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} ({c['p']:.2g})"
+            print(f"{r['age']:>14} {r['variant_mean']:>24.2f} {r['reference_mean']:>24.2f} "
+                  f"{r['difference']:>+10.2f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {rho:>16}")
+        result["heading_rows"] = heading_rows
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     return rows

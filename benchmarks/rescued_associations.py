@@ -22,8 +22,10 @@ were right; then the modified PF's own rescued associations (``none``) by two ag
 the share right in each: the detection's true landmark's (``scoring.detection_outcomes``:
 seconds since the filter first mapped it; young is under ``scoring.YOUNG_LANDMARK_S``)
 and the age of the filter landmark it went to (seconds since the filter created that
-landmark). ``--json PATH`` also writes ``{"episodes": [...], "summary": [...],
-"by_age": [...]}``.
+landmark); and, on the same particles, the other associations (those the
+nearest-neighbour test on the mean state makes too) by the first age, so that the two
+tests' decisions are compared on one filter's state. ``--json PATH`` also writes
+``{"episodes": [...], "summary": [...], "by_age": [...]}``.
 
     .venv/bin/python benchmarks/rescued_associations.py            # 108 episodes, ~3 min on 2 cores
 """
@@ -43,7 +45,7 @@ from filter.particle_filter import ParticleFilter
 from scenarios.cli import parse_episode_grid, write_json
 from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
-from scenarios.scoring import YOUNG_LANDMARK_S, age_bins, detection_outcomes
+from scenarios.scoring import DETECTION_OUTCOMES, YOUNG_LANDMARK_S, age_bins, detection_outcomes
 
 DROPS = ("none", "wrong", "right", "all", "over 3 s", "over 10 s")
 #: The filter landmark's age [s] from which the ``over ...`` variants drop a rescue.
@@ -51,6 +53,8 @@ DROP_FROM_AGE_S = {"over 3 s": YOUNG_LANDMARK_S, "over 10 s": 10.0}
 #: Lower edges [s] of the age bins of the rescued associations (the last bin open), and their labels.
 AGE_EDGES_S = (0.0, YOUNG_LANDMARK_S, 10.0)
 AGE_LABELS = (f"young (< {YOUNG_LANDMARK_S:g} s)", f"{YOUNG_LANDMARK_S:g}-10 s", "over 10 s")
+#: ``scoring.detection_outcomes`` codes of an association: right, wrong, wrong with none of its id live.
+ASSOCIATED = tuple(DETECTION_OUTCOMES.index(o) for o in ("associated right", "associated wrong", "associated, none live"))
 
 
 class TruthSplitFilter(ParticleFilter):
@@ -110,10 +114,21 @@ def run_one(args: tuple[str, int, int, int | None, str]) -> dict[str, Any]:
     scenario, seed, particles, max_steps, drop = args
     spec = EpisodeSpec(scenario=scenario, filter="modified", seed_index=seed, particles=particles, max_steps=max_steps)
     record, log, pf = run_wrapped_episode(spec, lambda filt, rng: TruthSplitFilter(filt, rng, drop))
+    outcome, age_s = detection_outcomes(log)
     return {"scenario": scenario, "seed": seed, "drop": drop, "status": record["status"],
             "position_rmse_m": record["position_rmse_m"], "landmark_rmse_m": record["landmark_rmse_m"],
             "association_accuracy": record["association_accuracy"], **pf.counts,
-            "rescued_by_age": rescues_by_age(pf.rescues, log["det_step"], detection_outcomes(log)[1])}
+            "rescued_by_age": rescues_by_age(pf.rescues, log["det_step"], age_s),
+            "others_by_age": others_by_age(pf.rescues, log["det_step"], outcome, age_s)}
+
+
+def _rescued_detections(rescues: list[tuple[int, int, bool, float]], det_step: np.ndarray) -> np.ndarray:
+    """``(R,)`` index into the log's detections of each rescue; the runner updates once
+    per step, so update ``u`` is step ``u``."""
+    if not rescues:
+        return np.zeros(0, dtype=np.int64)
+    steps, ks = (np.array(c) for c in list(zip(*rescues))[:2])
+    return np.searchsorted(det_step, steps) + ks  # each frame's first detection, plus k
 
 
 def rescues_by_age(
@@ -133,13 +148,32 @@ def rescues_by_age(
     counts = [[[0, 0] for _ in AGE_EDGES_S] for _ in range(len(AGE_EDGES_S) + 1)]
     if not rescues:
         return counts
-    steps, ks, rights, landmark_ages_s = zip(*rescues)
-    detection = np.searchsorted(det_step, steps) + np.array(ks)  # each frame's first detection, plus k
+    _, _, rights, landmark_ages_s = zip(*rescues)
+    detection = _rescued_detections(rescues, det_step)
     # A true landmark with no age is bin -1: the last row.
     for row, col, right in zip(age_bins(age_s[detection], AGE_EDGES_S), age_bins(landmark_ages_s, AGE_EDGES_S), rights):
         counts[row][col][0] += int(right)
         counts[row][col][1] += 1
     return counts
+
+
+def others_by_age(
+    rescues: list[tuple[int, int, bool, float]], det_step: np.ndarray, outcome: np.ndarray, age_s: np.ndarray
+) -> list[list[int]]:
+    """``[right, associations]`` of the episode's associations that are not rescues (those
+    the nearest-neighbour test on the mean state would make too, on the same particles), by
+    the age of the detection's true landmark (rows as ``rescues_by_age``'s: the
+    ``AGE_EDGES_S`` bins, then no age).
+
+    Args:
+        rescues, det_step: as ``rescues_by_age``'s.
+        outcome, age_s: ``(K,)`` ``scoring.detection_outcomes`` of the log.
+    """
+    other = np.isin(outcome, ASSOCIATED)
+    other[_rescued_detections(rescues, det_step)] = False
+    bins = age_bins(age_s, AGE_EDGES_S)
+    return [[int(np.sum(other & (bins == b) & (outcome == ASSOCIATED[0]))), int(np.sum(other & (bins == b)))]
+            for b in (*range(len(AGE_EDGES_S)), -1)]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -191,6 +225,13 @@ def main(argv: list[str] | None = None) -> None:
                                                   for c, (r, n) in zip(labels, table[b])]})
     cells = [*table.sum(axis=0), table.sum(axis=(0, 1))]
     print(f"{'any':>15}" + "".join(f"{_cell(right, rescued):>22}" for right, rescued in cells))
+    others = np.sum([e["others_by_age"] for e in mine], axis=0)  # (true bin, [right, associations])
+    print("\nthe same episodes' other associations (not rescued: nearest neighbour on the mean state makes them "
+          "too): associations (share right) by the age of the detection's true landmark")
+    print("".join(f"{label:>22}" for label in labels + ["no age", "any"]))
+    print("".join(f"{_cell(right, n):>22}" for right, n in [*others, others.sum(axis=0)]))
+    for entry, (right, n) in zip(by_age, others):
+        entry.update(other_associations=int(n), other_right=int(right))
     if args.json:
         write_json(args.json, {"episodes": episodes, "summary": summary, "by_age": by_age})
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 import pytest
 
 
-def _importable(module: str) -> bool:
+def gtsam_installed() -> bool:
+    """The optional extra ``bearing-slam[gtsam]`` can be imported."""
     try:
-        __import__(module)
+        import gtsam  # noqa: F401
     except ImportError:
         return False
     return True
 
 
 #: The test runs the GTSAM batch smoother (``pip install 'bearing-slam[gtsam]'``).
-needs_gtsam = pytest.mark.skipif(not _importable("gtsam"), reason="needs the optional extra bearing-slam[gtsam]")
+needs_gtsam = pytest.mark.skipif(not gtsam_installed(), reason="needs the optional extra bearing-slam[gtsam]")

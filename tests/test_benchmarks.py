@@ -176,6 +176,10 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
         assert sum(cell[0] for row in e["rescued_by_age"] for cell in row) == e["rescued_right"]
     by_age = json.loads((tmp_path / "r.json").read_text())["by_age"]
     assert [r["age"] for r in by_age] == ["young (< 3 s)", "3-10 s", "over 10 s", "no age"]
+    for e in episodes:  # with the rescues, every association of the episode
+        assert sum(n for _, n in e["others_by_age"]) + e["rescued"] > e["rescued"]
+    assert all(0 <= r["other_right"] <= r["other_associations"] for r in by_age)
+    assert sum(r["other_associations"] for r in by_age) == sum(n for s in (0, 1) for _, n in by["none", s]["others_by_age"])
     assert sum(r["rescued"] for r in by_age) == sum(by["none", s]["rescued"] for s in (0, 1))
     assert all(r["rescued"] == sum(c["rescued"] for c in r["by_filter_landmark_age"]) for r in by_age)
     # Dropping nothing is the modified PF; dropping all is modified-no-rescue, to the last digit.
@@ -211,6 +215,18 @@ def test_rescues_are_binned_by_the_age_of_their_detection_in_the_log() -> None:
     ]
     # Bin -1 (no age) is the table's last row.
     assert ra.age_bins(np.array([0.0, 2.9, 3.0, 10.0, np.nan]), ra.AGE_EDGES_S).tolist() == [0, 0, 1, 2, -1]
+
+
+def test_the_other_associations_are_the_logs_associations_less_the_rescues_by_age() -> None:
+    ra = _benchmark_module("rescued_associations")
+    det_step = np.array([0, 0, 3, 3, 3, 7, 7])
+    # Outcomes: right, wrong, right, new copy, none live, right, ambiguous.
+    outcome = np.array([0, 1, 0, 4, 2, 0, 5])
+    age_s = np.array([np.nan, 12.0, 0.2, 3.0, 12.5, 9.9, 1.0])
+    rescues = [(3, 0, True, 0.2), (7, 0, True, 9.9)]  # detections 2 and 5
+    # Rows: young, 3-10 s, over 10 s, no age; [right, associations].
+    assert ra.others_by_age(rescues, det_step, outcome, age_s) == [[0, 0], [0, 0], [0, 2], [1, 1]]
+    assert ra.others_by_age([], det_step, outcome, age_s) == [[1, 1], [1, 1], [0, 2], [1, 1]]
 
 
 def test_recorded_rescues_are_the_logs_associations_and_the_age_rule_drops_by_the_landmarks_creation() -> None:
@@ -336,6 +352,19 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     assert math.isclose(rows[0]["difference"], 0.6 - 0.5) and math.isclose(rows[5]["difference"], 0.2 - 0.5)
     assert [r["variant_larger"] for r in rows] == [1, 1, 0, 0, 0, 0, 0]
     assert rows[0]["variant_detections"] == 5 and rows[0]["pairs"] == 1  # every detection, undecided too
+    # Heading against share: rank correlation of the two paired differences, per row.
+    errors = np.array([2.0, 4.0, 1.0, 3.0, 6.0])
+    assert aa.sums_by_age(errors, age_s, (0.0, 1.0, 3.0, 10.0)) == [
+        (2.0, 1), (4.0, 1), (1.0, 1), (6.0, 1), (6.0, 2), (16.0, 5)]
+    x_v = [[(3.0, 1)], [(5.0, 1)], [(4.0, 2)], [(1.0, 1)]]  # heading differences 2, 4, 1, 0 ...
+    x_r = [[(1.0, 1)], [(1.0, 1)], [(2.0, 2)], [(1.0, 1)]]
+    y_v = [[(1, 2)], [(0, 2)], [(3, 4)], [(2, 2)]]  # ... share differences -0.25, -1, 0, +0.25
+    y_r = [[(3, 4)], [(1, 1)], [(3, 4)], [(3, 4)]]
+    (c,) = aa.paired_correlations(x_v, x_r, y_v, y_r, ["a"])
+    assert c["pairs"] == 4 and math.isclose(c["rho"], -1.0)
+    # Too few pairs, or a constant difference: no correlation.
+    assert aa.paired_correlations(x_v[:2], x_r[:2], y_v[:2], y_r[:2], ["a"])[0]["rho"] is None
+    assert aa.paired_correlations(x_r, x_r, y_v, y_r, ["a"])[0]["rho"] is None
 
 
 def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
@@ -344,9 +373,11 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
 
     run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "modified-no-diversified"), seeds=1, particles=30,
                         max_steps=80), tmp_path / "runs", jobs=1, progress=False)
-    out = _run("association_ages.py", str(tmp_path / "runs"), "--outcomes", "--json", str(tmp_path / "a.json"))
+    out = _run("association_ages.py", str(tmp_path / "runs"), "--outcomes", "--heading", "--json",
+               str(tmp_path / "a.json"))
     data = json.loads((tmp_path / "a.json").read_text())
     assert data["episodes"] == 1 and "young (< 3 s)" in out and "associated wrong" in out
+    assert "heading error at the decisions" in out
     # Per filter, the shares of the decisions' outcomes give the share of right decisions.
     aa_decisions = ("associated right", "associated wrong", "associated, none live", "new right", "new copy")
     shares = {(r["age"], r["outcome"]): r for r in data["outcome_rows"]}
@@ -356,6 +387,18 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
         assert math.isclose(right / decided, {r["age"]: r for r in data["rows"]}["all"][side])
     by_age = {r["age"]: r for r in data["rows"]}
     records = {r["filter"]: r for r in load_jsonl(tmp_path / "runs" / "episodes.jsonl")}
+    # The heading error over all decisions, recomputed from each log by its own route.
+    from scenarios.episode_log import EpisodeLog
+    from scenarios.scoring import detection_outcomes
+
+    heading = {r["age"]: r for r in data["heading_rows"]}["all"]
+    for side, name in (("variant_mean", "modified"), ("reference_mean", "modified-no-diversified")):
+        log = EpisodeLog.load(tmp_path / "runs" / records[name]["log"])
+        rows = log["det_step"][detection_outcomes(log)[0] < 5]  # the decisions' steps
+        est, true = log["est_pose"][rows, 2], log["true_pose"][rows, 2]
+        error = np.degrees(np.abs(np.angle(np.exp(1j * (est - true)))))
+        assert rows.size and math.isclose(heading[side], error.mean())
+    assert heading["variant_decisions"] == by_age["all"]["variant_decisions"]
     for row, field in (("young (< 3 s)", "association_accuracy_young"), ("all", "association_accuracy")):
         assert math.isclose(by_age[row]["variant_mean"], records["modified"][field])
         assert math.isclose(by_age[row]["reference_mean"], records["modified-no-diversified"][field])
@@ -367,8 +410,6 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
     ):
         assert message in _refused("association_ages.py", str(tmp_path / "runs"), *args)
     # A log without an array the reading needs is named with the array.
-    from scenarios.episode_log import EpisodeLog
-
     log_path = tmp_path / "runs" / records["modified"]["log"]
     log = EpisodeLog.load(log_path)
     EpisodeLog({k: v for k, v in log.arrays.items() if k != "det_association"}, log.meta).save(log_path)

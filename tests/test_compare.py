@@ -22,7 +22,7 @@ from scenarios.compare import (
 )
 from scenarios.episode_log import EpisodeLog
 from scenarios.schema import builtin_scenario
-from tests.optional_extras import needs_gtsam
+from tests.optional_extras import gtsam_installed, needs_gtsam
 
 
 DT_S = 0.1
@@ -279,8 +279,8 @@ def test_cost_ratio_is_none_without_a_standard_run_at_that_n() -> None:
     assert ("smoother", None) not in by  # no smoother record: no smoother row
 
 
-@needs_gtsam
 def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
+    # Refused before compare looks for the gtsam extra, which it checks last.
     from scenarios.cli import UsageError
     from scenarios.compare import compare_arguments
 
@@ -289,11 +289,17 @@ def test_compare_checks_its_extra_filters_before_any_episode(tmp_path) -> None:
         compare_arguments([*base, "--filters", "modifed"])
     with pytest.raises(UsageError, match=r"--cost-particles 5: filter .standard.: FilterConfig.n_particles must be >= 10"):
         compare_arguments([*base, "--filters", "modified-no-crossover", "--cost-particles", "5"])
+
+
+@needs_gtsam
+def test_compare_takes_an_extra_filter_after_the_presets(tmp_path) -> None:
+    from scenarios.compare import compare_arguments
+
+    base = ["--out", str(tmp_path / "cmp"), "--scenarios", "Corridor"]
     assert compare_arguments([*base, "--filters", "modified-no-crossover"]).methods == (
         *METHODS, "modified-no-crossover")
 
 
-@needs_gtsam
 def test_compare_builds_its_factories_once_at_every_particle_count_before_any_episode(tmp_path, monkeypatch) -> None:
     # The check above that names --cost-particles is the standard filter's, which compare
     # checked before --filters existed; a factory's own refusals are check_factories'.
@@ -313,8 +319,12 @@ def test_compare_builds_its_factories_once_at_every_particle_count_before_any_ep
     with pytest.raises(UsageError, match=r"^filter 'bs_cmp_factories:at_most_300', built once for Office: "
                                          r"ValueError: too many particles"):
         compare_arguments(base)  # the default --cost-particles 100,500,1000
-    assert compare_arguments([*base, "--cost-particles", "100,300"]).methods[-1] == "bs_cmp_factories:at_most_300"
     assert not (tmp_path / "cmp").exists()
+    if gtsam_installed():  # within the counts it is accepted; without the extra, refused for that alone
+        assert compare_arguments([*base, "--cost-particles", "100,300"]).methods[-1] == "bs_cmp_factories:at_most_300"
+    else:
+        with pytest.raises(UsageError, match=r"^compare needs the optional gtsam extra"):
+            compare_arguments([*base, "--cost-particles", "100,300"])
 
 
 def test_a_ratio_to_the_smoother_leaves_out_episodes_where_the_smoother_has_no_value() -> None:

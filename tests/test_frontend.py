@@ -547,7 +547,8 @@ def test_ramp_bumps_of_neighbouring_runs_stop_short_of_the_valley_and_of_the_cut
 
 
 def test_documented_defaults():
-    """The README's figures are measured with these (FrontEndConfig, edges docstrings)."""
+    """The figures of scenarios/RESULTS.md and benchmarks/README.md are measured with these
+    (FrontEndConfig, edges docstrings)."""
     assert FrontEndConfig() == FrontEndConfig(
         min_contrast_gray=12.0, smoothing_sigma_px=0.7, nms_radius_px=1, contrast_reach_px=1, row_combine="mean",
         column_sigma_px=0.5, merge_ramps=False, ramp_floor=0.25, max_ramp_px=40, template_width_px=9,

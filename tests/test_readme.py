@@ -1,7 +1,7 @@
 """README and the pages it links to work as written: their commands are accepted, their
 Python examples run and their links land.
 
-The pages are ``DOC_PAGES``: README, ``scenarios/RESULTS.md`` (every measured figure) and
+The pages are ``DOC_PAGES``: README, ``scenarios/RESULTS.md`` (the studies' figures) and
 ``benchmarks/README.md``. Each ``bash`` block of them is run by bash itself with
 ``bearing-slam`` (and ``python``) replaced by shell functions that record their arguments
 instead of running, so loops, variables and ``$(ls ...)`` expand exactly as they would
@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 from scenarios.cli import UsageError, check_arguments
-from tests.optional_extras import needs_gtsam
+from tests.optional_extras import gtsam_installed
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The documentation pages, README first, by path from the checkout's root.
@@ -151,13 +151,18 @@ def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: 
     assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM])
 
 
-@needs_gtsam
 def test_every_compare_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Without the extra each is refused for that alone: compare checks it after every other argument.
     own_filter_module(tmp_path, monkeypatch)
     commands = [argv for argv in shell_commands(tmp_path) + inline_commands() if argv[0] in NEEDS_GTSAM]
     assert len(commands) >= 5, commands
     monkeypatch.chdir(ROOT)
-    assert_accepted(commands)
+    if gtsam_installed():
+        assert_accepted(commands)
+        return
+    for argv in commands:
+        with pytest.raises(UsageError, match=r"^compare needs the optional gtsam extra"):
+            check_arguments(argv)
 
 
 def test_every_inline_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -335,17 +340,35 @@ def test_github_anchor_is_githubs() -> None:
         "long-runs--the-standard-pfs-map-fails-its-position-does-not"
 
 
+#: A link's destination: inline, ``[text](dest)`` or ``[text](<dest> "title")``, or a
+#: reference definition, ``[ref]: dest``.
+LINK = re.compile(r'\]\(\s*<?([^)\s>]+)>?(?:\s+"[^"]*")?\s*\)|^ {0,3}\[[^\]]+\]:\s*<?([^\s>]+)>?', re.M)
+
+
+def link_targets(text: str) -> list[str]:
+    """The destinations of the links of a page's prose (its code blocks left out)."""
+    prose = re.sub(r"^ *```.*?^ *```", "", text, flags=re.S | re.M)
+    return [inline or reference for inline, reference in LINK.findall(prose)]
+
+
+def test_link_targets_reads_every_form_of_link() -> None:
+    text = ('[a](x.md) [b](<y.md#h> "t") [c]( z.md "title" ) [d](https://e.org)\n'
+            '[ref]: <r.md#s>\n```\n[e](in-code.md)\n```\n')
+    assert link_targets(text) == ["x.md", "y.md#h", "z.md", "https://e.org", "r.md#s"]
+
+
 def test_every_relative_link_names_a_page_and_one_of_its_headings() -> None:
     """A link into a page that moved, or to a heading that was renamed, fails here; and
     README links every other page, so none is left where no reader finds it."""
     broken, linked_pages = [], set()
     for path, text in PAGES.items():
-        prose = re.sub(r"^ *```.*?^ *```", "", text, flags=re.S | re.M)
-        for target in re.findall(r"\]\(([^)\s]+)\)", prose):
+        for target in link_targets(text):
             if re.match(r"[a-z]+:", target):  # https: and the like
                 continue
             page, _, anchor = target.partition("#")
             resolved = ((ROOT / path).parent / page).resolve() if page else (ROOT / path).resolve()
+            if resolved.is_dir() and not anchor:  # a folder's listing
+                continue
             if not resolved.is_file() or (anchor and anchor not in anchors(resolved.read_text(encoding="utf-8"))):
                 broken.append(f"{path}: {target}")
             elif path == "README.md" and page:

@@ -4,6 +4,7 @@ reweighting passes read back (solved increments, covariance floor)."""
 from __future__ import annotations
 
 import dataclasses
+import sys
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from envs.camera import CameraModel, wrap_angle
 from filter.smoother import (
     BearingObservations,
     SmootherConfig,
+    SmootherUnavailable,
     dead_reckon,
     smooth,
     triangulate,
@@ -435,6 +437,15 @@ def test_bad_input_is_a_value_error_naming_it(call, error, match) -> None:
     _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
     with pytest.raises(error, match=match):
         call(odometry, obs)
+
+
+def test_bad_input_is_named_before_the_missing_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "gtsam", None)  # import gtsam raises ImportError
+    _, _, odometry, obs = scripted_episode(0, noisy=False, steps=20)
+    with pytest.raises(ValueError, match="dt_s must be a number"):
+        smooth(odometry, None, obs)
+    with pytest.raises(SmootherUnavailable, match=r"pip install 'bearing-slam\[gtsam\]'"):
+        smooth(odometry, DT_S, obs)
 
 
 @needs_gtsam

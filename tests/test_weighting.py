@@ -187,10 +187,10 @@ def test_a_sequential_update_keeps_the_weights_of_a_measurement_after_its_resamp
 # -------------------------------------------- the default resampling threshold
 @pytest.mark.parametrize("on_it, resamples", [(26, True), (33, False)])
 def test_resampling_on_demand_resamples_below_half_the_particles_by_default(on_it: int, resamples: bool) -> None:
-    """``resample_always=False`` (README: "resampling only below ESS/N = 0.5") with the
-    default threshold: ``on_it`` of 64 particles on the detection, the rest 0.2 rad off
-    (weight 0 once normalised), give ESS/N = 26/64 ~ 0.41 < 0.5, and the update
-    resamples, or 33/64 ~ 0.52, and it does not."""
+    """``resample_always=False`` (scenarios/RESULTS.md, Ancestry depth: "resampling only below
+    ESS/N = 0.5") with the default threshold: ``on_it`` of 64 particles on the detection,
+    the rest 0.2 rad off (weight 0 once normalised), give ESS/N = 26/64 ~ 0.41 < 0.5, and
+    the update resamples, or 33/64 ~ 0.52, and it does not."""
     n = 64
     tmpl = textures(1)
     cfg = FilterConfig.modified(n_particles=n, resample_always=False)
