@@ -176,8 +176,7 @@ def test_rescued_associations_splits_the_modified_pf_without_changing_its_episod
         assert sum(cell[0] for row in e["rescued_by_age"] for cell in row) == e["rescued_right"]
     by_age = json.loads((tmp_path / "r.json").read_text())["by_age"]
     assert [r["age"] for r in by_age] == ["young (< 3 s)", "3-10 s", "over 10 s", "no age"]
-    for e in episodes:  # with the rescues, every association of the episode
-        assert sum(n for _, n in e["others_by_age"]) + e["rescued"] > e["rescued"]
+    assert all(sum(n for _, n in e["others_by_age"]) > 0 for e in episodes)
     assert all(0 <= r["other_right"] <= r["other_associations"] for r in by_age)
     assert sum(r["other_associations"] for r in by_age) == sum(n for s in (0, 1) for _, n in by["none", s]["others_by_age"])
     assert sum(r["rescued"] for r in by_age) == sum(by["none", s]["rescued"] for s in (0, 1))
@@ -236,7 +235,10 @@ def test_recorded_rescues_are_the_logs_associations_and_the_age_rule_drops_by_th
     ra = _benchmark_module("rescued_associations")
     spec = EpisodeSpec(scenario="Office", filter="modified", seed_index=0, particles=50, max_steps=80)
     _, log, pf = run_wrapped_episode(spec, lambda filt, rng: ra.TruthSplitFilter(filt, rng, "none"))
-    outcome, _ = detection_outcomes(log)
+    outcome, age_s = detection_outcomes(log)
+    # The rescues and the other associations are every association of the log.
+    others = ra.others_by_age(pf.rescues, log["det_step"], outcome, age_s)
+    assert sum(n for _, n in others) + len(pf.rescues) == np.isin(outcome, ra.ASSOCIATED).sum()
     steps = np.array([u for u, *_ in pf.rescues])
     index = np.searchsorted(log["det_step"], steps) + np.array([k for _, k, _, _ in pf.rescues])
     assert steps.size and np.array_equal(log["det_step"][index], steps)
