@@ -28,6 +28,7 @@ tests' decisions are compared on one filter's state. ``--json PATH`` also writes
 ``{"episodes": [...], "summary": [...], "by_age": [...]}``.
 
     .venv/bin/python benchmarks/rescued_associations.py            # 108 episodes, ~3 min on 2 cores
+    .venv/bin/python benchmarks/rescued_associations.py --seeds 36 --filters none   # its own rescues only
 """
 
 from __future__ import annotations
@@ -177,19 +178,22 @@ def others_by_age(
 
 
 def main(argv: list[str] | None = None) -> None:
-    args, scenarios, _ = parse_episode_grid(
+    args, scenarios, drops = parse_episode_grid(
         "The modified PF with its rescued associations dropped by the truth (none, the wrong ones, "
         "the right ones, all) or by the age of the landmark they go to (3 s or more, 10 s or more): "
-        "position RMSE paired against none; the rescues by age.", argv,
+        "position RMSE paired against none; the rescues by age. --filters picks the variants by what "
+        "they drop; none runs always (every variant is paired with it; the tables by age are its rescues).",
+        argv, filters=DROPS,
     )
-    jobs = [(sc, s, args.particles, args.max_steps, d) for d in DROPS for sc in scenarios for s in range(args.seeds)]
+    drops = ["none", *(d for d in dict.fromkeys(drops) if d != "none")]
+    jobs = [(sc, s, args.particles, args.max_steps, d) for d in drops for sc in scenarios for s in range(args.seeds)]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         episodes = list(pool.map(run_one, jobs))
     rows = [dict(e, filter=e["drop"]) for e in episodes]
     print(f"{'dropped':>9} {'pos RMSE m':>10} {'minus none':>22} {'lm RMSE m':>10} {'assoc acc':>9} "
           f"{'rescued/ep':>10} {'right':>6} {'dropped/ep':>10}")
     summary = []
-    for drop in DROPS:
+    for drop in drops:
         mine = [e for e in episodes if e["drop"] == drop]
         d = paired_difference(rows, "none", drop, "position_rmse_m")
         row = {

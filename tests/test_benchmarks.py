@@ -274,8 +274,14 @@ def test_rescued_associations_takes_one_seed_and_names_bad_arguments() -> None:
     out = _run("rescued_associations.py", "--scenarios", "Corridor", "--seeds", "1", "--particles", "30",
                "--max-steps", "15", "--jobs", "1")
     assert "n/a (" in out  # one pair: no interval
-    for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds: expected an integer >= 1")):
+    for args, message in ((["--scenarios", "Ofice"], "unknown scenario 'Ofice'"), (["--seeds", "0"], "--seeds: expected an integer >= 1"),
+                          (["--filters", "nne"], "--filters: expected names of none, wrong, right, all")):
         assert message in _refused("rescued_associations.py", *args)
+    # --filters picks the variants; the one dropping nothing runs always, first.
+    out = _run("rescued_associations.py", "--scenarios", "Corridor", "--seeds", "1", "--particles", "30",
+               "--max-steps", "15", "--jobs", "1", "--filters", "over 3 s,all")
+    assert [line.split()[0] for line in out.splitlines()[1:4]] == ["none", "over", "all"]
+    assert "the same episodes' other associations" in out
 
 
 def test_pair_resolution_reads_each_pairs_outcome_from_a_scripted_log() -> None:
