@@ -34,7 +34,6 @@ from its test.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -43,7 +42,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from envs.camera import wrap_angle
-from scenarios.cli import json_output
+from scenarios.cli import json_output, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import ok_records
@@ -279,7 +278,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
                   f"{r['difference']:>+10.2f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {rho:>16}")
         result["heading_rows"] = heading_rows
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return rows
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from scenarios.batch import BatchSpec, run_batch, run_job
-from scenarios.cli import int_at_least, json_output, positive_int
+from scenarios.cli import int_at_least, json_output, positive_int, write_json
 from scenarios.scoring import COST_FIELDS
 
 KINDS = {"capped": run_job, "default": functools.partial(run_job, blas_threads=None)}
@@ -81,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"env {t['env_ms_per_step']:.2f}")
     print(f"  default / capped (median wall): {result['ratio']:.2f}x")
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return result
 
 

@@ -18,14 +18,13 @@ Prints a summary; ``--json PATH`` also writes ``{"steps_per_s": ..., "render_sha
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
 
 from envs import BearingSlamEnv
 from envs.world import World
-from scenarios.cli import json_output, non_negative_int, positive_int
+from scenarios.cli import json_output, non_negative_int, positive_int, write_json
 from scenarios.route import RouteController
 
 WARMUP_STEPS = 20
@@ -99,7 +98,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     print(f"  inside pyrender    : {result['render_ms_per_step']:8.2f} ms/step  (render share {result['render_share']:.1%})")
     print(f"  reference (no cam) : {result['reference_steps_per_s']:8.1f} steps/s  -> env step = {result['ratio']:.1f}x reference")
     if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return result
 
 

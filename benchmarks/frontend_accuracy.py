@@ -46,7 +46,6 @@ Run: ``.venv/bin/python benchmarks/frontend_accuracy.py [--json PATH]``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 
@@ -58,7 +57,7 @@ from envs.camera import wrap_angle
 from envs.visibility import cast_rays
 from filter.config import replace_with_overrides
 from filter.vision import FrontEnd, FrontEndConfig, uiqi_pairs
-from scenarios.cli import json_output, non_negative_float, non_negative_int, positive_float, positive_int
+from scenarios.cli import json_output, non_negative_float, non_negative_int, positive_float, positive_int, write_json
 from scenarios.route import RouteController
 from scenarios.schema import BUILTIN_NAMES, SCENARIO_NAMES
 
@@ -436,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
           and monotonic)
     print(f"\ntargets (recall >= 0.95, precision >= 0.95, RMS <= 0.5 px, Q monotonic): {'met' if ok else 'NOT met'}")
     if args.json:
-        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+        write_json(args.json, summary)
         print(f"wrote {args.json}")
     return 0
 

@@ -25,12 +25,11 @@ Prints one row per scenario; ``--json PATH`` also writes ``{"rows": [...]}``.
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 import numpy as np
 
-from scenarios.cli import int_at_least, json_output
+from scenarios.cli import int_at_least, json_output, write_json
 from scenarios.runner import EpisodeSpec, run_episode
 from scenarios.schema import BUILTIN_NAMES, scenario_for
 
@@ -114,7 +113,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
               f"{r['refused_by_sees']:>5} of {r['sightings_in_range_steps']:<6} {_share(r['refused_share']):>7}   "
               f"{r['farthest_sighting_m']:>6.2f} / {r['max_range_m']:g}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+        write_json(args.json, {"rows": rows})
     return rows
 
 

@@ -22,7 +22,6 @@ on the ruin test's deletions on a hit. ``--json PATH`` also writes ``{"groups": 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,7 @@ import numpy as np
 
 from filter.config import FilterConfig
 from filter.map_management import ruin_probability
-from scenarios.cli import episode_readings, json_output
+from scenarios.cli import episode_readings, json_output, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
@@ -108,7 +107,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
               f"{r['deletions']:>9} {r['deleted_when_associated']:>15} {pct(r['pooled_share']):>8} {mean:>20} {q:>8} "
               f"{r['below_ceiling']:>13}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")
+        write_json(args.json, {"groups": rows})
     return rows
 
 

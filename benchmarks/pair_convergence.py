@@ -24,11 +24,10 @@ the smaller. ``--json PATH`` also writes ``{"variant", "reference", "rows": [...
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
-from scenarios.cli import json_output
+from scenarios.cli import json_output, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import paired_difference
 from scenarios.results import label_variants, load_episodes
@@ -103,8 +102,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         print(f"{r['age_s']:>5g} {r['reading']:>13} {r['variant_mean']:>24.3f} {r['reference_mean']:>24.3f} "
               f"{r['difference']:>+10.3f} ± {half:>5} {r['variant_smaller']:>4}/{r['n']:<3}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"variant": args.variant, "reference": args.reference, "rows": rows},
-                                        indent=2) + "\n")
+        write_json(args.json, {"variant": args.variant, "reference": args.reference, "rows": rows})
     return rows
 
 

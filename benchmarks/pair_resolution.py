@@ -25,13 +25,12 @@ median time from creation to the first deletion. ``--json PATH`` also writes ``{
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from scenarios.cli import column_widths, episode_readings, json_output
+from scenarios.cli import column_widths, episode_readings, json_output, write_json
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
 from scenarios.scoring import PAIR_OUTCOMES as OUTCOMES
@@ -90,7 +89,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
               + f" {ci(k['all']):>22} {ci(k['near']):>15} {ci(k['far']):>15} "
               + (f"{'n/a':>8}" if r["median_resolution_s"] is None else f"{r['median_resolution_s']:>8.1f}"))
     if args.json is not None:
-        args.json.write_text(json.dumps({"filters": rows}, indent=2) + "\n")
+        write_json(args.json, {"filters": rows})
     return rows
 
 

@@ -15,13 +15,12 @@ log holds no ``det_quality``). ``--json PATH`` also writes ``{"groups": [...]}``
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from scenarios.cli import column_widths, episode_readings, json_output
+from scenarios.cli import column_widths, episode_readings, json_output, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, grouped_by_settings
@@ -76,7 +75,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         print(f"{r['folder']:>{wd}} {r['filter']:>{wf}} {str(r['overrides']):>{ws}} {str(r['source']):>{wsrc}} {r['particles']:>5} "
               f"{r['episodes']:>3} {r['detections']:>10} {r['spurious']:>8} {pct(r['pooled_share']):>8} {mean:>20} {q:>14}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"groups": rows}, indent=2) + "\n")
+        write_json(args.json, {"groups": rows})
     return rows
 
 
