@@ -20,7 +20,8 @@ the appearance gate): each outcome's share of the bin's detections, paired the s
 way. It shows where a filter that decides more often puts the decisions it adds.
 ``--heading`` adds each filter's heading error at its decisions, per age bin: the mean
 over the bin's decisions of ``|wrap(estimated - true heading)|`` in degrees at the
-decision's step (the log's ``est_pose`` and ``true_pose``), paired the same way, and
+decision's step (the log's ``est_pose``, the estimate after that step's update, and
+``true_pose``), paired the same way, and
 Spearman's rank correlation over the pairs between the difference in heading error and
 the difference in the share of right decisions. Two filters run on their own particles,
 so a difference in accuracy may come from the state each has made (its drift) as much as
@@ -271,6 +272,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         for r, c in zip(heading_rows, correlations):
             r["share_difference_rho"], r["share_difference_p"] = c["rho"], c["p"]
             if not r["pairs"]:
+                print(f"{r['age']:>14} {'no decisions':>24}")
                 continue
             half = "n/a" if r["ci95"] is None else f"{r['ci95']:.2f}"
             rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} ({c['p']:.2g})"

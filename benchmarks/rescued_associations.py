@@ -22,10 +22,15 @@ were right; then the modified PF's own rescued associations (``none``) by two ag
 the share right in each: the detection's true landmark's (``scoring.detection_outcomes``:
 seconds since the filter first mapped it; young is under ``scoring.YOUNG_LANDMARK_S``)
 and the age of the filter landmark it went to (seconds since the filter created that
-landmark); and, on the same particles, the other associations (those the
-nearest-neighbour test on the mean state makes too) by the first age, so that the two
-tests' decisions are compared on one filter's state. ``--json PATH`` also writes
-``{"episodes": [...], "summary": [...], "by_age": [...]}``.
+landmark); and, on the same particles, the other associations (those whose ``eta`` at
+the mean state, against the landmark they went to, is below γ1: nearest neighbour on
+the same state makes nearly all of them itself, though its greedy order and pair-member
+choice on the mean-state ``eta`` can place a few elsewhere) by the first age, so that
+the two tests' decisions are compared on one filter's state. ``--json PATH`` also
+writes ``{"episodes": [...], "summary": [...], "by_age": [...]}``; each ``by_age``
+row (the true landmark's age) has the rescues (``rescued``, ``right``, and
+``by_filter_landmark_age``) and the other associations (``other_associations``,
+``other_right``).
 
     .venv/bin/python benchmarks/rescued_associations.py            # 108 episodes, ~3 min on 2 cores
     .venv/bin/python benchmarks/rescued_associations.py --seeds 36 --filters none   # its own rescues only
@@ -161,9 +166,9 @@ def rescues_by_age(
 def others_by_age(
     rescues: list[tuple[int, int, bool, float]], det_step: np.ndarray, outcome: np.ndarray, age_s: np.ndarray
 ) -> list[list[int]]:
-    """``[right, associations]`` of the episode's associations that are not rescues (those
-    the nearest-neighbour test on the mean state would make too, on the same particles), by
-    the age of the detection's true landmark (rows as ``rescues_by_age``'s: the
+    """``[right, associations]`` of the episode's associations that are not rescues (their
+    ``eta`` at the mean state, against the landmark they went to, is below γ1), by the age
+    of the detection's true landmark (rows as ``rescues_by_age``'s: the
     ``AGE_EDGES_S`` bins, then no age).
 
     Args:
@@ -230,8 +235,8 @@ def main(argv: list[str] | None = None) -> None:
     cells = [*table.sum(axis=0), table.sum(axis=(0, 1))]
     print(f"{'any':>15}" + "".join(f"{_cell(right, rescued):>22}" for right, rescued in cells))
     others = np.sum([e["others_by_age"] for e in mine], axis=0)  # (true bin, [right, associations])
-    print("\nthe same episodes' other associations (not rescued: nearest neighbour on the mean state makes them "
-          "too): associations (share right) by the age of the detection's true landmark")
+    print("\nthe same episodes' other associations (not rescued: eta at the mean state below gate 1 against the "
+          "landmark they went to): associations (share right) by the age of the detection's true landmark")
     print("".join(f"{label:>22}" for label in labels + ["no age", "any"]))
     print("".join(f"{_cell(right, n):>22}" for right, n in [*others, others.sum(axis=0)]))
     for entry, (right, n) in zip(by_age, others):

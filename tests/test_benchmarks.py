@@ -375,6 +375,13 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     assert aa.paired_correlations(x_r, x_r, y_v, y_r, ["a"])[0]["rho"] is None
 
 
+def test_heading_errors_are_wrapped_and_read_at_each_detections_row() -> None:
+    aa = _benchmark_module("association_ages")
+    log = {"est_pose": np.array([[0.0, 0.0, np.radians(179.0)], [0.0, 0.0, 0.1]]),
+           "true_pose": np.array([[0.0, 0.0, np.radians(-179.0)], [0.0, 0.0, 0.3]]), "det_step": np.array([0, 0, 1])}
+    assert np.allclose(aa.heading_errors_deg(log), [2.0, 2.0, np.degrees(0.2)])
+
+
 def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
     from scenarios.batch import BatchSpec, run_batch
     from scenarios.result_store import load_jsonl
