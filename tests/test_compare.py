@@ -4,6 +4,7 @@ noise), the aggregation, a resumed compare, and a tiny run."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -320,11 +321,12 @@ def test_compare_builds_its_factories_once_at_every_particle_count_before_any_ep
                                          r"ValueError: too many particles"):
         compare_arguments(base)  # the default --cost-particles 100,500,1000
     assert not (tmp_path / "cmp").exists()
-    if gtsam_installed():  # within the counts it is accepted; without the extra, refused for that alone
+    # Within the counts it is accepted, or, without the extra, refused for that alone.
+    if gtsam_installed():
         assert compare_arguments([*base, "--cost-particles", "100,300"]).methods[-1] == "bs_cmp_factories:at_most_300"
-    else:
-        with pytest.raises(UsageError, match=r"^compare needs the optional gtsam extra"):
-            compare_arguments([*base, "--cost-particles", "100,300"])
+    monkeypatch.setitem(sys.modules, "gtsam", None)  # import gtsam raises ImportError
+    with pytest.raises(UsageError, match=r"^compare needs the optional gtsam extra"):
+        compare_arguments([*base, "--cost-particles", "100,300"])
 
 
 def test_a_ratio_to_the_smoother_leaves_out_episodes_where_the_smoother_has_no_value() -> None:

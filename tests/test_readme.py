@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 from scenarios.cli import UsageError, check_arguments
-from tests.optional_extras import gtsam_installed
+from tests.optional_extras import needs_gtsam
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The documentation pages, README first, by path from the checkout's root.
@@ -151,15 +151,27 @@ def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: 
     assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM])
 
 
-def test_every_compare_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # Without the extra each is refused for that alone: compare checks it after every other argument.
+def compare_commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
+    """README's ``compare`` commands (shell blocks and inline), ready to check from the
+    checkout (README's own filter module importable)."""
     own_filter_module(tmp_path, monkeypatch)
     commands = [argv for argv in shell_commands(tmp_path) + inline_commands() if argv[0] in NEEDS_GTSAM]
     assert len(commands) >= 5, commands
     monkeypatch.chdir(ROOT)
-    if gtsam_installed():
-        assert_accepted(commands)
-        return
+    return commands
+
+
+@needs_gtsam
+def test_every_compare_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert_accepted(compare_commands(tmp_path, monkeypatch))
+
+
+def test_without_the_gtsam_extra_readmes_compare_commands_are_refused_for_that_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # compare looks for the extra after every other check of its arguments.
+    commands = compare_commands(tmp_path, monkeypatch)
+    monkeypatch.setitem(sys.modules, "gtsam", None)  # import gtsam raises ImportError
     for argv in commands:
         with pytest.raises(UsageError, match=r"^compare needs the optional gtsam extra"):
             check_arguments(argv)
