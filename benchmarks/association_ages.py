@@ -48,7 +48,7 @@ from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import ok_records
 from scenarios.scoring import (DETECTION_OUTCOMES, YOUNG_LANDMARK_S, age_bins, decisions_from_outcomes,
-                               detection_outcomes)
+                               detection_outcomes, is_decision)
 
 #: Two records are the same episode when they agree on these (``folder``: the results
 #: folder given on the command line, which ``ok_records`` sets).
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
             outcome, age_s = detection_outcomes(log)
             heading = None
             if args.heading:
-                decided = outcome < DETECTION_OUTCOMES.index("ambiguous")
+                decided = is_decision(outcome)
                 heading = sums_by_age(heading_errors_deg(log)[decided], age_s[decided], edges)
         except ValueError as exc:  # a log that lacks an array or holds an unknown code
             raise ValueError(f"episode log {log_path}: {exc}") from exc

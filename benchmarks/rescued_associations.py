@@ -51,7 +51,7 @@ from filter.particle_filter import ParticleFilter
 from scenarios.cli import parse_episode_grid, write_json
 from scenarios.intervals import paired_difference
 from scenarios.runner import EpisodeSpec, run_wrapped_episode
-from scenarios.scoring import DETECTION_OUTCOMES, YOUNG_LANDMARK_S, age_bins, detection_outcomes
+from scenarios.scoring import YOUNG_LANDMARK_S, age_bins, detection_outcomes, is_association, is_right
 
 DROPS = ("none", "wrong", "right", "all", "over 3 s", "over 10 s")
 #: The filter landmark's age [s] from which the ``over ...`` variants drop a rescue.
@@ -59,8 +59,6 @@ DROP_FROM_AGE_S = {"over 3 s": YOUNG_LANDMARK_S, "over 10 s": 10.0}
 #: Lower edges [s] of the age bins of the rescued associations (the last bin open), and their labels.
 AGE_EDGES_S = (0.0, YOUNG_LANDMARK_S, 10.0)
 AGE_LABELS = (f"young (< {YOUNG_LANDMARK_S:g} s)", f"{YOUNG_LANDMARK_S:g}-10 s", "over 10 s")
-#: ``scoring.detection_outcomes`` codes of an association: right, wrong, wrong with none of its id live.
-ASSOCIATED = tuple(DETECTION_OUTCOMES.index(o) for o in ("associated right", "associated wrong", "associated, none live"))
 
 
 class TruthSplitFilter(ParticleFilter):
@@ -175,10 +173,11 @@ def others_by_age(
         rescues, det_step: as ``rescues_by_age``'s.
         outcome, age_s: ``(K,)`` ``scoring.detection_outcomes`` of the log.
     """
-    other = np.isin(outcome, ASSOCIATED)
+    other = is_association(outcome)
     other[_rescued_detections(rescues, det_step)] = False
+    right = is_right(outcome)
     bins = age_bins(age_s, AGE_EDGES_S)
-    return [[int(np.sum(other & (bins == b) & (outcome == ASSOCIATED[0]))), int(np.sum(other & (bins == b)))]
+    return [[int(np.sum(other & (bins == b) & right)), int(np.sum(other & (bins == b)))]
             for b in (*range(len(AGE_EDGES_S)), -1)]
 
 

@@ -553,10 +553,26 @@ def association_decisions(log: EpisodeLog, identity: dict[int, int] | None = Non
     return decisions_from_outcomes(*detection_outcomes(log, identity))
 
 
+def is_decision(outcome: np.ndarray) -> np.ndarray:
+    """``(K,)`` bool of ``detection_outcomes``' outcomes: an association or a new landmark
+    (not ambiguous, not refused)."""
+    return np.asarray(outcome) < _AMBIGUOUS
+
+
+def is_association(outcome: np.ndarray) -> np.ndarray:
+    """``(K,)`` bool of ``detection_outcomes``' outcomes: associated with a landmark, right or wrong."""
+    return np.asarray(outcome) < _NEW_RIGHT
+
+
+def is_right(outcome: np.ndarray) -> np.ndarray:
+    """``(K,)`` bool of ``detection_outcomes``' outcomes: a right association or a right new landmark."""
+    return np.isin(outcome, (_ASSOCIATED_RIGHT, _NEW_RIGHT))
+
+
 def decisions_from_outcomes(outcome: np.ndarray, age_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``association_decisions``' ``(right, age_s)`` from ``detection_outcomes``' arrays."""
-    decided = outcome < _AMBIGUOUS
-    return np.isin(outcome[decided], (_ASSOCIATED_RIGHT, _NEW_RIGHT)), age_s[decided]
+    decided = is_decision(outcome)
+    return is_right(outcome[decided]), age_s[decided]
 
 
 def revisit_outcomes(

@@ -238,7 +238,7 @@ def test_recorded_rescues_are_the_logs_associations_and_the_age_rule_drops_by_th
     outcome, age_s = detection_outcomes(log)
     # The rescues and the other associations are every association of the log.
     others = ra.others_by_age(pf.rescues, log["det_step"], outcome, age_s)
-    assert sum(n for _, n in others) + len(pf.rescues) == np.isin(outcome, ra.ASSOCIATED).sum()
+    assert sum(n for _, n in others) + len(pf.rescues) == np.isin(outcome, (0, 1, 2)).sum()
     steps = np.array([u for u, *_ in pf.rescues])
     index = np.searchsorted(log["det_step"], steps) + np.array([k for _, k, _, _ in pf.rescues])
     assert steps.size and np.array_equal(log["det_step"][index], steps)
