@@ -104,6 +104,15 @@ def outcomes_by_age(outcome: np.ndarray, age_s: np.ndarray, edges_s: Sequence[fl
     return [np.bincount(outcome[m], minlength=size) for m in _bin_masks(age_s, edges_s)]
 
 
+def _episode_means(
+    variant: list[list[tuple[float, int]]], reference: list[list[tuple[float, int]]], b: int
+) -> dict[int, tuple[float, float]]:
+    """``{episode: (variant mean, reference mean)}`` in row ``b``, from ``(sum, decisions)``
+    pairs, for the episodes where both filters have a decision there."""
+    return {e: (v[b][0] / v[b][1], r[b][0] / r[b][1]) for e, (v, r) in enumerate(zip(variant, reference))
+            if v[b][1] and r[b][1]}
+
+
 def paired_rows(
     variant: list[list[tuple[float, int]]], reference: list[list[tuple[float, int]]], labels: Sequence[str]
 ) -> list[dict[str, Any]]:
@@ -115,7 +124,7 @@ def paired_rows(
     """
     rows = []
     for b, label in enumerate(labels):
-        pairs = [(v[b][0] / v[b][1], r[b][0] / r[b][1]) for v, r in zip(variant, reference) if v[b][1] and r[b][1]]
+        pairs = list(_episode_means(variant, reference, b).values())
         ours = np.array([p[0] for p in pairs])
         theirs = np.array([p[1] for p in pairs])
         diff = mean_ci(ours - theirs)
@@ -140,9 +149,9 @@ def paired_correlations(
     than three pairs or a constant difference."""
     rows = []
     for b, label in enumerate(labels):
-        pairs = [(xv[b][0] / xv[b][1] - xr[b][0] / xr[b][1], yv[b][0] / yv[b][1] - yr[b][0] / yr[b][1])
-                 for xv, xr, yv, yr in zip(x_variant, x_reference, y_variant, y_reference)
-                 if xv[b][1] and xr[b][1] and yv[b][1] and yr[b][1]]
+        x = _episode_means(x_variant, x_reference, b)
+        y = _episode_means(y_variant, y_reference, b)
+        pairs = [(x[e][0] - x[e][1], y[e][0] - y[e][1]) for e in sorted(x.keys() & y.keys())]
         rho = p = None
         if len(pairs) >= 3:
             dx, dy = np.array(pairs).T
