@@ -34,7 +34,8 @@ def crossover_pairs(n_particles: int, crossover_prob: float) -> int:
 
     Parents are drawn with replacement (independently per landmark), so ``2P`` draws
     touch ``1 - exp(-2P/N)`` of the particles in expectation; ``P = -N ln(1 - p_c) / 2``
-    makes that ``p_c``.
+    makes that ``p_c``. At least one pair whenever ``p_c > 0``: below about ``p_c = 1/N``
+    that draws more than ``p_c`` (one pair moves ``2/N``, 4 % at ``N = 50``).
     """
     if crossover_prob <= 0.0:
         return 0

@@ -520,7 +520,11 @@ class ParticleFilter:
         if self._uses_quality and cand.size:
             q[pairs] = quality[pairs, frame.landmark[pairs]]
             rejected = np.flatnonzero(frame.code == assoc.APPEARANCE_REJECTED)
-            q[rejected] = np.nanmax(quality[rejected], axis=1)
+            # Only the pairings the gate refused: one that passed it but whose landmark
+            # another detection took is no rejection (each rejected row has one refused).
+            refused = quality[rejected]
+            refused[~(refused < self.config.appearance_threshold)] = np.nan
+            q[rejected] = np.nanmax(refused, axis=1)
         return DetectionOutcome(code=frame.code, slot=slot, tied_slot=tied_slot, quality=q)
 
     def _reassociate_sequentially(

@@ -619,3 +619,16 @@ def test_a_landmark_takes_one_detection_per_frame_and_the_other_is_unused() -> N
     pf = filter_with_landmarks(FilterConfig.standard(n_particles=n), [np.zeros(n)])
     res = pf.update(detections_at(np.array([0.0, 0.5 * SIGMA]), SIGMA, np.repeat(textures(1), 2, axis=0)))
     assert res.associations.tolist() == [0, AMBIGUOUS] and res.created_ids.size == 0
+
+
+def test_a_rejected_detection_reports_the_quality_of_a_pairing_the_gate_refused():
+    # Landmarks A and B 0.004 rad apart; detection 0 on A takes it, detection 1 between
+    # them carries A's template too: its pairing with A passes the gate (Q = 1) but A is
+    # taken, its pairing with B is refused (Q below the threshold): it is rejected, and
+    # its Q is B's, not A's.
+    cfg = FilterConfig.modified(n_particles=100)
+    tex = textures(3)
+    pf = filter_with_landmarks(cfg, [np.full(100, 0.100), np.full(100, 0.104)], tex[:2])
+    res = pf.update(detections_at(np.array([0.100, 0.1025]), 0.003, np.stack([tex[0], tex[0]])))
+    assert res.associations[0] >= 0 and res.associations[1] == APPEARANCE_REJECTED
+    assert res.quality[1] < cfg.appearance_threshold
