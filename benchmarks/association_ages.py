@@ -23,7 +23,9 @@ over the bin's decisions of ``|wrap(estimated - true heading)|`` in degrees at t
 decision's step (the log's ``est_pose``, the estimate after that step's update, and
 ``true_pose``), paired the same way, and
 Spearman's rank correlation over the pairs between the difference in heading error and
-the difference in the share of right decisions. Two filters run on their own particles,
+the difference in the share of right decisions, its p-value and that p Holm-adjusted
+over the rows (``scenarios.ablation.holm_adjusted``: the six rows are one family, tested
+together). Two filters run on their own particles,
 so a difference in accuracy may come from the state each has made (its drift) as much as
 from its test.
 ``--json PATH`` also writes ``{"variant", "reference", "episodes", "rows": [...]}``, with
@@ -43,6 +45,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from envs.camera import wrap_angle
+from scenarios.ablation import holm_adjusted
 from scenarios.cli import json_output, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
@@ -146,7 +149,8 @@ def paired_correlations(
     difference of one per-decision mean (``x``, e.g. ``sums_by_age`` of the heading error)
     and of another (``y``, e.g. ``shares_by_age``), each ``(sum, decisions)`` of episode
     ``e`` in row ``b`` as ``paired_rows`` reads them. ``rho`` and ``p`` are None with fewer
-    than three pairs or a constant difference."""
+    than three pairs or a constant difference; ``p_holm`` is ``p`` Holm-adjusted over the
+    rows that have one."""
     rows = []
     for b, label in enumerate(labels):
         x = _episode_means(x_variant, x_reference, b)
@@ -159,6 +163,8 @@ def paired_correlations(
                 result = spearmanr(dx, dy)
                 rho, p = float(result.statistic), float(result.pvalue)
         rows.append({"age": label, "pairs": len(pairs), "rho": rho, "p": p})
+    for row, p_holm in zip(rows, holm_adjusted([r["p"] for r in rows])):
+        row["p_holm"] = p_holm
     return rows
 
 
@@ -276,17 +282,19 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         print()
         print("heading error at the decisions of each age bin, degrees (mean over the bin's decisions, then over "
               "episodes; difference paired, 95 % Student-t; Spearman's rho over the pairs between its difference and "
-              "the difference in the share of right decisions)")
-        print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} {'rho (p)':>16}")
+              "the difference in the share of right decisions, its p and that p Holm-adjusted over the rows)")
+        print(f"{'age':>14} {args.variant:>24} {args.reference:>24} {'difference':>18} {'larger':>7} "
+              f"{'rho (p, Holm p)':>24}")
         for r, c in zip(heading_rows, correlations):
             r["share_difference_rho"], r["share_difference_p"] = c["rho"], c["p"]
+            r["share_difference_p_holm"] = c["p_holm"]
             if not r["pairs"]:
                 print(f"{r['age']:>14} {'no decisions':>24}")
                 continue
             half = "n/a" if r["ci95"] is None else f"{r['ci95']:.2f}"
-            rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} ({c['p']:.2g})"
+            rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} ({c['p']:.2g}, {c['p_holm']:.2g})"
             print(f"{r['age']:>14} {r['variant_mean']:>24.2f} {r['reference_mean']:>24.2f} "
-                  f"{r['difference']:>+10.2f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {rho:>16}")
+                  f"{r['difference']:>+10.2f} ± {half:>5} {r['variant_larger']:>3}/{r['pairs']:<3} {rho:>24}")
         result["heading_rows"] = heading_rows
     if args.json is not None:
         write_json(args.json, result)

@@ -369,7 +369,14 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     y_v = [[(1, 2)], [(0, 2)], [(3, 4)], [(2, 2)]]  # ... share differences -0.25, -1, 0, +0.25
     y_r = [[(3, 4)], [(1, 1)], [(3, 4)], [(3, 4)]]
     (c,) = aa.paired_correlations(x_v, x_r, y_v, y_r, ["a"])
-    assert c["pairs"] == 4 and math.isclose(c["rho"], -1.0)
+    assert c["pairs"] == 4 and math.isclose(c["rho"], -1.0) and c["p_holm"] == c["p"]
+    # Holm over the rows that have a p: two rows of the same p each get twice it; a third
+    # row, its heading difference constant (0), has neither.
+    three_rows = [e * 3 for e in x_v], [e * 3 for e in x_r], [e * 3 for e in y_v], [e * 3 for e in y_r]
+    x_v3 = [row[:2] + [(1.0, 1)] for row in three_rows[0]]
+    a, b, none = aa.paired_correlations(x_v3, *three_rows[1:], ["a", "b", "c"])
+    assert none["rho"] is None and none["p_holm"] is None
+    assert a["p"] == c["p"] and math.isclose(a["p_holm"], min(1.0, 2 * c["p"])) and b["p_holm"] == a["p_holm"]
     # Too few pairs, or a constant difference: no correlation.
     assert aa.paired_correlations(x_v[:2], x_r[:2], y_v[:2], y_r[:2], ["a"])[0]["rho"] is None
     assert aa.paired_correlations(x_r, x_r, y_v, y_r, ["a"])[0]["rho"] is None
