@@ -62,6 +62,7 @@ from scenarios.result_store import (
     check_factory_files,
     check_scenario_files,
     log_name,
+    writing,
 )
 from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
 from scenarios.scoring import failed_record
@@ -414,6 +415,10 @@ def run_batch(
     A batch that fails before it records an episode (an unreachable ``scheduler``, a
     cluster without workers, ...) removes the ``out_dir`` it created (and the folders
     above it that it created), so that it leaves no empty results folder behind.
+
+    Raises:
+        scenarios.result_store.FolderInUseError: another batch is writing ``out_dir``
+            (``result_store.writing``); nothing is run or written.
     """
     specs = batch.episodes() if isinstance(batch, BatchSpec) else list(batch)
     # Run and record each episode with the spelling its key has.
@@ -427,8 +432,10 @@ def run_batch(
     results = Path(out_dir).resolve()
     created = _missing_folders(Path(out_dir))
     try:
-        return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client, scheduler=scheduler,
-                          progress=progress, retry_failed=retry_failed, job=job)
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        with writing(Path(out_dir)):  # one batch at a time in a folder
+            return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client, scheduler=scheduler,
+                              progress=progress, retry_failed=retry_failed, job=job)
     except BaseException:
         if created and not (results / EPISODES_JSONL).exists():
             _remove_unused(created, results)

@@ -18,11 +18,16 @@ The folder ``DIR`` holds:
   filter and resampler of the batch, so that a resume refuses one whose module changed
   since its episodes ran (``check_factory_files``).
 
+One batch at a time writes a folder (``writing``): a second would rewrite
+``episodes.csv`` from its own records, dropping the first's rows, and run the episodes
+both lack twice.
+
 Written by ``scenarios.batch``; read back for reports by ``scenarios.results``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -30,7 +35,7 @@ import json
 import os
 import re
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from filter.references import import_callable, is_reference, module_file
 from scenarios.episode_keys import canonical_scenario, record_key, spec_key
@@ -132,6 +137,40 @@ def append_jsonl(path: Path, record: dict[str, Any]) -> None:
         fh.write(line)
         fh.flush()
         os.fsync(fh.fileno())
+
+
+class FolderInUseError(RuntimeError):
+    """Another process is writing the results folder (``writing``)."""
+
+
+@contextlib.contextmanager
+def writing(out_dir: Path) -> Iterator[None]:
+    """Hold the existing folder ``out_dir`` for one writer while the block runs.
+
+    The lock is the kernel's (``flock`` on the folder itself): no lock file is left
+    behind, and a writer that is killed (``kill -9`` too) releases it. Where ``fcntl`` is
+    missing (Windows) there is no lock.
+
+    Raises:
+        FolderInUseError: another process holds the folder, naming it.
+    """
+    try:
+        import fcntl
+    except ImportError:  # no flock on this platform
+        yield
+        return
+    fd = os.open(out_dir, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderInUseError(
+                f"results folder {out_dir} is being written by another batch; wait for it to end, or give "
+                "another --out"
+            ) from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 class ResultStore:

@@ -29,7 +29,8 @@ import scenarios.batch as batch_module
 from scenarios.batch import BatchSpec, run_batch, run_job, score_table, spec_meta
 from scenarios.episode_keys import record_key
 from scenarios.episode_log import EpisodeLog, atomic_write_bytes
-from scenarios.result_store import EPISODES_CSV, EPISODES_JSONL, SCENARIO_FILES_JSON, ResultStore, append_jsonl
+from scenarios.result_store import (EPISODES_CSV, EPISODES_JSONL, SCENARIO_FILES_JSON, FolderInUseError, ResultStore,
+                                    append_jsonl, writing)
 from scenarios.results import load_episodes
 from scenarios.runner import EpisodeSpec
 from scenarios.scoring import COST_FIELDS, FIELDS, score_from_log
@@ -903,6 +904,41 @@ def test_one_episode_given_under_two_spellings_is_counted_once(tmp_path: Path, m
     assert "resuming" not in capsys.readouterr().err
     run_batch(specs, tmp_path / "fresh", jobs=1, progress=False, job=job_that_must_not_run)
     assert "fresh: 1 of 1 episodes already recorded, 0 to run" in capsys.readouterr().err
+
+
+def test_a_batch_into_a_folder_another_batch_is_writing_is_refused_before_it_runs_anything(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=ok_job)
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    # Held as a batch holds it (another open of the folder: flock conflicts as between
+    # two processes): refused, nothing written; released, the folder is free again.
+    with writing(out):
+        with pytest.raises(FolderInUseError, match=f"results folder {re.escape(str(out))} is being written by "
+                                                   "another batch; wait for it to end, or give another --out"):
+            run_batch(ONE_EPISODE, out, jobs=1, progress=False, retry_failed=True, job=job_that_must_not_run)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert sorted(p.name for p in out.iterdir()) == ["episodes.csv", "episodes.jsonl", "logs"]  # no lock file
+    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=job_that_must_not_run)  # nothing to run
+
+
+def test_the_command_line_refuses_a_second_batch_into_a_folder_in_use(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom pathlib import Path\nfrom scenarios.result_store import writing\n"
+         "with writing(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(60)", str(out)],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        done = subprocess.run([sys.executable, "-m", "scenarios", "run", "--scenarios", "Office", "--seeds", "1",
+                               "--particles", "20", "--max-steps", "5", "--jobs", "1", "--no-progress", "--out", str(out)],
+                              capture_output=True, text=True, timeout=120)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert done.returncode == 2
+    assert f"bearing-slam: error: results folder {out} is being written by another batch" in done.stderr
+    assert list(out.iterdir()) == []
 
 
 def test_a_resume_with_nothing_to_run_rewrites_a_stale_csv(tmp_path: Path) -> None:
