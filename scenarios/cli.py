@@ -762,6 +762,8 @@ COMMANDS = {"run": cmd_run, "report": cmd_report, "video": cmd_video, "ablate": 
             "list": cmd_list}
 #: Subcommands whose own parsers (``scenarios.video``, ``scenarios.compare``) read the rest.
 PASSTHROUGH = {"video": _video_arguments, "compare": _compare_arguments}
+#: Subcommands that run a batch into ``--out``, which the same command resumes.
+RESUMABLE = {"run", "ablate", "compare"}
 #: What ``check_arguments`` checks after parsing, per subcommand (beyond argparse's own).
 CHECKS = {"run": _check_run, "ablate": _check_ablate}
 
@@ -807,7 +809,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"bearing-slam: error: {_out_option(exc, args)}{_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("bearing-slam: interrupted; run the same command again to resume", file=sys.stderr)
+        # Only a batch resumes; a video or a report is made again from the start.
+        resumes = args is not None and args.command in RESUMABLE
+        print("bearing-slam: interrupted" + ("; run the same command again to resume" if resumes else ""),
+              file=sys.stderr)
         return EXIT_INTERRUPTED
 
 

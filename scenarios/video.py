@@ -163,6 +163,8 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
         ``(info, record)``: the verified video (``info.frames == expected_frames(steps,
         stride)``) and the replay's score record.
     """
+    from threadpoolctl import threadpool_limits
+
     from envs import BearingSlamEnv
     from scenarios.runner import run_episode
     from scenarios.schema import scenario_for
@@ -187,7 +189,9 @@ def write_episode_video(spec: Any, path: Path, *, fps: float | None = None, stri
     with VideoSink(path, rate, frame_size(width_px, caption=caption)) as sink:
         recorder = EpisodeRecorder(sink, view, camera, dt_s, caption, stride, width_px,
                                    ellipse_label=plots_ellipse_label(spec.filter))
-        record, _ = run_episode(spec, observer=recorder)
+        # One BLAS thread, as a batch's episode has: more only compete for the cores.
+        with threadpool_limits(limits=1):
+            record, _ = run_episode(spec, observer=recorder)
         recorder.finish()
         info = sink.close()
     want = expected_frames(int(record["steps"]), stride)

@@ -496,3 +496,20 @@ def test_a_list_option_ignores_empty_items_and_refuses_a_list_of_none() -> None:
     assert _csv_list(" standard, ,modified ,") == ["standard", "modified"]
     with pytest.raises(argparse.ArgumentTypeError, match=r"^expected a comma-separated list, got ' , '$"):
         _csv_list(" , ")
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["run", "--scenarios", "Office", "--out", "{out}"], "bearing-slam: interrupted; run the same command again to resume"),
+    (["ablate", "--out", "{out}"], "bearing-slam: interrupted; run the same command again to resume"),
+    (["video", "--scenario", "Office", "--out", "{out}/v.mp4"], "bearing-slam: interrupted"),
+    (["list"], "bearing-slam: interrupted"),
+])
+def test_ctrl_c_promises_a_resume_only_for_the_commands_that_resume(argv, said, tmp_path, monkeypatch, capsys) -> None:
+    import scenarios.cli as cli
+
+    def stopped(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(cli.COMMANDS, argv[0], stopped)
+    assert main([a.replace("{out}", str(tmp_path / "out")) for a in argv]) == cli.EXIT_INTERRUPTED
+    assert capsys.readouterr().err.strip() == said

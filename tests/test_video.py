@@ -109,6 +109,23 @@ def test_a_huge_stride_keeps_the_default_frame_rate_in_the_writers_range(tmp_pat
     assert info.fps == pytest.approx(video_file.MIN_FPS) and info.frames == 2
 
 
+def test_the_replay_runs_on_one_blas_thread_as_a_batch_episode_does(tmp_path: Path, monkeypatch) -> None:
+    import scenarios.runner
+    from threadpoolctl import threadpool_info
+
+    seen = []
+    original = scenarios.runner.run_episode
+
+    def counting(*args, **kwargs):
+        seen.append({lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"})
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(scenarios.runner, "run_episode", counting)
+    video.write_episode_video(EpisodeSpec("Corridor", particles=10, source="oracle", max_steps=3), tmp_path / "v.mp4",
+                              stride=10**6, width_px=320)
+    assert seen == [{1}]
+
+
 def test_world_view_maps_corners_inside_the_panel() -> None:
     view = video_frame.WorldView.fit(np.array([[0.0, 0.0, 10.0, 5.0]]), np.zeros((0, 2)), (400, 300))
     px = view.to_px(np.array([[0.0, 0.0], [10.0, 5.0]]))
