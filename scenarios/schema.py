@@ -540,9 +540,30 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
 _SUB_LOC = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
 
 
+def _missing_items(errors: list[dict[str, Any]]) -> dict[tuple[Any, ...], int]:
+    """``{location of a list: the length its tuple field wants}`` for every list given
+    too short (``walls[0] = [0, 0, 1]``: pydantic reports each absent position as a
+    missing field of its own; the last one says how many the field has)."""
+    wanted: dict[tuple[Any, ...], int] = {}
+    for e in errors:
+        loc = tuple(e["loc"])
+        if e["type"] == "missing" and loc and isinstance(loc[-1], int) and isinstance(e.get("input"), (list, tuple)):
+            wanted[loc[:-1]] = max(wanted.get(loc[:-1], 0), loc[-1] + 1)
+    return wanted
+
+
 def _format_errors(source: str, err: ValidationError) -> str:
     lines = []
-    for e in err.errors(include_url=False):
+    errors = err.errors(include_url=False)
+    too_short = _missing_items(errors)
+    for e in errors:
+        parent = tuple(e["loc"])[:-1]
+        if e["type"] == "missing" and parent in too_short:
+            if too_short[parent]:  # one line per list, not one per absent item
+                lines.append(f"{source}: {_format_loc(parent)}: expected {too_short[parent]} numbers, got "
+                             f"{len(e['input'])}: {list(e['input'])!r}")
+                too_short[parent] = 0
+            continue
         msg = str(e["msg"])
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
