@@ -58,6 +58,7 @@ from scenarios.result_store import (
     EPISODES_JSONL,
     FACTORY_FILES_JSON,
     SCENARIO_FILES_JSON,
+    FolderInUseError,
     ResultStore,
     check_factory_files,
     check_scenario_files,
@@ -431,14 +432,27 @@ def run_batch(
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     results = Path(out_dir).resolve()
     created = _missing_folders(Path(out_dir))
+
+    def leave_nothing_behind() -> None:
+        if created and not (results / EPISODES_JSONL).exists():
+            _remove_unused(created, results)
+
+    held = False
     try:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         with writing(Path(out_dir)):  # one batch at a time in a folder
-            return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client, scheduler=scheduler,
-                              progress=progress, retry_failed=retry_failed, job=job)
+            held = True
+            try:
+                return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client,
+                                  scheduler=scheduler, progress=progress, retry_failed=retry_failed, job=job)
+            except BaseException:
+                leave_nothing_behind()  # while the folder is still held: no batch starts in it meanwhile
+                raise
+    except FolderInUseError:
+        raise  # the folder is the other batch's, even if it was missing when this one began
     except BaseException:
-        if created and not (results / EPISODES_JSONL).exists():
-            _remove_unused(created, results)
+        if not held:  # the folder could not be made or held
+            leave_nothing_behind()
         raise
 
 

@@ -148,15 +148,19 @@ def writing(out_dir: Path) -> Iterator[None]:
     """Hold the existing folder ``out_dir`` for one writer while the block runs.
 
     The lock is the kernel's (``flock`` on the folder itself): no lock file is left
-    behind, and a writer that is killed (``kill -9`` too) releases it. Where ``fcntl`` is
-    missing (Windows) there is no lock.
+    behind, and a writer that is killed (``kill -9`` too) releases it. It holds between
+    the processes of one machine: on a network filesystem (NFS) two machines writing one
+    folder are not kept apart, and where ``fcntl`` is missing (Windows) there is no lock.
 
     Raises:
         FolderInUseError: another process holds the folder, naming it.
+        OSError: the folder cannot be opened or locked (``ENOLCK``), naming it.
     """
     try:
         import fcntl
     except ImportError:  # no flock on this platform
+        fcntl = None
+    if fcntl is None:
         yield
         return
     fd = os.open(out_dir, os.O_RDONLY)
@@ -168,6 +172,8 @@ def writing(out_dir: Path) -> Iterator[None]:
                 f"results folder {out_dir} is being written by another batch; wait for it to end, or give "
                 "another --out"
             ) from None
+        except OSError as exc:
+            raise OSError(exc.errno, f"cannot lock results folder {out_dir}: {exc.strerror}") from None
         yield
     finally:
         os.close(fd)  # releases the lock

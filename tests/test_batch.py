@@ -908,17 +908,31 @@ def test_one_episode_given_under_two_spellings_is_counted_once(tmp_path: Path, m
 
 def test_a_batch_into_a_folder_another_batch_is_writing_is_refused_before_it_runs_anything(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=ok_job)
-    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=fake_job)  # recorded failed: a retry would run it
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
     # Held as a batch holds it (another open of the folder: flock conflicts as between
-    # two processes): refused, nothing written; released, the folder is free again.
+    # two processes): refused, nothing run or written; released, the folder is free again.
     with writing(out):
         with pytest.raises(FolderInUseError, match=f"results folder {re.escape(str(out))} is being written by "
                                                    "another batch; wait for it to end, or give another --out"):
             run_batch(ONE_EPISODE, out, jobs=1, progress=False, retry_failed=True, job=job_that_must_not_run)
-    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
-    assert sorted(p.name for p in out.iterdir()) == ["episodes.csv", "episodes.jsonl", "logs"]  # no lock file
-    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=job_that_must_not_run)  # nothing to run
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # no lock file either
+    run_batch(ONE_EPISODE, out, jobs=1, progress=False, retry_failed=True, job=ok_job)
+    assert [r["status"] for r in records_in(out)] == ["failed", "ok"]
+
+
+def test_a_refused_batch_removes_nothing_of_a_folder_another_batch_made_after_it_began(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The folder was missing when the refused batch looked, then the other batch made it
+    # and holds it: it is the other batch's, scenario digests and all.
+    out = tmp_path / "new" / "out"
+    out.mkdir(parents=True)
+    (out / SCENARIO_FILES_JSON).write_text("{}")
+    monkeypatch.setattr(batch_module, "_missing_folders", lambda path: [out, tmp_path / "new"])
+    with writing(out):
+        with pytest.raises(FolderInUseError):
+            run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=job_that_must_not_run)
+    assert [p.name for p in out.iterdir()] == [SCENARIO_FILES_JSON]
 
 
 def test_the_command_line_refuses_a_second_batch_into_a_folder_in_use(tmp_path: Path) -> None:
@@ -926,7 +940,7 @@ def test_the_command_line_refuses_a_second_batch_into_a_folder_in_use(tmp_path: 
     out.mkdir()
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time\nfrom pathlib import Path\nfrom scenarios.result_store import writing\n"
-         "with writing(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(60)", str(out)],
+         "with writing(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(600)", str(out)],
         stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline() == "held\n"
