@@ -24,8 +24,8 @@ decision's step (the log's ``est_pose``, the estimate after that step's update, 
 ``true_pose``), paired the same way, and
 Spearman's rank correlation over the pairs between the difference in heading error and
 the difference in the share of right decisions, its p-value and that p Holm-adjusted
-over the rows (``scenarios.ablation.holm_adjusted``: the six rows are one family, tested
-together). Two filters run on their own particles,
+over the rows that have one (``scenarios.ablation.holm_adjusted``; six rows with the
+default edges, one family tested together). Two filters run on their own particles,
 so a difference in accuracy may come from the state each has made (its drift) as much as
 from its test.
 ``--json PATH`` also writes ``{"variant", "reference", "episodes", "rows": [...]}``, with

@@ -540,6 +540,12 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
 _SUB_LOC = re.compile(r"^([A-Za-z_][\w.\[\]]*): (.*)$", re.S)
 
 
+def _numbers(value: Any) -> bool:
+    """A list (or tuple) of numbers only, as the fixed-length fields take."""
+    return isinstance(value, (list, tuple)) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+
+
 def _missing_items(errors: list[dict[str, Any]]) -> dict[tuple[Any, ...], int]:
     """``{location of a list: the length its tuple field wants}`` for every list given
     too short (``walls[0] = [0, 0, 1]``: pydantic reports each absent position as a
@@ -576,6 +582,8 @@ def _format_errors(source: str, err: ValidationError) -> str:
             msg = "missing required field"
         elif e["type"] == "extra_forbidden":
             msg = "unknown field"
+        elif e["type"] == "too_long" and _numbers(e["input"]) and e.get("ctx", {}).get("field_type") == "Tuple":
+            msg = f"expected {e['ctx']['max_length']} numbers, got {len(e['input'])}: {list(e['input'])!r}"
         elif "input" in e and e["type"].endswith("_type"):
             msg = f"{msg}, got {type(e['input']).__name__} {e['input']!r}"
         lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")

@@ -151,6 +151,8 @@ def _mutations() -> list[tuple[str, object, str]]:
         ("short wall", set_(("walls", 0), [0.0, 0.0, 12.0]), "Office.toml: walls[0]: expected 4 numbers, got 3: [0.0, 0.0, 12.0]"),
         ("wall of two numbers", set_(("walls", 2), [0.0, 0.0]), "Office.toml: walls[2]: expected 4 numbers, got 2: [0.0, 0.0]"),
         ("start of one number", set_(("robot", "start_xy_m"), [1.0]), "Office.toml: robot.start_xy_m: expected 2 numbers, got 1: [1.0]"),
+        ("long wall", set_(("walls", 0), [0.0, 0.0, 1.0, 2.0, 3.0]),
+         "Office.toml: walls[0]: expected 4 numbers, got 5: [0.0, 0.0, 1.0, 2.0, 3.0]"),
         ("unknown field", set_(("texture", "bogus"), 1), "Office.toml: texture.bogus: unknown field"),
         ("empty name", set_(("name",), ""), "Office.toml: name: String should have at least 1 character"),
         ("no walls", set_(("walls",), []), "Office.toml: walls: no walls given"),

@@ -111,7 +111,7 @@ def test_a_huge_stride_keeps_the_default_frame_rate_in_the_writers_range(tmp_pat
 
 def test_the_replay_runs_on_one_blas_thread_as_a_batch_episode_does(tmp_path: Path, monkeypatch) -> None:
     import scenarios.runner
-    from threadpoolctl import threadpool_info
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     seen = []
     original = scenarios.runner.run_episode
@@ -121,8 +121,9 @@ def test_the_replay_runs_on_one_blas_thread_as_a_batch_episode_does(tmp_path: Pa
         return original(*args, **kwargs)
 
     monkeypatch.setattr(scenarios.runner, "run_episode", counting)
-    video.write_episode_video(EpisodeSpec("Corridor", particles=10, source="oracle", max_steps=3), tmp_path / "v.mp4",
-                              stride=10**6, width_px=320)
+    with threadpool_limits(limits=2):  # more than one to start from, whatever the machine's default
+        video.write_episode_video(EpisodeSpec("Corridor", particles=10, source="oracle", max_steps=3),
+                                  tmp_path / "v.mp4", stride=10**6, width_px=320)
     assert seen == [{1}]
 
 
