@@ -19,7 +19,13 @@ else in view, in range and not behind a wall is reported.
 
 The expected contrast of a visible landmark's edge is read off the same zero-thickness wall
 planes the renderer draws: two horizontal rays just left and right of the landmark's
-column find the wall (and panel) or the background each side.
+column find the wall (and panel) or the background each side. The rays run at camera
+height, so the contrast is the step on the wall there: beyond ``mount_height_m /
+tan(vfov / 2)`` (6.9 m for the default camera) the strip's lowest rows see the floor
+below the wall, and the step of the strip's row mean, which the front-end thresholds,
+is smaller: a median 0.88 of it at 7–10 m and 0.76 at 12–14 m over the sightings of
+Hall's first 300 frames (seed 0). The front-end recall ``benchmarks/frontend_accuracy.py``
+counts against it is unaffected at its figures' precision.
 """
 
 from __future__ import annotations

@@ -8,8 +8,11 @@ covariance ``cov``::
       =      structure S          *          luminance L
 
 ``S`` is the product of the paper's correlation and contrast terms. ``Q`` lies in
-[-1, 1] and is 1 only for identical images; every function here clips it to [0, 1],
-so an anti-correlated (e.g. contrast-inverted) patch scores 0.
+[-1, 1]; every function here clips it to [0, 1]. For gray levels (non-negative, as
+camera images and ``Detections.templates`` are) it is 1 only for identical images and
+an anti-correlated (e.g. contrast-inverted, ``255 - x``) patch scores 0. Signed values
+break that: ``S`` and ``L`` are then both -1 for ``x`` against ``-x``, so ``Q = 1``
+(``Detections`` refuses negative templates for this reason).
 
 Constant patches (the 0/0 cases), by the limit of each factor:
 
