@@ -644,3 +644,48 @@ def test_duplicate_origins_classifies_every_second_copy_without_changing_the_epi
     assert "--filters: expected names of standard, modified, got 'fastslam2'" in _refused(
         "duplicate_origins.py", "--filters", "fastslam2")
     assert "argument --particles: expected an integer >= 10, got 5" in _refused("duplicate_origins.py", "--particles", "5")
+
+
+def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_do(tmp_path: Path) -> None:
+    rm = _benchmark_module("random_map")
+    walls = np.array([[0.0, 0.0, 3.0, 0.0], [0.0, 1.0, 0.0, 2.0]])  # 3 m along x, 1 m up the y axis
+    points = rm.points_on_walls(walls, 40_000, np.random.default_rng(0))
+    on_first = points[:, 1] == 0.0
+    assert np.all(on_first | (points[:, 0] == 0.0)) and np.all((points[~on_first, 1] >= 1.0) & (points[~on_first, 1] <= 2.0))
+    assert abs(on_first.mean() - 0.75) < 0.01  # by length, 3 : 1
+    from scenarios.batch import BatchSpec, run_batch
+    from scenarios.result_store import load_jsonl
+
+    run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "standard"), seeds=1, particles=30,
+                        max_steps=80), tmp_path / "runs", jobs=1, progress=False)
+    _run("random_map.py", str(tmp_path / "runs"), "--maps", "3", "--pair", "modified,standard",
+         "--json", str(tmp_path / "m.json"))
+    data = json.loads((tmp_path / "m.json").read_text())
+    rows = {row["filter"]: row for row in data["groups"]}
+    records = {r["filter"]: r for r in load_jsonl(tmp_path / "runs" / "episodes.jsonl")}
+    record = records["modified"]
+    assert rows["modified"]["scenario"] == "Corridor" and rows["modified"]["episodes"] == 1
+    for name in ("map_precision", "map_recall", "landmark_rmse_m"):
+        assert rows["modified"][name]["filter"] == record[name] and rows["modified"][name]["random"] is not None
+    # The pair: the raw difference is the records'; over random, each side less its random maps'.
+    for pair_row in data["pair"]["rows"]:
+        name, mod, std = pair_row["score"], rows["modified"][pair_row["score"]], rows["standard"][pair_row["score"]]
+        assert pair_row["pairs"] == 1
+        assert math.isclose(pair_row["difference"], records["modified"][name] - records["standard"][name])
+        assert math.isclose(pair_row["excess_difference"], (mod["filter"] - mod["random"]) - (std["filter"] - std["random"]))
+    assert "--pair must name two different filters" in _refused("random_map.py", str(tmp_path / "runs"), "--pair", "modified")
+    assert "no episode that both modified and fastslam2 ran" in _refused(
+        "random_map.py", str(tmp_path / "runs"), "--pair", "modified,fastslam2")
+    # A random map scored as the filter's own is scored: the points become the final map.
+    from scenarios.episode_log import EpisodeLog
+    from scenarios.scoring import map_scores
+
+    log = EpisodeLog.load(tmp_path / "runs" / record["log"])
+    true_seen = log["true_landmark_positions"][np.isin(log["true_landmark_ids"], log["seen_true_ids"])]
+    perfect = map_scores(rm.random_map_log(log, true_seen))
+    assert perfect["map_precision"] == perfect["map_recall"] == 1.0 and perfect["landmark_rmse_m"] == 0.0
+    assert rm.nearest_neighbour_spacing_m(log) > 0.0
+    assert "argument --maps: expected an integer >= 1, got 0" in _refused(
+        "random_map.py", str(tmp_path / "runs"), "--maps", "0")
+    (tmp_path / "empty").mkdir()
+    assert "holds no episodes.jsonl" in _refused("random_map.py", str(tmp_path / "empty"))
