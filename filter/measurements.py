@@ -68,8 +68,7 @@ class Detections:
         contrast: ``(K,)`` float64 >= 0, edge strength in gray levels (0..255 scale).
         polarity: ``(K,)`` int8, +1 when intensity rises left to right, -1 when it falls.
         templates: ``(K, H, T)`` float32 (other real dtypes are cast), the strip's patch
-            of ``T`` columns around each edge (all ``H`` rows), gray levels 0..255 (any
-            scale >= 0; a negative value is refused, see ``filter.vision.quality``); used
+            of ``T`` columns around each edge (all ``H`` rows), gray levels 0..255; used
             for appearance matching.
         frame_quality: scalar in [0, 1], image quality of the whole frame against the
             previous frame (1 for the first frame); low when motion blur is strong.
@@ -105,13 +104,6 @@ class Detections:
             templates = _frozen(templates, np.float32)
         if not np.all(np.isfinite(templates)):
             raise ValueError("Detections.templates must be finite gray levels (float32), without NaN or inf")
-        if templates.size and templates.min() < 0.0:
-            # Q (filter.vision.quality) scores a signed patch x and its negation -x as
-            # identical: the appearance gate would accept a contrast-inverted edge.
-            raise ValueError(
-                f"Detections.templates must be gray levels >= 0, got a value {float(templates.min()):g}: shift "
-                "signed (mean-subtracted) patches to non-negative values"
-            )
         object.__setattr__(self, "templates", templates)
         for name in ("bearing_rad", "sigma_rad", "column_px", "contrast"):
             values = np.asarray(getattr(self, name))

@@ -575,8 +575,6 @@ def test_detections_validation_edges():
         ("polarity", np.array([1], np.int8), r"polarity must have shape \(2,\)"),
         ("templates", np.zeros((3, 4, 3), np.float32), r"templates must have shape \(2, H, T\)"),
         ("templates", np.zeros((2, 4, 3), np.complex64), "templates must be real numbers"),
-        # Signed patches: Q would take x and -x for the same edge.
-        ("templates", np.full((2, 4, 3), -0.5, np.float32), "templates must be gray levels >= 0, got a value -0.5"),
         ("frame_quality", True, "frame_quality must be a number"),
     ):
         with pytest.raises(ValueError, match=match):

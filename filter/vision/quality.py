@@ -8,11 +8,11 @@ covariance ``cov``::
       =      structure S          *          luminance L
 
 ``S`` is the product of the paper's correlation and contrast terms. ``Q`` lies in
-[-1, 1]; every function here clips it to [0, 1]. For gray levels (non-negative, as
-camera images and ``Detections.templates`` are) it is 1 only for identical images and
-an anti-correlated (e.g. contrast-inverted, ``255 - x``) patch scores 0. Signed values
-break that: ``S`` and ``L`` are then both -1 for ``x`` against ``-x``, so ``Q = 1``
-(``Detections`` refuses negative templates for this reason).
+[-1, 1] and is 1 only for identical images; every function here floors each factor at 0
+and clips ``Q`` to [0, 1], so an anti-correlated (e.g. contrast-inverted) patch scores
+0. The floor is for signed values (a mean-subtracted patch): ``x`` against ``-x`` has
+``S = L = -1``, whose product would be 1; for gray levels (non-negative, as camera
+images are) ``L >= 0`` and the floor changes nothing.
 
 Constant patches (the 0/0 cases), by the limit of each factor:
 
@@ -52,14 +52,15 @@ _MEAN_EPS = 1e-12
 def _index_from_moments(
     mu_a: np.ndarray, mu_b: np.ndarray, var_a: np.ndarray, var_b: np.ndarray, cov: np.ndarray
 ) -> np.ndarray:
-    """Unclipped UIQI from elementwise moments (any common shape), with the 0/0 limits."""
+    """UIQI from elementwise moments (any common shape), with the 0/0 limits and each
+    factor floored at 0 (see the module doc); not yet clipped to 1."""
     var_sum = var_a + var_b
     mean_sq_sum = mu_a * mu_a + mu_b * mu_b
     flat = var_sum <= _VAR_REL_EPS * (mean_sq_sum + 1.0)
     dark = mean_sq_sum <= _MEAN_EPS
     structure = np.divide(2.0 * cov, var_sum, out=np.ones(var_sum.shape), where=~flat)
     luminance = np.divide(2.0 * mu_a * mu_b, mean_sq_sum, out=np.ones(var_sum.shape), where=~dark)
-    return structure * luminance
+    return np.maximum(structure, 0.0) * np.maximum(luminance, 0.0)
 
 
 def _check_finite(name: str, x: np.ndarray) -> None:
