@@ -650,11 +650,13 @@ def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_
     rm = _benchmark_module("random_map")
     walls = np.array([[0.0, 0.0, 3.0, 0.0], [0.0, 1.0, 0.0, 2.0]])  # 3 m along x, 1 m up the y axis
     points = rm.points_on_walls(walls, 40_000, np.random.default_rng(0))
-    on_first = points[:, 1] == 0.0
-    assert np.all(on_first | (points[:, 0] == 0.0)) and np.all((points[~on_first, 1] >= 1.0) & (points[~on_first, 1] <= 2.0))
-    assert abs(on_first.mean() - 0.75) < 0.01  # by length, 3 : 1
+    assert np.all(rm.distance_to_walls_m(points, walls) < 1e-12)
+    assert abs(np.mean(points[:, 1] == 0.0) - 0.75) < 0.01  # by length, 3 : 1
+    assert rm.distance_to_walls_m(np.array([[1.0, 0.5], [-2.0, 1.5]]), walls) == pytest.approx([0.5, 2.0])
     from scenarios.batch import BatchSpec, run_batch
+    from scenarios.episode_log import EpisodeLog
     from scenarios.result_store import load_jsonl
+    from scenarios.scoring import map_scores
 
     run_batch(BatchSpec(scenarios=("Corridor",), filters=("modified", "standard"), seeds=1, particles=30,
                         max_steps=80), tmp_path / "runs", jobs=1, progress=False)
@@ -663,29 +665,41 @@ def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_
     data = json.loads((tmp_path / "m.json").read_text())
     rows = {row["filter"]: row for row in data["groups"]}
     records = {r["filter"]: r for r in load_jsonl(tmp_path / "runs" / "episodes.jsonl")}
-    record = records["modified"]
     assert rows["modified"]["scenario"] == "Corridor" and rows["modified"]["episodes"] == 1
     for name in ("map_precision", "map_recall", "landmark_rmse_m"):
-        assert rows["modified"][name]["filter"] == record[name] and rows["modified"][name]["random"] is not None
-    # The pair: the raw difference is the records'; over random, each side less its random maps'.
-    for pair_row in data["pair"]["rows"]:
-        name, mod, std = pair_row["score"], rows["modified"][pair_row["score"]], rows["standard"][pair_row["score"]]
-        assert pair_row["pairs"] == 1
-        assert math.isclose(pair_row["difference"], records["modified"][name] - records["standard"][name])
-        assert math.isclose(pair_row["excess_difference"], (mod["filter"] - mod["random"]) - (std["filter"] - std["random"]))
-    assert "--pair must name two different filters" in _refused("random_map.py", str(tmp_path / "runs"), "--pair", "modified")
-    assert "no episode that both modified and fastslam2 ran" in _refused(
-        "random_map.py", str(tmp_path / "runs"), "--pair", "modified,fastslam2")
-    # A random map scored as the filter's own is scored: the points become the final map.
-    from scenarios.episode_log import EpisodeLog
-    from scenarios.scoring import map_scores
-
-    log = EpisodeLog.load(tmp_path / "runs" / record["log"])
+        assert rows["modified"][name]["filter"] == records["modified"][name]
+        assert rows["modified"][name]["random"] is not None
+    # The pair: the raw difference is the records'; at equal size the larger map is cut to
+    # the smaller's, whose own scores stand.
+    (pair,) = data["pairs"]
+    assert (pair["variant"], pair["reference"], pair["episodes"], pair["particles"]) == ("modified", "standard", 1, 30)
+    logs = {f: EpisodeLog.load(tmp_path / "runs" / records[f]["log"]) for f in records}
+    for row in pair["rows"]:
+        name = row["score"]
+        assert row["pairs"] == 1 and math.isclose(row["difference"], records["modified"][name] - records["standard"][name])
+        assert row["equal_size_pairs"] == 1 and row["equal_size_difference"] is not None
+    # The random maps depend on the seed alone: the same JSON again, another with --seed 1.
+    _run("random_map.py", str(tmp_path / "runs"), "--maps", "3", "--json", str(tmp_path / "again.json"))
+    _run("random_map.py", str(tmp_path / "runs"), "--maps", "3", "--seed", "1", "--json", str(tmp_path / "other.json"))
+    again, other = (json.loads((tmp_path / f).read_text())["groups"] for f in ("again.json", "other.json"))
+    assert again == data["groups"] and other != data["groups"]
+    # A perfect map scores 1, 1, 0; an empty one recall 0 beside its random maps' 0.
+    log = logs["modified"]
     true_seen = log["true_landmark_positions"][np.isin(log["true_landmark_ids"], log["seen_true_ids"])]
-    perfect = map_scores(rm.random_map_log(log, true_seen))
+    perfect = map_scores(rm.with_map(log, true_seen))
     assert perfect["map_precision"] == perfect["map_recall"] == 1.0 and perfect["landmark_rmse_m"] == 0.0
+    # Cut at random to k landmarks, a perfect map keeps precision 1 and recalls k of its n.
+    k = true_seen.shape[0] // 2
+    cut = rm.cut_to(rm.with_map(log, true_seen), k, 5, np.random.default_rng(0))
+    assert cut["map_precision"] == 1.0 and cut["map_recall"] == pytest.approx(k / true_seen.shape[0])
+    assert rm.cut_to(rm.with_map(log, true_seen), true_seen.shape[0], 5, np.random.default_rng(0)) == perfect
+    empty = rm.episode_reading(EpisodeLog(dict(log.arrays, map_means=np.zeros((0, 2))), log.meta), 3, 0)
+    assert empty["own"]["map_recall"] == empty["random"]["map_recall"] == 0.0 and empty["landmarks"] == 0
     assert rm.nearest_neighbour_spacing_m(log) > 0.0
     assert "argument --maps: expected an integer >= 1, got 0" in _refused(
         "random_map.py", str(tmp_path / "runs"), "--maps", "0")
     (tmp_path / "empty").mkdir()
     assert "holds no episodes.jsonl" in _refused("random_map.py", str(tmp_path / "empty"))
+    assert "--pair must name two different filters" in _refused("random_map.py", str(tmp_path / "runs"), "--pair", "modified")
+    assert "no episode that both modified and fastslam2 ran" in _refused(
+        "random_map.py", str(tmp_path / "runs"), "--pair", "modified,fastslam2")
