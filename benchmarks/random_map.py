@@ -21,7 +21,7 @@ alone, so they are the same whatever else the folders hold.
 A map's size sets much of its precision and recall (a map of 400 landmarks is matched to
 every true one). ``--pair VARIANT,REFERENCE`` adds, for each score, the two filters
 compared on the same episodes (scenario, seed, within each settings group but the
-filter) as the ablation compares them, ``VARIANT - REFERENCE``: raw, and at equal size,
+filter: two filters pair only within one results folder) as the ablation compares them, ``VARIANT - REFERENCE``: raw, and at equal size,
 the larger of the two maps cut at random to the smaller's size (the mean over
 ``--maps`` cuts), which needs no knowledge of the walls.
 
@@ -45,7 +45,7 @@ import numpy as np
 from scenarios.cli import column_widths, episode_readings, json_output, positive_int, write_json
 from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
-from scenarios.results import SETTINGS_GROUP_FIELDS
+from scenarios.results import SETTINGS_GROUP_FIELDS, settings_label
 from scenarios.scoring import map_scores
 
 #: The scores compared, and whether a larger value is the better map.
@@ -249,7 +249,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
         if not pairs:
             parser.error(f"no episode that both {pair[0]} and {pair[1]} ran in those folders")
         for p in pairs:
-            settings = ", ".join(f"{f}={p[f]}" for f in PAIR_GROUP_FIELDS)
+            settings = settings_label(p, PAIR_GROUP_FIELDS, empty="none")
             print(f"\n{pair[0]} - {pair[1]} ({settings}), paired over {p['episodes']} episodes (95 % Student-t; "
                   "pairs): raw, and at equal size, the larger map cut at random to the smaller's size")
             print(f"{'score':<16} {'raw':>26} {'at equal size':>26}")

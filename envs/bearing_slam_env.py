@@ -120,7 +120,7 @@ class BearingSlamEnv(gym.Env):
     | `visible_bearings_rad` | `(K,)` f64    | their true robot-frame bearings (positive left)                  |
     | `visible_columns_px`   | `(K,)` f64    | their continuous image columns (`envs.camera` convention)        |
     | `visible_ranges_m`     | `(K,)` f64    | their distances from the camera                                  |
-    | `visible_contrast`     | `(K,)` f64    | gray step across each edge at camera height (0: seen, no edge) |
+    | `visible_contrast`     | `(K,)` f64    | gray step across each edge at camera height (0: seen, no edge)   |
     | `visible_polarity`     | `(K,)` int8   | +1 brighter to the right of the edge, -1 darker, 0 none          |
     | `collision`            | `bool`        | the robot touched a wall during the step                         |
     | `true_odometry`        | `(2,)` f64    | achieved `(v, omega)` inverted through eq. 2, noise-free         |

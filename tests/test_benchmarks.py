@@ -677,12 +677,30 @@ def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_
     for row in pair["rows"]:
         name = row["score"]
         assert row["pairs"] == 1 and math.isclose(row["difference"], records["modified"][name] - records["standard"][name])
-        assert row["equal_size_pairs"] == 1 and row["equal_size_difference"] is not None
+        # The smaller map's own score against the mean of the larger one's cuts, as drawn.
+        sizes = {f: logs[f]["map_means"].reshape(-1, 2).shape[0] for f in logs}
+        small, large = sorted(logs, key=lambda f: sizes[f])
+        cut = rm.cut_to(rm.with_map(logs[large], logs[large]["map_means"]), sizes[small], 3,
+                        rm.episode_rng(0, records["modified"], 1))
+        own = map_scores(logs[small])
+        assert sizes[small] < sizes[large] and None not in (own[name], cut[name])
+        expected = (own[name] - cut[name]) * (1 if small == "modified" else -1)
+        assert math.isclose(row["equal_size_difference"], expected)
     # The random maps depend on the seed alone: the same JSON again, another with --seed 1.
     _run("random_map.py", str(tmp_path / "runs"), "--maps", "3", "--json", str(tmp_path / "again.json"))
     _run("random_map.py", str(tmp_path / "runs"), "--maps", "3", "--seed", "1", "--json", str(tmp_path / "other.json"))
     again, other = (json.loads((tmp_path / f).read_text())["groups"] for f in ("again.json", "other.json"))
     assert again == data["groups"] and other != data["groups"]
+    # An episode's random maps are its own: the same in a folder without the other filter.
+    import shutil
+
+    shutil.copytree(tmp_path / "runs", tmp_path / "alone")
+    (tmp_path / "alone" / "episodes.jsonl").write_text(json.dumps(records["modified"]) + "\n")
+    _run("random_map.py", str(tmp_path / "alone"), "--maps", "3", "--json", str(tmp_path / "alone.json"))
+    (alone,) = json.loads((tmp_path / "alone.json").read_text())["groups"]
+    assert {k: alone[k] for k in ("map_precision", "map_recall", "landmark_rmse_m", "off_walls_m")} == {
+        k: rows["modified"][k] for k in ("map_precision", "map_recall", "landmark_rmse_m", "off_walls_m")}
+    assert 0.0 <= rows["modified"]["off_walls_m"] < 5.0
     # A perfect map scores 1, 1, 0; an empty one recall 0 beside its random maps' 0.
     log = logs["modified"]
     true_seen = log["true_landmark_positions"][np.isin(log["true_landmark_ids"], log["seen_true_ids"])]

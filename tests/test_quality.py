@@ -41,8 +41,8 @@ def test_contrast_inverted_gives_zero_after_clipping():
     assert _direct_q(a, 255 - a) < -0.5
     assert uiqi(a, 255 - a) == 0.0
     assert frame_quality(a, 255 - a) == 0.0
-    # Signed (mean-subtracted) patches: x against -x has S = L = -1, a product of +1, yet
-    # is the inverted patch; each factor is floored at 0.
+    # Signed patches of a mean other than 0: x against -x has S = L = -1, a product of +1,
+    # yet is the inverted patch; each factor is floored at 0.
     centred = a - a.mean() + 5.0
     assert _direct_q(centred, -centred) == pytest.approx(1.0)
     assert uiqi(centred, -centred) == 0.0 and uiqi_pairs(centred[None], -centred[None])[0] == 0.0

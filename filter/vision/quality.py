@@ -7,17 +7,17 @@ covariance ``cov``::
       = [2 cov / (var_a + var_b)] * [2 mu_a mu_b / (mu_a^2 + mu_b^2)]
       =      structure S          *          luminance L
 
-``S`` is the product of the paper's correlation and contrast terms. ``Q`` lies in
-[-1, 1] and is 1 only for identical images; every function here floors each factor at 0
-and clips ``Q`` to [0, 1], so an anti-correlated (e.g. contrast-inverted) patch scores
-0. The floor is for signed values (a mean-subtracted patch): ``x`` against ``-x`` has
-``S = L = -1``, whose product would be 1; for gray levels (non-negative, as camera
-images are) ``L >= 0`` and the floor changes nothing.
+``S`` is the product of the paper's correlation and contrast terms. For gray levels
+(non-negative, as camera images are) ``Q`` lies in [-1, 1] and is 1 only for identical
+images; every function here floors each factor at 0 and clips ``Q`` to [0, 1], so an
+anti-correlated (e.g. contrast-inverted) patch scores 0. The floor is for signed values
+whose mean is not 0: ``x`` against ``-x`` then has ``S = L = -1``, whose product would be
+1. For gray levels ``L >= 0`` and the floor changes nothing.
 
 Constant patches (the 0/0 cases), by the limit of each factor:
 
 * both patches constant (``var_a + var_b == 0``): ``S = 1`` (no structure to disagree
-  on), so ``Q = L``: 1 when the two constants are equal, ``2 mu_a mu_b / (mu_a^2 +
+  on), so ``Q = max(L, 0)``: 1 when the two constants are equal, ``2 mu_a mu_b / (mu_a^2 +
   mu_b^2)`` otherwise;
 * one constant, the other not: ``cov = 0`` so ``S = 0`` and ``Q = 0``;
 * both means zero (``mu_a^2 + mu_b^2 == 0``): ``L = 1``, so ``Q = S``.
