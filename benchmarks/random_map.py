@@ -47,6 +47,7 @@ from scenarios.episode_log import EpisodeLog
 from scenarios.intervals import mean_ci
 from scenarios.results import SETTINGS_GROUP_FIELDS, settings_label
 from scenarios.scoring import map_scores
+from scenarios.wall_geometry import point_segment_distance
 
 #: The scores compared, and whether a larger value is the better map.
 SCORES = (("map_precision", True), ("map_recall", True), ("landmark_rmse_m", False))
@@ -102,26 +103,18 @@ def nearest_neighbour_spacing_m(log: EpisodeLog) -> float | None:
     return float(np.median(d.min(axis=1)))
 
 
-def distance_to_walls_m(points: np.ndarray, walls: np.ndarray) -> np.ndarray:
-    """``(L,)`` distance [m] from each of ``points`` ``(L, 2)`` to the nearest of the wall
-    segments ``walls`` ``(W, 4)``."""
-    start, direction = walls[:, :2], walls[:, 2:] - walls[:, :2]
-    rel = points[:, None, :] - start[None, :, :]
-    t = np.clip(np.einsum("lwk,wk->lw", rel, direction) / np.einsum("wk,wk->w", direction, direction), 0.0, 1.0)
-    return np.linalg.norm(rel - t[..., None] * direction[None, :, :], axis=2).min(axis=1)
-
-
 def episode_reading(log: EpisodeLog, maps: int, seed: int) -> dict[str, Any]:
     """The filter's map scores, the mean of ``maps`` random maps' (an empty map's when
     the filter's is empty), the spacing, and the map-scoring arrays (for ``--pair``)."""
-    count = int(log["map_means"].reshape(-1, 2).shape[0])
+    means = log["map_means"].reshape(-1, 2)
+    count = int(means.shape[0])
     rng = episode_rng(seed, log.meta, 0)
     walls = np.asarray(log["walls"], dtype=np.float64).reshape(-1, 4)
     random = mean_scores([with_map(log, points_on_walls(walls, count, rng)) for _ in range(maps if count else 1)])
-    means = log["map_means"].reshape(-1, 2)
+    off_walls = point_segment_distance(means, walls).min(axis=1)  # each landmark to its nearest wall
     return {"own": map_scores(log), "random": random, "landmarks": count,
             "spacing_m": nearest_neighbour_spacing_m(log), "map_log": with_map(log, means),
-            "off_walls_m": float(np.median(distance_to_walls_m(means, walls))) if count else None}
+            "off_walls_m": float(np.median(off_walls)) if count else None}
 
 
 def summarise(episodes: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[dict[str, Any]]:

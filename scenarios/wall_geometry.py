@@ -23,12 +23,14 @@ MIN_ROBOT_RADIUS_M = 0.1
 
 
 def point_segment_distance(p: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Distances ``(W,)`` from point ``p (2,)`` to segments ``seg (W, 4)``."""
+    """Distances ``(..., W)`` from points ``p (..., 2)`` to segments ``seg (W, 4)``:
+    ``(W,)`` for one point ``(2,)``, ``(L, W)`` for ``(L, 2)`` points."""
     a, b = seg[:, :2], seg[:, 2:]
     ab = b - a
+    p = np.asarray(p)[..., None, :]
     denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / denom, 0.0, 1.0)
-    return np.linalg.norm(a + t[:, None] * ab - p, axis=1)
+    t = np.clip(np.einsum("...ij,ij->...i", p - a, ab) / denom, 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
 
 
 def _points_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

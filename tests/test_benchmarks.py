@@ -647,12 +647,15 @@ def test_duplicate_origins_classifies_every_second_copy_without_changing_the_epi
 
 
 def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_do(tmp_path: Path) -> None:
+    from scenarios.wall_geometry import point_segment_distance
+
     rm = _benchmark_module("random_map")
     walls = np.array([[0.0, 0.0, 3.0, 0.0], [0.0, 1.0, 0.0, 2.0]])  # 3 m along x, 1 m up the y axis
     points = rm.points_on_walls(walls, 40_000, np.random.default_rng(0))
-    assert np.all(rm.distance_to_walls_m(points, walls) < 1e-12)
+    assert np.all(point_segment_distance(points, walls).min(axis=1) < 1e-12)
     assert abs(np.mean(points[:, 1] == 0.0) - 0.75) < 0.01  # by length, 3 : 1
-    assert rm.distance_to_walls_m(np.array([[1.0, 0.5], [-2.0, 1.5]]), walls) == pytest.approx([0.5, 2.0])
+    # Many points at once, as random_map measures its landmarks' distance to the walls.
+    assert point_segment_distance(np.array([[1.0, 0.5], [-2.0, 1.5]]), walls).min(axis=1) == pytest.approx([0.5, 2.0])
     from scenarios.batch import BatchSpec, run_batch
     from scenarios.episode_log import EpisodeLog
     from scenarios.result_store import load_jsonl

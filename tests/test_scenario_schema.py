@@ -708,6 +708,9 @@ def test_geometry_helpers_by_hand() -> None:
     assert np.allclose(point_segment_distance(np.array([1.0, 0.5]), seg), [0.5, 0.5])
     assert np.allclose(point_segment_distance(np.array([3.0, 4.0]), seg), [np.hypot(1.0, 4.0), np.hypot(2.0, 1.0)])
     assert np.allclose(point_segment_distance(np.array([-3.0, 0.0]), seg), [3.0, np.hypot(4.0, 1.0)])
+    # Several points at once: one row per point, each as the point alone gives it.
+    points = np.array([[1.0, 0.5], [3.0, 4.0], [-3.0, 0.0]])
+    assert np.array_equal(point_segment_distance(points, seg), np.stack([point_segment_distance(q, seg) for q in points]))
     # On or outside the walls' bounding box (x 0..2, y 0..3), on either side and axis.
     for p, out in (([1.0, 1.5], False), ([0.0, 1.5], True), ([2.0, 1.5], True), ([1.0, 0.0], True), ([1.0, 3.0], True),
                    ([-0.1, 1.5], True), ([1.0, 3.1], True), ([1e-9, 1e-9], False)):
