@@ -329,7 +329,8 @@ def run_ablation(args: argparse.Namespace) -> int:
     common = dict(scenarios=tuple(args.scenarios), seeds=args.seeds, source=args.measurements,
                   root_seed=args.root_seed, max_steps=args.max_steps)
     run_kw = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
-                  progress=not args.no_progress, retry_failed=args.retry_failed)
+                  progress=not args.no_progress, retry_failed=args.retry_failed,
+                  command=getattr(args, "command_line", command))
     print(f"ablation: {command}", file=sys.stderr)
     t0 = time.perf_counter()
     out = Path(args.out)

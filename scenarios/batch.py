@@ -5,7 +5,8 @@ child ``i`` (``EpisodeSpec.seed_index``), the same child for every scenario and 
 so filters are compared on identical episodes (same env noise, same route).
 
 Results folder ``DIR``: see ``scenarios.result_store`` (records, CSV, logs, scenario
-file digests); resume keys: ``scenarios.episode_keys``.
+file digests) and ``scenarios.provenance`` (``batches.jsonl``: the code each batch ran);
+resume keys: ``scenarios.episode_keys``.
 
 Resuming: a restarted batch skips every episode whose key (scenario, filter, seed index,
 particles, source, overrides, step cap, root seed) is already recorded, ``ok`` or
@@ -25,7 +26,8 @@ the episodes to a ``dask.distributed`` scheduler (the optional ``dask`` extra), 
 sent with each episode (``EpisodeSpec.loaded_scenario``), and workers return the log as
 ``.npz`` bytes, so a Dask cluster needs no shared file system. Before the first
 episode, ``check_dask_workers`` waits for a worker and checks that every worker imports
-the project (a worker that cannot would leave the batch waiting for ever).
+the project (a worker that cannot would leave the batch waiting for ever) and runs the
+same code as the machine that starts the batch.
 
 Scaling out with Dask: install the project with the ``dask`` extra on every machine,
 start ``dask scheduler`` on one, ``dask worker tcp://HOST:8786 --nthreads 1 --nworkers
@@ -60,11 +62,14 @@ from scenarios.result_store import (
     SCENARIO_FILES_JSON,
     FolderInUseError,
     ResultStore,
+    append_jsonl,
     check_factory_files,
     check_scenario_files,
+    load_jsonl,
     log_name,
     writing,
 )
+from scenarios.provenance import BATCHES_JSONL, batch_entry, code_digest, resume_warning
 from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
 from scenarios.scoring import failed_record
 
@@ -289,8 +294,9 @@ DASK_WORKER_WAIT_S = 60.0
 def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float | None = None) -> None:
     """``RuntimeError`` unless the cluster has a worker within ``wait_s`` (default
     ``DASK_WORKER_WAIT_S``) and every worker imports the project and the batch's
-    ``module:function`` filter modules: a worker that cannot unpickles no episode and
-    leaves the cluster, and the batch would wait for ever."""
+    ``module:function`` filter modules (a worker that cannot unpickles no episode and
+    leaves the cluster, and the batch would wait for ever) and runs the same code as this
+    process (``scenarios.provenance.code_digest``)."""
     wait_s = DASK_WORKER_WAIT_S if wait_s is None else wait_s
     try:
         client.wait_for_workers(1, timeout=wait_s)
@@ -314,6 +320,15 @@ def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float 
                 "every worker (and put the modules of module:function filters on their path or in their "
                 "working directory)"
             ) from None
+    here = code_digest()
+    other = {worker: digest for worker, digest in client.run(code_digest).items() if digest != here}
+    if other:
+        worker, digest = sorted(other.items())[0]
+        raise RuntimeError(
+            f"dask worker {worker} runs other code than this machine (code digest {digest}, here {here}; "
+            f"{len(other)} such worker{'s' if len(other) > 1 else ''}): its episodes would not be this code's; "
+            "install this checkout on every worker (scenarios.provenance.code_digest)"
+        )
 
 
 def _dask_results(specs: Sequence[EpisodeSpec], client: Any, job: Job) -> Iterator[tuple[dict, bytes | None]]:
@@ -395,6 +410,7 @@ def run_batch(
     progress: bool = True,
     retry_failed: bool = False,
     job: Job = run_job,
+    command: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run the batch's missing episodes into ``out_dir``; return the batch's records.
 
@@ -409,6 +425,8 @@ def run_batch(
         progress: show a tqdm progress bar with ETA (on stderr).
         retry_failed: rerun episodes recorded as failed.
         job: the per-episode function (picklable; ``run_job`` in production).
+        command: the command line that started the batch, for ``batches.jsonl``
+            (``scenarios.provenance``); the CLI gives it.
 
     Returns:
         The latest record of every episode of this batch, sorted.
@@ -444,7 +462,8 @@ def run_batch(
             held = True
             try:
                 return _run_specs(specs, Path(out_dir), jobs=jobs, executor=executor, client=client,
-                                  scheduler=scheduler, progress=progress, retry_failed=retry_failed, job=job)
+                                  scheduler=scheduler, progress=progress, retry_failed=retry_failed, job=job,
+                                  command=command)
             except BaseException:
                 leave_nothing_behind()  # while the folder is still held: no batch starts in it meanwhile
                 raise
@@ -483,6 +502,7 @@ def _remove_unused(created: list[Path], results: Path) -> None:
         if results in created:
             (results / SCENARIO_FILES_JSON).unlink(missing_ok=True)
             (results / FACTORY_FILES_JSON).unlink(missing_ok=True)
+            (results / BATCHES_JSONL).unlink(missing_ok=True)
         for folder in created:
             folder.rmdir()
     except OSError:  # not empty, not made, or not a folder
@@ -490,9 +510,12 @@ def _remove_unused(created: list[Path], results: Path) -> None:
 
 
 def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: str, client: Any,
-               scheduler: str | None, progress: bool, retry_failed: bool, job: Job) -> list[dict[str, Any]]:
+               scheduler: str | None, progress: bool, retry_failed: bool, job: Job,
+               command: str | None) -> list[dict[str, Any]]:
     """``run_batch``'s work, its arguments checked."""
     store = ResultStore(out_dir)
+    batches_file = out_dir / BATCHES_JSONL
+    batches = load_jsonl(batches_file)
     if store.records:
         store.write_csv()  # a kill between a row's append and its CSV rewrite leaves it stale
     check_scenario_files(store, specs)
@@ -519,6 +542,9 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
         # Said on stderr, as the bar: a resume that reran nothing looks like a very fast run.
         print(f"resuming {out_dir}: {recorded} of {len(wanted)} episodes already recorded, {len(todo)} to run",
               file=sys.stderr)
+    other_code = resume_warning(batches, out_dir) if todo else None
+    if other_code:
+        print(other_code, file=sys.stderr)
     bar = tqdm(total=len(wanted), initial=recorded, unit="episode", disable=not progress,
                desc="episodes", dynamic_ncols=True)
     own_client = None
@@ -531,7 +557,11 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
             results = _dask_results(todo, client, job)
         else:
             results = _local_results(todo, min(jobs, len(todo)), job)
+        first = True
         for record, data in results:
+            if first:  # only a batch that records an episode is listed
+                append_jsonl(batches_file, batch_entry(len(store.records), command, executor, jobs))
+                first = False
             if data is not None and record.get("log"):
                 store.write_log(record["log"], data)
             store.append(record)

@@ -28,6 +28,7 @@ import json
 import math
 import os
 import re
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence, TypeVar
@@ -594,7 +595,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
     )
     records = run_batch(batch, args.out, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
-                        progress=not args.no_progress, retry_failed=args.retry_failed)
+                        progress=not args.no_progress, retry_failed=args.retry_failed,
+                        command=getattr(args, "command_line", None))
     print(score_table(records))
     print(f"\n{run_summary(records, args.out, recorded_episodes(args.out))}; "
           f"rows in {args.out / 'episodes.csv'}; report: bearing-slam report {args.out}")
@@ -790,6 +792,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = None
     try:
         args = check_arguments(argv)
+        args.command_line = shlex.join(["bearing-slam", *argv])  # for the folder's batches.jsonl
         return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"bearing-slam: error: {_one_line(exc)}", file=sys.stderr)

@@ -459,7 +459,8 @@ def run_compare(args: argparse.Namespace) -> int:
 
     out: Path = args.out
     run = dict(jobs=args.jobs, executor=args.executor, scheduler=args.scheduler,
-               progress=not args.no_progress, retry_failed=args.retry_failed, job=compare_job)
+               progress=not args.no_progress, retry_failed=args.retry_failed, job=compare_job,
+               command=getattr(args, "command_line", None))
     batch = BatchSpec(scenarios=tuple(args.scenarios), filters=args.methods, seeds=args.seeds,
                       particles=args.particles, source=args.measurements, root_seed=args.root_seed,
                       max_steps=args.max_steps)

@@ -25,6 +25,7 @@ import numpy as np
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
+from scenarios.provenance import BATCHES_JSONL, describe_code, recorded_batches
 from scenarios.intervals import CONFIDENCE, Interval, finite_values, mean_ci, paired_difference
 from scenarios.result_store import EPISODES_JSONL
 from scenarios.results import (
@@ -349,6 +350,32 @@ def _settings_line(rows: Sequence[Mapping]) -> str:
     return ("Settings of every episode: " + ", ".join(shared) + ".") if shared else ""
 
 
+def _batches_section(folders: Sequence[Path]) -> tuple[list[str], list[str]]:
+    """The report's lines on the batches that wrote ``folders`` (``batches.jsonl``,
+    ``scenarios.provenance``), and its notes: a folder without the file, and episodes of
+    more than one version of the code."""
+    body, notes, digests = [], [], {}
+    for folder in folders:
+        batches = recorded_batches(folder)
+        if not batches:
+            notes.append(f"{folder.name} has no {BATCHES_JSONL}: which code wrote its episodes is not recorded "
+                         "(a folder written before bearing-slam recorded it)")
+        for b in batches:
+            code = b.get("code") if isinstance(b.get("code"), dict) else {}
+            digests.setdefault(str(code.get("digest")), describe_code(code))
+            lines = b["records"]
+            packages = b.get("packages") if isinstance(b.get("packages"), dict) else {}
+            body.append([folder.name, "?" if lines is None else f"{lines[0]}–{lines[1]}", b.get("started_utc") or "?",
+                         describe_code(code), b.get("python") or "?", packages.get("numpy") or "?",
+                         f"`{b['command']}`" if isinstance(b.get("command"), str) else "(from Python)"])
+    if len(digests) > 1:
+        notes.append(f"the episodes were written by {len(digests)} versions of the code (" + "; ".join(digests.values())
+                     + "): scores pooled over them mix them")
+    if not body:
+        return ["None recorded."], notes
+    return _table(["folder", "records (lines)", "started (UTC)", "code", "Python", "numpy", "command"], body), notes
+
+
 def _failed_table(rows: Sequence[Mapping]) -> list[str]:
     failed = sorted((r for r in rows if r["status"] != "ok"),
                     key=lambda r: (r["scenario"], r["filter"], r["seed"]))
@@ -521,6 +548,8 @@ def write_report(
     compare_paths = (_comparison_plots(summaries, rows, plot_dir, names) if any(s.seeds_ok for s in summaries)
                      else [])
     episode_paths, notes = _episode_plots(results_dir, rows, plot_dir, names)
+    batch_lines, batch_notes = _batches_section(folders)
+    notes += batch_notes
 
     n_ok = sum(1 for r in rows if r["status"] == "ok")
     level = f"{CONFIDENCE * 100:g} %"
@@ -572,6 +601,13 @@ def write_report(
         "## Failed episodes",
         "",
         *_failed_table(rows),
+        "",
+        "## Batches",
+        "",
+        f"The code, Python and numpy of each batch that wrote episodes (`{BATCHES_JSONL}`; every library's",
+        "version is in that file), and the lines of `episodes.jsonl` it wrote.",
+        "",
+        *batch_lines,
         "",
         "## Plots",
         "",

@@ -17,6 +17,8 @@ The folder ``DIR`` holds:
 * ``DIR/factory_files.json``: a digest of the module file of each ``module:function``
   filter and resampler of the batch, so that a resume refuses one whose module changed
   since its episodes ran (``check_factory_files``).
+* ``DIR/batches.jsonl``: the code, libraries and command line of each batch that
+  recorded an episode (``scenarios.provenance``).
 
 One batch at a time writes a folder (``writing``): a second would rewrite
 ``episodes.csv`` from its own records, dropping the first's rows, and run the episodes

@@ -1,0 +1,140 @@
+"""``batches.jsonl``: which code, libraries and command line wrote each batch of a
+results folder (``scenarios.provenance``), the warning on resuming a folder with other
+code, the refusal of Dask workers that run other code, and the report's Batches section.
+With stand-in jobs (``tests/batch_jobs.py``), so no episode runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenarios import provenance
+from scenarios.batch import check_dask_workers, run_batch
+from scenarios.provenance import BATCHES_JSONL, code_digest, code_identity, recorded_batches
+from scenarios.report import _batches_section
+from scenarios.runner import EpisodeSpec
+from tests.batch_jobs import ONE_EPISODE, fake_job, interrupted
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def batch_lines(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / BATCHES_JSONL).read_text().splitlines()]
+
+
+def test_each_batch_that_records_episodes_appends_its_code_libraries_and_command(tmp_path: Path) -> None:
+    two = dataclasses.replace(ONE_EPISODE, seeds=2)
+    run_batch(two, tmp_path, jobs=1, progress=False, job=fake_job, command="bearing-slam run A")
+    [first] = batch_lines(tmp_path)
+    assert first["first_record"] == 0 and first["command"] == "bearing-slam run A"
+    assert first["executor"] == "local" and first["jobs"] == 1
+    assert first["code"] == code_identity() and first["code"]["digest"] == code_digest()
+    assert first["packages"]["numpy"] == np.__version__ and set(first["packages"]) == set(provenance.PACKAGES)
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=3), tmp_path, jobs=1, progress=False, job=fake_job)
+    run_batch(two, tmp_path, jobs=1, progress=False, job=fake_job)  # nothing to run: no line
+    lines = batch_lines(tmp_path)
+    assert [b["first_record"] for b in lines] == [0, 2] and lines[1]["command"] is None
+    assert [b["records"] for b in recorded_batches(tmp_path)] == [(1, 2), (3, 3)]
+
+
+def test_a_batch_that_records_nothing_leaves_no_batch_line(tmp_path: Path) -> None:
+    out = tmp_path / "new"
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=interrupted)
+    assert not out.exists()
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=fake_job)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=interrupted)
+    assert len(batch_lines(tmp_path)) == 1
+
+
+def test_resuming_a_folder_whose_last_batch_ran_other_code_says_so(tmp_path: Path, capsys) -> None:
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=fake_job)
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=fake_job)
+    assert "other code" not in capsys.readouterr().err  # the same code
+    entry = batch_lines(tmp_path)[-1]
+    entry["code"]["digest"] = "0123456789abcdef"
+    with open(tmp_path / BATCHES_JSONL, "a") as fh:
+        fh.write(json.dumps(entry) + "\n")
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=fake_job)
+    assert "other code" not in capsys.readouterr().err  # nothing to run, nothing mixed
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=3), tmp_path, jobs=1, progress=False, job=fake_job)
+    err = capsys.readouterr().err
+    assert f"resuming {tmp_path}: its last batch ran other code" in err
+    assert "code digest 0123456789abcdef" in err and f"code digest {code_digest()}" in err
+
+
+def test_the_code_digest_follows_every_code_file_and_nothing_else(tmp_path: Path, monkeypatch) -> None:
+    for rel in ("envs/a.py", "filter/vision/b.py", "scenarios/builtin/c.toml", "scenarios/RESULTS.md"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(rel)
+    monkeypatch.setattr(provenance, "_ROOT", tmp_path)
+
+    def digest() -> str:
+        return provenance.code_digest.__wrapped__()
+
+    before = digest()
+    (tmp_path / "scenarios/RESULTS.md").write_text("other prose")
+    (tmp_path / "envs/__pycache__").mkdir()
+    (tmp_path / "envs/__pycache__/a.py").write_text("cache")
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests/t.py").write_text("a test")
+    assert digest() == before
+    (tmp_path / "filter/vision/b.py").write_text("filter/vision/B.py")
+    changed = digest()
+    assert changed != before
+    (tmp_path / "filter/vision/b.py").rename(tmp_path / "filter/vision/b2.py")
+    assert digest() != changed  # same bytes under another name
+    assert provenance.code_identity.__wrapped__()["git_commit"] is None  # no .git there
+
+
+@pytest.mark.skipif(not (ROOT / ".git").exists(), reason="not a git checkout")
+def test_in_a_git_checkout_the_code_names_its_commit() -> None:
+    commit = code_identity()["git_commit"]
+    assert isinstance(commit, str) and len(commit) == 40 and int(commit, 16) >= 0
+    assert isinstance(code_identity()["git_dirty"], bool)
+
+
+class FakeClient:
+    """Dask's ``Client`` as ``check_dask_workers`` uses it: one worker per digest given."""
+
+    def __init__(self, digests: dict[str, str]) -> None:
+        self.digests = digests
+
+    def wait_for_workers(self, n: int, timeout: float) -> None:
+        pass
+
+    def run(self, fn, *args):
+        return {w: (d if fn is code_digest else fn(*args)) for w, d in self.digests.items()}
+
+
+def test_a_dask_batch_refuses_workers_that_run_other_code() -> None:
+    here = code_digest()
+    check_dask_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": here}), [EpisodeSpec("Office")])
+    with pytest.raises(RuntimeError, match=r"dask worker tcp://b:1 runs other code than this machine "
+                                           rf"\(code digest 0000000000000000, here {here}; 1 such worker\)"):
+        check_dask_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": "0" * 16}), [EpisodeSpec("Office")])
+
+
+def test_the_report_lists_the_batches_and_notes_mixed_code_and_unrecorded_folders(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    run_batch(ONE_EPISODE, a, jobs=1, progress=False, job=fake_job, command="bearing-slam run --out a")
+    run_batch(ONE_EPISODE, b, jobs=1, progress=False, job=fake_job)
+    (b / BATCHES_JSONL).unlink()
+    lines, notes = _batches_section([a, b])
+    [row] = [line for line in lines if line.startswith("| a |")]
+    assert "| 1–1 |" in row and f"code digest {code_digest()}" in row and "`bearing-slam run --out a`" in row
+    assert notes == [f"b has no {BATCHES_JSONL}: which code wrote its episodes is not recorded "
+                     "(a folder written before bearing-slam recorded it)"]
+    entry = batch_lines(a)[0]
+    entry.update(first_record=1, code={"digest": "0123456789abcdef", "version": "0.0.9"})
+    with open(a / BATCHES_JSONL, "a") as fh:
+        fh.write(json.dumps(entry) + "\n")
+    _, notes = _batches_section([a])
+    assert notes == ["the episodes were written by 2 versions of the code ("
+                     f"{provenance.describe_code(code_identity())}; bearing-slam 0.0.9, code digest 0123456789abcdef)"
+                     ": scores pooled over them mix them"]
