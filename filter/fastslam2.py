@@ -113,7 +113,7 @@ from filter.interface import (
 )
 from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
-from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from filter.resampling import effective_sample_size, normalise_log_weights, trusted_resampler
 from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
@@ -273,7 +273,7 @@ class FastSlam2:
         self.config = config
         self.camera = camera
         self._rng = rng
-        self._resampler = get_resampler(config.resampling)
+        self._resampler = trusted_resampler(config.resampling)
         self._noise = OdometryNoise.of(config)
         n, m = int(config.n_particles), int(config.initial_capacity)
         self._n = n

@@ -42,7 +42,7 @@ from filter.interface import MapEstimate, ParticleSnapshot, UpdateResult, check_
 from filter.map_management import deletions, update_capital
 from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
-from filter.resampling import effective_sample_size, get_resampler, normalise_log_weights, shift_log_weights
+from filter.resampling import effective_sample_size, normalise_log_weights, shift_log_weights, trusted_resampler
 from filter.state import LandmarkBook, ParticleState
 from filter.vision.quality import uiqi_rows
 
@@ -92,7 +92,7 @@ class ParticleFilter:
         self._uses_quality = config.appearance_gate or config.quality_exponent
         template_shape = (camera.height_px, config.template_width_px) if self._uses_quality else None
         self._state = ParticleState(config.n_particles, config.initial_capacity, template_shape, config.track_diversity)
-        self._resampler = get_resampler(config.resampling)
+        self._resampler = trusted_resampler(config.resampling)
         self._noise = OdometryNoise.of(config)
         r = camera.max_range_m
         self._guesses = (

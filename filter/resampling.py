@@ -6,7 +6,10 @@ Every resampler has the signature ``resampler(weights, rng) -> indices``: ``weig
 order (order is irrelevant to the filter; ascending keeps copies of one ancestor
 adjacent). All draw by ``np.searchsorted`` on a cumulative sum whose last element is
 forced to exactly 1, so a uniform draw just below 1 can never index past the end nor
-select a zero-weight particle.
+select a zero-weight particle. The public schemes check their weights first
+(``check_weights``: a ``ValueError`` naming the scheme for NaN, negative, empty or
+unnormalised weights); the filters call them unchecked on their own normalised weights
+(``trusted_resampler``).
 
 A resampler of your own is named ``module:function`` (``FilterConfig(resampling=
 "my_resamplers:keep_best")``, ``--set resampling=my_resamplers:keep_best``) and has the
@@ -78,25 +81,25 @@ def _draw(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.minimum(idx, weights.size - 1).astype(np.int64)
 
 
-def multinomial(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _multinomial(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """N independent draws from the categorical distribution ``weights``."""
     n = weights.size
     return _draw(weights, np.sort(rng.random(n)))
 
 
-def stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One independent uniform draw in each stratum ``[i/N, (i+1)/N)``."""
     n = weights.size
     return _draw(weights, (np.arange(n) + rng.random(n)) / n)
 
 
-def systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One uniform offset shared by all strata: ``u_i = (i + U) / N``."""
     n = weights.size
     return _draw(weights, (np.arange(n) + rng.random()) / n)
 
 
-def residual(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def _residual(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``floor(N w_i)`` deterministic copies, the rest multinomial on ``N w_i - floor(N w_i)``."""
     n = weights.size
     scaled = n * weights
@@ -110,12 +113,76 @@ def residual(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.repeat(np.arange(n, dtype=np.int64), counts)[:n]
 
 
+#: How far from 1 the sum of a resampler's weights may lie: round-off of a normalisation
+#: (``normalise_log_weights``' weights sum to 1 within ~N * 1e-16) is far below it.
+WEIGHT_SUM_TOLERANCE = 1e-6
+
+
+def check_weights(weights: object, scheme: str) -> np.ndarray:
+    """``weights`` as the ``(N,)`` float64 array the schemes read (the array itself when it
+    already is one), or a ``ValueError`` naming ``scheme`` and what is wrong: not real
+    numbers, not 1-D, empty, NaN, negative or inf, or not summing to 1. O(N); the filters'
+    own weights (``normalise_log_weights``) pass by construction and skip it
+    (``trusted_resampler``)."""
+    try:
+        w = np.asarray(weights)
+    except (TypeError, ValueError):  # ragged nesting
+        raise ValueError(f"{scheme}: weights must be a (N,) array of normalised weights, got {weights!r}") from None
+    if w.dtype.kind not in "iuf":  # not bool: True is no weight
+        raise ValueError(f"{scheme}: weights must be real numbers, got dtype {w.dtype}")
+    w = w.astype(np.float64, copy=False)
+    if w.ndim != 1 or w.size == 0:
+        raise ValueError(f"{scheme}: weights must be a non-empty (N,) array, got shape {w.shape}")
+    lowest = w.min()
+    if not lowest >= 0.0:  # NaN fails this too
+        raise ValueError(f"{scheme}: weights must be >= 0 and not NaN, got {float(lowest)!r}")
+    total = float(w.sum())
+    if not abs(total - 1.0) <= WEIGHT_SUM_TOLERANCE:  # inf fails this too
+        raise ValueError(
+            f"{scheme}: weights must sum to 1 (normalised; normalise_log_weights gives them from log "
+            f"weights), got sum {total!r}"
+        )
+    return w
+
+
+def multinomial(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """N independent draws from the categorical distribution ``weights`` (``check_weights``:
+    ``ValueError`` for weights that are not ``(N,)``, >= 0, finite and summing to 1)."""
+    return _multinomial(check_weights(weights, "multinomial"), rng)
+
+
+def stratified(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One independent uniform draw in each stratum ``[i/N, (i+1)/N)`` (weights checked as
+    ``multinomial``'s)."""
+    return _stratified(check_weights(weights, "stratified"), rng)
+
+
+def systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniform offset shared by all strata, ``u_i = (i + U) / N`` (weights checked as
+    ``multinomial``'s)."""
+    return _systematic(check_weights(weights, "systematic"), rng)
+
+
+def residual(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``floor(N w_i)`` deterministic copies, the rest multinomial on ``N w_i - floor(N w_i)``
+    (weights checked as ``multinomial``'s)."""
+    return _residual(check_weights(weights, "residual"), rng)
+
+
 #: Resampling schemes by name (``FilterConfig.resampling``).
 RESAMPLERS: dict[str, Resampler] = {
     "multinomial": multinomial,
     "residual": residual,
     "stratified": stratified,
     "systematic": systematic,
+}
+
+#: The same schemes without ``check_weights``, for the filters' own weights.
+_UNCHECKED: dict[str, Resampler] = {
+    "multinomial": _multinomial,
+    "residual": _residual,
+    "stratified": _stratified,
+    "systematic": _systematic,
 }
 
 
@@ -136,6 +203,21 @@ def get_resampler(name: str) -> Resampler:
             f"unknown resampling scheme {name!r}; known: {sorted(RESAMPLERS)}, or module:function, "
             "a resampler of your own"
         ) from None
+
+
+def trusted_resampler(name: str) -> Resampler:
+    """``get_resampler(name)`` for a filter's own weights, which ``normalise_log_weights``
+    makes (``(N,)``, finite, >= 0, summing to 1): a built-in scheme without
+    ``check_weights`` (O(N) per resampling, the same draws), a ``module:function`` one as
+    ``load_resampler`` wraps it.
+
+    Raises:
+        ValueError: as ``get_resampler``.
+    """
+    if is_reference(name):
+        return load_resampler(name)
+    get_resampler(name)  # the unknown-name error
+    return _UNCHECKED[name]
 
 
 def load_resampler(reference: str) -> Resampler:

@@ -150,3 +150,40 @@ def test_residual_with_only_whole_copies_draws_no_remainder():
         idx = get_resampler("residual")(w, rng)
     assert idx.tolist() == [0, 2, 2, 3]
     assert rng.bit_generator.state == state
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+@pytest.mark.parametrize(
+    "weights, message",
+    [
+        (np.array([np.nan, 0.5, 0.5]), r"must be >= 0 and not NaN, got nan"),
+        (np.array([-0.5, 1.0, 0.5]), r"must be >= 0 and not NaN, got -0.5"),
+        (np.zeros(0), r"non-empty \(N,\) array, got shape \(0,\)"),
+        (np.full((2, 2), 0.25), r"non-empty \(N,\) array, got shape \(2, 2\)"),
+        (np.zeros(4), r"must sum to 1 .*got sum 0.0"),
+        (np.array([1.0, 3.0]), r"must sum to 1 .*got sum 4.0"),
+        (np.array([np.inf, 1.0]), r"must sum to 1 .*got sum inf"),
+        (np.array([True, False]), r"must be real numbers, got dtype bool"),
+        (np.array(["0.5", "0.5"]), r"must be real numbers"),
+    ],
+)
+def test_a_public_scheme_refuses_weights_it_would_draw_nonsense_from(name, weights, message):
+    # Before: NaN or negative weights drew silently (systematic gave [0, 0, 0] for NaN),
+    # empty ones failed with an IndexError inside _cumulative, residual drew from
+    # unnormalised weights a wrong answer and from NaN ones "Maximum allowed dimension".
+    with pytest.raises(ValueError, match=rf"^{name}: weights .*{message}"):
+        RESAMPLERS[name](weights, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_a_public_scheme_takes_any_real_sequence_and_the_filters_draw_the_same_unchecked(name):
+    from filter.resampling import trusted_resampler
+
+    assert RESAMPLERS[name]([0.5, 0.5], np.random.default_rng(0)).shape == (2,)
+    assert RESAMPLERS[name](np.array([0, 1]), np.random.default_rng(0)).tolist() == [1, 1]
+    w = np.random.default_rng(4).dirichlet(np.ones(200))
+    checked = RESAMPLERS[name](w, np.random.default_rng(5))
+    np.testing.assert_array_equal(trusted_resampler(name)(w, np.random.default_rng(5)), checked)
+    assert trusted_resampler(name) is not RESAMPLERS[name]  # the filters skip the O(N) check
+    with pytest.raises(ValueError, match="unknown resampling scheme"):
+        trusted_resampler("nope")
