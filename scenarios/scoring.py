@@ -138,7 +138,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
-from envs.camera import wrap_angle
+from envs.camera import is_real_number, wrap_angle
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 
@@ -165,8 +165,21 @@ NEES_BOUNDS = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))
 
 def age_in_steps(age_s: float, dt_s: float) -> int:
     """An age of ``LANDMARK_AGES_S`` in whole env steps (at least 1): the runner logs and
-    the scorer reads the ``aged_*`` rows by it."""
+    the scorer reads the ``aged_*`` rows by it.
+
+    Raises:
+        ValueError: ``age_s`` not a finite number >= 0, or ``dt_s`` not one > 0.
+    """
+    _check_seconds("age_s", age_s, positive=False)
+    _check_seconds("dt_s", dt_s, positive=True)
     return max(1, int(round(age_s / dt_s)))
+
+
+def _check_seconds(name: str, value: object, positive: bool) -> None:
+    """``ValueError`` unless ``value`` is a finite real number > 0 (``positive``) or >= 0."""
+    ok = is_real_number(value) and math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)  # type: ignore[arg-type]
+    if not ok:
+        raise ValueError(f"{name} must be a finite number {'> 0' if positive else '>= 0'} [s], got {value!r}")
 
 
 IDENTITY_FIELDS = (
@@ -218,7 +231,11 @@ def ancestry_depth_s(depth: np.ndarray, dt_s: float) -> np.ndarray:
     but row 0's update is at time 0 too (the reset frame: no motion before it), so a
     depth that reaches the start state (``t + 1`` at row ``t``) is ``t`` steps back: the
     robot's whole past, not one step more.
+
+    Raises:
+        ValueError: ``dt_s`` not a finite number > 0.
     """
+    _check_seconds("dt_s", dt_s, positive=True)
     depth = np.asarray(depth, dtype=np.float64).reshape(-1)
     return np.minimum(depth, np.arange(depth.size)) * float(dt_s)
 
@@ -232,9 +249,15 @@ def match_landmarks(
     Returns ``(est_idx, true_idx, dist)`` of the ``P`` matched pairs, each ``(P,)``:
     int64 row indices into ``est`` and ``true``, and float64 distances [m], each within
     ``gate_m`` [m].
+
+    Raises:
+        ValueError: ``est`` or ``true`` not real ``(n, 2)`` points (an empty array of any
+            shape is no points), or ``gate_m`` not a finite number > 0.
     """
-    est = np.asarray(est, dtype=np.float64).reshape(-1, 2)
-    true = np.asarray(true, dtype=np.float64).reshape(-1, 2)
+    est = _points("est", est)
+    true = _points("true", true)
+    if not (is_real_number(gate_m) and math.isfinite(gate_m) and gate_m > 0.0):
+        raise ValueError(f"gate_m must be a finite distance > 0 [m], got {gate_m!r}")
     empty = np.zeros(0, dtype=np.int64)
     if est.shape[0] == 0 or true.shape[0] == 0:
         return empty, empty, np.zeros(0)
@@ -245,6 +268,17 @@ def match_landmarks(
     rows, cols = linear_sum_assignment(np.where(dist <= gate_m, dist, big))
     keep = dist[rows, cols] <= gate_m
     return rows[keep].astype(np.int64), cols[keep].astype(np.int64), dist[rows[keep], cols[keep]]
+
+
+def _points(name: str, points: object) -> np.ndarray:
+    """``points`` as ``(n, 2)`` float64, or a ``ValueError`` naming ``name``: a ``(2, 3)``
+    array must not be read as three points, nor a flat ``(4,)`` one as two."""
+    arr = np.asarray(points)
+    if arr.size == 0 and arr.dtype.kind in "iufO":
+        return np.zeros((0, 2))
+    if arr.dtype.kind not in "iuf" or arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must be (n, 2) real points [m], got shape {arr.shape} dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
 
 
 class MapMatching(NamedTuple):

@@ -776,3 +776,43 @@ def test_association_accuracy_counts_the_reset_frames_decisions() -> None:
                det_association=np.array([NEW_LANDMARK, 0, 1]), created_step=np.array([0, 0]),
                created_id=np.array([0, 1]))
     assert score_from_log(log)["association_accuracy"] == 2 / 3
+
+
+@pytest.mark.parametrize(
+    "est, message",
+    [
+        (np.zeros((2, 3)), r"est must be \(n, 2\) real points \[m\], got shape \(2, 3\)"),  # was 3 points
+        (np.zeros(4), r"est must be \(n, 2\) real points \[m\], got shape \(4,\)"),  # was 2 points
+        (np.zeros((3, 3)), r"got shape \(3, 3\)"),  # was numpy's "cannot reshape"
+        ("ab", r"got shape \(\) dtype <U2"),
+    ],
+)
+def test_match_landmarks_refuses_points_that_are_not_n_by_2(est, message):
+    with pytest.raises(ValueError, match=message):
+        match_landmarks(est, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match=message.replace("est", "true")):
+        match_landmarks(np.zeros((4, 2)), est)
+
+
+@pytest.mark.parametrize("gate", [-1.0, 0.0, np.nan, np.inf, "1", None, True])
+def test_match_landmarks_refuses_a_gate_that_is_not_a_finite_positive_distance(gate):
+    # -1 matched nothing silently; NaN failed inside scipy ("invalid numeric entries"),
+    # "1" with "unsupported operand type(s)".
+    with pytest.raises(ValueError, match=r"gate_m must be a finite distance > 0 \[m\]"):
+        match_landmarks(np.zeros((2, 2)), np.zeros((2, 2)), gate)
+
+
+def test_match_landmarks_still_takes_empty_arrays_of_any_shape():
+    for empty in (np.zeros(0), np.zeros((0, 2)), [], np.zeros((0, 3))):
+        ei, ti, d = match_landmarks(empty, np.zeros((3, 2)))
+        assert ei.size == ti.size == d.size == 0
+
+
+@pytest.mark.parametrize("age, dt", [(1.0, 0.0), (1.0, -0.1), (np.nan, 0.1), (1.0, np.inf), (-1.0, 0.1), ("1", 0.1)])
+def test_age_in_steps_and_ancestry_depth_refuse_bad_times(age, dt):
+    # dt 0 was a ZeroDivisionError, NaN "cannot convert float NaN to integer", dt < 0 one step.
+    with pytest.raises(ValueError, match=r"(age_s|dt_s) must be a finite number"):
+        age_in_steps(age, dt)
+    if not (isinstance(dt, float) and np.isfinite(dt) and dt > 0):
+        with pytest.raises(ValueError, match=r"dt_s must be a finite number > 0"):
+            ancestry_depth_s(np.array([1, 2, 3]), dt)
