@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
 
@@ -159,6 +159,9 @@ FILTER_VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
 def _canonical_overrides(overrides: Any) -> tuple[tuple[str, str], ...]:
     if isinstance(overrides, Mapping):
         items = overrides.items()
+    elif isinstance(overrides, (str, bytes)) or not isinstance(overrides, Iterable):
+        # A string would be read character by character ("got 'g'").
+        raise TypeError(f"overrides must be a mapping or (field, value) pairs, got {type(overrides).__name__} {overrides!r}")
     else:
         items = tuple(overrides)
     out = []
@@ -315,10 +318,16 @@ def filter_config(name: str, particles: int, overrides: Any = (), scenario: Any 
     mapping, the ``--set`` ones), which win over both.
 
     Raises:
+        TypeError: ``scenario`` is neither None nor a ``Scenario``.
         ValueError: an unknown name, or an override the config refuses.
     """
     if name not in FILTER_VARIANTS:
         raise ValueError(f"unknown filter {name!r}; choose one of {sorted(FILTER_VARIANTS)}")
+    if scenario is not None and not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"scenario must be None or a Scenario (env.unwrapped.scenario, or scenarios.schema.scenario_for(name)), "
+            f"got {type(scenario).__name__} {scenario!r}"
+        )
     base, variant_overrides = FILTER_VARIANTS[name]
     odometry = {}
     if scenario is not None:
@@ -407,14 +416,40 @@ def _rotation(phi: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def _start_pose(start: Any) -> np.ndarray:
+    """The start pose ``[x, y, phi]`` as a finite ``(3,)`` float64, or a ``ValueError``."""
+    try:
+        pose = np.asarray(start, dtype=np.float64)
+    except (TypeError, ValueError):
+        pose = None
+    if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"start must be a finite (3,) pose [x_m, y_m, phi_rad], got {start!r}")
+    return pose
+
+
+def _last_axes(name: str, array: np.ndarray, shapes: tuple[tuple[int, ...], ...]) -> None:
+    if not any(array.shape[array.ndim - len(tail):] == tail for tail in shapes if array.ndim >= len(tail)):
+        wanted = " or ".join("(..., " + ", ".join(map(str, tail)) + ")" for tail in shapes)
+        raise ValueError(f"{name} must have shape {wanted}, got {array.shape}")
+
+
 def to_world_points(xy: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """Filter-frame points ``(..., 2)`` to world, for the start pose ``[x, y, phi]``."""
-    return np.asarray(xy, dtype=np.float64) @ _rotation(start[2]).T + start[:2]
+    """Filter-frame points ``(..., 2)`` to world, for the start pose ``[x, y, phi]``.
+
+    Raises:
+        ValueError: ``xy`` not ``(..., 2)``, or ``start`` not a finite ``(3,)``.
+    """
+    start = _start_pose(start)
+    xy = np.asarray(xy, dtype=np.float64)
+    _last_axes("xy", xy, ((2,),))
+    return xy @ _rotation(start[2]).T + start[:2]
 
 
 def to_world_poses(pose: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """Filter-frame poses ``(..., 3)`` to world."""
+    """Filter-frame poses ``(..., 3)`` to world (``ValueError`` as ``to_world_points``)."""
+    start = _start_pose(start)
     pose = np.asarray(pose, dtype=np.float64)
+    _last_axes("pose", pose, ((3,),))
     out = np.empty_like(pose)
     out[..., :2] = to_world_points(pose[..., :2], start)
     out[..., 2] = wrap_angle(pose[..., 2] + start[2])
@@ -422,8 +457,11 @@ def to_world_poses(pose: np.ndarray, start: np.ndarray) -> np.ndarray:
 
 
 def to_world_covs(cov: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """Filter-frame covariances ``(..., d, d)`` (d = 2 or 3) to world: ``J C J^T``."""
+    """Filter-frame covariances ``(..., d, d)`` (d = 2 or 3) to world: ``J C J^T``
+    (``ValueError`` for another shape, or ``start`` not a finite ``(3,)``)."""
+    start = _start_pose(start)
     cov = np.asarray(cov, dtype=np.float64)
+    _last_axes("cov", cov, ((2, 2), (3, 3)))
     d = cov.shape[-1]
     jac = np.eye(d)
     jac[:2, :2] = _rotation(start[2])
@@ -457,11 +495,19 @@ def run_episode(
         episode log it was computed from (``record == score_from_log(log)``).
 
     Raises:
+        TypeError: ``spec`` is not an ``EpisodeSpec``, or ``observer`` or
+            ``filter_factory`` is neither None nor callable.
         TypeError, ValueError: the filter built is not one the runner can drive and score
             (``checked_episode_filter``), before the episode starts; so does what its
             ``snapshot()`` or ``diagnostics()`` raises there.
     """
     from scenarios.route import RouteController
+
+    if not isinstance(spec, EpisodeSpec):
+        raise TypeError(f"spec must be an EpisodeSpec (EpisodeSpec(scenario=...)), got {type(spec).__name__} {spec!r}")
+    for name, given in (("observer", observer), ("filter_factory", filter_factory)):
+        if given is not None and not callable(given):
+            raise TypeError(f"{name} must be None or callable, got {type(given).__name__} {given!r}")
 
     scenario = spec.loaded_scenario if spec.loaded_scenario is not None else scenario_for(spec.scenario)
     env_ss, filter_ss, controller_ss, source_ss = spec.seed_sequence().spawn(4)

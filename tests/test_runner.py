@@ -384,3 +384,52 @@ def test_a_reference_is_exactly_module_colon_function(name: str, ok: bool) -> No
     if not ok:
         with pytest.raises(ValueError, match="is not a module:function reference"):
             import_callable(name, "filter")
+
+
+def test_run_episode_refuses_a_spec_observer_or_factory_of_the_wrong_kind_before_the_episode():
+    # Before: run_episode("Office") failed with "'str' object has no attribute
+    # 'loaded_scenario'", and an observer of 5 only after the reset frame was run.
+    from scenarios.runner import EpisodeSpec, run_episode
+
+    with pytest.raises(TypeError, match=r"spec must be an EpisodeSpec .*got str 'Office'"):
+        run_episode("Office")
+    spec = EpisodeSpec(scenario="Office", particles=20, max_steps=1)
+    with pytest.raises(TypeError, match=r"observer must be None or callable, got int 5"):
+        run_episode(spec, observer=5)
+    with pytest.raises(TypeError, match=r"filter_factory must be None or callable, got str"):
+        run_episode(spec, filter_factory="modified")
+
+
+def test_filter_config_refuses_a_scenario_that_is_no_scenario():
+    from scenarios.runner import filter_config
+
+    # Before: "'str' object has no attribute 'noise'".
+    with pytest.raises(TypeError, match=r"scenario must be None or a Scenario .*got str 'Office'"):
+        filter_config("modified", 100, (), "Office")
+
+
+@pytest.mark.parametrize("overrides", [None, "gate_accept=1", 3])
+def test_overrides_that_are_neither_a_mapping_nor_pairs_are_refused_whole(overrides):
+    from scenarios.runner import EpisodeSpec
+
+    # Before: None gave "'NoneType' object is not iterable", a string "got 'g'" (its first letter).
+    with pytest.raises(TypeError, match=rf"overrides must be a mapping or \(field, value\) pairs, got {type(overrides).__name__}"):
+        EpisodeSpec(scenario="Office", overrides=overrides)
+
+
+def test_to_world_refuses_wrong_shapes_and_a_start_that_is_no_pose():
+    from scenarios.runner import to_world_covs, to_world_points
+
+    start = np.array([1.0, 2.0, 0.5])
+    with pytest.raises(ValueError, match=r"start must be a finite \(3,\) pose"):
+        to_world_points(np.zeros((3, 2)), [0.0, 0.0])  # was an IndexError
+    with pytest.raises(ValueError, match=r"start must be a finite \(3,\) pose"):
+        to_world_points(np.zeros((3, 2)), [np.nan, 0.0, 0.0])  # was NaN points
+    with pytest.raises(ValueError, match=r"xy must have shape \(\.\.\., 2\), got \(3, 3\)"):
+        to_world_points(np.zeros((3, 3)), start)
+    with pytest.raises(ValueError, match=r"pose must have shape \(\.\.\., 3\), got \(3, 2\)"):
+        to_world_poses(np.zeros((3, 2)), start)
+    with pytest.raises(ValueError, match=r"cov must have shape \(\.\.\., 2, 2\) or \(\.\.\., 3, 3\), got \(3, 4, 4\)"):
+        to_world_covs(np.zeros((3, 4, 4)), start)  # was rotated in its first two axes only
+    assert to_world_points(np.zeros((0, 2)), start).shape == (0, 2)
+    assert to_world_covs(np.zeros((0, 2, 2)), list(start)).shape == (0, 2, 2)
