@@ -327,9 +327,13 @@ class BearingSlamEnv(gym.Env):
         if self._world is None:
             raise RuntimeError("call reset() before visible_from()")
         try:
-            p = np.asarray(pose, dtype=np.float64)
-        except (TypeError, ValueError):
+            raw = np.asarray(pose)
+        except (TypeError, ValueError):  # ragged nesting
             raise ValueError(f"pose must be [x_m, y_m, heading_rad], got {pose!r}") from None
+        # As reset's start_pose: strings ("1") and booleans are no coordinates.
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
+        p = raw.astype(np.float64)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
         # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.

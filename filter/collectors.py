@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -193,6 +193,9 @@ def collectors_with(extra: Sequence[Collector] = ()) -> list[Collector]:
             item), or a collector that already holds values or was given to another
             filter (one per filter: a shared one would mix two filters' steps).
     """
+    if isinstance(extra, (str, bytes)) or not isinstance(extra, Iterable):
+        raise TypeError(f"collectors must be a sequence of filter.collectors.Collector, got {type(extra).__name__} {extra!r}")
+    extra = list(extra)  # an iterator is read twice below
     collectors = default_collectors()
     for item in extra:
         if not isinstance(item, Collector):

@@ -141,6 +141,9 @@ def check_true_ids(true_ids: np.ndarray | None, k_count: int) -> np.ndarray:
         raise ValueError(f"true_ids must be ({k_count},) integers, got shape {ids.shape} dtype {ids.dtype}")
     if ids.size and ids.min() < -1:
         raise ValueError(f"true_ids must be env landmark ids >= 0, or -1 for none; got {int(ids.min())}")
+    if ids.size and ids.dtype.kind == "u" and ids.max() > np.iinfo(np.int64).max:
+        # Cast to int64 below, 2**64 - 1 would become -1, "none".
+        raise ValueError(f"true_ids must be env landmark ids within int64, got {int(ids.max())}")
     return ids.astype(np.int64)
 
 

@@ -83,6 +83,11 @@ class Detections:
     frame_quality: float = 1.0
 
     def __post_init__(self) -> None:
+        for name in ("bearing_rad", "sigma_rad", "column_px", "contrast", "polarity", "templates"):
+            try:
+                np.shape(getattr(self, name))
+            except ValueError:  # ragged nesting: numpy's "inhomogeneous shape" from deep inside
+                raise ValueError(f"Detections.{name} must be an array, got a ragged sequence {getattr(self, name)!r}") from None
         k = np.shape(self.bearing_rad)
         if len(k) != 1:
             raise ValueError(f"Detections.bearing_rad must be 1-D, got shape {k}")
@@ -138,7 +143,15 @@ class Detections:
 
     @classmethod
     def empty(cls, height_px: int, template_width_px: int, frame_quality: float = 1.0) -> "Detections":
-        """A frame with no detections (templates shaped ``(0, height_px, template_width_px)``)."""
+        """A frame with no detections (templates shaped ``(0, height_px, template_width_px)``).
+
+        Raises:
+            ValueError: ``height_px`` or ``template_width_px`` not an integer >= 1, or
+                ``frame_quality`` not a number in [0, 1].
+        """
+        for name, value in (("height_px", height_px), ("template_width_px", template_width_px)):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"Detections.empty: {name} must be an integer >= 1, got {value!r}")
         z = np.zeros(0, dtype=np.float64)
         return cls(
             bearing_rad=z,

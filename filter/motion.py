@@ -50,7 +50,8 @@ def check_odometry(odometry: object, dt_s: object) -> tuple[float, float, float]
     if np.any(np.abs(odo) > MAX_ODOMETRY):
         raise ValueError(f"odometry {odo} exceeds {MAX_ODOMETRY:g} (m/s, rad/s) in magnitude")
     try:
-        if isinstance(dt_s, (bool, np.bool_)):  # float(True) is 1.0: a flag, not a time step
+        # float(True) is 1.0: a flag, not a time step; float("0.1") a string, not a number.
+        if isinstance(dt_s, (bool, np.bool_, str, bytes)) or (isinstance(dt_s, np.ndarray) and dt_s.dtype.kind not in "iuf"):
             raise TypeError
         dt = float(dt_s)  # type: ignore[arg-type]
     except (TypeError, ValueError):

@@ -181,6 +181,16 @@ def test_a_collector_of_your_own_is_a_diagnostic_and_a_logged_array(filter_name:
 def test_collectors_of_your_own_are_checked() -> None:
     with pytest.raises(TypeError, match="must be a filter.collectors.Collector, got str"):
         collectors_with(["ess"])
+    # Not a sequence at all: None was "'NoneType' object is not iterable", a string read
+    # letter by letter.
+    for bad in (None, "ess", 3):
+        with pytest.raises(TypeError, match=r"collectors must be a sequence of filter.collectors.Collector, got"):
+            collectors_with(bad)  # type: ignore[arg-type]
+    # An iterator is read once: its collectors are marked as given, as a list's are.
+    mine = _LeastDiversity()
+    assert collectors_with(iter([mine]))[-1] is mine
+    with pytest.raises(ValueError, match="is already another filter's"):
+        collectors_with([mine])
     with pytest.raises(ValueError, match="collector name 'ess_ratio' is taken"):
         collectors_with([_LeastDiversity(name="ess_ratio")])
     with pytest.raises(ValueError, match="needs a non-empty name"):

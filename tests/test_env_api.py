@@ -753,6 +753,10 @@ def test_visible_from_a_pose_is_what_info_reports_there_and_draws_nothing() -> N
         env.visible_from([1.0, 4.0, 0.0])
     _, info = env.reset(seed=3)
     twin.reset(seed=3)
+    # As reset's start_pose: strings and booleans are no coordinates (they were read as 1, 2, 3).
+    for bad in (["1", "2", "3"], [True, False, True], np.array([1, 2, 3], dtype=object)):
+        with pytest.raises(ValueError, match=r"pose must be three finite numbers"):
+            env.visible_from(bad)
     seen = env.visible_from(info["pose"])
     assert set(seen) == {k for k in info if k.startswith("visible_")}
     for key, values in seen.items():

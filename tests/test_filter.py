@@ -153,6 +153,9 @@ def test_meets_the_slam_filter_protocol_and_starts_at_the_origin():
         (np.zeros(2), -0.1, "dt_s"),
         (np.zeros(2), float("nan"), "dt_s"),
         (np.zeros(2), "soon", "dt_s"),
+        # A numeric string is no number either (float("0.1") took it as 0.1 s).
+        (np.zeros(2), "0.1", "dt_s must be a number, got '0.1'"),
+        (np.zeros(2), np.array("0.1"), "dt_s must be a number"),
         # Finite, but the poses' covariance would overflow.
         (np.array([1e300, 0.0]), 0.1, "exceeds"),
         (np.array([0.0, -1e300]), 0.1, "exceeds"),
@@ -620,3 +623,18 @@ def test_a_bearing_outside_the_field_of_view_is_refused_not_mapped_anew_at_every
             pf.update(detections_at(np.array([0.0, -0.9]), 0.01, textures(2)))
         with pytest.raises(ValueError, match="field of view"):
             pf.update(detections_at(np.array([np.pi]), 0.01, textures(1)))
+
+
+def test_ragged_detection_fields_and_bad_empty_frames_are_refused_by_name():
+    # Before: numpy's "setting an array element with a sequence ... inhomogeneous shape"
+    # from np.shape, and Detections.empty(-1, 9) numpy's "negative dimensions".
+    good = dict(bearing_rad=[0.1], sigma_rad=[0.01], column_px=[150.0], contrast=[10.0], polarity=[1],
+                templates=np.zeros((1, 4, 3)))
+    for field, ragged in (("templates", [[[1, 2], [3]]]), ("bearing_rad", [[0.1], [0.2, 0.3]]), ("polarity", [[1], [1, -1]])):
+        with pytest.raises(ValueError, match=rf"Detections.{field} must be an array, got a ragged sequence"):
+            Detections(**{**good, field: ragged})
+    for args, name in (((-1, 9), "height_px"), ((4, 9.5), "template_width_px"), ((4, 0), "template_width_px"),
+                       ((True, 9), "height_px"), (("4", 9), "height_px")):
+        with pytest.raises(ValueError, match=rf"Detections.empty: {name} must be an integer >= 1, got"):
+            Detections.empty(*args)
+    assert Detections.empty(np.int64(4), 3).templates.shape == (0, 4, 3)

@@ -118,6 +118,10 @@ def test_check_true_ids_accepts_any_integer_ids_and_an_empty_frame():
         check_true_ids(np.array([[1, 2]]), 2)
     with pytest.raises(ValueError, match="ids >= 0, or -1 for none; got -5"):
         check_true_ids(np.array([-5, 1]), 2)
+    # Beyond int64 the cast made 2**64 - 1 the "none" id -1.
+    with pytest.raises(ValueError, match="ids within int64, got 18446744073709551615"):
+        check_true_ids(np.array([3, 2**64 - 1], np.uint64), 2)
+    assert check_true_ids(np.array([3, 2**63 - 1], np.uint64), 2).tolist() == [3, 2**63 - 1]
 
 
 @pytest.mark.parametrize("bad", [-2, -3])
