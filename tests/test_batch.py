@@ -935,6 +935,24 @@ def test_a_refused_batch_removes_nothing_of_a_folder_another_batch_made_after_it
     assert [p.name for p in out.iterdir()] == [SCENARIO_FILES_JSON]
 
 
+def test_a_folder_the_kernel_cannot_lock_is_named_and_the_batch_removes_the_folders_it_made(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # ENOLCK (an NFS mount without a lock daemon): the error names the folder, and the
+    # folders the batch made for it go, as for any batch that records nothing.
+    import errno
+    import fcntl
+
+    def no_locks(fd, operation):
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    out = tmp_path / "new" / "out"
+    with pytest.raises(OSError, match=f"cannot lock results folder {re.escape(str(out))}: ") as caught:
+        run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=job_that_must_not_run)
+    assert caught.value.errno == errno.ENOLCK
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_the_command_line_refuses_a_second_batch_into_a_folder_in_use(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()

@@ -377,6 +377,13 @@ def test_association_ages_bins_each_decision_by_its_age_edges_going_up() -> None
     a, b, none = aa.paired_correlations(x_v3, *three_rows[1:], ["a", "b", "c"])
     assert none["rho"] is None and none["p_holm"] is None
     assert a["p"] == c["p"] and math.isclose(a["p_holm"], min(1.0, 2 * c["p"])) and b["p_holm"] == a["p_holm"]
+    # Those p are 0 (rho -1 exactly), which any factor keeps 0: two rows of p 0.104 and
+    # 0.037 (rho 0.8 and 0.9 over five pairs), the smaller doubled, the larger its own.
+    x_v5, zeros = [[(float(k), 1)] * 2 for k in range(1, 6)], [[(0.0, 1)] * 2] * 5
+    y_v5 = [[(float(ya), 1), (float(yb), 1)] for ya, yb in zip((1, 3, 2, 5, 4), (1, 2, 3, 5, 4))]
+    a5, b5 = aa.paired_correlations(x_v5, zeros, y_v5, zeros, ["a", "b"])
+    assert (round(a5["rho"], 6), round(b5["rho"], 6)) == (0.8, 0.9)
+    assert math.isclose(b5["p_holm"], 2 * b5["p"]) and a5["p_holm"] == a5["p"] > b5["p_holm"]
     # Too few pairs, or a constant difference: no correlation.
     assert aa.paired_correlations(x_v[:2], x_r[:2], y_v[:2], y_r[:2], ["a"])[0]["rho"] is None
     assert aa.paired_correlations(x_r, x_r, y_v, y_r, ["a"])[0]["rho"] is None
@@ -389,7 +396,8 @@ def test_heading_errors_are_wrapped_and_read_at_each_detections_row() -> None:
     assert np.allclose(aa.heading_errors_deg(log), [2.0, 2.0, np.degrees(0.2)])
 
 
-def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(tmp_path: Path) -> None:
+def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     from scenarios.batch import BatchSpec, run_batch
     from scenarios.result_store import load_jsonl
 
@@ -431,6 +439,20 @@ def test_association_ages_runs_on_a_results_folder_and_agrees_with_the_records(t
         (["--variant", "modified-no-diversified"], "name the same filter"),
     ):
         assert message in _refused("association_ages.py", str(tmp_path / "runs"), *args)
+    # One episode has no rho; given one (a p of 0.01 that Holm makes 0.06), each heading row
+    # prints and writes the p and the adjusted p, not the p twice.
+    aa = _benchmark_module("association_ages")
+    real = aa.paired_correlations
+
+    def with_p(*args):
+        return [{**c, "rho": 0.5, "p": 0.01, "p_holm": 0.06} for c in real(*args)]
+
+    monkeypatch.setattr(aa, "paired_correlations", with_p)
+    capsys.readouterr()
+    aa.main([str(tmp_path / "runs"), "--heading", "--json", str(tmp_path / "p.json")])
+    assert "+0.50 (0.01, 0.06)" in capsys.readouterr().out
+    written = json.loads((tmp_path / "p.json").read_text())["heading_rows"]
+    assert {(r["share_difference_p"], r["share_difference_p_holm"]) for r in written} == {(0.01, 0.06)}
     # A log without an array the reading needs is named with the array.
     log_path = tmp_path / "runs" / records["modified"]["log"]
     log = EpisodeLog.load(log_path)

@@ -507,6 +507,21 @@ def test_parse_scenario_rejects_non_table() -> None:
         parse_scenario([1, 2], "mine.toml")  # type: ignore[arg-type]
 
 
+def test_each_list_given_too_short_is_one_line_however_many_numbers_it_lacks(tmp_path: Path) -> None:
+    # pydantic reports each absent number on its own; the message has one line per list.
+    data = copy.deepcopy(_office())
+    data["walls"][0], data["walls"][1] = [0.0], [1.0, 2.0]
+    data["route"]["waypoints"] = [[3.0, 4.0], [5.0]]
+    path = _write(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    assert str(err.value).splitlines() == [
+        f"{path}: walls[0]: expected 4 numbers, got 1: [0.0]",
+        f"{path}: walls[1]: expected 4 numbers, got 2: [1.0, 2.0]",
+        f"{path}: route.waypoints[1]: expected 2 numbers, got 1: [5.0]",
+    ]
+
+
 def test_unknown_builtin_name() -> None:
     with pytest.raises(ScenarioError, match="unknown built-in scenario 'Mars'"):
         builtin_scenario("Mars")
