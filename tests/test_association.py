@@ -13,7 +13,9 @@ from filter.association import assign, circular_mean, eta_matrix, predicted_bear
 from filter.config import FilterConfig
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from filter.particle_filter import ParticleFilter
-from tests.filter_sim import CAMERA, SIGMA, detections_at, filter_with_landmarks, textures, true_bearings
+from filter.vision.quality import uiqi
+from tests.filter_sim import (CAMERA, SIGMA, detections_at, filter_with_landmarks, template_at_quality, textures,
+                              true_bearings)
 
 G1, G2 = 3.8, 10.8
 
@@ -632,3 +634,16 @@ def test_a_rejected_detection_reports_the_quality_of_a_pairing_the_gate_refused(
     res = pf.update(detections_at(np.array([0.100, 0.1025]), 0.003, np.stack([tex[0], tex[0]])))
     assert res.associations[0] >= 0 and res.associations[1] == APPEARANCE_REJECTED
     assert res.quality[1] < cfg.appearance_threshold
+
+
+def test_a_rejected_detection_reports_the_best_of_the_qualities_the_gate_refused():
+    # Between landmarks A and B, a template a little like A's (Q 0.06) and unlike B's
+    # (Q 0): both pairings refused, the detection reports the better, A's.
+    cfg = FilterConfig.modified(n_particles=100)
+    tex = textures(2)
+    det = template_at_quality(tex[0], 0.2, np.random.default_rng(0)).astype(np.float32)
+    q_a, q_b = uiqi(tex[0], det), uiqi(tex[1], det)
+    assert cfg.appearance_threshold > q_a > q_b
+    pf = filter_with_landmarks(cfg, [np.full(100, 0.100), np.full(100, 0.104)], tex)
+    res = pf.update(detections_at(np.array([0.102]), 0.003, det[None]))
+    assert res.associations.tolist() == [APPEARANCE_REJECTED] and res.quality[0] == pytest.approx(q_a)

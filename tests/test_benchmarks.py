@@ -694,6 +694,25 @@ def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_
     for name in ("map_precision", "map_recall", "landmark_rmse_m"):
         assert rows["modified"][name]["filter"] == records["modified"][name]
         assert rows["modified"][name]["random"] is not None
+    # The modified PF's row again by hand: --maps random maps from the episode's generator,
+    # the paired difference filter minus random, whether the filter's is better, and the
+    # median over its landmarks of the distance to the nearest wall.
+    log = EpisodeLog.load(tmp_path / "runs" / records["modified"]["log"])
+    means, walls_m = log["map_means"].reshape(-1, 2), log["walls"].reshape(-1, 4)
+    rng = rm.episode_rng(0, log.meta, 0)
+    random = rm.mean_scores([rm.with_map(log, rm.points_on_walls(walls_m, means.shape[0], rng)) for _ in range(3)])
+    for name, larger_better in rm.SCORES:
+        cell = rows["modified"][name]
+        assert math.isclose(cell["random"], random[name])
+        assert math.isclose(cell["difference"], records["modified"][name] - random[name])
+        better = records["modified"][name] > random[name] if larger_better else records["modified"][name] < random[name]
+        assert cell["filter_better"] == int(better) and cell["pairs"] == 1
+    to_walls = [min(point_segment_distance(p, walls_m)) for p in means]
+    assert math.isclose(rows["modified"]["off_walls_m"], float(np.median(to_walls)))
+    # Each seed index (and scenario) draws its own random maps.
+    draws = {(sc, i): rm.episode_rng(0, {"scenario": sc, "seed_index": i}, 0).random()
+             for sc in ("Corridor", "Office") for i in (0, 1)}
+    assert len(set(draws.values())) == 4
     # The pair: the raw difference is the records'; at equal size the larger map is cut to
     # the smaller's, whose own scores stand.
     (pair,) = data["pairs"]
