@@ -501,7 +501,9 @@ def test_a_list_option_ignores_empty_items_and_refuses_a_list_of_none() -> None:
 @pytest.mark.parametrize("argv, said", [
     (["run", "--scenarios", "Office", "--out", "{out}"], "bearing-slam: interrupted; run the same command again to resume"),
     (["ablate", "--out", "{out}"], "bearing-slam: interrupted; run the same command again to resume"),
+    (["compare", "--out", "{out}"], "bearing-slam: interrupted; run the same command again to resume"),
     (["video", "--scenario", "Office", "--out", "{out}/v.mp4"], "bearing-slam: interrupted"),
+    (["report", "{out}"], "bearing-slam: interrupted"),
     (["list"], "bearing-slam: interrupted"),
 ])
 def test_ctrl_c_promises_a_resume_only_for_the_commands_that_resume(argv, said, tmp_path, monkeypatch, capsys) -> None:
@@ -513,3 +515,16 @@ def test_ctrl_c_promises_a_resume_only_for_the_commands_that_resume(argv, said, 
     monkeypatch.setitem(cli.COMMANDS, argv[0], stopped)
     assert main([a.replace("{out}", str(tmp_path / "out")) for a in argv]) == cli.EXIT_INTERRUPTED
     assert capsys.readouterr().err.strip() == said
+
+
+def test_ctrl_c_before_the_command_is_known_is_an_interruption_too(monkeypatch, capsys) -> None:
+    # Stopped while the arguments are checked (a scenario file being read, say): no
+    # command to resume, and no AttributeError on the missing arguments.
+    import scenarios.cli as cli
+
+    def stopped(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "check_arguments", stopped)
+    assert main(["run", "--scenarios", "Office"]) == cli.EXIT_INTERRUPTED
+    assert capsys.readouterr().err.strip() == "bearing-slam: interrupted"
