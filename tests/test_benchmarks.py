@@ -668,6 +668,17 @@ def test_duplicate_origins_classifies_every_second_copy_without_changing_the_epi
     assert "argument --particles: expected an integer >= 10, got 5" in _refused("duplicate_origins.py", "--particles", "5")
 
 
+def test_random_map_rows_average_the_map_sizes_and_take_medians_of_the_distances() -> None:
+    rm = _benchmark_module("random_map")
+    record = {"scenario": "Office", "filter": "standard", "particles": 30}
+    scores = {"map_precision": 0.5, "map_recall": 0.5, "landmark_rmse_m": 0.2}
+    readings = [{"own": scores, "random": scores, "landmarks": n, "spacing_m": d, "off_walls_m": d}
+                for n, d in ((10, 0.1), (20, 0.2), (60, 0.9))]
+    (row,) = rm.summarise([(record, r) for r in readings])
+    assert row["episodes"] == 3 and row["map_landmarks"] == 30.0  # the mean, not the median (20)
+    assert row["spacing_m"] == row["off_walls_m"] == 0.2
+
+
 def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_do(tmp_path: Path) -> None:
     from scenarios.wall_geometry import point_segment_distance
 
@@ -762,6 +773,7 @@ def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_
         "random_map.py", str(tmp_path / "runs"), "--maps", "0")
     (tmp_path / "empty").mkdir()
     assert "holds no episodes.jsonl" in _refused("random_map.py", str(tmp_path / "empty"))
-    assert "--pair must name two different filters" in _refused("random_map.py", str(tmp_path / "runs"), "--pair", "modified")
+    for pair in ("modified", "modified,modified", "modified,"):
+        assert "--pair must name two different filters" in _refused("random_map.py", str(tmp_path / "runs"), "--pair", pair)
     assert "no episode that both modified and fastslam2 ran" in _refused(
         "random_map.py", str(tmp_path / "runs"), "--pair", "modified,fastslam2")
