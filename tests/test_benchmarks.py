@@ -679,6 +679,31 @@ def test_random_map_rows_average_the_map_sizes_and_take_medians_of_the_distances
     assert row["spacing_m"] == row["off_walls_m"] == 0.2
 
 
+def test_a_pair_whose_cut_map_matches_nothing_has_no_equal_size_rmse() -> None:
+    # The variant's map: the one true landmark and 20 far points, cut to the reference's
+    # size (1): its 3 cuts here all miss, so no RMSE at equal size, and the pair drops
+    # out of that score alone (its raw RMSE, 0 against 0.1, stands).
+    from scenarios.episode_log import EpisodeLog
+    from scenarios.scoring import map_scores
+
+    rm = _benchmark_module("random_map")
+    truth = {"true_landmark_ids": np.array([0]), "true_landmark_positions": np.zeros((1, 2)), "seen_true_ids": np.array([0])}
+
+    def reading(points):
+        log = EpisodeLog(arrays={**truth, "map_means": np.array(points, dtype=np.float64)}, meta={})
+        return {"own": map_scores(log), "landmarks": len(points), "map_log": log}
+
+    def record(name):
+        return {"scenario": "Office", "seed": 0, "seed_index": 0, "filter": name}
+
+    variant = reading([[0.0, 0.0]] + [[100.0, 100.0 + k] for k in range(20)])
+    (pair,) = rm.paired_rows([(record("a"), variant), (record("b"), reading([[0.1, 0.0]]))], "a", "b", 3, 0)
+    rows = {r["score"]: r for r in pair["rows"]}
+    assert rows["landmark_rmse_m"]["pairs"] == 1 and math.isclose(rows["landmark_rmse_m"]["difference"], -0.1)
+    assert rows["landmark_rmse_m"]["equal_size_pairs"] == 0 and rows["landmark_rmse_m"]["equal_size_difference"] is None
+    assert rows["map_recall"]["equal_size_pairs"] == 1 and rows["map_recall"]["equal_size_difference"] == -1.0
+
+
 def test_random_maps_lie_on_the_walls_spread_by_length_and_score_as_the_records_do(tmp_path: Path) -> None:
     from scenarios.wall_geometry import point_segment_distance
 
