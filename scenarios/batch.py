@@ -69,7 +69,7 @@ from scenarios.result_store import (
     log_name,
     writing,
 )
-from scenarios.provenance import BATCHES_JSONL, batch_entry, code_digest, resume_warning
+from scenarios.provenance import BATCHES_JSONL, batch_entry, code_digest, imported_code_digest, resume_warning
 from scenarios.runner import EpisodeSpec, _canonical_overrides, is_factory_reference
 from scenarios.scoring import failed_record
 
@@ -296,7 +296,9 @@ def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float 
     ``DASK_WORKER_WAIT_S``) and every worker imports the project and the batch's
     ``module:function`` filter modules (a worker that cannot unpickles no episode and
     leaves the cluster, and the batch would wait for ever) and runs the same code as this
-    process (``scenarios.provenance.code_digest``)."""
+    process: each worker's ``scenarios.provenance.imported_code_digest`` (the code it
+    imported, kept for its life) must be this process's ``code_digest``. A worker of a
+    version of the project without ``scenarios.provenance`` is refused too."""
     wait_s = DASK_WORKER_WAIT_S if wait_s is None else wait_s
     try:
         client.wait_for_workers(1, timeout=wait_s)
@@ -321,13 +323,21 @@ def check_dask_workers(client: Any, specs: Sequence[EpisodeSpec], wait_s: float 
                 "working directory)"
             ) from None
     here = code_digest()
-    other = {worker: digest for worker, digest in client.run(code_digest).items() if digest != here}
+    try:
+        digests = client.run(imported_code_digest)
+    except Exception as exc:  # the worker's exception: No module named 'scenarios.provenance' on older code
+        raise RuntimeError(
+            f"a dask worker cannot give its code digest ({type(exc).__name__}: {exc}): it runs another version "
+            f"of the project than this machine (code digest {here}); install this checkout on every worker"
+        ) from None
+    other = {worker: digest for worker, digest in digests.items() if digest != here}
     if other:
         worker, digest = sorted(other.items())[0]
         raise RuntimeError(
             f"dask worker {worker} runs other code than this machine (code digest {digest}, here {here}; "
             f"{len(other)} such worker{'s' if len(other) > 1 else ''}): its episodes would not be this code's; "
-            "install this checkout on every worker (scenarios.provenance.code_digest)"
+            "install this checkout on every worker, and restart the workers started before the code changed "
+            "(scenarios.provenance.code_digest)"
         )
 
 
@@ -542,7 +552,9 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
         # Said on stderr, as the bar: a resume that reran nothing looks like a very fast run.
         print(f"resuming {out_dir}: {recorded} of {len(wanted)} episodes already recorded, {len(todo)} to run",
               file=sys.stderr)
-    other_code = resume_warning(batches, out_dir) if todo else None
+    # Taken now, before any episode runs: the line's time and code are the batch's start.
+    entry = batch_entry(command, executor, jobs) if todo else None
+    other_code = resume_warning(batches, out_dir, entry["code"]) if entry is not None else None
     if other_code:
         print(other_code, file=sys.stderr)
     bar = tqdm(total=len(wanted), initial=recorded, unit="episode", disable=not progress,
@@ -560,7 +572,7 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
         first = True
         for record, data in results:
             if first:  # only a batch that records an episode is listed
-                append_jsonl(batches_file, batch_entry(len(store.records), command, executor, jobs))
+                append_jsonl(batches_file, {"first_record": len(store.records), **entry})
                 first = False
             if data is not None and record.get("log"):
                 store.write_log(record["log"], data)

@@ -8,11 +8,12 @@ an episode therefore appends, just before its first record, a line
 
 * ``first_record``: the number of lines ``episodes.jsonl`` held before this batch's, so
   that each batch's records are the lines from its ``first_record`` to the next batch's;
-* ``started_utc`` (ISO 8601, seconds), ``command`` (the CLI's command line, or null
-  from Python), ``executor`` and ``jobs``;
-* ``code``: ``code_identity()``, the code's digest (``code_digest``), the package version
-  and, in a git checkout, its commit and whether ``envs/``, ``filter/`` or
-  ``scenarios/`` had uncommitted changes;
+* ``started_utc`` (ISO 8601, seconds: when the batch started, before its first
+  episode ran), ``command`` (the CLI's command line, or null from Python), ``executor``
+  and ``jobs``;
+* ``code``: ``code_identity()`` when the batch started, the code's digest
+  (``code_digest``), the package version and, in a git checkout, its commit and whether
+  ``envs/``, ``filter/`` or ``scenarios/`` had uncommitted changes;
 * ``python``, ``platform`` and ``packages``: the versions of the libraries the results
   depend on (null for one not installed).
 
@@ -26,6 +27,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.metadata
+import os
 import platform
 import subprocess
 from datetime import datetime, timezone
@@ -44,12 +46,18 @@ _CODE_PACKAGES = ("envs", "filter", "scenarios")
 _CODE_SUFFIXES = (".py", ".toml")
 
 
-@functools.lru_cache(maxsize=1)
 def code_digest() -> str:
     """SHA-256 (first 16 hex digits) of every ``.py`` and ``.toml`` file of ``envs/``,
     ``filter/`` and ``scenarios/`` as imported (path relative to their parent, then the
     bytes, in path order): equal digests mean the same code and built-in scenarios, with
-    or without git."""
+    or without git.
+
+    Read at each call (about 10 ms), not kept: a long-lived process (a notebook) that
+    edits the code between two batches runs the second with the edited files (its pool
+    workers are spawned afresh), and its ``batches.jsonl`` line must say so. A module
+    this process imported before the edit still runs as imported, which no digest of the
+    files can tell (``jobs=1`` runs episodes here; ``imported_code_digest`` for Dask
+    workers)."""
     h = hashlib.sha256()
     for package in _CODE_PACKAGES:
         for path in sorted((_ROOT / package).rglob("*")):
@@ -60,9 +68,23 @@ def code_digest() -> str:
     return h.hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=1)
+def imported_code_digest() -> str:
+    """``code_digest`` at this process's first call, kept for its life: what a Dask
+    worker reports to ``scenarios.batch.check_dask_workers``. The check imports the
+    project on the worker just before its first call, and a worker runs the code it
+    imported until it is restarted, even after its files change: kept, the digest is that
+    code's, so a worker started before the code changed is refused rather than taken for
+    the new code."""
+    return code_digest()
+
+
 def _git(*args: str) -> str | None:
     try:
-        done = subprocess.run(["git", "-C", str(_ROOT), *args], capture_output=True, text=True, timeout=10)
+        # GIT_OPTIONAL_LOCKS=0: status does not take .git/index.lock to refresh the index,
+        # so a batch never makes a git command of the user's fail on that lock.
+        done = subprocess.run(["git", "-C", str(_ROOT), *args], capture_output=True, text=True, timeout=10,
+                              env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"})
     except (OSError, subprocess.SubprocessError):  # no git, or it hangs
         return None
     return done.stdout if done.returncode == 0 else None
@@ -75,9 +97,10 @@ def _version(distribution: str) -> str | None:
         return None
 
 
-@functools.lru_cache(maxsize=1)
 def code_identity() -> dict[str, Any]:
-    """``{"digest", "version", "git_commit", "git_dirty"}`` of the running code.
+    """``{"digest", "version", "git_commit", "git_dirty"}`` of the code as it is now
+    (read at each call, as ``code_digest``: a commit or an edit between two batches of one
+    process shows in the second's line; git takes some 30 ms).
 
     ``git_commit`` and ``git_dirty`` are null unless the packages are imported from a git
     checkout (an editable install); ``git_dirty`` is whether a tracked file of ``envs/``,
@@ -92,11 +115,12 @@ def code_identity() -> dict[str, Any]:
     return {"digest": code_digest(), "version": _version("bearing-slam"), "git_commit": commit, "git_dirty": dirty}
 
 
-def batch_entry(first_record: int, command: str | None, executor: str, jobs: int) -> dict[str, Any]:
-    """The ``batches.jsonl`` line of a batch whose first record will be line
-    ``first_record + 1`` of ``episodes.jsonl`` (see the module doc)."""
+def batch_entry(command: str | None, executor: str, jobs: int) -> dict[str, Any]:
+    """The ``batches.jsonl`` line of a batch starting now, but for ``first_record``
+    (see the module doc), which the batch puts first when it writes the line, just before
+    its first record. Made when the batch starts, so that ``started_utc`` and ``code``
+    are the start's, not its first episode's end."""
     return {
-        "first_record": int(first_record),
         "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command": command,
         "executor": executor,
@@ -120,13 +144,15 @@ def describe_code(code: Any) -> str:
     return ", ".join(parts)
 
 
-def resume_warning(batches: list[dict[str, Any]], out_dir: Path) -> str | None:
+def resume_warning(batches: list[dict[str, Any]], out_dir: Path,
+                   now: dict[str, Any] | None = None) -> str | None:
     """The warning for a batch about to add episodes to ``out_dir`` when its last batch ran
-    other code (another code digest), or None (same code, or no batch recorded)."""
+    other code (another code digest) than ``now`` (a ``code_identity()``, by default the
+    current one), or None (same code, or no batch recorded)."""
     if not batches:
         return None
     last = batches[-1].get("code")
-    now = code_identity()
+    now = code_identity() if now is None else now
     if isinstance(last, dict) and last.get("digest") == now["digest"]:
         return None
     return (f"resuming {out_dir}: its last batch ran other code ({describe_code(last)}); this one runs "

@@ -14,7 +14,7 @@ import pytest
 
 from scenarios import provenance
 from scenarios.batch import check_dask_workers, run_batch
-from scenarios.provenance import BATCHES_JSONL, code_digest, code_identity, recorded_batches
+from scenarios.provenance import BATCHES_JSONL, code_digest, code_identity, imported_code_digest, recorded_batches
 from scenarios.report import _batches_section
 from scenarios.runner import EpisodeSpec
 from tests.batch_jobs import ONE_EPISODE, fake_job, interrupted
@@ -75,7 +75,7 @@ def test_the_code_digest_follows_every_code_file_and_nothing_else(tmp_path: Path
     monkeypatch.setattr(provenance, "_ROOT", tmp_path)
 
     def digest() -> str:
-        return provenance.code_digest.__wrapped__()
+        return provenance.code_digest()
 
     before = digest()
     (tmp_path / "scenarios/RESULTS.md").write_text("other prose")
@@ -89,7 +89,7 @@ def test_the_code_digest_follows_every_code_file_and_nothing_else(tmp_path: Path
     assert changed != before
     (tmp_path / "filter/vision/b.py").rename(tmp_path / "filter/vision/b2.py")
     assert digest() != changed  # same bytes under another name
-    assert provenance.code_identity.__wrapped__()["git_commit"] is None  # no .git there
+    assert provenance.code_identity()["git_commit"] is None  # no .git there
 
 
 @pytest.mark.skipif(not (ROOT / ".git").exists(), reason="not a git checkout")
@@ -109,15 +109,46 @@ class FakeClient:
         pass
 
     def run(self, fn, *args):
-        return {w: (d if fn is code_digest else fn(*args)) for w, d in self.digests.items()}
+        return {w: (d if fn is imported_code_digest else fn(*args)) for w, d in self.digests.items()}
 
 
 def test_a_dask_batch_refuses_workers_that_run_other_code() -> None:
     here = code_digest()
     check_dask_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": here}), [EpisodeSpec("Office")])
     with pytest.raises(RuntimeError, match=r"dask worker tcp://b:1 runs other code than this machine "
-                                           rf"\(code digest 0000000000000000, here {here}; 1 such worker\)"):
+                                           rf"\(code digest 0000000000000000, here {here}; 1 such worker\)"
+                                           r".*restart the workers started before the code changed"):
         check_dask_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": "0" * 16}), [EpisodeSpec("Office")])
+
+
+class OlderWorkerClient(FakeClient):
+    """A worker of a version without ``scenarios.provenance``: Dask re-raises its
+    unpickling error as a bare ``Exception`` (seen with a real ``dask worker``)."""
+
+    def run(self, fn, *args):
+        if fn is imported_code_digest:
+            raise Exception(ModuleNotFoundError("No module named 'scenarios.provenance'"))
+        return super().run(fn, *args)
+
+
+def test_a_dask_worker_of_an_older_version_is_refused_with_the_reason() -> None:
+    with pytest.raises(RuntimeError, match=r"a dask worker cannot give its code digest \(Exception: No module named "
+                                           r"'scenarios.provenance'\): it runs another version of the project than "
+                                           rf"this machine \(code digest {code_digest()}\)"):
+        check_dask_workers(OlderWorkerClient({"tcp://a:1": code_digest()}), [EpisodeSpec("Office")])
+
+
+def test_a_worker_keeps_the_digest_of_the_code_it_imported(tmp_path: Path, monkeypatch) -> None:
+    (tmp_path / "envs").mkdir()
+    (tmp_path / "envs/a.py").write_text("old")
+    monkeypatch.setattr(provenance, "_ROOT", tmp_path)
+    provenance.imported_code_digest.cache_clear()
+    try:
+        imported = provenance.imported_code_digest()
+        (tmp_path / "envs/a.py").write_text("new")  # edited under a running worker
+        assert provenance.imported_code_digest() == imported != provenance.code_digest()
+    finally:
+        provenance.imported_code_digest.cache_clear()
 
 
 def test_the_report_lists_the_batches_and_notes_mixed_code_and_unrecorded_folders(tmp_path: Path) -> None:
@@ -138,3 +169,35 @@ def test_the_report_lists_the_batches_and_notes_mixed_code_and_unrecorded_folder
     assert notes == ["the episodes were written by 2 versions of the code ("
                      f"{provenance.describe_code(code_identity())}; bearing-slam 0.0.9, code digest 0123456789abcdef)"
                      ": scores pooled over them mix them"]
+
+
+def test_a_second_batch_of_one_process_records_the_code_as_it_is_then(tmp_path: Path, monkeypatch, capsys) -> None:
+    # A notebook: a batch, an edit of the code (or a commit), another batch into the folder.
+    code = tmp_path / "code"
+    (code / "filter").mkdir(parents=True)
+    (code / "filter/f.py").write_text("before")
+    monkeypatch.setattr(provenance, "_ROOT", code)
+    out = tmp_path / "out"
+    run_batch(ONE_EPISODE, out, jobs=1, progress=False, job=fake_job)
+    (code / "filter/f.py").write_text("after")
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), out, jobs=1, progress=False, job=fake_job)
+    first, second = (b["code"]["digest"] for b in batch_lines(out))
+    assert first != second == provenance.code_digest()
+    assert f"resuming {out}: its last batch ran other code" in capsys.readouterr().err
+
+
+def test_the_batch_line_is_made_when_the_batch_starts(tmp_path: Path, monkeypatch) -> None:
+    events = []
+    real = provenance.code_identity
+    monkeypatch.setattr(provenance, "code_identity", lambda: events.append("code read") or real())
+
+    def job(spec):
+        events.append("episode ran")
+        return fake_job(spec)
+
+    before = provenance.datetime.now(provenance.timezone.utc).replace(microsecond=0)
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=job)
+    assert events == ["code read", "episode ran"]  # code and time of the start, not of the first record
+    [line] = batch_lines(tmp_path)
+    assert provenance.datetime.fromisoformat(line["started_utc"]) >= before
+    assert list(line)[0] == "first_record"
