@@ -162,19 +162,34 @@ def resume_warning(batches: list[dict[str, Any]], out_dir: Path,
 
 def recorded_batches(out_dir: str | Path) -> list[dict[str, Any]]:
     """The ``batches.jsonl`` entries of ``out_dir`` ([] if it has none), each with
-    ``records``: the 1-based lines ``(first, last)`` of ``episodes.jsonl`` it wrote (the
-    last batch's up to the file's end; ``None`` where ``first_record`` is not a count).
+    ``records``: the 1-based records ``(first, last)`` of ``episodes.jsonl`` it wrote (the
+    last batch's up to the file's end; ``(first, first - 1)`` for a batch that wrote none,
+    one stopped between its line and its first record; ``None`` where ``first_record`` is
+    not a count), and ``kept``: how many of those are still the latest record of their
+    episode (``record_key``; a ``--retry-failed`` rerun supersedes a failed one), the
+    ones the report's scores use (``None`` with ``records``).
 
     Raises:
-        ValueError: a malformed line, naming the file and line (``load_jsonl``).
+        ValueError: a malformed line of either file, naming the file and line
+            (``load_jsonl``, ``check_record``).
     """
-    from scenarios.result_store import EPISODES_JSONL, load_jsonl
+    from scenarios.episode_keys import record_key
+    from scenarios.result_store import EPISODES_JSONL, check_record, load_jsonl
 
     out_dir = Path(out_dir)
     entries = load_jsonl(out_dir / BATCHES_JSONL)
     if not entries:
         return []
+    episodes = load_jsonl(out_dir / EPISODES_JSONL, check_record)
+    latest = set({record_key(r): i for i, r in enumerate(episodes)}.values())  # 0-based, the last of each key
     firsts = [e.get("first_record") if type(e.get("first_record")) is int else None for e in entries]
-    ends = [*firsts[1:], len(load_jsonl(out_dir / EPISODES_JSONL))]
-    return [{**e, "records": (None if first is None or end is None else (first + 1, end))}
-            for e, first, end in zip(entries, firsts, ends)]
+    ends = [*firsts[1:], len(episodes)]
+    out = []
+    for e, first, end in zip(entries, firsts, ends):
+        if first is None or end is None:
+            records = kept = None
+        else:
+            records = (first + 1, max(end, first))
+            kept = sum(1 for i in range(first, end) if i in latest)
+        out.append({**e, "records": records, "kept": kept})
+    return out

@@ -350,22 +350,39 @@ def _settings_line(rows: Sequence[Mapping]) -> str:
     return ("Settings of every episode: " + ", ".join(shared) + ".") if shared else ""
 
 
+def _batch_lines(records: tuple[int, int] | None, kept: int | None) -> str:
+    """The Batches table's ``records (lines)`` cell: ``3–7``, ``3–7 (2 superseded)``,
+    ``none`` (a batch stopped before its first record) or ``?``."""
+    if records is None:
+        return "?"
+    first, last = records
+    if last < first:
+        return "none"
+    superseded = last - first + 1 - (kept or 0)
+    return f"{first}–{last}" + (f" ({superseded} superseded)" if superseded else "")
+
+
 def _batches_section(folders: Sequence[Path]) -> tuple[list[str], list[str]]:
     """The report's lines on the batches that wrote ``folders`` (``batches.jsonl``,
-    ``scenarios.provenance``), and its notes: a folder without the file, and episodes of
-    more than one version of the code."""
+    ``scenarios.provenance``), and its notes: a folder without the file, or whose first
+    records are older than it, and episodes of more than one version of the code (counted
+    over the batches whose records the report still uses: not one that wrote none, nor one
+    whose every record a ``--retry-failed`` rerun superseded)."""
     body, notes, digests = [], [], {}
     for folder in folders:
         batches = recorded_batches(folder)
         if not batches:
             notes.append(f"{folder.name} has no {BATCHES_JSONL}: which code wrote its episodes is not recorded "
                          "(a folder written before bearing-slam recorded it)")
+        elif isinstance(batches[0]["records"], tuple) and batches[0]["records"][0] > 1:
+            notes.append(f"lines 1–{batches[0]['records'][0] - 1} of {folder.name}/{EPISODES_JSONL} are older than "
+                         f"its {BATCHES_JSONL}: which code wrote them is not recorded")
         for b in batches:
             code = b.get("code") if isinstance(b.get("code"), dict) else {}
-            digests.setdefault(str(code.get("digest")), describe_code(code))
-            lines = b["records"]
+            if b["kept"] is None or b["kept"] > 0:
+                digests.setdefault(str(code.get("digest")), describe_code(code))
             packages = b.get("packages") if isinstance(b.get("packages"), dict) else {}
-            body.append([folder.name, "?" if lines is None else f"{lines[0]}–{lines[1]}", b.get("started_utc") or "?",
+            body.append([folder.name, _batch_lines(b["records"], b["kept"]), b.get("started_utc") or "?",
                          describe_code(code), b.get("python") or "?", packages.get("numpy") or "?",
                          f"`{b['command']}`" if isinstance(b.get("command"), str) else "(from Python)"])
     if len(digests) > 1:

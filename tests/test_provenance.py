@@ -17,7 +17,8 @@ from scenarios.batch import check_dask_workers, run_batch
 from scenarios.provenance import BATCHES_JSONL, code_digest, code_identity, imported_code_digest, recorded_batches
 from scenarios.report import _batches_section
 from scenarios.runner import EpisodeSpec
-from tests.batch_jobs import ONE_EPISODE, fake_job, interrupted
+from scenarios.result_store import ResultStore
+from tests.batch_jobs import ONE_EPISODE, fake_job, interrupted, ok_job
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -161,10 +162,10 @@ def test_the_report_lists_the_batches_and_notes_mixed_code_and_unrecorded_folder
     assert "| 1–1 |" in row and f"code digest {code_digest()}" in row and "`bearing-slam run --out a`" in row
     assert notes == [f"b has no {BATCHES_JSONL}: which code wrote its episodes is not recorded "
                      "(a folder written before bearing-slam recorded it)"]
-    entry = batch_lines(a)[0]
-    entry.update(first_record=1, code={"digest": "0123456789abcdef", "version": "0.0.9"})
-    with open(a / BATCHES_JSONL, "a") as fh:
-        fh.write(json.dumps(entry) + "\n")
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), a, jobs=1, progress=False, job=fake_job)
+    entries = batch_lines(a)
+    entries[1]["code"] = {"digest": "0123456789abcdef", "version": "0.0.9"}  # a resume by other code
+    (a / BATCHES_JSONL).write_text("".join(json.dumps(e) + "\n" for e in entries))
     _, notes = _batches_section([a])
     assert notes == ["the episodes were written by 2 versions of the code ("
                      f"{provenance.describe_code(code_identity())}; bearing-slam 0.0.9, code digest 0123456789abcdef)"
@@ -201,3 +202,52 @@ def test_the_batch_line_is_made_when_the_batch_starts(tmp_path: Path, monkeypatc
     [line] = batch_lines(tmp_path)
     assert provenance.datetime.fromisoformat(line["started_utc"]) >= before
     assert list(line)[0] == "first_record"
+
+
+def set_digest(out: Path, line: int, digest: str) -> None:
+    """Give line ``line`` (0-based) of ``out/batches.jsonl`` another code digest."""
+    lines = batch_lines(out)
+    lines[line]["code"]["digest"] = digest
+    (out / BATCHES_JSONL).write_text("".join(json.dumps(b) + "\n" for b in lines))
+
+
+def test_a_batch_stopped_between_its_line_and_its_first_record_wrote_no_records(tmp_path: Path, monkeypatch) -> None:
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=fake_job)
+
+    def disk_full(self, name, data):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(ResultStore, "write_log", disk_full)
+        with pytest.raises(OSError):
+            run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=ok_job)
+    set_digest(tmp_path, 1, "0123456789abcdef")  # its code differed: it still mixed nothing in
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=ok_job)
+    assert [(b["records"], b["kept"]) for b in recorded_batches(tmp_path)] == [((1, 1), 1), ((2, 1), 0), ((2, 2), 1)]
+    lines, notes = _batches_section([tmp_path])
+    assert [line.split(" | ")[1] for line in lines[2:]] == ["1–1", "none", "2–2"]
+    assert notes == []
+
+
+def test_records_superseded_by_a_retry_are_not_a_version_of_the_reports_episodes(tmp_path: Path) -> None:
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=fake_job)  # failed, by other code
+    set_digest(tmp_path, 0, "0123456789abcdef")
+    run_batch(ONE_EPISODE, tmp_path, jobs=1, progress=False, job=ok_job, retry_failed=True)
+    assert [(b["records"], b["kept"]) for b in recorded_batches(tmp_path)] == [((1, 1), 0), ((2, 2), 1)]
+    lines, notes = _batches_section([tmp_path])
+    assert [line.split(" | ")[1] for line in lines[2:]] == ["1–1 (1 superseded)", "2–2"]
+    assert notes == []
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=fake_job)
+    set_digest(tmp_path, 2, "fedcba9876543210")  # a third batch, of other code, whose record stays
+    _, notes = _batches_section([tmp_path])
+    assert len(notes) == 1 and notes[0].startswith("the episodes were written by 2 versions of the code (")
+
+
+def test_records_older_than_a_folders_batches_file_are_noted(tmp_path: Path) -> None:
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=2), tmp_path, jobs=1, progress=False, job=fake_job)
+    (tmp_path / BATCHES_JSONL).unlink()  # a folder written before batches.jsonl existed, then resumed
+    run_batch(dataclasses.replace(ONE_EPISODE, seeds=3), tmp_path, jobs=1, progress=False, job=fake_job)
+    assert [b["records"] for b in recorded_batches(tmp_path)] == [(3, 3)]
+    _, notes = _batches_section([tmp_path])
+    assert notes == [f"lines 1–2 of {tmp_path.name}/episodes.jsonl are older than its {BATCHES_JSONL}: which code "
+                     "wrote them is not recorded"]
