@@ -251,3 +251,78 @@ def test_records_older_than_a_folders_batches_file_are_noted(tmp_path: Path) -> 
     _, notes = _batches_section([tmp_path])
     assert notes == [f"lines 1–2 of {tmp_path.name}/episodes.jsonl are older than its {BATCHES_JSONL}: which code "
                      "wrote them is not recorded"]
+
+
+def test_the_code_digest_covers_envs_and_the_built_in_scenarios(tmp_path: Path, monkeypatch) -> None:
+    for rel in ("envs/a.py", "filter/b.py", "scenarios/builtin/c.toml"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(rel)
+    monkeypatch.setattr(provenance, "_ROOT", tmp_path)
+    seen = {provenance.code_digest()}
+    for rel in ("envs/a.py", "scenarios/builtin/c.toml"):
+        (tmp_path / rel).write_text("edited")
+        seen.add(provenance.code_digest())
+    assert len(seen) == 3
+
+
+def git(root: Path, *args: str) -> str:
+    import subprocess
+
+    return subprocess.run(["git", "-C", str(root), *args], check=True, capture_output=True, text=True).stdout
+
+
+@pytest.mark.skipif(__import__("shutil").which("git") is None, reason="no git")
+def test_git_dirty_is_a_tracked_code_file_changed_also_in_a_worktree(tmp_path: Path, monkeypatch) -> None:
+    repo = tmp_path / "repo"
+    for rel in ("envs/a.py", "filter/b.py", "scenarios/c.py", "README.md"):
+        (repo / rel).parent.mkdir(parents=True, exist_ok=True)
+        (repo / rel).write_text(rel)
+    git(repo, "init", "-q")
+    git(repo, "add", ".")
+    git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
+    head = git(repo, "rev-parse", "HEAD").strip()
+    git(repo, "worktree", "add", "-q", "--detach", str(tmp_path / "wt"))
+    assert (tmp_path / "wt/.git").is_file()
+    for root in (repo, tmp_path / "wt"):
+        monkeypatch.setattr(provenance, "_ROOT", root)
+        assert provenance.code_identity()["git_commit"] == head and provenance.code_identity()["git_dirty"] is False
+        (root / "README.md").write_text("prose")  # not code
+        (root / "filter/new.py").write_text("untracked")  # in the digest, not in git's status
+        assert provenance.code_identity()["git_dirty"] is False
+        (root / "envs/a.py").write_text("edited")
+        assert provenance.code_identity()["git_dirty"] is True
+    assert "(uncommitted changes)" in provenance.describe_code(provenance.code_identity())
+    assert not (repo / ".git/index.lock").exists()
+    monkeypatch.setenv("PATH", str(tmp_path / "no-git-here"))  # git absent
+    assert provenance.code_identity()["git_commit"] is None and provenance.code_identity()["git_dirty"] is None
+
+
+def test_git_runs_without_optional_locks(monkeypatch) -> None:
+    seen = []
+    real = provenance.subprocess.run
+    monkeypatch.setattr(provenance.subprocess, "run", lambda *a, **kw: seen.append(kw.get("env")) or real(*a, **kw))
+    provenance._git("--version")
+    assert seen[0]["GIT_OPTIONAL_LOCKS"] == "0"
+
+
+def test_the_batch_line_records_the_executor_and_jobs_given() -> None:
+    entry = provenance.batch_entry("bearing-slam run x", "dask", 3)
+    assert (entry["command"], entry["executor"], entry["jobs"]) == ("bearing-slam run x", "dask", 3)
+
+
+def test_the_dask_refusal_names_the_first_other_worker_and_counts_them() -> None:
+    here = code_digest()
+    client = FakeClient({"tcp://c:1": "2" * 16, "tcp://a:1": here, "tcp://b:1": "1" * 16})
+    with pytest.raises(RuntimeError, match=r"dask worker tcp://b:1 runs other code than this machine "
+                                           r"\(code digest 1111111111111111, here \w+; 2 such workers\)"):
+        check_dask_workers(client, [EpisodeSpec("Office")])
+
+
+def test_a_new_folder_whose_batch_failed_at_its_first_record_is_removed(tmp_path: Path, monkeypatch) -> None:
+    def disk_full(self, name, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(ResultStore, "write_log", disk_full)
+    with pytest.raises(OSError):
+        run_batch(ONE_EPISODE, tmp_path / "new", jobs=1, progress=False, job=ok_job)
+    assert not (tmp_path / "new").exists()  # its batches.jsonl line went with it
