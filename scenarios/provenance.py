@@ -37,7 +37,7 @@ from typing import Any
 BATCHES_JSONL = "batches.jsonl"
 
 #: The distributions whose versions a batch records, by distribution name.
-PACKAGES = ("numpy", "scipy", "gymnasium", "pymunk", "pyrender", "PyOpenGL", "opencv-python-headless",
+PACKAGES = ("numpy", "scipy", "gymnasium", "pymunk", "pyrender", "trimesh", "PyOpenGL", "opencv-python-headless",
             "pydantic", "gtsam", "distributed")
 
 _ROOT = Path(__file__).resolve().parent.parent

@@ -25,8 +25,8 @@ import numpy as np
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
-from scenarios.provenance import BATCHES_JSONL, describe_code, recorded_batches
 from scenarios.intervals import CONFIDENCE, Interval, finite_values, mean_ci, paired_difference
+from scenarios.provenance import BATCHES_JSONL, describe_code, recorded_batches
 from scenarios.result_store import EPISODES_JSONL
 from scenarios.results import (
     SCORE_FIELDS,
