@@ -16,6 +16,7 @@ For each ``(N, M)`` — particles, active landmarks — both run on the same sha
 
 A third column times the modified step with ``track_diversity=False`` (the exact
 distinct-value bookkeeping behind the ``landmark_diversity`` diagnostic switched off).
+Everything runs with BLAS capped at one thread, as a batch's episodes do.
 
 ``--phases`` adds a second table: where the modified step's time goes (mean ms per
 step of each phase, timed by wrapping the filter's phase methods on one instance, in a
@@ -50,6 +51,7 @@ import time
 from typing import Any, Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from envs.camera import CameraModel, wrap_angle
 from filter.config import FilterConfig
@@ -270,6 +272,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--phases", action="store_true", help="also print where the modified step's time goes")
     parser.add_argument("--scaling", action="store_true", help="also print how the cost grows with N and with M")
     args = parser.parse_args(argv)
+    # One BLAS thread, as a batch runs each episode (scenarios.batch): the step's few BLAS
+    # calls, and the untimed estimate() between steps, would otherwise leave a second
+    # thread competing with the timed code on a 2-core machine.
+    with threadpool_limits(limits=1, user_api="blas"):
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
+    """Time, print and (``--json``) write the tables ``args`` asks for."""
     rows = []
     print(
         f"{'N':>6} {'M':>5} {'modified ms':>12} {'reference ms':>13} {'ratio':>6} "
