@@ -448,6 +448,9 @@ def _fmt(stat: dict[str, Any], dec: int, n_ok: int) -> str:
         return "n/a"
     if stat["ci95"] is None:
         return f"{stat['mean']:.{dec}f} (n={stat['n']}, CI undefined)"
+    from scenarios.intervals import interval_decimals
+
+    dec = interval_decimals(stat["ci95"], dec)  # a nonzero half-width never shows as 0
     text = f"{stat['mean']:.{dec}f} ± {stat['ci95']:.{dec}f}"
     return text if stat["n"] == n_ok else f"{text} (n={stat['n']})"
 
@@ -464,6 +467,8 @@ def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
 def to_markdown(result: dict[str, Any]) -> str:
     """The ablation's Markdown report from the result ``run_ablation`` builds (command,
     settings, per-filter score table and the claims' tests)."""
+    from scenarios.intervals import interval_decimals
+
     s = result["settings"]
     # Episodes a resumed run found recorded cost it nothing: the time is this invocation's.
     wall = f", this invocation's wall time {result['wall_time_s'] / 60:.1f} min" if result.get("wall_time_s") else ""
@@ -520,7 +525,8 @@ def to_markdown(result: dict[str, Any]) -> str:
             if t["n_pairs"] == 0:
                 nums = ["n/a"] * 6
             else:
-                adv = f"{t['advantage_mean']:+.4f}" + (f" ± {t['advantage_ci95']:.4f}" if t["advantage_ci95"] is not None else "")
+                dec = interval_decimals(t["advantage_ci95"], 4)
+                adv = f"{t['advantage_mean']:+.{dec}f}" + (f" ± {t['advantage_ci95']:.{dec}f}" if t["advantage_ci95"] is not None else "")
                 nums = [f"{t['reference_mean']:.4f}", f"{t['variant_mean']:.4f}", adv,
                         f"{t['share_backing'] * t['n_pairs']:.0f}/{t['n_pairs']}", _p(t["p_value"]), _p(t["p_holm"])]
             lines.append(f"| {t['test']} | `{t['field']}` | {t['reference']} | {t['variant']} | {t['particles']} | "

@@ -612,8 +612,9 @@ TABLE_COLUMNS = (
 def score_table(records: Sequence[dict[str, Any]]) -> str:
     """A plain-text table: per scenario x filter, ``mean ± 95 % CI half-width`` over seeds;
     ``mean (n=1)`` when one seed gave a value (no CI), ``(n=K)`` after a cell whose
-    values came from fewer than the group's ok episodes."""
-    from scenarios.intervals import mean_ci
+    values came from fewer than the group's ok episodes; a nonzero half-width never
+    prints as zero (``interval_decimals``)."""
+    from scenarios.intervals import interval_decimals, mean_ci
 
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in records:
@@ -630,7 +631,8 @@ def score_table(records: Sequence[dict[str, Any]]) -> str:
             elif iv.ci_half_width is None:
                 cells.append(f"{iv.mean:.{dec}f} (n={iv.n})")
             else:
-                text = f"{iv.mean:.{dec}f}±{iv.ci_half_width:.{dec}f}"
+                d = interval_decimals(iv.ci_half_width, dec)
+                text = f"{iv.mean:.{d}f}±{iv.ci_half_width:.{d}f}"
                 cells.append(text if iv.n == len(ok) else f"{text} (n={iv.n})")
         body.append(cells)
     widths = [max(len(str(x)) for x in col) for col in zip(header, *body)]

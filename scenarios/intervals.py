@@ -34,6 +34,23 @@ class Interval:
     ci_half_width: float | None
 
 
+def interval_decimals(half_width: float | None, decimals: int) -> int:
+    """Decimals to show an interval's mean and half-width with: ``decimals``, or more when a
+    nonzero half-width would print as zero at ``decimals`` (``± 0.00`` reads as no
+    uncertainty, and hides whether the interval reaches 0): enough for its first
+    significant digit, at most ``MAX_EXTRA_DECIMALS`` more (a half-width of rounding
+    noise, ~1e-17 where every difference is the same, stays a zero)."""
+    if half_width is None or not math.isfinite(half_width) or half_width == 0.0:
+        return decimals
+    if float(f"{abs(half_width):.{decimals}f}") != 0.0:
+        return decimals
+    return min(decimals + MAX_EXTRA_DECIMALS, max(decimals, -math.floor(math.log10(abs(half_width)))))
+
+
+#: How many decimals ``interval_decimals`` may add to a column's.
+MAX_EXTRA_DECIMALS = 3
+
+
 def finite_values(values: Iterable[float | str | None]) -> np.ndarray:
     """The scores ``mean_ci`` counts, as float64: null, empty, NaN and inf dropped."""
     arr = np.array([np.nan if v is None or v == "" else float(v) for v in values], dtype=np.float64)

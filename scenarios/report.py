@@ -25,7 +25,7 @@ import numpy as np
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
-from scenarios.intervals import CONFIDENCE, Interval, finite_values, mean_ci, paired_difference
+from scenarios.intervals import CONFIDENCE, Interval, finite_values, interval_decimals, mean_ci, paired_difference
 from scenarios.provenance import BATCHES_JSONL, describe_code, recorded_batches
 from scenarios.result_store import EPISODES_JSONL
 from scenarios.results import (
@@ -267,9 +267,12 @@ def format_number(value: float, decimals: int) -> str:
 
 
 def format_interval(interval: Interval, decimals: int, group_n: int) -> str:
-    """``mean ± half`` for a table cell; says when the CI is undefined or ``n`` differs."""
+    """``mean ± half`` for a table cell; says when the CI is undefined or ``n`` differs.
+    A nonzero half-width that would round to zero gets the decimals of its first
+    significant digit, and the mean with it (``interval_decimals``)."""
     if interval.n == 0 or interval.mean is None:
         return "n/a"
+    decimals = interval_decimals(interval.ci_half_width, decimals)
     text = format_number(interval.mean, decimals)
     if interval.ci_half_width is None:
         return f"{text} (n={interval.n}, CI undefined)"
@@ -316,9 +319,10 @@ def _paired_table(
             if d.difference.mean is None:  # no pair
                 cells.append("n/a")
                 continue
-            text = f"{d.difference.mean:+.{m.decimals}f}"
+            dec = interval_decimals(d.difference.ci_half_width, m.decimals)
+            text = f"{d.difference.mean:+.{dec}f}"
             if d.difference.ci_half_width is not None:
-                text += f" ± {d.difference.ci_half_width:.{m.decimals}f}"
+                text += f" ± {d.difference.ci_half_width:.{dec}f}"
             cells.append(f"{text} ({d.n_larger}/{d.difference.n})")
         body.append([name, *cells])
     return _table(["filter", *(m.header for m in metrics)], body)

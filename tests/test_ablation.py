@@ -337,3 +337,31 @@ def test_a_test_whose_pairs_all_agree_exactly_has_p_one_not_zero() -> None:
     r = paired(_pairs(test.reference, test.variant, test.field, -0.1), test)
     assert r["advantage_ci95"] == pytest.approx(0.0, abs=1e-12) and r["verdict"] == "reproduced"
     assert r["p_value"] < 1e-6
+
+
+def test_a_nonzero_half_width_never_prints_as_zero_in_ablation_md() -> None:
+    """On /tmp/c5_36 (36 seeds) the standard PF's NEES-in-bounds cell read "0.01 ± 0.00"
+    (0.0051 ± 0.00095) and its final landmark diversity "0.007 ± 0.000" (0.0066 ± 0.00044): a nonzero
+    half-width gets the decimals of its first significant digit, the mean with it."""
+    from scenarios.ablation import _fmt
+
+    assert _fmt({"n": 108, "mean": 0.0051127, "ci95": 0.00095112}, 2, 108) == "0.0051 ± 0.0010"
+    assert _fmt({"n": 108, "mean": 0.0065557, "ci95": 0.00043958}, 3, 108) == "0.0066 ± 0.0004"
+    assert _fmt({"n": 36, "mean": 1.0, "ci95": 0.0}, 2, 36) == "1.00 ± 0.00"  # truly no spread
+    assert _fmt({"n": 18, "mean": 0.318, "ci95": 0.048}, 3, 18) == "0.318 ± 0.048"
+    # The claims' advantage column (4 decimals) likewise; a half-width of rounding noise
+    # (every pair differs by the same 0.0003) gets at most 3 decimals more.
+    rng = np.random.default_rng(7)
+    for shift, noise, cell in ((-0.0003, 0.0, "| +0.0003000 ± 0.0000000 |"), (-0.0003, 0.00005, None)):
+        main = _records(ABLATION_FILTERS, {"modified-no-diversified": {"association_accuracy": shift}})
+        for r in main:
+            if r["filter"] == "modified-no-diversified":
+                r["association_accuracy"] += noise * float(rng.normal())
+        result = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings=_settings())
+        test = result["claims"][4]["tests"][0]
+        lines = to_markdown(result).splitlines()
+        row = next(line for line in lines if line.startswith("| diversified association has higher association accuracy |"))
+        if cell is None:
+            assert 0 < test["advantage_ci95"] < 0.00005  # "± 0.0000" at 4 decimals
+            cell = f"| {test['advantage_mean']:+.5f} ± {test['advantage_ci95']:.5f} |"
+        assert cell in row, row

@@ -1187,3 +1187,17 @@ def test_a_zip_without_meta_json_is_no_whole_episode_log(tmp_path: Path) -> None
     log = EpisodeLog({"x": np.zeros(3)}).save(tmp_path / "log.npz")
     assert not log_is_whole(other)
     assert log_is_whole(log)
+
+
+def test_the_score_table_never_prints_a_nonzero_half_width_as_zero() -> None:
+    # Association accuracy 0.921 ± 0.004 over 108 episodes read "0.92±0.00" at the
+    # column's 2 decimals: the half-width now gets its first significant digit.
+    from scipy import stats
+
+    values = [0.918, 0.921, 0.924, 0.920, 0.922]
+    records = [{"scenario": "Office", "filter": "modified", "seed": i, "status": "ok", "association_accuracy": v}
+               for i, v in enumerate(values)]
+    half = stats.t.ppf(0.975, 4) * np.std(values, ddof=1) / np.sqrt(5)
+    assert half < 0.005
+    line = score_table(records).splitlines()[2]
+    assert f"{np.mean(values):.3f}±{half:.3f}" in line and "±0.00 " not in line + " "

@@ -752,3 +752,23 @@ def test_the_by_seed_paired_table_counts_seeds_whose_mean_difference_is_positive
     by_pair = _paired_table(rows, "ref", ("position_rmse_m",))
     assert by_seed[2].startswith("| var | ") and by_seed[2].endswith(" (2/3) |")
     assert by_pair[2].startswith("| var | ") and by_pair[2].endswith(" (3/4) |")
+
+
+def test_a_nonzero_half_width_never_prints_as_zero() -> None:
+    """The paired table showed association accuracy, modified-no-crossover minus modified
+    over /tmp/c5_36's 108 pairs (-0.0058, half-width 0.0029), as "-0.01 ± 0.00": no
+    uncertainty, and no way to see that the interval excludes 0. A half-width that would
+    round to zero at the column's decimals gets those of its first significant digit,
+    the mean too; one that is exactly 0 (every value equal) still prints as 0."""
+    assert format_interval(Interval(108, -0.0058, 0.0029), 2, 108) == "-0.006 ± 0.003"
+    assert format_interval(Interval(108, 0.0084, 0.00047), 3, 108) == "0.0084 ± 0.0005"
+    assert format_interval(Interval(36, 1.0, 0.0), 2, 36) == "1.00 ± 0.00"
+    assert format_interval(Interval(3, 2.0, 0.5), 2, 3) == "2.00 ± 0.50"  # wide enough: unchanged
+    assert format_interval(Interval(3, 0.95, 0.004), 2, 3) == "0.950 ± 0.004"  # was "0.95 ± 0.00"
+    rows = [scored_record("A", f, seed, 0.5, association_accuracy=value)
+            for seed, (ref, var) in enumerate(((0.90, 0.894), (0.91, 0.905), (0.92, 0.913), (0.93, 0.925)))
+            for f, value in (("ref", ref), ("var", var))]
+    (row,) = _paired_table(rows, "ref", ("association_accuracy",))[2:]
+    d = paired_difference(rows, "ref", "var", "association_accuracy")
+    assert d.difference.ci_half_width < 0.005  # would print as "± 0.00" at the column's 2 decimals
+    assert row == f"| var | {d.difference.mean:+.3f} ± {d.difference.ci_half_width:.3f} (0/4) |"
