@@ -509,7 +509,8 @@ def to_markdown(result: dict[str, Any]) -> str:
         "measured when no test had a pair. Each test is judged on its own 95 % CI, with no",
         f"correction for the {len(TESTS)} tests: about one null test in twenty comes out significant.",
         "So `p` is each test's two-sided paired-t p-value (below 0.05 exactly when its verdict is",
-        f"reproduced or contradicted), `Holm p` that p adjusted over all {len(TESTS)} tests (Holm's step-down",
+        "reproduced or contradicted; a *not worse* test's is against its margin, not 0, unless its CI",
+        f"lies wholly below 0), `Holm p` that p adjusted over {_holm_family(result['claims'])} (Holm's step-down",
         f"method), and a claim's heading adds the verdict when only tests with `Holm p` < {HOLM_ALPHA} count",
         "(a family-wise error rate of 5 %) where that differs.",
         "",
@@ -533,6 +534,14 @@ def to_markdown(result: dict[str, Any]) -> str:
                          + " | ".join(nums) + f" | {t['verdict']} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _holm_family(claims: Sequence[dict[str, Any]]) -> str:
+    """The tests ``p_holm`` was adjusted over, in words: those with a p-value (two or more
+    pairs), all ``len(TESTS)`` in a full run."""
+    m = sum(1 for c in claims for t in c["tests"] if t["p_value"] is not None)
+    n = sum(len(c["tests"]) for c in claims)
+    return f"all {n} tests" if m == n else f"the {m} tests of {n} that had two or more pairs"
 
 
 def _p(p: float | None) -> str:

@@ -365,3 +365,22 @@ def test_a_nonzero_half_width_never_prints_as_zero_in_ablation_md() -> None:
             assert 0 < test["advantage_ci95"] < 0.00005  # "± 0.0000" at 4 decimals
             cell = f"| {test['advantage_mean']:+.5f} ± {test['advantage_ci95']:.5f} |"
         assert cell in row, row
+
+
+def test_the_markdown_names_the_family_holm_adjusted_over() -> None:
+    """``holm_adjusted`` leaves out the tests without a p-value (fewer than two pairs), so
+    a run whose low-N and poor-images batches gave no pair adjusts over 20 tests, not the
+    26 the text claimed; and a not-worse test's p is against its margin."""
+    main = _records(ABLATION_FILTERS, {})
+    part = analyse({"main": main, "low_n": [], "poor_images": []}, command="c", settings=_settings())
+    tests = [t for c in part["claims"] for t in c["tests"]]
+    present = [t["p_value"] for t in tests if t["p_value"] is not None]
+    assert len(present) == 20 and len(tests) == len(TESTS) == 26
+    assert [t["p_holm"] for t in tests if t["p_value"] is not None] == holm_adjusted(present)
+    text = " ".join(to_markdown(part).split())
+    assert "adjusted over the 20 tests of 26 that had two or more pairs" in text
+    assert "adjusted over all 26 tests" not in text
+    assert "a *not worse* test's is against its margin, not 0" in text
+    full = analyse({"main": main, "low_n": _records(LOW_N_FILTERS, {}, particles=50),
+                    "poor_images": _records(POOR_IMAGES_FILTERS, {})}, command="c", settings=_settings())
+    assert "adjusted over all 26 tests" in " ".join(to_markdown(full).split())
