@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 import time
@@ -205,11 +204,12 @@ def summarise(records: Sequence[dict[str, Any]], filters: Sequence[str]) -> list
 def paired(records: Sequence[dict[str, Any]], test: Test) -> dict[str, Any]:
     """Paired ``better * (reference - variant)`` over (scenario, seed); > 0 backs the claim.
     With ``test.against``: ``better * (reference - against)`` over the reference's episodes."""
-    from scenarios.intervals import mean_ci, paired_difference
+    from scenarios.intervals import finite_values, mean_ci, paired_difference
 
     if test.against is not None:
-        values = [r.get(test.field) for r in records if r["filter"] == test.reference and r.get("status") == "ok"]
-        values = [v for v in values if v is not None and math.isfinite(v)]
+        # Null, empty (a CSV cell), NaN and inf values left out, as paired_difference does.
+        values = finite_values(r.get(test.field) for r in records
+                               if r["filter"] == test.reference and r.get("status") == "ok").tolist()
         advantage = mean_ci([test.better * (v - test.against) for v in values])
         n = len(values)
         result: dict[str, Any] = {

@@ -144,6 +144,10 @@ def test_a_test_against_a_constant_reads_the_reference_episodes_alone() -> None:
     rows = _records(["modified", "modified-no-pair"], {}, noise=0.05)
     values = np.array([r["pair_right_kept"] for r in rows if r["filter"] == "modified"])
     rows.append({**rows[0], "seed": 99, "pair_right_kept": None})  # no resolved pair: left out
+    # An empty (CSV) cell and an inf are left out too, as paired_difference does; the empty
+    # cell raised TypeError here ("must be real number, not str").
+    rows.append({**rows[0], "seed": 97, "pair_right_kept": ""})
+    rows.append({**rows[0], "seed": 96, "pair_right_kept": float("inf")})
     rows.append({**rows[0], "seed": 98, "status": "failed"})
     r = paired(rows, test)
     adv = values - 0.5
