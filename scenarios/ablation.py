@@ -513,6 +513,9 @@ def to_markdown(result: dict[str, Any]) -> str:
         f"lies wholly below 0), `Holm p` that p adjusted over {_holm_family(result['claims'])} (Holm's step-down",
         f"method), and a claim's heading adds the verdict when only tests with `Holm p` < {HOLM_ALPHA} count",
         "(a family-wise error rate of 5 %) where that differs.",
+        "The pairs of one seed share its noise in every world (README, Known limitations), yet the",
+        "intervals and p-values take all the pairs as independent; `bearing-slam report DIR",
+        "--reference modified --by-seed` gives the intervals over seeds, each its worlds' mean.",
         "",
         *_few_pairs_note(result["claims"]),
     ]

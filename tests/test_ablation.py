@@ -385,6 +385,8 @@ def test_the_markdown_names_the_family_holm_adjusted_over() -> None:
     assert "adjusted over the 20 tests of 26 that had two or more pairs" in text
     assert "adjusted over all 26 tests" not in text
     assert "a *not worse* test's is against its margin, not 0" in text
+    # The pooled pairs are not independent draws: the text says so, and where to look.
+    assert "take all the pairs as independent" in text and "--by-seed" in text
     full = analyse({"main": main, "low_n": _records(LOW_N_FILTERS, {}, particles=50),
                     "poor_images": _records(POOR_IMAGES_FILTERS, {})}, command="c", settings=_settings())
     assert "adjusted over all 26 tests" in " ".join(to_markdown(full).split())
