@@ -277,9 +277,27 @@ def add_batch_arguments(p: argparse.ArgumentParser, *, defaults: dict[str, Any] 
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the running code as a results folder's ``batches.jsonl`` names it
+    (``scenarios.provenance.describe_code``), read only when asked (git takes ~20 ms)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: Any = argparse.SUPPRESS, help: str | None = None) -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        from scenarios.provenance import code_identity, describe_code
+
+        print(describe_code(code_identity()))
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``bearing-slam`` parser with its subcommands (``COMMANDS``)."""
     parser = _Parser(prog="bearing-slam", description="Particle-filter bearing-only SLAM: batches, reports, ablations.")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the version, git commit and code digest of this install, and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a batch of scored episodes")

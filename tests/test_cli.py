@@ -528,3 +528,14 @@ def test_ctrl_c_before_the_command_is_known_is_an_interruption_too(monkeypatch, 
     monkeypatch.setattr(cli, "check_arguments", stopped)
     assert main(["run", "--scenarios", "Office"]) == cli.EXIT_INTERRUPTED
     assert capsys.readouterr().err.strip() == "bearing-slam: interrupted"
+
+
+def test_version_names_the_code_as_a_results_folder_records_it(capsys) -> None:
+    from scenarios.provenance import code_identity, describe_code
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    printed = capsys.readouterr().out.strip()
+    assert printed == describe_code(code_identity()) and printed.startswith("bearing-slam ")
+    assert f"code digest {code_identity()['digest']}" in printed

@@ -145,10 +145,11 @@ def test_every_shell_command_in_readme_is_accepted(tmp_path: Path, monkeypatch: 
     # The Quick start's run, the loops' expansions and the synopsis' subcommands.
     assert ["run", "--scenarios", "Office", "--filters", "standard,modified", "--seeds", "2", "--particles", "200",
             "--out", "runs/quickstart"] in commands
-    assert {argv[0] for argv in commands} == {"run", "report", "video", "ablate", "compare", "list"}
+    assert {argv[0] for argv in commands} == {"run", "report", "video", "ablate", "compare", "list", "--version"}
     assert len(commands) >= 60, len(commands)
     monkeypatch.chdir(ROOT)  # scenario files are given relative to the checkout
-    assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM])
+    # --version prints and exits while parsing (test_cli checks what it prints).
+    assert_accepted([argv for argv in commands if argv[0] not in NEEDS_GTSAM | {"--version"}])
 
 
 def compare_commands(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
