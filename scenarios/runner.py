@@ -417,11 +417,13 @@ def _rotation(phi: float) -> np.ndarray:
 
 
 def _start_pose(start: Any) -> np.ndarray:
-    """The start pose ``[x, y, phi]`` as a finite ``(3,)`` float64, or a ``ValueError``."""
+    """The start pose ``[x, y, phi]`` as a finite ``(3,)`` float64, or a ``ValueError``
+    (as the env's ``start_pose``: strings and booleans are no coordinates)."""
     try:
-        pose = np.asarray(start, dtype=np.float64)
-    except (TypeError, ValueError):
-        pose = None
+        raw = np.asarray(start)
+    except (TypeError, ValueError):  # ragged nesting
+        raw = None
+    pose = raw.astype(np.float64) if raw is not None and raw.dtype.kind in "iuf" else None
     if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
         raise ValueError(f"start must be a finite (3,) pose [x_m, y_m, phi_rad], got {start!r}")
     return pose

@@ -425,6 +425,9 @@ def test_to_world_refuses_wrong_shapes_and_a_start_that_is_no_pose():
         to_world_points(np.zeros((3, 2)), [0.0, 0.0])  # was an IndexError
     with pytest.raises(ValueError, match=r"start must be a finite \(3,\) pose"):
         to_world_points(np.zeros((3, 2)), [np.nan, 0.0, 0.0])  # was NaN points
+    for bad in (["1", "2", "3"], [True, False, True], np.array([1.0, 2.0, 0.5], dtype=object), [[1.0], [2.0, 3.0]]):
+        with pytest.raises(ValueError, match=r"start must be a finite \(3,\) pose"):
+            to_world_points(np.zeros((3, 2)), bad)  # strings and booleans were read as numbers
     with pytest.raises(ValueError, match=r"xy must have shape \(\.\.\., 2\), got \(3, 3\)"):
         to_world_points(np.zeros((3, 3)), start)
     with pytest.raises(ValueError, match=r"pose must have shape \(\.\.\., 3\), got \(3, 2\)"):
