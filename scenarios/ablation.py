@@ -26,9 +26,10 @@ Writes ``DIR/ablation.json`` and ``DIR/ablation.md``:
   own 95 % CI, with no correction for the number of tests (26): about one null test in
   twenty comes out significant, and one test can make a claim partly reproduced or mixed.
   So each test also gets the two-sided p-value of its paired t-test (``p_value``), that
-  p Holm-adjusted over all the run's tests (``p_holm``) and the verdict that keeps
-  (``verdict_holm``: inconclusive where ``p_holm >= 0.05``), and each claim a
-  ``verdict_holm`` from those: verdicts whose family-wise error rate is 5 %.
+  p Holm-adjusted over the run's tests that have one (two or more pairs; ``p_holm``)
+  and the verdict that keeps (``verdict_holm``: inconclusive where ``p_holm >= 0.05``),
+  and each claim a ``verdict_holm`` from those: verdicts whose family-wise error rate is
+  5 %.
 
 The default settings finish in about 15 minutes on 2 cores; the command
 that made a result is stored in both files.
@@ -396,7 +397,7 @@ def analyse(batches: dict[str, Sequence[dict[str, Any]]], *, command: str,
 
 
 def _add_holm(claims: list[dict[str, Any]]) -> None:
-    """Give every test ``p_holm`` (Holm-adjusted over all the run's tests) and
+    """Give every test ``p_holm`` (Holm-adjusted over the run's tests with a p-value) and
     ``verdict_holm`` (its verdict where ``p_holm < HOLM_ALPHA``, else inconclusive), and
     every claim ``verdict_holm`` from its tests'."""
     tests = [t for c in claims for t in c["tests"]]

@@ -504,9 +504,9 @@ def _missing_folders(path: Path) -> list[Path]:
 
 def _remove_unused(created: list[Path], results: Path) -> None:
     """Remove the folders ``created`` (``_missing_folders``' order) by a batch that
-    recorded nothing: the scenario and factory digests it writes first, if it made the results
-    folder ``results``, then each folder while it is empty (anything else in one, put
-    there by someone else, keeps it). Never raises: the batch's own error is the one to
+    recorded nothing: the scenario and factory digests and the ``batches.jsonl`` it writes
+    first, if it made the results folder ``results``, then each folder while it is empty
+    (anything else in one, put there by someone else, keeps it). Never raises: the batch's own error is the one to
     report (the folder may never have been made: ``--out`` under a file)."""
     try:
         if results in created:

@@ -4,8 +4,9 @@ A results folder (written by ``bearing-slam run``, read by ``scenarios.results``
 ``episodes.jsonl`` (one flat score record per episode, fields ``scenarios.scoring.FIELDS``)
 and per-episode ``.npz`` logs. The report gives, per scenario x filter, the mean and the 95 % confidence interval over
 seeds of the key scores (Student t with ``n - 1`` degrees of freedom; with ``n = 1`` the
-interval is undefined and the table says so), lists the failed episodes, and links the
-plots (see ``scenarios.plots``).
+interval is undefined and the table says so), lists the failed episodes and the batches
+that wrote them (``batches.jsonl``, ``scenarios.provenance``), and links the plots (see
+``scenarios.plots``).
 
 Only ``ok`` episodes enter the statistics; a score that is ``null``/NaN in a record (for
 example ``landmark_rmse_m`` of an episode that matched no landmark) is left out of that
