@@ -326,3 +326,19 @@ def test_a_new_folder_whose_batch_failed_at_its_first_record_is_removed(tmp_path
     with pytest.raises(OSError):
         run_batch(ONE_EPISODE, tmp_path / "new", jobs=1, progress=False, job=ok_job)
     assert not (tmp_path / "new").exists()  # its batches.jsonl line went with it
+
+
+def test_the_command_line_of_run_is_recorded_as_typed(tmp_path: Path, monkeypatch, capsys) -> None:
+    # main() gives run_batch the command line; without it every CLI batch's line said null.
+    import scenarios.batch as batch_module
+    from scenarios.cli import main
+
+    real = batch_module.run_batch
+    monkeypatch.setattr(batch_module, "run_batch", lambda *a, **kw: real(*a, **{**kw, "job": fake_job}))
+    out = tmp_path / "out dir"
+    argv = ["run", "--scenarios", "Office", "--filters", "standard", "--seeds", "1", "--particles", "20",
+            "--max-steps", "2", "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    [line] = batch_lines(out)
+    assert line["command"] == f"bearing-slam run --scenarios Office --filters standard --seeds 1 --particles 20 " \
+                              f"--max-steps 2 --no-progress --out '{out}'"
