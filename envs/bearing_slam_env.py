@@ -13,7 +13,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
-from envs.camera import CameraModel, wrap_angle
+from envs.camera import CameraModel, finite_pose, wrap_angle
 from envs.route_progress import RouteProgress
 from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
@@ -326,15 +326,8 @@ class BearingSlamEnv(gym.Env):
         """
         if self._world is None:
             raise RuntimeError("call reset() before visible_from()")
-        try:
-            raw = np.asarray(pose)
-        except (TypeError, ValueError):  # ragged nesting
-            raise ValueError(f"pose must be [x_m, y_m, heading_rad], got {pose!r}") from None
-        # As reset's start_pose: strings ("1") and booleans are no coordinates.
-        if raw.dtype.kind not in "iuf":
-            raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
-        p = raw.astype(np.float64)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        p = finite_pose(pose)
+        if p is None:
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
         # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.
         p = np.array([p[0], p[1], math.remainder(float(p[2]), 2.0 * math.pi)])
@@ -382,16 +375,9 @@ class BearingSlamEnv(gym.Env):
         if not options or options.get("start_pose") is None:
             return self.scenario.robot.start_pose
         raw = options["start_pose"]
-        rule = f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {raw!r}"
-        try:
-            pose = np.asarray(raw)
-        except (TypeError, ValueError):  # ragged nesting
-            raise ValueError(rule) from None
-        if pose.dtype.kind not in "iuf":
-            raise ValueError(rule)
-        pose = pose.astype(np.float64)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(rule)
+        pose = finite_pose(raw)
+        if pose is None:
+            raise ValueError(f"options['start_pose'] must be a finite (3,) [x_m, y_m, phi_rad], got {raw!r}")
         xy = pose[:2].tolist()
         # Too near a wall first: a pose on an outer wall lies on the walls' extent's edge.
         with np.errstate(over="ignore"):

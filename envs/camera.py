@@ -31,6 +31,21 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
+def finite_pose(value: object) -> np.ndarray | None:
+    """``value`` as a finite ``(3,)`` float64 pose ``[x_m, y_m, phi_rad]``, or None when it
+    is none: ragged, not of real numbers (strings such as ``"1"``, booleans, objects),
+    another shape, NaN or inf. The pose check of the env's ``start_pose`` and
+    ``visible_from`` and of the runner's frame conversions."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        return None
+    if raw.dtype.kind not in "iuf":
+        return None
+    pose = raw.astype(np.float64)
+    return pose if pose.shape == (3,) and np.all(np.isfinite(pose)) else None
+
+
 def is_real_number(value: object) -> bool:
     """A Python or numpy integer or float: the type check of the config and measurement
     validators (a ``bool`` is an ``int`` to Python, but no number here; nor is a string).

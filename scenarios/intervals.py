@@ -34,21 +34,23 @@ class Interval:
     ci_half_width: float | None
 
 
+#: How many decimals ``interval_decimals`` may add to a column's.
+MAX_EXTRA_DECIMALS = 3
+
+
 def interval_decimals(half_width: float | None, decimals: int) -> int:
     """Decimals to show an interval's mean and half-width with: ``decimals``, or more when a
     nonzero half-width would print as zero at ``decimals`` (``± 0.00`` reads as no
     uncertainty, and hides whether the interval reaches 0): enough for its first
-    significant digit, at most ``MAX_EXTRA_DECIMALS`` more (a half-width of rounding
-    noise, ~1e-17 where every difference is the same, stays a zero)."""
+    significant digit, at most ``MAX_EXTRA_DECIMALS`` more. A half-width too small to show
+    even then (rounding noise, ~1e-17 where every difference is the same) keeps
+    ``decimals``: more zeros would say nothing more."""
     if half_width is None or not math.isfinite(half_width) or half_width == 0.0:
         return decimals
     if float(f"{abs(half_width):.{decimals}f}") != 0.0:
         return decimals
-    return min(decimals + MAX_EXTRA_DECIMALS, max(decimals, -math.floor(math.log10(abs(half_width)))))
-
-
-#: How many decimals ``interval_decimals`` may add to a column's.
-MAX_EXTRA_DECIMALS = 3
+    wider = min(decimals + MAX_EXTRA_DECIMALS, -math.floor(math.log10(abs(half_width))))
+    return wider if float(f"{abs(half_width):.{wider}f}") != 0.0 else decimals
 
 
 def finite_values(values: Iterable[float | str | None]) -> np.ndarray:

@@ -100,7 +100,7 @@ def _version(distribution: str) -> str | None:
 def code_identity() -> dict[str, Any]:
     """``{"digest", "version", "git_commit", "git_dirty"}`` of the code as it is now
     (read at each call, as ``code_digest``: a commit or an edit between two batches of one
-    process shows in the second's line; git takes some 30 ms).
+    process shows in the second's line; git takes some 20 ms).
 
     ``git_commit`` and ``git_dirty`` are null unless the packages are imported from a git
     checkout (an editable install); ``git_dirty`` is whether a tracked file of ``envs/``,

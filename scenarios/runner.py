@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from envs.camera import CameraModel, wrap_angle
+from envs.camera import CameraModel, finite_pose, wrap_angle
 from filter.genealogy import AncestryTracker
 from filter.interface import (
     AMBIGUOUS,
@@ -418,13 +418,9 @@ def _rotation(phi: float) -> np.ndarray:
 
 def _start_pose(start: Any) -> np.ndarray:
     """The start pose ``[x, y, phi]`` as a finite ``(3,)`` float64, or a ``ValueError``
-    (as the env's ``start_pose``: strings and booleans are no coordinates)."""
-    try:
-        raw = np.asarray(start)
-    except (TypeError, ValueError):  # ragged nesting
-        raw = None
-    pose = raw.astype(np.float64) if raw is not None and raw.dtype.kind in "iuf" else None
-    if pose is None or pose.shape != (3,) or not np.all(np.isfinite(pose)):
+    (``envs.camera.finite_pose``, as the env's ``start_pose``)."""
+    pose = finite_pose(start)
+    if pose is None:
         raise ValueError(f"start must be a finite (3,) pose [x_m, y_m, phi_rad], got {start!r}")
     return pose
 

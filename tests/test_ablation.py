@@ -354,9 +354,10 @@ def test_a_nonzero_half_width_never_prints_as_zero_in_ablation_md() -> None:
     assert _fmt({"n": 36, "mean": 1.0, "ci95": 0.0}, 2, 36) == "1.00 ± 0.00"  # truly no spread
     assert _fmt({"n": 18, "mean": 0.318, "ci95": 0.048}, 3, 18) == "0.318 ± 0.048"
     # The claims' advantage column (4 decimals) likewise; a half-width of rounding noise
-    # (every pair differs by the same 0.0003) gets at most 3 decimals more.
+    # (every pair differs by the same 0.0003), too small to show at 3 decimals more, keeps
+    # the column's 4.
     rng = np.random.default_rng(7)
-    for shift, noise, cell in ((-0.0003, 0.0, "| +0.0003000 ± 0.0000000 |"), (-0.0003, 0.00005, None)):
+    for shift, noise, cell in ((-0.0003, 0.0, "| +0.0003 ± 0.0000 |"), (-0.0003, 0.00005, None)):
         main = _records(ABLATION_FILTERS, {"modified-no-diversified": {"association_accuracy": shift}})
         for r in main:
             if r["filter"] == "modified-no-diversified":

@@ -11,7 +11,7 @@ import pytest
 
 from envs import BearingSlamEnv
 from envs.blur import add_sensor_noise, blur_length_px, box_kernel, motion_blur, to_uint8
-from envs.camera import CameraModel, is_real_number, wrap_angle
+from envs.camera import CameraModel, finite_pose, is_real_number, wrap_angle
 from envs.textures import PANEL_EDGE, build_textures
 from envs.visibility import VisibilityOracle
 from envs.world import World
@@ -306,3 +306,11 @@ def test_contrast_at_the_image_border_reads_walls_up_to_the_far_plane_depth(text
         assert vis.ranges_m[row[int(i)]] > s.camera_model.max_range_m
         assert vis.contrast[row[int(i)]] >= s.texture.min_contrast, (texture_seed, i)
         assert vis.polarity[row[int(i)]] != 0
+
+
+def test_finite_pose_takes_three_real_numbers_and_nothing_else() -> None:
+    np.testing.assert_array_equal(finite_pose([1, 2.5, -3]), [1.0, 2.5, -3.0])
+    assert finite_pose(np.array([1, 2, 3], np.int8)).dtype == np.float64
+    for bad in (["1", "2", "3"], [True, False, True], np.array([1, 2, 3], dtype=object), [1, 2], [[1, 2, 3]],
+                [1, 2, np.nan], [1, np.inf, 0], [[1, 2], [3]], None, "abc", [1, 2, 10**400]):
+        assert finite_pose(bad) is None, bad

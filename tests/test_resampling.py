@@ -187,3 +187,11 @@ def test_a_public_scheme_takes_any_real_sequence_and_the_filters_draw_the_same_u
     assert trusted_resampler(name) is not RESAMPLERS[name]  # the filters skip the O(N) check
     with pytest.raises(ValueError, match="unknown resampling scheme"):
         trusted_resampler("nope")
+
+
+def test_every_public_scheme_has_its_unchecked_twin():
+    # trusted_resampler looks a checked name up in _UNCHECKED: one added to RESAMPLERS alone
+    # would be a KeyError inside the filter's constructor.
+    from filter.resampling import _UNCHECKED
+
+    assert set(_UNCHECKED) == set(RESAMPLERS)
