@@ -9,8 +9,8 @@ an episode therefore appends, just before its first record, a line
 * ``first_record``: the number of lines ``episodes.jsonl`` held before this batch's, so
   that each batch's records are the lines from its ``first_record`` to the next batch's;
 * ``started_utc`` (ISO 8601, seconds: when the batch started, before its first
-  episode ran), ``command`` (the CLI's command line, or null from Python), ``executor``
-  and ``jobs``;
+  episode ran), ``command`` (the CLI's command line; null from Python, but for
+  ``scenarios.ablation.run_ablation``, which rebuilds its own), ``executor`` and ``jobs``;
 * ``code``: ``code_identity()`` when the batch started, the code's digest
   (``code_digest``), the package version and, in a git checkout, its commit and whether
   ``envs/``, ``filter/`` or ``scenarios/`` had uncommitted changes;
@@ -48,11 +48,11 @@ _CODE_SUFFIXES = (".py", ".toml")
 
 def code_digest() -> str:
     """SHA-256 (first 16 hex digits) of every ``.py`` and ``.toml`` file of ``envs/``,
-    ``filter/`` and ``scenarios/`` as imported (path relative to their parent, then the
-    bytes, in path order): equal digests mean the same code and built-in scenarios, with
+    ``filter/`` and ``scenarios/`` beside this module, as they are on disk now (path
+    relative to their parent, then the bytes, in path order): equal digests mean the same code and built-in scenarios, with
     or without git.
 
-    Read at each call (about 10 ms), not kept: a long-lived process (a notebook) that
+    Read at each call (about 4 ms), not kept: a long-lived process (a notebook) that
     edits the code between two batches runs the second with the edited files (its pool
     workers are spawned afresh), and its ``batches.jsonl`` line must say so. A module
     this process imported before the edit still runs as imported, which no digest of the
