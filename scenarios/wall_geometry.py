@@ -33,22 +33,16 @@ def point_segment_distance(p: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a + t[..., None] * ab - p, axis=-1)
 
 
-def _points_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances ``(W,)`` from points ``(W, 2)`` to the one segment ``a -> b``."""
-    ab = b - a
-    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-300), 0.0, 1.0)
-    return np.linalg.norm(a + t[:, None] * ab - points, axis=1)
-
-
 def segment_segment_distance(p: np.ndarray, q: np.ndarray, seg: np.ndarray) -> np.ndarray:
     """Distances ``(W,)`` between segment ``p -> q`` and segments ``seg (W, 4)`` (0 if crossing)."""
     a, b = seg[:, :2], seg[:, 2:]
+    pq = np.concatenate([p, q])[None, :]  # the one segment p -> q, (1, 4)
     d = np.minimum.reduce(
         [
             point_segment_distance(p, seg),
             point_segment_distance(q, seg),
-            _points_segment_distance(a, p, q),
-            _points_segment_distance(b, p, q),
+            point_segment_distance(a, pq)[:, 0],
+            point_segment_distance(b, pq)[:, 0],
         ]
     )
 
