@@ -227,7 +227,9 @@ class OracleSource:
         """The front-end's frame quality of this strip against the previous one (1 at first)."""
         from filter.vision.quality import frame_quality  # one definition, shared with vision
 
-        previous, self._previous = self._previous, strip
+        # A copy, as the front-end keeps: a caller that reuses its frame buffer (a camera
+        # driver's) would otherwise overwrite the previous frame with this one (Q = 1).
+        previous, self._previous = self._previous, strip.copy()
         return 1.0 if previous is None else float(frame_quality(previous, strip))
 
 

@@ -260,3 +260,22 @@ def test_a_front_end_source_reset_forgets_the_previous_frame() -> None:
     assert source.measure(_strip_with_step(30), info).detections.frame_quality < 0.9
     source.reset()
     assert source.measure(_strip_with_step(40), info).detections.frame_quality == 1.0
+
+
+@pytest.mark.parametrize("make", [
+    lambda: OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=5),
+    lambda: FrontEndSource(CAMERA),
+])
+def test_frame_quality_compares_with_the_previous_frame_even_when_the_caller_reuses_its_buffer(make) -> None:
+    # A camera driver may hand over one buffer refilled every frame. The oracle kept a
+    # reference to it, so the "previous" frame was the current one: Q = 1.0 (0.9999...)
+    # against 0.71 for these two strips, whatever the image did.
+    info = {**_info([3], [20.0]), "visible_polarity": np.array([1], dtype=np.int8)}
+    source = make()
+    buffer = _strip_with_step(20)
+    source.measure(buffer, info)
+    buffer[:] = _strip_with_step(30)
+    reused = source.measure(buffer, info).detections.frame_quality
+    fresh = make()
+    fresh.measure(_strip_with_step(20), info)
+    assert reused == fresh.measure(_strip_with_step(30), info).detections.frame_quality < 0.9
