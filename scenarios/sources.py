@@ -83,11 +83,26 @@ def _check_strip(strip: np.ndarray, camera: CameraModel) -> np.ndarray:
 
 def _truth_array(info: Mapping[str, Any], key: str, dtype: type) -> np.ndarray:
     """The env ground truth ``info[key]`` as a flat ``dtype`` array (``ValueError`` naming a
-    missing key)."""
+    missing key).
+
+    With ``info["visible_count"]`` (an env made with ``pad_visible=True``, as its vector
+    entry point makes them) only the first ``visible_count`` entries are the landmarks;
+    the rest is padding (ids -1, NaN bearings and columns), which the oracle had turned
+    into detections of NaN bearing.
+    """
     try:
-        return np.asarray(info[key], dtype=dtype).reshape(-1)
+        arr = np.asarray(info[key], dtype=dtype).reshape(-1)
     except KeyError:
         raise ValueError(f"env info lacks the ground-truth key {key!r}") from None
+    if "visible_count" not in info:
+        return arr
+    count = _scalar(info["visible_count"])
+    if not (isinstance(count, (int, np.integer)) and not isinstance(count, bool) and 0 <= count <= arr.size):
+        raise ValueError(
+            f"env info visible_count must be an integer in [0, {arr.size}] (the length of {key!r}), "
+            f"got {info['visible_count']!r}"
+        )
+    return arr[: int(count)]
 
 
 def _visible(info: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -279,3 +279,24 @@ def test_frame_quality_compares_with_the_previous_frame_even_when_the_caller_reu
     fresh = make()
     fresh.measure(_strip_with_step(20), info)
     assert reused == fresh.measure(_strip_with_step(30), info).detections.frame_quality < 0.9
+
+
+def test_padded_env_info_is_read_up_to_its_visible_count() -> None:
+    # pad_visible=True (the env's vector layout) pads every visible_* array to the world's
+    # landmark count: ids -1, bearings and columns NaN, polarity 0, and visible_count says
+    # how many are real. The oracle made detections of the padding ("Detections.bearing_rad
+    # contains NaN or inf"); both sources read the real entries alone, as unpadded.
+    plain = {**_info([3, 5], [20.0, 40.0]), "visible_polarity": np.array([1, 1], dtype=np.int8)}
+    pad = {key: np.concatenate([value, np.full(3, -1 if key == "visible_ids" else np.nan)]).astype(value.dtype)
+           for key, value in plain.items() if key != "visible_polarity"}
+    padded = {**pad, "visible_polarity": np.array([1, 1, 0, 0, 0], dtype=np.int8), "visible_count": 2}
+    strip = _strip_with_step(20)
+    for make in (lambda: OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=5), lambda: FrontEndSource(CAMERA)):
+        a, b = make().measure(strip, plain), make().measure(strip, padded)
+        assert a.true_ids.tolist() == b.true_ids.tolist() and len(a.detections) > 0
+        np.testing.assert_array_equal(a.detections.bearing_rad, b.detections.bearing_rad)
+        np.testing.assert_array_equal(a.detections.templates, b.detections.templates)
+    for count in (6, -1, 1.0, True, np.array([2, 2])):
+        with pytest.raises(ValueError, match="visible_count must be an integer in"):
+            OracleSource(CAMERA, 0.01, np.random.default_rng(0)).measure(strip, {**padded, "visible_count": count})
+    assert len(FrontEndSource(CAMERA).measure(strip, {**padded, "visible_count": np.int64(0)}).detections) == 1
