@@ -186,7 +186,11 @@ class OracleSource:
             raise ValueError(f"correlation must be in [0, 1), got {correlation!r}")
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        if int(template_width_px) != template_width_px or template_width_px < 1:
+        if not isinstance(camera, CameraModel):
+            raise TypeError(f"camera must be an envs.camera.CameraModel, got {type(camera).__name__}")
+        # int() of inf, NaN or None had raised its own OverflowError, ValueError or TypeError.
+        width = _scalar(template_width_px)
+        if not (is_real_number(width) and np.isfinite(width) and int(width) == width and width >= 1):
             raise ValueError(f"template_width_px must be an integer >= 1, got {template_width_px!r}")
         self.camera = camera
         self.bearing_sigma_rad = float(bearing_sigma_rad)
@@ -261,7 +265,9 @@ class FrontEndSource:
     """
 
     def __init__(self, camera: CameraModel, frontend_config: Any = None, gate_px: float = 3.0) -> None:
-        if not (np.isfinite(gate_px) and gate_px > 0.0):
+        gate = _scalar(gate_px)
+        # A bool is no number (True had been a 1 px gate), a string or None no numpy TypeError.
+        if not (is_real_number(gate) and np.isfinite(gate) and gate > 0.0):
             raise ValueError(f"gate_px must be finite and > 0, got {gate_px!r}")
         self.camera = camera
         self.frontend_config = frontend_config

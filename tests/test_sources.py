@@ -300,3 +300,28 @@ def test_padded_env_info_is_read_up_to_its_visible_count() -> None:
         with pytest.raises(ValueError, match="visible_count must be an integer in"):
             OracleSource(CAMERA, 0.01, np.random.default_rng(0)).measure(strip, {**padded, "visible_count": count})
     assert len(FrontEndSource(CAMERA).measure(strip, {**padded, "visible_count": np.int64(0)}).detections) == 1
+
+
+@pytest.mark.parametrize("width", [float("inf"), float("nan"), None, "9", True, 2.5, 0, np.array([9])])
+def test_an_oracle_template_width_that_is_no_integer_is_a_value_error_naming_it(width: object) -> None:
+    # inf, NaN and None had escaped as int()'s OverflowError, ValueError and TypeError, and
+    # True had been a width of 1.
+    with pytest.raises(ValueError, match="template_width_px must be an integer >= 1"):
+        OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=width)  # type: ignore[arg-type]
+    assert OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=np.int64(7)).template_width_px == 7
+    assert OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=9.0).template_width_px == 9
+
+
+def test_an_oracle_without_a_camera_model_is_a_type_error_at_construction() -> None:
+    # It had been built, to fail at the first measure() with an AttributeError on None.
+    with pytest.raises(TypeError, match="camera must be an envs.camera.CameraModel, got NoneType"):
+        OracleSource(None, 0.01, np.random.default_rng(0))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("gate", [None, "3", True, [3.0], 3.0 + 0j])
+def test_a_front_end_gate_that_is_no_number_is_a_value_error_naming_it(gate: object) -> None:
+    # None, a string or a list had raised numpy's "ufunc 'isfinite' not supported", True
+    # had been a gate of 1 px.
+    with pytest.raises(ValueError, match="gate_px must be finite and > 0"):
+        FrontEndSource(CameraModel(), gate_px=gate)  # type: ignore[arg-type]
+    assert FrontEndSource(CameraModel(), gate_px=np.float32(2.0)).gate_px == 2.0
