@@ -124,11 +124,19 @@ def cut_templates(strip: np.ndarray, columns_px: np.ndarray, width_px: int) -> n
 
     The patch around column ``u`` spans pixels ``round(u) - width_px // 2`` onwards;
     pixels beyond the strip's border repeat the border column (edge padding).
+
+    Raises:
+        ValueError: ``width_px`` is no integer >= 1, or a column is NaN or inf (a NaN
+            had been cast to the most negative int64, its patch silently column 0's).
     """
-    if width_px < 1:
-        raise ValueError(f"template width_px must be >= 1, got {width_px}")
+    width = _scalar(width_px)
+    if not (is_real_number(width) and np.isfinite(width) and int(width) == width and width >= 1):
+        raise ValueError(f"template width_px must be an integer >= 1, got {width_px!r}")
+    width_px = int(width)  # a float width had made float indices (IndexError)
     h, w = strip.shape
     columns_px = np.asarray(columns_px, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(columns_px)):
+        raise ValueError(f"template columns must be finite pixels, got {columns_px[~np.isfinite(columns_px)][:3]}")
     start = np.rint(columns_px).astype(np.int64) - width_px // 2
     idx = np.clip(start[:, None] + np.arange(width_px)[None, :], 0, w - 1)  # (K, T)
     # strip[:, idx] is (H, K, T); the filter wants (K, H, T).
@@ -315,8 +323,18 @@ def label_by_nearest_column(
     far plane cutting a wall off just beside it, a landmark reported hidden but drawn)
     is not that landmark.
 
+    A NaN column (detected or true) is near nothing.
+
     Returns ``(K,)`` int64, ``SPURIOUS`` where no (candidate) true column is within the gate.
+
+    Raises:
+        ValueError: ``gate_px`` is not a number > 0 (NaN had labelled every detection
+            spurious without a word), or polarities are given for one side alone or
+            do not match the columns' shapes.
     """
+    gate = _scalar(gate_px)
+    if not (is_real_number(gate) and gate > 0.0):
+        raise ValueError(f"gate_px must be a number > 0, got {gate_px!r}")
     detected_px = np.asarray(detected_px, dtype=np.float64).reshape(-1)
     true_px = np.asarray(true_px, dtype=np.float64).reshape(-1)
     if (detected_polarity is None) != (true_polarity is None):
@@ -324,7 +342,10 @@ def label_by_nearest_column(
     labels = np.full(detected_px.shape[0], SPURIOUS, dtype=np.int64)
     if detected_px.size == 0 or true_px.size == 0:
         return labels
+    # NaN is no distance: argmin takes the first NaN for the nearest, which had hidden the
+    # true column beside it.
     dist = np.abs(detected_px[:, None] - true_px[None, :])  # (K, V)
+    dist = np.where(np.isnan(dist), np.inf, dist)
     if detected_polarity is not None:
         det_pol = np.asarray(detected_polarity, dtype=np.int64).reshape(-1)
         true_pol = np.asarray(true_polarity, dtype=np.int64).reshape(-1)

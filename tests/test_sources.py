@@ -325,3 +325,31 @@ def test_a_front_end_gate_that_is_no_number_is_a_value_error_naming_it(gate: obj
     with pytest.raises(ValueError, match="gate_px must be finite and > 0"):
         FrontEndSource(CameraModel(), gate_px=gate)  # type: ignore[arg-type]
     assert FrontEndSource(CameraModel(), gate_px=np.float32(2.0)).gate_px == 2.0
+
+
+def test_a_nan_true_column_is_near_nothing_and_hides_no_other() -> None:
+    # argmin takes a NaN distance for the smallest: the detection at the exact column of
+    # landmark 7 had been labelled spurious beside a NaN column (padding, a landmark
+    # without an image).
+    assert label_by_nearest_column([10.0, np.nan], [5, 7], [np.nan, 10.0], 3.0).tolist() == [7, SPURIOUS]
+
+
+@pytest.mark.parametrize("gate", [float("nan"), 0.0, -1.0, None, True])
+def test_label_by_nearest_column_refuses_a_gate_that_is_no_positive_number(gate: object) -> None:
+    # NaN had labelled every detection spurious without a word.
+    with pytest.raises(ValueError, match="gate_px must be a number > 0"):
+        label_by_nearest_column([10.0], [7], [10.0], gate)  # type: ignore[arg-type]
+    assert label_by_nearest_column([10.0], [7], [10.0], np.float64(0.5)).tolist() == [7]
+
+
+def test_cut_templates_refuses_non_finite_columns_and_takes_an_integral_float_width() -> None:
+    strip = _strip_with_step(20)
+    # A NaN column had become int64's minimum, its patch silently the border column's.
+    for column in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="template columns must be finite"):
+            cut_templates(strip, [20.0, column], 5)
+    # A float width had made float indices: numpy's IndexError.
+    np.testing.assert_array_equal(cut_templates(strip, [20.0], 5.0), cut_templates(strip, [20.0], 5))
+    for width in (0, 2.5, float("nan"), True):
+        with pytest.raises(ValueError, match="template width_px must be an integer >= 1"):
+            cut_templates(strip, [20.0], width)  # type: ignore[arg-type]
