@@ -91,9 +91,15 @@ def _truth_array(info: Mapping[str, Any], key: str, dtype: type) -> np.ndarray:
     into detections of NaN bearing.
     """
     try:
-        arr = np.asarray(info[key], dtype=dtype).reshape(-1)
+        raw = info[key]
     except KeyError:
         raise ValueError(f"env info lacks the ground-truth key {key!r}") from None
+    except TypeError:  # None, a list: not subscriptable by a key
+        raise ValueError(f"env info must be a mapping (the env's info dict), got {type(info).__name__}") from None
+    try:
+        arr = np.asarray(raw, dtype=dtype).reshape(-1)
+    except (TypeError, ValueError):  # int("a") had named neither the key nor the info
+        raise ValueError(f"env info {key!r} must be an array of {np.dtype(dtype).name}, got {raw!r}") from None
     if "visible_count" not in info:
         return arr
     count = _scalar(info["visible_count"])

@@ -353,3 +353,14 @@ def test_cut_templates_refuses_non_finite_columns_and_takes_an_integral_float_wi
     for width in (0, 2.5, float("nan"), True):
         with pytest.raises(ValueError, match="template width_px must be an integer >= 1"):
             cut_templates(strip, [20.0], width)  # type: ignore[arg-type]
+
+
+def test_an_info_that_is_no_mapping_or_holds_no_numbers_is_a_value_error_naming_it() -> None:
+    # None had raised "'NoneType' object is not subscriptable"; ids of strings int()'s
+    # "invalid literal for int() with base 10: 'a'", naming neither the key nor the info.
+    strip = _strip_with_step(20)
+    for source in (OracleSource(CAMERA, 0.01, np.random.default_rng(0)), FrontEndSource(CAMERA)):
+        with pytest.raises(ValueError, match="env info must be a mapping"):
+            source.measure(strip, None)  # type: ignore[arg-type]
+        with pytest.raises(ValueError, match="env info 'visible_ids' must be an array of int64"):
+            source.measure(strip, {**_info([1], [20.0]), "visible_ids": ["a"], "visible_polarity": [1]})
