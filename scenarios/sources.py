@@ -22,6 +22,7 @@ Both return a ``LabelledDetections``: the filter's ``Detections`` plus ``true_id
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
@@ -136,7 +137,7 @@ def cut_templates(strip: np.ndarray, columns_px: np.ndarray, width_px: int) -> n
             had been cast to the most negative int64, its patch silently column 0's).
     """
     width = _scalar(width_px)
-    if not (is_real_number(width) and np.isfinite(width) and int(width) == width and width >= 1):
+    if not (is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1):
         raise ValueError(f"template width_px must be an integer >= 1, got {width_px!r}")
     width_px = int(width)  # a float width had made float indices (IndexError)
     h, w = strip.shape
@@ -204,7 +205,7 @@ class OracleSource:
             raise TypeError(f"camera must be an envs.camera.CameraModel, got {type(camera).__name__}")
         # int() of inf, NaN or None had raised its own OverflowError, ValueError or TypeError.
         width = _scalar(template_width_px)
-        if not (is_real_number(width) and np.isfinite(width) and int(width) == width and width >= 1):
+        if not (is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1):
             raise ValueError(f"template_width_px must be an integer >= 1, got {template_width_px!r}")
         self.camera = camera
         self.bearing_sigma_rad = float(bearing_sigma_rad)
@@ -281,7 +282,7 @@ class FrontEndSource:
     def __init__(self, camera: CameraModel, frontend_config: Any = None, gate_px: float = 3.0) -> None:
         gate = _scalar(gate_px)
         # A bool is no number (True had been a 1 px gate), a string or None no numpy TypeError.
-        if not (is_real_number(gate) and np.isfinite(gate) and gate > 0.0):
+        if not (is_real_number(gate) and math.isfinite(gate) and gate > 0.0):
             raise ValueError(f"gate_px must be finite and > 0, got {gate_px!r}")
         self.camera = camera
         self.frontend_config = frontend_config

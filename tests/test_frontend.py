@@ -640,3 +640,22 @@ def test_a_strip_of_the_cameras_width_but_another_height_is_refused(shape) -> No
     # than every landmark's, which uiqi_pairs then refuses mid-episode.
     with pytest.raises(ValueError, match=r"shape \(32, 320\)"):
         FrontEnd(CAMERA).process(np.zeros(shape, np.uint8))
+
+
+@pytest.mark.parametrize("field", ["min_contrast_gray", "column_sigma_px"])
+def test_a_python_integer_beyond_int64_is_a_number_for_the_positive_fields(field) -> None:
+    # np.isfinite(10**20) is numpy's TypeError ("ufunc 'isfinite' not supported"), not the
+    # field's ValueError nor a value: 10**20 is a finite number > 0 like 1e20.
+    assert getattr(FrontEndConfig(**{field: 10**20}), field) == 10**20
+    with pytest.raises(ValueError, match=field):
+        FrontEndConfig(**{field: -(10**20)})
+    assert len(FrontEnd(CAMERA, FrontEndConfig(min_contrast_gray=10**20)).process(render([100.3], [60, 160]))) == 0
+
+
+def test_a_longdouble_smoothing_sigma_gives_the_float_sigmas_detections() -> None:
+    # The config takes any numpy float; OpenCV's getGaussianKernel refused a longdouble at
+    # the first frame ("Argument 'sigma' can not be safely parsed to 'double'").
+    strip = render([100.3, 200.6], [60, 160, 90])
+    want = FrontEnd(CAMERA, FrontEndConfig(smoothing_sigma_px=1.5)).process(strip)
+    got = FrontEnd(CAMERA, FrontEndConfig(smoothing_sigma_px=np.longdouble(1.5))).process(strip)
+    np.testing.assert_array_equal(got.column_px, want.column_px)

@@ -364,3 +364,14 @@ def test_an_info_that_is_no_mapping_or_holds_no_numbers_is_a_value_error_naming_
             source.measure(strip, None)  # type: ignore[arg-type]
         with pytest.raises(ValueError, match="env info 'visible_ids' must be an array of int64"):
             source.measure(strip, {**_info([1], [20.0]), "visible_ids": ["a"], "visible_polarity": [1]})
+
+
+def test_python_integers_beyond_int64_are_numbers_for_the_gate_and_the_template_width() -> None:
+    # np.isfinite(10**20) is numpy's TypeError: math.isfinite reads them.
+    assert FrontEndSource(CameraModel(), gate_px=10**20).gate_px == 1e20
+    with pytest.raises(ValueError, match="gate_px must be finite and > 0"):
+        FrontEndSource(CameraModel(), gate_px=-(10**20))
+    with pytest.raises(ValueError, match="template_width_px must be an integer >= 1"):
+        OracleSource(CAMERA, 0.01, np.random.default_rng(0), template_width_px=-(10**20))
+    with pytest.raises(ValueError, match="template width_px must be an integer >= 1"):
+        cut_templates(_strip_with_step(20), [20.0], -(10**20))

@@ -101,7 +101,8 @@ def gaussian_kernel(sigma_px: float) -> np.ndarray:
     if sigma_px == 0.0:
         return np.ones(1, dtype=np.float64)
     half = int(np.ceil(3.0 * sigma_px))
-    return cv2.getGaussianKernel(2 * half + 1, sigma_px, cv2.CV_64F).ravel()
+    # float(): OpenCV refuses a numpy longdouble ("can not be safely parsed to 'double'").
+    return cv2.getGaussianKernel(2 * half + 1, float(sigma_px), cv2.CV_64F).ravel()
 
 
 def profile_gradient(profile: np.ndarray, smoothing_sigma_px: float) -> np.ndarray:

@@ -10,6 +10,7 @@ detection's by the filter, with ``filter.vision.quality.uiqi_pairs``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,8 @@ class FrontEndConfig:
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
             value = getattr(self, name)
-            require(self, name, is_real_number(value) and bool(np.isfinite(value) and value > 0.0), "a finite number > 0")
+            # math.isfinite: numpy's raises TypeError on a Python int beyond int64 (10**20).
+            require(self, name, is_real_number(value) and math.isfinite(value) and value > 0.0, "a finite number > 0")
 
         def integer_in_range(name: str) -> None:
             value = getattr(self, name)
