@@ -13,7 +13,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
-from envs.camera import CameraModel, finite_pose, wrap_angle
+from envs.camera import CameraModel, finite_pose, holds_boolean, wrap_angle
 from envs.route_progress import RouteProgress
 from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
@@ -437,6 +437,8 @@ class BearingSlamEnv(gym.Env):
             raise ValueError(f"action must be numeric [v_mps, omega_radps] of shape (2,), got {action!r}") from None
         if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
             raise ValueError(f"action must be numeric [v_mps, omega_radps], got dtype {a.dtype}")
+        if holds_boolean(action):  # [True, 0.0] is float64 [1.0, 0.0] to numpy: it would drive at 1 m/s
+            raise ValueError(f"action must be numeric [v_mps, omega_radps], got a boolean in {action!r}")
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) [v_mps, omega_radps], got shape {a.shape}")
         a = a.astype(np.float64)

@@ -31,11 +31,20 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
+def holds_boolean(value: object) -> bool:
+    """True when ``value`` is a boolean (Python's or numpy's) or a list or tuple with one
+    among its entries. numpy casts ``[True, 1.5, 0]`` to float64 ``[1.0, 1.5, 0.0]``, so
+    the array's dtype shows only an all-boolean one; the pose and action checks refuse both."""
+    if isinstance(value, (list, tuple)):
+        return any(np.asarray(v).dtype.kind == "b" for v in value)
+    return isinstance(value, (bool, np.bool_)) or (isinstance(value, np.ndarray) and value.dtype.kind == "b")
+
+
 def finite_pose(value: object) -> np.ndarray | None:
     """``value`` as a finite ``(3,)`` float64 pose ``[x_m, y_m, phi_rad]``, or None when it
-    is none: ragged, not of real numbers (strings such as ``"1"``, booleans, objects),
-    another shape, NaN or inf. The pose check of the env's ``start_pose`` and
-    ``visible_from`` and of the runner's frame conversions."""
+    is none: ragged, not of real numbers (strings such as ``"1"``, booleans, also one
+    among numbers, objects), another shape, NaN or inf. The pose check of the env's
+    ``start_pose`` and ``visible_from`` and of the runner's frame conversions."""
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):  # ragged nesting
@@ -43,7 +52,9 @@ def finite_pose(value: object) -> np.ndarray | None:
     if raw.dtype.kind not in "iuf":
         return None
     pose = raw.astype(np.float64)
-    return pose if pose.shape == (3,) and np.all(np.isfinite(pose)) else None
+    if pose.shape != (3,) or holds_boolean(value):
+        return None
+    return pose if np.all(np.isfinite(pose)) else None
 
 
 def is_real_number(value: object) -> bool:

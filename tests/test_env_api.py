@@ -811,3 +811,21 @@ def test_a_start_pose_nearer_a_wall_than_the_robot_radius_plus_the_walls_is_refu
             env.reset(seed=0, options={"start_pose": [need - 0.5 * WALL_RADIUS_M, 4.0, 0.0]})
     finally:
         env.close()
+
+
+def test_a_boolean_among_the_numbers_of_an_action_or_a_start_pose_is_refused() -> None:
+    """``[True, 0.0]`` is no speed: numpy would read it as ``[1.0, 0.0]`` and drive at 1 m/s.
+    As an all-boolean action, it is refused; so is a start pose or a pose with one."""
+    env = BearingSlamEnv("Office")
+    env.reset(seed=0)
+    for bad in ([True, 0.0], (0.5, np.False_)):
+        with pytest.raises(ValueError, match=r"action must be numeric \[v_mps, omega_radps\], got a boolean"):
+            env.step(bad)
+    with pytest.raises(ValueError, match=r"options\['start_pose'\] must be a finite \(3,\)"):
+        env.reset(seed=0, options={"start_pose": [1.5, True, 0.0]})
+    with pytest.raises(ValueError, match=r"pose must be three finite numbers"):
+        env.visible_from([1.5, 1.5, False])
+    _, _, _, _, info = env.step([0, 0])  # integers are numbers
+    assert info["step"] == 1
+    env.close()
+

@@ -314,3 +314,12 @@ def test_finite_pose_takes_three_real_numbers_and_nothing_else() -> None:
     for bad in (["1", "2", "3"], [True, False, True], np.array([1, 2, 3], dtype=object), [1, 2], [[1, 2, 3]],
                 [1, 2, np.nan], [1, np.inf, 0], [[1, 2], [3]], None, "abc", [1, 2, 10**400]):
         assert finite_pose(bad) is None, bad
+
+
+def test_finite_pose_refuses_a_boolean_among_numbers() -> None:
+    """numpy casts ``[True, 1, 0]`` to int64 ``[1, 1, 0]``: a boolean mixed in with numbers
+    is refused as an all-boolean pose is, not read as 1 or 0."""
+    for bad in ([True, 1.5, 0.0], (1.5, 1.5, np.True_), [1.0, np.array(False), 0.0], [1.5, False, 0]):
+        assert finite_pose(bad) is None, bad
+    for good in ([1, 2.5, -3], (np.int64(1), 2.5, np.float32(-3)), [1.0, np.array(2.0), 3.0]):
+        np.testing.assert_array_equal(finite_pose(good), [1.0, 2.5, -3.0] if good[1] == 2.5 else [1.0, 2.0, 3.0])
