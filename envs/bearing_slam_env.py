@@ -53,6 +53,15 @@ VISIBLE_FIELDS = (
 )
 
 
+def _exact_heading(heading_rad: float) -> float:
+    """A finite heading (radians) wrapped to (-pi, pi] exactly, as ``World.pose`` wraps it:
+    the remainder of 2 pi. ``wrap_angle``'s ``heading + pi`` rounds first (0.1 comes back
+    0.10000000000000009, and 1e17 rad loses every digit); bearings taken off a heading
+    given by the caller (a start pose, ``visible_from``'s pose) use this one instead."""
+    h = math.remainder(float(heading_rad), 2.0 * math.pi)
+    return math.pi if h == -math.pi else h
+
+
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
     """A :class:`Scenario` from itself, a name (``"Office"``, ``"Office-images-x8"``:
     :data:`scenarios.schema.SCENARIO_NAMES`) or a TOML path.
@@ -330,7 +339,7 @@ class BearingSlamEnv(gym.Env):
         if p is None:
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
         # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.
-        p = np.array([p[0], p[1], math.remainder(float(p[2]), 2.0 * math.pi)])
+        p = np.array([p[0], p[1], _exact_heading(p[2])])
         return self._visible_arrays(self._oracle.visible(self._world.space, p), pad=False)
 
     # --- gymnasium API ---------------------------------------------------------------
@@ -407,7 +416,8 @@ class BearingSlamEnv(gym.Env):
                 f"options['start_pose'] {xy} cannot reach the scenario's start {list(start)}: every path "
                 f"passes a gap narrower than the {2.0 * need:.3f} m the robot needs"
             )
-        return np.array([pose[0], pose[1], float(wrap_angle(pose[2]))])
+        # As visible_from wraps it: the same [x, y, heading] faces the same way in both.
+        return np.array([pose[0], pose[1], _exact_heading(pose[2])])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode: ``(obs, info)`` at the scenario's start pose or

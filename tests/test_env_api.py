@@ -829,3 +829,16 @@ def test_a_boolean_among_the_numbers_of_an_action_or_a_start_pose_is_refused() -
     assert info["step"] == 1
     env.close()
 
+
+def test_a_start_pose_heading_is_wrapped_exactly_as_visible_from_wraps_it() -> None:
+    """reset's ``start_pose`` and ``visible_from`` take the same ``[x, y, heading]`` to the
+    same heading: the remainder of 2 pi, exact (a heading already in (-pi, pi] unchanged;
+    ``heading + pi - pi`` would round 0.1 to 0.10000000000000009 and lose 1e17's digits)."""
+    env = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False)
+    for heading in (0.1, -3.0, math.pi, -math.pi, 1e10, 1e17):
+        _, info = env.reset(seed=0, options={"start_pose": [1.5, 1.5, heading]})
+        exact = math.remainder(heading, 2 * math.pi)
+        assert info["pose"][2] == (math.pi if exact == -math.pi else exact), heading
+        for key, values in env.visible_from([1.5, 1.5, heading]).items():
+            np.testing.assert_array_equal(values, info[key])
+    env.close()
