@@ -1,9 +1,11 @@
 """Camera effects applied to a rendered strip: motion blur along rows and sensor noise.
 
 Turning at ``omega`` rad/s during an exposure of ``exposure_s`` seconds sweeps the image
-sideways by ``|omega| * exposure_s * focal_px`` pixels; the blur is a centred box of that
-length along each row (fractional lengths weight the two end taps), so edges are smeared
-but not shifted. Sensor noise is additive Gaussian in gray levels, drawn from the episode's
+centre sideways by ``|omega| * exposure_s * focal_px`` pixels; the blur is a centred box of
+that length along each row (fractional lengths weight the two end taps), so edges are
+smeared but not shifted. The model takes the centre's length for the whole row: a pinhole
+column at bearing ``b`` sweeps ``1 / cos(b)^2`` times as far (a third more at the border of
+a 60° field of view), which it leaves out. Sensor noise is additive Gaussian in gray levels, drawn from the episode's
 ``numpy.random.Generator``.
 """
 
