@@ -715,6 +715,9 @@ def scenario_for(name_or_path: str | Path) -> Scenario:
         if not path.is_file():
             raise ScenarioError(f"scenario file {path} does not exist")
         return load_scenario(path)
+    if name in SCENARIO_NAMES:  # a Path: "did you mean 'Office'?" would name itself
+        raise ScenarioError(f"no scenario file {name!r} here; the built-in scenario {name!r} is named by a str, "
+                            f"not a Path")
     world, _, kind = name.partition("-")
     worlds = [w for w in BUILTIN_NAMES if f"{w}-{kind}" in _VARIANT_PATHS]
     if world in BUILTIN_NAMES and worlds:

@@ -842,3 +842,12 @@ def test_a_start_pose_heading_is_wrapped_exactly_as_visible_from_wraps_it() -> N
         for key, values in env.visible_from([1.5, 1.5, heading]).items():
             np.testing.assert_array_equal(values, info[key])
     env.close()
+
+
+def test_a_scenario_name_given_as_a_path_says_a_name_is_a_str() -> None:
+    """``Path("Office")`` is a path (no file of that name here), not the built-in name: the
+    error says so, where it said "unknown scenario 'Office' (did you mean 'Office'?)"."""
+    for made in (lambda: BearingSlamEnv(Path("Office")), lambda: gym.make("BearingSlam/Custom-v0", scenario=Path("Office-images-x8"))):
+        with pytest.raises(ScenarioError, match=r"no scenario file 'Office(-images-x8)?' here; the built-in scenario 'Office(-images-x8)?' is named by a str") as err:
+            made()
+        assert "did you mean" not in str(err.value)
