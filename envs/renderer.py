@@ -27,6 +27,8 @@ from envs.textures import WorldTextures
 
 #: Near clipping plane, metres; below any robot radius the scenario schema allows in use.
 ZNEAR_M = 0.02
+#: The renderer's origin (:func:`render_origin`) is a multiple of this, metres.
+ORIGIN_GRID_M = 1024.0
 
 _GL_NEAREST = 9728
 _GL_LINEAR_MIPMAP_LINEAR = 9987
@@ -69,6 +71,20 @@ def camera_pose_matrix(pose: np.ndarray, mount_height_m: float) -> np.ndarray:
     m[:3, 2] = (-c, -s, 0.0)  # the camera looks along -z = the robot's heading
     m[:3, 3] = (pose[0], pose[1], mount_height_m)
     return m
+
+
+def render_origin(walls: np.ndarray) -> np.ndarray:
+    """``(2,)`` world metres that the renderer takes its vertices and camera relative to:
+    the walls' bounding-box centre rounded to a multiple of :data:`ORIGIN_GRID_M`.
+
+    The GPU works in float32, which keeps only ~1 cm at 1e5 m and 6 cm at the schema's
+    1e6 m: in world coordinates a world that far out rendered its edges pixels away from
+    where the camera model puts them. Relative to this origin every vertex lies within
+    512 m plus the world's half-extent. It is ``(0, 0)`` for a world centred within 512 m
+    of the world origin (every built-in one), whose strips are therefore unchanged."""
+    pts = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
+    # + 0.0: a centre just below zero rounds to -0.0, and x - (-0.0) turns a wall's -0.0 into 0.0.
+    return np.round(0.5 * (pts.min(axis=0) + pts.max(axis=0)) / ORIGIN_GRID_M) * ORIGIN_GRID_M + 0.0
 
 
 def texture_atlas(
@@ -149,11 +165,15 @@ class StripRenderer:
         # One primitive (one draw call) for everything: pyrender's per-primitive Python
         # overhead, not the GPU, dominates a frame this small.
         positions, uvs = [], []
-        for (x0, y0, x1, y1), (u0, v0, u1, v1) in zip(np.asarray(walls, dtype=np.float64), wall_uv):
+        # Everything relative to a nearby origin: float32 vertices far from (0, 0) lose the
+        # precision an edge's column needs (render_origin).
+        self.origin = render_origin(walls)
+        local = np.asarray(walls, dtype=np.float64) - np.tile(self.origin, 2)
+        for (x0, y0, x1, y1), (u0, v0, u1, v1) in zip(local, wall_uv):
             positions += [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall_height_m], [x0, y0, wall_height_m]]
             uvs += [[u0, v0], [u1, v0], [u1, v1], [u0, v1]]  # v0: the floor end of the wall
-        lo = np.asarray(walls).reshape(-1, 2).min(axis=0) - camera.max_range_m
-        hi = np.asarray(walls).reshape(-1, 2).max(axis=0) + camera.max_range_m
+        lo = local.reshape(-1, 2).min(axis=0) - camera.max_range_m
+        hi = local.reshape(-1, 2).max(axis=0) + camera.max_range_m
         for z, uv in ((0.0, floor_uv), (wall_height_m, ceiling_uv)):
             positions += [[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]]
             uvs += [list(uv)] * 4  # a constant texel block: exactly the floor/ceiling gray
@@ -189,7 +209,8 @@ class StripRenderer:
         """``(height_px, width_px)`` uint8 strip seen from robot ``pose`` ``[x, y, phi]``; row 0 on top."""
         if self._gl is None:
             self._gl = _open_context(self._pyrender, self.camera.width_px, self.camera.height_px)
-        self._scene.set_pose(self._camera_node, camera_pose_matrix(np.asarray(pose, float), self.mount_height_m))
+        local = np.asarray(pose, float) - np.array([self.origin[0], self.origin[1], 0.0])
+        self._scene.set_pose(self._camera_node, camera_pose_matrix(local, self.mount_height_m))
         color, _ = self._gl.render(self._scene, flags=self._flags)
         # Gray textures live in the red channel (single-channel GL textures).
         return np.ascontiguousarray(color[:, :, 0])

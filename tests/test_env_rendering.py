@@ -277,3 +277,33 @@ def test_a_wall_beyond_the_cameras_range_is_not_drawn() -> None:
         assert np.all(strip[-1, 150:170] == tex.floor_gray)
     finally:
         env.close()
+
+
+def _office_moved_by(offset_m: float) -> BearingSlamEnv:
+    """Office with every wall, the start and the route moved by ``(offset_m, offset_m)``."""
+    from scenarios.schema import builtin_scenario, parse_scenario
+
+    d = builtin_scenario("Office").model_dump()
+    d["walls"] = [tuple(np.add(w, offset_m).tolist()) for w in d["walls"]]
+    d["route"]["waypoints"] = [tuple(np.add(w, offset_m).tolist()) for w in d["route"]["waypoints"]]
+    d["robot"]["start_xy_m"] = tuple(np.add(d["robot"]["start_xy_m"], offset_m).tolist())
+    return BearingSlamEnv(parse_scenario(d, "Office moved"), motion_blur=False, sensor_noise=False)
+
+
+def test_a_world_far_from_the_origin_renders_as_it_does_at_the_origin() -> None:
+    """The schema takes coordinates out to 1e6 m, where float32 (the GPU's) keeps 6 cm:
+    rendered in world coordinates, Office moved 409 600 m away showed its edges off by over
+    a pixel in most sightings. The renderer works relative to a nearby origin, so the
+    strips along the route are the ones at the origin, to a few boundary pixels."""
+    near, far = BearingSlamEnv("Office", motion_blur=False, sensor_noise=False), _office_moved_by(400 * 1024.0)
+    (obs_a, info_a), (obs_b, _) = near.reset(seed=0), far.reset(seed=0)
+    ctrl = RouteController(near.scenario)  # one controller: the two poses agree to ~1e-9 m
+    differ = []
+    for _ in range(120):
+        differ.append(np.mean(obs_a["strip"] != obs_b["strip"]))
+        action = ctrl.action(info_a["pose"])
+        obs_a, _, _, _, info_a = near.step(action)
+        obs_b, _, _, _, _ = far.step(action)
+    near.close()
+    far.close()
+    assert max(differ) < 0.01, f"up to {max(differ):.1%} of a strip's pixels differ"
