@@ -79,7 +79,10 @@ class WorldTextures:
 
 
 def _panel_widths(length_m: float, lo: float, hi: float, rng: np.random.Generator) -> list[float]:
-    """Widths in [lo, hi] summing to ``length_m`` (one panel if the wall cannot be split)."""
+    """Widths summing to ``length_m``, each in [lo, hi] when ``hi >= 2 lo``; one panel if the
+    wall cannot be split (shorter than ``2 lo``, or no longer than ``hi``). With a narrower
+    range the last panel takes what is left, up to ``2 lo``: at ``[1, 1]`` (SymmetricRoom's)
+    an 8.5 m wall is seven 1 m panels and one of 1.5 m."""
     widths: list[float] = []
     remaining = length_m
     while remaining > hi and remaining >= 2.0 * lo:
