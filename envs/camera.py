@@ -16,6 +16,7 @@ Conventions (used by the renderer, the ground truth and the vision front-end ali
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 
@@ -91,7 +92,8 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         def real(value: object) -> bool:  # a finite number
-            return is_real_number(value) and bool(np.isfinite(value))
+            # math.isfinite: numpy's raises TypeError on a Python int beyond int64 (10**20).
+            return is_real_number(value) and math.isfinite(value)
 
         for name, least in (("width_px", 8), ("height_px", 1)):
             value = getattr(self, name)

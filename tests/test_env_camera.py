@@ -105,6 +105,13 @@ def test_camera_model_bounds_are_where_the_docstring_puts_them(field: str, good:
         CameraModel(**{field: bad})
 
 
+def test_camera_model_checks_a_python_int_beyond_int64_as_a_number() -> None:
+    # numpy's isfinite raises TypeError on 10**20; the check must read it as the number it is.
+    assert CameraModel(max_range_m=10**20).max_range_m == 10**20
+    with pytest.raises(ValueError, match="camera hfov_rad must"):
+        CameraModel(hfov_rad=10**20)
+
+
 def test_blur_length_is_turn_rate_times_exposure_times_focal_length() -> None:
     assert blur_length_px(1.5, 0.01, 200.0) == pytest.approx(3.0)
     assert blur_length_px(-1.5, 0.01, 200.0) == pytest.approx(3.0)  # either turn direction
