@@ -616,6 +616,10 @@ def _read_toml(path: Path) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: invalid TOML: {err}") from None
+    except RecursionError:
+        # tomllib parses nested arrays and inline tables recursively: ~500 levels (``[[[[...``)
+        # exhaust Python's stack, a bare RecursionError that named no file.
+        raise ScenarioError(f"{source}: invalid TOML: arrays or inline tables nested too deeply") from None
 
 
 def _merged(base: dict[str, Any], change: dict[str, Any]) -> dict[str, Any]:

@@ -462,6 +462,17 @@ def test_bad_toml_names_the_file(tmp_path: Path) -> None:
         load_scenario(path)
 
 
+def test_deeply_nested_toml_names_the_file(tmp_path: Path) -> None:
+    # tomllib recurses per nesting level: was a bare RecursionError naming no file (and
+    # "bearing-slam: error: maximum recursion depth exceeded" from the command line).
+    path = tmp_path / "Deep.toml"
+    path.write_text((BUILTIN_DIR / "Office.toml").read_text() + "\nextra = " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ScenarioError, match=r"Deep\.toml: invalid TOML: arrays or inline tables nested too deeply"):
+        load_scenario(path)
+    with pytest.raises(ScenarioError, match=r"Deep\.toml: invalid TOML"):
+        scenario_file_digest(path)
+
+
 def test_non_utf8_file_names_the_file(tmp_path: Path) -> None:
     # A Latin-1 name in a scenario file: was a bare UnicodeDecodeError naming no file.
     path = tmp_path / "Latin.toml"
