@@ -277,10 +277,13 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
         # Ctrl-C in a terminal interrupts the workers too, and their episodes are lost; a
         # SIGINT to this process alone leaves them running: keep what they finish (a second
         # one stops the wait). No further episode starts.
+        lost = False
         for fut in as_completed(running):
             if not fut.cancelled() and fut.exception() is None:
                 yield fut.result()
-        if next(waiting, None) is None:  # it came during the last episodes: the batch ends as run
+            else:  # interrupted in its worker (Ctrl-C signals the process group): not recorded
+                lost = True
+        if not lost and next(waiting, None) is None:  # it came during the last episodes: the batch ends as run
             return
         raise
     finally:

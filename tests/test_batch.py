@@ -1159,6 +1159,38 @@ def test_a_sigint_in_the_pools_last_episodes_ends_the_batch_as_run(
     assert len(records_in(tmp_path)) == kept
 
 
+def test_a_ctrl_c_that_interrupts_the_pools_last_episodes_stops_the_batch(tmp_path: Path, monkeypatch) -> None:
+    # Ctrl-C in a terminal signals the workers too: their episodes end in KeyboardInterrupt
+    # and are not recorded. In the pool's last episodes the batch ended as run (exit 0,
+    # "2 episodes in DIR (0 failed)" of 4, no word of an interruption); it must stop, as
+    # with episodes left to start, so that the command says to resume.
+    class Pool(_InlinePool):
+        def submit(self, fn, spec):
+            fut: Future = Future()
+            if spec.seed_index == 2:  # its worker got the SIGINT too
+                fut.set_exception(KeyboardInterrupt())
+            else:
+                fut.set_result(fn(spec))
+            return fut
+
+    waits = []
+
+    def interrupted_wait(futures, return_when):
+        waits.append(len(futures))
+        if len(waits) == 2:
+            raise KeyboardInterrupt
+        first = min(futures, key=lambda f: f.result()[0]["seed"])
+        return {first}, set(futures) - {first}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(batch_module, "wait", interrupted_wait)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(3)]
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    assert sorted(r["seed"] for r in records_in(tmp_path)) == [0, 1]  # the finished ones are kept
+    assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == 3  # the resume runs seed 2
+
+
 def test_a_dead_worker_keeps_an_episode_that_finished_in_the_same_wait(tmp_path: Path, monkeypatch) -> None:
     # One wait can return a finished episode beside the broken one; whichever is looked at
     # first, the finished episode is written before the batch stops.
