@@ -177,10 +177,12 @@ def recorded_batches(out_dir: str | Path) -> list[dict[str, Any]]:
     from scenarios.result_store import EPISODES_JSONL, check_record, load_jsonl
 
     out_dir = Path(out_dir)
-    entries = load_jsonl(out_dir / BATCHES_JSONL)
+    # Read only (cut_torn=False): the report reads this, and must leave a torn last line
+    # for its note (results.torn_tail) and for the batch that resumes to cut off.
+    entries = load_jsonl(out_dir / BATCHES_JSONL, cut_torn=False)
     if not entries:
         return []
-    episodes = load_jsonl(out_dir / EPISODES_JSONL, check_record)
+    episodes = load_jsonl(out_dir / EPISODES_JSONL, check_record, cut_torn=False)
     latest = set({record_key(r): i for i, r in enumerate(episodes)}.values())  # 0-based, the last of each key
     firsts = [e.get("first_record") if type(e.get("first_record")) is int else None for e in entries]
     ends = [*firsts[1:], len(episodes)]

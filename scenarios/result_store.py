@@ -95,10 +95,13 @@ def check_record(row: object, where: str) -> None:
             raise ValueError(f"{where}: field {name!r} must be a string, got {row[name]!r}")
 
 
-def load_jsonl(path: Path, check: Callable[[dict[str, Any], str], None] | None = None) -> list[dict[str, Any]]:
+def load_jsonl(path: Path, check: Callable[[dict[str, Any], str], None] | None = None, *,
+               cut_torn: bool = True) -> list[dict[str, Any]]:
     """The JSON objects of a JSON-lines file written by ``append_jsonl`` ([] if absent).
 
-    A torn last line (a write cut short by a kill) is cut off the file; any other line
+    A torn last line (a write cut short by a kill) is left out, and cut off the file
+    when ``cut_torn`` (what the folder's writer does; readers pass False: a report must
+    not change the folder, nor cut a line a running batch is writing); any other line
     that is not a JSON object is a ``ValueError`` naming the file and line, as is one
     that ``check(row, "FILE:LINE")`` refuses.
     """
@@ -124,7 +127,7 @@ def load_jsonl(path: Path, check: Callable[[dict[str, Any], str], None] | None =
                 check(row, f"{path}:{number}")
             records.append(row)
         good_bytes += len(line) + 1
-    if good_bytes != len(data):
+    if cut_torn and good_bytes != len(data):
         with open(path, "r+b") as fh:
             fh.truncate(good_bytes)
             fh.flush()
@@ -236,7 +239,7 @@ class ResultStore:
 def recorded_episodes(out_dir: str | Path) -> int:
     """How many episodes (distinct resume keys, ``ok`` or ``failed``) ``out_dir`` holds,
     from every batch run into it."""
-    return len({record_key(r) for r in load_jsonl(Path(out_dir) / EPISODES_JSONL, check_record)})
+    return len({record_key(r) for r in load_jsonl(Path(out_dir) / EPISODES_JSONL, check_record, cut_torn=False)})
 
 
 def _json_object(path: Path) -> dict[str, Any]:

@@ -162,7 +162,7 @@ def ok_records(results_dirs: Sequence[Path]) -> Iterator[tuple[dict, Path]]:
     for folder in map(Path, results_dirs):
         if not (folder / EPISODES_JSONL).is_file():
             raise ValueError(f"{folder} holds no {EPISODES_JSONL}")
-        for record in load_jsonl(folder / EPISODES_JSONL):
+        for record in load_jsonl(folder / EPISODES_JSONL, cut_torn=False):
             if record.get("status") == "ok":
                 yield {**record, "folder": str(folder)}, folder / record["log"]
 

@@ -324,6 +324,23 @@ def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
     assert "unfinished last line of episodes.jsonl" in write_report(results).read_text()
 
 
+def test_a_report_leaves_a_torn_last_line_in_place_and_notes_it(results: Path) -> None:
+    # A folder a batch wrote has a batches.jsonl, which the report's Batches section reads
+    # with episodes.jsonl: that read cut the torn line off both files (a report changed
+    # the folder, and could cut the line a running batch was writing), and so the note
+    # of the unfinished line was never written.
+    from scenarios.provenance import BATCHES_JSONL
+
+    (results / BATCHES_JSONL).write_text(json.dumps({"first_record": 0, "command": "bearing-slam run"}) + "\n"
+                                         + '{"first_record": 6, "comm')  # kill -9 mid-write, both files
+    with (results / "episodes.jsonl").open("a") as fh:
+        fh.write('{"scenario": "Box", "filter": "standard", "se')
+    before = {name: (results / name).read_bytes() for name in ("episodes.jsonl", BATCHES_JSONL)}
+    text = write_report(results).read_text()
+    assert "unfinished last line of episodes.jsonl" in text
+    assert {name: (results / name).read_bytes() for name in before} == before
+
+
 def test_paired_difference_pairs_by_episode() -> None:
     rows = [scored_record(s, f, seed, value, None) for s, f, seed, value in (
         ("A", "ref", 0, 1.0), ("A", "var", 0, 1.5), ("A", "ref", 1, 2.0), ("A", "var", 1, 1.0),
