@@ -558,6 +558,20 @@ def _missing_items(errors: list[dict[str, Any]]) -> dict[tuple[Any, ...], int]:
     return wanted
 
 
+#: Longest echo of a wrong value in an error, characters: a list or string given where
+#: a number was meant (a route pasted into ``walls``) was printed whole, a line of megabytes.
+MAX_SHOWN_CHARS = 200
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to :data:`MAX_SHOWN_CHARS` with its length said when longer."""
+    text = repr(value)
+    if len(text) <= MAX_SHOWN_CHARS:
+        return text
+    size = f"{len(value)} {'characters' if isinstance(value, str) else 'items'}" if hasattr(value, "__len__") else ""
+    return f"{text[:MAX_SHOWN_CHARS]}... ({size or f'{len(text)} characters'})"
+
+
 def _format_errors(source: str, err: ValidationError) -> str:
     lines = []
     errors = err.errors(include_url=False)
@@ -567,7 +581,7 @@ def _format_errors(source: str, err: ValidationError) -> str:
         if e["type"] == "missing" and parent in too_short:
             if too_short[parent]:  # one line per list, not one per absent item
                 lines.append(f"{source}: {_format_loc(parent)}: expected {too_short[parent]} numbers, got "
-                             f"{len(e['input'])}: {list(e['input'])!r}")
+                             f"{len(e['input'])}: {_shown(list(e['input']))}")
                 too_short[parent] = 0
             continue
         msg = str(e["msg"])
@@ -583,9 +597,9 @@ def _format_errors(source: str, err: ValidationError) -> str:
         elif e["type"] == "extra_forbidden":
             msg = "unknown field"
         elif e["type"] == "too_long" and _numbers(e["input"]) and e.get("ctx", {}).get("field_type") == "Tuple":
-            msg = f"expected {e['ctx']['max_length']} numbers, got {len(e['input'])}: {list(e['input'])!r}"
+            msg = f"expected {e['ctx']['max_length']} numbers, got {len(e['input'])}: {_shown(list(e['input']))}"
         elif "input" in e and e["type"].endswith("_type"):
-            msg = f"{msg}, got {type(e['input']).__name__} {e['input']!r}"
+            msg = f"{msg}, got {type(e['input']).__name__} {_shown(e['input'])}"
         lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")
     return "\n".join(lines)
 
@@ -638,7 +652,7 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
         return data
     base_ref = data.pop("extends")
     if not isinstance(base_ref, str) or not base_ref:
-        raise ScenarioError(f"{path}: extends: expected a scenario name or a .toml path, got {base_ref!r}")
+        raise ScenarioError(f"{path}: extends: expected a scenario name or a .toml path, got {_shown(base_ref)}")
     base_path = _named_path(base_ref)
     if base_path is None:
         base_path = (path.parent / base_ref).resolve()
