@@ -655,13 +655,20 @@ def _resolved(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
         raise ScenarioError(f"{path}: extends: expected a scenario name or a .toml path, got {_shown(base_ref)}")
     base_path = _named_path(base_ref)
     if base_path is None:
-        base_path = (path.parent / base_ref).resolve()
-        if base_path.is_dir():
+        try:
+            base_path = (path.parent / base_ref).resolve()
+            is_dir, is_file = base_path.is_dir(), base_path.is_file()
+        except (OSError, ValueError) as err:
+            # A NUL byte or a name too long for the file system: a bare "embedded null byte"
+            # (or "File name too long") that named neither this file nor the field.
+            reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+            raise ScenarioError(f"{path}: extends: {_shown(base_ref)} is not a usable path ({reason})") from None
+        if is_dir:
             raise ScenarioError(f"{path}: extends: {base_ref!r} is a folder, not a scenario file")
         if not base_ref.endswith(".toml"):
-            raise ScenarioError(f"{path}: extends: unknown built-in scenario {base_ref!r}; choose {names_hint()} "
+            raise ScenarioError(f"{path}: extends: unknown built-in scenario {_shown(base_ref)}; choose {names_hint()} "
                                 "or give a .toml path")
-        if not base_path.is_file():
+        if not is_file:
             raise ScenarioError(f"{path}: extends: {base_ref!r}: no scenario file {base_path}")
     chain = (*chain, path.resolve())
     if base_path.resolve() in chain:

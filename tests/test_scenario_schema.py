@@ -582,6 +582,10 @@ def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
         ('extends = "Office"\n[noise]\nspeed_pro = 0.1\n', "Variant.toml: noise.speed_pro: unknown field"),
         # A value laid over a table replaces it, and is refused as no table.
         ('extends = "Office"\nrobot = 3\n', "Variant.toml: robot: Input should be a valid dictionary or instance of RobotSpec, got int 3"),
+        # No path at all: were a bare "embedded null byte" and "[Errno 36] File name too long: '...'".
+        ('extends = "Off\\u0000ice.toml"\n', "Variant.toml: extends: 'Off\\x00ice.toml' is not a usable path (embedded null byte)"),
+        (f'extends = "{"x" * 300}.toml"\n', "Variant.toml: extends: 'xxxxx"),
+        (f'extends = "{"x" * 300}.toml"\n', "... (305 characters) is not a usable path (File name too long)"),
     ],
 )
 def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expected: str) -> None:
