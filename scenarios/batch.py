@@ -65,6 +65,7 @@ from scenarios.result_store import (
     append_jsonl,
     check_factory_files,
     check_scenario_files,
+    check_writable,
     load_jsonl,
     log_name,
     writing,
@@ -527,6 +528,7 @@ def _run_specs(specs: list[EpisodeSpec], out_dir: Path, *, jobs: int, executor: 
                command: str | None) -> list[dict[str, Any]]:
     """``run_batch``'s work, its arguments checked."""
     store = ResultStore(out_dir)
+    check_writable(out_dir)  # now, not after the first episodes ran
     batches_file = out_dir / BATCHES_JSONL
     batches = load_jsonl(batches_file)
     if store.records:

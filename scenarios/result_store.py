@@ -41,7 +41,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 from filter.references import import_callable, is_reference, module_file
 from scenarios.episode_keys import canonical_scenario, record_key, spec_key
-from scenarios.episode_log import atomic_write_bytes, log_is_whole
+from scenarios.episode_log import atomic_write_bytes, create_beside, log_is_whole
+from scenarios.provenance import BATCHES_JSONL
 from scenarios.runner import EpisodeSpec, overrides_from_text
 from scenarios.scoring import FIELDS
 
@@ -234,6 +235,23 @@ class ResultStore:
         for row in self.latest():
             writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in FIELDS})
         atomic_write_bytes(self.csv, buf.getvalue().encode("utf-8"))
+
+
+def check_writable(out_dir: Path) -> None:
+    """``OSError`` naming ``out_dir`` unless a file can be made in it and its
+    ``episodes.jsonl`` and ``batches.jsonl``, where they exist, appended to. A batch
+    checks it before its first episode, which would otherwise run (minutes, on every
+    worker) only to fail at its first write. Nothing is left behind or changed.
+    """
+    try:
+        fd, probe = create_beside(out_dir / EPISODES_JSONL, ".probe")
+        os.close(fd)
+        os.unlink(probe)
+        for name in (EPISODES_JSONL, BATCHES_JSONL):  # opened to append, nothing written
+            if (out_dir / name).exists():
+                open(out_dir / name, "ab").close()
+    except OSError as exc:
+        raise OSError(exc.errno, f"results folder {out_dir} is not writable ({exc.strerror or exc})") from None
 
 
 def recorded_episodes(out_dir: str | Path) -> int:

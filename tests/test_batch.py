@@ -1233,3 +1233,32 @@ def test_the_score_table_never_prints_a_nonzero_half_width_as_zero() -> None:
     assert half < 0.005
     line = score_table(records).splitlines()[2]
     assert f"{np.mean(values):.3f}±{half:.3f}" in line and "±0.00 " not in line + " "
+
+
+def _unwritable_folder(tmp_path: Path) -> Path:
+    """A folder no file can be made in: a read-only one, or for root (whom permissions do
+    not stop) sysfs's ``/sys/kernel``."""
+    if os.geteuid() != 0:
+        folder = tmp_path / "read-only"
+        folder.mkdir()
+        folder.chmod(0o555)
+        return folder
+    if not Path("/sys/kernel").is_dir():
+        pytest.skip("running as root, with no folder that refuses root's files")
+    return Path("/sys/kernel")
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid"), reason="needs a POSIX file system")
+def test_a_results_folder_that_cannot_be_written_is_refused_before_any_episode(tmp_path: Path) -> None:
+    # The first episodes ran (minutes, on every worker), and the batch failed only at their
+    # first write: "[Errno 13] Permission denied: 'DIR/batches.jsonl'".
+    folder = _unwritable_folder(tmp_path)
+    with pytest.raises(OSError, match=rf"^\[Errno \d+\] results folder {re.escape(str(folder))} is not writable"):
+        run_batch([EpisodeSpec("Office")], folder, jobs=1, progress=False, job=job_that_must_not_run)
+    # The check leaves a writable folder as it was.
+    out = tmp_path / "out"
+    run_batch([EpisodeSpec("Office")], out, jobs=1, progress=False, job=fake_job)
+    before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir() if p.is_file()}
+    run_batch([EpisodeSpec("Office")], out, jobs=1, progress=False, job=job_that_must_not_run)
+    assert {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir() if p.is_file()
+            and p.name != EPISODES_CSV} == {k: v for k, v in before.items() if k != EPISODES_CSV}
