@@ -558,6 +558,8 @@ def _missing_items(errors: list[dict[str, Any]]) -> dict[tuple[Any, ...], int]:
     return wanted
 
 
+#: Most problems an error lists, one a line; the rest are counted.
+MAX_ERROR_LINES = 10
 #: Longest echo of a wrong value in an error, characters: a list or string given where
 #: a number was meant (a route pasted into ``walls``) was printed whole, a line of megabytes.
 MAX_SHOWN_CHARS = 200
@@ -601,6 +603,11 @@ def _format_errors(source: str, err: ValidationError) -> str:
         elif "input" in e and e["type"].endswith("_type"):
             msg = f"{msg}, got {type(e['input']).__name__} {_shown(e['input'])}"
         lines.append(f"{source}: {loc}: {msg}" if loc else f"{source}: {msg}")
+    if len(lines) > MAX_ERROR_LINES:
+        # One mistake repeated (every waypoint given as [x, y, heading]) made a line per item:
+        # 96 for Loop-long-x16's route, thousands for a long one.
+        rest = len(lines) - MAX_ERROR_LINES
+        lines = [*lines[:MAX_ERROR_LINES], f"{source}: and {rest} more problem{'s' if rest > 1 else ''}"]
     return "\n".join(lines)
 
 

@@ -526,6 +526,19 @@ def test_parse_scenario_rejects_non_table() -> None:
         parse_scenario([1, 2], "mine.toml")  # type: ignore[arg-type]
 
 
+def test_one_mistake_repeated_over_a_long_route_is_ten_lines_and_a_count(tmp_path: Path) -> None:
+    # Every waypoint given as [x, y, heading]: one line per waypoint, 10 000 for the longest
+    # route (and as many file names on the command line's one line).
+    data = copy.deepcopy(_office())
+    data["route"]["waypoints"] = [[3.0, 4.0, 0.0]] * 10_000
+    path = _write(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    lines = str(err.value).splitlines()
+    assert lines[:2] == [f"{path}: route.waypoints[{k}]: expected 2 numbers, got 3: [3.0, 4.0, 0.0]" for k in range(2)]
+    assert len(lines) == 11 and lines[-1] == f"{path}: and 9990 more problems"
+
+
 def test_each_list_given_too_short_is_one_line_however_many_numbers_it_lacks(tmp_path: Path) -> None:
     # pydantic reports each absent number on its own; the message has one line per list.
     data = copy.deepcopy(_office())
