@@ -202,9 +202,11 @@ def _exit_with_parent(parent_pid: int) -> None:
 
 
 @contextlib.contextmanager
-def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
+def _sigint_held_to_episode_end(running: str = "the running episode") -> Iterator[Callable[[], bool]]:
     """For an episode run in this process (``jobs = 1``): a first SIGINT lets it finish
     and be written, as a pool worker's episode does, and a second one interrupts at once.
+    The pool's batch holds one while it writes an episode (``running``: what the message
+    says is being finished).
 
     Yields a function that tells whether a SIGINT came. Only where Python's own SIGINT
     handler is in place, in the main thread: an ignored SIGINT or a handler of the
@@ -216,14 +218,15 @@ def _sigint_held_to_episode_end() -> Iterator[Callable[[], bool]]:
         return
     held: list[int] = []
 
+    note = f"\nbearing-slam: interrupted; finishing {running} (interrupt again to stop now)\n".encode()
+
     def hold(signum: int, frame: Any) -> None:
         held.append(signum)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         # os.write, not print: a handler that interrupts a print to stderr cannot print.
         # On a line of its own, past the progress bar; nowhere if there is no stderr.
         try:
-            os.write(sys.stderr.fileno(),
-                     b"\nbearing-slam: interrupted; finishing the running episode (interrupt again to stop now)\n")
+            os.write(sys.stderr.fileno(), note)
         except (AttributeError, OSError, ValueError):
             pass
 
@@ -264,7 +267,12 @@ def _local_results(specs: Sequence[EpisodeSpec], jobs: int, job: Job) -> Iterato
             for fut in finished:
                 result = fut.result()
                 running.discard(fut)
-                yield result
+                # Held while the batch writes it: raised there, the SIGINT would stop the
+                # batch and lose the episodes still running, which one in the wait keeps.
+                with _sigint_held_to_episode_end("the running episodes") as interrupted:
+                    yield result
+                if interrupted():
+                    raise KeyboardInterrupt
             hand_out()
     except BrokenProcessPool as exc:
         # A worker died (killed, out of memory): what the others finished is still kept.

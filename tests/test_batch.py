@@ -1191,6 +1191,36 @@ def test_a_ctrl_c_that_interrupts_the_pools_last_episodes_stops_the_batch(tmp_pa
     assert len(run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)) == 3  # the resume runs seed 2
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGINT"), reason="needs SIGINT")
+def test_a_sigint_while_the_pools_batch_writes_an_episode_keeps_the_running_ones(
+    tmp_path: Path, monkeypatch, python_sigint_handler, capfd
+) -> None:
+    # `kill -INT PID` as the batch process writes a finished episode (an fsync, the CSV of a
+    # large folder) stopped the batch there: the episodes still running in the pool were
+    # lost, where one in the wait keeps them. It is held to the end of the write, as with
+    # --jobs 1.
+    real_append = ResultStore.append
+
+    def interrupted_append(self, record):
+        if record["seed"] == 0:
+            os.kill(os.getpid(), signal.SIGINT)
+        real_append(self, record)
+
+    def in_order(futures, return_when):
+        first = min(futures, key=lambda f: f.result()[0]["seed"])
+        return {first}, set(futures) - {first}
+
+    monkeypatch.setattr(batch_module, "ProcessPoolExecutor", _InlinePool)
+    monkeypatch.setattr(batch_module, "wait", in_order)
+    monkeypatch.setattr(ResultStore, "append", interrupted_append)
+    specs = [EpisodeSpec("Office", seed_index=i) for i in range(3)]
+    with pytest.raises(KeyboardInterrupt):  # seed 2 was left to start
+        run_batch(specs, tmp_path, jobs=2, progress=False, job=fake_job)
+    assert sorted(r["seed"] for r in records_in(tmp_path)) == [0, 1]  # seed 1, running meanwhile, kept
+    assert "bearing-slam: interrupted; finishing the running episodes" in capfd.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_a_dead_worker_keeps_an_episode_that_finished_in_the_same_wait(tmp_path: Path, monkeypatch) -> None:
     # One wait can return a finished episode beside the broken one; whichever is looked at
     # first, the finished episode is written before the batch stops.
