@@ -11,7 +11,7 @@ import pytest
 
 from envs import BearingSlamEnv
 from envs.blur import add_sensor_noise, blur_length_px, box_kernel, motion_blur, to_uint8
-from envs.camera import CameraModel, finite_pose, is_real_number, wrap_angle
+from envs.camera import CameraModel, finite_pose, holds_boolean, is_real_number, wrap_angle
 from envs.textures import PANEL_EDGE, build_textures
 from envs.visibility import VisibilityOracle
 from envs.world import World
@@ -97,6 +97,10 @@ def test_sees_and_in_view_include_their_borders() -> None:
         ("mount_height_m", 1e-9, 0.0),
         ("max_range_m", 1e-9, 0.0),
         ("max_range_m", 5.0, -1.0),
+        ("max_range_m", 5.0, float("inf")),  # the bounds are finite numbers
+        ("mount_height_m", 1.0, np.inf),
+        ("width_px", 8, float("inf")),
+        ("height_px", 1, float("nan")),
     ],
 )
 def test_camera_model_bounds_are_where_the_docstring_puts_them(field: str, good: object, bad: object) -> None:
@@ -330,3 +334,10 @@ def test_finite_pose_refuses_a_boolean_among_numbers() -> None:
         assert finite_pose(bad) is None, bad
     for good in ([1, 2.5, -3], (np.int64(1), 2.5, np.float32(-3)), [1.0, np.array(2.0), 3.0]):
         np.testing.assert_array_equal(finite_pose(good), [1.0, 2.5, -3.0] if good[1] == 2.5 else [1.0, 2.0, 3.0])
+
+
+def test_holds_boolean_sees_a_boolean_alone_in_an_array_or_among_numbers() -> None:
+    for value in (True, np.False_, np.array(True), np.array([True, False]), [0.0, True], (1, np.True_, 2.0)):
+        assert holds_boolean(value), value
+    for value in (0, 1.0, np.array([1.0, 0.0]), np.array(1), [1, 0.0], (np.int64(1), 2.5), "True", None):
+        assert not holds_boolean(value), value

@@ -182,6 +182,8 @@ def test_bad_strips_raise_naming_the_problem(strip, match):
         ("column_sigma_px", "0.5"),
         ("min_contrast_gray", True),
         ("min_contrast_gray", 10**400),  # beyond float64: was an OverflowError-like TypeError from numpy
+        ("min_contrast_gray", float("inf")),  # a number > 0, but not finite
+        ("column_sigma_px", np.inf),
         ("ramp_floor", -(10**400)),
     ],
 )

@@ -362,8 +362,9 @@ def test_an_info_that_is_no_mapping_or_holds_no_numbers_is_a_value_error_naming_
     for source in (OracleSource(CAMERA, 0.01, np.random.default_rng(0)), FrontEndSource(CAMERA)):
         with pytest.raises(ValueError, match="env info must be a mapping"):
             source.measure(strip, None)  # type: ignore[arg-type]
-        with pytest.raises(ValueError, match="env info 'visible_ids' must be an array of int64"):
-            source.measure(strip, {**_info([1], [20.0]), "visible_ids": ["a"], "visible_polarity": [1]})
+        for ids in (["a"], None, {"a": 1}):  # int()'s ValueError; numpy's TypeError for the others
+            with pytest.raises(ValueError, match="env info 'visible_ids' must be an array of int64"):
+                source.measure(strip, {**_info([1], [20.0]), "visible_ids": ids, "visible_polarity": [1]})
 
 
 def test_python_integers_beyond_int64_are_numbers_for_the_gate_and_the_template_width() -> None:
