@@ -539,6 +539,39 @@ def test_one_mistake_repeated_over_a_long_route_is_ten_lines_and_a_count(tmp_pat
     assert len(lines) == 11 and lines[-1] == f"{path}: and 9990 more problems"
 
 
+@pytest.mark.parametrize("count, last", [(10, None), (11, "and 1 more problem"), (12, "and 2 more problems")])
+def test_ten_problems_are_listed_whole_and_an_eleventh_is_counted(tmp_path: Path, count: int, last: str | None) -> None:
+    data = copy.deepcopy(_office())
+    data["route"]["waypoints"] = [[3.0, 4.0, 0.0]] * count
+    path = _write(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    lines = str(err.value).splitlines()
+    listed = [f"{path}: route.waypoints[{k}]: expected 2 numbers, got 3: [3.0, 4.0, 0.0]" for k in range(min(count, 10))]
+    assert lines == listed + ([f"{path}: {last}"] if last else [])
+
+
+def test_a_list_given_too_short_echoes_a_long_entry_cut(tmp_path: Path) -> None:
+    # Its line of "expected 4 numbers, got 3: [...]" printed the list whole.
+    data = copy.deepcopy(_office())
+    data["walls"][0] = ["x" * 1000, 0.0, 1.0]
+    path = _write(tmp_path, data)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    lines = str(err.value).splitlines()
+    assert any(line.startswith(f"{path}: walls[0]: expected 4 numbers, got 3: ['xxx") for line in lines), lines
+    assert max(map(len, lines)) < len(str(path)) + 300
+
+
+def test_a_wrong_value_of_up_to_200_characters_is_echoed_whole(tmp_path: Path) -> None:
+    for size, echo in ((198, "'" + "x" * 198 + "'"), (199, "'" + "x" * 199 + "... (199 characters)")):
+        data = copy.deepcopy(_office())
+        data["dt_s"] = "x" * size  # its repr: 200 and 201 characters
+        with pytest.raises(ScenarioError) as err:
+            load_scenario(_write(tmp_path, data))
+        assert str(err.value).endswith(f"dt_s: Input should be a valid number, got str {echo}"), size
+
+
 def test_each_list_given_too_short_is_one_line_however_many_numbers_it_lacks(tmp_path: Path) -> None:
     # pydantic reports each absent number on its own; the message has one line per list.
     data = copy.deepcopy(_office())
@@ -599,6 +632,11 @@ def test_a_variant_of_a_variant_by_relative_path(tmp_path: Path) -> None:
         ('extends = "Off\\u0000ice.toml"\n', "Variant.toml: extends: 'Off\\x00ice.toml' is not a usable path (embedded null byte)"),
         (f'extends = "{"x" * 300}.toml"\n', "Variant.toml: extends: 'xxxxx"),
         (f'extends = "{"x" * 300}.toml"\n', "... (305 characters) is not a usable path (File name too long)"),
+        # Other wrong values are cut as well: a pasted list, a long name that is no built-in one.
+        (f'extends = [{", ".join(["1"] * 300)}]\n', "Variant.toml: extends: expected a scenario name or a .toml path, got [1, 1,"),
+        (f'extends = [{", ".join(["1"] * 300)}]\n', ", 1... (300 items)"),
+        (f'extends = "{"x" * 250}"\n', "Variant.toml: extends: unknown built-in scenario 'xxx"),
+        (f'extends = "{"x" * 250}"\n', "xxx... (250 characters); choose "),
     ],
 )
 def test_a_bad_variant_names_the_file_and_field(tmp_path: Path, text: str, expected: str) -> None:
