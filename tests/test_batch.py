@@ -1292,3 +1292,20 @@ def test_a_results_folder_that_cannot_be_written_is_refused_before_any_episode(t
     run_batch([EpisodeSpec("Office")], out, jobs=1, progress=False, job=job_that_must_not_run)
     assert {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir() if p.is_file()
             and p.name != EPISODES_CSV} == {k: v for k, v in before.items() if k != EPISODES_CSV}
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid"), reason="needs a POSIX file system")
+def test_a_results_file_that_cannot_be_appended_to_is_refused_before_any_episode(tmp_path: Path) -> None:
+    # The folder takes new files, but its batches.jsonl cannot be appended to (read-only;
+    # for root, whom permissions do not stop, a folder in its place): the batch would run
+    # its episodes only to fail at their first write.
+    run_batch([EpisodeSpec("Office")], tmp_path, jobs=1, progress=False, job=fake_job)
+    batches = tmp_path / "batches.jsonl"
+    if os.geteuid() != 0:
+        batches.chmod(0o444)
+    else:
+        batches.unlink()
+        batches.mkdir()
+    with pytest.raises(OSError, match=rf"^\[Errno \d+\] results folder {re.escape(str(tmp_path))} is not writable"):
+        run_batch([EpisodeSpec("Office", seed_index=1)], tmp_path, jobs=1, progress=False, job=job_that_must_not_run)
+    assert [r["seed"] for r in records_in(tmp_path)] == [0]

@@ -142,3 +142,19 @@ def test_a_module_imported_from_a_zip_has_no_source_file_to_digest(tmp_path: Pat
     finally:
         sys.modules.pop("zipped_factory_filters", None)
         sys.modules.pop("plain_factory_filters", None)
+
+
+def test_readers_leave_a_torn_last_line_in_place(tmp_path: Path) -> None:
+    # recorded_episodes (the CLI's run summary) and ok_records (the benchmarks' walk over
+    # the ok logs) read a folder a batch may still be writing: they leave the unfinished
+    # line out but must not cut it off the file, which only the folder's writer does.
+    from scenarios.results import ok_records
+
+    (spec,) = ONE_EPISODE.episodes()
+    good = json.dumps({**spec_meta(spec), "status": "ok", "error": "", "log": "logs/x.npz"})
+    text = f'{good}\n{{"scenario": "Office", "filter": "standard", "se'
+    (tmp_path / EPISODES_JSONL).write_text(text)
+    assert recorded_episodes(tmp_path) == 1
+    assert (tmp_path / EPISODES_JSONL).read_text() == text
+    assert [record["status"] for record, _ in ok_records([tmp_path])] == ["ok"]
+    assert (tmp_path / EPISODES_JSONL).read_text() == text
