@@ -79,10 +79,14 @@ def bearing_innovation(bearing_rad: np.ndarray, pose: np.ndarray, landmarks: np.
 
 
 def circular_mean(angles: np.ndarray, axis: int = 0, weights: np.ndarray | None = None) -> np.ndarray:
-    """Mean direction of angles along ``axis`` (optionally weighted), wrapped."""
+    """Mean direction of angles along ``axis`` (optionally weighted), in (-pi, pi]."""
     s = np.average(np.sin(angles), axis=axis, weights=weights)
     c = np.average(np.cos(angles), axis=axis, weights=weights)
-    return np.arctan2(s, c)
+    # arctan2 gives -pi for a sine sum of -0.0 or one rounding to it (headings at +-pi:
+    # pi and -pi + 1 ulp average to exactly -pi); the convention keeps +pi. Only -pi is
+    # replaced, every other value stays bit for bit.
+    mean = np.arctan2(s, c)
+    return np.where(mean == -np.pi, np.pi, mean)
 
 
 def stratified_subsample(n: int, size: int, rng: np.random.Generator) -> np.ndarray:

@@ -225,6 +225,16 @@ def test_heading_is_averaged_on_the_circle():
     assert est.pose_cov[2, 2] == pytest.approx(0.05**2, rel=0.3)
 
 
+def test_mean_heading_is_never_minus_pi():
+    # Headings pi and -pi + 1 ulp: their sines sum to -4.4e-16 and arctan2 of that over a
+    # cosine sum of -2 rounds to exactly -pi, outside (-pi, pi].
+    pf = _pf(FilterConfig.standard(n_particles=10))
+    pf._state.pose[:, 2] = np.resize([np.pi, np.nextafter(-np.pi, 0.0)], 10)
+    heading = pf.estimate().pose_mean[2]
+    assert -np.pi < heading <= np.pi
+    assert heading == pytest.approx(np.pi)
+
+
 def test_same_seed_same_run_and_different_seed_differs():
     landmarks = ring_landmarks()
 
