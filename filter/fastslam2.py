@@ -113,7 +113,7 @@ from filter.interface import (
 )
 from filter.measurements import Detections, check_in_field_of_view
 from filter.motion import OdometryNoise, check_odometry, propagate
-from filter.resampling import effective_sample_size, normalise_log_weights, trusted_resampler
+from filter.resampling import effective_sample_size, normalise_log_weights, shift_log_weights, trusted_resampler
 from filter.vision.quality import uiqi_pairs
 
 _MAP_MANAGEMENT = ("none", "hit_count")
@@ -619,7 +619,15 @@ class FastSlam2:
             self.lm_cov = self.lm_cov[ancestors]
             w = np.full(self._n, 1.0 / self._n)
         with np.errstate(divide="ignore"):  # a weight that underflowed to 0 is log 0 = -inf
-            self.log_weights = np.log(w)
+            log_w = np.log(w)
+        lost = w == 0.0
+        if ancestors is None and not underflow and lost.any():
+            # A weight below the float range (~e^-745 of the largest) is 0 in w; as -inf it
+            # would be lost for good, whatever later evidence said. Kept in log space, as
+            # ParticleFilter keeps its weights (the others keep their log(w) bit for bit).
+            shifted = shift_log_weights(self.log_weights)
+            log_w[lost] = shifted[lost] - np.log(np.exp(shifted).sum())
+        self.log_weights = log_w
         record = StepRecord(
             ess_ratio=0.0 if underflow else ess_ratio,
             unique_ancestor_ratio=unique_ancestor_ratio(ancestors, self._n),

@@ -889,3 +889,17 @@ def test_an_unknown_depth_landmark_is_placed_and_spread_as_one_at_the_clamped_de
     # Along the ray (theta = 0.3) the spread is rho's: sigma_rho / rho^2 = 0.01 / 4e-4 = 25 m.
     ray = np.array([np.cos(0.3), np.sin(0.3)])
     assert ray @ pcov[2] @ ray == pytest.approx(25.0**2, rel=1e-9)
+
+
+def test_a_weight_below_the_float_range_keeps_its_log_ratio() -> None:
+    # Without resampling, a particle 800 nats behind has a normalised weight of e^-800,
+    # which is 0 as a float: its log weight must stay -800 relative to the others, not
+    # become -inf for good (later evidence could not bring it back, whatever it said).
+    slam = FastSlam2(FastSlam2Config(n_particles=4, resample_threshold=0.0), CameraModel(), np.random.default_rng(0))
+    slam.log_weights = np.array([0.0, 0.0, 0.0, -800.0])
+    slam.predict(np.array([0.0, 0.0]), DT_S)
+    slam.update(detections(np.zeros(0)))
+    assert np.all(np.isfinite(slam.log_weights))
+    assert slam.log_weights[3] - slam.log_weights[0] == pytest.approx(-800.0)
+    # The three others are what they were: log(1/3), to the bit.
+    np.testing.assert_array_equal(slam.log_weights[:3], np.log(np.full(3, 1.0 / 3.0)))
