@@ -17,7 +17,13 @@ past the prefix are dropped by resampling and restored when a slot beyond them i
 activated.
 
 Distinct-value tracking: each landmark slot ``c`` keeps, per particle, a label such that
-two particles hold the same value of that landmark exactly when their labels are equal.
+two particles hold the same value of that landmark when their labels are equal, and
+different values when they are not, but for one case: a crossover child that rounds onto
+another particle's value (parents a few ulps apart, a collapsed landmark) gets a label of
+its own, so ``distinct`` can count one value twice. Measured (helper 106): never on
+Office's route (modified, N = 20, 50 and 200, 0 of 916 steps); at ``crossover_prob = 0.6``
+and N = 10 in a ring world, 35 of 300 steps, by up to 4. Comparing values would need a
+sort per landmark, which this bookkeeping exists to avoid.
 Labels live in ``[0, (B + 1) N)`` (``B = RELABEL_EVERY``) and are stored offset by the
 slot's table row, ``keys[c, n] = W c + label`` (``W >= (B + 1) N``), so that every
 slot's labels index one flat table without a per-step addition. Resampling gathers keys
