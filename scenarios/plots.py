@@ -714,6 +714,13 @@ def plot_comparison(
                 bar_texts.append(ax.text(pos, y_lo + 0.02 * (y_hi - y_lo), f"n={bar.n}", ha="center",
                                          va="bottom", rotation=90, zorder=5,
                                          bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1}))
+    # Every bar's place in the x range, drawn or not (the outer bars' edges: a chart whose
+    # bars are all drawn keeps its range): autoscaled to the drawn bars alone, a gap at a
+    # group's end fell outside the axes, its neighbour's bar filling them, and a chart of
+    # gaps only sat on the axes' left edge.
+    half_bar = width * 0.95 / 2.0
+    ax.update_datalim([(x[0] - 0.4 + width * 0.5 - half_bar, y_lo), (x[-1] + 0.4 - width * 0.5 + half_bar, y_lo)])
+    ax.autoscale_view(scaley=False)
     handles = [Patch(facecolor=colour, hatch=hatch or None, edgecolor="k", label=name)
                for colour, hatch, name in zip(colours, hatches, filters)]
     if any_dots:

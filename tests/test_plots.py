@@ -214,6 +214,36 @@ def test_comparison_axis_follows_the_data_and_domain_not_a_huge_ci(tmp_path: Pat
     assert {"n=3", "n=1"} <= {t.get_text() for t in ax.texts} and "n = " not in ax.get_title()
 
 
+def test_comparison_gaps_keep_their_place_on_the_axis(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The x range was autoscaled to the drawn bars: with the first filter's value n/a the
+    # other bar filled the whole axes, its group's label at the edge and the "n/a" outside
+    # the figure; with every value n/a (a short episode with no revisit) the group sat on
+    # the axes' left edge and one "n/a" lay off the figure.
+    figures = _capture_figures(monkeypatch)
+    gap, bar = plots.BarValue(None, None, 0), plots.BarValue(0.5, 0.1, 3, (0.4, 0.5, 0.6))
+    for values in ({("A", "f"): gap, ("A", "g"): bar}, {("A", "f"): bar, ("A", "g"): gap},
+                   {("A", "f"): gap, ("A", "g"): gap}):
+        plots.plot_comparison(tmp_path / "c.png", values, scenarios=["A"], filters=["f", "g"],
+                              ylabel="revisit recognition [share]", title="revisit recognition", domain=(0.0, 1.0))
+        fig = figures[-1]
+        ax = fig.axes[0]
+        x0, x1 = ax.get_xlim()
+        edge = 0.4 - 0.4 * 0.025  # two bars 0.4 apart at x = -0.2 and 0.2, drawn 0.38 wide
+        assert x0 <= -edge and edge <= x1
+        renderer = fig.canvas.get_renderer()
+        axes_box = ax.get_window_extent(renderer)
+        gaps = [t for t in ax.texts if t.get_text() == "n/a"]
+        assert gaps and all(axes_box.x0 <= t.get_window_extent(renderer).x0
+                            and t.get_window_extent(renderer).x1 <= axes_box.x1 for t in gaps)
+        (label,) = ax.get_xticklabels()
+        box = label.get_window_extent(renderer)
+        assert axes_box.x0 < box.x0 and box.x1 < axes_box.x1  # under its group, not at the edge
+    # Every bar drawn: the range is the bars' with matplotlib's margin, as it always was.
+    plots.plot_comparison(tmp_path / "d.png", {("A", "f"): bar, ("A", "g"): bar}, scenarios=["A"], filters=["f", "g"],
+                          ylabel="y [share]", title="y", domain=(0.0, 1.0))
+    np.testing.assert_allclose(figures[-1].axes[0].get_xlim(), (-edge - 0.05 * 2 * edge, edge + 0.05 * 2 * edge))
+
+
 def test_comparison_legend_makes_room_for_long_names(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     figures = _capture_figures(monkeypatch)
     # 27 and more filters: one column beside the axes ran past the figure's bottom.
