@@ -261,10 +261,12 @@ def summarise(rows: Sequence[Mapping]) -> list[GroupSummary]:
 # -------------------------------------------------------------------------- markdown
 
 
-def format_number(value: float, decimals: int) -> str:
+def format_number(value: float, decimals: int, signed: bool = False) -> str:
     """``decimals`` fixed decimals; 3 significant digits with an exponent from 1e5 up
-    (a diverged NEES would otherwise fill the cell)."""
-    return f"{value:.3g}" if abs(value) >= 1e5 else f"{value:.{decimals}f}"
+    (a diverged NEES would otherwise fill the cell); ``signed``: with its sign, ``+`` too
+    (a paired difference)."""
+    sign = "+" if signed else ""
+    return f"{value:{sign}.3g}" if abs(value) >= 1e5 else f"{value:{sign}.{decimals}f}"
 
 
 def format_interval(interval: Interval, decimals: int, group_n: int) -> str:
@@ -321,9 +323,9 @@ def _paired_table(
                 cells.append("n/a")
                 continue
             dec = interval_decimals(d.difference.ci_half_width, m.decimals)
-            text = f"{d.difference.mean:+.{dec}f}"
+            text = format_number(d.difference.mean, dec, signed=True)
             if d.difference.ci_half_width is not None:
-                text += f" ± {d.difference.ci_half_width:.{dec}f}"
+                text += f" ± {format_number(d.difference.ci_half_width, dec)}"
             cells.append(f"{text} ({d.n_larger}/{d.difference.n})")
         body.append([name, *cells])
     return _table(["filter", *(m.header for m in metrics)], body)

@@ -771,6 +771,19 @@ def test_the_by_seed_paired_table_counts_seeds_whose_mean_difference_is_positive
     assert by_pair[2].startswith("| var | ") and by_pair[2].endswith(" (3/4) |")
 
 
+
+def test_the_paired_table_gives_a_diverged_nees_an_exponent_as_the_score_tables_do() -> None:
+    # --paired nees_mean printed /tmp/ref_run's modified minus standard as
+    # "+27036799.51 ± 23265347.60 (6/6)" (ten digits, eight of them noise) where the
+    # Accuracy table shows the NEES means as 2.38e+07.
+    rows = [scored_record("A", f, seed, 1.0, nees_mean=nees) for f, seed, nees in (
+        ("ref", 0, 3.0e6), ("var", 0, 2.9e7), ("ref", 1, 1.0e6), ("var", 1, 3.4e7), ("ref", 2, 2.0), ("var", 2, 2.5e7),
+    )]  # fmt: skip
+    table = _paired_table(rows, "ref", ("nees_mean", "position_rmse_m"))
+    assert table[2] == "| var | +2.8e+07 ± 1.08e+07 (3/3) | +0.000 ± 0.000 (0/3) |"
+    assert format_number(2.8e7, 2, signed=True) == "+2.8e+07" and format_number(-0.5, 2, signed=True) == "-0.50"
+    assert format_number(0.5, 3, signed=True) == "+0.500"
+
 def test_a_nonzero_half_width_never_prints_as_zero() -> None:
     """The paired table showed association accuracy, modified-no-crossover minus modified
     over /tmp/c5_36's 108 pairs (-0.0058, half-width 0.0029), as "-0.01 ± 0.00": no
