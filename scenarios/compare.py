@@ -347,7 +347,10 @@ def cost_rows(cost_records: Sequence[dict[str, Any]], smoother: Sequence[dict[st
 
 
 def _fmt(value: Any, dec: int) -> str:
-    return "n/a" if value is None else f"{value:.{dec}f}"
+    """``dec`` decimals, or from 1e5 up 3 significant digits (a collapsed PF's NEES), as the report's."""
+    from scenarios.intervals import format_number
+
+    return "n/a" if value is None else format_number(value, dec)
 
 
 def _table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:

@@ -26,7 +26,15 @@ import numpy as np
 from envs.camera import wrap_angle
 from scenarios import plots
 from scenarios.episode_log import EpisodeLog
-from scenarios.intervals import CONFIDENCE, Interval, finite_values, interval_decimals, mean_ci, paired_difference
+from scenarios.intervals import (
+    CONFIDENCE,
+    Interval,
+    finite_values,
+    format_number,
+    interval_decimals,
+    mean_ci,
+    paired_difference,
+)
 from scenarios.provenance import BATCHES_JSONL, describe_code, recorded_batches
 from scenarios.result_store import EPISODES_JSONL
 from scenarios.results import (
@@ -259,14 +267,6 @@ def summarise(rows: Sequence[Mapping]) -> list[GroupSummary]:
 
 
 # -------------------------------------------------------------------------- markdown
-
-
-def format_number(value: float, decimals: int, signed: bool = False) -> str:
-    """``decimals`` fixed decimals; 3 significant digits with an exponent from 1e5 up
-    (a diverged NEES would otherwise fill the cell); ``signed``: with its sign, ``+`` too
-    (a paired difference)."""
-    sign = "+" if signed else ""
-    return f"{value:{sign}.3g}" if abs(value) >= 1e5 else f"{value:{sign}.{decimals}f}"
 
 
 def format_interval(interval: Interval, decimals: int, group_n: int) -> str:

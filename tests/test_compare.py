@@ -75,6 +75,20 @@ def synthetic_log(seed: int, start: np.ndarray, steps: int = 250) -> EpisodeLog:
     return EpisodeLog(arrays=arrays, meta={"scenario": "Ring", "seed": seed, "root_seed": 0})
 
 
+
+def test_the_accuracy_table_gives_a_diverged_nees_an_exponent() -> None:
+    # A collapsed PF's NEES (1e5-1e8, set by scoring.COV_FLOOR) printed as 405529.72
+    # (431531.07) at two decimals: digits of noise, where the report and RESULTS.md give 4.06e+05.
+    row = {"scenario": "A", "method": "modified", "episodes": 2, "ok": 2, "position_rmse_m": 0.04,
+           "landmark_rmse_m": 0.49, "map_precision": 0.61, "map_recall": 0.72, "nees_mean": 405529.724,
+           "position_rmse_m_ratio_to_smoother": 3.1, "landmark_rmse_m_ratio_to_smoother": 2.82,
+           "map_precision_ratio_to_smoother": 0.61, "map_recall_ratio_to_smoother": 1.43,
+           "nees_mean_ratio_to_smoother": 431531.07}
+    line = accuracy_table([row]).splitlines()[-1]
+    assert "| 0.040 (3.10) " in line and "| 4.06e+05 (4.32e+05) |" in line
+    row.update(nees_mean=3.0, nees_mean_ratio_to_smoother=2.0)
+    assert accuracy_table([row]).splitlines()[-1].endswith("| 3.00 (2.00)       |")  # padded to its header
+
 @needs_gtsam
 def test_smoother_on_a_log_is_scored_in_the_world_frame() -> None:
     from filter.smoother import SmootherConfig, dead_reckon
