@@ -428,6 +428,20 @@ def _few_pairs_note(claims: Sequence[dict[str, Any]]) -> list[str]:
             "shown false here; run more seeds (`--seeds`).", ""]
 
 
+
+def _single_pair_note(claims: Sequence[dict[str, Any]]) -> list[str]:
+    """A warning when tests have a single pair (one seed of one scenario, or the rest
+    failed): one difference has no interval and no p-value, so such a test is
+    inconclusive whatever it is, and a claim of such tests "does not reproduce (no
+    significant difference)" untested. ``_few_pairs_note`` counts only tests of two or more."""
+    tests = [t for c in claims for t in c["tests"]]
+    single = sum(1 for t in tests if t["n_pairs"] == 1)
+    if not single:
+        return []
+    return [f"**One pair:** {single} of the {len(tests)} tests have a single pair: one difference has no "
+            "interval and no p-value, so such a test is inconclusive whatever it is, and a claim that does not "
+            "reproduce for want of a significant difference was not tested; run two or more seeds (`--seeds`).", ""]
+
 def _claim_verdict(verdicts: set[str]) -> str:
     """One claim's verdict from its tests' verdicts: ``not measured`` when no test of it
     had a pair (a claim without a measurement is not one that failed to reproduce)."""
@@ -519,6 +533,7 @@ def to_markdown(result: dict[str, Any]) -> str:
         "--reference modified --by-seed` gives the intervals over seeds, each its worlds' mean.",
         "",
         *_few_pairs_note(result["claims"]),
+        *_single_pair_note(result["claims"]),
     ]
     for c in result["claims"]:
         holm = "" if c["verdict_holm"] == c["verdict"] else f" (Holm-corrected: {c['verdict_holm']})"

@@ -305,6 +305,30 @@ def test_a_run_of_few_pairs_says_how_little_no_significant_difference_means() ->
     assert "**Few pairs:** as few as 3 per test" in to_markdown(result)
 
 
+
+def test_a_run_of_single_pairs_says_its_tests_could_not_be_judged() -> None:
+    """`ablate --seeds 1 --scenarios Office` read "Claim 1: does not reproduce (no
+    significant difference)" for every claim with no note: one pair per test has no
+    interval and no p-value (the Few-pairs note counts tests of two or more pairs)."""
+    from scenarios.ablation import _single_pair_note
+
+    def note(n_pairs: list[int]) -> list[str]:
+        return _single_pair_note([{"tests": [{"n_pairs": n} for n in n_pairs]}])
+
+    assert note([2, 3, 0]) == [] and note([0, 0]) == []
+    assert note([1, 1, 0])[0].startswith("**One pair:** 2 of the 3 tests have a single pair")
+    main = [r for r in _records(ABLATION_FILTERS, {"modified-no-diversified": {"association_accuracy": -0.3}}, seeds=1)
+            if r["scenario"] == "A"]
+    one = analyse({"main": main, "low_n": [], "poor_images": []}, command="c",
+                  settings=_settings(scenarios=["A"], seeds=1))
+    text = to_markdown(one)
+    assert "**One pair:** " in text and "run two or more seeds" in text
+    assert "### Claim 5: does not reproduce (no significant difference)" in text  # the verdicts stay
+    full = analyse({"main": _records(ABLATION_FILTERS, {}), "low_n": _records(LOW_N_FILTERS, {}, particles=50),
+                    "poor_images": _records(POOR_IMAGES_FILTERS, {})},
+                   command="c", settings=_settings(measurements="frontend"))
+    assert "**One pair:**" not in to_markdown(full)
+
 def _pairs(reference: str, variant: str, field: str, shift: float) -> list[dict]:
     """Three scenarios x 4 seeds; the variant's ``field`` is the reference's plus ``shift``."""
     rng = np.random.default_rng(0)
