@@ -516,6 +516,21 @@ def _episode_plots(results_dir: Path, rows: Sequence[Mapping], out_dir: Path, fi
     return paths, notes
 
 
+#: The names of the PNGs a report draws (``_comparison_plots``, ``_episode_plots``).
+_PLOT_PATTERNS = ("compare_*.png", "map_*.png", "series_*.png")
+
+
+def _remove_stale_plots(plot_dir: Path, drawn: Sequence[Path]) -> None:
+    """Delete the report's PNGs in ``plot_dir`` that this report did not draw: an earlier
+    report's, of groups named otherwise then (``--with`` names them by their settings) or
+    since gone, which no ``report.md`` links. Other files are left alone."""
+    keep = {Path(p).name for p in drawn}
+    for pattern in _PLOT_PATTERNS:
+        for path in plot_dir.glob(pattern):
+            if path.name not in keep:
+                path.unlink(missing_ok=True)
+
+
 # ----------------------------------------------------------------------------- entry
 
 
@@ -538,7 +553,8 @@ def write_report(
     can be paired; the report is still written into ``results_dir``.
 
     Deterministic: the same results folder gives the same files (groups sorted by
-    name, no timestamps).
+    name, no timestamps); an earlier report's PNGs that this one does not draw are
+    removed (``_remove_stale_plots``), so ``plots/`` holds what ``report.md`` links.
 
     Returns:
         The path of ``report.md``.
@@ -572,6 +588,7 @@ def write_report(
     compare_paths = (_comparison_plots(summaries, rows, plot_dir, names) if any(s.seeds_ok for s in summaries)
                      else [])
     episode_paths, notes = _episode_plots(results_dir, rows, plot_dir, names)
+    _remove_stale_plots(plot_dir, [*compare_paths, *episode_paths])
     batch_lines, batch_notes = _batches_section(folders)
     notes += batch_notes
 

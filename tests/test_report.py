@@ -428,6 +428,27 @@ def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(resul
         write_report(results, also=[results])
 
 
+
+def test_plots_of_an_earlier_report_that_this_one_does_not_draw_are_removed(results: Path, tmp_path: Path) -> None:
+    # After `report runs/a`, `report runs/a --with runs/b` names the maps by the groups'
+    # settings (map_Box_standard_particles_16.png): the first report's map_Box_standard.png
+    # stayed in plots/, linked from no report, beside the maps that replaced it.
+    write_report(results)
+    first = {p.name for p in (results / "plots").glob("*.png")}
+    (results / "plots" / "my_figure.png").write_bytes(b"mine")  # not the report's: kept
+    other = tmp_path / "other"
+    (other / "logs").mkdir(parents=True)
+    name = "logs/box-standard-0.npz"
+    (other / name).write_bytes((results / name).read_bytes())
+    row = {**scored_record(next(iter(load_episodes(results)))["scenario"], "standard", 0, 1.0, name), "particles": 64}
+    (other / "episodes.jsonl").write_text(json.dumps(row) + "\n")
+    text = write_report(results, reference="standard [particles=16]", also=[other]).read_text()
+    drawn = {p.name for p in (results / "plots").glob("*.png")} - {"my_figure.png"}
+    assert drawn == set(re.findall(r"\]\(plots/([^)]+\.png)\)", text))
+    assert "map_Box_standard.png" in first - drawn and (results / "plots" / "my_figure.png").read_bytes() == b"mine"
+    write_report(results)  # and back: the settings-named maps go
+    assert {p.name for p in (results / "plots").glob("*.png")} == first | {"my_figure.png"}
+
 def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_world_there(
         results: Path, tmp_path: Path) -> None:
     # The same path, edited between the two batches: each folder's scenario_files.json
