@@ -502,8 +502,9 @@ def run_compare(args: argparse.Namespace) -> int:
         accuracy_table(acc),
         "",
         f"Failed episodes: {len(failed)}. Smoother not converged (no numbers): {len(not_converged)} of "
-        f"{len(smoother)}"
+        f"{len(smoother)}" + (":" if not_converged else ".")
         + "".join(f"\n- {s['scenario']} seed {s['seed']}: {s['message']}" for s in not_converged),
+        "",
         f"Smoother landmarks left out (too few bearings or parallax), mean per episode: "
         f"{_fmt(_mean([s['excluded_landmarks'] for s in smoother]), 1)}.",
         "",

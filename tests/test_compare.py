@@ -158,6 +158,9 @@ def test_tiny_compare_run_writes_both_tables(tmp_path, capsys) -> None:
     assert "## Accuracy" in printed and "## Cost" in printed
     assert (out / "compare.md").read_text().startswith(
         "# Standard PF, modified PF, FastSLAM 2.0, modified-no-crossover and the GTSAM smoother")
+    # Two sentences, two paragraphs: on adjacent lines Markdown ran them into one
+    # ("... 0 of 2 Smoother landmarks left out ...").
+    assert "Smoother not converged (no numbers): 0 of 2.\n\nSmoother landmarks left out" in (out / "compare.md").read_text()
     data = json.loads((out / "compare.json").read_text())
     assert data["settings"]["filters"] == [*METHODS, "modified-no-crossover"]
     methods = [r["method"] for r in data["accuracy"]]
