@@ -636,6 +636,8 @@ def write_report(
               if by_seed else
               ["Student-t half-width of the differences, and in brackets the pairs where the filter's",
                "value is the larger."]),
+            "`n/a`: no pair of episodes with a value in both (the filters ran other seeds or step caps,",
+            "or neither gave the score).",
             "",
             *_paired_table(rows, ref, paired_fields, by_seed),
             ""]),
@@ -660,6 +662,8 @@ def write_report(
         ("Errors and impoverishment over time (all seeds)",
          [p for p in episode_paths if p.name.startswith("series_")]),
     )
+    if not any(paths for _, paths in sections):
+        lines += ["None: no episode ended ok.", ""]
     for heading, paths in sections:
         if paths:
             lines += [f"### {heading}", ""]
@@ -673,6 +677,6 @@ def write_report(
     lines += [f"- Note: {note}." for note in notes]
     report = results_dir / REPORT_FILE
     tmp = report.with_suffix(".md.tmp")
-    tmp.write_text("\n".join(lines), encoding="utf-8")
+    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
     tmp.replace(report)
     return report

@@ -315,6 +315,8 @@ def test_all_failed_folder_gets_tables_and_no_plots(tmp_path: Path) -> None:
     assert "| A | f | 0 | ValueError: x |" in text
     assert "| A | f | 0 | n/a |" in text  # accuracy row: n = 0, no mean
     assert not list(tmp_path.glob("plots/*.png"))
+    assert "## Plots\n\nNone: no episode ended ok.\n" in text  # not an empty heading
+    assert text.endswith("\n") and not text.endswith("\n\n\n")  # a text file's last line ends
 
 
 def test_torn_last_line_is_ignored_and_noted(results: Path) -> None:
