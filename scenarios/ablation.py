@@ -428,7 +428,6 @@ def _few_pairs_note(claims: Sequence[dict[str, Any]]) -> list[str]:
             "shown false here; run more seeds (`--seeds`).", ""]
 
 
-
 def _single_pair_note(claims: Sequence[dict[str, Any]]) -> list[str]:
     """A warning when tests have a single pair (one seed of one scenario, or the rest
     failed): one difference has no interval and no p-value, so such a test is
@@ -441,6 +440,7 @@ def _single_pair_note(claims: Sequence[dict[str, Any]]) -> list[str]:
     return [f"**One pair:** {single} of the {len(tests)} tests have a single pair: one difference has no "
             "interval and no p-value, so such a test is inconclusive whatever it is, and a claim that does not "
             "reproduce for want of a significant difference was not tested; run two or more seeds (`--seeds`).", ""]
+
 
 def _claim_verdict(verdicts: set[str]) -> str:
     """One claim's verdict from its tests' verdicts: ``not measured`` when no test of it

@@ -53,13 +53,13 @@ def interval_decimals(half_width: float | None, decimals: int) -> int:
     return wider if float(f"{abs(half_width):.{wider}f}") != 0.0 else decimals
 
 
-
 def format_number(value: float, decimals: int, signed: bool = False) -> str:
     """``decimals`` fixed decimals; 3 significant digits with an exponent from 1e5 up
     (a diverged NEES would otherwise fill the cell); ``signed``: with its sign, ``+`` too
     (a paired difference)."""
     sign = "+" if signed else ""
     return f"{value:{sign}.3g}" if abs(value) >= 1e5 else f"{value:{sign}.{decimals}f}"
+
 
 def finite_values(values: Iterable[float | str | None]) -> np.ndarray:
     """The scores ``mean_ci`` counts, as float64: null, empty, NaN and inf dropped."""
