@@ -305,7 +305,6 @@ def test_a_run_of_few_pairs_says_how_little_no_significant_difference_means() ->
     assert "**Few pairs:** as few as 3 per test" in to_markdown(result)
 
 
-
 def test_a_run_of_single_pairs_says_its_tests_could_not_be_judged() -> None:
     """`ablate --seeds 1 --scenarios Office` read "Claim 1: does not reproduce (no
     significant difference)" for every claim with no note: one pair per test has no
@@ -328,6 +327,7 @@ def test_a_run_of_single_pairs_says_its_tests_could_not_be_judged() -> None:
                     "poor_images": _records(POOR_IMAGES_FILTERS, {})},
                    command="c", settings=_settings(measurements="frontend"))
     assert "**One pair:**" not in to_markdown(full)
+
 
 def _pairs(reference: str, variant: str, field: str, shift: float) -> list[dict]:
     """Three scenarios x 4 seeds; the variant's ``field`` is the reference's plus ``shift``."""

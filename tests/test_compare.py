@@ -75,7 +75,6 @@ def synthetic_log(seed: int, start: np.ndarray, steps: int = 250) -> EpisodeLog:
     return EpisodeLog(arrays=arrays, meta={"scenario": "Ring", "seed": seed, "root_seed": 0})
 
 
-
 def test_the_accuracy_table_gives_a_diverged_nees_an_exponent() -> None:
     # A collapsed PF's NEES (1e5-1e8, set by scoring.COV_FLOOR) printed as 405529.72
     # (431531.07) at two decimals: digits of noise, where the report and RESULTS.md give 4.06e+05.
@@ -88,6 +87,7 @@ def test_the_accuracy_table_gives_a_diverged_nees_an_exponent() -> None:
     assert "| 0.040 (3.10) " in line and "| 4.06e+05 (4.32e+05) |" in line
     row.update(nees_mean=3.0, nees_mean_ratio_to_smoother=2.0)
     assert accuracy_table([row]).splitlines()[-1].endswith("| 3.00 (2.00)       |")  # padded to its header
+
 
 @needs_gtsam
 def test_smoother_on_a_log_is_scored_in_the_world_frame() -> None:

@@ -430,7 +430,6 @@ def test_report_with_another_folder_pairs_across_them_and_plots_their_logs(resul
         write_report(results, also=[results])
 
 
-
 def test_plots_of_an_earlier_report_that_this_one_does_not_draw_are_removed(results: Path, tmp_path: Path) -> None:
     # After `report runs/a`, `report runs/a --with runs/b` names the maps by the groups'
     # settings (map_Box_standard_particles_16.png): the first report's map_Box_standard.png
@@ -450,6 +449,7 @@ def test_plots_of_an_earlier_report_that_this_one_does_not_draw_are_removed(resu
     assert "map_Box_standard.png" in first - drawn and (results / "plots" / "my_figure.png").read_bytes() == b"mine"
     write_report(results)  # and back: the settings-named maps go
     assert {p.name for p in (results / "plots").glob("*.png")} == first | {"my_figure.png"}
+
 
 def test_report_with_another_folder_refuses_a_scenario_file_that_is_another_world_there(
         results: Path, tmp_path: Path) -> None:
@@ -794,7 +794,6 @@ def test_the_by_seed_paired_table_counts_seeds_whose_mean_difference_is_positive
     assert by_pair[2].startswith("| var | ") and by_pair[2].endswith(" (3/4) |")
 
 
-
 def test_the_paired_table_gives_a_diverged_nees_an_exponent_as_the_score_tables_do() -> None:
     # --paired nees_mean printed /tmp/ref_run's modified minus standard as
     # "+27036799.51 ± 23265347.60 (6/6)" (ten digits, eight of them noise) where the
@@ -806,6 +805,7 @@ def test_the_paired_table_gives_a_diverged_nees_an_exponent_as_the_score_tables_
     assert table[2] == "| var | +2.8e+07 ± 1.08e+07 (3/3) | +0.000 ± 0.000 (0/3) |"
     assert format_number(2.8e7, 2, signed=True) == "+2.8e+07" and format_number(-0.5, 2, signed=True) == "-0.50"
     assert format_number(0.5, 3, signed=True) == "+0.500"
+
 
 def test_a_nonzero_half_width_never_prints_as_zero() -> None:
     """The paired table showed association accuracy, modified-no-crossover minus modified
