@@ -461,7 +461,7 @@ def smooth(
         try:
             values = optimizer.optimize()
         except RuntimeError as exc:  # e.g. IndeterminateSystemException
-            message = f"optimizer failed: {exc}"
+            message = f"optimizer failed: {_first_paragraph(str(exc))}"
         iterations += int(optimizer.iterations())
         final_error = float(full.error(values))
         if message:
@@ -550,6 +550,14 @@ def _solved_odometry(values, n_steps: int, dt: float) -> np.ndarray:
         dphi = rel.theta()
         out[t] = (rel.x() * np.cos(dphi) + rel.y() * np.sin(dphi)) / dt, dphi / dt
     return out
+
+
+def _first_paragraph(text: str) -> str:
+    """The first paragraph of a GTSAM exception's text on one line: that of an
+    IndeterminateSystemException names the variable ("... near variable 77...90
+    (Symbol: l2).") and then runs to a blank line, an essay and a link, which broke the
+    one-line messages of ``compare.md``'s list of unconverged episodes."""
+    return " ".join(text.strip().split("\n\n")[0].split())
 
 
 def _set_common(params, cfg: SmootherConfig) -> None:

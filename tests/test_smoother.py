@@ -482,3 +482,26 @@ def test_the_odometry_floor_is_metres_on_x_and_y_and_radians_on_the_heading() ->
                          floor_sigma_m=0.1, floor_sigma_rad=0.01)  # fmt: skip
     cov = _odometry_covariances(np.array([[0.5, 0.2], [-1.0, 0.0]]), 0.1, cfg)
     np.testing.assert_allclose(cov, np.broadcast_to(np.diag([0.01, 0.01, 1e-4]), (2, 3, 3)), rtol=1e-12, atol=0)
+
+
+@needs_gtsam
+def test_an_optimizer_failure_is_one_line_naming_the_variable() -> None:
+    """GTSAM's IndeterminateSystemException text runs to eleven lines with a blank one
+    (an essay and a link); as the message it broke compare.md's list of unconverged
+    episodes into paragraphs. Dogleg on this episode (measured) fails near landmark 2."""
+    from tests.filter_sim import circle_run, ring_landmarks
+
+    frames = list(circle_run(ring_landmarks(8), 80, seed=4, odo_sigma=0.3))
+    pose_index, landmark_id, bearing, sigma = [], [], [], []
+    for t, f in enumerate(frames):
+        pose_index += [t + 1] * len(f.visible)
+        landmark_id += [int(j) for j in f.visible]
+        bearing += list(f.detections.bearing_rad)
+        sigma += list(f.detections.sigma_rad)
+    obs = BearingObservations(np.array(pose_index), np.array(landmark_id), np.array(bearing), np.array(sigma))
+    cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.3, turn_noise_frac=0.0, turn_noise_radps=0.3,
+                         optimizer="dogleg", marginals=False)
+    res = smooth(np.array([f.odometry for f in frames]), frames[0].dt_s, obs, cfg)
+    assert not res.converged
+    assert res.message.startswith("optimizer failed: Indeterminate linear system")
+    assert "\n" not in res.message and "(Symbol: l2)" in res.message
