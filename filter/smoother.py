@@ -12,9 +12,17 @@ The graph:
 * a tight prior on pose 0 at the origin;
 * one ``BetweenFactorPose2`` per odometry reading, the noise-free increment of paper
   eq. 2 (translation along the new heading) with covariance ``J diag(sv^2, so^2) J^T``
-  from the speed / turn-rate noise (std ``frac * |value| + const``) plus a small floor
+  from the speed / turn-rate noise (std ``frac * |value| + const``) plus a floor
   (``floor_sigma_m``, ``floor_sigma_rad``) for what eq. 2 cannot express (slip,
-  contact with walls) and to keep it full rank;
+  contact with walls) and to keep it full rank. The floor is not small against the
+  model's own noise at the built-in worlds' speeds (about 0.5 m/s, dt 0.1 s; helper
+  109): it is 31 % of the along-track variance, 66-79 % of the heading's and nearly all
+  of the lateral one (70x the model's std there, where the env moves no robot sideways),
+  so the smoother's covariances are larger than its errors (NEES 1.66 for 3 dof on poses
+  and 1.42 for 2 on landmarks in a simulation drawn from this model; 2.87 and 1.87 with
+  a floor of 1e-4). Floors of 1e-6 to 1e-5 make LM give up on most seeds; about 3e-4
+  still converges. It is kept at 2e-3 m / 1e-3 rad, as every smoother figure here was
+  measured with it;
 * one ``BearingFactor2D`` per bearing, std = the bearing's ``sigma_rad``.
 
 The noise std belongs to the true speed and turn rate, which the smoother does not
