@@ -197,14 +197,13 @@ def test_odometry_noise_and_pose_covariances_are_in_the_right_frames() -> None:
     assert final[0, 0] < 0.01 and final[1, 1] == pytest.approx(0.09, rel=0.2)
 
 
-@needs_gtsam
-def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
-    """LM returns normally when its damping passes the upper bound; with the bound set
-    low it gives up after 4 iterations far from the minimum (error 108 against 22 at the
-    iteration cap; measured on this episode), and that is no convergence."""
+def _ring_circle_episode(seed: int) -> tuple[np.ndarray, float, BearingObservations]:
+    """``(odometry (T, 2), dt_s, observations)`` of 80 steps on a circle among 8 ring
+    landmarks with noisy odometry (std 0.3), the true associations: an episode on which
+    the optimizers can be driven to fail."""
     from tests.filter_sim import circle_run, ring_landmarks
 
-    frames = list(circle_run(ring_landmarks(8), 80, seed=3, odo_sigma=0.3))
+    frames = list(circle_run(ring_landmarks(8), 80, seed=seed, odo_sigma=0.3))
     pose_index, landmark_id, bearing, sigma = [], [], [], []
     for t, f in enumerate(frames):
         pose_index += [t + 1] * len(f.visible)
@@ -212,10 +211,18 @@ def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
         bearing += list(f.detections.bearing_rad)
         sigma += list(f.detections.sigma_rad)
     obs = BearingObservations(np.array(pose_index), np.array(landmark_id), np.array(bearing), np.array(sigma))
-    odometry = np.array([f.odometry for f in frames])
+    return np.array([f.odometry for f in frames]), frames[0].dt_s, obs
+
+
+@needs_gtsam
+def test_levenberg_marquardt_giving_up_is_not_converged() -> None:
+    """LM returns normally when its damping passes the upper bound; with the bound set
+    low it gives up after 4 iterations far from the minimum (error 108 against 22 at the
+    iteration cap; measured on this episode), and that is no convergence."""
+    odometry, dt_s, obs = _ring_circle_episode(seed=3)
     cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.3, turn_noise_frac=0.0, turn_noise_radps=0.3,
                          lambda_upper_bound=0.005)
-    res = smooth(odometry, frames[0].dt_s, obs, cfg)
+    res = smooth(odometry, dt_s, obs, cfg)
     assert not res.converged and res.message.startswith("Levenberg-Marquardt gave up")
     with pytest.raises(ValueError, match="pose_index must be integers"):
         BearingObservations(np.array([1.7]), np.array([0]), np.array([0.1]), np.array([0.01]))
@@ -489,19 +496,10 @@ def test_an_optimizer_failure_is_one_line_naming_the_variable() -> None:
     """GTSAM's IndeterminateSystemException text runs to eleven lines with a blank one
     (an essay and a link); as the message it broke compare.md's list of unconverged
     episodes into paragraphs. Dogleg on this episode (measured) fails near landmark 2."""
-    from tests.filter_sim import circle_run, ring_landmarks
-
-    frames = list(circle_run(ring_landmarks(8), 80, seed=4, odo_sigma=0.3))
-    pose_index, landmark_id, bearing, sigma = [], [], [], []
-    for t, f in enumerate(frames):
-        pose_index += [t + 1] * len(f.visible)
-        landmark_id += [int(j) for j in f.visible]
-        bearing += list(f.detections.bearing_rad)
-        sigma += list(f.detections.sigma_rad)
-    obs = BearingObservations(np.array(pose_index), np.array(landmark_id), np.array(bearing), np.array(sigma))
+    odometry, dt_s, obs = _ring_circle_episode(seed=4)
     cfg = SmootherConfig(speed_noise_frac=0.0, speed_noise_mps=0.3, turn_noise_frac=0.0, turn_noise_radps=0.3,
                          optimizer="dogleg", marginals=False)
-    res = smooth(np.array([f.odometry for f in frames]), frames[0].dt_s, obs, cfg)
+    res = smooth(odometry, dt_s, obs, cfg)
     assert not res.converged
     assert res.message.startswith("optimizer failed: Indeterminate linear system")
     assert "\n" not in res.message and "(Symbol: l2)" in res.message
