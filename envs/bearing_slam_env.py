@@ -13,7 +13,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from envs.blur import add_sensor_noise, blur_length_px, motion_blur, to_uint8
-from envs.camera import CameraModel, finite_pose, holds_boolean, wrap_angle
+from envs.camera import CameraModel, finite_pose, holds_boolean, wrap_angle, wrap_heading
 from envs.route_progress import RouteProgress
 from envs.textures import WorldTextures, build_textures
 from envs.visibility import Visible, VisibilityOracle
@@ -51,15 +51,6 @@ VISIBLE_FIELDS = (
     ("visible_contrast", "contrast", np.nan),
     ("visible_polarity", "polarity", 0),
 )
-
-
-def _exact_heading(heading_rad: float) -> float:
-    """A finite heading (radians) wrapped to (-pi, pi] exactly, as ``World.pose`` wraps it:
-    the remainder of 2 pi. ``wrap_angle``'s ``heading + pi`` rounds first (0.1 comes back
-    0.10000000000000009, and 1e17 rad loses every digit); bearings taken off a heading
-    given by the caller (a start pose, ``visible_from``'s pose) use this one instead."""
-    h = math.remainder(float(heading_rad), 2.0 * math.pi)
-    return math.pi if h == -math.pi else h
 
 
 def resolve_scenario(scenario: Scenario | str | Path) -> Scenario:
@@ -339,7 +330,7 @@ class BearingSlamEnv(gym.Env):
         if p is None:
             raise ValueError(f"pose must be three finite numbers [x_m, y_m, heading_rad], got {pose!r}")
         # Wrapped exactly: a heading of 1e17 rad, bearings taken off it, loses every digit.
-        p = np.array([p[0], p[1], _exact_heading(p[2])])
+        p = np.array([p[0], p[1], wrap_heading(p[2])])
         return self._visible_arrays(self._oracle.visible(self._world.space, p), pad=False)
 
     # --- gymnasium API ---------------------------------------------------------------
@@ -417,7 +408,7 @@ class BearingSlamEnv(gym.Env):
                 f"passes a gap narrower than the {2.0 * need:.3f} m the robot needs"
             )
         # As visible_from wraps it: the same [x, y, heading] faces the same way in both.
-        return np.array([pose[0], pose[1], _exact_heading(pose[2])])
+        return np.array([pose[0], pose[1], wrap_heading(pose[2])])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Start an episode: ``(obs, info)`` at the scenario's start pose or

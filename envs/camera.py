@@ -32,6 +32,15 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
+def wrap_heading(heading_rad: float) -> float:
+    """One finite heading (radians) wrapped to (-pi, pi] exactly: the remainder of 2 pi.
+    ``wrap_angle``'s ``heading + pi`` rounds first (0.1 comes back 0.10000000000000009, and
+    1e17 rad loses every digit); the env's true pose and the headings a caller gives it (a
+    start pose, ``visible_from``'s pose) use this one."""
+    h = math.remainder(float(heading_rad), 2.0 * math.pi)
+    return math.pi if h == -math.pi else h
+
+
 def holds_boolean(value: object) -> bool:
     """True when ``value`` is a boolean (Python's or numpy's) or a list or tuple with one
     among its entries. numpy casts ``[True, 1.5, 0]`` to float64 ``[1.0, 1.5, 0.0]``, so

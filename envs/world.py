@@ -21,6 +21,7 @@ import math
 import numpy as np
 import pymunk
 
+from envs.camera import wrap_heading
 from scenarios.schema import Scenario
 from scenarios.wall_geometry import WALL_RADIUS_M
 
@@ -120,8 +121,7 @@ class World:
     def pose(self) -> np.ndarray:
         """``(3,)`` float64 true pose ``[x_m, y_m, heading_rad]``, heading wrapped to (-pi, pi]."""
         x, y = self._robot.position
-        phi = math.remainder(self._robot.angle, 2.0 * math.pi)
-        return np.array([x, y, math.pi if phi == -math.pi else phi], dtype=np.float64)
+        return np.array([x, y, wrap_heading(self._robot.angle)], dtype=np.float64)
 
     def in_contact(self) -> bool:
         """True when the robot touches a wall."""
