@@ -168,6 +168,7 @@ class StripRenderer:
         # Everything relative to a nearby origin: float32 vertices far from (0, 0) lose the
         # precision an edge's column needs (render_origin).
         self.origin = render_origin(walls)
+        self._origin_pose = np.array([self.origin[0], self.origin[1], 0.0])  # subtracted from every camera pose
         local = np.asarray(walls, dtype=np.float64) - np.tile(self.origin, 2)
         for (x0, y0, x1, y1), (u0, v0, u1, v1) in zip(local, wall_uv):
             positions += [[x0, y0, 0.0], [x1, y1, 0.0], [x1, y1, wall_height_m], [x0, y0, wall_height_m]]
@@ -209,7 +210,7 @@ class StripRenderer:
         """``(height_px, width_px)`` uint8 strip seen from robot ``pose`` ``[x, y, phi]``; row 0 on top."""
         if self._gl is None:
             self._gl = _open_context(self._pyrender, self.camera.width_px, self.camera.height_px)
-        local = np.asarray(pose, float) - np.array([self.origin[0], self.origin[1], 0.0])
+        local = np.asarray(pose, float) - self._origin_pose
         self._scene.set_pose(self._camera_node, camera_pose_matrix(local, self.mount_height_m))
         color, _ = self._gl.render(self._scene, flags=self._flags)
         # Gray textures live in the red channel (single-channel GL textures).
