@@ -38,6 +38,16 @@ def _scalar(value: object) -> object:
     return value.item() if isinstance(value, np.ndarray) and value.shape == () else value
 
 
+def _template_width(value: object) -> int | None:
+    """``value`` as a template width in pixels, an integer >= 1 (an integral float such as
+    9.0 counts), or None when it is none: inf, NaN, None, a bool, a fraction (``int()`` of
+    the first three had raised its own OverflowError, ValueError or TypeError)."""
+    width = _scalar(value)
+    if is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1:
+        return int(width)
+    return None
+
+
 #: ``true_ids`` label of a detection that matches no truly visible landmark.
 SPURIOUS = -1
 
@@ -136,16 +146,15 @@ def cut_templates(strip: np.ndarray, columns_px: np.ndarray, width_px: int) -> n
         ValueError: ``width_px`` is no integer >= 1, or a column is NaN or inf (a NaN
             had been cast to the most negative int64, its patch silently column 0's).
     """
-    width = _scalar(width_px)
-    if not (is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1):
+    width = _template_width(width_px)  # a float width had made float indices (IndexError)
+    if width is None:
         raise ValueError(f"template width_px must be an integer >= 1, got {width_px!r}")
-    width_px = int(width)  # a float width had made float indices (IndexError)
     h, w = strip.shape
     columns_px = np.asarray(columns_px, dtype=np.float64).reshape(-1)
     if not np.all(np.isfinite(columns_px)):
         raise ValueError(f"template columns must be finite pixels, got {columns_px[~np.isfinite(columns_px)][:3]}")
-    start = np.rint(columns_px).astype(np.int64) - width_px // 2
-    idx = np.clip(start[:, None] + np.arange(width_px)[None, :], 0, w - 1)  # (K, T)
+    start = np.rint(columns_px).astype(np.int64) - width // 2
+    idx = np.clip(start[:, None] + np.arange(width)[None, :], 0, w - 1)  # (K, T)
     # strip[:, idx] is (H, K, T); the filter wants (K, H, T).
     return np.ascontiguousarray(np.transpose(strip[:, idx], (1, 0, 2)).astype(np.float32))
 
@@ -203,13 +212,12 @@ class OracleSource:
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         if not isinstance(camera, CameraModel):
             raise TypeError(f"camera must be an envs.camera.CameraModel, got {type(camera).__name__}")
-        # int() of inf, NaN or None had raised its own OverflowError, ValueError or TypeError.
-        width = _scalar(template_width_px)
-        if not (is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1):
+        width = _template_width(template_width_px)
+        if width is None:
             raise ValueError(f"template_width_px must be an integer >= 1, got {template_width_px!r}")
         self.camera = camera
         self.bearing_sigma_rad = float(bearing_sigma_rad)
-        self.template_width_px = int(template_width_px)
+        self.template_width_px = width
         self.correlation = float(correlation)
         self._rng = rng
         self._previous: np.ndarray | None = None
