@@ -77,6 +77,12 @@ def is_real_number(value: object) -> bool:
     return not isinstance(value, int) or abs(value) <= sys.float_info.max
 
 
+def is_finite_number(value: object) -> bool:
+    """``is_real_number`` and finite (not NaN, not inf). ``math.isfinite``, not numpy's,
+    which raises TypeError on a Python int beyond int64 (``10**20``)."""
+    return is_real_number(value) and math.isfinite(value)  # type: ignore[arg-type]
+
+
 @dataclass(frozen=True)
 class CameraModel:
     """A forward-looking pinhole camera that renders a thin horizontal strip.
@@ -100,19 +106,15 @@ class CameraModel:
     max_range_m: float = 10.0
 
     def __post_init__(self) -> None:
-        def real(value: object) -> bool:  # a finite number
-            # math.isfinite: numpy's raises TypeError on a Python int beyond int64 (10**20).
-            return is_real_number(value) and math.isfinite(value)
-
         for name, least in (("width_px", 8), ("height_px", 1)):
             value = getattr(self, name)
-            if not (real(value) and int(value) == value and value >= least):
+            if not (is_finite_number(value) and int(value) == value and value >= least):
                 raise ValueError(f"camera {name} must be an integer >= {least}, got {value!r}")
-        if not (real(self.hfov_rad) and 0.0 < self.hfov_rad < np.pi):
+        if not (is_finite_number(self.hfov_rad) and 0.0 < self.hfov_rad < np.pi):
             raise ValueError(f"camera hfov_rad must lie in (0, pi), got {self.hfov_rad!r}")
         for name in ("mount_height_m", "max_range_m"):
             value = getattr(self, name)
-            if not (real(value) and value > 0.0):
+            if not (is_finite_number(value) and value > 0.0):
                 raise ValueError(f"camera {name} must be a finite number > 0, got {value!r}")
 
     @property

@@ -138,7 +138,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
-from envs.camera import is_real_number, wrap_angle
+from envs.camera import is_finite_number, wrap_angle
 from filter.interface import AMBIGUOUS, APPEARANCE_REJECTED, NEW_LANDMARK
 from scenarios.episode_log import EpisodeLog
 
@@ -177,7 +177,7 @@ def age_in_steps(age_s: float, dt_s: float) -> int:
 
 def _check_seconds(name: str, value: object, positive: bool) -> None:
     """``ValueError`` unless ``value`` is a finite real number > 0 (``positive``) or >= 0."""
-    ok = is_real_number(value) and math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)  # type: ignore[arg-type]
+    ok = is_finite_number(value) and (value > 0.0 if positive else value >= 0.0)  # type: ignore[operator]
     if not ok:
         raise ValueError(f"{name} must be a finite number {'> 0' if positive else '>= 0'} [s], got {value!r}")
 
@@ -256,7 +256,7 @@ def match_landmarks(
     """
     est = _points("est", est)
     true = _points("true", true)
-    if not (is_real_number(gate_m) and math.isfinite(gate_m) and gate_m > 0.0):
+    if not (is_finite_number(gate_m) and gate_m > 0.0):
         raise ValueError(f"gate_m must be a finite distance > 0 [m], got {gate_m!r}")
     empty = np.zeros(0, dtype=np.int64)
     if est.shape[0] == 0 or true.shape[0] == 0:

@@ -22,13 +22,12 @@ Both return a ``LabelledDetections``: the filter's ``Detections`` plus ``true_id
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
 import numpy as np
 
-from envs.camera import CameraModel, is_real_number, wrap_angle
+from envs.camera import CameraModel, is_finite_number, is_real_number, wrap_angle
 from filter.measurements import MAX_SIGMA_RAD, MIN_SIGMA_RAD, Detections
 
 
@@ -43,7 +42,7 @@ def _template_width(value: object) -> int | None:
     9.0 counts), or None when it is none: inf, NaN, None, a bool, a fraction (``int()`` of
     the first three had raised its own OverflowError, ValueError or TypeError)."""
     width = _scalar(value)
-    if is_real_number(width) and math.isfinite(width) and int(width) == width and width >= 1:
+    if is_finite_number(width) and int(width) == width and width >= 1:
         return int(width)
     return None
 
@@ -290,7 +289,7 @@ class FrontEndSource:
     def __init__(self, camera: CameraModel, frontend_config: Any = None, gate_px: float = 3.0) -> None:
         gate = _scalar(gate_px)
         # A bool is no number (True had been a 1 px gate), a string or None no numpy TypeError.
-        if not (is_real_number(gate) and math.isfinite(gate) and gate > 0.0):
+        if not (is_finite_number(gate) and gate > 0.0):
             raise ValueError(f"gate_px must be finite and > 0, got {gate_px!r}")
         self.camera = camera
         self.frontend_config = frontend_config

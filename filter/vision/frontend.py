@@ -10,12 +10,11 @@ detection's by the filter, with ``filter.vision.quality.uiqi_pairs``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from envs.camera import CameraModel, is_real_number
+from envs.camera import CameraModel, is_finite_number, is_real_number
 from filter.config import require
 from filter.measurements import MAX_SIGMA_RAD, MIN_SIGMA_RAD, Detections
 from filter.vision.edges import ROW_COMBINE_MODES, detect_edges
@@ -86,8 +85,7 @@ class FrontEndConfig:
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
             value = getattr(self, name)
-            # math.isfinite: numpy's raises TypeError on a Python int beyond int64 (10**20).
-            require(self, name, is_real_number(value) and math.isfinite(value) and value > 0.0, "a finite number > 0")
+            require(self, name, is_finite_number(value) and value > 0.0, "a finite number > 0")
 
         def integer_in_range(name: str) -> None:
             value = getattr(self, name)
