@@ -440,6 +440,11 @@ def to_world_points(xy: np.ndarray, start: np.ndarray) -> np.ndarray:
     start = _start_pose(start)
     xy = np.asarray(xy, dtype=np.float64)
     _last_axes("xy", xy, ((2,),))
+    return _points_to_world(xy, start)
+
+
+def _points_to_world(xy: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """``to_world_points`` of checked arrays."""
     return xy @ _rotation(start[2]).T + start[:2]
 
 
@@ -449,7 +454,7 @@ def to_world_poses(pose: np.ndarray, start: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
     _last_axes("pose", pose, ((3,),))
     out = np.empty_like(pose)
-    out[..., :2] = to_world_points(pose[..., :2], start)
+    out[..., :2] = _points_to_world(pose[..., :2], start)
     out[..., 2] = wrap_angle(pose[..., 2] + start[2])
     return out
 
